@@ -1,0 +1,70 @@
+"""The ``mtmc3d`` command line: a table of sub-commands, each in its own module under ``mtmc3d.commands``.
+
+Each command module defines ``HELP`` (one line), ``add_arguments(parser)`` and ``run(args) -> int``. Modules
+are imported only when their command runs, so ``mtmc3d --help`` stays fast and an optional dependency of
+one command never breaks another.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from mtmc3d.errors import Mtmc3dError
+
+# name -> (module, one-line help). The only name -> implementation table of the package.
+COMMANDS: dict[str, tuple[str, str]] = {
+    "demo": ("mtmc3d.commands.demo", "simulate a small scene, track it, score it and write a report"),
+    "sim": ("mtmc3d.commands.sim", "generate a synthetic AIC25-format scene with simulated perception"),
+    "inspect": ("mtmc3d.commands.inspect", "describe an AIC25 scene folder and report inconsistencies"),
+    "detect": ("mtmc3d.commands.detect", "run ONNX detector / ReID / pose models over a scene's videos"),
+    "sct": ("mtmc3d.commands.sct", "single-camera tracking (Deep OC-SORT) of per-camera detection files"),
+    "track": ("mtmc3d.commands.track", "run the online 3D multi-camera tracker on a scene"),
+    "ablate": ("mtmc3d.commands.ablate", "run the paper's ablation rows (Table 2) on a scene"),
+    "batch": ("mtmc3d.commands.batch", "track many scenes (process pool or dask) into one submission"),
+    "eval": ("mtmc3d.commands.eval", "official AIC25 3D HOTA of a submission"),
+    "eval2d": ("mtmc3d.commands.eval2d", "2D per-camera / multi-camera HOTA of MOT-format track files"),
+    "priors": ("mtmc3d.commands.priors", "learn per-class size and heading-to-yaw priors from ground truth"),
+    "config": ("mtmc3d.commands.config", "print the default configuration (TOML with comments)"),
+    "render": ("mtmc3d.commands.render", "draw projected 3D boxes over a camera's video"),
+    "bev": ("mtmc3d.commands.bev", "bird's-eye view of tracks on the scene map"),
+}
+
+
+def build_parser(commands: Sequence[str] | None = None) -> argparse.ArgumentParser:
+    from mtmc3d import __version__
+
+    parser = argparse.ArgumentParser(prog="mtmc3d", description=__doc__.splitlines()[0] if __doc__ else None)
+    parser.add_argument("--version", action="version", version=f"mtmc3d {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name, (module, help_) in COMMANDS.items():
+        p = sub.add_parser(name, help=help_, description=help_)
+        if commands is None or name in commands:
+            importlib.import_module(module).add_arguments(p)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    # Import only the module of the command being run (see module docstring).
+    chosen = next((a for a in argv if not a.startswith("-")), None)
+    parser = build_parser([chosen] if chosen in COMMANDS else [])
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return 2
+    module = importlib.import_module(COMMANDS[args.command][0])
+    try:
+        return int(module.run(args) or 0)
+    except Mtmc3dError as exc:
+        print(f"mtmc3d {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"mtmc3d {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

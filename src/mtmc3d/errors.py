@@ -1,0 +1,40 @@
+"""The package's exception types.
+
+Every error caused by bad input is a :class:`Mtmc3dError`; its message names the file, the camera or
+frame and the field involved, so that a user can find the offending record without a debugger.
+"""
+
+from __future__ import annotations
+
+
+class Mtmc3dError(Exception):
+    """Base class of every error this package raises on purpose."""
+
+
+class SceneFormatError(Mtmc3dError, ValueError):
+    """An input file (scene, calibration, ground truth, depth, detections, submission) is malformed."""
+
+
+class ConfigError(Mtmc3dError, ValueError):
+    """A configuration key is unknown or a value is out of range."""
+
+
+class ModelError(Mtmc3dError, ValueError):
+    """A model file is missing or does not have the expected inputs / outputs."""
+
+
+def where(path: object = None, *, camera: str | None = None, frame: int | None = None,
+          line: int | None = None, field: str | None = None) -> str:
+    """Format a location prefix such as ``'calibration.json: camera Camera_01: field intrinsicMatrix'``."""
+    parts: list[str] = []
+    if path is not None:
+        parts.append(str(path))
+    if line is not None:
+        parts.append(f"line {line}")
+    if camera is not None:
+        parts.append(f"camera {camera}")
+    if frame is not None:
+        parts.append(f"frame {frame}")
+    if field is not None:
+        parts.append(f"field {field!r}")
+    return ": ".join(parts)
