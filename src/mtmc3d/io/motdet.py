@@ -1,0 +1,236 @@
+"""Per-camera detection and track files in MOTChallenge style.
+
+Detections (bring-your-own), ``<cam>.txt``: ``frame,-1,left,top,width,height,score,class_id`` with frame
+1-based (AIC frame + 1); optional side files ``<cam>.emb.npy`` (N_rows x D float32) and ``<cam>.kpt.npy``
+(N_rows x K x 3 float32, ``x, y, confidence``), row-aligned with the text file.
+
+Tracks, ``<cam>.txt``: ``frame,id,left,top,width,height,score,class_id`` (same columns, id >= 1).
+
+:class:`DetectionTable` keeps all rows as arrays sorted by frame (stable, so rows of one frame keep file
+order) and hands out one frame as :class:`~mtmc3d.types.Detections` whose ``det_index`` is the file row.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import numpy.typing as npt
+
+from mtmc3d.errors import SceneFormatError
+from mtmc3d.io.atomic import atomic_path, atomic_write
+from mtmc3d.types import NUM_CLASSES, Detections
+
+COLUMNS = ("frame", "id", "left", "top", "width", "height", "score", "class_id")
+
+
+def side_paths(txt: str | Path) -> tuple[Path, Path]:
+    """``(<cam>.emb.npy, <cam>.kpt.npy)`` beside ``<cam>.txt``."""
+    p = Path(txt)
+    stem = p.name[:-4] if p.name.endswith(".txt") else p.name
+    return p.with_name(stem + ".emb.npy"), p.with_name(stem + ".kpt.npy")
+
+
+def _parse_rows(path: Path) -> np.ndarray:
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise SceneFormatError(f"{path}: cannot read ({exc.strerror})") from None
+    except UnicodeDecodeError as exc:
+        raise SceneFormatError(f"{path}: not UTF-8 text ({exc})") from None
+    rows: list[list[str]] = []
+    lines: list[int] = []
+    for i, line in enumerate(text.splitlines(), start=1):
+        s = line.strip()
+        if not s or s.startswith("#"):
+            continue
+        parts = [p.strip() for p in s.split(",")]
+        if len(parts) != len(COLUMNS):
+            raise SceneFormatError(f"{path}: line {i}: expected {len(COLUMNS)} comma-separated fields "
+                                   f"({','.join(COLUMNS)}), got {len(parts)}")
+        rows.append(parts)
+        lines.append(i)
+    if not rows:
+        return np.zeros((0, len(COLUMNS)))
+    try:
+        m = np.array(rows, dtype=np.float64)
+    except ValueError:
+        for parts, ln in zip(rows, lines, strict=True):
+            for name, tok in zip(COLUMNS, parts, strict=True):
+                try:
+                    float(tok)
+                except ValueError:
+                    raise SceneFormatError(f"{path}: line {ln}: field {name!r}: not a number: {tok!r}") from None
+        raise
+    ln = np.asarray(lines)
+
+    def check(mask: np.ndarray, col: int, why: str) -> None:
+        if mask.any():
+            k = int(np.flatnonzero(mask)[0])
+            raise SceneFormatError(f"{path}: line {ln[k]}: field {COLUMNS[col]!r}: {why} (got {rows[k][col]!r})")
+
+    check(~np.isfinite(m[:, 6]), 6, "score is NaN or infinite")
+    for col in range(6):
+        check(~np.isfinite(m[:, col]), col, "NaN or infinite value")
+    check(~np.isfinite(m[:, 7]), 7, "NaN or infinite value")
+    check((m[:, 0] < 1) | (m[:, 0] != np.round(m[:, 0])), 0, "frame must be an integer >= 1 (1-based)")
+    check((m[:, 7] < 0) | (m[:, 7] >= NUM_CLASSES) | (m[:, 7] != np.round(m[:, 7])), 7,
+          f"class id must be an integer in 0..{NUM_CLASSES - 1}")
+    check((m[:, 4] < 0) | (m[:, 5] < 0), 4, "negative width or height")
+    return m
+
+
+@dataclass(frozen=True, eq=False)
+class DetectionTable:
+    """All rows of one camera's detection (or track) file; frames are 0-based AIC frames."""
+
+    path: Path
+    frame_of_row: npt.NDArray[np.int64]
+    xyxy: npt.NDArray[np.float64]
+    score: npt.NDArray[np.float64]
+    class_id: npt.NDArray[np.int64]
+    ids: npt.NDArray[np.int64]
+    embedding: npt.NDArray[np.float32] | None
+    keypoints: npt.NDArray[np.float32] | None
+    _order: npt.NDArray[np.int64]
+    _starts: npt.NDArray[np.int64]
+    _frames: npt.NDArray[np.int64]
+
+    def __len__(self) -> int:
+        return int(self.frame_of_row.shape[0])
+
+    @property
+    def frames(self) -> list[int]:
+        """Sorted distinct frames that have at least one row."""
+        return self._frames.tolist()
+
+    def rows(self, frame: int) -> npt.NDArray[np.int64]:
+        """File row indices of ``frame`` in file order."""
+        k = int(np.searchsorted(self._frames, frame))
+        if k >= len(self._frames) or self._frames[k] != frame:
+            return np.zeros(0, dtype=np.int64)
+        return self._order[self._starts[k]:self._starts[k + 1]]
+
+    def frame(self, frame: int, with_ids: bool = False) -> Detections:
+        """Detections of AIC frame ``frame`` (0-based); ``det_index`` = file row; ``track_id`` if ``with_ids``."""
+        r = self.rows(frame)
+        return Detections(
+            xyxy=self.xyxy[r], score=self.score[r], class_id=self.class_id[r], det_index=r,
+            embedding=None if self.embedding is None else self.embedding[r],
+            keypoints=None if self.keypoints is None else self.keypoints[r],
+            track_id=self.ids[r] if with_ids else None)
+
+
+def _load_side(path: Path, n: int, ndim: int, what: str) -> np.ndarray:
+    try:
+        arr = np.load(path, mmap_mode="r", allow_pickle=False)
+    except (OSError, ValueError) as exc:
+        raise SceneFormatError(f"{path}: cannot read {what} array ({exc})") from None
+    if arr.ndim != ndim or (ndim == 3 and arr.shape[2] != 3):
+        want = "(N, D)" if ndim == 2 else "(N, K, 3)"
+        raise SceneFormatError(f"{path}: {what}: expected shape {want}, got {arr.shape}")
+    if arr.shape[0] != n:
+        raise SceneFormatError(f"{path}: {what}: {arr.shape[0]} rows but the detection file has {n} rows "
+                               "(side files must be row-aligned with the .txt)")
+    out = np.asarray(arr, dtype=np.float32)
+    if not np.isfinite(out).all():
+        bad = int(np.flatnonzero(~np.isfinite(out.reshape(n, -1)).all(axis=1))[0])
+        raise SceneFormatError(f"{path}: {what}: row {bad} has NaN or infinite values")
+    return out
+
+
+def read_detections(txt: str | Path, emb: str | Path | bool | None = None,
+                    kpt: str | Path | bool | None = None) -> DetectionTable:
+    """Read ``<cam>.txt`` and optional side files.
+
+    ``emb`` / ``kpt``: a path, ``True`` (use the default side path, must exist), ``None`` (use the default
+    side path if it exists) or ``False`` (ignore).
+    """
+    path = Path(txt)
+    m = _parse_rows(path)
+    n = m.shape[0]
+    default_emb, default_kpt = side_paths(path)
+
+    def resolve(arg: str | Path | bool | None, default: Path) -> Path | None:
+        if arg is False:
+            return None
+        if arg is None:
+            return default if default.exists() else None
+        return default if arg is True else Path(arg)
+
+    ep, kp = resolve(emb, default_emb), resolve(kpt, default_kpt)
+    embedding = _load_side(ep, n, 2, "embeddings") if ep is not None else None
+    keypoints = _load_side(kp, n, 3, "keypoints") if kp is not None else None
+    frame = (m[:, 0].astype(np.int64) - 1) if n else np.zeros(0, dtype=np.int64)
+    xyxy = np.column_stack([m[:, 2], m[:, 3], m[:, 2] + m[:, 4], m[:, 3] + m[:, 5]]) if n else np.zeros((0, 4))
+    order = np.argsort(frame, kind="stable")
+    frames, starts = np.unique(frame[order], return_index=True)
+    return DetectionTable(
+        path=path, frame_of_row=frame, xyxy=xyxy, score=m[:, 6].copy(), class_id=m[:, 7].astype(np.int64),
+        ids=m[:, 1].astype(np.int64), embedding=embedding, keypoints=keypoints, _order=order.astype(np.int64),
+        _starts=np.append(starts, n).astype(np.int64), _frames=frames.astype(np.int64))
+
+
+def read_tracks(txt: str | Path) -> DetectionTable:
+    """Read a track file (``frame,id,...``); ids are in ``.ids`` and ``frame(f, with_ids=True)``."""
+    t = read_detections(txt, emb=False, kpt=False)
+    if len(t) and (t.ids < 0).any():
+        k = int(np.flatnonzero(t.ids < 0)[0])
+        raise SceneFormatError(f"{txt}: row {k + 1}: field 'id': track ids must be >= 0")
+    return t
+
+
+def _format_rows(frames: list[int], dets: list[Detections], use_track_id: bool) -> str:
+    import io
+
+    mats = []
+    for f, d in zip(frames, dets, strict=True):
+        if len(d) == 0:
+            continue
+        ids = d.track_id if use_track_id and d.track_id is not None else np.full(len(d), -1)
+        wh = d.xyxy[:, 2:] - d.xyxy[:, :2]
+        mats.append(np.column_stack([np.full(len(d), f + 1), ids, d.xyxy[:, :2], wh, d.score, d.class_id]))
+    buf = io.StringIO()
+    if mats:
+        np.savetxt(buf, np.concatenate(mats), fmt=["%d", "%d", "%.2f", "%.2f", "%.2f", "%.2f", "%.5f", "%d"],
+                   delimiter=",")
+    return buf.getvalue()
+
+
+def write_detections(txt: str | Path, per_frame: Iterable[tuple[int, Detections]], *,
+                     embeddings: bool | None = None, keypoints: bool | None = None) -> None:
+    """Write ``(frame, Detections)`` pairs (0-based frames) to ``<cam>.txt`` and its side files, atomically.
+
+    Side files are written when the detections carry them (``None``) or as forced by the flags.
+    """
+    pairs = list(per_frame)
+    frames = [int(f) for f, _ in pairs]
+    dets = [d for _, d in pairs]
+    text = _format_rows(frames, dets, use_track_id=False)
+    ep, kp = side_paths(txt)
+    nonempty = [d for d in dets if len(d)]
+    want_emb = embeddings if embeddings is not None else bool(nonempty) and all(d.embedding is not None
+                                                                                for d in nonempty)
+    want_kpt = keypoints if keypoints is not None else bool(nonempty) and all(d.keypoints is not None
+                                                                              for d in nonempty)
+    with atomic_write(txt) as fh:
+        fh.write(text)
+    for want, p, attr in ((want_emb, ep, "embedding"), (want_kpt, kp, "keypoints")):
+        if not want:
+            continue
+        arrs = [getattr(d, attr) for d in nonempty]
+        if any(a is None for a in arrs):
+            raise ValueError(f"{p}: some detections have no {attr}")
+        arr = np.concatenate(arrs).astype(np.float32) if arrs else np.zeros((0, 0), dtype=np.float32)
+        with atomic_path(p) as tmp, open(tmp, "wb") as fh:
+            np.save(fh, arr, allow_pickle=False)
+
+
+def write_tracks(txt: str | Path, per_frame: Iterable[tuple[int, Detections]]) -> None:
+    """Write ``(frame, Detections with track_id)`` pairs (0-based frames) as a MOT track file, atomically."""
+    pairs = list(per_frame)
+    text = _format_rows([int(f) for f, _ in pairs], [d for _, d in pairs], use_track_id=True)
+    with atomic_write(txt) as fh:
+        fh.write(text)
