@@ -1,0 +1,246 @@
+"""Yaw-only rotated 3D boxes: bird's-eye corners, exact pairwise intersection, IoU / IoA, 2D box IoU.
+
+Box convention (DESIGN.md section 2, as the official AIC25 scorer): centre ``(x, y, z)`` in world metres,
+size ``(w, l, h)`` with w along the box's local X = ``(cos yaw, sin yaw)``, l along local Y, h along world Z;
+pitch = roll = 0. The intersection of two boxes is the exact area of the intersection of their two ground
+rectangles times the overlap of their z intervals.
+
+The rectangle intersection is Sutherland-Hodgman clipping of one convex quadrilateral by the four half-planes
+of the other, batched over P pairs with fixed-capacity vertex arrays (no Python loop over pairs): each of the
+four clip steps is a handful of numpy operations on ``(P, K)`` arrays, K <= 12. The clipped polygon is always
+closed, so near-coincident or near-parallel edges cost at most (edge offset x edge length) of area, never
+an ill-conditioned intersection point (this is why we clip instead of summing edge contributions).
+
+Complexity: O(N M) for the pair screen (bounding circles and z intervals), O(P) numpy work for the P pairs
+that survive it. Measured (benchmarks/bench_eval.py, this 2-core machine): 100 x 100 random overlapping
+boxes ~2.5 ms for ``iou_3d``; a 25 x 25 frame of a warehouse scene ~0.1 ms.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import numpy.typing as npt
+
+from mtmc3d.types import Boxes3D
+
+FloatArray = npt.NDArray[np.float64]
+
+#: vertex capacity added per clip step (a convex K-gon cut by a half-plane has at most K + 1 vertices; the
+#: extra slots absorb duplicate vertices that appear when a vertex lies exactly on a clip line).
+_SLACK = 2
+
+
+def corners_bev(centre_xy: npt.ArrayLike, wl: npt.ArrayLike, yaw: npt.ArrayLike) -> FloatArray:
+    """Ground-plane corners of rotated rectangles, counter-clockwise.
+
+    Args:
+        centre_xy: (N, 2) centres in metres (world x, y).
+        wl: (N, 2) ``(w, l)``: extent along local X and local Y in metres.
+        yaw: (N,) rotation about world Z in radians.
+
+    Returns:
+        (N, 4, 2) corners in world metres, counter-clockwise (local ``(+w/2, -l/2)`` first).
+    """
+    c_xy = np.asarray(centre_xy, dtype=np.float64).reshape(-1, 2)
+    size = np.asarray(wl, dtype=np.float64).reshape(-1, 2)
+    theta = np.asarray(yaw, dtype=np.float64).reshape(-1)
+    return _corners(c_xy[:, 0], c_xy[:, 1], size[:, 0] / 2, size[:, 1] / 2, np.cos(theta), np.sin(theta))
+
+
+def _corners(cx: FloatArray, cy: FloatArray, hw: FloatArray, hl: FloatArray, c: FloatArray,
+             s: FloatArray) -> FloatArray:
+    lx = np.stack([hw, hw, -hw, -hw], axis=-1)
+    ly = np.stack([-hl, hl, hl, -hl], axis=-1)
+    x = cx[..., None] + c[..., None] * lx - s[..., None] * ly
+    y = cy[..., None] + s[..., None] * lx + c[..., None] * ly
+    return np.stack([x, y], axis=-1)
+
+
+def convex_intersection_area(poly_a: FloatArray, poly_b: FloatArray) -> FloatArray:
+    """Area of the intersection of P pairs of convex counter-clockwise quadrilaterals.
+
+    Args:
+        poly_a: (P, 4, 2) vertices (counter-clockwise), e.g. from :func:`corners_bev`.
+        poly_b: (P, 4, 2) vertices (counter-clockwise).
+
+    Returns:
+        (P,) intersection areas (same unit squared as the input), >= 0.
+    """
+    a = np.asarray(poly_a, dtype=np.float64)
+    b = np.asarray(poly_b, dtype=np.float64)
+    p = a.shape[0]
+    if p == 0:
+        return np.zeros(0)
+    # Work relative to the first polygon's mean vertex (small shoelace terms). Layout (slot, pair) with the
+    # polygon kept closed: slots >= count hold copies of vertex 0, so "next vertex" is a plain slice.
+    origin = a.mean(axis=1)
+    vx = np.empty((5, p))
+    vy = np.empty((5, p))
+    vx[:4] = (a[..., 0] - origin[:, None, 0]).T
+    vy[:4] = (a[..., 1] - origin[:, None, 1]).T
+    vx[4], vy[4] = vx[0], vy[0]
+    bx = (b[..., 0] - origin[:, None, 0]).T
+    by = (b[..., 1] - origin[:, None, 1]).T
+    count = np.full(p, 4, dtype=np.int64)
+    cols = np.arange(p)
+    for j in range(4):
+        qx, qy = bx[j], by[j]
+        ex, ey = bx[(j + 1) % 4] - qx, by[(j + 1) % 4] - qy
+        dist = ex * (vy - qy) - ey * (vx - qx)  # (K + 1, P), >= 0 inside (left of the clip edge)
+        k = vx.shape[0] - 1
+        inside = dist >= 0
+        valid = np.arange(k)[:, None] < count
+        d0, d1 = dist[:-1], dist[1:]
+        in1 = inside[1:]
+        crosses = valid & (inside[:-1] != in1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            frac = np.where(crosses, d0 / (d0 - d1), 0.0)
+        # Each edge emits [its crossing point if it crosses] [its end vertex if that is inside].
+        emit = np.empty((2 * k, p), dtype=bool)
+        emit[0::2] = crosses
+        emit[1::2] = valid & in1
+        px = np.empty((2 * k, p))
+        py = np.empty((2 * k, p))
+        px[0::2] = vx[:-1] + (vx[1:] - vx[:-1]) * frac
+        py[0::2] = vy[:-1] + (vy[1:] - vy[:-1]) * frac
+        px[1::2] = vx[1:]
+        py[1::2] = vy[1:]
+        cap = k + _SLACK
+        pos = np.cumsum(emit, axis=0) - 1
+        keep = emit & (pos < cap)
+        flat = (pos * p + cols)[keep]
+        nx = np.zeros((cap + 1, p))
+        ny = np.zeros((cap + 1, p))
+        nx.ravel()[flat] = px[keep]
+        ny.ravel()[flat] = py[keep]
+        count = np.minimum(emit.sum(axis=0), cap)
+        pad = np.arange(cap + 1)[:, None] >= count
+        vx = np.where(pad, nx[0], nx)
+        vy = np.where(pad, ny[0], ny)
+    terms = vx[:-1] * vy[1:] - vy[:-1] * vx[1:]
+    return np.maximum(terms.sum(axis=0) * 0.5, 0.0)
+
+
+def _pair_screen(ca: FloatArray, sa: FloatArray, cb: FloatArray, sb: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """(N, M) z overlap and a boolean mask of pairs whose bounding circles and z intervals overlap."""
+    za0, za1 = ca[:, 2] - sa[:, 2] / 2, ca[:, 2] + sa[:, 2] / 2
+    zb0, zb1 = cb[:, 2] - sb[:, 2] / 2, cb[:, 2] + sb[:, 2] / 2
+    dz = np.maximum(np.minimum(za1[:, None], zb1[None, :]) - np.maximum(za0[:, None], zb0[None, :]), 0.0)
+    ra = 0.5 * np.hypot(sa[:, 0], sa[:, 1])
+    rb = 0.5 * np.hypot(sb[:, 0], sb[:, 1])
+    d2 = ((ca[:, None, :2] - cb[None, :, :2]) ** 2).sum(axis=-1)
+    near = d2 <= (ra[:, None] + rb[None, :]) ** 2
+    return dz, near & (dz > 0)
+
+
+def _check(c: npt.ArrayLike, s: npt.ArrayLike, y: npt.ArrayLike, what: str) -> tuple[FloatArray, ...]:
+    c = np.asarray(c, dtype=np.float64).reshape(-1, 3)
+    s = np.asarray(s, dtype=np.float64).reshape(-1, 3)
+    y = np.asarray(y, dtype=np.float64).reshape(-1)
+    if not (c.shape[0] == s.shape[0] == y.shape[0]):
+        raise ValueError(f"{what}: centre, size and yaw have {c.shape[0]}, {s.shape[0]}, {y.shape[0]} rows")
+    if np.any(s < 0):
+        raise ValueError(f"{what}: negative box size at row {int(np.argwhere(s < 0)[0, 0])}")
+    return c, s, y
+
+
+def intersection_volume_arrays(ca: npt.ArrayLike, sa: npt.ArrayLike, ya: npt.ArrayLike, cb: npt.ArrayLike,
+                               sb: npt.ArrayLike, yb: npt.ArrayLike) -> FloatArray:
+    """(N, M) exact intersection volumes (m^3) of yaw-only boxes given as raw arrays.
+
+    ``ca`` (N, 3) centres, ``sa`` (N, 3) sizes (w, l, h), ``ya`` (N,) yaw; likewise ``cb``, ``sb``, ``yb``
+    with M rows.
+    """
+    ca, sa, ya = _check(ca, sa, ya, "boxes a")
+    cb, sb, yb = _check(cb, sb, yb, "boxes b")
+    dz, cand = _pair_screen(ca, sa, cb, sb)
+    out = np.zeros(dz.shape)
+    ia, ib = np.nonzero(cand)
+    if ia.size:
+        out[ia, ib] = pair_intersection_volume(ca[ia], sa[ia], ya[ia], cb[ib], sb[ib], yb[ib])
+    return out
+
+
+def pair_intersection_volume(ca: FloatArray, sa: FloatArray, ya: FloatArray, cb: FloatArray, sb: FloatArray,
+                             yb: FloatArray) -> FloatArray:
+    """(P,) intersection volumes of P row-aligned pairs (box ``i`` of a with box ``i`` of b)."""
+    za0, za1 = ca[:, 2] - sa[:, 2] / 2, ca[:, 2] + sa[:, 2] / 2
+    zb0, zb1 = cb[:, 2] - sb[:, 2] / 2, cb[:, 2] + sb[:, 2] / 2
+    dz = np.maximum(np.minimum(za1, zb1) - np.maximum(za0, zb0), 0.0)
+    pa = corners_bev(ca[:, :2], sa[:, :2], ya)
+    pb = corners_bev(cb[:, :2], sb[:, :2], yb)
+    return convex_intersection_area(pa, pb) * dz
+
+
+def _ratio(inter: FloatArray, denom: FloatArray) -> FloatArray:
+    out = np.zeros_like(inter)
+    ok = denom > np.finfo(np.float64).eps
+    out[ok] = inter[ok] / denom[ok]
+    return np.clip(out, 0.0, 1.0)
+
+
+def iou_3d_arrays(ca: npt.ArrayLike, sa: npt.ArrayLike, ya: npt.ArrayLike, cb: npt.ArrayLike,
+                  sb: npt.ArrayLike, yb: npt.ArrayLike) -> FloatArray:
+    """(N, M) exact 3D IoU of yaw-only boxes given as raw arrays (see :func:`intersection_volume_arrays`).
+
+    A pair whose union volume is 0 (two degenerate boxes) has IoU 0.
+    """
+    inter = intersection_volume_arrays(ca, sa, ya, cb, sb, yb)
+    va = np.prod(np.asarray(sa, dtype=np.float64).reshape(-1, 3), axis=1)
+    vb = np.prod(np.asarray(sb, dtype=np.float64).reshape(-1, 3), axis=1)
+    return _ratio(inter, va[:, None] + vb[None, :] - inter)
+
+
+def ioa_3d_arrays(ca: npt.ArrayLike, sa: npt.ArrayLike, ya: npt.ArrayLike, cb: npt.ArrayLike,
+                  sb: npt.ArrayLike, yb: npt.ArrayLike) -> FloatArray:
+    """(N, M) intersection / min(vol_a, vol_b) (the paper's fusion IoA); 0 where the smaller volume is 0."""
+    inter = intersection_volume_arrays(ca, sa, ya, cb, sb, yb)
+    va = np.prod(np.asarray(sa, dtype=np.float64).reshape(-1, 3), axis=1)
+    vb = np.prod(np.asarray(sb, dtype=np.float64).reshape(-1, 3), axis=1)
+    return _ratio(inter, np.minimum(va[:, None], vb[None, :]))
+
+
+def intersection_volume(a: Boxes3D, b: Boxes3D) -> FloatArray:
+    """(N, M) exact intersection volumes in m^3 of the rows of ``a`` with the rows of ``b``."""
+    return intersection_volume_arrays(a.centre, a.size, a.yaw, b.centre, b.size, b.yaw)
+
+
+def iou_3d(a: Boxes3D, b: Boxes3D) -> FloatArray:
+    """(N, M) exact 3D IoU (yaw-only boxes); rows = ``a`` (e.g. tracks / GT), columns = ``b``."""
+    return iou_3d_arrays(a.centre, a.size, a.yaw, b.centre, b.size, b.yaw)
+
+
+def ioa_3d(a: Boxes3D, b: Boxes3D) -> FloatArray:
+    """(N, M) intersection / min(vol_a, vol_b), the IoA of the paper's box fusion."""
+    return ioa_3d_arrays(a.centre, a.size, a.yaw, b.centre, b.size, b.yaw)
+
+
+def iou_bev(a: Boxes3D, b: Boxes3D) -> FloatArray:
+    """(N, M) bird's-eye IoU of the ground rectangles (z ignored)."""
+    ca, sa = a.centre.copy(), a.size.copy()
+    cb, sb = b.centre.copy(), b.size.copy()
+    ca[:, 2] = cb[:, 2] = 0.0
+    sa[:, 2] = sb[:, 2] = 1.0
+    return iou_3d_arrays(ca, sa, a.yaw, cb, sb, b.yaw)
+
+
+def iou_2d_xyxy(a: npt.ArrayLike, b: npt.ArrayLike) -> FloatArray:
+    """(N, M) IoU of axis-aligned boxes ``[x1, y1, x2, y2]`` (pixels), TrackEval's conventions.
+
+    Boxes with non-positive area and pairs with non-positive union get IoU 0, as in TrackEval's
+    ``_calculate_box_ious`` (with its ``np.finfo(float).eps`` comparisons).
+    """
+    a = np.asarray(a, dtype=np.float64).reshape(-1, 4)
+    b = np.asarray(b, dtype=np.float64).reshape(-1, 4)
+    eps = np.finfo(np.float64).eps
+    iw = np.minimum(a[:, None, 2], b[None, :, 2]) - np.maximum(a[:, None, 0], b[None, :, 0])
+    ih = np.minimum(a[:, None, 3], b[None, :, 3]) - np.maximum(a[:, None, 1], b[None, :, 1])
+    inter = np.maximum(iw, 0.0) * np.maximum(ih, 0.0)
+    area_a = (a[:, 2] - a[:, 0]) * (a[:, 3] - a[:, 1])
+    area_b = (b[:, 2] - b[:, 0]) * (b[:, 3] - b[:, 1])
+    union = area_a[:, None] + area_b[None, :] - inter
+    inter[area_a <= eps, :] = 0.0
+    inter[:, area_b <= eps] = 0.0
+    inter[union <= eps] = 0.0
+    union[union <= eps] = 1.0
+    return inter / union
