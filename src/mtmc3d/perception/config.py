@@ -52,8 +52,8 @@ class PerceptionConfig:
 
     # ---- ReID model card -----------------------------------------------------------------------------------
     reid_height: int = param(256, "ReID: crop height in pixels fed to the model (when its input is dynamic "
-                             "or to check a fixed input)", lo=8)
-    reid_width: int = param(128, "ReID: crop width in pixels fed to the model", lo=8)
+                             "or to check a fixed input)", lo=1)
+    reid_width: int = param(128, "ReID: crop width in pixels fed to the model", lo=1)
     reid_mean: tuple = param((0.485, 0.456, 0.406), "ReID: per-channel mean subtracted after scaling pixels to "
                              "[0, 1], in the model's channel order")
     reid_std: tuple = param((0.229, 0.224, 0.225), "ReID: per-channel standard deviation divided after the mean")
