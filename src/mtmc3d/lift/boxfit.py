@@ -1,0 +1,162 @@
+"""Point cloud -> 3D box (paper section "Point Cloud to 3D Bounding Box").
+
+1. DBSCAN with a per-class ``eps`` and ``min_samples`` (weighted: a point is a core point when the summed
+   weight of its ``eps``-neighbourhood, itself included, reaches ``min_samples``; weights are pixel counts
+   of voxels / strides so a downsampled cloud clusters like the full one).
+2. The cluster with the largest total weight is the object.
+3. xy centre = weighted mean of the cluster; extents = (p95 - p5) of the cluster along the box's own local
+   X (-> w) and Y (-> l) axes for the box's yaw (AIC25 convention: w along local X); height = max z;
+   z centre = height / 2.
+4. If the volume is outside ``[alpha_lower, alpha_upper] x`` class mean volume, the size becomes the class
+   mean size (centre xy kept).
+
+Two DBSCAN backends give the same core / noise partition: ``sklearn`` (``sklearn.cluster.DBSCAN`` with
+``sample_weight``) and ``graph`` (default): the ``eps``-pairs from a k-d tree (``cKDTree.query_pairs``),
+weighted neighbourhood sums with ``np.bincount``, connected components of the core-core graph
+(``scipy.sparse.csgraph``), and each border point joined to the cluster of its lowest-index core
+neighbour. scikit-learn sums neighbourhood weights in a Python loop over points, so ``graph`` is about 10x
+faster for a few hundred points. Cost: O(n log n + pairs).
+
+Measured (benchmarks/bench_lift.py, this machine): 300 weighted points: graph ~0.15 ms, sklearn ~1.7 ms.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
+
+
+def dbscan_labels(points: FloatArray, weights: FloatArray | None, eps: float, min_samples: float,
+                  backend: str = "graph") -> IntArray:
+    """DBSCAN labels (n,) of (n, 3) points: cluster index >= 0, or -1 for noise.
+
+    ``weights`` (n,) are sample weights (``None`` = 1 each). ``backend`` is ``"graph"`` or ``"sklearn"``.
+    """
+    n = points.shape[0]
+    if n == 0:
+        return np.zeros(0, dtype=np.int64)
+    w = np.ones(n) if weights is None else np.asarray(weights, dtype=np.float64)
+    if backend == "sklearn":
+        from sklearn.cluster import DBSCAN
+
+        return DBSCAN(eps=eps, min_samples=min_samples).fit(points, sample_weight=w).labels_.astype(np.int64)
+    if backend != "graph":
+        raise ValueError(f"unknown DBSCAN backend {backend!r}")
+    pairs = cKDTree(points).query_pairs(eps, output_type="ndarray")
+    i, j = (pairs[:, 0], pairs[:, 1]) if pairs.size else (np.zeros(0, np.intp), np.zeros(0, np.intp))
+    density = w + np.bincount(i, weights=w[j], minlength=n) + np.bincount(j, weights=w[i], minlength=n)
+    core = density >= min_samples
+    labels = np.full(n, -1, dtype=np.int64)
+    if not np.any(core):
+        return labels
+    core_idx = np.flatnonzero(core)
+    remap = np.full(n, -1, dtype=np.int64)
+    remap[core_idx] = np.arange(core_idx.shape[0])
+    cc = core[i] & core[j]
+    m = core_idx.shape[0]
+    graph = coo_matrix((np.ones(int(cc.sum()), dtype=np.int8), (remap[i[cc]], remap[j[cc]])), shape=(m, m))
+    _, comp = connected_components(graph, directed=False)
+    labels[core_idx] = comp
+    # border points: non-core with a core neighbour -> cluster of the lowest-index core neighbour
+    cand_p = np.concatenate([i[core[j] & ~core[i]], j[core[i] & ~core[j]]])
+    cand_c = np.concatenate([j[core[j] & ~core[i]], i[core[i] & ~core[j]]])
+    if cand_p.size:
+        order = np.lexsort((cand_c, cand_p))
+        cand_p, cand_c = cand_p[order], cand_c[order]
+        first = np.r_[True, cand_p[1:] != cand_p[:-1]]
+        labels[cand_p[first]] = labels[cand_c[first]]
+    return labels
+
+
+def largest_cluster(labels: IntArray, weights: FloatArray | None) -> npt.NDArray[np.bool_]:
+    """Boolean mask (n,) of the cluster with the largest total weight (ties -> lowest label); all False
+    when every point is noise."""
+    ok = labels >= 0
+    if not np.any(ok):
+        return np.zeros(labels.shape[0], dtype=bool)
+    w = np.ones(labels.shape[0]) if weights is None else weights
+    totals = np.bincount(labels[ok], weights=w[ok])
+    return labels == int(np.argmax(totals))
+
+
+def weighted_quantile(values: FloatArray, weights: FloatArray, q: npt.ArrayLike) -> FloatArray:
+    """Weighted quantiles (q in [0, 1]) of (n,) values; linear interpolation of the weighted CDF at the
+    weight midpoints, which equals ``np.percentile`` for equal weights."""
+    order = np.argsort(values, kind="stable")
+    v = values[order]
+    w = weights[order]
+    cw = np.cumsum(w)
+    total = cw[-1]
+    if v.shape[0] == 1 or total <= 0:
+        return np.full(np.shape(q), v[0] if v.size else np.nan)
+    pos = (cw - 0.5 * w - 0.5 * w[0]) / (total - 0.5 * w[0] - 0.5 * w[-1])
+    return np.interp(q, pos, v)
+
+
+@dataclass(frozen=True)
+class ClusterStats:
+    """What is known about an object's cluster before its yaw is fixed.
+
+    Attributes:
+        points: (m, 3) world points of the selected cluster; weights: (m,).
+        centre_xy: (2,) weighted mean xy (m).
+        height: box height (m), the ``height_percentile`` of the cluster's z (paper: max).
+    """
+
+    points: FloatArray
+    weights: FloatArray
+    centre_xy: FloatArray
+    height: float
+
+
+def select_cluster(points: FloatArray, weights: FloatArray, *, eps: float, min_samples: float,
+                   height_percentile: float = 100.0, backend: str = "graph") -> ClusterStats | None:
+    """DBSCAN + largest cluster + centre and height; ``None`` when there is no cluster."""
+    labels = dbscan_labels(points, weights, eps, min_samples, backend)
+    sel = largest_cluster(labels, weights)
+    if not np.any(sel):
+        return None
+    p, w = points[sel], weights[sel]
+    centre = (w @ p[:, :2]) / w.sum()
+    z = p[:, 2]
+    h = float(z.max()) if height_percentile >= 100.0 else float(weighted_quantile(z, w, height_percentile / 100))
+    return ClusterStats(points=p, weights=w, centre_xy=centre, height=h)
+
+
+def box_extents(stats: ClusterStats, yaw: float, *, low: float = 5.0, high: float = 95.0,
+                centre: str = "mean") -> tuple[FloatArray, FloatArray]:
+    """Extents ``(w, l)`` along the box's local X / Y for ``yaw`` and the xy centre.
+
+    ``centre = "mean"`` keeps the cluster mean (paper); ``"midrange"`` uses the middle of the percentile
+    interval along each local axis. Returns ``(centre_xy (2,), wl (2,))`` in metres.
+    """
+    c, s = np.cos(yaw), np.sin(yaw)
+    d = stats.points[:, :2] - stats.centre_xy
+    local = np.stack([d[:, 0] * c + d[:, 1] * s, -d[:, 0] * s + d[:, 1] * c], axis=1)
+    q = np.array([low, high]) / 100.0
+    qx = weighted_quantile(local[:, 0], stats.weights, q)
+    qy = weighted_quantile(local[:, 1], stats.weights, q)
+    wl = np.array([qx[1] - qx[0], qy[1] - qy[0]])
+    xy = stats.centre_xy
+    if centre == "midrange":
+        mx, my = 0.5 * (qx[0] + qx[1]), 0.5 * (qy[0] + qy[1])
+        xy = xy + np.array([mx * c - my * s, mx * s + my * c])
+    return xy, wl
+
+
+def gate_size(size: FloatArray, class_size: FloatArray, class_volume: float, alpha_lower: float,
+              alpha_upper: float) -> tuple[FloatArray, bool]:
+    """Class-mean fallback: ``(size, replaced)``; the size is replaced when its volume is outside
+    ``[alpha_lower, alpha_upper] x class_volume`` (or not finite)."""
+    v = float(np.prod(size))
+    if not np.isfinite(v) or v < alpha_lower * class_volume or v > alpha_upper * class_volume:
+        return np.asarray(class_size, dtype=np.float64).copy(), True
+    return size, False

@@ -1,0 +1,106 @@
+"""Configuration of the late 3D aggregation stage (config section ``lift``).
+
+Defaults are the paper's values where the paper gives one (DBSCAN ``min_samples = 50``, volume gate
+``[0.7, 1.5]`` x class mean, percentiles 5 / 95, fusion IoA threshold 0.1, yaw every 10 frames with a
+0.15 m minimum displacement, 3x3 erosion); the others (per-class ``eps``, depth segmentation, point
+budgets) are our choices, documented with what raising them trades off.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from mtmc3d.configbase import param, validate
+
+
+@dataclass(frozen=True, kw_only=True)
+class LiftConfig:
+    """Settings of :class:`mtmc3d.lift.Lifter` (section ``lift``)."""
+
+    # ------------------------------------------------------------------------------------------- switches
+    mode: str = param("late", "'late' = masks + depth -> point cloud -> DBSCAN box (paper section 3.3); "
+                      "'baseline' = fixed class-mean box at the track's ground point (Table 2 rows 1-2)",
+                      choices=("baseline", "late"))
+    yaw_refine: bool = param(True, "estimate yaw from the track's motion every yaw_interval frames; "
+                             "off = every box keeps default_yaw")
+    segmenter: str = param("depth", "object masks: 'depth' (foreground depth mode inside each box, no model), "
+                           "'oracle' (simulator instance maps masks/<cam>.h5), 'box' (whole box, ablation), "
+                           "'sam' (a perception Segmenter passed to the Lifter)",
+                           choices=("depth", "oracle", "box", "sam"))
+    fusion: bool = param(True, "fuse overlapping boxes of different ids (paper's 6-step IoA fusion)")
+
+    # ------------------------------------------------------------------------------------------- masks
+    erosion_kernel: int = param(3, "side of the square kernel eroding each camera's union of masks (paper: 3); "
+                                "larger drops more boundary pixels (mixed depth) but thins small objects; "
+                                "1 = no erosion", lo=1, hi=15)
+    floor_height: float = param(0.04, "depth segmenter: pixels whose world height is below this (m) are floor; "
+                                "raising it removes more floor but cuts the bottom of low robots",
+                                lo=0.0, hi=0.5)
+    depth_bin: float = param(0.2, "depth segmenter: histogram bin (m) for the foreground depth mode; larger is "
+                             "more robust to sparse masks, smaller separates objects close in depth",
+                             lo=0.01, hi=2.0)
+    mode_fraction: float = param(0.3, "depth segmenter: the foreground mode is the nearest histogram peak "
+                                 "holding at least this fraction of the largest bin; lower prefers nearer "
+                                 "(possibly small occluding) surfaces", lo=0.0, hi=1.0, lo_open=True)
+    depth_window_factor: float = param(1.0, "depth segmenter: keep depths within mode +- (factor x class "
+                                       "horizontal diagonal + depth_bin); larger keeps more of deep objects "
+                                       "and more background", lo=0.05, hi=5.0)
+
+    # ------------------------------------------------------------------------------------------- depth -> points
+    depth_min: float = param(0.1, "depths (m) below this are invalid (0 = no surface)", lo=0.0)
+    depth_max: float = param(80.0, "depths (m) above this are invalid (sky, far walls)", lo=0.0, lo_open=True)
+    pixel_centre: float = param(0.5, "image coordinate of the centre of pixel column/row 0 (0.5 when the image "
+                                "spans [0, W] x [0, H] as in Camera.project)", lo=0.0, hi=1.0)
+    pixel_stride: int = param(1, "take every n-th masked pixel row and column (weights n^2 keep DBSCAN "
+                              "densities); larger is faster and coarser", lo=1, hi=32)
+    max_pixels_per_view: int = param(1500, "per object and camera, the stride is raised until at most this many "
+                                     "masked pixels remain (bounds cost for near, large objects); 0 = no cap",
+                                     lo=0)
+    voxel_size: float = param(0.05, "merge the world points of an object into voxels of this side (m), one "
+                              "weighted point per voxel (weight = pixel count); 0 = off. Keep well below eps",
+                              lo=0.0, hi=1.0)
+
+    # ------------------------------------------------------------------------------------------- DBSCAN + fit
+    min_samples: int = param(50, "DBSCAN core-point weight (paper: 50 for all classes); higher rejects more "
+                             "sparse noise and more of sparse (far, occluded) objects", lo=1)
+    eps: tuple[float, ...] = param((0.2, 0.15, 0.25, 0.25, 0.2, 0.2),
+                                   "DBSCAN radius (m) per class, larger for smaller classes (sparser, more "
+                                   "fragmented clouds); larger joins fragments and nearby clutter",
+                                   per_class=True, lo=0.0, lo_open=True)
+    dbscan_backend: str = param("graph", "'graph' = vectorised DBSCAN (k-d tree pairs + connected components, "
+                                "same core/noise partition as scikit-learn, ~10x faster); 'sklearn' = "
+                                "sklearn.cluster.DBSCAN", choices=("graph", "sklearn"))
+    min_points: int = param(20, "an object needs at least this many world points (before voxels) to be fitted; "
+                            "fewer -> baseline box with a warning", lo=1)
+    percentile_low: float = param(5.0, "lower percentile of the cluster along each box axis (paper: 5)",
+                                  lo=0.0, hi=50.0)
+    percentile_high: float = param(95.0, "upper percentile of the cluster along each box axis (paper: 95)",
+                                   lo=50.0, hi=100.0)
+    height_percentile: float = param(100.0, "box height = this percentile of the cluster's z (paper: max)",
+                                     lo=50.0, hi=100.0)
+    xy_centre: str = param("mean", "box xy centre: 'mean' of the cluster (paper) or 'midrange' of the "
+                           "percentiles along the box axes", choices=("mean", "midrange"))
+    alpha_lower: float = param(0.7, "if the fitted volume < alpha_lower x class mean volume, use the class "
+                               "mean size (paper: 0.7)", lo=0.0)
+    alpha_upper: float = param(1.5, "if the fitted volume > alpha_upper x class mean volume, use the class "
+                               "mean size (paper: 1.5)", lo=1.0)
+
+    # ------------------------------------------------------------------------------------------- fusion
+    fusion_ioa: float = param(0.1, "boxes whose 3D IoA (intersection / smaller volume) with a larger box "
+                              "exceeds this are fused into it (paper: 0.1)", lo=0.0, hi=1.0)
+
+    # ------------------------------------------------------------------------------------------- yaw
+    yaw_interval: int = param(10, "frames between yaw samples (paper: 10)", lo=1)
+    yaw_min_displacement: float = param(0.15, "yaw is updated only when the target moved more than this (m) "
+                                        "over the interval (paper: 0.15); held otherwise", lo=0.0)
+    default_yaw: float = param(0.0, "yaw (rad) of a box before its track has moved (and with yaw_refine off)",
+                               lo=-3.1416, hi=3.1416)
+    yaw_forget_frames: int = param(300, "a track unseen for this many frames loses its yaw state (bounds "
+                                   "memory)", lo=1)
+
+    # ------------------------------------------------------------------------------------------- priors
+    priors_path: str = param("", "ClassPriors JSON (mtmc3d priors GT... -o priors.json); '' = built-in "
+                             "defaults from mtmc3d.types.CLASSES")
+
+    def __post_init__(self) -> None:
+        validate(self, "lift")

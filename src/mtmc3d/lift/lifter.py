@@ -1,0 +1,308 @@
+"""The online late 3D aggregation stage: tracked 2D boxes of all cameras -> one 3D box per global track.
+
+Per frame (:meth:`Lifter.update`), for ``mode = "late"``:
+
+1. **mask**: per camera, segment every tracked box (:mod:`mtmc3d.lift.segment`), then erode the union;
+2. **back-projection**: for each member ``(camera, row)`` of each global track, its masked pixels with valid
+   depth -> world points (:mod:`mtmc3d.lift.pointcloud`); all cameras' points of a track are pooled and
+   voxel-downsampled with counts as weights;
+3. **DBSCAN**: per track, the largest cluster (:mod:`mtmc3d.lift.boxfit`);
+4. **fit**: xy centre, height; yaw from the motion (:mod:`mtmc3d.lift.yaw`); extents in the box's frame;
+   class-mean size when the volume is implausible;
+5. **fusion**: the paper's IoA fusion of overlapping boxes (:mod:`mtmc3d.lift.fusion`).
+
+``mode = "baseline"`` places the class-mean box on the track's ground point instead (paper Table 2 rows
+1-2). Any object whose point cloud is unusable in a frame (depth missing or of the wrong shape, box outside
+the image, empty mask, all-invalid depth, no DBSCAN cluster, a non-finite fit) gets the baseline box for
+that frame and the reason is counted in :attr:`Lifter.warnings`; the output never holds NaN.
+
+Time per stage accumulates in :attr:`Lifter.timings` (seconds). Measured (benchmarks/bench_lift.py,
+1920x1080, 3 cameras, depth segmenter, default budgets): see docs/benchmarks/lift.md (about 1 ms per
+object per frame summed over cameras on this machine).
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections import Counter
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+import numpy.typing as npt
+
+from mtmc3d.errors import ConfigError
+from mtmc3d.geometry.camera import Camera
+from mtmc3d.lift.baseline import baseline_boxes
+from mtmc3d.lift.boxfit import ClusterStats, box_extents, gate_size, select_cluster
+from mtmc3d.lift.config import LiftConfig
+from mtmc3d.lift.fusion import fuse_boxes
+from mtmc3d.lift.pointcloud import PixelGeometry, masked_points, voxel_downsample
+from mtmc3d.lift.priors import ClassPriors
+from mtmc3d.lift.segment import (
+    BoxSegmenter,
+    CameraView,
+    DepthSegmenter,
+    OracleSegmenter,
+    PerceptionSegmenter,
+    Segmenter,
+    erode_union,
+)
+from mtmc3d.lift.yaw import YawRefiner
+from mtmc3d.types import Boxes3D, Detections
+
+log = logging.getLogger(__name__)
+
+DepthSource = Callable[[str], "npt.NDArray[np.floating] | None"]
+MaskSource = Callable[[str], Any]
+STAGES = ("mask", "backproject", "dbscan", "fit", "fusion")
+
+
+class TrackedObjects(Protocol):
+    """What the Lifter reads of an MTMC frame (``mtmc3d.mtmc.MTMCFrame`` provides these fields).
+
+    Attributes:
+        global_id: (T,) int global track ids of the output tracks.
+        class_id: (T,) int class ids.
+        ground_xy: (T, 2) float world floor points (m).
+        score: (T,) float scores.
+        members: T sequences of ``(camera_id, row)``: rows of ``tracked[camera_id]`` forming the track.
+    """
+
+    global_id: Any
+    class_id: Any
+    ground_xy: Any
+    score: Any
+    members: Any
+
+
+@dataclass(frozen=True, eq=False)
+class LiftTracks:
+    """A plain :class:`TrackedObjects` (for tests and adapters)."""
+
+    global_id: npt.NDArray[np.int64]
+    class_id: npt.NDArray[np.int64]
+    ground_xy: npt.NDArray[np.float64]
+    score: npt.NDArray[np.float64]
+    members: Sequence[Sequence[tuple[str, int]]] = field(default_factory=tuple)
+
+
+def make_segmenter(config: LiftConfig, priors: ClassPriors, *, mask_paths: Mapping[str, str | Path] | None = None,
+                   sam: Any = None) -> Segmenter:
+    """The segmenter named by ``config.segmenter``. ``mask_paths`` (camera -> masks/<cam>.h5) feeds the oracle;
+    ``sam`` is a full-image perception segmenter (required for ``"sam"``)."""
+    name = config.segmenter
+    if name == "depth":
+        diag = np.hypot(priors.size[:, 0], priors.size[:, 1])
+        return DepthSegmenter(diag, floor_height=config.floor_height, depth_bin=config.depth_bin,
+                              mode_fraction=config.mode_fraction, window_factor=config.depth_window_factor,
+                              depth_min=config.depth_min, depth_max=config.depth_max)
+    if name == "oracle":
+        return OracleSegmenter(mask_paths)
+    if name == "box":
+        return BoxSegmenter()
+    if sam is None:
+        raise ConfigError("config lift.segmenter: 'sam' needs a segmentation model (pass sam=... from "
+                          "mtmc3d.perception); use 'depth' to run without a model")
+    return PerceptionSegmenter(sam)
+
+
+class Lifter:
+    """Online 3D box estimation for the global tracks of each frame (see module docstring).
+
+    Args:
+        config: lift settings.
+        cameras: camera id -> calibrated camera.
+        priors: class priors (default: ``config.priors_path`` or the built-in ones).
+        segmenter: overrides the segmenter built from ``config.segmenter``.
+        mask_paths: camera id -> ``masks/<cam>.h5`` for the oracle segmenter.
+    """
+
+    def __init__(self, config: LiftConfig, cameras: Mapping[str, Camera], priors: ClassPriors | None = None, *,
+                 segmenter: Segmenter | None = None, mask_paths: Mapping[str, str | Path] | None = None):
+        self.config = config
+        self.cameras = dict(cameras)
+        if priors is None:
+            priors = ClassPriors.load(config.priors_path) if config.priors_path else ClassPriors.default()
+        self.priors = priors
+        self.segmenter = segmenter if segmenter is not None else make_segmenter(config, priors,
+                                                                                mask_paths=mask_paths)
+        self.geometry = {cid: PixelGeometry.build(cam, config.pixel_centre) for cid, cam in self.cameras.items()}
+        self.yaw = YawRefiner(priors, interval=config.yaw_interval, min_displacement=config.yaw_min_displacement,
+                              default_yaw=config.default_yaw, forget_frames=config.yaw_forget_frames)
+        self.warnings: Counter[str] = Counter()
+        self.stats: Counter[str] = Counter()
+        self.timings: dict[str, float] = dict.fromkeys(STAGES, 0.0)
+
+    def close(self) -> None:
+        close = getattr(self.segmenter, "close", None)
+        if close is not None:
+            close()
+
+    # ------------------------------------------------------------------------------------------- public
+    def update(self, frame: int, mtmc_frame: TrackedObjects, tracked: Mapping[str, Detections],
+               depth_source: DepthSource | None = None, mask_source: MaskSource | None = None) -> Boxes3D:
+        """3D boxes of the output tracks of one frame.
+
+        Args:
+            frame: AIC frame number (frames must come in increasing order).
+            mtmc_frame: the output tracks (:class:`TrackedObjects`).
+            tracked: camera id -> tracked 2D boxes of this frame (the rows the members point to).
+            depth_source: ``camera_id -> (H, W) float32 depth in metres (NaN invalid) or None``.
+            mask_source: ``camera_id -> auxiliary segmenter input`` (instance map / image) or None.
+
+        Returns:
+            One box per output track (fewer after fusion), ``track_id`` = global id, world frame.
+        """
+        ids = np.asarray(mtmc_frame.global_id, dtype=np.int64).reshape(-1)
+        cls = np.asarray(mtmc_frame.class_id, dtype=np.int64).reshape(-1)
+        gxy = np.asarray(mtmc_frame.ground_xy, dtype=np.float64).reshape(-1, 2)
+        score = np.asarray(mtmc_frame.score, dtype=np.float64).reshape(-1)
+        good = np.all(np.isfinite(gxy), axis=1) & (cls >= 0) & (cls < self.priors.size.shape[0])
+        if not np.all(good):
+            self._warn("bad_track", int((~good).sum()), frame)
+        keep = np.flatnonzero(good)
+        if keep.size == 0:
+            return Boxes3D.empty()
+        ids, cls, gxy, score = ids[keep], cls[keep], gxy[keep], score[keep]
+        members = [list(mtmc_frame.members[k]) for k in keep.tolist()]
+        if self.config.mode == "baseline":
+            yaw = self._yaw(frame, ids, cls, gxy)
+            return baseline_boxes(ids, cls, gxy, score, self.priors, yaw)
+        clouds = self._collect_points(frame, members, tracked, depth_source, mask_source)
+        boxes = self._fit(frame, ids, cls, gxy, score, clouds)
+        if self.config.fusion and len(boxes) > 1:
+            t0 = time.perf_counter()
+            n0 = len(boxes)
+            boxes = fuse_boxes(boxes, self.config.fusion_ioa)
+            self.stats["fused"] += n0 - len(boxes)
+            self.timings["fusion"] += time.perf_counter() - t0
+        return boxes
+
+    # ------------------------------------------------------------------------------------------- steps
+    def _warn(self, reason: str, n: int, frame: int, camera: str | None = None) -> None:
+        if n <= 0:
+            return
+        if self.warnings[reason] == 0:
+            where = f"camera {camera}: " if camera else ""
+            log.warning("lift: %sframe %d: %s (falling back to the baseline box; further cases counted in "
+                        "Lifter.warnings)", where, frame, reason.replace("_", " "))
+        self.warnings[reason] += n
+
+    def _yaw(self, frame: int, ids: npt.NDArray[np.int64], cls: npt.NDArray[np.int64],
+             xy: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+        if not self.config.yaw_refine:
+            return np.full(ids.shape[0], self.config.default_yaw)
+        return self.yaw.update(frame, ids, cls, xy)
+
+    def _camera_depth(self, frame: int, cam: str, depth_source: DepthSource | None) -> Any:
+        geom = self.geometry[cam]
+        try:
+            depth = None if depth_source is None else depth_source(cam)
+        except (OSError, KeyError, ValueError) as exc:
+            log.debug("lift: camera %s: frame %d: depth source failed: %s", cam, frame, exc)
+            depth = None
+        if depth is None:
+            self._warn("depth_missing", 1, frame, cam)
+            return None
+        depth = np.asarray(depth)
+        if depth.shape != geom.shape or not np.issubdtype(depth.dtype, np.number):
+            self._warn("depth_shape", 1, frame, cam)
+            return None
+        return depth
+
+    def _collect_points(self, frame: int, members: list[list[tuple[str, int]]], tracked: Mapping[str, Detections],
+                        depth_source: DepthSource | None,
+                        mask_source: MaskSource | None) -> list[tuple[np.ndarray, np.ndarray]]:
+        cfg = self.config
+        by_cam: dict[str, list[tuple[int, int]]] = {}
+        for t, mem in enumerate(members):
+            for cam, row in mem:
+                by_cam.setdefault(str(cam), []).append((t, int(row)))
+        parts: list[list[tuple[np.ndarray, np.ndarray]]] = [[] for _ in members]
+        for cam in sorted(by_cam):
+            dets = tracked.get(cam)
+            pairs = by_cam[cam]
+            if cam not in self.geometry or dets is None:
+                self._warn("unknown_camera", len(pairs), frame, cam)
+                continue
+            pairs_ok = [(t, r) for t, r in pairs if 0 <= r < len(dets)]
+            self._warn("bad_member_row", len(pairs) - len(pairs_ok), frame, cam)
+            if not pairs_ok:
+                continue
+            depth = self._camera_depth(frame, cam, depth_source)
+            if depth is None:
+                continue
+            t0 = time.perf_counter()
+            aux = mask_source(cam) if mask_source is not None else None
+            view = CameraView(self.geometry[cam], frame, depth, aux)
+            masks = erode_union(self.segmenter.segment(view, dets.xyxy, dets.class_id), cfg.erosion_kernel)
+            t1 = time.perf_counter()
+            outside = masks.outside
+            for t, r in pairs_ok:
+                if outside[r]:
+                    self._warn("box_outside", 1, frame, cam)
+                    continue
+                pts, w = masked_points(self.geometry[cam], depth, masks.roi[r], masks.masks[r],
+                                       stride=cfg.pixel_stride, max_pixels=cfg.max_pixels_per_view,
+                                       depth_min=cfg.depth_min, depth_max=cfg.depth_max)
+                if pts.shape[0] == 0:
+                    self._warn("empty_mask_or_invalid_depth", 1, frame, cam)
+                    continue
+                parts[t].append((pts, w))
+            self.timings["mask"] += t1 - t0
+            self.timings["backproject"] += time.perf_counter() - t1
+        out = []
+        for p in parts:
+            if not p:
+                out.append((np.zeros((0, 3)), np.zeros(0)))
+            else:
+                out.append((np.concatenate([a for a, _ in p]), np.concatenate([b for _, b in p])))
+        return out
+
+    def _fit(self, frame: int, ids: npt.NDArray[np.int64], cls: npt.NDArray[np.int64], gxy: npt.NDArray[np.float64],
+             score: npt.NDArray[np.float64], clouds: list[tuple[np.ndarray, np.ndarray]]) -> Boxes3D:
+        cfg = self.config
+        n = ids.shape[0]
+        stats: list[ClusterStats | None] = [None] * n
+        t0 = time.perf_counter()
+        for k, (pts, w) in enumerate(clouds):
+            if pts.shape[0] < cfg.min_points:
+                continue
+            pv, wv = voxel_downsample(pts, w, cfg.voxel_size)
+            stats[k] = select_cluster(pv, wv, eps=cfg.eps[int(cls[k])], min_samples=cfg.min_samples,
+                                      height_percentile=cfg.height_percentile, backend=cfg.dbscan_backend)
+            if stats[k] is None:
+                self._warn("no_cluster", 1, frame)
+        t1 = time.perf_counter()
+        fitted = np.array([s is not None for s in stats], dtype=bool)
+        self._warn("no_points", int(sum(1 for k in range(n) if stats[k] is None
+                                        and clouds[k][0].shape[0] < cfg.min_points)), frame)
+        centre_xy = gxy.copy()
+        for k in np.flatnonzero(fitted):
+            centre_xy[k] = stats[k].centre_xy  # type: ignore[union-attr]
+        yaw = self._yaw(frame, ids, cls, centre_xy)
+        boxes = baseline_boxes(ids, cls, gxy, score, self.priors, yaw)
+        centre, size = boxes.centre.copy(), boxes.size.copy()
+        for k in np.flatnonzero(fitted):
+            st = stats[k]
+            assert st is not None
+            xy, wl = box_extents(st, float(yaw[k]), low=cfg.percentile_low, high=cfg.percentile_high,
+                                 centre=cfg.xy_centre)
+            c = int(cls[k])
+            sz, gated = gate_size(np.array([wl[0], wl[1], st.height]), self.priors.size[c],
+                                  float(self.priors.volume[c]), cfg.alpha_lower, cfg.alpha_upper)
+            self.stats["size_gate"] += int(gated)
+            ck = np.array([xy[0], xy[1], 0.5 * sz[2]])
+            if np.all(np.isfinite(ck)) and np.all(np.isfinite(sz)) and np.all(sz > 0):
+                centre[k], size[k] = ck, sz
+                self.stats["fitted"] += 1
+            else:
+                self._warn("non_finite_fit", 1, frame)
+        self.stats["baseline"] += n - int(fitted.sum())
+        self.timings["dbscan"] += t1 - t0
+        self.timings["fit"] += time.perf_counter() - t1
+        return boxes.with_(centre=centre, size=size)

@@ -1,0 +1,138 @@
+"""Masked depth pixels -> world point clouds (paper section "Depth to Point Cloud", eqs. 2-3).
+
+For a pixel ``(u, v)`` with z-depth ``z`` (metres along the optical axis):
+``X_c = (u - c_u) z / f_u``, ``Y_c = (v - c_v) z / f_v``, ``Z_c = z`` and ``X_w = R^T (X_c - t)``.
+:class:`PixelGeometry` precomputes the per-column and per-row ray factors of one camera (the ray of pixel
+``(col, row)`` is ``(rx[col], ry[row], 1)``), so back-projection of ``n`` pixels costs O(n) with a few
+vectorised multiply-adds and no per-pixel trigonometry. Separable factors take ``O(W + H)`` memory per
+camera instead of a ``(H, W, 3)`` ray image.
+
+Pixel budget: a mask is subsampled with a stride ``s`` (every ``s``-th row and column, weight ``s^2`` per
+kept pixel so that DBSCAN densities match the full cloud); the stride is raised per object and camera until
+at most ``max_pixels_per_view`` pixels remain. :func:`voxel_downsample` then merges points per voxel into
+their weighted mean with the summed weight.
+
+Measured (benchmarks/bench_lift.py, 1920x1080, this machine): back-projection ~0.03 ms per 1000 pixels;
+voxel downsampling ~0.1 ms per 1000 points.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from mtmc3d.geometry.camera import Camera
+
+FloatArray = npt.NDArray[np.float64]
+BoolArray = npt.NDArray[np.bool_]
+
+
+@dataclass(frozen=True, eq=False)
+class PixelGeometry:
+    """Precomputed per-camera pixel rays.
+
+    Attributes:
+        camera: the camera.
+        rx: (W,) ``(col + pixel_centre - c_u) / f_u``.
+        ry: (H,) ``(row + pixel_centre - c_v) / f_v``.
+        zu: (W,) and zv: (H,) separable factors of the world height: a pixel at depth ``z`` has world
+            ``Z_w = z * (zu[col] + zv[row]) + camera centre z``.
+    """
+
+    camera: Camera
+    rx: FloatArray
+    ry: FloatArray
+    zu: FloatArray
+    zv: FloatArray
+
+    @classmethod
+    def build(cls, camera: Camera, pixel_centre: float = 0.5) -> PixelGeometry:
+        rx = (np.arange(camera.width) + pixel_centre - camera.cx) / camera.fx
+        ry = (np.arange(camera.height) + pixel_centre - camera.cy) / camera.fy
+        R = camera.R  # world -> camera; world Z of a camera-frame vector d is R[:, 2] . d
+        return cls(camera=camera, rx=rx, ry=ry, zu=R[0, 2] * rx, zv=R[1, 2] * ry + R[2, 2])
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return (self.camera.height, self.camera.width)
+
+    def world_height(self, depth_crop: npt.ArrayLike, roi: npt.ArrayLike) -> FloatArray:
+        """(h, w) world Z (m) of every pixel of a depth crop at ``roi = (x0, y0, x1, y1)`` (NaN stays NaN)."""
+        x0, y0, x1, y1 = (int(v) for v in roi)
+        d = np.asarray(depth_crop, dtype=np.float64)
+        return d * (self.zu[None, x0:x1] + self.zv[y0:y1, None]) + self.camera.centre[2]
+
+    def backproject(self, rows: npt.ArrayLike, cols: npt.ArrayLike, z: npt.ArrayLike) -> FloatArray:
+        """(n,) pixel rows, cols (full-image indices) and z-depths (m) -> (n, 3) world points."""
+        z = np.asarray(z, dtype=np.float64)
+        rows = np.asarray(rows, dtype=np.intp)
+        cols = np.asarray(cols, dtype=np.intp)
+        Xc = np.empty((z.shape[0], 3))
+        Xc[:, 0] = self.rx[cols] * z
+        Xc[:, 1] = self.ry[rows] * z
+        Xc[:, 2] = z
+        Xc -= self.camera.t
+        return Xc @ self.camera.R  # R^T (Xc - t) row-wise
+
+
+def choose_stride(n_pixels: int, base_stride: int, max_pixels: int) -> int:
+    """Smallest stride >= ``base_stride`` leaving about ``max_pixels`` of ``n_pixels`` (0 = no cap)."""
+    s = max(int(base_stride), 1)
+    if max_pixels > 0 and n_pixels > max_pixels * s * s:
+        s = max(s, int(np.ceil(np.sqrt(n_pixels / max_pixels))))
+    return s
+
+
+def masked_points(geom: PixelGeometry, depth: npt.NDArray[np.floating], roi: npt.NDArray[np.int64], mask: BoolArray, *,
+                  stride: int = 1, max_pixels: int = 0, depth_min: float = 0.1,
+                  depth_max: float = 80.0) -> tuple[FloatArray, FloatArray]:
+    """World points of the masked pixels of one object in one camera.
+
+    Args:
+        geom: the camera's pixel geometry.
+        depth: (H, W) float depth of the whole frame in metres (NaN / 0 = invalid).
+        roi: ``(x0, y0, x1, y1)`` integer crop of the mask in full-image pixels (exclusive ends).
+        mask: (y1 - y0, x1 - x0) bool mask crop.
+        stride, max_pixels: pixel subsampling (see module docstring).
+        depth_min, depth_max: valid depth range in metres.
+
+    Returns:
+        ``(points (n, 3) world metres, weights (n,))``, weights = stride^2; invalid depths dropped.
+    """
+    x0, y0 = int(roi[0]), int(roi[1])
+    if mask.size == 0:
+        return np.zeros((0, 3)), np.zeros(0)
+    s = choose_stride(int(np.count_nonzero(mask)), stride, max_pixels)
+    if s > 1:
+        mask = mask[::s, ::s]
+    r, c = np.nonzero(mask)
+    r = r * s + y0
+    c = c * s + x0
+    z = depth[r, c].astype(np.float64, copy=False)
+    ok = np.isfinite(z) & (z > depth_min) & (z < depth_max)
+    if not np.all(ok):
+        r, c, z = r[ok], c[ok], z[ok]
+    return geom.backproject(r, c, z), np.full(z.shape[0], float(s * s))
+
+
+def voxel_downsample(points: FloatArray, weights: FloatArray, voxel: float) -> tuple[FloatArray, FloatArray]:
+    """Merge points per cubic voxel of side ``voxel`` (m): weighted mean position, summed weight.
+
+    Deterministic (voxels in lexicographic order of their integer keys). ``voxel <= 0`` returns the input.
+    Cost O(n log n) (one sort).
+    """
+    if voxel <= 0 or points.shape[0] == 0:
+        return points, weights
+    keys = np.floor(points / voxel).astype(np.int64)
+    keys -= keys.min(axis=0)
+    span = keys.max(axis=0) + 1
+    flat = (keys[:, 0] * span[1] + keys[:, 1]) * span[2] + keys[:, 2]
+    uniq, inv = np.unique(flat, return_inverse=True)
+    inv = inv.reshape(-1)
+    w = np.bincount(inv, weights=weights, minlength=uniq.shape[0])
+    out = np.empty((uniq.shape[0], 3))
+    for k in range(3):
+        out[:, k] = np.bincount(inv, weights=weights * points[:, k], minlength=uniq.shape[0]) / w
+    return out, w

@@ -1,0 +1,203 @@
+"""Per-class box priors: mean size and volume, and the offset between motion heading and box yaw.
+
+Each asset class has its own local frame: the AIC25 box convention puts ``w`` along the object's local X
+and ``l`` along local Y, and yaw rotates local X onto the world. A moving object's heading (direction of
+motion) lies along local X for some classes and along local Y for others (public team priors give
+Forklift w 1.16 < l 2.02 but Transporter w 1.43 > l 0.65). Yaw refinement therefore uses
+``yaw = heading + yaw_offset[class]``.
+
+A cuboid is unchanged by a rotation of pi about Z, so the offset only matters modulo pi for boxes and the
+metric (rotated 3D IoU); :func:`learn_priors` estimates it modulo pi (doubled-angle circular mean of
+``gt_yaw - motion_heading``) and records whether the heading lies along local X (offset ~ 0) or local Y
+(offset ~ +-pi/2).
+
+JSON layout (``save`` / ``load``)::
+
+    {"format": "mtmc3d-priors/1", "classes": {"Person": {"size": [w, l, h], "volume": v,
+     "yaw_offset": rad, "heading_axis": "x"|"y", "samples": n, "heading_samples": m}, ...}}
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import numpy.typing as npt
+
+from mtmc3d.errors import SceneFormatError
+from mtmc3d.io.atomic import atomic_write
+from mtmc3d.types import CLASS_NAMES, CLASSES, NUM_CLASSES, Boxes3D
+
+FORMAT = "mtmc3d-priors/1"
+
+
+def wrap_angle(a: npt.ArrayLike) -> npt.NDArray[np.float64]:
+    """Angles wrapped to [-pi, pi)."""
+    return (np.asarray(a, dtype=np.float64) + np.pi) % (2 * np.pi) - np.pi
+
+
+@dataclass(frozen=True, eq=False)
+class ClassPriors:
+    """Per-class priors, arrays indexed by class id.
+
+    Attributes:
+        size: (C, 3) mean ``(w, l, h)`` in metres.
+        volume: (C,) mean box volume in m^3 (mean of per-box volumes, not the volume of the mean size).
+        yaw_offset: (C,) radians, ``yaw = heading + yaw_offset`` (meaningful modulo pi).
+        heading_axis: (C,) ``"x"`` or ``"y"``: the local axis along which a moving object's heading lies.
+        samples: (C,) number of boxes the sizes were learned from (0 = built-in default).
+        heading_samples: (C,) number of motion samples the offset was learned from (0 = default 0 rad).
+    """
+
+    size: npt.NDArray[np.float64]
+    volume: npt.NDArray[np.float64]
+    yaw_offset: npt.NDArray[np.float64]
+    heading_axis: tuple[str, ...]
+    samples: npt.NDArray[np.int64]
+    heading_samples: npt.NDArray[np.int64]
+
+    def __post_init__(self) -> None:
+        for name, shape in (("size", (NUM_CLASSES, 3)), ("volume", (NUM_CLASSES,)),
+                            ("yaw_offset", (NUM_CLASSES,)), ("samples", (NUM_CLASSES,)),
+                            ("heading_samples", (NUM_CLASSES,))):
+            arr = np.asarray(getattr(self, name), dtype=np.int64 if "samples" in name else np.float64)
+            if arr.shape != shape:
+                raise ValueError(f"ClassPriors.{name}: expected shape {shape}, got {arr.shape}")
+            if not np.all(np.isfinite(arr)):
+                raise ValueError(f"ClassPriors.{name}: non-finite values")
+            object.__setattr__(self, name, arr)
+        if np.any(self.size <= 0) or np.any(self.volume <= 0):
+            raise ValueError("ClassPriors: sizes and volumes must be positive")
+        axes = tuple(self.heading_axis)
+        if len(axes) != NUM_CLASSES or any(a not in ("x", "y") for a in axes):
+            raise ValueError(f"ClassPriors.heading_axis: expected {NUM_CLASSES} of 'x'/'y', got {axes!r}")
+        object.__setattr__(self, "heading_axis", axes)
+
+    @classmethod
+    def default(cls) -> ClassPriors:
+        """Built-in priors: sizes of :data:`mtmc3d.types.CLASSES`, yaw offset 0 (heading along local X)."""
+        size = np.array([c.size for c in CLASSES], dtype=np.float64)
+        return cls(size=size, volume=np.prod(size, axis=1), yaw_offset=np.zeros(NUM_CLASSES),
+                   heading_axis=("x",) * NUM_CLASSES, samples=np.zeros(NUM_CLASSES, dtype=np.int64),
+                   heading_samples=np.zeros(NUM_CLASSES, dtype=np.int64))
+
+    # ------------------------------------------------------------------------------------------- JSON
+    def to_json(self) -> dict[str, object]:
+        return {"format": FORMAT, "classes": {
+            CLASS_NAMES[c]: {"size": [float(v) for v in self.size[c]], "volume": float(self.volume[c]),
+                             "yaw_offset": float(self.yaw_offset[c]), "heading_axis": self.heading_axis[c],
+                             "samples": int(self.samples[c]), "heading_samples": int(self.heading_samples[c])}
+            for c in range(NUM_CLASSES)}}
+
+    def save(self, path: str | Path) -> None:
+        """Write the priors as JSON (atomically)."""
+        with atomic_write(path) as fh:
+            json.dump(self.to_json(), fh, indent=2)
+            fh.write("\n")
+
+    @classmethod
+    def load(cls, path: str | Path) -> ClassPriors:
+        """Read a priors JSON; classes missing from the file keep the built-in defaults."""
+        path = Path(path)
+        try:
+            doc = json.loads(path.read_text())
+        except (OSError, json.JSONDecodeError) as exc:
+            raise SceneFormatError(f"{path}: cannot read priors JSON: {exc}") from None
+        if not isinstance(doc, dict) or doc.get("format") != FORMAT or not isinstance(doc.get("classes"), dict):
+            raise SceneFormatError(f"{path}: field 'format': expected {FORMAT!r} with a 'classes' object")
+        d = cls.default()
+        size, volume, offset = d.size.copy(), d.volume.copy(), d.yaw_offset.copy()
+        axis, samples, hs = list(d.heading_axis), d.samples.copy(), d.heading_samples.copy()
+        for name, rec in doc["classes"].items():
+            if name not in CLASS_NAMES:
+                raise SceneFormatError(f"{path}: classes: unknown class {name!r}")
+            c = CLASS_NAMES.index(name)
+            try:
+                size[c] = np.asarray(rec["size"], dtype=np.float64).reshape(3)
+                volume[c] = float(rec["volume"])
+                offset[c] = float(rec.get("yaw_offset", 0.0))
+                axis[c] = str(rec.get("heading_axis", "x"))
+                samples[c] = int(rec.get("samples", 0))
+                hs[c] = int(rec.get("heading_samples", 0))
+            except (KeyError, TypeError, ValueError) as exc:
+                raise SceneFormatError(f"{path}: classes: {name}: bad or missing field ({exc})") from None
+        try:
+            return cls(size=size, volume=volume, yaw_offset=offset, heading_axis=tuple(axis), samples=samples,
+                       heading_samples=hs)
+        except ValueError as exc:
+            raise SceneFormatError(f"{path}: {exc}") from None
+
+
+# ----------------------------------------------------------------------------------------------- learning
+def learn_priors_from_frames(frames: Iterable[tuple[int, Boxes3D]], *, interval: int = 10,
+                             min_displacement: float = 0.15) -> ClassPriors:
+    """Learn priors from ground-truth frames ``(frame, Boxes3D with track_id = object id)``.
+
+    Sizes and volumes are means over every GT box of the class. The heading-to-yaw offset compares each
+    object's GT yaw with its motion direction between frames ``f - interval`` and ``f`` (only when it
+    moved more than ``min_displacement`` metres); the offset is the doubled-angle circular mean (modulo pi).
+    Frames must come in increasing order. Classes without boxes keep the built-in defaults. Memory: one
+    position per object per ``interval``-frame window.
+    """
+    d = ClassPriors.default()
+    size_sum = np.zeros((NUM_CLASSES, 3))
+    vol_sum = np.zeros(NUM_CLASSES)
+    count = np.zeros(NUM_CLASSES, dtype=np.int64)
+    dbl = np.zeros((NUM_CLASSES, 2))  # sum of (cos 2 delta, sin 2 delta)
+    hcount = np.zeros(NUM_CLASSES, dtype=np.int64)
+    anchor: dict[int, tuple[int, float, float]] = {}  # object id -> (frame, x, y)
+    for frame, boxes in frames:
+        if len(boxes) == 0:
+            continue
+        cls = boxes.class_id
+        ok = (cls >= 0) & (cls < NUM_CLASSES)
+        np.add.at(size_sum, cls[ok], boxes.size[ok])
+        np.add.at(vol_sum, cls[ok], boxes.volume[ok])
+        np.add.at(count, cls[ok], 1)
+        for i in np.flatnonzero(ok):
+            oid = int(boxes.track_id[i])
+            x, y = float(boxes.centre[i, 0]), float(boxes.centre[i, 1])
+            prev = anchor.get(oid)
+            if prev is None or frame - prev[0] > 2 * interval:
+                anchor[oid] = (frame, x, y)
+                continue
+            if frame - prev[0] < interval:
+                continue
+            dx, dy = x - prev[1], y - prev[2]
+            anchor[oid] = (frame, x, y)
+            if np.hypot(dx, dy) <= min_displacement:
+                continue
+            delta = float(boxes.yaw[i]) - np.arctan2(dy, dx)
+            c = int(cls[i])
+            dbl[c] += (np.cos(2 * delta), np.sin(2 * delta))
+            hcount[c] += 1
+    size, volume, offset = d.size.copy(), d.volume.copy(), d.yaw_offset.copy()
+    have = count > 0
+    size[have] = size_sum[have] / count[have, None]
+    volume[have] = vol_sum[have] / count[have]
+    hv = hcount > 0
+    offset[hv] = 0.5 * np.arctan2(dbl[hv, 1], dbl[hv, 0])  # in (-pi/2, pi/2]
+    axis = tuple("y" if abs(o) > np.pi / 4 else "x" for o in offset)
+    return ClassPriors(size=size, volume=volume, yaw_offset=offset, heading_axis=axis, samples=count,
+                       heading_samples=hcount)
+
+
+def learn_priors(gt_paths: Iterable[str | Path], *, interval: int = 10,
+                 min_displacement: float = 0.15) -> ClassPriors:
+    """Learn priors from one or more ``ground_truth.json`` files (streamed frame by frame).
+
+    Object ids of different files are kept apart, so the same id in two scenes is not one object.
+    """
+    from mtmc3d.io.ground_truth import iter_ground_truth
+
+    def frames() -> Iterable[tuple[int, Boxes3D]]:
+        for k, path in enumerate(gt_paths):
+            offset = (k + 1) << 40  # separate id spaces per file
+            for frame, gt in iter_ground_truth(path):
+                b = gt.boxes
+                yield frame, b.with_(track_id=b.track_id + offset)
+
+    return learn_priors_from_frames(frames(), interval=interval, min_displacement=min_displacement)
