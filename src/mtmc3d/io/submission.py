@@ -166,3 +166,41 @@ def write_submission(path: str | Path, table: BoxTable) -> None:
     text = format_submission(table)
     with atomic_write(path) as fh:
         fh.write(text)
+
+
+class SubmissionWriter:
+    """Streams boxes frame by frame into a submission file that appears atomically on :meth:`close`.
+
+    Memory stays bounded whatever the sequence length (rows go to disk as they are produced). Rows of a
+    frame are written in (class, object id) order so that output bytes do not depend on internal order.
+    """
+
+    def __init__(self, path: str | Path, scene_id: int):
+        self.path = Path(path)
+        self.scene_id = int(scene_id)
+        self._cm = atomic_write(self.path)
+        self._fh = self._cm.__enter__()
+        self.rows = 0
+
+    def write(self, frame: int, boxes: Boxes3D) -> None:
+        if len(boxes) == 0:
+            return
+        t = BoxTable.from_boxes(self.scene_id, frame, boxes).sorted()
+        self._fh.write(format_submission(t))
+        self.rows += len(t)
+
+    def close(self, ok: bool = True) -> None:
+        if ok:
+            self._cm.__exit__(None, None, None)
+        else:
+            err = RuntimeError("submission writer aborted")
+            try:
+                self._cm.__exit__(type(err), err, None)
+            except RuntimeError:
+                pass
+
+    def __enter__(self) -> SubmissionWriter:
+        return self
+
+    def __exit__(self, exc_type: object, *rest: object) -> None:
+        self.close(ok=exc_type is None)

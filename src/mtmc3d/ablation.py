@@ -1,0 +1,82 @@
+"""The paper's ablation (Table 2) as plain config variants of one pipeline.
+
+Each row is a set of ``--set`` overrides on top of the user's configuration, so any row can be rerun with
+``mtmc3d track --set ...``:
+
+=========================  ================================================================
+Baseline                   mtmc.temporal=hungarian, lift.mode=baseline (fixed class-size boxes)
++ MOT ID Consistency       mtmc.temporal=consistency+split, lift.mode=baseline
++ Late 3D Aggregation      mtmc.temporal=consistency+split, lift.mode=late, lift.yaw_refine=false
++ Yaw Refinement           mtmc.temporal=consistency+split, lift.mode=late, lift.yaw_refine=true
+=========================  ================================================================
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from mtmc3d.config import PipelineConfig
+
+
+@dataclass(frozen=True)
+class AblationRow:
+    name: str
+    overrides: dict[str, Any]
+
+    @property
+    def slug(self) -> str:
+        return "".join(c if c.isalnum() else "_" for c in self.name.lower()).strip("_").replace("__", "_")
+
+
+TABLE2_ROWS: tuple[AblationRow, ...] = (
+    AblationRow("Baseline", {"mtmc.temporal": "hungarian", "lift.mode": "baseline"}),
+    AblationRow("+ MOT ID Consistency", {"mtmc.temporal": "consistency+split", "lift.mode": "baseline"}),
+    AblationRow("+ Late 3D Aggregation", {"mtmc.temporal": "consistency+split", "lift.mode": "late",
+                                          "lift.yaw_refine": False}),
+    AblationRow("+ Yaw Refinement", {"mtmc.temporal": "consistency+split", "lift.mode": "late",
+                                     "lift.yaw_refine": True}),
+)
+
+METRICS = ("HOTA", "DetA", "AssA", "LocA")
+
+
+def run_ablation(config: PipelineConfig, scene_dir: str | Path, out_dir: str | Path, *,
+                 detections: str | Path | None = None, scene_id: int = 0, priors: Any = None,
+                 frames: Any = None, rows: tuple[AblationRow, ...] = TABLE2_ROWS, metric: str = "iou",
+                 progress: bool | None = None,
+                 on_row: Callable[[dict[str, Any]], None] | None = None) -> list[dict[str, Any]]:
+    """Track the scene once per row and score each submission against the scene's ground truth.
+
+    Returns one dict per row: ``name``, the metrics (0-100), ``submission`` (path), ``overrides``, ``seconds``.
+    """
+    from mtmc3d.eval.aic25 import evaluate_files
+    from mtmc3d.pipeline import track_scene
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    gt = Path(scene_dir) / "ground_truth.json"
+    results = []
+    for row in rows:
+        cfg = config.with_overrides(row.overrides)
+        sub = out / f"{row.slug}.txt"
+        summary = track_scene(cfg, scene_dir, sub, detections=detections, scene_id=scene_id, priors=priors,
+                              frames=frames, progress=progress)
+        res = evaluate_files(gt, sub, scene_id=scene_id, metric=metric)
+        entry: dict[str, Any] = {"name": row.name}
+        entry.update({m: 100.0 * float(res.final[m]) for m in METRICS})
+        entry.update({"submission": str(sub), "overrides": dict(row.overrides), "seconds": summary.seconds,
+                      "timings": summary.timings})
+        results.append(entry)
+        if on_row is not None:
+            on_row(entry)
+    return results
+
+
+def format_table(rows: list[dict[str, Any]]) -> str:
+    lines = [f"{'Method':<24} " + " ".join(f"{m:>7}" for m in METRICS)]
+    for r in rows:
+        lines.append(f"{r['name']:<24} " + " ".join(f"{r[m]:>7.2f}" for m in METRICS))
+    return "\n".join(lines)

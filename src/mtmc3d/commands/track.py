@@ -1,0 +1,75 @@
+"""``mtmc3d track SCENE -o track1.txt``: the online 3D multi-camera tracker on one scene."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from mtmc3d.commands.common import (
+    add_config_arguments,
+    add_scene_arguments,
+    load_from_args,
+    parse_frames,
+    scene_id_of,
+)
+
+HELP = "run the online 3D multi-camera tracker on a scene"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    add_scene_arguments(p)
+    add_config_arguments(p)
+    p.add_argument("-o", "--out", required=True, metavar="TXT", help="AIC25 submission file to write")
+    p.add_argument("--sct-out", metavar="DIR", help="also write the single-camera tracks (<cam>.txt, local ids)")
+    p.add_argument("--mtmc-out", metavar="DIR", help="also write per-camera tracks with global ids")
+    p.add_argument("--profile", action="store_true", help="print the full per-stage timing table")
+    p.add_argument("--timings-json", metavar="JSON", help="write timings and counters as JSON")
+    p.add_argument("--eval", action="store_true", help="score the result against SCENE/ground_truth.json")
+
+
+def run(args: argparse.Namespace) -> int:
+    import json
+    from pathlib import Path
+
+    from mtmc3d.pipeline import track_scene
+
+    cfg, priors = load_from_args(args)
+    sid = scene_id_of(args.scene, args.scene_id)
+    extra = {}
+    if args.sct_out:
+        extra["sct"] = Path(args.sct_out)
+    if args.mtmc_out:
+        extra["mtmc"] = Path(args.mtmc_out)
+    summary = track_scene(cfg, args.scene, args.out, detections=args.detections, scene_id=sid, priors=priors,
+                          frames=parse_frames(args.frames), progress=False if args.no_progress else None,
+                          extra_outputs=extra)
+    fps = summary.frames / max(summary.seconds, 1e-9)
+    print(f"tracked {summary.frames} frames in {summary.seconds:.1f} s ({fps:.1f} frames/s), "
+          f"{summary.rows} boxes -> {args.out}")
+    timings = summary.timings
+    ms = timings["ms_per_frame"]
+    main = ", ".join(f"{k} {v:.1f}" for k, v in sorted(ms.items(), key=lambda kv: -kv[1])[:6])
+    print(f"ms per frame: {main}")
+    if timings["counters"]:
+        print("counters: " + ", ".join(f"{k}={v}" for k, v in sorted(timings["counters"].items())))
+    if args.profile:
+        from mtmc3d.profiling import StageTimer
+
+        t = StageTimer(seconds=dict(timings["seconds"]), calls=dict(timings["calls"]))
+        print(t.table(summary.frames))
+    if args.timings_json:
+        from mtmc3d.io.atomic import atomic_write
+
+        with atomic_write(args.timings_json) as fh:
+            json.dump(timings, fh, indent=1)
+    if args.eval:
+        from mtmc3d.commands.eval import print_result
+        from mtmc3d.eval.aic25 import evaluate_files
+
+        gt = Path(args.scene) / "ground_truth.json"
+        if not gt.is_file():
+            print(f"--eval: {gt} not found", file=sys.stderr)
+            return 2
+        res = evaluate_files(gt, args.out, scene_id=sid)
+        print_result(res)
+    return 0

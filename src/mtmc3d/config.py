@@ -1,0 +1,164 @@
+"""The whole pipeline's configuration: one section per stage, TOML files and ``--set`` overrides.
+
+Each stage owns its frozen dataclass (``perception.config.PerceptionConfig``, ``sct.config.SCTConfig``,
+``mtmc.config.MTMCConfig``, ``lift.config.LiftConfig``); :class:`PipelineConfig` composes them with the
+paper's defaults. :func:`load_config` reads a TOML file and applies ``section.key=value`` overrides, rejecting
+unknown sections and keys and out-of-range values with the key named (:class:`~mtmc3d.errors.ConfigError`).
+:func:`to_toml` prints the full configuration with every field's documentation as comments.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from mtmc3d.configbase import param, validate
+from mtmc3d.errors import ConfigError
+from mtmc3d.lift.config import LiftConfig
+from mtmc3d.mtmc.config import MTMCConfig
+from mtmc3d.perception.config import PerceptionConfig
+from mtmc3d.sct.config import SCTConfig
+
+
+@dataclass(frozen=True, kw_only=True)
+class RunConfig:
+    """How the online loop runs (section ``run``)."""
+
+    max_frame: int = param(9000, "frames at or beyond this are not processed (the AIC25 protocol scores "
+                           "0 <= frame < 9000)", lo=1)
+    min_score_out: float = param(0.0, "3D boxes whose score is below this are not written to the submission; "
+                                 "raising it trades recall for precision", lo=0.0, hi=1.0)
+    camera_workers: int = param(1, "threads for per-camera work inside a scene (detection parsing, depth reads, "
+                                "appearance); results do not depend on it", lo=1, hi=64)
+
+    def __post_init__(self) -> None:
+        validate(self, "run")
+
+
+SECTIONS: dict[str, type] = {
+    "perception": PerceptionConfig,
+    "sct": SCTConfig,
+    "mtmc": MTMCConfig,
+    "lift": LiftConfig,
+    "run": RunConfig,
+}
+
+
+@dataclass(frozen=True, kw_only=True)
+class PipelineConfig:
+    """All stages' settings; the defaults are the paper's system."""
+
+    perception: PerceptionConfig = field(default_factory=PerceptionConfig)
+    sct: SCTConfig = field(default_factory=SCTConfig)
+    mtmc: MTMCConfig = field(default_factory=MTMCConfig)
+    lift: LiftConfig = field(default_factory=LiftConfig)
+    run: RunConfig = field(default_factory=RunConfig)
+
+    def with_overrides(self, overrides: Mapping[str, Any] | Iterable[str]) -> PipelineConfig:
+        """A copy with ``{"section.key": value}`` (or ``["section.key=value", ...]``) applied and validated."""
+        items = parse_overrides(overrides) if not isinstance(overrides, Mapping) else dict(overrides)
+        nested: dict[str, dict[str, Any]] = {}
+        for key, value in items.items():
+            section, _, name = key.partition(".")
+            if not name:
+                raise ConfigError(f"config {key}: expected section.key (sections: {', '.join(SECTIONS)})")
+            nested.setdefault(section, {})[name] = value
+        return _merge(self, nested, source="--set")
+
+    def as_dict(self) -> dict[str, dict[str, Any]]:
+        return {s: {f.name: getattr(getattr(self, s), f.name) for f in dataclasses.fields(getattr(self, s))}
+                for s in SECTIONS}
+
+
+def _merge(base: PipelineConfig, nested: Mapping[str, Any], source: str) -> PipelineConfig:
+    changes: dict[str, Any] = {}
+    for section, values in nested.items():
+        if section not in SECTIONS:
+            raise ConfigError(f"{source}: unknown config section {section!r} (expected one of {', '.join(SECTIONS)})")
+        if not isinstance(values, Mapping):
+            raise ConfigError(f"{source}: config section {section!r} must be a table of key = value")
+        cls = SECTIONS[section]
+        names = {f.name for f in dataclasses.fields(cls)}
+        for k in values:
+            if k not in names:
+                raise ConfigError(f"{source}: unknown config key {section}.{k} "
+                                  f"(known keys: {', '.join(sorted(names))})")
+        current = getattr(base, section)
+        try:
+            changes[section] = dataclasses.replace(current, **dict(values))
+        except TypeError as exc:
+            raise ConfigError(f"{source}: config section {section}: {exc}") from None
+    return dataclasses.replace(base, **changes)
+
+
+def _parse_value(text: str) -> Any:
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text  # a bare word, e.g. mtmc.temporal=hungarian
+
+
+def parse_overrides(items: Iterable[str]) -> dict[str, Any]:
+    """``["lift.mode=baseline", "sct.max_age=40"]`` -> ``{"lift.mode": "baseline", "sct.max_age": 40}``."""
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise ConfigError(f"--set {item!r}: expected section.key=value")
+        v = _parse_value(value.strip())
+        out[key.strip()] = tuple(v) if isinstance(v, list) else v
+    return out
+
+
+def load_config(path: str | Path | None = None, overrides: Iterable[str] | Mapping[str, Any] = ()) -> PipelineConfig:
+    """Defaults, then the TOML file (if any), then the overrides; everything validated."""
+    cfg = PipelineConfig()
+    if path is not None:
+        p = Path(path)
+        try:
+            doc = tomllib.loads(p.read_text(encoding="utf-8"))
+        except OSError as exc:
+            raise ConfigError(f"{p}: cannot read config ({exc.strerror})") from None
+        except tomllib.TOMLDecodeError as exc:
+            raise ConfigError(f"{p}: malformed TOML ({exc})") from None
+        doc = {s: {k: tuple(v) if isinstance(v, list) else v for k, v in t.items()} if isinstance(t, dict) else t
+               for s, t in doc.items()}
+        cfg = _merge(cfg, doc, source=str(p))
+    return cfg.with_overrides(overrides)
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return repr(v)
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, (tuple, list)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise TypeError(f"cannot write {v!r} as TOML")
+
+
+def to_toml(cfg: PipelineConfig | None = None, comments: bool = True) -> str:
+    """The configuration as TOML; with ``comments`` each key is preceded by its documentation."""
+    import textwrap
+
+    cfg = cfg or PipelineConfig()
+    lines: list[str] = ["# mtmc3d configuration (defaults: the paper's system). Load with --config FILE;",
+                        "# override single keys with --set section.key=value.", ""]
+    for section, cls in SECTIONS.items():
+        obj = getattr(cfg, section)
+        if comments and cls.__doc__:
+            lines.append(f"# {cls.__doc__.strip().splitlines()[0]}")
+        lines.append(f"[{section}]")
+        for f in dataclasses.fields(obj):
+            doc = f.metadata.get("doc", "")
+            if comments and doc:
+                lines.extend("# " + ln for ln in textwrap.wrap(doc, 100))
+            lines.append(f"{f.name} = {_toml_value(getattr(obj, f.name))}")
+        lines.append("")
+    return "\n".join(lines)

@@ -1,0 +1,239 @@
+"""The online loop: per-camera perception -> single-camera tracking -> multi-camera association -> 3D boxes.
+
+Causal and bounded: :meth:`Pipeline.step` for frame t uses only inputs of frames <= t, and every stage keeps
+bounded state (trackers expire tracks; depth, masks and video are read one frame at a time; the submission
+is streamed to disk). The Python API and the ``track`` command share this class::
+
+    pipe = Pipeline(config, Scene.open("scene"), detections="scene/detections", scene_id=15)
+    summary = pipe.run(out="track1.txt")          # or: for f in range(n): boxes = pipe.step(f).boxes
+
+Per-stage wall-clock time and counters are collected in :attr:`Pipeline.timer`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Mapping
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mtmc3d.config import PipelineConfig
+from mtmc3d.errors import SceneFormatError
+from mtmc3d.io.scene import Scene
+from mtmc3d.io.submission import SubmissionWriter
+from mtmc3d.profiling import StageTimer
+from mtmc3d.progress import make_bar
+from mtmc3d.sources import build_sources
+from mtmc3d.types import Boxes3D, Detections
+
+
+@dataclass(frozen=True, eq=False)
+class FrameOutput:
+    """What one online step produced."""
+
+    frame: int
+    boxes: Boxes3D  # world-frame 3D boxes with global ids
+    tracked: dict[str, Detections]  # per camera: the single-camera tracker's output rows (local ids)
+    global_ids: dict[str, np.ndarray]  # per camera: global id of each tracked row (-1 = none)
+    mtmc: Any  # the multi-camera stage's MTMCFrame
+
+
+@dataclass(frozen=True)
+class RunSummary:
+    frames: int
+    rows: int
+    seconds: float
+    output: Path | None
+    timings: dict[str, Any]
+
+
+class Pipeline:
+    """One scene's online tracker (see module docstring)."""
+
+    def __init__(self, config: PipelineConfig, scene: Scene, detections: str | Path | None = None, *,
+                 scene_id: int = 0, priors: Any = None):
+        from mtmc3d.lift import Lifter
+        from mtmc3d.lift.priors import ClassPriors
+        from mtmc3d.mtmc import MultiCameraTracker
+        from mtmc3d.sct import make_tracker
+
+        self.config = config
+        self.scene = scene
+        self.scene_id = int(scene_id)
+        self.timer = StageTimer()
+        self.camera_ids = scene.camera_ids
+        det_dir = Path(detections) if detections is not None else scene.detections_dir()
+        if priors is None:
+            priors = ClassPriors.load(config.lift.priors_path) if config.lift.priors_path else ClassPriors.default()
+        self.priors = priors
+        with self.timer.stage("open_inputs"):
+            self.sources = build_sources(config.perception, scene, det_dir)
+        self.trackers = {cam: make_tracker(config.sct) for cam in self.camera_ids}
+        self.mtmc = MultiCameraTracker(config.mtmc, scene.cameras)
+        self.lifter = Lifter(config.lift, scene.cameras, priors)
+        self._depth: dict[str, Any] = {}
+        self._masks: dict[str, Any] = {}
+        self._pool = ThreadPoolExecutor(config.run.camera_workers) if config.run.camera_workers > 1 else None
+        self._last_frame = -1
+
+    # ------------------------------------------------------------------------------------------ inputs
+    def frame_count(self) -> int:
+        """Frames to process: the last frame with any detection + 1, capped by ``run.max_frame``."""
+        return min(self.sources.frame_count(), self.config.run.max_frame)
+
+    def _map(self, fn: Callable[[str], Any]) -> dict[str, Any]:
+        if self._pool is None:
+            return {cam: fn(cam) for cam in self.camera_ids}
+        return dict(zip(self.camera_ids, self._pool.map(fn, self.camera_ids), strict=True))
+
+    def _depth_reader(self, cam: str) -> Any:
+        from mtmc3d.io.depth import DepthReader
+
+        if cam not in self._depth:
+            p = self.scene.depth_path(cam)
+            self._depth[cam] = DepthReader(p, cam) if p.is_file() else None
+            if self._depth[cam] is None:
+                self.timer.counters["camera_without_depth"] += 1
+        return self._depth[cam]
+
+    def depth_source(self, frame: int) -> Callable[..., Any]:
+        """``source(cam, roi=None) -> float32 metres (NaN invalid) or None`` for this frame (lazy, per camera)."""
+
+        def source(cam: str, roi: tuple[int, int, int, int] | None = None) -> Any:
+            r = self._depth_reader(cam)
+            if r is None or frame not in r:
+                self.timer.counters["depth_frame_missing"] += 1
+                return None
+            with self.timer.stage("depth_read"):
+                return r.read(frame, roi)
+
+        return source
+
+    def mask_source(self, frame: int) -> Callable[..., Any] | None:
+        """Instance maps for the ``oracle`` segmenter (``masks/<cam>.h5``), else None."""
+        if self.config.lift.segmenter != "oracle":
+            return None
+        from mtmc3d.io.masks import MaskReader
+
+        def source(cam: str, roi: tuple[int, int, int, int] | None = None) -> Any:
+            if cam not in self._masks:
+                p = self.scene.masks_path(cam)
+                if not p.is_file():
+                    raise SceneFormatError(f"{p}: lift.segmenter = 'oracle' needs instance masks (mtmc3d sim "
+                                           "--masks writes them)")
+                self._masks[cam] = MaskReader(p)
+            return self._masks[cam].read(frame, roi)
+
+        return source
+
+    # ------------------------------------------------------------------------------------------ the step
+    def step(self, frame: int) -> FrameOutput:
+        """Process frame ``frame`` (must be called with increasing frames)."""
+        if frame <= self._last_frame:
+            raise ValueError(f"Pipeline.step: frame {frame} after frame {self._last_frame} (online, increasing)")
+        self._last_frame = frame
+        t = self.timer
+        with t.stage("perception"):
+            dets = self._map(lambda cam: self.sources.detections(cam, frame))
+        with t.stage("sct"):
+            tracked = self._map(lambda cam: self.trackers[cam].update(dets[cam]))
+        with t.stage("mtmc"):
+            mf = self.mtmc.update(frame, tracked)
+        with t.stage("lift"):
+            boxes = self.lifter.update(frame, mf, tracked, self.depth_source(frame), self.mask_source(frame))
+        if self.config.run.min_score_out > 0 and len(boxes):
+            boxes = boxes[boxes.score >= self.config.run.min_score_out]
+        return FrameOutput(frame=frame, boxes=boxes, tracked=tracked, global_ids=dict(mf.global_ids), mtmc=mf)
+
+    # ------------------------------------------------------------------------------------------ the loop
+    def run(self, out: str | Path | None = None, frames: Iterable[int] | None = None, *,
+            progress: bool | None = None, on_frame: Callable[[FrameOutput], None] | None = None) -> RunSummary:
+        """Run over ``frames`` (default: all), streaming boxes to the submission file ``out``."""
+        import time
+
+        frame_list = list(range(self.frame_count())) if frames is None else list(frames)
+        writer = SubmissionWriter(out, self.scene_id) if out is not None else None
+        bar = make_bar(total=len(frame_list), desc=f"track {self.scene.root.name}", enabled=progress)
+        t0 = time.perf_counter()
+        ok = False
+        try:
+            for k, f in enumerate(frame_list):
+                res = self.step(f)
+                if writer is not None:
+                    writer.write(f, res.boxes)
+                if on_frame is not None:
+                    on_frame(res)
+                bar.update(1)
+                if k % 10 == 0:
+                    el = time.perf_counter() - t0
+                    bar.set_postfix(fps=f"{(k + 1) / max(el, 1e-9):.1f}", tracks=len(res.boxes))
+            ok = True
+        finally:
+            bar.close()
+            if writer is not None:
+                writer.close(ok=ok)
+        self.timer.counters.update(getattr(self.lifter, "counters", {}))
+        return RunSummary(frames=len(frame_list), rows=writer.rows if writer else 0,
+                          seconds=time.perf_counter() - t0, output=Path(out) if out is not None else None,
+                          timings=self.timer.as_dict(len(frame_list)))
+
+    def close(self) -> None:
+        for r in list(self._depth.values()) + list(self._masks.values()):
+            if r is not None:
+                r.close()
+        self.sources.close()
+        if self._pool is not None:
+            self._pool.shutdown()
+
+    def __enter__(self) -> Pipeline:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def track_scene(config: PipelineConfig, scene_dir: str | Path, out: str | Path, *,
+                detections: str | Path | None = None, scene_id: int = 0, priors: Any = None,
+                frames: Iterable[int] | None = None, progress: bool | None = None,
+                extra_outputs: Mapping[str, Path] | None = None) -> RunSummary:
+    """Open a scene, run the pipeline over it and write the submission ``out`` (the ``track`` command's core)."""
+    scene = Scene.open(scene_dir)
+    with Pipeline(config, scene, detections, scene_id=scene_id, priors=priors) as pipe:
+        hooks = _OutputHooks(pipe, extra_outputs or {})
+        summary = pipe.run(out, frames, progress=progress, on_frame=hooks if hooks.active else None)
+        hooks.close()
+    return summary
+
+
+class _OutputHooks:
+    """Optional per-camera outputs of the intermediate stages (``--sct-out``, ``--mtmc-out``)."""
+
+    def __init__(self, pipe: Pipeline, outputs: Mapping[str, Path]):
+        self.pipe = pipe
+        self.sct_dir = outputs.get("sct")
+        self.mtmc_dir = outputs.get("mtmc")
+        self.active = bool(self.sct_dir or self.mtmc_dir)
+        self._sct: dict[str, list[tuple[int, Detections]]] = {c: [] for c in pipe.camera_ids}
+        self._mtmc: dict[str, list[tuple[int, Detections]]] = {c: [] for c in pipe.camera_ids}
+
+    def __call__(self, res: FrameOutput) -> None:
+        for cam, d in res.tracked.items():
+            if self.sct_dir:
+                self._sct[cam].append((res.frame, d))
+            if self.mtmc_dir:
+                gid = res.global_ids.get(cam)
+                if gid is not None and len(d):
+                    keep = gid >= 0
+                    self._mtmc[cam].append((res.frame, d[keep].with_(track_id=gid[keep])))
+
+    def close(self) -> None:
+        from mtmc3d.io.motdet import write_tracks
+
+        for cam in self.pipe.camera_ids:
+            if self.sct_dir:
+                write_tracks(Path(self.sct_dir) / f"{cam}.txt", self._sct[cam])
+            if self.mtmc_dir:
+                write_tracks(Path(self.mtmc_dir) / f"{cam}.txt", self._mtmc[cam])

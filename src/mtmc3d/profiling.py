@@ -1,0 +1,55 @@
+"""Per-stage wall-clock timings and event counters, collected always (cheap: two perf_counter calls a stage)."""
+
+from __future__ import annotations
+
+import time
+from collections import Counter
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+
+
+@dataclass
+class StageTimer:
+    """Accumulates seconds and calls per named stage, plus free-form counters (warnings, fallbacks, ...)."""
+
+    seconds: dict[str, float] = field(default_factory=dict)
+    calls: dict[str, int] = field(default_factory=dict)
+    counters: Counter[str] = field(default_factory=Counter)
+
+    @contextmanager
+    def stage(self, name: str) -> Iterator[None]:
+        t0 = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.add(name, time.perf_counter() - t0)
+
+    def add(self, name: str, seconds: float, calls: int = 1) -> None:
+        self.seconds[name] = self.seconds.get(name, 0.0) + seconds
+        self.calls[name] = self.calls.get(name, 0) + calls
+
+    def merge(self, other: StageTimer) -> None:
+        for k, v in other.seconds.items():
+            self.add(k, v, other.calls.get(k, 0))
+        self.counters.update(other.counters)
+
+    @property
+    def total(self) -> float:
+        return sum(self.seconds.values())
+
+    def table(self, frames: int) -> str:
+        """A text table: stage, total seconds, ms per frame, share of the total."""
+        total = max(self.total, 1e-12)
+        rows = [f"{'stage':<22} {'seconds':>9} {'ms/frame':>9} {'share':>7}"]
+        for name, s in sorted(self.seconds.items(), key=lambda kv: -kv[1]):
+            rows.append(f"{name:<22} {s:>9.2f} {1000 * s / max(frames, 1):>9.2f} {100 * s / total:>6.1f}%")
+        rows.append(f"{'total':<22} {self.total:>9.2f} {1000 * self.total / max(frames, 1):>9.2f}")
+        if self.counters:
+            rows.append("counters: " + ", ".join(f"{k}={v}" for k, v in sorted(self.counters.items())))
+        return "\n".join(rows)
+
+    def as_dict(self, frames: int) -> dict[str, object]:
+        return {"frames": frames, "seconds": dict(self.seconds), "calls": dict(self.calls),
+                "ms_per_frame": {k: 1000 * v / max(frames, 1) for k, v in self.seconds.items()},
+                "counters": dict(self.counters)}

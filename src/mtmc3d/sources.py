@@ -1,0 +1,164 @@
+"""Per-camera inputs of the online loop: detections with their embeddings and keypoints, frame by frame.
+
+Chooses the backends by ``perception`` config (the only place where a name picks an implementation):
+
+- detections: ``files`` (``DETS/<cam>.txt``, MOT-det) or ``yolo`` (ONNX model on the video);
+- embeddings: ``files`` (``<cam>.emb.npy``), ``classic`` (HSV colour histograms of the video crops),
+  ``onnx`` (a ReID model on the crops), ``none``; ``auto`` = files when every camera has them, else classic
+  when the videos exist, else none;
+- keypoints: ``files`` (``<cam>.kpt.npy``), ``onnx`` (YOLO-pose), ``none``; ``auto`` = files when present.
+
+Video frames are decoded only when a backend needs pixels, once per camera and frame, sequentially.
+"""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mtmc3d.errors import SceneFormatError
+from mtmc3d.io.motdet import DetectionTable, read_detections, side_paths
+from mtmc3d.io.scene import Scene
+from mtmc3d.perception.config import PerceptionConfig
+from mtmc3d.types import Detections
+
+
+class SceneSources:
+    """Detections (+ embeddings, keypoints) of every camera of a scene, one frame at a time."""
+
+    def __init__(self, config: PerceptionConfig, scene: Scene, det_dir: str | Path | None):
+        self.config = config
+        self.scene = scene
+        self.cams = scene.camera_ids
+        self.det_dir = Path(det_dir) if det_dir is not None else None
+        self.tables: dict[str, DetectionTable | None] = {}
+        self._videos: dict[str, Any] = {}
+        self._image_cache: dict[str, tuple[int, Any]] = {}
+        self.detector: Any = None
+        if config.detector == "files":
+            if self.det_dir is None or not self.det_dir.is_dir():
+                raise SceneFormatError(f"{self.det_dir}: detections folder not found (expected <cam>.txt files; "
+                                       "`mtmc3d sim` writes them to SCENE/detections, `mtmc3d detect` from video)")
+            missing = [c for c in self.cams if not (self.det_dir / f"{c}.txt").is_file()]
+            if len(missing) == len(self.cams):
+                raise SceneFormatError(f"{self.det_dir}: no detection file for any camera "
+                                       f"(expected e.g. {self.cams[0]}.txt)")
+            for c in missing:
+                warnings.warn(f"{self.det_dir}: no detections for camera {c}; it is treated as empty", stacklevel=2)
+            want_emb = config.embedder in ("files", "auto")
+            want_kpt = config.pose in ("files", "auto")
+            for c in self.cams:
+                p = self.det_dir / f"{c}.txt"
+                self.tables[c] = read_detections(p, emb=None if want_emb else False,
+                                                 kpt=None if want_kpt else False) if p.is_file() else None
+        else:
+            from mtmc3d.perception.yolo import YoloDetector
+
+            self.detector = YoloDetector.from_config(config)
+        self.embed_mode = self._choose_embedder()
+        self.pose_mode = self._choose_pose()
+        self.embedder: Any = None
+        self.pose: Any = None
+        if self.embed_mode == "classic":
+            from mtmc3d.perception.classic import ClassicEmbedder
+
+            self.embedder = ClassicEmbedder.from_config(config)
+        elif self.embed_mode == "onnx":
+            from mtmc3d.perception.reid import OnnxEmbedder
+
+            self.embedder = OnnxEmbedder.from_config(config)
+        if self.pose_mode == "onnx":
+            from mtmc3d.perception.pose import YoloPoseEstimator
+
+            self.pose = YoloPoseEstimator.from_config(config)
+
+    # ------------------------------------------------------------------------------------------ choices
+    def _have_files(self, which: int) -> bool:
+        tabs = [t for t in self.tables.values() if t is not None]
+        if not tabs:
+            return False
+        attr = "embedding" if which == 0 else "keypoints"
+        return all(getattr(t, attr) is not None for t in tabs)
+
+    def _videos_exist(self) -> bool:
+        return all(self.scene.video_path(c).is_file() for c in self.cams)
+
+    def _choose_embedder(self) -> str:
+        mode = self.config.embedder
+        if mode == "auto":
+            if self._have_files(0):
+                return "files"
+            return "classic" if self._videos_exist() else "none"
+        if mode == "files" and not self._have_files(0):
+            missing = [c for c, t in self.tables.items() if t is None or t.embedding is None]
+            where = side_paths(self.det_dir / f"{missing[0]}.txt")[0] if self.det_dir and missing else "<cam>.emb.npy"
+            raise SceneFormatError(f"perception.embedder = 'files' but {where} is missing")
+        if mode in ("classic", "onnx") and not self._videos_exist():
+            raise SceneFormatError(f"perception.embedder = {mode!r} needs the videos ({self.scene.root / 'videos'})")
+        return mode
+
+    def _choose_pose(self) -> str:
+        mode = self.config.pose
+        if mode == "auto":
+            return "files" if self._have_files(1) else "none"
+        if mode == "files" and not self._have_files(1):
+            raise SceneFormatError("perception.pose = 'files' but some cameras have no <cam>.kpt.npy")
+        return mode
+
+    @property
+    def needs_video(self) -> bool:
+        return self.detector is not None or self.embed_mode in ("classic", "onnx") or self.pose_mode == "onnx"
+
+    # ------------------------------------------------------------------------------------------ per frame
+    def frame_count(self) -> int:
+        """One past the last frame with data (detections, or the video length for model detectors)."""
+        if self.detector is not None:
+            return min(self._video(c).frame_count for c in self.cams)
+        last = [t.frames[-1] for t in self.tables.values() if t is not None and t.frames]
+        return max(last) + 1 if last else 0
+
+    def _video(self, cam: str) -> Any:
+        from mtmc3d.io.video import VideoReader
+
+        if cam not in self._videos:
+            self._videos[cam] = VideoReader(self.scene.video_path(cam))
+        return self._videos[cam]
+
+    def image(self, cam: str, frame: int) -> Any:
+        """BGR frame of a camera (the perception backends' convention), decoded once per frame."""
+        cached = self._image_cache.get(cam)
+        if cached is not None and cached[0] == frame:
+            return cached[1]
+        img = np.ascontiguousarray(self._video(cam).read(frame)[..., ::-1])
+        self._image_cache[cam] = (frame, img)
+        return img
+
+    def detections(self, cam: str, frame: int) -> Detections:
+        """Detections of camera ``cam`` at ``frame`` with embeddings / keypoints as configured."""
+        if self.detector is not None:
+            dets = self.detector.detect(frame, {cam: self.image(cam, frame)})[cam]
+        else:
+            t = self.tables.get(cam)
+            dets = t.frame(frame) if t is not None else Detections.empty()
+            if self.embed_mode != "files" and dets.embedding is not None:
+                dets = dets.with_(embedding=None)
+            if self.pose_mode != "files" and dets.keypoints is not None:
+                dets = dets.with_(keypoints=None)
+        if self.embedder is not None and len(dets):
+            dets = dets.with_(embedding=self.embedder.embed(cam, frame, self.image(cam, frame), dets))
+        if self.pose is not None and len(dets):
+            dets = dets.with_(keypoints=self.pose.estimate(cam, frame, self.image(cam, frame), dets))
+        return dets
+
+    def close(self) -> None:
+        for v in self._videos.values():
+            v.close()
+        self._videos.clear()
+        self._image_cache.clear()
+
+
+def build_sources(config: PerceptionConfig, scene: Scene, det_dir: str | Path | None) -> SceneSources:
+    return SceneSources(config, scene, det_dir)

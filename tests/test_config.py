@@ -1,0 +1,78 @@
+"""The composed configuration: defaults, TOML files, --set overrides and validation messages."""
+
+from __future__ import annotations
+
+import tomllib
+
+import pytest
+
+from mtmc3d.config import PipelineConfig, load_config, parse_overrides, to_toml
+from mtmc3d.errors import ConfigError
+
+
+def test_defaults_are_the_paper_system():
+    cfg = PipelineConfig()
+    assert cfg.mtmc.temporal == "consistency+split"
+    assert cfg.lift.mode == "late" and cfg.lift.yaw_refine is True and cfg.lift.segmenter == "depth"
+    assert cfg.lift.min_samples == 50 and cfg.lift.alpha_lower == 0.7 and cfg.lift.alpha_upper == 1.5
+    assert cfg.lift.fusion_ioa == 0.1 and cfg.lift.yaw_interval == 10 and cfg.lift.yaw_min_displacement == 0.15
+    assert cfg.sct.method == "deepocsort"
+
+
+def test_defaults_toml_round_trip(tmp_path):
+    text = to_toml()
+    doc = tomllib.loads(text)
+    assert set(doc) == {"perception", "sct", "mtmc", "lift", "run"}
+    assert "# " in text
+    (tmp_path / "c.toml").write_text(text)
+    assert load_config(tmp_path / "c.toml").as_dict() == PipelineConfig().as_dict()
+
+
+@pytest.mark.parametrize("items, expected", [
+    ([], {}),
+    (["mtmc.temporal=hungarian"], {"mtmc.temporal": "hungarian"}),
+    (["lift.yaw_refine=false", "sct.max_age=40"], {"lift.yaw_refine": False, "sct.max_age": 40}),
+    (['lift.mode="baseline"'], {"lift.mode": "baseline"}),
+    (["lift.eps=[0.3, 0.2, 0.3, 0.3, 0.3, 0.3]"], {"lift.eps": (0.3, 0.2, 0.3, 0.3, 0.3, 0.3)}),
+])
+def test_parse_overrides(items, expected):
+    assert parse_overrides(items) == expected
+
+
+def test_overrides_apply():
+    cfg = load_config(None, ["mtmc.temporal=hungarian", "lift.yaw_refine=false", "sct.max_age=40"])
+    assert cfg.mtmc.temporal == "hungarian" and cfg.lift.yaw_refine is False and cfg.sct.max_age == 40
+
+
+@pytest.mark.parametrize("items, match", [
+    (["mtmc.tempora=hungarian"], "unknown config key mtmc.tempora"),
+    (["track.x=1"], "unknown config section 'track'"),
+    (["mtmc.temporal=greedy"], "mtmc.temporal"),
+    (["lift.alpha_lower=-1"], "lift.alpha_lower"),
+    (["sct.max_age=abc"], "sct.max_age"),
+    (["noequals"], "expected section.key=value"),
+    (["lift=1"], "expected section.key"),
+])
+def test_bad_overrides(items, match):
+    with pytest.raises(ConfigError, match=match):
+        load_config(None, items)
+
+
+def test_bad_toml_file(tmp_path):
+    (tmp_path / "a.toml").write_text("[lift]\nnot_a_key = 3\n")
+    with pytest.raises(ConfigError, match=r"a.toml: unknown config key lift.not_a_key"):
+        load_config(tmp_path / "a.toml")
+    (tmp_path / "b.toml").write_text("[lift\n")
+    with pytest.raises(ConfigError, match="malformed TOML"):
+        load_config(tmp_path / "b.toml")
+    with pytest.raises(ConfigError, match="cannot read"):
+        load_config(tmp_path / "missing.toml")
+
+
+def test_config_command_prints_defaults(capsys):
+    from mtmc3d.cli import main
+
+    assert main(["config", "--defaults"]) == 0
+    out = capsys.readouterr().out
+    assert tomllib.loads(out)["mtmc"]["temporal"] == "consistency+split"
+    assert main(["config", "--set", "lift.mode=nope"]) == 2
