@@ -43,6 +43,15 @@ TABLE2_ROWS: tuple[AblationRow, ...] = (
 METRICS = ("HOTA", "DetA", "AssA", "LocA")
 
 
+def score_submission(gt_path: str | Path, pred_path: str | Path, *, scene_id: int, metric: str = "iou") -> Any:
+    """Official AIC25 scores (:class:`mtmc3d.eval.aic25.Aic25Result`) of a submission against a scene's GT."""
+    from mtmc3d.eval.aic25 import evaluate_aic25, load_ground_truth_table
+    from mtmc3d.io.submission import read_submission
+
+    gt = load_ground_truth_table(gt_path, scene_id)
+    return evaluate_aic25(gt, read_submission(pred_path), metric=metric)
+
+
 def run_ablation(config: PipelineConfig, scene_dir: str | Path, out_dir: str | Path, *,
                  detections: str | Path | None = None, scene_id: int = 0, priors: Any = None,
                  frames: Any = None, rows: tuple[AblationRow, ...] = TABLE2_ROWS, metric: str = "iou",
@@ -52,7 +61,6 @@ def run_ablation(config: PipelineConfig, scene_dir: str | Path, out_dir: str | P
 
     Returns one dict per row: ``name``, the metrics (0-100), ``submission`` (path), ``overrides``, ``seconds``.
     """
-    from mtmc3d.eval.aic25 import evaluate_files
     from mtmc3d.pipeline import track_scene
 
     out = Path(out_dir)
@@ -64,7 +72,7 @@ def run_ablation(config: PipelineConfig, scene_dir: str | Path, out_dir: str | P
         sub = out / f"{row.slug}.txt"
         summary = track_scene(cfg, scene_dir, sub, detections=detections, scene_id=scene_id, priors=priors,
                               frames=frames, progress=progress)
-        res = evaluate_files(gt, sub, scene_id=scene_id, metric=metric)
+        res = score_submission(gt, sub, scene_id=scene_id, metric=metric)
         entry: dict[str, Any] = {"name": row.name}
         entry.update({m: 100.0 * float(res.final[m]) for m in METRICS})
         entry.update({"submission": str(sub), "overrides": dict(row.overrides), "seconds": summary.seconds,

@@ -12,6 +12,7 @@ Per-stage wall-clock time and counters are collected in :attr:`Pipeline.timer`.
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Callable, Iterable, Mapping
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -50,6 +51,21 @@ class RunSummary:
     timings: dict[str, Any]
 
 
+class _LiftView:
+    """The fields of an :class:`~mtmc3d.mtmc.MTMCFrame` under the names the Lifter reads (``TrackedObjects``)."""
+
+    def __init__(self, mf: Any):
+        self.global_id = mf.track_id
+        self.class_id = mf.class_id
+        self.ground_xy = mf.xy
+        self.score = mf.score
+        order = np.argsort(mf.member_track, kind="stable")
+        bounds = np.searchsorted(mf.member_track[order], np.arange(len(mf) + 1))
+        cams = mf.camera_ids
+        self.members = [[(cams[int(mf.member_camera[k])], int(mf.member_row[k])) for k in order[a:b]]
+                        for a, b in itertools.pairwise(bounds)]
+
+
 class Pipeline:
     """One scene's online tracker (see module docstring)."""
 
@@ -73,9 +89,21 @@ class Pipeline:
             self.sources = build_sources(config.perception, scene, det_dir)
         self.trackers = {cam: make_tracker(config.sct) for cam in self.camera_ids}
         self.mtmc = MultiCameraTracker(config.mtmc, scene.cameras)
-        self.lifter = Lifter(config.lift, scene.cameras, priors)
+        segmenter = None
+        if config.lift.mode == "late" and config.lift.segmenter == "sam":
+            from mtmc3d.lift.lifter import PerceptionSegmenter
+            from mtmc3d.perception.sam import SamSegmenter
+
+            segmenter = PerceptionSegmenter(SamSegmenter.from_config(config.perception))
+        mask_paths = None
+        if config.lift.mode == "late" and config.lift.segmenter == "oracle":
+            mask_paths = {cam: scene.masks_path(cam) for cam in self.camera_ids}
+            missing = [p for p in mask_paths.values() if not p.is_file()]
+            if missing:
+                raise SceneFormatError(f"{missing[0]}: lift.segmenter = 'oracle' needs instance masks "
+                                       "(`mtmc3d sim --masks` writes them)")
+        self.lifter = Lifter(config.lift, scene.cameras, priors, segmenter=segmenter, mask_paths=mask_paths)
         self._depth: dict[str, Any] = {}
-        self._masks: dict[str, Any] = {}
         self._pool = ThreadPoolExecutor(config.run.camera_workers) if config.run.camera_workers > 1 else None
         self._last_frame = -1
 
@@ -107,27 +135,16 @@ class Pipeline:
             if r is None or frame not in r:
                 self.timer.counters["depth_frame_missing"] += 1
                 return None
-            with self.timer.stage("depth_read"):
+            with self.timer.stage("lift.depth_read"):
                 return r.read(frame, roi)
 
         return source
 
-    def mask_source(self, frame: int) -> Callable[..., Any] | None:
-        """Instance maps for the ``oracle`` segmenter (``masks/<cam>.h5``), else None."""
-        if self.config.lift.segmenter != "oracle":
+    def mask_source(self, frame: int) -> Callable[[str], Any] | None:
+        """Auxiliary segmenter input: the camera image for ``lift.segmenter = 'sam'``, else None."""
+        if self.config.lift.segmenter != "sam":
             return None
-        from mtmc3d.io.masks import MaskReader
-
-        def source(cam: str, roi: tuple[int, int, int, int] | None = None) -> Any:
-            if cam not in self._masks:
-                p = self.scene.masks_path(cam)
-                if not p.is_file():
-                    raise SceneFormatError(f"{p}: lift.segmenter = 'oracle' needs instance masks (mtmc3d sim "
-                                           "--masks writes them)")
-                self._masks[cam] = MaskReader(p)
-            return self._masks[cam].read(frame, roi)
-
-        return source
+        return lambda cam: self.sources.image(cam, frame)
 
     # ------------------------------------------------------------------------------------------ the step
     def step(self, frame: int) -> FrameOutput:
@@ -143,7 +160,8 @@ class Pipeline:
         with t.stage("mtmc"):
             mf = self.mtmc.update(frame, tracked)
         with t.stage("lift"):
-            boxes = self.lifter.update(frame, mf, tracked, self.depth_source(frame), self.mask_source(frame))
+            boxes = self.lifter.update(frame, _LiftView(mf), tracked, self.depth_source(frame),
+                                       self.mask_source(frame))
         if self.config.run.min_score_out > 0 and len(boxes):
             boxes = boxes[boxes.score >= self.config.run.min_score_out]
         return FrameOutput(frame=frame, boxes=boxes, tracked=tracked, global_ids=dict(mf.global_ids), mtmc=mf)
@@ -175,15 +193,18 @@ class Pipeline:
             bar.close()
             if writer is not None:
                 writer.close(ok=ok)
-        self.timer.counters.update(getattr(self.lifter, "counters", {}))
+        self.timer.counters.update({f"lift_{k}": v for k, v in self.lifter.warnings.items()})
+        for k, v in self.lifter.timings.items():
+            self.timer.seconds[f"lift.{k}"] = v
         return RunSummary(frames=len(frame_list), rows=writer.rows if writer else 0,
                           seconds=time.perf_counter() - t0, output=Path(out) if out is not None else None,
                           timings=self.timer.as_dict(len(frame_list)))
 
     def close(self) -> None:
-        for r in list(self._depth.values()) + list(self._masks.values()):
+        for r in self._depth.values():
             if r is not None:
                 r.close()
+        self.lifter.close()
         self.sources.close()
         if self._pool is not None:
             self._pool.shutdown()

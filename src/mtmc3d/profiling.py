@@ -11,7 +11,11 @@ from dataclasses import dataclass, field
 
 @dataclass
 class StageTimer:
-    """Accumulates seconds and calls per named stage, plus free-form counters (warnings, fallbacks, ...)."""
+    """Accumulates seconds and calls per named stage, plus free-form counters (warnings, fallbacks, ...).
+
+    A name with a dot (``lift.dbscan``) is a sub-stage: its time is part of its parent's (``lift``) and is
+    not added again to :attr:`total`.
+    """
 
     seconds: dict[str, float] = field(default_factory=dict)
     calls: dict[str, int] = field(default_factory=dict)
@@ -36,14 +40,19 @@ class StageTimer:
 
     @property
     def total(self) -> float:
-        return sum(self.seconds.values())
+        return sum(v for k, v in self.seconds.items() if "." not in k)
 
     def table(self, frames: int) -> str:
         """A text table: stage, total seconds, ms per frame, share of the total."""
         total = max(self.total, 1e-12)
         rows = [f"{'stage':<22} {'seconds':>9} {'ms/frame':>9} {'share':>7}"]
-        for name, s in sorted(self.seconds.items(), key=lambda kv: -kv[1]):
-            rows.append(f"{name:<22} {s:>9.2f} {1000 * s / max(frames, 1):>9.2f} {100 * s / total:>6.1f}%")
+        top = sorted((k for k in self.seconds if "." not in k), key=lambda k: -self.seconds[k])
+        subs = [k for k in self.seconds if "." in k]
+        for name in top + sorted(k for k in subs if k.split(".")[0] not in top):
+            for k in [name, *sorted((k for k in subs if k.split(".")[0] == name), key=lambda k: -self.seconds[k])]:
+                s = self.seconds[k]
+                label = k if k == name else "  " + k
+                rows.append(f"{label:<22} {s:>9.2f} {1000 * s / max(frames, 1):>9.2f} {100 * s / total:>6.1f}%")
         rows.append(f"{'total':<22} {self.total:>9.2f} {1000 * self.total / max(frames, 1):>9.2f}")
         if self.counters:
             rows.append("counters: " + ", ".join(f"{k}={v}" for k, v in sorted(self.counters.items())))

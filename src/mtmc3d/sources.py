@@ -26,6 +26,14 @@ from mtmc3d.perception.config import PerceptionConfig
 from mtmc3d.types import Detections
 
 
+def _model(path: str, key: str) -> str:
+    if not path:
+        from mtmc3d.errors import ConfigError
+
+        raise ConfigError(f"config {key}: this backend needs a local ONNX model path (nothing is downloaded)")
+    return path
+
+
 class SceneSources:
     """Detections (+ embeddings, keypoints) of every camera of a scene, one frame at a time."""
 
@@ -57,23 +65,23 @@ class SceneSources:
         else:
             from mtmc3d.perception.yolo import YoloDetector
 
-            self.detector = YoloDetector.from_config(config)
+            self.detector = YoloDetector(_model(config.detector_model, "perception.detector_model"), config)
         self.embed_mode = self._choose_embedder()
         self.pose_mode = self._choose_pose()
         self.embedder: Any = None
         self.pose: Any = None
         if self.embed_mode == "classic":
-            from mtmc3d.perception.classic import ClassicEmbedder
+            from mtmc3d.perception.classic import ClassicAppearance
 
-            self.embedder = ClassicEmbedder.from_config(config)
+            self.embedder = ClassicAppearance(config)
         elif self.embed_mode == "onnx":
             from mtmc3d.perception.reid import OnnxEmbedder
 
-            self.embedder = OnnxEmbedder.from_config(config)
+            self.embedder = OnnxEmbedder(_model(config.reid_model, "perception.reid_model"), config)
         if self.pose_mode == "onnx":
             from mtmc3d.perception.pose import YoloPoseEstimator
 
-            self.pose = YoloPoseEstimator.from_config(config)
+            self.pose = YoloPoseEstimator(_model(config.pose_model, "perception.pose_model"), config)
 
     # ------------------------------------------------------------------------------------------ choices
     def _have_files(self, which: int) -> bool:

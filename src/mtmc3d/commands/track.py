@@ -63,13 +63,12 @@ def run(args: argparse.Namespace) -> int:
         with atomic_write(args.timings_json) as fh:
             json.dump(timings, fh, indent=1)
     if args.eval:
-        from mtmc3d.commands.eval import print_result
-        from mtmc3d.eval.aic25 import evaluate_files
+        from mtmc3d.ablation import score_submission
 
         gt = Path(args.scene) / "ground_truth.json"
         if not gt.is_file():
             print(f"--eval: {gt} not found", file=sys.stderr)
             return 2
-        res = evaluate_files(gt, args.out, scene_id=sid)
-        print_result(res)
+        res = score_submission(gt, args.out, scene_id=sid)
+        print(res.headline())
     return 0
