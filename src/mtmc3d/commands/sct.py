@@ -48,11 +48,14 @@ def track_file(txt: Path, out: Path, config: SCTConfig, *, embeddings: bool, cam
                progress: bool | None = None) -> tuple[int, int, int]:
     """Track one camera's detection file into ``out``; returns (frames, input rows, output rows)."""
     from mtmc3d.errors import SceneFormatError
-    from mtmc3d.io.motdet import read_detections, write_tracks
+    from mtmc3d.io.motdet import read_detections, side_paths, write_tracks
     from mtmc3d.progress import progress as bar
     from mtmc3d.sct import make_tracker
 
-    table = read_detections(txt, emb=True if embeddings else False, kpt=False)
+    emb_path = side_paths(txt)[0]
+    # a camera without any detection row needs no embedding file
+    use_emb = embeddings and (emb_path.exists() or bool(txt.read_text(encoding="utf-8", errors="replace").strip()))
+    table = read_detections(txt, emb=True if use_emb else False, kpt=False)
     tracker = make_tracker(config, camera=camera)
     n_frames = (max(table.frames) + 1) if table.frames else 0
     results = []
