@@ -141,7 +141,7 @@ def test_noise_far_from_object_is_rejected():
     assert st is not None
     assert np.abs(st.centre_xy).max() < 0.03
     assert 1.55 < st.height <= 1.6 + 1e-9
-    xy, wl = box_extents(st, 0.0)
+    _, wl = box_extents(st, 0.0)
     np.testing.assert_allclose(wl, [0.72, 0.45], atol=0.04)  # p95 - p5 of a uniform fill = 0.9 x extent
     assert select_cluster(noise, np.ones(len(noise)), eps=0.2, min_samples=50) is None
 

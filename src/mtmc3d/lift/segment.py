@@ -142,63 +142,66 @@ class DepthSegmenter:
         self.depth_min = depth_min
         self.depth_max = depth_max
 
-    def _one(self, geom: PixelGeometry, depth: npt.NDArray[np.floating], roi: npt.NDArray[np.int64],
-             cls: int) -> tuple[BoolArray, float]:
+    def _valid(self, geom: PixelGeometry, depth: npt.NDArray[np.floating], roi: npt.NDArray[np.int64]
+               ) -> tuple[npt.NDArray[np.floating], BoolArray]:
+        """Depth crop and its valid, above-floor pixels."""
         x0, y0, x1, y1 = (int(v) for v in roi)
         d = depth[y0:y1, x0:x1]
         with np.errstate(invalid="ignore"):
             valid = np.isfinite(d) & (d > self.depth_min) & (d < self.depth_max)
             valid &= geom.world_height(d, roi) > self.floor_height
+        return d, valid
+
+    def _mode(self, d: npt.NDArray[np.floating], valid: BoolArray) -> float:
+        """Foreground depth mode (m): the nearest histogram peak with >= mode_fraction of the largest bin."""
         if not np.any(valid):
-            return valid, np.inf
+            return np.inf
         dv = d[valid].astype(np.float64)
         dmin = float(dv.min())
-        bins = ((dv - dmin) / self.depth_bin).astype(np.int64)
-        hist = np.bincount(bins)
-        strong = np.flatnonzero(hist >= self.mode_fraction * hist.max())
-        k = int(strong[0])
+        hist = np.bincount(((dv - dmin) / self.depth_bin).astype(np.int64))
+        k = int(np.flatnonzero(hist >= self.mode_fraction * hist.max())[0])
         while k + 1 < hist.shape[0] and hist[k + 1] > hist[k]:  # climb to the local peak
             k += 1
-        mode = dmin + (k + 0.5) * self.depth_bin
-        half = self.window_factor * float(self.class_diag[cls]) + self.depth_bin
-        with np.errstate(invalid="ignore"):
-            keep = valid & (np.abs(d - mode) <= half)
-        return keep, mode
+        return dmin + (k + 0.5) * self.depth_bin
 
     def segment(self, view: CameraView, xyxy: FloatArray, class_id: npt.NDArray[np.int64]) -> MaskSet:
+        """Two passes: a first foreground mode per box orders the boxes near to far (ties within a depth bin:
+        the box whose bottom edge is lower in the image is nearer); then, near to far, each box drops the
+        pixels already claimed by nearer overlapping boxes, recomputes its mode and keeps the pixels in its
+        class-sized depth window."""
         geom = view.geometry
         cam = geom.camera
         roi = clip_rois(xyxy, cam.width, cam.height)
         if view.depth is None:
             return MaskSet(roi, _empty_like(roi))
-        masks: list[BoolArray] = []
-        modes = np.full(len(roi), np.inf)
+        n = len(roi)
         cls = np.clip(np.asarray(class_id, dtype=np.int64), 0, self.class_diag.shape[0] - 1)
-        for k, r in enumerate(roi):
-            m, modes[k] = self._one(geom, view.depth, r, int(cls[k]))
-            masks.append(m)
-        _resolve_overlaps(roi, masks, modes)
+        crops = [self._valid(geom, view.depth, r) for r in roi]
+        mode0 = np.array([self._mode(d, v) for d, v in crops])
+        bin0 = np.where(np.isfinite(mode0), np.floor(mode0 / self.depth_bin), np.inf)
+        order = np.lexsort((np.arange(n), -roi[:, 3], bin0))
+        ix0 = np.maximum(roi[:, None, 0], roi[None, :, 0])
+        iy0 = np.maximum(roi[:, None, 1], roi[None, :, 1])
+        ix1 = np.minimum(roi[:, None, 2], roi[None, :, 2])
+        iy1 = np.minimum(roi[:, None, 3], roi[None, :, 3])
+        touch = (ix1 > ix0) & (iy1 > iy0)
+        masks: list[BoolArray] = [np.zeros(0, bool)] * n
+        for pos, k in enumerate(order.tolist()):
+            d, valid = crops[k]
+            valid = valid.copy()
+            for j in order[:pos].tolist():  # nearer boxes overlapping this one
+                if not touch[j, k]:
+                    continue
+                x0, y0, x1, y1 = int(ix0[j, k]), int(iy0[j, k]), int(ix1[j, k]), int(iy1[j, k])
+                mj = masks[j][y0 - roi[j, 1]:y1 - roi[j, 1], x0 - roi[j, 0]:x1 - roi[j, 0]]
+                valid[y0 - roi[k, 1]:y1 - roi[k, 1], x0 - roi[k, 0]:x1 - roi[k, 0]] &= ~mj
+            mode = self._mode(d, valid)
+            if np.isfinite(mode):
+                half = self.window_factor * float(self.class_diag[cls[k]]) + self.depth_bin
+                with np.errstate(invalid="ignore"):
+                    valid &= np.abs(d - mode) <= half
+            masks[k] = valid
         return MaskSet(roi, tuple(masks))
-
-
-def _resolve_overlaps(roi: npt.NDArray[np.int64], masks: list[BoolArray], modes: FloatArray) -> None:
-    """In place: a pixel in the masks of two overlapping boxes stays only with the nearer one (smaller
-    foreground depth mode). Pairs are found with one vectorised rectangle test; O(N^2) booleans."""
-    n = len(masks)
-    if n < 2:
-        return
-    ix0 = np.maximum(roi[:, None, 0], roi[None, :, 0])
-    iy0 = np.maximum(roi[:, None, 1], roi[None, :, 1])
-    ix1 = np.minimum(roi[:, None, 2], roi[None, :, 2])
-    iy1 = np.minimum(roi[:, None, 3], roi[None, :, 3])
-    nearer = (modes[:, None] < modes[None, :]) | ((modes[:, None] == modes[None, :])
-                                                   & (np.arange(n)[:, None] < np.arange(n)[None, :]))
-    pairs = np.argwhere((ix1 > ix0) & (iy1 > iy0) & nearer)  # (near, far)
-    for a, b in pairs.tolist():
-        x0, y0, x1, y1 = int(ix0[a, b]), int(iy0[a, b]), int(ix1[a, b]), int(iy1[a, b])
-        ma = masks[a][y0 - roi[a, 1]:y1 - roi[a, 1], x0 - roi[a, 0]:x1 - roi[a, 0]]
-        mb = masks[b][y0 - roi[b, 1]:y1 - roi[b, 1], x0 - roi[b, 0]:x1 - roi[b, 0]]
-        mb &= ~ma
 
 
 class OracleSegmenter:

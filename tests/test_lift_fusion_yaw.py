@@ -1,0 +1,132 @@
+"""The paper's 6-step IoA box fusion and the motion-based yaw refinement."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mtmc3d.geometry.boxes import ioa_3d
+from mtmc3d.lift.fusion import fuse_boxes
+from mtmc3d.lift.priors import ClassPriors
+from mtmc3d.lift.yaw import YawRefiner
+from mtmc3d.types import Boxes3D
+
+
+def _boxes(rows: list[tuple]) -> Boxes3D:
+    """rows: (x, y, w, l, h, yaw, class, score, id)."""
+    a = np.array(rows, dtype=float).reshape(-1, 9)
+    return Boxes3D(centre=np.stack([a[:, 0], a[:, 1], a[:, 4] / 2], axis=1), size=a[:, 2:5], yaw=a[:, 5],
+                   class_id=a[:, 6].astype(int), score=a[:, 7], track_id=a[:, 8].astype(int))
+
+
+# ---------------------------------------------------------------------------------------------- fusion
+def test_fusion_empty_and_single():
+    assert len(fuse_boxes(Boxes3D.empty())) == 0
+    one = _boxes([(0, 0, 1, 1, 1, 0, 0, 0.5, 4)])
+    assert fuse_boxes(one) is one
+
+
+def test_two_boxes_of_one_object_fuse_volume_weighted_min_id():
+    # A: 1x1x2 (vol 2) at x=0, id 9, class 1; B: 0.5x1x2 (vol 1) at x=0.25, id 4, class 0 -> fully inside A
+    b = _boxes([(0.0, 0, 1, 1, 2, 0.1, 1, 0.9, 9), (0.25, 0, 0.5, 1, 2, 0.3, 0, 0.4, 4)])
+    out = fuse_boxes(b, 0.1, ioa_3d)
+    assert len(out) == 1
+    np.testing.assert_allclose(out.centre[0], [(2 * 0 + 1 * 0.25) / 3, 0, 1])
+    np.testing.assert_allclose(out.size[0], [(2 * 1 + 0.5) / 3, 1, 2])
+    assert out.track_id[0] == 4 and out.class_id[0] == 0 and out.score[0] == 0.4 and out.yaw[0] == 0.3
+
+
+def test_neighbouring_objects_do_not_fuse():
+    # two people 0.7 m apart: no overlap; a person touching a forklift by a sliver (IoA < 0.1)
+    b = _boxes([(0, 0, 0.6, 0.5, 1.8, 0, 0, 0.9, 1), (0.7, 0, 0.6, 0.5, 1.8, 0, 0, 0.8, 2),
+                (3.0, 0, 1.2, 2.0, 2.5, 0, 1, 0.8, 3), (3.85, 0, 0.6, 0.5, 1.8, 0, 0, 0.7, 4)])
+    m = ioa_3d(b, b)
+    assert m[2, 3] == pytest.approx(0.05 / 0.6)  # overlap 0.05 m of a 0.6 m wide box
+    out = fuse_boxes(b, 0.1)
+    assert sorted(out.track_id.tolist()) == [1, 2, 3, 4]
+
+
+def test_fusion_groups_against_the_seed_box_in_volume_order():
+    # big seed S overlaps A (IoA 1) but not C; C overlaps A only. Paper: C compared with the seed, so C stays.
+    b = _boxes([(0, 0, 2, 1, 1, 0, 0, 1, 10),      # S, vol 2
+                (1.1, 0, 0.8, 1, 1, 0, 0, 1, 11),  # A, vol 0.8, inside S by 0.7/0.8 of its width
+                (1.8, 0, 0.6, 1, 1, 0, 0, 1, 12)])  # C, vol 0.6, overlaps A by 0.2 m, S by 0 m
+    out = fuse_boxes(b, 0.1)
+    assert sorted(out.track_id.tolist()) == [10, 12]
+    assert out.track_id[0] == 10  # largest seed first
+
+
+def test_fusion_threshold_is_strict_and_rotation_aware():
+    # IoA exactly 0.5 at threshold 0.5 -> not fused (paper: greater than thr)
+    b = _boxes([(0, 0, 1, 1, 1, 0, 0, 1, 1), (0.5, 0, 1, 1, 1, 0, 0, 1, 2)])
+    assert len(fuse_boxes(b, 0.5)) == 2
+    assert len(fuse_boxes(b, 0.49)) == 1
+    # two parallel long boxes 1 m apart do not touch; turned 90 degrees one crosses the other (IoA 0.125)
+    r = _boxes([(0, 0, 4, 0.5, 1, 0, 0, 1, 1), (0, 1.0, 4, 0.5, 1, 0, 0, 1, 2)])
+    assert len(fuse_boxes(r, 0.1)) == 2
+    r2 = r.with_(yaw=np.array([0.0, np.pi / 2]))
+    assert len(fuse_boxes(r2, 0.1)) == 1
+
+
+def test_fusion_is_deterministic_and_does_not_mutate():
+    rng = np.random.default_rng(0)
+    n = 12
+    b = _boxes([(x, y, 0.8, 0.6, 1.5, a, 0, s, i) for x, y, a, s, i in
+                zip(rng.uniform(0, 3, n), rng.uniform(0, 3, n), rng.uniform(-3, 3, n), rng.uniform(0, 1, n),
+                    rng.permutation(n), strict=True)])
+    before = b.centre.copy()
+    o1, o2 = fuse_boxes(b), fuse_boxes(b)
+    np.testing.assert_array_equal(b.centre, before)
+    np.testing.assert_array_equal(o1.centre, o2.centre)
+    np.testing.assert_array_equal(o1.track_id, o2.track_id)
+    assert len(set(o1.track_id.tolist())) == len(o1)
+
+
+# ---------------------------------------------------------------------------------------------- yaw
+def _refiner(offset: float = 0.0) -> YawRefiner:
+    p = ClassPriors.default()
+    off = p.yaw_offset.copy()
+    off[1] = offset
+    p = ClassPriors(size=p.size, volume=p.volume, yaw_offset=off, heading_axis=p.heading_axis,
+                    samples=p.samples, heading_samples=p.heading_samples)
+    return YawRefiner(p, interval=10, min_displacement=0.15, default_yaw=0.0)
+
+
+def test_yaw_follows_a_turning_path_and_holds_when_stopped():
+    ref = _refiner()
+    # 1 m/s at 30 fps along +x for 60 frames, then a quarter circle of radius 2 m, then standing still
+    xs, ys = [], []
+    for f in range(60):
+        xs.append(f / 30), ys.append(0.0)
+    for k in range(1, 95):
+        a = -np.pi / 2 + (np.pi / 2) * k / 94
+        xs.append(2.0 + 2 * np.cos(a)), ys.append(2.0 + 2 * np.sin(a))
+    stop = len(xs)
+    for _ in range(60):
+        xs.append(xs[-1] + 0.001), ys.append(ys[-1])
+    yaws = np.array([ref.update(f, [7], [0], [[x, y]])[0] for f, (x, y) in enumerate(zip(xs, ys, strict=True))])
+    assert np.all(yaws[:10] == 0.0)  # default until the first interval
+    assert yaws[30] == pytest.approx(0.0, abs=1e-9)
+    assert abs(yaws[100]) > 0.2  # turning
+    assert yaws[stop - 1] == pytest.approx(np.pi / 2, abs=0.15)
+    assert np.all(yaws[stop:] == yaws[stop + 9])  # held while (almost) still
+    # updated only at the 10-frame samples
+    assert np.all(np.diff(yaws[61:69]) == 0)
+
+
+def test_yaw_uses_class_offset_and_per_track_state():
+    ref = _refiner(offset=-np.pi / 2)
+    for f in range(0, 21):
+        y = ref.update(f, [1, 2], [1, 0], [[0.05 * f, 0.0], [0.0, 0.05 * f]])
+    assert y[0] == pytest.approx(-np.pi / 2)  # forklift moving along +x, heading along local Y
+    assert y[1] == pytest.approx(np.pi / 2)  # person moving along +y
+    assert ref.update(21, [], [], np.zeros((0, 2))).shape == (0,)
+
+
+def test_yaw_ignores_nan_and_forgets_stale_tracks():
+    ref = YawRefiner(ClassPriors.default(), forget_frames=5)
+    ref.update(0, [1], [0], [[0, 0]])
+    out = ref.update(10, [1], [0], [[np.nan, 0]])
+    assert out[0] == 0.0
+    ref.update(30, [2], [0], [[0, 0]])
+    assert len(ref) == 1

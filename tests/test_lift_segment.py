@@ -1,0 +1,139 @@
+"""Segmenters (depth, oracle, box, perception adapter) and the paper's eroded-union post-processing."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mtmc3d.errors import SceneFormatError
+from mtmc3d.geometry.camera import Camera
+from mtmc3d.lift.pointcloud import PixelGeometry
+from mtmc3d.lift.segment import (
+    BoxSegmenter,
+    CameraView,
+    DepthSegmenter,
+    MaskSet,
+    OracleSegmenter,
+    PerceptionSegmenter,
+    clip_rois,
+    erode_union,
+)
+from mtmc3d.lift.synthetic import project_boxes, render
+from mtmc3d.types import Boxes3D
+
+DIAG = np.hypot([0.6, 1.16, 0.71, 1.43, 0.6, 0.54], [0.46, 2.02, 0.45, 0.65, 0.5, 0.8])
+
+
+def _cam(w: int = 200, h: int = 150) -> Camera:
+    return Camera.look_at("Camera", [6.0, 0.0, 3.0], [0.0, 0.0, 0.8], width=w, height=h, hfov_deg=60)
+
+
+def _scene() -> tuple[Camera, Boxes3D, np.ndarray, np.ndarray, np.ndarray]:
+    """A person partly occluding a second one 0.7 m behind (closer than the depth window); a far wall."""
+    cam = _cam()
+    boxes = Boxes3D(centre=[[1.5, 0.1, 0.9], [0.8, -0.2, 0.9], [-6.0, 0.0, 2.0]],
+                    size=[[0.5, 0.4, 1.8], [0.5, 0.4, 1.8], [0.2, 30.0, 4.0]], yaw=[0, 0, 0], class_id=[0, 0, 0])
+    depth, inst = render(cam, boxes)
+    xyxy = project_boxes(cam, boxes[np.array([0, 1])], np.where(inst == 3, 0, inst))
+    return cam, boxes, depth, inst, xyxy
+
+
+@pytest.mark.parametrize("xyxy, expected", [
+    (np.zeros((0, 4)), np.zeros((0, 4))),
+    (np.array([[10.2, 20.7, 30.4, 40.5]]), np.array([[10, 21, 30, 40]])),
+    (np.array([[-50.0, -5, 10, 10]]), np.array([[0, 0, 10, 10]])),
+    (np.array([[300.0, 10, 400, 40]]), np.array([[200, 10, 200, 40]])),  # fully right of the image: empty
+    (np.array([[np.nan, 0, 5, 5]]), np.array([[0, 0, 0, 0]])),
+])
+def test_clip_rois(xyxy, expected):
+    np.testing.assert_array_equal(clip_rois(xyxy, 200, 150), expected)
+
+
+def test_box_segmenter_and_outside():
+    cam = _cam()
+    view = CameraView(PixelGeometry.build(cam), 0, None)
+    m = BoxSegmenter().segment(view, np.array([[10, 10, 20, 15], [250, 0, 300, 10]]), np.array([0, 0]))
+    assert m.masks[0].shape == (5, 10) and m.masks[0].all()
+    np.testing.assert_array_equal(m.outside, [False, True])
+    assert len(BoxSegmenter().segment(view, np.zeros((0, 4)), np.zeros(0, int))) == 0
+
+
+def test_depth_segmenter_drops_floor_background_and_nearer_occluder():
+    cam, _, depth, inst, xyxy = _scene()
+    seg = DepthSegmenter(DIAG)
+    m = seg.segment(CameraView(PixelGeometry.build(cam), 0, depth), xyxy, np.array([0, 0]))
+    for k in range(2):
+        r = m.roi[k]
+        truth = inst[r[1]:r[3], r[0]:r[2]] == k + 1
+        got = m.masks[k]
+        assert got.sum() > 0
+        precision = (got & truth).sum() / got.sum()
+        recall = (got & truth).sum() / truth.sum()
+        assert precision > 0.97, (k, precision)
+        assert recall > 0.9, (k, recall)
+    # no depth: empty masks, same crops
+    e = seg.segment(CameraView(PixelGeometry.build(cam), 0, None), xyxy, np.array([0, 0]))
+    assert all(x.sum() == 0 for x in e.masks) and np.array_equal(e.roi, m.roi)
+    # all-invalid depth in a box: empty mask, no error
+    bad = depth.copy()
+    r = m.roi[0]
+    bad[r[1]:r[3], r[0]:r[2]] = np.nan
+    b = seg.segment(CameraView(PixelGeometry.build(cam), 0, bad), xyxy, np.array([0, 0]))
+    assert b.masks[0].sum() == 0 and b.masks[1].sum() > 0
+
+
+def test_oracle_segmenter_takes_dominant_instance(tmp_path):
+    from mtmc3d.io.masks import MaskWriter
+
+    cam, _, _, inst, xyxy = _scene()
+    geom = PixelGeometry.build(cam)
+    seg = OracleSegmenter()
+    m = seg.segment(CameraView(geom, 3, None, inst), xyxy, np.array([0, 0]))
+    for k in range(2):
+        r = m.roi[k]
+        np.testing.assert_array_equal(m.masks[k], inst[r[1]:r[3], r[0]:r[2]] == k + 1)
+    # from masks/<cam>.h5; a missing frame gives empty masks
+    path = tmp_path / "masks" / "Camera.h5"
+    with MaskWriter(path) as w:
+        w.write(3, inst)
+    seg2 = OracleSegmenter({"Camera": path})
+    m2 = seg2.segment(CameraView(geom, 3, None), xyxy, np.array([0, 0]))
+    for a, b in zip(m.masks, m2.masks, strict=True):
+        np.testing.assert_array_equal(a, b)
+    m3 = seg2.segment(CameraView(geom, 4, None), xyxy, np.array([0, 0]))
+    assert all(x.sum() == 0 for x in m3.masks)
+    seg2.close()
+    assert OracleSegmenter({"Camera": tmp_path / "nope.h5"}).instance_map("Camera", 0) is None
+    with pytest.raises(SceneFormatError, match="instance map has shape"):
+        seg.segment(CameraView(geom, 3, None, inst[:10]), xyxy, np.array([0, 0]))
+
+
+def test_perception_adapter_crops_full_masks():
+    cam = _cam(40, 30)
+
+    class Full:
+        def segment(self, camera, frame, image, boxes):
+            out = np.zeros((len(boxes), 30, 40), bool)
+            out[:, 5:10, 5:20] = True
+            return out
+
+    m = PerceptionSegmenter(Full()).segment(CameraView(PixelGeometry.build(cam), 0, None),
+                                            np.array([[0.0, 0, 10, 10]]), np.array([0]))
+    assert m.masks[0].shape == (10, 10) and m.masks[0].sum() == 25
+
+
+def test_erode_union_keeps_shared_borders_and_erodes_outer_edges():
+    roi = np.array([[0, 0, 6, 5], [6, 0, 12, 5], [20, 20, 20, 20]])
+    a = np.ones((5, 6), bool)
+    b = np.ones((5, 6), bool)
+    ms = MaskSet(roi, (a, b, np.zeros((0, 0), bool)))
+    out = erode_union(ms, 3)
+    # the union 5 x 12 block loses its outer ring only: the border between the two masks stays
+    assert out.masks[0][1:4, 1:].all() and not out.masks[0][0].any() and not out.masks[0][:, 0].any()
+    assert out.masks[1][1:4, :5].all() and not out.masks[1][:, 5].any()
+    assert out.masks[0].sum() == 3 * 5 and out.masks[1].sum() == 3 * 5
+    assert erode_union(ms, 1) is ms
+    empty = MaskSet(np.zeros((0, 4), np.int64), ())
+    assert erode_union(empty, 3) is empty
+    # the input masks are not modified
+    assert a.all() and b.all()
