@@ -137,8 +137,9 @@ def learn_priors_from_frames(frames: Iterable[tuple[int, Boxes3D]], *, interval:
     """Learn priors from ground-truth frames ``(frame, Boxes3D with track_id = object id)``.
 
     Sizes and volumes are means over every GT box of the class. The heading-to-yaw offset compares each
-    object's GT yaw with its motion direction between frames ``f - interval`` and ``f`` (only when it
-    moved more than ``min_displacement`` metres); the offset is the doubled-angle circular mean (modulo pi).
+    object's GT yaw (mean modulo pi of its yaw at both ends) with its motion direction between frames
+    ``f - interval`` and ``f`` (only when it moved more than ``min_displacement`` metres); the offset is the
+    doubled-angle circular mean of the differences (modulo pi).
     Frames must come in increasing order. Classes without boxes keep the built-in defaults. Memory: one
     position per object per ``interval``-frame window.
     """
@@ -148,7 +149,7 @@ def learn_priors_from_frames(frames: Iterable[tuple[int, Boxes3D]], *, interval:
     count = np.zeros(NUM_CLASSES, dtype=np.int64)
     dbl = np.zeros((NUM_CLASSES, 2))  # sum of (cos 2 delta, sin 2 delta)
     hcount = np.zeros(NUM_CLASSES, dtype=np.int64)
-    anchor: dict[int, tuple[int, float, float]] = {}  # object id -> (frame, x, y)
+    anchor: dict[int, tuple[int, float, float, float]] = {}  # object id -> (frame, x, y, yaw)
     for frame, boxes in frames:
         if len(boxes) == 0:
             continue
@@ -159,18 +160,20 @@ def learn_priors_from_frames(frames: Iterable[tuple[int, Boxes3D]], *, interval:
         np.add.at(count, cls[ok], 1)
         for i in np.flatnonzero(ok):
             oid = int(boxes.track_id[i])
-            x, y = float(boxes.centre[i, 0]), float(boxes.centre[i, 1])
+            x, y, yaw = float(boxes.centre[i, 0]), float(boxes.centre[i, 1]), float(boxes.yaw[i])
             prev = anchor.get(oid)
             if prev is None or frame - prev[0] > 2 * interval:
-                anchor[oid] = (frame, x, y)
+                anchor[oid] = (frame, x, y, yaw)
                 continue
             if frame - prev[0] < interval:
                 continue
             dx, dy = x - prev[1], y - prev[2]
-            anchor[oid] = (frame, x, y)
+            anchor[oid] = (frame, x, y, yaw)
             if np.hypot(dx, dy) <= min_displacement:
                 continue
-            delta = float(boxes.yaw[i]) - np.arctan2(dy, dx)
+            # the chord's direction is the heading at mid-interval: compare with the mean (mod pi) GT yaw
+            yaw_mid = 0.5 * np.arctan2(np.sin(2 * yaw) + np.sin(2 * prev[3]), np.cos(2 * yaw) + np.cos(2 * prev[3]))
+            delta = yaw_mid - np.arctan2(dy, dx)
             c = int(cls[i])
             dbl[c] += (np.cos(2 * delta), np.sin(2 * delta))
             hcount[c] += 1

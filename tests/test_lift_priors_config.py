@@ -1,0 +1,109 @@
+"""LiftConfig declarations, ClassPriors (defaults, JSON round trip, learning from GT) and `mtmc3d priors`."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from mtmc3d.cli import main
+from mtmc3d.errors import ConfigError, SceneFormatError
+from mtmc3d.lift.config import LiftConfig
+from mtmc3d.lift.priors import ClassPriors, learn_priors, learn_priors_from_frames, wrap_angle
+from mtmc3d.types import CLASSES, NUM_CLASSES, Boxes3D
+
+
+def test_config_defaults_are_the_papers():
+    c = LiftConfig()
+    assert (c.mode, c.yaw_refine, c.segmenter) == ("late", True, "depth")
+    assert (c.min_samples, c.alpha_lower, c.alpha_upper, c.percentile_low, c.percentile_high) == (50, 0.7, 1.5, 5, 95)
+    assert (c.fusion_ioa, c.yaw_interval, c.yaw_min_displacement, c.erosion_kernel) == (0.1, 10, 0.15, 3)
+    assert len(c.eps) == NUM_CLASSES
+    vol = np.array([cl.volume for cl in CLASSES])
+    # larger eps for smaller classes: eps is non-increasing in class volume
+    order = np.argsort(vol)
+    assert np.all(np.diff(np.array(c.eps)[order]) <= 0)
+
+
+@pytest.mark.parametrize("kw, match", [
+    ({"mode": "early"}, "lift.mode"), ({"segmenter": "magic"}, "lift.segmenter"), ({"min_samples": 0}, "min_samples"),
+    ({"eps": (0.1, 0.2)}, "lift.eps"), ({"eps": (0.1, 0.2, 0.3, 0.1, 0.1, -1.0)}, r"lift.eps\[5\]"),
+    ({"fusion_ioa": 1.5}, "fusion_ioa"), ({"alpha_upper": 0.5}, "alpha_upper"), ({"erosion_kernel": 0}, "erosion"),
+])
+def test_config_rejects_bad_values(kw, match):
+    with pytest.raises(ConfigError, match=match):
+        LiftConfig(**kw)
+
+
+def test_default_priors_and_json_round_trip(tmp_path):
+    d = ClassPriors.default()
+    np.testing.assert_allclose(d.size[1], CLASSES[1].size)
+    assert d.volume[3] == pytest.approx(1.43 * 0.65 * 0.21)
+    path = tmp_path / "p.json"
+    d.save(path)
+    back = ClassPriors.load(path)
+    np.testing.assert_array_equal(back.size, d.size)
+    assert back.heading_axis == d.heading_axis
+    # missing classes keep defaults; broken files raise naming the file
+    path.write_text(json.dumps({"format": "mtmc3d-priors/1", "classes": {"Forklift": {
+        "size": [1, 2, 3], "volume": 6.0, "yaw_offset": 1.2, "heading_axis": "y"}}}))
+    p = ClassPriors.load(path)
+    assert p.size[1].tolist() == [1, 2, 3] and p.heading_axis[1] == "y" and p.size[0].tolist() == d.size[0].tolist()
+    for bad in ("{", json.dumps({"format": "x"}), json.dumps({"format": "mtmc3d-priors/1", "classes": {"Cat": {}}}),
+                json.dumps({"format": "mtmc3d-priors/1", "classes": {"Person": {"size": [1, 2]}}}),
+                json.dumps({"format": "mtmc3d-priors/1", "classes": {"Person": {"size": [1, 2, -3], "volume": 1}}})):
+        path.write_text(bad)
+        with pytest.raises(SceneFormatError, match="p.json"):
+            ClassPriors.load(path)
+
+
+def _gt_frames(n_frames: int = 60) -> list[tuple[int, Boxes3D]]:
+    """A forklift (offset -pi/2: heading along local Y) driving a circle, a person (offset 0) walking along
+    +y, a transporter standing still (no heading samples)."""
+    frames = []
+    for f in range(n_frames):
+        a = 0.02 * f
+        fx, fy = 5 * np.cos(a), 5 * np.sin(a)
+        heading_f = a + np.pi / 2
+        frames.append((f, Boxes3D(
+            centre=[[fx, fy, 1.3], [0.0, 0.04 * f, 0.9], [3.0, 3.0, 0.1]],
+            size=[[1.2, 2.0, 2.6], [0.6 + 0.002 * f, 0.5, 1.8], [1.4, 0.7, 0.2]],
+            yaw=[wrap_angle(heading_f - np.pi / 2 + np.pi * (f % 2)), np.pi / 2, 0.3],  # forklift yaw +-pi noise
+            class_id=[1, 0, 3], track_id=[10, 11, 12])))
+    return frames
+
+
+def test_learn_priors_from_frames():
+    p = learn_priors_from_frames(_gt_frames())
+    assert p.samples[1] == 60 and p.samples[2] == 0
+    np.testing.assert_allclose(p.size[1], [1.2, 2.0, 2.6])
+    assert p.size[0, 0] == pytest.approx(0.6 + 0.002 * 29.5)
+    assert p.volume[3] == pytest.approx(1.4 * 0.7 * 0.2)
+    assert abs(wrap_angle(2 * (p.yaw_offset[1] + np.pi / 2))) < 0.05  # -pi/2 modulo pi
+    assert p.heading_axis[1] == "y" and p.heading_axis[0] == "x"
+    assert abs(p.yaw_offset[0]) < 1e-9
+    assert p.heading_samples[3] == 0 and p.yaw_offset[3] == 0.0  # never moved: default
+    np.testing.assert_allclose(p.size[2], CLASSES[2].size)  # absent class: default
+    empty = learn_priors_from_frames([])
+    np.testing.assert_array_equal(empty.size, ClassPriors.default().size)
+
+
+def test_learn_priors_from_files_and_cli(tmp_path, capsys):
+    from mtmc3d.io.ground_truth import GTFrame, write_ground_truth
+
+    gt = tmp_path / "scene" / "ground_truth.json"
+    gt.parent.mkdir()
+    write_ground_truth(gt, ((f, GTFrame(b)) for f, b in _gt_frames()))
+    p = learn_priors([gt])
+    ref = learn_priors_from_frames(_gt_frames())
+    np.testing.assert_allclose(p.size, ref.size, atol=1e-3)
+    np.testing.assert_allclose(p.yaw_offset, ref.yaw_offset, atol=1e-3)
+    # the same file twice: ids kept apart, so the sample counts double and the means stay
+    p2 = learn_priors([gt, gt])
+    assert p2.samples[1] == 120 and p2.heading_samples[1] == 2 * p.heading_samples[1]
+    out = tmp_path / "priors.json"
+    assert main(["priors", str(gt.parent), "-o", str(out)]) == 0
+    assert "Forklift" in capsys.readouterr().out
+    np.testing.assert_allclose(ClassPriors.load(out).size, p.size)
+    assert main(["priors", str(tmp_path / "missing.json"), "-o", str(out)]) == 2
