@@ -87,10 +87,12 @@ def test_reupdate_gap_one_equals_plain_step():
     b0 = np.array([[0.0, 0.0, 20.0, 40.0]])
     b1 = np.array([3.0, 1.0, 23.0, 41.0])
     x, p = kf.initiate(kf.xyxy_to_z(b0), MODEL)
-    xr, pr = kf.reupdate(x[0], p[0], b0[0], b1, 1, MODEL)
+    xr, pr = kf.reupdate(x, p, b0, b1[None], np.array([1]), MODEL)
     xp, pp = kf.predict(x, p, MODEL)
     xu, pu = kf.update(xp, pp, kf.xyxy_to_z(b1[None]), MODEL)
-    assert np.allclose(xr, xu[0]) and np.allclose(pr, pu[0])
+    assert np.allclose(xr, xu) and np.allclose(pr, pu)
+    xe, pe = kf.reupdate(x[:0], p[:0], b0[:0], b0[:0], np.zeros(0, np.int64), MODEL)
+    assert xe.shape == (0, 7) and pe.shape == (0, 7, 7)
 
 
 def test_oru_runs_the_filter_along_the_virtual_linear_trajectory():
@@ -105,7 +107,8 @@ def test_oru_runs_the_filter_along_the_virtual_linear_trajectory():
     assert abs(x[0, 4] - 3.0) < 0.1
     gap = 21
     new = np.array([box[0] + 6.0, 2.0, box[2] + 6.0 + 10.0, 44.0])
-    xo, po = kf.reupdate(x[0], p[0], box, new, gap, MODEL)
+    xo, po = kf.reupdate(x, p, box[None], new[None], np.array([gap]), MODEL)
+    xo, po = xo[0], po[0]
     # by hand: the virtual boxes
     c0, c1 = (box[:2] + box[2:]) / 2, (new[:2] + new[2:]) / 2
     s0, s1 = box[2:] - box[:2], new[2:] - new[:2]
@@ -129,3 +132,18 @@ def test_affine_identity_and_translation(n):
     assert np.allclose(xi, x) and np.allclose(pi, p)
     xt, _ = kf.affine_correct(x, p, np.eye(2), np.array([5.0, -2.0]))
     assert np.allclose(xt[:, :2], x[:, :2] + [5.0, -2.0]) and np.allclose(xt[:, 2:], x[:, 2:])
+
+
+def test_batched_reupdate_equals_one_by_one():
+    rng = np.random.default_rng(5)
+    n = 4
+    b0 = np.column_stack([rng.uniform(0, 50, (n, 2)), np.zeros((n, 2))])
+    b0[:, 2:] = b0[:, :2] + rng.uniform(10, 40, (n, 2))
+    b1 = b0 + rng.normal(0, 5, (n, 4))
+    b1[:, 2:] = np.maximum(b1[:, 2:], b1[:, :2] + 5)
+    x, p = kf.initiate(kf.xyxy_to_z(b0), MODEL)
+    gaps = np.array([2, 7, 1, 4])
+    xb, pb = kf.reupdate(x, p, b0, b1, gaps, MODEL)
+    for i in range(n):
+        xi, pi = kf.reupdate(x[i:i + 1], p[i:i + 1], b0[i:i + 1], b1[i:i + 1], gaps[i:i + 1], MODEL)
+        assert np.allclose(xb[i], xi[0]) and np.allclose(pb[i], pi[0])

@@ -26,6 +26,7 @@ import numpy as np
 import numpy.typing as npt
 
 FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
 
 DIM_X = 7
 DIM_Z = 4
@@ -57,6 +58,8 @@ def _transition() -> FloatArray:
 
 F = _transition()
 F.setflags(write=False)
+_IDX4 = np.arange(DIM_Z)
+_IDX7 = np.arange(DIM_X)
 
 
 def xyxy_to_z(xyxy: FloatArray) -> FloatArray:
@@ -97,54 +100,56 @@ def predict(x: FloatArray, p: FloatArray, model: BoxKalmanModel) -> tuple[FloatA
     fp[:, 0:3, :] += p[:, 4:7, :]
     fpf = fp.copy()
     fpf[:, :, 0:3] += fp[:, :, 4:7]
-    idx = np.arange(DIM_X)
-    fpf[:, idx, idx] += model.q
+    fpf[:, _IDX7, _IDX7] += model.q
     return x, fpf
 
 
 def update(x: FloatArray, p: FloatArray, z: FloatArray, model: BoxKalmanModel) -> tuple[FloatArray, FloatArray]:
-    """Kalman update of M tracks with (M, 4) measurements (Joseph form, as filterpy)."""
+    """Kalman update of M tracks with (M, 4) measurements.
+
+    Uses ``P' = P - K H P`` (equal to filterpy's Joseph form for the optimal gain; symmetrised)."""
     if x.shape[0] == 0:
         return x.copy(), p.copy()
     y = z - x[:, :4]
-    pht = p[:, :, :4]                                   # P H^T          (M, 7, 4)
-    s = p[:, :4, :4].copy()
-    idx = np.arange(DIM_Z)
-    s[:, idx, idx] += model.r                           # S = H P H^T + R (M, 4, 4)
-    k = pht @ np.linalg.inv(s)                          # K               (M, 7, 4)
-    x_new = x + np.einsum("mij,mj->mi", k, y)
-    ikh = np.broadcast_to(np.eye(DIM_X), p.shape).copy()
-    ikh[:, :, :4] -= k                                  # I - K H
-    p_new = ikh @ p @ np.swapaxes(ikh, 1, 2) + (k * model.r) @ np.swapaxes(k, 1, 2)
+    hp = p[:, :4, :]                                    # H P             (M, 4, 7)
+    s = hp[:, :, :4].copy()
+    s[:, _IDX4, _IDX4] += model.r                       # S = H P H^T + R (M, 4, 4)
+    k = np.swapaxes(np.linalg.solve(s, hp), 1, 2)       # K = P H^T S^-1  (M, 7, 4), S symmetric
+    x_new = x + (k @ y[:, :, None])[:, :, 0]
+    p_new = p - k @ hp
+    p_new = 0.5 * (p_new + np.swapaxes(p_new, 1, 2))
     return x_new, p_new
 
 
-def reupdate(x_saved: FloatArray, p_saved: FloatArray, box_from: FloatArray, box_to: FloatArray, gap: int,
-             model: BoxKalmanModel) -> tuple[FloatArray, FloatArray]:
-    """ORU for one track: re-run ``gap`` predict + update steps along a virtual trajectory.
+def reupdate(x_saved: FloatArray, p_saved: FloatArray, box_from: FloatArray, box_to: FloatArray,
+             gap: IntArray, model: BoxKalmanModel) -> tuple[FloatArray, FloatArray]:
+    """ORU for M tracks: re-run ``gap[i]`` predict + update steps along each virtual trajectory.
 
     Args:
-        x_saved, p_saved: (7,), (7, 7) posterior saved right after the last real observation.
-        box_from: (4,) xyxy of that observation; box_to: (4,) xyxy of the new observation.
-        gap: frames between the two observations (>= 1; 1 is an ordinary predict + update).
+        x_saved, p_saved: (M, 7), (M, 7, 7) posteriors saved right after each track's last real observation.
+        box_from: (M, 4) xyxy of those observations; box_to: (M, 4) xyxy of the new observations.
+        gap: (M,) frames between the two observations (>= 1; 1 is an ordinary predict + update).
     Returns:
-        The posterior ``(x (7,), P (7, 7))`` after the new observation.
+        The posteriors ``(x (M, 7), P (M, 7, 7))`` after the new observations. Batched per step over the
+        tracks whose gap is not yet exhausted: max(gap) steps in all.
     """
-    c1 = 0.5 * (box_from[:2] + box_from[2:])
-    c2 = 0.5 * (box_to[:2] + box_to[2:])
-    wh1 = box_from[2:] - box_from[:2]
-    wh2 = box_to[2:] - box_to[:2]
-    frac = (np.arange(1, gap + 1, dtype=np.float64) / gap)[:, None]
-    c = c1 + frac * (c2 - c1)
-    wh = wh1 + frac * (wh2 - wh1)
-    virtual = np.concatenate([c - 0.5 * wh, c + 0.5 * wh], axis=1)
-    virtual[-1] = box_to
-    zs = xyxy_to_z(virtual)
-    x, p = x_saved[None].copy(), p_saved[None].copy()
-    for i in range(gap):
-        x, p = predict(x, p, model)
-        x, p = update(x, p, zs[i:i + 1], model)
-    return x[0], p[0]
+    gap = np.asarray(gap, dtype=np.int64)
+    c1 = 0.5 * (box_from[:, :2] + box_from[:, 2:])
+    c2 = 0.5 * (box_to[:, :2] + box_to[:, 2:])
+    wh1 = box_from[:, 2:] - box_from[:, :2]
+    wh2 = box_to[:, 2:] - box_to[:, :2]
+    x, p = x_saved.copy(), p_saved.copy()
+    for i in range(1, int(gap.max(initial=0)) + 1):
+        act = np.flatnonzero(gap >= i)
+        frac = (i / gap[act])[:, None]
+        c = c1[act] + frac * (c2[act] - c1[act])
+        wh = wh1[act] + frac * (wh2[act] - wh1[act])
+        virtual = np.concatenate([c - 0.5 * wh, c + 0.5 * wh], axis=1)
+        last = gap[act] == i
+        virtual[last] = box_to[act[last]]
+        xa, pa = predict(x[act], p[act], model)
+        x[act], p[act] = update(xa, pa, xyxy_to_z(virtual), model)
+    return x, p
 
 
 def affine_correct(x: FloatArray, p: FloatArray, m: FloatArray, t: FloatArray) -> tuple[FloatArray, FloatArray]:

@@ -249,9 +249,9 @@ class OCSortTracker:
         if normal.any():
             tn = mt[normal]
             t["x"][tn], t["P"][tn] = kf.update(t["x"][tn], t["P"][tn], kf.xyxy_to_z(z_box[normal]), self._model)
-        for i in np.flatnonzero(oru):
-            ti = mt[i]
-            t["x"][ti], t["P"][ti] = kf.reupdate(t["xs"][ti], t["Ps"][ti], t["obs"][ti], z_box[i], int(gap[i]),
+        if oru.any():
+            to = mt[oru]
+            t["x"][to], t["P"][to] = kf.reupdate(t["xs"][to], t["Ps"][to], t["obs"][to], z_box[oru], gap[oru],
                                                  self._model)
         seen = t["has_obs"][mt]
         if seen.any():
@@ -328,13 +328,17 @@ class OCSortTracker:
             det_of_track[bt] = bd
         if f.ocr:
             ut = np.flatnonzero(det_of_track < 0)
-            ud = np.setdiff1d(hi, det_of_track[det_of_track >= 0], assume_unique=True)
+            taken = np.zeros(len(dets), bool)
+            taken[det_of_track[det_of_track >= 0]] = True
+            ud = hi[~taken[hi]]
             ot, od = self._second_stage(self._t["obs"][ut], ut, dets, ud, self._t["has_obs"][ut])
             det_of_track[ot] = od
         matched = np.flatnonzero(det_of_track >= 0)
         self._update_matched(matched, det_of_track[matched], dets, prev, emb)
 
-        spawn = np.setdiff1d(hi, det_of_track[matched], assume_unique=True)
+        taken = np.zeros(len(dets), bool)
+        taken[det_of_track[matched]] = True
+        spawn = hi[~taken[hi]]
         self._spawn(spawn, dets, emb)
         det_of_track = np.concatenate([det_of_track, spawn])
         out = self._output(det_of_track, dets)
