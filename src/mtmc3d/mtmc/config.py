@@ -1,0 +1,130 @@
+"""Configuration of the 2D multi-camera tracking stage (config section ``mtmc``).
+
+The paper (section "Enhanced 2D Multi-Camera Tracking") fixes the structure -- per-class agglomerative
+clustering under maximum-distance and same-camera constraints, then MOT-ID-consistency temporal association
+with Tentative / Confirmed / Lost tracks -- but not the numbers. The defaults below are our choices for
+ReID embeddings whose cosine distance between views of one object is mostly below ~0.3 and ground points
+accurate to ~0.5 m; each docstring says what raising the value trades off. Distances are in metres on the
+ground plane (world frame), appearance distances are cosine distances ``1 - cos`` in [0, 2], times in frames
+unless a name says seconds.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from mtmc3d.configbase import param, validate
+
+
+@dataclass(frozen=True, kw_only=True)
+class MTMCConfig:
+    """Settings of :class:`mtmc3d.mtmc.MultiCameraTracker` (section ``mtmc``)."""
+
+    # ------------------------------------------------------------------------------------------ switches
+    temporal: str = param("consistency+split",
+                          "temporal association: 'hungarian' = the baseline after Nota's AIC24 online tracker "
+                          "(Hungarian on combined appearance + ground distance), 'consistency' = MOT ID "
+                          "consistency matching, 'consistency+split' = plus track splitting (paper, Table 1)",
+                          choices=("hungarian", "consistency", "consistency+split"))
+
+    # ------------------------------------------------------------------------------------------ foot point
+    ankle_indices: tuple = param((10, 11), "keypoint indices of the two ankles (CrowdPose 14-point layout: "
+                                 "10 = left ankle, 11 = right ankle)")
+    ankle_min_confidence: float = param(0.5, "an ankle keypoint is used for the foot point of a pedestrian "
+                                        "class only when its confidence is at least this; raising it falls back "
+                                        "to the box bottom-centre more often", lo=0.0, hi=1.0)
+    ankle_min_count: int = param(1, "confident ankles needed to use them (their mean) as the foot point; 2 "
+                                 "demands both legs visible", lo=1, hi=2)
+    ankle_box_margin: float = param(0.1, "a confident ankle must lie inside its box grown by this fraction of "
+                                    "the box size on every side (rejects keypoints of a neighbour)", lo=0.0, hi=1.0)
+
+    # ------------------------------------------------------------------------------------------ spatial
+    linkage: str = param("complete", "agglomerative linkage: 'complete' (cluster diameter <= cut), 'average' or "
+                         "'single' (chaining); the cannot-link constraints are exact for all three",
+                         choices=("complete", "average", "single"))
+    pedestrian_metric: str = param("cosine", "distance used to cluster pedestrian classes: 'cosine' ReID "
+                                   "distance (paper) or 'ground' distance; pedestrian pairs without embeddings "
+                                   "always use the ground distance rescaled by appearance_cut / ground_cut",
+                                   choices=("cosine", "ground"))
+    appearance_cut: float = param(0.3, "clustering cut on the cosine distance (pedestrian classes): higher "
+                                  "merges views with poorer ReID agreement but also different people",
+                                  lo=0.0, hi=2.0, lo_open=True)
+    max_appearance_distance: float = param(0.5, "constraint: two detections whose embeddings differ by more than "
+                                           "this cosine distance are never clustered (all classes, when both "
+                                           "have embeddings)", lo=0.0, hi=2.0, lo_open=True)
+    ground_cut: tuple = param((1.0, 2.0, 1.0, 1.5, 1.0, 1.0), "per class, clustering cut on the ground distance "
+                              "(m) for classes clustered by location; larger tolerates worse foot points (big "
+                              "vehicles) but merges neighbours", lo=0.0, lo_open=True, per_class=True)
+    max_ground_distance: tuple = param((1.5, 3.0, 1.5, 2.0, 1.5, 1.5), "per class, constraint: detections whose "
+                                       "ground points are farther apart than this (m) are never clustered",
+                                       lo=0.0, lo_open=True, per_class=True)
+
+    # ------------------------------------------------------------------------------------------ track states
+    confirm_hits: int = param(5, "consecutive matches a tentative track needs to be confirmed (and output); "
+                              "higher suppresses more false clusters but delays new objects", lo=1, hi=1000)
+    max_lost_frames: int = param(9000, "a lost track is deleted after this many frames without a match "
+                                 "(bounds memory; longer allows later re-identification)", lo=0)
+    max_lost_tracks: int = param(1000, "at most this many lost tracks are kept (the longest-lost are dropped "
+                                 "first)", lo=0)
+    appearance_momentum: float = param(0.9, "EMA weight of a track's old embedding when a new cluster "
+                                       "embedding arrives; higher is steadier, slower to adapt", lo=0.0, hi=1.0)
+    gallery_size: int = param(30, "recent cluster embeddings kept per track for re-identifying lost tracks "
+                              "(min distance over the gallery)", lo=1, hi=1000)
+    gallery_interval: int = param(10, "add a cluster embedding to the gallery every this many matches "
+                                  "(spreads the gallery over time)", lo=1)
+
+    # ------------------------------------------------------------------------------------------ consistency
+    consistency_max_distance: float = param(3.0, "stage 1 / 3: a cluster whose centroid is farther than this "
+                                            "(m) from the track's last position cannot take its id even with "
+                                            "local-id overlap (guards against far single-camera id switches)",
+                                            lo=0.0, lo_open=True)
+    split_margin: float = param(0.0, "track splitting: an unexpected element takes over from the competing old "
+                                "local id of its camera when its cosine similarity to the expected elements "
+                                "exceeds the old one's by more than this; higher keeps old mappings more",
+                                lo=-2.0, hi=2.0)
+
+    # ------------------------------------------------------------------------------------------ lost tracks
+    lost_max_appearance_distance: float = param(0.3, "stage 2: highest cosine distance (cluster to the track's "
+                                                "gallery) at which a lost track can be re-matched",
+                                                lo=0.0, hi=2.0, lo_open=True)
+    lost_radius_base: float = param(1.0, "stage 2: admissible radius (m) around a lost track's last position "
+                                    "right after it was lost", lo=0.0, lo_open=True)
+    lost_radius_growth: float = param(1.0, "stage 2: growth of that radius in m per second lost (about a "
+                                      "walking speed)", lo=0.0)
+    lost_radius_max: float = param(10.0, "stage 2: the radius never exceeds this (m)", lo=0.0, lo_open=True)
+    reactivate_hits_base: int = param(1, "consecutive stage-2 matches a lost track needs to be re-activated "
+                                      "right after it was lost", lo=1)
+    reactivate_hits_growth: float = param(1.0, "extra consecutive matches needed per second lost; higher "
+                                          "demands more evidence for long-lost tracks", lo=0.0)
+    reactivate_hits_max: int = param(10, "the required consecutive matches never exceed this", lo=1)
+
+    # ------------------------------------------------------------------------------------------ hungarian baseline
+    hungarian_appearance_weight: float = param(0.5, "baseline: weight of the cosine distance in the combined "
+                                               "cost (the rest is the ground distance / hungarian_distance_scale, "
+                                               "clipped to 1); without embeddings the ground term alone is used",
+                                               lo=0.0, hi=1.0)
+    hungarian_distance_scale: float = param(1.0, "baseline: ground distance (m) that counts as cost 1",
+                                            lo=0.0, lo_open=True)
+    hungarian_max_distance: float = param(1.0, "baseline: confirmed track and cluster farther apart than this "
+                                          "(m) cannot match (Nota: 1 m)", lo=0.0, lo_open=True)
+    hungarian_tentative_max_distance: float = param(1.5, "baseline: the same gate for tentative tracks (Nota: "
+                                                    "1.5 m)", lo=0.0, lo_open=True)
+    hungarian_max_cost: float = param(0.8, "baseline: highest combined cost of an accepted match",
+                                      lo=0.0, lo_open=True)
+
+    def __post_init__(self) -> None:
+        validate(self, "mtmc")
+        from mtmc3d.errors import ConfigError
+
+        idx = self.ankle_indices
+        if not (isinstance(idx, tuple) and len(idx) == 2 and all(isinstance(i, int) and i >= 0 for i in idx)):
+            raise ConfigError(f"config mtmc.ankle_indices: expected two non-negative keypoint indices, got {idx!r}")
+        for i, (cut, hard) in enumerate(zip(self.ground_cut, self.max_ground_distance, strict=True)):
+            if cut > hard:
+                raise ConfigError(f"config mtmc.ground_cut[{i}]: {cut} exceeds mtmc.max_ground_distance[{i}] = "
+                                  f"{hard} (the constraint would be tighter than the cut)")
+
+    @property
+    def split(self) -> bool:
+        """Whether track splitting is on."""
+        return self.temporal == "consistency+split"

@@ -1,0 +1,86 @@
+"""Baseline temporal association after Nota's AIC24 online multi-camera tracker (the paper's Table 1 baseline).
+
+Clusters are matched to tracks by the Hungarian algorithm on a combined cost
+
+    cost = w * cos_dist(track EMA embedding, cluster embedding) + (1 - w) * min(d / s, 1)
+
+with ``w = hungarian_appearance_weight``, ``s = hungarian_distance_scale`` and d the ground distance between
+the track's last position and the cluster centroid; pairs with ``d`` above ``hungarian_max_distance``
+(confirmed tracks) or ``hungarian_tentative_max_distance`` (tentative tracks) are inadmissible and a match
+needs ``cost <= hungarian_max_cost``. Without embeddings on either side the ground term alone is used
+(explicit fall-back). Nota normalises each term by its min and max within the frame; we use the fixed scale
+``s`` so that a cost means the same thing in every frame.
+
+The track states are the same as in :mod:`mtmc3d.mtmc.temporal` -- confirmed, then lost (the same stage 2:
+appearance within a growing radius, growing number of consecutive matches to re-activate), then tentative
+(confirmed after ``confirm_hits`` consecutive matches, removed otherwise), then spawning -- so that the
+comparison of Table 1 isolates the matching of confirmed and tentative tracks. Local ids are ignored.
+
+Cost: O(T x K x D) for the cost matrix plus the Hungarian on T x K; about the same as the consistency stage.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import numpy.typing as npt
+from scipy.optimize import linear_sum_assignment
+
+from mtmc3d.mtmc.config import MTMCConfig
+from mtmc3d.mtmc.observations import Observations
+from mtmc3d.mtmc.spatial import Clusters
+from mtmc3d.mtmc.temporal import StagedAssociator, pool_clusters
+from mtmc3d.mtmc.tracks import Track
+
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
+
+_INADMISSIBLE = 1e6
+
+
+def combined_cost(tracks: list[Track], clusters: Clusters, config: MTMCConfig, max_distance: float) -> FloatArray:
+    """(T, K) baseline cost of tracks (rows) against clusters (columns); inadmissible pairs are 1e6."""
+    if not tracks or len(clusters) == 0:
+        return np.zeros((len(tracks), len(clusters)))
+    txy = np.stack([t.xy for t in tracks])
+    dist = np.linalg.norm(txy[:, None, :] - clusters.centroid[None, :, :], axis=2)
+    ground = np.minimum(dist / config.hungarian_distance_scale, 1.0)
+    cost = ground.copy()
+    w = config.hungarian_appearance_weight
+    if clusters.embedding is not None:
+        ce = clusters.embedding.astype(np.float64)
+        for i, t in enumerate(tracks):
+            if t.embedding is None:
+                continue
+            app = np.clip(1.0 - ce @ t.embedding.astype(np.float64), 0.0, 2.0)
+            cost[i] = np.where(clusters.has_embedding, w * app + (1.0 - w) * ground[i], ground[i])
+    bad = (dist > max_distance) | (cost > config.hungarian_max_cost)
+    return np.where(bad, _INADMISSIBLE, cost)
+
+
+def hungarian_match(tracks: list[Track], obs: Observations, groups: list[IntArray], config: MTMCConfig,
+                    max_distance: float) -> tuple[list[tuple[Track, IntArray]], list[IntArray], list[int]]:
+    """Returns ``(matches, leftover groups, unmatched track indices)``."""
+    if not tracks or not groups:
+        return [], list(groups), list(range(len(tracks)))
+    cost = combined_cost(tracks, pool_clusters(obs, groups), config, max_distance)
+    rows, cols = linear_sum_assignment(cost)
+    matches = []
+    used_r: set[int] = set()
+    used_c: set[int] = set()
+    for r, c in zip(rows.tolist(), cols.tolist(), strict=True):
+        if cost[r, c] >= _INADMISSIBLE:
+            continue
+        matches.append((tracks[r], groups[c]))
+        used_r.add(r)
+        used_c.add(c)
+    left = [g for j, g in enumerate(groups) if j not in used_c]
+    return matches, left, [i for i in range(len(tracks)) if i not in used_r]
+
+
+class HungarianAssociator(StagedAssociator):
+    """The baseline temporal association (``mtmc.temporal = "hungarian"``)."""
+
+    def match(self, tracks: list[Track], obs: Observations, groups: list[IntArray], tentative: bool
+              ) -> tuple[list[tuple[Track, IntArray]], list[IntArray], list[int]]:
+        gate = self.config.hungarian_tentative_max_distance if tentative else self.config.hungarian_max_distance
+        return hungarian_match(tracks, obs, groups, self.config, gate)

@@ -1,0 +1,270 @@
+"""MOT-ID-consistency temporal association (paper, "MOT ID Consistency Temporal Association").
+
+Each frame, the clusters of the spatial stage are matched to multi-camera tracks in stages:
+
+1. **Confirmed tracks, MOT ID consistency.** The overlap ``|G_j ∩ M_i^{t-1}|`` between each cluster's
+   (camera, local id) keys and each track's keys of the previous frame is resolved optimally (Hungarian,
+   maximum total overlap; ties broken by ground distance; a cluster farther than
+   ``consistency_max_distance`` from the track is inadmissible). The matched cluster's "expected" elements
+   (in both sets) take the track's id. "Unexpected" elements (in the cluster, not in the track):
+
+   * ``temporal = "consistency"``: they take the id too (a camera that starts seeing the object joins it);
+   * ``temporal = "consistency+split"`` (**track splitting**): an unexpected element of camera c whose track
+     held another local id o of camera c at t-1, and o is observed at t (in another cluster), competes
+     with o: if ``cos(u, E) > cos(o, E) + split_margin`` (E = mean embedding of the expected elements) the
+     track splits -- u takes the id from t on and o is dropped from the track -- otherwise u is sent, with
+     the other rejected elements of its cluster, to the later stages. Without a competitor, or without the
+     embeddings to compare (explicit fall-back), u is accepted as in "consistency".
+
+   Unmatched confirmed tracks become Lost at once.
+2. **Lost tracks** (lost before this frame): Hungarian on the cosine distance between cluster embedding and
+   the track's gallery (<= ``lost_max_appearance_distance``), admissible only within a radius of the last
+   position that grows with the time since the last match; a lost track needs a number of consecutive
+   matches that grows with its lost duration before it is re-activated (and output again). Without
+   embeddings on either side the cost is the ground distance over the radius, scaled to the same units.
+3. **Tentative tracks**: the same MOT-ID-consistency matching (and splitting); confirmed after
+   ``confirm_hits`` consecutive matches, removed when unmatched.
+4. Remaining clusters spawn tentative tracks; lost tracks expire.
+
+Cost: stage 1 and 3 are O(K + T + nnz) to build the overlap matrix plus a Hungarian on T x K (T tracks,
+K clusters), stage 2 O(L x K x G x D). Measured with the spatial stage: see benchmarks/bench_mtmc.py and
+docs/benchmarks/mtmc.md (about 1 ms per frame for 8 cameras x 20 objects).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import numpy.typing as npt
+from scipy.optimize import linear_sum_assignment
+
+from mtmc3d.mtmc.config import MTMCConfig
+from mtmc3d.mtmc.observations import KEY_STRIDE, Observations
+from mtmc3d.mtmc.spatial import Clusters, summarise
+from mtmc3d.mtmc.tracks import Track, TrackBook, TrackState
+
+IntArray = npt.NDArray[np.int64]
+FloatArray = npt.NDArray[np.float64]
+
+_INADMISSIBLE = 1e6
+
+
+def pool_clusters(obs: Observations, groups: list[IntArray]) -> Clusters:
+    """Cluster summaries of a list of observation-index groups (label k = ``groups[k]``)."""
+    label = np.full(len(obs), -1, dtype=np.int64)
+    for k, g in enumerate(groups):
+        label[g] = k
+    used = label >= 0
+    sub = summarise(obs.select(np.flatnonzero(used)), label[used], len(groups))
+    return sub
+
+
+def overlap_matrix(tracks: list[Track], obs: Observations, label: IntArray, k: int) -> FloatArray:
+    """(T, K) number of each track's previous keys found among each cluster's current keys.
+
+    ``label`` (N,) is the cluster (``0..k-1``) of each observation, -1 for observations not in play.
+    """
+    out = np.zeros((len(tracks), k))
+    if not tracks or k == 0 or len(obs) == 0:
+        return out
+    okeys = obs.key
+    order = np.argsort(okeys, kind="stable")
+    skeys = okeys[order]
+    tk = np.concatenate([t.keys for t in tracks])
+    ti = np.repeat(np.arange(len(tracks)), [t.keys.shape[0] for t in tracks])
+    pos = np.searchsorted(skeys, tk)
+    pos = np.minimum(pos, skeys.shape[0] - 1)
+    hit = skeys[pos] == tk
+    oi = order[pos[hit]]
+    lab = label[oi]
+    ok = lab >= 0
+    np.add.at(out, (ti[hit][ok], lab[ok]), 1.0)
+    return out
+
+
+def consistency_match(tracks: list[Track], obs: Observations, groups: list[IntArray], config: MTMCConfig,
+                      split: bool) -> tuple[list[tuple[Track, IntArray]], list[IntArray], list[int]]:
+    """MOT-ID-consistency matching of tracks to clusters (stage 1 and 3).
+
+    Args:
+        tracks: candidate tracks (rows).
+        obs: the frame's observations.
+        groups: clusters as observation-index arrays (columns).
+        config: thresholds.
+        split: apply track splitting to unexpected elements.
+
+    Returns:
+        ``(matches, leftover, unmatched_tracks)``: per matched track the observations it takes, the groups
+        left for later stages (unmatched clusters and elements rejected by splitting), and the indices of
+        unmatched tracks.
+    """
+    k = len(groups)
+    if not tracks or k == 0:
+        return [], list(groups), list(range(len(tracks)))
+    label = np.full(len(obs), -1, dtype=np.int64)
+    for j, g in enumerate(groups):
+        label[g] = j
+    ov = overlap_matrix(tracks, obs, label, k)
+    cen = np.stack([obs.xy[g].mean(axis=0) for g in groups])
+    txy = np.stack([t.xy for t in tracks])
+    dist = np.linalg.norm(txy[:, None, :] - cen[None, :, :], axis=2)
+    ov[dist > config.consistency_max_distance] = 0.0
+    tie = np.minimum(dist / config.consistency_max_distance, 1.0) / (min(len(tracks), k) + 1)
+    cost = np.where(ov > 0, -ov + tie, 0.0)
+    rows, cols = linear_sum_assignment(cost)
+    present = {int(q): i for i, q in enumerate(obs.key)}
+    matches: list[tuple[Track, IntArray]] = []
+    leftover: list[IntArray] = []
+    matched_rows: set[int] = set()
+    matched_cols: set[int] = set()
+    for r, c in zip(rows.tolist(), cols.tolist(), strict=True):
+        if ov[r, c] <= 0:
+            continue
+        matched_rows.add(r)
+        matched_cols.add(c)
+        take, rejected = _expected_and_accepted(tracks[r], groups[c], obs, present, config, split)
+        matches.append((tracks[r], take))
+        if rejected.size:
+            leftover.append(rejected)
+    leftover.extend(groups[j] for j in range(k) if j not in matched_cols)
+    unmatched = [i for i in range(len(tracks)) if i not in matched_rows]
+    return matches, leftover, unmatched
+
+
+def _expected_and_accepted(track: Track, members: IntArray, obs: Observations, present: dict[int, int],
+                           config: MTMCConfig, split: bool) -> tuple[IntArray, IntArray]:
+    """Split a matched cluster into the observations the track takes and those sent to later stages."""
+    keys = obs.key[members]
+    expected = np.isin(keys, track.keys)
+    if not split or np.all(expected):
+        return members, members[:0]
+    accept = expected.copy()
+    emb = obs.embedding
+    e_mean = None
+    if emb is not None:
+        eh = members[expected & obs.has_embedding[members]]
+        if eh.size:
+            v = emb[eh].astype(np.float64).sum(axis=0)
+            nv = np.linalg.norm(v)
+            e_mean = v / nv if nv > 0 else None
+    track_cams = track.keys // KEY_STRIDE
+    for i in np.flatnonzero(~expected):
+        u = int(members[i])
+        cam = int(obs.camera[u])
+        rivals = [present[int(q)] for q in track.keys[track_cams == cam] if int(q) in present]
+        if not rivals:
+            accept[i] = True  # no competing old local id observed now: a camera joins
+            continue
+        o = rivals[0]
+        if e_mean is None or not (obs.has_embedding[u] and obs.has_embedding[o]):
+            accept[i] = True  # cannot compare appearance: behave as "consistency"
+            continue
+        s_u = float(emb[u].astype(np.float64) @ e_mean)
+        s_o = float(emb[o].astype(np.float64) @ e_mean)
+        accept[i] = s_u > s_o + config.split_margin
+    return members[accept], members[~accept]
+
+
+def match_lost(book: TrackBook, tracks: list[Track], obs: Observations, groups: list[IntArray], frame: int,
+               config: MTMCConfig) -> tuple[list[tuple[Track, IntArray]], list[IntArray]]:
+    """Stage 2: Hungarian of lost tracks to clusters on appearance within the growing radius.
+
+    Returns ``(matches, leftover groups)``.
+    """
+    if not tracks or not groups:
+        return [], list(groups)
+    cl = pool_clusters(obs, groups)
+    radius = np.array([book.lost_radius(t, frame) for t in tracks])
+    txy = np.stack([t.xy for t in tracks])
+    dist = np.linalg.norm(txy[:, None, :] - cl.centroid[None, :, :], axis=2)
+    gmax = config.lost_max_appearance_distance
+    cost = gmax * dist / radius[:, None]  # ground fall-back in appearance units
+    if cl.embedding is not None:
+        for i, t in enumerate(tracks):
+            if t.embedding is None:
+                continue
+            app = t.gallery_distance(cl.embedding)
+            cost[i] = np.where(cl.has_embedding, app, cost[i])
+    bad = (dist > radius[:, None]) | (cost > gmax)
+    cost = np.where(bad, _INADMISSIBLE, cost)
+    rows, cols = linear_sum_assignment(cost)
+    matches = []
+    used: set[int] = set()
+    for r, c in zip(rows.tolist(), cols.tolist(), strict=True):
+        if cost[r, c] >= _INADMISSIBLE:
+            continue
+        matches.append((tracks[r], groups[c]))
+        used.add(c)
+    return matches, [g for j, g in enumerate(groups) if j not in used]
+
+
+def apply_lost_matches(book: TrackBook, matches: list[tuple[Track, IntArray]], obs: Observations,
+                       frame: int) -> None:
+    """Update lost tracks matched in stage 2 and re-activate those with enough consecutive matches."""
+    for t, m in matches:
+        consecutive = t.last_step == book.step - 1 and t.hits > 0
+        if not consecutive:
+            t.needed_hits = book.required_hits(frame - t.lost_frame)
+        book.observe(t, frame, obs, m)
+        if not consecutive:
+            t.hits = 1
+        if t.hits >= t.needed_hits:
+            book.confirm(t)
+
+
+class StagedAssociator:
+    """The stage order shared by both temporal associations: confirmed, lost, tentative, spawn, expire.
+
+    Subclasses define :meth:`match` (how confirmed and tentative tracks take clusters).
+
+    Args:
+        config: stage settings.
+        fps: frame rate (for the lost stage's per-second rates).
+    """
+
+    def __init__(self, config: MTMCConfig, fps: float = 30.0) -> None:
+        self.config = config
+        self.book = TrackBook(config, fps)
+
+    def match(self, tracks: list[Track], obs: Observations, groups: list[IntArray], tentative: bool
+              ) -> tuple[list[tuple[Track, IntArray]], list[IntArray], list[int]]:
+        """Returns ``(matches, leftover groups, unmatched track indices)``."""
+        raise NotImplementedError
+
+    def step(self, frame: int, obs: Observations, clusters: Clusters) -> list[Track]:
+        """Associate one frame; returns the tracks output at this frame (confirmed and matched now)."""
+        c = self.config
+        book = self.book
+        book.begin_frame()
+        groups = [clusters.members(k) for k in range(len(clusters))]
+        confirmed = book.with_state(TrackState.CONFIRMED)
+        lost = book.with_state(TrackState.LOST)
+        tentative = book.with_state(TrackState.TENTATIVE)
+
+        matches, pool, unmatched = self.match(confirmed, obs, groups, False)
+        for t, m in matches:
+            book.observe(t, frame, obs, m)
+        for i in unmatched:
+            book.mark_lost(confirmed[i])
+
+        lost_matches, pool = match_lost(book, lost, obs, pool, frame, c)
+        apply_lost_matches(book, lost_matches, obs, frame)
+
+        tmatches, pool, tunmatched = self.match(tentative, obs, pool, True)
+        for t, m in tmatches:
+            book.observe(t, frame, obs, m)
+            if t.hits >= c.confirm_hits:
+                book.confirm(t)
+        book.remove([tentative[i] for i in tunmatched])
+
+        for g in pool:
+            book.spawn(frame, obs, g)
+        book.expire(frame)
+        return [t for t in book.tracks if t.state == TrackState.CONFIRMED and book.matched_now(t)]
+
+
+class ConsistencyAssociator(StagedAssociator):
+    """Temporal association by MOT ID consistency (track splitting when ``config.split``)."""
+
+    def match(self, tracks: list[Track], obs: Observations, groups: list[IntArray], tentative: bool
+              ) -> tuple[list[tuple[Track, IntArray]], list[IntArray], list[int]]:
+        return consistency_match(tracks, obs, groups, self.config, self.config.split)

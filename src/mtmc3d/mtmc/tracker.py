@@ -1,0 +1,161 @@
+"""The online 2D multi-camera tracker: spatial association, then temporal association, one frame at a time.
+
+    tracker = MultiCameraTracker(MTMCConfig(), scene.cameras)
+    for frame in frames:
+        out = tracker.update(frame, {cam: sct[cam].update(dets[cam]) for cam in cams})
+        out.global_ids["Camera_01"]   # (N,) global id of each input row, -1 = not output
+        out.track_id, out.class_id, out.xy, out.score, out.members(i)
+
+Frames must be given in increasing order; "consecutive matches" count consecutive ``update`` calls, while
+radii, re-activation evidence and expiry use frame numbers and the cameras' fps, so a pipeline that
+processes every n-th frame keeps the same time scales. Only confirmed tracks matched in this frame (and
+lost tracks re-activated in it) are output; tentative tracks and lost tracks still collecting evidence are
+not.
+
+Cost per frame: gathering O(N) + spatial (:mod:`mtmc3d.mtmc.spatial`) + temporal
+(:mod:`mtmc3d.mtmc.temporal`); measured 8 cameras x 20 objects in docs/benchmarks/mtmc.md.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from mtmc3d.errors import SceneFormatError, where
+from mtmc3d.geometry.camera import Camera
+from mtmc3d.mtmc.config import MTMCConfig
+from mtmc3d.mtmc.hungarian import HungarianAssociator
+from mtmc3d.mtmc.observations import Observations, gather
+from mtmc3d.mtmc.spatial import Clusters, cluster
+from mtmc3d.mtmc.temporal import ConsistencyAssociator, StagedAssociator
+from mtmc3d.mtmc.tracks import Track
+from mtmc3d.types import Detections
+
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
+
+
+@dataclass(frozen=True, eq=False)
+class MTMCFrame:
+    """The multi-camera tracker's output for one frame.
+
+    Attributes:
+        frame: the frame index.
+        camera_ids: the tracker's cameras (index order of ``member_camera``).
+        global_ids: per camera of the input, (N_cam,) global id of each row of ``tracked[cam]``; -1 = the
+            row is not part of an output track in this frame.
+        foot_xy: per camera of the input, (N_cam, 2) ground foot point of each row (world metres, NaN where
+            the foot point is above the horizon).
+        track_id: (T,) global ids of the output tracks (unique).
+        class_id: (T,) majority class of each track.
+        xy: (T, 2) ground position (centroid of this frame's members), world metres.
+        score: (T,) mean detection score of the members.
+        member_track: (M,) index into ``0..T-1`` of each member.
+        member_camera: (M,) index into ``camera_ids`` of each member.
+        member_row: (M,) row in ``tracked[camera]`` of each member.
+    """
+
+    frame: int
+    camera_ids: tuple[str, ...]
+    global_ids: dict[str, IntArray]
+    foot_xy: dict[str, FloatArray]
+    track_id: IntArray
+    class_id: IntArray
+    xy: FloatArray
+    score: FloatArray
+    member_track: IntArray
+    member_camera: IntArray
+    member_row: IntArray
+
+    def __len__(self) -> int:
+        return int(self.track_id.shape[0])
+
+    def members(self, i: int) -> list[tuple[str, int]]:
+        """(camera id, row) of the members of output track ``i`` (0..T-1)."""
+        sel = np.flatnonzero(self.member_track == i)
+        return [(self.camera_ids[int(self.member_camera[k])], int(self.member_row[k])) for k in sel]
+
+    @classmethod
+    def empty(cls, frame: int, camera_ids: Sequence[str]) -> MTMCFrame:
+        z = np.zeros(0, dtype=np.int64)
+        return cls(int(frame), tuple(camera_ids), {}, {}, z, z, np.zeros((0, 2)), np.zeros(0), z, z, z)
+
+
+def make_associator(config: MTMCConfig, fps: float) -> StagedAssociator:
+    """The temporal association selected by ``config.temporal``."""
+    if config.temporal == "hungarian":
+        return HungarianAssociator(config, fps)
+    return ConsistencyAssociator(config, fps)
+
+
+class MultiCameraTracker:
+    """Online multi-camera tracker (paper section "Enhanced 2D Multi-Camera Tracking").
+
+    Args:
+        config: stage settings (defaults when None).
+        cameras: calibrated cameras, as ``{id: Camera}`` or a sequence of cameras.
+    """
+
+    def __init__(self, config: MTMCConfig | None, cameras: Mapping[str, Camera] | Sequence[Camera]) -> None:
+        self.config = MTMCConfig() if config is None else config
+        cams = dict(cameras) if isinstance(cameras, Mapping) else {c.id: c for c in cameras}
+        if not cams:
+            raise SceneFormatError("MultiCameraTracker: no cameras")
+        self.cameras: dict[str, Camera] = cams
+        self.camera_ids: tuple[str, ...] = tuple(cams)
+        fps = float(np.median([c.fps for c in cams.values()]))
+        self.associator = make_associator(self.config, fps if fps > 0 else 30.0)
+        self._last_frame: int | None = None
+        self.last_observations: Observations = Observations.empty()
+        self.last_clusters: Clusters | None = None
+
+    def update(self, frame: int, tracked: Mapping[str, Detections]) -> MTMCFrame:
+        """Associate one frame of single-camera tracks.
+
+        Args:
+            frame: frame index, strictly increasing over calls.
+            tracked: per camera the single-camera tracker's output rows (``track_id`` = local id, optional
+                ``embedding`` (N, D) and ``keypoints`` (N, K, 3)); missing cameras have no rows.
+
+        Returns:
+            The frame's :class:`MTMCFrame`.
+        """
+        frame = int(frame)
+        if self._last_frame is not None and frame <= self._last_frame:
+            raise SceneFormatError(f"{where(frame=frame)}: frames must increase (previous frame "
+                                   f"{self._last_frame})")
+        self._last_frame = frame
+        obs, foot = gather(frame, self.camera_ids, self.cameras, tracked, self.config)
+        clusters = cluster(obs, self.config)
+        out_tracks = self.associator.step(frame, obs, clusters)
+        self.last_observations, self.last_clusters = obs, clusters
+        return self._frame_output(frame, obs, foot, tracked, out_tracks)
+
+    def _frame_output(self, frame: int, obs: Observations, foot: dict[str, FloatArray],
+                      tracked: Mapping[str, Detections], out_tracks: list[Track]) -> MTMCFrame:
+        out_tracks = sorted(out_tracks, key=lambda t: t.gid)
+        gids = {cam: np.full(len(d), -1, dtype=np.int64) for cam, d in tracked.items()}
+        m_track, m_obs = [], []
+        for i, t in enumerate(out_tracks):
+            m_track.append(np.full(t.members.shape[0], i, dtype=np.int64))
+            m_obs.append(t.members)
+        mt = np.concatenate(m_track) if m_track else np.zeros(0, dtype=np.int64)
+        mo = np.concatenate(m_obs) if m_obs else np.zeros(0, dtype=np.int64)
+        order = np.lexsort((obs.row[mo], obs.camera[mo], mt)) if mo.size else mo
+        mt, mo = mt[order], mo[order]
+        gid_arr = np.array([t.gid for t in out_tracks], dtype=np.int64)
+        for ci, cam in enumerate(self.camera_ids):
+            if cam not in gids:
+                continue
+            sel = obs.camera[mo] == ci
+            gids[cam][obs.row[mo[sel]]] = gid_arr[mt[sel]]
+        return MTMCFrame(
+            frame=frame, camera_ids=self.camera_ids, global_ids=gids, foot_xy=foot,
+            track_id=gid_arr,
+            class_id=np.array([t.class_id for t in out_tracks], dtype=np.int64),
+            xy=np.stack([t.xy for t in out_tracks]) if out_tracks else np.zeros((0, 2)),
+            score=np.array([t.score for t in out_tracks], dtype=np.float64),
+            member_track=mt, member_camera=obs.camera[mo], member_row=obs.row[mo])

@@ -1,0 +1,199 @@
+"""Multi-camera track state shared by the MOT-ID-consistency and the Hungarian temporal association.
+
+A multi-camera track (paper: M_i) is Tentative (new, not output), Confirmed (output) or Lost (seen in no view;
+kept for re-identification). Each remembers
+
+* ``keys``: the (camera, local id) keys it was given at its last match (the set M_i^{t-1});
+* ``xy``: its last ground position (cluster centroid of its members), world metres;
+* ``embedding``: an exponential moving average of its cluster embeddings and a bounded ``gallery``;
+* class votes (member counts per class; the track's class is the majority).
+
+Global (output) ids are handed out when a track is first confirmed, so false clusters that never confirm do
+not consume ids. All state is bounded: removed tracks are dropped, lost tracks expire after
+``max_lost_frames`` and at most ``max_lost_tracks`` are kept, galleries are ring buffers. The id counters
+belong to the :class:`TrackBook` instance (no global state).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from enum import IntEnum
+
+import numpy as np
+import numpy.typing as npt
+
+from mtmc3d.mtmc.config import MTMCConfig
+from mtmc3d.mtmc.observations import Observations
+from mtmc3d.types import NUM_CLASSES
+
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
+
+
+class TrackState(IntEnum):
+    TENTATIVE = 0
+    CONFIRMED = 1
+    LOST = 2
+
+
+@dataclass(eq=False)
+class Track:
+    """One multi-camera track (mutable; owned by a :class:`TrackBook`)."""
+
+    uid: int                      # internal id, creation order
+    state: TrackState
+    keys: IntArray                # (k,) (camera, local id) keys of the last match
+    xy: FloatArray                # (2,) last ground position, metres
+    class_votes: IntArray         # (NUM_CLASSES,) member counts per class
+    embedding: npt.NDArray[np.float32] | None  # (D,) EMA, L2-normalised, or None (no embedding seen yet)
+    gallery: npt.NDArray[np.float32] | None    # (G, D) ring buffer of cluster embeddings
+    last_frame: int               # frame of the last match
+    last_step: int = -1           # update() call of the last match ("consecutive" = consecutive calls)
+    gid: int = -1                 # output id, assigned at the first confirmation
+    hits: int = 1                 # consecutive matches (tentative: towards confirmation; lost: towards re-activation)
+    needed_hits: int = 0          # lost tracks: consecutive matches needed to re-activate
+    lost_frame: int = -1          # frame of the last confirmed match before it was lost
+    matches: int = 1              # total matches (gallery sampling)
+    gallery_len: int = 0
+    gallery_pos: int = 0
+    score: float = 0.0            # mean member score of the last match
+    members: IntArray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))  # obs indices this frame
+
+    @property
+    def class_id(self) -> int:
+        """Majority class over all matched members (ties: the lower class id)."""
+        return int(np.argmax(self.class_votes))
+
+    def gallery_distance(self, emb: npt.NDArray[np.float32]) -> FloatArray:
+        """(K,) smallest cosine distance from each of K embeddings (K, D) to the gallery (and the EMA)."""
+        refs = [] if self.embedding is None else [self.embedding[None, :]]
+        if self.gallery is not None and self.gallery_len:
+            refs.append(self.gallery[: self.gallery_len])
+        if not refs:
+            return np.full(emb.shape[0], np.inf)
+        r = np.concatenate(refs).astype(np.float64)
+        return np.clip(1.0 - emb.astype(np.float64) @ r.T, 0.0, 2.0).min(axis=1)
+
+
+class TrackBook:
+    """The set of live tracks with their state transitions.
+
+    Args:
+        config: the stage's settings.
+        fps: frame rate used to turn the per-second growth rates of the lost stage into per-frame values.
+    """
+
+    def __init__(self, config: MTMCConfig, fps: float = 30.0) -> None:
+        self.config = config
+        self.fps = float(fps)
+        self.tracks: list[Track] = []
+        self._next_uid = 0
+        self._next_gid = 1
+        self.step = -1  # index of the current update() call
+
+    # ------------------------------------------------------------------------------------------ queries
+    def with_state(self, state: TrackState) -> list[Track]:
+        return [t for t in self.tracks if t.state == state]
+
+    def matched_now(self, track: Track) -> bool:
+        return track.last_step == self.step
+
+    def lost_radius(self, track: Track, frame: int) -> float:
+        """Admissible re-match radius (m) of a lost track, growing with the frames since its last match."""
+        c = self.config
+        gap = max(frame - track.last_frame, 1) - 1
+        return min(c.lost_radius_base + c.lost_radius_growth * gap / self.fps, c.lost_radius_max)
+
+    def required_hits(self, lost_frames: int) -> int:
+        """Consecutive matches a track lost for ``lost_frames`` frames needs to be re-activated."""
+        c = self.config
+        extra = math.ceil(c.reactivate_hits_growth * max(lost_frames - 1, 0) / self.fps)
+        return int(min(c.reactivate_hits_base + extra, c.reactivate_hits_max))
+
+    # ------------------------------------------------------------------------------------------ transitions
+    def spawn(self, frame: int, obs: Observations, members: IntArray) -> Track:
+        """A new tentative track from the observations ``members`` (confirmed at once if confirm_hits == 1)."""
+        dim = None if obs.embedding is None else obs.embedding.shape[1]
+        t = Track(uid=self._next_uid, state=TrackState.TENTATIVE, keys=np.zeros(0, dtype=np.int64),
+                  xy=np.zeros(2), class_votes=np.zeros(NUM_CLASSES, dtype=np.int64), embedding=None,
+                  gallery=None if dim is None else np.zeros((self.config.gallery_size, dim), dtype=np.float32),
+                  last_frame=frame, hits=0, matches=0)
+        self._next_uid += 1
+        self.tracks.append(t)
+        self.observe(t, frame, obs, members)
+        if t.hits >= self.config.confirm_hits:
+            self.confirm(t)
+        return t
+
+    def observe(self, track: Track, frame: int, obs: Observations, members: IntArray) -> None:
+        """Give ``track`` the observations ``members`` at ``frame``: keys, position, appearance, class votes."""
+        m = np.asarray(members, dtype=np.int64)
+        track.members = m
+        track.keys = obs.key[m]
+        track.xy = obs.xy[m].mean(axis=0)
+        track.score = float(obs.score[m].mean())
+        track.class_votes += np.bincount(obs.class_id[m], minlength=NUM_CLASSES)
+        track.hits = track.hits + 1 if track.last_step == self.step - 1 or track.matches == 0 else 1
+        track.last_frame = frame
+        track.last_step = self.step
+        track.matches += 1
+        if obs.embedding is None:
+            return
+        has = obs.has_embedding[m]
+        if not np.any(has):
+            return
+        e = obs.embedding[m[has]].astype(np.float64).mean(axis=0)
+        n = np.linalg.norm(e)
+        if n <= 0:
+            return
+        e /= n
+        if track.embedding is None:
+            ema = e
+        else:
+            a = self.config.appearance_momentum
+            ema = a * track.embedding.astype(np.float64) + (1.0 - a) * e
+            ema /= max(np.linalg.norm(ema), 1e-12)
+        track.embedding = ema.astype(np.float32)
+        if track.gallery is None:
+            track.gallery = np.zeros((self.config.gallery_size, e.shape[0]), dtype=np.float32)
+        if track.gallery_len == 0 or (track.matches - 1) % self.config.gallery_interval == 0:
+            track.gallery[track.gallery_pos] = e
+            track.gallery_pos = (track.gallery_pos + 1) % track.gallery.shape[0]
+            track.gallery_len = min(track.gallery_len + 1, track.gallery.shape[0])
+
+    def confirm(self, track: Track) -> None:
+        """Tentative -> Confirmed (first time: a new output id) or Lost -> Confirmed (re-activation)."""
+        track.state = TrackState.CONFIRMED
+        if track.gid < 0:
+            track.gid = self._next_gid
+            self._next_gid += 1
+
+    def mark_lost(self, track: Track) -> None:
+        track.state = TrackState.LOST
+        track.lost_frame = track.last_frame
+        track.hits = 0
+        track.needed_hits = 0
+        track.members = np.zeros(0, dtype=np.int64)
+
+    def remove(self, tracks: list[Track]) -> None:
+        drop = {id(t) for t in tracks}
+        self.tracks = [t for t in self.tracks if id(t) not in drop]
+
+    def expire(self, frame: int) -> None:
+        """Delete lost tracks older than ``max_lost_frames`` and beyond ``max_lost_tracks``."""
+        c = self.config
+        lost = [t for t in self.tracks if t.state == TrackState.LOST]
+        old = [t for t in lost if frame - t.last_frame > c.max_lost_frames]
+        keep = [t for t in lost if frame - t.last_frame <= c.max_lost_frames]
+        if len(keep) > c.max_lost_tracks:
+            keep.sort(key=lambda t: (t.last_frame, t.uid))
+            old += keep[: len(keep) - c.max_lost_tracks]
+        if old:
+            self.remove(old)
+
+    def begin_frame(self) -> None:
+        """Start the next update() call: advance the step counter and clear this frame's members."""
+        self.step += 1
+        for t in self.tracks:
+            t.members = np.zeros(0, dtype=np.int64)

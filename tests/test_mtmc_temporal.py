@@ -1,0 +1,223 @@
+"""Temporal association on hand-built cluster sequences (MOT ID consistency, splitting, lost, tentative)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mtmc3d.mtmc.config import MTMCConfig
+from mtmc3d.mtmc.hungarian import HungarianAssociator
+from mtmc3d.mtmc.observations import Observations
+from mtmc3d.mtmc.spatial import summarise
+from mtmc3d.mtmc.temporal import ConsistencyAssociator, overlap_matrix
+from mtmc3d.mtmc.tracker import make_associator
+
+CAMS = {"A": 0, "B": 1, "C": 2, "D": 3}
+DIM = 8
+
+
+def appearance(i: int) -> np.ndarray:
+    """Orthogonal unit embeddings: object i -> basis vector i (cosine distance 1 between objects)."""
+    e = np.zeros(DIM, dtype=np.float32)
+    e[i] = 1.0
+    return e
+
+
+def frame_of(elements: list[tuple[str, int, int, tuple[float, float], int]], with_emb: bool = True):
+    """Observations + Clusters from ``(camera, local id, cluster, (x, y), appearance index)`` rows."""
+    if not elements:
+        return Observations.empty(), summarise(Observations.empty(), np.zeros(0, dtype=np.int64), 0)
+    n = len(elements)
+    obs = Observations(
+        camera=np.array([CAMS[e[0]] for e in elements], dtype=np.int64),
+        row=np.arange(n, dtype=np.int64),
+        local_id=np.array([e[1] for e in elements], dtype=np.int64),
+        class_id=np.zeros(n, dtype=np.int64),
+        score=np.full(n, 0.9),
+        xy=np.array([e[3] for e in elements], dtype=np.float64),
+        embedding=np.stack([appearance(e[4]) for e in elements]) if with_emb else None,
+        has_embedding=np.full(n, with_emb))
+    label = np.array([e[2] for e in elements], dtype=np.int64)
+    return obs, summarise(obs, label, int(label.max()) + 1)
+
+
+def run(assoc, frames, with_emb: bool = True) -> list[dict[tuple[str, int], int]]:
+    """Run a sequence; per frame the output global id of each (camera, local id)."""
+    out = []
+    for f, elements in enumerate(frames):
+        obs, cl = frame_of(elements, with_emb)
+        tracks = assoc.step(f, obs, cl)
+        got = {}
+        for t in tracks:
+            for m in t.members:
+                got[(elements[m][0], elements[m][1])] = t.gid
+        out.append(got)
+    return out
+
+
+def cfg(**kw) -> MTMCConfig:
+    base = dict(confirm_hits=3)
+    base.update(kw)
+    return MTMCConfig(**base)
+
+
+def test_overlap_matrix_counts_shared_keys():
+    assoc = ConsistencyAssociator(cfg())
+    obs, cl = frame_of([("A", 1, 0, (0, 0), 0), ("B", 2, 0, (0, 0), 0), ("C", 3, 1, (5, 0), 1)])
+    for _ in range(3):
+        assoc.step(_, obs, cl)
+    tracks = assoc.book.tracks
+    obs2, _ = frame_of([("A", 1, 0, (0, 0), 0), ("C", 3, 0, (0, 0), 0), ("B", 2, 1, (5, 0), 1)])
+    ov = overlap_matrix(tracks, obs2, np.array([0, 0, 1]), 2)
+    assert ov.tolist() == [[1.0, 1.0], [1.0, 0.0]]
+    assert overlap_matrix([], obs2, np.array([0, 0, 1]), 2).shape == (0, 2)
+    assert overlap_matrix(tracks, Observations.empty(), np.zeros(0, dtype=np.int64), 0).shape == (2, 0)
+
+
+@pytest.mark.parametrize("temporal", ["hungarian", "consistency", "consistency+split"])
+def test_empty_frames_and_steady_objects(temporal):
+    assoc = make_associator(cfg(temporal=temporal), 30.0)
+    steady = [("A", 1, 0, (0, 0), 0), ("B", 1, 0, (0.1, 0), 0), ("A", 2, 1, (4, 0), 1), ("B", 2, 1, (4, 0.1), 1)]
+    res = run(assoc, [[]] * 2 + [steady] * 6 + [[]])
+    assert res[0] == {} and res[1] == {} and res[-1] == {}
+    assert res[2] == {} and res[3] == {}  # tentative for confirm_hits - 1 frames
+    assert res[4] == {("A", 1): 1, ("B", 1): 1, ("A", 2): 2, ("B", 2): 2}
+    assert all(r == res[4] for r in res[4:8])
+
+
+def test_split_repairs_a_wrong_local_id_mapping():
+    """Paper figure: track 1 held C:1 (wrongly clustered, another object); at t the right C:2 joins the cluster.
+
+    C:2 takes global id 1 from t on, C:1 leaves the track and later gets a new id of its own.
+    """
+    assoc = ConsistencyAssociator(cfg(temporal="consistency+split"))
+    wrong = [("A", 5, 0, (0, 0), 0), ("B", 6, 0, (0, 0), 0), ("C", 1, 0, (0.4, 0), 1)]
+    right = [("A", 5, 0, (0, 0), 0), ("B", 6, 0, (0, 0), 0), ("C", 2, 0, (0.1, 0), 0), ("C", 1, 1, (0.9, 0), 1)]
+    res = run(assoc, [wrong] * 5 + [right] * 6)
+    assert res[4] == {("A", 5): 1, ("B", 6): 1, ("C", 1): 1}
+    t = 5
+    assert res[t] == {("A", 5): 1, ("B", 6): 1, ("C", 2): 1}  # split: C:2 took over, C:1 sent on
+    assert all(r[("C", 2)] == 1 for r in res[t:])
+    assert all(r.get(("C", 1), 0) != 1 for r in res[t:])
+    assert res[t + 2][("C", 1)] == 2  # its own tentative track, confirmed after 3 frames
+
+
+@pytest.mark.parametrize("temporal,wrong_gets_id", [("consistency", True), ("consistency+split", False)])
+def test_split_rejects_a_false_member_whose_rival_is_more_similar(temporal, wrong_gets_id):
+    """P seen by A, B, C:1; Q by C:7 and D. At t the spatial stage puts C:7 into P's cluster and C:1 apart.
+
+    Without splitting C:7 takes P's id (a false association); with splitting C:1 (observed, P's appearance)
+    beats C:7 (Q's appearance), so C:7 is sent to the later stages and never gets P's id.
+    """
+    assoc = ConsistencyAssociator(cfg(temporal=temporal))
+    good = [("A", 1, 0, (0, 0), 0), ("B", 1, 0, (0, 0), 0), ("C", 1, 0, (0, 0), 0),
+            ("C", 7, 1, (0.8, 0), 1), ("D", 7, 1, (0.8, 0), 1)]
+    bad = [("A", 1, 0, (0, 0), 0), ("B", 1, 0, (0, 0), 0), ("C", 7, 0, (0.6, 0), 1),
+           ("C", 1, 1, (0.2, 0), 0), ("D", 7, 2, (0.8, 0), 1)]
+    res = run(assoc, [good] * 4 + [bad] + [good] * 3)
+    p, q = res[3][("A", 1)], res[3][("D", 7)]
+    assert p != q
+    assert res[4][("A", 1)] == p and res[4][("D", 7)] == q
+    assert (res[4].get(("C", 7)) == p) is wrong_gets_id
+    # back to the right clustering: everyone has their own id again
+    assert res[-1] == {("A", 1): p, ("B", 1): p, ("C", 1): p, ("C", 7): q, ("D", 7): q}
+
+
+def test_split_without_embeddings_accepts_like_consistency():
+    assoc = ConsistencyAssociator(cfg(temporal="consistency+split"))
+    good = [("A", 1, 0, (0, 0), 0), ("B", 1, 0, (0, 0), 0), ("C", 1, 0, (0, 0), 0), ("D", 7, 1, (0.8, 0), 1)]
+    bad = [("A", 1, 0, (0, 0), 0), ("B", 1, 0, (0, 0), 0), ("C", 7, 0, (0.6, 0), 1), ("C", 1, 1, (0.2, 0), 0),
+           ("D", 7, 2, (0.8, 0), 1)]
+    res = run(assoc, [good] * 4 + [bad], with_emb=False)
+    assert res[4][("C", 7)] == res[4][("A", 1)]
+
+
+@pytest.mark.parametrize("temporal", ["hungarian", "consistency", "consistency+split"])
+@pytest.mark.parametrize("gap,offset,regains", [
+    (1, 0.5, True),     # lost one frame, back nearby
+    (30, 1.5, True),    # 1 s lost: radius 1 + 1 m/s * 29/30 s ~ 1.97 m
+    (30, 3.0, False),   # outside the radius -> a new track
+    (200, 6.0, True),   # radius grew to ~7.6 m
+])
+def test_object_leaving_all_views_regains_its_id_within_radius(temporal, gap, offset, regains):
+    assoc = make_associator(cfg(temporal=temporal), 30.0)
+    before = [("A", 1, 0, (0, 0), 0), ("B", 1, 0, (0, 0), 0), ("A", 2, 1, (10, 10), 1)]
+    after = [("A", 9, 0, (offset, 0), 0), ("B", 9, 0, (offset, 0), 0), ("A", 2, 1, (10, 10), 1)]
+    res = run(assoc, [before] * 5 + [[("A", 2, 0, (10, 10), 1)]] * gap + [after] * 15)
+    gid = res[4][("A", 1)]
+    need = assoc.book.required_hits(gap + 1)
+    back = 5 + gap
+    final = res[-1][("A", 9)]
+    assert res[-1][("A", 2)] == res[4][("A", 2)]
+    if regains:
+        assert final == gid
+        assert ("A", 9) not in res[back + need - 2]  # still collecting the evidence
+        assert res[back + need - 1][("A", 9)] == gid
+    else:
+        assert final != gid
+
+
+def test_required_hits_and_radius_grow_with_lost_time():
+    c = cfg(reactivate_hits_base=1, reactivate_hits_growth=1.0, reactivate_hits_max=10)
+    book = ConsistencyAssociator(c, fps=30.0).book
+    assert [book.required_hits(n) for n in (1, 2, 31, 61, 10_000)] == [1, 2, 2, 3, 10]
+    obs, _cl = frame_of([("A", 1, 0, (0, 0), 0)])
+    t = book.spawn(0, obs, np.array([0]))
+    assert book.lost_radius(t, 1) == pytest.approx(1.0)
+    assert book.lost_radius(t, 31) == pytest.approx(2.0)
+    assert book.lost_radius(t, 10_000) == pytest.approx(10.0)
+
+
+@pytest.mark.parametrize("temporal", ["hungarian", "consistency", "consistency+split"])
+@pytest.mark.parametrize("length", [1, 2])
+def test_short_false_clusters_never_reach_the_output(temporal, length):
+    assoc = make_associator(cfg(temporal=temporal), 30.0)
+    real = [("A", 1, 0, (0, 0), 0), ("B", 1, 0, (0, 0), 0)]
+    ghost = [("C", 40, 1, (5, 5), 3)]
+    res = run(assoc, [real] * 4 + [real + ghost] * length + [real] * 5 + [[*real, ("C", 41, 1, (5, 5), 3)]])
+    assert all(("C", 40) not in r and ("C", 41) not in r for r in res)
+    assert len(assoc.book.tracks) == 2  # the confirmed one + the last ghost's tentative track
+
+
+@pytest.mark.parametrize("temporal", ["hungarian", "consistency", "consistency+split"])
+def test_unmatched_confirmed_tracks_are_lost_and_expire(temporal):
+    assoc = make_associator(cfg(temporal=temporal, max_lost_frames=5), 30.0)
+    real = [("A", 1, 0, (0, 0), 0)]
+    run(assoc, [real] * 4)
+    from mtmc3d.mtmc.tracks import TrackState
+
+    run(assoc, [[]])
+    assert [t.state for t in assoc.book.tracks] == [TrackState.LOST]
+    for f in range(5, 12):
+        assoc.step(f, *frame_of([]))
+    assert assoc.book.tracks == []
+
+
+def test_lost_tracks_are_bounded():
+    assoc = ConsistencyAssociator(cfg(confirm_hits=1, max_lost_tracks=3))
+    for f in range(10):
+        assoc.step(2 * f, *frame_of([("A", f, 0, (10.0 * f, 0), f % DIM)]))
+        assoc.step(2 * f + 1, *frame_of([]))
+    assert len(assoc.book.tracks) == 3
+
+
+def test_competing_overlaps_are_resolved_optimally():
+    """Track X held {A:1, B:1, C:1}, Y held {D:2, C:2}. At t the SCT of C swapped its ids and the clusters are
+    {A:1, B:1, C:2} and {D:2, C:1}: greedy by overlap would still work, but X must not take both."""
+    assoc = ConsistencyAssociator(cfg(temporal="consistency"))
+    before = [("A", 1, 0, (0, 0), 0), ("B", 1, 0, (0, 0), 0), ("C", 1, 0, (0, 0), 0),
+              ("D", 2, 1, (1, 0), 1), ("C", 2, 1, (1, 0), 1)]
+    swap = [("A", 1, 0, (0, 0), 0), ("B", 1, 0, (0, 0), 0), ("C", 2, 0, (0, 0), 0),
+            ("D", 2, 1, (1, 0), 1), ("C", 1, 1, (1, 0), 1)]
+    res = run(assoc, [before] * 4 + [swap] * 2)
+    x, y = res[3][("A", 1)], res[3][("D", 2)]
+    assert res[4] == {("A", 1): x, ("B", 1): x, ("C", 2): x, ("D", 2): y, ("C", 1): y}
+
+
+def test_hungarian_baseline_ignores_local_ids():
+    """After a local-id swap of two objects close together the baseline follows location + appearance."""
+    assoc = HungarianAssociator(cfg(temporal="hungarian"))
+    a = [("A", 1, 0, (0, 0), 0), ("A", 2, 1, (0.6, 0), 1)]
+    b = [("A", 7, 0, (0.05, 0), 0), ("A", 8, 1, (0.65, 0), 1)]
+    res = run(assoc, [a] * 4 + [b] * 2)
+    assert res[5][("A", 7)] == res[3][("A", 1)] and res[5][("A", 8)] == res[3][("A", 2)]
