@@ -9,7 +9,7 @@ from mtmc3d.perception.classic import ClassicAppearance, cosine_distance
 from mtmc3d.perception.config import PerceptionConfig
 from mtmc3d.types import Detections
 
-RED, GREEN, GREY, BLUE = (255, 0, 0), (0, 255, 0), (128, 128, 128), (0, 0, 255)   # RGB
+RED, GREEN, GREY, BLUE = (0, 0, 255), (0, 255, 0), (128, 128, 128), (255, 0, 0)
 HAND = PerceptionConfig(classic_stripes=2, classic_hue_bins=8, classic_sat_bins=3, classic_val_bins=4,
                         classic_crop_height=8, classic_crop_width=4, classic_centre_sigma=0.0)
 
@@ -84,7 +84,7 @@ def test_mask_ignores_background_and_occluders() -> None:
 def test_colours_separate() -> None:
     img = np.zeros((40, 40, 3), np.uint8)
     img[:, :10], img[:, 10:20], img[:, 20:30] = RED, BLUE, RED
-    img[:, 30:] = (200, 0, 0)  # darker red
+    img[:, 30:] = (0, 0, 200)  # darker red
     d = ClassicAppearance().describe(img, [[0, 0, 10, 40], [10, 0, 20, 40], [20, 0, 30, 40], [30, 0, 40, 40]])
     dist = cosine_distance(d, d)
     assert dist[0, 2] == pytest.approx(0.0, abs=1e-6)

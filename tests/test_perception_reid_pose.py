@@ -20,9 +20,9 @@ from test_perception_onnxmodels import head_model, identity_embedding_model
 CARD_CFG = dict(reid_height=8, reid_width=4, reid_mean=(0.5, 0.25, 0.0), reid_std=(0.25, 0.5, 1.0))
 
 
-def _expected(rgb_colour: tuple[int, int, int], rgb: bool = True) -> np.ndarray:
+def _expected(bgr: tuple[int, int, int], rgb: bool = True) -> np.ndarray:
     """Hand-computed normalised, flattened, L2-normalised input of a constant-colour 8 x 4 crop."""
-    px = np.array(rgb_colour if rgb else rgb_colour[::-1], float) / 255.0
+    px = np.array(bgr[::-1] if rgb else bgr, float) / 255.0
     chan = (px - np.array(CARD_CFG["reid_mean"])) / np.array(CARD_CFG["reid_std"])
     v = np.repeat(chan, 32)
     return v / np.linalg.norm(v)
@@ -54,7 +54,7 @@ def test_crop_normalisation_by_hand() -> None:
     card = ReIDCard(height=8, width=4, mean=(0.5, 0.25, 0.0), std=(0.25, 0.5, 1.0))
     x, valid = crop_batch(img, [[0, 0, 10, 20], [50, 50, 60, 60]], card)
     assert x.shape == (2, 3, 8, 4) and valid.tolist() == [True, False]
-    np.testing.assert_allclose(x[0, :, 0, 0], [(10 / 255 - 0.5) / 0.25, (20 / 255 - 0.25) / 0.5, 30 / 255],
+    np.testing.assert_allclose(x[0, :, 0, 0], [(30 / 255 - 0.5) / 0.25, (20 / 255 - 0.25) / 0.5, 10 / 255],
                                rtol=1e-6)
     assert np.all(x[1] == 0)
 

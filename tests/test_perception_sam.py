@@ -40,7 +40,7 @@ def test_geometry(variant, shape, resized, points) -> None:
     g = SamGeometry.make(variant, S, shape)
     assert g.resized == resized
     np.testing.assert_allclose(g.to_input_points([[20, 10], [60, 30]]), points, rtol=1e-5)
-    x = g.preprocess(np.full((*shape, 3), (255, 128, 0), np.uint8))  # RGB
+    x = g.preprocess(np.full((*shape, 3), (0, 128, 255), np.uint8))
     assert x.shape == (1, 3, S, S) and x.dtype == np.float32
     if variant == "sam":
         np.testing.assert_allclose(x[0, :, 0, 0], [(255 - 123.675) / 58.395, (128 - 116.28) / 57.12,

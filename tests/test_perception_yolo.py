@@ -52,10 +52,10 @@ def test_letterbox_inverse() -> None:
 
 def test_input_tensor_is_rgb_unit_range() -> None:
     img = np.zeros((2, 3, 3), np.uint8)
-    img[..., 0], img[..., 2] = 51, 255  # R = 51, B = 255
+    img[..., 0], img[..., 2] = 255, 51  # B = 255, R = 51
     t = to_input_tensor([img])
     assert t.shape == (1, 3, 2, 3) and t.dtype == np.float32
-    np.testing.assert_allclose(t[0, :, 0, 0], [0.2, 0.0, 1.0])  # R, G, B channel planes
+    np.testing.assert_allclose(t[0, :, 0, 0], [0.2, 0.0, 1.0])  # R, G, B
 
 
 @pytest.mark.parametrize(("boxes", "scores", "classes", "thr", "keep"), [

@@ -33,7 +33,7 @@ import numpy as np
 import numpy.typing as npt
 
 from mtmc3d.perception.config import PerceptionConfig
-from mtmc3d.perception.protocols import Image, l2_normalise
+from mtmc3d.perception.protocols import ImageBGR, l2_normalise
 from mtmc3d.perception.reid import crop_rois
 from mtmc3d.types import Detections
 
@@ -58,14 +58,14 @@ class ClassicAppearance:
     def dim(self) -> int:
         return int(self.config.classic_stripes * self.bins_per_stripe)
 
-    def embed(self, camera: str, frame: int, image: Image | None, dets: Detections,
+    def embed(self, camera: str, frame: int, image: ImageBGR | None, dets: Detections,
               masks: npt.NDArray[np.bool_] | None = None) -> npt.NDArray[np.float32]:
         if image is None:
             raise ValueError(f"camera {camera}: frame {frame}: the classic appearance needs the video frame")
         return self.describe(image, dets.xyxy, masks)
 
     # ---- steps ---------------------------------------------------------------------------------------------
-    def crops(self, image: Image, xyxy: npt.ArrayLike,
+    def crops(self, image: ImageBGR, xyxy: npt.ArrayLike,
               masks: npt.NDArray[np.bool_] | None) -> tuple[np.ndarray, np.ndarray]:
         """Resized crops ``(N, h, w, 3)`` uint8 and pixel weights ``(N, h, w)`` float32."""
         c = self.config
@@ -89,15 +89,15 @@ class ClassicAppearance:
                 weights[k] = self.column_weight[None, :]
         return crops, weights
 
-    def describe(self, image: Image, xyxy: npt.ArrayLike,
+    def describe(self, image: ImageBGR, xyxy: npt.ArrayLike,
                  masks: npt.NDArray[np.bool_] | None = None) -> npt.NDArray[np.float32]:
-        """(N, dim) L2-normalised descriptors of the boxes ``xyxy`` (N, 4) of an RGB image."""
+        """(N, dim) L2-normalised descriptors of the boxes ``xyxy`` (N, 4) of a BGR image."""
         c = self.config
         crops, weights = self.crops(image, xyxy, masks)
         n, h, w = weights.shape
         if n == 0:
             return np.zeros((0, self.dim), dtype=np.float32)
-        hsv = cv2.cvtColor(crops.reshape(n * h, w, 3), cv2.COLOR_RGB2HSV).reshape(n, h, w, 3).astype(np.int64)
+        hsv = cv2.cvtColor(crops.reshape(n * h, w, 3), cv2.COLOR_BGR2HSV).reshape(n, h, w, 3).astype(np.int64)
         hb = np.minimum(hsv[..., 0] * c.classic_hue_bins // 180, c.classic_hue_bins - 1)
         sb = hsv[..., 1] * c.classic_sat_bins // 256
         vb = hsv[..., 2] * c.classic_val_bins // 256

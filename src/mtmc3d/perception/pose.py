@@ -26,7 +26,7 @@ from scipy.optimize import linear_sum_assignment
 
 from mtmc3d.perception.config import PerceptionConfig
 from mtmc3d.perception.onnx_common import OnnxModel, parse_metadata_literal
-from mtmc3d.perception.protocols import NUM_KEYPOINTS, Image
+from mtmc3d.perception.protocols import NUM_KEYPOINTS, ImageBGR
 from mtmc3d.perception.yolo import decode_yolo, input_shape, letterbox, to_input_tensor
 from mtmc3d.types import Detections, is_pedestrian
 
@@ -87,7 +87,7 @@ class YoloPoseEstimator:
                                    f"got {out}")
         self.num_classes = channels - 4 - self.num_kpts * self.kpt_dims
 
-    def detect_poses(self, image: Image) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64],
+    def detect_poses(self, image: ImageBGR) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64],
                                                      npt.NDArray[np.float32]]:
         """Person boxes (M, 4) xyxy, scores (M,) and keypoints (M, 14, 3) in image pixels."""
         padded, lb = letterbox(image, self.shape, self.config.det_pad_value)
@@ -106,7 +106,7 @@ class YoloPoseEstimator:
             kp = coco17_to_crowdpose14(kp)
         return lb.to_image_xyxy(d.xyxy), d.score, kp
 
-    def estimate(self, camera: str, frame: int, image: Image | None,
+    def estimate(self, camera: str, frame: int, image: ImageBGR | None,
                  dets: Detections) -> npt.NDArray[np.float32]:
         """(N, 14, 3) keypoints for the boxes of ``dets`` (confidence 0 where no pose detection matched)."""
         if image is None:

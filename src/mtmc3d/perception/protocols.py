@@ -6,7 +6,7 @@ name -> implementation table lives only at the CLI / config boundary (:func:`mtm
 
 Conventions shared by all protocols:
 
-- Images are video frames: ``(H, W, 3)`` uint8 in **RGB** channel order, as returned by
+- Images are OpenCV frames: ``(H, W, 3)`` uint8 in **BGR** channel order, as returned by
   :class:`mtmc3d.io.video.VideoReader`. File-backed sources accept ``None`` for the image.
 - Boxes are :class:`mtmc3d.types.Detections` of one camera and frame (``xyxy`` in image pixels); a source
   that reads rows of a file uses ``det_index`` (the provenance row) to find its rows, so outputs stay
@@ -28,7 +28,7 @@ import numpy.typing as npt
 
 from mtmc3d.types import Detections
 
-Image = npt.NDArray[np.uint8]
+ImageBGR = npt.NDArray[np.uint8]
 
 #: The CrowdPose-14 keypoint layout used throughout the package (index -> name).
 CROWDPOSE_NAMES: tuple[str, ...] = (
@@ -50,7 +50,7 @@ class Detector(Protocol):
     A model-backed detector may batch the cameras into one inference call.
     """
 
-    def detect(self, frame: int, images: Mapping[str, Image | None]) -> dict[str, Detections]: ...
+    def detect(self, frame: int, images: Mapping[str, ImageBGR | None]) -> dict[str, Detections]: ...
 
 
 @runtime_checkable
@@ -64,7 +64,7 @@ class Embedder(Protocol):
     @property
     def dim(self) -> int: ...
 
-    def embed(self, camera: str, frame: int, image: Image | None, dets: Detections,
+    def embed(self, camera: str, frame: int, image: ImageBGR | None, dets: Detections,
               masks: npt.NDArray[np.bool_] | None = None) -> npt.NDArray[np.float32]: ...
 
 
@@ -73,7 +73,7 @@ class PoseEstimator(Protocol):
     """Keypoints of the boxes of one camera frame: ``(len(dets), 14, 3)`` float32 in the CrowdPose-14 layout,
     ``(x, y, confidence)`` in image pixels, confidence 0 where a box has no keypoint."""
 
-    def estimate(self, camera: str, frame: int, image: Image | None,
+    def estimate(self, camera: str, frame: int, image: ImageBGR | None,
                  dets: Detections) -> npt.NDArray[np.float32]: ...
 
 
@@ -82,11 +82,11 @@ class Segmenter(Protocol):
     """Box-prompted instance segmentation: one boolean full-image mask per box.
 
     ``segment(camera, frame, image, boxes)`` with ``boxes`` ``(N, 4)`` float64 xyxy in image pixels returns
-    ``(N, H, W)`` bool. ``image`` is the camera's RGB frame (``None`` for segmenters that do not need it,
+    ``(N, H, W)`` bool. ``image`` is the camera's BGR frame (``None`` for segmenters that do not need it,
     e.g. oracle masks read from a file); the output size is the image size.
     """
 
-    def segment(self, camera: str, frame: int, image: Image | None,
+    def segment(self, camera: str, frame: int, image: ImageBGR | None,
                 boxes: npt.NDArray[np.float64]) -> npt.NDArray[np.bool_]: ...
 
 

@@ -22,7 +22,7 @@ import numpy.typing as npt
 from mtmc3d.errors import ConfigError
 from mtmc3d.perception.config import PerceptionConfig
 from mtmc3d.perception.onnx_common import OnnxModel
-from mtmc3d.perception.protocols import Image, l2_normalise
+from mtmc3d.perception.protocols import ImageBGR, l2_normalise
 from mtmc3d.types import Detections
 
 
@@ -62,7 +62,7 @@ def crop_rois(xyxy: npt.ArrayLike, width: int, height: int) -> npt.NDArray[np.in
     return roi.astype(np.int64)
 
 
-def crop_batch(image: Image, xyxy: npt.ArrayLike, card: ReIDCard) -> tuple[npt.NDArray[np.float32],
+def crop_batch(image: ImageBGR, xyxy: npt.ArrayLike, card: ReIDCard) -> tuple[npt.NDArray[np.float32],
                                                                             npt.NDArray[np.bool_]]:
     """Normalised model input ``(N, 3, card.height, card.width)`` of the boxes' crops, and ``(N,)`` validity
     (False for boxes with an empty crop, whose input rows are zero)."""
@@ -74,7 +74,7 @@ def crop_batch(image: Image, xyxy: npt.ArrayLike, card: ReIDCard) -> tuple[npt.N
     for k in np.flatnonzero(valid):
         x0, y0, x1, y1 = roi[k]
         crops[k] = cv2.resize(image[y0:y1, x0:x1], (card.width, card.height), interpolation=cv2.INTER_LINEAR)
-    if not card.rgb:
+    if card.rgb:
         crops = crops[..., ::-1]
     mean = np.asarray(card.mean, dtype=np.float32)
     std = np.asarray(card.std, dtype=np.float32)
@@ -115,7 +115,7 @@ class OnnxEmbedder:
         """Embedding dimension D (known after the first call when the model's output axis is dynamic)."""
         return int(self._dim or 0)
 
-    def embed(self, camera: str, frame: int, image: Image | None, dets: Detections,
+    def embed(self, camera: str, frame: int, image: ImageBGR | None, dets: Detections,
               masks: npt.NDArray[np.bool_] | None = None) -> npt.NDArray[np.float32]:
         """(N, D) L2-normalised embeddings of the boxes of ``dets`` (``masks`` is ignored by ReID models;
         rows of boxes entirely outside the image are zero)."""
@@ -123,7 +123,7 @@ class OnnxEmbedder:
             raise self.model.error(f"camera {camera}: frame {frame}: a ReID model needs the video frame")
         return self.embed_boxes(image, dets.xyxy)
 
-    def embed_boxes(self, image: Image, xyxy: npt.ArrayLike) -> npt.NDArray[np.float32]:
+    def embed_boxes(self, image: ImageBGR, xyxy: npt.ArrayLike) -> npt.NDArray[np.float32]:
         x, valid = crop_batch(image, xyxy, self.card)
         n = x.shape[0]
         if n == 0:

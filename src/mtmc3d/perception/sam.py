@@ -37,7 +37,7 @@ import numpy.typing as npt
 
 from mtmc3d.perception.config import PerceptionConfig
 from mtmc3d.perception.onnx_common import OnnxModel
-from mtmc3d.perception.protocols import Image
+from mtmc3d.perception.protocols import ImageBGR
 from mtmc3d.perception.reid import crop_rois
 
 SAM_MEAN = np.array([123.675, 116.28, 103.53], dtype=np.float32)   # RGB, 0-255 scale
@@ -68,9 +68,9 @@ class SamGeometry:
             resized = (size, size)
         return cls(variant, int(size), (h, w), resized)
 
-    def preprocess(self, image: Image) -> npt.NDArray[np.float32]:
-        """RGB uint8 (H, W, 3) -> encoder input (1, 3, S, S) float32."""
-        rgb = image
+    def preprocess(self, image: ImageBGR) -> npt.NDArray[np.float32]:
+        """BGR uint8 (H, W, 3) -> encoder input (1, 3, S, S) float32."""
+        rgb = image[..., ::-1]
         rh, rw = self.resized
         x = cv2.resize(np.ascontiguousarray(rgb), (rw, rh), interpolation=cv2.INTER_LINEAR).astype(np.float32)
         if self.variant == "sam":
@@ -154,7 +154,7 @@ class SamSegmenter:
         self.mask_input_shape = (1, 1, (mi.dim(2) or low) if mi else low, (mi.dim(3) or low) if mi else low)
 
     # ---- steps ---------------------------------------------------------------------------------------------
-    def encode(self, camera: str, frame: int, image: Image) -> tuple[SamGeometry, dict[str, np.ndarray]]:
+    def encode(self, camera: str, frame: int, image: ImageBGR) -> tuple[SamGeometry, dict[str, np.ndarray]]:
         """Encoder outputs for a camera frame (computed once per (camera, frame))."""
         key = (camera, int(frame))
         if self._cache is not None and self._cache[0] == key and self._cache[1].image_shape == image.shape[:2]:
@@ -191,9 +191,9 @@ class SamSegmenter:
         return geom.logits_to_image(masks[0, best])
 
     # ---- protocol ------------------------------------------------------------------------------------------
-    def segment(self, camera: str, frame: int, image: Image | None,
+    def segment(self, camera: str, frame: int, image: ImageBGR | None,
                 boxes: npt.NDArray[np.float64]) -> npt.NDArray[np.bool_]:
-        """(N, H, W) bool masks of the xyxy ``boxes`` (N, 4) in the RGB ``image``."""
+        """(N, H, W) bool masks of the xyxy ``boxes`` (N, 4) in the BGR ``image``."""
         if image is None:
             raise self.encoder.error(f"camera {camera}: frame {frame}: SAM needs the video frame")
         b = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)

@@ -30,7 +30,7 @@ import numpy.typing as npt
 from mtmc3d.errors import ConfigError
 from mtmc3d.perception.config import PerceptionConfig
 from mtmc3d.perception.onnx_common import OnnxModel, parse_metadata_literal
-from mtmc3d.perception.protocols import Image
+from mtmc3d.perception.protocols import ImageBGR
 from mtmc3d.types import CLASS_NAMES, Detections
 
 FloatArray = npt.NDArray[np.float64]
@@ -69,7 +69,7 @@ class Letterbox:
         return (p - np.array([self.pad_x, self.pad_y], dtype=np.float64)) / self.ratio
 
 
-def letterbox(image: Image, shape: tuple[int, int], pad_value: int = 114) -> tuple[np.ndarray, Letterbox]:
+def letterbox(image: ImageBGR, shape: tuple[int, int], pad_value: int = 114) -> tuple[np.ndarray, Letterbox]:
     """Aspect-preserving resize of ``image`` into ``shape = (H, W)`` with centred constant padding.
 
     Rounding as Ultralytics' ``LetterBox``: the resized size is ``round(w * r), round(h * r)`` with
@@ -90,8 +90,8 @@ def letterbox(image: Image, shape: tuple[int, int], pad_value: int = 114) -> tup
 
 
 def to_input_tensor(images: Sequence[np.ndarray]) -> npt.NDArray[np.float32]:
-    """Stack RGB uint8 images ``(H, W, 3)`` into a ``(B, 3, H, W)`` float32 tensor in [0, 1]."""
-    batch = np.stack(images, axis=0)
+    """Stack BGR uint8 images ``(H, W, 3)`` into a ``(B, 3, H, W)`` float32 RGB tensor in [0, 1]."""
+    batch = np.stack(images, axis=0)[..., ::-1]
     return np.ascontiguousarray(batch.transpose(0, 3, 1, 2), dtype=np.float32) * np.float32(1.0 / 255.0)
 
 
@@ -294,7 +294,7 @@ class YoloDetector:
         self.class_map = resolve_class_map(self.config.det_class_map, names, self.num_classes, self.model.label)
 
     # ---- protocol ------------------------------------------------------------------------------------------
-    def detect(self, frame: int, images: Mapping[str, Image | None]) -> dict[str, Detections]:
+    def detect(self, frame: int, images: Mapping[str, ImageBGR | None]) -> dict[str, Detections]:
         cams = list(images)
         missing = [c for c in cams if images[c] is None]
         if missing:
@@ -302,8 +302,8 @@ class YoloDetector:
         dets = self.detect_images([images[c] for c in cams])  # type: ignore[misc]
         return dict(zip(cams, dets, strict=True))
 
-    def detect_images(self, images: Sequence[Image]) -> list[Detections]:
-        """Detect in RGB images; one model call for all of them when the batch axis is dynamic."""
+    def detect_images(self, images: Sequence[ImageBGR]) -> list[Detections]:
+        """Detect in BGR images; one model call for all of them when the batch axis is dynamic."""
         if not images:
             return []
         boxed = [letterbox(im, self.shape, self.config.det_pad_value) for im in images]
