@@ -188,8 +188,8 @@ class Lifter:
             return
         if self.warnings[reason] == 0:
             where = f"camera {camera}: " if camera else ""
-            log.warning("lift: %sframe %d: %s (falling back to the baseline box; further cases counted in "
-                        "Lifter.warnings)", where, frame, reason.replace("_", " "))
+            log.warning("lift: %sframe %d: %s (objects left without usable points get the baseline box; "
+                        "further cases are counted in Lifter.warnings)", where, frame, reason.replace("_", " "))
         self.warnings[reason] += n
 
     def _yaw(self, frame: int, ids: npt.NDArray[np.int64], cls: npt.NDArray[np.int64],

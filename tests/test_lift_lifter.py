@@ -1,0 +1,171 @@
+"""The Lifter end to end on analytically rendered cuboids: modes, fusion and yaw through the stage, bad input
+(never a crash or NaN: baseline fallback with counted warnings), determinism, the empty frame."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mtmc3d.errors import ConfigError
+from mtmc3d.lift import LiftConfig, Lifter, LiftTracks
+from mtmc3d.lift.priors import ClassPriors
+from mtmc3d.lift.synthetic import project_boxes, render, ring_cameras
+from mtmc3d.types import Boxes3D, Detections
+
+CAMS = ring_cameras(3, width=320, height_px=240, radius=7.0)
+
+
+def _frame(gt: Boxes3D, ids=None, split: dict[int, int] | None = None):
+    """Render ``gt`` in every camera; one tracked box per visible object; one output track per object
+    (``ids`` global ids). ``split = {object: new id}`` gives that object a second global id in the cameras
+    after the first (a spatial-association error)."""
+    ids = list(range(len(gt))) if ids is None else list(ids)
+    depth, inst, tracked = {}, {}, {}
+    members: dict[int, list[tuple[str, int]]] = {}
+    for n, (cid, cam) in enumerate(CAMS.items()):
+        depth[cid], inst[cid] = render(cam, gt)
+        xyxy = project_boxes(cam, gt, inst[cid])
+        vis = np.flatnonzero(np.all(np.isfinite(xyxy), axis=1))
+        tracked[cid] = Detections(xyxy=xyxy[vis], score=np.full(len(vis), 0.9), class_id=gt.class_id[vis])
+        for row, k in enumerate(vis.tolist()):
+            gid = split[k] if split and k in split and n > 0 else ids[k]
+            members.setdefault(gid, []).append((cid, row))
+    gids = sorted(members)
+    cls = {ids[k]: gt.class_id[k] for k in range(len(gt))} | {v: gt.class_id[k] for k, v in (split or {}).items()}
+    pos = {ids[k]: gt.centre[k, :2] for k in range(len(gt))} | {v: gt.centre[k, :2] for k, v in (split or {}).items()}
+    tracks = LiftTracks(global_id=np.array(gids, dtype=np.int64), class_id=np.array([cls[g] for g in gids]),
+                        ground_xy=np.array([pos[g] for g in gids]).reshape(-1, 2), score=np.full(len(gids), 0.7),
+                        members=[members[g] for g in gids])
+    return tracks, tracked, depth, inst
+
+
+def _person(x: float, y: float, yaw: float = 0.0) -> tuple:
+    return (x, y, 0.55, 0.45, 1.7, yaw, 0)
+
+
+def _gt(rows: list[tuple]) -> Boxes3D:
+    a = np.array(rows, dtype=float).reshape(-1, 7)
+    return Boxes3D(centre=np.stack([a[:, 0], a[:, 1], a[:, 4] / 2], axis=1), size=a[:, 2:5], yaw=a[:, 5],
+                   class_id=a[:, 6].astype(int))
+
+
+def _finite(b: Boxes3D) -> bool:
+    return bool(np.all(np.isfinite(b.centre)) and np.all(np.isfinite(b.size)) and np.all(np.isfinite(b.yaw)))
+
+
+def test_empty_frame_and_baseline_mode():
+    lifter = Lifter(LiftConfig(), CAMS)
+    empty = LiftTracks(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 2)), np.zeros(0), [])
+    assert len(lifter.update(0, empty, {})) == 0
+    gt = _gt([_person(0.5, 0.5)])
+    tracks, tracked, depth, _ = _frame(gt)
+    base = Lifter(LiftConfig(mode="baseline"), CAMS).update(0, tracks, tracked, depth.get)
+    prior = ClassPriors.default().size[0]
+    np.testing.assert_allclose(base.size[0], prior)
+    np.testing.assert_allclose(base.centre[0], [0.5, 0.5, prior[2] / 2])
+
+
+def test_two_ids_of_one_object_fuse_and_neighbours_stay_apart():
+    gt = _gt([_person(-0.8, 0.0), _person(0.8, 0.2)])
+    tracks, tracked, depth, inst = _frame(gt, ids=[5, 8], split={0: 3})
+    assert len(tracks.global_id) == 3
+    lifter = Lifter(LiftConfig(segmenter="oracle"), CAMS)
+    out = lifter.update(0, tracks, tracked, depth.get, inst.get)
+    assert sorted(out.track_id.tolist()) == [3, 8]  # fused into the minimum id
+    assert lifter.stats["fused"] == 1
+    k = int(np.flatnonzero(out.track_id == 3)[0])
+    np.testing.assert_allclose(out.centre[k, :2], gt.centre[0, :2], atol=0.08)
+    off = Lifter(LiftConfig(segmenter="oracle", fusion=False), CAMS).update(0, tracks, tracked, depth.get, inst.get)
+    assert len(off) == 3
+
+
+def test_yaw_refinement_through_the_lifter():
+    prior = ClassPriors.default()
+    lifter = Lifter(LiftConfig(segmenter="oracle"), CAMS, prior)
+    no_yaw = Lifter(LiftConfig(segmenter="oracle", yaw_refine=False), CAMS, prior)
+    heading = 0.7
+    for f in range(0, 21):
+        d = 0.03 * f
+        gt = _gt([_person(-0.3 + d * np.cos(heading), -0.3 + d * np.sin(heading), heading)])
+        tracks, tracked, depth, inst = _frame(gt, ids=[4])
+        out = lifter.update(f, tracks, tracked, depth.get, inst.get)
+        out0 = no_yaw.update(f, tracks, tracked, depth.get, inst.get)
+    assert out.yaw[0] == pytest.approx(heading, abs=0.1)
+    assert out0.yaw[0] == 0.0
+    # extents are measured in the box's own frame once the yaw is known
+    np.testing.assert_allclose(out.size[0], gt.size[0], atol=0.06)
+
+
+@pytest.mark.parametrize("case", ["no_depth_source", "depth_none", "wrong_shape", "all_nan", "box_outside",
+                                  "bad_row", "unknown_camera", "nan_ground", "source_raises"])
+def test_bad_input_falls_back_to_baseline_with_counted_warning(case):
+    gt = _gt([_person(0.2, -0.1), _person(-1.0, 0.9)])
+    tracks, tracked, depth, _ = _frame(gt)
+    src = depth.get
+    if case == "depth_none":
+        src = lambda cam: None  # noqa: E731
+    elif case == "wrong_shape":
+        src = lambda cam: depth[cam][:-1]  # noqa: E731
+    elif case == "all_nan":
+        src = lambda cam: np.full_like(depth[cam], np.nan)  # noqa: E731
+    elif case == "box_outside":
+        tracked = {c: d.with_(xyxy=d.xyxy + 5000.0) for c, d in tracked.items()}
+    elif case == "bad_row":
+        tracks = LiftTracks(tracks.global_id, tracks.class_id, tracks.ground_xy, tracks.score,
+                            [[(c, r + 10) for c, r in m] for m in tracks.members])
+    elif case == "unknown_camera":
+        tracks = LiftTracks(tracks.global_id, tracks.class_id, tracks.ground_xy, tracks.score,
+                            [[("Nope", r) for _, r in m] for m in tracks.members])
+    elif case == "nan_ground":
+        g = tracks.ground_xy.copy()
+        g[1] = np.nan
+        tracks = LiftTracks(tracks.global_id, tracks.class_id, g, tracks.score, tracks.members)
+    elif case == "source_raises":
+        def src(cam):
+            raise OSError("depth file truncated")
+    lifter = Lifter(LiftConfig(), CAMS)
+    out = lifter.update(0, tracks, tracked, None if case == "no_depth_source" else src, None)
+    assert _finite(out)
+    if case == "nan_ground":
+        assert len(out) == 1 and lifter.warnings["bad_track"] == 1
+        return
+    assert len(out) == 2
+    assert lifter.stats["baseline"] == 2 and lifter.warnings["no_points"] == 2
+    expected = {"no_depth_source": "depth_missing", "depth_none": "depth_missing", "source_raises": "depth_missing",
+                "wrong_shape": "depth_shape", "all_nan": "empty_mask_or_invalid_depth", "box_outside": "box_outside",
+                "bad_row": "bad_member_row", "unknown_camera": "unknown_camera"}[case]
+    assert lifter.warnings[expected] > 0
+    np.testing.assert_allclose(out.centre[:, :2], tracks.ground_xy, atol=1e-12)
+
+
+def test_partial_bad_input_keeps_the_good_cameras():
+    gt = _gt([_person(0.2, -0.1)])
+    tracks, tracked, depth, _ = _frame(gt)
+    first = next(iter(CAMS))
+    lifter = Lifter(LiftConfig(), CAMS)
+    out = lifter.update(0, tracks, tracked, lambda c: None if c == first else depth[c])
+    assert lifter.warnings["depth_missing"] == 1 and lifter.stats["fitted"] == 1
+    # two cameras see only the faces turned to them: the cluster mean (paper) is biased towards them
+    np.testing.assert_allclose(out.centre[0, :2], gt.centre[0, :2], atol=0.15)
+
+
+def test_deterministic_and_inputs_untouched():
+    gt = _gt([_person(0.2, -0.1), _person(-1.0, 0.9), (1.5, 1.5, 1.2, 2.0, 2.5, 0.3, 1)])
+    tracks, tracked, depth, _ = _frame(gt)
+    before = {c: d.copy() for c, d in depth.items()}
+    a = Lifter(LiftConfig(), CAMS).update(0, tracks, tracked, depth.get)
+    b = Lifter(LiftConfig(), CAMS).update(0, tracks, tracked, depth.get)
+    for f in ("centre", "size", "yaw", "track_id"):
+        assert getattr(a, f).tobytes() == getattr(b, f).tobytes()
+    for c in depth:
+        np.testing.assert_array_equal(depth[c], before[c])
+    assert sum(Lifter(LiftConfig(), CAMS).timings.values()) == 0.0
+
+
+def test_sam_needs_a_model_and_box_segmenter_runs():
+    with pytest.raises(ConfigError, match="sam"):
+        Lifter(LiftConfig(segmenter="sam"), CAMS)
+    gt = _gt([_person(0.2, -0.1)])
+    tracks, tracked, depth, _ = _frame(gt)
+    out = Lifter(LiftConfig(segmenter="box"), CAMS).update(0, tracks, tracked, depth.get)
+    assert _finite(out) and len(out) == 1
