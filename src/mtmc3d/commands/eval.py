@@ -1,0 +1,84 @@
+"""``mtmc3d eval --gt GT --pred track1.txt``: the official AIC25 3D HOTA of a submission.
+
+GT is a scene's ``ground_truth.json`` (or its scene folder) with ``--scene-id``, or an AIC25 text file with
+any number of scenes (optionally restricted with ``--scene-id``). Prints a per-(scene, class) table, a
+per-scene table and the final line ``HOTA=xx.xx DetA=xx.xx AssA=xx.xx LocA=xx.xx`` (0-100).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+HELP = "official AIC25 3D HOTA of a submission"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--gt", required=True, help="ground_truth.json, a scene folder, or an AIC25 GT text file")
+    p.add_argument("--scene-id", type=int, default=None,
+                   help="scene id of a ground_truth.json (required for JSON GT); filters a text GT")
+    p.add_argument("--pred", required=True, help="submission text (scene class id frame x y z w l h yaw)")
+    p.add_argument("--metric", choices=("iou", "location"), default="iou",
+                   help="similarity: exact rotated 3D IoU (official) or centre distance max(0, 1 - d / 2 m)")
+    p.add_argument("--min-frame", type=int, default=None, help="first evaluated frame (default 0)")
+    p.add_argument("--max-frame", type=int, default=None, help="evaluate frames < this (default 9000)")
+    p.add_argument("--round-decimals", type=int, default=None,
+                   help="round values like the official scorer's '%%.5f' rewrite (default 5; -1 = off)")
+    p.add_argument("--no-extra", action="store_true", help="skip MOTA / IDF1 (faster)")
+    p.add_argument("--json", metavar="OUT", default=None, help="also write every number to this JSON file")
+
+
+def _config(args: argparse.Namespace):
+    from mtmc3d.eval.config import EvalConfig
+
+    kw: dict = {"metric": args.metric, "extra_metrics": not args.no_extra}
+    for name in ("min_frame", "max_frame", "round_decimals"):
+        if getattr(args, name) is not None:
+            kw[name] = getattr(args, name)
+    return EvalConfig(**kw)
+
+
+def print_report(result, out=sys.stdout) -> None:
+    """The per-(scene, class) table, the per-scene table and the final line."""
+    from mtmc3d.types import CLASS_NAMES
+
+    cols = ("HOTA", "DetA", "AssA", "LocA", "MOTA", "IDF1")
+    head = " ".join(f"{c:>7}" for c in cols)
+    print(f"{'scene':>6} {'class':<13} {head} {'GT':>8} {'pred':>8}", file=out)
+    for (s, c), v in result.per_class.items():
+        vals = " ".join(f"{v[k] * 100:7.2f}" if k in v else f"{'-':>7}" for k in cols)
+        print(f"{s:>6} {CLASS_NAMES[c]:<13} {vals} {int(v['GT_rows']):>8} {int(v['pred_rows']):>8}", file=out)
+    for s, c, why in result.skipped:
+        print(f"{s:>6} {CLASS_NAMES[c]:<13} skipped: {why}", file=out)
+    print(file=out)
+    print(f"{'scene':>6} {head} {'weight':>8}", file=out)
+    for s, v in result.per_scene.items():
+        vals = " ".join(f"{v[k] * 100:7.2f}" if k in v else f"{'-':>7}" for k in cols)
+        print(f"{s:>6} {vals} {result.scene_weights.get(s, 0):>8}", file=out)
+    print(file=out)
+    print(result.headline(), file=out)
+
+
+def run(args: argparse.Namespace) -> int:
+    from mtmc3d.eval.aic25 import evaluate_aic25, load_ground_truth_table
+    from mtmc3d.io.submission import read_submission
+
+    cfg = _config(args)
+    gt_path = Path(args.gt)
+    if gt_path.is_dir():
+        gt_path = gt_path / "ground_truth.json"
+    t0 = time.perf_counter()
+    gt = load_ground_truth_table(gt_path, args.scene_id)
+    pred = read_submission(args.pred)
+    t1 = time.perf_counter()
+    result = evaluate_aic25(gt, pred, config=cfg)
+    t2 = time.perf_counter()
+    print(f"read {len(gt)} GT rows and {len(pred)} prediction rows in {t1 - t0:.1f} s; "
+          f"scored in {t2 - t1:.1f} s (metric {cfg.metric}, frames {cfg.min_frame} <= f < {cfg.max_frame})",
+          file=sys.stderr)
+    print_report(result)
+    if args.json:
+        result.write_json(args.json)
+    return 0
