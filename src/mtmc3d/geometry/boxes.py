@@ -25,9 +25,9 @@ from mtmc3d.types import Boxes3D
 
 FloatArray = npt.NDArray[np.float64]
 
-#: vertex capacity added per clip step (a convex K-gon cut by a half-plane has at most K + 1 vertices; the
-#: extra slots absorb duplicate vertices that appear when a vertex lies exactly on a clip line).
-_SLACK = 2
+#: vertex capacity added per clip step: a convex K-gon cut by a half-plane has at most K + 1 vertices (only
+#: strict sign changes create vertices, so a vertex lying exactly on a clip line is never duplicated).
+_SLACK = 1
 
 
 def corners_bev(centre_xy: npt.ArrayLike, wl: npt.ArrayLike, yaw: npt.ArrayLike) -> FloatArray:
@@ -88,32 +88,27 @@ def convex_intersection_area(poly_a: FloatArray, poly_b: FloatArray) -> FloatArr
         ex, ey = bx[(j + 1) % 4] - qx, by[(j + 1) % 4] - qy
         dist = ex * (vy - qy) - ey * (vx - qx)  # (K + 1, P), >= 0 inside (left of the clip edge)
         k = vx.shape[0] - 1
-        inside = dist >= 0
-        valid = np.arange(k)[:, None] < count
         d0, d1 = dist[:-1], dist[1:]
-        in1 = inside[1:]
-        crosses = valid & (inside[:-1] != in1)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            frac = np.where(crosses, d0 / (d0 - d1), 0.0)
+        valid = np.arange(k)[:, None] < count
+        keep = valid & (d1 >= 0)
+        # Strict sign changes only: a vertex exactly on the line is kept as itself, never duplicated.
+        crosses = valid & (((d0 > 0) & (d1 < 0)) | ((d0 < 0) & (d1 > 0)))
+        frac = np.divide(d0, d0 - d1, out=np.zeros_like(d0), where=crosses)
         # Each edge emits [its crossing point if it crosses] [its end vertex if that is inside].
-        emit = np.empty((2 * k, p), dtype=bool)
-        emit[0::2] = crosses
-        emit[1::2] = valid & in1
-        px = np.empty((2 * k, p))
-        py = np.empty((2 * k, p))
-        px[0::2] = vx[:-1] + (vx[1:] - vx[:-1]) * frac
-        py[0::2] = vy[:-1] + (vy[1:] - vy[:-1]) * frac
-        px[1::2] = vx[1:]
-        py[1::2] = vy[1:]
+        n_emit = crosses.view(np.int8) + keep.view(np.int8)
+        end = np.cumsum(n_emit, axis=0, dtype=np.int64)
         cap = k + _SLACK
-        pos = np.cumsum(emit, axis=0) - 1
-        keep = emit & (pos < cap)
-        flat = (pos * p + cols)[keep]
         nx = np.zeros((cap + 1, p))
         ny = np.zeros((cap + 1, p))
-        nx.ravel()[flat] = px[keep]
-        ny.ravel()[flat] = py[keep]
-        count = np.minimum(emit.sum(axis=0), cap)
+        flat_v = np.minimum(end - 1, cap) * p + cols
+        flat_c = np.minimum(end - n_emit, cap) * p + cols
+        nx.ravel()[flat_v[keep]] = vx[1:][keep]
+        ny.ravel()[flat_v[keep]] = vy[1:][keep]
+        cut_x = vx[:-1] + (vx[1:] - vx[:-1]) * frac
+        cut_y = vy[:-1] + (vy[1:] - vy[:-1]) * frac
+        nx.ravel()[flat_c[crosses]] = cut_x[crosses]
+        ny.ravel()[flat_c[crosses]] = cut_y[crosses]
+        count = np.minimum(end[-1], cap)
         pad = np.arange(cap + 1)[:, None] >= count
         vx = np.where(pad, nx[0], nx)
         vy = np.where(pad, ny[0], ny)
