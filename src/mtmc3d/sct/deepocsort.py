@@ -62,7 +62,7 @@ def prepare_embeddings(dets: Detections, expected_dim: int | None, where: str) -
 
 def dynamic_alpha(score: FloatArray, det_thresh: float, alpha_fixed: float) -> FloatArray:
     """(M,) EMA factors of Dynamic Appearance in ``[alpha_fixed, 1]`` for detection scores (M,)."""
-    trust = np.clip((score - det_thresh) / (1.0 - det_thresh), 0.0, 1.0)
+    trust = np.minimum(np.maximum((score - det_thresh) / (1.0 - det_thresh), 0.0), 1.0)
     return alpha_fixed + (1.0 - alpha_fixed) * (1.0 - trust)
 
 

@@ -66,7 +66,12 @@ def xyxy_to_z(xyxy: FloatArray) -> FloatArray:
     """(N, 4) boxes ``[x1, y1, x2, y2]`` -> (N, 4) measurements ``(cx, cy, s, r)``. Boxes must have w, h > 0."""
     w = xyxy[:, 2] - xyxy[:, 0]
     h = xyxy[:, 3] - xyxy[:, 1]
-    return np.stack([xyxy[:, 0] + 0.5 * w, xyxy[:, 1] + 0.5 * h, w * h, w / h], axis=1)
+    z = np.empty((xyxy.shape[0], DIM_Z))
+    z[:, 0] = xyxy[:, 0] + 0.5 * w
+    z[:, 1] = xyxy[:, 1] + 0.5 * h
+    z[:, 2] = w * h
+    z[:, 3] = w / h
+    return z
 
 
 def x_to_xyxy(x: FloatArray) -> FloatArray:
@@ -95,11 +100,11 @@ def predict(x: FloatArray, p: FloatArray, model: BoxKalmanModel) -> tuple[FloatA
     if bad.any():
         x[bad, 6] = 0.0
     x[:, 0:3] += x[:, 4:7]
-    # F P F^T for the sparse F = I + e0 e4^T + e1 e5^T + e2 e6^T, done as column then row additions.
-    fp = p.copy()
-    fp[:, 0:3, :] += p[:, 4:7, :]
-    fpf = fp.copy()
-    fpf[:, :, 0:3] += fp[:, :, 4:7]
+    # F P F^T for the sparse F = I + e0 e4^T + e1 e5^T + e2 e6^T: add rows 4..6 to rows 0..2, then columns
+    # 4..6 to columns 0..2 (in place is safe: rows / columns 4..6 are not changed by either step).
+    fpf = p.copy()
+    fpf[:, 0:3, :] += p[:, 4:7, :]
+    fpf[:, :, 0:3] += fpf[:, :, 4:7]
     fpf[:, _IDX7, _IDX7] += model.q
     return x, fpf
 
