@@ -223,7 +223,12 @@ def write_detections(txt: str | Path, per_frame: Iterable[tuple[int, Detections]
         arrs = [getattr(d, attr) for d in nonempty]
         if any(a is None for a in arrs):
             raise ValueError(f"{p}: some detections have no {attr}")
-        arr = np.concatenate(arrs).astype(np.float32) if arrs else np.zeros((0, 0), dtype=np.float32)
+        if arrs:
+            arr = np.concatenate(arrs).astype(np.float32)
+        else:  # no rows at all: keep the per-row shape of the (empty) arrays given, so the file reads back
+            shaped = [getattr(d, attr) for d in dets if getattr(d, attr) is not None]
+            tail = shaped[0].shape[1:] if shaped else ((0,) if attr == "embedding" else (0, 3))
+            arr = np.zeros((0, *tail), dtype=np.float32)
         with atomic_path(p) as tmp, open(tmp, "wb") as fh:
             np.save(fh, arr, allow_pickle=False)
 
