@@ -118,7 +118,7 @@ def main() -> None:
     g1 = gt[(gt.scene_id == 0) & (gt.class_id == sel_cls) & (gt.frame < 1500)]
     p1 = pred[(pred.scene_id == 0) & (pred.class_id == sel_cls) & (pred.frame < 1500)]
     seq = sequence_of(g1, p1, EvalConfig(max_frame=1500, round_decimals=-1))
-    rows.append((f"hota_sequence, {len(g1)} GT rows, 1500 frames (ours)", "ms",
+    rows.append((f"hota_sequence, {len(g1)} GT rows, {min(args.frames, 1500)} frames (ours)", "ms",
                  1e3 * timed(lambda: hota_sequence(seq), args.repeats)))
     try:
         import trackeval

@@ -129,3 +129,19 @@ def test_iou_2d_xyxy_trackeval_conventions():
     iou = B.iou_2d_xyxy(a, b)
     np.testing.assert_allclose(iou[0], [50 / 150, 1.0])
     np.testing.assert_allclose(iou[1], [0.0, 0.0])  # zero-area box
+
+
+def test_grid_aligned_degenerate_configurations_match_shapely():
+    """Centres on a 0.25 m grid, sizes in 0.25 m steps, yaw in 45 deg steps: many shared edges and corners."""
+    rng = np.random.default_rng(11)
+    p = 3000
+    ca = rng.integers(-4, 5, (p, 2)) * 0.25
+    cb = rng.integers(-4, 5, (p, 2)) * 0.25
+    sa = rng.integers(1, 8, (p, 2)) * 0.25
+    sb = rng.integers(1, 8, (p, 2)) * 0.25
+    ya = rng.integers(-8, 8, p) * np.pi / 4
+    yb = rng.integers(-8, 8, p) * np.pi / 4
+    pa, pb = B.corners_bev(ca, sa, ya), B.corners_bev(cb, sb, yb)
+    got = B.convex_intersection_area(pa, pb)
+    ref = np.array([Polygon(pa[i]).intersection(Polygon(pb[i])).area for i in range(p)])
+    np.testing.assert_allclose(got, ref, atol=1e-9, rtol=0)
