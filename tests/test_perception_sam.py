@@ -10,7 +10,7 @@ import pytest
 
 pytest.importorskip("onnxruntime")
 
-from mtmc3d.errors import ModelError
+from mtmc3d.errors import ConfigError, ModelError
 from mtmc3d.perception.config import PerceptionConfig
 from mtmc3d.perception.protocols import Segmenter
 from mtmc3d.perception.sam import SamGeometry, SamSegmenter
@@ -123,3 +123,21 @@ def test_wrong_models(tmp_path: Path) -> None:
         SamSegmenter(enc, dec2, PerceptionConfig(sam_variant="sam"))
     with pytest.raises(ModelError, match="needs the video frame"):
         SamSegmenter(enc, dec, PerceptionConfig(sam_variant="sam")).segment("Camera", 0, None, np.zeros((1, 4)))
+
+
+def test_from_config_and_lift_adapter(tmp_path: Path) -> None:
+    """The pipeline's path: ``SamSegmenter.from_config`` wrapped by the lift stage's PerceptionSegmenter."""
+    lift_segment = pytest.importorskip("mtmc3d.lift.segment")
+    from mtmc3d.geometry.camera import Camera
+    from mtmc3d.lift.pointcloud import PixelGeometry
+
+    with pytest.raises(ConfigError, match="perception.sam_encoder"):
+        SamSegmenter.from_config(PerceptionConfig())
+    enc = sam_encoder_model(tmp_path / "e.onnx", S, variant="sam2")
+    dec = sam_decoder_model(tmp_path / "d.onnx", S, variant="sam2")
+    seg = SamSegmenter.from_config(PerceptionConfig(sam_encoder=str(enc), sam_decoder=str(dec)))
+    cam = Camera.look_at("Camera_01", (0, -5, 4), (0, 0, 0), width=80, height=40)
+    view = lift_segment.CameraView(PixelGeometry.build(cam), frame=2, aux=np.zeros((40, 80, 3), np.uint8))
+    ms = lift_segment.PerceptionSegmenter(seg).segment(view, np.array([[20.0, 10.0, 60.0, 30.0]]), np.zeros(1, int))
+    np.testing.assert_array_equal(ms.roi, [[20, 10, 60, 30]])
+    assert ms.masks[0].shape == (20, 40) and ms.masks[0][1:-1, 1:-1].all()

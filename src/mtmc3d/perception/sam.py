@@ -35,6 +35,7 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
+from mtmc3d.errors import ConfigError
 from mtmc3d.perception.config import PerceptionConfig
 from mtmc3d.perception.onnx_common import OnnxModel
 from mtmc3d.perception.protocols import ImageBGR
@@ -127,6 +128,16 @@ class SamSegmenter:
         self._cache: tuple[tuple[str, int], SamGeometry, dict[str, np.ndarray]] | None = None
         self.encoder_runs = 0
         self.decoder_runs = 0
+
+    @classmethod
+    def from_config(cls, config: PerceptionConfig) -> SamSegmenter:
+        """The segmenter of ``perception.sam_encoder`` / ``perception.sam_decoder`` (both required)."""
+        missing = [k for k in ("sam_encoder", "sam_decoder") if not getattr(config, k)]
+        if missing:
+            raise ConfigError(f"config perception.{missing[0]}: lift.segmenter = 'sam' needs local SAM encoder "
+                              "and decoder ONNX files (nothing is downloaded); use lift.segmenter = 'depth' "
+                              "without a model")
+        return cls(config.sam_encoder, config.sam_decoder, config)
 
     def _wire_decoder(self) -> None:
         dec, enc_out = self.decoder, [o.name for o in self.encoder.outputs]
