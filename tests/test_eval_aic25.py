@@ -105,6 +105,11 @@ def test_duplicate_object_id_in_frame_is_reported(gt):
     with pytest.raises(SceneFormatError, match=r"prediction: scene 1, class .*row 3 \(frame 0, object 4\), "
                                                r"row 240"):
         evaluate_aic25(gt, dup)
+    with pytest.warns(UserWarning, match="skipping a class"):
+        r = evaluate_aic25(gt, dup, config=EvalConfig(on_duplicate="skip"))
+    bad_class = int(gt.class_id[3])
+    assert (1, bad_class) not in r.per_class and any(s[:2] == (1, bad_class) for s in r.skipped)
+    assert r.per_scene[1]["HOTA"] == pytest.approx(1.0)  # the other class of scene 1 only
 
 
 @pytest.mark.parametrize("field,value,message", [

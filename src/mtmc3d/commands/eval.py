@@ -26,6 +26,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-frame", type=int, default=None, help="evaluate frames < this (default 9000)")
     p.add_argument("--round-decimals", type=int, default=None,
                    help="round values like the official scorer's '%%.5f' rewrite (default 5; -1 = off)")
+    p.add_argument("--on-duplicate", choices=("error", "skip"), default="error",
+                   help="an object id twice in one frame: fail (default) or leave that class out, as the "
+                        "official server's failed run does")
     p.add_argument("--no-extra", action="store_true", help="skip MOTA / IDF1 (faster)")
     p.add_argument("--json", metavar="OUT", default=None, help="also write every number to this JSON file")
 
@@ -33,7 +36,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def _config(args: argparse.Namespace):
     from mtmc3d.eval.config import EvalConfig
 
-    kw: dict = {"metric": args.metric, "extra_metrics": not args.no_extra}
+    kw: dict = {"metric": args.metric, "extra_metrics": not args.no_extra, "on_duplicate": args.on_duplicate}
     for name in ("min_frame", "max_frame", "round_decimals"):
         if getattr(args, name) is not None:
             kw[name] = getattr(args, name)

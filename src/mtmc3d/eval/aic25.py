@@ -138,15 +138,16 @@ def _groups(table: BoxTable) -> dict[tuple[int, int], np.ndarray]:
                                                                                             strict=True)}
 
 
-def _check_duplicates(table: BoxTable, rows: np.ndarray, orig_rows: np.ndarray, what: str) -> None:
+def _duplicates(table: BoxTable, rows: np.ndarray, orig_rows: np.ndarray, what: str) -> str | None:
+    """Message naming the rows whose (frame, object id) repeats within one (scene, class), or None."""
     dup = duplicate_rows(table.frame[rows], table.object_id[rows])
-    if dup.size:
-        r = rows[dup]
-        shown = ", ".join(f"row {orig_rows[i]} (frame {table.frame[i]}, object {table.object_id[i]})"
-                          for i in r[:10])
-        more = f" and {r.size - 10} more" if r.size > 10 else ""
-        raise SceneFormatError(f"{what}: scene {table.scene_id[r[0]]}, class {CLASS_NAMES[table.class_id[r[0]]]}: "
-                               f"the same object id appears more than once in a frame: {shown}{more}")
+    if not dup.size:
+        return None
+    r = rows[dup]
+    shown = ", ".join(f"row {orig_rows[i]} (frame {table.frame[i]}, object {table.object_id[i]})" for i in r[:10])
+    more = f" and {r.size - 10} more" if r.size > 10 else ""
+    return (f"{what}: scene {table.scene_id[r[0]]}, class {CLASS_NAMES[table.class_id[r[0]]]}: "
+            f"the same object id appears more than once in a frame: {shown}{more}")
 
 
 def sequence_of(gt: BoxTable, pred: BoxTable, cfg: EvalConfig) -> Sequence:
@@ -204,8 +205,13 @@ def evaluate_aic25(gt: BoxTable, pred: BoxTable, *, config: EvalConfig | None = 
         if key not in gg:
             result.skipped.append((*key, "no ground truth"))
             continue
-        _check_duplicates(g, gg[key], g_rows, "ground truth")
-        _check_duplicates(p, pg[key], p_rows, "prediction")
+        problem = _duplicates(g, gg[key], g_rows, "ground truth") or _duplicates(p, pg[key], p_rows, "prediction")
+        if problem is not None:
+            if cfg.on_duplicate == "error":
+                raise SceneFormatError(problem)
+            warnings.warn(f"evaluate_aic25: skipping a class: {problem}", stacklevel=2)
+            result.skipped.append((*key, problem))
+            continue
         seq = sequence_of(g[gg[key]], p[pg[key]], cfg)
         result.per_class[key] = score_sequence(seq, cfg)
     fields = [f for f in FIELDS if any(f in v for v in result.per_class.values())]

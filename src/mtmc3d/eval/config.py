@@ -29,6 +29,10 @@ class EvalConfig:
                                    "default", lo=0.0, hi=1.0, lo_open=True)
     identity_threshold: float = param(0.5, "similarity a pair needs to count for IDF1; TrackEval's default",
                                       lo=0.0, hi=1.0, lo_open=True)
+    on_duplicate: str = param("error", "a (scene, class) with an object id twice in one frame: 'error' raises "
+                              "naming the rows; 'skip' leaves that class out of its scene's mean with a "
+                              "warning, which is what the official server's failed TrackEval run amounts to",
+                              choices=("error", "skip"))
     extra_metrics: bool = param(True, "also compute CLEAR (MOTA, MOTP, IDSW) and Identity (IDF1) per "
                                 "sequence; off saves about a third of the evaluation time")
 
