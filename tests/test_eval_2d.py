@@ -115,7 +115,11 @@ def test_eval2d_cli(gt_frames, tmp_path, capsys):
     assert rc == 0
     assert out.strip().splitlines()[-1] == "HOTA=100.00 DetA=100.00 AssA=100.00 LocA=100.00"
     assert "COMBINED" in out and "MULTI-CAMERA" in out
-    assert (tmp_path / "o.json").exists()
+    import json
+
+    d = json.loads((tmp_path / "o.json").read_text())
+    assert d["combined"]["HOTA"] == pytest.approx(100.0) and d["multi_camera"]["IDF1"] == pytest.approx(100.0)
+    assert set(d["per_camera"]) == set(CAMS)
 
 
 def test_eval_cli_with_json_gt(gt_frames, tmp_path, capsys):

@@ -44,7 +44,7 @@ from mtmc3d.types import CLASS_NAMES, NUM_CLASSES
 HEADLINE = ("HOTA", "DetA", "AssA", "LocA")
 #: per-sequence fields carried through the aggregation (headline first).
 FIELDS = (*HEADLINE, "DetRe", "DetPr", "AssRe", "AssPr", "OWTA", "MOTA", "MOTP", "IDF1", "IDP", "IDR")
-COUNTS = ("IDSW", "HOTA_TP(0.5)", "GT_rows", "pred_rows")
+COUNTS = ("IDSW", "HOTA_TP(0.5)", "GT_rows", "pred_rows", "weight")
 
 
 @dataclass
@@ -72,7 +72,7 @@ class Aic25Result:
         """Every number, JSON-ready (metric values on the 0-100 scale, counts unscaled)."""
 
         def scale(d: dict[str, float]) -> dict[str, float]:
-            return {k: (v * 100 if k in FIELDS else v) for k, v in d.items()}
+            return {k: (v if k in COUNTS else v * 100) for k, v in d.items()}
 
         return {
             "metric": self.metric,

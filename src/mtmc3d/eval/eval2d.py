@@ -60,8 +60,14 @@ class Eval2DResult:
     skipped: list[str] = field(default_factory=list)
 
     def to_json(self) -> dict[str, Any]:
-        return {"per_camera": self.per_camera, "combined": self.combined, "multi_camera": self.multi_camera,
-                "skipped": self.skipped}
+        """Every number, metric values on the 0-100 scale (counts unscaled), like the 3D result."""
+
+        def scale(d: dict[str, float] | None) -> dict[str, float] | None:
+            counts = ("IDSW", "GT_rows", "pred_rows")
+            return None if d is None else {k: (v if k in counts else v * 100) for k, v in d.items()}
+
+        return {"per_camera": {c: scale(v) for c, v in self.per_camera.items()}, "combined": scale(self.combined),
+                "multi_camera": scale(self.multi_camera), "skipped": self.skipped}
 
     def headline(self, which: str = "combined") -> str:
         d = self.multi_camera if which == "multi_camera" and self.multi_camera is not None else self.combined
