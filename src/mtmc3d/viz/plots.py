@@ -1,0 +1,126 @@
+"""Small matplotlib charts for the report: per-class scores, metric rows (e.g. the ablation), stage timings.
+
+All figures are made with the Agg-backed :class:`matplotlib.figure.Figure` (no pyplot, no display) and saved
+atomically without run-dependent metadata, so the same numbers give byte-identical PNGs.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from mtmc3d.io.atomic import atomic_path
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+DEFAULT_METRICS = ("HOTA", "DetA", "AssA", "LocA")
+#: fixed bar colours per metric position (colour-blind-safe Okabe-Ito palette)
+_PALETTE = ("#0072B2", "#E69F00", "#009E73", "#CC79A7", "#56B4E9", "#D55E00", "#F0E442", "#000000")
+
+
+def save_figure(fig: Figure, path: str | Path) -> Path:
+    """Save a matplotlib figure as PNG at ``path``, atomically, without metadata that changes between runs."""
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", metadata={"Software": None})
+    return path
+
+
+def _number(v: Any) -> float:
+    try:
+        x = float(v)
+    except (TypeError, ValueError):
+        return float("nan")
+    return x
+
+
+def grouped_bars(groups: Sequence[str], values: Mapping[str, Sequence[float]], path: str | Path, *,
+                 title: str = "", ylabel: str = "score", dpi: int = 110) -> Path:
+    """Grouped bar chart: one group per entry of ``groups``, one bar per key of ``values`` (len(groups) each).
+
+    Missing values (NaN) leave a gap. Bars are labelled with their value. Returns ``path``.
+    """
+    from matplotlib.figure import Figure
+
+    names = list(values)
+    data = np.array([[_number(v) for v in values[k]] for k in names], dtype=np.float64).reshape(len(names), -1)
+    n_g = len(groups)
+    fig = Figure(figsize=(max(4.0, 1.1 + n_g * (0.35 + 0.28 * max(len(names), 1))), 3.4), dpi=dpi)
+    ax = fig.subplots()
+    width = 0.8 / max(len(names), 1)
+    x = np.arange(n_g)
+    for k, name in enumerate(names):
+        pos = x - 0.4 + width * (k + 0.5)
+        bars = ax.bar(pos, np.nan_to_num(data[k], nan=0.0), width, label=name, color=_PALETTE[k % len(_PALETTE)])
+        for b, v in zip(bars, data[k], strict=True):
+            if np.isfinite(v):
+                ax.annotate(_fmt(v), (b.get_x() + b.get_width() / 2, b.get_height()), xytext=(0, 2),
+                            textcoords="offset points", ha="center", va="bottom", fontsize=6)
+    ax.set_xticks(x)
+    ax.set_xticklabels(list(groups), fontsize=8, rotation=15 if n_g > 4 else 0)
+    finite = data[np.isfinite(data)]
+    top = float(finite.max()) if finite.size else 1.0
+    ax.set_ylim(0, max(top, 1.0 if top <= 1.0 else top) * 1.15)
+    ax.set_ylabel(ylabel, fontsize=8)
+    ax.tick_params(axis="y", labelsize=7)
+    ax.grid(True, axis="y", linewidth=0.3, alpha=0.6)
+    ax.set_axisbelow(True)
+    if names:
+        ax.legend(fontsize=7, ncols=min(len(names), 4), loc="upper right", frameon=False)
+    if title:
+        ax.set_title(title, fontsize=9)
+    fig.tight_layout()
+    return save_figure(fig, path)
+
+
+def _fmt(v: float) -> str:
+    return f"{v:.3f}" if abs(v) < 10 else f"{v:.1f}"
+
+
+def per_class_bars(per_class: Mapping[str, Mapping[str, Any]], path: str | Path, *,
+                   metrics: Sequence[str] = DEFAULT_METRICS, title: str = "per-class scores") -> Path:
+    """Bar chart of ``per_class`` (class name -> {metric: value}): a group per class, a bar per metric."""
+    classes = list(per_class)
+    metrics = [m for m in metrics if any(m in per_class[c] for c in classes)] or list(metrics)
+    return grouped_bars(classes, {m: [per_class[c].get(m, float("nan")) for c in classes] for m in metrics},
+                        path, title=title)
+
+
+def rows_bars(rows: Sequence[Mapping[str, Any]], path: str | Path, *, metrics: Sequence[str] = DEFAULT_METRICS,
+              title: str = "") -> Path:
+    """Bar chart of metric rows (each a dict with ``name`` and metric values), e.g. the ablation table."""
+    names = [str(r.get("name", i)) for i, r in enumerate(rows)]
+    metrics = [m for m in metrics if any(m in r for r in rows)] or list(metrics)
+    return grouped_bars(names, {m: [r.get(m, float("nan")) for r in rows] for m in metrics}, path, title=title)
+
+
+def timings_bars(timings: Mapping[str, float], path: str | Path, *, unit: str = "s",
+                 title: str = "time per stage") -> Path:
+    """Horizontal bar chart of ``timings`` (stage -> value in ``unit``), stages in the given order."""
+    from matplotlib.figure import Figure
+
+    stages = list(timings)
+    vals = np.array([_number(timings[s]) for s in stages], dtype=np.float64)
+    fig = Figure(figsize=(6.0, 0.9 + 0.3 * max(len(stages), 1)), dpi=110)
+    ax = fig.subplots()
+    y = np.arange(len(stages))
+    ax.barh(y, np.nan_to_num(vals, nan=0.0), color=_PALETTE[0])
+    ax.set_yticks(y)
+    ax.set_yticklabels(stages, fontsize=8)
+    ax.invert_yaxis()
+    for yi, v in zip(y, vals, strict=True):
+        if np.isfinite(v):
+            ax.annotate(f"{v:.3g} {unit}", (v, yi), xytext=(3, 0), textcoords="offset points", va="center",
+                        fontsize=7)
+    finite = vals[np.isfinite(vals)]
+    ax.set_xlim(0, (float(finite.max()) if finite.size and finite.max() > 0 else 1.0) * 1.25)
+    ax.set_xlabel(unit, fontsize=8)
+    ax.tick_params(axis="x", labelsize=7)
+    if title:
+        ax.set_title(title, fontsize=9)
+    fig.tight_layout()
+    return save_figure(fig, path)

@@ -1,0 +1,278 @@
+"""The HTML report of a run: metrics table, per-class scores, stage timings, figures, extra sections.
+
+``report.html`` is one self-contained file: inline CSS, no scripts, no web fonts, and every image embedded as
+a base64 ``data:`` URI (by default). Embedding was chosen over relative links because the report is the
+artefact a user opens, moves, attaches to an issue or downloads from CI: a single file cannot lose its
+images, and the figures of a demo run are small (tens to a few hundred kB each; base64 adds a third).
+``embed_images=False`` instead copies each image into ``<out_dir>/report_files/`` (unless it already lies
+inside ``out_dir``) and links it by a relative path, for reports with many or large pictures. Links to other
+files (videos, submissions) are always relative to the report folder and must exist.
+
+The output is deterministic (no timestamps; the PNGs this module draws carry no run-dependent metadata) and
+written atomically.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import math
+import os
+import shutil
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from mtmc3d.io.atomic import atomic_write
+
+HIGHER_IS_BETTER = ("HOTA", "DetA", "AssA", "LocA", "DetRe", "DetPr", "AssRe", "AssPr", "MOTA", "IDF1")
+#: images at least this many pixels wide get a gallery row of their own
+WIDE_PX = 640
+_MIME = {".png": "image/png", ".jpg": "image/jpeg", ".jpeg": "image/jpeg", ".svg": "image/svg+xml",
+         ".gif": "image/gif", ".webp": "image/webp"}
+
+_CSS = """
+body{font-family:system-ui,-apple-system,"Segoe UI",Roboto,Helvetica,Arial,sans-serif;margin:0;color:#1d232a;
+background:#f5f6f8;line-height:1.45}
+main{max-width:1180px;margin:0 auto;padding:24px 28px 48px}
+header{background:#1f3a5f;color:#fff;padding:22px 28px}
+header h1{margin:0 auto;max-width:1180px;font-size:1.6em;font-weight:600}
+header p{margin:6px auto 0;max-width:1180px;opacity:.85}
+nav{font-size:.9em;margin:0 0 12px}nav a{margin-right:14px;color:#1f3a5f}
+section{background:#fff;border-radius:8px;box-shadow:0 1px 3px rgba(0,0,0,.08);padding:16px 22px;margin:18px 0}
+h2{font-size:1.2em;margin:4px 0 12px;color:#1f3a5f}
+table{border-collapse:collapse;font-size:.92em;margin:6px 0 10px}
+th,td{padding:5px 12px;border-bottom:1px solid #e3e6ea;text-align:right;white-space:nowrap}
+th{background:#eef1f5;font-weight:600}th:first-child,td:first-child{text-align:left}
+td.text{text-align:left;white-space:normal;font-family:ui-monospace,monospace;font-size:.9em}
+td.best{font-weight:700;color:#0b6b3a}
+.gallery{display:grid;grid-template-columns:repeat(auto-fill,minmax(340px,1fr));gap:14px 18px}
+figure{margin:10px 0 8px}figure.wide{grid-column:1/-1}
+figure img{width:100%;height:auto;border:1px solid #e3e6ea;border-radius:4px}
+figure.wide img{width:auto;max-width:100%}
+figcaption{font-size:.88em;color:#55606c;margin-top:4px}
+pre{background:#f1f3f6;padding:10px 12px;border-radius:6px;overflow-x:auto;font-size:.85em}
+.muted{color:#6b7580;font-size:.9em}footer{color:#8a939c;font-size:.8em;text-align:center;margin-top:30px}
+"""
+
+
+@dataclass(frozen=True)
+class Section:
+    """An extra report section. Everything given is shown, in the order text, table, preformatted, images."""
+
+    title: str
+    text: str = ""  #: plain text, paragraphs separated by blank lines (escaped, never raw HTML)
+    rows: Sequence[Mapping[str, Any]] = ()  #: a table, one dict per row (keys = columns)
+    pre: str = ""  #: preformatted text (a command line, a config file)
+    images: Sequence[tuple[str, str | os.PathLike[str]]] = field(default_factory=tuple)  #: (caption, path)
+
+
+def _fmt(v: Any) -> str:
+    if isinstance(v, bool) or v is None:
+        return "–" if v is None else str(v)
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        if not math.isfinite(v):
+            return "–"
+        return f"{v:.3f}" if abs(v) < 10 else f"{v:.2f}"
+    return str(v)
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _table(rows: Sequence[Mapping[str, Any]], first: str | None = None, highlight: Sequence[str] = ()) -> str:
+    """An HTML table of dict rows; the best (max) value of each column in ``highlight`` is bold."""
+    if not rows:
+        return '<p class="muted">(no rows)</p>'
+    cols: list[str] = [first] if first else []
+    for r in rows:
+        cols.extend(k for k in r if k not in cols)
+    best: dict[str, float] = {}
+    if len(rows) > 1:
+        for c in cols:
+            if c in highlight:
+                vals = [float(r[c]) for r in rows if _is_number(r.get(c)) and math.isfinite(float(r[c]))]
+                if vals:
+                    best[c] = max(vals)
+    out = ["<table><thead><tr>", *(f"<th>{html.escape(str(c))}</th>" for c in cols), "</tr></thead><tbody>"]
+    for r in rows:
+        out.append("<tr>")
+        for c in cols:
+            v = r.get(c)
+            cls = []
+            if not _is_number(v) and c != cols[0]:
+                cls.append("text")
+            if c in best and _is_number(v) and float(v) == best[c]:
+                cls.append("best")
+            attr = f' class="{" ".join(cls)}"' if cls else ""
+            out.append(f"<td{attr}>{html.escape(_fmt(v))}</td>")
+        out.append("</tr>")
+    out.append("</tbody></table>")
+    return "".join(out)
+
+
+def _paragraphs(text: str) -> str:
+    parts = [p.strip() for p in text.split("\n\n") if p.strip()]
+    return "".join(f"<p>{html.escape(p).replace(chr(10), '<br>')}</p>" for p in parts)
+
+
+class _Images:
+    """Turns image paths into ``src`` values: data URIs, or relative paths of files under the report folder."""
+
+    def __init__(self, out_dir: Path, embed: bool):
+        self.out_dir = out_dir
+        self.embed = embed
+
+    def src(self, path: str | os.PathLike[str]) -> str:
+        p = Path(path)
+        if not p.is_file():
+            raise FileNotFoundError(f"report image {p}: file not found")
+        if self.embed:
+            mime = _MIME.get(p.suffix.lower(), "application/octet-stream")
+            return f"data:{mime};base64,{base64.b64encode(p.read_bytes()).decode('ascii')}"
+        out = self.out_dir.resolve()
+        rp = p.resolve()
+        if not rp.is_relative_to(out):
+            dest = out / "report_files" / p.name
+            dest.parent.mkdir(parents=True, exist_ok=True)
+            if not dest.exists() or dest.read_bytes() != p.read_bytes():
+                shutil.copyfile(p, dest)
+            rp = dest
+        return rp.relative_to(out).as_posix()
+
+    def figures(self, images: Sequence[tuple[str, str | os.PathLike[str]]]) -> str:
+        """A gallery: images at least ``WIDE_PX`` wide (charts, bird's-eye plots) span the row at their natural
+        size; smaller ones (camera frames) share rows and are scaled to the column width."""
+        out = []
+        for caption, path in images:
+            cap = html.escape(str(caption))
+            width = _png_width(Path(path))
+            cls = ' class="wide"' if width is None or width >= WIDE_PX else ""
+            out.append(f'<figure{cls}><img src="{html.escape(self.src(path), quote=True)}" alt="{cap}">'
+                       f"<figcaption>{cap}</figcaption></figure>")
+        return f'<div class="gallery">{"".join(out)}</div>'
+
+
+def _png_width(path: Path) -> int | None:
+    """Pixel width from a PNG header (None for other formats or unreadable files)."""
+    try:
+        with path.open("rb") as fh:
+            head = fh.read(24)
+    except OSError:
+        return None
+    if len(head) < 24 or head[:8] != b"\x89PNG\r\n\x1a\n":
+        return None
+    return int.from_bytes(head[16:20], "big")
+
+
+def _timings_rows(timings: Mapping[str, Any]) -> list[dict[str, Any]]:
+    """stage -> seconds, or stage -> {column: value} -> table rows (a share column for plain seconds)."""
+    rows: list[dict[str, Any]] = []
+    if all(_is_number(v) for v in timings.values()):
+        total = sum(float(v) for v in timings.values())
+        for stage, v in timings.items():
+            rows.append({"stage": stage, "seconds": float(v),
+                         "share (%)": 100.0 * float(v) / total if total > 0 else float("nan")})
+        return rows
+    for stage, v in timings.items():
+        row: dict[str, Any] = {"stage": stage}
+        row.update(v if isinstance(v, Mapping) else {"seconds": v})
+        rows.append(row)
+    return rows
+
+
+def write_report(out_dir: str | os.PathLike[str], *, title: str,
+                 metrics_rows: Sequence[Mapping[str, Any]] = (),
+                 per_class: Mapping[str, Mapping[str, Any]] | None = None,
+                 timings: Mapping[str, Any] | None = None,
+                 images: Sequence[tuple[str, str | os.PathLike[str]]] = (),
+                 extra_sections: Sequence[Section] = (),
+                 links: Sequence[tuple[str, str | os.PathLike[str]]] = (),
+                 subtitle: str = "", embed_images: bool = True, charts: bool = True,
+                 metrics: Sequence[str] = ("HOTA", "DetA", "AssA", "LocA")) -> Path:
+    """Write ``<out_dir>/report.html`` and return its path.
+
+    Args:
+        title, subtitle: page heading (plain text).
+        metrics_rows: one dict per run / ablation row: ``name`` plus metric values (any further keys become
+            columns; the best value of each ``HIGHER_IS_BETTER`` column is bold).
+        per_class: class name -> {metric: value}; shown as a table and (``charts``) a bar chart
+            ``per_class.png`` written into ``out_dir``.
+        timings: stage -> seconds (a share column is added), or stage -> {column: value} (e.g. ``seconds``,
+            ``ms_per_frame``); with plain seconds and ``charts`` also a bar chart ``timings.png``.
+        images: (caption, path) figures shown in the "Figures" section, in order.
+        extra_sections: further :class:`Section` s after the figures.
+        links: (label, path) of other outputs (videos, submission files) linked relative to the report.
+        embed_images: embed images as base64 (default, see module docstring) or link copies in the folder.
+        charts: draw the per-class, metric-row and timing charts.
+        metrics: metric columns charted for ``metrics_rows`` / ``per_class``.
+    """
+    from mtmc3d import __version__
+    from mtmc3d.viz import plots
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    imgs = _Images(out, embed_images)
+    body: list[tuple[str, str, str]] = []  # (anchor, heading, html)
+    if metrics_rows:
+        part = _table(metrics_rows, "name", HIGHER_IS_BETTER)
+        if charts and len(metrics_rows) > 1:
+            chart = plots.rows_bars(metrics_rows, out / "metrics.png", metrics=metrics)
+            part += imgs.figures([("scores per row", chart)])
+        body.append(("metrics", "Metrics", part))
+    if per_class:
+        rows = [{"class": c, **dict(v)} for c, v in per_class.items()]
+        part = _table(rows, "class")
+        if charts:
+            part += imgs.figures([("scores per class",
+                                   plots.per_class_bars(per_class, out / "per_class.png", metrics=metrics))])
+        body.append(("per-class", "Per-class scores", part))
+    if images:
+        body.append(("figures", "Figures", imgs.figures(images)))
+    if timings:
+        part = _table(_timings_rows(timings), "stage")
+        if charts and all(_is_number(v) for v in timings.values()) and len(timings) > 1:
+            part += imgs.figures([("wall time per stage", plots.timings_bars(timings, out / "timings.png"))])
+        body.append(("timings", "Stage timings", part))
+    for k, sec in enumerate(extra_sections):
+        part = _paragraphs(sec.text) if sec.text else ""
+        if sec.rows:
+            part += _table(list(sec.rows))
+        if sec.pre:
+            part += f"<pre>{html.escape(sec.pre)}</pre>"
+        if sec.images:
+            part += imgs.figures(sec.images)
+        body.append((f"section-{k + 1}", sec.title, part))
+    if links:
+        items = []
+        for label, path in links:
+            p = Path(path)
+            if not p.exists():
+                raise FileNotFoundError(f"report link {p}: file not found")
+            rel = Path(os.path.relpath(p.resolve(), out.resolve())).as_posix()
+            items.append(f'<li><a href="{html.escape(rel, quote=True)}">{html.escape(str(label))}</a> '
+                         f'<span class="muted">{html.escape(rel)}</span></li>')
+        body.append(("files", "Files", f"<ul>{''.join(items)}</ul>"))
+
+    t = html.escape(title)
+    page = ["<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',
+            '<meta name="viewport" content="width=device-width, initial-scale=1">', f"<title>{t}</title>",
+            f"<style>{_CSS}</style></head><body>", f"<header><h1>{t}</h1>"]
+    if subtitle:
+        page.append(f"<p>{html.escape(subtitle)}</p>")
+    page.append("</header><main>")
+    if len(body) > 1:
+        page.append("<nav>" + "".join(f'<a href="#{a}">{html.escape(h)}</a>' for a, h, _ in body) + "</nav>")
+    if not body:
+        page.append('<section><p class="muted">Nothing to report.</p></section>')
+    for anchor, heading, part in body:
+        page.append(f'<section id="{anchor}"><h2>{html.escape(heading)}</h2>{part}</section>')
+    page.append(f"<footer>mtmc3d {html.escape(__version__)}</footer></main></body></html>\n")
+    target = out / "report.html"
+    with atomic_write(target, encoding="utf-8") as fh:
+        fh.write("\n".join(page))
+    return target

@@ -1,0 +1,166 @@
+"""Bird's-eye views: trajectory segments, camera fields of view, PNG figures on map / world axes, videos."""
+
+from __future__ import annotations
+
+import struct
+
+import cv2
+import numpy as np
+import pytest
+from matplotlib.path import Path as MplPath
+
+from mtmc3d.geometry.camera import Camera
+from mtmc3d.io.calibration import MapInfo
+from mtmc3d.io.ground_truth import read_ground_truth
+from mtmc3d.io.scene import Scene
+from mtmc3d.io.submission import BoxTable
+from mtmc3d.io.video import VideoReader
+from mtmc3d.viz.bev import (
+    bev_figure,
+    bev_video,
+    camera_floor_fov,
+    draw_bev_frame,
+    save_bev_png,
+    trajectory_segments,
+    video_canvas,
+)
+from mtmc3d.viz.common import id_colours
+from mtmc3d.viz.config import VizConfig
+from scene_factory import make_scene
+
+
+def rows(spec) -> BoxTable:
+    """spec: list of (class, id, frame, x, y)."""
+    a = np.array(spec, float).reshape(-1, 5)
+    n = len(a)
+    return BoxTable(np.zeros(n, int), a[:, 0].astype(int), a[:, 1].astype(int), a[:, 2].astype(int),
+                    np.column_stack([a[:, 3], a[:, 4], np.full(n, 0.9)]), np.tile([0.6, 0.5, 1.8], (n, 1)),
+                    np.zeros(n))
+
+
+@pytest.mark.parametrize("spec, max_gap, expected", [
+    ([], 5, []),
+    ([(0, 1, 0, 0, 0)], 5, []),
+    ([(0, 1, 1, 1, 0), (0, 1, 0, 0, 0), (0, 1, 2, 2, 0)], 5, [((0, 0), (1, 0), 1), ((1, 0), (2, 0), 1)]),
+    ([(0, 1, 0, 0, 0), (0, 1, 10, 5, 0)], 5, []),  # gap of 10 frames > 5: no jump drawn
+    ([(0, 1, 0, 0, 0), (1, 1, 1, 3, 3)], 5, []),  # same id, other class: another track
+    ([(0, 2, 0, 0, 0), (0, 1, 0, 9, 9), (0, 2, 1, 0, 1), (0, 1, 1, 9, 8)], 5,
+     [((9, 9), (9, 8), 1), ((0, 0), (0, 1), 2)]),
+])
+def test_trajectory_segments(spec, max_gap, expected):
+    seg, ids = trajectory_segments(rows(spec), max_gap)
+    assert seg.shape == (len(expected), 2, 2) and ids.shape == (len(expected),)
+    got = sorted((tuple(s[0]), tuple(s[1]), int(i)) for s, i in zip(seg.tolist(), ids.tolist(), strict=True))
+    assert got == sorted(expected)
+
+
+def test_camera_floor_fov_is_within_range_and_contains_the_view_centre():
+    cam = Camera.look_at("Camera", (0.0, 0.0, 4.0), (6.0, 0.0, 0.0), width=160, height=90)
+    fov = camera_floor_fov(cam, range_m=10.0)
+    assert fov.shape == (48, 2)
+    assert (np.linalg.norm(fov - cam.centre[:2], axis=1) <= 10.0 + 1e-9).all()
+    assert MplPath(fov).contains_point((6.0, 0.0)) and not MplPath(fov).contains_point((-3.0, 0.0))
+
+
+def test_id_colours_are_deterministic_and_distinct():
+    a = id_colours(np.arange(-1, 50))
+    assert a.dtype == np.uint8 and a.shape == (51, 3)
+    assert np.array_equal(a, id_colours(np.arange(-1, 50)))
+    assert (a[0] == 160).all()
+    assert len({tuple(c) for c in a[1:].tolist()}) == 50
+    assert np.array_equal(id_colours([7]), id_colours(np.array([3, 7]))[1:])
+
+
+def png_size(path) -> tuple[int, int]:
+    head = path.read_bytes()[:24]
+    assert head[:8] == b"\x89PNG\r\n\x1a\n"
+    return struct.unpack(">II", head[16:24])
+
+
+@pytest.fixture()
+def scene_pair(tmp_path):
+    root = make_scene(tmp_path / "scene", frames=12)
+    gt = read_ground_truth(root / "ground_truth.json").to_table(3)
+    rng = np.random.default_rng(5)
+    pred = BoxTable(gt.scene_id, gt.class_id, gt.object_id + 20, gt.frame,
+                    gt.centre + rng.normal(0, 0.1, gt.centre.shape), gt.size, gt.yaw)
+    return root, gt, pred
+
+
+@pytest.mark.parametrize("with_map", [False, True])
+@pytest.mark.parametrize("layout, with_gt, panels", [("side", True, 2), ("side", False, 1), ("overlay", True, 1)])
+def test_bev_png(scene_pair, tmp_path, with_map, layout, with_gt, panels):
+    root, gt, pred = scene_pair
+    if with_map:
+        cv2.imwrite(str(root / "map.png"), np.full((240, 320, 3), 200, np.uint8))
+    scene = Scene.open(root)
+    cfg = VizConfig(panel_inches=3.0, dpi=50)
+    out = save_bev_png(tmp_path / "bev.png", scene, pred, gt if with_gt else None, layout=layout, frame=5,
+                       config=cfg)
+    w, _ = png_size(out)
+    assert w == panels * 3 * 50
+
+
+def test_bev_png_is_deterministic_and_handles_empty_tables(scene_pair, tmp_path):
+    root, gt, pred = scene_pair
+    scene = Scene.open(root)
+    cfg = VizConfig(panel_inches=3.0, dpi=50)
+    a = save_bev_png(tmp_path / "a.png", scene, pred, gt, config=cfg).read_bytes()
+    b = save_bev_png(tmp_path / "b.png", scene, pred, gt, config=cfg).read_bytes()
+    assert a == b
+    save_bev_png(tmp_path / "empty.png", scene, BoxTable.empty(), BoxTable.empty(), config=cfg)
+    save_bev_png(tmp_path / "none.png", None, BoxTable.empty(), config=cfg)
+    fig = bev_figure(None, None, gt)  # GT alone
+    assert len(fig.axes) == 1 and fig.axes[0].get_title().startswith("ground truth: 3 ids")
+
+
+def test_bev_figure_draws_on_map_pixels(scene_pair):
+    root, _, pred = scene_pair
+    cv2.imwrite(str(root / "map.png"), np.full((240, 320, 3), 200, np.uint8))
+    scene = Scene.open(root)
+    assert scene.map_info == MapInfo(scale=20.0, tx=1.0, ty=1.0)
+    ax = bev_figure(scene, pred, None).axes[0]
+    assert ax.get_xlabel() == "map x (px)"
+    lo, hi = sorted(ax.get_ylim())
+    assert lo <= 0 and hi >= 240  # the whole map is shown (grown to show the cameras at y = -1 m)
+
+
+def test_draw_bev_frame_places_footprints_by_world_to_map(scene_pair):
+    root, _, _ = scene_pair
+    cv2.imwrite(str(root / "map.png"), np.full((240, 320, 3), 255, np.uint8))
+    scene = Scene.open(root)
+    cfg = VizConfig(fill_alpha=1.0, font_scale=0.0, min_video_width=320, max_video_width=320)
+    t = BoxTable(np.zeros(1, int), np.ones(1, int), np.array([4]), np.array([0]), np.array([[5.0, 4.0, 1.2]]),
+                 np.array([[2.0, 3.0, 2.4]]), np.zeros(1))
+    canvas = video_canvas(scene, [t], cfg, cameras=False)
+    img = draw_bev_frame(canvas, t, 0, None, cfg)
+    assert img.shape == (240, 320, 3)
+    # world (5, 4) -> map px ((5 + 1) * 20, 240 - (4 + 1) * 20) = (120, 140); look 10 px left of the heading tick
+    assert np.abs(img[140 + 10, 120 - 10].astype(int) - id_colours([4])[0]).max() <= 2
+    # the footprint spans w = 2 m (40 px) along x and l = 3 m (60 px) along y
+    assert (img[140, 120 - 15] != 255).any() and (img[140, 120 - 25] == 255).all()
+    assert (img[140 + 25, 120 - 10] != 255).any() and (img[140 + 35, 120 - 10] == 255).all()
+
+
+@pytest.mark.parametrize("with_map", [False, True])
+def test_bev_video(scene_pair, tmp_path, with_map):
+    root, gt, pred = scene_pair
+    if with_map:
+        cv2.imwrite(str(root / "map.png"), np.full((161, 321, 3), 220, np.uint8))  # odd size: padded to even
+    scene = Scene.open(root)
+    out = bev_video(scene, pred, tmp_path / "v" / "bev.mp4", gt=gt, config=VizConfig(min_video_width=321))
+    assert out.stat().st_size > 0
+    with VideoReader(out) as r:
+        assert r.frame_count == 12
+        w, h = r.size
+        assert w % 2 == 0 and h % 2 == 0
+        if with_map:
+            assert (w, h) == (322, 162)
+
+
+def test_bev_video_without_frames_fails_clearly(tmp_path):
+    from mtmc3d.errors import SceneFormatError
+
+    with pytest.raises(SceneFormatError, match="no frames"):
+        bev_video(None, BoxTable.empty(), tmp_path / "x.mp4")
+    assert not (tmp_path / "x.mp4").exists()

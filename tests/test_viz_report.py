@@ -1,0 +1,141 @@
+"""The HTML report: self-contained, every referenced file exists, escaped text, deterministic, charts."""
+
+from __future__ import annotations
+
+import base64
+import struct
+from html.parser import HTMLParser
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from mtmc3d.viz.plots import per_class_bars, rows_bars, timings_bars
+from mtmc3d.viz.report import Section, write_report
+
+ROWS = [{"name": "Baseline", "HOTA": 0.41, "DetA": 0.5, "AssA": 0.34, "LocA": 0.8},
+        {"name": "+ Yaw Refinement", "HOTA": 0.54, "DetA": 0.62, "AssA": 0.47, "LocA": 0.84,
+         "submission": "rows/yaw.txt"}]
+PER_CLASS = {"Person": {"HOTA": 0.6, "DetA": 0.6, "AssA": 0.6, "LocA": 0.85},
+             "Forklift": {"HOTA": 0.4, "DetA": 0.5, "AssA": float("nan"), "LocA": 0.7}}
+TIMINGS = {"sct": 0.4, "mtmc": 0.8, "lift": 3.1}
+
+
+class Refs(HTMLParser):
+    def __init__(self) -> None:
+        super().__init__()
+        self.refs: list[tuple[str, str]] = []
+        self.text: list[str] = []
+
+    def handle_starttag(self, tag, attrs):
+        for k, v in attrs:
+            if k in ("src", "href") and v is not None:
+                self.refs.append((tag, v))
+
+    def handle_data(self, data):
+        self.text.append(data)
+
+
+def parse(path: Path) -> Refs:
+    p = Refs()
+    p.feed(path.read_text(encoding="utf-8"))
+    return p
+
+
+def png(path: Path, w: int, h: int) -> Path:
+    img = np.zeros((h, w, 3), np.uint8)
+    img[:, : w // 2] = (0, 128, 255)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    cv2.imwrite(str(path), img)
+    return path
+
+
+def check_refs(report: Path) -> list[bytes]:
+    """Every src / href resolves: a data: PNG, an in-page anchor, or a file that exists. Returns image bytes."""
+    images = []
+    for tag, ref in parse(report).refs:
+        if ref.startswith("#"):
+            continue
+        if ref.startswith("data:"):
+            head, _, payload = ref.partition(",")
+            assert head == "data:image/png;base64"
+            data = base64.b64decode(payload)
+            assert data[:8] == b"\x89PNG\r\n\x1a\n"
+            images.append(data)
+            continue
+        assert "://" not in ref and not ref.startswith("/"), ref  # relative only
+        target = report.parent / ref
+        assert target.is_file(), ref
+        if tag == "img":
+            images.append(target.read_bytes())
+    return images
+
+
+@pytest.mark.parametrize("embed", [True, False])
+def test_full_report(tmp_path, embed):
+    out = tmp_path / "out"
+    inside = png(out / "bev.png", 700, 300)
+    outside = png(tmp_path / "elsewhere" / "cam.png", 160, 90)
+    (out / "track1.txt").parent.mkdir(exist_ok=True)
+    (out / "track1.txt").write_text("0 0 1 0 1 1 1 1 1 1 0\n")
+    report = write_report(out, title="demo <scene & co>", subtitle="3 cameras", metrics_rows=ROWS,
+                          per_class=PER_CLASS, timings=TIMINGS, images=[("bird's eye", inside), ("camera", outside)],
+                          extra_sections=[Section("Config", text="one\n\ntwo <b>", pre="[sct]\nx = 1",
+                                                  rows=[{"k": "a", "v": 1}])],
+                          links=[("submission", out / "track1.txt")], embed_images=embed)
+    assert report == out / "report.html" and report.stat().st_size > 0
+    html_text = report.read_text(encoding="utf-8")
+    assert html_text.startswith("<!DOCTYPE html>") and "<style>" in html_text
+    assert "<script" not in html_text and "&lt;scene &amp; co&gt;" in html_text and "two &lt;b&gt;" in html_text
+    images = check_refs(report)
+    assert len(images) == 2 + 3  # two given figures + metric-rows, per-class and timing charts
+    for name in ("metrics.png", "per_class.png", "timings.png"):
+        assert (out / name).stat().st_size > 0
+    if not embed:
+        assert (out / "report_files" / "cam.png").is_file()
+    text = " ".join(parse(report).text)
+    for word in ("Baseline", "+ Yaw Refinement", "Person", "Forklift", "lift", "0.540", "rows/yaw.txt"):
+        assert word in text
+    assert '<td class="best">0.540</td>' in html_text  # best HOTA row is highlighted
+    assert not list(out.glob(".*.tmp"))  # atomic write leaves no temporary file
+
+
+def test_report_is_deterministic(tmp_path):
+    kw = dict(title="t", metrics_rows=ROWS, per_class=PER_CLASS, timings=TIMINGS)
+    a = write_report(tmp_path / "a", **kw).read_text()
+    b = write_report(tmp_path / "b", **kw).read_text()
+    assert a == b
+
+
+def test_empty_report(tmp_path):
+    report = write_report(tmp_path, title="nothing")
+    assert "Nothing to report" in report.read_text() and check_refs(report) == []
+
+
+def test_missing_files_are_errors(tmp_path):
+    with pytest.raises(FileNotFoundError, match="gone.png"):
+        write_report(tmp_path, title="t", images=[("x", tmp_path / "gone.png")])
+    with pytest.raises(FileNotFoundError, match="gone.mp4"):
+        write_report(tmp_path, title="t", links=[("x", tmp_path / "gone.mp4")])
+    assert not (tmp_path / "report.html").exists()
+
+
+def test_timings_with_columns_and_charts(tmp_path):
+    report = write_report(tmp_path, title="t", timings={"sct": {"seconds": 1.5, "ms_per_frame": 3.0}})
+    text = report.read_text()
+    assert "ms_per_frame" in text and "3.000" in text and not (tmp_path / "timings.png").exists()
+
+
+@pytest.mark.parametrize("make", [
+    lambda p: per_class_bars(PER_CLASS, p),
+    lambda p: per_class_bars({}, p),
+    lambda p: rows_bars(ROWS, p),
+    lambda p: timings_bars(TIMINGS, p),
+    lambda p: timings_bars({}, p),
+])
+def test_charts(tmp_path, make):
+    path = make(tmp_path / "c.png")
+    head = path.read_bytes()[:24]
+    w, h = struct.unpack(">II", head[16:24])
+    assert head[:8] == b"\x89PNG\r\n\x1a\n" and w > 100 and h > 100
