@@ -43,8 +43,9 @@ def _config(args: argparse.Namespace):
     return EvalConfig(**kw)
 
 
-def print_report(result, out=sys.stdout) -> None:
-    """The per-(scene, class) table, the per-scene table and the final line."""
+def print_report(result, out=None) -> None:
+    """The per-(scene, class) table, the per-scene table and the final line (to ``out``, default stdout)."""
+    out = sys.stdout if out is None else out
     from mtmc3d.types import CLASS_NAMES
 
     cols = ("HOTA", "DetA", "AssA", "LocA", "MOTA", "IDF1")
