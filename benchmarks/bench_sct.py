@@ -51,23 +51,28 @@ def speed_frames(n_det: int, n_frames: int, seed: int = 0) -> list[Detections]:
 
 
 def bench_speed(dets_per_frame: list[int], n_frames: int, repeats: int) -> None:
-    print(f"\n## Speed: frames/s per camera (median of {repeats}, {n_frames} frames, tracker only)\n")
-    print("| dets/frame | " + " | ".join(METHODS) + " |")
-    print("|---:|" + "---:|" * len(METHODS))
+    """frames/s from process CPU time (robust on a shared machine: time spent descheduled is not counted)
+    and from wall time, median of ``repeats``."""
+    results: dict[tuple[int, str], tuple[float, float]] = {}
     for n in dets_per_frame:
         frames = speed_frames(n, n_frames)
-        row = []
         for m in METHODS:
-            runs = []
+            cpu, wall = [], []
             for _ in range(repeats):
                 tr = make_tracker(SCTConfig(method=m))
-                t0 = time.perf_counter()
+                c0, w0 = time.process_time(), time.perf_counter()
                 for d in frames:
                     tr.update(d)
-                runs.append(n_frames / (time.perf_counter() - t0))
-            row.append(f"{statistics.median(runs):.0f}")
-        print(f"| {n} | " + " | ".join(row) + " |")
-        sys.stdout.flush()
+                cpu.append(n_frames / max(time.process_time() - c0, 1e-9))
+                wall.append(n_frames / (time.perf_counter() - w0))
+            results[(n, m)] = (statistics.median(cpu), statistics.median(wall))
+    for k, label in ((0, "process CPU time"), (1, "wall time")):
+        print(f"\n## Speed: frames/s per camera, {label} (median of {repeats}, {n_frames} frames, tracker only)\n")
+        print("| dets/frame | " + " | ".join(METHODS) + " |")
+        print("|---:|" + "---:|" * len(METHODS))
+        for n in dets_per_frame:
+            print(f"| {n} | " + " | ".join(f"{results[(n, m)][k]:.0f}" for m in METHODS) + " |")
+    sys.stdout.flush()
 
 
 # ------------------------------------------------------------------------------------------------ quality

@@ -139,21 +139,30 @@ def reupdate(x_saved: FloatArray, p_saved: FloatArray, box_from: FloatArray, box
         tracks whose gap is not yet exhausted: max(gap) steps in all.
     """
     gap = np.asarray(gap, dtype=np.int64)
-    c1 = 0.5 * (box_from[:, :2] + box_from[:, 2:])
-    c2 = 0.5 * (box_to[:, :2] + box_to[:, 2:])
-    wh1 = box_from[:, 2:] - box_from[:, :2]
-    wh2 = box_to[:, 2:] - box_to[:, :2]
+    m = gap.shape[0]
+    g_max = int(gap.max(initial=0))
     x, p = x_saved.copy(), p_saved.copy()
-    for i in range(1, int(gap.max(initial=0)) + 1):
-        act = np.flatnonzero(gap >= i)
-        frac = (i / gap[act])[:, None]
-        c = c1[act] + frac * (c2[act] - c1[act])
-        wh = wh1[act] + frac * (wh2[act] - wh1[act])
-        virtual = np.concatenate([c - 0.5 * wh, c + 0.5 * wh], axis=1)
-        last = gap[act] == i
-        virtual[last] = box_to[act[last]]
-        xa, pa = predict(x[act], p[act], model)
-        x[act], p[act] = update(xa, pa, xyxy_to_z(virtual), model)
+    if m == 0 or g_max == 0:
+        return x, p
+    # all virtual boxes at once: (M, g_max, 4), step s of track i at fraction (s + 1) / gap_i
+    frac = (np.arange(1, g_max + 1)[None, :] / gap[:, None])[:, :, None]
+    c1 = 0.5 * (box_from[:, None, :2] + box_from[:, None, 2:])
+    c2 = 0.5 * (box_to[:, None, :2] + box_to[:, None, 2:])
+    wh1 = box_from[:, None, 2:] - box_from[:, None, :2]
+    wh2 = box_to[:, None, 2:] - box_to[:, None, :2]
+    c = c1 + frac * (c2 - c1)
+    wh = wh1 + frac * (wh2 - wh1)
+    virtual = np.concatenate([c - 0.5 * wh, c + 0.5 * wh], axis=2)
+    virtual[np.arange(m), gap - 1] = box_to                  # the last step is the real observation
+    z = xyxy_to_z(virtual.reshape(-1, 4)).reshape(m, g_max, DIM_Z)
+    for s in range(g_max):
+        if s < int(gap.min()):                               # every track still on its virtual path
+            x, p = predict(x, p, model)
+            x, p = update(x, p, z[:, s], model)
+        else:
+            act = np.flatnonzero(gap > s)
+            xa, pa = predict(x[act], p[act], model)
+            x[act], p[act] = update(xa, pa, z[act, s], model)
     return x, p
 
 
