@@ -279,3 +279,32 @@ def test_config_published_defaults():
     assert (c.method, c.det_thresh, c.max_age, c.min_hits, c.iou_threshold, c.delta_t, c.inertia,
             c.asso_func, c.use_byte) == ("deepocsort", 0.6, 30, 3, 0.3, 3, 0.2, "iou", False)
     assert (c.w_association_emb, c.alpha_fixed_emb, c.aw_param) == (0.75, 0.95, 0.5)
+
+
+@pytest.mark.parametrize("asso", ["iou", "giou", "diou", "ciou"])
+def test_every_asso_func_tracks_the_occluded_stop(asso):
+    out = run(make_tracker(SCTConfig(method="ocsort", asso_func=asso)), occluded(stop=True))
+    assert ids_of(out, 0) == [1]
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_random_clutter_keeps_the_contract(method):
+    """Random boxes of several classes, some frames empty: every output row is an input row of its frame,
+    ids are unique within a frame, never change class, and ids are 1..K without gaps."""
+    rng = np.random.default_rng(42)
+    tr = make_tracker(SCTConfig(method=method, use_byte=True))
+    cls_of: dict[int, int] = {}
+    for f in range(60):
+        n = 0 if f % 9 == 4 else int(rng.integers(0, 15))
+        xy = rng.uniform(0, 300, (n, 2))
+        d = Detections(xyxy=np.column_stack([xy, xy + rng.uniform(5, 60, (n, 2))]), score=rng.uniform(0, 1, n),
+                       class_id=rng.integers(0, 3, n), det_index=1000 * f + np.arange(n),
+                       embedding=rng.normal(size=(n, 8)).astype(np.float32))
+        o = tr.update(d)
+        assert np.isin(o.det_index, d.det_index).all()
+        assert len(set(o.track_id.tolist())) == len(o)
+        rows = np.searchsorted(d.det_index, o.det_index)
+        assert np.array_equal(o.xyxy, d.xyxy[rows]) and np.array_equal(o.class_id, d.class_id[rows])
+        for t, c in zip(o.track_id.tolist(), o.class_id.tolist(), strict=True):
+            assert cls_of.setdefault(t, c) == c
+    assert sorted(cls_of) == list(range(1, len(cls_of) + 1))

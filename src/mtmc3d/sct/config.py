@@ -46,8 +46,9 @@ class SCTConfig:
     iou_threshold: float = param(0.3, "a match is accepted only if the similarity (asso_func) of the track's "
                                  "box and the detection reaches this; higher is stricter (more id breaks, "
                                  "fewer swaps)", lo=0.0, hi=1.0)
-    asso_func: str = param("iou", "box similarity: 'iou', or the (x + 1) / 2 rescaled 'giou', 'diou', 'ciou' "
-                           "(these reward near misses, useful at low frame rates)", choices=ASSO_FUNCS)
+    asso_func: str = param("iou", "box similarity of the BYTE and OCR stages: 'iou', or the (x + 1) / 2 rescaled "
+                           "'giou', 'diou', 'ciou' (these reward near misses, useful at low frame rates); the "
+                           "first stage always uses IoU, as the references", choices=ASSO_FUNCS)
     delta_t: int = param(3, "OCM: the track's direction is measured from its observation delta_t frames back "
                          "(or the oldest within that window); larger is smoother, slower to turn", lo=1, hi=50)
     inertia: float = param(0.2, "OCM: weight of the velocity-direction-consistency term (x detection score) "
