@@ -30,8 +30,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import connected_components
 
 from mtmc3d.mtmc.config import MTMCConfig
 from mtmc3d.mtmc.observations import Observations
@@ -70,6 +68,13 @@ class Clusters:
         """Observation indices of cluster ``k``."""
         return np.flatnonzero(self.label == k)
 
+    def groups(self) -> list[IntArray]:
+        """Observation indices of every cluster, ``groups()[k] == members(k)``."""
+        if len(self) == 0:
+            return []
+        order = np.argsort(self.label, kind="stable")
+        return np.split(order, np.cumsum(self.size)[:-1])
+
 
 def summarise(obs: Observations, label: IntArray, k: int | None = None) -> Clusters:
     """Centroid, mean embedding and class of each cluster of a labelling ``label`` (N,) in ``0..K-1``."""
@@ -87,7 +92,12 @@ def summarise(obs: Observations, label: IntArray, k: int | None = None) -> Clust
     has = np.zeros(k, dtype=bool)
     if obs.embedding is not None:
         emb = np.zeros((k, obs.embedding.shape[1]), dtype=np.float64)
-        np.add.at(emb, label[obs.has_embedding], obs.embedding[obs.has_embedding])
+        sel = np.flatnonzero(obs.has_embedding)
+        if sel.size:
+            order = sel[np.argsort(label[sel], kind="stable")]
+            lab = label[order]
+            starts = np.flatnonzero(np.r_[True, lab[1:] != lab[:-1]])
+            emb[lab[starts]] = np.add.reduceat(obs.embedding[order].astype(np.float64), starts, axis=0)
         norm = np.linalg.norm(emb, axis=1, keepdims=True)
         has = norm[:, 0] > 0
         np.divide(emb, norm, out=emb, where=norm > 0)
@@ -101,15 +111,16 @@ def pair_distances(obs: Observations, class_id: int, config: MTMCConfig) -> tupl
     Returns:
         ``(D (n, n), forbidden (n, n) bool, cut)``; D is in cosine units for the cosine metric, else metres.
     """
-    diff = obs.xy[:, None, :] - obs.xy[None, :, :]
-    ground = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
+    dx = obs.xy[:, None, 0] - obs.xy[None, :, 0]
+    dy = obs.xy[:, None, 1] - obs.xy[None, :, 1]
+    ground = np.sqrt(dx * dx + dy * dy)
     forbidden = (obs.camera[:, None] == obs.camera[None, :]) | (ground > config.max_ground_distance[class_id])
     both = np.zeros_like(forbidden)
     app = None
     if obs.embedding is not None and np.any(obs.has_embedding):
         both = obs.has_embedding[:, None] & obs.has_embedding[None, :]
-        e = obs.embedding.astype(np.float64)
-        app = np.clip(1.0 - e @ e.T, 0.0, 2.0)
+        e = obs.embedding
+        app = np.clip(1.0 - e @ e.T, 0.0, 2.0).astype(np.float64)
         forbidden |= both & (app > config.max_appearance_distance)
     ground_cut = config.ground_cut[class_id]
     if bool(is_pedestrian([class_id])[0]) and config.pedestrian_metric == "cosine":
@@ -141,17 +152,38 @@ def constrained_agglomerative(dist: FloatArray, forbidden: BoolArray, cut: float
     forb = forbidden.copy()
     np.fill_diagonal(forb, True)
     adj = (dist <= cut) & ~forb
-    ncomp, comp = connected_components(csr_matrix(adj), directed=False)
-    for c in range(ncomp):
+    comp = connected_components(adj)
+    for c in np.unique(comp):
         idx = np.flatnonzero(comp == c)
         if idx.size < 2:
             continue
-        sub = _merge_loop(dist[np.ix_(idx, idx)].astype(np.float64), forb[np.ix_(idx, idx)], cut, linkage)
+        d_sub, f_sub = dist[np.ix_(idx, idx)], forb[np.ix_(idx, idx)]
+        if f_sub.sum() == idx.size and d_sub.max() <= cut:
+            labels[idx] = idx[0]  # an admissible clique: one cluster under every linkage
+            continue
+        sub = _merge_loop(d_sub.astype(np.float64), f_sub, cut, linkage)
         labels[idx] = idx[sub]
     # renumber 0..K-1 in order of first appearance
     _, first, inv = np.unique(labels, return_index=True, return_inverse=True)
     order = np.argsort(np.argsort(first))
     return order[inv].astype(np.int64)
+
+
+def connected_components(adj: BoolArray) -> IntArray:
+    """(n,) component label (the smallest member index) of each node of a symmetric dense (n, n) graph.
+
+    Min-label propagation with pointer jumping: O(n^2) per round, rounds ~ log of the component diameter.
+    (scipy's csgraph costs more in sparse-matrix set-up than this for the n <= a few hundred seen here.)
+    """
+    n = adj.shape[0]
+    lab = np.arange(n)
+    while True:
+        nb = np.where(adj, lab[None, :], n).min(axis=1)
+        new = np.minimum(lab, nb)
+        new = new[new]
+        if np.array_equal(new, lab):
+            return lab
+        lab = new
 
 
 def _merge_loop(d: FloatArray, forb: BoolArray, cut: float, linkage: str) -> IntArray:

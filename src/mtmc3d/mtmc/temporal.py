@@ -111,7 +111,7 @@ def consistency_match(tracks: list[Track], obs: Observations, groups: list[IntAr
     tie = np.minimum(dist / config.consistency_max_distance, 1.0) / (min(len(tracks), k) + 1)
     cost = np.where(ov > 0, -ov + tie, 0.0)
     rows, cols = linear_sum_assignment(cost)
-    present = {int(q): i for i, q in enumerate(obs.key)}
+    present = _KeyIndex(obs)
     matches: list[tuple[Track, IntArray]] = []
     leftover: list[IntArray] = []
     matched_rows: set[int] = set()
@@ -130,12 +130,35 @@ def consistency_match(tracks: list[Track], obs: Observations, groups: list[IntAr
     return matches, leftover, unmatched
 
 
-def _expected_and_accepted(track: Track, members: IntArray, obs: Observations, present: dict[int, int],
+class _KeyIndex(dict):
+    """Observation index of each key present in this frame, built on first use."""
+
+    def __init__(self, obs: Observations) -> None:
+        super().__init__()
+        self._obs: Observations | None = obs
+
+    def _fill(self) -> None:
+        if self._obs is not None:
+            self.update({q: i for i, q in enumerate(self._obs.key.tolist())})
+            self._obs = None
+
+    def __contains__(self, key: object) -> bool:
+        self._fill()
+        return super().__contains__(key)
+
+    def __getitem__(self, key: int) -> int:
+        self._fill()
+        return super().__getitem__(key)
+
+
+def _expected_and_accepted(track: Track, members: IntArray, obs: Observations, present: _KeyIndex,
                            config: MTMCConfig, split: bool) -> tuple[IntArray, IntArray]:
     """Split a matched cluster into the observations the track takes and those sent to later stages."""
-    keys = obs.key[members]
-    expected = np.isin(keys, track.keys)
-    if not split or np.all(expected):
+    if not split:
+        return members, members[:0]
+    held = set(track.keys.tolist())
+    expected = np.array([q in held for q in obs.key[members].tolist()], dtype=bool)
+    if np.all(expected):
         return members, members[:0]
     accept = expected.copy()
     emb = obs.embedding
@@ -235,14 +258,13 @@ class StagedAssociator:
         c = self.config
         book = self.book
         book.begin_frame()
-        groups = [clusters.members(k) for k in range(len(clusters))]
+        groups = clusters.groups()
         confirmed = book.with_state(TrackState.CONFIRMED)
         lost = book.with_state(TrackState.LOST)
         tentative = book.with_state(TrackState.TENTATIVE)
 
         matches, pool, unmatched = self.match(confirmed, obs, groups, False)
-        for t, m in matches:
-            book.observe(t, frame, obs, m)
+        book.observe_many(matches, frame, obs)
         for i in unmatched:
             book.mark_lost(confirmed[i])
 
@@ -250,8 +272,8 @@ class StagedAssociator:
         apply_lost_matches(book, lost_matches, obs, frame)
 
         tmatches, pool, tunmatched = self.match(tentative, obs, pool, True)
-        for t, m in tmatches:
-            book.observe(t, frame, obs, m)
+        book.observe_many(tmatches, frame, obs)
+        for t, _ in tmatches:
             if t.hits >= c.confirm_hits:
                 book.confirm(t)
         book.remove([tentative[i] for i in tunmatched])

@@ -25,6 +25,7 @@ import numpy.typing as npt
 
 from mtmc3d.mtmc.config import MTMCConfig
 from mtmc3d.mtmc.observations import Observations
+from mtmc3d.mtmc.spatial import summarise
 from mtmc3d.types import NUM_CLASSES
 
 FloatArray = npt.NDArray[np.float64]
@@ -128,39 +129,48 @@ class TrackBook:
 
     def observe(self, track: Track, frame: int, obs: Observations, members: IntArray) -> None:
         """Give ``track`` the observations ``members`` at ``frame``: keys, position, appearance, class votes."""
-        m = np.asarray(members, dtype=np.int64)
-        track.members = m
-        track.keys = obs.key[m]
-        track.xy = obs.xy[m].mean(axis=0)
-        track.score = float(obs.score[m].mean())
-        track.class_votes += np.bincount(obs.class_id[m], minlength=NUM_CLASSES)
-        track.hits = track.hits + 1 if track.last_step == self.step - 1 or track.matches == 0 else 1
-        track.last_frame = frame
-        track.last_step = self.step
-        track.matches += 1
-        if obs.embedding is None:
+        self.observe_many([(track, members)], frame, obs)
+
+    def observe_many(self, matches: list[tuple[Track, IntArray]], frame: int, obs: Observations) -> None:
+        """:meth:`observe` for several (track, members) pairs with one vectorised summary of the groups."""
+        if not matches:
             return
-        has = obs.has_embedding[m]
-        if not np.any(has):
-            return
-        e = obs.embedding[m[has]].astype(np.float64).mean(axis=0)
-        n = np.linalg.norm(e)
-        if n <= 0:
-            return
-        e /= n
-        if track.embedding is None:
-            ema = e
-        else:
-            a = self.config.appearance_momentum
-            ema = a * track.embedding.astype(np.float64) + (1.0 - a) * e
-            ema /= max(np.linalg.norm(ema), 1e-12)
-        track.embedding = ema.astype(np.float32)
-        if track.gallery is None:
-            track.gallery = np.zeros((self.config.gallery_size, e.shape[0]), dtype=np.float32)
-        if track.gallery_len == 0 or (track.matches - 1) % self.config.gallery_interval == 0:
-            track.gallery[track.gallery_pos] = e
-            track.gallery_pos = (track.gallery_pos + 1) % track.gallery.shape[0]
-            track.gallery_len = min(track.gallery_len + 1, track.gallery.shape[0])
+        label = np.full(len(obs), -1, dtype=np.int64)
+        for k, (_, m) in enumerate(matches):
+            label[m] = k
+        sel = np.flatnonzero(label >= 0)
+        summary = summarise(obs.select(sel), label[sel], len(matches))
+        score = np.bincount(label[sel], obs.score[sel], len(matches)) / np.maximum(summary.size, 1)
+        votes = np.zeros((len(matches), NUM_CLASSES), dtype=np.int64)
+        np.add.at(votes, (label[sel], obs.class_id[sel]), 1)
+        keys = obs.key
+        a = self.config.appearance_momentum
+        for k, (track, m) in enumerate(matches):
+            m = np.asarray(m, dtype=np.int64)
+            track.members = m
+            track.keys = keys[m]
+            track.xy = summary.centroid[k].copy()
+            track.score = float(score[k])
+            track.class_votes += votes[k]
+            track.hits = track.hits + 1 if track.last_step == self.step - 1 or track.matches == 0 else 1
+            track.last_frame = frame
+            track.last_step = self.step
+            track.matches += 1
+            if summary.embedding is None or not summary.has_embedding[k]:
+                continue
+            e = summary.embedding[k]
+            if track.embedding is None:
+                track.embedding = e.copy()
+            else:
+                ema = a * track.embedding + (1.0 - a) * e
+                track.embedding = (ema / max(float(np.linalg.norm(ema)), 1e-12)).astype(np.float32)
+            if track.gallery is None or track.gallery.shape[1] != e.shape[0]:
+                track.gallery = np.zeros((self.config.gallery_size, e.shape[0]), dtype=np.float32)
+                track.gallery_len = track.gallery_pos = 0
+            if track.gallery_len == 0 or (track.matches - 1) % self.config.gallery_interval == 0:
+                track.gallery[track.gallery_pos] = e
+                track.gallery_pos = (track.gallery_pos + 1) % track.gallery.shape[0]
+                track.gallery_len = min(track.gallery_len + 1, track.gallery.shape[0])
 
     def confirm(self, track: Track) -> None:
         """Tentative -> Confirmed (first time: a new output id) or Lost -> Confirmed (re-activation)."""
