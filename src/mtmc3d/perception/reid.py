@@ -74,13 +74,14 @@ def crop_batch(image: ImageBGR, xyxy: npt.ArrayLike, card: ReIDCard) -> tuple[np
     for k in np.flatnonzero(valid):
         x0, y0, x1, y1 = roi[k]
         crops[k] = cv2.resize(image[y0:y1, x0:x1], (card.width, card.height), interpolation=cv2.INTER_LINEAR)
-    if card.rgb:
-        crops = crops[..., ::-1]
-    mean = np.asarray(card.mean, dtype=np.float32)
-    std = np.asarray(card.std, dtype=np.float32)
-    x = (crops.astype(np.float32) * np.float32(1.0 / 255.0) - mean) / std
+    x = np.empty((n, 3, card.height, card.width), dtype=np.float32)
+    for c in range(3):  # model channel c <- BGR plane 2 - c (RGB model) or c (BGR model); one fused pass each
+        plane = x[:, c]
+        np.multiply(crops[..., 2 - c if card.rgb else c], np.float32(1.0 / (255.0 * card.std[c])), out=plane,
+                    casting="unsafe")
+        plane += np.float32(-card.mean[c] / card.std[c])
     x[~valid] = 0.0
-    return np.ascontiguousarray(x.transpose(0, 3, 1, 2)), valid
+    return x, valid
 
 
 class OnnxEmbedder:

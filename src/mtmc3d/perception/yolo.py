@@ -11,8 +11,10 @@ classes are mapped to AIC25 classes (``det_class_map``; unmapped classes are dro
 class-wise on the AIC25 class.
 
 Cost: pre-processing O(H W) per image (one resize + pad); decoding O(A nc) vectorised; NMS runs one Python
-iteration per *kept* box (at most ``det_max``), each a vectorised IoU against the remaining candidates, so
-O(kept x candidates) time and O(candidates) memory. The cameras of a frame go through the model in one call
+iteration per *kept* box (at most ``det_max``): with up to ``MATRIX_NMS_MAX`` candidates against a
+precomputed (n, n) suppression matrix (O(n^2) memory), above that a vectorised IoU against the remaining
+candidates (O(n) memory); O(kept x candidates) time either way. Measured (benchmarks/bench_perception.py):
+decoding an (84, 8400) head with 300 candidates ~3 ms. The cameras of a frame go through the model in one call
 when its batch axis is dynamic, one call per camera otherwise.
 """
 
@@ -113,6 +115,21 @@ def iou_one_to_many(box: FloatArray, boxes: FloatArray) -> FloatArray:
     return np.where(union > 0, inter / np.where(union > 0, union, 1.0), 0.0)
 
 
+def pairwise_iou_xyxy(a: FloatArray, b: FloatArray) -> FloatArray:
+    """(N, M) IoU of xyxy boxes (N, 4) and (M, 4) (0 where the union is empty)."""
+    iw = np.clip(np.minimum(a[:, None, 2], b[None, :, 2]) - np.maximum(a[:, None, 0], b[None, :, 0]), 0.0, None)
+    ih = np.clip(np.minimum(a[:, None, 3], b[None, :, 3]) - np.maximum(a[:, None, 1], b[None, :, 1]), 0.0, None)
+    inter = iw * ih
+    union = ((a[:, 2] - a[:, 0]) * (a[:, 3] - a[:, 1]))[:, None] + ((b[:, 2] - b[:, 0]) * (b[:, 3] - b[:, 1]))[None] \
+        - inter
+    return np.where(union > 0, inter / np.where(union > 0, union, 1.0), 0.0)
+
+
+#: Up to this many candidates NMS precomputes the full (n, n) IoU matrix (8 n^2 bytes); above it, IoUs are
+#: computed row by row for the kept boxes only. Both give identical results; this only trades memory for speed.
+MATRIX_NMS_MAX = 1024
+
+
 def nms(xyxy: npt.ArrayLike, scores: npt.ArrayLike, class_ids: npt.ArrayLike | None, iou_threshold: float,
         max_keep: int | None = None) -> npt.NDArray[np.int64]:
     """Greedy class-wise non-maximum suppression.
@@ -126,21 +143,26 @@ def nms(xyxy: npt.ArrayLike, scores: npt.ArrayLike, class_ids: npt.ArrayLike | N
     c = np.zeros(len(s), dtype=np.int64) if class_ids is None else np.asarray(class_ids, dtype=np.int64)
     order = np.argsort(-s, kind="stable")
     b, c = b[order], c[order]
-    alive = np.ones(len(order), dtype=bool)
+    n = len(order)
+    alive = np.ones(n, dtype=bool)
     keep: list[int] = []
-    limit = len(order) if max_keep is None else int(max_keep)
-    for i in range(len(order)):
+    limit = n if max_keep is None else int(max_keep)
+    matrix = None
+    if n <= MATRIX_NMS_MAX:
+        matrix = (pairwise_iou_xyxy(b, b) > iou_threshold) & (c[:, None] == c[None, :])
+    for i in range(n):
         if len(keep) >= limit:
             break
         if not alive[i]:
             continue
         keep.append(i)
+        if matrix is not None:
+            alive &= ~matrix[i]
+            continue
         rest = np.flatnonzero(alive[i + 1:]) + i + 1
-        if rest.size:
-            same = c[rest] == c[i]
-            cand = rest[same]
-            if cand.size:
-                alive[cand[iou_one_to_many(b[i], b[cand]) > iou_threshold]] = False
+        cand = rest[c[rest] == c[i]]
+        if cand.size:
+            alive[cand[iou_one_to_many(b[i], b[cand]) > iou_threshold]] = False
     return order[np.asarray(keep, dtype=np.int64)] if keep else np.zeros(0, dtype=np.int64)
 
 
@@ -172,13 +194,15 @@ def decode_yolo(raw: npt.ArrayLike, num_classes: int, class_map: npt.NDArray[np.
     cls_scores = r[4:4 + num_classes]
     if cls_scores.shape[1] == 0:
         return Decoded(np.zeros((0, 4)), np.zeros(0), np.zeros(0, np.int64), np.zeros(0, np.int64))
-    best = np.argmax(cls_scores, axis=0)
-    score = cls_scores[best, np.arange(cls_scores.shape[1])].astype(np.float64)
+    cand = np.flatnonzero(cls_scores.max(axis=0) > conf)        # max along axis 0 is fast; argmax is not
+    best = np.argmax(cls_scores[:, cand], axis=0)
+    score = cls_scores[best, cand].astype(np.float64)
     aic = class_map[best]
-    cand = np.flatnonzero((score > conf) & (aic >= 0))
+    mapped = aic >= 0
+    cand, score, aic = cand[mapped], score[mapped], aic[mapped]
     xyxy = xywh_to_xyxy(r[0:4, cand].T)
-    keep = nms(xyxy, score[cand], aic[cand], iou, max_keep=max_det)
-    return Decoded(xyxy[keep], score[cand][keep], aic[cand][keep].astype(np.int64), cand[keep].astype(np.int64))
+    keep = nms(xyxy, score, aic, iou, max_keep=max_det)
+    return Decoded(xyxy[keep], score[keep], aic[keep].astype(np.int64), cand[keep].astype(np.int64))
 
 
 # --------------------------------------------------------------------------------------------------------------
