@@ -176,3 +176,16 @@ def test_wrong_models(tmp_path: Path) -> None:
     p = head_model(tmp_path / "d.onnx", raw, names=NAMES, output_shape=(6, 1))
     with pytest.raises(ModelError):
         YoloDetector(p)
+
+
+def test_nms_row_by_row_path_equals_matrix_path(monkeypatch) -> None:
+    import mtmc3d.perception.yolo as yolo
+
+    rng = np.random.default_rng(1)
+    xy = rng.uniform(0, 100, (200, 2))
+    boxes = np.concatenate([xy, xy + rng.uniform(5, 30, (200, 2))], axis=1)
+    scores, classes = rng.uniform(0, 1, 200), rng.integers(0, 3, 200)
+    want = nms(boxes, scores, classes, 0.4)
+    monkeypatch.setattr(yolo, "MATRIX_NMS_MAX", 0)
+    np.testing.assert_array_equal(nms(boxes, scores, classes, 0.4), want)
+    np.testing.assert_array_equal(nms(boxes, scores, classes, 0.4, max_keep=5), want[:5])
