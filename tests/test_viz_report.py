@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from mtmc3d.viz.plots import per_class_bars, rows_bars, timings_bars
-from mtmc3d.viz.report import Section, write_report
+from mtmc3d.viz.report import Section, scene_figures, write_report
 
 ROWS = [{"name": "Baseline", "HOTA": 0.41, "DetA": 0.5, "AssA": 0.34, "LocA": 0.8},
         {"name": "+ Yaw Refinement", "HOTA": 0.54, "DetA": 0.62, "AssA": 0.47, "LocA": 0.84,
@@ -80,7 +80,8 @@ def test_full_report(tmp_path, embed):
     (out / "track1.txt").parent.mkdir(exist_ok=True)
     (out / "track1.txt").write_text("0 0 1 0 1 1 1 1 1 1 0\n")
     report = write_report(out, title="demo <scene & co>", subtitle="3 cameras", metrics_rows=ROWS,
-                          per_class=PER_CLASS, timings=TIMINGS, images=[("bird's eye", inside), ("camera", outside)],
+                          per_class=PER_CLASS, timings=TIMINGS,
+                          images=[("bird's eye", inside, "wide"), ("camera", outside)],
                           extra_sections=[Section("Config", text="one\n\ntwo <b>", pre="[sct]\nx = 1",
                                                   rows=[{"k": "a", "v": 1}])],
                           links=[("submission", out / "track1.txt")], embed_images=embed)
@@ -98,6 +99,7 @@ def test_full_report(tmp_path, embed):
     for word in ("Baseline", "+ Yaw Refinement", "Person", "Forklift", "lift", "0.540", "rows/yaw.txt"):
         assert word in text
     assert '<td class="best">0.540</td>' in html_text  # best HOTA row is highlighted
+    assert html_text.count('<figure class="wide">') == 1 + 3 and html_text.count("<figure>") == 1
     assert not list(out.glob(".*.tmp"))  # atomic write leaves no temporary file
 
 
@@ -139,3 +141,26 @@ def test_charts(tmp_path, make):
     head = path.read_bytes()[:24]
     w, h = struct.unpack(">II", head[16:24])
     assert head[:8] == b"\x89PNG\r\n\x1a\n" and w > 100 and h > 100
+
+
+def test_bad_layout_is_rejected(tmp_path):
+    with pytest.raises(ValueError, match="layout"):
+        write_report(tmp_path, title="t", images=[("x", png(tmp_path / "a.png", 10, 10), "huge")])
+
+
+def test_scene_figures_feed_the_report(tmp_path):
+    from mtmc3d.io.ground_truth import read_ground_truth
+    from mtmc3d.io.scene import Scene
+    from scene_factory import make_scene
+
+    root = make_scene(tmp_path / "scene", frames=6, width=160, height=90)
+    scene = Scene.open(root)
+    gt = read_ground_truth(scene.gt_path).to_table(0)
+    figs = scene_figures(tmp_path / "out", scene, gt, gt, max_cameras=2)
+    assert [f[2] for f in figs] == ["wide", "tile", "tile"]
+    assert "frame 3" in figs[0][0]  # every frame has 3 GT boxes: the middle of the busiest frames
+    for _, path, _ in figs:
+        assert path.parent == tmp_path / "out" and path.stat().st_size > 0
+    assert cv2.imread(str(figs[1][1])).shape == (90, 160, 3)
+    report = write_report(tmp_path / "out", title="t", images=figs)
+    assert len(check_refs(report)) == 3

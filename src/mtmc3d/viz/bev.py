@@ -300,7 +300,7 @@ def video_canvas(scene: Scene | None, tables: list[BoxTable], cfg: VizConfig, ca
     for cam in cams:
         if cfg.frustum_range_m > 0:
             fov = _fixed(to_px(camera_floor_fov(cam, cfg.frustum_range_m)))
-            cv2.polylines(img, [fov], True, (120, 120, 120), 1, cv2.LINE_AA, _SHIFT)
+            cv2.polylines(img, [fov], True, (175, 175, 175), 1, cv2.LINE_AA, _SHIFT)
         p = to_px(cam.centre[None, :2])[0]
         tri = _fixed(p + np.array([[0.0, -7.0], [6.0, 5.0], [-6.0, 5.0]]))
         cv2.fillPoly(img, [tri], (0, 0, 0), cv2.LINE_AA, _SHIFT)

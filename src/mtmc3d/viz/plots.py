@@ -64,7 +64,9 @@ def grouped_bars(groups: Sequence[str], values: Mapping[str, Sequence[float]], p
     ax.set_xticklabels(list(groups), fontsize=8, rotation=15 if n_g > 4 else 0)
     finite = data[np.isfinite(data)]
     top = float(finite.max()) if finite.size else 1.0
-    ax.set_ylim(0, max(top, 1.0 if top <= 1.0 else top) * 1.15)
+    # scores are fractions (<= 1) or percentages (<= 100): show the whole scale, with room for the labels
+    full = 1.0 if top <= 1.0 else 100.0 if top <= 100.0 else top
+    ax.set_ylim(0, full * 1.12)
     ax.set_ylabel(ylabel, fontsize=8)
     ax.tick_params(axis="y", labelsize=7)
     ax.grid(True, axis="y", linewidth=0.3, alpha=0.6)

@@ -27,8 +27,8 @@ from typing import Any
 from mtmc3d.io.atomic import atomic_write
 
 HIGHER_IS_BETTER = ("HOTA", "DetA", "AssA", "LocA", "DetRe", "DetPr", "AssRe", "AssPr", "MOTA", "IDF1")
-#: images at least this many pixels wide get a gallery row of their own
-WIDE_PX = 640
+#: an image entry: (caption, path) or (caption, path, "wide" | "tile")
+ImageSpec = tuple[Any, ...]
 _MIME = {".png": "image/png", ".jpg": "image/jpeg", ".jpeg": "image/jpeg", ".svg": "image/svg+xml",
          ".gif": "image/gif", ".webp": "image/webp"}
 
@@ -47,7 +47,7 @@ th,td{padding:5px 12px;border-bottom:1px solid #e3e6ea;text-align:right;white-sp
 th{background:#eef1f5;font-weight:600}th:first-child,td:first-child{text-align:left}
 td.text{text-align:left;white-space:normal;font-family:ui-monospace,monospace;font-size:.9em}
 td.best{font-weight:700;color:#0b6b3a}
-.gallery{display:grid;grid-template-columns:repeat(auto-fill,minmax(340px,1fr));gap:14px 18px}
+.gallery{display:grid;grid-template-columns:repeat(auto-fill,minmax(460px,1fr));gap:14px 18px}
 figure{margin:10px 0 8px}figure.wide{grid-column:1/-1}
 figure img{width:100%;height:auto;border:1px solid #e3e6ea;border-radius:4px}
 figure.wide img{width:auto;max-width:100%}
@@ -65,7 +65,7 @@ class Section:
     text: str = ""  #: plain text, paragraphs separated by blank lines (escaped, never raw HTML)
     rows: Sequence[Mapping[str, Any]] = ()  #: a table, one dict per row (keys = columns)
     pre: str = ""  #: preformatted text (a command line, a config file)
-    images: Sequence[tuple[str, str | os.PathLike[str]]] = field(default_factory=tuple)  #: (caption, path)
+    images: Sequence[ImageSpec] = field(default_factory=tuple)  #: (caption, path[, "wide" | "tile"])
 
 
 def _fmt(v: Any) -> str:
@@ -144,29 +144,21 @@ class _Images:
             rp = dest
         return rp.relative_to(out).as_posix()
 
-    def figures(self, images: Sequence[tuple[str, str | os.PathLike[str]]]) -> str:
-        """A gallery: images at least ``WIDE_PX`` wide (charts, bird's-eye plots) span the row at their natural
-        size; smaller ones (camera frames) share rows and are scaled to the column width."""
+    def figures(self, images: Sequence[ImageSpec], wide: bool = False) -> str:
+        """A gallery. An image is a tile (scaled to a column of a two-column grid: camera frames) unless its
+        entry has a third element ``"wide"`` (a row of its own at natural size, up to the page width:
+        bird's-eye plots, charts) or ``wide`` is set for all."""
         out = []
-        for caption, path in images:
+        for spec in images:
+            caption, path = spec[0], spec[1]
+            layout = spec[2] if len(spec) > 2 else ("wide" if wide else "tile")  # type: ignore[misc]
+            if layout not in ("wide", "tile"):
+                raise ValueError(f"report image {path}: layout {layout!r}, expected 'wide' or 'tile'")
             cap = html.escape(str(caption))
-            width = _png_width(Path(path))
-            cls = ' class="wide"' if width is None or width >= WIDE_PX else ""
+            cls = ' class="wide"' if layout == "wide" else ""
             out.append(f'<figure{cls}><img src="{html.escape(self.src(path), quote=True)}" alt="{cap}">'
                        f"<figcaption>{cap}</figcaption></figure>")
         return f'<div class="gallery">{"".join(out)}</div>'
-
-
-def _png_width(path: Path) -> int | None:
-    """Pixel width from a PNG header (None for other formats or unreadable files)."""
-    try:
-        with path.open("rb") as fh:
-            head = fh.read(24)
-    except OSError:
-        return None
-    if len(head) < 24 or head[:8] != b"\x89PNG\r\n\x1a\n":
-        return None
-    return int.from_bytes(head[16:20], "big")
 
 
 def _timings_rows(timings: Mapping[str, Any]) -> list[dict[str, Any]]:
@@ -189,7 +181,7 @@ def write_report(out_dir: str | os.PathLike[str], *, title: str,
                  metrics_rows: Sequence[Mapping[str, Any]] = (),
                  per_class: Mapping[str, Mapping[str, Any]] | None = None,
                  timings: Mapping[str, Any] | None = None,
-                 images: Sequence[tuple[str, str | os.PathLike[str]]] = (),
+                 images: Sequence[ImageSpec] = (),
                  extra_sections: Sequence[Section] = (),
                  links: Sequence[tuple[str, str | os.PathLike[str]]] = (),
                  subtitle: str = "", embed_images: bool = True, charts: bool = True,
@@ -204,7 +196,8 @@ def write_report(out_dir: str | os.PathLike[str], *, title: str,
             ``per_class.png`` written into ``out_dir``.
         timings: stage -> seconds (a share column is added), or stage -> {column: value} (e.g. ``seconds``,
             ``ms_per_frame``); with plain seconds and ``charts`` also a bar chart ``timings.png``.
-        images: (caption, path) figures shown in the "Figures" section, in order.
+        images: (caption, path) or (caption, path, "wide" | "tile") figures shown in the "Figures" section, in
+            order; tiles (default) share a two-column grid, "wide" ones get a row at natural size.
         extra_sections: further :class:`Section` s after the figures.
         links: (label, path) of other outputs (videos, submission files) linked relative to the report.
         embed_images: embed images as base64 (default, see module docstring) or link copies in the folder.
@@ -222,21 +215,23 @@ def write_report(out_dir: str | os.PathLike[str], *, title: str,
         part = _table(metrics_rows, "name", HIGHER_IS_BETTER)
         if charts and len(metrics_rows) > 1:
             chart = plots.rows_bars(metrics_rows, out / "metrics.png", metrics=metrics)
-            part += imgs.figures([("scores per row", chart)])
+            part += imgs.figures([("scores per row", chart)], wide=True)
         body.append(("metrics", "Metrics", part))
     if per_class:
         rows = [{"class": c, **dict(v)} for c, v in per_class.items()]
         part = _table(rows, "class")
         if charts:
             part += imgs.figures([("scores per class",
-                                   plots.per_class_bars(per_class, out / "per_class.png", metrics=metrics))])
+                                   plots.per_class_bars(per_class, out / "per_class.png", metrics=metrics))],
+                                 wide=True)
         body.append(("per-class", "Per-class scores", part))
     if images:
         body.append(("figures", "Figures", imgs.figures(images)))
     if timings:
         part = _table(_timings_rows(timings), "stage")
         if charts and all(_is_number(v) for v in timings.values()) and len(timings) > 1:
-            part += imgs.figures([("wall time per stage", plots.timings_bars(timings, out / "timings.png"))])
+            part += imgs.figures([("wall time per stage", plots.timings_bars(timings, out / "timings.png"))],
+                                 wide=True)
         body.append(("timings", "Stage timings", part))
     for k, sec in enumerate(extra_sections):
         part = _paragraphs(sec.text) if sec.text else ""
@@ -276,3 +271,52 @@ def write_report(out_dir: str | os.PathLike[str], *, title: str,
     with atomic_write(target, encoding="utf-8") as fh:
         fh.write("\n".join(page))
     return target
+
+
+def scene_figures(out_dir: str | os.PathLike[str], scene: Any, pred: Any, gt: Any = None, *,
+                  frame: int | None = None, max_cameras: int = 3, config: Any = None
+                  ) -> list[ImageSpec]:
+    """The standard pictures of a run, written as PNGs into ``out_dir``, ready for ``write_report(images=...)``.
+
+    A bird's-eye plot (GT and prediction side by side when ``gt`` is given) and, for the ``max_cameras``
+    cameras that see the most boxes at ``frame``, the camera frame with the projected predicted boxes (and GT
+    boxes in white). ``frame`` defaults to the frame with the most GT boxes (or predicted boxes without GT).
+
+    Args:
+        scene: a :class:`mtmc3d.io.scene.Scene`; pred, gt: :class:`~mtmc3d.io.submission.BoxTable` s of it.
+    Returns:
+        ``[(caption, path, layout), ...]`` (the bird's-eye plot "wide", camera frames "tile").
+    """
+    import cv2
+    import numpy as np
+
+    from mtmc3d.io.atomic import atomic_path
+    from mtmc3d.viz.bev import save_bev_png
+    from mtmc3d.viz.overlay import snapshot
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    ref = gt if gt is not None and len(gt) else pred
+    if frame is None and len(ref):
+        frames, counts = np.unique(ref.frame, return_counts=True)
+        busiest = frames[counts == counts.max()]
+        frame = int(busiest[len(busiest) // 2])  # the middle one of the busiest frames
+    caption = "bird's-eye view: ground truth (left) and prediction (right)" if gt is not None \
+        else "bird's-eye view of the predicted tracks"
+    figs: list[ImageSpec] = [(f"{caption}; box footprints at frame {frame}" if frame is not None else caption,
+                              save_bev_png(out / "bev.png", scene, pred, gt, frame=frame, config=config), "wide")]
+    if frame is None or max_cameras <= 0:
+        return figs
+    boxes = ref[ref.frame == frame]
+    seen = []
+    for cid, cam in scene.cameras.items():
+        uv, z = cam.project(boxes.centre)
+        seen.append((-int(np.sum((z > 0) & cam.in_image(uv))), cid))
+    for _, cid in sorted(seen)[:max_cameras]:
+        img = snapshot(scene, pred[pred.frame == frame], cid, frame, gt=gt, config=config)
+        path = out / f"frame_{frame:05d}_{cid}.png"
+        with atomic_path(path) as tmp:
+            cv2.imwrite(str(tmp), cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
+        gt_note = ", ground truth in white" if gt is not None else ""
+        figs.append((f"{cid}, frame {frame}: predicted boxes with ids{gt_note}", path, "tile"))
+    return figs
