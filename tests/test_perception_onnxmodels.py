@@ -80,10 +80,18 @@ def identity_embedding_model(path: Path, height: int, width: int, *, batch: int 
     return _save(graph, path)
 
 
-def sam_encoder_model(path: Path, size: int, *, variant: str = "sam") -> Path:
-    """An encoder ``(1, 3, S, S) -> embeddings`` with SAM (``image_embeddings``) or SAM 2 output names."""
+def sam_encoder_model(path: Path, size: int, *, variant: str = "sam", hwc: bool = False) -> Path:
+    """An encoder ``(1, 3, S, S) -> embeddings`` with SAM (``image_embeddings``) or SAM 2 output names; with
+    ``hwc`` a SAM 1 encoder with built-in pre-processing (input ``(h, w, 3)`` 0-255; output constant)."""
     inp = "images" if variant == "sam" else "image"
     e = size // 16
+    if hwc:
+        nodes = [helper.make_node("ReduceMean", ["input_image"], ["m"], axes=[0, 1, 2], keepdims=1),
+                 _const("zeros", np.zeros((1, 3, e, e), np.float32)),
+                 helper.make_node("Mul", ["zeros", "m"], ["image_embeddings"])]
+        graph = helper.make_graph(nodes, "enc", [helper.make_tensor_value_info("input_image", F, ["h", "w", 3])],
+                                  [helper.make_tensor_value_info("image_embeddings", F, [1, 3, e, e])])
+        return _save(graph, path)
     nodes = [helper.make_node("AveragePool", [inp], ["pooled"], kernel_shape=[16, 16], strides=[16, 16])]
     outs = []
     if variant == "sam":

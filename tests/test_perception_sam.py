@@ -141,3 +141,13 @@ def test_from_config_and_lift_adapter(tmp_path: Path) -> None:
     ms = lift_segment.PerceptionSegmenter(seg).segment(view, np.array([[20.0, 10.0, 60.0, 30.0]]), np.zeros(1, int))
     np.testing.assert_array_equal(ms.roi, [[20, 10, 60, 30]])
     assert ms.masks[0].shape == (20, 40) and ms.masks[0][1:-1, 1:-1].all()
+
+
+def test_sam1_encoder_with_builtin_preprocessing(tmp_path: Path) -> None:
+    enc = sam_encoder_model(tmp_path / "e.onnx", 1024, hwc=True)
+    dec = sam_decoder_model(tmp_path / "d.onnx", 1024, variant="sam")
+    seg = SamSegmenter(enc, dec, PerceptionConfig(sam_variant="sam"))
+    assert seg.hwc_input and seg.size == 1024
+    m = seg.segment("Camera", 0, np.zeros((40, 80, 3), np.uint8), np.array([[20.0, 10.0, 60.0, 30.0]]))[0]
+    want = _rect((40, 80), 20, 10, 60, 30)
+    assert (m != want).sum() <= 0.05 * want.sum()

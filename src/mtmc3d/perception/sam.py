@@ -11,6 +11,8 @@ Supported exports (see docs/perception.md):
   encoder export such as samexporter's): the image is resized so that its longest side is S (the encoder's
   input size, 1024), normalised with SAM's pixel mean/std (0-255 RGB scale) and zero-padded bottom/right
   to S x S; prompt coordinates are scaled by the same factor; low-resolution masks cover the padded square.
+  An encoder exported with its pre-processing (samexporter ``--use-preprocess``: input ``(h, w, 3)``) gets
+  the resized RGB image as float 0-255 and does normalisation and padding itself.
 - ``variant = "sam2"`` (SAM 2 / 2.1; samexporter's ``export_sam2.py`` or equivalent): the image is resized to
   S x S (aspect not kept), scaled to [0, 1] and normalised with ImageNet mean/std; prompt coordinates are
   scaled by ``S / W`` and ``S / H``; masks cover the whole image.
@@ -46,6 +48,7 @@ SAM_STD = np.array([58.395, 57.12, 57.375], dtype=np.float32)
 SAM2_MEAN = np.array([0.485, 0.456, 0.406], dtype=np.float32)      # RGB, 0-1 scale
 SAM2_STD = np.array([0.229, 0.224, 0.225], dtype=np.float32)
 BOX_LABELS = np.array([[2.0, 3.0]], dtype=np.float32)              # top-left, bottom-right corner labels
+SAM_INPUT_SIZE = 1024                                              # the longest side SAM / SAM 2 encode
 PROMPT_INPUTS = ("point_coords", "point_labels", "mask_input", "has_mask_input", "orig_im_size")
 
 
@@ -69,11 +72,14 @@ class SamGeometry:
             resized = (size, size)
         return cls(variant, int(size), (h, w), resized)
 
-    def preprocess(self, image: ImageBGR) -> npt.NDArray[np.float32]:
-        """BGR uint8 (H, W, 3) -> encoder input (1, 3, S, S) float32."""
+    def preprocess(self, image: ImageBGR, hwc: bool = False) -> npt.NDArray[np.float32]:
+        """BGR uint8 (H, W, 3) -> encoder input (1, 3, S, S) float32; with ``hwc`` (an SAM 1 encoder exported
+        with its pre-processing, samexporter ``--use-preprocess``) the resized RGB image (h, w, 3) in 0-255."""
         rgb = image[..., ::-1]
         rh, rw = self.resized
         x = cv2.resize(np.ascontiguousarray(rgb), (rw, rh), interpolation=cv2.INTER_LINEAR).astype(np.float32)
+        if hwc:
+            return x
         if self.variant == "sam":
             x = (x - SAM_MEAN) / SAM_STD
             x = np.pad(x, ((0, self.size - rh), (0, self.size - rw), (0, 0)))
@@ -118,11 +124,18 @@ class SamSegmenter:
         threads = self.config.num_threads
         self.encoder = OnnxModel(encoder_path, role=f"{name} image encoder", num_threads=threads)
         self.decoder = OnnxModel(decoder_path, role=f"{name} prompt decoder", num_threads=threads)
-        spec = self.encoder.expect_image_input("(1, 3, S, S) float32 normalised image (an export without "
-                                               "built-in pre-processing)")
-        if spec.dim(2) is not None and spec.dim(2) != spec.dim(3):
-            raise self.encoder.error(f"expected a square input (1, 3, S, S), got {spec}")
-        self.size = spec.dim(2) or 1024
+        ins = self.encoder.inputs
+        self.hwc_input = (self.variant == "sam" and len(ins) == 1 and len(ins[0].shape) == 3
+                          and ins[0].dim(2) in (3, None))
+        if self.hwc_input:  # pre-processing inside the model: it takes the resized (h, w, 3) RGB image
+            spec = ins[0]
+            self.size = SAM_INPUT_SIZE
+        else:
+            spec = self.encoder.expect_image_input("(1, 3, S, S) float32 normalised image, or for SAM 1 an "
+                                                   "(h, w, 3) image with built-in pre-processing")
+            if spec.dim(2) is not None and spec.dim(2) != spec.dim(3):
+                raise self.encoder.error(f"expected a square input (1, 3, S, S), got {spec}")
+            self.size = spec.dim(2) or SAM_INPUT_SIZE
         self.encoder_input = spec.name
         self._wire_decoder()
         self._cache: tuple[tuple[str, int], SamGeometry, dict[str, np.ndarray]] | None = None
@@ -171,7 +184,7 @@ class SamSegmenter:
         if self._cache is not None and self._cache[0] == key and self._cache[1].image_shape == image.shape[:2]:
             return self._cache[1], self._cache[2]
         geom = SamGeometry.make(self.variant, self.size, image.shape[:2])
-        outs = self.encoder.run({self.encoder_input: geom.preprocess(image)})
+        outs = self.encoder.run({self.encoder_input: geom.preprocess(image, hwc=self.hwc_input)})
         self.encoder_runs += 1
         feats = {o.name: v for o, v in zip(self.encoder.outputs, outs, strict=True)}
         self._cache = (key, geom, feats)
