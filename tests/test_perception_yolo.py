@@ -166,7 +166,7 @@ def test_wrong_models(tmp_path: Path) -> None:
         YoloDetector(p)
     # an end-to-end (nms=True) export: (1, 300, 6) boxes
     p = head_model(tmp_path / "b.onnx", np.zeros((300, 6)), names={i: f"c{i}" for i in range(80)})
-    with pytest.raises(ModelError, match=r"expected output \(B, 4 \+ nc, anchors\)"):
+    with pytest.raises(ModelError, match=r"expected output \(B, 4 \+ nc, anchors\).*end-to-end export"):
         YoloDetector(p)
     # a grey-scale input
     p = head_model(tmp_path / "c.onnx", raw, input_shape=(1, 1, 64, 64), names=NAMES)

@@ -305,6 +305,12 @@ class YoloDetector:
         if len(out.shape) != 3:
             raise self.model.error(f"expected output {self.EXPECTED}, got {out}")
         channels = out.dim(1)
+        if out.dim(2) in (6, 7) and (channels is None or channels > out.dim(2)) and (
+                not names or channels != 4 + len(names)):
+            raise self.model.error(f"expected output {self.EXPECTED}, got {out}: this looks like an end-to-end "
+                                   "export with NMS inside (boxes x [x1, y1, x2, y2, score, class]); export the "
+                                   "one-to-many head instead (Ultralytics: nms=False, and end2end=False for "
+                                   "NMS-free models such as YOLOv10 / YOLO26)")
         if channels is not None and channels < 5:
             raise self.model.error(f"expected output {self.EXPECTED}, got {out} (fewer than 5 channels)")
         if names and channels is not None and channels != 4 + len(names):
