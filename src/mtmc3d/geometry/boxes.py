@@ -56,6 +56,59 @@ def _corners(cx: FloatArray, cy: FloatArray, hw: FloatArray, hl: FloatArray, c: 
     return np.stack([x, y], axis=-1)
 
 
+def _clip_step(vx: FloatArray, vy: FloatArray, count: npt.NDArray[np.int64], dist: FloatArray,
+               cols: npt.NDArray[np.int64]) -> tuple[FloatArray, FloatArray, npt.NDArray[np.int64]]:
+    """One Sutherland-Hodgman step for P polygons at once.
+
+    ``vx, vy`` (K + 1, P): vertices in slots, closed (slots >= count repeat vertex 0); ``dist`` (K + 1, P):
+    signed distance-like value of every slot to the clip line, >= 0 inside. Returns the clipped polygons in
+    the same layout with capacity K + _SLACK (K + _SLACK + 1 slots) and their vertex counts.
+    """
+    k, p = vx.shape[0] - 1, vx.shape[1]
+    d0, d1 = dist[:-1], dist[1:]
+    valid = np.arange(k)[:, None] < count
+    keep = valid & (d1 >= 0)
+    # Strict sign changes only: a vertex exactly on the line is kept as itself, never duplicated.
+    crosses = valid & (((d0 > 0) & (d1 < 0)) | ((d0 < 0) & (d1 > 0)))
+    # Each edge emits [its crossing point if it crosses] [its end vertex if that is inside]. Dense arithmetic
+    # and one integer scatter per coordinate (non-emitted values go to the spare last slot) beat boolean
+    # gathers here; the running count over the few slot rows is a short loop of (P,) additions.
+    n_emit = crosses.view(np.int8) + keep.view(np.int8)
+    end = np.empty((k, p), dtype=np.int64)
+    end[0] = n_emit[0]
+    for i in range(1, k):
+        end[i] = end[i - 1] + n_emit[i]
+    cap = k + _SLACK
+    with np.errstate(divide="ignore", invalid="ignore"):
+        frac = np.where(crosses, d0 / (d0 - d1), 0.0)
+    idx_v = np.where(keep, np.minimum(end - 1, cap), cap) * p + cols
+    idx_c = np.where(crosses, np.minimum(end - n_emit, cap), cap) * p + cols
+    out = []
+    for v in (vx, vy):
+        n = np.zeros((cap + 1, p))
+        flat = n.ravel()
+        flat[idx_v] = v[1:]
+        flat[idx_c] = v[:-1] + (v[1:] - v[:-1]) * frac
+        out.append(n)
+    count = np.minimum(end[-1], cap)
+    pad = np.arange(cap + 1)[:, None] >= count
+    return np.where(pad, out[0][0], out[0]), np.where(pad, out[1][0], out[1]), count
+
+
+def _shoelace(vx: FloatArray, vy: FloatArray) -> FloatArray:
+    terms = vx[:-1] * vy[1:] - vy[:-1] * vx[1:]
+    return np.maximum(terms.sum(axis=0) * 0.5, 0.0)
+
+
+def _slots(x: FloatArray, y: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """(P, 4) vertex coordinates -> closed (5, P) slot layout."""
+    vx = np.empty((5, x.shape[0]))
+    vy = np.empty((5, x.shape[0]))
+    vx[:4], vy[:4] = x.T, y.T
+    vx[4], vy[4] = vx[0], vy[0]
+    return vx, vy
+
+
 def convex_intersection_area(poly_a: FloatArray, poly_b: FloatArray) -> FloatArray:
     """Area of the intersection of P pairs of convex counter-clockwise quadrilaterals.
 
@@ -74,11 +127,7 @@ def convex_intersection_area(poly_a: FloatArray, poly_b: FloatArray) -> FloatArr
     # Work relative to the first polygon's mean vertex (small shoelace terms). Layout (slot, pair) with the
     # polygon kept closed: slots >= count hold copies of vertex 0, so "next vertex" is a plain slice.
     origin = a.mean(axis=1)
-    vx = np.empty((5, p))
-    vy = np.empty((5, p))
-    vx[:4] = (a[..., 0] - origin[:, None, 0]).T
-    vy[:4] = (a[..., 1] - origin[:, None, 1]).T
-    vx[4], vy[4] = vx[0], vy[0]
+    vx, vy = _slots(a[..., 0] - origin[:, None, 0], a[..., 1] - origin[:, None, 1])
     bx = (b[..., 0] - origin[:, None, 0]).T
     by = (b[..., 1] - origin[:, None, 1]).T
     count = np.full(p, 4, dtype=np.int64)
@@ -86,34 +135,33 @@ def convex_intersection_area(poly_a: FloatArray, poly_b: FloatArray) -> FloatArr
     for j in range(4):
         qx, qy = bx[j], by[j]
         ex, ey = bx[(j + 1) % 4] - qx, by[(j + 1) % 4] - qy
-        dist = ex * (vy - qy) - ey * (vx - qx)  # (K + 1, P), >= 0 inside (left of the clip edge)
-        k = vx.shape[0] - 1
-        d0, d1 = dist[:-1], dist[1:]
-        valid = np.arange(k)[:, None] < count
-        keep = valid & (d1 >= 0)
-        # Strict sign changes only: a vertex exactly on the line is kept as itself, never duplicated.
-        crosses = valid & (((d0 > 0) & (d1 < 0)) | ((d0 < 0) & (d1 > 0)))
-        frac = np.divide(d0, d0 - d1, out=np.zeros_like(d0), where=crosses)
-        # Each edge emits [its crossing point if it crosses] [its end vertex if that is inside].
-        n_emit = crosses.view(np.int8) + keep.view(np.int8)
-        end = np.cumsum(n_emit, axis=0, dtype=np.int64)
-        cap = k + _SLACK
-        nx = np.zeros((cap + 1, p))
-        ny = np.zeros((cap + 1, p))
-        flat_v = np.minimum(end - 1, cap) * p + cols
-        flat_c = np.minimum(end - n_emit, cap) * p + cols
-        nx.ravel()[flat_v[keep]] = vx[1:][keep]
-        ny.ravel()[flat_v[keep]] = vy[1:][keep]
-        cut_x = vx[:-1] + (vx[1:] - vx[:-1]) * frac
-        cut_y = vy[:-1] + (vy[1:] - vy[:-1]) * frac
-        nx.ravel()[flat_c[crosses]] = cut_x[crosses]
-        ny.ravel()[flat_c[crosses]] = cut_y[crosses]
-        count = np.minimum(end[-1], cap)
-        pad = np.arange(cap + 1)[:, None] >= count
-        vx = np.where(pad, nx[0], nx)
-        vy = np.where(pad, ny[0], ny)
-    terms = vx[:-1] * vy[1:] - vy[:-1] * vx[1:]
-    return np.maximum(terms.sum(axis=0) * 0.5, 0.0)
+        dist = ex * (vy - qy) - ey * (vx - qx)  # >= 0 inside (left of the clip edge)
+        vx, vy, count = _clip_step(vx, vy, count, dist, cols)
+    return _shoelace(vx, vy)
+
+
+def rect_intersection_area(ca: FloatArray, wla: FloatArray, ya: FloatArray, cb: FloatArray, wlb: FloatArray,
+                           yb: FloatArray) -> FloatArray:
+    """(P,) intersection areas of P aligned pairs of rotated rectangles (centre (P, 2), (w, l) (P, 2), yaw (P,)).
+
+    Rectangle b is expressed in a's local frame, where a is the axis-aligned box ``|x| <= w/2, |y| <= l/2``,
+    so the four clip lines are axis-aligned (cheaper and better conditioned than general clipping).
+    """
+    p = ca.shape[0]
+    if p == 0:
+        return np.zeros(0)
+    c, s = np.cos(ya), np.sin(ya)
+    dx, dy = cb[:, 0] - ca[:, 0], cb[:, 1] - ca[:, 1]
+    local = _corners(c * dx + s * dy, -s * dx + c * dy, wlb[:, 0] / 2, wlb[:, 1] / 2, np.cos(yb - ya),
+                     np.sin(yb - ya))
+    vx, vy = _slots(local[..., 0], local[..., 1])
+    hw, hl = wla[:, 0] / 2, wla[:, 1] / 2
+    count = np.full(p, 4, dtype=np.int64)
+    cols = np.arange(p)
+    for along_x, sign in ((True, -1.0), (True, 1.0), (False, -1.0), (False, 1.0)):
+        dist = (hw + sign * vx) if along_x else (hl + sign * vy)  # x <= w/2, x >= -w/2, y <= l/2, y >= -l/2
+        vx, vy, count = _clip_step(vx, vy, count, dist, cols)
+    return _shoelace(vx, vy)
 
 
 def _pair_screen(ca: FloatArray, sa: FloatArray, cb: FloatArray, sb: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -162,9 +210,7 @@ def pair_intersection_volume(ca: FloatArray, sa: FloatArray, ya: FloatArray, cb:
     za0, za1 = ca[:, 2] - sa[:, 2] / 2, ca[:, 2] + sa[:, 2] / 2
     zb0, zb1 = cb[:, 2] - sb[:, 2] / 2, cb[:, 2] + sb[:, 2] / 2
     dz = np.maximum(np.minimum(za1, zb1) - np.maximum(za0, zb0), 0.0)
-    pa = corners_bev(ca[:, :2], sa[:, :2], ya)
-    pb = corners_bev(cb[:, :2], sb[:, :2], yb)
-    return convex_intersection_area(pa, pb) * dz
+    return rect_intersection_area(ca[:, :2], sa[:, :2], ya, cb[:, :2], sb[:, :2], yb) * dz
 
 
 def _ratio(inter: FloatArray, denom: FloatArray) -> FloatArray:
