@@ -1,0 +1,486 @@
+"""Many-scene execution: one online pipeline per scene, on a process pool or a dask.distributed cluster.
+
+The cross-camera association is sequential in time, so a **scene is the unit of work**. Each scene's
+submission is written atomically to ``OUT_DIR/scenes/<name>.txt`` followed by a small JSON status file
+``OUT_DIR/scenes/<name>.json`` (state, config hash, input fingerprint, output size + sha256, timings, or the
+error). A re-run skips a scene whose status says ``done`` with the same config hash and input fingerprint and
+whose output still has the recorded size and digest, so an interrupted batch resumes where it stopped. A
+scene that fails is reported with its error (type, message, traceback tail); the other scenes still finish.
+The per-scene files are then concatenated into ``OUT_DIR/track1.txt`` in (scene id, name) order — the bytes
+do not depend on the executor or the completion order — and scored with :mod:`mtmc3d.eval.aic25` when the
+scenes have ground truth.
+
+Executors: ``local`` = :class:`concurrent.futures.ProcessPoolExecutor` with the ``spawn`` start method (a
+worker that dies, e.g. killed for memory, breaks the pool: the unfinished scenes are then re-run one process
+per scene so the dead one is identified and fails alone); ``dask`` = a :class:`distributed.Client` on a
+``LocalCluster(n_workers, threads_per_worker=1, processes=True)`` or on an existing scheduler ``address``.
+With a remote scheduler every worker must see the same paths (shared file system) and have mtmc3d installed.
+
+Cost: the parent only stats input files, hashes outputs (sha256, ~1 GB/s) and concatenates them; all tracking
+runs in the workers, each limited to ``blas_threads`` BLAS/OpenMP threads so that N workers use N cores.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+import time
+import traceback
+import uuid
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from mtmc3d.config import PipelineConfig
+from mtmc3d.errors import ConfigError
+from mtmc3d.io.atomic import atomic_write
+
+STATUS_FORMAT = "mtmc3d-batch-scene-1"
+EXECUTORS = ("local", "dask")
+TRACEBACK_LINES = 12  # lines of the traceback tail kept in a failed scene's status
+
+
+@dataclass(frozen=True)
+class SceneTask:
+    """Everything a worker needs to track one scene (picklable; paths absolute)."""
+
+    name: str
+    scene_dir: str
+    detections: str | None
+    scene_id: int
+    output: str
+    status: str
+    config: PipelineConfig
+    priors: Any
+    frames: tuple[int, int] | None
+    config_hash: str
+    inputs_hash: str
+    blas_threads: int = 1
+
+
+@dataclass(frozen=True)
+class SceneError:
+    type: str
+    message: str
+    traceback: str
+
+    @classmethod
+    def of(cls, exc: BaseException) -> SceneError:
+        tb = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__)).rstrip().splitlines()
+        return cls(type=type(exc).__name__, message=str(exc), traceback="\n".join(tb[-TRACEBACK_LINES:]))
+
+
+@dataclass(frozen=True)
+class SceneResult:
+    """Outcome of one scene: ``state`` is ``done`` (computed now), ``skipped`` (up to date) or ``failed``."""
+
+    name: str
+    scene_id: int
+    state: str
+    output: Path
+    frames: int = 0
+    rows: int = 0
+    seconds: float = 0.0
+    error: SceneError | None = None
+    timings: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        return self.state in ("done", "skipped")
+
+
+@dataclass(frozen=True)
+class BatchResult:
+    scenes: list[SceneResult]  # in merge order: (scene id, name)
+    submission: Path | None  # OUT_DIR/track1.txt (scenes that finished), None when none did
+    evaluation: Any = None  # the mtmc3d.eval.aic25 result when ground truth exists
+    seconds: float = 0.0
+
+    @property
+    def ok(self) -> bool:
+        return all(s.ok for s in self.scenes)
+
+    @property
+    def failed(self) -> list[SceneResult]:
+        return [s for s in self.scenes if s.state == "failed"]
+
+
+SceneFn = Callable[[SceneTask], Mapping[str, Any]]
+
+
+# ---------------------------------------------------------------------------------------------- worker side
+def track_task(task: SceneTask) -> dict[str, Any]:
+    """The default per-scene function: the online pipeline over the scene, submission to ``task.output``."""
+    from mtmc3d.pipeline import track_scene
+
+    frames = range(*task.frames) if task.frames is not None else None
+    s = track_scene(task.config, task.scene_dir, task.output, detections=task.detections, scene_id=task.scene_id,
+                    priors=task.priors, frames=frames, progress=False)
+    return {"frames": s.frames, "rows": s.rows, "timings": s.timings}
+
+
+def execute_scene(task: SceneTask, scene_fn: SceneFn | None = None) -> SceneResult:
+    """Run one scene in a worker; never raises for an error of the scene (it is returned and recorded)."""
+    fn = scene_fn or track_task
+    status = Path(task.status)
+    status.unlink(missing_ok=True)
+    for tmp in status.parent.glob(f".{Path(task.output).name}.*.tmp"):  # left by a killed earlier run
+        tmp.unlink(missing_ok=True)
+    t0 = time.perf_counter()
+    try:
+        from threadpoolctl import threadpool_limits
+
+        with threadpool_limits(limits=task.blas_threads):
+            info = dict(fn(task))
+        size, digest = file_digest(task.output)
+    except Exception as exc:  # a scene's failure is data, not a crash of the batch
+        err = SceneError.of(exc)
+        res = SceneResult(task.name, task.scene_id, "failed", Path(task.output), seconds=time.perf_counter() - t0,
+                          error=err)
+        _write_status(task, res, {"error": dataclasses.asdict(err)})
+        return res
+    res = SceneResult(task.name, task.scene_id, "done", Path(task.output), frames=int(info.get("frames", 0)),
+                      rows=int(info.get("rows", 0)), seconds=time.perf_counter() - t0,
+                      timings=dict(info.get("timings", {})))
+    _write_status(task, res, {"output_bytes": size, "output_sha256": digest})
+    return res
+
+
+def _write_status(task: SceneTask, res: SceneResult, extra: Mapping[str, Any]) -> None:
+    doc = {"format": STATUS_FORMAT, "state": res.state, "scene": task.name, "scene_dir": task.scene_dir,
+           "scene_id": task.scene_id, "config_hash": task.config_hash, "inputs_hash": task.inputs_hash,
+           "frames": res.frames, "rows": res.rows, "seconds": round(res.seconds, 3), **extra,
+           "timings": res.timings}
+    try:
+        with atomic_write(task.status) as fh:
+            json.dump(doc, fh, indent=1, default=str)
+            fh.write("\n")
+    except OSError:
+        if res.state == "done":
+            raise
+
+
+def file_digest(path: str | Path) -> tuple[int, str]:
+    """``(size in bytes, sha256 hex)`` of a file, read in 1 MiB blocks."""
+    h = hashlib.sha256()
+    n = 0
+    with open(path, "rb") as fh:
+        while block := fh.read(1 << 20):
+            h.update(block)
+            n += len(block)
+    return n, h.hexdigest()
+
+
+# ---------------------------------------------------------------------------------------------- planning
+def config_hash(config: PipelineConfig, priors: Any, frames: tuple[int, int] | None, scene_id: int) -> str:
+    """sha256 of everything besides the input files that decides a scene's output."""
+    from mtmc3d import __version__
+
+    doc = {"version": __version__, "config": config.as_dict(), "frames": frames, "scene_id": scene_id,
+           "priors": priors.to_json() if priors is not None else None}
+    return hashlib.sha256(json.dumps(doc, sort_keys=True, default=repr).encode()).hexdigest()
+
+
+def inputs_hash(scene_dir: Path, detections: Path | None) -> str:
+    """Fingerprint (name, size, mtime) of the scene's input files: a changed input re-runs the scene."""
+    entries: list[tuple[str, int, int]] = []
+    dirs = [(scene_dir, "scene/", False)] + [(scene_dir / d, f"scene/{d}/", False) for d in ("depth_maps", "masks")]
+    dirs.append((detections if detections is not None else scene_dir / "detections", "detections/", False))
+    for d, prefix, _ in dirs:
+        if not d.is_dir():
+            continue
+        for p in sorted(d.iterdir()):
+            if p.is_file():
+                st = p.stat()
+                entries.append((prefix + p.name, st.st_size, st.st_mtime_ns))
+    return hashlib.sha256(json.dumps(entries).encode()).hexdigest()
+
+
+def expand_scenes(paths: Iterable[str | Path]) -> list[Path]:
+    """Scene folders from arguments: a folder with calibration.json, or a folder of such folders."""
+    out: list[Path] = []
+    for a in paths:
+        p = Path(a)
+        if p.is_dir() and not (p / "calibration.json").is_file():
+            kids = sorted(c for c in p.iterdir() if (c / "calibration.json").is_file())
+            if kids:
+                out.extend(kids)
+                continue
+        out.append(p)
+    return out
+
+
+def plan_tasks(scene_dirs: Sequence[str | Path], detections_root: str | Path | None, out_dir: str | Path,
+               config: PipelineConfig, priors: Any = None, frames: tuple[int, int] | None = None,
+               blas_threads: int = 1) -> list[SceneTask]:
+    """One task per scene, in merge order (scene id, name); duplicate names or scene ids are an error."""
+    from mtmc3d.commands.common import scene_id_of
+
+    scenes_dir = Path(out_dir).resolve() / "scenes"
+    tasks: list[SceneTask] = []
+    for sd in scene_dirs:
+        root = Path(sd).resolve()
+        name = root.name
+        det = (Path(detections_root).resolve() / name) if detections_root is not None else None
+        sid = scene_id_of(root, None)
+        tasks.append(SceneTask(
+            name=name, scene_dir=str(root), detections=str(det) if det is not None else None, scene_id=sid,
+            output=str(scenes_dir / f"{name}.txt"), status=str(scenes_dir / f"{name}.json"), config=config,
+            priors=priors, frames=frames, config_hash=config_hash(config, priors, frames, sid),
+            inputs_hash=inputs_hash(root, det), blas_threads=blas_threads))
+    for attr in ("name", "scene_id"):
+        seen: dict[Any, str] = {}
+        for t in tasks:
+            v = getattr(t, attr)
+            if v in seen:
+                raise ConfigError(f"batch: scenes {seen[v]} and {t.scene_dir} have the same {attr.replace('_', ' ')} "
+                                  f"{v!r}; every scene of a submission needs its own")
+            seen[v] = t.scene_dir
+    return sorted(tasks, key=lambda t: (t.scene_id, t.name))
+
+
+def is_complete(task: SceneTask) -> SceneResult | None:
+    """The recorded result when the scene's output and status are complete and current, else None."""
+    try:
+        doc = json.loads(Path(task.status).read_text(encoding="utf-8"))
+        if (doc.get("format") != STATUS_FORMAT or doc.get("state") != "done"
+                or doc.get("config_hash") != task.config_hash or doc.get("inputs_hash") != task.inputs_hash):
+            return None
+        if os.path.getsize(task.output) != doc["output_bytes"] or file_digest(task.output)[1] != doc["output_sha256"]:
+            return None
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    return SceneResult(task.name, task.scene_id, "skipped", Path(task.output), frames=int(doc.get("frames", 0)),
+                       rows=int(doc.get("rows", 0)), seconds=0.0, timings=doc.get("timings", {}))
+
+
+def _failed(task: SceneTask, exc: BaseException, why: str = "") -> SceneResult:
+    err = SceneError.of(exc)
+    if why:
+        err = dataclasses.replace(err, message=f"{why}: {err.message}" if err.message else why)
+    res = SceneResult(task.name, task.scene_id, "failed", Path(task.output), error=err)
+    _write_status(task, res, {"error": dataclasses.asdict(err)})
+    return res
+
+
+# ---------------------------------------------------------------------------------------------- executors
+OnResult = Callable[[SceneResult], None]
+
+
+def _run_local(tasks: list[SceneTask], workers: int, scene_fn: SceneFn | None, on_result: OnResult,
+               timeout: float | None) -> list[SceneResult]:
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures.process import BrokenProcessPool
+
+    ctx = multiprocessing.get_context("spawn")
+    results: list[SceneResult] = []
+    broken: list[SceneTask] = []
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
+    futs = {pool.submit(execute_scene, t, scene_fn): t for t in tasks}
+    pending = set(futs)
+    try:
+        for fut in as_completed(futs, timeout=timeout):
+            pending.discard(fut)
+            task = futs[fut]
+            try:
+                res = fut.result()
+            except BrokenProcessPool:
+                broken.append(task)
+                continue
+            except Exception as exc:  # e.g. the task could not be pickled
+                res = _failed(task, exc, "could not run the scene in a worker process")
+            results.append(res)
+            on_result(res)
+    except KeyboardInterrupt:  # stop now, like the workers would on Ctrl-C; finished scenes are kept
+        _terminate(pool)
+        raise
+    except TimeoutError as exc:
+        _terminate(pool)
+        for fut in sorted(pending, key=lambda f: futs[f].name):
+            res = _failed(futs[fut], exc, f"the batch timed out after {timeout} s")
+            results.append(res)
+            on_result(res)
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+    if broken:  # a worker died: re-run the unfinished scenes one process each, so the culprit fails alone
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(workers) as threads:
+            for res in threads.map(lambda t: _run_isolated(t, scene_fn, ctx, timeout), broken):
+                results.append(res)
+                on_result(res)
+    return results
+
+
+def _terminate(pool: Any) -> None:
+    """Stop a process pool's workers now (after a timeout: running scenes would otherwise be waited for)."""
+    for proc in list(getattr(pool, "_processes", {}).values()):
+        proc.terminate()
+    pool.shutdown(wait=False, cancel_futures=True)
+
+
+def _run_isolated(task: SceneTask, scene_fn: SceneFn | None, ctx: Any, timeout: float | None) -> SceneResult:
+    from concurrent.futures import ProcessPoolExecutor
+    from concurrent.futures.process import BrokenProcessPool
+
+    with ProcessPoolExecutor(max_workers=1, mp_context=ctx) as pool:
+        try:
+            return pool.submit(execute_scene, task, scene_fn).result(timeout=timeout)
+        except BrokenProcessPool as exc:
+            return _failed(task, exc, "the worker process died while tracking this scene (out of memory or a "
+                                      "crash in native code)")
+
+
+def _run_dask(tasks: list[SceneTask], workers: int, address: str | None, scene_fn: SceneFn | None,
+              on_result: OnResult, timeout: float | None, connect_timeout: float = 60.0) -> list[SceneResult]:
+    try:
+        import logging
+
+        from distributed import Client, LocalCluster, as_completed
+    except ImportError:
+        raise ConfigError("batch --executor dask needs dask.distributed: pip install 'mtmc3d[dask]'") from None
+
+    cluster = None
+    client = None
+    results: list[SceneResult] = []
+    try:
+        if address:
+            client = Client(address, timeout=connect_timeout)
+        else:
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
+                                   silence_logs=logging.ERROR)
+            client = Client(cluster, timeout=connect_timeout)
+        client.wait_for_workers(1, timeout=connect_timeout)
+        run = uuid.uuid4().hex[:8]
+        futs = [client.submit(execute_scene, t, scene_fn, key=f"mtmc3d-scene-{t.name}-{t.config_hash[:12]}-{run}",
+                              pure=False, retries=0) for t in tasks]
+        keyed = {f.key: t for f, t in zip(futs, tasks, strict=True)}
+        pending = dict(keyed)
+        try:
+            for fut in as_completed(futs, timeout=timeout):
+                task = pending.pop(fut.key)
+                try:
+                    res = fut.result()
+                except Exception as exc:  # KilledWorker, a lost worker, an unpicklable task
+                    res = _failed(task, exc, "the dask worker could not run this scene")
+                results.append(res)
+                on_result(res)
+        except TimeoutError as exc:
+            client.cancel([f for f in futs if f.key in pending])
+            for task in sorted(pending.values(), key=lambda t: t.name):
+                res = _failed(task, exc, f"the batch timed out after {timeout} s")
+                results.append(res)
+                on_result(res)
+    finally:
+        if client is not None:
+            client.close(timeout=30)
+        if cluster is not None:
+            cluster.close(timeout=30)
+    return results
+
+
+# ---------------------------------------------------------------------------------------------- the batch
+def run_batch(scene_dirs: Sequence[str | Path], detections_root: str | Path | None, out_dir: str | Path, *,
+              executor: str = "local", address: str | None = None, workers: int | None = None,
+              config: PipelineConfig | None = None, priors: Any = None,
+              overrides: Mapping[str, Any] | Iterable[str] = (), frames: tuple[int, int] | range | None = None,
+              force: bool = False, evaluate: bool = True, blas_threads: int = 1, timeout: float | None = None,
+              on_result: OnResult | None = None, on_plan: Callable[[list[SceneTask], list[SceneTask]], None] | None
+              = None, scene_fn: SceneFn | None = None) -> BatchResult:
+    """Track many scenes into one AIC25 submission ``OUT_DIR/track1.txt`` (see the module docstring).
+
+    Args:
+        scene_dirs: scene folders (AIC25 layout); the scene id is the number ending the folder name.
+        detections_root: ``DIR/<scene name>/<cam>.txt`` per scene, or None for ``SCENE/detections``.
+        executor: ``"local"`` (process pool) or ``"dask"`` (LocalCluster, or the scheduler at ``address``).
+        workers: processes (default: CPU count, at most the number of scenes to run).
+        force: recompute every scene even when its output is current.
+        timeout: seconds to wait for all scenes (None = no limit); scenes unfinished by then fail with a
+            timeout error (their workers are stopped) and the finished ones are still merged.
+        on_result: called in the parent with each scene's result as it arrives (skipped ones first).
+        on_plan: called with ``(all tasks, tasks to run)`` before anything runs.
+        scene_fn: per-scene function (a picklable top-level callable ``task -> {"frames", "rows", "timings"}``
+            that writes ``task.output``); default :func:`track_task`.
+    """
+    if executor not in EXECUTORS:
+        raise ConfigError(f"batch: unknown executor {executor!r} (expected one of {', '.join(EXECUTORS)})")
+    if workers is not None and workers < 1:
+        raise ConfigError(f"batch: --workers {workers}: expected at least 1")
+    if not scene_dirs:
+        raise ConfigError("batch: no scenes given")
+    t0 = time.perf_counter()
+    cfg = (config or PipelineConfig()).with_overrides(overrides)
+    fr = (frames.start, frames.stop) if isinstance(frames, range) else frames
+    out = Path(out_dir)
+    (out / "scenes").mkdir(parents=True, exist_ok=True)
+    tasks = plan_tasks(scene_dirs, detections_root, out, cfg, priors, fr, blas_threads)
+    report = on_result or (lambda r: None)
+    results: dict[str, SceneResult] = {}
+    todo: list[SceneTask] = []
+    for t in tasks:
+        done = None if force else is_complete(t)
+        if done is None:
+            todo.append(t)
+        else:
+            results[t.name] = done
+    if on_plan is not None:
+        on_plan(tasks, todo)
+    for t in tasks:
+        if t.name in results:
+            report(results[t.name])
+    if todo:
+        n = max(1, min(workers or os.cpu_count() or 1, len(todo)))
+        if executor == "local":
+            ran = _run_local(todo, n, scene_fn, report, timeout)
+        else:
+            ran = _run_dask(todo, n, address, scene_fn, report, timeout)
+        results.update({r.name: r for r in ran})
+    ordered = [results[t.name] for t in tasks]
+    sub = merge_outputs([r for r in ordered if r.ok], out / "track1.txt")
+    if sub is None:
+        (out / "track1.txt").unlink(missing_ok=True)  # never leave a stale submission of an earlier run
+    (out / "eval.json").unlink(missing_ok=True)
+    evaluation = None
+    if evaluate and sub is not None:
+        evaluation = evaluate_batch(tasks, ordered, sub, out / "eval.json")
+    return BatchResult(scenes=ordered, submission=sub, evaluation=evaluation, seconds=time.perf_counter() - t0)
+
+
+def merge_outputs(results: Sequence[SceneResult], path: Path) -> Path | None:
+    """Concatenate the per-scene submissions (given in merge order) into ``path``, atomically and streaming."""
+    if not results:
+        return None
+    import shutil
+
+    with atomic_write(path, "wb") as dst:
+        for r in results:
+            with open(r.output, "rb") as src:
+                shutil.copyfileobj(src, dst, 1 << 20)
+    return path
+
+
+def evaluate_batch(tasks: Sequence[SceneTask], results: Sequence[SceneResult], submission: Path,
+                   json_out: Path | None = None) -> Any:
+    """Official AIC25 score (:func:`mtmc3d.eval.aic25.evaluate_aic25`) of the finished scenes that have
+    ``ground_truth.json``; None when none has. The scores are also written to ``json_out`` when given."""
+    import numpy as np
+
+    from mtmc3d.eval.aic25 import evaluate_aic25, load_ground_truth_table
+    from mtmc3d.io.submission import BoxTable, read_submission
+
+    by_name = {t.name: t for t in tasks}
+    gts = {r.scene_id: Path(by_name[r.name].scene_dir) / "ground_truth.json" for r in results if r.ok}
+    gts = {sid: p for sid, p in gts.items() if p.is_file()}
+    if not gts:
+        return None
+    gt = BoxTable.concat([load_ground_truth_table(p, sid) for sid, p in sorted(gts.items())])
+    pred = read_submission(submission)
+    pred = pred[np.isin(pred.scene_id, np.array(sorted(gts), dtype=np.int64))]
+    res = evaluate_aic25(gt, pred)
+    if json_out is not None:
+        res.write_json(json_out)
+    return res
