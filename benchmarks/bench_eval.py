@@ -46,13 +46,18 @@ def synthetic(rng: np.random.Generator, scenes: int, frames: int, objects: int) 
     return gt, pred[rng.random(len(gt)) > 0.05]
 
 
-def timed(fn: Callable[[], object], repeats: int) -> float:
-    times = []
+def timed(fn: Callable[[], object], repeats: int) -> tuple[float, float]:
+    """Median wall-clock and median CPU (process) time of ``repeats`` calls, in seconds.
+
+    The machine is shared: CPU time is the less noisy of the two under load; both are reported.
+    """
+    wall, cpu = [], []
     for _ in range(repeats):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         fn()
-        times.append(time.perf_counter() - t)
-    return statistics.median(times)
+        wall.append(time.perf_counter() - t)
+        cpu.append(time.process_time() - c)
+    return statistics.median(wall), statistics.median(cpu)
 
 
 def trackeval_data(gt: BoxTable, pred: BoxTable) -> dict:
@@ -81,11 +86,15 @@ def main() -> None:
     ap.add_argument("--objects", type=int, default=25)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--quick", action="store_true", help="1 scene x 900 frames")
+    ap.add_argument("--cli", action="store_true", help="also time `mtmc3d eval` end to end on written files")
     args = ap.parse_args()
     if args.quick:
         args.scenes, args.frames = 1, 900
     rng = np.random.default_rng(0)
-    rows: list[tuple[str, str, float]] = []
+    rows: list[tuple[str, str, tuple[float, float]]] = []
+
+    def ms(t: tuple[float, float]) -> tuple[float, float]:
+        return 1e3 * t[0], 1e3 * t[1]
 
     # rotated IoU, 100 x 100 boxes: overlapping cluster (every pair screened in) and a warehouse spread
     for label, spread in (("cluster 3 m", 3.0), ("floor 40 m", 40.0)):
@@ -93,8 +102,18 @@ def main() -> None:
         s = default_sizes()[rng.integers(0, 6, 100)]
         y = rng.uniform(-3, 3, 100)
         c2 = c + rng.normal(0, 0.2, c.shape)
-        rows.append((f"iou_3d 100x100 ({label})", "ms",
-                     1e3 * timed(lambda c=c, s=s, y=y, c2=c2: iou_3d_arrays(c, s, y, c2, s, y + 0.1), 20)))
+        rows.append((f"iou_3d 100x100 ({label}, AIC25 class sizes)", "ms",
+                     ms(timed(lambda c=c, s=s, y=y, c2=c2: iou_3d_arrays(c, s, y, c2, s, y + 0.1), 20))))
+    from mtmc3d.geometry.boxes import convex_intersection_area, corners_bev, rect_intersection_area
+
+    ca, cb = rng.uniform(-1, 1, (10_000, 2)), rng.uniform(-1, 1, (10_000, 2))
+    wa, wb = rng.uniform(0.1, 2, (10_000, 2)), rng.uniform(0.1, 2, (10_000, 2))
+    ya, yb = rng.uniform(-4, 4, 10_000), rng.uniform(-4, 4, 10_000)
+    pa, pb = corners_bev(ca, wa, ya), corners_bev(cb, wb, yb)
+    rows.append(("rect_intersection_area, 10k random pairs (most overlap)", "ms",
+                 ms(timed(lambda: rect_intersection_area(ca, wa, ya, cb, wb, yb), 10))))
+    rows.append(("convex_intersection_area (general quads), 10k pairs", "ms",
+                 ms(timed(lambda: convex_intersection_area(pa, pb), 10))))
 
     gt, pred = synthetic(rng, args.scenes, args.frames, args.objects)
     cfg = EvalConfig(max_frame=max(args.frames, 1))
@@ -109,6 +128,23 @@ def main() -> None:
     rows.append((f"evaluate_aic25 iou, HOTA+CLEAR+IDF1 ({len(gt)} GT / {len(pred)} pred rows; {size})", "s",
                  t_full))
     rows.append(("evaluate_aic25 iou, HOTA only", "s", t_hota))
+    if args.cli:
+        import contextlib
+        import io
+        import tempfile
+        from pathlib import Path
+
+        from mtmc3d.cli import main as cli_main
+        from mtmc3d.io.submission import write_submission
+
+        with tempfile.TemporaryDirectory() as tmp:
+            write_submission(Path(tmp) / "gt.txt", gt)
+            write_submission(Path(tmp) / "track1.txt", pred)
+            argv = ["eval", "--gt", f"{tmp}/gt.txt", "--pred", f"{tmp}/track1.txt", "--max-frame",
+                    str(cfg.max_frame)]
+            with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+                rows.append(("mtmc3d eval on text files (read both + score)", "s",
+                             timed(lambda: cli_main(argv), 1)))
     rows.append(("evaluate_aic25 location, HOTA+CLEAR+IDF1", "s", t_loc))
 
     # HOTA engine alone vs TrackEval on the largest (scene, class) of scene 0, first 1500 frames
@@ -119,21 +155,24 @@ def main() -> None:
     p1 = pred[(pred.scene_id == 0) & (pred.class_id == sel_cls) & (pred.frame < 1500)]
     seq = sequence_of(g1, p1, EvalConfig(max_frame=1500, round_decimals=-1))
     rows.append((f"hota_sequence, {len(g1)} GT rows, {min(args.frames, 1500)} frames (ours)", "ms",
-                 1e3 * timed(lambda: hota_sequence(seq), args.repeats)))
+                 ms(timed(lambda: hota_sequence(seq), args.repeats))))
     try:
         import trackeval
 
         data = trackeval_data(g1, p1)
         metric = trackeval.metrics.HOTA()
         rows.append(("  same sequence, trackeval.metrics.HOTA().eval_sequence", "ms",
-                     1e3 * timed(lambda: metric.eval_sequence(data), args.repeats)))
+                     ms(timed(lambda: metric.eval_sequence(data), args.repeats))))
     except ImportError:
-        rows.append(("  trackeval not installed", "-", float("nan")))
+        rows.append(("  trackeval not installed", "-", (float("nan"), float("nan"))))
 
     width = max(len(r[0]) for r in rows)
-    print(f"{'case':<{width}}  {'unit':>4}  {'median':>9}")
-    for name, unit, value in rows:
-        print(f"{name:<{width}}  {unit:>4}  {value:9.3f}")
+    print(f"{'case':<{width}}  {'unit':>4}  {'wall':>9}  {'cpu':>9}")
+    for name, unit, (wall, cpu) in rows:
+        print(f"{name:<{width}}  {unit:>4}  {wall:9.3f}  {cpu:9.3f}")
+    import os
+
+    print(f"(medians; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)")
 
 
 if __name__ == "__main__":
