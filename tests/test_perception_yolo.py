@@ -164,9 +164,9 @@ def test_wrong_models(tmp_path: Path) -> None:
     p = head_model(tmp_path / "a.onnx", raw, names={0: "person", 1: "car", 2: "dog"})
     with pytest.raises(ModelError, match=r"nc = 3 classes .* 7 channels, got output0\(1, 6, 1\)"):
         YoloDetector(p)
-    # an end-to-end (nms=True) export: (1, 300, 6) boxes
-    p = head_model(tmp_path / "b.onnx", np.zeros((300, 6)), names={i: f"c{i}" for i in range(80)})
-    with pytest.raises(ModelError, match=r"expected output \(B, 4 \+ nc, anchors\).*end-to-end export"):
+    # an end-to-end export without class names
+    p = head_model(tmp_path / "b.onnx", np.zeros((300, 6)))
+    with pytest.raises(ModelError, match=r"end-to-end output \(B, N, 6\) needs class names"):
         YoloDetector(p)
     # a grey-scale input
     p = head_model(tmp_path / "c.onnx", raw, input_shape=(1, 1, 64, 64), names=NAMES)
@@ -189,3 +189,18 @@ def test_nms_row_by_row_path_equals_matrix_path(monkeypatch) -> None:
     monkeypatch.setattr(yolo, "MATRIX_NMS_MAX", 0)
     np.testing.assert_array_equal(nms(boxes, scores, classes, 0.4), want)
     np.testing.assert_array_equal(nms(boxes, scores, classes, 0.4, max_keep=5), want[:5])
+
+
+def test_end_to_end_output(tmp_path: Path) -> None:
+    """YOLOv10 / YOLO26 style (1, N, 6) rows [x1, y1, x2, y2, score, class] in letterbox pixels."""
+    rows = np.zeros((8, 6), np.float32)     # rows 4-7: padding
+    rows[0] = (27, 22, 37, 42, 0.9, 0)      # person: kept
+    rows[1] = (27, 22, 37, 42, 0.8, 2)      # forklift duplicate of a different AIC class: kept
+    rows[2] = (5, 20, 9, 30, 0.95, 1)       # car: unmapped, dropped
+    rows[3] = (40, 30, 50, 40, 0.1, 0)      # below det_conf
+    det = YoloDetector(head_model(tmp_path / "e.onnx", rows, names={0: "person", 1: "car", 2: "forklift"}))
+    assert det.end2end and det.num_classes == 3
+    out = det.detect(0, {"Camera": np.zeros((100, 200, 3), np.uint8)})["Camera"]
+    np.testing.assert_allclose(out.xyxy, [[84.375, 18.75, 115.625, 81.25]] * 2)
+    np.testing.assert_array_equal(out.class_id, [0, 1])
+    np.testing.assert_allclose(out.score, [0.9, 0.8], rtol=1e-6)

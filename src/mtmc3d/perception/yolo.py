@@ -3,7 +3,9 @@
 Model format (``yolo export format=onnx``): one input ``(B, 3, H, W)`` float32 RGB in [0, 1], letterboxed
 (aspect-preserving resize, centred grey padding); one output ``(B, 4 + nc, A)``: per anchor ``cx, cy, w, h``
 in letterbox pixels followed by ``nc`` class scores (already sigmoid-activated, no objectness). Ultralytics
-writes the class names into the model metadata (``names``), which the class map uses.
+writes the class names into the model metadata (``names``), which the class map uses. The end-to-end
+(NMS-free, one-to-one head) output of YOLOv10 / YOLO26 / ``nms=True`` exports, ``(B, N, 6)`` rows
+``x1, y1, x2, y2, score, class`` in letterbox pixels, is recognised and decoded too.
 
 Post-processing, as Ultralytics' ``predict``: best class per anchor, confidence filter, class-wise greedy
 NMS, at most ``det_max`` boxes, boxes mapped back through the letterbox and clipped to the image. Model
@@ -205,6 +207,21 @@ def decode_yolo(raw: npt.ArrayLike, num_classes: int, class_map: npt.NDArray[np.
     return Decoded(xyxy[keep], score[keep], aic[keep].astype(np.int64), cand[keep].astype(np.int64))
 
 
+def decode_end2end(rows: npt.ArrayLike, class_map: npt.NDArray[np.int64], conf: float, iou: float,
+                   max_det: int) -> Decoded:
+    """Decode one image's end-to-end output ``(N, 6)`` rows ``[x1, y1, x2, y2, score, class]`` (letterbox pixels):
+    confidence filter, class map (unknown / unmapped classes dropped), then class-wise NMS on the AIC25 class
+    (only acts when several model classes map to one AIC25 class)."""
+    r = np.asarray(rows, dtype=np.float64).reshape(-1, 6)
+    cls = r[:, 5].astype(np.int64)
+    known = (cls >= 0) & (cls < len(class_map))
+    aic = np.where(known, class_map[np.clip(cls, 0, len(class_map) - 1)], -1)
+    cand = np.flatnonzero((r[:, 4] > conf) & (aic >= 0))
+    keep = nms(r[cand, :4], r[cand, 4], aic[cand], iou, max_keep=max_det)
+    sel = cand[keep]
+    return Decoded(r[sel, :4], r[sel, 4], aic[sel].astype(np.int64), sel.astype(np.int64))
+
+
 # --------------------------------------------------------------------------------------------------------------
 # Class map
 # --------------------------------------------------------------------------------------------------------------
@@ -305,21 +322,26 @@ class YoloDetector:
         if len(out.shape) != 3:
             raise self.model.error(f"expected output {self.EXPECTED}, got {out}")
         channels = out.dim(1)
-        if out.dim(2) in (6, 7) and (channels is None or channels > out.dim(2)) and (
-                not names or channels != 4 + len(names)):
-            raise self.model.error(f"expected output {self.EXPECTED}, got {out}: this looks like an end-to-end "
-                                   "export with NMS inside (boxes x [x1, y1, x2, y2, score, class]); export the "
-                                   "one-to-many head instead (Ultralytics: nms=False, and end2end=False for "
-                                   "NMS-free models such as YOLOv10 / YOLO26)")
-        if channels is not None and channels < 5:
-            raise self.model.error(f"expected output {self.EXPECTED}, got {out} (fewer than 5 channels)")
-        if names and channels is not None and channels != 4 + len(names):
-            raise self.model.error(f"expected output {self.EXPECTED} with nc = {len(names)} classes from the "
-                                   f"model's names metadata, i.e. {4 + len(names)} channels, got {out}")
-        self.num_classes = len(names) if names else (channels - 4 if channels is not None else None)
-        if self.num_classes is None:
-            raise self.model.error(f"expected output {self.EXPECTED} with a fixed channel axis or class names "
-                                   f"metadata, got {out}")
+        # NMS-free one-to-one head (YOLOv10, YOLO26 default, or nms=True exports): (B, max_det, 6) rows
+        # [x1, y1, x2, y2, score, class] in letterbox pixels. A one-to-many head has 4 + nc >= 5 channels on
+        # axis 1 and thousands of anchors on axis 2, so a last axis of 6 with more rows than that means end-to-end.
+        self.end2end = out.dim(2) == 6 and (channels is None or channels > 6)
+        if self.end2end:
+            if not names and not self.config.det_class_map:
+                raise self.model.error("an end-to-end output (B, N, 6) needs class names metadata or an explicit "
+                                       "perception.det_class_map")
+            self.num_classes = len(names) if names else 1 + max(
+                int(e.split("=")[0]) for e in self.config.det_class_map if e.split("=")[0].strip().isdigit())
+        else:
+            if channels is not None and channels < 5:
+                raise self.model.error(f"expected output {self.EXPECTED}, got {out} (fewer than 5 channels)")
+            if names and channels is not None and channels != 4 + len(names):
+                raise self.model.error(f"expected output {self.EXPECTED} with nc = {len(names)} classes from the "
+                                       f"model's names metadata, i.e. {4 + len(names)} channels, got {out}")
+            self.num_classes = len(names) if names else (channels - 4 if channels is not None else None)
+            if self.num_classes is None:
+                raise self.model.error(f"expected output {self.EXPECTED} with a fixed channel axis or class names "
+                                       f"metadata, got {out}")
         self.class_names = names
         self.class_map = resolve_class_map(self.config.det_class_map, names, self.num_classes, self.model.label)
 
@@ -349,6 +371,11 @@ class YoloDetector:
         else:
             outs = [self.model.run({self.input_name: tensor[i:i + 1]})[0] for i in range(tensor.shape[0])]
         raw = np.concatenate(outs, axis=0)
+        if self.end2end:
+            if raw.ndim != 3 or raw.shape[0] != tensor.shape[0] or raw.shape[2] != 6:
+                raise self.model.error(f"expected an end-to-end output (B, N, 6) for a batch of {tensor.shape[0]}, "
+                                       f"got an array of shape {raw.shape}")
+            return raw
         if raw.ndim != 3 or raw.shape[0] != tensor.shape[0] or raw.shape[1] != 4 + self.num_classes:
             raise self.model.error(f"expected output {self.EXPECTED} with nc = {self.num_classes} for a batch of "
                                    f"{tensor.shape[0]}, got an array of shape {raw.shape}")
@@ -356,7 +383,10 @@ class YoloDetector:
 
     def _postprocess(self, raw: np.ndarray, lb: Letterbox) -> Detections:
         c = self.config
-        d = decode_yolo(raw, self.num_classes, self.class_map, c.det_conf, c.det_nms_iou, c.det_max)
+        if self.end2end:
+            d = decode_end2end(raw, self.class_map, c.det_conf, c.det_nms_iou, c.det_max)
+        else:
+            d = decode_yolo(raw, self.num_classes, self.class_map, c.det_conf, c.det_nms_iou, c.det_max)
         xyxy = lb.to_image_xyxy(d.xyxy)
         return Detections(xyxy=xyxy, score=d.score, class_id=d.class_id,
                           det_index=np.arange(len(d.score), dtype=np.int64))
