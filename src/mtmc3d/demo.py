@@ -1,0 +1,123 @@
+"""The demo: simulate a small warehouse, learn class priors, run the paper's ablation, write a report.
+
+Everything runs offline on a fresh install:
+
+1. a short *training* scene (ground truth only) from which the class priors are learned, as the paper takes
+   class means from the training set (``mtmc3d priors``);
+2. the *demo* scene: 4 cameras, simulated detections with medium noise, simulated ReID embeddings and
+   keypoints, depth maps and videos;
+3. the four rows of the paper's Table 2 (``mtmc3d ablate``), scored with the official AIC25 3D HOTA and the
+   centre-distance location variant;
+4. ``report.html`` with the metrics, the per-class scores of the full system, a bird's-eye plot GT vs
+   prediction, camera frames with the projected 3D boxes and the stage timings.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+TRAIN_SCENE: dict[str, Any] = {
+    "num_cameras": 2, "num_frames": 300, "width": 320, "height": 180, "num_agents": 14,
+    "room_x": 24.0, "room_y": 16.0, "video": False, "detections": False, "masks": False,
+    "embeddings": False, "keypoints": False,
+}
+DEMO_SCENE: dict[str, Any] = {
+    "num_cameras": 4, "num_frames": 240, "width": 640, "height": 360, "num_agents": 12,
+    "room_x": 24.0, "room_y": 16.0, "video": True, "detections": True, "masks": False,
+    "embeddings": True, "keypoints": True, "det_noise": "medium",
+}
+QUICK_SCENE: dict[str, Any] = {**DEMO_SCENE, "num_cameras": 3, "num_frames": 60, "width": 480, "height": 270,
+                               "num_agents": 8}
+QUICK_TRAIN: dict[str, Any] = {**TRAIN_SCENE, "num_frames": 90}
+
+
+def run_demo(out_dir: str | Path, *, seed: int = 3, quick: bool = False, workers: int = 2,
+             progress: bool | None = None, log: Callable[[str], None] = print) -> Path:
+    """Run the demo into ``out_dir`` and return the path of ``report.html``."""
+    import json
+
+    from mtmc3d.ablation import METRICS, TABLE2_ROWS, format_table, run_ablation, score_submission
+    from mtmc3d.config import PipelineConfig
+    from mtmc3d.eval.aic25 import load_ground_truth_table
+    from mtmc3d.io.atomic import atomic_write
+    from mtmc3d.io.scene import Scene
+    from mtmc3d.io.submission import read_submission
+    from mtmc3d.lift.priors import learn_priors
+    from mtmc3d.sim.config import SimConfig
+    from mtmc3d.sim.generate import generate_scene
+    from mtmc3d.types import CLASS_NAMES
+    from mtmc3d.viz.report import Section, scene_figures, write_report
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    t_start = time.perf_counter()
+    train_cfg = SimConfig(**(QUICK_TRAIN if quick else TRAIN_SCENE), seed=seed + 1000, workers=workers)
+    scene_cfg = SimConfig(**(QUICK_SCENE if quick else DEMO_SCENE), seed=seed, workers=workers)
+
+    log(f"[1/4] simulating a training scene ({train_cfg.num_cameras} cameras, {train_cfg.num_frames} frames, "
+        "ground truth only) and learning class priors")
+    train_dir = generate_scene(out / "train_scene", train_cfg)
+    priors = learn_priors([train_dir / "ground_truth.json"])
+    priors.save(out / "priors.json")
+
+    log(f"[2/4] simulating the demo scene ({scene_cfg.num_cameras} cameras x {scene_cfg.num_frames} frames at "
+        f"{scene_cfg.width}x{scene_cfg.height}, {scene_cfg.num_agents} agents, detections with "
+        f"{scene_cfg.det_noise} noise)")
+    scene_dir = generate_scene(out / "scene", scene_cfg)
+    t_sim = time.perf_counter() - t_start
+
+    log("[3/4] tracking: the paper's ablation rows (Table 2)")
+    scene_id = 1
+    cfg = PipelineConfig()
+
+    def show(row: dict[str, Any]) -> None:
+        log(f"      {row['name']:<24} HOTA={row['HOTA']:.2f} DetA={row['DetA']:.2f} AssA={row['AssA']:.2f} "
+            f"LocA={row['LocA']:.2f} ({row['seconds']:.1f} s)")
+
+    rows = run_ablation(cfg, scene_dir, out / "rows", scene_id=scene_id, priors=priors, progress=progress,
+                        on_row=show)
+    gt_path = scene_dir / "ground_truth.json"
+    for r in rows:  # the 2D-MTMC view of each row (paper Table 1 scores ground positions)
+        loc = score_submission(gt_path, r["submission"], scene_id=scene_id, metric="location")
+        r["HOTA (location)"] = 100.0 * loc.final["HOTA"]
+    final = rows[-1]
+    res = score_submission(gt_path, final["submission"], scene_id=scene_id)
+
+    log("[4/4] writing the report")
+    scene = Scene.open(scene_dir)
+    gt = load_ground_truth_table(gt_path, scene_id)
+    pred = read_submission(final["submission"])
+    images = scene_figures(out, scene, pred, gt)
+    per_class = {CLASS_NAMES[c]: {m: 100.0 * v[m] for m in (*METRICS, "IDF1", "MOTA")} | {
+        "GT rows": int(v.get("GT_rows", 0)), "pred rows": int(v.get("pred_rows", 0))}
+        for (_, c), v in sorted(res.per_class.items())}
+    timings = {k: v for k, v in final["timings"]["seconds"].items()}
+    n_frames = final["timings"]["frames"]
+    table_rows = [{"name": r["name"], **{m: r[m] for m in METRICS}, "HOTA (location)": r["HOTA (location)"],
+                   "seconds": r["seconds"]} for r in rows]
+    settings = "\n".join(f"{row.name}: " + " ".join(f"{k}={v}" for k, v in row.overrides.items())
+                         for row in TABLE2_ROWS)
+    about = (f"Simulated warehouse: {scene_cfg.num_cameras} cameras at {scene_cfg.width}x{scene_cfg.height}, "
+             f"{scene_cfg.num_frames} frames, {scene_cfg.num_agents} agents of all classes; detections with "
+             f"{scene_cfg.det_noise} noise, simulated ReID embeddings and keypoints; class priors learned from a "
+             f"separate training scene (seed {train_cfg.seed}). Scores are the official AIC25 protocol (rotated "
+             "3D IoU HOTA); 'HOTA (location)' uses the centre-distance similarity max(0, 1 - d / 2 m).\n"
+             f"Each row is a plain configuration variant, rerunnable with mtmc3d track --set ...:\n{settings}\n"
+             f"Simulation took {t_sim:.0f} s; the full system tracked {n_frames} frames in "
+             f"{final['seconds']:.1f} s ({n_frames / max(final['seconds'], 1e-9):.1f} frames/s).")
+    report = write_report(
+        out, title="mtmc3d demo", subtitle="online 3D multi-camera tracking with late 3D aggregation",
+        metrics_rows=table_rows, per_class=per_class, timings=timings, images=images,
+        extra_sections=[Section("About this run", about)],
+        links=[("submission of the full system", final["submission"]), ("class priors", out / "priors.json"),
+               ("scene", scene_dir)])
+    with atomic_write(out / "ablation.json") as fh:
+        json.dump({"rows": [{k: r[k] for k in ("name", *METRICS, "HOTA (location)", "submission")}
+                            for r in rows]}, fh, indent=1)
+    log("")
+    log(format_table(rows))
+    log(f"\nreport: {report.resolve()}  ({time.perf_counter() - t_start:.0f} s in all)")
+    return report
