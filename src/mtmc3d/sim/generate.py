@@ -32,8 +32,9 @@ from mtmc3d.geometry.camera import Camera
 from mtmc3d.sim.agents import Agents, Trajectories, make_agents, simulate
 from mtmc3d.sim.bodies import Pose, Prim, body_prims, keypoints_3d
 from mtmc3d.sim.config import SimConfig
+from mtmc3d.sim.h5chunks import StaticChunkDepthWriter, StaticChunkMaskWriter
 from mtmc3d.sim.perception import NOISE_LEVELS, identity_latents, simulate_detections
-from mtmc3d.sim.render import CameraRenderer, depth_to_mm
+from mtmc3d.sim.render import CameraRenderer
 from mtmc3d.sim.world import World, build_world, draw_map, place_cameras
 from mtmc3d.types import CLASSES, Boxes3D
 
@@ -159,20 +160,20 @@ def _add_depth_noise(mm: npt.NDArray[np.uint16], cfg: SimConfig, rng: np.random.
 def render_camera(model: SceneModel, k: int, out: Path, on_frame: Callable[[int], None] | None = None,
                   latents: F64 | None = None) -> CameraResult:
     """Render camera ``k`` over all frames and write its depth, video, masks and detections."""
-    from mtmc3d.io.depth import DepthWriter
-    from mtmc3d.io.masks import MaskWriter
     from mtmc3d.io.motdet import write_detections
     from mtmc3d.io.video import VideoWriter
 
     cfg, cam = model.cfg, model.cameras[k]
-    renderer = CameraRenderer(cam, model.world)
+    renderer = CameraRenderer(cam, model.world, cfg.max_depth)
     det_rng, depth_rng = rng_for(cfg, S_DETECT, k), rng_for(cfg, S_DEPTH, k)
     noise = NOISE_LEVELS[cfg.det_noise]
     visible: list[tuple[npt.NDArray[np.int64], F64]] = []
     dets = []
-    writers: list[Any] = [DepthWriter(out / "depth_maps" / f"{cam.id}.h5", level=cfg.depth_gzip_level)]
+    writers: list[Any] = [StaticChunkDepthWriter(out / "depth_maps" / f"{cam.id}.h5", level=cfg.depth_gzip_level,
+                                                 reference=renderer.static_mm)]
     video = VideoWriter(out / "videos" / f"{cam.id}.mp4", cfg.fps, (cam.width, cam.height)) if cfg.video else None
-    masks = MaskWriter(out / "masks" / f"{cam.id}.h5", level=cfg.depth_gzip_level) if cfg.masks else None
+    masks = StaticChunkMaskWriter(out / "masks" / f"{cam.id}.h5", level=cfg.depth_gzip_level,
+                                  shape=(cam.height, cam.width)) if cfg.masks else None
     writers += [w for w in (video, masks) if w is not None]
     ok = False
     try:
@@ -180,7 +181,7 @@ def render_camera(model: SceneModel, k: int, out: Path, on_frame: Callable[[int]
             fr = renderer.render(model.frame_agents(f))
             keep = fr.visible_px >= cfg.gt_min_visible_pixels
             visible.append((fr.ids[keep], fr.visible_xyxy[keep]))
-            writers[0].write(f, _add_depth_noise(depth_to_mm(fr.depth, cfg.max_depth), cfg, depth_rng))
+            writers[0].write(f, _add_depth_noise(fr.depth_mm, cfg, depth_rng))
             if video is not None:
                 video.write(fr.rgb)
             if masks is not None:

@@ -196,16 +196,27 @@ def shade(colour: F64, nx: F64, ny: F64, nz: F64) -> F64:
 
 
 # ---------------------------------------------------------------------------------------------- rectangles
+_EDGES = np.array([(i, j) for i in range(8) for j in range(i + 1, 8) if bin(i ^ j).count("1") == 1])
+
+
 def project_rect(cam: Camera, corners: F64) -> tuple[int, int, int, int] | None:
-    """(row0, row1, col0, col1) half-open image rectangle covering projected points, None if off-image;
-    the whole image when a point is behind the camera's near plane."""
-    uv, z = cam.project(corners)
+    """(row0, row1, col0, col1) half-open image rectangle covering the projection of the box with the given
+    (8, 3) world corners (indexed so that corners i, j share an edge when i ^ j has one bit set), None when it
+    is off-image or behind the camera. A box crossing the near plane is clipped against it."""
+    Xc = cam.to_camera(corners)
+    z = Xc[:, 2]
     if np.all(z <= NEAR):
         return None
+    pts = Xc[z > NEAR]
     if np.any(z <= NEAR):
-        return (0, cam.height, 0, cam.width)
-    c0, c1 = int(max(0, math.floor(uv[:, 0].min()))), int(min(cam.width, math.ceil(uv[:, 0].max()) + 1))
-    r0, r1 = int(max(0, math.floor(uv[:, 1].min()))), int(min(cam.height, math.ceil(uv[:, 1].max()) + 1))
+        a, b = Xc[_EDGES[:, 0]], Xc[_EDGES[:, 1]]
+        cross = (a[:, 2] - NEAR) * (b[:, 2] - NEAR) < 0
+        s = (NEAR - a[cross, 2]) / (b[cross, 2] - a[cross, 2])
+        pts = np.vstack([pts, a[cross] + s[:, None] * (b[cross] - a[cross])])
+    u = cam.fx * pts[:, 0] / pts[:, 2] + cam.cx
+    v = cam.fy * pts[:, 1] / pts[:, 2] + cam.cy
+    c0, c1 = int(max(0, math.floor(u.min()))), int(min(cam.width, math.ceil(u.max()) + 1))
+    r0, r1 = int(max(0, math.floor(v.min()))), int(min(cam.height, math.ceil(v.max()) + 1))
     if c0 >= c1 or r0 >= r1:
         return None
     return (r0, r1, c0, c1)
@@ -267,12 +278,15 @@ def _shelf_texture(k: int, px: F64, py: F64, pz: F64, level_h: float) -> F64:
 # ---------------------------------------------------------------------------------------------- frames
 @dataclass(frozen=True, eq=False)
 class FrameRender:
-    """One camera frame. ``depth`` (H, W) float32 metres (inf = none); ``instance`` (H, W) uint16 object id + 1;
-    ``rgb`` (H, W, 3) uint8. Per rendered agent (M rows, object ids ``ids``): ``visible_px`` / ``amodal_px``
-    pixel counts (amodal = the agent alone, ignoring occluders), ``visible_xyxy`` / ``amodal_xyxy`` (M, 4)
-    pixel-edge boxes (NaN when no visible pixel)."""
+    """One camera frame. ``depth`` (H, W) float32 metres (inf = none); ``depth_mm`` (H, W) uint16 millimetres
+    (0 = none or beyond max_depth); ``instance`` (H, W) uint16 object id + 1; ``rgb`` (H, W, 3) uint8. The image
+    arrays are the renderer's buffers: valid until its next :meth:`CameraRenderer.render` call (copy to keep).
+    Per rendered agent (M rows, object ids ``ids``): ``visible_px`` / ``amodal_px`` pixel counts (amodal = the
+    agent alone, ignoring occluders), ``visible_xyxy`` / ``amodal_xyxy`` (M, 4) pixel-edge boxes (NaN when no
+    visible pixel)."""
 
     depth: npt.NDArray[np.float32]
+    depth_mm: npt.NDArray[np.uint16]
     instance: npt.NDArray[np.uint16]
     rgb: npt.NDArray[np.uint8]
     ids: npt.NDArray[np.int64]
@@ -291,57 +305,84 @@ def _bbox(mask: npt.NDArray[np.bool_], r0: int, c0: int) -> tuple[float, float, 
 
 
 class CameraRenderer:
-    """Renders frames of one camera: static scene cached, agents cast per frame inside their rectangles."""
+    """Renders frames of one camera: static scene cast once, agents cast per frame inside their rectangles.
 
-    def __init__(self, cam: Camera, world: World):
+    The frame buffers persist between calls; only the rectangles drawn in the previous frame are restored
+    from the static scene, so a frame costs O(agent pixels), not O(H W).
+    """
+
+    def __init__(self, cam: Camera, world: World, max_depth: float = 65.0):
         self.cam = cam
+        self.max_depth = max_depth
         self.rays = Rays.of(cam)
         self.static_depth, self.static_rgb = render_static(cam, self.rays, world)
+        self.static_mm = depth_to_mm(self.static_depth, max_depth)
+        self._depth = self.static_depth.copy()
+        self._mm = self.static_mm.copy()
+        self._rgb = self.static_rgb.copy()
+        self._inst = np.zeros(self._depth.shape, dtype=np.uint16)
+        self._dirty: list[tuple[int, int, int, int]] = []
+
+    def _restore(self) -> None:
+        for r0, r1, c0, c1 in self._dirty:
+            self._depth[r0:r1, c0:c1] = self.static_depth[r0:r1, c0:c1]
+            self._mm[r0:r1, c0:c1] = self.static_mm[r0:r1, c0:c1]
+            self._rgb[r0:r1, c0:c1] = self.static_rgb[r0:r1, c0:c1]
+            self._inst[r0:r1, c0:c1] = 0
+        self._dirty = []
+
+    def _cast_agent(self, prims: list[Prim], R: tuple[int, int, int, int]) -> tuple[F64, F64]:
+        """Per-agent z-buffer over rectangle R: (t (h, w) inf = miss, colour (h, w, 3))."""
+        cam, rays, o = self.cam, self.rays, self.rays.origin
+        r0, r1, c0, c1 = R
+        lt = np.full((r1 - r0, c1 - c0), np.inf)
+        lc = np.zeros((r1 - r0, c1 - c0, 3))
+        for prim in prims:
+            pr = project_rect(cam, prim.corners())
+            if pr is None:
+                continue
+            p0, p1 = max(pr[0], r0), min(pr[1], r1)
+            q0, q1 = max(pr[2], c0), min(pr[3], c1)
+            if p0 >= p1 or q0 >= q1:
+                continue
+            pr = (p0, p1, q0, q1)
+            t = intersect(prim, o, *(rays.rect32(pr) if prim.kind == BOX else rays.rect(pr)))
+            sub_t = lt[p0 - r0:p1 - r0, q0 - c0:q1 - c0]
+            win = t < sub_t
+            if not win.any():
+                continue
+            tw = t[win].astype(np.float64)
+            rdx, rdy, rdz = rays.rect(pr)
+            px, py, pz = o[0] + tw * rdx[win], o[1] + tw * rdy[win], o[2] + tw * rdz[win]
+            base = np.broadcast_to(np.array(prim.colour, dtype=np.float64), (len(tw), 3))
+            if prim.stripes:
+                base = np.where((np.floor(pz / STRIPE) % 2 == 1)[:, None], base * 0.6, base)
+            sub_t[win] = tw
+            lc[p0 - r0:p1 - r0, q0 - c0:q1 - c0][win] = shade(base, *normals(prim, px, py, pz))
+        return lt, lc
 
     def render(self, agents: list[tuple[int, list[Prim], F64]]) -> FrameRender:
         """``agents``: (object id, primitives, (8, 3) corners of its ground-truth box) per present agent."""
-        cam, rays, o = self.cam, self.rays, self.rays.origin
-        depth = self.static_depth.copy()
-        rgb = self.static_rgb.copy()
-        inst = np.zeros(depth.shape, dtype=np.uint16)
+        self._restore()
+        depth, mm, rgb, inst = self._depth, self._mm, self._rgb, self._inst
         drawn: list[tuple[int, tuple[int, int, int, int]]] = []
         amodal_px, amodal_box = [], []
         for oid, prims, corners in agents:
-            R = project_rect(cam, corners)
+            R = project_rect(self.cam, corners)
             if R is None:
                 continue
-            r0, r1, c0, c1 = R
-            lt = np.full((r1 - r0, c1 - c0), np.inf)
-            lc = np.zeros((r1 - r0, c1 - c0, 3))
-            for prim in prims:
-                pr = project_rect(cam, prim.corners())
-                if pr is None:
-                    continue
-                p0, p1 = max(pr[0], r0), min(pr[1], r1)
-                q0, q1 = max(pr[2], c0), min(pr[3], c1)
-                if p0 >= p1 or q0 >= q1:
-                    continue
-                pr = (p0, p1, q0, q1)
-                t = intersect(prim, o, *(rays.rect32(pr) if prim.kind == BOX else rays.rect(pr)))
-                sub_t = lt[p0 - r0:p1 - r0, q0 - c0:q1 - c0]
-                win = t < sub_t
-                if not win.any():
-                    continue
-                tw = t[win].astype(np.float64)
-                rdx, rdy, rdz = rays.rect(pr)
-                px, py, pz = o[0] + tw * rdx[win], o[1] + tw * rdy[win], o[2] + tw * rdz[win]
-                base = np.broadcast_to(np.array(prim.colour, dtype=np.float64), (len(tw), 3))
-                if prim.stripes:
-                    base = np.where((np.floor(pz / STRIPE) % 2 == 1)[:, None], base * 0.6, base)
-                sub_t[win] = tw
-                lc[p0 - r0:p1 - r0, q0 - c0:q1 - c0][win] = shade(base, *normals(prim, px, py, pz))
+            lt, lc = self._cast_agent(prims, R)
             mine = np.isfinite(lt)
             n_am = int(mine.sum())
             if n_am == 0:
                 continue
+            r0, r1, c0, c1 = R
+            self._dirty.append(R)
             gd = depth[r0:r1, c0:c1]
             win = lt < gd
-            gd[win] = lt[win]
+            tw = lt[win]
+            gd[win] = tw
+            mm[r0:r1, c0:c1][win] = depth_to_mm(tw, self.max_depth)
             inst[r0:r1, c0:c1][win] = oid + 1
             rgb[r0:r1, c0:c1][win] = np.clip(lc[win], 0, 255).astype(np.uint8)
             drawn.append((oid, R))
@@ -353,7 +394,7 @@ class CameraRenderer:
             vis_px.append(int(m.sum()))
             vis_box.append(_bbox(m, r0, c0))
         m = len(drawn)
-        return FrameRender(depth=depth, instance=inst, rgb=rgb,
+        return FrameRender(depth=depth, depth_mm=mm, instance=inst, rgb=rgb,
                            ids=np.array([d[0] for d in drawn], dtype=np.int64),
                            visible_px=np.array(vis_px, dtype=np.int64), amodal_px=np.array(amodal_px, dtype=np.int64),
                            visible_xyxy=np.array(vis_box, dtype=np.float64).reshape(m, 4),
@@ -362,6 +403,8 @@ class CameraRenderer:
 
 def depth_to_mm(depth: npt.NDArray[np.float32], max_depth: float) -> npt.NDArray[np.uint16]:
     """float metres (inf = none) -> uint16 millimetres, rounded; 0 beyond ``max_depth`` or where no surface."""
-    mm = np.rint(depth * np.float32(1000.0))
-    ok = np.isfinite(mm) & (depth <= max_depth) & (mm >= 1)
-    return np.where(ok, mm, 0).astype(np.uint16)
+    d = np.asarray(depth, dtype=np.float32)
+    with np.errstate(invalid="ignore", over="ignore"):
+        mm = np.rint(d * np.float32(1000.0))
+        ok = np.isfinite(mm) & (d <= max_depth) & (mm >= 1)
+        return np.where(ok, mm, 0).astype(np.uint16)
