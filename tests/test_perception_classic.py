@@ -20,7 +20,7 @@ def _dets(boxes) -> Detections:
 
 
 def test_dimension() -> None:
-    assert ClassicAppearance().dim == 6 * (8 * 2 + 1 + 4)
+    assert ClassicAppearance().dim == 6 * (16 * 3 + 1 + 8)
     assert ClassicAppearance(HAND).dim == 2 * 21
 
 
@@ -40,7 +40,7 @@ def test_hand_computed_bins() -> None:
 def test_empty_and_outside(boxes) -> None:
     img = np.full((40, 30, 3), 90, np.uint8)
     d = ClassicAppearance().embed("Camera", 0, img, _dets(boxes))
-    assert d.shape == (len(np.asarray(boxes).reshape(-1, 4)), 126)
+    assert d.shape == (len(np.asarray(boxes).reshape(-1, 4)), 342)
     assert np.all(d == 0)
 
 
@@ -84,7 +84,7 @@ def test_mask_ignores_background_and_occluders() -> None:
 def test_colours_separate() -> None:
     img = np.zeros((40, 40, 3), np.uint8)
     img[:, :10], img[:, 10:20], img[:, 20:30] = RED, BLUE, RED
-    img[:, 30:] = (0, 0, 200)  # darker red
+    img[:, 30:] = (20, 10, 235)  # a slightly darker, less saturated red
     d = ClassicAppearance().describe(img, [[0, 0, 10, 40], [10, 0, 20, 40], [20, 0, 30, 40], [30, 0, 40, 40]])
     dist = cosine_distance(d, d)
     assert dist[0, 2] == pytest.approx(0.0, abs=1e-6)

@@ -81,7 +81,7 @@ def test_detect_then_scene_sources(tmp_path: Path) -> None:
     assert src.embed_mode == "files"
     assert src.frame_count() == 3
     d = src.detections("Camera", 1)
-    assert len(d) == 1 and d.embedding.shape == (1, 126)
+    assert len(d) == 1 and d.embedding.shape == (1, 342)
     assert len(src.detections("Camera", 0)) == 0 and len(src.detections("Camera_01", 1)) == 0
     src.close()
 

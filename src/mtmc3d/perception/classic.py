@@ -5,7 +5,8 @@ For each box the crop is resized to ``classic_crop_height x classic_crop_width``
 
 - a joint hue x saturation histogram in which the lowest saturation bin is one hue-independent
   "achromatic" bin (the hue of grey, black and white pixels is noise), i.e. ``hue_bins * (sat_bins - 1) + 1``
-  bins;
+  bins; hue bins are centred on ``k * 180 / hue_bins`` (OpenCV hue units) and wrap around, so that reds on
+  both sides of hue 0 fall into one bin;
 - a value (brightness) histogram of ``val_bins`` bins, which tells black from grey from white.
 
 Pixels are weighted: by the object's mask when one is given (robust to partial occlusion: occluders and
@@ -15,7 +16,8 @@ less than ``classic_min_weight`` pixel weight stay zero), square-rooted (Helling
 cosine of two descriptors is the Bhattacharyya coefficient summed over stripes) and the whole vector is
 L2-normalised.
 
-Dimension: ``stripes * (hue_bins * (sat_bins - 1) + 1 + val_bins)`` (defaults: 6 * 21 = 126).
+Dimension: ``stripes * (hue_bins * (sat_bins - 1) + 1 + val_bins)`` (defaults: 6 * 57 = 342). The default bin
+counts were chosen on a simulated scene (seed 3) and evaluated on another (docs/benchmarks/perception.md).
 
 Crops and masks are resampled with nearest-neighbour interpolation, so every sampled pixel is a real
 image pixel with an exact mask value (area averaging would blend the object's colours with the background's
@@ -98,7 +100,7 @@ class ClassicAppearance:
         if n == 0:
             return np.zeros((0, self.dim), dtype=np.float32)
         hsv = cv2.cvtColor(crops.reshape(n * h, w, 3), cv2.COLOR_BGR2HSV).reshape(n, h, w, 3).astype(np.int64)
-        hb = np.minimum(hsv[..., 0] * c.classic_hue_bins // 180, c.classic_hue_bins - 1)
+        hb = ((2 * c.classic_hue_bins * hsv[..., 0] + 180) // 360) % c.classic_hue_bins  # nearest centre k*180/bins
         sb = hsv[..., 1] * c.classic_sat_bins // 256
         vb = hsv[..., 2] * c.classic_val_bins // 256
         hs = np.where(sb == 0, 0, 1 + hb * (c.classic_sat_bins - 1) + (sb - 1))

@@ -79,9 +79,9 @@ class PerceptionConfig:
     # ---- classic appearance --------------------------------------------------------------------------------
     classic_stripes: int = param(6, "classic: horizontal body stripes (one histogram each); more stripes keep "
                                  "more vertical layout but are noisier per stripe", lo=1, hi=64)
-    classic_hue_bins: int = param(8, "classic: hue bins of the joint hue x saturation histogram", lo=1, hi=180)
-    classic_sat_bins: int = param(3, "classic: saturation bins of the joint histogram", lo=1, hi=256)
-    classic_val_bins: int = param(4, "classic: bins of the separate value (brightness) histogram that describes "
+    classic_hue_bins: int = param(16, "classic: hue bins of the joint hue x saturation histogram", lo=1, hi=180)
+    classic_sat_bins: int = param(4, "classic: saturation bins of the joint histogram", lo=1, hi=256)
+    classic_val_bins: int = param(8, "classic: bins of the separate value (brightness) histogram that describes "
                                   "unsaturated (grey/black/white) clothing", lo=1, hi=256)
     classic_crop_height: int = param(64, "classic: crops are resized to this height before the histograms "
                                      "(pixels; cost grows with height x width)", lo=4)
