@@ -21,6 +21,7 @@ from mtmc3d.viz.bev import (
     camera_floor_fov,
     draw_bev_frame,
     save_bev_png,
+    trajectory_runs,
     trajectory_segments,
     video_canvas,
 )
@@ -164,3 +165,18 @@ def test_bev_video_without_frames_fails_clearly(tmp_path):
     with pytest.raises(SceneFormatError, match="no frames"):
         bev_video(None, BoxTable.empty(), tmp_path / "x.mp4")
     assert not (tmp_path / "x.mp4").exists()
+
+
+@pytest.mark.parametrize("spec, max_gap, expected", [
+    ([], 5, []),
+    ([(0, 1, 0, 0, 0)], 5, []),
+    ([(0, 1, 1, 1, 0), (0, 1, 0, 0, 0), (0, 1, 2, 2, 0)], 5, [([(0, 0), (1, 0), (2, 0)], 1)]),
+    ([(0, 1, 0, 0, 0), (0, 1, 1, 1, 0), (0, 1, 10, 5, 0), (0, 1, 11, 6, 0), (0, 1, 20, 7, 7)], 5,
+     [([(0, 0), (1, 0)], 1), ([(5, 0), (6, 0)], 1)]),  # split at the gaps, a lone last row is dropped
+    ([(0, 2, 0, 0, 0), (0, 1, 0, 9, 9), (0, 2, 1, 0, 1), (0, 1, 1, 9, 8)], 5,
+     [([(9, 9), (9, 8)], 1), ([(0, 0), (0, 1)], 2)]),
+])
+def test_trajectory_runs(spec, max_gap, expected):
+    runs, ids = trajectory_runs(rows(spec), max_gap)
+    got = sorted(([tuple(p) for p in r.tolist()], int(i)) for r, i in zip(runs, ids.tolist(), strict=True))
+    assert got == sorted(expected)

@@ -10,8 +10,10 @@ broken where the id is missing for more than ``max_gap_frames``; the rotated foo
 frame (filled, with a tick from the centre to the +X face showing the yaw, and the id); optionally the
 cameras (a triangle at the centre and the floor area seen within ``frustum_range_m``).
 
-Cost: trajectories are one ``LineCollection`` (segments built with one lexsort, O(N log N) for N rows);
-videos draw O(ids alive) polylines per frame. A 20-object, 900-frame scene renders at roughly 150 frames/s.
+Cost: trajectories are one ``LineCollection`` of one polyline per track run (built with one lexsort,
+O(N log N) for N rows); videos draw O(ids alive) polylines per frame. Measured (benchmarks/bench_viz.py,
+docs/benchmarks/viz.md, CPU time): a GT + prediction PNG of 100 ids x 900 frames ~0.6 s; a video frame with 20
+ids and 60-frame trails ~2 ms to draw, ~270 frames/s written.
 """
 
 from __future__ import annotations
@@ -57,6 +59,23 @@ def trajectory_segments(table: BoxTable, max_gap: int) -> tuple[FloatArray, npt.
     xy = t.centre[:, :2]
     seg = np.stack([xy[:-1][ok], xy[1:][ok]], axis=1)
     return seg, t.object_id[1:][ok]
+
+
+def trajectory_runs(table: BoxTable, max_gap: int) -> tuple[list[FloatArray], npt.NDArray[np.int64]]:
+    """The same tracks as :func:`trajectory_segments` as polylines: one (n_i, 2) world-xy array per run of
+    consecutive rows (n_i >= 2) of one (class, id), and the run's object id. One path per run instead of one
+    per segment keeps matplotlib fast on long sequences."""
+    if len(table) < 2:
+        return [], np.zeros(0, np.int64)
+    order = np.lexsort((table.frame, table.object_id, table.class_id))
+    t = table[order]
+    same = (t.class_id[1:] == t.class_id[:-1]) & (t.object_id[1:] == t.object_id[:-1])
+    ok = same & (t.frame[1:] - t.frame[:-1] <= max_gap)
+    starts = np.flatnonzero(np.concatenate([[True], ~ok]))
+    ends = np.append(starts[1:], len(t))
+    long_ = ends - starts >= 2
+    xy = t.centre[:, :2]
+    return [xy[a:b] for a, b in zip(starts[long_], ends[long_], strict=True)], t.object_id[starts[long_]]
 
 
 def camera_floor_fov(camera: Camera, range_m: float, samples_per_side: int = 12) -> FloatArray:
@@ -131,9 +150,9 @@ def _draw_panel(ax: Any, table: BoxTable, frame: int | None, to_plot: Any, cfg: 
                 mono: tuple[float, float, float] | None = None, labels: bool = True) -> None:
     from matplotlib.collections import LineCollection, PolyCollection
 
-    seg, ids = trajectory_segments(table, cfg.max_gap_frames)
-    if len(seg):
-        segp = to_plot(seg.reshape(-1, 2)).reshape(-1, 2, 2)
+    runs, ids = trajectory_runs(table, cfg.max_gap_frames)
+    if runs:
+        segp = [to_plot(r) for r in runs]
         colours = np.tile(mono, (len(ids), 1)) if mono is not None else id_colours(ids) / 255.0
         ax.add_collection(LineCollection(segp, colors=colours, linewidths=0.9 if dashed else 1.3,
                                          linestyles="--" if dashed else "-", alpha=0.9, zorder=2))
