@@ -154,3 +154,17 @@ def test_pose_wrong_models(tmp_path: Path) -> None:
     odd = head_model(tmp_path / "o.onnx", np.zeros((4 + 1 + 21 * 3, 2)), kpt_shape=(21, 3))
     with pytest.raises(ModelError, match="COCO-17 or CrowdPose-14"):
         YoloPoseEstimator(odd)
+
+
+def test_pose_end_to_end_export(tmp_path: Path) -> None:
+    """YOLO26-pose style (1, N, 6 + 51) rows x1, y1, x2, y2, score, class, keypoints (letterbox pixels)."""
+    rows = np.zeros((60, 57), np.float32)
+    kp = np.array([(30.0 + 0.5 * j, 20.0 + j, 0.8) for j in range(17)]).ravel()
+    rows[0] = np.concatenate([[22, 22, 42, 42, 0.9, 0], kp])
+    rows[1] = np.concatenate([[23, 22, 43, 42, 0.5, 0], kp])     # duplicate: NMS
+    est = YoloPoseEstimator(head_model(tmp_path / "p.onnx", rows, names={0: "person"}, kpt_shape=(17, 3)))
+    assert est.end2end
+    boxes, scores, k = est.detect_poses(np.zeros((64, 128, 3), np.uint8))   # r = 0.5, pad_y = 16
+    np.testing.assert_allclose(scores, [0.9], rtol=1e-6)
+    np.testing.assert_allclose(boxes, [[44, 12, 84, 52]])
+    np.testing.assert_allclose(k[0, LEFT_ANKLE], [75, 38, 0.8], rtol=1e-6)

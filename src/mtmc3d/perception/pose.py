@@ -4,7 +4,8 @@ Model format (``yolo export model=yolo11n-pose.pt format=onnx``): input ``(B, 3,
 [0, 1], letterboxed; output ``(B, 4 + nc + K * d, A)``: per anchor ``cx, cy, w, h`` (letterbox pixels), ``nc``
 class scores (1 for person models), then ``K`` keypoints of ``d`` values (``x, y`` in letterbox pixels and,
 when ``d = 3``, an already sigmoid-activated visibility). ``K, d`` come from the ``kpt_shape`` metadata
-(default COCO-17, ``[17, 3]``).
+(default COCO-17, ``[17, 3]``). End-to-end (NMS-free, YOLO26) pose exports, ``(B, N, 6 + K * d)`` rows
+``x1, y1, x2, y2, score, class, keypoints``, are decoded too.
 
 The estimator runs the model once on the whole frame (same letterbox / NMS as :mod:`mtmc3d.perception.yolo`),
 then gives each requested box of a pedestrian class (Person and the two humanoids) the keypoints of the
@@ -27,7 +28,7 @@ from scipy.optimize import linear_sum_assignment
 from mtmc3d.perception.config import PerceptionConfig
 from mtmc3d.perception.onnx_common import OnnxModel, parse_metadata_literal
 from mtmc3d.perception.protocols import NUM_KEYPOINTS, ImageBGR
-from mtmc3d.perception.yolo import decode_yolo, input_shape, letterbox, to_input_tensor
+from mtmc3d.perception.yolo import Letterbox, decode_yolo, input_shape, letterbox, nms, to_input_tensor
 from mtmc3d.types import Detections, is_pedestrian
 
 #: CrowdPose-14 index -> COCO-17 index for the 12 limb joints (shoulders .. ankles).
@@ -81,7 +82,14 @@ class YoloPoseEstimator:
             raise self.model.error(f"expected COCO-17 or CrowdPose-14 keypoints with 2 or 3 values each "
                                    f"(metadata kpt_shape), got {kpt_shape!r}")
         channels = out.dim(1)
-        if len(out.shape) != 3 or channels is None or channels - 4 - self.num_kpts * self.kpt_dims < 1:
+        per_kpt = self.num_kpts * self.kpt_dims
+        # end-to-end (NMS-free) pose export: (B, N, 6 + K * d) rows x1, y1, x2, y2, score, class, keypoints
+        self.end2end = len(out.shape) == 3 and out.dim(2) == 6 + per_kpt and (channels is None
+                                                                               or channels > out.dim(2))
+        if self.end2end:
+            self.num_classes = 1
+            return
+        if len(out.shape) != 3 or channels is None or channels - 4 - per_kpt < 1:
             raise self.model.error(f"expected output {self.EXPECTED} with K = {self.num_kpts}, d = "
                                    f"{self.kpt_dims} (at least {5 + self.num_kpts * self.kpt_dims} channels), "
                                    f"got {out}")
@@ -92,19 +100,33 @@ class YoloPoseEstimator:
         """Person boxes (M, 4) xyxy, scores (M,) and keypoints (M, 14, 3) in image pixels."""
         padded, lb = letterbox(image, self.shape, self.config.det_pad_value)
         raw = np.asarray(self.model.run({self.input_name: to_input_tensor([padded])})[0])
+        c = self.config
+        if self.end2end:
+            if raw.ndim != 3 or raw.shape[2] != 6 + self.num_kpts * self.kpt_dims:
+                raise self.model.error(f"expected an end-to-end output (B, N, {6 + self.num_kpts * self.kpt_dims}), "
+                                       f"got an array of shape {raw.shape}")
+            rows = raw[0].astype(np.float64)
+            cand = np.flatnonzero(rows[:, 4] > c.pose_conf)
+            sel = cand[nms(rows[cand, :4], rows[cand, 4], None, c.pose_nms_iou, max_keep=c.det_max)]
+            return self._finish(lb, rows[sel, :4], rows[sel, 4], rows[sel, 6:].astype(np.float32))
         if raw.ndim != 3 or raw.shape[1] != 4 + self.num_classes + self.num_kpts * self.kpt_dims:
             raise self.model.error(f"expected output {self.EXPECTED}, got an array of shape {raw.shape}")
         raw = raw[0]
         all_person = np.zeros(self.num_classes, dtype=np.int64)  # every class of a pose model is a person
-        c = self.config
         d = decode_yolo(raw, self.num_classes, all_person, c.pose_conf, c.pose_nms_iou, c.det_max)
-        k = raw[4 + self.num_classes:, d.anchor].T.reshape(-1, self.num_kpts, self.kpt_dims)
+        return self._finish(lb, d.xyxy, d.score, raw[4 + self.num_classes:, d.anchor].T)
+
+    def _finish(self, lb: Letterbox, xyxy: npt.NDArray[np.float64], score: npt.NDArray[np.float64],
+                kflat: np.ndarray) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64],
+                                            npt.NDArray[np.float32]]:
+        """Letterbox -> image pixels, keypoints (M, K * d) -> (M, 14, 3) CrowdPose."""
+        k = np.asarray(kflat, dtype=np.float32).reshape(-1, self.num_kpts, self.kpt_dims)
         kp = np.ones((k.shape[0], self.num_kpts, 3), dtype=np.float32)
         kp[..., :self.kpt_dims] = k
         kp[..., :2] = lb.to_image_points(kp[..., :2])
         if self.num_kpts == 17:
             kp = coco17_to_crowdpose14(kp)
-        return lb.to_image_xyxy(d.xyxy), d.score, kp
+        return lb.to_image_xyxy(xyxy), np.asarray(score, dtype=np.float64), kp
 
     def estimate(self, camera: str, frame: int, image: ImageBGR | None,
                  dets: Detections) -> npt.NDArray[np.float32]:

@@ -330,8 +330,11 @@ class YoloDetector:
             if not names and not self.config.det_class_map:
                 raise self.model.error("an end-to-end output (B, N, 6) needs class names metadata or an explicit "
                                        "perception.det_class_map")
-            self.num_classes = len(names) if names else 1 + max(
-                int(e.split("=")[0]) for e in self.config.det_class_map if e.split("=")[0].strip().isdigit())
+            indices = [int(e.split("=")[0]) for e in self.config.det_class_map if e.split("=")[0].strip().isdigit()]
+            if not names and not indices:
+                raise self.model.error("an end-to-end output (B, N, 6) without class names metadata needs "
+                                       "perception.det_class_map entries by class index, e.g. '0=Person'")
+            self.num_classes = len(names) if names else 1 + max(indices)
         else:
             if channels is not None and channels < 5:
                 raise self.model.error(f"expected output {self.EXPECTED}, got {out} (fewer than 5 channels)")
