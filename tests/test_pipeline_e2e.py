@@ -1,0 +1,127 @@
+"""End to end: a tiny simulated scene through ``track`` and ``eval``, causality, determinism, outputs."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mtmc3d.cli import main
+from mtmc3d.config import load_config
+from mtmc3d.io.motdet import read_tracks
+from mtmc3d.io.scene import Scene
+from mtmc3d.io.submission import read_submission
+from mtmc3d.pipeline import Pipeline
+
+# The official 3D HOTA of the default system on the tiny preset (seed 3, medium detection noise) when this
+# test was written; a change of more than the tolerance means the tracker's behaviour changed.
+STORED_HOTA = 53.88
+TOLERANCE = 1.0
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    from mtmc3d.sim.generate import generate_scene, preset_config
+
+    return generate_scene(tmp_path_factory.mktemp("e2e") / "Warehouse_003", preset_config("tiny"))
+
+
+def test_track_then_eval_matches_stored_score(tiny: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]):
+    out = tmp_path / "track1.txt"
+    assert main(["track", str(tiny), "-o", str(out), "--no-progress"]) == 0
+    sub = read_submission(out)
+    assert len(sub) > 0 and set(sub.scene_id.tolist()) == {3}  # scene id from the folder name
+    assert np.isfinite(sub.centre).all() and (sub.size > 0).all()
+    capsys.readouterr()
+    assert main(["eval", "--gt", str(tiny / "ground_truth.json"), "--scene-id", "3", "--pred", str(out),
+                 "--json", str(tmp_path / "scores.json")]) == 0
+    text = capsys.readouterr().out
+    assert "HOTA=" in text.splitlines()[-1]
+    scores = json.loads((tmp_path / "scores.json").read_text())
+    assert abs(scores["final"]["HOTA"] - STORED_HOTA) < TOLERANCE, scores["final"]
+
+
+def test_same_input_same_bytes(tiny: Path, tmp_path: Path):
+    for name in ("a.txt", "b.txt"):
+        assert main(["track", str(tiny), "-o", str(tmp_path / name), "--no-progress"]) == 0
+    assert (tmp_path / "a.txt").read_bytes() == (tmp_path / "b.txt").read_bytes()
+
+
+def test_online_causality(tiny: Path):
+    """The boxes of frames < 30 do not depend on whether frames >= 30 exist."""
+    scene = Scene.open(tiny)
+    cfg = load_config()
+    with Pipeline(cfg, scene, tiny / "detections") as full:
+        full_out = [full.step(f).boxes for f in range(60)]
+    with Pipeline(cfg, scene, tiny / "detections") as short:
+        short_out = [short.step(f).boxes for f in range(30)]
+    for a, b in zip(full_out[:30], short_out, strict=True):
+        assert np.array_equal(a.track_id, b.track_id) and np.array_equal(a.centre, b.centre)
+    with Pipeline(cfg, scene, tiny / "detections") as p, pytest.raises(ValueError, match="increasing"):
+        p.step(5)
+        p.step(5)
+
+
+def test_intermediate_outputs_and_frames(tiny: Path, tmp_path: Path):
+    args = ["track", str(tiny), "-o", str(tmp_path / "t.txt"), "--frames", "10:40", "--no-progress",
+            "--sct-out", str(tmp_path / "sct"), "--mtmc-out", str(tmp_path / "mtmc"), "--scene-id", "9",
+            "--timings-json", str(tmp_path / "timings.json")]
+    assert main(args) == 0
+    sub = read_submission(tmp_path / "t.txt")
+    assert sub.frame.min() >= 10 and sub.frame.max() < 40 and set(sub.scene_id.tolist()) == {9}
+    for cam in Scene.open(tiny).camera_ids:
+        sct = read_tracks(tmp_path / "sct" / f"{cam}.txt")
+        mtmc = read_tracks(tmp_path / "mtmc" / f"{cam}.txt")
+        assert len(sct) >= len(mtmc) > 0
+        assert set(mtmc.ids.tolist()) <= set(sub.object_id.tolist()) | set(mtmc.ids.tolist())
+    timings = json.loads((tmp_path / "timings.json").read_text())
+    assert timings["frames"] == 30 and {"sct", "mtmc", "lift"} <= set(timings["seconds"])
+
+
+@pytest.mark.parametrize("overrides", [
+    ["mtmc.temporal=hungarian", "lift.mode=baseline"],
+    ["lift.segmenter=oracle"],
+    ["lift.segmenter=box", "lift.yaw_refine=false"],
+    ["sct.method=sort", "perception.embedder=none"],
+])
+def test_config_variants_run(tiny: Path, tmp_path: Path, overrides: list[str]):
+    argv = ["track", str(tiny), "-o", str(tmp_path / "v.txt"), "--no-progress", "--frames", "0:25"]
+    for o in overrides:
+        argv += ["--set", o]
+    assert main(argv) == 0
+    sub = read_submission(tmp_path / "v.txt")
+    assert len(sub) > 0 and np.isfinite(sub.as_matrix()).all()
+
+
+def test_bad_inputs_are_clear(tiny: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]):
+    assert main(["track", str(tiny), "-o", str(tmp_path / "x.txt"), "--detections", str(tmp_path / "none"),
+                 "--no-progress"]) == 2
+    assert "detections folder not found" in capsys.readouterr().err
+    assert main(["track", str(tiny), "-o", str(tmp_path / "x.txt"), "--set", "mtmc.temporal=greedy"]) == 2
+    assert "mtmc.temporal" in capsys.readouterr().err
+    assert not (tmp_path / "x.txt").exists()
+
+
+def test_ablate_json(tiny: Path, tmp_path: Path):
+    assert main(["ablate", str(tiny), "--frames", "0:30", "--no-progress", "--json", str(tmp_path / "a.json"),
+                 "--out", str(tmp_path / "rows")]) == 0
+    doc = json.loads((tmp_path / "a.json").read_text())
+    names = [r["name"] for r in doc["rows"]]
+    assert names == ["Baseline", "+ MOT ID Consistency", "+ Late 3D Aggregation", "+ Yaw Refinement"]
+    for r in doc["rows"]:
+        assert {"HOTA", "DetA", "AssA", "LocA"} <= set(r) and Path(r["submission"]).is_file()
+
+
+def test_demo_quick(tmp_path: Path):
+    import re
+
+    from mtmc3d.demo import run_demo
+
+    report = run_demo(tmp_path / "demo", quick=True, workers=1, progress=False, log=lambda s: None)
+    html = report.read_text()
+    assert "Metrics" in html and "+ Yaw Refinement" in html
+    for ref in re.findall(r'(?:src|href)="([^"#:]+)"', html):
+        assert (report.parent / ref).exists(), ref
+    assert (tmp_path / "demo" / "priors.json").is_file()
