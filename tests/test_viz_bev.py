@@ -180,3 +180,21 @@ def test_trajectory_runs(spec, max_gap, expected):
     runs, ids = trajectory_runs(rows(spec), max_gap)
     got = sorted(([tuple(p) for p in r.tolist()], int(i)) for r, i in zip(runs, ids.tolist(), strict=True))
     assert got == sorted(expected)
+
+
+def test_bev_figure_footprints_are_at_world_to_map_of_the_corners(scene_pair):
+    from matplotlib.collections import PolyCollection
+
+    from mtmc3d.geometry.boxes import corners_bev
+
+    root, gt, _ = scene_pair
+    cv2.imwrite(str(root / "map.png"), np.full((240, 320, 3), 200, np.uint8))
+    scene = Scene.open(root)
+    ax = bev_figure(scene, gt, None, frame=4, cameras=False).axes[0]
+    polys = [c for c in ax.collections if isinstance(c, PolyCollection)]
+    assert len(polys) == 1
+    got = np.array([p.vertices[:4] for p in polys[0].get_paths()])
+    rows4 = gt[gt.frame == 4]
+    want = scene.map_info.world_to_map(corners_bev(rows4.centre[:, :2], rows4.size[:, :2], rows4.yaw).reshape(-1, 2),
+                                       240).reshape(-1, 4, 2)
+    assert got.shape == want.shape and np.allclose(got, want)

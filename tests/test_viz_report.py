@@ -164,3 +164,10 @@ def test_scene_figures_feed_the_report(tmp_path):
     assert cv2.imread(str(figs[1][1])).shape == (90, 160, 3)
     report = write_report(tmp_path / "out", title="t", images=figs)
     assert len(check_refs(report)) == 3
+
+
+def test_best_values_are_marked_in_metric_columns_only(tmp_path):
+    rows = [{"name": "a", "HOTA (location)": 60.0, "seconds": 9.0}, {"name": "b", "HOTA (location)": 50.0,
+                                                                      "seconds": 1.0}]
+    text = write_report(tmp_path, title="t", metrics_rows=rows, charts=False).read_text()
+    assert '<td class="best">60.00</td>' in text and 'class="best">9.000' not in text and "<img" not in text

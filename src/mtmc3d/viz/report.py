@@ -94,7 +94,7 @@ def _table(rows: Sequence[Mapping[str, Any]], first: str | None = None, highligh
     best: dict[str, float] = {}
     if len(rows) > 1:
         for c in cols:
-            if c in highlight:
+            if str(c).split(" ")[0] in highlight:  # "HOTA (location)" is a HOTA column too
                 vals = [float(r[c]) for r in rows if _is_number(r.get(c)) and math.isfinite(float(r[c]))]
                 if vals:
                     best[c] = max(vals)
