@@ -95,3 +95,28 @@ def test_detect_errors(tmp_path: Path, capsys) -> None:
     rc = main(["detect", str(scene), "--detector", str(det), "-o", str(tmp_path / "o"), "--cameras", "Camera_07"])
     assert rc == 2
     assert "unknown camera(s) Camera_07" in capsys.readouterr().err
+
+
+def test_tracker_runs_the_onnx_backends_by_config(tmp_path: Path, monkeypatch) -> None:
+    """`mtmc3d track` with YOLO + ReID + pose + SAM chosen by config keys only (no detection files)."""
+    pytest.importorskip("mtmc3d.pipeline")
+    import test_perception_detect_cmd as this
+    from test_perception_onnxmodels import sam_decoder_model, sam_encoder_model
+
+    monkeypatch.setattr(this, "FRAMES", 12)
+    scene = _scene(tmp_path / "scene")
+    det, reid, pose = _models(tmp_path)
+    enc = sam_encoder_model(tmp_path / "enc.onnx", 64, variant="sam2")
+    dec = sam_decoder_model(tmp_path / "dec.onnx", 64, variant="sam2")
+    out = tmp_path / "track1.txt"
+    sets = {"perception.detector": "yolo", "perception.detector_model": det, "perception.embedder": "onnx",
+            "perception.reid_model": reid, "perception.reid_height": 8, "perception.reid_width": 4,
+            "perception.pose": "onnx", "perception.pose_model": pose, "lift.segmenter": "sam",
+            "perception.sam_encoder": enc, "perception.sam_decoder": dec}
+    argv = ["track", str(scene), "--detections", str(tmp_path / "none"), "-o", str(out), "--no-progress"]
+    for k, v in sets.items():
+        argv += ["--set", f"{k}={v}"]
+    assert main(argv) == 0
+    rows = [line.split() for line in out.read_text().splitlines()]
+    assert rows and all(len(r) == 11 for r in rows)
+    assert {r[1] for r in rows} == {"0"}                       # the one person the fake YOLO sees
