@@ -94,3 +94,10 @@ def test_colours_separate() -> None:
 def test_bad_mask_shape() -> None:
     with pytest.raises(ValueError, match="masks of shape"):
         ClassicAppearance().describe(np.zeros((10, 10, 3), np.uint8), [[0, 0, 5, 5]], np.zeros((1, 9, 10), bool))
+
+
+def test_needs_the_image() -> None:
+    from mtmc3d.errors import SceneFormatError
+
+    with pytest.raises(SceneFormatError, match="camera Camera_02: frame 7: the classic appearance needs the video"):
+        ClassicAppearance().embed("Camera_02", 7, None, _dets([[0, 0, 5, 5]]))

@@ -34,6 +34,7 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
+from mtmc3d.errors import SceneFormatError
 from mtmc3d.perception.config import PerceptionConfig
 from mtmc3d.perception.protocols import ImageBGR, l2_normalise
 from mtmc3d.perception.reid import crop_rois
@@ -63,7 +64,8 @@ class ClassicAppearance:
     def embed(self, camera: str, frame: int, image: ImageBGR | None, dets: Detections,
               masks: npt.NDArray[np.bool_] | None = None) -> npt.NDArray[np.float32]:
         if image is None:
-            raise ValueError(f"camera {camera}: frame {frame}: the classic appearance needs the video frame")
+            raise SceneFormatError(f"camera {camera}: frame {frame}: the classic appearance needs the video frame "
+                                   "(videos/<cam>.mp4)")
         return self.describe(image, dets.xyxy, masks)
 
     # ---- steps ---------------------------------------------------------------------------------------------
