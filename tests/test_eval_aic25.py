@@ -152,6 +152,10 @@ def test_json_has_every_number(gt, tmp_path):
     assert d["final"]["HOTA"] == pytest.approx(100 * r.final["HOTA"])
     assert {"1", "2"} == set(d["per_scene"])
     assert len(d["per_class"]) == len(r.per_class)
+    assert len(d["alphas"]) == 19 and d["alphas"][0] == 0.05 and d["alphas"][-1] == 0.95
+    first = d["curves"][0]
+    key = (first["scene_id"], first["class_id"])
+    assert np.mean(first["HOTA"]) == pytest.approx(100 * r.per_class[key]["HOTA"])
 
 
 def test_gt_from_text_file(gt, tmp_path):

@@ -33,7 +33,7 @@ import numpy as np
 from mtmc3d.errors import SceneFormatError
 from mtmc3d.eval.clear import clear_sequence
 from mtmc3d.eval.config import EvalConfig
-from mtmc3d.eval.hota import hota_sequence
+from mtmc3d.eval.hota import ALPHAS, ARRAY_FIELDS, hota_sequence
 from mtmc3d.eval.identity import identity_sequence
 from mtmc3d.eval.sequence import Sequence, build_sequence, duplicate_rows
 from mtmc3d.eval.similarity import iou_3d_pairs, location_pairs
@@ -57,6 +57,7 @@ class Aic25Result:
         per_class: (scene id, class id) -> metric -> value of that sequence (including counts).
         scene_weights: scene id -> number of GT rows after the frame window (the final's weights).
         skipped: (scene id, class id, reason) of pairs present on one side only.
+        curves: (scene id, class id) -> HOTA field -> its 19 per-alpha values (alphas 0.05 .. 0.95).
         metric: "iou" or "location".
     """
 
@@ -65,6 +66,7 @@ class Aic25Result:
     per_class: dict[tuple[int, int], dict[str, float]]
     scene_weights: dict[int, int]
     skipped: list[tuple[int, int, str]] = field(default_factory=list)
+    curves: dict[tuple[int, int], dict[str, list[float]]] = field(default_factory=dict)
     metric: str = "iou"
     config: dict[str, Any] = field(default_factory=dict)
 
@@ -83,6 +85,9 @@ class Aic25Result:
             "per_class": [{"scene_id": s, "class_id": c, "class": CLASS_NAMES[c], **scale(v)}
                           for (s, c), v in self.per_class.items()],
             "skipped": [{"scene_id": s, "class_id": c, "reason": r} for s, c, r in self.skipped],
+            "alphas": [round(float(a), 2) for a in ALPHAS],
+            "curves": [{"scene_id": s, "class_id": c, **{k: [100 * x for x in v] for k, v in cv.items()}}
+                       for (s, c), cv in self.curves.items()],
         }
 
     def write_json(self, path: str | Path) -> None:
@@ -162,9 +167,10 @@ def sequence_of(gt: BoxTable, pred: BoxTable, cfg: EvalConfig) -> Sequence:
     return build_sequence(gt.frame, gt.object_id, pred.frame, pred.object_id, sim, num_timesteps=cfg.max_frame)
 
 
-def score_sequence(seq: Sequence, cfg: EvalConfig) -> dict[str, float]:
-    """Alpha-averaged HOTA fields (+ CLEAR / Identity extras) of one sequence."""
+def score_sequence(seq: Sequence, cfg: EvalConfig) -> tuple[dict[str, float], dict[str, list[float]]]:
+    """Alpha-averaged HOTA fields (+ CLEAR / Identity extras) of one sequence, and the per-alpha curves."""
     h = hota_sequence(seq)
+    curves = {k: [float(x) for x in h[k]] for k in ARRAY_FIELDS}
     out = h.summary()
     out["HOTA_TP(0.5)"] = float(h["HOTA_TP"][9])
     if cfg.extra_metrics:
@@ -173,7 +179,7 @@ def score_sequence(seq: Sequence, cfg: EvalConfig) -> dict[str, float]:
         out.update(MOTA=c["MOTA"], MOTP=c["MOTP"], IDSW=c["IDSW"], IDF1=i["IDF1"], IDP=i["IDP"], IDR=i["IDR"])
     out["GT_rows"] = float(seq.num_gt)
     out["pred_rows"] = float(seq.num_tr)
-    return out
+    return out, curves
 
 
 def evaluate_aic25(gt: BoxTable, pred: BoxTable, *, config: EvalConfig | None = None, metric: str | None = None,
@@ -213,7 +219,7 @@ def evaluate_aic25(gt: BoxTable, pred: BoxTable, *, config: EvalConfig | None = 
             result.skipped.append((*key, problem))
             continue
         seq = sequence_of(g[gg[key]], p[pg[key]], cfg)
-        result.per_class[key] = score_sequence(seq, cfg)
+        result.per_class[key], result.curves[key] = score_sequence(seq, cfg)
     fields = [f for f in FIELDS if any(f in v for v in result.per_class.values())]
     for s in sorted({s for s, _ in result.per_class}):
         vals = [v for (sc, _), v in result.per_class.items() if sc == s]
