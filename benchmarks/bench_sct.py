@@ -32,6 +32,11 @@ from mtmc3d.sct import SCTConfig, make_tracker
 from mtmc3d.types import Detections
 
 METHODS = ("sort", "ocsort", "deepocsort")
+#: quality rows: the three methods at their published defaults, plus Deep OC-SORT with output_confirmed
+VARIANTS: dict[str, dict[str, object]] = {
+    "sort": {"method": "sort"}, "ocsort": {"method": "ocsort"}, "deepocsort": {"method": "deepocsort"},
+    "deepocsort+confirmed": {"method": "deepocsort", "output_confirmed": True},
+}
 W, H = 1920.0, 1080.0
 
 
@@ -162,8 +167,8 @@ def score_camera(gt_rows, tr_rows) -> dict[str, float]:
             "IDSW": clr["IDSW"]}
 
 
-def run_camera(frames, method: str) -> tuple[np.ndarray, np.ndarray]:
-    tr = make_tracker(SCTConfig(method=method))
+def run_camera(frames, variant: str) -> tuple[np.ndarray, np.ndarray]:
+    tr = make_tracker(SCTConfig(**VARIANTS[variant]))  # type: ignore[arg-type]
     gts, outs = [], []
     for f, (gid, gxy, gcls, dets) in enumerate(frames):
         gts.append(np.column_stack([np.full(gid.size, f), gid, gcls, gxy]))
@@ -177,16 +182,16 @@ def bench_quality(seeds: list[int], n_frames: int) -> None:
     keys = ("HOTA", "DetA", "AssA", "IDF1", "MOTA", "IDSW")
     print("| camera (seed) | method | " + " | ".join(keys) + " |")
     print("|---|---|" + "---:|" * len(keys))
-    totals: dict[str, list[dict[str, float]]] = {m: [] for m in METHODS}
+    totals: dict[str, list[dict[str, float]]] = {m: [] for m in VARIANTS}
     for s in seeds:
         frames = list(moving_boxes(s, n_frames=n_frames))
-        for m in METHODS:
+        for m in VARIANTS:
             r = score_camera(*run_camera(frames, m))
             totals[m].append(r)
             print(f"| {s} | {m} | " + " | ".join(f"{r[k]:.0f}" if k == "IDSW" else f"{100 * r[k]:.1f}"
                                                   for k in keys) + " |")
             sys.stdout.flush()
-    for m in METHODS:
+    for m in VARIANTS:
         mean = {k: float(np.mean([r[k] for r in totals[m]])) for k in keys}
         print(f"| **mean** | {m} | " + " | ".join(f"{mean[k]:.1f}" if k == "IDSW" else f"{100 * mean[k]:.1f}"
                                                   for k in keys) + " |")
@@ -214,8 +219,8 @@ def bench_scene(scene: Path, dets_dir: Path | None) -> None:
         table = read_detections(p, emb=None, kpt=False)
         g = np.concatenate(gt_rows[p.stem]) if gt_rows[p.stem] else np.zeros((0, 7))
         n = max(table.frames) + 1 if table.frames else 0
-        for m in METHODS:
-            tr = make_tracker(SCTConfig(method=m), camera=p.stem)
+        for m in VARIANTS:
+            tr = make_tracker(SCTConfig(**VARIANTS[m]), camera=p.stem)  # type: ignore[arg-type]
             outs = []
             for f in range(n):
                 o = tr.update(table.frame(f))

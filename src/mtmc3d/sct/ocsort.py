@@ -348,7 +348,8 @@ class OCSortTracker:
     def _output(self, det_of_track: IntArray, dets: Detections) -> Detections:
         t, c = self._t, self.config
         warm = c.output_warmup and self._frame <= c.min_hits
-        show = (t["tsu"] == 0) & ((t["streak"] >= c.min_hits) | warm)
+        ok = (t["streak"] >= c.min_hits) | (t["pid"] > 0) if c.output_confirmed else t["streak"] >= c.min_hits
+        show = (t["tsu"] == 0) & (ok | warm)
         need = show & (t["pid"] == 0)
         if need.any():
             k = int(need.sum())                       # tracks are stored in creation (uid) order
