@@ -171,3 +171,11 @@ def test_best_values_are_marked_in_metric_columns_only(tmp_path):
                                                                       "seconds": 1.0}]
     text = write_report(tmp_path, title="t", metrics_rows=rows, charts=False).read_text()
     assert '<td class="best">60.00</td>' in text and 'class="best">9.000' not in text and "<img" not in text
+
+
+def test_timing_shares_count_sub_stages_once(tmp_path):
+    text = write_report(tmp_path, title="t", timings={"sct": 1.0, "lift": 3.0, "lift.dbscan": 1.5},
+                        charts=False).read_text()
+    # total = 4 s (lift.dbscan is inside lift): shares 25 %, 75 %, 37.5 %; a total row of 4 s
+    for cell in ("<td>25.0</td>", "<td>75.0</td>", "<td>37.5</td>", "<td>total</td><td>4.000</td><td>100.0</td>"):
+        assert cell in text

@@ -102,7 +102,8 @@ def rows_bars(rows: Sequence[Mapping[str, Any]], path: str | Path, *, metrics: S
 
 def timings_bars(timings: Mapping[str, float], path: str | Path, *, unit: str = "s",
                  title: str = "time per stage") -> Path:
-    """Horizontal bar chart of ``timings`` (stage -> value in ``unit``), stages in the given order."""
+    """Horizontal bar chart of ``timings`` (stage -> value in ``unit``), stages in the given order; sub-stages
+    (``parent.child`` names) in a lighter colour."""
     from matplotlib.figure import Figure
 
     stages = list(timings)
@@ -110,7 +111,8 @@ def timings_bars(timings: Mapping[str, float], path: str | Path, *, unit: str = 
     fig = Figure(figsize=(6.0, 0.9 + 0.3 * max(len(stages), 1)), dpi=110)
     ax = fig.subplots()
     y = np.arange(len(stages))
-    ax.barh(y, np.nan_to_num(vals, nan=0.0), color=_PALETTE[0])
+    sub = np.array(["." in s for s in stages], dtype=bool)  # "parent.child": a sub-stage, lighter colour
+    ax.barh(y, np.nan_to_num(vals, nan=0.0), color=np.where(sub, _PALETTE[4], _PALETTE[0]).tolist())
     ax.set_yticks(y)
     ax.set_yticklabels(stages, fontsize=8)
     ax.invert_yaxis()

@@ -68,7 +68,13 @@ class Section:
     images: Sequence[ImageSpec] = field(default_factory=tuple)  #: (caption, path[, "wide" | "tile"])
 
 
+class _Percent(float):
+    """A share in percent: printed with one decimal."""
+
+
 def _fmt(v: Any) -> str:
+    if isinstance(v, _Percent):
+        return f"{float(v):.1f}" if math.isfinite(v) else "–"
     if isinstance(v, bool) or v is None:
         return "–" if v is None else str(v)
     if isinstance(v, int):
@@ -162,13 +168,21 @@ class _Images:
 
 
 def _timings_rows(timings: Mapping[str, Any]) -> list[dict[str, Any]]:
-    """stage -> seconds, or stage -> {column: value} -> table rows (a share column for plain seconds)."""
+    """stage -> seconds, or stage -> {column: value} -> table rows.
+
+    For plain seconds a share column is added and a total row appended. Stage names with a dot
+    (``lift.dbscan``) are sub-stages of the part before the dot: they are not added to the total (their parent
+    already contains them) and their share is of the same total.
+    """
     rows: list[dict[str, Any]] = []
     if all(_is_number(v) for v in timings.values()):
-        total = sum(float(v) for v in timings.values())
+        top = [float(v) for k, v in timings.items() if "." not in k]
+        total = sum(top) if top else sum(float(v) for v in timings.values())
         for stage, v in timings.items():
             rows.append({"stage": stage, "seconds": float(v),
-                         "share (%)": 100.0 * float(v) / total if total > 0 else float("nan")})
+                         "share (%)": _Percent(100.0 * float(v) / total if total > 0 else float("nan"))})
+        if len(rows) > 1:
+            rows.append({"stage": "total", "seconds": total, "share (%)": _Percent(100.0 if total > 0 else "nan")})
         return rows
     for stage, v in timings.items():
         row: dict[str, Any] = {"stage": stage}
@@ -194,7 +208,8 @@ def write_report(out_dir: str | os.PathLike[str], *, title: str,
             columns; the best value of each ``HIGHER_IS_BETTER`` column is bold).
         per_class: class name -> {metric: value}; shown as a table and (``charts``) a bar chart
             ``per_class.png`` written into ``out_dir``.
-        timings: stage -> seconds (a share column is added), or stage -> {column: value} (e.g. ``seconds``,
+        timings: stage -> seconds (a share column and a total row are added; ``parent.child`` names are
+            sub-stages, not added to the total), or stage -> {column: value} (e.g. ``seconds``,
             ``ms_per_frame``); with plain seconds and ``charts`` also a bar chart ``timings.png``.
         images: (caption, path) or (caption, path, "wide" | "tile") figures shown in the "Figures" section, in
             order; tiles (default) share a two-column grid, "wide" ones get a row at natural size.
