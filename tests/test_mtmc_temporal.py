@@ -160,7 +160,7 @@ def test_object_leaving_all_views_regains_its_id_within_radius(temporal, gap, of
 def test_required_hits_and_radius_grow_with_lost_time():
     c = cfg(reactivate_hits_base=1, reactivate_hits_growth=1.0, reactivate_hits_max=10)
     book = ConsistencyAssociator(c, fps=30.0).book
-    assert [book.required_hits(n) for n in (1, 2, 31, 61, 10_000)] == [1, 2, 2, 3, 10]
+    assert [book.required_hits(n) for n in (1, 2, 31, 61, 10_000)] == [1, 1, 2, 3, 10]
     obs, _cl = frame_of([("A", 1, 0, (0, 0), 0)])
     t = book.spawn(0, obs, np.array([0]))
     assert book.lost_radius(t, 1) == pytest.approx(1.0)

@@ -16,8 +16,9 @@ Each frame, the clusters of the spatial stage are matched to multi-camera tracks
      the other rejected elements of its cluster, to the later stages. Without a competitor, or without the
      embeddings to compare (explicit fall-back), u is accepted as in "consistency".
 
-   Unmatched confirmed tracks become Lost at once.
-2. **Lost tracks** (lost before this frame): Hungarian on the cosine distance between cluster embedding and
+   Unmatched confirmed tracks become Lost at once (and so take part in stage 2 of the same frame: an object
+   handed over from one camera to another, all local ids new, is re-matched without a gap).
+2. **Lost tracks**: Hungarian on the cosine distance between cluster embedding and
    the track's gallery (<= ``lost_max_appearance_distance``), admissible only within a radius of the last
    position that grows with the time since the last match; a lost track needs a number of consecutive
    matches that grows with its lost duration before it is re-activated (and output again). Without
@@ -58,10 +59,13 @@ def pool_clusters(obs: Observations, groups: list[IntArray]) -> Clusters:
     return sub
 
 
-def overlap_matrix(tracks: list[Track], obs: Observations, label: IntArray, k: int) -> FloatArray:
+def overlap_matrix(tracks: list[Track], obs: Observations, label: IntArray, k: int, step: int | None = None
+                   ) -> FloatArray:
     """(T, K) number of each track's previous keys found among each cluster's current keys.
 
-    ``label`` (N,) is the cluster (``0..k-1``) of each observation, -1 for observations not in play.
+    ``label`` (N,) is the cluster (``0..k-1``) of each observation, -1 for observations not in play. With
+    ``step`` (the current update step) each shared key counts its age instead (consecutive steps with the
+    track, ``step - key_since``).
     """
     out = np.zeros((len(tracks), k))
     if not tracks or k == 0 or len(obs) == 0:
@@ -70,19 +74,23 @@ def overlap_matrix(tracks: list[Track], obs: Observations, label: IntArray, k: i
     order = np.argsort(okeys, kind="stable")
     skeys = okeys[order]
     tk = np.concatenate([t.keys for t in tracks])
+    if tk.size == 0:
+        return out
     ti = np.repeat(np.arange(len(tracks)), [t.keys.shape[0] for t in tracks])
+    weight = np.ones(tk.shape[0]) if step is None else \
+        (step - np.concatenate([t.key_since for t in tracks])).astype(np.float64)
     pos = np.searchsorted(skeys, tk)
     pos = np.minimum(pos, skeys.shape[0] - 1)
     hit = skeys[pos] == tk
     oi = order[pos[hit]]
     lab = label[oi]
     ok = lab >= 0
-    np.add.at(out, (ti[hit][ok], lab[ok]), 1.0)
+    np.add.at(out, (ti[hit][ok], lab[ok]), weight[hit][ok])
     return out
 
 
 def consistency_match(tracks: list[Track], obs: Observations, groups: list[IntArray], config: MTMCConfig,
-                      split: bool) -> tuple[list[tuple[Track, IntArray]], list[IntArray], list[int]]:
+                      split: bool, step: int) -> tuple[list[tuple[Track, IntArray]], list[IntArray], list[int]]:
     """MOT-ID-consistency matching of tracks to clusters (stage 1 and 3).
 
     Args:
@@ -91,6 +99,7 @@ def consistency_match(tracks: list[Track], obs: Observations, groups: list[IntAr
         groups: clusters as observation-index arrays (columns).
         config: thresholds.
         split: apply track splitting to unexpected elements.
+        step: the current update step (for the age of the tracks' keys).
 
     Returns:
         ``(matches, leftover, unmatched_tracks)``: per matched track the observations it takes, the groups
@@ -108,8 +117,13 @@ def consistency_match(tracks: list[Track], obs: Observations, groups: list[IntAr
     txy = np.stack([t.xy for t in tracks])
     dist = np.linalg.norm(txy[:, None, :] - cen[None, :, :], axis=2)
     ov[dist > config.consistency_max_distance] = 0.0
-    tie = np.minimum(dist / config.consistency_max_distance, 1.0) / (min(len(tracks), k) + 1)
-    cost = np.where(ov > 0, -ov + tie, 0.0)
+    # lexicographic objective: overlap count first; among equal counts the cluster holding the track's
+    # longest-held keys (share of the track's key age), then the nearer one. Every tie term is < 1 and
+    # scaled by 1 / (min(T, K) + 1), so no sum of tie terms can outweigh one shared key.
+    age = overlap_matrix(tracks, obs, label, k, step=step)
+    total = np.array([max(float((step - t.key_since).sum()), 1.0) for t in tracks])
+    tie = 0.9 * age / total[:, None] + 0.09 * (1.0 - np.minimum(dist / config.consistency_max_distance, 1.0))
+    cost = np.where(ov > 0, -(ov + tie / (min(len(tracks), k) + 1)), 0.0)
     rows, cols = linear_sum_assignment(cost)
     present = _KeyIndex(obs)
     matches: list[tuple[Track, IntArray]] = []
@@ -191,8 +205,25 @@ def match_lost(book: TrackBook, tracks: list[Track], obs: Observations, groups: 
                config: MTMCConfig) -> tuple[list[tuple[Track, IntArray]], list[IntArray]]:
     """Stage 2: Hungarian of lost tracks to clusters on appearance within the growing radius.
 
+    With ``lost_cascade`` the tracks matched in the previous step (just lost, or collecting re-activation
+    evidence) are matched first and the longer-lost ones get the remaining clusters (a matching cascade as in
+    DeepSORT), so that an old fragment of the same object cannot take over from the track that was following
+    it a frame ago when their appearance is equally close.
+
     Returns ``(matches, leftover groups)``.
     """
+    if config.lost_cascade:
+        recent = [t for t in tracks if t.last_step == book.step - 1]
+        older = [t for t in tracks if t.last_step != book.step - 1]
+        if recent and older:
+            m1, left = _match_lost(book, recent, obs, groups, frame, config)
+            m2, left = _match_lost(book, older, obs, left, frame, config)
+            return m1 + m2, left
+    return _match_lost(book, tracks, obs, groups, frame, config)
+
+
+def _match_lost(book: TrackBook, tracks: list[Track], obs: Observations, groups: list[IntArray], frame: int,
+                config: MTMCConfig) -> tuple[list[tuple[Track, IntArray]], list[IntArray]]:
     if not tracks or not groups:
         return [], list(groups)
     cl = pool_clusters(obs, groups)
@@ -265,8 +296,9 @@ class StagedAssociator:
 
         matches, pool, unmatched = self.match(confirmed, obs, groups, False)
         book.observe_many(matches, frame, obs)
-        for i in unmatched:
+        for i in unmatched:  # lost at once: they take part in this frame's stage 2 (e.g. a camera hand-over)
             book.mark_lost(confirmed[i])
+            lost.append(confirmed[i])
 
         lost_matches, pool = match_lost(book, lost, obs, pool, frame, c)
         apply_lost_matches(book, lost_matches, obs, frame)
@@ -289,4 +321,4 @@ class ConsistencyAssociator(StagedAssociator):
 
     def match(self, tracks: list[Track], obs: Observations, groups: list[IntArray], tentative: bool
               ) -> tuple[list[tuple[Track, IntArray]], list[IntArray], list[int]]:
-        return consistency_match(tracks, obs, groups, self.config, self.config.split)
+        return consistency_match(tracks, obs, groups, self.config, self.config.split, self.book.step)

@@ -3,7 +3,8 @@
 A multi-camera track (paper: M_i) is Tentative (new, not output), Confirmed (output) or Lost (seen in no view;
 kept for re-identification). Each remembers
 
-* ``keys``: the (camera, local id) keys it was given at its last match (the set M_i^{t-1});
+* ``keys``: the (camera, local id) keys it was given at its last match (the set M_i^{t-1}), and for each
+  the update step since which it has been with the track without interruption (``key_since``);
 * ``xy``: its last ground position (cluster centroid of its members), world metres;
 * ``embedding``: an exponential moving average of its cluster embeddings and a bounded ``gallery``;
 * class votes (member counts per class; the track's class is the majority).
@@ -60,6 +61,7 @@ class Track:
     gallery_pos: int = 0
     score: float = 0.0            # mean member score of the last match
     members: IntArray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))  # obs indices this frame
+    key_since: IntArray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))  # (k,) step each key joined
 
     @property
     def class_id(self) -> int:
@@ -109,7 +111,7 @@ class TrackBook:
     def required_hits(self, lost_frames: int) -> int:
         """Consecutive matches a track lost for ``lost_frames`` frames needs to be re-activated."""
         c = self.config
-        extra = math.ceil(c.reactivate_hits_growth * max(lost_frames - 1, 0) / self.fps)
+        extra = math.floor(c.reactivate_hits_growth * max(lost_frames - 1, 0) / self.fps)
         return int(min(c.reactivate_hits_base + extra, c.reactivate_hits_max))
 
     # ------------------------------------------------------------------------------------------ transitions
@@ -148,7 +150,16 @@ class TrackBook:
         for k, (track, m) in enumerate(matches):
             m = np.asarray(m, dtype=np.int64)
             track.members = m
-            track.keys = keys[m]
+            new_keys = keys[m]
+            since = np.full(new_keys.shape[0], self.step, dtype=np.int64)
+            if track.keys.size and track.last_step == self.step - 1:
+                pos = {q: i for i, q in enumerate(track.keys.tolist())}
+                for i, q in enumerate(new_keys.tolist()):
+                    j = pos.get(q)
+                    if j is not None:
+                        since[i] = track.key_since[j]
+            track.keys = new_keys
+            track.key_since = since
             track.xy = summary.centroid[k].copy()
             track.score = float(score[k])
             track.class_votes += votes[k]
