@@ -7,13 +7,14 @@ rectangles times the overlap of their z intervals.
 
 The rectangle intersection is Sutherland-Hodgman clipping of one convex quadrilateral by the four half-planes
 of the other, batched over P pairs with fixed-capacity vertex arrays (no Python loop over pairs): each of the
-four clip steps is a handful of numpy operations on ``(P, K)`` arrays, K <= 12. The clipped polygon is always
+four clip steps is a handful of numpy operations on ``(K, P)`` arrays, K <= 8. The clipped polygon is always
 closed, so near-coincident or near-parallel edges cost at most (edge offset x edge length) of area, never
 an ill-conditioned intersection point (this is why we clip instead of summing edge contributions).
 
 Complexity: O(N M) for the pair screen (bounding circles and z intervals), O(P) numpy work for the P pairs
-that survive it. Measured (benchmarks/bench_eval.py, this 2-core machine): 100 x 100 random overlapping
-boxes ~2.5 ms for ``iou_3d``; a 25 x 25 frame of a warehouse scene ~0.1 ms.
+that survive it. Measured (benchmarks/bench_eval.py, CPU time on this shared 2-core machine, see
+docs/benchmarks/eval.md): ~1.1 us per overlapping pair; ``iou_3d`` of 100 x 100 AIC25-sized boxes 0.7 ms
+spread over a 40 m floor, 4 ms packed into 3 m (most pairs overlap).
 """
 
 from __future__ import annotations
