@@ -17,7 +17,7 @@ HELP = "bird's-eye view of tracks on the scene map"
 def add_arguments(p: argparse.ArgumentParser) -> None:
     from mtmc3d.commands.render import add_common
 
-    add_common(p)
+    add_common(p, "output .png figure (trajectories + footprints at --frame) or .mp4 video (per frame, trails)")
     p.add_argument("--frame", type=int, default=None, help="png: frame whose box footprints are drawn")
     p.add_argument("--layout", choices=("side", "overlay"), default="side",
                    help="png with --gt: panels side by side (default) or one overlaid panel")

@@ -37,7 +37,7 @@ def parse_frames(text: str | None, what: str = "--frames") -> tuple[int | None, 
     return a, b
 
 
-def add_common(p: argparse.ArgumentParser) -> None:
+def add_common(p: argparse.ArgumentParser, out_help: str = "output file") -> None:
     p.add_argument("scene", help="scene folder (AIC25 layout)")
     p.add_argument("--pred", help="prediction / submission file (scene_id class_id object_id frame x y z w l h yaw)")
     p.add_argument("--gt", action="store_true", help="also draw the scene's ground_truth.json")
@@ -46,11 +46,11 @@ def add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--frames", default=None, metavar="A:B", help="only frames A <= f < B")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="viz.KEY=VALUE",
                    help="drawing setting (see mtmc3d.viz.config.VizConfig), repeatable")
-    p.add_argument("-o", "--out", required=True, help="output file")
+    p.add_argument("-o", "--out", required=True, help=out_help)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    add_common(p)
+    add_common(p, "output .mp4 video, or .png / .jpg for the single frame --frame")
     p.add_argument("--camera", required=True, help="camera id, e.g. Camera_01")
     p.add_argument("--frame", type=int, default=None, help="with -o X.png: the frame to draw")
 
