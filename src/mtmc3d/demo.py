@@ -90,6 +90,8 @@ def run_demo(out_dir: str | Path, *, seed: int = 3, quick: bool = False, workers
     scene = Scene.open(scene_dir)
     gt = load_ground_truth_table(gt_path, scene_id)
     pred = read_submission(final["submission"])
+    for stale in out.glob("frame_*.png"):  # figures of an earlier run into the same folder
+        stale.unlink()
     images = scene_figures(out, scene, pred, gt)
     per_class = {CLASS_NAMES[c]: {m: 100.0 * v[m] for m in (*METRICS, "IDF1", "MOTA")} | {
         "GT rows": int(v.get("GT_rows", 0)), "pred rows": int(v.get("pred_rows", 0))}
