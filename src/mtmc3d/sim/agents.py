@@ -30,19 +30,17 @@ from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import dijkstra
 
 from mtmc3d.sim.config import SimConfig
+from mtmc3d.sim.navigation import Planner
 from mtmc3d.sim.world import World
 from mtmc3d.types import CLASSES
 
 FloatArray = npt.NDArray[np.float64]
 
 INACTIVE, MOVING, IDLE, GONE = 0, 1, 2, 3
-LOOKAHEAD = 0.8          # metres: switch to the next waypoint when this close
-ARRIVE_TOL = 0.35        # metres: a goal is reached
 STUCK_SECONDS = 3.0      # replan after being blocked this long
+SIDESTEP_SPEED = 0.4     # m/s: lateral speed when stepping aside
 NAV_MARGIN = 0.15        # extra clearance (m) kept from shelves / walls beyond the body
 UNIFORMS = ((255, 120, 20), (30, 40, 90), (40, 90, 200), (40, 80, 170), (90, 110, 60), (70, 80, 50))
 CLASS_COLOURS = {1: ((235, 180, 20), (40, 40, 40), (90, 90, 90)), 2: ((45, 45, 50), (110, 190, 60), (20, 20, 20)),
@@ -133,7 +131,7 @@ def make_agents(cfg: SimConfig, rng: np.random.Generator) -> Agents:
             group[i] = 100 + c
     w, l_ = size[:, 0], size[:, 1]
     ped = np.array([CLASSES[c].pedestrian for c in cls.tolist()], dtype=bool).reshape(n)
-    radius = np.where(ped, 0.5 * np.maximum(w, l_) * 0.85, 0.5 * np.hypot(w, l_) * 0.9)
+    radius = 0.5 * np.maximum(w, l_) * 0.85
     nav_radius = np.where(ped, radius, 0.5 * np.minimum(w, l_) + 0.2) + NAV_MARGIN
     return Agents(class_id=cls, size=size, speed=speed, colours=colours, pattern=pattern, group=group,
                   radius=radius, nav_radius=nav_radius)
@@ -147,254 +145,199 @@ def _random_colour(rng: np.random.Generator, dark: bool = False) -> npt.NDArray[
     return (np.array(colorsys.hsv_to_rgb(h, s, v)) * 255).astype(np.uint8)
 
 
-# ---------------------------------------------------------------------------------------------- planning
-class _Planner:
-    """Shortest paths on the navigation grid for one clearance radius."""
-
-    def __init__(self, world: World, clearance: float):
-        self.world = world
-        self.clearance = clearance
-        free = world.obstacle_dist >= clearance
-        gx, gy = free.shape
-        self.free = free
-        idx = np.arange(gx * gy).reshape(gx, gy)
-        rows, cols, wts = [], [], []
-        for di, dj in ((1, 0), (0, 1), (1, 1), (1, -1)):
-            i0, i1 = max(0, -di), gx - max(0, di)
-            j0, j1 = max(0, -dj), gy - max(0, dj)
-            ia = idx[i0:i1, j0:j1]
-            ib = idx[i0 + di:i1 + di, j0 + dj:j1 + dj]
-            ok = free[i0:i1, j0:j1] & free[i0 + di:i1 + di, j0 + dj:j1 + dj]
-            # edges near obstacles cost more: paths keep to the middle of aisles
-            da = world.obstacle_dist.ravel()[ia[ok]]
-            w = math.hypot(di, dj) * world.nav_res * (1.0 + 0.8 * np.exp(-(da - clearance) / 0.6))
-            rows.append(ia[ok])
-            cols.append(ib[ok])
-            wts.append(w)
-        r, c, w = np.concatenate(rows), np.concatenate(cols), np.concatenate(wts)
-        self.graph = coo_matrix((np.concatenate([w, w]), (np.concatenate([r, c]), np.concatenate([c, r]))),
-                                shape=(gx * gy, gx * gy)).tocsr()
-        self.shape = (gx, gy)
-
-    def random_goal(self, rng: np.random.Generator, inside: bool = True) -> FloatArray:
-        cells = np.argwhere(self.world.obstacle_dist >= self.clearance + 0.3)
-        xy = self.world.cell_centre(cells)
-        if inside:
-            xy = xy[self.world.inside_room(xy, margin=0.5)]
-        return xy[int(rng.integers(len(xy)))]
-
-    def path(self, start: FloatArray, goal: FloatArray) -> FloatArray | None:
-        """(K, 2) waypoints from start to goal (first = start), or None if unreachable."""
-        _gx, gy = self.shape
-        s = self._nearest_free(start)
-        g = self._nearest_free(goal)
-        if s is None or g is None:
-            return None
-        si, gi = s[0] * gy + s[1], g[0] * gy + g[1]
-        _, pred = dijkstra(self.graph, directed=False, indices=si, return_predecessors=True)
-        if si != gi and pred[gi] < 0:
-            return None
-        chain = [gi]
-        while chain[-1] != si:
-            chain.append(int(pred[chain[-1]]))
-        chain.reverse()
-        cells = np.column_stack([np.array(chain) // gy, np.array(chain) % gy])
-        pts = self.world.cell_centre(cells)
-        pts = np.vstack([np.asarray(start, dtype=np.float64)[None], pts[1:-1], np.asarray(goal)[None]])
-        return self._prune(pts)
-
-    def _nearest_free(self, xy: FloatArray) -> tuple[int, int] | None:
-        ij = self.world.cell_of(xy)[0]
-        if self.free[ij[0], ij[1]]:
-            return int(ij[0]), int(ij[1])
-        cand = np.argwhere(self.free)
-        if len(cand) == 0:
-            return None
-        k = int(np.argmin(np.sum((cand - ij) ** 2, axis=1)))
-        return int(cand[k, 0]), int(cand[k, 1])
-
-    def _visible(self, a: FloatArray, b: FloatArray) -> bool:
-        n = max(2, int(np.linalg.norm(b - a) / (0.5 * self.world.nav_res)) + 1)
-        s = np.linspace(0, 1, n)[:, None]
-        return bool(np.all(self.world.clearance(a + s * (b - a)) >= self.clearance))
-
-    def _prune(self, pts: FloatArray) -> FloatArray:
-        out = [pts[0]]
-        i = 0
-        while i < len(pts) - 1:
-            j = len(pts) - 1
-            while j > i + 1 and not self._visible(pts[i], pts[j]):
-                j -= 1
-            out.append(pts[j])
-            i = j
-        return np.array(out)
-
-
 # ---------------------------------------------------------------------------------------------- motion
 @dataclass
 class _State:
+    """Motion state of one agent: mode, current path (K, 2) with arc lengths (K,) and per-vertex speed limits,
+    progress ``s`` along it, lateral offset ``lat`` (m, + = left of the path), counters."""
+
     mode: int
     path: FloatArray | None = None
-    seg: int = 0
+    cum: FloatArray | None = None
+    vlim: FloatArray | None = None
+    s: float = 0.0
+    lat: float = 0.0
     idle_left: int = 0
     stuck: int = 0
     leaving: bool = False
+    door: int = 0
+
+
+def _follow(st: _State, path: FloatArray, wmax: float, amax: float) -> None:
+    seg = np.diff(path, axis=0)
+    length = np.hypot(seg[:, 0], seg[:, 1])
+    st.path, st.cum, st.s, st.stuck, st.lat = path, np.concatenate([[0.0], np.cumsum(length)]), 0.0, 0, 0.0
+    ang = np.arctan2(seg[:, 1], seg[:, 0])
+    turn = np.abs(wrap(np.diff(ang))) if len(ang) > 1 else np.zeros(0)
+    local = np.minimum(length[:-1], length[1:]) if len(length) > 1 else np.zeros(0)
+    # at a vertex the heading changes by `turn` over ~`local` metres: keep the turn rate below wmax
+    vl = np.maximum(0.15, wmax * np.maximum(local, 0.05) / np.maximum(turn, 1e-3))
+    st.vlim = np.concatenate([[np.inf], vl, [0.0]])
+
+
+def _point(st: _State, s: float) -> tuple[FloatArray, float]:
+    """Path point at arc length s and the tangent direction (rad)."""
+    assert st.path is not None and st.cum is not None
+    k = int(np.clip(np.searchsorted(st.cum, s, side="right") - 1, 0, len(st.path) - 2))
+    a, b = st.path[k], st.path[k + 1]
+    seg = float(st.cum[k + 1] - st.cum[k])
+    u = 0.0 if seg <= 0 else min(max((s - st.cum[k]) / seg, 0.0), 1.0)
+    return a + u * (b - a), math.atan2(b[1] - a[1], b[0] - a[0])
 
 
 def simulate(cfg: SimConfig, world: World, agents: Agents, rng: np.random.Generator) -> Trajectories:
     """Step all agents through ``cfg.num_frames`` frames (see module docstring for the model)."""
     T, N = cfg.num_frames, len(agents)
     dt = 1.0 / cfg.fps
-    xy_out = np.zeros((T, N, 2))
-    hd_out = np.zeros((T, N))
-    act_out = np.zeros((T, N), dtype=bool)
-    sp_out = np.zeros((T, N))
-    ph_out = np.zeros((T, N))
+    out = Trajectories(np.zeros((T, N, 2)), np.zeros((T, N)), np.zeros((T, N), dtype=bool), np.zeros((T, N)),
+                       np.zeros((T, N)))
     if N == 0:
-        return Trajectories(xy_out, hd_out, act_out, sp_out, ph_out)
-    planners: dict[float, _Planner] = {}
-    for r in sorted(set(np.round(agents.nav_radius, 2).tolist())):
-        planners[r] = _Planner(world, r)
-    planner = [planners[round(float(r), 2)] for r in agents.nav_radius]
+        return out
+    planners = {r: Planner(world, r) for r in sorted(set(np.round(agents.nav_radius, 2).tolist()))}
+    plan = [planners[round(float(r), 2)] for r in agents.nav_radius]
     cls = agents.class_id.tolist()
-    ped = [CLASSES[c].pedestrian for c in cls]
-    vmax = agents.speed
+    ped = np.array([CLASSES[c].pedestrian for c in cls])
+    vmax, rad = agents.speed, agents.radius
     wmax = np.array([cfg.yaw_rate[c] for c in cls])
     amax = np.array([cfg.accel[c] for c in cls])
-    rad = agents.radius
     late = rng.random(N) < cfg.late_enter_fraction
     leave = rng.random(N) < cfg.early_leave_fraction
     enter_f = np.where(late, rng.integers(1, max(2, T // 2), N), 0)
-    leave_f = np.where(leave, rng.integers(max(1, T // 3), max(2, (9 * T) // 10), N), T + 1)
-    pos = np.zeros((N, 2))
-    head = rng.uniform(-np.pi, np.pi, N)
-    v = np.zeros(N)
+    leave_f = np.where(leave, np.maximum(rng.integers(max(1, T // 6), max(2, T // 2), N), enter_f + T // 4), T + 1)
+    pos, head, v = np.zeros((N, 2)), rng.uniform(-np.pi, np.pi, N), np.zeros(N)
     phase = rng.uniform(0, 2 * np.pi, N)
-    states = [_State(INACTIVE) for _ in range(N)]
-    # initial placement (agents present from the start), no overlaps
-    for i in range(N):
-        if late[i]:
-            continue
+    states = [_State(INACTIVE, door=int(rng.integers(len(world.doors)))) for _ in range(N)]
+    idle_lo, idle_hi = int(cfg.idle_min_s * cfg.fps), int(cfg.idle_max_s * cfg.fps)
+
+    def start(i: int, path: FloatArray) -> None:
+        _follow(states[i], path, float(wmax[i]), float(amax[i]))
+        states[i].mode = MOVING
+        # keep only the part of the current velocity along the new direction
+        v[i] *= max(0.0, math.cos(float(wrap(_point(states[i], 0.0)[1] - head[i]))))
+
+    def new_goal(i: int) -> None:
+        for _ in range(20):
+            goal = plan[i].random_goal(rng)
+            if np.hypot(*(goal - pos[i])) > 3.0:
+                path = plan[i].path(pos[i].copy(), goal)
+                if path is not None and len(path) >= 2:
+                    start(i, path)
+                    return
+        states[i].mode, states[i].idle_left = IDLE, int(cfg.fps)  # nowhere to go: wait a second
+
+    def go_out(i: int) -> None:
+        path = plan[i].path(pos[i].copy(), world.door_out[states[i].door])
+        if path is not None and len(path) >= 2:
+            start(i, path)
+
+    def replan(i: int) -> None:
+        if states[i].leaving:
+            states[i].door = (states[i].door + 1) % len(world.doors)
+            go_out(i)
+        else:
+            new_goal(i)
+
+    for i in np.flatnonzero(~late).tolist():  # agents present from the start, not overlapping
         for _ in range(200):
-            p = planner[i].random_goal(rng)
-            others = [j for j in range(i) if states[j].mode != INACTIVE]
-            if all(np.hypot(*(p - pos[j])) > rad[i] + rad[j] + 0.5 for j in others):
+            p = plan[i].random_goal(rng)
+            placed = [j for j in range(i) if states[j].mode != INACTIVE]
+            if all(np.hypot(*(p - pos[j])) > rad[i] + rad[j] + 0.5 for j in placed):
                 break
         pos[i] = p
-        states[i].mode = MOVING
-        _new_goal(i, states, planner, pos, rng, world, leaving=False)
-    door_k = rng.integers(len(world.doors), size=N)
-    idle_lo, idle_hi = int(cfg.idle_min_s * cfg.fps), int(cfg.idle_max_s * cfg.fps)
+        new_goal(i)
+        if states[i].path is not None:
+            head[i] = _point(states[i], 0.05)[1]
     for f in range(T):
         active = np.array([s.mode in (MOVING, IDLE) for s in states])
-        # ---------------------------------------------------------------- spawn late entrants at a door
-        for i in np.flatnonzero((~active) & (enter_f <= f)).tolist():
-            if states[i].mode != INACTIVE:
-                continue
-            d = world.door_out[door_k[i]]
-            if np.all(np.hypot(*(pos[active] - d).T) > rad[i] + rad[active] + 0.3) if active.any() else True:
+        for i in np.flatnonzero(~active & (enter_f <= f)).tolist():  # late entrants appear outside a door
+            st = states[i]
+            d = world.door_out[st.door]
+            if st.mode == INACTIVE and np.all(np.hypot(*(pos[active] - d).T) > rad[i] + rad[active] + 1.0):
                 pos[i] = d
-                head[i] = math.atan2(*(world.door_in[door_k[i]] - d)[::-1])
-                states[i].mode = MOVING
-                _new_goal(i, states, planner, pos, rng, world, leaving=False)
-                active[i] = True
-        # ---------------------------------------------------------------- leavers head for a door
-        for i in np.flatnonzero(active & (leave_f <= f)).tolist():
-            if not states[i].leaving:
-                states[i].leaving = True
-                states[i].mode = MOVING
-                _set_path(i, states, planner, pos, world.door_out[door_k[i]])
-        # ---------------------------------------------------------------- desired heading / speed
+                new_goal(i)
+                if st.path is not None:
+                    head[i] = _point(st, 0.05)[1]
+                active[i] = st.mode in (MOVING, IDLE)
+        for i in np.flatnonzero(active & (leave_f <= f)).tolist():  # leavers walk out of the nearest door
+            st = states[i]
+            if not st.leaving:
+                st.leaving = True
+                st.door = int(np.argmin(np.hypot(*(world.door_out - pos[i]).T)))
+                go_out(i)
+        # interactions are judged along the intended direction (path tangent), not the momentary facing
+        course = head.copy()
+        for i in np.flatnonzero(active).tolist():
+            if states[i].mode == MOVING:
+                course[i] = _point(states[i], states[i].s)[1]
+        factor, side = _interactions(pos, course, v, rad, active, cfg.personal_space)
+        new = pos.copy()
+        new_s = np.zeros(N)
         want_h = head.copy()
-        want_v = np.zeros(N)
         for i in np.flatnonzero(active).tolist():
             st = states[i]
             if st.mode == IDLE:
+                v[i] = 0.0
                 st.idle_left -= 1
                 if ped[i]:
-                    want_h[i] = head[i] + 0.6 * math.sin(0.7 * f * dt + i)  # look around
+                    want_h[i] = head[i] + 0.5 * math.sin(0.8 * f * dt + 1.7 * i) * dt * 2  # look around
                 if st.idle_left <= 0:
-                    st.mode = MOVING
-                    _new_goal(i, states, planner, pos, rng, world, leaving=st.leaving)
+                    go_out(i) if st.leaving else new_goal(i)
                 continue
-            path = st.path
-            assert path is not None
-            while st.seg < len(path) - 1 and np.hypot(*(path[st.seg] - pos[i])) < LOOKAHEAD:
-                st.seg += 1
-            tgt = path[st.seg]
-            dist_goal = float(np.hypot(*(path[-1] - pos[i])))
-            if st.seg == len(path) - 1 and dist_goal < ARRIVE_TOL:
-                if st.leaving:
-                    st.mode = GONE
-                    active[i] = False
-                elif rng.random() < cfg.idle_prob and idle_hi > 0:
-                    st.mode = IDLE
-                    st.idle_left = int(rng.integers(idle_lo, idle_hi + 1))
-                else:
-                    _new_goal(i, states, planner, pos, rng, world, leaving=False)
-                continue
-            want_h[i] = math.atan2(tgt[1] - pos[i, 1], tgt[0] - pos[i, 0])
-            err = float(wrap(want_h[i] - head[i]))
-            want_v[i] = vmax[i] * max(0.0, math.cos(err)) ** 2 * min(1.0, 0.3 + dist_goal / 1.5)
-        # ---------------------------------------------------------------- interactions
-        factor, bias = _interactions(pos, head, v, rad, active, cfg.personal_space)
-        want_h = want_h + bias
-        want_v = want_v * factor
-        # ---------------------------------------------------------------- integrate
-        err = wrap(want_h - head)
-        w_eff = np.where(np.array(ped) | (v > 0.3 * vmax) | (want_v > 0), wmax, wmax)
-        w_eff = np.where(np.array(cls) == 1, wmax * np.clip(v / np.maximum(vmax, 1e-6) + 0.25, 0, 1), w_eff)
-        head = np.where(active, wrap(head + np.clip(err, -w_eff * dt, w_eff * dt)), head)
-        v = np.where(active, v + np.clip(want_v - v, -amax * dt, amax * dt), 0.0)
-        step = v[:, None] * np.column_stack([np.cos(head), np.sin(head)]) * dt
-        new = pos + step
-        blocked = _blocked(new, pos, rad, active) | (world.clearance(new) < agents.nav_radius - NAV_MARGIN - 0.1)
-        blocked &= active
-        new[blocked] = pos[blocked]
-        v[blocked] *= 0.5
-        pos = np.where(active[:, None], new, pos)
-        phase = phase + np.where(active, 2 * np.pi * v * dt / np.maximum(0.8 * agents.size[:, 2], 0.3), 0.0)
+            assert st.cum is not None and st.vlim is not None
+            ahead = st.cum > st.s
+            allow = np.sqrt(st.vlim[ahead] ** 2 + 2 * amax[i] * (st.cum[ahead] - st.s)).min() if ahead.any() else 0.0
+            # face the way before walking off (turn on the spot, then accelerate)
+            facing = max(0.0, math.cos(float(wrap(_point(st, st.s)[1] - head[i])))) ** 4
+            target = min(vmax[i] * factor[i] * facing, allow)
+            v[i] = max(0.0, v[i] + float(np.clip(target - v[i], -2 * amax[i] * dt, amax[i] * dt)))
+            new_s[i] = min(st.s + v[i] * dt, float(st.cum[-1]))
+            p, tangent = _point(st, new_s[i])
+            # sidestep to pass someone ahead, within the free space beside the path
+            room = max(0.0, float(world.clearance(p[None])[0]) - agents.nav_radius[i] + NAV_MARGIN)
+            lat_t = side[i] * min(0.6, room) if factor[i] < 1.0 else 0.0
+            st.lat += float(np.clip(lat_t - st.lat, -SIDESTEP_SPEED * dt, SIDESTEP_SPEED * dt))
+            st.lat = float(np.clip(st.lat, -room, room))
+            # move towards the offset path point no faster than walking + sidestepping (continuous motion)
+            delta = p + st.lat * np.array([-math.sin(tangent), math.cos(tangent)]) - pos[i]
+            step = float(np.hypot(*delta))
+            lim = (v[i] + SIDESTEP_SPEED) * dt
+            new[i] = pos[i] + (delta if step <= lim else delta * (lim / step))
+            # face the direction of travel (including sidesteps); the path tangent when (nearly) standing
+            want_h[i] = math.atan2(delta[1], delta[0]) if v[i] > 0.3 * vmax[i] else tangent
+        blocked = _blocked(new, pos, rad, active)
         for i in np.flatnonzero(active).tolist():
             st = states[i]
-            st.stuck = st.stuck + 1 if (st.mode == MOVING and v[i] < 0.05 * vmax[i]) else 0
-            if st.stuck > STUCK_SECONDS * cfg.fps:
-                st.stuck = 0
+            if st.mode != MOVING:
+                continue
+            if blocked[i]:
+                v[i] = 0.0
+                st.stuck += 1
+                if st.stuck > STUCK_SECONDS * cfg.fps:  # give way: choose another goal (or door)
+                    replan(i)
+                continue
+            st.stuck = st.stuck + 1 if v[i] < 0.02 and factor[i] < 0.05 else 0
+            pos[i], st.s = new[i], new_s[i]
+            assert st.cum is not None
+            if st.s >= st.cum[-1] - 1e-6:  # arrived
                 if st.leaving:
-                    door_k[i] = (door_k[i] + 1) % len(world.doors)
-                    _set_path(i, states, planner, pos, world.door_out[door_k[i]])
+                    st.mode, active[i] = GONE, False
+                elif rng.random() < cfg.idle_prob and idle_hi > 0:
+                    st.mode, st.idle_left = IDLE, int(rng.integers(idle_lo, idle_hi + 1))
                 else:
-                    _new_goal(i, states, planner, pos, rng, world, leaving=False)
-        xy_out[f] = pos
-        hd_out[f] = head
-        act_out[f] = active
-        sp_out[f] = v
-        ph_out[f] = phase
-    return Trajectories(xy_out, hd_out, act_out, sp_out, ph_out)
-
-
-def _set_path(i: int, states: list[_State], planner: list[_Planner], pos: FloatArray, goal: FloatArray) -> bool:
-    path = planner[i].path(pos[i].copy(), np.asarray(goal, dtype=np.float64))
-    if path is None or len(path) < 2:
-        return False
-    states[i].path = path
-    states[i].seg = 1
-    return True
-
-
-def _new_goal(i: int, states: list[_State], planner: list[_Planner], pos: FloatArray, rng: np.random.Generator,
-              world: World, leaving: bool) -> None:
-    for _ in range(20):
-        goal = planner[i].random_goal(rng)
-        if np.hypot(*(goal - pos[i])) > 3.0 and _set_path(i, states, planner, pos, goal):
-            return
-    # nowhere to go: stand still for a moment
-    states[i].mode = IDLE
-    states[i].idle_left = 30
+                    new_goal(i)
+            elif st.stuck > STUCK_SECONDS * cfg.fps:
+                replan(i)
+        err = wrap(want_h - head)
+        head = np.where(active, wrap(head + np.clip(err, -wmax * dt, wmax * dt)), head)
+        phase = phase + np.where(active, 2 * np.pi * v * dt / np.maximum(0.8 * agents.size[:, 2], 0.3), 0.0)
+        out.xy[f], out.heading[f], out.active[f], out.speed[f], out.phase[f] = pos, head, active, v, phase
+    return out
 
 
 def _interactions(pos: FloatArray, head: FloatArray, v: FloatArray, rad: FloatArray,
                   active: npt.NDArray[np.bool_], space: float) -> tuple[FloatArray, FloatArray]:
-    """Per agent: speed factor in [0, 1] and heading bias (rad) from the nearest agent ahead."""
+    """Per agent: speed factor in [0, 1] from the nearest agent ahead, and the side (+1 left, -1 right) to
+    sidestep to (away from that agent; to the right when it is straight ahead)."""
     n = len(pos)
     d = pos[None, :, :] - pos[:, None, :]  # (i, j) vector i -> j
     hx, hy = np.cos(head)[:, None], np.sin(head)[:, None]
@@ -409,8 +352,7 @@ def _interactions(pos: FloatArray, head: FloatArray, v: FloatArray, rad: FloatAr
     j = np.argmin(f_ij, axis=1)
     factor = f_ij[np.arange(n), j]
     side = np.where(lat[np.arange(n), j] > 0.05, -1.0, np.where(lat[np.arange(n), j] < -0.05, 1.0, -1.0))
-    bias = np.where(factor < 1.0, side * 0.6 * (1.0 - factor), 0.0)
-    return factor, bias
+    return factor, side
 
 
 def _blocked(new: FloatArray, old: FloatArray, rad: FloatArray, active: npt.NDArray[np.bool_]) -> npt.NDArray[np.bool_]:
