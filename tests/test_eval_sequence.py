@@ -57,3 +57,23 @@ def test_max_weight_matching_components():
     score = np.array([0.9, 0.8, 0.85, 0.9, 0.3])
     np.testing.assert_array_equal(max_weight_matching(rows, cols, score, 3, 3), [True, False, False, True, True])
     assert not max_weight_matching(rows, cols, np.zeros(5), 3, 3).any()
+
+
+@pytest.mark.parametrize("reach,chunk", [(0.5, 10_000), (2.0, 50), (1e-13, 10_000), (0.0, 10_000)])
+def test_near_pairs_contains_every_close_pair_once(reach, chunk):
+    from mtmc3d.eval.sequence import near_pairs
+
+    rng = np.random.default_rng(4)
+    gt_t, tr_t = rng.integers(0, 5, 80), rng.integers(0, 5, 70)
+    gt_xy, tr_xy = rng.uniform(-3, 3, (80, 2)), rng.uniform(-3, 3, (70, 2))
+    tr_xy[0] = gt_xy[0] + [reach, 0.0]  # exactly at the reach
+    tr_t[0] = gt_t[0]
+    got = []
+    for g, t in near_pairs(gt_t, gt_xy, tr_t, tr_xy, reach, chunk=chunk):
+        assert np.all(gt_t[g] == tr_t[t])
+        got += list(zip(g.tolist(), t.tolist(), strict=True))
+    assert len(got) == len(set(got))
+    d = np.linalg.norm(gt_xy[:, None] - tr_xy[None], axis=2)
+    close = {(i, j) for i, j in zip(*np.nonzero((d <= reach) & (gt_t[:, None] == tr_t[None])), strict=True)}
+    assert close <= set(got)
+    assert (0, 0) in set(got)

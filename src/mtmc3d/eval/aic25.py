@@ -35,7 +35,7 @@ from mtmc3d.eval.clear import clear_sequence
 from mtmc3d.eval.config import EvalConfig
 from mtmc3d.eval.hota import ALPHAS, ARRAY_FIELDS, hota_sequence
 from mtmc3d.eval.identity import identity_sequence
-from mtmc3d.eval.sequence import Sequence, build_sequence, duplicate_rows
+from mtmc3d.eval.sequence import Sequence, build_sequence, duplicate_rows, near_pairs
 from mtmc3d.eval.similarity import iou_3d_pairs, location_pairs
 from mtmc3d.io.submission import BoxTable
 from mtmc3d.types import CLASS_NAMES, NUM_CLASSES
@@ -156,15 +156,27 @@ def _duplicates(table: BoxTable, rows: np.ndarray, orig_rows: np.ndarray, what: 
 
 
 def sequence_of(gt: BoxTable, pred: BoxTable, cfg: EvalConfig) -> Sequence:
-    """The TrackEval sequence of one (scene, class): timestep = frame, similarity per ``cfg.metric``."""
+    """The TrackEval sequence of one (scene, class): timestep = frame, similarity per ``cfg.metric``.
+
+    Candidate pairs come from a ground grid (:func:`~mtmc3d.eval.sequence.near_pairs`) whose cell is the
+    largest distance at which a pair can still have a positive similarity (sum of the two largest bounding
+    radii for IoU, the zero distance for the location similarity), so no positive pair is missed.
+    """
     if cfg.metric == "iou":
         def sim(gr: np.ndarray, tr: np.ndarray) -> np.ndarray:
             return iou_3d_pairs(gt.centre[gr], gt.size[gr], gt.yaw[gr], pred.centre[tr], pred.size[tr],
                                 pred.yaw[tr])
+
+        radius = (lambda t: float(0.5 * np.hypot(t.size[:, 0], t.size[:, 1]).max(initial=0.0)))  # noqa: E731
+        reach = radius(gt) + radius(pred)
     else:
         def sim(gr: np.ndarray, tr: np.ndarray) -> np.ndarray:
             return location_pairs(gt.centre[gr], pred.centre[tr], cfg.location_zero_distance, cfg.location_dims)
-    return build_sequence(gt.frame, gt.object_id, pred.frame, pred.object_id, sim, num_timesteps=cfg.max_frame)
+
+        reach = cfg.location_zero_distance
+    pairs = near_pairs(gt.frame, gt.centre[:, :2], pred.frame, pred.centre[:, :2], reach)
+    return build_sequence(gt.frame, gt.object_id, pred.frame, pred.object_id, sim, num_timesteps=cfg.max_frame,
+                          pairs=pairs)
 
 
 def score_sequence(seq: Sequence, cfg: EvalConfig) -> tuple[dict[str, float], dict[str, list[float]]]:

@@ -15,7 +15,7 @@ work, vectorised: no Python loop over frames) and keeps those where a caller-sup
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Iterator
 from collections.abc import Sequence as Seq
 from dataclasses import dataclass
 
@@ -147,18 +147,65 @@ def same_time_pairs(gt_time: IntArray, tr_time: IntArray, chunk: int = PAIR_CHUN
         lo = hi
 
 
+def near_pairs(gt_time: IntArray, gt_xy: FloatArray, tr_time: IntArray, tr_xy: FloatArray, reach: float,
+               chunk: int = PAIR_CHUNK) -> Iterator[tuple[IntArray, IntArray]]:
+    """Yield ``(gt_rows, tr_rows)`` chunks: same-timestep pairs in neighbouring cells of a ground grid.
+
+    Every same-timestep pair whose ground distance is <= ``reach`` (metres) is yielded exactly once (others
+    may be too): rows are binned into square cells of side ``reach`` keyed by (timestep, cell), and each GT
+    row is joined with the predictions of its 3 x 3 cell neighbourhood by binary search in the sorted keys.
+    Falls back to :func:`same_time_pairs` when the grid would be degenerate (huge extent / tiny reach).
+    """
+    if gt_time.size == 0 or tr_time.size == 0:
+        return
+    lo = np.minimum(gt_xy.min(axis=0), tr_xy.min(axis=0))
+    hi = np.maximum(gt_xy.max(axis=0), tr_xy.max(axis=0))
+    cell = float(reach) * (1 + 1e-9) + 1e-12
+    span = np.floor((hi - lo) / cell) + 3  # +1 border on each side for the offsets
+    t_max = int(max(gt_time.max(), tr_time.max())) + 1
+    if not np.all(np.isfinite(span)) or float(span[0]) * float(span[1]) * t_max > 2.0**62:
+        yield from same_time_pairs(gt_time, tr_time, chunk)
+        return
+    ncell = span.astype(np.int64)
+    gc = np.floor((gt_xy - lo) / cell).astype(np.int64) + 1
+    tc = np.floor((tr_xy - lo) / cell).astype(np.int64) + 1
+    tkey = (tr_time * ncell[0] + tc[:, 0]) * ncell[1] + tc[:, 1]
+    order = np.argsort(tkey, kind="stable")
+    skey = tkey[order]
+    rows = np.arange(gt_time.size)
+    step = max(1, chunk // 9)
+    for start in range(0, gt_time.size, step):
+        r = rows[start:start + step]
+        parts_g, parts_t = [], []
+        for dx in (-1, 0, 1):
+            for dy in (-1, 0, 1):
+                key = (gt_time[r] * ncell[0] + gc[r, 0] + dx) * ncell[1] + gc[r, 1] + dy
+                a = np.searchsorted(skey, key, side="left")
+                n = np.searchsorted(skey, key, side="right") - a
+                total = int(n.sum())
+                if total == 0:
+                    continue
+                k = np.arange(total) - np.repeat(np.cumsum(n) - n, n)
+                parts_g.append(np.repeat(r, n))
+                parts_t.append(order[np.repeat(a, n) + k])
+        if parts_g:
+            yield np.concatenate(parts_g), np.concatenate(parts_t)
+
+
 def build_sequence(gt_time: npt.ArrayLike, gt_id: npt.ArrayLike, tr_time: npt.ArrayLike, tr_id: npt.ArrayLike,
-                   similarity: PairSimilarity, num_timesteps: int | None = None,
-                   chunk: int = PAIR_CHUNK) -> Sequence:
-    """Build a :class:`Sequence` by evaluating ``similarity`` on every same-timestep pair (in chunks).
+                   similarity: PairSimilarity, num_timesteps: int | None = None, chunk: int = PAIR_CHUNK,
+                   pairs: Iterable[tuple[IntArray, IntArray]] | None = None) -> Sequence:
+    """Build a :class:`Sequence` by evaluating ``similarity`` on candidate same-timestep pairs (in chunks).
 
     ``similarity(gt_rows, tr_rows)`` receives aligned row-index arrays and returns their similarities in
     [0, 1]; it may screen cheaply before computing an exact value. Pairs with similarity <= 0 are dropped.
+    ``pairs`` (chunks of aligned row indices, e.g. :func:`near_pairs`) must contain every same-timestep pair
+    with a positive similarity, each once; by default every same-timestep pair is tried.
     """
     gt_time = np.asarray(gt_time, dtype=np.int64).reshape(-1)
     tr_time = np.asarray(tr_time, dtype=np.int64).reshape(-1)
     pg, pt, ps = [], [], []
-    for gr, tr in same_time_pairs(gt_time, tr_time, chunk):
+    for gr, tr in (same_time_pairs(gt_time, tr_time, chunk) if pairs is None else pairs):
         s = np.asarray(similarity(gr, tr), dtype=np.float64)
         keep = s > 0
         pg.append(gr[keep])
