@@ -166,7 +166,8 @@ def simulate_detections(cam: Camera, ids: npt.NDArray[np.int64], visible_xyxy: F
     emb = None
     if latents is not None:
         d = latents.shape[1]
-        base = np.where((oid >= 0)[:, None], latents[np.maximum(oid, 0)], 0.0)
+        base = np.zeros((len(oid), d))
+        base[oid >= 0] = latents[oid[oid >= 0]]
         std = np.where(oid >= 0, cfg.emb_noise + cfg.emb_occlusion_noise * oc, 1.0)
         v = base + rng.standard_normal((len(oid), d)) * std[:, None]
         emb = (v / np.maximum(np.linalg.norm(v, axis=1, keepdims=True), 1e-12)).astype(np.float32)
