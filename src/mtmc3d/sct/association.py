@@ -14,8 +14,9 @@ detections**. Boxes are ``[x1, y1, x2, y2]`` in image pixels of one camera. Noth
 * :func:`assign` — maximum-similarity assignment (``scipy.optimize.linear_sum_assignment``) restricted to
   allowed pairs, then the reference's acceptance test on the box similarity.
 
-Complexity: O(T N) array work per call plus the O((T + N)^3) worst case of the assignment; for T = N = 20
-the whole first-stage cost is ~60 us on this machine.
+Complexity: O(T N) array work per call (O(T N D) for the appearance product) plus the O((T + N)^3) worst
+case of the assignment. Measured for T = N = 20, D = 64 (process CPU time, shared 2-core machine): the whole
+first stage (IoU + direction + adaptive appearance + assignment) 180 us.
 """
 
 from __future__ import annotations

@@ -11,11 +11,13 @@ saved at a track's last real observation, the filter is run again over a virtual
 interpolates the box linearly (centre, width, height) from that observation to the new one, one
 predict + update per frame of the gap. The reference implementation restores the state frozen at the
 first missed frame and then, after the virtual steps, applies the real observation a second time; we
-apply it once (the last virtual box *is* the observation).
+apply it once (the last virtual box *is* the observation). The update uses ``P' = P - K H P``, equal to the
+reference's Joseph form for the optimal gain (checked against a dense filterpy-style reference in tests).
 
-Complexity: predict O(T) batched 7x7 products, update O(M) batched (4x4 inverses) for M matched tracks,
-reupdate O(gap) single-track steps for each re-found track. Measured (this machine, numpy 2.x):
-predict ~10 us and update ~25 us for T = M = 20 (see benchmarks/bench_sct.py).
+Complexity: predict O(T) (sparse F P F^T as row / column additions), update O(M) batched 4x4 solves for
+M matched tracks, reupdate max(gap) batched steps over all re-found tracks. Measured (process CPU time,
+shared 2-core machine, one BLAS thread): predict 15 us and update 36 us for T = M = 20, reupdate of 4
+tracks with gap 2 103 us.
 """
 
 from __future__ import annotations

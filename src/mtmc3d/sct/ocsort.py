@@ -23,8 +23,9 @@ output, so they are 1, 2, 3, ... per tracker instance without gaps (the referenc
 track, output or not). SORT is the same loop with OCM, ORU, OCR and appearance off (:mod:`mtmc3d.sct.sort`).
 
 Complexity per frame: O(T N) cost matrices + Hungarian O((T + N)^3) worst case + O(gap) for each ORU.
-Measured (this machine, benchmarks/bench_sct.py): ~0.5 ms per frame at 20 detections / 20 tracks
-(~2000 frames/s) for deepocsort with 64-D embeddings; see docs/benchmarks/sct.md.
+Measured (benchmarks/bench_sct.py, process CPU time, shared 2-core machine): Deep OC-SORT 1596 frames/s
+at 20 detections per frame with 64-D embeddings (OC-SORT 1971, SORT 3514), 202 frames/s at 200; see
+docs/benchmarks/sct.md.
 """
 
 from __future__ import annotations
