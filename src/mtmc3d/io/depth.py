@@ -89,6 +89,24 @@ class DepthReader:
         """Depth of ``frame`` in metres (float32, NaN = invalid / no surface), optionally a region."""
         return mm_to_metres(self.read_raw(frame, roi))
 
+    def read_regions(self, frame: int, boxes: npt.ArrayLike) -> npt.NDArray[np.float32]:
+        """Full-size depth of ``frame`` (float32 metres) decoded only where the ``(N, 4)`` pixel boxes
+        ``x1, y1, x2, y2`` need it, NaN elsewhere.
+
+        Every storage chunk overlapping a box is decompressed once (runs of adjacent chunks are read as one
+        slab); inside every box the values equal :meth:`read`'s. Cost: proportional to the chunk area the
+        boxes touch instead of the frame (see docs/benchmarks/scale.md).
+        """
+        ds = self._dataset(frame)
+        h, w = ds.shape
+        out = np.full((h, w), np.nan, dtype=np.float32)
+        try:
+            for x0, y0, x1, y1 in chunk_rects(boxes, (h, w), ds.chunks).tolist():
+                out[y0:y1, x0:x1] = mm_to_metres(ds[y0:y1, x0:x1])
+        except OSError as exc:
+            raise SceneFormatError(f"{self.path}: frame {frame}: cannot decode depth ({exc})") from None
+        return out
+
     def close(self) -> None:
         self._f.close()
 
@@ -97,6 +115,40 @@ class DepthReader:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def chunk_rects(boxes: npt.ArrayLike, shape: tuple[int, int],
+                chunks: tuple[int, int] | None) -> npt.NDArray[np.int64]:
+    """(K, 4) rectangles ``x0, y0, x1, y1`` (half-open pixels) covering, once each, the storage chunks of an
+    ``(H, W)`` dataset chunked ``(ch, cw)`` that overlap any of the ``(N, 4)`` float pixel boxes (outward-
+    rounded); one rectangle per run of adjacent needed chunks in a chunk row. ``chunks=None`` (contiguous
+    storage) gives the rounded boxes themselves. Vectorised: a 2-D difference array over the chunk grid.
+    """
+    h, w = shape
+    b = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
+    b = b[np.all(np.isfinite(b), axis=1)]
+    x0 = np.clip(np.floor(b[:, 0]), 0, w).astype(np.int64)
+    y0 = np.clip(np.floor(b[:, 1]), 0, h).astype(np.int64)
+    x1 = np.clip(np.ceil(b[:, 2]), 0, w).astype(np.int64)
+    y1 = np.clip(np.ceil(b[:, 3]), 0, h).astype(np.int64)
+    live = (x1 > x0) & (y1 > y0)
+    x0, y0, x1, y1 = x0[live], y0[live], x1[live], y1[live]
+    if chunks is None or x0.size == 0:
+        return np.stack([x0, y0, x1, y1], axis=1).reshape(-1, 4)
+    ch, cw = int(chunks[0]), int(chunks[1])
+    ny, nx = -(-h // ch), -(-w // cw)
+    cx0, cy0, cx1, cy1 = x0 // cw, y0 // ch, -(-x1 // cw), -(-y1 // ch)
+    diff = np.zeros((ny + 1, nx + 1), dtype=np.int64)
+    np.add.at(diff, (cy0, cx0), 1)
+    np.add.at(diff, (cy0, cx1), -1)
+    np.add.at(diff, (cy1, cx0), -1)
+    np.add.at(diff, (cy1, cx1), 1)
+    need = diff.cumsum(axis=0).cumsum(axis=1)[:ny, :nx] > 0
+    pad = np.zeros((ny, 1), dtype=np.int8)
+    edges = np.diff(np.concatenate([pad, need.astype(np.int8), pad], axis=1), axis=1)
+    sr, sc = np.nonzero(edges == 1)
+    _, ec = np.nonzero(edges == -1)
+    return np.stack([sc * cw, sr * ch, np.minimum(ec * cw, w), np.minimum((sr + 1) * ch, h)], axis=1).astype(np.int64)
 
 
 def mm_to_metres(raw: npt.NDArray[Any]) -> npt.NDArray[np.float32]:

@@ -1,0 +1,78 @@
+"""Region reads of depth files (``DepthReader.read_regions`` / ``chunk_rects``): exact inside the boxes,
+each overlapping storage chunk decoded once, nothing outside them."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mtmc3d.io.depth import DepthReader, DepthWriter, chunk_rects
+
+H, W, CHUNK = 100, 150, 32
+
+BOXES = {
+    "empty": np.zeros((0, 4)),
+    "one box inside a chunk": np.array([[3.2, 4.7, 20.1, 30.0]]),
+    "box across chunk edges": np.array([[30.5, 30.5, 70.0, 65.2]]),
+    "two boxes sharing chunks": np.array([[0.0, 0.0, 40.0, 10.0], [35.0, 5.0, 60.0, 20.0]]),
+    "box clipped by the image": np.array([[140.0, 90.0, 400.0, 300.0]]),
+    "outside and non-finite boxes": np.array([[-50.0, -50.0, -1.0, -1.0], [np.nan, 0, 10, 10], [5, 5, 5, 9]]),
+    "whole frame": np.array([[0.0, 0.0, W, H]]),
+}
+
+
+@pytest.fixture(scope="module")
+def depth_files(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    rng = np.random.default_rng(0)
+    frame = rng.integers(0, 20000, (H, W)).astype(np.uint16)
+    frame[rng.random((H, W)) < 0.1] = 0  # invalid pixels -> NaN
+    out = {}
+    for comp in ("gzip", None):
+        p = tmp_path_factory.mktemp("depth") / f"{comp}.h5"
+        with DepthWriter(p, compression=comp, chunk=CHUNK) as w:
+            w.write(0, frame)
+        out[str(comp)] = p
+    return out
+
+
+def _covered(rects: np.ndarray) -> np.ndarray:
+    m = np.zeros((H, W), dtype=np.int64)
+    for x0, y0, x1, y1 in rects.tolist():
+        m[y0:y1, x0:x1] += 1
+    return m
+
+
+@pytest.mark.parametrize("case", list(BOXES))
+def test_chunk_rects_cover_each_needed_chunk_once(case: str) -> None:
+    boxes = BOXES[case]
+    rects = chunk_rects(boxes, (H, W), (CHUNK, CHUNK))
+    cov = _covered(rects)
+    assert cov.max(initial=0) <= 1  # no pixel (so no chunk) read twice
+    for x0, y0, x1, y1 in boxes[np.all(np.isfinite(boxes), axis=1)].tolist():
+        xa, ya = max(0, int(np.floor(x0))), max(0, int(np.floor(y0)))
+        xb, yb = min(W, int(np.ceil(x1))), min(H, int(np.ceil(y1)))
+        if xb > xa and yb > ya:
+            assert cov[ya:yb, xa:xb].all()
+            # whole chunks: the rectangles are unions of chunk cells
+            cy, cx = ya // CHUNK * CHUNK, xa // CHUNK * CHUNK
+            assert cov[cy:min(H, cy + CHUNK), cx:min(W, cx + CHUNK)].all()
+    for x0, y0, x1, y1 in rects.tolist():  # rectangles lie on the chunk grid
+        assert x0 % CHUNK == 0 and y0 % CHUNK == 0 and (x1 % CHUNK == 0 or x1 == W) and (y1 % CHUNK == 0 or y1 == H)
+    if case == "empty" or case.startswith("outside"):
+        assert len(rects) == 0  # nothing to read
+
+
+@pytest.mark.parametrize("comp", ["gzip", "None"])
+@pytest.mark.parametrize("case", list(BOXES))
+def test_read_regions_equals_full_read_inside_the_boxes(depth_files: dict[str, Path], comp: str, case: str) -> None:
+    boxes = BOXES[case]
+    with DepthReader(depth_files[comp]) as r:
+        full = r.read(0)
+        part = r.read_regions(0, boxes)
+        chunks = r._dataset(0).chunks
+    assert part.shape == full.shape and part.dtype == np.float32
+    cov = _covered(chunk_rects(boxes, (H, W), chunks)) > 0
+    np.testing.assert_array_equal(part[cov], full[cov])
+    assert np.isnan(part[~cov]).all()
