@@ -17,7 +17,6 @@ in a frame only when some camera sees it.
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
@@ -258,9 +257,3 @@ def generate_scene(out_dir: str | Path, cfg: SimConfig, on_frame: Callable[[int]
 
     write_ground_truth(out / "ground_truth.json", frames())
     return out
-
-
-def describe(cfg: SimConfig) -> dict[str, Any]:
-    """A JSON-able summary of a config (non-default fields)."""
-    return {f.name: getattr(cfg, f.name) for f in dataclasses.fields(cfg)
-            if getattr(cfg, f.name) != f.default}
