@@ -54,6 +54,10 @@ class SimConfig:
     hfov_max_deg: float = param(90.0, "Widest horizontal field of view (degrees).", lo=10.0, hi=150.0)
     inner_camera_fraction: float = param(0.25, "Fraction of cameras mounted inside the room (on poles in "
                                          "aisles) rather than along the walls.", lo=0.0, hi=1.0)
+    roll_jitter_deg: float = param(1.5, "Std of the cameras' roll about their optical axis (degrees); real mounts "
+                                   "are never perfectly level.", lo=0.0, hi=30.0)
+    principal_jitter: float = param(0.01, "Std of the principal point's offset from the image centre, as a "
+                                    "fraction of the image size.", lo=0.0, hi=0.2)
     target_spread: float = param(0.3, "Look-at targets are drawn within this fraction of the room extent "
                                  "around its centre; smaller = more overlap between views.", lo=0.0, hi=0.5)
     # ------------------------------------------------------------------------------------------- agents

@@ -225,8 +225,15 @@ def place_cameras(cfg: SimConfig, world: World, rng: np.random.Generator) -> lis
         elif horiz < 0.5:  # nearly straight down: tilt towards the room centre
             target[:2] = pos[:2] + 0.5 * (np.array([X / 2, Y / 2]) - pos[:2] + 1e-3)
         hfov = rng.uniform(cfg.hfov_min_deg, cfg.hfov_max_deg)
-        cams.append(Camera.look_at(camera_id(i), pos, target, width=cfg.width, height=cfg.height,
-                                   hfov_deg=float(hfov), fps=cfg.fps))
+        cam = Camera.look_at(camera_id(i), pos, target, width=cfg.width, height=cfg.height, hfov_deg=float(hfov),
+                             fps=cfg.fps)
+        roll = np.deg2rad(cfg.roll_jitter_deg) * float(np.clip(rng.standard_normal(), -3, 3))
+        c, s = np.cos(roll), np.sin(roll)
+        R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ cam.R  # roll about the optical axis
+        K = cam.K.copy()
+        K[0, 2] += cfg.principal_jitter * cfg.width * float(np.clip(rng.standard_normal(), -3, 3))
+        K[1, 2] += cfg.principal_jitter * cfg.height * float(np.clip(rng.standard_normal(), -3, 3))
+        cams.append(Camera(id=cam.id, K=K, R=R, t=R @ -pos, width=cfg.width, height=cfg.height, fps=cfg.fps))
     return cams
 
 
