@@ -53,9 +53,10 @@ def track_file(txt: Path, out: Path, config: SCTConfig, *, embeddings: bool, cam
     from mtmc3d.sct import make_tracker
 
     emb_path = side_paths(txt)[0]
-    # a camera without any detection row needs no embedding file
-    use_emb = embeddings and (emb_path.exists() or bool(txt.read_text(encoding="utf-8", errors="replace").strip()))
-    table = read_detections(txt, emb=True if use_emb else False, kpt=False)
+    table = read_detections(txt, emb=bool(embeddings and emb_path.exists()), kpt=False)
+    if embeddings and not emb_path.exists() and len(table):   # a camera without rows needs no embeddings
+        raise SceneFormatError(f"{emb_path}: missing (--embeddings needs a row-aligned (N, D) float32 array "
+                               f"beside {txt.name})")
     tracker = make_tracker(config, camera=camera)
     n_frames = (max(table.frames) + 1) if table.frames else 0
     results = []

@@ -343,7 +343,9 @@ class OCSortTracker:
         self._spawn(spawn, dets, emb)
         det_of_track = np.concatenate([det_of_track, spawn])
         out = self._output(det_of_track, dets)
-        self._select(self._t["tsu"] <= c.max_age)
+        alive = self._t["tsu"] <= c.max_age
+        if not alive.all():
+            self._select(alive)
         return out
 
     def _output(self, det_of_track: IntArray, dets: Detections) -> Detections:
