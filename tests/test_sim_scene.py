@@ -170,6 +170,10 @@ def test_same_seed_byte_identical(tmp_path: Path) -> None:
     a = _digest(generate_scene(tmp_path / "a", cfg))
     b = _digest(generate_scene(tmp_path / "b", cfg))
     assert a == b
+    # rendering cameras in worker processes gives the same files
+    w = _digest(generate_scene(tmp_path / "w", preset_config("tiny", num_cameras=2, num_frames=8, width=320,
+                                                                height=180, workers=2)))
+    assert w == a
     c = _digest(generate_scene(tmp_path / "c", preset_config("tiny", num_cameras=2, num_frames=8, width=320,
                                                                 height=180, seed=4)))
     assert c["ground_truth.json"] != a["ground_truth.json"]
