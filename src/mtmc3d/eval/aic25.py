@@ -15,9 +15,10 @@ Protocol (DESIGN.md section 2, as NVIDIA's TrackEval-based validation server):
 A repeated object id within one frame of one (scene, class) makes TrackEval fail; here it raises
 :class:`SceneFormatError` listing the offending rows. Values are in [0, 1]; printing multiplies by 100.
 
-Cost: one chunked pass over same-frame pairs per sequence (bounding-circle screen, exact clipping only on
-overlapping pairs), then the sparse engines of :mod:`mtmc3d.eval.hota`. Measured on this machine: see
-docs/benchmarks/eval.md (4 scenes x 9000 frames x 25 objects: a few seconds).
+Cost: per sequence, a (frame, ground cell) grid join yields the nearby pairs, a bounding-circle / z-interval
+screen drops most of them, exact clipping runs on the rest, then the sparse engines of
+:mod:`mtmc3d.eval.hota`. Measured on this machine (docs/benchmarks/eval.md): 4 scenes x 9000 frames x 25
+objects against a similar-size prediction in 2.9 s of CPU (HOTA + CLEAR + IDF1).
 """
 
 from __future__ import annotations
