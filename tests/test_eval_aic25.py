@@ -166,16 +166,18 @@ def test_gt_from_text_file(gt, tmp_path):
         load_ground_truth_table(tmp_path / "ground_truth.json")
 
 
-def test_matches_trackeval_protocol(gt):
-    """Per (scene, class): TrackEval's HOTA on dense per-frame IoU matrices, then the protocol's means."""
+@pytest.mark.parametrize("metric", ["iou", "location"])
+def test_matches_trackeval_protocol(gt, metric):
+    """Per (scene, class): TrackEval's HOTA on dense per-frame similarity matrices, then the protocol's means."""
     trackeval = pytest.importorskip("trackeval")
     rng = np.random.default_rng(3)
     pred = perturb(gt, rng, 0.12)
     pred = BoxTable(pred.scene_id, pred.class_id, pred.object_id + 10 * (pred.frame // 12), pred.frame,
                     pred.centre, pred.size, pred.yaw)
     pred = pred[rng.random(len(pred)) < 0.85]
-    cfg = EvalConfig(round_decimals=-1)
+    cfg = EvalConfig(round_decimals=-1, metric=metric)
     r = evaluate_aic25(gt, pred, config=cfg)
+    euclid = trackeval.datasets._base_dataset._BaseDataset._calculate_euclidean_similarity
     for (s, c), v in r.per_class.items():
         g = gt[(gt.scene_id == s) & (gt.class_id == c)]
         p = pred[(pred.scene_id == s) & (pred.class_id == c)]
@@ -186,13 +188,17 @@ def test_matches_trackeval_protocol(gt):
             gm, pm = g.frame == f, p.frame == f
             data["gt_ids"].append(np.searchsorted(ug, g.object_id[gm]))
             data["tracker_ids"].append(np.searchsorted(up, p.object_id[pm]))
-            data["similarity_scores"].append(iou_3d_arrays(g.centre[gm], g.size[gm], g.yaw[gm], p.centre[pm],
-                                                           p.size[pm], p.yaw[pm]))
+            if metric == "iou":
+                sim = iou_3d_arrays(g.centre[gm], g.size[gm], g.yaw[gm], p.centre[pm], p.size[pm], p.yaw[pm])
+            else:
+                sim = euclid(g.centre[gm], p.centre[pm], zero_distance=2.0)
+            data["similarity_scores"].append(sim)
         data.update(num_timesteps=len(frames), num_gt_ids=ug.size, num_tracker_ids=up.size,
                     num_gt_dets=len(g), num_tracker_dets=len(p), seq="s")
         ref = trackeval.metrics.HOTA().eval_sequence(data)
         for k in HEADLINE:
             assert v[k] == pytest.approx(float(np.mean(ref[k])), abs=1e-9), (s, c, k)
+        assert r.curves[(s, c)]["AssA"] == pytest.approx(list(ref["AssA"]), abs=1e-9)
         clr = trackeval.metrics.CLEAR({"PRINT_CONFIG": False}).eval_sequence(data)
         assert v["MOTA"] == pytest.approx(float(clr["MOTA"]), abs=1e-9)
         idn = trackeval.metrics.Identity({"PRINT_CONFIG": False}).eval_sequence(data)
