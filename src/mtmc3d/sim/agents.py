@@ -131,7 +131,7 @@ def make_agents(cfg: SimConfig, rng: np.random.Generator) -> Agents:
             group[i] = 100 + c
     w, l_ = size[:, 0], size[:, 1]
     ped = np.array([CLASSES[c].pedestrian for c in cls.tolist()], dtype=bool).reshape(n)
-    radius = 0.5 * np.maximum(w, l_) * 0.85
+    radius = 0.5 * np.maximum(w, l_) * np.where(ped, 0.85, 1.0)  # vehicles: their half-length
     nav_radius = np.where(ped, radius, 0.5 * np.minimum(w, l_) + 0.2) + NAV_MARGIN
     return Agents(class_id=cls, size=size, speed=speed, colours=colours, pattern=pattern, group=group,
                   radius=radius, nav_radius=nav_radius)

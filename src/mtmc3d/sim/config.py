@@ -39,8 +39,8 @@ class SimConfig:
     door_width: float = param(3.0, "Width of a door opening.", lo=1.0)
     shelf_depth: float = param(1.2, "Depth (short side) of a shelving block.", lo=0.3)
     shelf_length: float = param(6.0, "Length (long side) of a shelving block.", lo=1.0)
-    shelf_height_min: float = param(2.2, "Lowest shelving block height.", lo=0.5)
-    shelf_height_max: float = param(4.5, "Highest shelving block height.", lo=0.5)
+    shelf_height_min: float = param(2.0, "Lowest shelving block height.", lo=0.5)
+    shelf_height_max: float = param(4.0, "Highest shelving block height.", lo=0.5)
     shelf_level_height: float = param(0.9, "Vertical spacing of shelf levels (texture only).", lo=0.2)
     aisle_width: float = param(2.6, "Free width between shelf rows; narrower aisles give closer passes.", lo=1.0)
     cross_aisle_width: float = param(2.5, "Free width between blocks of one row.", lo=1.0)
@@ -48,8 +48,8 @@ class SimConfig:
     shelf_drop_fraction: float = param(0.25, "Fraction of shelf blocks left out (open floor areas).",
                                        lo=0.0, hi=1.0)
     # ------------------------------------------------------------------------------------------- cameras
-    camera_height_min: float = param(3.5, "Lowest camera mounting height.", lo=0.5)
-    camera_height_max: float = param(8.0, "Highest camera mounting height.", lo=0.5)
+    camera_height_min: float = param(4.0, "Lowest camera mounting height.", lo=0.5)
+    camera_height_max: float = param(9.0, "Highest camera mounting height.", lo=0.5)
     hfov_min_deg: float = param(60.0, "Narrowest horizontal field of view (degrees).", lo=10.0, hi=150.0)
     hfov_max_deg: float = param(90.0, "Widest horizontal field of view (degrees).", lo=10.0, hi=150.0)
     inner_camera_fraction: float = param(0.25, "Fraction of cameras mounted inside the room (on poles in "
