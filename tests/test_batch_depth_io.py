@@ -76,3 +76,18 @@ def test_read_regions_equals_full_read_inside_the_boxes(depth_files: dict[str, P
     cov = _covered(chunk_rects(boxes, (H, W), chunks)) > 0
     np.testing.assert_array_equal(part[cov], full[cov])
     assert np.isnan(part[~cov]).all()
+
+
+def test_pipeline_output_does_not_depend_on_region_reads(tmp_path: Path) -> None:
+    from mtmc3d.config import PipelineConfig
+    from mtmc3d.pipeline import track_scene
+    from mtmc3d.sim.generate import generate_scene, preset_config
+
+    scene = generate_scene(tmp_path / "scene_007", preset_config("tiny", num_frames=8, video=False, masks=False,
+                                                                 keypoints=False, seed=7))
+    out = {}
+    for regions in (True, False):
+        cfg = PipelineConfig().with_overrides({"run.depth_regions": regions})
+        s = track_scene(cfg, scene, tmp_path / f"{regions}.txt", scene_id=7, progress=False)
+        out[regions] = ((tmp_path / f"{regions}.txt").read_bytes(), s.timings["counters"])
+    assert out[True][0] and out[True] == out[False]

@@ -34,6 +34,9 @@ class RunConfig:
                                  "raising it trades recall for precision", lo=0.0, hi=1.0)
     camera_workers: int = param(1, "threads for per-camera work inside a scene (detection parsing, depth reads, "
                                 "appearance); results do not depend on it", lo=1, hi=64)
+    depth_regions: bool = param(True, "decode only the depth chunks that this frame's tracked boxes touch (NaN "
+                                "elsewhere) instead of whole frames; exact for every built-in segmenter, which "
+                                "read depth only inside the boxes; results do not depend on it")
 
     def __post_init__(self) -> None:
         validate(self, "run")

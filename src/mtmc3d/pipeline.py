@@ -127,8 +127,13 @@ class Pipeline:
                 self.timer.counters["camera_without_depth"] += 1
         return self._depth[cam]
 
-    def depth_source(self, frame: int) -> Callable[..., Any]:
-        """``source(cam, roi=None) -> float32 metres (NaN invalid) or None`` for this frame (lazy, per camera)."""
+    def depth_source(self, frame: int, boxes: Mapping[str, Detections] | None = None) -> Callable[..., Any]:
+        """``source(cam, roi=None) -> float32 metres (NaN invalid) or None`` for this frame (lazy, per camera).
+
+        With ``boxes`` (camera -> this frame's tracked boxes) a whole-frame request decodes only the depth
+        chunks that the boxes touch and is NaN elsewhere (``DepthReader.read_regions``): the lift stage reads
+        depth only inside tracked boxes, so its output is unchanged (``run.depth_regions``).
+        """
 
         def source(cam: str, roi: tuple[int, int, int, int] | None = None) -> Any:
             r = self._depth_reader(cam)
@@ -136,6 +141,8 @@ class Pipeline:
                 self.timer.counters["depth_frame_missing"] += 1
                 return None
             with self.timer.stage("lift.depth_read"):
+                if roi is None and boxes is not None and cam in boxes:
+                    return r.read_regions(frame, boxes[cam].xyxy)
                 return r.read(frame, roi)
 
         return source
@@ -160,8 +167,8 @@ class Pipeline:
         with t.stage("mtmc"):
             mf = self.mtmc.update(frame, tracked)
         with t.stage("lift"):
-            boxes = self.lifter.update(frame, _LiftView(mf), tracked, self.depth_source(frame),
-                                       self.mask_source(frame))
+            depth = self.depth_source(frame, tracked if self.config.run.depth_regions else None)
+            boxes = self.lifter.update(frame, _LiftView(mf), tracked, depth, self.mask_source(frame))
         if self.config.run.min_score_out > 0 and len(boxes):
             boxes = boxes[boxes.score >= self.config.run.min_score_out]
         return FrameOutput(frame=frame, boxes=boxes, tracked=tracked, global_ids=dict(mf.global_ids), mtmc=mf)
