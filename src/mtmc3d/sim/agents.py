@@ -2,16 +2,17 @@
 
 Motion model (per frame, dt = 1 / fps, all agents stepped together):
 
-* paths: 8-connected shortest paths on the navigation grid (cells whose clearance to shelves / walls exceeds the
-  class's navigation radius), pruned to line-of-sight waypoints, so paths avoid shelves and walls;
-* following: steer towards the next waypoint within a lookahead, heading turns at most ``yaw_rate`` (forklifts
-  turn only while moving), speed ``speed`` per class x identity jitter, slowed in sharp turns and near the goal,
-  accelerations bounded by ``accel``;
+* paths: obstacle-free smoothed polylines (:mod:`mtmc3d.sim.navigation`), so agents never cross shelves / walls;
+* following: the agent advances along its path at speed ``speed`` per class x identity jitter, accelerations
+  bounded by ``accel``, braking before corners so that the heading (which turns at most ``yaw_rate``) keeps up
+  and before the goal; it turns on the spot to face a new path before walking off; heading = direction of
+  travel;
 * idling: on reaching a goal an agent idles with probability ``idle_prob`` for U(idle_min_s, idle_max_s);
   persons look around while idling;
-* interactions: an agent slows down and sidesteps when another is ahead within ``personal_space`` (people pass
-  each other closely in aisles), moves that would overlap another body or a shelf are not taken, an agent
-  stuck for 3 s chooses a new goal;
+* goals: random free floor points, or (``meet_prob``) where another walking person is, so people meet head-on;
+* interactions: an agent slows down and sidesteps (within the free space beside its path) when another is
+  ahead within ``personal_space`` (people pass each other closely in aisles); a move that would overlap
+  another body is not taken; an agent blocked for 3 s chooses a new goal (a leaver: another door);
 * entering / leaving: ``late_enter_fraction`` of the identities appear outside a door mid-sequence and walk in,
   ``early_leave_fraction`` walk out through a door and disappear for good (ids are never reused).
 
@@ -215,9 +216,19 @@ def simulate(cfg: SimConfig, world: World, agents: Agents, rng: np.random.Genera
         # keep only the part of the current velocity along the new direction
         v[i] *= max(0.0, math.cos(float(wrap(_point(states[i], 0.0)[1] - head[i]))))
 
+    def meeting_goal(i: int) -> FloatArray | None:
+        """The position of another walking person (a head-on encounter in the aisles), if one is free."""
+        others = [j for j in range(N) if j != i and ped[j] and states[j].mode == MOVING]
+        if not ped[i] or not others or rng.random() >= cfg.meet_prob:
+            return None
+        p = pos[others[int(rng.integers(len(others)))]]
+        return p if float(world.clearance(p[None])[0]) >= plan[i].clearance and world.inside_room(p[None])[0] \
+            else None
+
     def new_goal(i: int) -> None:
-        for _ in range(20):
-            goal = plan[i].random_goal(rng)
+        for k in range(20):
+            meet = meeting_goal(i) if k == 0 else None
+            goal = meet if meet is not None else plan[i].random_goal(rng)
             if np.hypot(*(goal - pos[i])) > 3.0:
                 path = plan[i].path(pos[i].copy(), goal)
                 if path is not None and len(path) >= 2:

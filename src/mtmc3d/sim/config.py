@@ -56,6 +56,8 @@ class SimConfig:
                                          "aisles) rather than along the walls.", lo=0.0, hi=1.0)
     roll_jitter_deg: float = param(1.5, "Std of the cameras' roll about their optical axis (degrees); real mounts "
                                    "are never perfectly level.", lo=0.0, hi=30.0)
+    colour_jitter: float = param(0.06, "Std of each camera's per-channel colour gain (white balance / exposure "
+                                 "differ between cameras).", lo=0.0, hi=0.5)
     principal_jitter: float = param(0.01, "Std of the principal point's offset from the image centre, as a "
                                     "fraction of the image size.", lo=0.0, hi=0.2)
     target_spread: float = param(0.3, "Look-at targets are drawn within this fraction of the room extent "
@@ -80,6 +82,8 @@ class SimConfig:
                                        lo=0.0, hi=1.0)
     early_leave_fraction: float = param(0.25, "Fraction of identities that leave through a door mid-sequence.",
                                         lo=0.0, hi=1.0)
+    meet_prob: float = param(0.35, "Probability that a person's next goal is where another walking person is "
+                             "(head-on encounters and close passes in the aisles).", lo=0.0, hi=1.0)
     personal_space: float = param(0.5, "Gap (beyond both bodies) at which agents start to slow and sidestep; "
                                   "smaller = closer passes.", lo=0.0)
     lookalike_fraction: float = param(0.4, "Fraction of persons dressed in one of the shared uniforms.",

@@ -38,7 +38,7 @@ from mtmc3d.sim.world import World, build_world, draw_map, place_cameras
 from mtmc3d.types import CLASSES, Boxes3D
 
 F64 = npt.NDArray[np.float64]
-S_WORLD, S_CAMERAS, S_AGENTS, S_MOTION, S_LATENT, S_DETECT, S_DEPTH = range(7)
+S_WORLD, S_CAMERAS, S_AGENTS, S_MOTION, S_LATENT, S_DETECT, S_DEPTH, S_COLOUR = range(8)
 SWING_SPEED = 1.2  # m/s at which the gait swing is full
 
 PRESETS: dict[str, dict[str, Any]] = {
@@ -163,7 +163,8 @@ def render_camera(model: SceneModel, k: int, out: Path, on_frame: Callable[[int]
     from mtmc3d.io.video import VideoWriter
 
     cfg, cam = model.cfg, model.cameras[k]
-    renderer = CameraRenderer(cam, model.world, cfg.max_depth)
+    gain = 1.0 + cfg.colour_jitter * np.clip(rng_for(cfg, S_COLOUR, k).standard_normal(3), -2.5, 2.5)
+    renderer = CameraRenderer(cam, model.world, cfg.max_depth, gain=tuple(gain.tolist()))
     det_rng, depth_rng = rng_for(cfg, S_DETECT, k), rng_for(cfg, S_DEPTH, k)
     noise = NOISE_LEVELS[cfg.det_noise]
     visible: list[tuple[npt.NDArray[np.int64], F64]] = []

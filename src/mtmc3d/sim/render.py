@@ -311,11 +311,14 @@ class CameraRenderer:
     from the static scene, so a frame costs O(agent pixels), not O(H W).
     """
 
-    def __init__(self, cam: Camera, world: World, max_depth: float = 65.0):
+    def __init__(self, cam: Camera, world: World, max_depth: float = 65.0,
+                 gain: tuple[float, float, float] = (1.0, 1.0, 1.0)):
         self.cam = cam
         self.max_depth = max_depth
+        self.gain = np.asarray(gain, dtype=np.float64)  # per-channel colour response of this camera
         self.rays = Rays.of(cam)
-        self.static_depth, self.static_rgb = render_static(cam, self.rays, world)
+        self.static_depth, rgb = render_static(cam, self.rays, world)
+        self.static_rgb = rgb if np.all(self.gain == 1.0) else np.clip(rgb * self.gain, 0, 255).astype(np.uint8)
         self.static_mm = depth_to_mm(self.static_depth, max_depth)
         self._depth = self.static_depth.copy()
         self._mm = self.static_mm.copy()
@@ -358,7 +361,7 @@ class CameraRenderer:
             if prim.stripes:
                 base = np.where((np.floor(pz / STRIPE) % 2 == 1)[:, None], base * 0.6, base)
             sub_t[win] = tw
-            lc[p0 - r0:p1 - r0, q0 - c0:q1 - c0][win] = shade(base, *normals(prim, px, py, pz))
+            lc[p0 - r0:p1 - r0, q0 - c0:q1 - c0][win] = shade(base, *normals(prim, px, py, pz)) * self.gain
         return lt, lc
 
     def render(self, agents: list[tuple[int, list[Prim], F64]]) -> FrameRender:
