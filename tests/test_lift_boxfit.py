@@ -73,12 +73,15 @@ def test_voxel_downsample_keeps_weight_and_mean():
     rng = np.random.default_rng(0)
     p = rng.uniform(0, 1, size=(500, 3))
     w = rng.uniform(1, 4, size=500)
-    pv, wv = voxel_downsample(p, w, 0.25)
+    pv, wv, inv = voxel_downsample(p, w, 0.25)
     assert pv.shape[0] <= 64 and wv.sum() == pytest.approx(w.sum())
     np.testing.assert_allclose(wv @ pv, w @ p, rtol=1e-9)
-    same, ws = voxel_downsample(p, w, 0.0)
-    assert same is p and ws is w
-    e, ew = voxel_downsample(np.zeros((0, 3)), np.zeros(0), 0.1)
+    # every point lies in its voxel, and the voxel weights are the sums of their points' weights
+    np.testing.assert_array_equal(np.floor(p / 0.25), np.floor(pv[inv] / 0.25))
+    np.testing.assert_allclose(np.bincount(inv, weights=w), wv)
+    same, ws, ident = voxel_downsample(p, w, 0.0)
+    assert same is p and ws is w and np.array_equal(ident, np.arange(500))
+    e, ew, _ = voxel_downsample(np.zeros((0, 3)), np.zeros(0), 0.1)
     assert e.shape == (0, 3) and ew.shape == (0,)
 
 
@@ -182,3 +185,25 @@ def test_cuboid_seen_by_three_cameras_gives_true_box(segmenter, cls, centre, siz
     np.testing.assert_allclose(out.size[0], gt.size[0], atol=0.05)
     assert out.yaw[0] == pytest.approx(yaw)
     assert out.track_id[0] == 3 and out.class_id[0] == cls and out.score[0] == pytest.approx(0.8)
+
+
+@pytest.mark.parametrize("n, edges", [(0, []), (1, []), (4, []), (5, [(0, 1), (3, 4)]), (6, [(5, 0), (4, 5), (1, 2)]),
+                                      (7, [(6, 5), (5, 4), (4, 3), (3, 2), (2, 1), (1, 0)])])
+def test_connected_labels(n, edges):
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    from mtmc3d.lift.boxfit import connected_labels
+
+    e = np.array(edges, dtype=np.intp).reshape(-1, 2)
+    lab = connected_labels(n, e[:, 0], e[:, 1])
+    if n:
+        _, ref = connected_components(coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n)),
+                                      directed=False)
+        for a in range(n):  # same partition, labelled by the lowest member
+            assert lab[a] == np.flatnonzero(ref == ref[a]).min()
+    # a long random chain
+    rng = np.random.default_rng(n)
+    perm = rng.permutation(300)
+    chain = connected_labels(300, perm[:-1], perm[1:])
+    assert np.all(chain == 0)

@@ -137,3 +137,25 @@ def test_erode_union_keeps_shared_borders_and_erodes_outer_edges():
     assert erode_union(empty, 3) is empty
     # the input masks are not modified
     assert a.all() and b.all()
+
+
+@pytest.mark.parametrize("seed, kernel", [(0, 3), (1, 3), (2, 5), (3, 3)])
+def test_erode_union_equals_full_image_erosion(seed, kernel):
+    import cv2
+
+    rng = np.random.default_rng(seed)
+    H, W = 40, 50
+    n = 6
+    x0 = rng.integers(-5, W - 3, n)
+    y0 = rng.integers(-5, H - 3, n)
+    xyxy = np.stack([x0, y0, x0 + rng.integers(3, 20, n), y0 + rng.integers(3, 20, n)], axis=1).astype(float)
+    roi = clip_rois(xyxy, W, H)
+    crops = tuple(rng.random((int(r[3] - r[1]), int(r[2] - r[0]))) < 0.8 for r in roi)
+    ms = MaskSet(roi, crops)
+    union = np.zeros((H, W), np.uint8)
+    for r, m in zip(roi, crops, strict=True):
+        union[r[1]:r[3], r[0]:r[2]] |= m
+    ref = cv2.erode(union, np.ones((kernel, kernel), np.uint8)).astype(bool)  # default border: no erosion
+    out = erode_union(ms, kernel, (H, W))
+    for r, m, o in zip(roi, crops, out.masks, strict=True):
+        np.testing.assert_array_equal(o, m & ref[r[1]:r[3], r[0]:r[2]])

@@ -13,9 +13,9 @@
 Two DBSCAN backends give the same core / noise partition: ``sklearn`` (``sklearn.cluster.DBSCAN`` with
 ``sample_weight``) and ``graph`` (default): the ``eps``-pairs from a k-d tree (``cKDTree.query_pairs``),
 weighted neighbourhood sums with ``np.bincount``, connected components of the core-core graph
-(``scipy.sparse.csgraph``), and each border point joined to the cluster of its lowest-index core
-neighbour. scikit-learn sums neighbourhood weights in a Python loop over points, so ``graph`` is about 10x
-faster for a few hundred points. Cost: O(n log n + pairs).
+(vectorised union-find, :func:`connected_labels`), and each border point joined to the cluster of its
+lowest-index core neighbour. scikit-learn sums neighbourhood weights in a Python loop over points, so
+``graph`` is about 10x faster for a few hundred points. Cost: O(n log n + pairs).
 
 Measured (benchmarks/bench_lift.py, this machine): 300 weighted points: graph ~0.15 ms, sklearn ~1.7 ms.
 """
@@ -26,8 +26,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 FloatArray = npt.NDArray[np.float64]
@@ -58,13 +56,10 @@ def dbscan_labels(points: FloatArray, weights: FloatArray | None, eps: float, mi
     if not np.any(core):
         return labels
     core_idx = np.flatnonzero(core)
-    remap = np.full(n, -1, dtype=np.int64)
-    remap[core_idx] = np.arange(core_idx.shape[0])
     cc = core[i] & core[j]
-    m = core_idx.shape[0]
-    graph = coo_matrix((np.ones(int(cc.sum()), dtype=np.int8), (remap[i[cc]], remap[j[cc]])), shape=(m, m))
-    _, comp = connected_components(graph, directed=False)
-    labels[core_idx] = comp
+    root = connected_labels(n, i[cc], j[cc])[core_idx]
+    _, comp = np.unique(root, return_inverse=True)  # clusters numbered by their lowest core point
+    labels[core_idx] = comp.reshape(-1)
     # border points: non-core with a core neighbour -> cluster of the lowest-index core neighbour
     cand_p = np.concatenate([i[core[j] & ~core[i]], j[core[i] & ~core[j]]])
     cand_c = np.concatenate([j[core[j] & ~core[i]], i[core[i] & ~core[j]]])
@@ -74,6 +69,26 @@ def dbscan_labels(points: FloatArray, weights: FloatArray | None, eps: float, mi
         first = np.r_[True, cand_p[1:] != cand_p[:-1]]
         labels[cand_p[first]] = labels[cand_c[first]]
     return labels
+
+
+def connected_labels(n: int, i: npt.NDArray[np.intp], j: npt.NDArray[np.intp]) -> npt.NDArray[np.int64]:
+    """Connected components of an undirected graph on ``n`` nodes with edges ``(i[k], j[k])``: (n,) labels,
+    each the lowest node index of its component. Vectorised hook-and-compress (union-find): hook every
+    edge's larger root onto the smaller, then pointer-jump until every node points at its root; repeat
+    until no edge joins two roots. A few iterations for DBSCAN graphs; ~4x faster than building a
+    ``scipy.sparse`` matrix for ``csgraph.connected_components`` at a few thousand edges."""
+    lab = np.arange(n, dtype=np.int64)
+    while True:
+        li, lj = lab[i], lab[j]
+        diff = li != lj
+        if not np.any(diff):
+            return lab
+        np.minimum.at(lab, np.maximum(li[diff], lj[diff]), np.minimum(li[diff], lj[diff]))
+        while True:
+            nxt = lab[lab]
+            if np.array_equal(nxt, lab):
+                break
+            lab = nxt
 
 
 def largest_cluster(labels: IntArray, weights: FloatArray | None) -> npt.NDArray[np.bool_]:
@@ -118,13 +133,24 @@ class ClusterStats:
 
 
 def select_cluster(points: FloatArray, weights: FloatArray, *, eps: float, min_samples: float,
-                   height_percentile: float = 100.0, backend: str = "graph") -> ClusterStats | None:
-    """DBSCAN + largest cluster + centre and height; ``None`` when there is no cluster."""
+                   height_percentile: float = 100.0, backend: str = "graph",
+                   fine: tuple[FloatArray, FloatArray, npt.NDArray[np.intp]] | None = None) -> ClusterStats | None:
+    """DBSCAN + largest cluster + centre and height; ``None`` when there is no cluster.
+
+    ``fine = (fine_points (n, 3), fine_weights (n,), inverse (n,))``: when ``points`` are voxels of a finer
+    cloud (``inverse[i]`` = voxel of fine point ``i``), the statistics are taken over the fine points of the
+    selected voxels, so voxels speed up DBSCAN without coarsening the box.
+    """
     labels = dbscan_labels(points, weights, eps, min_samples, backend)
     sel = largest_cluster(labels, weights)
     if not np.any(sel):
         return None
-    p, w = points[sel], weights[sel]
+    if fine is not None:
+        fp, fw, inv = fine
+        keep = sel[inv]
+        p, w = fp[keep], fw[keep]
+    else:
+        p, w = points[sel], weights[sel]
     centre = (w @ p[:, :2]) / w.sum()
     z = p[:, 2]
     h = float(z.max()) if height_percentile >= 100.0 else float(weighted_quantile(z, w, height_percentile / 100))

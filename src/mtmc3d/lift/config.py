@@ -42,6 +42,8 @@ class LiftConfig:
     mode_fraction: float = param(0.3, "depth segmenter: the foreground mode is the nearest histogram peak "
                                  "holding at least this fraction of the largest bin; lower prefers nearer "
                                  "(possibly small occluding) surfaces", lo=0.0, hi=1.0, lo_open=True)
+    mode_samples: int = param(2000, "depth segmenter: the depth histogram of a larger crop is taken on a pixel "
+                              "grid of about this many samples; more is slower, fewer is noisier", lo=50)
     depth_window_factor: float = param(1.0, "depth segmenter: keep depths within mode +- (factor x class "
                                        "horizontal diagonal + depth_bin); larger keeps more of deep objects "
                                        "and more background", lo=0.05, hi=5.0)
@@ -53,11 +55,12 @@ class LiftConfig:
                                 "spans [0, W] x [0, H] as in Camera.project)", lo=0.0, hi=1.0)
     pixel_stride: int = param(1, "take every n-th masked pixel row and column (weights n^2 keep DBSCAN "
                               "densities); larger is faster and coarser", lo=1, hi=32)
-    max_pixels_per_view: int = param(1500, "per object and camera, the stride is raised until at most this many "
+    max_pixels_per_view: int = param(800, "per object and camera, the stride is raised until at most this many "
                                      "masked pixels remain (bounds cost for near, large objects); 0 = no cap",
                                      lo=0)
-    voxel_size: float = param(0.05, "merge the world points of an object into voxels of this side (m), one "
-                              "weighted point per voxel (weight = pixel count); 0 = off. Keep well below eps",
+    voxel_size: float = param(0.1, "DBSCAN runs on voxels of this side (m), one point per voxel weighted by "
+                              "its pixel count; the box is then measured on the pixels' points of the chosen "
+                              "voxels. Larger is faster and blurs the cluster boundary; keep below eps; 0 = off",
                               lo=0.0, hi=1.0)
 
     # ------------------------------------------------------------------------------------------- DBSCAN + fit

@@ -99,7 +99,8 @@ def make_segmenter(config: LiftConfig, priors: ClassPriors, *, mask_paths: Mappi
         diag = np.hypot(priors.size[:, 0], priors.size[:, 1])
         return DepthSegmenter(diag, floor_height=config.floor_height, depth_bin=config.depth_bin,
                               mode_fraction=config.mode_fraction, window_factor=config.depth_window_factor,
-                              depth_min=config.depth_min, depth_max=config.depth_max)
+                              depth_min=config.depth_min, depth_max=config.depth_max,
+                              mode_samples=config.mode_samples)
     if name == "oracle":
         return OracleSegmenter(mask_paths)
     if name == "box":
@@ -119,11 +120,14 @@ class Lifter:
         priors: class priors (default: ``config.priors_path`` or the built-in ones).
         segmenter: overrides the segmenter built from ``config.segmenter``.
         mask_paths: camera id -> ``masks/<cam>.h5`` for the oracle segmenter.
+        clock: the clock of :attr:`timings` (wall time by default; benchmarks pass ``time.process_time``).
     """
 
     def __init__(self, config: LiftConfig, cameras: Mapping[str, Camera], priors: ClassPriors | None = None, *,
-                 segmenter: Segmenter | None = None, mask_paths: Mapping[str, str | Path] | None = None):
+                 segmenter: Segmenter | None = None, mask_paths: Mapping[str, str | Path] | None = None,
+                 clock: Callable[[], float] = time.perf_counter):
         self.config = config
+        self.clock = clock
         self.cameras = dict(cameras)
         if priors is None:
             priors = ClassPriors.load(config.priors_path) if config.priors_path else ClassPriors.default()
@@ -175,11 +179,11 @@ class Lifter:
         clouds = self._collect_points(frame, members, tracked, depth_source, mask_source)
         boxes = self._fit(frame, ids, cls, gxy, score, clouds)
         if self.config.fusion and len(boxes) > 1:
-            t0 = time.perf_counter()
+            t0 = self.clock()
             n0 = len(boxes)
             boxes = fuse_boxes(boxes, self.config.fusion_ioa)
             self.stats["fused"] += n0 - len(boxes)
-            self.timings["fusion"] += time.perf_counter() - t0
+            self.timings["fusion"] += self.clock() - t0
         return boxes
 
     # ------------------------------------------------------------------------------------------- steps
@@ -236,11 +240,12 @@ class Lifter:
             depth = self._camera_depth(frame, cam, depth_source)
             if depth is None:
                 continue
-            t0 = time.perf_counter()
+            t0 = self.clock()
             aux = mask_source(cam) if mask_source is not None else None
             view = CameraView(self.geometry[cam], frame, depth, aux)
-            masks = erode_union(self.segmenter.segment(view, dets.xyxy, dets.class_id), cfg.erosion_kernel)
-            t1 = time.perf_counter()
+            masks = erode_union(self.segmenter.segment(view, dets.xyxy, dets.class_id), cfg.erosion_kernel,
+                                self.geometry[cam].shape)
+            t1 = self.clock()
             outside = masks.outside
             for t, r in pairs_ok:
                 if outside[r]:
@@ -254,7 +259,7 @@ class Lifter:
                     continue
                 parts[t].append((pts, w))
             self.timings["mask"] += t1 - t0
-            self.timings["backproject"] += time.perf_counter() - t1
+            self.timings["backproject"] += self.clock() - t1
         out = []
         for p in parts:
             if not p:
@@ -268,16 +273,17 @@ class Lifter:
         cfg = self.config
         n = ids.shape[0]
         stats: list[ClusterStats | None] = [None] * n
-        t0 = time.perf_counter()
+        t0 = self.clock()
         for k, (pts, w) in enumerate(clouds):
             if pts.shape[0] < cfg.min_points:
                 continue
-            pv, wv = voxel_downsample(pts, w, cfg.voxel_size)
+            pv, wv, inv = voxel_downsample(pts, w, cfg.voxel_size)
             stats[k] = select_cluster(pv, wv, eps=cfg.eps[int(cls[k])], min_samples=cfg.min_samples,
-                                      height_percentile=cfg.height_percentile, backend=cfg.dbscan_backend)
+                                      height_percentile=cfg.height_percentile, backend=cfg.dbscan_backend,
+                                      fine=(pts, w, inv) if cfg.voxel_size > 0 else None)
             if stats[k] is None:
                 self._warn("no_cluster", 1, frame)
-        t1 = time.perf_counter()
+        t1 = self.clock()
         fitted = np.array([s is not None for s in stats], dtype=bool)
         self._warn("no_points", int(sum(1 for k in range(n) if stats[k] is None
                                         and clouds[k][0].shape[0] < cfg.min_points)), frame)
@@ -304,5 +310,5 @@ class Lifter:
                 self._warn("non_finite_fit", 1, frame)
         self.stats["baseline"] += n - int(fitted.sum())
         self.timings["dbscan"] += t1 - t0
-        self.timings["fit"] += time.perf_counter() - t1
+        self.timings["fit"] += self.clock() - t1
         return boxes.with_(centre=centre, size=size)

@@ -10,7 +10,8 @@ camera instead of a ``(H, W, 3)`` ray image.
 Pixel budget: a mask is subsampled with a stride ``s`` (every ``s``-th row and column, weight ``s^2`` per
 kept pixel so that DBSCAN densities match the full cloud); the stride is raised per object and camera until
 at most ``max_pixels_per_view`` pixels remain. :func:`voxel_downsample` then merges points per voxel into
-their weighted mean with the summed weight.
+their weighted mean with the summed weight; DBSCAN runs on the voxels and the box is measured on the
+(stride-subsampled) points of the selected voxels.
 
 Measured (benchmarks/bench_lift.py, 1920x1080, this machine): back-projection ~0.03 ms per 1000 pixels;
 voxel downsampling ~0.1 ms per 1000 points.
@@ -117,14 +118,17 @@ def masked_points(geom: PixelGeometry, depth: npt.NDArray[np.floating], roi: npt
     return geom.backproject(r, c, z), np.full(z.shape[0], float(s * s))
 
 
-def voxel_downsample(points: FloatArray, weights: FloatArray, voxel: float) -> tuple[FloatArray, FloatArray]:
+def voxel_downsample(points: FloatArray, weights: FloatArray, voxel: float
+                     ) -> tuple[FloatArray, FloatArray, npt.NDArray[np.intp]]:
     """Merge points per cubic voxel of side ``voxel`` (m): weighted mean position, summed weight.
 
-    Deterministic (voxels in lexicographic order of their integer keys). ``voxel <= 0`` returns the input.
-    Cost O(n log n) (one sort).
+    Returns ``(voxel points (m, 3), voxel weights (m,), inverse (n,))`` with ``inverse[i]`` the voxel of
+    input point ``i``. Deterministic (voxels in lexicographic order of their integer keys). ``voxel <= 0``
+    returns the input with the identity inverse. Cost O(n log n) (one sort).
     """
-    if voxel <= 0 or points.shape[0] == 0:
-        return points, weights
+    n = points.shape[0]
+    if voxel <= 0 or n == 0:
+        return points, weights, np.arange(n)
     keys = np.floor(points / voxel).astype(np.int64)
     keys -= keys.min(axis=0)
     span = keys.max(axis=0) + 1
@@ -135,4 +139,4 @@ def voxel_downsample(points: FloatArray, weights: FloatArray, voxel: float) -> t
     out = np.empty((uniq.shape[0], 3))
     for k in range(3):
         out[:, k] = np.bincount(inv, weights=weights * points[:, k], minlength=uniq.shape[0]) / w
-    return out, w
+    return out, w, inv

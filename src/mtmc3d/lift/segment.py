@@ -127,13 +127,13 @@ class DepthSegmenter:
 
     Args:
         class_diag: (C,) horizontal diagonal ``hypot(w, l)`` of each class in metres (from the priors).
-        floor_height, depth_bin, mode_fraction, window_factor, depth_min, depth_max: see
-            :class:`mtmc3d.lift.config.LiftConfig` (same names).
+        floor_height, depth_bin, mode_fraction, window_factor, depth_min, depth_max, mode_samples: see
+            :class:`mtmc3d.lift.config.LiftConfig` (same names; ``depth_window_factor`` is ``window_factor``).
     """
 
     def __init__(self, class_diag: npt.ArrayLike, *, floor_height: float = 0.04, depth_bin: float = 0.2,
                  mode_fraction: float = 0.3, window_factor: float = 1.0, depth_min: float = 0.1,
-                 depth_max: float = 80.0):
+                 depth_max: float = 80.0, mode_samples: int = 2000):
         self.class_diag = np.asarray(class_diag, dtype=np.float64)
         self.floor_height = floor_height
         self.depth_bin = depth_bin
@@ -141,22 +141,23 @@ class DepthSegmenter:
         self.window_factor = window_factor
         self.depth_min = depth_min
         self.depth_max = depth_max
+        self.mode_samples = max(int(mode_samples), 1)
 
-    def _valid(self, geom: PixelGeometry, depth: npt.NDArray[np.floating], roi: npt.NDArray[np.int64]
-               ) -> tuple[npt.NDArray[np.floating], BoolArray]:
-        """Depth crop and its valid, above-floor pixels."""
-        x0, y0, x1, y1 = (int(v) for v in roi)
-        d = depth[y0:y1, x0:x1]
+    def _floor_free(self, geom: PixelGeometry, d: npt.NDArray[np.floating], x0: int, y0: int, s: int
+                    ) -> BoolArray:
+        """Pixels of the depth crop ``d`` (top-left pixel ``(x0, y0)``, sampled every ``s`` pixels) whose world
+        height is above ``floor_height``: ``d * (zu[col] + zv[row]) + camera z > floor_height``."""
+        h, w = d.shape
+        zu = geom.zu[x0:x0 + s * w:s].astype(d.dtype)
+        zv = geom.zv[y0:y0 + s * h:s].astype(d.dtype)
         with np.errstate(invalid="ignore"):
-            valid = np.isfinite(d) & (d > self.depth_min) & (d < self.depth_max)
-            valid &= geom.world_height(d, roi) > self.floor_height
-        return d, valid
+            return d * (zu[None, :] + zv[:, None]) > self.floor_height - geom.camera.centre[2]
 
-    def _mode(self, d: npt.NDArray[np.floating], valid: BoolArray) -> float:
-        """Foreground depth mode (m): the nearest histogram peak with >= mode_fraction of the largest bin."""
-        if not np.any(valid):
+    def _mode(self, dv: npt.NDArray[np.floating]) -> float:
+        """Foreground depth mode (m) of sampled valid depths: the nearest histogram peak holding at least
+        ``mode_fraction`` of the largest bin (inf when there is none)."""
+        if dv.size == 0:
             return np.inf
-        dv = d[valid].astype(np.float64)
         dmin = float(dv.min())
         hist = np.bincount(((dv - dmin) / self.depth_bin).astype(np.int64))
         k = int(np.flatnonzero(hist >= self.mode_fraction * hist.max())[0])
@@ -165,19 +166,30 @@ class DepthSegmenter:
         return dmin + (k + 0.5) * self.depth_bin
 
     def segment(self, view: CameraView, xyxy: FloatArray, class_id: npt.NDArray[np.int64]) -> MaskSet:
-        """Two passes: a first foreground mode per box orders the boxes near to far (ties within a depth bin:
-        the box whose bottom edge is lower in the image is nearer); then, near to far, each box drops the
-        pixels already claimed by nearer overlapping boxes, recomputes its mode and keeps the pixels in its
-        class-sized depth window."""
+        """Two passes. First, a foreground mode per box from a grid of about ``mode_samples`` pixels orders the
+        boxes near to far (ties within a depth bin: the box whose bottom edge is lower in the image is
+        nearer). Then, near to far, each box drops the pixels already claimed by nearer overlapping boxes
+        (re-estimating its mode if it had any) and keeps, at full resolution, the valid above-floor pixels
+        within its class-sized depth window. Cost ~7 vectorised passes over each box's pixels."""
         geom = view.geometry
         cam = geom.camera
         roi = clip_rois(xyxy, cam.width, cam.height)
         if view.depth is None:
             return MaskSet(roi, _empty_like(roi))
+        depth = view.depth
         n = len(roi)
         cls = np.clip(np.asarray(class_id, dtype=np.int64), 0, self.class_diag.shape[0] - 1)
-        crops = [self._valid(geom, view.depth, r) for r in roi]
-        mode0 = np.array([self._mode(d, v) for d, v in crops])
+        area = (roi[:, 2] - roi[:, 0]) * (roi[:, 3] - roi[:, 1])
+        step = np.maximum(1, np.sqrt(area / self.mode_samples).astype(np.int64))
+        samples: list[tuple[npt.NDArray[np.floating], BoolArray]] = []
+        mode0 = np.full(n, np.inf)
+        for k, r in enumerate(roi.tolist()):
+            s = int(step[k])
+            ds = depth[r[1]:r[3]:s, r[0]:r[2]:s]
+            with np.errstate(invalid="ignore"):  # NaN compares False: invalid
+                ok = (ds > self.depth_min) & (ds < self.depth_max) & self._floor_free(geom, ds, r[0], r[1], s)
+            samples.append((ds, ok))
+            mode0[k] = self._mode(ds[ok])
         bin0 = np.where(np.isfinite(mode0), np.floor(mode0 / self.depth_bin), np.inf)
         order = np.lexsort((np.arange(n), -roi[:, 3], bin0))
         ix0 = np.maximum(roi[:, None, 0], roi[None, :, 0])
@@ -187,20 +199,31 @@ class DepthSegmenter:
         touch = (ix1 > ix0) & (iy1 > iy0)
         masks: list[BoolArray] = [np.zeros(0, bool)] * n
         for pos, k in enumerate(order.tolist()):
-            d, valid = crops[k]
-            valid = valid.copy()
-            for j in order[:pos].tolist():  # nearer boxes overlapping this one
-                if not touch[j, k]:
-                    continue
-                x0, y0, x1, y1 = int(ix0[j, k]), int(iy0[j, k]), int(ix1[j, k]), int(iy1[j, k])
-                mj = masks[j][y0 - roi[j, 1]:y1 - roi[j, 1], x0 - roi[j, 0]:x1 - roi[j, 0]]
-                valid[y0 - roi[k, 1]:y1 - roi[k, 1], x0 - roi[k, 0]:x1 - roi[k, 0]] &= ~mj
-            mode = self._mode(d, valid)
-            if np.isfinite(mode):
-                half = self.window_factor * float(self.class_diag[cls[k]]) + self.depth_bin
-                with np.errstate(invalid="ignore"):
-                    valid &= np.abs(d - mode) <= half
-            masks[k] = valid
+            x0, y0, x1, y1 = (int(v) for v in roi[k])
+            mode = mode0[k]
+            claimed = None
+            nearer = [j for j in order[:pos].tolist() if touch[j, k]]
+            if nearer:
+                claimed = np.zeros((y1 - y0, x1 - x0), dtype=bool)
+                for j in nearer:
+                    a0, b0, a1, b1 = int(ix0[j, k]), int(iy0[j, k]), int(ix1[j, k]), int(iy1[j, k])
+                    claimed[b0 - y0:b1 - y0, a0 - x0:a1 - x0] |= masks[j][b0 - roi[j, 1]:b1 - roi[j, 1],
+                                                                          a0 - roi[j, 0]:a1 - roi[j, 0]]
+                s = int(step[k])
+                ds, ok = samples[k]
+                mode = self._mode(ds[ok & ~claimed[::s, ::s]])
+            if not np.isfinite(mode):
+                masks[k] = np.zeros((y1 - y0, x1 - x0), dtype=bool)
+                continue
+            half = self.window_factor * float(self.class_diag[cls[k]]) + self.depth_bin
+            d = depth[y0:y1, x0:x1]
+            lo, hi = max(mode - half, self.depth_min), min(mode + half, self.depth_max)
+            with np.errstate(invalid="ignore"):
+                m = (d >= lo) & (d <= hi)
+            m &= self._floor_free(geom, d, x0, y0, 1)
+            if claimed is not None:
+                m &= ~claimed
+            masks[k] = m
         return MaskSet(roi, tuple(masks))
 
 
@@ -279,27 +302,42 @@ class PerceptionSegmenter:
         return MaskSet(roi, tuple(full[k, r[1]:r[3], r[0]:r[2]].astype(bool) for k, r in enumerate(roi)))
 
 
-def erode_union(masks: MaskSet, kernel: int = 3) -> MaskSet:
+def erode_union(masks: MaskSet, kernel: int = 3, image_shape: tuple[int, int] | None = None) -> MaskSet:
     """The paper's post-processing: union of all masks of the camera frame, eroded with a ``kernel x
-    kernel`` square, intersected with each mask. Works on the bounding rectangle of the crops only.
-    ``kernel <= 1`` returns the masks unchanged."""
+    kernel`` square, intersected with each mask. ``kernel <= 1`` returns the masks unchanged.
+
+    The union is built per box on its crop grown by ``kernel // 2`` pixels (all masks overlapping it pasted
+    in), which equals eroding the full-image union but costs O(sum of crop areas), not O(H W). With
+    ``image_shape = (H, W)`` pixels outside the image count as foreground (OpenCV's default border), so masks
+    are not eroded at the image border; without it they count as background.
+    """
     if kernel <= 1 or len(masks) == 0:
         return masks
-    live = ~masks.outside
-    if not np.any(live):
+    live = np.flatnonzero(~masks.outside)
+    if live.size == 0:
         return masks
-    r = masks.roi[live]
-    x0, y0 = int(r[:, 0].min()), int(r[:, 1].min())
-    x1, y1 = int(r[:, 2].max()), int(r[:, 3].max())
-    union = np.zeros((y1 - y0, x1 - x0), dtype=np.uint8)
-    for k in np.flatnonzero(live):
-        a = masks.roi[k]
-        union[a[1] - y0:a[3] - y0, a[0] - x0:a[2] - x0] |= masks.masks[k].astype(np.uint8)
-    # pixels outside the bounding rectangle are background; BORDER_CONSTANT 0 erodes at its edges too
-    eroded = cv2.erode(union, np.ones((kernel, kernel), np.uint8), borderType=cv2.BORDER_CONSTANT,
-                       borderValue=0).astype(bool)
+    r = kernel // 2
+    roi = masks.roi
+    g = roi[live] + np.array([-r, -r, r, r])  # grown crops, may extend outside the image
+    ix0 = np.maximum(g[:, None, 0], roi[None, live, 0])
+    iy0 = np.maximum(g[:, None, 1], roi[None, live, 1])
+    ix1 = np.minimum(g[:, None, 2], roi[None, live, 2])
+    iy1 = np.minimum(g[:, None, 3], roi[None, live, 3])
+    touch = (ix1 > ix0) & (iy1 > iy0)
+    kern = np.ones((kernel, kernel), np.uint8)
     out = list(masks.masks)
-    for k in np.flatnonzero(live):
-        a = masks.roi[k]
-        out[k] = out[k] & eroded[a[1] - y0:a[3] - y0, a[0] - x0:a[2] - x0]
+    for a, k in enumerate(live.tolist()):
+        gx0, gy0, gx1, gy1 = (int(v) for v in g[a])
+        if image_shape is None:
+            union = np.zeros((gy1 - gy0, gx1 - gx0), dtype=np.uint8)
+        else:  # foreground outside the image, background inside until the masks are pasted
+            union = np.ones((gy1 - gy0, gx1 - gx0), dtype=np.uint8)
+            union[max(0, -gy0):image_shape[0] - gy0, max(0, -gx0):image_shape[1] - gx0] = 0
+        for b in np.flatnonzero(touch[a]).tolist():
+            j = int(live[b])
+            x0, y0, x1, y1 = int(ix0[a, b]), int(iy0[a, b]), int(ix1[a, b]), int(iy1[a, b])
+            union[y0 - gy0:y1 - gy0, x0 - gx0:x1 - gx0] |= masks.masks[j][y0 - roi[j, 1]:y1 - roi[j, 1],
+                                                                         x0 - roi[j, 0]:x1 - roi[j, 0]]
+        eroded = cv2.erode(union, kern, borderType=cv2.BORDER_REPLICATE)
+        out[k] = out[k] & eroded[r:r + roi[k, 3] - roi[k, 1], r:r + roi[k, 2] - roi[k, 0]].astype(bool)
     return MaskSet(masks.roi, tuple(out))

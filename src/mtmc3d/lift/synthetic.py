@@ -2,8 +2,8 @@
 
 Every pixel's ray ``C + s R^T (rx, ry, 1)`` has camera z-depth ``s`` (the ray's camera z component is 1),
 so the z-depth of the first hit is the ray parameter of a slab intersection with each box (in the box's
-local frame) or of the floor plane ``z = 0``. Vectorised over pixels, a loop over the (few) boxes.
-Cost: O(H W B) numpy work; a 640x360 frame with 5 boxes takes a few milliseconds.
+local frame) or of the floor plane ``z = 0``. Vectorised over pixels, a loop over the (few) boxes, each
+intersected only with the rays inside its projected corners. Cost: O(H W + sum of box areas) numpy work.
 """
 
 from __future__ import annotations
@@ -39,11 +39,21 @@ def render(camera: Camera, boxes: Boxes3D, *, floor: bool = True, max_depth: flo
             s = -c[2] / d[:, 2]
         s = np.where((d[:, 2] < 0) & (s > 0), s, np.inf)
         best = np.minimum(best, s)
+    corners = project_boxes(camera, boxes)  # rays are intersected only inside each box's projection
     for k in range(len(boxes)):
+        if not np.all(np.isfinite(corners[k])):
+            continue
+        x0, y0 = (int(np.floor(v)) for v in corners[k, :2])
+        x1, y1 = (int(np.ceil(v)) for v in corners[k, 2:])
+        cols = np.arange(max(x0, 0), min(x1 + 1, W))
+        rows = np.arange(max(y0, 0), min(y1 + 1, H))
+        if cols.size == 0 or rows.size == 0:
+            continue
+        pix = (rows[:, None] * W + cols[None, :]).reshape(-1)
         cy, sy = np.cos(boxes.yaw[k]), np.sin(boxes.yaw[k])
         rot = np.array([[cy, sy, 0.0], [-sy, cy, 0.0], [0.0, 0.0, 1.0]])  # world -> box local
         o = rot @ (c - boxes.centre[k])
-        dl = d @ rot.T
+        dl = d[pix] @ rot.T
         half = boxes.size[k] / 2
         with np.errstate(divide="ignore", invalid="ignore"):
             t1 = (-half - o) / dl
@@ -52,9 +62,9 @@ def render(camera: Camera, boxes: Boxes3D, *, floor: bool = True, max_depth: flo
         tmax = np.nanmin(np.maximum(t1, t2), axis=1)
         hit = (tmax >= tmin) & (tmax > 0)
         s = np.where(hit, np.maximum(tmin, 0.0), np.inf)
-        closer = s < best
-        best = np.where(closer, s, best)
-        inst[closer] = k + 1
+        closer = s < best[pix]
+        best[pix[closer]] = s[closer]
+        inst[pix[closer]] = k + 1
     depth = np.where(best <= max_depth, best, np.nan).astype(np.float32).reshape(H, W)
     return depth, inst.reshape(H, W)
 
