@@ -1,7 +1,8 @@
 """Multi-camera association: cost per frame by size, and Table-1-style quality on simulated scenes.
 
     .venv/bin/python benchmarks/bench_mtmc.py cost [--frames 60] [--repeats 3]
-    .venv/bin/python benchmarks/bench_mtmc.py quality [--seeds 3 4 5] [--workdir /tmp/mtmc_sim] [--set k=v ...]
+    .venv/bin/python benchmarks/bench_mtmc.py quality [--seeds 3 4 5] [--agents 12] [--sim-frames 900]
+                                                      [--workdir /tmp/mtmc_sim] [--set k=v ...]
 
 quality: generates (once, cached in --workdir) simulated scenes of the ``small`` preset at medium detector
 noise with embeddings and keypoints (no video / masks), runs Deep OC-SORT per camera once, then each
@@ -82,14 +83,15 @@ def measure(n_cam: int, n_obj: int, temporal: str, n_frames: int, repeats: int, 
     return np.median(np.array(res), axis=0)
 
 
-def scene_dir(workdir: str, seed: int, frames: int) -> str:
+def scene_dir(workdir: str, seed: int, frames: int, agents: int = 12) -> str:
     from pathlib import Path
 
     from mtmc3d.sim.generate import generate_scene, preset_config
 
-    out = Path(workdir) / f"small_s{seed}_f{frames}"
+    out = Path(workdir) / (f"small_s{seed}_f{frames}" + ("" if agents == 12 else f"_a{agents}"))
     if not (out / "ground_truth.json").is_file():
-        cfg = preset_config("small", seed=seed, num_frames=frames, video=False, masks=False, det_noise="medium")
+        cfg = preset_config("small", seed=seed, num_frames=frames, num_agents=agents, video=False, masks=False,
+                            det_noise="medium")
         generate_scene(out, cfg)
     return str(out)
 
@@ -128,7 +130,7 @@ def quality(args: argparse.Namespace) -> None:
             else tuple(float(x) for x in v.split(","))
     scenes = []
     for i, seed in enumerate(args.seeds):
-        root = scene_dir(args.workdir, seed, args.sim_frames)
+        root = scene_dir(args.workdir, seed, args.sim_frames, args.agents)
         t0 = time.perf_counter()
         cams, frames = single_camera_tracks(root)
         print(f"scene seed {seed}: {len(cams)} cameras, {len(frames)} frames, SCT {time.perf_counter() - t0:.1f} s",
@@ -189,7 +191,8 @@ def main() -> None:
     c.add_argument("--repeats", type=int, default=3)
     q = sub.add_parser("quality")
     q.add_argument("--seeds", type=int, nargs="+", default=[3, 4, 5])
-    q.add_argument("--sim-frames", type=int, default=300)
+    q.add_argument("--sim-frames", type=int, default=900)
+    q.add_argument("--agents", type=int, default=12, help="identities per scene (the small preset has 12)")
     q.add_argument("--workdir", default="/tmp/mtmc_sim")
     q.add_argument("--set", action="append", default=[], help="MTMCConfig field=value (tuples: a,b,c)")
     args = ap.parse_args()

@@ -190,3 +190,56 @@ def test_baseline_boxes_use_given_priors():
     assert b.track_id.tolist() == outs[-1].track_id.tolist()
     with pytest.raises(ValueError, match="priors"):
         baseline_boxes(outs[-1], np.ones((2, 3)))
+
+
+def crossing(n_frames: int = 60, seed: int = 0):
+    """Two people of similar look (cosine distance 0.1) crossing at the origin at frame 30, three cameras."""
+    rng = np.random.default_rng(seed)
+    cams = cameras(3)
+    a = rng.normal(size=DIM)
+    a /= np.linalg.norm(a)
+    o = rng.normal(size=DIM)
+    o -= (o @ a) * a
+    o /= np.linalg.norm(o)
+    app = np.stack([a, 0.9 * a + np.sqrt(1 - 0.9**2) * o])
+    frames = []
+    for f in range(n_frames):
+        s = (f - 30) * 0.05
+        pos = np.array([[s, 0.0], [0.0, s]])
+        tracked, gt = {}, {}
+        for ci, cam in enumerate(cams):
+            uv = cam.project_ground(pos + rng.normal(scale=0.15, size=pos.shape))
+            e = app + 0.03 * rng.normal(size=app.shape)
+            e /= np.linalg.norm(e, axis=1, keepdims=True)
+            xyxy = np.column_stack([uv[:, 0] - 15, uv[:, 1] - 90, uv[:, 0] + 15, uv[:, 1]])
+            tracked[cam.id] = Detections(xyxy=xyxy, score=np.full(2, 0.8), class_id=np.zeros(2, int), embedding=e,
+                                         track_id=np.array([10, 20]) + ci)
+            gt[cam.id] = np.array([0, 1])
+        frames.append((tracked, gt))
+    return cams, frames
+
+
+def impure_rows(outs, frames) -> int:
+    """Rows whose global id belongs (by majority) to the other object."""
+    owner: dict[int, list[int]] = {}
+    for out, (_, gt) in zip(outs, frames, strict=True):
+        for cam, g in out.global_ids.items():
+            for gid, obj in zip(g[g >= 0].tolist(), gt[cam][g >= 0].tolist(), strict=True):
+                owner.setdefault(gid, []).append(obj)
+    return sum(len(v) - max(v.count(0), v.count(1)) for v in owner.values())
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_local_ids_keep_look_alikes_apart_through_a_crossing(seed):
+    """With consistent local ids, MOT ID consistency never mixes the two; the baseline (location + appearance
+    only) is no better (on these seeds it gives some rows the other person's id)."""
+    cams, frames = crossing(seed=seed)
+    res = {t: run(MTMCConfig(temporal=t, confirm_hits=3), cams, frames)
+           for t in ("hungarian", "consistency", "consistency+split")}
+    for outs in res.values():
+        check_identities(outs, frames)
+    for t in ("consistency", "consistency+split"):
+        assert impure_rows(res[t], frames) == 0
+        for cam in (c.id for c in cams):  # one global id each, from confirmation to the end
+            assert res[t][-1].global_ids[cam].tolist() == res[t][5].global_ids[cam].tolist()
+    assert impure_rows(res["hungarian"], frames) >= impure_rows(res["consistency"], frames)

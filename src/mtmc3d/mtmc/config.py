@@ -87,9 +87,10 @@ class MTMCConfig:
     lost_max_appearance_distance: float = param(0.3, "stage 2: highest cosine distance (cluster to the track's "
                                                 "gallery) at which a lost track can be re-matched",
                                                 lo=0.0, hi=2.0, lo_open=True)
-    lost_cascade: bool = param(True, "stage 2: match the tracks seen one step ago (just lost, or collecting "
-                               "re-activation evidence) before the longer-lost ones (our addition, DeepSORT-style "
-                               "cascade); off = one Hungarian over all lost tracks as in the paper's text")
+    lost_cascade_seconds: tuple = param((0.0, 1.0, 10.0), "stage 2 matching cascade (our addition, as in "
+                                        "DeepSORT): lost tracks are matched in levels of time since their last "
+                                        "match split at these seconds (0 = seen in the previous frame), most "
+                                        "recent first; () = one Hungarian over all lost tracks")
     lost_radius_base: float = param(1.0, "stage 2: admissible radius (m) around a lost track's last position "
                                     "right after it was lost", lo=0.0, lo_open=True)
     lost_radius_growth: float = param(1.0, "stage 2: growth of that radius in m per second lost (about a "
@@ -98,7 +99,8 @@ class MTMCConfig:
     reactivate_hits_base: int = param(1, "consecutive stage-2 matches a lost track needs to be re-activated "
                                       "right after it was lost", lo=1)
     reactivate_hits_growth: float = param(1.0, "extra consecutive matches needed per second lost (rounded "
-                                          "down); higher demands more evidence for long-lost tracks", lo=0.0)
+                                          "down); higher demands more evidence for long-lost tracks but delays "
+                                          "every re-activation after a single-camera track break", lo=0.0)
     reactivate_hits_max: int = param(10, "the required consecutive matches never exceed this", lo=1)
 
     # ------------------------------------------------------------------------------------------ hungarian baseline

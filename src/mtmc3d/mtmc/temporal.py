@@ -205,21 +205,27 @@ def match_lost(book: TrackBook, tracks: list[Track], obs: Observations, groups: 
                config: MTMCConfig) -> tuple[list[tuple[Track, IntArray]], list[IntArray]]:
     """Stage 2: Hungarian of lost tracks to clusters on appearance within the growing radius.
 
-    With ``lost_cascade`` the tracks matched in the previous step (just lost, or collecting re-activation
-    evidence) are matched first and the longer-lost ones get the remaining clusters (a matching cascade as in
-    DeepSORT), so that an old fragment of the same object cannot take over from the track that was following
-    it a frame ago when their appearance is equally close.
+    Matching cascade (our addition, as DeepSORT's): the lost tracks are matched level by level, most recently
+    seen first -- level boundaries ``lost_cascade_seconds`` on the time since the last match -- so that an old
+    fragment of an object cannot take over from the track that followed it moments ago when their
+    appearance is equally close. An empty ``lost_cascade_seconds`` gives one Hungarian over all lost tracks.
 
     Returns ``(matches, leftover groups)``.
     """
-    if config.lost_cascade:
-        recent = [t for t in tracks if t.last_step == book.step - 1]
-        older = [t for t in tracks if t.last_step != book.step - 1]
-        if recent and older:
-            m1, left = _match_lost(book, recent, obs, groups, frame, config)
-            m2, left = _match_lost(book, older, obs, left, frame, config)
-            return m1 + m2, left
-    return _match_lost(book, tracks, obs, groups, frame, config)
+    bounds = np.asarray(config.lost_cascade_seconds, dtype=np.float64)
+    if bounds.size == 0 or len(tracks) < 2:
+        return _match_lost(book, tracks, obs, groups, frame, config)
+    gap = np.array([(frame - t.last_frame - 1) / book.fps for t in tracks])
+    level = np.searchsorted(bounds, gap, side="left")
+    matches: list[tuple[Track, IntArray]] = []
+    left = list(groups)
+    for lv in np.unique(level):
+        if not left:
+            break
+        m, left = _match_lost(book, [t for t, v in zip(tracks, level, strict=True) if v == lv], obs, left, frame,
+                              config)
+        matches += m
+    return matches, left
 
 
 def _match_lost(book: TrackBook, tracks: list[Track], obs: Observations, groups: list[IntArray], frame: int,
