@@ -57,6 +57,14 @@ class ClassicAppearance:
             self.column_weight = np.exp(-0.5 * (x / c.classic_centre_sigma) ** 2)
         else:
             self.column_weight = np.ones(w)
+        # lookup tables on the uint8 HSV values (OpenCV: H in 0..179, S and V in 0..255)
+        hue = np.arange(180)
+        hb = ((2 * c.classic_hue_bins * hue + 180) // 360) % c.classic_hue_bins  # nearest centre k * 180 / bins
+        sb = np.arange(256) * c.classic_sat_bins // 256
+        hs = np.where(sb[None, :] == 0, 0, 1 + hb[:, None] * (c.classic_sat_bins - 1) + (sb[None, :] - 1))
+        self.hs_lut = np.zeros((256, 256), dtype=np.int32)
+        self.hs_lut[:180] = hs
+        self.v_lut = (self.hs_bins + np.arange(256) * c.classic_val_bins // 256).astype(np.int32)
 
     @property
     def dim(self) -> int:
@@ -102,16 +110,13 @@ class ClassicAppearance:
         n, h, w = weights.shape
         if n == 0:
             return np.zeros((0, self.dim), dtype=np.float32)
-        hsv = cv2.cvtColor(crops.reshape(n * h, w, 3), cv2.COLOR_BGR2HSV).reshape(n, h, w, 3).astype(np.int64)
-        hb = ((2 * c.classic_hue_bins * hsv[..., 0] + 180) // 360) % c.classic_hue_bins  # nearest centre k*180/bins
-        sb = hsv[..., 1] * c.classic_sat_bins // 256
-        vb = hsv[..., 2] * c.classic_val_bins // 256
-        hs = np.where(sb == 0, 0, 1 + hb * (c.classic_sat_bins - 1) + (sb - 1))
-        base = (np.arange(n)[:, None, None] * c.classic_stripes + self.stripe_of_row[None, :, None]) \
-            * self.bins_per_stripe
-        idx = np.concatenate([(base + hs).ravel(), (base + self.hs_bins + vb).ravel()])
-        wt = np.concatenate([weights.ravel(), weights.ravel()]).astype(np.float64)
-        hist = np.bincount(idx, weights=wt, minlength=n * c.classic_stripes * self.bins_per_stripe)
+        hsv = cv2.cvtColor(crops.reshape(n * h, w, 3), cv2.COLOR_BGR2HSV).reshape(n, h, w, 3)
+        base = ((np.arange(n, dtype=np.int32)[:, None, None] * c.classic_stripes
+                 + self.stripe_of_row.astype(np.int32)[None, :, None]) * self.bins_per_stripe)
+        size = n * c.classic_stripes * self.bins_per_stripe
+        wt = weights.ravel().astype(np.float64)
+        hist = np.bincount((base + self.hs_lut[hsv[..., 0], hsv[..., 1]]).ravel(), weights=wt, minlength=size)
+        hist += np.bincount((base + self.v_lut[hsv[..., 2]]).ravel(), weights=wt, minlength=size)
         hist = hist.reshape(n, c.classic_stripes, self.bins_per_stripe)
         mass = hist[..., :self.hs_bins].sum(axis=2, keepdims=True)      # = stripe weight (both parts)
         ok = mass >= max(c.classic_min_weight, 1e-12)
