@@ -70,11 +70,10 @@ def main() -> None:
         shutil.rmtree(tmp)
     wall, cpu = statistics.median(walls), statistics.median(cpus)
     n_cf = args.frames * args.cameras
-    # the workers rebuild the model and render the static scene once per camera
-    fixed = t_model_small * (1 + (args.cameras if args.workers > 1 else 0)) + args.cameras * t_static
+    # the model is built once; each camera renders its static scene once
+    fixed = t_model_small + args.cameras * t_static
     per_cf = max(cpu - fixed, 0.0) / n_cf
-    est_cpu = t_model_full * (1 + (args.cameras if args.workers > 1 else 0)) + args.cameras * t_static \
-        + per_cf * args.cameras * FULL_FRAMES
+    est_cpu = t_model_full + args.cameras * t_static + per_cf * args.cameras * FULL_FRAMES
     est_wall_free = est_cpu / args.workers
     est_wall_measured = wall / args.frames * FULL_FRAMES
     size = sizes[len(sizes) // 2]

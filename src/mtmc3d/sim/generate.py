@@ -204,10 +204,9 @@ def render_camera(model: SceneModel, k: int, out: Path, on_frame: Callable[[int]
     return CameraResult(cam.id, visible)
 
 
-def _worker(args: tuple[SimConfig, int, str]) -> CameraResult:
-    cfg, k, out = args
-    model = SceneModel.build(cfg)
-    return render_camera(model, k, Path(out), latents=_latents(model))
+def _worker(args: tuple[SceneModel, int, str, F64]) -> CameraResult:
+    model, k, out, latents = args
+    return render_camera(model, k, Path(out), latents=latents)
 
 
 def _latents(model: SceneModel) -> F64:
@@ -232,17 +231,18 @@ def generate_scene(out_dir: str | Path, cfg: SimConfig, on_frame: Callable[[int]
 
     with atomic_path(out / "map.png") as tmp:
         cv2.imwrite(str(tmp), cv2.cvtColor(draw_map(model.world), cv2.COLOR_RGB2BGR))
+    lat = _latents(model)
     if cfg.workers > 1 and len(model.cameras) > 1:
         import multiprocessing as mp
 
+        # the model (world, cameras, identities, motion: a few MB) is sent to the workers, not rebuilt
         with ProcessPoolExecutor(max_workers=cfg.workers, mp_context=mp.get_context("fork")) as ex:
             results = []
-            for res in ex.map(_worker, [(cfg, k, str(out)) for k in range(len(model.cameras))]):
+            for res in ex.map(_worker, [(model, k, str(out), lat) for k in range(len(model.cameras))]):
                 results.append(res)
                 if on_frame is not None:
                     on_frame(cfg.num_frames)
     else:
-        lat = _latents(model)
         results = [render_camera(model, k, out, on_frame, latents=lat) for k in range(len(model.cameras))]
 
     def frames() -> Any:
