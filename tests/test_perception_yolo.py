@@ -19,6 +19,7 @@ from mtmc3d.perception.yolo import (
     to_input_tensor,
     xywh_to_xyxy,
 )
+from mtmc3d.perception.yolo import pairwise_iou_xyxy as yolo_pairwise_iou
 from test_perception_onnxmodels import head_model
 
 
@@ -204,3 +205,48 @@ def test_end_to_end_output(tmp_path: Path) -> None:
     np.testing.assert_allclose(out.xyxy, [[84.375, 18.75, 115.625, 81.25]] * 2)
     np.testing.assert_array_equal(out.class_id, [0, 1])
     np.testing.assert_allclose(out.score, [0.9, 0.8], rtol=1e-6)
+
+
+# --------------------------------------------------------------------------------------------------------------
+# Properties
+# --------------------------------------------------------------------------------------------------------------
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+
+@settings(max_examples=60, deadline=None)
+@given(h=st.integers(1, 400), w=st.integers(1, 400), th=st.integers(32, 160), tw=st.integers(32, 160),
+       pts=st.lists(st.tuples(st.floats(0, 1), st.floats(0, 1)), min_size=1, max_size=5))
+def test_letterbox_inverse_property(h, w, th, tw, pts) -> None:
+    out, lb = letterbox(np.zeros((h, w, 3), np.uint8), (th, tw))
+    assert out.shape == (th, tw, 3)
+    xy = np.array(pts) * [w, h]
+    forward = xy * lb.ratio + [lb.pad_x, lb.pad_y]          # image -> letterbox
+    np.testing.assert_allclose(lb.to_image_points(forward), xy, atol=1e-9)
+    assert 0 <= lb.pad_x <= tw and 0 <= lb.pad_y <= th
+    # the resized image fits: padding never negative, and one side is (almost) filled
+    assert min(tw - 2 * lb.pad_x, th - 2 * lb.pad_y) >= -1
+
+
+@settings(max_examples=60, deadline=None)
+@given(n=st.integers(0, 40), thr=st.floats(0.05, 0.95), seed=st.integers(0, 10_000))
+def test_nms_properties(n, thr, seed) -> None:
+    rng = np.random.default_rng(seed)
+    xy = rng.uniform(0, 60, (n, 2))
+    boxes = np.concatenate([xy, xy + rng.uniform(1, 30, (n, 2))], axis=1)
+    scores, classes = rng.uniform(0, 1, n), rng.integers(0, 2, n)
+    keep = nms(boxes, scores, classes, thr)
+    kept = np.zeros(n, bool)
+    kept[keep] = True
+    iou = yolo_pairwise_iou(boxes, boxes)
+    same = classes[:, None] == classes[None, :]
+    # no two kept boxes of one class overlap above the threshold
+    k = np.flatnonzero(kept)
+    assert not np.any(np.triu((iou[np.ix_(k, k)] > thr) & same[np.ix_(k, k)], 1))
+    # every dropped box overlaps a kept, higher-ranked box of its class above the threshold
+    for i in np.flatnonzero(~kept):
+        better = kept & ((scores > scores[i]) | ((scores == scores[i]) & (np.arange(n) < i)))
+        assert np.any(better & same[i] & (iou[i] > thr))
+    # kept in decreasing score order
+    assert np.all(np.diff(scores[keep]) <= 0)

@@ -82,7 +82,7 @@ def letterbox(image: ImageBGR, shape: tuple[int, int], pad_value: int = 114) -> 
     h, w = image.shape[:2]
     H, W = int(shape[0]), int(shape[1])
     r = min(H / h, W / w)
-    new_w, new_h = int(round(w * r)), int(round(h * r))
+    new_w, new_h = max(1, int(round(w * r))), max(1, int(round(h * r)))  # >= 1 px for extreme aspect ratios
     dw, dh = (W - new_w) / 2.0, (H - new_h) / 2.0
     resized = image if (new_w, new_h) == (w, h) else cv2.resize(image, (new_w, new_h),
                                                                  interpolation=cv2.INTER_LINEAR)
