@@ -320,3 +320,16 @@ def test_random_clutter_keeps_the_contract(method):
         for t, c in zip(o.track_id.tolist(), o.class_id.tolist(), strict=True):
             assert cls_of.setdefault(t, c) == c
     assert sorted(cls_of) == list(range(1, len(cls_of) + 1))
+
+
+def test_frames_with_and_without_embeddings_mix():
+    """A track spawned in a frame without embeddings has no appearance (NaN) until a match brings one."""
+    tr = make_tracker(SCTConfig(min_hits=0))
+    o = tr.update(frame([box(100, 200)], [0], emb=False)[0])
+    assert o.track_id.tolist() == [1] and np.isnan(tr.track_embedding([1])).all()
+    assert tr.track_embedding([1]).shape == (1, 0)
+    tr.update(frame([box(102, 200), box(400, 200)], [0, 1])[0])
+    e = tr.track_embedding([1, 2])
+    assert np.allclose(e, EMB[[0, 1]])
+    tr.update(frame([box(104, 200), box(402, 200)], [0, 1], emb=False)[0])
+    assert np.allclose(tr.track_embedding([1, 2]), EMB[[0, 1]])     # no embedding: no EMA update
