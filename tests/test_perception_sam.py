@@ -35,6 +35,7 @@ def _rect(shape, x0, y0, x1, y1) -> np.ndarray:
     ("sam", (40, 80), (32, 64), [[16, 8], [48, 24]]),     # longest side 80 -> 64: scale 0.8
     ("sam", (90, 30), (64, 21), [[14, 7.111111], [42, 21.333333]]),  # 30 * 64 / 90 = 21.33 -> 21
     ("sam2", (40, 80), (64, 64), [[16, 16], [48, 48]]),   # square resize: x * 0.8, y * 1.6
+    ("sam", (1, 200), (1, 64), [[6.4, 10], [19.2, 30]]),     # extreme aspect: at least one row
 ])
 def test_geometry(variant, shape, resized, points) -> None:
     g = SamGeometry.make(variant, S, shape)

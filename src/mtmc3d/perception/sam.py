@@ -67,7 +67,7 @@ class SamGeometry:
         h, w = int(image_shape[0]), int(image_shape[1])
         if variant == "sam":
             scale = size / max(h, w)
-            resized = (int(h * scale + 0.5), int(w * scale + 0.5))
+            resized = (max(1, int(h * scale + 0.5)), max(1, int(w * scale + 0.5)))
         else:
             resized = (size, size)
         return cls(variant, int(size), (h, w), resized)
