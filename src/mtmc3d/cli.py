@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 from collections.abc import Sequence
 
@@ -46,7 +47,14 @@ def build_parser(commands: Sequence[str] | None = None) -> argparse.ArgumentPars
     return parser
 
 
+# The tracker's matrices are small (tens of rows): multi-threaded BLAS only adds synchronisation, and on a
+# loaded 2-core machine a 200x200 product ran ~20x slower with it. Users can still set these themselves.
+_SINGLE_THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    for var in _SINGLE_THREAD_ENV:
+        os.environ.setdefault(var, "1")
     argv = list(sys.argv[1:] if argv is None else argv)
     # Import only the module of the command being run (see module docstring).
     chosen = next((a for a in argv if not a.startswith("-")), None)

@@ -87,7 +87,7 @@ class Pipeline:
         self.priors = priors
         with self.timer.stage("open_inputs"):
             self.sources = build_sources(config.perception, scene, det_dir)
-        self.trackers = {cam: make_tracker(config.sct) for cam in self.camera_ids}
+        self.trackers = {cam: make_tracker(config.sct, camera=cam) for cam in self.camera_ids}
         self.mtmc = MultiCameraTracker(config.mtmc, scene.cameras)
         segmenter = None
         if config.lift.mode == "late" and config.lift.segmenter == "sam":
