@@ -96,6 +96,9 @@ class LiftConfig:
     yaw_interval: int = param(10, "frames between yaw samples (paper: 10)", lo=1)
     yaw_min_displacement: float = param(0.15, "yaw is updated only when the target moved more than this (m) "
                                         "over the interval (paper: 0.15); held otherwise", lo=0.0)
+    yaw_source: str = param("box", "positions the heading is measured from: 'box' = the fitted box centres "
+                            "(paper: the target's world coordinates), 'ground' = the track's ground point "
+                            "from the multi-camera stage", choices=("box", "ground"))
     default_yaw: float = param(0.0, "yaw (rad) of a box before its track has moved (and with yaw_refine off)",
                                lo=-3.1416, hi=3.1416)
     yaw_forget_frames: int = param(300, "a track unseen for this many frames loses its yaw state (bounds "

@@ -290,7 +290,7 @@ class Lifter:
         centre_xy = gxy.copy()
         for k in np.flatnonzero(fitted):
             centre_xy[k] = stats[k].centre_xy  # type: ignore[union-attr]
-        yaw = self._yaw(frame, ids, cls, centre_xy)
+        yaw = self._yaw(frame, ids, cls, centre_xy if cfg.yaw_source == "box" else gxy)
         boxes = baseline_boxes(ids, cls, gxy, score, self.priors, yaw)
         centre, size = boxes.centre.copy(), boxes.size.copy()
         for k in np.flatnonzero(fitted):

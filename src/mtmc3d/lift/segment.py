@@ -150,8 +150,9 @@ class DepthSegmenter:
         h, w = d.shape
         zu = geom.zu[x0:x0 + s * w:s].astype(d.dtype)
         zv = geom.zv[y0:y0 + s * h:s].astype(d.dtype)
+        limit = np.asarray(self.floor_height - geom.camera.centre[2], dtype=d.dtype)  # keep d's precision
         with np.errstate(invalid="ignore"):
-            return d * (zu[None, :] + zv[:, None]) > self.floor_height - geom.camera.centre[2]
+            return d * (zu[None, :] + zv[:, None]) > limit
 
     def _mode(self, dv: npt.NDArray[np.floating]) -> float:
         """Foreground depth mode (m) of sampled valid depths: the nearest histogram peak holding at least
