@@ -141,8 +141,13 @@ def quality(args: argparse.Namespace) -> None:
     print("location-variant 3D HOTA of the fixed-box output | 2D multi-camera HOTA (per-camera boxes, global ids)")
     print(f"{'temporal':>18} {'HOTA':>6} {'DetA':>6} {'AssA':>6} {'LocA':>6} {'IDSW':>6} | {'HOTA':>6} {'DetA':>6} "
           f"{'AssA':>6} | {'ms/frame':>8}")
-    for temporal in ("hungarian", "consistency", "consistency+split"):
-        cfg = MTMCConfig(**{**overrides, "temporal": temporal})
+    variants = [("hungarian", {"temporal": "hungarian"}),
+                ("hungarian/minmax", {"temporal": "hungarian", "hungarian_normalisation": "minmax",
+                                      "hungarian_max_cost": 0.999}),
+                ("consistency", {"temporal": "consistency"}),
+                ("consistency+split", {"temporal": "consistency+split"})]
+    for temporal, kw in variants:
+        cfg = MTMCConfig(**{**overrides, **kw})
         tables, spent, n, r2 = [], 0.0, 0, []
         for sid, _, cams, frames in scenes:
             tr = MultiCameraTracker(cfg, cams)

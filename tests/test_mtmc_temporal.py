@@ -221,3 +221,21 @@ def test_hungarian_baseline_ignores_local_ids():
     b = [("A", 7, 0, (0.05, 0), 0), ("A", 8, 1, (0.65, 0), 1)]
     res = run(assoc, [a] * 4 + [b] * 2)
     assert res[5][("A", 7)] == res[3][("A", 1)] and res[5][("A", 8)] == res[3][("A", 2)]
+
+
+@pytest.mark.parametrize("norm", ["fixed", "minmax"])
+def test_hungarian_cost_normalisations(norm):
+    from mtmc3d.mtmc.hungarian import combined_cost
+
+    c = cfg(temporal="hungarian", hungarian_normalisation=norm, hungarian_max_cost=0.999)
+    assoc = HungarianAssociator(c)
+    steady = [("A", 1, 0, (0, 0), 0), ("A", 2, 1, (0.5, 0), 1), ("B", 3, 2, (8, 0), 2)]
+    res = run(assoc, [steady] * 5)
+    assert len(set(res[-1].values())) == 3
+    _, cl = frame_of([("A", 1, 0, (0.1, 0), 0), ("A", 2, 1, (0.5, 0), 1)])
+    tracks = [t for t in assoc.book.tracks if t.gid in (res[-1][("A", 1)], res[-1][("A", 2)])]
+    cost = combined_cost(sorted(tracks, key=lambda t: t.gid), cl, c, max_distance=1.0)
+    assert cost[0, 0] < cost[0, 1] and cost[1, 1] < cost[1, 0]
+    if norm == "minmax":
+        assert cost.min() == 0.0
+    assert combined_cost([], cl, c, 1.0).shape == (0, 2)

@@ -108,6 +108,10 @@ class MTMCConfig:
                                                "cost (the rest is the ground distance / hungarian_distance_scale, "
                                                "clipped to 1); without embeddings the ground term alone is used",
                                                lo=0.0, hi=1.0)
+    hungarian_normalisation: str = param("fixed", "baseline: 'fixed' = cosine distance and ground distance / "
+                                         "hungarian_distance_scale; 'minmax' = each term min-max normalised over "
+                                         "the frame's cost matrix (as Nota's AIC24 code)",
+                                         choices=("fixed", "minmax"))
     hungarian_distance_scale: float = param(1.0, "baseline: ground distance (m) that counts as cost 1",
                                             lo=0.0, lo_open=True)
     hungarian_max_distance: float = param(1.0, "baseline: confirmed track and cluster farther apart than this "

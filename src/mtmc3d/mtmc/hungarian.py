@@ -8,8 +8,9 @@ with ``w = hungarian_appearance_weight``, ``s = hungarian_distance_scale`` and d
 the track's last position and the cluster centroid; pairs with ``d`` above ``hungarian_max_distance``
 (confirmed tracks) or ``hungarian_tentative_max_distance`` (tentative tracks) are inadmissible and a match
 needs ``cost <= hungarian_max_cost``. Without embeddings on either side the ground term alone is used
-(explicit fall-back). Nota normalises each term by its min and max within the frame; we use the fixed scale
-``s`` so that a cost means the same thing in every frame.
+(explicit fall-back). ``hungarian_normalisation = "minmax"`` normalises each term by its min and max over
+the cost matrix of the frame as Nota's code does; the default ``"fixed"`` uses the scale ``s`` so that a cost
+means the same in every frame (then ``hungarian_max_cost`` is a real threshold).
 
 The track states are the same as in :mod:`mtmc3d.mtmc.temporal` -- confirmed, then lost (the same stage 2:
 appearance within a growing radius, growing number of consecutive matches to re-activate), then tentative
@@ -37,22 +38,31 @@ IntArray = npt.NDArray[np.int64]
 _INADMISSIBLE = 1e6
 
 
+def _minmax(x: FloatArray) -> FloatArray:
+    span = float(x.max() - x.min()) if x.size else 0.0
+    return (x - x.min()) / span if span > 0 else np.zeros_like(x)
+
+
 def combined_cost(tracks: list[Track], clusters: Clusters, config: MTMCConfig, max_distance: float) -> FloatArray:
     """(T, K) baseline cost of tracks (rows) against clusters (columns); inadmissible pairs are 1e6."""
     if not tracks or len(clusters) == 0:
         return np.zeros((len(tracks), len(clusters)))
     txy = np.stack([t.xy for t in tracks])
     dist = np.linalg.norm(txy[:, None, :] - clusters.centroid[None, :, :], axis=2)
-    ground = np.minimum(dist / config.hungarian_distance_scale, 1.0)
-    cost = ground.copy()
+    minmax = config.hungarian_normalisation == "minmax"
+    ground = _minmax(dist) if minmax else np.minimum(dist / config.hungarian_distance_scale, 1.0)
     w = config.hungarian_appearance_weight
+    app = np.full(dist.shape, np.nan)
     if clusters.embedding is not None:
         ce = clusters.embedding.astype(np.float64)
         for i, t in enumerate(tracks):
-            if t.embedding is None:
-                continue
-            app = np.clip(1.0 - ce @ t.embedding.astype(np.float64), 0.0, 2.0)
-            cost[i] = np.where(clusters.has_embedding, w * app + (1.0 - w) * ground[i], ground[i])
+            if t.embedding is not None:
+                app[i] = np.where(clusters.has_embedding, np.clip(1.0 - ce @ t.embedding.astype(np.float64), 0, 2),
+                                  np.nan)
+    ok = np.isfinite(app)
+    if minmax and ok.any():
+        app[ok] = _minmax(app[ok])
+    cost = np.where(ok, w * np.where(ok, app, 0.0) + (1.0 - w) * ground, ground)
     bad = (dist > max_distance) | (cost > config.hungarian_max_cost)
     return np.where(bad, _INADMISSIBLE, cost)
 
