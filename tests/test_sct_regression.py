@@ -9,7 +9,7 @@ import pytest
 from mtmc3d.sct import SCTConfig, make_tracker
 from mtmc3d.sct.synthetic import MovingBoxes, moving_boxes, rows, score_2d
 
-# seed 1, 20 objects, 150 frames (HOTA, IDF1), recorded 2026-12-12
+# seed 1, 20 objects, 150 frames (HOTA, IDF1) with the reference output rule, recorded 2026-12-12
 STORED = {"sort": (0.7041, 0.8713), "ocsort": (0.7041, 0.8713), "deepocsort": (0.7090, 0.8802)}
 TOL = 0.005
 
@@ -20,7 +20,7 @@ def frames():
 
 
 def _score(frames, method: str) -> dict[str, float]:
-    tr = make_tracker(SCTConfig(method=method))
+    tr = make_tracker(SCTConfig(method=method, output_confirmed=False))  # the reference output rule
     g, o = [], []
     for f, fr in enumerate(frames):
         g.append(rows(f, fr.gt_id, fr.gt_class, fr.gt_xyxy))

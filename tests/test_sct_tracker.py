@@ -180,7 +180,7 @@ def test_output_confirmed_outputs_a_refound_track_at_once():
         for f in range(20):
             yield frame([] if f == 10 else [box(100 + 2 * f, 200)], [] if f == 10 else [0])
 
-    ref = run(make_tracker(SCTConfig(output_warmup=False)), seq())
+    ref = run(make_tracker(SCTConfig(output_warmup=False, output_confirmed=False)), seq())
     conf = run(make_tracker(SCTConfig(output_warmup=False, output_confirmed=True)), seq())
     assert [0 in o for o in ref[11:15]] == [False, False, True, True]     # min_hits again after the miss
     assert all(o.get(0) == 1 for o in conf[11:]) and ids_of(ref, 0) == [1]

@@ -39,10 +39,11 @@ class SCTConfig:
                          "keeps ghosts that may steal later detections", lo=0)
     min_hits: int = param(3, "consecutive matches (after the spawning frame) before a track is output; larger "
                           "suppresses short false tracks and delays every new id", lo=0)
-    output_confirmed: bool = param(False, "once a track has been output, output it on every frame it is matched "
-                                   "(a ByteTrack-style confirmed state); the references (False) wait for "
-                                   "min_hits consecutive matches again after every miss, which drops the first "
-                                   "frames after each gap (more recall when True, same id quality)")
+    output_confirmed: bool = param(True, "once a track has been output, output it on every frame it is matched "
+                                   "(a ByteTrack-style confirmed state; our default, measured +10 HOTA in 2D and "
+                                   "+10 3D HOTA on simulated scenes, docs/benchmarks.md); the references (False) "
+                                   "wait for min_hits consecutive matches again after every miss, which drops "
+                                   "the first frames after each gap")
     output_warmup: bool = param(True, "as the references: during the first min_hits frames of a sequence every "
                                 "matched or new track is output (so objects present at frame 0 are not lost)")
 
