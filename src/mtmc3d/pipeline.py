@@ -161,7 +161,7 @@ class Pipeline:
         self._last_frame = frame
         t = self.timer
         with t.stage("perception"):
-            dets = self._map(lambda cam: self.sources.detections(cam, frame))
+            dets = self.sources.frame(frame, self._map)
         with t.stage("sct"):
             tracked = self._map(lambda cam: self.trackers[cam].update(dets[cam]))
         with t.stage("mtmc"):

@@ -144,10 +144,22 @@ class SceneSources:
         self._image_cache[cam] = (frame, img)
         return img
 
-    def detections(self, cam: str, frame: int) -> Detections:
+    def frame(self, frame: int, map_cameras: Any = None) -> dict[str, Detections]:
+        """Detections of every camera at ``frame``; a model detector sees all cameras in one batched call.
+
+        ``map_cameras(fn)`` (optional) applies ``fn(cam)`` to every camera, e.g. on a thread pool.
+        """
+        run = map_cameras or (lambda fn: {c: fn(c) for c in self.cams})
+        if self.detector is None:
+            return run(lambda cam: self.detections(cam, frame))
+        images = run(lambda cam: self.image(cam, frame))
+        raw = self.detector.detect(frame, images)
+        return run(lambda cam: self.detections(cam, frame, raw[cam]))
+
+    def detections(self, cam: str, frame: int, detected: Detections | None = None) -> Detections:
         """Detections of camera ``cam`` at ``frame`` with embeddings / keypoints as configured."""
         if self.detector is not None:
-            dets = self.detector.detect(frame, {cam: self.image(cam, frame)})[cam]
+            dets = detected if detected is not None else self.detector.detect(frame, {cam: self.image(cam, frame)})[cam]
         else:
             t = self.tables.get(cam)
             dets = t.frame(frame) if t is not None else Detections.empty()
