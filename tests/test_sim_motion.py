@@ -102,3 +102,18 @@ def test_cameras_look_down_at_the_room() -> None:
         centre = np.array([[m.world.room[0] / 2, m.world.room[1] / 2, 0.0]])
         _, z = cam.project(centre)
         assert z[0] > 0
+
+
+def test_walking_pairs_stay_together() -> None:
+    cfg = preset_config("tiny", num_frames=300, num_cameras=1, class_counts=(4, 0, 0, 0, 0, 0), pair_fraction=1.0,
+                        late_enter_fraction=0.0, early_leave_fraction=0.0, meet_prob=0.0)
+    m = SceneModel.build(cfg)
+    xy, act = m.traj.xy, m.traj.active
+    d = np.hypot(*(xy[:, :, None] - xy[:, None, :]).transpose(3, 0, 1, 2))  # (T, N, N)
+    n = d.shape[1]
+    d[:, np.arange(n), np.arange(n)] = np.inf
+    assert act.all()
+    nearest = d[60:].min(axis=2)  # after the start-up, everyone has a partner close by
+    assert np.median(nearest) < 1.0 and np.mean(nearest < 1.6) > 0.9
+    r = m.agents.radius
+    assert np.all(d >= 0.95 * (r[:, None] + r[None, :])[None])

@@ -10,9 +10,11 @@ Motion model (per frame, dt = 1 / fps, all agents stepped together):
 * idling: on reaching a goal an agent idles with probability ``idle_prob`` for U(idle_min_s, idle_max_s);
   persons look around while idling;
 * goals: random free floor points, or (``meet_prob``) where another walking person is, so people meet head-on;
-* interactions: an agent slows down and sidesteps (within the free space beside its path) when another is
-  ahead within ``personal_space`` (people pass each other closely in aisles); a move that would overlap
+* interactions: an agent slows down, and a legged one sidesteps (within the free space beside its path), when
+  another is ahead within ``personal_space`` (people pass each other closely in aisles); a move that would overlap
   another body is not taken; an agent blocked for 3 s chooses a new goal (a leaver: another door);
+* walking pairs: ``pair_fraction`` of the persons walk in twos, the follower ``pair_spacing`` to the left of its
+  leader (single file behind it where the aisle is too narrow), standing with it when it idles;
 * entering / leaving: ``late_enter_fraction`` of the identities appear outside a door mid-sequence and walk in,
   ``early_leave_fraction`` walk out through a door and disappear for good (ids are never reused).
 
@@ -39,8 +41,10 @@ from mtmc3d.types import CLASSES
 
 FloatArray = npt.NDArray[np.float64]
 
-INACTIVE, MOVING, IDLE, GONE = 0, 1, 2, 3
+INACTIVE, MOVING, IDLE, GONE, FOLLOW = 0, 1, 2, 3, 4
+LIVE = (MOVING, IDLE, FOLLOW)
 STUCK_SECONDS = 3.0      # replan after being blocked this long
+FOLLOW_TAU = 0.5         # s: time constant with which a pair's follower closes the gap to its place
 SIDESTEP_SPEED = 0.4     # m/s: lateral speed when stepping aside
 NAV_MARGIN = 0.15        # extra clearance (m) kept from shelves / walls beyond the body
 UNIFORMS = ((255, 120, 20), (30, 40, 90), (40, 90, 200), (40, 80, 170), (90, 110, 60), (70, 80, 50))
@@ -208,6 +212,19 @@ def simulate(cfg: SimConfig, world: World, agents: Agents, rng: np.random.Genera
     pos, head, v = np.zeros((N, 2)), rng.uniform(-np.pi, np.pi, N), np.zeros(N)
     phase = rng.uniform(0, 2 * np.pi, N)
     states = [_State(INACTIVE, door=int(rng.integers(len(world.doors)))) for _ in range(N)]
+    # walking pairs: a follower keeps beside (or behind) its leader; both walk at the slower one's pace
+    mate = np.full(N, -1)
+    persons = rng.permutation(np.flatnonzero(agents.class_id == 0))
+    vmax = vmax.copy()
+    for k in range(int(round(cfg.pair_fraction * len(persons) / 2))):
+        lead, fol = int(persons[2 * k]), int(persons[2 * k + 1])
+        mate[fol] = lead
+        late[fol], enter_f[fol], leave_f[fol] = late[lead], enter_f[lead], T + 1
+        vmax[lead] = vmax[fol] = min(vmax[lead], vmax[fol])
+    fvel = np.zeros((N, 2))  # followers' velocity (m/s)
+    partners = np.zeros((N, N), dtype=bool)
+    fols = np.flatnonzero(mate >= 0)
+    partners[fols, mate[fols]] = partners[mate[fols], fols] = True
     idle_lo, idle_hi = int(cfg.idle_min_s * cfg.fps), int(cfg.idle_max_s * cfg.fps)
 
     def start(i: int, path: FloatArray) -> None:
@@ -248,7 +265,14 @@ def simulate(cfg: SimConfig, world: World, agents: Agents, rng: np.random.Genera
         else:
             new_goal(i)
 
-    for i in np.flatnonzero(~late).tolist():  # agents present from the start, not overlapping
+    def beside(i: int, lp: FloatArray, lh: float) -> FloatArray:
+        """Where follower i wants to be: left of its leader at (lp, lh), or behind it where that is blocked."""
+        c = lp + cfg.pair_spacing * np.array([-math.sin(lh), math.cos(lh)])
+        if world.clearance(c[None])[0] < agents.nav_radius[i] - NAV_MARGIN:
+            c = lp - (cfg.pair_spacing + 0.2) * np.array([math.cos(lh), math.sin(lh)])
+        return c
+
+    for i in np.flatnonzero(~late & (mate < 0)).tolist():  # agents present from the start, not overlapping
         for _ in range(200):
             p = plan[i].random_goal(rng)
             placed = [j for j in range(i) if states[j].mode != INACTIVE]
@@ -259,8 +283,12 @@ def simulate(cfg: SimConfig, world: World, agents: Agents, rng: np.random.Genera
         if states[i].path is not None:
             head[i] = _point(states[i], 0.05)[1]
     for f in range(T):
-        active = np.array([s.mode in (MOVING, IDLE) for s in states])
-        for i in np.flatnonzero(~active & (enter_f <= f)).tolist():  # late entrants appear outside a door
+        for i in np.flatnonzero(mate >= 0).tolist():  # followers appear with their leader
+            if states[i].mode == INACTIVE and states[int(mate[i])].mode in LIVE:
+                L = int(mate[i])
+                pos[i], head[i], states[i].mode = beside(i, pos[L], float(head[L])), head[L], FOLLOW
+        active = np.array([s.mode in LIVE for s in states])
+        for i in np.flatnonzero(~active & (enter_f <= f) & (mate < 0)).tolist():  # late entrants: at a door
             st = states[i]
             d = world.door_out[st.door]
             if st.mode == INACTIVE and np.all(np.hypot(*(pos[active] - d).T) > rad[i] + rad[active] + 1.0):
@@ -268,7 +296,7 @@ def simulate(cfg: SimConfig, world: World, agents: Agents, rng: np.random.Genera
                 new_goal(i)
                 if st.path is not None:
                     head[i] = _point(st, 0.05)[1]
-                active[i] = st.mode in (MOVING, IDLE)
+                active[i] = st.mode in LIVE
         for i in np.flatnonzero(active & (leave_f <= f)).tolist():  # leavers walk out of the nearest door
             st = states[i]
             if not st.leaving:
@@ -280,11 +308,11 @@ def simulate(cfg: SimConfig, world: World, agents: Agents, rng: np.random.Genera
         for i in np.flatnonzero(active).tolist():
             if states[i].mode == MOVING:
                 course[i] = _point(states[i], states[i].s)[1]
-        factor, side = _interactions(pos, course, v, rad, active, cfg.personal_space)
+        factor, side = _interactions(pos, course, v, rad, active, cfg.personal_space, partners)
         new = pos.copy()
         new_s = np.zeros(N)
         want_h = head.copy()
-        for i in np.flatnonzero(active).tolist():
+        for i in np.flatnonzero(active & (mate < 0)).tolist():
             st = states[i]
             if st.mode == IDLE:
                 v[i] = 0.0
@@ -305,7 +333,7 @@ def simulate(cfg: SimConfig, world: World, agents: Agents, rng: np.random.Genera
             p, tangent = _point(st, new_s[i])
             # sidestep to pass someone ahead, within the free space beside the path
             room = max(0.0, float(world.clearance(p[None])[0]) - agents.nav_radius[i] + NAV_MARGIN)
-            lat_t = side[i] * min(0.6, room) if factor[i] < 1.0 else 0.0
+            lat_t = side[i] * min(0.6, room) if factor[i] < 1.0 and ped[i] else 0.0  # vehicles do not crab
             st.lat += float(np.clip(lat_t - st.lat, -SIDESTEP_SPEED * dt, SIDESTEP_SPEED * dt))
             st.lat = float(np.clip(st.lat, -room, room))
             # move towards the offset path point no faster than walking + sidestepping (continuous motion)
@@ -315,9 +343,44 @@ def simulate(cfg: SimConfig, world: World, agents: Agents, rng: np.random.Genera
             new[i] = pos[i] + (delta if step <= lim else delta * (lim / step))
             # face the direction of travel (including sidesteps); the path tangent when (nearly) standing
             want_h[i] = math.atan2(delta[1], delta[0]) if v[i] > 0.3 * vmax[i] else tangent
+        for i in np.flatnonzero(active & (mate >= 0)).tolist():
+            L = int(mate[i])
+            if states[L].mode not in LIVE:  # the leader has gone: walk out alone
+                mate[i], partners[i, L], partners[L, i] = -1, False, False
+                st = states[i]
+                st.leaving, st.door = True, int(np.argmin(np.hypot(*(world.door_out - pos[i]).T)))
+                go_out(i)
+                continue
+            if states[L].mode == IDLE:  # stand with the leader
+                v[i], want_h[i], fvel[i] = 0.0, head[i], 0.0
+                continue
+            # velocity towards the place beside the leader: proportional, speed and acceleration bounded
+            want = (beside(i, new[L], float(want_h[L])) - pos[i]) / FOLLOW_TAU
+            top = max(vmax[i], v[L]) * 1.2 + SIDESTEP_SPEED
+            want *= min(1.0, top / max(float(np.hypot(*want)), 1e-9))
+            dv = want - fvel[i]
+            fvel[i] += dv * min(1.0, 2 * amax[i] * dt / max(float(np.hypot(*dv)), 1e-9))
+            new[i] = pos[i] + fvel[i] * dt
+            v[i] = float(np.hypot(*fvel[i]))
+            want_h[i] = math.atan2(fvel[i, 1], fvel[i, 0]) if v[i] > 0.3 * vmax[i] else head[L]
         blocked = _blocked(new, pos, rad, active)
         for i in np.flatnonzero(active).tolist():
             st = states[i]
+            if st.mode == FOLLOW:
+                if blocked[i]:  # slide around the body in the way instead of pushing into it
+                    others = np.flatnonzero(active & (np.arange(N) != i))
+                    j = int(others[np.argmin(np.hypot(*(pos[others] - pos[i]).T))])
+                    u = (pos[j] - pos[i]) / max(float(np.hypot(*(pos[j] - pos[i]))), 1e-9)
+                    fvel[i] -= max(0.0, float(fvel[i] @ u)) * u
+                    slide = pos[i] + fvel[i] * dt
+                    if _blocked(np.where(np.arange(N)[:, None] == i, slide, pos), pos, rad, active)[i]:
+                        fvel[i] = 0.0
+                    else:
+                        pos[i] = slide
+                    v[i] = float(np.hypot(*fvel[i]))
+                else:
+                    pos[i] = new[i]
+                continue
             if st.mode != MOVING:
                 continue
             if blocked[i]:
@@ -346,7 +409,8 @@ def simulate(cfg: SimConfig, world: World, agents: Agents, rng: np.random.Genera
 
 
 def _interactions(pos: FloatArray, head: FloatArray, v: FloatArray, rad: FloatArray,
-                  active: npt.NDArray[np.bool_], space: float) -> tuple[FloatArray, FloatArray]:
+                  active: npt.NDArray[np.bool_], space: float,
+                  partners: npt.NDArray[np.bool_]) -> tuple[FloatArray, FloatArray]:
     """Per agent: speed factor in [0, 1] from the nearest agent ahead, and the side (+1 left, -1 right) to
     sidestep to (away from that agent; to the right when it is straight ahead)."""
     n = len(pos)
@@ -358,7 +422,7 @@ def _interactions(pos: FloatArray, head: FloatArray, v: FloatArray, rad: FloatAr
     gap = dist - rad[:, None] - rad[None, :]
     reach = space + 0.8 * v[:, None]
     ahead = (fwd > 0) & (np.abs(lat) < rad[:, None] + rad[None, :] + 0.25) & active[None, :] & active[:, None]
-    ahead &= ~np.eye(n, dtype=bool)
+    ahead &= ~np.eye(n, dtype=bool) & ~partners
     f_ij = np.where(ahead, np.clip((gap - 0.05) / np.maximum(reach, 1e-6), 0.0, 1.0), 1.0)
     j = np.argmin(f_ij, axis=1)
     factor = f_ij[np.arange(n), j]

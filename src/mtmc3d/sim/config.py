@@ -84,6 +84,10 @@ class SimConfig:
                                         lo=0.0, hi=1.0)
     meet_prob: float = param(0.35, "Probability that a person's next goal is where another walking person is "
                              "(head-on encounters and close passes in the aisles).", lo=0.0, hi=1.0)
+    pair_fraction: float = param(0.25, "Fraction of persons walking in twos, side by side (hard cases for "
+                                 "association).", lo=0.0, hi=1.0)
+    pair_spacing: float = param(0.7, "Centre distance between the two persons of a walking pair (metres).",
+                                lo=0.3, hi=3.0)
     personal_space: float = param(0.5, "Gap (beyond both bodies) at which agents start to slow and sidestep; "
                                   "smaller = closer passes.", lo=0.0)
     lookalike_fraction: float = param(0.4, "Fraction of persons dressed in one of the shared uniforms.",
