@@ -121,7 +121,7 @@ def _points_per_object(cfg: LiftConfig, scene) -> float:
 
     cams, _, tracks, tracked, depth, _ = scene
     lifter = Lifter(cfg, cams)
-    clouds = lifter._collect_points(0, [list(m) for m in tracks.members], tracked, depth.get, None)
+    clouds = lifter._collect_points(0, [list(m) for m in tracks.members], tracks.class_id, tracked, depth.get, None)
     return float(np.mean([voxel_downsample(p, w, cfg.voxel_size)[0].shape[0] for p, w in clouds]))
 
 
@@ -129,7 +129,7 @@ def _pixels_per_object(cfg: LiftConfig, scene) -> float:
     """Mean number of back-projected (stride-subsampled) pixels per object over all cameras."""
     cams, _, tracks, tracked, depth, _ = scene
     lifter = Lifter(cfg, cams)
-    clouds = lifter._collect_points(0, [list(m) for m in tracks.members], tracked, depth.get, None)
+    clouds = lifter._collect_points(0, [list(m) for m in tracks.members], tracks.class_id, tracked, depth.get, None)
     return float(np.mean([p.shape[0] for p, _ in clouds]))
 
 

@@ -207,3 +207,21 @@ def test_connected_labels(n, edges):
     perm = rng.permutation(300)
     chain = connected_labels(300, perm[:-1], perm[1:])
     assert np.all(chain == 0)
+
+
+def test_masked_points_with_mask_step_and_spacing_bound():
+    cam = _cam()
+    g = PixelGeometry.build(cam)
+    depth = np.full((120, 160), 4.0, dtype=np.float32)
+    roi = np.array([10, 10, 70, 50])
+    full = np.ones((40, 60), dtype=bool)
+    p1, w1 = masked_points(g, depth, roi, full)
+    p2, w2 = masked_points(g, depth, roi, full[::2, ::2], step=2)
+    assert p2.shape[0] == 600 and np.all(w2 == 4) and w2.sum() == w1.sum()
+    np.testing.assert_allclose(p2, p1.reshape(40, 60, 3)[::2, ::2].reshape(-1, 3))
+    # a cap of 100 pixels would need stride 5 (0.11 m apart at 4 m, f = 139 px): the spacing bound keeps 3
+    _, w3 = masked_points(g, depth, roi, full, max_pixels=100)
+    assert np.all(w3 == 25)
+    _, w4 = masked_points(g, depth, roi, full, max_pixels=100, max_spacing=0.1)
+    f_max = int(0.1 * cam.fx / 4.0)
+    assert np.all(w4 == f_max ** 2) and f_max < 5

@@ -169,3 +169,17 @@ def test_sam_needs_a_model_and_box_segmenter_runs():
     tracks, tracked, depth, _ = _frame(gt)
     out = Lifter(LiftConfig(segmenter="box"), CAMS).update(0, tracks, tracked, depth.get)
     assert _finite(out) and len(out) == 1
+
+
+def test_yaw_source_ground_uses_the_track_ground_point():
+    gt = _gt([_person(0.2, -0.1)])
+    tracks, tracked, depth, inst = _frame(gt)
+    by_box = Lifter(LiftConfig(segmenter="oracle", yaw_source="box"), CAMS)
+    by_ground = Lifter(LiftConfig(segmenter="oracle", yaw_source="ground"), CAMS)
+    for f in range(0, 11):  # the object stands still, its reported ground point moves along +y
+        moved = LiftTracks(tracks.global_id, tracks.class_id, tracks.ground_xy + [0.0, 0.05 * f], tracks.score,
+                           tracks.members)
+        a = by_box.update(f, moved, tracked, depth.get, inst.get)
+        b = by_ground.update(f, moved, tracked, depth.get, inst.get)
+    assert a.yaw[0] == 0.0
+    assert b.yaw[0] == pytest.approx(np.pi / 2)

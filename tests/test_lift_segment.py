@@ -159,3 +159,28 @@ def test_erode_union_equals_full_image_erosion(seed, kernel):
     out = erode_union(ms, kernel, (H, W))
     for r, m, o in zip(roi, crops, out.masks, strict=True):
         np.testing.assert_array_equal(o, m & ref[r[1]:r[3], r[0]:r[2]])
+
+
+@pytest.mark.parametrize("step", [1, 2, 3])
+def test_sampled_masks_match_the_full_resolution_ones(step):
+    cam, _, depth, inst, xyxy = _scene()
+    geom = PixelGeometry.build(cam)
+    steps = np.full(len(xyxy), step)
+    full_o = OracleSegmenter().segment(CameraView(geom, 0, None, inst), xyxy, np.array([0, 0]))
+    samp_o = OracleSegmenter().segment(CameraView(geom, 0, None, inst), xyxy, np.array([0, 0]), steps)
+    full_d = DepthSegmenter(DIAG).segment(CameraView(geom, 0, depth), xyxy, np.array([0, 0]))
+    samp_d = DepthSegmenter(DIAG).segment(CameraView(geom, 0, depth), xyxy, np.array([0, 0]), steps)
+    box = BoxSegmenter().segment(CameraView(geom, 0, None), xyxy, np.array([0, 0]), steps)
+    for k in range(len(xyxy)):
+        np.testing.assert_array_equal(samp_o.masks[k], full_o.masks[k][::step, ::step])
+        agree = (samp_d.masks[k] == full_d.masks[k][::step, ::step]).mean()
+        assert agree > 0.98, agree
+        assert box.masks[k].shape == full_o.masks[k][::step, ::step].shape and box.masks[k].all()
+    assert np.array_equal(samp_d.step, steps)
+    # erosion on a sampled grid: the kernel spans `step` pixels; it only removes boundary samples
+    e = erode_union(samp_o, 3, (cam.height, cam.width))
+    for k in range(len(xyxy)):
+        assert not (e.masks[k] & ~samp_o.masks[k]).any()
+        assert e.masks[k].sum() >= 0.5 * samp_o.masks[k].sum()
+    with pytest.raises(ValueError, match="sampling steps"):
+        BoxSegmenter().segment(CameraView(geom, 0, None), xyxy, np.array([0, 0]), np.array([1]))

@@ -55,9 +55,16 @@ class LiftConfig:
                                 "spans [0, W] x [0, H] as in Camera.project)", lo=0.0, hi=1.0)
     pixel_stride: int = param(1, "take every n-th masked pixel row and column (weights n^2 keep DBSCAN "
                               "densities); larger is faster and coarser", lo=1, hi=32)
+    mask_max_pixels: int = param(2000, "per box, masks are computed on every s-th pixel row and column, s the "
+                                 "smallest step leaving at most this many samples (the erosion kernel then "
+                                 "spans s pixels); 0 = full resolution. Larger is slower and keeps finer "
+                                 "boundaries", lo=0)
     max_pixels_per_view: int = param(800, "per object and camera, the stride is raised until at most this many "
                                      "masked pixels remain (bounds cost for near, large objects); 0 = no cap",
                                      lo=0)
+    max_spacing_factor: float = param(0.5, "the per-view pixel cap never spaces an object's points more than this "
+                                      "x eps apart (at its median depth), so that DBSCAN neighbourhoods stay "
+                                      "connected; smaller keeps more points", lo=0.05, hi=2.0)
     voxel_size: float = param(0.1, "DBSCAN runs on voxels of this side (m), one point per voxel weighted by "
                               "its pixel count; the box is then measured on the pixels' points of the chosen "
                               "voxels. Larger is faster and blurs the cluster boundary; keep below eps; 0 = off",

@@ -49,6 +49,7 @@ from mtmc3d.lift.segment import (
     OracleSegmenter,
     PerceptionSegmenter,
     Segmenter,
+    clip_rois,
     erode_union,
 )
 from mtmc3d.lift.yaw import YawRefiner
@@ -176,7 +177,7 @@ class Lifter:
         if self.config.mode == "baseline":
             yaw = self._yaw(frame, ids, cls, gxy)
             return baseline_boxes(ids, cls, gxy, score, self.priors, yaw)
-        clouds = self._collect_points(frame, members, tracked, depth_source, mask_source)
+        clouds = self._collect_points(frame, members, cls, tracked, depth_source, mask_source)
         boxes = self._fit(frame, ids, cls, gxy, score, clouds)
         if self.config.fusion and len(boxes) > 1:
             t0 = self.clock()
@@ -218,7 +219,18 @@ class Lifter:
             return None
         return depth
 
-    def _collect_points(self, frame: int, members: list[list[tuple[str, int]]], tracked: Mapping[str, Detections],
+    def _mask_steps(self, cam: str, xyxy: np.ndarray) -> np.ndarray:
+        """(N,) per-box mask sampling steps from the clipped box areas (``mask_max_pixels``)."""
+        geom = self.geometry[cam]
+        roi = clip_rois(xyxy, geom.camera.width, geom.camera.height)
+        area = (roi[:, 2] - roi[:, 0]) * (roi[:, 3] - roi[:, 1])
+        cap = self.config.mask_max_pixels
+        if cap <= 0:
+            return np.ones(len(roi), dtype=np.int64)
+        return np.maximum(1, np.ceil(np.sqrt(area / cap))).astype(np.int64)
+
+    def _collect_points(self, frame: int, members: list[list[tuple[str, int]]], cls: np.ndarray,
+                        tracked: Mapping[str, Detections],
                         depth_source: DepthSource | None,
                         mask_source: MaskSource | None) -> list[tuple[np.ndarray, np.ndarray]]:
         cfg = self.config
@@ -227,6 +239,8 @@ class Lifter:
             for cam, row in mem:
                 by_cam.setdefault(str(cam), []).append((t, int(row)))
         parts: list[list[tuple[np.ndarray, np.ndarray]]] = [[] for _ in members]
+        eps = np.asarray(cfg.eps)
+        spacing = cfg.max_spacing_factor * eps[np.clip(cls, 0, eps.shape[0] - 1)]
         for cam in sorted(by_cam):
             dets = tracked.get(cam)
             pairs = by_cam[cam]
@@ -243,7 +257,8 @@ class Lifter:
             t0 = self.clock()
             aux = mask_source(cam) if mask_source is not None else None
             view = CameraView(self.geometry[cam], frame, depth, aux)
-            masks = erode_union(self.segmenter.segment(view, dets.xyxy, dets.class_id), cfg.erosion_kernel,
+            steps = self._mask_steps(cam, dets.xyxy)
+            masks = erode_union(self.segmenter.segment(view, dets.xyxy, dets.class_id, steps), cfg.erosion_kernel,
                                 self.geometry[cam].shape)
             t1 = self.clock()
             outside = masks.outside
@@ -252,7 +267,8 @@ class Lifter:
                     self._warn("box_outside", 1, frame, cam)
                     continue
                 pts, w = masked_points(self.geometry[cam], depth, masks.roi[r], masks.masks[r],
-                                       stride=cfg.pixel_stride, max_pixels=cfg.max_pixels_per_view,
+                                       step=int(masks.step[r]), stride=cfg.pixel_stride,
+                                       max_pixels=cfg.max_pixels_per_view, max_spacing=spacing[t],
                                        depth_min=cfg.depth_min, depth_max=cfg.depth_max)
                 if pts.shape[0] == 0:
                     self._warn("empty_mask_or_invalid_depth", 1, frame, cam)

@@ -87,34 +87,46 @@ def choose_stride(n_pixels: int, base_stride: int, max_pixels: int) -> int:
 
 
 def masked_points(geom: PixelGeometry, depth: npt.NDArray[np.floating], roi: npt.NDArray[np.int64], mask: BoolArray, *,
-                  stride: int = 1, max_pixels: int = 0, depth_min: float = 0.1,
-                  depth_max: float = 80.0) -> tuple[FloatArray, FloatArray]:
+                  step: int = 1, stride: int = 1, max_pixels: int = 0, max_spacing: float = np.inf,
+                  depth_min: float = 0.1, depth_max: float = 80.0) -> tuple[FloatArray, FloatArray]:
     """World points of the masked pixels of one object in one camera.
 
     Args:
         geom: the camera's pixel geometry.
         depth: (H, W) float depth of the whole frame in metres (NaN / 0 = invalid).
         roi: ``(x0, y0, x1, y1)`` integer crop of the mask in full-image pixels (exclusive ends).
-        mask: (y1 - y0, x1 - x0) bool mask crop.
-        stride, max_pixels: pixel subsampling (see module docstring).
+        mask: bool samples of the crop every ``step`` pixels (``mask[i, j]`` = pixel ``(x0 + step j,
+            y0 + step i)``).
+        stride, max_pixels: pixel subsampling (see module docstring); the stride is rounded up to a multiple
+            of ``step``.
+        max_spacing: the extra subsampling never spaces neighbouring points more than this (m) apart at the
+            object's median depth (keeps DBSCAN neighbourhoods connected; pass a fraction of eps).
         depth_min, depth_max: valid depth range in metres.
 
     Returns:
-        ``(points (n, 3) world metres, weights (n,))``, weights = stride^2; invalid depths dropped.
+        ``(points (n, 3) world metres, weights (n,))``, weights = (effective stride)^2; invalid depths dropped.
     """
     x0, y0 = int(roi[0]), int(roi[1])
     if mask.size == 0:
         return np.zeros((0, 3)), np.zeros(0)
-    s = choose_stride(int(np.count_nonzero(mask)), stride, max_pixels)
-    if s > 1:
-        mask = mask[::s, ::s]
-    r, c = np.nonzero(mask)
-    r = r * s + y0
-    c = c * s + x0
+    i, j = np.nonzero(mask)
+    r = i * step + y0
+    c = j * step + x0
     z = depth[r, c].astype(np.float64, copy=False)
     ok = np.isfinite(z) & (z > depth_min) & (z < depth_max)
     if not np.all(ok):
-        r, c, z = r[ok], c[ok], z[ok]
+        i, j, r, c, z = i[ok], j[ok], r[ok], c[ok], z[ok]
+    if z.size == 0:
+        return np.zeros((0, 3)), np.zeros(0)
+    base = -(-int(stride) // int(step))
+    f = choose_stride(z.shape[0], base, max_pixels)
+    if f > base and np.isfinite(max_spacing):
+        f_max = int(max_spacing * geom.camera.fx / (step * float(np.median(z))))
+        f = max(base, min(f, f_max))
+    if f > 1:
+        keep = (i % f == 0) & (j % f == 0)
+        r, c, z = r[keep], c[keep], z[keep]
+    s = int(step) * f
     return geom.backproject(r, c, z), np.full(z.shape[0], float(s * s))
 
 

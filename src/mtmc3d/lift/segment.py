@@ -1,9 +1,12 @@
-"""Box-prompted object masks for the late 3D aggregation (one mask per box, stored as crops).
+"""Box-prompted object masks for the late 3D aggregation (one mask per box, stored as sampled crops).
 
 A :class:`Segmenter` takes one camera's frame context (:class:`CameraView`: camera geometry, depth,
-auxiliary input) and ``(N, 4)`` box prompts and returns a :class:`MaskSet`: for each box its integer crop
-``roi = (x0, y0, x1, y1)`` (the box clipped to the image, exclusive ends) and a boolean mask of that crop.
-Crops instead of full-image masks keep memory and time proportional to the boxes.
+auxiliary input), ``(N, 4)`` box prompts and a sampling step per box, and returns a :class:`MaskSet`: for
+each box its integer crop ``roi = (x0, y0, x1, y1)`` (the box clipped to the image, exclusive ends), its
+step ``s`` and a boolean mask of the pixels ``(x0 + s j, y0 + s i)`` of the crop. Crops instead of full-image
+masks keep memory and time proportional to the boxes; the step (chosen by the Lifter from the box area, see
+``LiftConfig.mask_max_pixels``) keeps them bounded for near, large boxes, whose pixels are subsampled for
+the point cloud anyway. ``step = 1`` is the full resolution.
 
 Backends:
 
@@ -19,16 +22,16 @@ Backends:
 
 Post-processing (paper, Implementation Details): all masks of a camera frame are combined into one binary
 mask, eroded with a ``k x k`` kernel; each object's mask is intersected with the eroded union
-(:func:`erode_union`).
+(:func:`erode_union`; on a box sampled with step s the kernel spans k samples, i.e. k s pixels).
 
-Cost (1920x1080, benchmarks/bench_lift.py): depth segmenter ~0.1 ms per 100x200 box; erosion ~0.05 ms per
-box crop.
+Cost (1920x1080, benchmarks/bench_lift.py): about 7 vectorised passes over each box's samples for the
+depth segmenter, 3 for the erosion; ~0.1 ms per box at the default sample budget.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -40,7 +43,14 @@ from mtmc3d.errors import SceneFormatError
 from mtmc3d.lift.pointcloud import PixelGeometry
 
 FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
 BoolArray = npt.NDArray[np.bool_]
+
+
+def grid_shape(roi: npt.ArrayLike, step: int) -> tuple[int, int]:
+    """(rows, cols) of the samples of crop ``roi`` at ``step``: ``ceil(height / step), ceil(width / step)``."""
+    x0, y0, x1, y1 = (int(v) for v in roi)
+    return (-(-(y1 - y0) // step), -(-(x1 - x0) // step))
 
 
 @dataclass(frozen=True, eq=False)
@@ -49,11 +59,18 @@ class MaskSet:
 
     Attributes:
         roi: (N, 4) int64 ``(x0, y0, x1, y1)`` crops in full-image pixels (exclusive ends, may be empty).
-        masks: N bool arrays, ``masks[k].shape == (y1 - y0, x1 - x0)`` of ``roi[k]``.
+        masks: N bool arrays; ``masks[k][i, j]`` is the pixel ``(x0 + step[k] j, y0 + step[k] i)`` and
+            ``masks[k].shape == grid_shape(roi[k], step[k])``.
+        step: (N,) int64 sampling steps (default all 1 = full resolution).
     """
 
-    roi: npt.NDArray[np.int64]
+    roi: IntArray
     masks: tuple[BoolArray, ...]
+    step: IntArray = field(default=None)  # type: ignore[assignment]
+
+    def __post_init__(self) -> None:
+        st = np.ones(len(self.masks), dtype=np.int64) if self.step is None else np.asarray(self.step, np.int64)
+        object.__setattr__(self, "step", st)
 
     def __len__(self) -> int:
         return len(self.masks)
@@ -87,12 +104,14 @@ class CameraView:
 
 
 class Segmenter(Protocol):
-    """Box prompts (N, 4) xyxy pixels + their class ids (N,) in, one mask per box out."""
+    """Box prompts (N, 4) xyxy pixels, their class ids (N,) and sampling steps (N,) (None = all 1) in, one
+    mask per box out (:class:`MaskSet`, with the given steps)."""
 
-    def segment(self, view: CameraView, xyxy: FloatArray, class_id: npt.NDArray[np.int64]) -> MaskSet: ...
+    def segment(self, view: CameraView, xyxy: FloatArray, class_id: IntArray,
+                step: IntArray | None = None) -> MaskSet: ...
 
 
-def clip_rois(xyxy: npt.ArrayLike, width: int, height: int) -> npt.NDArray[np.int64]:
+def clip_rois(xyxy: npt.ArrayLike, width: int, height: int) -> IntArray:
     """(N, 4) float boxes -> (N, 4) int64 pixel crops clipped to the image (covering every pixel whose
     centre lies in the box); non-finite boxes give empty crops."""
     b = np.asarray(xyxy, dtype=np.float64).reshape(-1, 4)
@@ -109,17 +128,61 @@ def clip_rois(xyxy: npt.ArrayLike, width: int, height: int) -> npt.NDArray[np.in
     return roi.astype(np.int64)
 
 
-def _empty_like(roi: npt.NDArray[np.int64]) -> tuple[BoolArray, ...]:
-    return tuple(np.zeros((int(r[3] - r[1]), int(r[2] - r[0])), dtype=bool) for r in roi)
+def _steps(step: npt.ArrayLike | None, n: int) -> IntArray:
+    if step is None:
+        return np.ones(n, dtype=np.int64)
+    st = np.asarray(step, dtype=np.int64).reshape(-1)
+    if st.shape[0] != n or np.any(st < 1):
+        raise ValueError(f"segment: expected {n} sampling steps >= 1, got {st!r}")
+    return st
+
+
+def _empty_like(roi: IntArray, step: IntArray) -> tuple[BoolArray, ...]:
+    return tuple(np.zeros(grid_shape(r, int(s)), dtype=bool) for r, s in zip(roi, step, strict=True))
+
+
+def sample_mask(mask: BoolArray, roi: npt.ArrayLike, step: int, ys: IntArray, xs: IntArray) -> BoolArray:
+    """Values (len(ys), len(xs)) of a sampled mask at full-image pixel rows ``ys`` and columns ``xs`` (the
+    nearest sample at or before each pixel; False outside the crop)."""
+    x0, y0, x1, y1 = (int(v) for v in roi)
+    iy = (ys - y0) // step
+    ix = (xs - x0) // step
+    vy = (ys >= y0) & (ys < y1) & (iy < mask.shape[0])
+    vx = (xs >= x0) & (xs < x1) & (ix < mask.shape[1])
+    out = np.zeros((ys.shape[0], xs.shape[0]), dtype=bool)
+    if np.any(vy) and np.any(vx):
+        out[np.ix_(vy, vx)] = mask[np.ix_(iy[vy], ix[vx])]
+    return out
+
+
+def _pairs_touching(roi: IntArray, grow: int = 0) -> BoolArray:
+    """(N, N) True where crop a grown by ``grow`` pixels overlaps crop b."""
+    g = roi + np.array([-grow, -grow, grow, grow])
+    ix0 = np.maximum(g[:, None, 0], roi[None, :, 0])
+    iy0 = np.maximum(g[:, None, 1], roi[None, :, 1])
+    ix1 = np.minimum(g[:, None, 2], roi[None, :, 2])
+    iy1 = np.minimum(g[:, None, 3], roi[None, :, 3])
+    return (ix1 > ix0) & (iy1 > iy0)
+
+
+def _grid(roi: npt.ArrayLike, step: int, pad: int = 0) -> tuple[IntArray, IntArray]:
+    """Full-image pixel rows and columns of the samples of a crop, with ``pad`` extra samples each side."""
+    h, w = grid_shape(roi, step)
+    ys = int(roi[1]) + step * np.arange(-pad, h + pad)
+    xs = int(roi[0]) + step * np.arange(-pad, w + pad)
+    return ys, xs
 
 
 class BoxSegmenter:
     """The whole (clipped) box is the mask (ablation of the segmentation step)."""
 
-    def segment(self, view: CameraView, xyxy: FloatArray, class_id: npt.NDArray[np.int64]) -> MaskSet:
+    def segment(self, view: CameraView, xyxy: FloatArray, class_id: IntArray,
+                step: IntArray | None = None) -> MaskSet:
         cam = view.geometry.camera
         roi = clip_rois(xyxy, cam.width, cam.height)
-        return MaskSet(roi, tuple(np.ones((int(r[3] - r[1]), int(r[2] - r[0])), dtype=bool) for r in roi))
+        st = _steps(step, len(roi))
+        return MaskSet(roi, tuple(np.ones(grid_shape(r, int(s)), dtype=bool) for r, s in zip(roi, st, strict=True)),
+                       st)
 
 
 class DepthSegmenter:
@@ -145,7 +208,7 @@ class DepthSegmenter:
 
     def _floor_free(self, geom: PixelGeometry, d: npt.NDArray[np.floating], x0: int, y0: int, s: int
                     ) -> BoolArray:
-        """Pixels of the depth crop ``d`` (top-left pixel ``(x0, y0)``, sampled every ``s`` pixels) whose world
+        """Pixels of the depth samples ``d`` (top-left pixel ``(x0, y0)``, every ``s`` pixels) whose world
         height is above ``floor_height``: ``d * (zu[col] + zv[row]) + camera z > floor_height``."""
         h, w = d.shape
         zu = geom.zu[x0:x0 + s * w:s].astype(d.dtype)
@@ -166,26 +229,28 @@ class DepthSegmenter:
             k += 1
         return dmin + (k + 0.5) * self.depth_bin
 
-    def segment(self, view: CameraView, xyxy: FloatArray, class_id: npt.NDArray[np.int64]) -> MaskSet:
+    def segment(self, view: CameraView, xyxy: FloatArray, class_id: IntArray,
+                step: IntArray | None = None) -> MaskSet:
         """Two passes. First, a foreground mode per box from a grid of about ``mode_samples`` pixels orders the
         boxes near to far (ties within a depth bin: the box whose bottom edge is lower in the image is
         nearer). Then, near to far, each box drops the pixels already claimed by nearer overlapping boxes
-        (re-estimating its mode if it had any) and keeps, at full resolution, the valid above-floor pixels
-        within its class-sized depth window. Cost ~7 vectorised passes over each box's pixels."""
+        (re-estimating its mode if it had any) and keeps the valid above-floor samples within its
+        class-sized depth window."""
         geom = view.geometry
         cam = geom.camera
         roi = clip_rois(xyxy, cam.width, cam.height)
+        st = _steps(step, len(roi))
         if view.depth is None:
-            return MaskSet(roi, _empty_like(roi))
+            return MaskSet(roi, _empty_like(roi, st), st)
         depth = view.depth
         n = len(roi)
         cls = np.clip(np.asarray(class_id, dtype=np.int64), 0, self.class_diag.shape[0] - 1)
         area = (roi[:, 2] - roi[:, 0]) * (roi[:, 3] - roi[:, 1])
-        step = np.maximum(1, np.sqrt(area / self.mode_samples).astype(np.int64))
+        mstep = np.maximum(st, np.sqrt(area / self.mode_samples).astype(np.int64))  # histogram sampling
         samples: list[tuple[npt.NDArray[np.floating], BoolArray]] = []
         mode0 = np.full(n, np.inf)
         for k, r in enumerate(roi.tolist()):
-            s = int(step[k])
+            s = int(mstep[k])
             ds = depth[r[1]:r[3]:s, r[0]:r[2]:s]
             with np.errstate(invalid="ignore"):  # NaN compares False: invalid
                 ok = (ds > self.depth_min) & (ds < self.depth_max) & self._floor_free(geom, ds, r[0], r[1], s)
@@ -193,39 +258,36 @@ class DepthSegmenter:
             mode0[k] = self._mode(ds[ok])
         bin0 = np.where(np.isfinite(mode0), np.floor(mode0 / self.depth_bin), np.inf)
         order = np.lexsort((np.arange(n), -roi[:, 3], bin0))
-        ix0 = np.maximum(roi[:, None, 0], roi[None, :, 0])
-        iy0 = np.maximum(roi[:, None, 1], roi[None, :, 1])
-        ix1 = np.minimum(roi[:, None, 2], roi[None, :, 2])
-        iy1 = np.minimum(roi[:, None, 3], roi[None, :, 3])
-        touch = (ix1 > ix0) & (iy1 > iy0)
-        masks: list[BoolArray] = [np.zeros(0, bool)] * n
+        touch = _pairs_touching(roi)
+        masks: list[BoolArray] = [np.zeros((0, 0), bool)] * n
         for pos, k in enumerate(order.tolist()):
             x0, y0, x1, y1 = (int(v) for v in roi[k])
+            s = int(st[k])
             mode = mode0[k]
             claimed = None
             nearer = [j for j in order[:pos].tolist() if touch[j, k]]
             if nearer:
-                claimed = np.zeros((y1 - y0, x1 - x0), dtype=bool)
+                ys, xs = _grid(roi[k], s)
+                claimed = np.zeros((ys.shape[0], xs.shape[0]), dtype=bool)
                 for j in nearer:
-                    a0, b0, a1, b1 = int(ix0[j, k]), int(iy0[j, k]), int(ix1[j, k]), int(iy1[j, k])
-                    claimed[b0 - y0:b1 - y0, a0 - x0:a1 - x0] |= masks[j][b0 - roi[j, 1]:b1 - roi[j, 1],
-                                                                          a0 - roi[j, 0]:a1 - roi[j, 0]]
-                s = int(step[k])
+                    claimed |= sample_mask(masks[j], roi[j], int(st[j]), ys, xs)
                 ds, ok = samples[k]
-                mode = self._mode(ds[ok & ~claimed[::s, ::s]])
+                ms = int(mstep[k])
+                ym, xm = _grid(roi[k], ms)
+                mode = self._mode(ds[ok & ~sample_mask(claimed, roi[k], s, ym, xm)])
+            d = depth[y0:y1:s, x0:x1:s]
             if not np.isfinite(mode):
-                masks[k] = np.zeros((y1 - y0, x1 - x0), dtype=bool)
+                masks[k] = np.zeros(d.shape, dtype=bool)
                 continue
             half = self.window_factor * float(self.class_diag[cls[k]]) + self.depth_bin
-            d = depth[y0:y1, x0:x1]
             lo, hi = max(mode - half, self.depth_min), min(mode + half, self.depth_max)
             with np.errstate(invalid="ignore"):
                 m = (d >= lo) & (d <= hi)
-            m &= self._floor_free(geom, d, x0, y0, 1)
+            m &= self._floor_free(geom, d, x0, y0, s)
             if claimed is not None:
                 m &= ~claimed
             masks[k] = m
-        return MaskSet(roi, tuple(masks))
+        return MaskSet(roi, tuple(masks), st)
 
 
 class OracleSegmenter:
@@ -263,25 +325,27 @@ class OracleSegmenter:
             reader.close()
         self._readers.clear()
 
-    def segment(self, view: CameraView, xyxy: FloatArray, class_id: npt.NDArray[np.int64]) -> MaskSet:
+    def segment(self, view: CameraView, xyxy: FloatArray, class_id: IntArray,
+                step: IntArray | None = None) -> MaskSet:
         cam = view.geometry.camera
         roi = clip_rois(xyxy, cam.width, cam.height)
+        st = _steps(step, len(roi))
         inst = view.aux if view.aux is not None else self.instance_map(cam.id, view.frame)
         if inst is None:
-            return MaskSet(roi, _empty_like(roi))
+            return MaskSet(roi, _empty_like(roi, st), st)
         inst = np.asarray(inst)
         if inst.shape != (cam.height, cam.width):
             raise SceneFormatError(f"camera {cam.id}: frame {view.frame}: instance map has shape {inst.shape}, "
                                    f"expected {(cam.height, cam.width)}")
         masks = []
-        for r in roi:
-            crop = inst[r[1]:r[3], r[0]:r[2]]
+        for r, s in zip(roi.tolist(), st.tolist(), strict=True):
+            crop = inst[r[1]:r[3]:s, r[0]:r[2]:s]
             ids, counts = np.unique(crop[crop > 0], return_counts=True)
             if ids.size == 0:
                 masks.append(np.zeros(crop.shape, dtype=bool))
             else:
                 masks.append(crop == ids[int(np.argmax(counts))])
-        return MaskSet(roi, tuple(masks))
+        return MaskSet(roi, tuple(masks), st)
 
 
 class PerceptionSegmenter:
@@ -291,26 +355,30 @@ class PerceptionSegmenter:
     def __init__(self, inner: Any):
         self.inner = inner
 
-    def segment(self, view: CameraView, xyxy: FloatArray, class_id: npt.NDArray[np.int64]) -> MaskSet:
+    def segment(self, view: CameraView, xyxy: FloatArray, class_id: IntArray,
+                step: IntArray | None = None) -> MaskSet:
         cam = view.geometry.camera
         roi = clip_rois(xyxy, cam.width, cam.height)
+        st = _steps(step, len(roi))
         if len(roi) == 0:
-            return MaskSet(roi, ())
+            return MaskSet(roi, (), st)
         full = np.asarray(self.inner.segment(cam.id, view.frame, view.aux, np.asarray(xyxy, dtype=np.float64)))
         if full.shape != (len(roi), cam.height, cam.width):
             raise SceneFormatError(f"camera {cam.id}: frame {view.frame}: segmenter returned masks of shape "
                                    f"{full.shape}, expected {(len(roi), cam.height, cam.width)}")
-        return MaskSet(roi, tuple(full[k, r[1]:r[3], r[0]:r[2]].astype(bool) for k, r in enumerate(roi)))
+        return MaskSet(roi, tuple(full[k, r[1]:r[3]:s, r[0]:r[2]:s].astype(bool)
+                                  for k, (r, s) in enumerate(zip(roi.tolist(), st.tolist(), strict=True))), st)
 
 
 def erode_union(masks: MaskSet, kernel: int = 3, image_shape: tuple[int, int] | None = None) -> MaskSet:
     """The paper's post-processing: union of all masks of the camera frame, eroded with a ``kernel x
     kernel`` square, intersected with each mask. ``kernel <= 1`` returns the masks unchanged.
 
-    The union is built per box on its crop grown by ``kernel // 2`` pixels (all masks overlapping it pasted
-    in), which equals eroding the full-image union but costs O(sum of crop areas), not O(H W). With
-    ``image_shape = (H, W)`` pixels outside the image count as foreground (OpenCV's default border), so masks
-    are not eroded at the image border; without it they count as background.
+    The union is built per box on its sample grid grown by ``kernel // 2`` samples (every mask overlapping
+    it sampled there), which for full-resolution masks equals eroding the full-image union but costs
+    O(sum of crop samples), not O(H W). With ``image_shape = (H, W)`` pixels outside the image count as
+    foreground (OpenCV's default border), so masks are not eroded at the image border; without it they
+    count as background.
     """
     if kernel <= 1 or len(masks) == 0:
         return masks
@@ -318,27 +386,20 @@ def erode_union(masks: MaskSet, kernel: int = 3, image_shape: tuple[int, int] | 
     if live.size == 0:
         return masks
     r = kernel // 2
-    roi = masks.roi
-    g = roi[live] + np.array([-r, -r, r, r])  # grown crops, may extend outside the image
-    ix0 = np.maximum(g[:, None, 0], roi[None, live, 0])
-    iy0 = np.maximum(g[:, None, 1], roi[None, live, 1])
-    ix1 = np.minimum(g[:, None, 2], roi[None, live, 2])
-    iy1 = np.minimum(g[:, None, 3], roi[None, live, 3])
-    touch = (ix1 > ix0) & (iy1 > iy0)
+    roi, st = masks.roi, masks.step
+    touch = _pairs_touching(roi[live], grow=int(r * st[live].max()))
     kern = np.ones((kernel, kernel), np.uint8)
     out = list(masks.masks)
     for a, k in enumerate(live.tolist()):
-        gx0, gy0, gx1, gy1 = (int(v) for v in g[a])
-        if image_shape is None:
-            union = np.zeros((gy1 - gy0, gx1 - gx0), dtype=np.uint8)
-        else:  # foreground outside the image, background inside until the masks are pasted
-            union = np.ones((gy1 - gy0, gx1 - gx0), dtype=np.uint8)
-            union[max(0, -gy0):image_shape[0] - gy0, max(0, -gx0):image_shape[1] - gx0] = 0
+        s = int(st[k])
+        ys, xs = _grid(roi[k], s, pad=r)
+        union = np.zeros((ys.shape[0], xs.shape[0]), dtype=bool)
+        if image_shape is not None:  # foreground outside the image
+            union |= ((ys < 0) | (ys >= image_shape[0]))[:, None] | ((xs < 0) | (xs >= image_shape[1]))[None, :]
         for b in np.flatnonzero(touch[a]).tolist():
             j = int(live[b])
-            x0, y0, x1, y1 = int(ix0[a, b]), int(iy0[a, b]), int(ix1[a, b]), int(iy1[a, b])
-            union[y0 - gy0:y1 - gy0, x0 - gx0:x1 - gx0] |= masks.masks[j][y0 - roi[j, 1]:y1 - roi[j, 1],
-                                                                         x0 - roi[j, 0]:x1 - roi[j, 0]]
-        eroded = cv2.erode(union, kern, borderType=cv2.BORDER_REPLICATE)
-        out[k] = out[k] & eroded[r:r + roi[k, 3] - roi[k, 1], r:r + roi[k, 2] - roi[k, 0]].astype(bool)
-    return MaskSet(masks.roi, tuple(out))
+            union |= sample_mask(masks.masks[j], roi[j], int(st[j]), ys, xs)
+        eroded = cv2.erode(union.view(np.uint8), kern, borderType=cv2.BORDER_REPLICATE)
+        h, w = out[k].shape
+        out[k] = out[k] & eroded[r:r + h, r:r + w].view(bool)
+    return MaskSet(roi, tuple(out), st)
