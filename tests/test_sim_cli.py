@@ -29,7 +29,7 @@ def test_parse_classes_errors(text: str) -> None:
 @pytest.mark.parametrize("agents", ["0", "person=2,transporter=1"])
 def test_sim_command(tmp_path: Path, capsys: pytest.CaptureFixture[str], agents: str) -> None:
     args = ["sim", str(tmp_path / "s"), "--preset", "tiny", "--frames", "3", "--width", "160", "--height", "90",
-            "--cameras", "2", "--seed", "7", "--det-noise", "easy", "--no-progress"]
+            "--cameras", "2", "--seed", "7", "--det-noise", "easy", "--no-progress", "--no-masks"]
     args += ["--agents", "0"] if agents == "0" else ["--classes", agents]
     assert main(args) == 0
     summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
@@ -38,6 +38,7 @@ def test_sim_command(tmp_path: Path, capsys: pytest.CaptureFixture[str], agents:
     assert scene.camera_ids == ["Camera", "Camera_01"]
     assert scene.inspect()["problems"] == []
     gt = read_ground_truth(scene.gt_path)
+    assert not (tmp_path / "s" / "masks").exists()  # --no-masks overrides the tiny preset
     if agents == "0":
         assert gt.num_rows == 0
         assert (tmp_path / "s" / "detections" / "Camera.txt").read_text() == ""

@@ -54,12 +54,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, help="random seed (same seed -> byte-identical scene)")
     p.add_argument("--det-noise", dest="det_noise", choices=DET_NOISE_LEVELS, help="simulated detector quality")
     p.add_argument("--classes", help="agents per class, e.g. person=14,forklift=2 (overrides --agents)")
-    p.add_argument("--masks", action="store_true", default=None, help="write masks/<cam>.h5 instance maps")
-    p.add_argument("--embeddings", action="store_true", default=None, help="write simulated ReID embeddings")
-    p.add_argument("--keypoints", action="store_true", default=None, help="write simulated keypoints")
-    p.add_argument("--no-video", dest="video", action="store_false", default=None, help="skip the mp4 videos")
-    p.add_argument("--no-detections", dest="detections", action="store_false", default=None,
-                   help="skip the simulated detections")
+    bool_opt = argparse.BooleanOptionalAction
+    p.add_argument("--masks", action=bool_opt, default=None, help="write masks/<cam>.h5 instance maps")
+    p.add_argument("--embeddings", action=bool_opt, default=None, help="write simulated ReID embeddings")
+    p.add_argument("--keypoints", action=bool_opt, default=None, help="write simulated keypoints")
+    p.add_argument("--video", action=bool_opt, default=None, help="write the mp4 videos (default: yes)")
+    p.add_argument("--detections", action=bool_opt, default=None,
+                   help="write the simulated detections (default: yes)")
     p.add_argument("--depth-noise", dest="depth_noise", type=float, help="multiplicative depth noise std")
     p.add_argument("--depth-holes", dest="depth_hole_fraction", type=float, help="fraction of missing depth")
     p.add_argument("--workers", type=int, help="processes rendering cameras in parallel")
