@@ -45,7 +45,9 @@ PRESETS: dict[str, dict[str, Any]] = {
     "tiny": {"num_cameras": 3, "num_frames": 60, "width": 640, "height": 360, "num_agents": 8,
              "room_x": 16.0, "room_y": 12.0, "wall_clearance": 2.5, "shelf_length": 4.0,
              "gt_min_visible_pixels": 20, "masks": True, "embeddings": True, "keypoints": True,
-             "late_enter_fraction": 0.3, "early_leave_fraction": 0.3, "idle_max_s": 1.0},
+             "late_enter_fraction": 0.15, "early_leave_fraction": 0.3, "idle_max_s": 1.0,
+             # open and well covered: most identities are seen, so the short scene exercises every stage
+             "shelf_height_max": 3.0, "shelf_drop_fraction": 0.4, "camera_height_min": 5.5},
     "small": {"num_cameras": 4, "num_frames": 300, "width": 960, "height": 540, "num_agents": 12,
               "room_x": 24.0, "room_y": 16.0, "masks": True, "embeddings": True, "keypoints": True},
     "default": {},
