@@ -4,7 +4,8 @@ Each frame, the clusters of the spatial stage are matched to multi-camera tracks
 
 1. **Confirmed tracks, MOT ID consistency.** The overlap ``|G_j ∩ M_i^{t-1}|`` between each cluster's
    (camera, local id) keys and each track's keys of the previous frame is resolved optimally (Hungarian,
-   maximum total overlap; ties broken by ground distance; a cluster farther than
+   maximum total overlap; equal overlaps broken by the age of the shared keys -- how long each has been
+   with the track without interruption -- then by ground distance; a cluster farther than
    ``consistency_max_distance`` from the track is inadmissible). The matched cluster's "expected" elements
    (in both sets) take the track's id. "Unexpected" elements (in the cluster, not in the track):
 
@@ -23,13 +24,14 @@ Each frame, the clusters of the spatial stage are matched to multi-camera tracks
    position that grows with the time since the last match; a lost track needs a number of consecutive
    matches that grows with its lost duration before it is re-activated (and output again). Without
    embeddings on either side the cost is the ground distance over the radius, scaled to the same units.
+   Our addition: a matching cascade, most recently seen lost tracks first (``lost_cascade_seconds``).
 3. **Tentative tracks**: the same MOT-ID-consistency matching (and splitting); confirmed after
    ``confirm_hits`` consecutive matches, removed when unmatched.
 4. Remaining clusters spawn tentative tracks; lost tracks expire.
 
 Cost: stage 1 and 3 are O(K + T + nnz) to build the overlap matrix plus a Hungarian on T x K (T tracks,
 K clusters), stage 2 O(L x K x G x D). Measured with the spatial stage: see benchmarks/bench_mtmc.py and
-docs/benchmarks/mtmc.md (about 1 ms per frame for 8 cameras x 20 objects).
+docs/benchmarks/mtmc.md (0.9 ms CPU per frame for 8 cameras x 20 objects, 3.7 ms for 80 objects).
 """
 
 from __future__ import annotations
