@@ -177,10 +177,16 @@ def test_sampled_masks_match_the_full_resolution_ones(step):
         assert agree > 0.98, agree
         assert box.masks[k].shape == full_o.masks[k][::step, ::step].shape and box.masks[k].all()
     assert np.array_equal(samp_d.step, steps)
-    # erosion on a sampled grid: the kernel spans `step` pixels; it only removes boundary samples
+    # erosion radius in pixels: a 3x3 kernel erodes full-resolution masks, not those sampled with step >= 2;
+    # a 5x5 kernel (radius 2 px) erodes one sample at step 2
     e = erode_union(samp_o, 3, (cam.height, cam.width))
+    e5 = erode_union(samp_o, 5, (cam.height, cam.width))
     for k in range(len(xyxy)):
-        assert not (e.masks[k] & ~samp_o.masks[k]).any()
-        assert e.masks[k].sum() >= 0.5 * samp_o.masks[k].sum()
+        if step == 1:
+            assert e.masks[k].sum() < samp_o.masks[k].sum()
+        else:
+            np.testing.assert_array_equal(e.masks[k], samp_o.masks[k])
+        if step == 2:
+            assert not (e5.masks[k] & ~samp_o.masks[k]).any() and e5.masks[k].sum() < samp_o.masks[k].sum()
     with pytest.raises(ValueError, match="sampling steps"):
         BoxSegmenter().segment(CameraView(geom, 0, None), xyxy, np.array([0, 0]), np.array([1]))

@@ -56,9 +56,9 @@ class LiftConfig:
     pixel_stride: int = param(1, "take every n-th masked pixel row and column (weights n^2 keep DBSCAN "
                               "densities); larger is faster and coarser", lo=1, hi=32)
     mask_max_pixels: int = param(2000, "per box, masks are computed on every s-th pixel row and column, s the "
-                                 "smallest step leaving at most this many samples (the erosion kernel then "
-                                 "spans s pixels); 0 = full resolution. Larger is slower and keeps finer "
-                                 "boundaries", lo=0)
+                                 "smallest step leaving at most this many samples (a boundary band thinner "
+                                 "than a sample is then not eroded); 0 = full resolution. Larger is slower "
+                                 "and keeps finer boundaries", lo=0)
     max_pixels_per_view: int = param(800, "per object and camera, the stride is raised until at most this many "
                                      "masked pixels remain (bounds cost for near, large objects); 0 = no cap",
                                      lo=0)

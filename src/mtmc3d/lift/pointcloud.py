@@ -109,25 +109,29 @@ def masked_points(geom: PixelGeometry, depth: npt.NDArray[np.floating], roi: npt
     x0, y0 = int(roi[0]), int(roi[1])
     if mask.size == 0:
         return np.zeros((0, 3)), np.zeros(0)
-    i, j = np.nonzero(mask)
-    r = i * step + y0
-    c = j * step + x0
+    base = -(-int(stride) // int(step))
+    f = choose_stride(int(np.count_nonzero(mask)), base, max_pixels)
+    r, c, z = _samples(depth, mask, x0, y0, step, f, depth_min, depth_max)
+    if f > base and np.isfinite(max_spacing) and z.size:
+        f_max = max(base, int(max_spacing * geom.camera.fx / (step * float(np.median(z)))))
+        if f_max < f:  # too sparse for DBSCAN at this depth: sample finer
+            f = f_max
+            r, c, z = _samples(depth, mask, x0, y0, step, f, depth_min, depth_max)
+    s = int(step) * f
+    return geom.backproject(r, c, z), np.full(z.shape[0], float(s * s))
+
+
+def _samples(depth: npt.NDArray[np.floating], mask: BoolArray, x0: int, y0: int, step: int, f: int,
+             depth_min: float, depth_max: float) -> tuple[npt.NDArray[np.intp], npt.NDArray[np.intp], FloatArray]:
+    """Full-image rows, columns and valid depths of every ``f``-th masked sample (mask grid at ``step``)."""
+    r, c = np.nonzero(mask[::f, ::f] if f > 1 else mask)
+    r = r * (step * f) + y0
+    c = c * (step * f) + x0
     z = depth[r, c].astype(np.float64, copy=False)
     ok = np.isfinite(z) & (z > depth_min) & (z < depth_max)
     if not np.all(ok):
-        i, j, r, c, z = i[ok], j[ok], r[ok], c[ok], z[ok]
-    if z.size == 0:
-        return np.zeros((0, 3)), np.zeros(0)
-    base = -(-int(stride) // int(step))
-    f = choose_stride(z.shape[0], base, max_pixels)
-    if f > base and np.isfinite(max_spacing):
-        f_max = int(max_spacing * geom.camera.fx / (step * float(np.median(z))))
-        f = max(base, min(f, f_max))
-    if f > 1:
-        keep = (i % f == 0) & (j % f == 0)
-        r, c, z = r[keep], c[keep], z[keep]
-    s = int(step) * f
-    return geom.backproject(r, c, z), np.full(z.shape[0], float(s * s))
+        r, c, z = r[ok], c[ok], z[ok]
+    return r, c, z
 
 
 def voxel_downsample(points: FloatArray, weights: FloatArray, voxel: float

@@ -22,7 +22,8 @@ Backends:
 
 Post-processing (paper, Implementation Details): all masks of a camera frame are combined into one binary
 mask, eroded with a ``k x k`` kernel; each object's mask is intersected with the eroded union
-(:func:`erode_union`; on a box sampled with step s the kernel spans k samples, i.e. k s pixels).
+(:func:`erode_union`; on a box sampled with step s the radius is measured in pixels, so a 3x3 kernel
+leaves boxes sampled with s >= 2 unchanged).
 
 Cost (1920x1080, benchmarks/bench_lift.py): about 7 vectorised passes over each box's samples for the
 depth segmenter, 3 for the erosion; ~0.1 ms per box at the default sample budget.
@@ -141,18 +142,29 @@ def _empty_like(roi: IntArray, step: IntArray) -> tuple[BoolArray, ...]:
     return tuple(np.zeros(grid_shape(r, int(s)), dtype=bool) for r, s in zip(roi, step, strict=True))
 
 
-def sample_mask(mask: BoolArray, roi: npt.ArrayLike, step: int, ys: IntArray, xs: IntArray) -> BoolArray:
-    """Values (len(ys), len(xs)) of a sampled mask at full-image pixel rows ``ys`` and columns ``xs`` (the
-    nearest sample at or before each pixel; False outside the crop)."""
+def or_sampled(dst: BoolArray, origin: tuple[int, int], step: int, mask: BoolArray, roi: npt.ArrayLike,
+               mask_step: int) -> None:
+    """In place: ``dst |= mask`` resampled, where ``dst[i, j]`` is the pixel ``(origin_x + step j, origin_y +
+    step i)`` and ``mask`` holds crop ``roi`` every ``mask_step`` pixels (each pixel takes the nearest sample
+    at or before it; False outside the crop). Aligned grids use slicing; others fancy indexing on the
+    overlapping block only."""
     x0, y0, x1, y1 = (int(v) for v in roi)
-    iy = (ys - y0) // step
-    ix = (xs - x0) // step
-    vy = (ys >= y0) & (ys < y1) & (iy < mask.shape[0])
-    vx = (xs >= x0) & (xs < x1) & (ix < mask.shape[1])
-    out = np.zeros((ys.shape[0], xs.shape[0]), dtype=bool)
-    if np.any(vy) and np.any(vx):
-        out[np.ix_(vy, vx)] = mask[np.ix_(iy[vy], ix[vx])]
-    return out
+    ox, oy = origin
+    h, w = dst.shape
+    i0, i1 = max(0, -(-(y0 - oy) // step)), min(h, -(-(y1 - oy) // step))
+    j0, j1 = max(0, -(-(x0 - ox) // step)), min(w, -(-(x1 - ox) // step))
+    if i0 >= i1 or j0 >= j1:
+        return
+    py, px = oy + step * i0 - y0, ox + step * j0 - x0  # offsets of the first covered pixel in the crop
+    if step % mask_step == 0 and py % mask_step == 0 and px % mask_step == 0:
+        r = step // mask_step
+        iy, ix = py // mask_step, px // mask_step
+        block = mask[iy:iy + r * (i1 - i0):r, ix:ix + r * (j1 - j0):r]
+    else:
+        iy = (py + step * np.arange(i1 - i0)) // mask_step
+        ix = (px + step * np.arange(j1 - j0)) // mask_step
+        block = mask[np.ix_(iy, ix)]
+    dst[i0:i1, j0:j1] |= block
 
 
 def _pairs_touching(roi: IntArray, grow: int = 0) -> BoolArray:
@@ -163,14 +175,6 @@ def _pairs_touching(roi: IntArray, grow: int = 0) -> BoolArray:
     ix1 = np.minimum(g[:, None, 2], roi[None, :, 2])
     iy1 = np.minimum(g[:, None, 3], roi[None, :, 3])
     return (ix1 > ix0) & (iy1 > iy0)
-
-
-def _grid(roi: npt.ArrayLike, step: int, pad: int = 0) -> tuple[IntArray, IntArray]:
-    """Full-image pixel rows and columns of the samples of a crop, with ``pad`` extra samples each side."""
-    h, w = grid_shape(roi, step)
-    ys = int(roi[1]) + step * np.arange(-pad, h + pad)
-    xs = int(roi[0]) + step * np.arange(-pad, w + pad)
-    return ys, xs
 
 
 class BoxSegmenter:
@@ -267,14 +271,13 @@ class DepthSegmenter:
             claimed = None
             nearer = [j for j in order[:pos].tolist() if touch[j, k]]
             if nearer:
-                ys, xs = _grid(roi[k], s)
-                claimed = np.zeros((ys.shape[0], xs.shape[0]), dtype=bool)
+                claimed = np.zeros(grid_shape(roi[k], s), dtype=bool)
                 for j in nearer:
-                    claimed |= sample_mask(masks[j], roi[j], int(st[j]), ys, xs)
+                    or_sampled(claimed, (x0, y0), s, masks[j], roi[j], int(st[j]))
                 ds, ok = samples[k]
-                ms = int(mstep[k])
-                ym, xm = _grid(roi[k], ms)
-                mode = self._mode(ds[ok & ~sample_mask(claimed, roi[k], s, ym, xm)])
+                claimed_m = np.zeros(ds.shape, dtype=bool)
+                or_sampled(claimed_m, (x0, y0), int(mstep[k]), claimed, roi[k], s)
+                mode = self._mode(ds[ok & ~claimed_m])
             d = depth[y0:y1:s, x0:x1:s]
             if not np.isfinite(mode):
                 masks[k] = np.zeros(d.shape, dtype=bool)
@@ -374,31 +377,39 @@ def erode_union(masks: MaskSet, kernel: int = 3, image_shape: tuple[int, int] | 
     """The paper's post-processing: union of all masks of the camera frame, eroded with a ``kernel x
     kernel`` square, intersected with each mask. ``kernel <= 1`` returns the masks unchanged.
 
-    The union is built per box on its sample grid grown by ``kernel // 2`` samples (every mask overlapping
-    it sampled there), which for full-resolution masks equals eroding the full-image union but costs
-    O(sum of crop samples), not O(H W). With ``image_shape = (H, W)`` pixels outside the image count as
-    foreground (OpenCV's default border), so masks are not eroded at the image border; without it they
-    count as background.
+    The union is built per box on its sample grid grown by the erosion radius (every mask overlapping it
+    sampled there), which for full-resolution masks equals eroding the full-image union but costs
+    O(sum of crop samples), not O(H W). On a box sampled with step ``s`` the radius ``kernel // 2`` pixels
+    becomes ``(kernel // 2) // s`` samples: a boundary band thinner than one sample is not eroded (eroding
+    a whole sample would strip ``s`` pixels and shrink the box; measured in docs/benchmarks/lift.md). With
+    ``image_shape = (H, W)`` pixels outside the image count as foreground (OpenCV's default border), so
+    masks are not eroded at the image border; without it they count as background.
     """
     if kernel <= 1 or len(masks) == 0:
         return masks
     live = np.flatnonzero(~masks.outside)
     if live.size == 0:
         return masks
-    r = kernel // 2
+    rad = kernel // 2  # erosion radius in pixels
     roi, st = masks.roi, masks.step
-    touch = _pairs_touching(roi[live], grow=int(r * st[live].max()))
-    kern = np.ones((kernel, kernel), np.uint8)
+    touch = _pairs_touching(roi[live], grow=rad)
     out = list(masks.masks)
     for a, k in enumerate(live.tolist()):
         s = int(st[k])
-        ys, xs = _grid(roi[k], s, pad=r)
-        union = np.zeros((ys.shape[0], xs.shape[0]), dtype=bool)
+        r = rad // s  # in samples: a band thinner than one sample is not eroded
+        if r == 0:
+            continue
+        kern = np.ones((2 * r + 1, 2 * r + 1), np.uint8)
+        h, w = out[k].shape
+        ox, oy = int(roi[k, 0]) - r * s, int(roi[k, 1]) - r * s
+        union = np.zeros((h + 2 * r, w + 2 * r), dtype=bool)
         if image_shape is not None:  # foreground outside the image
+            ys = oy + s * np.arange(h + 2 * r)
+            xs = ox + s * np.arange(w + 2 * r)
             union |= ((ys < 0) | (ys >= image_shape[0]))[:, None] | ((xs < 0) | (xs >= image_shape[1]))[None, :]
         for b in np.flatnonzero(touch[a]).tolist():
             j = int(live[b])
-            union |= sample_mask(masks.masks[j], roi[j], int(st[j]), ys, xs)
+            or_sampled(union, (ox, oy), s, masks.masks[j], roi[j], int(st[j]))
         eroded = cv2.erode(union.view(np.uint8), kern, borderType=cv2.BORDER_REPLICATE)
         h, w = out[k].shape
         out[k] = out[k] & eroded[r:r + h, r:r + w].view(bool)
