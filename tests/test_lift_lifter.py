@@ -74,7 +74,8 @@ def test_two_ids_of_one_object_fuse_and_neighbours_stay_apart():
     assert sorted(out.track_id.tolist()) == [3, 8]  # fused into the minimum id
     assert lifter.stats["fused"] == 1
     k = int(np.flatnonzero(out.track_id == 3)[0])
-    np.testing.assert_allclose(out.centre[k, :2], gt.centre[0, :2], atol=0.08)
+    # each part sees the person from one or two cameras only (cluster means biased towards them)
+    np.testing.assert_allclose(out.centre[k, :2], gt.centre[0, :2], atol=0.12)
     off = Lifter(LiftConfig(segmenter="oracle", fusion=False), CAMS).update(0, tracks, tracked, depth.get, inst.get)
     assert len(off) == 3
 
