@@ -148,7 +148,8 @@ def test_empty_frame():
 # ------------------------------------------------------------------------------------------------ config
 @pytest.mark.parametrize("kw", [dict(temporal="greedy"), dict(appearance_cut=0.0), dict(confirm_hits=0),
                                 dict(ground_cut=(1.0,) * 5), dict(ankle_indices=(10,)),
-                                dict(ground_cut=(5.0,) * 6), dict(linkage="ward")])
+                                dict(ground_cut=(5.0,) * 6), dict(linkage="ward"),
+                                dict(lost_cascade_seconds=(1.0, 0.5)), dict(lost_cascade_seconds=(-1.0,))])
 def test_bad_config_is_rejected(kw):
     with pytest.raises(ConfigError):
         MTMCConfig(**kw)

@@ -239,3 +239,20 @@ def test_hungarian_cost_normalisations(norm):
     if norm == "minmax":
         assert cost.min() == 0.0
     assert combined_cost([], cl, c, 1.0).shape == (0, 2)
+
+
+@pytest.mark.parametrize("cascade,winner", [((0.0, 1.0, 10.0), "recent"), ((), "old")])
+def test_lost_cascade_prefers_the_track_seen_last(cascade, winner):
+    """Two lost tracks of the same look near a new cluster: the one seen a frame ago wins under the cascade."""
+    assoc = ConsistencyAssociator(cfg(lost_cascade_seconds=cascade, lost_radius_max=20.0))
+    old = [("A", 1, 0, (0.0, 0), 0)]
+    recent = [("B", 2, 0, (4.0, 0), 0)]
+    # the old fragment lives first, then is lost for 100 frames while the recent one is followed 4 m away;
+    # then the recent one's local id ends and a new one starts 0.7 m from it (3.3 m from the old one, inside
+    # the old track's grown radius)
+    res = run(assoc, [old] * 4 + [recent] * 100 + [[("C", 3, 0, (3.3, 0), 0)]] * 6)
+    g_old, g_recent = res[3][("A", 1)], res[103][("B", 2)]
+    assert g_old != g_recent
+    got = res[-1][("C", 3)]
+    # without the cascade the equal appearance costs tie and the older track (first in the list) takes it
+    assert got == (g_recent if winner == "recent" else g_old)

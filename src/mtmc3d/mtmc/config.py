@@ -128,6 +128,11 @@ class MTMCConfig:
         idx = self.ankle_indices
         if not (isinstance(idx, tuple) and len(idx) == 2 and all(isinstance(i, int) and i >= 0 for i in idx)):
             raise ConfigError(f"config mtmc.ankle_indices: expected two non-negative keypoint indices, got {idx!r}")
+        cas = self.lost_cascade_seconds
+        if not all(isinstance(b, (int, float)) and not isinstance(b, bool) and b >= 0 for b in cas) or \
+                list(cas) != sorted(cas):
+            raise ConfigError(f"config mtmc.lost_cascade_seconds: expected increasing non-negative seconds, "
+                              f"got {cas!r}")
         for i, (cut, hard) in enumerate(zip(self.ground_cut, self.max_ground_distance, strict=True)):
             if cut > hard:
                 raise ConfigError(f"config mtmc.ground_cut[{i}]: {cut} exceeds mtmc.max_ground_distance[{i}] = "
