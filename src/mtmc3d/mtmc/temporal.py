@@ -240,14 +240,15 @@ def _match_lost(book: TrackBook, tracks: list[Track], obs: Observations, groups:
     dist = np.linalg.norm(txy[:, None, :] - cl.centroid[None, :, :], axis=2)
     gmax = config.lost_max_appearance_distance
     cost = gmax * dist / radius[:, None]  # ground fall-back in appearance units
+    near = dist <= radius[:, None]
     if cl.embedding is not None:
-        for i, t in enumerate(tracks):
+        for i in np.flatnonzero(near.any(axis=1)):  # appearance only where some cluster is inside the radius
+            t = tracks[i]
             if t.embedding is None:
                 continue
             app = t.gallery_distance(cl.embedding)
             cost[i] = np.where(cl.has_embedding, app, cost[i])
-    bad = (dist > radius[:, None]) | (cost > gmax)
-    cost = np.where(bad, _INADMISSIBLE, cost)
+    cost = np.where(~near | (cost > gmax), _INADMISSIBLE, cost)
     rows, cols = linear_sum_assignment(cost)
     matches = []
     used: set[int] = set()
