@@ -70,8 +70,13 @@ def test_cannot_link_constraints_are_exact(method, seed):
         assert len(set(cam[members].tolist())) == members.size
         if method == "complete":
             assert d[np.ix_(members, members)].max() <= 3.0
-    # every pair of clusters is either constrained apart or farther than the cut under the linkage
-    assert lab.max() + 1 >= np.bincount(cam).max()
+    # maximal: every pair of clusters is either constrained apart or farther than the cut under the linkage
+    link = {"complete": np.max, "average": np.mean, "single": np.min}[method]
+    ks = np.unique(lab)
+    for i in ks:
+        for j in ks[ks > i]:
+            a, b = np.flatnonzero(lab == i), np.flatnonzero(lab == j)
+            assert forb[np.ix_(a, b)].any() or link(d[np.ix_(a, b)]) > 3.0
 
 
 @pytest.mark.parametrize("n", [0, 1])
