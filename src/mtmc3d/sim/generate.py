@@ -28,10 +28,11 @@ import numpy as np
 import numpy.typing as npt
 
 from mtmc3d.geometry.camera import Camera
-from mtmc3d.sim.agents import Agents, Trajectories, make_agents, simulate
+from mtmc3d.sim.agents import Agents, Trajectories, make_agents
 from mtmc3d.sim.bodies import Pose, Prim, body_prims, keypoints_3d
 from mtmc3d.sim.config import SimConfig
 from mtmc3d.sim.h5chunks import StaticChunkDepthWriter, StaticChunkMaskWriter
+from mtmc3d.sim.motion import simulate
 from mtmc3d.sim.perception import NOISE_LEVELS, identity_latents, simulate_detections
 from mtmc3d.sim.render import CameraRenderer
 from mtmc3d.sim.world import World, build_world, draw_map, place_cameras
