@@ -34,6 +34,15 @@ def side_paths(txt: str | Path) -> tuple[Path, Path]:
 
 
 def _parse_rows(path: Path) -> np.ndarray:
+    """The (N, 8) float64 rows of a detection / track file; errors name the line and the field.
+
+    Fast path: numpy's C parser (``np.loadtxt``, ~10x faster than Python and without a per-token Python
+    object, which matters for 9000-frame files); any file it rejects or whose values fail a check is
+    re-read by the line-by-line parser below, which raises the precise error (or accepts the file).
+    """
+    fast = _parse_rows_fast(path)
+    if fast is not None:
+        return fast
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
@@ -79,6 +88,29 @@ def _parse_rows(path: Path) -> np.ndarray:
     check((m[:, 7] < 0) | (m[:, 7] >= NUM_CLASSES) | (m[:, 7] != np.round(m[:, 7])), 7,
           f"class id must be an integer in 0..{NUM_CLASSES - 1}")
     check((m[:, 4] < 0) | (m[:, 5] < 0), 4, "negative width or height")
+    return m
+
+
+def _rows_ok(m: np.ndarray) -> bool:
+    """The checks of :func:`_parse_rows`, as one boolean (the slow path names the failure)."""
+    if not np.isfinite(m).all():
+        return False
+    f, c = m[:, 0], m[:, 7]
+    return bool(((f >= 1) & (f == np.round(f)) & (c >= 0) & (c < NUM_CLASSES) & (c == np.round(c))
+                 & (m[:, 4] >= 0) & (m[:, 5] >= 0)).all())
+
+
+def _parse_rows_fast(path: Path) -> np.ndarray | None:
+    import warnings
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # "input contained no data": handled by the slow path
+            m = np.loadtxt(path, delimiter=",", comments=None, dtype=np.float64, ndmin=2, encoding="utf-8")
+    except (OSError, ValueError, UnicodeDecodeError):
+        return None
+    if m.shape[0] == 0 or m.shape[1] != len(COLUMNS) or not _rows_ok(m):
+        return None
     return m
 
 
@@ -134,10 +166,13 @@ def _load_side(path: Path, n: int, ndim: int, what: str) -> np.ndarray:
     if arr.shape[0] != n:
         raise SceneFormatError(f"{path}: {what}: {arr.shape[0]} rows but the detection file has {n} rows "
                                "(side files must be row-aligned with the .txt)")
-    out = np.asarray(arr, dtype=np.float32)
-    if not np.isfinite(out).all():
-        bad = int(np.flatnonzero(~np.isfinite(out.reshape(n, -1)).all(axis=1))[0])
-        raise SceneFormatError(f"{path}: {what}: row {bad} has NaN or infinite values")
+    out = np.asarray(arr, dtype=np.float32)  # stays memory-mapped when the file is float32
+    block = 1 << 16  # rows checked at a time: bounded temporary memory for any file length
+    for a in range(0, n, block):
+        fin = np.isfinite(out[a:a + block].reshape(min(block, n - a), -1)).all(axis=1)
+        if not fin.all():
+            bad = a + int(np.flatnonzero(~fin)[0])
+            raise SceneFormatError(f"{path}: {what}: row {bad} has NaN or infinite values")
     return out
 
 
