@@ -14,12 +14,16 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
 
 from mtmc3d.mtmc.tracker import MTMCFrame
 from mtmc3d.types import NUM_CLASSES, Boxes3D, Detections, default_sizes
+
+if TYPE_CHECKING:
+    from mtmc3d.io.submission import BoxTable
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -94,7 +98,7 @@ class MTMCRecorder:
             paths.append(p)
         return paths
 
-    def table(self, scene_id: int):  # -> mtmc3d.io.submission.BoxTable
+    def table(self, scene_id: int) -> BoxTable:
         """The recorded baseline boxes as a submission table (sorted canonically)."""
         from mtmc3d.io.submission import BoxTable
 
