@@ -87,3 +87,30 @@ def test_depth_noise_and_holes(tmp_path: Path) -> None:
     assert 0.007 < rel.std() < 0.013
     holes = (za > 0) & (zb == 0)
     assert 0.02 < holes.mean() < 0.08
+
+
+@pytest.mark.parametrize("shape", [(1, 1), (37, 300), (256, 256), (300, 513)])
+def test_static_chunk_writers_round_trip(tmp_path: Path, shape: tuple[int, int]) -> None:
+    from mtmc3d.io.depth import DepthReader
+    from mtmc3d.io.masks import MaskReader
+    from mtmc3d.sim.h5chunks import StaticChunkDepthWriter, StaticChunkMaskWriter
+
+    rng = np.random.default_rng(0)
+    ref = rng.integers(0, 65535, shape).astype(np.uint16)
+    frames = [ref, ref.copy(), rng.integers(0, 65535, shape).astype(np.uint16)]
+    frames[1][: shape[0] // 2, : shape[1] // 3] = 7  # partly changed
+    with StaticChunkDepthWriter(tmp_path / "d.h5", level=1, chunk=128, reference=ref) as w:
+        for f, a in enumerate(frames):
+            w.write(f, a)
+    masks = [np.zeros(shape, np.uint16), (frames[2] % 5).astype(np.uint16)]
+    with StaticChunkMaskWriter(tmp_path / "m.h5", level=1, chunk=128, shape=shape) as w:
+        for f, a in enumerate(masks):
+            w.write(f, a)
+    with DepthReader(tmp_path / "d.h5") as r:
+        assert r.frames == [0, 1, 2]
+        for f, a in enumerate(frames):
+            np.testing.assert_array_equal(r.read_raw(f), a)
+        np.testing.assert_array_equal(r.read_raw(1, roi=(2, 1, 40, 30)), frames[1][1:30, 2:40])
+    with MaskReader(tmp_path / "m.h5") as r:
+        for f, a in enumerate(masks):
+            np.testing.assert_array_equal(r.read(f), a)
