@@ -130,3 +130,20 @@ def test_scene_detections_read_back(tmp_path: Path) -> None:
         if len(dets):
             assert dets.embedding is not None and dets.embedding.shape[1] == 64
             assert dets.keypoints is not None and dets.keypoints.shape[1:] == (14, 3)
+
+
+def test_scores_correlate_with_box_quality() -> None:
+    obj = _objects(6, occ=0.2)
+    rng = np.random.default_rng(4)
+    ious, scores = [], []
+    gt = obj["visible_xyxy"]
+    for _ in range(100):
+        d = simulate_detections(CAM, **obj, model=NOISE_LEVELS["hard"], rng=rng, cfg=CFG)
+        for box, s in zip(d.xyxy, d.score, strict=True):
+            x1, y1 = np.maximum(box[:2], gt[:, :2]).T
+            x2, y2 = np.minimum(box[2:], gt[:, 2:]).T
+            inter = np.clip(x2 - x1, 0, None) * np.clip(y2 - y1, 0, None)
+            union = (box[2] - box[0]) * (box[3] - box[1]) + (gt[:, 2] - gt[:, 0]) * (gt[:, 3] - gt[:, 1]) - inter
+            ious.append((inter / union).max())
+            scores.append(s)
+    assert np.corrcoef(ious, scores)[0, 1] > 0.5
