@@ -184,3 +184,11 @@ def test_yaw_source_ground_uses_the_track_ground_point():
         b = by_ground.update(f, moved, tracked, depth.get, inst.get)
     assert a.yaw[0] == 0.0
     assert b.yaw[0] == pytest.approx(np.pi / 2)
+
+
+@pytest.mark.parametrize("per_view, total, views, expected", [(800, 2400, 1, 800), (800, 2400, 6, 400),
+                                                              (0, 2400, 4, 600), (800, 0, 6, 800), (0, 0, 3, 0),
+                                                              (800, 2400, 0, 800)])
+def test_view_cap(per_view, total, views, expected):
+    lifter = Lifter(LiftConfig(max_pixels_per_view=per_view, max_pixels_per_object=total), CAMS)
+    assert lifter._view_cap(views) == expected

@@ -62,6 +62,9 @@ class LiftConfig:
     max_pixels_per_view: int = param(800, "per object and camera, the stride is raised until at most this many "
                                      "masked pixels remain (bounds cost for near, large objects); 0 = no cap",
                                      lo=0)
+    max_pixels_per_object: int = param(2400, "per object, the per-view pixel cap is lowered to this total divided "
+                                       "by the number of cameras seeing it (bounds cost with many cameras); "
+                                       "0 = no total cap", lo=0)
     max_spacing_factor: float = param(0.5, "the per-view pixel cap never spaces an object's points more than this "
                                       "x eps apart (at its median depth), so that DBSCAN neighbourhoods stay "
                                       "connected; smaller keeps more points", lo=0.05, hi=2.0)

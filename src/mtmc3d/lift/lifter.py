@@ -219,6 +219,14 @@ class Lifter:
             return None
         return depth
 
+    def _view_cap(self, n_views: int) -> int:
+        """Pixel cap of one view of an object seen by ``n_views`` cameras (0 = none)."""
+        per_view, total = self.config.max_pixels_per_view, self.config.max_pixels_per_object
+        if total <= 0:
+            return per_view
+        share = max(1, total // max(n_views, 1))
+        return share if per_view <= 0 else min(per_view, share)
+
     def _mask_steps(self, cam: str, xyxy: np.ndarray) -> np.ndarray:
         """(N,) per-box mask sampling steps from the clipped box areas (``mask_max_pixels``)."""
         geom = self.geometry[cam]
@@ -268,7 +276,7 @@ class Lifter:
                     continue
                 pts, w = masked_points(self.geometry[cam], depth, masks.roi[r], masks.masks[r],
                                        step=int(masks.step[r]), stride=cfg.pixel_stride,
-                                       max_pixels=cfg.max_pixels_per_view, max_spacing=spacing[t],
+                                       max_pixels=self._view_cap(len(members[t])), max_spacing=spacing[t],
                                        depth_min=cfg.depth_min, depth_max=cfg.depth_max)
                 if pts.shape[0] == 0:
                     self._warn("empty_mask_or_invalid_depth", 1, frame, cam)
