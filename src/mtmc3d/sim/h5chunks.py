@@ -30,8 +30,10 @@ def _shuffled(chunk: npt.NDArray[np.uint16], level: int) -> bytes:
 
 
 class _ChunkCache:
-    def __init__(self, shape: tuple[int, int], chunk: int, level: int):
-        self.shape, self.chunk, self.level = shape, chunk, level
+    """Compressed-chunk cache against one reference frame (chunk side ``chunk`` pixels, zlib ``level``)."""
+
+    def __init__(self, chunk: int, level: int):
+        self.chunk, self.level = chunk, level
         self.reference: npt.NDArray[np.uint16] | None = None
         self._cache: dict[tuple[int, int], bytes] = {}
 
@@ -68,7 +70,7 @@ class StaticChunkDepthWriter(DepthWriter):
     def __init__(self, path: Any, *, level: int = 1, chunk: int = 256,
                  reference: npt.NDArray[np.uint16] | None = None):
         super().__init__(path, compression="gzip", level=level, chunk=chunk)
-        self._cc = _ChunkCache((0, 0), chunk, level)
+        self._cc = _ChunkCache(chunk, level)
         if reference is not None:
             self._cc.set_reference(reference)
 
@@ -84,7 +86,7 @@ class StaticChunkMaskWriter(MaskWriter):
 
     def __init__(self, path: Any, *, level: int = 1, chunk: int = 256, shape: tuple[int, int] | None = None):
         super().__init__(path, level=level)
-        self._cc = _ChunkCache((0, 0), chunk, level)
+        self._cc = _ChunkCache(chunk, level)
         if shape is not None:
             self._cc.set_reference(np.zeros(shape, dtype=np.uint16))
 
