@@ -83,6 +83,7 @@ def accuracy(out: Boxes3D, gt: Boxes3D) -> tuple[float, float]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer configurations and repeats")
+    ap.add_argument("--accuracy-only", action="store_true", help="skip the timing grid")
     args = ap.parse_args()
     repeats = 3 if args.quick else 5
     base = LiftConfig(yaw_refine=False)
@@ -90,6 +91,8 @@ def main() -> None:
     print("| objects | cameras | pixels/obj | voxels/obj | mask | backproject | DBSCAN | fit | fusion | total |")
     print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     grid = [(5, 3), (10, 3), (20, 3), (10, 1), (10, 6)] if not args.quick else [(10, 3)]
+    if args.accuracy_only:
+        grid = []
     for n_obj, n_cam in grid:
         scene = make_scene(n_obj, n_cam, seed=n_obj + n_cam)
         t, _ = run(base, scene, repeats)
@@ -99,20 +102,25 @@ def main() -> None:
               f"{t['dbscan']:.3f} | "
               f"{t['fit']:.3f} | {t['fusion']:.3f} | {t['total']:.3f} |")
     print("\n## Subsampling / backend vs accuracy (10 objects, 3 cameras, oracle and depth masks)\n")
-    print("| segmenter | max_pixels_per_view | voxel_size | DBSCAN | ms/object | mean 3D IoU | centre err (cm) |")
-    print("|---|---:|---:|---|---:|---:|---:|")
+    print("| segmenter | mask_max_pixels | max_pixels_per_view | voxel_size | DBSCAN | ms/object | mean 3D IoU | "
+          "centre err (cm) |")
+    print("|---|---:|---:|---:|---|---:|---:|---:|")
     scene = make_scene(10, 3, seed=13)
-    variants = [(0, 0.0, "graph"), (0, 0.05, "graph"), (1500, 0.05, "graph"), (800, 0.1, "graph"),
-                (800, 0.1, "sklearn"), (400, 0.1, "graph"), (200, 0.15, "graph")]
+    # reference: every pixel at full resolution, voxels of 0.05 m (4x below eps; without voxels the eps-pairs
+    # of ~20k points per object need gigabytes)
+    variants = [(0, 0, 0.05, "graph"), (0, 1500, 0.05, "graph"), (2000, 800, 0.1, "graph"),
+                (2000, 800, 0.1, "sklearn"), (2000, 400, 0.1, "graph"), (1000, 400, 0.1, "graph"),
+                (2000, 800, 0.15, "graph")]
     if args.quick:
-        variants = [(0, 0.05, "graph"), (800, 0.1, "graph")]
+        variants = [(0, 0, 0.05, "graph"), (2000, 800, 0.1, "graph")]
     for seg in ("oracle", "depth"):
-        for cap, vox, backend in variants:
-            cfg = LiftConfig(yaw_refine=False, segmenter=seg, max_pixels_per_view=cap, voxel_size=vox,
-                             dbscan_backend=backend)
+        for mask_cap, cap, vox, backend in variants:
+            cfg = LiftConfig(yaw_refine=False, segmenter=seg, mask_max_pixels=mask_cap, max_pixels_per_view=cap,
+                             max_pixels_per_object=cap * 3, voxel_size=vox, dbscan_backend=backend)
             t, out = run(cfg, scene, 1 if cap == 0 else repeats)
             iou, err = accuracy(out, scene[1])
-            print(f"| {seg} | {cap or 'all'} | {vox or 'off'} | {backend} | {t['total']:.3f} | {iou:.4f} | {err:.2f} |")
+            print(f"| {seg} | {mask_cap or 'full'} | {cap or 'all'} | {vox or 'off'} | {backend} | {t['total']:.3f} | "
+                  f"{iou:.4f} | {err:.2f} |")
 
 
 def _points_per_object(cfg: LiftConfig, scene) -> float:
