@@ -17,7 +17,8 @@ weighted neighbourhood sums with ``np.bincount``, connected components of the co
 lowest-index core neighbour. scikit-learn sums neighbourhood weights in a Python loop over points, so
 ``graph`` is about 10x faster for a few hundred points. Cost: O(n log n + pairs).
 
-Measured (benchmarks/bench_lift.py, this machine): 300 weighted points: graph ~0.15 ms, sklearn ~1.7 ms.
+Measured (benchmarks/bench_lift.py, this machine): 220-720 voxels per object: 0.3-1.0 ms per object
+with ``graph``; the whole Lifter is ~3x slower with ``sklearn``.
 """
 
 from __future__ import annotations

@@ -16,9 +16,10 @@ Per frame (:meth:`Lifter.update`), for ``mode = "late"``:
 the image, empty mask, all-invalid depth, no DBSCAN cluster, a non-finite fit) gets the baseline box for
 that frame and the reason is counted in :attr:`Lifter.warnings`; the output never holds NaN.
 
-Time per stage accumulates in :attr:`Lifter.timings` (seconds). Measured (benchmarks/bench_lift.py,
-1920x1080, 3 cameras, depth segmenter, default budgets): see docs/benchmarks/lift.md (about 1 ms per
-object per frame summed over cameras on this machine).
+Time per stage accumulates in :attr:`Lifter.timings` (seconds). Cost O(objects x views x sampled pixels).
+Measured (benchmarks/bench_lift.py, 1920x1080, depth segmenter, defaults, CPU time on the shared 2-core
+machine; docs/benchmarks/lift.md): 0.65 ms per object and frame with 1 camera, 1.3-1.7 ms with 3, 2.8 ms
+with 6 cameras seeing it.
 """
 
 from __future__ import annotations

@@ -13,8 +13,8 @@ at most ``max_pixels_per_view`` pixels remain. :func:`voxel_downsample` then mer
 their weighted mean with the summed weight; DBSCAN runs on the voxels and the box is measured on the
 (stride-subsampled) points of the selected voxels.
 
-Measured (benchmarks/bench_lift.py, 1920x1080, this machine): back-projection ~0.03 ms per 1000 pixels;
-voxel downsampling ~0.1 ms per 1000 points.
+Measured (benchmarks/bench_lift.py, 1920x1080, this machine): back-projection of ~1300 sampled pixels of
+an object over 3 views 0.2 ms; voxel downsampling ~0.15 ms per 2000 points.
 """
 
 from __future__ import annotations

@@ -26,7 +26,7 @@ mask, eroded with a ``k x k`` kernel; each object's mask is intersected with the
 leaves boxes sampled with s >= 2 unchanged).
 
 Cost (1920x1080, benchmarks/bench_lift.py): about 7 vectorised passes over each box's samples for the
-depth segmenter, 3 for the erosion; ~0.1 ms per box at the default sample budget.
+depth segmenter, 3 for the erosion; ~0.12 ms per box and view at the default sample budget.
 """
 
 from __future__ import annotations
