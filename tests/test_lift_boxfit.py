@@ -225,3 +225,23 @@ def test_masked_points_with_mask_step_and_spacing_bound():
     _, w4 = masked_points(g, depth, roi, full, max_pixels=100, max_spacing=0.1)
     f_max = int(0.1 * cam.fx / 4.0)
     assert np.all(w4 == f_max ** 2) and f_max < 5
+
+
+def test_midrange_centre_and_height_percentile():
+    rng = np.random.default_rng(7)
+    # faces of a 1.0 x 0.6 x 1.5 box at (2, 3): the +x face is sampled 5x denser (seen by more cameras)
+    px = np.column_stack([np.full(2500, 2.5), rng.uniform(2.7, 3.3, 2500), rng.uniform(0, 1.5, 2500)])
+    nx = np.column_stack([np.full(500, 1.5), rng.uniform(2.7, 3.3, 500), rng.uniform(0, 1.5, 500)])
+    py = np.column_stack([rng.uniform(1.5, 2.5, 800), np.full(800, 3.3), rng.uniform(0, 1.5, 800)])
+    ny = np.column_stack([rng.uniform(1.5, 2.5, 800), np.full(800, 2.7), rng.uniform(0, 1.5, 800)])
+    p = np.concatenate([px, nx, py, ny])
+    st = select_cluster(p, np.ones(len(p)), eps=0.2, min_samples=20)
+    assert st.centre_xy[0] > 2.15  # the mean is pulled towards the dense face
+    xy, wl = box_extents(st, 0.0, centre="midrange")
+    np.testing.assert_allclose(xy, [2.0, 3.0], atol=0.01)
+    np.testing.assert_allclose(wl, [1.0, 0.6], atol=0.01)
+    # the same with the box turned by 90 degrees: w and l swap
+    _, wl90 = box_extents(st, np.pi / 2, centre="midrange")
+    np.testing.assert_allclose(wl90, [0.6, 1.0], atol=0.01)
+    h90 = select_cluster(p, np.ones(len(p)), eps=0.2, min_samples=20, height_percentile=90.0)
+    assert h90.height == pytest.approx(0.9 * 1.5, abs=0.03) and st.height == pytest.approx(1.5, abs=1e-3)
