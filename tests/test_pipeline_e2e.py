@@ -17,8 +17,8 @@ from mtmc3d.pipeline import Pipeline
 
 # The official 3D HOTA of the default system on the tiny preset (seed 3, medium detection noise) when this
 # test was written; a change of more than the tolerance means the tracker's behaviour changed.
-STORED_HOTA = 53.88
-TOLERANCE = 1.0
+STORED_HOTA = 53.67
+TOLERANCE = 0.5
 
 
 @pytest.fixture(scope="module")
