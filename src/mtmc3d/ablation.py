@@ -40,6 +40,13 @@ TABLE2_ROWS: tuple[AblationRow, ...] = (
                                      "lift.yaw_refine": True}),
 )
 
+#: Beyond the paper: the same system with the box centred on the middle of its percentile extents instead of
+#: the cluster mean (which the visible faces pull towards the cameras); see docs/benchmarks.md.
+BEYOND_ROWS: tuple[AblationRow, ...] = (
+    AblationRow("+ midrange box centre", {"mtmc.temporal": "consistency+split", "lift.mode": "late",
+                                          "lift.yaw_refine": True, "lift.xy_centre": "midrange"}),
+)
+
 METRICS = ("HOTA", "DetA", "AssA", "LocA")
 
 

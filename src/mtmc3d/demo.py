@@ -19,18 +19,20 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+# Every class appears at least twice in both scenes: the official score is a per-class mean, so a class with
+# one object would swing the demo's numbers with that object's luck, and priors need each class once.
 TRAIN_SCENE: dict[str, Any] = {
-    "num_cameras": 2, "num_frames": 300, "width": 320, "height": 180, "num_agents": 14,
+    "num_cameras": 2, "num_frames": 300, "width": 320, "height": 180, "class_counts": (6, 2, 2, 2, 2, 2),
     "room_x": 24.0, "room_y": 16.0, "video": False, "detections": False, "masks": False,
     "embeddings": False, "keypoints": False,
 }
 DEMO_SCENE: dict[str, Any] = {
-    "num_cameras": 4, "num_frames": 240, "width": 640, "height": 360, "num_agents": 12,
+    "num_cameras": 4, "num_frames": 240, "width": 640, "height": 360, "class_counts": (8, 2, 2, 2, 2, 2),
     "room_x": 24.0, "room_y": 16.0, "video": True, "detections": True, "masks": False,
     "embeddings": True, "keypoints": True, "det_noise": "medium",
 }
 QUICK_SCENE: dict[str, Any] = {**DEMO_SCENE, "num_cameras": 3, "num_frames": 60, "width": 480, "height": 270,
-                               "num_agents": 8}
+                               "class_counts": (3, 1, 1, 1, 1, 1)}
 QUICK_TRAIN: dict[str, Any] = {**TRAIN_SCENE, "num_frames": 90}
 
 
@@ -39,7 +41,7 @@ def run_demo(out_dir: str | Path, *, seed: int = 3, quick: bool = False, workers
     """Run the demo into ``out_dir`` and return the path of ``report.html``."""
     import json
 
-    from mtmc3d.ablation import METRICS, TABLE2_ROWS, format_table, run_ablation, score_submission
+    from mtmc3d.ablation import BEYOND_ROWS, METRICS, TABLE2_ROWS, format_table, run_ablation, score_submission
     from mtmc3d.config import PipelineConfig
     from mtmc3d.eval.aic25 import load_ground_truth_table
     from mtmc3d.io.atomic import atomic_write
@@ -64,12 +66,12 @@ def run_demo(out_dir: str | Path, *, seed: int = 3, quick: bool = False, workers
     priors.save(out / "priors.json")
 
     log(f"[2/4] simulating the demo scene ({scene_cfg.num_cameras} cameras x {scene_cfg.num_frames} frames at "
-        f"{scene_cfg.width}x{scene_cfg.height}, {scene_cfg.num_agents} agents, detections with "
+        f"{scene_cfg.width}x{scene_cfg.height}, {sum(scene_cfg.class_counts)} agents, detections with "
         f"{scene_cfg.det_noise} noise)")
     scene_dir = generate_scene(out / "scene", scene_cfg)
     t_sim = time.perf_counter() - t_start
 
-    log("[3/4] tracking: the paper's ablation rows (Table 2)")
+    log("[3/4] tracking: the paper's ablation rows (Table 2) and one step beyond the paper")
     scene_id = 1
     cfg = PipelineConfig()
 
@@ -78,12 +80,12 @@ def run_demo(out_dir: str | Path, *, seed: int = 3, quick: bool = False, workers
             f"LocA={row['LocA']:.2f} ({row['seconds']:.1f} s)")
 
     rows = run_ablation(cfg, scene_dir, out / "rows", scene_id=scene_id, priors=priors, progress=progress,
-                        on_row=show)
+                        on_row=show, rows=TABLE2_ROWS + BEYOND_ROWS)
     gt_path = scene_dir / "ground_truth.json"
     for r in rows:  # the 2D-MTMC view of each row (paper Table 1 scores ground positions)
         loc = score_submission(gt_path, r["submission"], scene_id=scene_id, metric="location")
         r["HOTA (location)"] = 100.0 * loc.final["HOTA"]
-    final = rows[-1]
+    final = rows[len(TABLE2_ROWS) - 1]  # the paper's full system (the defaults)
     res = score_submission(gt_path, final["submission"], scene_id=scene_id)
 
     log("[4/4] writing the report")
@@ -101,13 +103,15 @@ def run_demo(out_dir: str | Path, *, seed: int = 3, quick: bool = False, workers
     table_rows = [{"name": r["name"], **{m: r[m] for m in METRICS}, "HOTA (location)": r["HOTA (location)"],
                    "seconds": r["seconds"]} for r in rows]
     settings = "\n".join(f"{row.name}: " + " ".join(f"{k}={v}" for k, v in row.overrides.items())
-                         for row in TABLE2_ROWS)
+                         for row in TABLE2_ROWS + BEYOND_ROWS)
     about = (f"Simulated warehouse: {scene_cfg.num_cameras} cameras at {scene_cfg.width}x{scene_cfg.height}, "
-             f"{scene_cfg.num_frames} frames, {scene_cfg.num_agents} agents of all classes; detections with "
+             f"{scene_cfg.num_frames} frames, {sum(scene_cfg.class_counts)} agents of all classes; detections with "
              f"{scene_cfg.det_noise} noise, simulated ReID embeddings and keypoints; class priors learned from a "
              f"separate training scene (seed {train_cfg.seed}). Scores are the official AIC25 protocol (rotated "
              "3D IoU HOTA); 'HOTA (location)' uses the centre-distance similarity max(0, 1 - d / 2 m).\n"
-             f"Each row is a plain configuration variant, rerunnable with mtmc3d track --set ...:\n{settings}\n"
+             "The first four rows are the paper's Table 2 (the fourth is the default configuration, shown in "
+             "the per-class table and figures); the last row goes beyond the paper. Each row is a plain "
+             f"configuration variant, rerunnable with mtmc3d track --set ...:\n{settings}\n"
              f"Simulation took {t_sim:.0f} s; the full system tracked {n_frames} frames in "
              f"{final['seconds']:.1f} s ({n_frames / max(final['seconds'], 1e-9):.1f} frames/s).")
     report = write_report(

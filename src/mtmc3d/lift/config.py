@@ -74,8 +74,13 @@ class LiftConfig:
                               lo=0.0, hi=1.0)
 
     # ------------------------------------------------------------------------------------------- DBSCAN + fit
-    min_samples: int = param(50, "DBSCAN core-point weight (paper: 50 for all classes); higher rejects more "
-                             "sparse noise and more of sparse (far, occluded) objects", lo=1)
+    min_samples: int = param(50, "DBSCAN core-point weight (paper: 50 for all classes), in pixels of a "
+                             "reference_resolution image; higher rejects more sparse noise and more of sparse "
+                             "(far, occluded) objects", lo=1)
+    reference_resolution: tuple = param((1920, 1080), "image size (W, H) that min_samples counts pixels of (the "
+                                        "paper's AIC25 videos): a pixel of a W' x H' camera weighs "
+                                        "(W H) / (W' H'), so the density threshold means the same surface area at "
+                                        "any resolution; (0, 0) = raw pixel counts", lo=0)
     eps: tuple[float, ...] = param((0.2, 0.15, 0.25, 0.25, 0.2, 0.2),
                                    "DBSCAN radius (m) per class, larger for smaller classes (sparser, more "
                                    "fragmented clouds); larger joins fragments and nearby clutter",
@@ -119,4 +124,10 @@ class LiftConfig:
                              "defaults from mtmc3d.types.CLASSES")
 
     def __post_init__(self) -> None:
+        rr = tuple(self.reference_resolution)
+        if len(rr) != 2 or any(not isinstance(v, int) or v < 0 for v in rr) or (0 in rr and rr != (0, 0)):
+            from mtmc3d.errors import ConfigError
+
+            raise ConfigError(f"config lift.reference_resolution: expected (W, H) positive integers or (0, 0), "
+                              f"got {self.reference_resolution!r}")
         validate(self, "lift")

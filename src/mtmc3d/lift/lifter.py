@@ -137,6 +137,10 @@ class Lifter:
         self.segmenter = segmenter if segmenter is not None else make_segmenter(config, priors,
                                                                                 mask_paths=mask_paths)
         self.geometry = {cid: PixelGeometry.build(cam, config.pixel_centre) for cid, cam in self.cameras.items()}
+        ref_w, ref_h = config.reference_resolution
+        # weight of one pixel in reference-resolution pixels (min_samples is a reference-pixel count)
+        self.pixel_weight = {cid: (ref_w * ref_h) / float(cam.width * cam.height) if ref_w else 1.0
+                             for cid, cam in self.cameras.items()}
         self.yaw = YawRefiner(priors, interval=config.yaw_interval, min_displacement=config.yaw_min_displacement,
                               default_yaw=config.default_yaw, forget_frames=config.yaw_forget_frames)
         self.warnings: Counter[str] = Counter()
@@ -282,7 +286,7 @@ class Lifter:
                 if pts.shape[0] == 0:
                     self._warn("empty_mask_or_invalid_depth", 1, frame, cam)
                     continue
-                parts[t].append((pts, w))
+                parts[t].append((pts, w * self.pixel_weight[cam]))
             self.timings["mask"] += t1 - t0
             self.timings["backproject"] += self.clock() - t1
         out = []
