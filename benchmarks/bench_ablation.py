@@ -26,7 +26,7 @@ def main() -> None:
     ap.add_argument("--height", type=int, default=540)
     ap.add_argument("--segmenter", default="depth", choices=("depth", "oracle", "box"))
     ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--keep", metavar="DIR", help="keep scenes and submissions here")
+    ap.add_argument("--keep", metavar="DIR", help="keep scenes and submissions here (scenes already there are reused)")
     args = ap.parse_args()
 
     from mtmc3d.ablation import METRICS, TABLE2_ROWS, format_table, run_ablation, score_submission
@@ -41,14 +41,18 @@ def main() -> None:
     per_seed: list[tuple[int, list[dict], dict[str, float]]] = []
     for seed in args.seeds:
         t0 = time.perf_counter()
-        train = generate_scene(root / f"train_{seed}", SimConfig(
-            seed=seed + 1000, num_cameras=2, num_frames=300, width=320, height=180, num_agents=args.agents,
-            room_x=24.0, room_y=16.0, video=False, detections=False, workers=args.workers))
+        train_cfg = SimConfig(seed=seed + 1000, num_cameras=2, num_frames=300, width=320, height=180,
+                              num_agents=args.agents, room_x=24.0, room_y=16.0, video=False, detections=False,
+                              workers=args.workers)
+        scene_cfg = SimConfig(seed=seed, num_cameras=args.cameras, num_frames=args.frames, width=args.width,
+                              height=args.height, num_agents=args.agents, room_x=24.0, room_y=16.0,
+                              det_noise="medium", embeddings=True, keypoints=True, masks=args.segmenter == "oracle",
+                              video=False, workers=args.workers)
+        train, scene = root / f"train_{seed}", root / f"Warehouse_{seed:03d}"
+        for path, sim_cfg in ((train, train_cfg), (scene, scene_cfg)):
+            if not (args.keep and (path / "ground_truth.json").is_file()):
+                generate_scene(path, sim_cfg)
         priors = learn_priors([train / "ground_truth.json"])
-        scene = generate_scene(root / f"Warehouse_{seed:03d}", SimConfig(
-            seed=seed, num_cameras=args.cameras, num_frames=args.frames, width=args.width, height=args.height,
-            num_agents=args.agents, room_x=24.0, room_y=16.0, det_noise="medium", embeddings=True,
-            keypoints=True, masks=args.segmenter == "oracle", video=False, workers=args.workers))
         t_sim = time.perf_counter() - t0
         rows = run_ablation(cfg, scene, root / f"rows_{seed}", scene_id=seed, priors=priors, progress=False)
         loc = {}
