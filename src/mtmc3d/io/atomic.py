@@ -58,3 +58,34 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
+
+
+class AtomicOutput:
+    """Base of the streaming writers whose file appears atomically when they are closed.
+
+    A subclass enters an :func:`atomic_path` / :func:`atomic_write` context, stores it in ``self._atomic``
+    and implements :meth:`_release` (flush and close its own handle). ``close(ok=False)`` — also what leaving
+    a ``with`` block by an exception does — discards the temporary file and leaves any previous target intact.
+    """
+
+    _atomic: contextlib.AbstractContextManager[Any]
+
+    def _release(self) -> None:
+        """Close the subclass's own handle on the temporary file (before it is renamed or removed)."""
+
+    def close(self, ok: bool = True) -> None:
+        self._release()
+        if ok:
+            self._atomic.__exit__(None, None, None)
+            return
+        err = RuntimeError(f"{type(self).__name__} aborted")
+        try:
+            self._atomic.__exit__(type(err), err, None)
+        except RuntimeError:
+            pass
+
+    def __enter__(self) -> Any:
+        return self
+
+    def __exit__(self, exc_type: object, *rest: object) -> None:
+        self.close(ok=exc_type is None)

@@ -17,7 +17,7 @@ import numpy as np
 import numpy.typing as npt
 
 from mtmc3d.errors import SceneFormatError
-from mtmc3d.io.atomic import atomic_path
+from mtmc3d.io.atomic import AtomicOutput, atomic_path
 
 DEPTH_NAME = "distance_to_image_plane_{frame:05d}.png"
 _DEPTH_RE = re.compile(r"^distance_to_image_plane_(\d+)\.png$")
@@ -158,7 +158,7 @@ def mm_to_metres(raw: npt.NDArray[Any]) -> npt.NDArray[np.float32]:
     return out
 
 
-class DepthWriter:
+class DepthWriter(AtomicOutput):
     """Writes an AIC25 depth file, one frame at a time; the file appears atomically on :meth:`close`."""
 
     def __init__(self, path: str | Path, *, compression: str | None = "gzip", level: int = 4,
@@ -166,8 +166,8 @@ class DepthWriter:
         import h5py
 
         self.path = Path(path)
-        self._ctx = atomic_path(self.path)
-        self._tmp = self._ctx.__enter__()
+        self._atomic = atomic_path(self.path)
+        self._tmp = self._atomic.__enter__()
         self._f: Any = h5py.File(self._tmp, "w", libver="earliest", track_order=False)
         self._compression = compression
         self._level = level
@@ -186,19 +186,5 @@ class DepthWriter:
                 kw["compression_opts"] = self._level
         self._f.create_dataset(depth_dataset_name(frame), data=arr, **kw)
 
-    def close(self, ok: bool = True) -> None:
+    def _release(self) -> None:
         self._f.close()
-        if ok:
-            self._ctx.__exit__(None, None, None)
-        else:
-            err = RuntimeError("depth writer aborted")
-            try:
-                self._ctx.__exit__(type(err), err, None)
-            except RuntimeError:
-                pass
-
-    def __enter__(self) -> DepthWriter:
-        return self
-
-    def __exit__(self, exc_type: object, *rest: object) -> None:
-        self.close(ok=exc_type is None)

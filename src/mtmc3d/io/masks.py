@@ -13,7 +13,7 @@ import numpy as np
 import numpy.typing as npt
 
 from mtmc3d.errors import SceneFormatError
-from mtmc3d.io.atomic import atomic_path
+from mtmc3d.io.atomic import AtomicOutput, atomic_path
 
 MASK_NAME = "instance_{frame:05d}"
 
@@ -51,12 +51,12 @@ class MaskReader:
         self.close()
 
 
-class MaskWriter:
+class MaskWriter(AtomicOutput):
     def __init__(self, path: str | Path, level: int = 4):
         import h5py
 
-        self._ctx = atomic_path(path)
-        self._f: Any = h5py.File(self._ctx.__enter__(), "w", libver="earliest", track_order=False)
+        self._atomic = atomic_path(path)
+        self._f: Any = h5py.File(self._atomic.__enter__(), "w", libver="earliest", track_order=False)
         self._level = level
 
     def write(self, frame: int, instance: npt.NDArray[Any]) -> None:
@@ -65,19 +65,5 @@ class MaskWriter:
         self._f.create_dataset(MASK_NAME.format(frame=frame), data=arr, compression="gzip",
                                compression_opts=self._level, chunks=(min(h, 256), min(w, 256)), track_times=False)
 
-    def close(self, ok: bool = True) -> None:
+    def _release(self) -> None:
         self._f.close()
-        if ok:
-            self._ctx.__exit__(None, None, None)
-        else:
-            err = RuntimeError("mask writer aborted")
-            try:
-                self._ctx.__exit__(type(err), err, None)
-            except RuntimeError:
-                pass
-
-    def __enter__(self) -> MaskWriter:
-        return self
-
-    def __exit__(self, exc_type: object, *rest: object) -> None:
-        self.close(ok=exc_type is None)

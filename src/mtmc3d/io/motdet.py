@@ -21,6 +21,7 @@ import numpy.typing as npt
 
 from mtmc3d.errors import SceneFormatError
 from mtmc3d.io.atomic import atomic_path, atomic_write
+from mtmc3d.io.textrows import split_rows, to_matrix
 from mtmc3d.types import NUM_CLASSES, Detections
 
 COLUMNS = ("frame", "id", "left", "top", "width", "height", "score", "class_id")
@@ -49,30 +50,11 @@ def _parse_rows(path: Path) -> np.ndarray:
         raise SceneFormatError(f"{path}: cannot read ({exc.strerror})") from None
     except UnicodeDecodeError as exc:
         raise SceneFormatError(f"{path}: not UTF-8 text ({exc})") from None
-    rows: list[list[str]] = []
-    lines: list[int] = []
-    for i, line in enumerate(text.splitlines(), start=1):
-        s = line.strip()
-        if not s or s.startswith("#"):
-            continue
-        parts = [p.strip() for p in s.split(",")]
-        if len(parts) != len(COLUMNS):
-            raise SceneFormatError(f"{path}: line {i}: expected {len(COLUMNS)} comma-separated fields "
-                                   f"({','.join(COLUMNS)}), got {len(parts)}")
-        rows.append(parts)
-        lines.append(i)
+    rows, lines = split_rows(text, str(path), COLUMNS, lambda s: [p.strip() for p in s.split(",")],
+                             "comma-separated", comments=True)
     if not rows:
         return np.zeros((0, len(COLUMNS)))
-    try:
-        m = np.array(rows, dtype=np.float64)
-    except ValueError:
-        for parts, ln in zip(rows, lines, strict=True):
-            for name, tok in zip(COLUMNS, parts, strict=True):
-                try:
-                    float(tok)
-                except ValueError:
-                    raise SceneFormatError(f"{path}: line {ln}: field {name!r}: not a number: {tok!r}") from None
-        raise
+    m = to_matrix(rows, lines, str(path), COLUMNS)
     ln = np.asarray(lines)
 
     def check(mask: np.ndarray, col: int, why: str) -> None:

@@ -16,7 +16,8 @@ import numpy as np
 import numpy.typing as npt
 
 from mtmc3d.errors import SceneFormatError
-from mtmc3d.io.atomic import atomic_write
+from mtmc3d.io.atomic import AtomicOutput, atomic_write
+from mtmc3d.io.textrows import split_rows, to_matrix
 from mtmc3d.types import NUM_CLASSES, Boxes3D
 
 NUM_FIELDS = 11
@@ -120,29 +121,10 @@ def parse_submission_text(text: str, source: str = "<text>") -> BoxTable:
             return BoxTable.empty()
         ints = fast[:, :4].astype(np.int64)
         return BoxTable(ints[:, 0], ints[:, 1], ints[:, 2], ints[:, 3], fast[:, 4:7], fast[:, 7:10], fast[:, 10])
-    rows: list[list[str]] = []
-    linenos: list[int] = []
-    for i, line in enumerate(text.splitlines(), start=1):
-        parts = line.split()
-        if not parts:
-            continue
-        if len(parts) != NUM_FIELDS:
-            raise SceneFormatError(f"{source}: line {i}: expected {NUM_FIELDS} space-separated fields "
-                                   f"({' '.join(FIELD_NAMES)}), got {len(parts)}")
-        rows.append(parts)
-        linenos.append(i)
+    rows, linenos = split_rows(text, source, FIELD_NAMES, str.split, "space-separated")
     if not rows:
         return BoxTable.empty()
-    try:
-        m = np.array(rows, dtype=np.float64)
-    except ValueError:
-        for parts, ln in zip(rows, linenos, strict=True):
-            for name, tok in zip(FIELD_NAMES, parts, strict=True):
-                try:
-                    float(tok)
-                except ValueError:
-                    raise SceneFormatError(f"{source}: line {ln}: field {name!r}: not a number: {tok!r}") from None
-        raise
+    m = to_matrix(rows, linenos, source, FIELD_NAMES)
     lines = np.asarray(linenos)
 
     def fail(mask: np.ndarray, col: int, why: str) -> None:
@@ -201,7 +183,7 @@ def write_submission(path: str | Path, table: BoxTable) -> None:
         fh.write(text)
 
 
-class SubmissionWriter:
+class SubmissionWriter(AtomicOutput):
     """Streams boxes frame by frame into a submission file that appears atomically on :meth:`close`.
 
     Memory stays bounded whatever the sequence length (rows go to disk as they are produced). Rows of a
@@ -211,8 +193,8 @@ class SubmissionWriter:
     def __init__(self, path: str | Path, scene_id: int):
         self.path = Path(path)
         self.scene_id = int(scene_id)
-        self._cm = atomic_write(self.path)
-        self._fh = self._cm.__enter__()
+        self._atomic = atomic_write(self.path)
+        self._fh = self._atomic.__enter__()
         self.rows = 0
 
     def write(self, frame: int, boxes: Boxes3D) -> None:
@@ -221,19 +203,3 @@ class SubmissionWriter:
         t = BoxTable.from_boxes(self.scene_id, frame, boxes).sorted()
         self._fh.write(format_submission(t))
         self.rows += len(t)
-
-    def close(self, ok: bool = True) -> None:
-        if ok:
-            self._cm.__exit__(None, None, None)
-        else:
-            err = RuntimeError("submission writer aborted")
-            try:
-                self._cm.__exit__(type(err), err, None)
-            except RuntimeError:
-                pass
-
-    def __enter__(self) -> SubmissionWriter:
-        return self
-
-    def __exit__(self, exc_type: object, *rest: object) -> None:
-        self.close(ok=exc_type is None)

@@ -15,7 +15,7 @@ import numpy as np
 import numpy.typing as npt
 
 from mtmc3d.errors import SceneFormatError
-from mtmc3d.io.atomic import atomic_path
+from mtmc3d.io.atomic import AtomicOutput, atomic_path
 
 
 class VideoReader:
@@ -74,14 +74,14 @@ class VideoReader:
         self.close()
 
 
-class VideoWriter:
+class VideoWriter(AtomicOutput):
     """mp4 (``mp4v``) writer of RGB frames; the file appears atomically on :meth:`close`."""
 
     def __init__(self, path: str | Path, fps: float, size: tuple[int, int], fourcc: str = "mp4v"):
         import cv2
 
-        self._ctx = atomic_path(Path(path))
-        tmp = self._ctx.__enter__()
+        self._atomic = atomic_path(Path(path))
+        tmp = self._atomic.__enter__()
         self._w: Any = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*fourcc), float(fps), tuple(size))
         if not self._w.isOpened():
             raise SceneFormatError(f"{path}: cannot open video writer ({fourcc})")
@@ -94,19 +94,5 @@ class VideoWriter:
             raise ValueError(f"video frame of size {rgb.shape[1::-1]}, writer expects {self.size}")
         self._w.write(cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2BGR))
 
-    def close(self, ok: bool = True) -> None:
+    def _release(self) -> None:
         self._w.release()
-        if ok:
-            self._ctx.__exit__(None, None, None)
-        else:
-            err = RuntimeError("video writer aborted")
-            try:
-                self._ctx.__exit__(type(err), err, None)
-            except RuntimeError:
-                pass
-
-    def __enter__(self) -> VideoWriter:
-        return self
-
-    def __exit__(self, exc_type: object, *rest: object) -> None:
-        self.close(ok=exc_type is None)

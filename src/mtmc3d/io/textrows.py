@@ -1,0 +1,52 @@
+"""Shared slow path of the text-table readers: split lines into fields and convert them, naming bad input.
+
+The readers (:mod:`mtmc3d.io.submission`, :mod:`mtmc3d.io.motdet`) try numpy's C parser first; only text that
+it rejects comes here, to find and report the first bad line and field.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from mtmc3d.errors import SceneFormatError
+
+
+def split_rows(text: str, source: str, names: Sequence[str], split: Callable[[str], list[str]],
+               describe: str, comments: bool = False) -> tuple[list[list[str]], list[int]]:
+    """Non-blank lines (and, with ``comments``, not starting with ``#``) split into exactly ``len(names)``
+    fields, with their 1-based line numbers."""
+    rows: list[list[str]] = []
+    lines: list[int] = []
+    for i, line in enumerate(text.splitlines(), start=1):
+        s = line.strip()
+        if not s or (comments and s.startswith("#")):
+            continue
+        parts = split(s)
+        if len(parts) != len(names):
+            raise SceneFormatError(f"{source}: line {i}: expected {len(names)} {describe} fields "
+                                   f"({describe_names(names, describe)}), got {len(parts)}")
+        rows.append(parts)
+        lines.append(i)
+    return rows, lines
+
+
+def describe_names(names: Sequence[str], describe: str) -> str:
+    return ("," if describe.startswith("comma") else " ").join(names)
+
+
+def to_matrix(rows: list[list[str]], lines: list[int], source: str, names: Sequence[str]) -> np.ndarray:
+    """(N, F) float64 matrix of the fields; a field that is not a number raises naming its line and name."""
+    if not rows:
+        return np.zeros((0, len(names)))
+    try:
+        return np.array(rows, dtype=np.float64)
+    except ValueError:
+        for parts, ln in zip(rows, lines, strict=True):
+            for name, tok in zip(names, parts, strict=True):
+                try:
+                    float(tok)
+                except ValueError:
+                    raise SceneFormatError(f"{source}: line {ln}: field {name!r}: not a number: {tok!r}") from None
+        raise
