@@ -490,6 +490,7 @@ def bench_depth(work: Path, frames: int = 12) -> dict[str, Any]:
         paths[comp] = cached_scene(name, lambda r, c=comp: write_scene(r, model, compression=c), work)
     cam = model.cameras[0].id
     _, boxes = project_boxes(model.cameras[0], model.centre[0], model.size, model.yaw[0])
+    per_frame = [project_boxes(model.cameras[0], model.centre[f], model.size, model.yaw[f])[1] for f in range(frames)]
     person = tuple(int(v) for v in boxes[0])
     union = (int(boxes[:, 0].min()), int(boxes[:, 1].min()), int(boxes[:, 2].max()), int(boxes[:, 3].max()))
     rows = []
@@ -504,6 +505,7 @@ def bench_depth(work: Path, frames: int = 12) -> dict[str, Any]:
                 ("full frame -> float32 m", lambda f: r.read(f)),
                 (f"ROI one box {person[2] - person[0]}x{person[3] - person[1]}", lambda f: r.read(f, person)),
                 (f"ROI union of boxes {union[2] - union[0]}x{union[3] - union[1]}", lambda f: r.read(f, union)),
+                (f"read_regions, the frame's {len(boxes)} boxes", lambda f: r.read_regions(f, per_frame[f])),
             ]
             if comp == "gzip":
                 ds0 = r._dataset(0)
@@ -598,6 +600,9 @@ def main(argv: list[str] | None = None) -> int:
     parts = list(PARTS) if "all" in args.parts else args.parts
     work = Path(args.work)
     work.mkdir(parents=True, exist_ok=True)
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(limits=1)  # as the batch workers: no BLAS threads spinning into the CPU-time figures
     print(f"# bench_scale: {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f} at start, work {work}")
     results: dict[str, Any] = {"load_at_start": os.getloadavg()}
     for name in parts:
