@@ -62,3 +62,20 @@ def test_batch_command_reports_each_scene_and_fails_with_status_1(tiny_scenes, t
     assert "merged 2/3 scenes" in cap.out
     rows = (tmp_path / "out" / "track1.txt").read_text().splitlines()
     assert rows and {r.split()[0] for r in rows} == {"1", "2"} and {int(r.split()[3]) for r in rows} <= set(range(6))
+
+
+def test_bad_ground_truth_is_reported_without_losing_the_submission(tiny_scenes, reference, tmp_path: Path) -> None:  # noqa: F811
+    import shutil
+
+    ref_out, _, _ = reference
+    scenes = []
+    for s in tiny_scenes[:2]:
+        shutil.copytree(s, tmp_path / "scenes" / s.name)
+        scenes.append(tmp_path / "scenes" / s.name)
+    (scenes[1] / "ground_truth.json").write_text('{"0": [{"object type": "Person"}]}')
+    out = tmp_path / "out"
+    res = run_batch(scenes, None, out, workers=2, timeout=TIMEOUT)
+    assert res.ok and res.evaluation is None
+    assert res.evaluation_error and "ground_truth.json" in res.evaluation_error
+    assert (out / "track1.txt").read_bytes() == b"".join(
+        (ref_out / "scenes" / f"{n}.txt").read_bytes() for n in ("scene_001", "scene_002"))

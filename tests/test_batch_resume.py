@@ -52,6 +52,7 @@ def _tasks(scenes: list[Path], out: Path, **over) -> dict[str, SceneTask]:
     ("delete status", ["scene_002"]),
     ("delete output", ["scene_003"]),
     ("touch input", ["scene_002"]),
+    ("touch ground truth", []),  # GT is not a tracking input: a corrected GT re-scores, it does not re-track
     ("other config", ["scene_001", "scene_002", "scene_003"]),
 ])
 def test_only_complete_current_scenes_count_as_done(tiny_scenes, reference, tmp_path: Path, damage: str,  # noqa: F811
@@ -79,6 +80,9 @@ def test_only_complete_current_scenes_count_as_done(tiny_scenes, reference, tmp_
         (sc / "scene_002.json").unlink()
     elif damage == "delete output":
         (sc / "scene_003.txt").unlink()
+    elif damage == "touch ground truth":
+        p = scenes / "scene_001" / "ground_truth.json"
+        p.write_text(p.read_text() + " ")
     elif damage == "touch input":
         p = scenes / "scene_002" / "detections" / "Camera.txt"
         os.utime(p, ns=(p.stat().st_atime_ns, p.stat().st_mtime_ns + 10**9))

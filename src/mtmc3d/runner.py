@@ -35,7 +35,7 @@ from pathlib import Path
 from typing import Any
 
 from mtmc3d.config import PipelineConfig
-from mtmc3d.errors import ConfigError
+from mtmc3d.errors import ConfigError, Mtmc3dError
 from mtmc3d.io.atomic import atomic_write
 
 STATUS_FORMAT = "mtmc3d-batch-scene-1"
@@ -98,6 +98,7 @@ class BatchResult:
     submission: Path | None  # OUT_DIR/track1.txt (scenes that finished), None when none did
     evaluation: Any = None  # the mtmc3d.eval.aic25 result when ground truth exists
     seconds: float = 0.0
+    evaluation_error: str | None = None  # why scoring failed (bad GT file, ...); the outputs are still written
 
     @property
     def ok(self) -> bool:
@@ -184,16 +185,22 @@ def config_hash(config: PipelineConfig, priors: Any, frames: tuple[int, int] | N
     return hashlib.sha256(json.dumps(doc, sort_keys=True, default=repr).encode()).hexdigest()
 
 
+NOT_INPUTS = ("ground_truth.json", "map.png")  # scene files that do not change the tracking output
+
+
 def inputs_hash(scene_dir: Path, detections: Path | None) -> str:
-    """Fingerprint (name, size, mtime) of the scene's input files: a changed input re-runs the scene."""
+    """Fingerprint (name, size, mtime) of the files the tracking reads: a changed input re-runs the scene.
+
+    Ground truth and the map are not inputs of the tracker (a corrected GT re-scores, it does not re-track).
+    """
     entries: list[tuple[str, int, int]] = []
-    dirs = [(scene_dir, "scene/", False)] + [(scene_dir / d, f"scene/{d}/", False) for d in ("depth_maps", "masks")]
-    dirs.append((detections if detections is not None else scene_dir / "detections", "detections/", False))
-    for d, prefix, _ in dirs:
+    dirs = [(scene_dir, "scene/")] + [(scene_dir / d, f"scene/{d}/") for d in ("depth_maps", "masks", "videos")]
+    dirs.append((detections if detections is not None else scene_dir / "detections", "detections/"))
+    for d, prefix in dirs:
         if not d.is_dir():
             continue
         for p in sorted(d.iterdir()):
-            if p.is_file():
+            if p.is_file() and not (prefix == "scene/" and p.name in NOT_INPUTS):
                 st = p.stat()
                 entries.append((prefix + p.name, st.st_size, st.st_mtime_ns))
     return hashlib.sha256(json.dumps(entries).encode()).hexdigest()
@@ -444,10 +451,14 @@ def run_batch(scene_dirs: Sequence[str | Path], detections_root: str | Path | No
     if sub is None:
         (out / "track1.txt").unlink(missing_ok=True)  # never leave a stale submission of an earlier run
     (out / "eval.json").unlink(missing_ok=True)
-    evaluation = None
+    evaluation, eval_error = None, None
     if evaluate and sub is not None:
-        evaluation = evaluate_batch(tasks, ordered, sub, out / "eval.json")
-    return BatchResult(scenes=ordered, submission=sub, evaluation=evaluation, seconds=time.perf_counter() - t0)
+        try:
+            evaluation = evaluate_batch(tasks, ordered, sub, out / "eval.json")
+        except Mtmc3dError as exc:  # a malformed ground truth must not hide the tracking results
+            eval_error = str(exc)
+    return BatchResult(scenes=ordered, submission=sub, evaluation=evaluation, seconds=time.perf_counter() - t0,
+                       evaluation_error=eval_error)
 
 
 def merge_outputs(results: Sequence[SceneResult], path: Path) -> Path | None:

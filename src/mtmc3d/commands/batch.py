@@ -82,6 +82,8 @@ def run(args: argparse.Namespace) -> int:
         from mtmc3d.commands.eval import print_report
 
         print_report(result.evaluation)
+    if result.evaluation_error:
+        print(f"batch: not scored: {result.evaluation_error}", file=sys.stderr)
     if result.failed:
         print(f"batch: {len(result.failed)} scene(s) failed: {', '.join(r.name for r in result.failed)}",
               file=sys.stderr)
