@@ -85,7 +85,7 @@ def test_fusion_is_deterministic_and_does_not_mutate():
 # ---------------------------------------------------------------------------------------------- yaw
 def _refiner(offset: float = 0.0) -> YawRefiner:
     p = ClassPriors.default()
-    off = p.yaw_offset.copy()
+    off = np.zeros_like(p.yaw_offset)  # heading along local X for every class but the forklift
     off[1] = offset
     p = ClassPriors(size=p.size, volume=p.volume, yaw_offset=off, heading_axis=p.heading_axis,
                     samples=p.samples, heading_samples=p.heading_samples)

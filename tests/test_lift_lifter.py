@@ -80,8 +80,16 @@ def test_two_ids_of_one_object_fuse_and_neighbours_stay_apart():
     assert len(off) == 3
 
 
+def _heading_along_x() -> ClassPriors:
+    """Default priors with every class's heading along local X (the synthetic persons' yaw = heading)."""
+    d = ClassPriors.default()
+    return ClassPriors(size=d.size, volume=d.volume, yaw_offset=np.zeros_like(d.yaw_offset),
+                       heading_axis=("x",) * len(d.heading_axis), samples=d.samples,
+                       heading_samples=d.heading_samples)
+
+
 def test_yaw_refinement_through_the_lifter():
-    prior = ClassPriors.default()
+    prior = _heading_along_x()
     lifter = Lifter(LiftConfig(segmenter="oracle"), CAMS, prior)
     no_yaw = Lifter(LiftConfig(segmenter="oracle", yaw_refine=False), CAMS, prior)
     heading = 0.7
@@ -175,8 +183,8 @@ def test_sam_needs_a_model_and_box_segmenter_runs():
 def test_yaw_source_ground_uses_the_track_ground_point():
     gt = _gt([_person(0.2, -0.1)])
     tracks, tracked, depth, inst = _frame(gt)
-    by_box = Lifter(LiftConfig(segmenter="oracle", yaw_source="box"), CAMS)
-    by_ground = Lifter(LiftConfig(segmenter="oracle", yaw_source="ground"), CAMS)
+    by_box = Lifter(LiftConfig(segmenter="oracle", yaw_source="box"), CAMS, _heading_along_x())
+    by_ground = Lifter(LiftConfig(segmenter="oracle", yaw_source="ground"), CAMS, _heading_along_x())
     for f in range(0, 11):  # the object stands still, its reported ground point moves along +y
         moved = LiftTracks(tracks.global_id, tracks.class_id, tracks.ground_xy + [0.0, 0.05 * f], tracks.score,
                            tracks.members)

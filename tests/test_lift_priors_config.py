@@ -10,7 +10,14 @@ import pytest
 from mtmc3d.cli import main
 from mtmc3d.errors import ConfigError, SceneFormatError
 from mtmc3d.lift.config import LiftConfig
-from mtmc3d.lift.priors import ClassPriors, learn_priors, learn_priors_from_frames, wrap_angle
+from mtmc3d.lift.priors import (
+    DEFAULT_HEADING_AXIS,
+    ClassPriors,
+    consistent_default_axis,
+    learn_priors,
+    learn_priors_from_frames,
+    wrap_angle,
+)
 from mtmc3d.types import CLASSES, NUM_CLASSES, Boxes3D
 
 
@@ -83,7 +90,7 @@ def test_learn_priors_from_frames():
     assert abs(wrap_angle(2 * (p.yaw_offset[1] + np.pi / 2))) < 0.05  # -pi/2 modulo pi
     assert p.heading_axis[1] == "y" and p.heading_axis[0] == "x"
     assert abs(p.yaw_offset[0]) < 1e-9
-    assert p.heading_samples[3] == 0 and p.yaw_offset[3] == 0.0  # never moved: default
+    assert p.heading_samples[3] == 0 and p.yaw_offset[3] == 0.0  # never moved: the table's axis (x)
     np.testing.assert_allclose(p.size[2], CLASSES[2].size)  # absent class: default
     empty = learn_priors_from_frames([])
     np.testing.assert_array_equal(empty.size, ClassPriors.default().size)
@@ -107,3 +114,41 @@ def test_learn_priors_from_files_and_cli(tmp_path, capsys):
     assert "Forklift" in capsys.readouterr().out
     np.testing.assert_allclose(ClassPriors.load(out).size, p.size)
     assert main(["priors", str(tmp_path / "missing.json"), "-o", str(out)]) == 2
+
+
+def test_default_offsets_are_consistent_with_the_default_sizes():
+    """The built-in heading axis of each class puts the table's sides along the direction of travel as the
+    table does (Forklift: long side l along the heading -> offset -pi/2; Transporter: long side w -> 0)."""
+    d = ClassPriors.default()
+    assert d.heading_axis[1] == "y" and d.yaw_offset[1] == pytest.approx(-np.pi / 2)
+    assert d.heading_axis[3] == "x" and d.yaw_offset[3] == 0.0
+
+
+@pytest.mark.parametrize("size_forklift, axis", [
+    ([1.2, 2.0, 2.6], "y"),   # the table's order (w < l): heading along l = local Y
+    ([2.0, 1.2, 2.6], "x"),   # transposed (GT with heading along local X): heading along w = local X
+    ([1.5, 1.45, 2.6], "y"),  # nearly square: keep the table's axis
+])
+def test_learned_sizes_without_headings_get_a_consistent_axis(size_forklift, axis):
+    """A class whose GT never moves keeps a default offset, which must agree with its learned (w, l):
+    else the class-mean box is 90 degrees off (footprint transposed)."""
+    frames = [(f, Boxes3D(centre=[[1.0, 2.0, 1.3]], size=[size_forklift], yaw=[0.4], class_id=[1], track_id=[5]))
+              for f in range(30)]
+    p = learn_priors_from_frames(frames)
+    assert p.heading_samples[1] == 0 and p.heading_axis[1] == axis
+    assert p.yaw_offset[1] == pytest.approx(0.0 if axis == "x" else -np.pi / 2)
+    assert consistent_default_axis(ClassPriors.default().size) == DEFAULT_HEADING_AXIS
+
+
+def test_loading_a_file_with_unlearned_offsets_rederives_them(tmp_path):
+    """Files written before the consistent defaults carry offset 0 for classes without heading samples."""
+    path = tmp_path / "old.json"
+    old = ClassPriors.default().to_json()
+    for rec in old["classes"].values():
+        rec["yaw_offset"], rec["heading_axis"] = 0.0, "x"
+    old["classes"]["Person"].update(yaw_offset=1.5, heading_axis="y", heading_samples=40)  # learned: kept
+    path.write_text(json.dumps(old))
+    p = ClassPriors.load(path)
+    assert p.yaw_offset[0] == 1.5
+    assert p.heading_axis[1] == "y" and p.yaw_offset[1] == pytest.approx(-np.pi / 2)
+    assert p.heading_axis[3] == "x"

@@ -17,7 +17,7 @@ from mtmc3d.pipeline import Pipeline
 
 # The official 3D HOTA of the default system on the tiny preset (seed 3, medium detection noise) when this
 # test was written; a change of more than the tolerance means the tracker's behaviour changed.
-STORED_HOTA = 53.67
+STORED_HOTA = 59.40  # 53.67 before the built-in priors got heading axes consistent with their sizes
 TOLERANCE = 0.5
 
 

@@ -33,10 +33,41 @@ from mtmc3d.types import CLASS_NAMES, CLASSES, NUM_CLASSES, Boxes3D
 
 FORMAT = "mtmc3d-priors/1"
 
+# Heading axis of each class in the convention of the size table mtmc3d.types.CLASSES (public team priors:
+# a Forklift's long side l = 2.02 m lies along its direction of travel, a Transporter's long side w = 1.43 m
+# along it). Used for classes the training GT gives no heading for. What matters for the boxes and the metric
+# is that the default offset is consistent with the default (w, l): box (w, l, yaw) and (l, w, yaw + pi/2)
+# have the same footprint, so a consistent pair is right whichever convention the scene's GT uses.
+DEFAULT_HEADING_AXIS: tuple[str, ...] = ("y", "y", "x", "x", "y", "y")
+
 
 def wrap_angle(a: npt.ArrayLike) -> npt.NDArray[np.float64]:
     """Angles wrapped to [-pi, pi)."""
     return (np.asarray(a, dtype=np.float64) + np.pi) % (2 * np.pi) - np.pi
+
+
+def axis_offsets(axes: Iterable[str]) -> npt.NDArray[np.float64]:
+    """(C,) yaw offsets of heading axes: 0 for ``"x"`` (heading along local X), -pi/2 for ``"y"``."""
+    return np.array([-np.pi / 2 if a == "y" else 0.0 for a in axes], dtype=np.float64)
+
+
+def consistent_default_axis(size: npt.ArrayLike, min_ratio: float = 1.15) -> tuple[str, ...]:
+    """Default heading axes for classes whose sizes ``(C, 3)`` may have been learned without any heading
+    sample: the table's axis (:data:`DEFAULT_HEADING_AXIS`), swapped when the learned footprint is clearly
+    transposed against the table's (the longer of w / l differs and the ratio of the sides exceeds
+    ``min_ratio`` in both), so that the default box keeps the table's shape relative to the heading."""
+    size = np.asarray(size, dtype=np.float64).reshape(NUM_CLASSES, 3)
+    table = np.array([c.size for c in CLASSES], dtype=np.float64)
+    out = []
+    for c in range(NUM_CLASSES):
+        a = DEFAULT_HEADING_AXIS[c]
+        t_long_x, s_long_x = table[c, 0] > table[c, 1], size[c, 0] > size[c, 1]
+        t_ratio = max(table[c, 0], table[c, 1]) / min(table[c, 0], table[c, 1])
+        s_ratio = max(size[c, 0], size[c, 1]) / min(size[c, 0], size[c, 1])
+        if t_long_x != s_long_x and t_ratio > min_ratio and s_ratio > min_ratio:
+            a = "x" if a == "y" else "y"
+        out.append(a)
+    return tuple(out)
 
 
 @dataclass(frozen=True, eq=False)
@@ -78,10 +109,11 @@ class ClassPriors:
 
     @classmethod
     def default(cls) -> ClassPriors:
-        """Built-in priors: sizes of :data:`mtmc3d.types.CLASSES`, yaw offset 0 (heading along local X)."""
+        """Built-in priors: sizes of :data:`mtmc3d.types.CLASSES` with the heading axes of that table
+        (:data:`DEFAULT_HEADING_AXIS`: offset 0 for ``"x"``, -pi/2 for ``"y"``)."""
         size = np.array([c.size for c in CLASSES], dtype=np.float64)
-        return cls(size=size, volume=np.prod(size, axis=1), yaw_offset=np.zeros(NUM_CLASSES),
-                   heading_axis=("x",) * NUM_CLASSES, samples=np.zeros(NUM_CLASSES, dtype=np.int64),
+        return cls(size=size, volume=np.prod(size, axis=1), yaw_offset=axis_offsets(DEFAULT_HEADING_AXIS),
+                   heading_axis=DEFAULT_HEADING_AXIS, samples=np.zeros(NUM_CLASSES, dtype=np.int64),
                    heading_samples=np.zeros(NUM_CLASSES, dtype=np.int64))
 
     # ------------------------------------------------------------------------------------------- JSON
@@ -100,7 +132,9 @@ class ClassPriors:
 
     @classmethod
     def load(cls, path: str | Path) -> ClassPriors:
-        """Read a priors JSON; classes missing from the file keep the built-in defaults."""
+        """Read a priors JSON; classes missing from the file keep the built-in defaults. A class recorded with
+        ``heading_samples: 0`` (offset not learned) gets the default offset consistent with its size
+        (:func:`consistent_default_axis`), also in files written before that default existed."""
         path = Path(path)
         try:
             doc = json.loads(path.read_text())
@@ -111,6 +145,7 @@ class ClassPriors:
         d = cls.default()
         size, volume, offset = d.size.copy(), d.volume.copy(), d.yaw_offset.copy()
         axis, samples, hs = list(d.heading_axis), d.samples.copy(), d.heading_samples.copy()
+        defaulted: list[int] = []
         for name, rec in doc["classes"].items():
             if name not in CLASS_NAMES:
                 raise SceneFormatError(f"{path}: classes: unknown class {name!r}")
@@ -124,6 +159,16 @@ class ClassPriors:
                 hs[c] = int(rec.get("heading_samples", 0))
             except (KeyError, TypeError, ValueError) as exc:
                 raise SceneFormatError(f"{path}: classes: {name}: bad or missing field ({exc})") from None
+            if "heading_samples" in rec and hs[c] == 0:
+                defaulted.append(c)  # the offset written was a default, not learned: re-derive it
+        if defaulted:
+            try:
+                fix = consistent_default_axis(size)
+            except (ValueError, ZeroDivisionError) as exc:
+                raise SceneFormatError(f"{path}: classes: bad size ({exc})") from None
+            for c in defaulted:
+                axis[c] = fix[c]
+                offset[c] = axis_offsets(fix)[c]
         try:
             return cls(size=size, volume=volume, yaw_offset=offset, heading_axis=tuple(axis), samples=samples,
                        heading_samples=hs)
@@ -140,7 +185,9 @@ def learn_priors_from_frames(frames: Iterable[tuple[int, Boxes3D]], *, interval:
     object's GT yaw (mean modulo pi of its yaw at both ends) with its motion direction between frames
     ``f - interval`` and ``f`` (only when it moved more than ``min_displacement`` metres); the offset is the
     doubled-angle circular mean of the differences (modulo pi).
-    Frames must come in increasing order. Classes without boxes keep the built-in defaults. Memory: one
+    Frames must come in increasing order. Classes without boxes keep the built-in defaults; a class with
+    boxes but no heading sample gets the table's heading axis (swapped if its learned w / l are transposed
+    against the table, :func:`consistent_default_axis`). Memory: one
     position per object per ``interval``-frame window.
     """
     d = ClassPriors.default()
@@ -177,10 +224,11 @@ def learn_priors_from_frames(frames: Iterable[tuple[int, Boxes3D]], *, interval:
             c = int(cls[i])
             dbl[c] += (np.cos(2 * delta), np.sin(2 * delta))
             hcount[c] += 1
-    size, volume, offset = d.size.copy(), d.volume.copy(), d.yaw_offset.copy()
+    size, volume = d.size.copy(), d.volume.copy()
     have = count > 0
     size[have] = size_sum[have] / count[have, None]
     volume[have] = vol_sum[have] / count[have]
+    offset = axis_offsets(consistent_default_axis(size))
     hv = hcount > 0
     offset[hv] = 0.5 * np.arctan2(dbl[hv, 1], dbl[hv, 0])  # in (-pi/2, pi/2]
     axis = tuple("y" if abs(o) > np.pi / 4 else "x" for o in offset)
