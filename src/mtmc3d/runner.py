@@ -10,11 +10,9 @@ The per-scene files are then concatenated into ``OUT_DIR/track1.txt`` in (scene 
 do not depend on the executor or the completion order — and scored with :mod:`mtmc3d.eval.aic25` when the
 scenes have ground truth.
 
-Executors: ``local`` = :class:`concurrent.futures.ProcessPoolExecutor` with the ``spawn`` start method (a
-worker that dies, e.g. killed for memory, breaks the pool: the unfinished scenes are then re-run one process
-per scene so the dead one is identified and fails alone); ``dask`` = a :class:`distributed.Client` on a
-``LocalCluster(n_workers, threads_per_worker=1, processes=True)`` or on an existing scheduler ``address``.
-With a remote scheduler every worker must see the same paths (shared file system) and have mtmc3d installed.
+Executors (:mod:`mtmc3d.executors`): ``local`` = a ``spawn`` process pool, ``dask`` = dask.distributed on a
+``LocalCluster`` or an existing scheduler. With a remote scheduler every worker must see the same paths
+(shared file system) and have mtmc3d installed. One batch at a time per ``OUT_DIR``.
 
 Cost: the parent only stats input files, hashes outputs (sha256, ~1 GB/s) and concatenates them; all tracking
 runs in the workers, each limited to ``blas_threads`` BLAS/OpenMP threads so that N workers use N cores.
@@ -28,7 +26,6 @@ import json
 import os
 import time
 import traceback
-import uuid
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -110,6 +107,7 @@ class BatchResult:
 
 
 SceneFn = Callable[[SceneTask], Mapping[str, Any]]
+OnResult = Callable[[SceneResult], None]
 
 
 # ---------------------------------------------------------------------------------------------- worker side
@@ -264,130 +262,13 @@ def is_complete(task: SceneTask) -> SceneResult | None:
                        rows=int(doc.get("rows", 0)), seconds=0.0, timings=doc.get("timings", {}))
 
 
-def _failed(task: SceneTask, exc: BaseException, why: str = "") -> SceneResult:
+def failed_result(task: SceneTask, exc: BaseException, why: str = "") -> SceneResult:
     err = SceneError.of(exc)
     if why:
         err = dataclasses.replace(err, message=f"{why}: {err.message}" if err.message else why)
     res = SceneResult(task.name, task.scene_id, "failed", Path(task.output), error=err)
     _write_status(task, res, {"error": dataclasses.asdict(err)})
     return res
-
-
-# ---------------------------------------------------------------------------------------------- executors
-OnResult = Callable[[SceneResult], None]
-
-
-def _run_local(tasks: list[SceneTask], workers: int, scene_fn: SceneFn | None, on_result: OnResult,
-               timeout: float | None) -> list[SceneResult]:
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-    from concurrent.futures.process import BrokenProcessPool
-
-    ctx = multiprocessing.get_context("spawn")
-    results: list[SceneResult] = []
-    broken: list[SceneTask] = []
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
-    futs = {pool.submit(execute_scene, t, scene_fn): t for t in tasks}
-    pending = set(futs)
-    try:
-        for fut in as_completed(futs, timeout=timeout):
-            pending.discard(fut)
-            task = futs[fut]
-            try:
-                res = fut.result()
-            except BrokenProcessPool:
-                broken.append(task)
-                continue
-            except Exception as exc:  # e.g. the task could not be pickled
-                res = _failed(task, exc, "could not run the scene in a worker process")
-            results.append(res)
-            on_result(res)
-    except KeyboardInterrupt:  # stop now, like the workers would on Ctrl-C; finished scenes are kept
-        _terminate(pool)
-        raise
-    except TimeoutError as exc:
-        _terminate(pool)
-        for fut in sorted(pending, key=lambda f: futs[f].name):
-            res = _failed(futs[fut], exc, f"the batch timed out after {timeout} s")
-            results.append(res)
-            on_result(res)
-    finally:
-        pool.shutdown(wait=True, cancel_futures=True)
-    if broken:  # a worker died: re-run the unfinished scenes one process each, so the culprit fails alone
-        from concurrent.futures import ThreadPoolExecutor
-
-        with ThreadPoolExecutor(workers) as threads:
-            for res in threads.map(lambda t: _run_isolated(t, scene_fn, ctx, timeout), broken):
-                results.append(res)
-                on_result(res)
-    return results
-
-
-def _terminate(pool: Any) -> None:
-    """Stop a process pool's workers now (after a timeout: running scenes would otherwise be waited for)."""
-    for proc in list(getattr(pool, "_processes", {}).values()):
-        proc.terminate()
-    pool.shutdown(wait=False, cancel_futures=True)
-
-
-def _run_isolated(task: SceneTask, scene_fn: SceneFn | None, ctx: Any, timeout: float | None) -> SceneResult:
-    from concurrent.futures import ProcessPoolExecutor
-    from concurrent.futures.process import BrokenProcessPool
-
-    with ProcessPoolExecutor(max_workers=1, mp_context=ctx) as pool:
-        try:
-            return pool.submit(execute_scene, task, scene_fn).result(timeout=timeout)
-        except BrokenProcessPool as exc:
-            return _failed(task, exc, "the worker process died while tracking this scene (out of memory or a "
-                                      "crash in native code)")
-
-
-def _run_dask(tasks: list[SceneTask], workers: int, address: str | None, scene_fn: SceneFn | None,
-              on_result: OnResult, timeout: float | None, connect_timeout: float = 60.0) -> list[SceneResult]:
-    try:
-        import logging
-
-        from distributed import Client, LocalCluster, as_completed
-    except ImportError:
-        raise ConfigError("batch --executor dask needs dask.distributed: pip install 'mtmc3d[dask]'") from None
-
-    cluster = None
-    client = None
-    results: list[SceneResult] = []
-    try:
-        if address:
-            client = Client(address, timeout=connect_timeout)
-        else:
-            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
-                                   silence_logs=logging.ERROR)
-            client = Client(cluster, timeout=connect_timeout)
-        client.wait_for_workers(1, timeout=connect_timeout)
-        run = uuid.uuid4().hex[:8]
-        futs = [client.submit(execute_scene, t, scene_fn, key=f"mtmc3d-scene-{t.name}-{t.config_hash[:12]}-{run}",
-                              pure=False, retries=0) for t in tasks]
-        keyed = {f.key: t for f, t in zip(futs, tasks, strict=True)}
-        pending = dict(keyed)
-        try:
-            for fut in as_completed(futs, timeout=timeout):
-                task = pending.pop(fut.key)
-                try:
-                    res = fut.result()
-                except Exception as exc:  # KilledWorker, a lost worker, an unpicklable task
-                    res = _failed(task, exc, "the dask worker could not run this scene")
-                results.append(res)
-                on_result(res)
-        except TimeoutError as exc:
-            client.cancel([f for f in futs if f.key in pending])
-            for task in sorted(pending.values(), key=lambda t: t.name):
-                res = _failed(task, exc, f"the batch timed out after {timeout} s")
-                results.append(res)
-                on_result(res)
-    finally:
-        if client is not None:
-            client.close(timeout=30)
-        if cluster is not None:
-            cluster.close(timeout=30)
-    return results
 
 
 # ---------------------------------------------------------------------------------------------- the batch
@@ -440,11 +321,13 @@ def run_batch(scene_dirs: Sequence[str | Path], detections_root: str | Path | No
         if t.name in results:
             report(results[t.name])
     if todo:
+        from mtmc3d.executors import run_dask, run_local
+
         n = max(1, min(workers or os.cpu_count() or 1, len(todo)))
         if executor == "local":
-            ran = _run_local(todo, n, scene_fn, report, timeout)
+            ran = run_local(todo, n, scene_fn, report, timeout)
         else:
-            ran = _run_dask(todo, n, address, scene_fn, report, timeout)
+            ran = run_dask(todo, n, address, scene_fn, report, timeout)
         results.update({r.name: r for r in ran})
     ordered = [results[t.name] for t in tasks]
     sub = merge_outputs([r for r in ordered if r.ok], out / "track1.txt")

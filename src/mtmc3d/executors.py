@@ -1,0 +1,136 @@
+"""Where the scenes of a batch run: a local ``spawn`` process pool or a dask.distributed cluster.
+
+Both take the tasks to run and report each :class:`~mtmc3d.runner.SceneResult` through ``on_result`` as it
+arrives; a scene's error never stops the others.
+
+- :func:`run_local`: :class:`concurrent.futures.ProcessPoolExecutor` (``spawn``). A worker that dies (killed
+  for memory, a crash in native code) breaks the pool; the unfinished scenes are then re-run one process per
+  scene, so the one that kills its process is identified and fails alone. On Ctrl-C or timeout the workers
+  are stopped at once (finished scenes are kept for the re-run).
+- :func:`run_dask`: a :class:`distributed.Client` on ``LocalCluster(n_workers, threads_per_worker=1,
+  processes=True)`` or on the scheduler at ``address``; client and cluster are closed in ``finally``.
+"""
+
+from __future__ import annotations
+
+import uuid
+from typing import Any
+
+from mtmc3d.errors import ConfigError
+from mtmc3d.runner import OnResult, SceneFn, SceneResult, SceneTask, execute_scene, failed_result
+
+
+def run_local(tasks: list[SceneTask], workers: int, scene_fn: SceneFn | None, on_result: OnResult,
+              timeout: float | None) -> list[SceneResult]:
+    """Run ``tasks`` on ``workers`` spawned processes (see module docstring)."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures.process import BrokenProcessPool
+
+    ctx = multiprocessing.get_context("spawn")
+    results: list[SceneResult] = []
+    broken: list[SceneTask] = []
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
+    futs = {pool.submit(execute_scene, t, scene_fn): t for t in tasks}
+    pending = set(futs)
+    try:
+        for fut in as_completed(futs, timeout=timeout):
+            pending.discard(fut)
+            task = futs[fut]
+            try:
+                res = fut.result()
+            except BrokenProcessPool:
+                broken.append(task)
+                continue
+            except Exception as exc:  # e.g. the task could not be pickled
+                res = failed_result(task, exc, "could not run the scene in a worker process")
+            results.append(res)
+            on_result(res)
+    except KeyboardInterrupt:  # stop now, like the workers would on Ctrl-C; finished scenes are kept
+        _terminate(pool)
+        raise
+    except TimeoutError as exc:
+        _terminate(pool)
+        for fut in sorted(pending, key=lambda f: futs[f].name):
+            res = failed_result(futs[fut], exc, f"the batch timed out after {timeout} s")
+            results.append(res)
+            on_result(res)
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+    if broken:  # a worker died: re-run the unfinished scenes one process each, so the culprit fails alone
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(workers) as threads:
+            for res in threads.map(lambda t: _run_isolated(t, scene_fn, ctx, timeout), broken):
+                results.append(res)
+                on_result(res)
+    return results
+
+
+def _terminate(pool: Any) -> None:
+    """Stop a process pool's workers now (after a timeout: running scenes would otherwise be waited for)."""
+    for proc in list(getattr(pool, "_processes", {}).values()):
+        proc.terminate()
+    pool.shutdown(wait=False, cancel_futures=True)
+
+
+def _run_isolated(task: SceneTask, scene_fn: SceneFn | None, ctx: Any, timeout: float | None) -> SceneResult:
+    from concurrent.futures import ProcessPoolExecutor
+    from concurrent.futures.process import BrokenProcessPool
+
+    with ProcessPoolExecutor(max_workers=1, mp_context=ctx) as pool:
+        try:
+            return pool.submit(execute_scene, task, scene_fn).result(timeout=timeout)
+        except BrokenProcessPool as exc:
+            return failed_result(task, exc, "the worker process died while tracking this scene (out of memory or a "
+                                      "crash in native code)")
+
+
+def run_dask(tasks: list[SceneTask], workers: int, address: str | None, scene_fn: SceneFn | None,
+             on_result: OnResult, timeout: float | None, connect_timeout: float = 60.0) -> list[SceneResult]:
+    """Run ``tasks`` on dask.distributed: a LocalCluster of ``workers`` processes, or the scheduler at
+    ``address`` (``workers`` ignored); waits at most ``connect_timeout`` s for the cluster."""
+    try:
+        import logging
+
+        from distributed import Client, LocalCluster, as_completed
+    except ImportError:
+        raise ConfigError("batch --executor dask needs dask.distributed: pip install 'mtmc3d[dask]'") from None
+
+    cluster = None
+    client = None
+    results: list[SceneResult] = []
+    try:
+        if address:
+            client = Client(address, timeout=connect_timeout)
+        else:
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
+                                   silence_logs=logging.ERROR)
+            client = Client(cluster, timeout=connect_timeout)
+        client.wait_for_workers(1, timeout=connect_timeout)
+        run = uuid.uuid4().hex[:8]
+        futs = [client.submit(execute_scene, t, scene_fn, key=f"mtmc3d-scene-{t.name}-{t.config_hash[:12]}-{run}",
+                              pure=False, retries=0) for t in tasks]
+        keyed = {f.key: t for f, t in zip(futs, tasks, strict=True)}
+        pending = dict(keyed)
+        try:
+            for fut in as_completed(futs, timeout=timeout):
+                task = pending.pop(fut.key)
+                try:
+                    res = fut.result()
+                except Exception as exc:  # KilledWorker, a lost worker, an unpicklable task
+                    res = failed_result(task, exc, "the dask worker could not run this scene")
+                results.append(res)
+                on_result(res)
+        except TimeoutError as exc:
+            client.cancel([f for f in futs if f.key in pending])
+            for task in sorted(pending.values(), key=lambda t: t.name):
+                res = failed_result(task, exc, f"the batch timed out after {timeout} s")
+                results.append(res)
+                on_result(res)
+    finally:
+        if client is not None:
+            client.close(timeout=30)
+        if cluster is not None:
+            cluster.close(timeout=30)
+    return results
