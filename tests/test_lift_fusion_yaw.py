@@ -120,6 +120,8 @@ def test_yaw_uses_class_offset_and_per_track_state():
         y = ref.update(f, [1, 2], [1, 0], [[0.05 * f, 0.0], [0.0, 0.05 * f]])
     assert y[0] == pytest.approx(-np.pi / 2)  # forklift moving along +x, heading along local Y
     assert y[1] == pytest.approx(np.pi / 2)  # person moving along +y
+    assert ref.has_heading([1, 2, 99]).tolist() == [True, True, False]
+    assert ref.has_heading([]).shape == (0,)
     assert ref.update(21, [], [], np.zeros((0, 2))).shape == (0,)
 
 

@@ -59,6 +59,15 @@ class YawRefiner:
                 out[k] = st.heading + self.priors.yaw_offset[cls[k]]
         return wrap_angle(out) if ids.size else out
 
+    def has_heading(self, track_ids: npt.ArrayLike) -> npt.NDArray[np.bool_]:
+        """(T,) whether each track has a motion heading yet (False: its yaw is ``default_yaw``)."""
+        ids = np.asarray(track_ids, dtype=np.int64).reshape(-1)
+        out = np.zeros(ids.shape[0], dtype=bool)
+        for k, tid in enumerate(ids.tolist()):
+            st = self._tracks.get(tid)
+            out[k] = st is not None and st.heading is not None
+        return out
+
     def update(self, frame: int, track_ids: npt.ArrayLike, class_ids: npt.ArrayLike,
                xy: npt.ArrayLike) -> FloatArray:
         """Feed the world xy (T, 2) metres of tracks seen at ``frame``; returns their (T,) yaw in radians.

@@ -1,0 +1,93 @@
+"""Yaw of an object that has not moved yet, from the footprint of its point cloud.
+
+The motion-based yaw refinement (:mod:`mtmc3d.lift.yaw`) knows nothing about a track before it has moved
+``yaw_min_displacement`` metres: every parked forklift, idle robot or person standing still since the start of
+the sequence keeps ``default_yaw`` (a world-axis-aligned box), which for an elongated class rotated by 90
+degrees against it loses more than half of the 3D IoU. The footprint gives the orientation modulo pi/2
+without any convention: the visible faces of a box (one or two sides of an "L" from a single camera, more
+from several) lie on the sides of a rectangle aligned with the box. The long / short side of
+that rectangle is then matched with the class prior's ``(w, l)`` (learned from the scene's GT convention,
+:class:`mtmc3d.lift.priors.ClassPriors`), so the result is right whichever local axis the GT's yaw rotates.
+
+Method (the "closeness" criterion of L-shape fitting for range data; the smallest-area rectangle is no good:
+for an L of two faces it ties with the rectangle on the L's hypotenuse): the cloud's xy points are rotated by
+``steps`` angles spanning [0, pi/2); for each, the ``low`` / ``high`` percentiles along both axes bound a
+rectangle, and the angle whose rectangle sides lie closest to the points (mean distance of each point to its
+nearest side, clipped) wins. The result is ``None`` (keep the default yaw) when the cloud is too small, when
+the prior is nearly square, when no angle fits clearly better than the others (a blob), or when the
+rectangle's sides fit the prior's long and short sides either way round (a short face seen alone).
+
+Cost: O(steps * n) with n <= ``max_points`` (points are subsampled with a fixed stride, deterministic):
+a few (steps, n) array passes and one ``np.percentile`` along the last axis (~1 ms for 18 steps x 600 points).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import numpy.typing as npt
+
+FloatArray = npt.NDArray[np.float64]
+
+
+def footprint_yaw(points_xy: npt.ArrayLike, prior_wl: npt.ArrayLike, *, steps: int = 18, low: float = 5.0,
+                  high: float = 95.0, min_points: int = 20, max_points: int = 600,
+                  edge_cap: float = 0.2, max_edge_ratio: float = 0.6, min_aspect: float = 1.15,
+                  min_margin: float = 0.15) -> float | None:
+    """Yaw (rad, in [-pi/2, pi)) of a box fitting the footprint of ``points_xy``, or ``None``.
+
+    Args:
+        points_xy: (n, 2) world xy of the object's cluster (metres).
+        prior_wl: (2,) the class prior's ``(w, l)``: the yaw puts the rectangle's longer side along local X
+            when ``w >= l``, else along local Y.
+        steps: angles tried in [0, pi/2) (18 = 5 degree steps).
+        low, high: percentiles of the points along each axis that bound the rectangle.
+        min_points: fewer points -> ``None``.
+        max_points: larger clouds are subsampled with a fixed stride.
+        edge_cap: distances of points to the rectangle's nearest side are clipped at this (m).
+        max_edge_ratio: ``None`` unless the best angle's mean (clipped) distance is at most this fraction of
+            the median over the angles (the orientation must be visible in the data).
+        min_aspect: ``None`` when the prior is nearly square (``max(w, l) / min(w, l)`` below this: the
+            orientation does not matter much for the box).
+        min_margin: the rectangle's sides ``(a, b)`` are matched with the prior's long / short sides by how
+            much they would exceed them (relative, summed over both sides) in each of the two assignments;
+            ``None`` unless one assignment exceeds less by at least this (a single face seen edge-on, a thin
+            line, fits both and stays undecided).
+    """
+    p = np.asarray(points_xy, dtype=np.float64).reshape(-1, 2)
+    wl = np.asarray(prior_wl, dtype=np.float64).reshape(2)
+    p = p[np.all(np.isfinite(p), axis=1)]
+    if p.shape[0] < max(min_points, 3) or not np.all(wl > 0):
+        return None
+    if max(wl) / min(wl) < min_aspect:
+        return None
+    if p.shape[0] > max_points:
+        p = p[:: int(np.ceil(p.shape[0] / max_points))]
+    p = p - p.mean(axis=0)
+    theta = np.arange(steps) * (0.5 * np.pi / steps)
+    c, s = np.cos(theta)[:, None], np.sin(theta)[:, None]
+    u = p[None, :, 0] * c + p[None, :, 1] * s  # (steps, n) along the rotated local X
+    v = -p[None, :, 0] * s + p[None, :, 1] * c  # along the rotated local Y
+    qu = np.percentile(u, [low, high], axis=1)  # (2, steps)
+    qv = np.percentile(v, [low, high], axis=1)
+    eu, ev = qu[1] - qu[0], qv[1] - qv[0]
+    # closeness: mean distance of the points to the nearest side of the rectangle, clipped at edge_cap
+    d = np.minimum(np.minimum(np.abs(u - qu[0][:, None]), np.abs(u - qu[1][:, None])),
+                   np.minimum(np.abs(v - qv[0][:, None]), np.abs(v - qv[1][:, None])))
+    score = np.minimum(d, edge_cap).mean(axis=1)
+    best = int(np.argmin(score))
+    if not (eu[best] > 0 and ev[best] > 0) or score[best] > max_edge_ratio * float(np.median(score)):
+        return None
+    a, b = float(eu[best]), float(ev[best])  # extents along theta and theta + pi/2
+    big, small = float(max(wl)), float(min(wl))
+    # which prior side lies along theta? the visible extents cannot much exceed the true ones: a single face
+    # seen edge-on (a thin line) fits both ways and stays undecided
+    over_long = max(0.0, a / big - 1.0) + max(0.0, b / small - 1.0)  # long side along theta
+    over_short = max(0.0, a / small - 1.0) + max(0.0, b / big - 1.0)  # long side along theta + pi/2
+    if abs(over_long - over_short) < min_margin:
+        return None
+    long_along_theta = over_long < over_short
+    yaw = theta[best] if long_along_theta == (wl[0] >= wl[1]) else theta[best] + 0.5 * np.pi
+    return float((yaw + 0.5 * np.pi) % np.pi - 0.5 * np.pi)
+
+
+__all__ = ["footprint_yaw"]
