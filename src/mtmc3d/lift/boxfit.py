@@ -23,6 +23,7 @@ with ``graph``; the whole Lifter is ~3x slower with ``sklearn``.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -49,7 +50,7 @@ def dbscan_labels(points: FloatArray, weights: FloatArray | None, eps: float, mi
         return DBSCAN(eps=eps, min_samples=min_samples).fit(points, sample_weight=w).labels_.astype(np.int64)
     if backend != "graph":
         raise ValueError(f"unknown DBSCAN backend {backend!r}")
-    pairs = cKDTree(points).query_pairs(eps, output_type="ndarray")
+    pairs = cKDTree(points, balanced_tree=False).query_pairs(eps, output_type="ndarray")
     i, j = (pairs[:, 0], pairs[:, 1]) if pairs.size else (np.zeros(0, np.intp), np.zeros(0, np.intp))
     density = w + np.bincount(i, weights=w[j], minlength=n) + np.bincount(j, weights=w[i], minlength=n)
     core = density >= min_samples
@@ -84,7 +85,9 @@ def connected_labels(n: int, i: npt.NDArray[np.intp], j: npt.NDArray[np.intp]) -
         diff = li != lj
         if not np.any(diff):
             return lab
-        np.minimum.at(lab, np.maximum(li[diff], lj[diff]), np.minimum(li[diff], lj[diff]))
+        # edges inside one tree stay inside one tree (trees only merge): drop them from later rounds
+        i, j, li, lj = i[diff], j[diff], li[diff], lj[diff]
+        np.minimum.at(lab, np.maximum(li, lj), np.minimum(li, lj))
         while True:
             nxt = lab[lab]
             if np.array_equal(nxt, lab):
@@ -187,3 +190,183 @@ def gate_size(size: FloatArray, class_size: FloatArray, class_volume: float, alp
     if not np.isfinite(v) or v < alpha_lower * class_volume or v > alpha_upper * class_volume:
         return np.asarray(class_size, dtype=np.float64).copy(), True
     return size, False
+
+
+def select_clusters(points: FloatArray, weights: FloatArray, obj: npt.NDArray[np.intp], n_obj: int, *,
+                    voxel: float, eps: FloatArray, min_samples: float, height_percentile: float = 100.0
+                    ) -> list[ClusterStats | None]:
+    """:func:`voxel_downsample` + :func:`select_cluster` (``graph`` backend) of many objects at once.
+
+    Args:
+        points: (N, 3) world points of all objects; weights: (N,); obj: (N,) object index in ``[0, n_obj)``,
+            each object's points contiguous and in ascending object order (as concatenated per object).
+        voxel: voxel side (m), > 0.
+        eps: (n_obj,) DBSCAN radius of each object (m).
+
+    Returns ``n_obj`` cluster statistics (``None`` = no cluster), equal to calling ``voxel_downsample`` and
+    ``select_cluster(..., fine=...)`` per object: the voxels of each object come in the same (lexicographic)
+    order, the eps-pairs come from one k-d tree per object, and density, components, border assignment and
+    the largest cluster are computed for all objects together (one ``np.unique``, ``bincount`` and
+    union-find), so the per-object Python work is the tree query only. Only the floating-point summation
+    order of the centre differs (a few ulp).
+    """
+    out: list[ClusterStats | None] = [None] * n_obj
+    n = points.shape[0]
+    if n == 0:
+        return out
+    # voxels: one np.unique over (object, voxel) keys -> voxel order = (object, lexicographic key)
+    flat = obj.astype(np.int64)
+    mult = 1
+    for k in range(3):  # per axis on contiguous columns (faster than (N, 3) reductions)
+        key = np.floor(points[:, k] / voxel).astype(np.int64)
+        lo = key.min()
+        key -= lo
+        sp = int(key.max()) + 1
+        flat = flat * sp + key
+        mult *= sp
+    uniq, inv = np.unique(flat, return_inverse=True)
+    inv = inv.reshape(-1)
+    m = uniq.shape[0]
+    wv = np.bincount(inv, weights=weights, minlength=m)
+    pv = np.empty((m, 3))
+    for k in range(3):
+        pv[:, k] = np.bincount(inv, weights=weights * points[:, k], minlength=m) / wv
+    vobj = uniq // mult
+    bounds = np.searchsorted(vobj, np.arange(n_obj + 1))
+    # eps-pairs: one k-d tree per object (global voxel indices)
+    pi, pj = [], []
+    for t in range(n_obj):
+        a, b = int(bounds[t]), int(bounds[t + 1])
+        if b - a < 2:
+            continue
+        # an unbalanced tree (midpoint splits) builds ~2x faster and finds the same pairs
+        pr = cKDTree(pv[a:b], balanced_tree=False).query_pairs(float(eps[t]), output_type="ndarray")
+        if pr.size:
+            pi.append(pr[:, 0] + a)
+            pj.append(pr[:, 1] + a)
+    i = np.concatenate(pi) if pi else np.zeros(0, np.intp)
+    j = np.concatenate(pj) if pj else np.zeros(0, np.intp)
+    density = wv + np.bincount(i, weights=wv[j], minlength=m) + np.bincount(j, weights=wv[i], minlength=m)
+    core = density >= min_samples
+    if not np.any(core):
+        return out
+    cc = core[i] & core[j]
+    root = connected_labels(m, i[cc], j[cc])  # lowest voxel index of the component (within one object)
+    label = np.where(core, root, -1)
+    # border voxels: non-core with a core neighbour -> component of the lowest-index core neighbour
+    bi, bj = core[j] & ~core[i], core[i] & ~core[j]
+    cand_p = np.concatenate([i[bi], j[bj]])
+    cand_c = np.concatenate([j[bi], i[bj]])
+    if cand_p.size:
+        order = np.lexsort((cand_c, cand_p))
+        cand_p, cand_c = cand_p[order], cand_c[order]
+        first = np.r_[True, cand_p[1:] != cand_p[:-1]]
+        label[cand_p[first]] = root[cand_c[first]]
+    # largest cluster of each object by total weight (ties -> lowest root, as dbscan_labels numbers them)
+    ok = label >= 0
+    totals = np.bincount(label[ok], weights=wv[ok], minlength=m)
+    roots = np.flatnonzero(core & (root == np.arange(m)))
+    robj = vobj[roots]
+    order = np.lexsort((roots, -totals[roots], robj))
+    firsts = order[np.r_[True, robj[order][1:] != robj[order][:-1]]]
+    best = np.full(n_obj, -1, dtype=np.int64)
+    best[robj[firsts]] = roots[firsts]
+    sel_v = ok & (label == best[vobj])
+    keep = sel_v[inv]
+    fobj = obj[keep]
+    p, w = points[keep], weights[keep]
+    fb = np.searchsorted(fobj, np.arange(n_obj + 1))
+    wsum = np.bincount(fobj, weights=w, minlength=n_obj)
+    cx = np.bincount(fobj, weights=w * p[:, 0], minlength=n_obj)
+    cy = np.bincount(fobj, weights=w * p[:, 1], minlength=n_obj)
+    for t in np.flatnonzero(best >= 0).tolist():
+        a, b = int(fb[t]), int(fb[t + 1])
+        z = p[a:b, 2]
+        h = float(z.max()) if height_percentile >= 100.0 else float(
+            weighted_quantile(z, w[a:b], height_percentile / 100))
+        out[t] = ClusterStats(points=p[a:b], weights=w[a:b], centre_xy=np.array([cx[t], cy[t]]) / wsum[t], height=h)
+    return out
+
+
+def box_extents_many(stats: Sequence[ClusterStats], yaw: npt.ArrayLike, *, low: float = 5.0, high: float = 95.0,
+                     centre: str = "mean") -> tuple[FloatArray, FloatArray]:
+    """:func:`box_extents` of many clusters in one vectorised pass: ``(centre_xy (n, 2), wl (n, 2))`` for
+    ``stats[k]`` at ``yaw[k]`` (rad). Only the sorts stay per cluster; the
+    interpolation follows ``np.interp``. Equal to the per-cluster function up to
+    floating-point rounding (the weight cumsum runs over all clusters)."""
+    n = len(stats)
+    if n == 0:
+        return np.zeros((0, 2)), np.zeros((0, 2))
+    counts = np.array([st.points.shape[0] for st in stats], dtype=np.int64)
+    obj = np.repeat(np.arange(n), counts)
+    p = np.concatenate([st.points[:, :2] for st in stats])
+    w = np.concatenate([st.weights for st in stats]).astype(np.float64, copy=False)
+    cxy = np.array([st.centre_xy for st in stats], dtype=np.float64).reshape(n, 2)
+    yaw = np.asarray(yaw, dtype=np.float64).reshape(n)
+    c, s = np.cos(yaw), np.sin(yaw)
+    d = p - cxy[obj]
+    co, so = c[obj], s[obj]
+    lx = d[:, 0] * co + d[:, 1] * so
+    ly = -d[:, 0] * so + d[:, 1] * co
+    bounds = np.r_[0, np.cumsum(counts)]
+    q = np.array([low, high]) / 100.0
+    qx = _grouped_quantiles(lx, w, obj, bounds, q)
+    qy = _grouped_quantiles(ly, w, obj, bounds, q)
+    wl = np.stack([qx[:, 1] - qx[:, 0], qy[:, 1] - qy[:, 0]], axis=1)
+    xy = cxy.copy()
+    if centre == "midrange":
+        mx, my = 0.5 * (qx[:, 0] + qx[:, 1]), 0.5 * (qy[:, 0] + qy[:, 1])
+        xy += np.stack([mx * c - my * s, mx * s + my * c], axis=1)
+    return xy, wl
+
+
+def _grouped_quantiles(values: FloatArray, weights: FloatArray, obj: npt.NDArray[np.intp],
+                       bounds: npt.NDArray[np.int64], q: FloatArray) -> FloatArray:
+    """(n_groups, len(q)) :func:`weighted_quantile` of each contiguous group ``bounds[g]:bounds[g + 1]``
+    (groups non-empty, ``obj`` = group of each element)."""
+    n = bounds.shape[0] - 1
+    # per-group stable sorts (ties keep their order, as in weighted_quantile); faster than one lexsort
+    b = bounds.tolist()
+    order = np.concatenate([stable_argsort(values[b[g]:b[g + 1]]) + b[g] for g in range(n)])
+    v, w = values[order], weights[order]
+    cw = np.cumsum(w)
+    first, last = bounds[:-1], bounds[1:] - 1
+    cw -= (cw[first] - w[first])[obj]  # per-group cumulative weights
+    total, w0, wn = cw[last], w[first], w[last]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        pos = (cw - 0.5 * w - 0.5 * w0[obj]) / (total - 0.5 * w0 - 0.5 * wn)[obj]
+        out = np.empty((n, q.shape[0]))
+        for a, qa in enumerate(q.tolist()):
+            j = np.bincount(obj, weights=(pos <= qa), minlength=n).astype(np.int64) - 1 + first  # last pos <= q
+            below = j < first
+            jc = np.clip(j, first, last)
+            j1 = np.minimum(jc + 1, last)
+            slope = (v[j1] - v[jc]) / (pos[j1] - pos[jc])
+            res = slope * (qa - pos[jc]) + v[jc]
+            res = np.where((jc == last) | (pos[jc] == qa), v[jc], res)
+            res = np.where(below, v[first], res)
+            out[:, a] = res
+    single = (last == first) | (total <= 0)
+    out[single] = v[first[single], None]
+    return out
+
+
+def gate_sizes(size: FloatArray, class_size: FloatArray, class_volume: FloatArray, alpha_lower: float,
+               alpha_upper: float) -> tuple[FloatArray, npt.NDArray[np.bool_]]:
+    """:func:`gate_size` of (n, 3) sizes against (n, 3) class sizes and (n,) class volumes: ``(sizes (n, 3),
+    replaced (n,))``."""
+    v = size[:, 0] * size[:, 1] * size[:, 2]
+    with np.errstate(invalid="ignore"):
+        bad = ~np.isfinite(v) | (v < alpha_lower * class_volume) | (v > alpha_upper * class_volume)
+    out = np.where(bad[:, None], class_size, size)
+    return out, bad
+
+
+def stable_argsort(values: FloatArray) -> npt.NDArray[np.intp]:
+    """``np.argsort(values, kind="stable")`` of a 1-D float array, ~2x faster: the (SIMD) quicksort order is
+    the stable order when no two values are equal (or NaN); otherwise the stable sort is run."""
+    order = np.argsort(values)
+    v = values[order]
+    if v.shape[0] > 1 and (np.any(v[1:] == v[:-1]) or np.isnan(v[-1])):
+        return np.argsort(values, kind="stable")
+    return order

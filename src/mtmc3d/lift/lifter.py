@@ -38,10 +38,10 @@ import numpy.typing as npt
 from mtmc3d.errors import ConfigError
 from mtmc3d.geometry.camera import Camera
 from mtmc3d.lift.baseline import baseline_boxes
-from mtmc3d.lift.boxfit import ClusterStats, box_extents, gate_size, select_cluster
+from mtmc3d.lift.boxfit import ClusterStats, box_extents_many, gate_sizes, select_cluster, select_clusters
 from mtmc3d.lift.config import LiftConfig
 from mtmc3d.lift.fusion import fuse_boxes
-from mtmc3d.lift.pointcloud import PixelGeometry, masked_points, voxel_downsample
+from mtmc3d.lift.pointcloud import PixelGeometry, view_samples, voxel_downsample
 from mtmc3d.lift.priors import ClassPriors
 from mtmc3d.lift.segment import (
     BoxSegmenter,
@@ -274,19 +274,31 @@ class Lifter:
             masks = erode_union(self.segmenter.segment(view, dets.xyxy, dets.class_id, steps), cfg.erosion_kernel,
                                 self.geometry[cam].shape)
             t1 = self.clock()
-            outside = masks.outside
+            outside = masks.outside.tolist()
+            mstep = masks.step.tolist()
+            geom = self.geometry[cam]
+            rows, cols, zs, owners = [], [], [], []
             for t, r in pairs_ok:
                 if outside[r]:
                     self._warn("box_outside", 1, frame, cam)
                     continue
-                pts, w = masked_points(self.geometry[cam], depth, masks.roi[r], masks.masks[r],
-                                       step=int(masks.step[r]), stride=cfg.pixel_stride,
-                                       max_pixels=self._view_cap(len(members[t])), max_spacing=spacing[t],
-                                       depth_min=cfg.depth_min, depth_max=cfg.depth_max)
-                if pts.shape[0] == 0:
+                rr, cc, z, wt = view_samples(geom, depth, masks.roi[r], masks.masks[r], step=mstep[r],
+                                             stride=cfg.pixel_stride, max_pixels=self._view_cap(len(members[t])),
+                                             max_spacing=spacing[t], depth_min=cfg.depth_min,
+                                             depth_max=cfg.depth_max)
+                if z.shape[0] == 0:
                     self._warn("empty_mask_or_invalid_depth", 1, frame, cam)
                     continue
-                parts[t].append((pts, w * self.pixel_weight[cam]))
+                rows.append(rr)
+                cols.append(cc)
+                zs.append(z)
+                owners.append((t, wt * self.pixel_weight[cam], z.shape[0]))
+            if owners:  # one back-projection for all views of the camera
+                pts = geom.backproject(np.concatenate(rows), np.concatenate(cols), np.concatenate(zs))
+                start = 0
+                for t, wt, m in owners:
+                    parts[t].append((pts[start:start + m], np.full(m, wt)))
+                    start += m
             self.timings["mask"] += t1 - t0
             self.timings["backproject"] += self.clock() - t1
         out = []
@@ -303,15 +315,24 @@ class Lifter:
         n = ids.shape[0]
         stats: list[ClusterStats | None] = [None] * n
         t0 = self.clock()
-        for k, (pts, w) in enumerate(clouds):
-            if pts.shape[0] < cfg.min_points:
-                continue
-            pv, wv, inv = voxel_downsample(pts, w, cfg.voxel_size)
-            stats[k] = select_cluster(pv, wv, eps=cfg.eps[int(cls[k])], min_samples=cfg.min_samples,
-                                      height_percentile=cfg.height_percentile, backend=cfg.dbscan_backend,
-                                      fine=(pts, w, inv) if cfg.voxel_size > 0 else None)
-            if stats[k] is None:
-                self._warn("no_cluster", 1, frame)
+        enough = [k for k, (pts, _) in enumerate(clouds) if pts.shape[0] >= cfg.min_points]
+        if cfg.dbscan_backend == "graph" and cfg.voxel_size > 0:  # all objects in one vectorised pass
+            eps = np.asarray(cfg.eps, dtype=np.float64)[cls[enough]]
+            obj = np.repeat(np.arange(len(enough)), [clouds[k][0].shape[0] for k in enough])
+            got = select_clusters(np.concatenate([clouds[k][0] for k in enough]) if enough else np.zeros((0, 3)),
+                                  np.concatenate([clouds[k][1] for k in enough]) if enough else np.zeros(0),
+                                  obj, len(enough), voxel=cfg.voxel_size, eps=eps, min_samples=cfg.min_samples,
+                                  height_percentile=cfg.height_percentile)
+            for k, st in zip(enough, got, strict=True):
+                stats[k] = st
+        else:  # per object (the reference path)
+            for k in enough:
+                pts, w = clouds[k]
+                pv, wv, inv = voxel_downsample(pts, w, cfg.voxel_size)
+                stats[k] = select_cluster(pv, wv, eps=cfg.eps[int(cls[k])], min_samples=cfg.min_samples,
+                                          height_percentile=cfg.height_percentile, backend=cfg.dbscan_backend,
+                                          fine=(pts, w, inv) if cfg.voxel_size > 0 else None)
+        self._warn("no_cluster", sum(1 for k in enough if stats[k] is None), frame)
         t1 = self.clock()
         fitted = np.array([s is not None for s in stats], dtype=bool)
         self._warn("no_points", int(sum(1 for k in range(n) if stats[k] is None
@@ -322,21 +343,21 @@ class Lifter:
         yaw = self._yaw(frame, ids, cls, centre_xy if cfg.yaw_source == "box" else gxy)
         boxes = baseline_boxes(ids, cls, gxy, score, self.priors, yaw)
         centre, size = boxes.centre.copy(), boxes.size.copy()
-        for k in np.flatnonzero(fitted):
-            st = stats[k]
-            assert st is not None
-            xy, wl = box_extents(st, float(yaw[k]), low=cfg.percentile_low, high=cfg.percentile_high,
-                                 centre=cfg.xy_centre)
-            c = int(cls[k])
-            sz, gated = gate_size(np.array([wl[0], wl[1], st.height]), self.priors.size[c],
-                                  float(self.priors.volume[c]), cfg.alpha_lower, cfg.alpha_upper)
-            self.stats["size_gate"] += int(gated)
-            ck = np.array([xy[0], xy[1], 0.5 * sz[2]])
-            if np.all(np.isfinite(ck)) and np.all(np.isfinite(sz)) and np.all(sz > 0):
-                centre[k], size[k] = ck, sz
-                self.stats["fitted"] += 1
-            else:
-                self._warn("non_finite_fit", 1, frame)
+        fit_idx = np.flatnonzero(fitted)
+        if fit_idx.size:
+            sel = [stats[k] for k in fit_idx.tolist()]
+            xy, wl = box_extents_many(sel, yaw[fit_idx], low=cfg.percentile_low, high=cfg.percentile_high,
+                                      centre=cfg.xy_centre)
+            c = cls[fit_idx]
+            sz = np.column_stack([wl, [st.height for st in sel]])  # type: ignore[union-attr]
+            sz, gated = gate_sizes(sz, self.priors.size[c], self.priors.volume[c].astype(np.float64),
+                                   cfg.alpha_lower, cfg.alpha_upper)
+            self.stats["size_gate"] += int(gated.sum())
+            ck = np.column_stack([xy, 0.5 * sz[:, 2]])
+            good = np.all(np.isfinite(ck), axis=1) & np.all(np.isfinite(sz), axis=1) & np.all(sz > 0, axis=1)
+            centre[fit_idx[good]], size[fit_idx[good]] = ck[good], sz[good]
+            self.stats["fitted"] += int(good.sum())
+            self._warn("non_finite_fit", int((~good).sum()), frame)
         self.stats["baseline"] += n - int(fitted.sum())
         self.timings["dbscan"] += t1 - t0
         self.timings["fit"] += self.clock() - t1

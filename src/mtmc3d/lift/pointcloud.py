@@ -106,19 +106,43 @@ def masked_points(geom: PixelGeometry, depth: npt.NDArray[np.floating], roi: npt
     Returns:
         ``(points (n, 3) world metres, weights (n,))``, weights = (effective stride)^2; invalid depths dropped.
     """
+    r, c, z, wt = view_samples(geom, depth, roi, mask, step=step, stride=stride, max_pixels=max_pixels,
+                               max_spacing=max_spacing, depth_min=depth_min, depth_max=depth_max)
+    return geom.backproject(r, c, z), np.full(z.shape[0], wt)
+
+
+def view_samples(geom: PixelGeometry, depth: npt.NDArray[np.floating], roi: npt.NDArray[np.int64], mask: BoolArray,
+                 *, step: int = 1, stride: int = 1, max_pixels: int = 0, max_spacing: float = np.inf,
+                 depth_min: float = 0.1, depth_max: float = 80.0
+                 ) -> tuple[npt.NDArray[np.intp], npt.NDArray[np.intp], FloatArray, float]:
+    """The pixels :func:`masked_points` back-projects: ``(rows (n,), cols (n,), z (n,) m, weight)``, every
+    pixel weighing ``weight = (effective stride)^2``. The Lifter back-projects the samples of all views of
+    a camera in one call (same arguments as :func:`masked_points`)."""
     x0, y0 = int(roi[0]), int(roi[1])
     if mask.size == 0:
-        return np.zeros((0, 3)), np.zeros(0)
+        e = np.zeros(0, dtype=np.intp)
+        return e, e, np.zeros(0), 1.0
     base = -(-int(stride) // int(step))
     f = choose_stride(int(np.count_nonzero(mask)), base, max_pixels)
     r, c, z = _samples(depth, mask, x0, y0, step, f, depth_min, depth_max)
     if f > base and np.isfinite(max_spacing) and z.size:
-        f_max = max(base, int(max_spacing * geom.camera.fx / (step * float(np.median(z)))))
+        f_max = max(base, int(max_spacing * geom.camera.fx / (step * _median(z))))
         if f_max < f:  # too sparse for DBSCAN at this depth: sample finer
             f = f_max
             r, c, z = _samples(depth, mask, x0, y0, step, f, depth_min, depth_max)
     s = int(step) * f
-    return geom.backproject(r, c, z), np.full(z.shape[0], float(s * s))
+    return r, c, z, float(s * s)
+
+
+def _median(z: FloatArray) -> float:
+    """``np.median`` of a non-empty 1-D array (same value: the mean of the two middle elements for even
+    sizes) without its overhead."""
+    n = z.shape[0]
+    h = n // 2
+    if n % 2:
+        return float(np.partition(z, h)[h])
+    part = np.partition(z, (h - 1, h))
+    return float((part[h - 1] + part[h]) / 2.0)
 
 
 def _samples(depth: npt.NDArray[np.floating], mask: BoolArray, x0: int, y0: int, step: int, f: int,

@@ -163,7 +163,7 @@ def or_sampled(dst: BoolArray, origin: tuple[int, int], step: int, mask: BoolArr
     else:
         iy = (py + step * np.arange(i1 - i0)) // mask_step
         ix = (px + step * np.arange(j1 - j0)) // mask_step
-        block = mask[np.ix_(iy, ix)]
+        block = mask[iy[:, None], ix]
     dst[i0:i1, j0:j1] |= block
 
 
@@ -214,12 +214,19 @@ class DepthSegmenter:
                     ) -> BoolArray:
         """Pixels of the depth samples ``d`` (top-left pixel ``(x0, y0)``, every ``s`` pixels) whose world
         height is above ``floor_height``: ``d * (zu[col] + zv[row]) + camera z > floor_height``."""
+        with np.errstate(invalid="ignore"):
+            return self._above_floor(geom, d, x0, y0, s)
+
+    def _above_floor(self, geom: PixelGeometry, d: npt.NDArray[np.floating], x0: int, y0: int, s: int
+                     ) -> BoolArray:
+        """:meth:`_floor_free` without its ``errstate`` (the caller ignores invalid-value warnings)."""
         h, w = d.shape
         zu = geom.zu[x0:x0 + s * w:s].astype(d.dtype)
         zv = geom.zv[y0:y0 + s * h:s].astype(d.dtype)
         limit = np.asarray(self.floor_height - geom.camera.centre[2], dtype=d.dtype)  # keep d's precision
-        with np.errstate(invalid="ignore"):
-            return d * (zu[None, :] + zv[:, None]) > limit
+        f = zv[:, None] + zu[None, :]
+        f *= d
+        return f > limit
 
     def _mode(self, dv: npt.NDArray[np.floating]) -> float:
         """Foreground depth mode (m) of sampled valid depths: the nearest histogram peak holding at least
@@ -228,7 +235,7 @@ class DepthSegmenter:
             return np.inf
         dmin = float(dv.min())
         hist = np.bincount(((dv - dmin) / self.depth_bin).astype(np.int64))
-        k = int(np.flatnonzero(hist >= self.mode_fraction * hist.max())[0])
+        k = int(np.argmax(hist >= self.mode_fraction * hist.max()))  # the first such bin
         while k + 1 < hist.shape[0] and hist[k + 1] > hist[k]:  # climb to the local peak
             k += 1
         return dmin + (k + 0.5) * self.depth_bin
@@ -246,51 +253,69 @@ class DepthSegmenter:
         st = _steps(step, len(roi))
         if view.depth is None:
             return MaskSet(roi, _empty_like(roi, st), st)
-        depth = view.depth
+        with np.errstate(invalid="ignore"):  # NaN compares False: invalid
+            return MaskSet(roi, self._masks(geom, view.depth, roi, st, class_id), st)
+
+    def _masks(self, geom: PixelGeometry, depth: npt.NDArray[np.floating], roi: IntArray, st: IntArray,
+               class_id: IntArray) -> tuple[BoolArray, ...]:
+        """The two passes of :meth:`segment` (under ``errstate(invalid="ignore")``). The above-floor test of
+        the histogram grid is reused for the mask when both grids have the same step (the default budgets)."""
         n = len(roi)
         cls = np.clip(np.asarray(class_id, dtype=np.int64), 0, self.class_diag.shape[0] - 1)
         area = (roi[:, 2] - roi[:, 0]) * (roi[:, 3] - roi[:, 1])
-        mstep = np.maximum(st, np.sqrt(area / self.mode_samples).astype(np.int64))  # histogram sampling
-        samples: list[tuple[npt.NDArray[np.floating], BoolArray]] = []
+        mstep = np.maximum(st, np.sqrt(area / self.mode_samples).astype(np.int64)).tolist()  # histogram sampling
+        rois = roi.tolist()
+        steps = st.tolist()
+        samples: list[tuple[npt.NDArray[np.floating], BoolArray, BoolArray]] = []
         mode0 = np.full(n, np.inf)
-        for k, r in enumerate(roi.tolist()):
-            s = int(mstep[k])
+        for k, r in enumerate(rois):
+            s = mstep[k]
             ds = depth[r[1]:r[3]:s, r[0]:r[2]:s]
-            with np.errstate(invalid="ignore"):  # NaN compares False: invalid
-                ok = (ds > self.depth_min) & (ds < self.depth_max) & self._floor_free(geom, ds, r[0], r[1], s)
-            samples.append((ds, ok))
+            free = self._above_floor(geom, ds, r[0], r[1], s)
+            ok = ds > self.depth_min
+            ok &= ds < self.depth_max
+            ok &= free
+            samples.append((ds, ok, free))
             mode0[k] = self._mode(ds[ok])
         bin0 = np.where(np.isfinite(mode0), np.floor(mode0 / self.depth_bin), np.inf)
-        order = np.lexsort((np.arange(n), -roi[:, 3], bin0))
-        touch = _pairs_touching(roi)
+        order = np.lexsort((np.arange(n), -roi[:, 3], bin0)).tolist()
+        touch = _pairs_touching(roi).tolist()
+        half_w = (self.window_factor * self.class_diag[cls] + self.depth_bin).tolist()
         masks: list[BoolArray] = [np.zeros((0, 0), bool)] * n
-        for pos, k in enumerate(order.tolist()):
-            x0, y0, x1, y1 = (int(v) for v in roi[k])
-            s = int(st[k])
-            mode = mode0[k]
+        for pos, k in enumerate(order):
+            x0, y0, x1, y1 = rois[k]
+            s = steps[k]
+            mode = float(mode0[k])
             claimed = None
-            nearer = [j for j in order[:pos].tolist() if touch[j, k]]
+            nearer = [j for j in order[:pos] if touch[j][k]]
+            ds, ok, free = samples[k]
             if nearer:
-                claimed = np.zeros(grid_shape(roi[k], s), dtype=bool)
+                claimed = np.zeros(grid_shape(rois[k], s), dtype=bool)
                 for j in nearer:
-                    or_sampled(claimed, (x0, y0), s, masks[j], roi[j], int(st[j]))
-                ds, ok = samples[k]
-                claimed_m = np.zeros(ds.shape, dtype=bool)
-                or_sampled(claimed_m, (x0, y0), int(mstep[k]), claimed, roi[k], s)
+                    or_sampled(claimed, (x0, y0), s, masks[j], rois[j], steps[j])
+                if mstep[k] == s:
+                    claimed_m = claimed
+                else:
+                    claimed_m = np.zeros(ds.shape, dtype=bool)
+                    or_sampled(claimed_m, (x0, y0), mstep[k], claimed, rois[k], s)
                 mode = self._mode(ds[ok & ~claimed_m])
-            d = depth[y0:y1:s, x0:x1:s]
+            if mstep[k] == s:
+                d = ds
+            else:
+                d = depth[y0:y1:s, x0:x1:s]
+                free = self._above_floor(geom, d, x0, y0, s)
             if not np.isfinite(mode):
                 masks[k] = np.zeros(d.shape, dtype=bool)
                 continue
-            half = self.window_factor * float(self.class_diag[cls[k]]) + self.depth_bin
+            half = half_w[k]
             lo, hi = max(mode - half, self.depth_min), min(mode + half, self.depth_max)
-            with np.errstate(invalid="ignore"):
-                m = (d >= lo) & (d <= hi)
-            m &= self._floor_free(geom, d, x0, y0, s)
+            m = d >= lo
+            m &= d <= hi
+            m &= free
             if claimed is not None:
                 m &= ~claimed
             masks[k] = m
-        return MaskSet(roi, tuple(masks), st)
+        return tuple(masks)
 
 
 class OracleSegmenter:

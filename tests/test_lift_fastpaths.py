@@ -1,0 +1,249 @@
+"""The vectorised lift paths pinned against the per-object reference implementations they replace:
+all-objects DBSCAN (``select_clusters``) vs ``voxel_downsample`` + ``select_cluster`` per object (graph
+backend; graph vs scikit-learn is pinned in test_lift_boxfit.py), ``box_extents_many`` vs ``box_extents``,
+``stable_argsort`` / ``_median`` vs numpy, the per-camera back-projection vs ``masked_points``, the depth
+segmenter vs its previous two-pass loop, and a whole Lifter frame: batched path vs per-object (sklearn)
+path."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mtmc3d.geometry.camera import Camera
+from mtmc3d.lift import LiftConfig, Lifter, LiftTracks
+from mtmc3d.lift.boxfit import (
+    ClusterStats,
+    box_extents,
+    box_extents_many,
+    gate_size,
+    gate_sizes,
+    select_cluster,
+    select_clusters,
+    stable_argsort,
+)
+from mtmc3d.lift.pointcloud import PixelGeometry, _median, masked_points, view_samples, voxel_downsample
+from mtmc3d.lift.segment import CameraView, DepthSegmenter, clip_rois, grid_shape, or_sampled
+from mtmc3d.lift.synthetic import project_boxes, render, ring_cameras
+from mtmc3d.types import Boxes3D, Detections
+
+
+def _objects(seed: int, n_obj: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Per object: a surface-like blob, a smaller blob, sparse noise; integer and fractional weights."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for k in range(n_obj):
+        m = int(rng.integers(0, 600))
+        c = rng.uniform(-10, 10, 3)
+        a = c + rng.normal(0, [0.3, 0.2, 0.6], size=(m, 3))
+        b = c + [1.5, 0, 0] + rng.normal(0, 0.1, size=(m // 3, 3))
+        noise = c + rng.uniform(-3, 3, size=(m // 5, 3))
+        p = np.concatenate([a, b, noise])
+        w = rng.integers(1, 5, size=p.shape[0]).astype(float) * (2.25 if k % 2 else 1.0)
+        out.append((p, w))
+    return out
+
+
+@pytest.mark.parametrize("seed, n_obj, voxel, min_samples, hp", [
+    (0, 0, 0.1, 50, 100.0), (1, 1, 0.1, 50, 100.0), (2, 6, 0.1, 50, 100.0), (3, 5, 0.05, 20, 100.0),
+    (4, 4, 0.1, 5000, 100.0), (5, 6, 0.1, 30, 90.0),
+])
+def test_select_clusters_equals_per_object_path(seed, n_obj, voxel, min_samples, hp):
+    objs = _objects(seed, n_obj)
+    eps = np.random.default_rng(seed).choice([0.15, 0.2, 0.25], size=n_obj)
+    pts = np.concatenate([p for p, _ in objs]) if objs else np.zeros((0, 3))
+    wts = np.concatenate([w for _, w in objs]) if objs else np.zeros(0)
+    obj = np.repeat(np.arange(n_obj), [p.shape[0] for p, _ in objs]).astype(np.intp)
+    got = select_clusters(pts, wts, obj, n_obj, voxel=voxel, eps=eps, min_samples=min_samples,
+                          height_percentile=hp)
+    assert len(got) == n_obj
+    for k, (p, w) in enumerate(objs):
+        pv, wv, inv = voxel_downsample(p, w, voxel)
+        ref = select_cluster(pv, wv, eps=float(eps[k]), min_samples=min_samples, height_percentile=hp,
+                             backend="graph", fine=(p, w, inv))
+        if ref is None:
+            assert got[k] is None
+            continue
+        st = got[k]
+        assert st is not None
+        np.testing.assert_array_equal(st.points, ref.points)
+        np.testing.assert_array_equal(st.weights, ref.weights)
+        np.testing.assert_allclose(st.centre_xy, ref.centre_xy, rtol=0, atol=1e-12)
+        assert st.height == ref.height
+
+
+def _stats(rng: np.random.Generator, m: int, ties: bool) -> ClusterStats:
+    p = rng.normal(size=(m, 3)) * rng.uniform(0.1, 2, 3)
+    if ties:
+        p = np.round(p, 1)
+    w = rng.integers(1, 20, m).astype(float)
+    return ClusterStats(points=p, weights=w, centre_xy=(w @ p[:, :2]) / w.sum(), height=float(p[:, 2].max()))
+
+
+@pytest.mark.parametrize("sizes, ties", [((), False), ((1,), False), ((1, 2, 300), False), ((50, 7, 400), True),
+                                         ((2, 2), True)])
+@pytest.mark.parametrize("centre", ["mean", "midrange"])
+def test_box_extents_many_equals_box_extents(sizes, ties, centre):
+    rng = np.random.default_rng(len(sizes) + 10 * ties)
+    stats = [_stats(rng, m, ties) for m in sizes]
+    yaw = rng.uniform(-3.1, 3.1, len(sizes))
+    xy, wl = box_extents_many(stats, yaw, low=5.0, high=95.0, centre=centre)
+    assert xy.shape == (len(sizes), 2) and wl.shape == (len(sizes), 2)
+    for k, st in enumerate(stats):
+        a, b = box_extents(st, float(yaw[k]), low=5.0, high=95.0, centre=centre)
+        np.testing.assert_allclose(xy[k], a, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(wl[k], b, rtol=0, atol=1e-12)
+
+
+def test_gate_sizes_equals_gate_size():
+    rng = np.random.default_rng(3)
+    size = rng.uniform(0.1, 3, size=(40, 3))
+    size[0, 1] = np.nan
+    cls_size = rng.uniform(0.3, 2, size=(40, 3))
+    vol = np.prod(cls_size, axis=1)
+    out, rep = gate_sizes(size, cls_size, vol, 0.7, 1.5)
+    for k in range(40):
+        ref, r = gate_size(size[k], cls_size[k], float(vol[k]), 0.7, 1.5)
+        assert r == rep[k]
+        np.testing.assert_array_equal(out[k], ref)
+
+
+@pytest.mark.parametrize("n", [0, 1, 2, 5, 1000])
+def test_stable_argsort_and_median(n):
+    rng = np.random.default_rng(n)
+    for v in (rng.normal(size=n), np.round(rng.normal(size=n), 1), np.where(rng.random(n) < 0.2, np.nan, 1.0)):
+        np.testing.assert_array_equal(stable_argsort(v), np.argsort(v, kind="stable"))
+        if n and np.all(np.isfinite(v)):
+            assert _median(v) == np.median(v)
+
+
+def test_view_samples_back_projected_equal_masked_points_and_the_previous_version():
+    cam = Camera.look_at("Camera", [5.0, -4.0, 3.5], [0.0, 0.0, 0.5], width=160, height=120, hfov_deg=60)
+    g = PixelGeometry.build(cam)
+    rng = np.random.default_rng(7)
+    depth = rng.uniform(3, 6, size=(120, 160)).astype(np.float32)
+    depth[rng.random((120, 160)) < 0.1] = np.nan
+    roi = np.array([10, 20, 110, 100])
+    for step, cap, spacing in [(1, 0, np.inf), (1, 300, np.inf), (2, 200, 0.05), (1, 200, 0.02)]:
+        mask = rng.random(grid_shape(roi, step)) < 0.8
+        r, c, z, wt = view_samples(g, depth, roi, mask, step=step, max_pixels=cap, max_spacing=spacing)
+        pts, w = masked_points(g, depth, roi, mask, step=step, max_pixels=cap, max_spacing=spacing)
+        np.testing.assert_array_equal(g.backproject(r, c, z), pts)
+        assert np.all(w == wt)
+        # previous version: stride from the mask count, np.median for the spacing bound
+        f = max(1, int(np.ceil(np.sqrt(np.count_nonzero(mask) / cap)))) if cap and np.count_nonzero(mask) > cap else 1
+        rr, cc = np.nonzero(mask[::f, ::f])
+        zz = depth[rr * step * f + 20, cc * step * f + 10].astype(np.float64)
+        if f > 1 and np.isfinite(spacing):
+            ok = np.isfinite(zz) & (zz > 0.1) & (zz < 80)
+            f_max = max(1, int(spacing * cam.fx / (step * float(np.median(zz[ok])))))
+            f = min(f, f_max)
+        assert wt == float((step * f) ** 2)
+
+
+def _reference_depth_masks(seg: DepthSegmenter, geom: PixelGeometry, depth: np.ndarray, xyxy: np.ndarray,
+                           class_id: np.ndarray, st: np.ndarray) -> list[np.ndarray]:
+    """The depth segmenter's two passes as written before the vectorisation work (reference)."""
+    roi = clip_rois(xyxy, geom.camera.width, geom.camera.height)
+    n = len(roi)
+    cls = np.clip(class_id, 0, seg.class_diag.shape[0] - 1)
+    area = (roi[:, 2] - roi[:, 0]) * (roi[:, 3] - roi[:, 1])
+    mstep = np.maximum(st, np.sqrt(area / seg.mode_samples).astype(np.int64))
+    samples, mode0 = [], np.full(n, np.inf)
+    for k, r in enumerate(roi.tolist()):
+        s = int(mstep[k])
+        ds = depth[r[1]:r[3]:s, r[0]:r[2]:s]
+        with np.errstate(invalid="ignore"):
+            ok = (ds > seg.depth_min) & (ds < seg.depth_max) & seg._floor_free(geom, ds, r[0], r[1], s)
+        samples.append((ds, ok))
+        mode0[k] = seg._mode(ds[ok])
+    bin0 = np.where(np.isfinite(mode0), np.floor(mode0 / seg.depth_bin), np.inf)
+    order = np.lexsort((np.arange(n), -roi[:, 3], bin0))
+    masks: list[np.ndarray] = [np.zeros((0, 0), bool)] * n
+    for pos, k in enumerate(order.tolist()):
+        x0, y0, x1, y1 = (int(v) for v in roi[k])
+        s, mode, claimed = int(st[k]), mode0[k], None
+        for j in order[:pos].tolist():
+            bx0, by0, bx1, by1 = roi[j]
+            if min(bx1, x1) > max(bx0, x0) and min(by1, y1) > max(by0, y0):
+                if claimed is None:
+                    claimed = np.zeros(grid_shape(roi[k], s), dtype=bool)
+                or_sampled(claimed, (x0, y0), s, masks[j], roi[j], int(st[j]))
+        if claimed is not None:
+            ds, ok = samples[k]
+            cm = np.zeros(ds.shape, dtype=bool)
+            or_sampled(cm, (x0, y0), int(mstep[k]), claimed, roi[k], s)
+            mode = seg._mode(ds[ok & ~cm])
+        d = depth[y0:y1:s, x0:x1:s]
+        if not np.isfinite(mode):
+            masks[k] = np.zeros(d.shape, dtype=bool)
+            continue
+        half = seg.window_factor * float(seg.class_diag[cls[k]]) + seg.depth_bin
+        lo, hi = max(mode - half, seg.depth_min), min(mode + half, seg.depth_max)
+        with np.errstate(invalid="ignore"):
+            m = (d >= lo) & (d <= hi)
+        m &= seg._floor_free(geom, d, x0, y0, s)
+        if claimed is not None:
+            m &= ~claimed
+        masks[k] = m
+    return masks
+
+
+@pytest.mark.parametrize("mode_samples, steps", [(2000, None), (40, None), (2000, "mixed"), (60, "mixed")])
+def test_depth_segmenter_equals_previous_loop(mode_samples, steps):
+    cams = ring_cameras(3, radius=7.0, height=3.0, width=320, height_px=180, hfov_deg=70, target=(0, 0, 0.6))
+    rng = np.random.default_rng(5)
+    n = 7
+    cls = rng.choice([0, 1, 2, 5], size=n)
+    sizes = np.array([[0.6, 0.46, 1.8], [1.2, 2.0, 2.5], [0.7, 0.45, 0.45], [0.5, 0.8, 1.7]])[
+        np.searchsorted([0, 1, 2, 5], cls)]
+    xy = rng.uniform(-2.5, 2.5, size=(n, 2))
+    gt = Boxes3D(centre=np.column_stack([xy, sizes[:, 2] / 2]), size=sizes, yaw=rng.uniform(-1, 1, n), class_id=cls,
+                 track_id=np.arange(n))
+    diag = np.hypot([0.6, 1.16, 0.71, 1.43, 0.6, 0.54], [0.46, 2.02, 0.45, 0.65, 0.5, 0.8])
+    seg = DepthSegmenter(diag, mode_samples=mode_samples)
+    for cam in cams.values():
+        depth, inst = render(cam, gt)
+        depth = depth.astype(np.float32)
+        xyxy = project_boxes(cam, gt, inst)
+        vis = np.all(np.isfinite(xyxy), axis=1)
+        xyxy = xyxy[vis] + rng.normal(0, 3, size=(int(vis.sum()), 4))  # loose boxes overlap more
+        st = np.ones(len(xyxy), np.int64) if steps is None else rng.integers(1, 4, len(xyxy))
+        geom = PixelGeometry.build(cam)
+        got = seg.segment(CameraView(geom, 0, depth), xyxy, cls[vis], st)
+        ref = _reference_depth_masks(seg, geom, depth, xyxy, cls[vis], st)
+        assert len(got.masks) == len(ref)
+        for a, b in zip(got.masks, ref, strict=True):
+            np.testing.assert_array_equal(a, b)
+
+
+def test_lifter_batched_path_equals_per_object_path():
+    cams = ring_cameras(3, radius=9.0, height=4.0, width=480, height_px=270, hfov_deg=70, target=(0, 0, 0.6))
+    rng = np.random.default_rng(2)
+    n = 6
+    cls = np.array([0, 0, 1, 2, 5, 0])
+    size = np.array([[0.6, 0.46, 1.8], [0.6, 0.46, 1.7], [1.16, 2.02, 2.5], [0.7, 0.45, 0.43], [0.54, 0.8, 1.7],
+                     [0.6, 0.5, 1.75]])
+    xy = np.array([[-2.5, -2.0], [0.0, -2.2], [2.4, 0.0], [-2.0, 1.8], [0.3, 2.2], [0.2, 0.0]])
+    xy += rng.normal(0, 0.1, (n, 2))
+    gt = Boxes3D(centre=np.column_stack([xy, size[:, 2] / 2]), size=size, yaw=np.zeros(n), class_id=cls,
+                 track_id=np.arange(n))
+    depth, tracked, members = {}, {}, {k: [] for k in range(n)}
+    for cid, cam in cams.items():
+        depth[cid], inst = render(cam, gt)
+        xyxy = project_boxes(cam, gt, inst)
+        vis = np.flatnonzero(np.all(np.isfinite(xyxy), axis=1))
+        tracked[cid] = Detections(xyxy=xyxy[vis], score=np.full(len(vis), 0.9), class_id=cls[vis])
+        for row, k in enumerate(vis.tolist()):
+            members[k].append((cid, row))
+    tracks = LiftTracks(global_id=np.arange(n), class_id=cls, ground_xy=xy.copy(), score=np.full(n, 0.8),
+                        members=[members[k] for k in range(n)])
+    out = {}
+    for backend in ("graph", "sklearn"):
+        lifter = Lifter(LiftConfig(dbscan_backend=backend, yaw_refine=False), cams)
+        out[backend] = lifter.update(0, tracks, tracked, depth.get, None)
+        assert lifter.stats["fitted"] == n
+    a, b = out["graph"], out["sklearn"]
+    np.testing.assert_array_equal(a.track_id, b.track_id)
+    np.testing.assert_allclose(a.centre, b.centre, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(a.size, b.size, rtol=0, atol=1e-9)
