@@ -60,6 +60,12 @@ class SCTConfig:
                            "in the first-stage cost; 0 = no direction term", lo=0.0)
     use_byte: bool = param(False, "second (BYTE) stage: match still-unmatched tracks to low-score detections "
                            "(low_det_thresh < score <= det_thresh) by IoU; they never start tracks")
+    score_check_detections: int = param(500, "after this many usable detections of a camera, warn once if fewer "
+                                        "than score_check_fraction of them scored above det_thresh (a detector "
+                                        "whose scores live on another scale starts no tracks: the output would "
+                                        "be silently empty); 0 = no check", lo=0)
+    score_check_fraction: float = param(0.05, "share of detections above det_thresh below which that warning "
+                                        "is given", lo=0.0, hi=1.0)
     low_det_thresh: float = param(0.1, "lower score bound of the BYTE stage (reference: 0.1)", lo=0.0, hi=1.0)
     use_ocr: bool = param(True, "OCR: match leftover detections to the *last observation* of leftover tracks "
                           "(recovers objects that stopped or were briefly occluded); ocsort / deepocsort only")

@@ -97,6 +97,9 @@ class OCSortTracker:
         self._next_id = 1          # next public id
         self._dim: int | None = None
         self._noted_no_emb = False
+        self._score_seen = 0       # usable detections counted for the score-scale check (until it has run)
+        self._score_hi = 0         # ... of which above det_thresh
+        self._score_max = -np.inf
         self._t = self._empty_tracks(0)
 
     # ------------------------------------------------------------------------------------------ state
@@ -150,6 +153,25 @@ class OCSortTracker:
                                    f"{np.flatnonzero(~ok).tolist()[:10]} (det_index "
                                    f"{dets.det_index[~ok].tolist()[:10]})")
         return ok
+
+    def _check_score_scale(self, dets: Detections, usable: np.ndarray, n_hi: int) -> None:
+        """Warn once when, over the first ``score_check_detections`` usable detections, fewer than
+        ``score_check_fraction`` scored above ``det_thresh`` (no tracks would start: an empty output)."""
+        c = self.config
+        if c.score_check_detections <= 0 or self._score_seen >= c.score_check_detections:
+            return
+        n = int(usable.sum())
+        if n == 0:
+            return
+        self._score_seen += n
+        self._score_hi += n_hi
+        self._score_max = max(self._score_max, float(dets.score[usable].max()))
+        if self._score_seen >= c.score_check_detections and \
+                self._score_hi < c.score_check_fraction * self._score_seen:
+            _log.warning("%s: only %d of the first %d detections score above sct.det_thresh = %g (highest score "
+                         "%.3f): few or no tracks start on this camera. If the detector's scores are on another "
+                         "scale, lower sct.det_thresh (e.g. --set sct.det_thresh=...)", self._where(),
+                         self._score_hi, self._score_seen, c.det_thresh, self._score_max)
 
     def _embeddings(self, dets: Detections) -> FloatArray | None:
         if not self.features.appearance:
@@ -317,6 +339,7 @@ class OCSortTracker:
         pred = self._predict()
         prev = self._previous_obs()
         hi = np.flatnonzero(usable & (dets.score > c.det_thresh))
+        self._check_score_scale(dets, usable, hi.size)
         n_trk = self.num_tracks
         det_of_track = np.full(n_trk, -1, np.int64)
 
