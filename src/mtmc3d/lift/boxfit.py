@@ -73,13 +73,15 @@ def dbscan_labels(points: FloatArray, weights: FloatArray | None, eps: float, mi
     return labels
 
 
-def connected_labels(n: int, i: npt.NDArray[np.intp], j: npt.NDArray[np.intp]) -> npt.NDArray[np.int64]:
+def connected_labels(n: int, i: npt.NDArray[np.integer], j: npt.NDArray[np.integer]) -> npt.NDArray[np.integer]:
     """Connected components of an undirected graph on ``n`` nodes with edges ``(i[k], j[k])``: (n,) labels,
     each the lowest node index of its component. Vectorised hook-and-compress (union-find): hook every
     edge's larger root onto the smaller, then pointer-jump until every node points at its root; repeat
     until no edge joins two roots. A few iterations for DBSCAN graphs; ~4x faster than building a
     ``scipy.sparse`` matrix for ``csgraph.connected_components`` at a few thousand edges."""
-    lab = np.arange(n, dtype=np.int64)
+    dt = np.int32 if n < 2**31 else np.int64  # half the memory traffic of int64 indices
+    lab = np.arange(n, dtype=dt)
+    i, j = i.astype(dt, copy=False), j.astype(dt, copy=False)
     while True:
         li, lj = lab[i], lab[j]
         diff = li != lj
@@ -233,31 +235,42 @@ def select_clusters(points: FloatArray, weights: FloatArray, obj: npt.NDArray[np
         pv[:, k] = np.bincount(inv, weights=weights * points[:, k], minlength=m) / wv
     vobj = uniq // mult
     bounds = np.searchsorted(vobj, np.arange(n_obj + 1))
-    # eps-pairs: one k-d tree per object (global voxel indices)
-    pi, pj = [], []
+    # eps-pairs from one k-d tree per object; the density, core flags and the core-core / border edges of
+    # each object from its own (small, cache-resident) pair arrays; global voxel indices in int32
+    density = np.empty(m)
+    ei, ej, bp, bc = [], [], [], []
     for t in range(n_obj):
         a, b = int(bounds[t]), int(bounds[t + 1])
+        wo = wv[a:b]
         if b - a < 2:
+            density[a:b] = wo
             continue
         # an unbalanced tree (midpoint splits) builds ~2x faster and finds the same pairs
         pr = cKDTree(pv[a:b], balanced_tree=False).query_pairs(float(eps[t]), output_type="ndarray")
-        if pr.size:
-            pi.append(pr[:, 0] + a)
-            pj.append(pr[:, 1] + a)
-    i = np.concatenate(pi) if pi else np.zeros(0, np.intp)
-    j = np.concatenate(pj) if pj else np.zeros(0, np.intp)
-    density = wv + np.bincount(i, weights=wv[j], minlength=m) + np.bincount(j, weights=wv[i], minlength=m)
+        pi, pj = pr[:, 0], pr[:, 1]
+        d = wo + np.bincount(pi, weights=wo[pj], minlength=b - a) + np.bincount(pj, weights=wo[pi], minlength=b - a)
+        density[a:b] = d
+        co = d >= min_samples
+        if not pr.size or not np.any(co):
+            continue
+        ci, cj = co[pi], co[pj]
+        cc = ci & cj
+        ei.append((pi[cc] + a).astype(np.int32))
+        ej.append((pj[cc] + a).astype(np.int32))
+        bi, bj = cj & ~ci, ci & ~cj  # border endpoint i (core j), border endpoint j (core i)
+        if np.any(bi) or np.any(bj):
+            bp.append(np.concatenate([pi[bi], pj[bj]]).astype(np.int32) + a)
+            bc.append(np.concatenate([pj[bi], pi[bj]]).astype(np.int32) + a)
     core = density >= min_samples
     if not np.any(core):
         return out
-    cc = core[i] & core[j]
-    root = connected_labels(m, i[cc], j[cc])  # lowest voxel index of the component (within one object)
+    i = np.concatenate(ei) if ei else np.zeros(0, np.int32)
+    j = np.concatenate(ej) if ej else np.zeros(0, np.int32)
+    root = connected_labels(m, i, j)  # lowest voxel index of the component (within one object)
     label = np.where(core, root, -1)
     # border voxels: non-core with a core neighbour -> component of the lowest-index core neighbour
-    bi, bj = core[j] & ~core[i], core[i] & ~core[j]
-    cand_p = np.concatenate([i[bi], j[bj]])
-    cand_c = np.concatenate([j[bi], i[bj]])
-    if cand_p.size:
+    if bp:
+        cand_p, cand_c = np.concatenate(bp), np.concatenate(bc)
         order = np.lexsort((cand_c, cand_p))
         cand_p, cand_c = cand_p[order], cand_c[order]
         first = np.r_[True, cand_p[1:] != cand_p[:-1]]
