@@ -163,7 +163,7 @@ def or_sampled(dst: BoolArray, origin: tuple[int, int], step: int, mask: BoolArr
     else:
         iy = (py + step * np.arange(i1 - i0)) // mask_step
         ix = (px + step * np.arange(j1 - j0)) // mask_step
-        block = mask[iy[:, None], ix]
+        block = mask.take(iy, axis=0).take(ix, axis=1)
     dst[i0:i1, j0:j1] |= block
 
 
