@@ -84,8 +84,8 @@ def _heading_along_x() -> ClassPriors:
     """Default priors with every class's heading along local X (the synthetic persons' yaw = heading)."""
     d = ClassPriors.default()
     return ClassPriors(size=d.size, volume=d.volume, yaw_offset=np.zeros_like(d.yaw_offset),
-                       heading_axis=("x",) * len(d.heading_axis), samples=d.samples,
-                       heading_samples=d.heading_samples)
+                       heading_axis=("x",) * len(d.heading_axis), samples=d.samples + 100,
+                       heading_samples=d.heading_samples + 100)  # as if learned
 
 
 def test_yaw_refinement_through_the_lifter():
@@ -183,8 +183,9 @@ def test_sam_needs_a_model_and_box_segmenter_runs():
 def test_yaw_source_ground_uses_the_track_ground_point():
     gt = _gt([_person(0.2, -0.1)])
     tracks, tracked, depth, inst = _frame(gt)
-    by_box = Lifter(LiftConfig(segmenter="oracle", yaw_source="box"), CAMS, _heading_along_x())
-    by_ground = Lifter(LiftConfig(segmenter="oracle", yaw_source="ground"), CAMS, _heading_along_x())
+    cfg = {"segmenter": "oracle", "static_yaw": "default"}
+    by_box = Lifter(LiftConfig(yaw_source="box", **cfg), CAMS, _heading_along_x())
+    by_ground = Lifter(LiftConfig(yaw_source="ground", **cfg), CAMS, _heading_along_x())
     for f in range(0, 11):  # the object stands still, its reported ground point moves along +y
         moved = LiftTracks(tracks.global_id, tracks.class_id, tracks.ground_xy + [0.0, 0.05 * f], tracks.score,
                            tracks.members)
@@ -200,3 +201,21 @@ def test_yaw_source_ground_uses_the_track_ground_point():
 def test_view_cap(per_view, total, views, expected):
     lifter = Lifter(LiftConfig(max_pixels_per_view=per_view, max_pixels_per_object=total), CAMS)
     assert lifter._view_cap(views) == expected
+
+
+@pytest.mark.parametrize("static_yaw", ["default", "footprint"])
+@pytest.mark.parametrize("yaw", [0.6, -1.0])
+def test_parked_forklift_gets_its_yaw_from_the_footprint(static_yaw, yaw):
+    """A forklift (1.16 x 2.02, heading along local Y) that never moves: 'default' keeps default_yaw 0, the
+    footprint gives its orientation modulo pi in the prior's convention."""
+    gt = _gt([(0.3, -0.2, 1.16, 2.02, 2.5, yaw, 1)])
+    tracks, tracked, depth, inst = _frame(gt)
+    lifter = Lifter(LiftConfig(segmenter="oracle", static_yaw=static_yaw), CAMS)
+    for f in range(3):
+        out = lifter.update(f, tracks, tracked, depth.get, inst.get)
+    err = abs((out.yaw[0] - yaw + np.pi / 2) % np.pi - np.pi / 2)
+    if static_yaw == "default":
+        assert out.yaw[0] == 0.0 and lifter.stats["footprint_yaw"] == 0
+    else:
+        assert err < np.radians(8) and lifter.stats["footprint_yaw"] == 3
+        np.testing.assert_allclose(out.size[0, :2], [1.16, 2.02], atol=0.2)

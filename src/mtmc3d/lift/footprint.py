@@ -13,7 +13,8 @@ Method (the "closeness" criterion of L-shape fitting for range data; the smalles
 for an L of two faces it ties with the rectangle on the L's hypotenuse): the cloud's xy points are rotated by
 ``steps`` angles spanning [0, pi/2); for each, the ``low`` / ``high`` percentiles along both axes bound a
 rectangle, and the angle whose rectangle sides lie closest to the points (mean distance of each point to its
-nearest side, clipped) wins. The result is ``None`` (keep the default yaw) when the cloud is too small, when
+nearest side, clipped) wins; a second pass of ``steps`` angles within one coarse step refines it. The result
+is ``None`` (keep the default yaw) when the cloud is too small, when
 the prior is nearly square, when no angle fits clearly better than the others (a blob), or when the
 rectangle's sides fit the prior's long and short sides either way round (a short face seen alone).
 
@@ -64,19 +65,16 @@ def footprint_yaw(points_xy: npt.ArrayLike, prior_wl: npt.ArrayLike, *, steps: i
         p = p[:: int(np.ceil(p.shape[0] / max_points))]
     p = p - p.mean(axis=0)
     theta = np.arange(steps) * (0.5 * np.pi / steps)
-    c, s = np.cos(theta)[:, None], np.sin(theta)[:, None]
-    u = p[None, :, 0] * c + p[None, :, 1] * s  # (steps, n) along the rotated local X
-    v = -p[None, :, 0] * s + p[None, :, 1] * c  # along the rotated local Y
-    qu = np.percentile(u, [low, high], axis=1)  # (2, steps)
-    qv = np.percentile(v, [low, high], axis=1)
-    eu, ev = qu[1] - qu[0], qv[1] - qv[0]
-    # closeness: mean distance of the points to the nearest side of the rectangle, clipped at edge_cap
-    d = np.minimum(np.minimum(np.abs(u - qu[0][:, None]), np.abs(u - qu[1][:, None])),
-                   np.minimum(np.abs(v - qv[0][:, None]), np.abs(v - qv[1][:, None])))
-    score = np.minimum(d, edge_cap).mean(axis=1)
+    eu, ev, score = _closeness(p, theta, low, high, edge_cap)
     best = int(np.argmin(score))
     if not (eu[best] > 0 and ev[best] > 0) or score[best] > max_edge_ratio * float(np.median(score)):
         return None
+    # refine: the same criterion on ``steps`` angles within one coarse step around the best
+    fine = theta[best] + (np.arange(steps) / steps - 0.5) * (np.pi / steps)
+    fu, fv, fscore = _closeness(p, fine, low, high, edge_cap)
+    if fscore.min() < score[best]:
+        k = int(np.argmin(fscore))
+        theta, eu, ev, best = fine, fu, fv, k
     a, b = float(eu[best]), float(ev[best])  # extents along theta and theta + pi/2
     big, small = float(max(wl)), float(min(wl))
     # which prior side lies along theta? the visible extents cannot much exceed the true ones: a single face
@@ -88,6 +86,20 @@ def footprint_yaw(points_xy: npt.ArrayLike, prior_wl: npt.ArrayLike, *, steps: i
     long_along_theta = over_long < over_short
     yaw = theta[best] if long_along_theta == (wl[0] >= wl[1]) else theta[best] + 0.5 * np.pi
     return float((yaw + 0.5 * np.pi) % np.pi - 0.5 * np.pi)
+
+
+def _closeness(p: FloatArray, theta: FloatArray, low: float, high: float, edge_cap: float
+               ) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """For (k,) angles: the extents (k,) along theta and along theta + pi/2, and the mean distance (k,) of the
+    points (n, 2) to the nearest side of the percentile rectangle, clipped at ``edge_cap``."""
+    c, s = np.cos(theta)[:, None], np.sin(theta)[:, None]
+    u = p[None, :, 0] * c + p[None, :, 1] * s  # (k, n) along the rotated local X
+    v = -p[None, :, 0] * s + p[None, :, 1] * c  # along the rotated local Y
+    qu = np.percentile(u, [low, high], axis=1)  # (2, k)
+    qv = np.percentile(v, [low, high], axis=1)
+    d = np.minimum(np.minimum(np.abs(u - qu[0][:, None]), np.abs(u - qu[1][:, None])),
+                   np.minimum(np.abs(v - qv[0][:, None]), np.abs(v - qv[1][:, None])))
+    return qu[1] - qu[0], qv[1] - qv[0], np.minimum(d, edge_cap).mean(axis=1)
 
 
 __all__ = ["footprint_yaw"]

@@ -40,6 +40,7 @@ from mtmc3d.geometry.camera import Camera
 from mtmc3d.lift.baseline import baseline_boxes
 from mtmc3d.lift.boxfit import ClusterStats, box_extents_many, gate_sizes, select_cluster, select_clusters
 from mtmc3d.lift.config import LiftConfig
+from mtmc3d.lift.footprint import footprint_yaw
 from mtmc3d.lift.fusion import fuse_boxes
 from mtmc3d.lift.pointcloud import PixelGeometry, view_samples, voxel_downsample
 from mtmc3d.lift.priors import ClassPriors
@@ -309,6 +310,19 @@ class Lifter:
                 out.append((np.concatenate([a for a, _ in p]), np.concatenate([b for _, b in p])))
         return out
 
+    def _footprint_yaw(self, ids: npt.NDArray[np.int64], cls: npt.NDArray[np.int64], fitted: npt.NDArray[np.bool_],
+                       stats: list[ClusterStats | None], yaw: npt.NDArray[np.float64]) -> None:
+        """In place: the yaw of fitted objects without a motion heading (or of a class without learned heading
+        samples) from their cloud's footprint (:func:`mtmc3d.lift.footprint.footprint_yaw`), when decided."""
+        still = ~self.yaw.has_heading(ids) | (self.priors.heading_samples[cls] == 0)
+        for k in np.flatnonzero(fitted & still):
+            st = stats[k]
+            assert st is not None
+            fy = footprint_yaw(st.points[:, :2], self.priors.size[int(cls[k]), :2])
+            if fy is not None:
+                yaw[k] = fy
+                self.stats["footprint_yaw"] += 1
+
     def _fit(self, frame: int, ids: npt.NDArray[np.int64], cls: npt.NDArray[np.int64], gxy: npt.NDArray[np.float64],
              score: npt.NDArray[np.float64], clouds: list[tuple[np.ndarray, np.ndarray]]) -> Boxes3D:
         cfg = self.config
@@ -341,6 +355,8 @@ class Lifter:
         for k in np.flatnonzero(fitted):
             centre_xy[k] = stats[k].centre_xy  # type: ignore[union-attr]
         yaw = self._yaw(frame, ids, cls, centre_xy if cfg.yaw_source == "box" else gxy)
+        if cfg.static_yaw == "footprint" and cfg.yaw_refine:
+            self._footprint_yaw(ids, cls, fitted, stats, yaw)
         boxes = baseline_boxes(ids, cls, gxy, score, self.priors, yaw)
         centre, size = boxes.centre.copy(), boxes.size.copy()
         fit_idx = np.flatnonzero(fitted)
