@@ -7,7 +7,10 @@ Scenes are analytic renders (mtmc3d.lift.synthetic): people, forklifts and robot
 excludes depth decoding). Reported: median over repeats of the per-frame stage CPU times (process time, so
 that other jobs on a shared machine do not inflate them) divided by the number of objects.
 
-    .venv/bin/python benchmarks/bench_lift.py [--quick]
+    .venv/bin/python benchmarks/bench_lift.py [--quick] [--accuracy-only] [--dense]
+
+``--dense`` times one dense frame only (20 objects seen by 8 cameras, ~150 object views, the size of
+bench_scale.py's tracker-core frame): ms per frame per stage, median of 9 repeats.
 """
 
 from __future__ import annotations
@@ -84,7 +87,11 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer configurations and repeats")
     ap.add_argument("--accuracy-only", action="store_true", help="skip the timing grid")
+    ap.add_argument("--dense", action="store_true", help="only the dense frame (20 objects x 8 cameras)")
     args = ap.parse_args()
+    if args.dense:
+        dense_frame()
+        return
     repeats = 3 if args.quick else 5
     base = LiftConfig(yaw_refine=False)
     print("## Time per object per frame (ms, summed over cameras), depth segmenter, defaults, 1920x1080\n")
@@ -121,6 +128,20 @@ def main() -> None:
             iou, err = accuracy(out, scene[1])
             print(f"| {seg} | {mask_cap or 'full'} | {cap or 'all'} | {vox or 'off'} | {backend} | {t['total']:.3f} | "
                   f"{iou:.4f} | {err:.2f} |")
+
+
+def dense_frame(repeats: int = 9) -> None:
+    """Per-frame stage times (ms) of one frame of 20 objects seen by 8 cameras at 1920x1080."""
+    scene = make_scene(20, 8, seed=28)
+    cfg = LiftConfig(yaw_refine=False)
+    t, out = run(cfg, scene, repeats)
+    n = len(scene[2].global_id)
+    views = sum(len(m) for m in scene[2].members)
+    print(f"## One dense frame: {n} objects, 8 cameras, {views} object views, 1920x1080, depth segmenter, defaults\n")
+    print("| mask | backproject | DBSCAN | fit | fusion | total (ms/frame) | mean 3D IoU |")
+    print("|---:|---:|---:|---:|---:|---:|---:|")
+    iou, _ = accuracy(out, scene[1])
+    print(" | ".join(["", *(f"{t[s] * n:.2f}" for s in (*STAGES, "total")), f"{iou:.4f} |"]).strip())
 
 
 def _points_per_object(cfg: LiftConfig, scene) -> float:

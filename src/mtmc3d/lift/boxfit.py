@@ -17,8 +17,15 @@ weighted neighbourhood sums with ``np.bincount``, connected components of the co
 lowest-index core neighbour. scikit-learn sums neighbourhood weights in a Python loop over points, so
 ``graph`` is about 10x faster for a few hundred points. Cost: O(n log n + pairs).
 
-Measured (benchmarks/bench_lift.py, this machine): 220-720 voxels per object: 0.3-1.0 ms per object
-with ``graph``; the whole Lifter is ~3x slower with ``sklearn``.
+The Lifter runs the ``graph`` backend for all objects of a frame at once (:func:`select_clusters`: one
+``np.unique`` over (object, voxel) keys, one k-d tree query per object, one union-find, the largest
+cluster of every object from one ``bincount``) and measures all boxes in one pass
+(:func:`box_extents_many`); both give the per-object functions' results (pinned in
+tests/test_lift_fastpaths.py). The k-d tree query (~5 ms for ~13k voxels / ~75k pairs per dense frame)
+is now the largest part; it holds the GIL, so threads do not help.
+
+Measured (benchmarks/bench_lift.py --dense, 20 objects x 8 cameras at 1920x1080, ~13k voxels per frame,
+this machine): DBSCAN 15 ms per frame (21 ms with the per-object path), fit 5.8 ms (8.1 ms).
 """
 
 from __future__ import annotations

@@ -13,8 +13,12 @@ at most ``max_pixels_per_view`` pixels remain. :func:`voxel_downsample` then mer
 their weighted mean with the summed weight; DBSCAN runs on the voxels and the box is measured on the
 (stride-subsampled) points of the selected voxels.
 
-Measured (benchmarks/bench_lift.py, 1920x1080, this machine): back-projection of ~1300 sampled pixels of
-an object over 3 views 0.2 ms; voxel downsampling ~0.15 ms per 2000 points.
+The Lifter takes each view's samples with :func:`view_samples` and back-projects all views of a camera in
+one :meth:`PixelGeometry.backproject` call (same points as :func:`masked_points` per view).
+
+Measured (benchmarks/bench_lift.py --dense, 131 views of 20 objects, 8 cameras at 1920x1080, this
+machine): back-projection (sampling + rays) 5.7 ms per frame, ~45 us per view (9.3 ms per frame before the
+per-camera batching and the partition-based median).
 """
 
 from __future__ import annotations

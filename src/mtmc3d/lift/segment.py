@@ -25,8 +25,11 @@ mask, eroded with a ``k x k`` kernel; each object's mask is intersected with the
 (:func:`erode_union`; on a box sampled with step s the radius is measured in pixels, so a 3x3 kernel
 leaves boxes sampled with s >= 2 unchanged).
 
-Cost (1920x1080, benchmarks/bench_lift.py): about 7 vectorised passes over each box's samples for the
-depth segmenter, 3 for the erosion; ~0.12 ms per box and view at the default sample budget.
+Cost (1920x1080, benchmarks/bench_lift.py --dense): the depth segmenter makes about 5 vectorised passes
+over each box's samples (the above-floor test of the histogram grid is reused for the mask when both
+grids have the same step, as with the default budgets), the erosion 3 for boxes sampled with step 1;
+~0.09 ms per box and view (12 ms per frame for 131 views; 19 ms before the reuse), mostly numpy call
+overhead on ~2000-sample crops.
 """
 
 from __future__ import annotations
