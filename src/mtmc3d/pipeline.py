@@ -15,7 +15,7 @@ from __future__ import annotations
 import itertools
 from collections.abc import Callable, Iterable, Mapping
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -49,6 +49,7 @@ class RunSummary:
     seconds: float
     output: Path | None
     timings: dict[str, Any]
+    inputs: dict[str, Any] = field(default_factory=dict)  # what the run used: scene id, cameras, sources
 
 
 class _LiftView:
@@ -205,7 +206,15 @@ class Pipeline:
             self.timer.seconds[f"lift.{k}"] = v
         return RunSummary(frames=len(frame_list), rows=writer.rows if writer else 0,
                           seconds=time.perf_counter() - t0, output=Path(out) if out is not None else None,
-                          timings=self.timer.as_dict(len(frame_list)))
+                          timings=self.timer.as_dict(len(frame_list)), inputs=self.describe_inputs())
+
+    def describe_inputs(self) -> dict[str, Any]:
+        """The scene id and the input sources chosen (``perception.*`` = auto resolves to one of them)."""
+        return {"scene_id": self.scene_id, "cameras": len(self.camera_ids),
+                "detections": "files" if self.sources.detector is None else "yolo",
+                "embeddings": self.sources.embed_mode, "keypoints": self.sources.pose_mode,
+                "segmenter": self.config.lift.segmenter if self.config.lift.mode == "late" else "-",
+                "lift": self.config.lift.mode, "temporal": self.config.mtmc.temporal}
 
     def close(self) -> None:
         for r in self._depth.values():

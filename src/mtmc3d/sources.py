@@ -73,6 +73,11 @@ class SceneSources:
         if self.embed_mode == "classic":
             from mtmc3d.perception.classic import ClassicAppearance
 
+            if config.embedder == "auto":
+                warnings.warn("no <cam>.emb.npy embeddings: appearance comes from the classic colour-histogram "
+                              "descriptor on the video crops, a weaker cue than a ReID model (the mtmc appearance "
+                              "thresholds are set for ReID embeddings; see docs/perception.md)", stacklevel=2)
+
             self.embedder = ClassicAppearance(config)
         elif self.embed_mode == "onnx":
             from mtmc3d.perception.reid import OnnxEmbedder

@@ -44,6 +44,11 @@ def run(args: argparse.Namespace) -> int:
                           frames=parse_frames(args.frames), progress=False if args.no_progress else None,
                           extra_outputs=extra)
     fps = summary.frames / max(summary.seconds, 1e-9)
+    inp = summary.inputs
+    given = "" if args.scene_id is not None else " (from the folder name; set it with --scene-id)"
+    print(f"scene id {inp['scene_id']}{given}; {inp['cameras']} cameras; detections {inp['detections']}, "
+          f"embeddings {inp['embeddings']}, keypoints {inp['keypoints']}; temporal {inp['temporal']}, "
+          f"lift {inp['lift']} (segmenter {inp['segmenter']})")
     print(f"tracked {summary.frames} frames in {summary.seconds:.1f} s ({fps:.1f} frames/s), "
           f"{summary.rows} boxes -> {args.out}")
     timings = summary.timings
