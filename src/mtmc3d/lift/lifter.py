@@ -17,9 +17,14 @@ the image, empty mask, all-invalid depth, no DBSCAN cluster, a non-finite fit) g
 that frame and the reason is counted in :attr:`Lifter.warnings`; the output never holds NaN.
 
 Time per stage accumulates in :attr:`Lifter.timings` (seconds). Cost O(objects x views x sampled pixels).
-Measured (benchmarks/bench_lift.py, 1920x1080, depth segmenter, defaults, CPU time on the shared 2-core
-machine; docs/benchmarks/lift.md): 0.65 ms per object and frame with 1 camera, 1.3-1.7 ms with 3, 2.8 ms
-with 6 cameras seeing it.
+Steps 2-4 run vectorised over all views of a camera (one back-projection) and all objects of the frame
+(one DBSCAN / extents pass, :func:`mtmc3d.lift.boxfit.select_clusters`); the per-object functions remain
+the reference path (``dbscan_backend = "sklearn"`` or ``voxel_size = 0``).
+
+Measured (benchmarks/bench_lift.py, 1920x1080, depth segmenter, defaults, yaw refinement off, CPU time on
+the shared 2-core machine; docs/benchmarks/lift.md): 0.58 ms per object and frame with 1 camera, 0.9-1.1 ms
+with 3, 1.7 ms with 6 cameras seeing it; a dense frame of 20 objects x 8 cameras (131 views) 40 ms
+(57 ms before the batching).
 """
 
 from __future__ import annotations
