@@ -116,11 +116,13 @@ class LiftConfig:
                             "from the multi-camera stage", choices=("box", "ground"))
     default_yaw: float = param(0.0, "yaw (rad) of a box before its track has moved (and with yaw_refine off)",
                                lo=-3.1416, hi=3.1416)
-    static_yaw: str = param("footprint", "with yaw_refine, the yaw of a fitted box whose track has no motion heading "
+    static_yaw: str = param("default", "with yaw_refine, the yaw of a fitted box whose track has no motion heading "
                             "yet (or whose class has no heading learned in the priors): 'default' = default_yaw "
                             "(or heading + default offset); 'footprint' = from the "
                             "cloud's footprint matched to the class prior's w / l (mtmc3d.lift.footprint; "
-                            "default_yaw / the heading when the footprint is undecided)",
+                            "default_yaw / the heading when the footprint is undecided; ~1 ms per box, so off by "
+                            "default: within 0.05 HOTA on simulated scenes, +2 only where objects move sideways "
+                            "to their prior)",
                             choices=("default", "footprint"))
     yaw_forget_frames: int = param(300, "a track unseen for this many frames loses its yaw state (bounds "
                                    "memory)", lo=1)
