@@ -240,37 +240,36 @@ def track_scene(config: PipelineConfig, scene_dir: str | Path, out: str | Path, 
     scene = Scene.open(scene_dir)
     with Pipeline(config, scene, detections, scene_id=scene_id, priors=priors) as pipe:
         hooks = _OutputHooks(pipe, extra_outputs or {})
-        summary = pipe.run(out, frames, progress=progress, on_frame=hooks if hooks.active else None)
+        try:
+            summary = pipe.run(out, frames, progress=progress, on_frame=hooks if hooks.active else None)
+        except BaseException:
+            hooks.close(ok=False)
+            raise
         hooks.close()
     return summary
 
 
 class _OutputHooks:
-    """Optional per-camera outputs of the intermediate stages (``--sct-out``, ``--mtmc-out``)."""
+    """Optional per-camera outputs of the intermediate stages (``--sct-out``, ``--mtmc-out``), streamed to disk."""
 
     def __init__(self, pipe: Pipeline, outputs: Mapping[str, Path]):
-        self.pipe = pipe
-        self.sct_dir = outputs.get("sct")
-        self.mtmc_dir = outputs.get("mtmc")
-        self.active = bool(self.sct_dir or self.mtmc_dir)
-        self._sct: dict[str, list[tuple[int, Detections]]] = {c: [] for c in pipe.camera_ids}
-        self._mtmc: dict[str, list[tuple[int, Detections]]] = {c: [] for c in pipe.camera_ids}
+        from mtmc3d.io.motdet import TrackWriter
+
+        self.writers: dict[str, dict[str, TrackWriter]] = {
+            kind: {cam: TrackWriter(Path(folder) / f"{cam}.txt") for cam in pipe.camera_ids}
+            for kind, folder in outputs.items() if kind in ("sct", "mtmc")}
+        self.active = bool(self.writers)
 
     def __call__(self, res: FrameOutput) -> None:
         for cam, d in res.tracked.items():
-            if self.sct_dir:
-                self._sct[cam].append((res.frame, d))
-            if self.mtmc_dir:
-                gid = res.global_ids.get(cam)
-                if gid is not None and len(d):
-                    keep = gid >= 0
-                    self._mtmc[cam].append((res.frame, d[keep].with_(track_id=gid[keep])))
+            if "sct" in self.writers:
+                self.writers["sct"][cam].write(res.frame, d)
+            gid = res.global_ids.get(cam)
+            if "mtmc" in self.writers and gid is not None and len(d):
+                keep = gid >= 0
+                self.writers["mtmc"][cam].write(res.frame, d[keep].with_(track_id=gid[keep]))
 
-    def close(self) -> None:
-        from mtmc3d.io.motdet import write_tracks
-
-        for cam in self.pipe.camera_ids:
-            if self.sct_dir:
-                write_tracks(Path(self.sct_dir) / f"{cam}.txt", self._sct[cam])
-            if self.mtmc_dir:
-                write_tracks(Path(self.mtmc_dir) / f"{cam}.txt", self._mtmc[cam])
+    def close(self, ok: bool = True) -> None:
+        for per_cam in self.writers.values():
+            for w in per_cam.values():
+                w.close(ok=ok)

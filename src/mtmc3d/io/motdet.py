@@ -20,7 +20,7 @@ import numpy as np
 import numpy.typing as npt
 
 from mtmc3d.errors import SceneFormatError
-from mtmc3d.io.atomic import atomic_path, atomic_write
+from mtmc3d.io.atomic import AtomicOutput, atomic_path, atomic_write
 from mtmc3d.io.textrows import split_rows, to_matrix
 from mtmc3d.types import NUM_CLASSES, Detections
 
@@ -252,7 +252,19 @@ def write_detections(txt: str | Path, per_frame: Iterable[tuple[int, Detections]
 
 def write_tracks(txt: str | Path, per_frame: Iterable[tuple[int, Detections]]) -> None:
     """Write ``(frame, Detections with track_id)`` pairs (0-based frames) as a MOT track file, atomically."""
-    pairs = list(per_frame)
-    text = _format_rows([int(f) for f, _ in pairs], [d for _, d in pairs], use_track_id=True)
-    with atomic_write(txt) as fh:
-        fh.write(text)
+    with TrackWriter(txt) as w:
+        for f, d in per_frame:
+            w.write(f, d)
+
+
+class TrackWriter(AtomicOutput):
+    """Streams ``frame,id,...`` track rows frame by frame; the file appears atomically on :meth:`close`."""
+
+    def __init__(self, txt: str | Path):
+        self._atomic = atomic_write(txt)
+        self._fh = self._atomic.__enter__()
+
+    def write(self, frame: int, dets: Detections) -> None:
+        """Rows of ``dets`` (with ``track_id``) at 0-based ``frame``."""
+        if len(dets):
+            self._fh.write(_format_rows([int(frame)], [dets], use_track_id=True))
