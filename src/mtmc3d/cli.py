@@ -37,7 +37,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
 def build_parser(commands: Sequence[str] | None = None) -> argparse.ArgumentParser:
     from mtmc3d import __version__
 
-    parser = argparse.ArgumentParser(prog="mtmc3d", description=__doc__.splitlines()[0] if __doc__ else None)
+    parser = argparse.ArgumentParser(
+        prog="mtmc3d", description="Online 3D multi-target multi-camera tracking with depth-based late aggregation.",
+        epilog="Run `mtmc3d COMMAND --help` for a command's options; `mtmc3d demo` runs everything on a "
+               "simulated scene.")
     parser.add_argument("--version", action="version", version=f"mtmc3d {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, (module, help_) in COMMANDS.items():
