@@ -21,7 +21,7 @@ import numpy.typing as npt
 
 from mtmc3d.errors import SceneFormatError
 from mtmc3d.io.atomic import AtomicOutput, atomic_path, atomic_write
-from mtmc3d.io.textrows import split_rows, to_matrix
+from mtmc3d.io.textrows import read_text, split_rows, to_matrix
 from mtmc3d.types import NUM_CLASSES, Detections
 
 COLUMNS = ("frame", "id", "left", "top", "width", "height", "score", "class_id")
@@ -44,12 +44,7 @@ def _parse_rows(path: Path) -> np.ndarray:
     fast = _parse_rows_fast(path)
     if fast is not None:
         return fast
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise SceneFormatError(f"{path}: cannot read ({exc.strerror})") from None
-    except UnicodeDecodeError as exc:
-        raise SceneFormatError(f"{path}: not UTF-8 text ({exc})") from None
+    text = read_text(path)
     rows, lines = split_rows(text, str(path), COLUMNS, lambda s: [p.strip() for p in s.split(",")],
                              "comma-separated", comments=True)
     if not rows:

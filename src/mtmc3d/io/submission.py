@@ -17,7 +17,7 @@ import numpy.typing as npt
 
 from mtmc3d.errors import SceneFormatError
 from mtmc3d.io.atomic import AtomicOutput, atomic_write
-from mtmc3d.io.textrows import split_rows, to_matrix
+from mtmc3d.io.textrows import read_text, split_rows, to_matrix
 from mtmc3d.types import NUM_CLASSES, Boxes3D
 
 NUM_FIELDS = 11
@@ -157,12 +157,7 @@ def parse_submission_text(text: str, source: str = "<text>") -> BoxTable:
 def read_submission(path: str | Path) -> BoxTable:
     """Read an AIC25 submission / prediction / GT text file."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise SceneFormatError(f"{path}: cannot read ({exc.strerror})") from None
-    except UnicodeDecodeError as exc:
-        raise SceneFormatError(f"{path}: not UTF-8 text ({exc})") from None
+    text = read_text(path)
     return parse_submission_text(text, str(path))
 
 

@@ -7,10 +7,21 @@ it rejects comes here, to find and report the first bad line and field.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from pathlib import Path
 
 import numpy as np
 
 from mtmc3d.errors import SceneFormatError
+
+
+def read_text(path: Path) -> str:
+    """A UTF-8 text file's content; unreadable or undecodable files raise naming the file."""
+    try:
+        return path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise SceneFormatError(f"{path}: cannot read ({exc.strerror})") from None
+    except UnicodeDecodeError as exc:
+        raise SceneFormatError(f"{path}: not UTF-8 text ({exc})") from None
 
 
 def split_rows(text: str, source: str, names: Sequence[str], split: Callable[[str], list[str]],
