@@ -73,7 +73,6 @@ class Pipeline:
     def __init__(self, config: PipelineConfig, scene: Scene, detections: str | Path | None = None, *,
                  scene_id: int = 0, priors: Any = None):
         from mtmc3d.lift import Lifter
-        from mtmc3d.lift.priors import ClassPriors
         from mtmc3d.mtmc import MultiCameraTracker
         from mtmc3d.sct import make_tracker
 
@@ -83,9 +82,6 @@ class Pipeline:
         self.timer = StageTimer()
         self.camera_ids = scene.camera_ids
         det_dir = Path(detections) if detections is not None else scene.detections_dir()
-        if priors is None:
-            priors = ClassPriors.load(config.lift.priors_path) if config.lift.priors_path else ClassPriors.default()
-        self.priors = priors
         with self.timer.stage("open_inputs"):
             self.sources = build_sources(config.perception, scene, det_dir)
         self.trackers = {cam: make_tracker(config.sct, camera=cam) for cam in self.camera_ids}
@@ -103,7 +99,9 @@ class Pipeline:
             if missing:
                 raise SceneFormatError(f"{missing[0]}: lift.segmenter = 'oracle' needs instance masks "
                                        "(`mtmc3d sim --masks` writes them)")
+        # priors=None: the Lifter loads lift.priors_path, or uses the built-in priors
         self.lifter = Lifter(config.lift, scene.cameras, priors, segmenter=segmenter, mask_paths=mask_paths)
+        self.priors = self.lifter.priors
         self._depth: dict[str, Any] = {}
         self._pool = ThreadPoolExecutor(config.run.camera_workers) if config.run.camera_workers > 1 else None
         self._last_frame = -1
