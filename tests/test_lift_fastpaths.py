@@ -22,7 +22,14 @@ from mtmc3d.lift.boxfit import (
     select_clusters,
     stable_argsort,
 )
-from mtmc3d.lift.pointcloud import PixelGeometry, _median, masked_points, view_samples, voxel_downsample
+from mtmc3d.lift.pointcloud import (
+    PixelGeometry,
+    camera_samples,
+    choose_stride,
+    masked_points,
+    view_samples,
+    voxel_downsample,
+)
 from mtmc3d.lift.segment import CameraView, DepthSegmenter, clip_rois, grid_shape, or_sampled
 from mtmc3d.lift.synthetic import project_boxes, render, ring_cameras
 from mtmc3d.types import Boxes3D, Detections
@@ -109,12 +116,10 @@ def test_gate_sizes_equals_gate_size():
 
 
 @pytest.mark.parametrize("n", [0, 1, 2, 5, 1000])
-def test_stable_argsort_and_median(n):
+def test_stable_argsort(n):
     rng = np.random.default_rng(n)
     for v in (rng.normal(size=n), np.round(rng.normal(size=n), 1), np.where(rng.random(n) < 0.2, np.nan, 1.0)):
         np.testing.assert_array_equal(stable_argsort(v), np.argsort(v, kind="stable"))
-        if n and np.all(np.isfinite(v)):
-            assert _median(v) == np.median(v)
 
 
 def test_view_samples_back_projected_equal_masked_points_and_the_previous_version():
@@ -130,15 +135,64 @@ def test_view_samples_back_projected_equal_masked_points_and_the_previous_versio
         pts, w = masked_points(g, depth, roi, mask, step=step, max_pixels=cap, max_spacing=spacing)
         np.testing.assert_array_equal(g.backproject(r, c, z), pts)
         assert np.all(w == wt)
-        # previous version: stride from the mask count, np.median for the spacing bound
+        # independent version: stride from the mask count, the mean sampled depth for the spacing bound
         f = max(1, int(np.ceil(np.sqrt(np.count_nonzero(mask) / cap)))) if cap and np.count_nonzero(mask) > cap else 1
         rr, cc = np.nonzero(mask[::f, ::f])
         zz = depth[rr * step * f + 20, cc * step * f + 10].astype(np.float64)
         if f > 1 and np.isfinite(spacing):
             ok = np.isfinite(zz) & (zz > 0.1) & (zz < 80)
-            f_max = max(1, int(spacing * cam.fx / (step * float(np.median(zz[ok])))))
+            f_max = max(1, int(spacing * cam.fx / (step * float(np.mean(zz[ok])))))
             f = min(f, f_max)
         assert wt == float((step * f) ** 2)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_camera_samples_equal_view_samples_per_view(seed):
+    """All views of a camera sampled at once = view_samples of each view (same points, order and weights),
+    with mask steps, pixel caps, spacing bounds (some views resampled finer), empty and all-invalid views."""
+    cam = Camera.look_at("Camera", [5.0, -4.0, 3.5], [0.0, 0.0, 0.5], width=200, height=150, hfov_deg=60)
+    g = PixelGeometry.build(cam)
+    rng = np.random.default_rng(seed)
+    depth = rng.uniform(2, 9, size=(150, 200)).astype(np.float32)
+    depth[rng.random((150, 200)) < 0.15] = np.nan
+    depth[rng.random((150, 200)) < 0.05] = 0.0
+    depth[100:, 150:] = np.nan  # a view with no valid depth
+    rois, masks, steps = [], [], []
+    for k in range(12):
+        x0, y0 = int(rng.integers(0, 150)), int(rng.integers(0, 100))
+        x1, y1 = min(200, x0 + int(rng.integers(1, 80))), min(150, y0 + int(rng.integers(1, 90)))
+        if k == 3:
+            x0 = x1 = 40  # empty crop
+        if k == 4:
+            x0, y0, x1, y1 = 160, 110, 190, 140
+        s = int(rng.integers(1, 4))
+        rois.append([x0, y0, x1, y1])
+        steps.append(s)
+        masks.append(rng.random(grid_shape((x0, y0, x1, y1), s)) < rng.uniform(0.2, 1.0))
+    roi, step = np.array(rois, dtype=np.int64), np.array(steps, dtype=np.int64)
+    views = [int(v) for v in rng.permutation(12)[:10]] + [3, 4]
+    caps = [int(c) for c in rng.choice([0, 30, 120, 400], size=len(views))]
+    spacing = [float(s) for s in rng.choice([np.inf, 0.01, 0.03, 0.2], size=len(views))]
+    for stride in (1, 2):
+        rr, cc, z, counts, wts = camera_samples(g, depth, roi, masks, step, views, caps, spacing, stride=stride,
+                                                depth_min=0.1, depth_max=80.0)
+        start = 0
+        resampled = 0
+        for a, r in enumerate(views):
+            er, ec, ez, ew = view_samples(g, depth, roi[r], masks[r], step=steps[r], stride=stride, max_pixels=caps[a],
+                                          max_spacing=spacing[a], depth_min=0.1, depth_max=80.0)
+            m = int(counts[a])
+            np.testing.assert_array_equal(rr[start:start + m], er)
+            np.testing.assert_array_equal(cc[start:start + m], ec)
+            np.testing.assert_array_equal(z[start:start + m], ez)
+            if m:
+                assert wts[a] == ew
+                base = -(-stride // steps[r])
+                resampled += ew < (steps[r] * choose_stride(int(masks[r].sum()), base, caps[a])) ** 2
+            start += m
+        assert start == rr.shape[0]
+        assert counts[views.index(3)] == 0 and counts[views.index(4)] == 0
+    assert resampled > 0  # the spacing bound lowered some strides
 
 
 def _reference_depth_masks(seg: DepthSegmenter, geom: PixelGeometry, depth: np.ndarray, xyxy: np.ndarray,

@@ -47,7 +47,7 @@ from mtmc3d.lift.boxfit import ClusterStats, box_extents_many, gate_sizes, selec
 from mtmc3d.lift.config import LiftConfig
 from mtmc3d.lift.footprint import footprint_yaw
 from mtmc3d.lift.fusion import fuse_boxes
-from mtmc3d.lift.pointcloud import PixelGeometry, view_samples, voxel_downsample
+from mtmc3d.lift.pointcloud import PixelGeometry, camera_samples, voxel_downsample
 from mtmc3d.lift.priors import ClassPriors
 from mtmc3d.lift.segment import (
     BoxSegmenter,
@@ -281,30 +281,23 @@ class Lifter:
                                 self.geometry[cam].shape)
             t1 = self.clock()
             outside = masks.outside.tolist()
-            mstep = masks.step.tolist()
             geom = self.geometry[cam]
-            rows, cols, zs, owners = [], [], [], []
-            for t, r in pairs_ok:
-                if outside[r]:
-                    self._warn("box_outside", 1, frame, cam)
-                    continue
-                rr, cc, z, wt = view_samples(geom, depth, masks.roi[r], masks.masks[r], step=mstep[r],
-                                             stride=cfg.pixel_stride, max_pixels=self._view_cap(len(members[t])),
-                                             max_spacing=spacing[t], depth_min=cfg.depth_min,
-                                             depth_max=cfg.depth_max)
-                if z.shape[0] == 0:
-                    self._warn("empty_mask_or_invalid_depth", 1, frame, cam)
-                    continue
-                rows.append(rr)
-                cols.append(cc)
-                zs.append(z)
-                owners.append((t, wt * self.pixel_weight[cam], z.shape[0]))
-            if owners:  # one back-projection for all views of the camera
-                pts = geom.backproject(np.concatenate(rows), np.concatenate(cols), np.concatenate(zs))
+            inside = [(t, r) for t, r in pairs_ok if not outside[r]]
+            self._warn("box_outside", len(pairs_ok) - len(inside), frame, cam)
+            if inside:  # the samples of all views of the camera at once, then one back-projection
+                rr, cc, z, counts, wts = camera_samples(
+                    geom, depth, masks.roi, masks.masks, masks.step, [r for _, r in inside],
+                    [self._view_cap(len(members[t])) for t, _ in inside], [spacing[t] for t, _ in inside],
+                    stride=cfg.pixel_stride, depth_min=cfg.depth_min, depth_max=cfg.depth_max)
+                self._warn("empty_mask_or_invalid_depth", int(np.count_nonzero(counts == 0)), frame, cam)
+                pts = geom.backproject(rr, cc, z)
+                wfull = np.repeat(wts * self.pixel_weight[cam], counts)
+                ends = np.cumsum(counts).tolist()
                 start = 0
-                for t, wt, m in owners:
-                    parts[t].append((pts[start:start + m], np.full(m, wt)))
-                    start += m
+                for (t, _), end in zip(inside, ends, strict=True):
+                    if end > start:
+                        parts[t].append((pts[start:end], wfull[start:end]))
+                    start = end
             self.timings["mask"] += t1 - t0
             self.timings["backproject"] += self.clock() - t1
         out = []

@@ -13,16 +13,20 @@ at most ``max_pixels_per_view`` pixels remain. :func:`voxel_downsample` then mer
 their weighted mean with the summed weight; DBSCAN runs on the voxels and the box is measured on the
 (stride-subsampled) points of the selected voxels.
 
-The Lifter takes each view's samples with :func:`view_samples` and back-projects all views of a camera in
-one :meth:`PixelGeometry.backproject` call (same points as :func:`masked_points` per view).
+The Lifter samples all views of a camera in one :func:`camera_samples` call (per view only the strided
+slicing of its mask and depth crop runs in Python; positions, depths and the spacing bound are vectorised
+over the camera; the same samples as :func:`view_samples` per view) and back-projects them in one
+:meth:`PixelGeometry.backproject` call. The spacing bound uses the mean depth of the view's samples.
 
-Measured (benchmarks/bench_lift.py --dense, 131 views of 20 objects, 8 cameras at 1920x1080, this
-machine): back-projection (sampling + rays) 5.7 ms per frame, ~45 us per view (9.3 ms per frame before the
-per-camera batching and the partition-based median).
+Measured (benchmarks/bench_scale.py core, 8 cameras x 20 objects at 1920x1080, ~147 object views per frame,
+this machine): sampling + back-projection 3.5-3.8 ms per frame, ~25 us per view (4.7 ms with one
+``view_samples`` call per view, 9.3 ms before the per-camera back-projection).
 """
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -86,7 +90,7 @@ def choose_stride(n_pixels: int, base_stride: int, max_pixels: int) -> int:
     """Smallest stride >= ``base_stride`` leaving about ``max_pixels`` of ``n_pixels`` (0 = no cap)."""
     s = max(int(base_stride), 1)
     if max_pixels > 0 and n_pixels > max_pixels * s * s:
-        s = max(s, int(np.ceil(np.sqrt(n_pixels / max_pixels))))
+        s = max(s, math.ceil(math.sqrt(n_pixels / max_pixels)))
     return s
 
 
@@ -130,7 +134,7 @@ def view_samples(geom: PixelGeometry, depth: npt.NDArray[np.floating], roi: npt.
     f = choose_stride(int(np.count_nonzero(mask)), base, max_pixels)
     r, c, z = _samples(depth, mask, x0, y0, step, f, depth_min, depth_max)
     if f > base and np.isfinite(max_spacing) and z.size:
-        f_max = max(base, int(max_spacing * geom.camera.fx / (step * _median(z))))
+        f_max = _max_stride(base, max_spacing, geom.camera.fx, step, _mean_depth(z))
         if f_max < f:  # too sparse for DBSCAN at this depth: sample finer
             f = f_max
             r, c, z = _samples(depth, mask, x0, y0, step, f, depth_min, depth_max)
@@ -138,15 +142,101 @@ def view_samples(geom: PixelGeometry, depth: npt.NDArray[np.floating], roi: npt.
     return r, c, z, float(s * s)
 
 
-def _median(z: FloatArray) -> float:
-    """``np.median`` of a non-empty 1-D array (same value: the mean of the two middle elements for even
-    sizes) without its overhead."""
-    n = z.shape[0]
-    h = n // 2
-    if n % 2:
-        return float(np.partition(z, h)[h])
-    part = np.partition(z, (h - 1, h))
-    return float((part[h - 1] + part[h]) / 2.0)
+def _mean_depth(z: FloatArray) -> float:
+    """Mean of a non-empty 1-D array summed in order (as ``np.bincount`` sums each view in
+    :func:`camera_samples`, so both give the same bits)."""
+    return float(np.bincount(np.zeros(z.shape[0], dtype=np.intp), weights=z)[0]) / z.shape[0]
+
+
+def _max_stride(base: int, max_spacing: float, fx: float, step: int, z_mean: float) -> int:
+    """Largest mask-grid stride (>= ``base``) spacing samples at most ``max_spacing`` m apart at depth ``z_mean``."""
+    return max(base, int(min(max_spacing * fx / (step * z_mean), 2.0**62)))
+
+
+def camera_samples(geom: PixelGeometry, depth: npt.NDArray[np.floating], roi: npt.NDArray[np.int64],
+                   masks: Sequence[BoolArray], step: npt.NDArray[np.int64], views: Sequence[int],
+                   max_pixels: Sequence[int], max_spacing: Sequence[float], *, stride: int = 1,
+                   depth_min: float = 0.1, depth_max: float = 80.0
+                   ) -> tuple[npt.NDArray[np.intp], npt.NDArray[np.intp], FloatArray, npt.NDArray[np.int64],
+                              FloatArray]:
+    """:func:`view_samples` of many views of one camera at once.
+
+    View ``a`` is mask ``views[a]`` (crop ``roi[views[a]]``, grid step ``step[views[a]]``) with pixel cap
+    ``max_pixels[a]`` and spacing bound ``max_spacing[a]``. Returns ``(rows, cols, z, counts (V,), weight
+    (V,))``: the samples of view ``a`` are the ``counts[a]`` consecutive entries after those of views ``< a``,
+    equal to ``view_samples`` of that view, which gives the ``weight[a]`` of each of them. Per view only the
+    strided slicing of its mask and depth crop runs in Python; the sample positions, depths and the spacing
+    bound are computed for all views together (the few views whose spacing bound lowers the stride are
+    sampled again together)."""
+    nv = len(views)
+    rois = roi.tolist()
+    steps = step.tolist()
+    base = [-(-int(stride) // steps[r]) for r in views]
+    f = [choose_stride(int(np.count_nonzero(masks[r])), base[a], int(max_pixels[a])) for a, r in enumerate(views)]
+    v, rows, cols, z = _strided_samples(depth, rois, masks, steps, views, f, depth_min, depth_max)
+    counts = np.bincount(v, minlength=nv)
+    sp = np.asarray(max_spacing, dtype=np.float64).reshape(nv)
+    cand = (np.asarray(f) > np.asarray(base)) & np.isfinite(sp) & (counts > 0)
+    if np.any(cand):
+        z_mean = np.bincount(v, weights=z, minlength=nv) / np.maximum(counts, 1)
+        fx = geom.camera.fx
+        redo, f2 = [], []
+        for a in np.flatnonzero(cand).tolist():
+            fm = _max_stride(base[a], float(sp[a]), fx, steps[views[a]], float(z_mean[a]))
+            if fm < f[a]:
+                redo.append(a)
+                f2.append(fm)
+        if redo:  # sample these views finer and merge them back in view order
+            for a, fm in zip(redo, f2, strict=True):
+                f[a] = fm
+            v2, r2, c2, z2 = _strided_samples(depth, rois, masks, steps, [views[a] for a in redo], f2,
+                                              depth_min, depth_max)
+            redone = np.zeros(nv, dtype=bool)
+            redone[redo] = True
+            keep = ~redone[v]
+            v = np.concatenate([v[keep], np.asarray(redo, dtype=np.int64)[v2]])
+            order = np.argsort(v, kind="stable")
+            v = v[order]
+            rows = np.concatenate([rows[keep], r2])[order]
+            cols = np.concatenate([cols[keep], c2])[order]
+            z = np.concatenate([z[keep], z2])[order]
+            counts = np.bincount(v, minlength=nv)
+    eff = np.asarray([steps[r] * fa for r, fa in zip(views, f, strict=True)], dtype=np.float64).reshape(nv)
+    return rows, cols, z, counts, eff * eff
+
+
+def _strided_samples(depth: npt.NDArray[np.floating], rois: list[list[int]], masks: Sequence[BoolArray],
+                     steps: list[int], views: Sequence[int], f: Sequence[int], depth_min: float, depth_max: float
+                     ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.intp], npt.NDArray[np.intp], FloatArray]:
+    """``(view index, rows, cols, z)`` of every ``f[a]``-th masked sample of view ``a`` with valid depth, in view
+    order and row-major within a view (as :func:`_samples`)."""
+    mparts, dparts, meta = [], [], []
+    for a, r in enumerate(views):
+        x0, y0, x1, y1 = rois[r]
+        fa = f[a]
+        m = masks[r][::fa, ::fa] if fa > 1 else masks[r]
+        es = steps[r] * fa
+        d = depth[y0:y1:es, x0:x1:es]
+        if m.shape != d.shape:
+            raise ValueError(f"mask {r}: shape {masks[r].shape} does not match its crop {rois[r]} at step {steps[r]}")
+        mparts.append(m.ravel())
+        dparts.append(d.ravel())
+        meta.append((m.size, m.shape[1], x0, y0, es))
+    if not meta:
+        e = np.zeros(0, dtype=np.int64)
+        return e, e, e, np.zeros(0)
+    pos = np.flatnonzero(np.concatenate(mparts))
+    z = np.concatenate(dparts)[pos].astype(np.float64)
+    ok = (z > depth_min) & (z < depth_max)  # NaN compares False
+    if not np.all(ok):
+        pos, z = pos[ok], z[ok]
+    size, width, x0s, y0s, es = (np.array(col, dtype=np.int64) for col in zip(*meta, strict=True))
+    v = np.repeat(np.arange(len(meta)), size)[pos]
+    local = pos - (np.cumsum(size) - size)[v]
+    w = width[v]
+    i = local // w
+    e = es[v]
+    return v, y0s[v] + e * i, x0s[v] + e * (local - i * w), z
 
 
 def _samples(depth: npt.NDArray[np.floating], mask: BoolArray, x0: int, y0: int, step: int, f: int,

@@ -25,11 +25,12 @@ mask, eroded with a ``k x k`` kernel; each object's mask is intersected with the
 (:func:`erode_union`; on a box sampled with step s the radius is measured in pixels, so a 3x3 kernel
 leaves boxes sampled with s >= 2 unchanged).
 
-Cost (1920x1080, benchmarks/bench_lift.py --dense): the depth segmenter makes about 5 vectorised passes
-over each box's samples (the above-floor test of the histogram grid is reused for the mask when both
-grids have the same step, as with the default budgets), the erosion 3 for boxes sampled with step 1;
-~0.09 ms per box and view (12 ms per frame for 131 views; 19 ms before the reuse), mostly numpy call
-overhead on ~2000-sample crops.
+Cost (1920x1080, benchmarks/bench_scale.py core, 8 cameras x 20 objects, ~147 boxes per frame): the depth
+segmenter lays the histogram grids of a camera's boxes end to end in flat arrays, so the validity and
+above-floor tests, the foreground modes (one histogram over (box, bin) keys) and the masks of boxes that no
+nearer box overlaps take a few vectorised passes per camera; boxes overlapped by nearer ones (~40 % in
+that scene) still run a per-box claim step. Mask stage (segmenter + erosion) ~8 ms per frame, ~55 us per
+box (9.9 ms with a per-box first pass, 19 ms before the above-floor reuse). O(sum of crop samples).
 """
 
 from __future__ import annotations
@@ -259,39 +260,101 @@ class DepthSegmenter:
         with np.errstate(invalid="ignore"):  # NaN compares False: invalid
             return MaskSet(roi, self._masks(geom, view.depth, roi, st, class_id), st)
 
+    def _modes(self, d: npt.NDArray[np.floating], box: npt.NDArray[np.intp], n: int) -> FloatArray:
+        """:meth:`_mode` of many boxes at once: ``d`` (m,) valid depths, ``box`` (m,) their box in ``[0, n)``
+        in ascending order; (n,) modes (inf for boxes without samples). One histogram over (box, bin) keys;
+        same arithmetic as :meth:`_mode` (so the same bits)."""
+        out = np.full(n, np.inf)
+        if d.size == 0:
+            return out
+        bounds = np.searchsorted(box, np.arange(n + 1))
+        has = bounds[1:] > bounds[:-1]
+        first = bounds[:-1][has]  # first sample of each box with samples
+        count = np.diff(np.r_[first, d.shape[0]])
+        dmin = np.minimum.reduceat(d, first)  # in d's dtype, as float(dv.min())
+        q = ((d - np.repeat(dmin, count)) / self.depth_bin).astype(np.int64)
+        nbin = np.maximum.reduceat(q, first) + 1
+        off = np.cumsum(nbin) - nbin
+        q += np.repeat(off, count)
+        hist = np.bincount(q, minlength=int(nbin.sum()))
+        seg = np.repeat(np.arange(first.shape[0]), nbin)
+        top = np.maximum.reduceat(hist, off)
+        idx = np.arange(hist.shape[0])
+        k0 = np.minimum.reduceat(np.where(hist >= self.mode_fraction * top[seg], idx, hist.shape[0]), off)
+        rise = np.zeros(hist.shape[0], dtype=bool)
+        rise[:-1] = hist[1:] > hist[:-1]
+        rise[off[1:] - 1] = False  # the last bin of a box does not climb into the next box
+        stop = np.minimum.accumulate(np.where(rise, hist.shape[0], idx)[::-1])[::-1]  # next non-rising bin
+        k = stop[k0] - off
+        out[has] = dmin.astype(np.float64) + (k + 0.5) * self.depth_bin
+        return out
+
     def _masks(self, geom: PixelGeometry, depth: npt.NDArray[np.floating], roi: IntArray, st: IntArray,
                class_id: IntArray) -> tuple[BoolArray, ...]:
-        """The two passes of :meth:`segment` (under ``errstate(invalid="ignore")``). The above-floor test of
-        the histogram grid is reused for the mask when both grids have the same step (the default budgets)."""
+        """The two passes of :meth:`segment` (under ``errstate(invalid="ignore")``).
+
+        The histogram grids of all boxes are laid end to end in flat arrays (one slice per box), so the
+        validity and above-floor tests, the foreground modes (:meth:`_modes`) and the masks of boxes that no
+        nearer box touches are computed for all boxes of the camera together; only boxes overlapped by
+        nearer ones run the per-box claim step. Where a box's mask grid is finer than its histogram grid
+        (``mode_samples`` below the mask budget) its mask is computed per box on the mask grid."""
         n = len(roi)
         cls = np.clip(np.asarray(class_id, dtype=np.int64), 0, self.class_diag.shape[0] - 1)
         area = (roi[:, 2] - roi[:, 0]) * (roi[:, 3] - roi[:, 1])
         mstep = np.maximum(st, np.sqrt(area / self.mode_samples).astype(np.int64)).tolist()  # histogram sampling
         rois = roi.tolist()
         steps = st.tolist()
-        samples: list[tuple[npt.NDArray[np.floating], BoolArray, BoolArray]] = []
-        mode0 = np.full(n, np.inf)
+        zu, zv = geom.zu.astype(depth.dtype), geom.zv.astype(depth.dtype)
+        limit = np.asarray(self.floor_height - geom.camera.centre[2], dtype=depth.dtype)  # keep d's precision
+        dparts, fparts, shapes = [], [], []
         for k, r in enumerate(rois):
             s = mstep[k]
             ds = depth[r[1]:r[3]:s, r[0]:r[2]:s]
-            free = self._above_floor(geom, ds, r[0], r[1], s)
-            ok = ds > self.depth_min
-            ok &= ds < self.depth_max
-            ok &= free
-            samples.append((ds, ok, free))
-            mode0[k] = self._mode(ds[ok])
+            dparts.append(ds.ravel())
+            fparts.append(np.add.outer(zv[r[1]:r[3]:s], zu[r[0]:r[2]:s]).ravel())
+            shapes.append(ds.shape)
+        size = [a * b for a, b in shapes]
+        ends = np.cumsum(size).tolist()
+        D = np.concatenate(dparts) if dparts else np.zeros(0, depth.dtype)
+        F = np.concatenate(fparts) if fparts else np.zeros(0, depth.dtype)
+        F *= D
+        free = F > limit
+        ok = D > self.depth_min
+        ok &= D < self.depth_max
+        ok &= free
+        box = np.repeat(np.arange(n), size)
+        sel = np.flatnonzero(ok)
+        mode0 = self._modes(D[sel], box[sel], n)
         bin0 = np.where(np.isfinite(mode0), np.floor(mode0 / self.depth_bin), np.inf)
         order = np.lexsort((np.arange(n), -roi[:, 3], bin0)).tolist()
-        touch = _pairs_touching(roi).tolist()
-        half_w = (self.window_factor * self.class_diag[cls] + self.depth_bin).tolist()
+        touch_a = _pairs_touching(roi)
+        touch = touch_a.tolist()
+        half_w = self.window_factor * self.class_diag[cls] + self.depth_bin
+        lo = np.maximum(mode0 - half_w, self.depth_min)
+        hi = np.minimum(mode0 + half_w, self.depth_max)
+        # boxes that no nearer box touches: their masks from the flat arrays at once
+        rank = np.empty(n, dtype=np.int64)
+        rank[order] = np.arange(n)
+        alone = (~np.any(touch_a & (rank[:, None] < rank[None, :]), axis=0)).tolist()
+        M = D >= lo.astype(D.dtype)[box]
+        M &= D <= hi.astype(D.dtype)[box]
+        M &= free
         masks: list[BoolArray] = [np.zeros((0, 0), bool)] * n
+        starts = [e - m for e, m in zip(ends, size, strict=True)]
+        finite = np.isfinite(mode0).tolist()
+        for k in range(n):
+            if alone[k] and mstep[k] == steps[k]:
+                masks[k] = M[starts[k]:ends[k]].reshape(shapes[k]) if finite[k] else np.zeros(shapes[k], bool)
+        lo_l, hi_l = lo.tolist(), hi.tolist()
         for pos, k in enumerate(order):
+            if alone[k] and mstep[k] == steps[k]:
+                continue
             x0, y0, x1, y1 = rois[k]
             s = steps[k]
             mode = float(mode0[k])
             claimed = None
             nearer = [j for j in order[:pos] if touch[j][k]]
-            ds, ok, free = samples[k]
+            ds = D[starts[k]:ends[k]].reshape(shapes[k])
             if nearer:
                 claimed = np.zeros(grid_shape(rois[k], s), dtype=bool)
                 for j in nearer:
@@ -301,20 +364,23 @@ class DepthSegmenter:
                 else:
                     claimed_m = np.zeros(ds.shape, dtype=bool)
                     or_sampled(claimed_m, (x0, y0), mstep[k], claimed, rois[k], s)
-                mode = self._mode(ds[ok & ~claimed_m])
+                mode = self._mode(ds[ok[starts[k]:ends[k]].reshape(shapes[k]) & ~claimed_m])
+                half = float(half_w[k])
+                lo_k, hi_k = max(mode - half, self.depth_min), min(mode + half, self.depth_max)
+            else:
+                lo_k, hi_k = lo_l[k], hi_l[k]
             if mstep[k] == s:
                 d = ds
+                fr = free[starts[k]:ends[k]].reshape(shapes[k])
             else:
                 d = depth[y0:y1:s, x0:x1:s]
-                free = self._above_floor(geom, d, x0, y0, s)
+                fr = self._above_floor(geom, d, x0, y0, s)
             if not np.isfinite(mode):
                 masks[k] = np.zeros(d.shape, dtype=bool)
                 continue
-            half = half_w[k]
-            lo, hi = max(mode - half, self.depth_min), min(mode + half, self.depth_max)
-            m = d >= lo
-            m &= d <= hi
-            m &= free
+            m = d >= lo_k
+            m &= d <= hi_k
+            m &= fr
             if claimed is not None:
                 m &= ~claimed
             masks[k] = m
