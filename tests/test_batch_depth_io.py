@@ -91,3 +91,25 @@ def test_pipeline_output_does_not_depend_on_region_reads(tmp_path: Path) -> None
         s = track_scene(cfg, scene, tmp_path / f"{regions}.txt", scene_id=7, progress=False)
         out[regions] = ((tmp_path / f"{regions}.txt").read_bytes(), s.timings["counters"])
     assert out[True][0] and out[True] == out[False]
+
+
+def test_pipeline_output_does_not_depend_on_threads_or_kernels(tmp_path: Path) -> None:
+    """run.camera_workers, lift.threads and (with numba) lift.kernels change only who computes, never the
+    submission bytes (the tiny preset's pixel weights are integers, so the densities are exact in both)."""
+    from mtmc3d.config import PipelineConfig
+    from mtmc3d.lift.kernels import HAVE_NUMBA
+    from mtmc3d.pipeline import track_scene
+    from mtmc3d.sim.generate import generate_scene, preset_config
+
+    scene = generate_scene(tmp_path / "scene_003", preset_config("tiny", num_frames=8, video=False, masks=False,
+                                                                 keypoints=False, seed=3))
+    variants: list[dict[str, object]] = [{"lift.threads": 1, "run.camera_workers": 1, "lift.kernels": "numpy"},
+                                         {"lift.threads": 2, "run.camera_workers": 2, "lift.kernels": "numpy"}]
+    if HAVE_NUMBA:
+        variants += [{"lift.threads": 1, "lift.kernels": "numba"}, {"lift.threads": 2, "lift.kernels": "numba"}]
+    out = []
+    for over in variants:
+        path = tmp_path / f"{len(out)}.txt"
+        track_scene(PipelineConfig().with_overrides(over), scene, path, scene_id=3, progress=False)
+        out.append(path.read_bytes())
+    assert out[0] and all(o == out[0] for o in out)

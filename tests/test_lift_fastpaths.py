@@ -7,6 +7,8 @@ path."""
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
+
 import numpy as np
 import pytest
 
@@ -22,6 +24,7 @@ from mtmc3d.lift.boxfit import (
     select_clusters,
     stable_argsort,
 )
+from mtmc3d.lift.kernels import HAVE_NUMBA
 from mtmc3d.lift.pointcloud import (
     PixelGeometry,
     camera_samples,
@@ -77,6 +80,22 @@ def test_select_clusters_equals_per_object_path(seed, n_obj, voxel, min_samples,
         np.testing.assert_array_equal(st.weights, ref.weights)
         np.testing.assert_allclose(st.centre_xy, ref.centre_xy, rtol=0, atol=1e-12)
         assert st.height == ref.height
+    variants = []
+    with ThreadPoolExecutor(1) as pool:  # the k-d tree queries (or the kernel) of half of the objects in a thread
+        variants.append(select_clusters(pts, wts, obj, n_obj, voxel=voxel, eps=eps, min_samples=min_samples,
+                                        height_percentile=hp, pool=pool))
+        if HAVE_NUMBA:
+            for p in (None, pool):
+                variants.append(select_clusters(pts, wts, obj, n_obj, voxel=voxel, eps=eps,
+                                                min_samples=min_samples, height_percentile=hp, pool=p,
+                                                compiled=True))
+    for other in variants:
+        for a, b in zip(got, other, strict=True):
+            assert (a is None) == (b is None)
+            if a is not None and b is not None:
+                for f in ("points", "weights", "centre_xy"):
+                    np.testing.assert_array_equal(getattr(a, f), getattr(b, f))
+                assert a.height == b.height
 
 
 def _stats(rng: np.random.Generator, m: int, ties: bool) -> ClusterStats:

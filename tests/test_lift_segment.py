@@ -190,3 +190,15 @@ def test_sampled_masks_match_the_full_resolution_ones(step):
             assert not (e5.masks[k] & ~samp_o.masks[k]).any() and e5.masks[k].sum() < samp_o.masks[k].sum()
     with pytest.raises(ValueError, match="sampling steps"):
         BoxSegmenter().segment(CameraView(geom, 0, None), xyxy, np.array([0, 0]), np.array([1]))
+
+
+def test_erode_union_counts_coarse_masks_in_the_union():
+    """A full-resolution box next to a box sampled with step 3 (not eroded itself) keeps its shared border:
+    the coarse mask is part of the union; the outer borders are eroded."""
+    roi = np.array([[10, 10, 40, 40], [40, 10, 70, 40]], dtype=np.int64)
+    ms = MaskSet(roi, (np.ones((30, 30), bool), np.ones((10, 10), bool)), np.array([1, 3]))
+    out = erode_union(ms, 3, (100, 100))
+    a = out.masks[0]
+    assert a[1:-1, -1].all()  # shared border with the coarse box: kept
+    assert not a[:, 0].any() and not a[0, :].any() and not a[-1, :].any()  # outer borders: eroded
+    np.testing.assert_array_equal(out.masks[1], ms.masks[1])

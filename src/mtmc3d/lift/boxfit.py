@@ -31,6 +31,7 @@ this machine): DBSCAN 15 ms per frame (21 ms with the per-object path), fit 5.8 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from concurrent.futures import Executor
 from dataclasses import dataclass
 
 import numpy as np
@@ -89,19 +90,20 @@ def connected_labels(n: int, i: npt.NDArray[np.integer], j: npt.NDArray[np.integ
     dt = np.int32 if n < 2**31 else np.int64  # half the memory traffic of int64 indices
     lab = np.arange(n, dtype=dt)
     i, j = i.astype(dt, copy=False), j.astype(dt, copy=False)
+    li, lj = i, j  # the first round's roots are the nodes themselves
     while True:
-        li, lj = lab[i], lab[j]
         diff = li != lj
         if not np.any(diff):
             return lab
-        # edges inside one tree stay inside one tree (trees only merge): drop them from later rounds
-        i, j, li, lj = i[diff], j[diff], li[diff], lj[diff]
+        if not np.all(diff):  # edges inside one tree stay inside one tree (trees only merge): drop them
+            i, j, li, lj = i[diff], j[diff], li[diff], lj[diff]
         np.minimum.at(lab, np.maximum(li, lj), np.minimum(li, lj))
         while True:
             nxt = lab[lab]
             if np.array_equal(nxt, lab):
                 break
             lab = nxt
+        li, lj = lab[i], lab[j]
 
 
 def largest_cluster(labels: IntArray, weights: FloatArray | None) -> npt.NDArray[np.bool_]:
@@ -202,8 +204,8 @@ def gate_size(size: FloatArray, class_size: FloatArray, class_volume: float, alp
 
 
 def select_clusters(points: FloatArray, weights: FloatArray, obj: npt.NDArray[np.intp], n_obj: int, *,
-                    voxel: float, eps: FloatArray, min_samples: float, height_percentile: float = 100.0
-                    ) -> list[ClusterStats | None]:
+                    voxel: float, eps: FloatArray, min_samples: float, height_percentile: float = 100.0,
+                    pool: Executor | None = None, compiled: bool = False) -> list[ClusterStats | None]:
     """:func:`voxel_downsample` + :func:`select_cluster` (``graph`` backend) of many objects at once.
 
     Args:
@@ -211,6 +213,10 @@ def select_clusters(points: FloatArray, weights: FloatArray, obj: npt.NDArray[np
             each object's points contiguous and in ascending object order (as concatenated per object).
         voxel: voxel side (m), > 0.
         eps: (n_obj,) DBSCAN radius of each object (m).
+        pool: an executor for a second thread: the k-d tree queries (or the compiled kernel) of half of the
+            objects run there (both release the GIL); the result does not depend on it.
+        compiled: label the voxels with the numba kernel (:mod:`mtmc3d.lift.kernels`) instead of the k-d
+            tree + union-find numpy path (same partition; see the kernel's note on density rounding).
 
     Returns ``n_obj`` cluster statistics (``None`` = no cluster), equal to calling ``voxel_downsample`` and
     ``select_cluster(..., fine=...)`` per object: the voxels of each object come in the same (lexicographic)
@@ -242,50 +248,14 @@ def select_clusters(points: FloatArray, weights: FloatArray, obj: npt.NDArray[np
         pv[:, k] = np.bincount(inv, weights=weights * points[:, k], minlength=m) / wv
     vobj = uniq // mult
     bounds = np.searchsorted(vobj, np.arange(n_obj + 1))
-    # eps-pairs from one k-d tree per object; the density, core flags and the core-core / border edges of
-    # each object from its own (small, cache-resident) pair arrays; global voxel indices in int32
-    density = np.empty(m)
-    ei, ej, bp, bc = [], [], [], []
-    for t in range(n_obj):
-        a, b = int(bounds[t]), int(bounds[t + 1])
-        wo = wv[a:b]
-        if b - a < 2:
-            density[a:b] = wo
-            continue
-        # an unbalanced tree (midpoint splits) builds ~2x faster and finds the same pairs
-        pr = cKDTree(pv[a:b], balanced_tree=False).query_pairs(float(eps[t]), output_type="ndarray")
-        pi, pj = pr[:, 0], pr[:, 1]
-        d = wo + np.bincount(pi, weights=wo[pj], minlength=b - a) + np.bincount(pj, weights=wo[pi], minlength=b - a)
-        density[a:b] = d
-        co = d >= min_samples
-        if not pr.size or not np.any(co):
-            continue
-        ci, cj = co[pi], co[pj]
-        cc = ci & cj
-        ei.append((pi[cc] + a).astype(np.int32))
-        ej.append((pj[cc] + a).astype(np.int32))
-        bi, bj = cj & ~ci, ci & ~cj  # border endpoint i (core j), border endpoint j (core i)
-        if np.any(bi) or np.any(bj):
-            bp.append(np.concatenate([pi[bi], pj[bj]]).astype(np.int32) + a)
-            bc.append(np.concatenate([pj[bi], pi[bj]]).astype(np.int32) + a)
+    density, label = (_voxel_labels_compiled if compiled else _voxel_labels)(pv, wv, bounds, eps, min_samples, pool)
     core = density >= min_samples
     if not np.any(core):
         return out
-    i = np.concatenate(ei) if ei else np.zeros(0, np.int32)
-    j = np.concatenate(ej) if ej else np.zeros(0, np.int32)
-    root = connected_labels(m, i, j)  # lowest voxel index of the component (within one object)
-    label = np.where(core, root, -1)
-    # border voxels: non-core with a core neighbour -> component of the lowest-index core neighbour
-    if bp:
-        cand_p, cand_c = np.concatenate(bp), np.concatenate(bc)
-        order = np.lexsort((cand_c, cand_p))
-        cand_p, cand_c = cand_p[order], cand_c[order]
-        first = np.r_[True, cand_p[1:] != cand_p[:-1]]
-        label[cand_p[first]] = root[cand_c[first]]
     # largest cluster of each object by total weight (ties -> lowest root, as dbscan_labels numbers them)
     ok = label >= 0
     totals = np.bincount(label[ok], weights=wv[ok], minlength=m)
-    roots = np.flatnonzero(core & (root == np.arange(m)))
+    roots = np.flatnonzero(core & (label == np.arange(m)))
     robj = vobj[roots]
     order = np.lexsort((roots, -totals[roots], robj))
     firsts = order[np.r_[True, robj[order][1:] != robj[order][:-1]]]
@@ -305,6 +275,97 @@ def select_clusters(points: FloatArray, weights: FloatArray, obj: npt.NDArray[np
         h = float(z.max()) if height_percentile >= 100.0 else float(
             weighted_quantile(z, w[a:b], height_percentile / 100))
         out[t] = ClusterStats(points=p[a:b], weights=w[a:b], centre_xy=np.array([cx[t], cy[t]]) / wsum[t], height=h)
+    return out
+
+
+def _voxel_labels(pv: FloatArray, wv: FloatArray, bounds: IntArray, eps: FloatArray, min_samples: float,
+                  pool: Executor | None) -> tuple[FloatArray, IntArray]:
+    """Weighted DBSCAN of each object's voxels ``pv[bounds[t]:bounds[t + 1]]`` (numpy path): ``(density (m,),
+    label (m,))``, labels = the global index of the component's lowest core voxel, -1 = noise."""
+    m = pv.shape[0]
+    n_obj = bounds.shape[0] - 1
+    # eps-pairs from one k-d tree per object; the density, core flags and the core-core / border edges of
+    # each object from its own (small, cache-resident) pair arrays; global voxel indices in int32
+    density = np.empty(m)
+    ei, ej, bp, bc = [], [], [], []
+    bl = bounds.tolist()
+    epl = np.asarray(eps, dtype=np.float64).tolist()
+    if pool is not None and n_obj > 1:  # the tree queries release the GIL: the objects in two halves by voxels
+        cut = int(np.searchsorted(bounds, bl[-1] / 2))
+        half = pool.submit(_object_pairs, pv, bl, epl, range(cut, n_obj))
+        pairs = _object_pairs(pv, bl, epl, range(cut)) + half.result()
+    else:
+        pairs = _object_pairs(pv, bl, epl, range(n_obj))
+    for t in range(n_obj):
+        a, b = bl[t], bl[t + 1]
+        wo = wv[a:b]
+        if b - a < 2:
+            density[a:b] = wo
+            continue
+        pr = pairs[t]
+        pi, pj = pr[:, 0], pr[:, 1]
+        d = wo + np.bincount(pi, weights=wo[pj], minlength=b - a) + np.bincount(pj, weights=wo[pi], minlength=b - a)
+        density[a:b] = d
+        co = d >= min_samples
+        if not pr.size or not np.any(co):
+            continue
+        ci, cj = co[pi], co[pj]
+        cc = ci & cj
+        ei.append((pi[cc] + a).astype(np.int32))
+        ej.append((pj[cc] + a).astype(np.int32))
+        bi, bj = cj & ~ci, ci & ~cj  # border endpoint i (core j), border endpoint j (core i)
+        if np.any(bi) or np.any(bj):
+            bp.append(np.concatenate([pi[bi], pj[bj]]).astype(np.int32) + a)
+            bc.append(np.concatenate([pj[bi], pi[bj]]).astype(np.int32) + a)
+    core = density >= min_samples
+    if not np.any(core):
+        return density, np.full(m, -1, dtype=np.int64)
+    i = np.concatenate(ei) if ei else np.zeros(0, np.int32)
+    j = np.concatenate(ej) if ej else np.zeros(0, np.int32)
+    root = connected_labels(m, i, j)  # lowest voxel index of the component (within one object)
+    label = np.where(core, root, -1).astype(np.int64)
+    # border voxels: non-core with a core neighbour -> component of the lowest-index core neighbour
+    if bp:
+        cand_p, cand_c = np.concatenate(bp), np.concatenate(bc)
+        order = np.lexsort((cand_c, cand_p))
+        cand_p, cand_c = cand_p[order], cand_c[order]
+        first = np.r_[True, cand_p[1:] != cand_p[:-1]]
+        label[cand_p[first]] = root[cand_c[first]]
+    return density, label
+
+
+def _voxel_labels_compiled(pv: FloatArray, wv: FloatArray, bounds: IntArray, eps: FloatArray, min_samples: float,
+                           pool: Executor | None) -> tuple[FloatArray, IntArray]:
+    """:func:`_voxel_labels` by the compiled kernel (:func:`mtmc3d.lift.kernels.dbscan_voxels`); with a pool,
+    the objects in two halves by voxel count on two threads (the kernel releases the GIL)."""
+    from mtmc3d.lift.kernels import dbscan_voxels
+
+    m = pv.shape[0]
+    n_obj = bounds.shape[0] - 1
+    density = np.empty(m)
+    label = np.full(m, -1, dtype=np.int64)
+    pv = np.ascontiguousarray(pv)
+    eps = np.asarray(eps, dtype=np.float64)
+    if pool is not None and n_obj > 1:
+        cut = int(np.searchsorted(bounds, bounds[-1] / 2))
+        half = pool.submit(dbscan_voxels, pv, wv, bounds, eps, min_samples, (cut, n_obj), density, label)
+        dbscan_voxels(pv, wv, bounds, eps, min_samples, (0, cut), density, label)
+        half.result()
+    else:
+        dbscan_voxels(pv, wv, bounds, eps, min_samples, (0, n_obj), density, label)
+    return density, label
+
+
+def _object_pairs(pv: FloatArray, bounds: list[int], eps: list[float], objects: range) -> list[npt.NDArray[np.intp]]:
+    """The ``eps[t]``-pairs (local indices) of the voxels ``pv[bounds[t]:bounds[t + 1]]`` of each object ``t``."""
+    out = []
+    for t in objects:
+        a, b = bounds[t], bounds[t + 1]
+        if b - a < 2:
+            out.append(np.zeros((0, 2), dtype=np.intp))
+            continue
+        # an unbalanced tree (midpoint splits) builds ~2x faster and finds the same pairs
+        out.append(cKDTree(pv[a:b], balanced_tree=False).query_pairs(eps[t], output_type="ndarray"))
     return out
 
 

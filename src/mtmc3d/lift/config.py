@@ -88,6 +88,11 @@ class LiftConfig:
     dbscan_backend: str = param("graph", "'graph' = vectorised DBSCAN (k-d tree pairs + connected components, "
                                 "same core/noise partition as scikit-learn, ~10x faster); 'sklearn' = "
                                 "sklearn.cluster.DBSCAN", choices=("graph", "sklearn"))
+    threads: int = param(2, "threads of the DBSCAN stage: with 2, the k-d tree queries of half of the objects run "
+                         "in a helper thread (they release the GIL); results do not depend on it", lo=1, hi=2)
+    kernels: str = param("auto", "DBSCAN implementation: 'numba' = compiled kernel (mtmc3d[fast]; ~2x faster, "
+                         "same partition), 'numpy' = k-d tree pairs + vectorised union-find, 'auto' = numba when "
+                         "installed", choices=("auto", "numba", "numpy"))
     min_points: int = param(20, "an object needs at least this many world points (before voxels) to be fitted; "
                             "fewer -> baseline box with a warning", lo=1)
     percentile_low: float = param(5.0, "lower percentile of the cluster along each box axis (paper: 5)",

@@ -33,6 +33,7 @@ import logging
 import time
 from collections import Counter
 from collections.abc import Callable, Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -47,6 +48,7 @@ from mtmc3d.lift.boxfit import ClusterStats, box_extents_many, gate_sizes, selec
 from mtmc3d.lift.config import LiftConfig
 from mtmc3d.lift.footprint import footprint_yaw
 from mtmc3d.lift.fusion import fuse_boxes
+from mtmc3d.lift.kernels import HAVE_NUMBA
 from mtmc3d.lift.pointcloud import PixelGeometry, camera_samples, voxel_downsample
 from mtmc3d.lift.priors import ClassPriors
 from mtmc3d.lift.segment import (
@@ -152,11 +154,24 @@ class Lifter:
         self.warnings: Counter[str] = Counter()
         self.stats: Counter[str] = Counter()
         self.timings: dict[str, float] = dict.fromkeys(STAGES, 0.0)
+        self._pool: ThreadPoolExecutor | None = None  # the DBSCAN helper thread (lift.threads = 2), made on first use
+        if config.kernels == "numba" and not HAVE_NUMBA:
+            raise ConfigError("config lift.kernels: 'numba' needs numba (pip install mtmc3d[fast]); use 'auto' or "
+                              "'numpy'")
+        self.compiled = config.kernels == "numba" or (config.kernels == "auto" and HAVE_NUMBA)
 
     def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown()
+            self._pool = None
         close = getattr(self.segmenter, "close", None)
         if close is not None:
             close()
+
+    def _helper(self) -> ThreadPoolExecutor | None:
+        if self.config.threads > 1 and self._pool is None:
+            self._pool = ThreadPoolExecutor(1, thread_name_prefix="mtmc3d-lift")
+        return self._pool
 
     # ------------------------------------------------------------------------------------------- public
     def update(self, frame: int, mtmc_frame: TrackedObjects, tracked: Mapping[str, Detections],
@@ -334,7 +349,8 @@ class Lifter:
             got = select_clusters(np.concatenate([clouds[k][0] for k in enough]) if enough else np.zeros((0, 3)),
                                   np.concatenate([clouds[k][1] for k in enough]) if enough else np.zeros(0),
                                   obj, len(enough), voxel=cfg.voxel_size, eps=eps, min_samples=cfg.min_samples,
-                                  height_percentile=cfg.height_percentile)
+                                  height_percentile=cfg.height_percentile, pool=self._helper(),
+                                  compiled=self.compiled)
             for k, st in zip(enough, got, strict=True):
                 stats[k] = st
         else:  # per object (the reference path)

@@ -120,16 +120,12 @@ def clip_rois(xyxy: npt.ArrayLike, width: int, height: int) -> IntArray:
     """(N, 4) float boxes -> (N, 4) int64 pixel crops clipped to the image (covering every pixel whose
     centre lies in the box); non-finite boxes give empty crops."""
     b = np.asarray(xyxy, dtype=np.float64).reshape(-1, 4)
-    good = np.all(np.isfinite(b), axis=1)
-    b = np.where(good[:, None], b, 0.0)
-    lo = np.floor(b[:, :2] + 0.5)
-    hi = np.ceil(b[:, 2:] - 0.5)
-    roi = np.concatenate([lo, hi], axis=1)
-    roi[:, [0, 2]] = np.clip(roi[:, [0, 2]], 0, width)
-    roi[:, [1, 3]] = np.clip(roi[:, [1, 3]], 0, height)
-    roi[~good] = 0
-    roi[:, 2] = np.maximum(roi[:, 2], roi[:, 0])
-    roi[:, 3] = np.maximum(roi[:, 3], roi[:, 1])
+    roi = np.empty((b.shape[0], 4))
+    np.floor(b[:, :2] + 0.5, out=roi[:, :2])
+    np.ceil(b[:, 2:] - 0.5, out=roi[:, 2:])
+    np.clip(roi, 0.0, (width, height, width, height), out=roi)
+    roi[~np.isfinite(b).all(axis=1)] = 0.0
+    np.maximum(roi[:, 2:], roi[:, :2], out=roi[:, 2:])
     return roi.astype(np.int64)
 
 
@@ -171,13 +167,15 @@ def or_sampled(dst: BoolArray, origin: tuple[int, int], step: int, mask: BoolArr
     dst[i0:i1, j0:j1] |= block
 
 
-def _pairs_touching(roi: IntArray, grow: int = 0) -> BoolArray:
-    """(N, N) True where crop a grown by ``grow`` pixels overlaps crop b."""
+def _pairs_touching(roi: IntArray, grow: int = 0, other: IntArray | None = None) -> BoolArray:
+    """(N, M) True where crop a of ``roi`` grown by ``grow`` pixels overlaps crop b of ``other`` (default:
+    ``roi`` itself, M = N)."""
+    ob = roi if other is None else other
     g = roi + np.array([-grow, -grow, grow, grow])
-    ix0 = np.maximum(g[:, None, 0], roi[None, :, 0])
-    iy0 = np.maximum(g[:, None, 1], roi[None, :, 1])
-    ix1 = np.minimum(g[:, None, 2], roi[None, :, 2])
-    iy1 = np.minimum(g[:, None, 3], roi[None, :, 3])
+    ix0 = np.maximum(g[:, None, 0], ob[None, :, 0])
+    iy0 = np.maximum(g[:, None, 1], ob[None, :, 1])
+    ix1 = np.minimum(g[:, None, 2], ob[None, :, 2])
+    iy1 = np.minimum(g[:, None, 3], ob[None, :, 3])
     return (ix1 > ix0) & (iy1 > iy0)
 
 
@@ -481,14 +479,16 @@ def erode_union(masks: MaskSet, kernel: int = 3, image_shape: tuple[int, int] | 
     """
     if kernel <= 1 or len(masks) == 0:
         return masks
-    live = np.flatnonzero(~masks.outside)
-    if live.size == 0:
-        return masks
     rad = kernel // 2  # erosion radius in pixels
     roi, st = masks.roi, masks.step
-    touch = _pairs_touching(roi[live], grow=rad)
+    inside = ~masks.outside
+    target = np.flatnonzero(inside & (st <= rad))  # boxes sampled with a step > rad are not eroded
+    if target.size == 0:
+        return masks
+    live = np.flatnonzero(inside)  # every mask is part of the union
+    touch = _pairs_touching(roi[target], grow=rad, other=roi[live])
     out = list(masks.masks)
-    for a, k in enumerate(live.tolist()):
+    for a, k in enumerate(target.tolist()):
         s = int(st[k])
         r = rad // s  # in samples: a band thinner than one sample is not eroded
         if r == 0:

@@ -1,0 +1,179 @@
+"""Compiled kernels of the DBSCAN stage (optional: numba, ``pip install mtmc3d[fast]``).
+
+:func:`dbscan_voxels` is the weighted DBSCAN of many objects' voxel clouds in one call, the same partition as
+the numpy path of :func:`mtmc3d.lift.boxfit.select_clusters` (k-d tree pairs + vectorised union-find): a
+voxel is core when the summed weight of its ``eps``-neighbourhood (itself included, distance <= eps)
+reaches ``min_samples``; core voxels within ``eps`` of each other share a component, numbered by its
+lowest voxel index; a non-core voxel with a core neighbour joins the component of its lowest-index core
+neighbour; the others are noise (-1).
+
+Neighbours come from a dense grid of cells of side ``eps`` per object (the voxels counting-sorted by cell,
+so the 3 x 3 x 3 cells around a voxel are 9 contiguous index ranges; the cell side doubles while the grid
+would exceed ``max(4096, 32 n)`` cells, e.g. with far outliers), so the cost is O(n + cells + candidates),
+about 3.5x more candidates than eps-pairs, all in compiled loops. The kernel releases the GIL (``nogil``), so the
+Lifter runs two halves of the objects on two threads. Densities are summed in a different order than the
+numpy path; with integer pixel weights (cameras at the reference resolution) the sums are exact and both
+paths give the same bits, otherwise a voxel whose density is within rounding of ``min_samples`` may differ.
+
+Measured (benchmarks/bench_scale.py core, ~12.6k voxels / ~70k eps-pairs per frame of 20 objects): see
+docs/benchmarks/scale.md.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+try:  # numba is optional: without it the numpy path runs
+    import numba
+
+    HAVE_NUMBA = True
+except ImportError:  # pragma: no cover - exercised where numba is not installed
+    numba = None
+    HAVE_NUMBA = False
+
+
+def _jit(fn: Any) -> Any:
+    if not HAVE_NUMBA:
+        return None
+    return numba.njit(cache=True, nogil=True)(fn)
+
+
+def _find(parent: npt.NDArray[np.int64], i: int) -> int:  # pragma: no cover - compiled
+    while parent[i] != i:
+        parent[i] = parent[parent[i]]
+        i = parent[i]
+    return i
+
+
+_find_jit = _jit(_find)
+
+
+def _dbscan_voxels(pv: npt.NDArray[np.float64], wv: npt.NDArray[np.float64], bounds: npt.NDArray[np.int64],
+                   eps: npt.NDArray[np.float64], min_samples: float, t0: int, t1: int,
+                   density: npt.NDArray[np.float64], label: npt.NDArray[np.int64]) -> None:  # pragma: no cover
+    find = _find_jit
+    for t in range(t0, t1):
+        a, b = bounds[t], bounds[t + 1]
+        n = b - a
+        if n == 0:
+            continue
+        e = eps[t]
+        e2 = e * e
+        lo = np.empty(3)
+        hi = np.empty(3)
+        for k in range(3):
+            lo[k] = pv[a, k]
+            hi[k] = pv[a, k]
+            for i in range(a, b):
+                lo[k] = min(lo[k], pv[i, k])
+                hi[k] = max(hi[k], pv[i, k])
+        # cell side >= eps (a pair within eps is at most one cell apart per axis); grown while the dense
+        # cell table would exceed max(4096, 32 n) cells (far outliers)
+        cs = e * (1.0 + 1e-9)
+        span = np.empty(3, dtype=np.int64)
+        while True:
+            for k in range(3):
+                span[k] = int(np.floor((hi[k] - lo[k]) / cs)) + 1
+            if span[0] * span[1] * span[2] <= max(4096, 32 * n):
+                break
+            cs *= 2.0
+        cell = np.empty((n, 3), dtype=np.int64)
+        key = np.empty(n, dtype=np.int64)
+        for i in range(n):
+            for k in range(3):
+                cell[i, k] = min(int(np.floor((pv[a + i, k] - lo[k]) / cs)), span[k] - 1)
+            key[i] = (cell[i, 0] * span[1] + cell[i, 1]) * span[2] + cell[i, 2]
+        ncell = span[0] * span[1] * span[2]
+        start = np.zeros(ncell + 1, dtype=np.int64)  # counting sort of the voxels by cell
+        for i in range(n):
+            start[key[i] + 1] += 1
+        for c in range(ncell):
+            start[c + 1] += start[c]
+        fill = start[:-1].copy()
+        order = np.empty(n, dtype=np.int64)
+        for i in range(n):
+            order[fill[key[i]]] = i
+            fill[key[i]] += 1
+        # the voxels in cell order (contiguous candidates); results are mapped back through ``order``
+        ps = np.empty((n, 3))
+        ws = np.empty(n)
+        cs_ = np.empty((n, 3), dtype=np.int64)
+        for q in range(n):
+            o = order[q]
+            ws[q] = wv[a + o]
+            for k in range(3):
+                ps[q, k] = pv[a + o, k]
+                cs_[q, k] = cell[o, k]
+        # pass 1: each candidate pair once (j > i in cell order): densities and the eps-pairs
+        ncand = 0
+        for i in range(n):
+            z0, z1 = max(cs_[i, 2] - 1, 0), min(cs_[i, 2] + 1, span[2] - 1)
+            for cx in range(max(cs_[i, 0] - 1, 0), min(cs_[i, 0] + 2, span[0])):
+                for cy in range(max(cs_[i, 1] - 1, 0), min(cs_[i, 1] + 2, span[1])):
+                    base = (cx * span[1] + cy) * span[2]
+                    ncand += max(0, start[base + z1 + 1] - max(start[base + z0], i + 1))
+        pi = np.empty(ncand, dtype=np.int64)
+        pj = np.empty(ncand, dtype=np.int64)
+        npair = 0
+        dens = ws.copy()
+        for i in range(n):
+            x, y, z = ps[i, 0], ps[i, 1], ps[i, 2]
+            z0, z1 = max(cs_[i, 2] - 1, 0), min(cs_[i, 2] + 1, span[2] - 1)
+            for cx in range(max(cs_[i, 0] - 1, 0), min(cs_[i, 0] + 2, span[0])):
+                for cy in range(max(cs_[i, 1] - 1, 0), min(cs_[i, 1] + 2, span[1])):
+                    base = (cx * span[1] + cy) * span[2]
+                    for j in range(max(start[base + z0], i + 1), start[base + z1 + 1]):
+                        u0 = x - ps[j, 0]
+                        u1 = y - ps[j, 1]
+                        u2 = z - ps[j, 2]
+                        if u0 * u0 + u1 * u1 + u2 * u2 <= e2:
+                            dens[i] += ws[j]
+                            dens[j] += ws[i]
+                            pi[npair] = i
+                            pj[npair] = j
+                            npair += 1
+        # pass 2 over the pairs: components of the core-core graph (root = lowest voxel index), a border
+        # voxel -> its lowest-index core neighbour (indices compared in the original order)
+        parent = np.arange(n)
+        border = np.full(n, -1, dtype=np.int64)
+        for q in range(npair):
+            i, j = pi[q], pj[q]
+            ci, cj = dens[i] >= min_samples, dens[j] >= min_samples
+            if ci and cj:
+                ri, rj = find(parent, i), find(parent, j)
+                if order[ri] < order[rj]:
+                    parent[rj] = ri
+                elif ri != rj:
+                    parent[ri] = rj
+            elif ci:
+                if border[j] < 0 or order[i] < order[border[j]]:
+                    border[j] = i
+            elif cj:
+                if border[i] < 0 or order[j] < order[border[i]]:
+                    border[i] = j
+        for i in range(n):
+            density[a + order[i]] = dens[i]
+            if dens[i] >= min_samples:
+                label[a + order[i]] = a + order[find(parent, i)]
+        for i in range(n):
+            if border[i] >= 0:
+                label[a + order[i]] = a + order[find(parent, border[i])]
+
+
+_dbscan_voxels_jit = _jit(_dbscan_voxels)
+
+
+def dbscan_voxels(pv: npt.NDArray[np.float64], wv: npt.NDArray[np.float64], bounds: npt.NDArray[np.int64],
+                  eps: npt.NDArray[np.float64], min_samples: float, objects: tuple[int, int],
+                  density: npt.NDArray[np.float64], label: npt.NDArray[np.int64]) -> None:
+    """In place, for the objects ``objects[0] <= t < objects[1]``: ``density`` (m,) and ``label`` (m,) of the
+    voxels ``pv[bounds[t]:bounds[t + 1]]`` (weights ``wv``, radius ``eps[t]``): labels are global voxel
+    indices of component roots, -1 = noise (see module docstring). Needs numba (:data:`HAVE_NUMBA`)."""
+    if _dbscan_voxels_jit is None:
+        raise RuntimeError("mtmc3d.lift.kernels needs numba (pip install mtmc3d[fast])")
+    _dbscan_voxels_jit(np.ascontiguousarray(pv, dtype=np.float64), np.ascontiguousarray(wv, dtype=np.float64),
+                       np.ascontiguousarray(bounds, dtype=np.int64), np.ascontiguousarray(eps, dtype=np.float64),
+                       float(min_samples), int(objects[0]), int(objects[1]), density, label)
