@@ -380,12 +380,12 @@ RSS_RUNS = [  # (cameras, objects, frames) at 640x360, gzip depth
     (2, 10, 300), (2, 10, 3000), (4, 10, 300), (8, 10, 300), (2, 40, 300)]
 
 
-def peak_rss_of_track(scene: Path, out: Path) -> tuple[float, float]:
+def peak_rss_of_track(scene: Path, out: Path, extra: tuple[str, ...] = ()) -> tuple[float, float]:
     """``(peak RSS MiB, seconds)`` of ``mtmc3d track`` run as a child process (ru_maxrss of the children)."""
     code = ("import resource, subprocess, sys, time; t = time.perf_counter(); "
             "r = subprocess.run(sys.argv[1:], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL); "
             "print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss, time.perf_counter() - t, r.returncode)")
-    cmd = [PY, "-c", code, PY, "-m", "mtmc3d.cli", "track", str(scene), "-o", str(out), "--no-progress"]
+    cmd = [PY, "-c", code, PY, "-m", "mtmc3d.cli", "track", str(scene), "-o", str(out), "--no-progress", *extra]
     kb, secs, rc = subprocess.run(cmd, check=True, capture_output=True, text=True).stdout.split()
     if rc != "0":
         raise RuntimeError(f"track failed on {scene}")
@@ -459,6 +459,14 @@ def bench_rss(work: Path) -> dict[str, Any]:
         rows.append({"cameras": cams, "objects": objs, "frames": frames, "peak_rss_mib": mib, "seconds": secs,
                      "input_mib": size})
         print(f"{cams:>7} {objs:>7} {frames:>7} {mib:>13.0f} {secs:>8.1f} {size:>10.1f}")
+    print("with --set lift.kernels=numpy (numba not imported):")
+    for cams, objs, frames in RSS_RUNS[:2]:
+        root = work / f"rss_c{cams}_o{objs}_f{frames}"
+        mib, secs = peak_rss_of_track(root, work / f"rss_c{cams}_o{objs}_f{frames}_np.txt",
+                                      ("--set", "lift.kernels=numpy"))
+        rows.append({"cameras": cams, "objects": objs, "frames": frames, "peak_rss_mib": mib, "seconds": secs,
+                     "kernels": "numpy"})
+        print(f"{cams:>7} {objs:>7} {frames:>7} {mib:>13.0f} {secs:>8.1f}")
     return {"rss": rows}
 
 

@@ -2,7 +2,9 @@
 
 Chooses the backends by ``perception`` config (the only place where a name picks an implementation):
 
-- detections: ``files`` (``DETS/<cam>.txt``, MOT-det) or ``yolo`` (ONNX model on the video);
+- detections: ``files`` (``DETS/<cam>.txt``, MOT-det, read frame by frame by
+  :func:`mtmc3d.io.detstream.open_detections` in memory bounded by a window of frames; files whose frames
+  are out of order are read whole) or ``yolo`` (ONNX model on the video);
 - embeddings: ``files`` (``<cam>.emb.npy``), ``classic`` (HSV colour histograms of the video crops),
   ``onnx`` (a ReID model on the crops), ``none``; ``auto`` = files when every camera has them, else classic
   when the videos exist, else none;
@@ -20,7 +22,8 @@ from typing import Any
 import numpy as np
 
 from mtmc3d.errors import SceneFormatError
-from mtmc3d.io.motdet import DetectionTable, read_detections, side_paths
+from mtmc3d.io.detstream import DetectionStream, open_detections
+from mtmc3d.io.motdet import DetectionTable, side_paths
 from mtmc3d.io.scene import Scene
 from mtmc3d.perception.config import PerceptionConfig
 from mtmc3d.types import Detections
@@ -42,7 +45,7 @@ class SceneSources:
         self.scene = scene
         self.cams = scene.camera_ids
         self.det_dir = Path(det_dir) if det_dir is not None else None
-        self.tables: dict[str, DetectionTable | None] = {}
+        self.tables: dict[str, DetectionStream | DetectionTable | None] = {}
         self._videos: dict[str, Any] = {}
         self._image_cache: dict[str, tuple[int, Any]] = {}
         self.detector: Any = None
@@ -60,7 +63,7 @@ class SceneSources:
             want_kpt = config.pose in ("files", "auto")
             for c in self.cams:
                 p = self.det_dir / f"{c}.txt"
-                self.tables[c] = read_detections(p, emb=None if want_emb else False,
+                self.tables[c] = open_detections(p, emb=None if want_emb else False,
                                                  kpt=None if want_kpt else False) if p.is_file() else None
         else:
             from mtmc3d.perception.yolo import YoloDetector
@@ -93,8 +96,7 @@ class SceneSources:
         tabs = [t for t in self.tables.values() if t is not None]
         if not tabs:
             return False
-        attr = "embedding" if which == 0 else "keypoints"
-        return all(getattr(t, attr) is not None for t in tabs)
+        return all(t.has_embeddings if which == 0 else t.has_keypoints for t in tabs)
 
     def _videos_exist(self) -> bool:
         return all(self.scene.video_path(c).is_file() for c in self.cams)
@@ -106,7 +108,7 @@ class SceneSources:
                 return "files"
             return "classic" if self._videos_exist() else "none"
         if mode == "files" and not self._have_files(0):
-            missing = [c for c, t in self.tables.items() if t is None or t.embedding is None]
+            missing = [c for c, t in self.tables.items() if t is None or not t.has_embeddings]
             where = side_paths(self.det_dir / f"{missing[0]}.txt")[0] if self.det_dir and missing else "<cam>.emb.npy"
             raise SceneFormatError(f"perception.embedder = 'files' but {where} is missing")
         if mode in ("classic", "onnx") and not self._videos_exist():

@@ -33,12 +33,12 @@ class DepthReader:
     """Frame-by-frame reader of one camera's depth file. Use as a context manager or call :meth:`close`."""
 
     def __init__(self, path: str | Path, camera: str | None = None):
-        import h5py
+        from mtmc3d.io.hdf5 import open_read
 
         self.path = Path(path)
         self.camera = camera
         try:
-            self._f: Any = h5py.File(self.path, "r")
+            self._f: Any = open_read(self.path)
         except (OSError, ValueError) as exc:
             raise SceneFormatError(f"{self.path}: cannot open depth file as HDF5 ({exc})") from None
         frames = []

@@ -20,11 +20,11 @@ MASK_NAME = "instance_{frame:05d}"
 
 class MaskReader:
     def __init__(self, path: str | Path):
-        import h5py
+        from mtmc3d.io.hdf5 import open_read
 
         self.path = Path(path)
         try:
-            self._f: Any = h5py.File(self.path, "r")
+            self._f: Any = open_read(self.path)
         except (OSError, ValueError) as exc:
             raise SceneFormatError(f"{self.path}: cannot open mask file as HDF5 ({exc})") from None
 

@@ -115,6 +115,14 @@ class DetectionTable:
         """Sorted distinct frames that have at least one row."""
         return self._frames.tolist()
 
+    @property
+    def has_embeddings(self) -> bool:
+        return self.embedding is not None
+
+    @property
+    def has_keypoints(self) -> bool:
+        return self.keypoints is not None
+
     def rows(self, frame: int) -> npt.NDArray[np.int64]:
         """File row indices of ``frame`` in file order."""
         k = int(np.searchsorted(self._frames, frame))
@@ -153,6 +161,22 @@ def _load_side(path: Path, n: int, ndim: int, what: str) -> np.ndarray:
     return out
 
 
+def resolve_side_paths(txt: str | Path, emb: str | Path | bool | None, kpt: str | Path | bool | None
+                       ) -> tuple[Path | None, Path | None]:
+    """The embedding and keypoint side files to read for ``<cam>.txt``: each argument is a path, ``True`` (the
+    default side path, must exist), ``None`` (the default side path if it exists) or ``False`` (none)."""
+    defaults = side_paths(txt)
+
+    def resolve(arg: str | Path | bool | None, default: Path) -> Path | None:
+        if arg is False:
+            return None
+        if arg is None:
+            return default if default.exists() else None
+        return default if arg is True else Path(arg)
+
+    return resolve(emb, defaults[0]), resolve(kpt, defaults[1])
+
+
 def read_detections(txt: str | Path, emb: str | Path | bool | None = None,
                     kpt: str | Path | bool | None = None) -> DetectionTable:
     """Read ``<cam>.txt`` and optional side files.
@@ -163,16 +187,7 @@ def read_detections(txt: str | Path, emb: str | Path | bool | None = None,
     path = Path(txt)
     m = _parse_rows(path)
     n = m.shape[0]
-    default_emb, default_kpt = side_paths(path)
-
-    def resolve(arg: str | Path | bool | None, default: Path) -> Path | None:
-        if arg is False:
-            return None
-        if arg is None:
-            return default if default.exists() else None
-        return default if arg is True else Path(arg)
-
-    ep, kp = resolve(emb, default_emb), resolve(kpt, default_kpt)
+    ep, kp = resolve_side_paths(path, emb, kpt)
     embedding = _load_side(ep, n, 2, "embeddings") if ep is not None else None
     keypoints = _load_side(kp, n, 3, "keypoints") if kp is not None else None
     frame = (m[:, 0].astype(np.int64) - 1) if n else np.zeros(0, dtype=np.int64)

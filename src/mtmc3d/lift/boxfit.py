@@ -338,8 +338,9 @@ def _voxel_labels_compiled(pv: FloatArray, wv: FloatArray, bounds: IntArray, eps
                            pool: Executor | None) -> tuple[FloatArray, IntArray]:
     """:func:`_voxel_labels` by the compiled kernel (:func:`mtmc3d.lift.kernels.dbscan_voxels`); with a pool,
     the objects in two halves by voxel count on two threads (the kernel releases the GIL)."""
-    from mtmc3d.lift.kernels import dbscan_voxels
+    from mtmc3d.lift.kernels import dbscan_voxels, ensure_compiled
 
+    ensure_compiled()  # before two threads use it
     m = pv.shape[0]
     n_obj = bounds.shape[0] - 1
     density = np.empty(m)

@@ -21,24 +21,27 @@ docs/benchmarks/scale.md.
 
 from __future__ import annotations
 
+import functools
+import importlib.util
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
-try:  # numba is optional: without it the numpy path runs
+#: numba is optional (``pip install mtmc3d[fast]``); it is imported on the first kernel call, not here (its
+#: import takes ~0.4 s and ~70 MiB of shared libraries).
+HAVE_NUMBA = importlib.util.find_spec("numba") is not None
+
+
+@functools.cache
+def _compiled() -> Any:
+    """The jitted kernel: compiled on first use, then loaded from numba's on-disk cache (``cache=True``)."""
     import numba
 
-    HAVE_NUMBA = True
-except ImportError:  # pragma: no cover - exercised where numba is not installed
-    numba = None
-    HAVE_NUMBA = False
-
-
-def _jit(fn: Any) -> Any:
-    if not HAVE_NUMBA:
-        return None
-    return numba.njit(cache=True, nogil=True)(fn)
+    global _find_nb  # the kernel calls the union-find by this name; numba resolves it at compile time
+    jit = numba.njit(cache=True, nogil=True)
+    _find_nb = jit(_find)
+    return jit(_dbscan_voxels)
 
 
 def _find(parent: npt.NDArray[np.int64], i: int) -> int:  # pragma: no cover - compiled
@@ -48,13 +51,13 @@ def _find(parent: npt.NDArray[np.int64], i: int) -> int:  # pragma: no cover - c
     return i
 
 
-_find_jit = _jit(_find)
+_find_nb = _find  # replaced by its jitted version in _compiled()
 
 
 def _dbscan_voxels(pv: npt.NDArray[np.float64], wv: npt.NDArray[np.float64], bounds: npt.NDArray[np.int64],
                    eps: npt.NDArray[np.float64], min_samples: float, t0: int, t1: int,
                    density: npt.NDArray[np.float64], label: npt.NDArray[np.int64]) -> None:  # pragma: no cover
-    find = _find_jit
+    find = _find_nb
     for t in range(t0, t1):
         a, b = bounds[t], bounds[t + 1]
         n = b - a
@@ -163,17 +166,19 @@ def _dbscan_voxels(pv: npt.NDArray[np.float64], wv: npt.NDArray[np.float64], bou
                 label[a + order[i]] = a + order[find(parent, border[i])]
 
 
-_dbscan_voxels_jit = _jit(_dbscan_voxels)
-
-
 def dbscan_voxels(pv: npt.NDArray[np.float64], wv: npt.NDArray[np.float64], bounds: npt.NDArray[np.int64],
                   eps: npt.NDArray[np.float64], min_samples: float, objects: tuple[int, int],
                   density: npt.NDArray[np.float64], label: npt.NDArray[np.int64]) -> None:
     """In place, for the objects ``objects[0] <= t < objects[1]``: ``density`` (m,) and ``label`` (m,) of the
     voxels ``pv[bounds[t]:bounds[t + 1]]`` (weights ``wv``, radius ``eps[t]``): labels are global voxel
     indices of component roots, -1 = noise (see module docstring). Needs numba (:data:`HAVE_NUMBA`)."""
-    if _dbscan_voxels_jit is None:
+    ensure_compiled()(np.ascontiguousarray(pv, dtype=np.float64), np.ascontiguousarray(wv, dtype=np.float64),
+                      np.ascontiguousarray(bounds, dtype=np.int64), np.ascontiguousarray(eps, dtype=np.float64),
+                      float(min_samples), int(objects[0]), int(objects[1]), density, label)
+
+
+def ensure_compiled() -> Any:
+    """Compile (or load) the kernel now; call once before using it from several threads."""
+    if not HAVE_NUMBA:
         raise RuntimeError("mtmc3d.lift.kernels needs numba (pip install mtmc3d[fast])")
-    _dbscan_voxels_jit(np.ascontiguousarray(pv, dtype=np.float64), np.ascontiguousarray(wv, dtype=np.float64),
-                       np.ascontiguousarray(bounds, dtype=np.int64), np.ascontiguousarray(eps, dtype=np.float64),
-                       float(min_samples), int(objects[0]), int(objects[1]), density, label)
+    return _compiled()

@@ -1,0 +1,28 @@
+"""Opening the per-frame HDF5 files (depth maps, instance masks) for reading with bounded memory.
+
+AIC25 depth files hold one dataset per frame. HDF5 caches the object headers of the datasets it has opened
+in a per-file metadata cache that adapts up to 32 MiB by default, so reading thousands of frames grew the
+resident memory by ~30 MiB per camera file (measured: 3000 frames of one 640x360 camera, 84 -> 53 MiB
+with the cap below). Every frame's dataset is opened once per run, so a small cache loses nothing.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+METADATA_CACHE_BYTES = 1 << 20  # per open file
+
+
+def open_read(path: str | Path) -> Any:
+    """``h5py.File(path, "r")`` with its metadata cache capped at :data:`METADATA_CACHE_BYTES`."""
+    import h5py
+
+    f = h5py.File(path, "r")
+    cfg = f.id.get_mdc_config()
+    cfg.set_initial_size = True
+    cfg.initial_size = METADATA_CACHE_BYTES
+    cfg.max_size = METADATA_CACHE_BYTES
+    cfg.min_size = min(cfg.min_size, METADATA_CACHE_BYTES)
+    f.id.set_mdc_config(cfg)
+    return f
