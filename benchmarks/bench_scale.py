@@ -308,6 +308,13 @@ def bench_e2e(work: Path) -> dict[str, Any]:
     out = {}
     import hashlib
 
+    from mtmc3d.lift.kernels import HAVE_NUMBA, ensure_compiled
+
+    if HAVE_NUMBA:  # a one-time cost per process (import + cached kernel), not per frame: reported apart
+        t0 = time.perf_counter()
+        ensure_compiled()
+        print(f"(numba kernel loaded in {time.perf_counter() - t0:.2f} s, once per process)")
+
     for key, over in ((1, {}), (2, {"run.camera_workers": 2}), ("full", {"run.depth_regions": False})):
         cfg = PipelineConfig().with_overrides(over)
         with Pipeline(cfg, Scene.open(root), root / "detections", scene_id=1) as pipe:

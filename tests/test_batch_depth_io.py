@@ -34,6 +34,25 @@ def depth_files(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
         with DepthWriter(p, compression=comp, chunk=CHUNK) as w:
             w.write(0, frame)
         out[str(comp)] = p
+    # files the raw-chunk path must leave to h5py (or handle chunk by chunk): other filters, other dtypes,
+    # never-written chunks (read as the fill value 0 -> NaN)
+    import h5py
+
+    from mtmc3d.io.depth import depth_dataset_name
+
+    name = depth_dataset_name(0)
+    for key, kw, data in (("shuffle", {"compression": "gzip", "shuffle": True}, frame),
+                          ("float", {"compression": "gzip"}, frame.astype(np.float32)),
+                          ("partial", {"compression": "gzip"}, None)):
+        p = tmp_path_factory.mktemp("depth") / f"{key}.h5"
+        with h5py.File(p, "w") as f:
+            ds = f.create_dataset(name, shape=(H, W), dtype=np.uint16 if data is None else data.dtype,
+                                  chunks=(CHUNK, CHUNK), **kw)
+            if data is None:
+                ds[:40, :70] = frame[:40, :70]
+            else:
+                ds[...] = data
+        out[key] = p
     return out
 
 
@@ -64,7 +83,7 @@ def test_chunk_rects_cover_each_needed_chunk_once(case: str) -> None:
         assert len(rects) == 0  # nothing to read
 
 
-@pytest.mark.parametrize("comp", ["gzip", "None"])
+@pytest.mark.parametrize("comp", ["gzip", "None", "shuffle", "float", "partial"])
 @pytest.mark.parametrize("case", list(BOXES))
 def test_read_regions_equals_full_read_inside_the_boxes(depth_files: dict[str, Path], comp: str, case: str) -> None:
     boxes = BOXES[case]

@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from mtmc3d.config import PipelineConfig
+from mtmc3d.depthsource import FrameDepth
 from mtmc3d.errors import SceneFormatError
 from mtmc3d.io.scene import Scene
 from mtmc3d.io.submission import SubmissionWriter
@@ -126,25 +127,14 @@ class Pipeline:
                 self.timer.counters["camera_without_depth"] += 1
         return self._depth[cam]
 
-    def depth_source(self, frame: int, boxes: Mapping[str, Detections] | None = None) -> Callable[..., Any]:
+    def depth_source(self, frame: int, boxes: Mapping[str, Detections] | None = None) -> FrameDepth:
         """``source(cam, roi=None) -> float32 metres (NaN invalid) or None`` for this frame (lazy, per camera).
 
         With ``boxes`` (camera -> this frame's tracked boxes) a whole-frame request decodes only the depth
         chunks that the boxes touch and is NaN elsewhere (``DepthReader.read_regions``): the lift stage reads
         depth only inside tracked boxes, so its output is unchanged (``run.depth_regions``).
         """
-
-        def source(cam: str, roi: tuple[int, int, int, int] | None = None) -> Any:
-            r = self._depth_reader(cam)
-            if r is None or frame not in r:
-                self.timer.counters["depth_frame_missing"] += 1
-                return None
-            with self.timer.stage("lift.depth_read"):
-                if roi is None and boxes is not None and cam in boxes:
-                    return r.read_regions(frame, boxes[cam].xyxy)
-                return r.read(frame, roi)
-
-        return source
+        return FrameDepth(frame, self._depth_reader, self.timer, boxes)
 
     def mask_source(self, frame: int) -> Callable[[str], Any] | None:
         """Auxiliary segmenter input: the camera image for ``lift.segmenter = 'sam'``, else None."""
