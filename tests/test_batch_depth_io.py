@@ -113,7 +113,8 @@ def test_pipeline_output_does_not_depend_on_region_reads(tmp_path: Path) -> None
 
 
 def test_pipeline_output_does_not_depend_on_threads_or_kernels(tmp_path: Path) -> None:
-    """run.camera_workers, lift.threads and (with numba) lift.kernels change only who computes, never the
+    """run.camera_workers, run.depth_threads, lift.threads and (with numba) lift.kernels change only who
+    computes, never the
     submission bytes (the tiny preset's pixel weights are integers, so the densities are exact in both)."""
     from mtmc3d.config import PipelineConfig
     from mtmc3d.lift.kernels import HAVE_NUMBA
@@ -122,7 +123,8 @@ def test_pipeline_output_does_not_depend_on_threads_or_kernels(tmp_path: Path) -
 
     scene = generate_scene(tmp_path / "scene_003", preset_config("tiny", num_frames=8, video=False, masks=False,
                                                                  keypoints=False, seed=3))
-    variants: list[dict[str, object]] = [{"lift.threads": 1, "run.camera_workers": 1, "lift.kernels": "numpy"},
+    variants: list[dict[str, object]] = [{"lift.threads": 1, "run.camera_workers": 1, "lift.kernels": "numpy",
+                                          "run.depth_threads": 1},
                                          {"lift.threads": 2, "run.camera_workers": 2, "lift.kernels": "numpy"}]
     if HAVE_NUMBA:
         variants += [{"lift.threads": 1, "lift.kernels": "numba"}, {"lift.threads": 2, "lift.kernels": "numba"}]
@@ -132,3 +134,41 @@ def test_pipeline_output_does_not_depend_on_threads_or_kernels(tmp_path: Path) -
         track_scene(PipelineConfig().with_overrides(over), scene, path, scene_id=3, progress=False)
         out.append(path.read_bytes())
     assert out[0] and all(o == out[0] for o in out)
+
+
+def test_frame_depth_preload_equals_reads_on_request(depth_files: dict[str, Path]) -> None:
+    """Preloaded cameras (split over two threads) give what a request would; a failing camera's error is
+    raised when it is asked for, a camera without depth gives None, other cameras are read on request."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from mtmc3d.depthsource import FrameDepth
+    from mtmc3d.profiling import StageTimer
+    from mtmc3d.types import Detections
+
+    readers = {c: DepthReader(depth_files["gzip"]) for c in ("a", "b", "c", "d")}
+
+    class Broken:
+        def __contains__(self, frame: int) -> bool:
+            return True
+
+        def read_regions(self, frame: int, boxes: np.ndarray) -> np.ndarray:
+            raise OSError("broken file")
+
+    def reader(cam: str) -> object:
+        return Broken() if cam == "c" else None if cam == "none" else readers[cam]
+
+    box = np.array([[3.0, 4.0, 60.0, 50.0]])
+    boxes = {c: Detections(xyxy=box, score=np.ones(1), class_id=np.zeros(1, np.int64))
+             for c in ("a", "b", "c", "d", "none")}
+    timer = StageTimer()
+    with ThreadPoolExecutor(1) as pool:
+        src = FrameDepth(0, reader, timer, boxes)
+        src.preload(["a", "b", "c", "none"], pool)
+    for cam in ("a", "b", "d"):  # d was not preloaded: read on request
+        np.testing.assert_array_equal(src(cam), readers[cam].read_regions(0, box))
+    with pytest.raises(OSError, match="broken"):
+        src("c")
+    assert src("none") is None and timer.counters["depth_frame_missing"] == 1
+    assert timer.seconds["lift.depth_read"] > 0
+    for r in readers.values():
+        r.close()

@@ -37,6 +37,9 @@ class RunConfig:
     depth_regions: bool = param(True, "decode only the depth chunks that this frame's tracked boxes touch (NaN "
                                 "elsewhere) instead of whole frames; exact for every built-in segmenter, which "
                                 "read depth only inside the boxes; results do not depend on it")
+    depth_threads: int = param(2, "threads decoding a frame's depth before the lift stage (2: zlib releases the "
+                               "GIL, so two threads inflate in parallel; holds the frame's decoded cameras at "
+                               "once); results do not depend on it", lo=1, hi=2)
 
     def __post_init__(self) -> None:
         validate(self, "run")

@@ -4,15 +4,19 @@ The Lifter asks for one camera's depth at a time. With the frame's tracked boxes
 decodes only the depth chunks the boxes touch (NaN elsewhere, :meth:`mtmc3d.io.depth.DepthReader.read_regions`);
 the lift stage reads depth only inside tracked boxes, so its output is unchanged (``run.depth_regions``).
 
-Decoding ahead in a helper thread was measured and does not pay: although zlib releases the GIL, the
-per-chunk h5py and numpy calls need it, and the lift stage's GIL-bound work slowed by as much as the decode
-overlapped (8 x 1080p cameras: 74 ms/frame sequential, 82 ms/frame with a helper thread;
-docs/benchmarks/scale.md).
+With a thread pool (``run.depth_threads = 2``), :meth:`FrameDepth.preload` decodes the cameras the Lifter
+will ask for before the lift stage starts, split over two threads: region reads inflate raw chunks with
+zlib, which releases the GIL, so two decoding threads run in parallel (8 x 1080p gzip frames: 48.6 ms on one
+thread, 32.1 on two; docs/benchmarks/scale.md). Decoding *during* the lift stage in a helper thread was
+measured too and does not pay: the lift stage is GIL-bound numpy work and both slowed down (74 ms/frame
+sequential vs 82 ms/frame overlapped). Preloading holds the frame's decoded cameras at once (one float32
+frame per camera: 8 MiB at 1920x1080), memory linear in cameras. Results do not depend on it.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping
+from concurrent.futures import Executor
 from typing import Any
 
 from mtmc3d.profiling import StageTimer
@@ -37,13 +41,42 @@ class FrameDepth:
         self._reader = reader
         self._timer = timer
         self._boxes = boxes
+        self._ready: dict[str, tuple[Any, BaseException | None]] = {}
 
-    def __call__(self, cam: str, roi: tuple[int, int, int, int] | None = None) -> Any:
+    def _decode(self, cam: str, roi: tuple[int, int, int, int] | None = None) -> Any:
+        """The depth (None when the camera or frame has none); safe to call from any thread (no shared state)."""
         r = self._reader(cam)
         if r is None or self.frame not in r:
-            self._timer.counters["depth_frame_missing"] += 1
             return None
+        if roi is None and self._boxes is not None and cam in self._boxes:
+            return r.read_regions(self.frame, self._boxes[cam].xyxy)
+        return r.read(self.frame, roi)
+
+    def _held(self, cam: str) -> tuple[Any, BaseException | None]:
+        try:
+            return self._decode(cam), None
+        except Exception as exc:  # kept and raised when the Lifter asks for this camera, as without preloading
+            return None, exc
+
+    def preload(self, cameras: Iterable[str], pool: Executor) -> None:
+        """Decode these cameras now: every other one on a thread of ``pool``, the rest on this thread (open
+        the readers first from this thread: ``reader`` is called here for every camera)."""
+        cams = [c for c in cameras if self._reader(c) is not None]
         with self._timer.stage("lift.depth_read"):
-            if roi is None and self._boxes is not None and cam in self._boxes:
-                return r.read_regions(self.frame, self._boxes[cam].xyxy)
-            return r.read(self.frame, roi)
+            theirs = pool.submit(lambda: {c: self._held(c) for c in cams[1::2]})
+            mine = {c: self._held(c) for c in cams[::2]}
+            self._ready.update(mine)
+            self._ready.update(theirs.result())
+
+    def __call__(self, cam: str, roi: tuple[int, int, int, int] | None = None) -> Any:
+        held = self._ready.pop(cam, None) if roi is None else None
+        if held is not None:
+            out, exc = held
+            if exc is not None:
+                raise exc
+        else:
+            with self._timer.stage("lift.depth_read"):
+                out = self._decode(cam, roi)
+        if out is None:
+            self._timer.counters["depth_frame_missing"] += 1
+        return out

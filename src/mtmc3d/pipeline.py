@@ -105,6 +105,7 @@ class Pipeline:
         self.priors = self.lifter.priors
         self._depth: dict[str, Any] = {}
         self._pool = ThreadPoolExecutor(config.run.camera_workers) if config.run.camera_workers > 1 else None
+        self._depth_pool: ThreadPoolExecutor | None = None  # run.depth_threads, made on first use
         self._last_frame = -1
 
     # ------------------------------------------------------------------------------------------ inputs
@@ -136,6 +137,17 @@ class Pipeline:
         """
         return FrameDepth(frame, self._depth_reader, self.timer, boxes)
 
+    def _frame_depth(self, frame: int, tracked: Mapping[str, Detections], lift_view: _LiftView) -> FrameDepth:
+        """The lift stage's depth source; with ``run.depth_threads = 2`` the cameras the Lifter will use are
+        decoded before it starts, on two threads (:mod:`mtmc3d.depthsource`)."""
+        src = self.depth_source(frame, tracked if self.config.run.depth_regions else None)
+        if self.config.run.depth_threads > 1 and self.config.lift.mode == "late" and isinstance(src, FrameDepth):
+            if self._depth_pool is None:
+                self._depth_pool = ThreadPoolExecutor(1, thread_name_prefix="mtmc3d-depth")
+            used = sorted({cam for mem in lift_view.members for cam, _ in mem})
+            src.preload(used, self._depth_pool)
+        return src
+
     def mask_source(self, frame: int) -> Callable[[str], Any] | None:
         """Auxiliary segmenter input: the camera image for ``lift.segmenter = 'sam'``, else None."""
         if self.config.lift.segmenter != "sam":
@@ -156,8 +168,9 @@ class Pipeline:
         with t.stage("mtmc"):
             mf = self.mtmc.update(frame, tracked)
         with t.stage("lift"):
-            depth = self.depth_source(frame, tracked if self.config.run.depth_regions else None)
-            boxes = self.lifter.update(frame, _LiftView(mf), tracked, depth, self.mask_source(frame))
+            view = _LiftView(mf)
+            depth = self._frame_depth(frame, tracked, view)
+            boxes = self.lifter.update(frame, view, tracked, depth, self.mask_source(frame))
         if self.config.run.min_score_out > 0 and len(boxes):
             boxes = boxes[boxes.score >= self.config.run.min_score_out]
         return FrameOutput(frame=frame, boxes=boxes, tracked=tracked, global_ids=dict(mf.global_ids), mtmc=mf)
@@ -205,6 +218,9 @@ class Pipeline:
                 "lift": self.config.lift.mode, "temporal": self.config.mtmc.temporal}
 
     def close(self) -> None:
+        if self._depth_pool is not None:  # before the readers it uses are closed
+            self._depth_pool.shutdown()
+            self._depth_pool = None
         for r in self._depth.values():
             if r is not None:
                 r.close()
