@@ -21,11 +21,14 @@ The Lifter runs the ``graph`` backend for all objects of a frame at once (:func:
 ``np.unique`` over (object, voxel) keys, one k-d tree query per object, one union-find, the largest
 cluster of every object from one ``bincount``) and measures all boxes in one pass
 (:func:`box_extents_many`); both give the per-object functions' results (pinned in
-tests/test_lift_fastpaths.py). The k-d tree query (~5 ms for ~13k voxels / ~75k pairs per dense frame)
-is now the largest part; it holds the GIL, so threads do not help.
+tests/test_lift_fastpaths.py). The voxels are labelled either by the numpy path (k-d tree pairs, ~4.7 ms
+for ~12.6k voxels / ~70k pairs per dense frame; the queries release the GIL, so with a ``pool`` half of the
+objects' queries run in a helper thread) or, with ``compiled=True``, by the numba kernel
+(:mod:`mtmc3d.lift.kernels`, same partition, ~2.6 ms single-threaded, also split over two threads).
 
-Measured (benchmarks/bench_lift.py --dense, 20 objects x 8 cameras at 1920x1080, ~13k voxels per frame,
-this machine): DBSCAN 15 ms per frame (21 ms with the per-object path), fit 5.8 ms (8.1 ms).
+Measured (benchmarks/bench_scale.py core, 20 objects x 8 cameras at 1920x1080, ~12.6k voxels per frame,
+this machine, docs/benchmarks/scale.md): the DBSCAN stage 10.6 ms per frame (numpy, one thread), 9.0 ms
+(numpy, two threads), 4.8-5.7 ms (numba kernel, two threads); fit 3.7-4.2 ms.
 """
 
 from __future__ import annotations

@@ -36,10 +36,15 @@ HAVE_NUMBA = importlib.util.find_spec("numba") is not None
 @functools.cache
 def _compiled() -> Any:
     """The jitted kernel: compiled on first use, then loaded from numba's on-disk cache (``cache=True``)."""
+    import os
+
     import numba
 
     global _find_nb  # the kernel calls the union-find by this name; numba resolves it at compile time
-    jit = numba.njit(cache=True, nogil=True)
+    # numba caches beside this file, else in NUMBA_CACHE_DIR; without either (a read-only install) it
+    # compiles once per process (~2 s) instead of failing
+    cache = os.access(os.path.dirname(os.path.abspath(__file__)), os.W_OK) or bool(os.environ.get("NUMBA_CACHE_DIR"))
+    jit = numba.njit(cache=cache, nogil=True)
     _find_nb = jit(_find)
     return jit(_dbscan_voxels)
 
