@@ -296,6 +296,32 @@ def bench_core_variants(work: Path) -> dict[str, Any]:
     return {"core_variants": rows}
 
 
+KERNEL_VARIANTS = [{}, {"lift.kernels": "numpy"}, {"lift.kernels": "numpy", "lift.threads": 1}]
+
+
+def bench_kernels(work: Path, repeats: int = 3) -> dict[str, Any]:
+    """The tracker core with the DBSCAN implementations, interleaved runs in one process (median of 3)."""
+    from mtmc3d.lift.kernels import HAVE_NUMBA
+
+    model = make_model(8, 20, 40, seed=1)
+    variants = KERNEL_VARIANTS if HAVE_NUMBA else KERNEL_VARIANTS[1:]
+    runs: dict[int, list[dict[str, Any]]] = {i: [] for i in range(len(variants))}
+    for _ in range(repeats):
+        for i, over in enumerate(variants):
+            runs[i].append(run_core(model, work, overrides=over))
+    print("\n## Tracker core by DBSCAN implementation (8 x 20, 1920x1080, 30 timed frames after 10, interleaved)")
+    print(f"{'overrides':<48} {'wall ms':>8} {'frames/s':>9} {'CPU ms':>7} {'dbscan':>7}")
+    rows = []
+    for i, over in enumerate(variants):
+        med = sorted(runs[i], key=lambda r: r["ms_per_frame"])[len(runs[i]) // 2]
+        label = " ".join(f"{k}={v}" for k, v in over.items()) or "(defaults: lift.kernels=auto -> numba)"
+        rows.append({"overrides": over, **{k: med[k] for k in ("ms_per_frame", "fps", "cpu_ms_per_frame")},
+                     "dbscan_ms": med["stage_ms"].get("lift.dbscan", 0.0)})
+        print(f"{label:<48} {med['ms_per_frame']:>8.1f} {med['fps']:>9.1f} {med['cpu_ms_per_frame']:>7.1f} "
+              f"{med['stage_ms'].get('lift.dbscan', 0.0):>7.1f}")
+    return {"kernels": rows}
+
+
 # ============================================================================================ end to end
 def bench_e2e(work: Path) -> dict[str, Any]:
     """``track`` on files (detections + gzip depth), 8 cameras x 20 objects at 1920x1080, 60 frames."""
@@ -596,7 +622,8 @@ def bench_batch(work: Path) -> dict[str, Any]:
 
 
 # ============================================================================================ main
-PARTS = {"core": bench_core, "core_variants": bench_core_variants, "e2e": bench_e2e, "curves": bench_curves,
+PARTS = {"core": bench_core, "core_variants": bench_core_variants, "kernels": bench_kernels, "e2e": bench_e2e,
+         "curves": bench_curves,
          "rss": bench_rss, "rss_breakdown": bench_rss_breakdown, "depth": bench_depth, "batch": bench_batch}
 
 
@@ -622,7 +649,7 @@ def main(argv: list[str] | None = None) -> int:
     results: dict[str, Any] = {"load_at_start": os.getloadavg()}
     for name in parts:
         t0 = time.perf_counter()
-        kw = {"repeats": args.repeats} if name == "core" else {}
+        kw = {"repeats": args.repeats} if name in ("core", "kernels") else {}
         results.update(PARTS[name](work, **kw))
         print(f"({name}: {time.perf_counter() - t0:.0f} s, load average {os.getloadavg()[0]:.1f})")
     results["peak_rss_self_mib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
