@@ -155,19 +155,23 @@ def test_frame_depth_preload_equals_reads_on_request(depth_files: dict[str, Path
             raise OSError("broken file")
 
     def reader(cam: str) -> object:
+        if cam == "corrupt":
+            raise ValueError("cannot open depth file as HDF5")
         return Broken() if cam == "c" else None if cam == "none" else readers[cam]
 
     box = np.array([[3.0, 4.0, 60.0, 50.0]])
     boxes = {c: Detections(xyxy=box, score=np.ones(1), class_id=np.zeros(1, np.int64))
-             for c in ("a", "b", "c", "d", "none")}
+             for c in ("a", "b", "c", "d", "none", "corrupt")}
     timer = StageTimer()
     with ThreadPoolExecutor(1) as pool:
         src = FrameDepth(0, reader, timer, boxes)
-        src.preload(["a", "b", "c", "none"], pool)
+        src.preload(["a", "b", "c", "none", "corrupt"], pool)  # a file that cannot be opened: no error yet
     for cam in ("a", "b", "d"):  # d was not preloaded: read on request
         np.testing.assert_array_equal(src(cam), readers[cam].read_regions(0, box))
     with pytest.raises(OSError, match="broken"):
         src("c")
+    with pytest.raises(ValueError, match="cannot open"):
+        src("corrupt")
     assert src("none") is None and timer.counters["depth_frame_missing"] == 1
     assert timer.seconds["lift.depth_read"] > 0
     for r in readers.values():

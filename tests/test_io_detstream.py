@@ -89,7 +89,7 @@ def test_bad_rows_and_side_files_are_named(tmp_path: Path) -> None:
     e = np.load(emb_path)
     e[3, 2] = np.nan
     np.save(emb_path, e)
-    with pytest.raises(SceneFormatError, match=r"emb.npy: row 3 has NaN"):
+    with pytest.raises(SceneFormatError, match=r"emb.npy: embeddings: row 3 has NaN"):
         open_detections(txt)
     np.save(emb_path, e[:-1])
     with pytest.raises(SceneFormatError, match="row-aligned"):
@@ -106,3 +106,22 @@ def test_window_bounds_the_rows_held(tmp_path: Path) -> None:
         stream.frame(f)
         held = stream._arrays[0].shape[0]  # the bound is the point of the test
         assert held <= 4 * 5
+
+
+def test_side_files_not_readable_by_rows_fall_back_and_frames_are_copies(tmp_path: Path) -> None:
+    txt = _write(tmp_path, [0, 1, 2, 4])
+    table = read_detections(txt)
+    fortran = tmp_path / "fortran.emb.npy"
+    np.save(fortran, np.asfortranarray(np.load(tmp_path / "Camera_0001.emb.npy")))  # e.g. saved as X.T
+    t = open_detections(txt, emb=fortran)  # not readable by rows: read whole, same rows
+    assert isinstance(t, DetectionTable)
+    for f in range(5):
+        _same(t.frame(f), table.frame(f))
+    stream = open_detections(txt)
+    assert isinstance(stream, DetectionStream)
+    a = stream.frame(1)
+    a.xyxy[:] = -1.0  # the caller owns what it gets
+    _same(stream.frame(1), table.frame(1))
+    for f in range(5):
+        ids_s, ids_t = stream.frame(f, with_ids=True).track_id, table.frame(f, with_ids=True).track_id
+        np.testing.assert_array_equal(ids_s, ids_t)

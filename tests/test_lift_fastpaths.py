@@ -12,6 +12,7 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 import pytest
 
+from mtmc3d.errors import ConfigError
 from mtmc3d.geometry.camera import Camera
 from mtmc3d.lift import LiftConfig, Lifter, LiftTracks
 from mtmc3d.lift.boxfit import (
@@ -320,3 +321,39 @@ def test_lifter_batched_path_equals_per_object_path():
     np.testing.assert_array_equal(a.track_id, b.track_id)
     np.testing.assert_allclose(a.centre, b.centre, rtol=0, atol=1e-9)
     np.testing.assert_allclose(a.size, b.size, rtol=0, atol=1e-9)
+    # lift.kernels = 'auto' with a numba that fails to import or compile: the numpy path, with a warning;
+    # an explicit 'numba' is a configuration error
+    import mtmc3d.lift.kernels as kernels
+
+    def broken() -> None:
+        raise ImportError("Numba needs NumPy 2.2 or less")
+
+    mp = pytest.MonkeyPatch()
+    mp.setattr(kernels, "ensure_compiled", broken)
+    mp.setattr("mtmc3d.lift.lifter.HAVE_NUMBA", True)
+    try:
+        fallback = Lifter(LiftConfig(kernels="auto", yaw_refine=False), cams).update(0, tracks, tracked, depth.get)
+        np.testing.assert_allclose(fallback.centre, a.centre, rtol=0, atol=1e-9)
+        with pytest.raises(ConfigError, match="lift.kernels"):
+            Lifter(LiftConfig(kernels="numba", yaw_refine=False), cams).update(0, tracks, tracked, depth.get)
+    finally:
+        mp.undo()
+
+
+@pytest.mark.skipif(not HAVE_NUMBA, reason="numba not installed")
+def test_kernel_grid_with_tiny_eps_and_far_outliers():
+    """The kernel's cell grid: a tiny eps over a large extent (cell counts that overflowed int64) and far
+    outliers (clamped into the border cells) give the numpy path's clusters."""
+    rng = np.random.default_rng(4)
+    cases = [(np.array([[0.0, 0, 0], [5e-4, 0, 0], [2e4, 2e4, 2e4]]), 1e-3, 1.5),
+             (np.array([[0.0, 0, 0], [1e-6, 0, 0], [4.2e6, 4.2e6, 4.2e6]]), 2e-6, 1.5)]
+    blob = rng.normal(0, 0.4, size=(3000, 3))
+    cases.append((np.concatenate([blob, [[2000.0, 0, 0], [-1500.0, 300, 0]]]), 0.2, 30.0))
+    for pts, eps, ms in cases:
+        w = np.ones(len(pts))
+        obj = np.zeros(len(pts), dtype=np.intp)
+        ref = select_clusters(pts, w, obj, 1, voxel=eps / 2, eps=np.array([eps]), min_samples=ms)
+        got = select_clusters(pts, w, obj, 1, voxel=eps / 2, eps=np.array([eps]), min_samples=ms, compiled=True)
+        assert (ref[0] is None) == (got[0] is None)
+        if ref[0] is not None:
+            np.testing.assert_array_equal(ref[0].points, got[0].points)

@@ -61,7 +61,13 @@ class FrameDepth:
     def preload(self, cameras: Iterable[str], pool: Executor) -> None:
         """Decode these cameras now: every other one on a thread of ``pool``, the rest on this thread (open
         the readers first from this thread: ``reader`` is called here for every camera)."""
-        cams = [c for c in cameras if self._reader(c) is not None]
+        cams = []
+        for c in cameras:
+            try:
+                if self._reader(c) is not None:
+                    cams.append(c)
+            except Exception as exc:  # e.g. a corrupt file: raised when the Lifter asks for this camera
+                self._ready[c] = (None, exc)
         with self._timer.stage("lift.depth_read"):
             theirs = pool.submit(lambda: {c: self._held(c) for c in cams[1::2]})
             mine = {c: self._held(c) for c in cams[::2]}
@@ -69,8 +75,8 @@ class FrameDepth:
             self._ready.update(theirs.result())
 
     def __call__(self, cam: str, roi: tuple[int, int, int, int] | None = None) -> Any:
-        held = self._ready.pop(cam, None) if roi is None else None
-        if held is not None:
+        held = self._ready.pop(cam, None)  # a region request drops the preloaded frame too
+        if held is not None and roi is None:
             out, exc = held
             if exc is not None:
                 raise exc

@@ -49,6 +49,7 @@ class _Side:
     """A row-aligned ``.npy`` side file read by rows without a memory map."""
 
     path: Path
+    what: str  # "embeddings" or "keypoints", for messages
     offset: int  # bytes before row 0
     row_shape: tuple[int, ...]
     dtype: np.dtype
@@ -67,7 +68,8 @@ class _Side:
         arr = arr.reshape((n, *self.row_shape)).astype(np.float32, copy=False)
         fin = np.isfinite(arr.reshape(n, -1)).all(axis=1)
         if not fin.all():
-            raise SceneFormatError(f"{self.path}: row {a + int(np.flatnonzero(~fin)[0])} has NaN or infinite values")
+            raise SceneFormatError(f"{self.path}: {self.what}: row {a + int(np.flatnonzero(~fin)[0])} has NaN or "
+                                   "infinite values")
         return arr
 
 
@@ -89,11 +91,9 @@ def _open_side(path: Path, n: int, ndim: int, what: str) -> _Side:
     if shape[0] != n:
         raise SceneFormatError(f"{path}: {what}: {shape[0]} rows but the detection file has {n} rows "
                                "(side files must be row-aligned with the .txt)")
-    if fortran and len(shape) > 1 and shape[0] > 1 and int(np.prod(shape[1:])) > 1:
-        raise SceneFormatError(f"{path}: {what}: Fortran-ordered arrays are not supported (save with C order)")
-    if dtype.kind not in "fiu":
-        raise SceneFormatError(f"{path}: {what}: expected a numeric array, got dtype {dtype}")
-    side = _Side(path=path, offset=offset, row_shape=tuple(int(v) for v in shape[1:]), dtype=np.dtype(dtype))
+    if (fortran and len(shape) > 1 and shape[0] > 1 and int(np.prod(shape[1:])) > 1) or dtype.kind not in "fiu":
+        raise _Unstreamable("side file not readable by rows")  # (e.g. saved as X.T, or bool): read whole
+    side = _Side(path=path, what=what, offset=offset, row_shape=tuple(int(v) for v in shape[1:]), dtype=np.dtype(dtype))
     with open(path, "rb") as fh:
         for a in range(0, n, SIDE_BLOCK_ROWS):
             side.rows(a, min(n, a + SIDE_BLOCK_ROWS), fh)
@@ -124,7 +124,8 @@ def _block_rows(chunk: bytes) -> tuple[np.ndarray, npt.NDArray[np.int64]]:
 
 def _to_detections(m: np.ndarray, first_row: int) -> tuple[np.ndarray, ...]:
     xyxy = np.column_stack([m[:, 2], m[:, 3], m[:, 2] + m[:, 4], m[:, 3] + m[:, 5]])
-    return xyxy, m[:, 6].copy(), m[:, 7].astype(np.int64), np.arange(first_row, first_row + m.shape[0])
+    return (xyxy, m[:, 6].copy(), m[:, 7].astype(np.int64), np.arange(first_row, first_row + m.shape[0]),
+            m[:, 1].astype(np.int64))
 
 
 class DetectionStream:
@@ -192,17 +193,24 @@ class DetectionStream:
         k = int(np.searchsorted(self._frames, frame))
         if k >= self._frames.shape[0] or self._frames[k] != frame:  # no rows: empty, side arrays shaped as the table's
             e = Detections.empty()
-            return e.with_(**{name: np.zeros((0, *s.row_shape), dtype=np.float32)
-                              for name, s in (("embedding", self._emb), ("keypoints", self._kpt)) if s is not None})
+            extra: dict[str, np.ndarray] = {name: np.zeros((0, *s.row_shape), dtype=np.float32)
+                                            for name, s in (("embedding", self._emb), ("keypoints", self._kpt))
+                                            if s is not None}
+            if with_ids:
+                extra["track_id"] = np.zeros(0, dtype=np.int64)
+            return e.with_(**extra)
         if self._win is None or not (self._win[0] <= k < self._win[1]):
             self._load(k)
         assert self._win is not None
         base = int(self._row0[self._win[0]])
         a, b = int(self._row0[k]) - base, int(self._row0[k + 1]) - base
-        xyxy, score, cls, idx = self._arrays
+        xyxy, score, cls, idx, ids = self._arrays
         emb, kpt = self._side
-        return Detections(xyxy=xyxy[a:b], score=score[a:b], class_id=cls[a:b], det_index=idx[a:b],
-                          embedding=None if emb is None else emb[a:b], keypoints=None if kpt is None else kpt[a:b])
+        # copies, as the table's fancy indexing gives: a caller editing them never changes a later read
+        return Detections(xyxy=xyxy[a:b].copy(), score=score[a:b].copy(), class_id=cls[a:b].copy(),
+                          det_index=idx[a:b].copy(), embedding=None if emb is None else emb[a:b].copy(),
+                          keypoints=None if kpt is None else kpt[a:b].copy(),
+                          track_id=ids[a:b].copy() if with_ids else None)
 
 
 def _index(path: Path) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.int64], int]:
@@ -264,6 +272,9 @@ def open_detections(txt: str | Path, emb: str | Path | bool | None = None, kpt: 
     if n == 0:
         return read_detections(path, emb, kpt)
     ep, kp = resolve_side_paths(path, emb, kpt)
-    es = _open_side(ep, n, 2, "embeddings") if ep is not None else None
-    ks = _open_side(kp, n, 3, "keypoints") if kp is not None else None
+    try:
+        es = _open_side(ep, n, 2, "embeddings") if ep is not None else None
+        ks = _open_side(kp, n, 3, "keypoints") if kp is not None else None
+    except _Unstreamable:
+        return read_detections(path, emb, kpt)
     return DetectionStream(path, frames, row0, byte0, n, es, ks, window)

@@ -19,10 +19,13 @@ def open_read(path: str | Path) -> Any:
     import h5py
 
     f = h5py.File(path, "r")
-    cfg = f.id.get_mdc_config()
-    cfg.set_initial_size = True
-    cfg.initial_size = METADATA_CACHE_BYTES
-    cfg.max_size = METADATA_CACHE_BYTES
-    cfg.min_size = min(cfg.min_size, METADATA_CACHE_BYTES)
-    f.id.set_mdc_config(cfg)
+    try:
+        cfg = f.id.get_mdc_config()
+        cfg.set_initial_size = True
+        cfg.initial_size = METADATA_CACHE_BYTES
+        cfg.max_size = METADATA_CACHE_BYTES
+        cfg.min_size = min(cfg.min_size, METADATA_CACHE_BYTES)
+        f.id.set_mdc_config(cfg)
+    except Exception:  # the cap is an optimisation: an HDF5 build that refuses it still reads the file
+        pass
     return f

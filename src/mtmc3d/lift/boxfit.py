@@ -235,21 +235,27 @@ def select_clusters(points: FloatArray, weights: FloatArray, obj: npt.NDArray[np
     # voxels: one np.unique over (object, voxel) keys -> voxel order = (object, lexicographic key)
     flat = obj.astype(np.int64)
     mult = 1
+    keys = []
     for k in range(3):  # per axis on contiguous columns (faster than (N, 3) reductions)
         key = np.floor(points[:, k] / voxel).astype(np.int64)
         lo = key.min()
         key -= lo
-        sp = int(key.max()) + 1
-        flat = flat * sp + key
-        mult *= sp
-    uniq, inv = np.unique(flat, return_inverse=True)
+        keys.append(key)
+        mult *= int(key.max()) + 1
+    if mult * (n_obj + 1) < 2**62:  # one int64 key per (object, voxel)
+        for key in keys:
+            flat = flat * (int(key.max()) + 1) + key
+        uniq, inv = np.unique(flat, return_inverse=True)
+        vobj = uniq // mult
+    else:  # a voxel tiny for the cloud's extent: the same lexicographic order from the key rows themselves
+        rows, inv = np.unique(np.column_stack([flat, *keys]), axis=0, return_inverse=True)
+        vobj = rows[:, 0]
     inv = inv.reshape(-1)
-    m = uniq.shape[0]
+    m = vobj.shape[0]
     wv = np.bincount(inv, weights=weights, minlength=m)
     pv = np.empty((m, 3))
     for k in range(3):
         pv[:, k] = np.bincount(inv, weights=weights * points[:, k], minlength=m) / wv
-    vobj = uniq // mult
     bounds = np.searchsorted(vobj, np.arange(n_obj + 1))
     density, label = (_voxel_labels_compiled if compiled else _voxel_labels)(pv, wv, bounds, eps, min_samples, pool)
     core = density >= min_samples

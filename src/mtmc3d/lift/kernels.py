@@ -7,10 +7,12 @@ reaches ``min_samples``; core voxels within ``eps`` of each other share a compon
 lowest voxel index; a non-core voxel with a core neighbour joins the component of its lowest-index core
 neighbour; the others are noise (-1).
 
-Neighbours come from a dense grid of cells of side ``eps`` per object (the voxels counting-sorted by cell,
-so the 3 x 3 x 3 cells around a voxel are 9 contiguous index ranges; the cell side doubles while the grid
-would exceed ``max(4096, 32 n)`` cells, e.g. with far outliers), so the cost is O(n + cells + candidates),
-about 3.5x more candidates than eps-pairs, all in compiled loops. The kernel releases the GIL (``nogil``), so the
+Neighbours come from a dense grid of cells of side ``eps`` per object over the bulk of its cloud (1st..99th
+percentile per axis; points outside are clamped into the border cells, which keeps every pair within
+``eps`` at most one cell apart); the voxels are counting-sorted by cell, so the 3 x 3 x 3 cells around a
+voxel are 9 contiguous index ranges; the cell side doubles only while the grid would exceed
+``max(4096, 32 n)`` cells (a tiny ``eps``). Cost O(n log n + cells + candidates), about 3.5x more
+candidates than eps-pairs, all in compiled loops. The kernel releases the GIL (``nogil``), so the
 Lifter runs two halves of the objects on two threads. Densities are summed in a different order than the
 numpy path; with integer pixel weights (cameras at the reference resolution) the sums are exact and both
 paths give the same bits, otherwise a voxel whose density is within rounding of ``min_samples`` may differ.
@@ -70,29 +72,35 @@ def _dbscan_voxels(pv: npt.NDArray[np.float64], wv: npt.NDArray[np.float64], bou
             continue
         e = eps[t]
         e2 = e * e
+        # the grid spans the bulk of the cloud (the 1st..99th percentile per axis) with cells of side >= eps;
+        # coordinates outside it are clamped into the border cells. Clamping is monotone, so two points
+        # within eps stay at most one cell apart per axis: no pair is missed, far outliers only add
+        # candidates in the border cells. The cell side doubles while the grid would exceed
+        # max(4096, 32 n) cells (spans computed in floating point: no integer overflow for tiny eps).
         lo = np.empty(3)
         hi = np.empty(3)
+        cut = n // 100
         for k in range(3):
-            lo[k] = pv[a, k]
-            hi[k] = pv[a, k]
-            for i in range(a, b):
-                lo[k] = min(lo[k], pv[i, k])
-                hi[k] = max(hi[k], pv[i, k])
-        # cell side >= eps (a pair within eps is at most one cell apart per axis); grown while the dense
-        # cell table would exceed max(4096, 32 n) cells (far outliers)
+            col = np.sort(pv[a:b, k])
+            lo[k] = col[cut]
+            hi[k] = col[n - 1 - cut]
         cs = e * (1.0 + 1e-9)
-        span = np.empty(3, dtype=np.int64)
+        limit = float(max(4096, 32 * n))
         while True:
-            for k in range(3):
-                span[k] = int(np.floor((hi[k] - lo[k]) / cs)) + 1
-            if span[0] * span[1] * span[2] <= max(4096, 32 * n):
+            f0 = np.floor((hi[0] - lo[0]) / cs) + 1.0
+            f1 = np.floor((hi[1] - lo[1]) / cs) + 1.0
+            f2 = np.floor((hi[2] - lo[2]) / cs) + 1.0
+            if f0 * f1 * f2 <= limit:
                 break
             cs *= 2.0
+        span = np.empty(3, dtype=np.int64)
+        span[0], span[1], span[2] = int(f0), int(f1), int(f2)
         cell = np.empty((n, 3), dtype=np.int64)
         key = np.empty(n, dtype=np.int64)
         for i in range(n):
             for k in range(3):
-                cell[i, k] = min(int(np.floor((pv[a + i, k] - lo[k]) / cs)), span[k] - 1)
+                c = np.floor((pv[a + i, k] - lo[k]) / cs)
+                cell[i, k] = int(min(max(c, 0.0), float(span[k] - 1)))
             key[i] = (cell[i, 0] * span[1] + cell[i, 1]) * span[2] + cell[i, 2]
         ncell = span[0] * span[1] * span[2]
         start = np.zeros(ncell + 1, dtype=np.int64)  # counting sort of the voxels by cell

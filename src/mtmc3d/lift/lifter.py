@@ -160,7 +160,7 @@ class Lifter:
         if config.kernels == "numba" and not HAVE_NUMBA:
             raise ConfigError("config lift.kernels: 'numba' needs numba (pip install mtmc3d[fast]); use 'auto' or "
                               "'numpy'")
-        self.compiled = config.kernels == "numba" or (config.kernels == "auto" and HAVE_NUMBA)
+        self._compiled: bool | None = None if config.kernels != "numpy" and HAVE_NUMBA else False  # see _use_kernels
 
     def close(self) -> None:
         if self._pool is not None:
@@ -169,6 +169,23 @@ class Lifter:
         close = getattr(self.segmenter, "close", None)
         if close is not None:
             close()
+
+    def _use_kernels(self) -> bool:
+        """Whether the numba kernel labels the voxels: decided on first use, when numba is imported and the
+        kernel compiled (or loaded from its cache). With ``lift.kernels = 'auto'`` a numba that fails to import
+        or compile (e.g. one older than the installed numpy) falls back to the numpy path with a warning."""
+        if self._compiled is None:
+            from mtmc3d.lift.kernels import ensure_compiled
+
+            try:
+                ensure_compiled()
+                self._compiled = True
+            except Exception as exc:
+                if self.config.kernels == "numba":
+                    raise ConfigError(f"config lift.kernels: 'numba': the kernel is unavailable ({exc})") from exc
+                log.warning("lift: the numba DBSCAN kernel is unavailable (%s); using the numpy path", exc)
+                self._compiled = False
+        return self._compiled
 
     def _helper(self) -> ThreadPoolExecutor | None:
         if self.config.threads > 1 and self._pool is None:
@@ -352,7 +369,7 @@ class Lifter:
                                   np.concatenate([clouds[k][1] for k in enough]) if enough else np.zeros(0),
                                   obj, len(enough), voxel=cfg.voxel_size, eps=eps, min_samples=cfg.min_samples,
                                   height_percentile=cfg.height_percentile, pool=self._helper(),
-                                  compiled=self.compiled)
+                                  compiled=self._use_kernels())
             for k, st in zip(enough, got, strict=True):
                 stats[k] = st
         else:  # per object (the reference path)

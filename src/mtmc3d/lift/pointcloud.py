@@ -266,8 +266,11 @@ def voxel_downsample(points: FloatArray, weights: FloatArray, voxel: float
     keys = np.floor(points / voxel).astype(np.int64)
     keys -= keys.min(axis=0)
     span = keys.max(axis=0) + 1
-    flat = (keys[:, 0] * span[1] + keys[:, 1]) * span[2] + keys[:, 2]
-    uniq, inv = np.unique(flat, return_inverse=True)
+    if int(span[0]) * int(span[1]) * int(span[2]) < 2**62:
+        flat = (keys[:, 0] * span[1] + keys[:, 1]) * span[2] + keys[:, 2]
+        uniq, inv = np.unique(flat, return_inverse=True)
+    else:  # a voxel tiny for the cloud's extent: the same lexicographic order from the key rows
+        uniq, inv = np.unique(keys, axis=0, return_inverse=True)
     inv = inv.reshape(-1)
     w = np.bincount(inv, weights=weights, minlength=uniq.shape[0])
     out = np.empty((uniq.shape[0], 3))
