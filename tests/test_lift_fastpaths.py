@@ -289,6 +289,14 @@ def test_depth_segmenter_equals_previous_loop(mode_samples, steps):
         assert len(got.masks) == len(ref)
         for a, b in zip(got.masks, ref, strict=True):
             np.testing.assert_array_equal(a, b)
+        if HAVE_NUMBA:  # the compiled kernel (used when the mask and histogram grids agree), both depth dtypes
+            for dt in (np.float32, np.float64):
+                kseg = DepthSegmenter(diag, mode_samples=mode_samples, kernels="numba")
+                d = depth.astype(dt)
+                kgot = kseg.segment(CameraView(geom, 0, d), xyxy, cls[vis], st)
+                kref = _reference_depth_masks(kseg, geom, d, xyxy, cls[vis], st)
+                for a, b in zip(kgot.masks, kref, strict=True):
+                    np.testing.assert_array_equal(a, b)
 
 
 def test_lifter_batched_path_equals_per_object_path():
@@ -330,7 +338,9 @@ def test_lifter_batched_path_equals_per_object_path():
 
     mp = pytest.MonkeyPatch()
     mp.setattr(kernels, "ensure_compiled", broken)
+    mp.setattr(kernels, "HAVE_NUMBA", True)
     mp.setattr("mtmc3d.lift.lifter.HAVE_NUMBA", True)
+    kernels._probe.cache_clear()  # the probe's answer is kept per process
     try:
         fallback = Lifter(LiftConfig(kernels="auto", yaw_refine=False), cams).update(0, tracks, tracked, depth.get)
         np.testing.assert_allclose(fallback.centre, a.centre, rtol=0, atol=1e-9)
@@ -338,6 +348,7 @@ def test_lifter_batched_path_equals_per_object_path():
             Lifter(LiftConfig(kernels="numba", yaw_refine=False), cams).update(0, tracks, tracked, depth.get)
     finally:
         mp.undo()
+        kernels._probe.cache_clear()
 
 
 @pytest.mark.skipif(not HAVE_NUMBA, reason="numba not installed")

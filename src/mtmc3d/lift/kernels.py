@@ -1,4 +1,5 @@
-"""Compiled kernels of the DBSCAN stage (optional: numba, ``pip install mtmc3d[fast]``).
+"""Compiled kernels of the lift stage (optional: numba, ``pip install mtmc3d[fast]``): the DBSCAN of the
+voxel clouds and the depth segmenter.
 
 :func:`dbscan_voxels` is the weighted DBSCAN of many objects' voxel clouds in one call, the same partition as
 the numpy path of :func:`mtmc3d.lift.boxfit.select_clusters` (k-d tree pairs + vectorised union-find): a
@@ -17,14 +18,21 @@ Lifter runs two halves of the objects on two threads. Densities are summed in a 
 numpy path; with integer pixel weights (cameras at the reference resolution) the sums are exact and both
 paths give the same bits, otherwise a voxel whose density is within rounding of ``min_samples`` may differ.
 
-Measured (benchmarks/bench_scale.py core, ~12.6k voxels / ~70k eps-pairs per frame of 20 objects): see
-docs/benchmarks/scale.md.
+:func:`segment_boxes` runs the depth segmenter's two passes (``DepthSegmenter._masks``: per box the
+foreground depth mode of its histogram grid, then near to far the masks, each dropping the pixels claimed by
+nearer overlapping boxes) for all boxes of a camera in one call, bit for bit the numpy path's masks (the
+bins in the depth's dtype, the modes and windows in float64, as numpy does); O(sum of samples + claims).
+It is used when the mask and histogram grids agree (the default budgets) and the depth is float32/64.
+
+Measured (benchmarks/bench_scale.py kernels, 8 cameras x 20 objects at 1080p, ~12.6k voxels / ~70k
+eps-pairs and ~147 boxes per frame): see docs/benchmarks/scale.md.
 """
 
 from __future__ import annotations
 
 import functools
 import importlib.util
+import logging
 from typing import Any
 
 import numpy as np
@@ -33,6 +41,33 @@ import numpy.typing as npt
 #: numba is optional (``pip install mtmc3d[fast]``); it is imported on the first kernel call, not here (its
 #: import takes ~0.4 s and ~70 MiB of shared libraries).
 HAVE_NUMBA = importlib.util.find_spec("numba") is not None
+
+log = logging.getLogger(__name__)
+
+
+def usable(mode: str) -> bool:
+    """Whether the compiled kernels run for ``lift.kernels = mode`` ('auto', 'numba', 'numpy'). The first call
+    imports numba and compiles (or loads) the kernels; with 'auto' a numba that fails to import or compile
+    (e.g. one older than the installed numpy) gives the numpy path with one warning, with 'numba' it is a
+    :class:`~mtmc3d.errors.ConfigError`."""
+    if mode == "numpy" or (mode == "auto" and not HAVE_NUMBA):
+        return False
+    ok, why = _probe()
+    if not ok and mode == "numba":
+        from mtmc3d.errors import ConfigError
+
+        raise ConfigError(f"config lift.kernels: 'numba': the compiled kernels are unavailable ({why})")
+    return ok
+
+
+@functools.cache
+def _probe() -> tuple[bool, str]:
+    try:
+        ensure_compiled()
+    except Exception as exc:
+        log.warning("lift: the numba kernels are unavailable (%s); using the numpy path", exc)
+        return False, str(exc)
+    return True, ""
 
 
 @functools.cache
@@ -185,13 +220,168 @@ def dbscan_voxels(pv: npt.NDArray[np.float64], wv: npt.NDArray[np.float64], boun
     """In place, for the objects ``objects[0] <= t < objects[1]``: ``density`` (m,) and ``label`` (m,) of the
     voxels ``pv[bounds[t]:bounds[t + 1]]`` (weights ``wv``, radius ``eps[t]``): labels are global voxel
     indices of component roots, -1 = noise (see module docstring). Needs numba (:data:`HAVE_NUMBA`)."""
-    ensure_compiled()(np.ascontiguousarray(pv, dtype=np.float64), np.ascontiguousarray(wv, dtype=np.float64),
+    ensure_compiled()[0](np.ascontiguousarray(pv, dtype=np.float64), np.ascontiguousarray(wv, dtype=np.float64),
                       np.ascontiguousarray(bounds, dtype=np.int64), np.ascontiguousarray(eps, dtype=np.float64),
                       float(min_samples), int(objects[0]), int(objects[1]), density, label)
 
 
-def ensure_compiled() -> Any:
-    """Compile (or load) the kernel now; call once before using it from several threads."""
+def ensure_compiled() -> tuple[Any, Any]:
+    """Compile (or load) both kernels now: ``(dbscan, segmenter)``; call once before using them from several
+    threads. Raises ImportError (no numba) or numba's error when a kernel does not compile."""
     if not HAVE_NUMBA:
-        raise RuntimeError("mtmc3d.lift.kernels needs numba (pip install mtmc3d[fast])")
-    return _compiled()
+        raise ImportError("mtmc3d.lift.kernels needs numba (pip install mtmc3d[fast])")
+    return _compiled(), _compiled_segmenter()
+
+
+# ------------------------------------------------------------------------------------------ depth segmenter
+def _mode_of(d: Any, sel: Any, n: int, binv: Any, bin64: float, frac: float, hist: Any) -> float:  # pragma: no cover
+    """:meth:`DepthSegmenter._mode` of ``d[sel[:n]]``, the same arithmetic: bins in ``d``'s dtype (``binv``),
+    the mode in float64 (``bin64``); ``hist`` is scratch."""
+    if n == 0:
+        return np.inf
+    dm = d[sel[0]]
+    for q in range(1, n):
+        if d[sel[q]] < dm:
+            dm = d[sel[q]]
+    nb = 0
+    for q in range(n):
+        b = int((d[sel[q]] - dm) / binv)
+        if b + 1 > nb:
+            nb = b + 1
+    if nb > hist.shape[0]:
+        hist = np.zeros(nb, dtype=np.int64)
+    for b in range(nb):
+        hist[b] = 0
+    for q in range(n):
+        hist[int((d[sel[q]] - dm) / binv)] += 1
+    top = 0
+    for b in range(nb):
+        if hist[b] > top:
+            top = hist[b]
+    thr = frac * top
+    k = 0
+    while hist[k] < thr:
+        k += 1
+    while k + 1 < nb and hist[k + 1] > hist[k]:
+        k += 1
+    return float(dm) + (k + 0.5) * bin64
+
+
+def _segment_boxes(depth: Any, roi: Any, step: Any, zu: Any, zv: Any, consts: Any, consts64: Any, half: Any,
+                   frac: float, out: Any, offsets: Any) -> None:  # pragma: no cover - compiled
+    """The depth segmenter's two passes (``DepthSegmenter._masks`` with equal mask and histogram grids) for
+    all boxes of one camera: masks written to ``out`` (flat, box ``k`` at ``offsets[k]:offsets[k + 1]``,
+    row-major on its sample grid). ``consts`` = (depth_min, depth_max, floor limit, depth_bin) in the depth's
+    dtype (numpy compares and bins in it), ``consts64`` = (depth_min, depth_max, depth_bin) as float64 (the
+    modes and windows are float64 there); ``half`` (n,) the class half windows (m)."""
+    n = roi.shape[0]
+    dmin_t, dmax_t, limit_t, binv = consts[0], consts[1], consts[2], consts[3]
+    dmin64, dmax64, bin_width = consts64[0], consts64[1], consts64[2]
+    total = offsets[n]
+    d = np.empty(total, dtype=depth.dtype)
+    free = np.zeros(total, dtype=np.bool_)
+    ok = np.zeros(total, dtype=np.bool_)
+    for k in range(n):
+        x0, y0, x1, y1, s = roi[k, 0], roi[k, 1], roi[k, 2], roi[k, 3], step[k]
+        w = (x1 - x0 + s - 1) // s
+        o = offsets[k]
+        for i in range((y1 - y0 + s - 1) // s):
+            r = y0 + s * i
+            for j in range(w):
+                c = x0 + s * j
+                v = depth[r, c]
+                f = (zv[r] + zu[c]) * v
+                q = o + i * w + j
+                d[q] = v
+                free[q] = f > limit_t
+                ok[q] = v > dmin_t and v < dmax_t and free[q]
+    sel = np.empty(total, dtype=np.int64)
+    hist = np.zeros(1024, dtype=np.int64)
+    mode0 = np.empty(n)
+    for k in range(n):
+        m = 0
+        for q in range(offsets[k], offsets[k + 1]):
+            if ok[q]:
+                sel[m] = q
+                m += 1
+        mode0[k] = _mode_nb(d, sel, m, binv, bin_width, frac, hist)
+    # near to far: depth bin of the mode, then the lower bottom edge, then the index (np.lexsort's order)
+    order = np.arange(n)
+    for a in range(1, n):  # insertion sort (n is a camera's boxes)
+        k = order[a]
+        b = a - 1
+        while b >= 0:
+            j = order[b]
+            bj = np.floor(mode0[j] / bin_width) if np.isfinite(mode0[j]) else np.inf
+            bk = np.floor(mode0[k] / bin_width) if np.isfinite(mode0[k]) else np.inf
+            if bj < bk or (bj == bk and (-roi[j, 3] < -roi[k, 3] or (-roi[j, 3] == -roi[k, 3] and j < k))):
+                break
+            order[b + 1] = j
+            b -= 1
+        order[b + 1] = k
+    claimed = np.zeros(total, dtype=np.bool_)
+    tmp = np.empty(1, dtype=depth.dtype)
+    for pos in range(n):
+        k = order[pos]
+        x0, y0, x1, y1, s = roi[k, 0], roi[k, 1], roi[k, 2], roi[k, 3], step[k]
+        w = (x1 - x0 + s - 1) // s
+        o, e = offsets[k], offsets[k + 1]
+        any_nearer = False
+        for p2 in range(pos):
+            j = order[p2]
+            if min(roi[j, 2], x1) > max(roi[j, 0], x0) and min(roi[j, 3], y1) > max(roi[j, 1], y0):
+                any_nearer = True
+                jx0, jy0, jx1, jy1, sj = roi[j, 0], roi[j, 1], roi[j, 2], roi[j, 3], step[j]
+                wj = (jx1 - jx0 + sj - 1) // sj
+                for q in range(o, e):
+                    i, jj = (q - o) // w, (q - o) % w
+                    py, px = y0 + s * i, x0 + s * jj
+                    if jy0 <= py < jy1 and jx0 <= px < jx1:
+                        if out[offsets[j] + ((py - jy0) // sj) * wj + (px - jx0) // sj]:
+                            claimed[q] = True
+        mode = mode0[k]
+        if any_nearer:
+            m = 0
+            for q in range(o, e):
+                if ok[q] and not claimed[q]:
+                    sel[m] = q
+                    m += 1
+            mode = _mode_nb(d, sel, m, binv, bin_width, frac, hist)
+        if not np.isfinite(mode):
+            for q in range(o, e):
+                out[q] = False
+            continue
+        tmp[0] = max(mode - half[k], dmin64)  # float64 window, compared in the depth's dtype
+        lo = tmp[0]
+        tmp[0] = min(mode + half[k], dmax64)
+        hi = tmp[0]
+        for q in range(o, e):
+            out[q] = d[q] >= lo and d[q] <= hi and free[q] and not claimed[q]
+
+
+_mode_nb = _mode_of  # replaced by its jitted version in _compiled_segmenter()
+
+
+@functools.cache
+def _compiled_segmenter() -> Any:
+    import os
+
+    import numba
+
+    global _mode_nb  # the kernel calls it by this name; numba resolves it at compile time
+    cache = os.access(os.path.dirname(os.path.abspath(__file__)), os.W_OK) or bool(os.environ.get("NUMBA_CACHE_DIR"))
+    jit = numba.njit(cache=cache, nogil=True)
+    _mode_nb = jit(_mode_of)
+    return jit(_segment_boxes)
+
+
+def segment_boxes(depth: Any, roi: Any, step: Any, zu: Any, zv: Any, consts: Any, consts64: Any, half: Any,
+                  frac: float, offsets: Any) -> Any:
+    """Flat masks of the depth segmenter for one camera (see :func:`_segment_boxes`). Needs numba."""
+    out = np.zeros(int(offsets[-1]), dtype=np.bool_)
+    ensure_compiled()[1](np.ascontiguousarray(depth), np.ascontiguousarray(roi, dtype=np.int64),
+                         np.ascontiguousarray(step, dtype=np.int64), zu, zv, consts,
+                         np.ascontiguousarray(consts64, dtype=np.float64),
+                         np.ascontiguousarray(half, dtype=np.float64), float(frac), out,
+                         np.ascontiguousarray(offsets, dtype=np.int64))
+    return out

@@ -112,7 +112,7 @@ def make_segmenter(config: LiftConfig, priors: ClassPriors, *, mask_paths: Mappi
         return DepthSegmenter(diag, floor_height=config.floor_height, depth_bin=config.depth_bin,
                               mode_fraction=config.mode_fraction, window_factor=config.depth_window_factor,
                               depth_min=config.depth_min, depth_max=config.depth_max,
-                              mode_samples=config.mode_samples)
+                              mode_samples=config.mode_samples, kernels=config.kernels)
     if name == "oracle":
         return OracleSegmenter(mask_paths)
     if name == "box":
@@ -160,7 +160,6 @@ class Lifter:
         if config.kernels == "numba" and not HAVE_NUMBA:
             raise ConfigError("config lift.kernels: 'numba' needs numba (pip install mtmc3d[fast]); use 'auto' or "
                               "'numpy'")
-        self._compiled: bool | None = None if config.kernels != "numpy" and HAVE_NUMBA else False  # see _use_kernels
 
     def close(self) -> None:
         if self._pool is not None:
@@ -171,21 +170,10 @@ class Lifter:
             close()
 
     def _use_kernels(self) -> bool:
-        """Whether the numba kernel labels the voxels: decided on first use, when numba is imported and the
-        kernel compiled (or loaded from its cache). With ``lift.kernels = 'auto'`` a numba that fails to import
-        or compile (e.g. one older than the installed numpy) falls back to the numpy path with a warning."""
-        if self._compiled is None:
-            from mtmc3d.lift.kernels import ensure_compiled
+        """Whether the numba kernel labels the voxels (:func:`mtmc3d.lift.kernels.usable`, decided on first use)."""
+        from mtmc3d.lift.kernels import usable
 
-            try:
-                ensure_compiled()
-                self._compiled = True
-            except Exception as exc:
-                if self.config.kernels == "numba":
-                    raise ConfigError(f"config lift.kernels: 'numba': the kernel is unavailable ({exc})") from exc
-                log.warning("lift: the numba DBSCAN kernel is unavailable (%s); using the numpy path", exc)
-                self._compiled = False
-        return self._compiled
+        return usable(self.config.kernels)
 
     def _helper(self) -> ThreadPoolExecutor | None:
         if self.config.threads > 1 and self._pool is None:

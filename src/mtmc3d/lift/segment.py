@@ -202,7 +202,7 @@ class DepthSegmenter:
 
     def __init__(self, class_diag: npt.ArrayLike, *, floor_height: float = 0.04, depth_bin: float = 0.2,
                  mode_fraction: float = 0.3, window_factor: float = 1.0, depth_min: float = 0.1,
-                 depth_max: float = 80.0, mode_samples: int = 2000):
+                 depth_max: float = 80.0, mode_samples: int = 2000, kernels: str = "numpy"):
         self.class_diag = np.asarray(class_diag, dtype=np.float64)
         self.floor_height = floor_height
         self.depth_bin = depth_bin
@@ -211,6 +211,7 @@ class DepthSegmenter:
         self.depth_min = depth_min
         self.depth_max = depth_max
         self.mode_samples = max(int(mode_samples), 1)
+        self.kernels = kernels  # 'numba' / 'auto': the compiled kernel (mtmc3d.lift.kernels), same masks
 
     def _floor_free(self, geom: PixelGeometry, d: npt.NDArray[np.floating], x0: int, y0: int, s: int
                     ) -> BoolArray:
@@ -287,6 +288,24 @@ class DepthSegmenter:
         out[has] = dmin.astype(np.float64) + (k + 0.5) * self.depth_bin
         return out
 
+    def _masks_compiled(self, geom: PixelGeometry, depth: npt.NDArray[np.floating], roi: IntArray, st: IntArray,
+                        cls: IntArray) -> tuple[BoolArray, ...]:
+        """:meth:`_masks` by the numba kernel (:func:`mtmc3d.lift.kernels.segment_boxes`), for equal mask and
+        histogram grids; the same masks (tests/test_lift_fastpaths.py)."""
+        from mtmc3d.lift.kernels import segment_boxes
+
+        hw = np.stack([-(-(roi[:, 3] - roi[:, 1]) // st), -(-(roi[:, 2] - roi[:, 0]) // st)], axis=1)
+        offsets = np.r_[0, np.cumsum(hw[:, 0] * hw[:, 1])]
+        dt = depth.dtype
+        consts = np.array([self.depth_min, self.depth_max, self.floor_height - geom.camera.centre[2], self.depth_bin],
+                          dtype=np.float64).astype(dt)
+        consts64 = np.array([self.depth_min, self.depth_max, self.depth_bin], dtype=np.float64)
+        half = self.window_factor * self.class_diag[cls] + self.depth_bin
+        flat = segment_boxes(depth, roi, st, geom.zu.astype(dt), geom.zv.astype(dt), consts, consts64, half,
+                             self.mode_fraction, offsets)
+        o = offsets.tolist()
+        return tuple(flat[o[k]:o[k + 1]].reshape(int(hw[k, 0]), int(hw[k, 1])) for k in range(len(roi)))
+
     def _masks(self, geom: PixelGeometry, depth: npt.NDArray[np.floating], roi: IntArray, st: IntArray,
                class_id: IntArray) -> tuple[BoolArray, ...]:
         """The two passes of :meth:`segment` (under ``errstate(invalid="ignore")``).
@@ -299,7 +318,13 @@ class DepthSegmenter:
         n = len(roi)
         cls = np.clip(np.asarray(class_id, dtype=np.int64), 0, self.class_diag.shape[0] - 1)
         area = (roi[:, 2] - roi[:, 0]) * (roi[:, 3] - roi[:, 1])
-        mstep = np.maximum(st, np.sqrt(area / self.mode_samples).astype(np.int64)).tolist()  # histogram sampling
+        mstep_a = np.maximum(st, np.sqrt(area / self.mode_samples).astype(np.int64))  # histogram sampling
+        if n and self.kernels != "numpy" and depth.dtype in (np.float32, np.float64) and np.array_equal(mstep_a, st):
+            from mtmc3d.lift.kernels import usable
+
+            if usable(self.kernels):
+                return self._masks_compiled(geom, depth, roi, st, cls)
+        mstep = mstep_a.tolist()
         rois = roi.tolist()
         steps = st.tolist()
         zu, zv = geom.zu.astype(depth.dtype), geom.zv.astype(depth.dtype)
