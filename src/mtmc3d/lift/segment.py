@@ -30,7 +30,9 @@ segmenter lays the histogram grids of a camera's boxes end to end in flat arrays
 above-floor tests, the foreground modes (one histogram over (box, bin) keys) and the masks of boxes that no
 nearer box overlaps take a few vectorised passes per camera; boxes overlapped by nearer ones (~40 % in
 that scene) still run a per-box claim step. Mask stage (segmenter + erosion) ~8 ms per frame, ~55 us per
-box (9.9 ms with a per-box first pass, 19 ms before the above-floor reuse). O(sum of crop samples).
+box (9.9 ms with a per-box first pass, 19 ms before the above-floor reuse). O(sum of crop samples). With
+``kernels = 'numba'`` / ``'auto'`` (numba installed) both passes run as one compiled call per camera
+(:func:`mtmc3d.lift.kernels.segment_boxes`, the same masks): the mask stage ~5 ms per frame.
 """
 
 from __future__ import annotations
