@@ -322,6 +322,41 @@ def bench_kernels(work: Path, repeats: int = 3) -> dict[str, Any]:
     return {"kernels": rows}
 
 
+def bench_detections(work: Path) -> dict[str, Any]:
+    """Opening and reading a 9000-frame x 20-row camera file with 512-D embeddings: table vs stream."""
+    from mtmc3d.io.detstream import open_detections
+    from mtmc3d.io.motdet import read_detections, write_detections
+
+    root = work / "detfile_9000x20_512"
+    txt = root / "Camera_0001.txt"
+    if not (root / ".complete").is_file():
+        root.mkdir(parents=True, exist_ok=True)
+        rng = np.random.default_rng(0)
+        pairs = []
+        for f in range(9000):
+            xy = rng.uniform(0, 1800, (20, 2))
+            pairs.append((f, Detections(xyxy=np.column_stack([xy, xy + 50]), score=rng.uniform(0.3, 1, 20),
+                                        class_id=rng.integers(0, 6, 20),
+                                        embedding=rng.normal(size=(20, 512)).astype(np.float32))))
+        write_detections(txt, pairs)
+        (root / ".complete").write_text("ok\n")
+    print("\n## Detection file: 9000 frames x 20 rows, 512-D embeddings (files in the page cache)")
+    print(f"{'reader':<28} {'open s':>7} {'us/frame':>9}")
+    rows = []
+    for name, fn in (("table (read_detections)", lambda: read_detections(txt)),
+                     ("stream (open_detections)", lambda: open_detections(txt))):
+        t0 = time.perf_counter()
+        obj = fn()
+        t_open = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        for f in range(9000):
+            obj.frame(f)
+        per = (time.perf_counter() - t0) / 9000
+        rows.append({"reader": name, "open_s": t_open, "us_per_frame": 1e6 * per})
+        print(f"{name:<28} {t_open:>7.2f} {1e6 * per:>9.0f}")
+    return {"detections": rows}
+
+
 # ============================================================================================ end to end
 def bench_e2e(work: Path) -> dict[str, Any]:
     """``track`` on files (detections + gzip depth), 8 cameras x 20 objects at 1920x1080, 60 frames."""
@@ -623,7 +658,7 @@ def bench_batch(work: Path) -> dict[str, Any]:
 
 # ============================================================================================ main
 PARTS = {"core": bench_core, "core_variants": bench_core_variants, "kernels": bench_kernels, "e2e": bench_e2e,
-         "curves": bench_curves,
+         "detections": bench_detections, "curves": bench_curves,
          "rss": bench_rss, "rss_breakdown": bench_rss_breakdown, "depth": bench_depth, "batch": bench_batch}
 
 
