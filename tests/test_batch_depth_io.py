@@ -114,8 +114,9 @@ def test_pipeline_output_does_not_depend_on_region_reads(tmp_path: Path) -> None
 
 def test_pipeline_output_does_not_depend_on_threads_or_kernels(tmp_path: Path) -> None:
     """run.camera_workers, run.depth_threads, lift.threads and (with numba) lift.kernels change only who
-    computes, never the
-    submission bytes (the tiny preset's pixel weights are integers, so the densities are exact in both)."""
+    computes, never the submission bytes (the tiny preset's pixel weights are integers, so the densities are
+    exact in both). Neither does the detection reader: the same rows with the frames in reverse order are read
+    whole instead of streamed, with the same result."""
     from mtmc3d.config import PipelineConfig
     from mtmc3d.lift.kernels import HAVE_NUMBA
     from mtmc3d.pipeline import track_scene
@@ -134,6 +135,24 @@ def test_pipeline_output_does_not_depend_on_threads_or_kernels(tmp_path: Path) -
         track_scene(PipelineConfig().with_overrides(over), scene, path, scene_id=3, progress=False)
         out.append(path.read_bytes())
     assert out[0] and all(o == out[0] for o in out)
+    # frames in reverse order (rows of a frame kept together and in order), side files permuted alike
+    from mtmc3d.io.detstream import DetectionStream, open_detections
+    from mtmc3d.io.motdet import DetectionTable
+
+    det = scene / "detections"
+    for txt in sorted(det.glob("*.txt")):
+        assert isinstance(open_detections(txt), DetectionStream)
+        lines = txt.read_text().splitlines()
+        frames = np.array([int(line.split(",", 1)[0]) for line in lines])
+        order = np.argsort(-frames, kind="stable")
+        txt.write_text("".join(lines[k] + "\n" for k in order))
+        for side in (txt.with_name(txt.stem + ".emb.npy"), txt.with_name(txt.stem + ".kpt.npy")):
+            if side.exists():
+                np.save(side, np.load(side)[order])
+        assert isinstance(open_detections(txt), DetectionTable)
+    path = tmp_path / "reversed.txt"
+    track_scene(PipelineConfig(), scene, path, scene_id=3, progress=False)
+    assert path.read_bytes() == out[0]
 
 
 def test_frame_depth_preload_equals_reads_on_request(depth_files: dict[str, Path]) -> None:
