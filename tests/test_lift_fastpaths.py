@@ -339,7 +339,6 @@ def test_lifter_batched_path_equals_per_object_path():
     mp = pytest.MonkeyPatch()
     mp.setattr(kernels, "ensure_compiled", broken)
     mp.setattr(kernels, "HAVE_NUMBA", True)
-    mp.setattr("mtmc3d.lift.lifter.HAVE_NUMBA", True)
     kernels._probe.cache_clear()  # the probe's answer is kept per process
     try:
         fallback = Lifter(LiftConfig(kernels="auto", yaw_refine=False), cams).update(0, tracks, tracked, depth.get)

@@ -50,7 +50,6 @@ from mtmc3d.lift.boxfit import ClusterStats, box_extents_many, gate_sizes, selec
 from mtmc3d.lift.config import LiftConfig
 from mtmc3d.lift.footprint import footprint_yaw
 from mtmc3d.lift.fusion import fuse_boxes
-from mtmc3d.lift.kernels import HAVE_NUMBA
 from mtmc3d.lift.pointcloud import PixelGeometry, camera_samples, voxel_downsample
 from mtmc3d.lift.priors import ClassPriors
 from mtmc3d.lift.segment import (
@@ -157,9 +156,8 @@ class Lifter:
         self.stats: Counter[str] = Counter()
         self.timings: dict[str, float] = dict.fromkeys(STAGES, 0.0)
         self._pool: ThreadPoolExecutor | None = None  # the DBSCAN helper thread (lift.threads = 2), made on first use
-        if config.kernels == "numba" and not HAVE_NUMBA:
-            raise ConfigError("config lift.kernels: 'numba' needs numba (pip install mtmc3d[fast]); use 'auto' or "
-                              "'numpy'")
+        if config.kernels == "numba":  # asked for explicitly: fail now, naming the setting, when it cannot run
+            self._use_kernels()
 
     def close(self) -> None:
         if self._pool is not None:
