@@ -71,19 +71,20 @@ def _probe() -> tuple[bool, str]:
 
 
 @functools.cache
-def _compiled() -> Any:
-    """The jitted kernel: compiled on first use, then loaded from numba's on-disk cache (``cache=True``)."""
+def _compiled() -> tuple[Any, Any]:
+    """The jitted kernels ``(dbscan, segmenter)``: compiled on first use, then loaded from numba's on-disk cache."""
     import os
 
     import numba
 
-    global _find_nb  # the kernel calls the union-find by this name; numba resolves it at compile time
+    global _find_nb, _mode_nb  # the kernels call these helpers by name; numba resolves them at compile time
     # numba caches beside this file, else in NUMBA_CACHE_DIR; without either (a read-only install) it
-    # compiles once per process (~2 s) instead of failing
+    # compiles once per process (a few seconds) instead of failing
     cache = os.access(os.path.dirname(os.path.abspath(__file__)), os.W_OK) or bool(os.environ.get("NUMBA_CACHE_DIR"))
     jit = numba.njit(cache=cache, nogil=True)
     _find_nb = jit(_find)
-    return jit(_dbscan_voxels)
+    _mode_nb = jit(_mode_of)
+    return jit(_dbscan_voxels), jit(_segment_boxes)
 
 
 def _find(parent: npt.NDArray[np.int64], i: int) -> int:  # pragma: no cover - compiled
@@ -230,7 +231,7 @@ def ensure_compiled() -> tuple[Any, Any]:
     threads. Raises ImportError (no numba) or numba's error when a kernel does not compile."""
     if not HAVE_NUMBA:
         raise ImportError("mtmc3d.lift.kernels needs numba (pip install mtmc3d[fast])")
-    return _compiled(), _compiled_segmenter()
+    return _compiled()
 
 
 # ------------------------------------------------------------------------------------------ depth segmenter
@@ -359,20 +360,7 @@ def _segment_boxes(depth: Any, roi: Any, step: Any, zu: Any, zv: Any, consts: An
             out[q] = d[q] >= lo and d[q] <= hi and free[q] and not claimed[q]
 
 
-_mode_nb = _mode_of  # replaced by its jitted version in _compiled_segmenter()
-
-
-@functools.cache
-def _compiled_segmenter() -> Any:
-    import os
-
-    import numba
-
-    global _mode_nb  # the kernel calls it by this name; numba resolves it at compile time
-    cache = os.access(os.path.dirname(os.path.abspath(__file__)), os.W_OK) or bool(os.environ.get("NUMBA_CACHE_DIR"))
-    jit = numba.njit(cache=cache, nogil=True)
-    _mode_nb = jit(_mode_of)
-    return jit(_segment_boxes)
+_mode_nb = _mode_of  # replaced by its jitted version in _compiled()
 
 
 def segment_boxes(depth: Any, roi: Any, step: Any, zu: Any, zv: Any, consts: Any, consts64: Any, half: Any,
