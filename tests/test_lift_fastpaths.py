@@ -367,3 +367,38 @@ def test_kernel_grid_with_tiny_eps_and_far_outliers():
         assert (ref[0] is None) == (got[0] is None)
         if ref[0] is not None:
             np.testing.assert_array_equal(ref[0].points, got[0].points)
+
+
+@pytest.mark.skipif(not HAVE_NUMBA, reason="numba not installed")
+def test_kernel_probe_compiles_and_segmenter_params_as_numpy_scalars():
+    """The probe compiles both kernels (a numba that imports but cannot compile falls back for 'auto' and is a
+    ConfigError for 'numba'); numpy float scalars as segmenter settings give the same masks on both paths."""
+    import mtmc3d.lift.kernels as kernels
+
+    def broken(*args):  # a kernel this numba cannot type
+        return {1: "a"}[object()]
+
+    mp = pytest.MonkeyPatch()
+    mp.setattr(kernels, "_segment_boxes", broken)
+    kernels._compiled.cache_clear()
+    kernels._probe.cache_clear()
+    try:
+        assert kernels.usable("auto") is False
+        with pytest.raises(ConfigError, match="lift.kernels"):
+            kernels.usable("numba")
+    finally:
+        mp.undo()
+        kernels._compiled.cache_clear()
+        kernels._probe.cache_clear()
+    assert kernels.usable("auto") is True
+
+    cam = Camera.look_at("Camera", [5.0, -4.0, 3.5], [0.0, 0.0, 0.5], width=80, height=60, hfov_deg=60)
+    geom = PixelGeometry.build(cam)
+    depth = np.full((60, 80), 2.7, dtype=np.float32)
+    diag = np.ones(6)
+    masks = {}
+    for k in ("numpy", "numba"):
+        seg = DepthSegmenter(diag, depth_min=np.float64(2.7), depth_bin=np.float64(0.2), kernels=k,
+                             mode_samples=10**9)
+        masks[k] = seg.segment(CameraView(geom, 0, depth), np.array([[10.0, 10.0, 50.0, 50.0]]), np.array([0]))
+    np.testing.assert_array_equal(masks["numpy"].masks[0], masks["numba"].masks[0])

@@ -62,11 +62,20 @@ def usable(mode: str) -> bool:
 
 @functools.cache
 def _probe() -> tuple[bool, str]:
+    """Import numba and compile both kernels for every signature the lift stage uses (they compile lazily
+    otherwise, so a numba that imports but cannot compile would fail mid-run)."""
     try:
-        ensure_compiled()
+        dbscan, segmenter = ensure_compiled()
+        pv, wv = np.zeros((2, 3)), np.ones(2)
+        dbscan(pv, wv, np.array([0, 2]), np.array([0.1]), 1.0, 0, 1, np.empty(2), np.full(2, -1))
+        for dt in (np.float32, np.float64):
+            one = np.ones((2, 2), dtype=dt)
+            segmenter(one, np.array([[0, 0, 2, 2]]), np.array([1]), np.zeros(2, dt), np.zeros(2, dt),
+                      np.zeros(4, dt) + 0.1, np.array([0.1, 80.0, 0.2]), np.ones(1), 0.3, np.zeros(4, dtype=np.bool_),
+                      np.array([0, 4]))
     except Exception as exc:
-        log.warning("lift: the numba kernels are unavailable (%s); using the numpy path", exc)
-        return False, str(exc)
+        log.warning("lift: the numba kernels are unavailable (%s); lift.kernels='auto' runs the numpy path", exc)
+        return False, f"{type(exc).__name__}: {exc}"
     return True, ""
 
 
@@ -126,6 +135,9 @@ def _dbscan_voxels(pv: npt.NDArray[np.float64], wv: npt.NDArray[np.float64], bou
             f0 = np.floor((hi[0] - lo[0]) / cs) + 1.0
             f1 = np.floor((hi[1] - lo[1]) / cs) + 1.0
             f2 = np.floor((hi[2] - lo[2]) / cs) + 1.0
+            if not np.isfinite(f0 * f1 * f2):  # non-finite coordinates: one cell, every pair a candidate
+                f0 = f1 = f2 = 1.0
+                break
             if f0 * f1 * f2 <= limit:
                 break
             cs *= 2.0
@@ -136,7 +148,7 @@ def _dbscan_voxels(pv: npt.NDArray[np.float64], wv: npt.NDArray[np.float64], bou
         for i in range(n):
             for k in range(3):
                 c = np.floor((pv[a + i, k] - lo[k]) / cs)
-                cell[i, k] = int(min(max(c, 0.0), float(span[k] - 1)))
+                cell[i, k] = int(min(max(c, 0.0), float(span[k] - 1))) if np.isfinite(c) else 0
             key[i] = (cell[i, 0] * span[1] + cell[i, 1]) * span[2] + cell[i, 2]
         ncell = span[0] * span[1] * span[2]
         start = np.zeros(ncell + 1, dtype=np.int64)  # counting sort of the voxels by cell
@@ -261,8 +273,10 @@ def _mode_of(d: Any, sel: Any, n: int, binv: Any, bin64: float, frac: float, his
             top = hist[b]
     thr = frac * top
     k = 0
-    while hist[k] < thr:
+    while k < nb and hist[k] < thr:
         k += 1
+    if k == nb:  # no bin qualifies (mode_fraction > 1): np.argmax of all False is 0
+        k = 0
     while k + 1 < nb and hist[k + 1] > hist[k]:
         k += 1
     return float(dm) + (k + 0.5) * bin64

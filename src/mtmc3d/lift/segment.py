@@ -206,12 +206,13 @@ class DepthSegmenter:
                  mode_fraction: float = 0.3, window_factor: float = 1.0, depth_min: float = 0.1,
                  depth_max: float = 80.0, mode_samples: int = 2000, kernels: str = "numpy"):
         self.class_diag = np.asarray(class_diag, dtype=np.float64)
-        self.floor_height = floor_height
-        self.depth_bin = depth_bin
-        self.mode_fraction = mode_fraction
-        self.window_factor = window_factor
-        self.depth_min = depth_min
-        self.depth_max = depth_max
+        # Python floats: a numpy float64 scalar would make numpy compare and bin float32 depth in float64
+        self.floor_height = float(floor_height)
+        self.depth_bin = float(depth_bin)
+        self.mode_fraction = float(mode_fraction)
+        self.window_factor = float(window_factor)
+        self.depth_min = float(depth_min)
+        self.depth_max = float(depth_max)
         self.mode_samples = max(int(mode_samples), 1)
         self.kernels = kernels  # 'numba' / 'auto': the compiled kernel (mtmc3d.lift.kernels), same masks
 
@@ -321,7 +322,8 @@ class DepthSegmenter:
         cls = np.clip(np.asarray(class_id, dtype=np.int64), 0, self.class_diag.shape[0] - 1)
         area = (roi[:, 2] - roi[:, 0]) * (roi[:, 3] - roi[:, 1])
         mstep_a = np.maximum(st, np.sqrt(area / self.mode_samples).astype(np.int64))  # histogram sampling
-        if n and self.kernels != "numpy" and depth.dtype in (np.float32, np.float64) and np.array_equal(mstep_a, st):
+        if (n and self.kernels != "numpy" and depth.dtype in (np.float32, np.float64) and np.array_equal(mstep_a, st)
+                and roi[:, 2].max() <= depth.shape[1] and roi[:, 3].max() <= depth.shape[0]):
             from mtmc3d.lift.kernels import usable
 
             if usable(self.kernels):
