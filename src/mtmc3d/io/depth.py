@@ -95,9 +95,9 @@ class DepthReader:
 
         Every storage chunk overlapping a box is decompressed once; inside every box the values equal
         :meth:`read`'s. uint16 datasets whose only filter is deflate (gzip, the AIC25 files) or that have no
-        filter are read as raw chunks and inflated with :mod:`zlib`, which releases the GIL (so a helper
-        thread can decode while the lift stage works; ~20 % faster than h5py's own decoding, which holds it);
-        others go through h5py, one slab per run of adjacent chunks. Cost: proportional to the chunk area the
+        filter are read as raw chunks and inflated with :mod:`zlib`, which releases the GIL (so two threads
+        decode two cameras in parallel, ``run.depth_threads``; h5py's own decoding holds it); others go
+        through h5py, one slab per run of adjacent chunks. Cost: proportional to the chunk area the
         boxes touch instead of the frame (see docs/benchmarks/scale.md).
         """
         ds = self._dataset(frame)
@@ -108,19 +108,15 @@ class DepthReader:
             deflate = _raw_chunk_filter(ds)
             for x0, y0, x1, y1 in rects:
                 if deflate is None:
-                    out[y0:y1, x0:x1] = mm_to_metres(ds[y0:y1, x0:x1])
+                    mm_to_metres(ds[y0:y1, x0:x1], out=out[y0:y1, x0:x1])
                     continue
                 ch, cw = ds.chunks
                 for cx in range(x0, x1, cw):
                     raw = _read_chunk(ds, (y0, cx), (ch, cw), deflate)
                     hh, ww = min(ch, h - y0), min(cw, w - cx)
-                    if raw is None:  # unallocated or odd chunk: let h5py decode it
-                        out[y0:y0 + hh, cx:cx + ww] = mm_to_metres(ds[y0:y0 + hh, cx:cx + ww])
-                        continue
-                    r = raw[:hh, :ww]
-                    dst = out[y0:y0 + hh, cx:cx + ww]
-                    np.multiply(r, np.float32(1e-3), out=dst, dtype=np.float32)  # = mm_to_metres, bit for bit
-                    np.copyto(dst, np.float32(np.nan), where=r == 0)
+                    # an unallocated or odd chunk is left to h5py
+                    mm_to_metres(ds[y0:y0 + hh, cx:cx + ww] if raw is None else raw[:hh, :ww],
+                                 out=out[y0:y0 + hh, cx:cx + ww])
         except OSError as exc:
             raise SceneFormatError(f"{self.path}: frame {frame}: cannot decode depth ({exc})") from None
         return out
@@ -205,10 +201,12 @@ def chunk_rects(boxes: npt.ArrayLike, shape: tuple[int, int],
     return np.stack([sc * cw, sr * ch, np.minimum(ec * cw, w), np.minimum((sr + 1) * ch, h)], axis=1).astype(np.int64)
 
 
-def mm_to_metres(raw: npt.NDArray[Any]) -> npt.NDArray[np.float32]:
-    """uint16 millimetres -> float32 metres with 0 (and non-finite) -> NaN."""
-    out = raw.astype(np.float32) * np.float32(1e-3)
-    out[~(out > 0)] = np.nan
+def mm_to_metres(raw: npt.NDArray[Any], out: npt.NDArray[np.float32] | None = None) -> npt.NDArray[np.float32]:
+    """uint16 millimetres -> float32 metres with 0 (and non-finite) -> NaN, into ``out`` (same shape) when given."""
+    if out is None:
+        out = np.empty(raw.shape, dtype=np.float32)
+    np.multiply(raw, np.float32(1e-3), out=out, dtype=np.float32)  # each value to float32, then the product
+    np.copyto(out, np.float32(np.nan), where=~(out > 0))
     return out
 
 
