@@ -41,6 +41,8 @@ import numpy as np
 import numpy.typing as npt
 from scipy.spatial import cKDTree
 
+from mtmc3d.lift.pointcloud import group_rows
+
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
 
@@ -233,24 +235,12 @@ def select_clusters(points: FloatArray, weights: FloatArray, obj: npt.NDArray[np
     if n == 0:
         return out
     # voxels: one np.unique over (object, voxel) keys -> voxel order = (object, lexicographic key)
-    flat = obj.astype(np.int64)
-    mult = 1
-    keys = []
+    keys = [obj.astype(np.int64)]
     for k in range(3):  # per axis on contiguous columns (faster than (N, 3) reductions)
         key = np.floor(points[:, k] / voxel).astype(np.int64)
-        lo = key.min()
-        key -= lo
+        key -= key.min()
         keys.append(key)
-        mult *= int(key.max()) + 1
-    if mult * (n_obj + 1) < 2**62:  # one int64 key per (object, voxel)
-        for key in keys:
-            flat = flat * (int(key.max()) + 1) + key
-        uniq, inv = np.unique(flat, return_inverse=True)
-        vobj = uniq // mult
-    else:  # a voxel tiny for the cloud's extent: the same lexicographic order from the key rows themselves
-        rows, inv = np.unique(np.column_stack([flat, *keys]), axis=0, return_inverse=True)
-        vobj = rows[:, 0]
-    inv = inv.reshape(-1)
+    inv, vobj = group_rows(keys)
     m = vobj.shape[0]
     wv = np.bincount(inv, weights=weights, minlength=m)
     pv = np.empty((m, 3))

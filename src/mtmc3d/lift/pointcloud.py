@@ -265,15 +265,27 @@ def voxel_downsample(points: FloatArray, weights: FloatArray, voxel: float
         return points, weights, np.arange(n)
     keys = np.floor(points / voxel).astype(np.int64)
     keys -= keys.min(axis=0)
-    span = keys.max(axis=0) + 1
-    if int(span[0]) * int(span[1]) * int(span[2]) < 2**62:
-        flat = (keys[:, 0] * span[1] + keys[:, 1]) * span[2] + keys[:, 2]
-        uniq, inv = np.unique(flat, return_inverse=True)
-    else:  # a voxel tiny for the cloud's extent: the same lexicographic order from the key rows
-        uniq, inv = np.unique(keys, axis=0, return_inverse=True)
-    inv = inv.reshape(-1)
-    w = np.bincount(inv, weights=weights, minlength=uniq.shape[0])
-    out = np.empty((uniq.shape[0], 3))
+    inv, first = group_rows([keys[:, 0], keys[:, 1], keys[:, 2]])
+    m = first.shape[0]
+    w = np.bincount(inv, weights=weights, minlength=m)
+    out = np.empty((m, 3))
     for k in range(3):
-        out[:, k] = np.bincount(inv, weights=weights * points[:, k], minlength=uniq.shape[0]) / w
+        out[:, k] = np.bincount(inv, weights=weights * points[:, k], minlength=m) / w
     return out, w, inv
+
+
+def group_rows(columns: Sequence[npt.NDArray[np.int64]]) -> tuple[npt.NDArray[np.intp], npt.NDArray[np.int64]]:
+    """Groups of equal rows of non-negative int64 key columns, numbered in lexicographic order of the rows:
+    ``(inverse (n,), first column of each group (m,))``. One ``np.unique`` over a packed int64 key when the
+    key space fits in int64, else over the rows themselves (same order)."""
+    spans = [int(c.max()) + 1 for c in columns]
+    if math.prod(spans) < 2**62:
+        flat = columns[0].astype(np.int64)
+        for c, sp in zip(columns[1:], spans[1:], strict=True):
+            flat = flat * sp + c
+        uniq, inv = np.unique(flat, return_inverse=True)
+        first = uniq // math.prod(spans[1:])
+    else:  # e.g. a voxel tiny for the cloud's extent
+        rows, inv = np.unique(np.column_stack(columns), axis=0, return_inverse=True)
+        first = rows[:, 0]
+    return inv.reshape(-1), first
