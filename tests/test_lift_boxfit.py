@@ -245,3 +245,57 @@ def test_midrange_centre_and_height_percentile():
     np.testing.assert_allclose(wl90, [0.6, 1.0], atol=0.01)
     h90 = select_cluster(p, np.ones(len(p)), eps=0.2, min_samples=20, height_percentile=90.0)
     assert h90.height == pytest.approx(0.9 * 1.5, abs=0.03) and st.height == pytest.approx(1.5, abs=1e-3)
+
+
+# ---------------------------------------------------------------------------------------------- surface centre
+def test_surface_centres_by_hand():
+    from mtmc3d.lift.boxfit import surface_centres
+
+    # cloud from x = -0.1 .. 0.1 (one face seen), side 2 m; mean at the origin, yaw 0
+    q = np.array([[[-0.1, 0.1], [-0.5, 0.5]]] * 4)
+    size = np.array([[2.0, 1.0]] * 4)
+    mean = np.zeros((4, 2))
+    # object 0: camera straight down -x; 1: down +x; 2: across (along +y, the y extent is complete);
+    # 3: no view at all
+    vxy = np.array([[-10.0, 0.0], [10.0, 0.0], [0.0, 10.0]])
+    out = surface_centres(mean, np.zeros(4), q, size, vxy, np.ones(3), np.array([0, 1, 2]))
+    np.testing.assert_allclose(out[0], [-0.1 + 1.0, 0.0])  # the near face is at x = -0.1: centre 1 m beyond
+    np.testing.assert_allclose(out[1], [0.1 - 1.0, 0.0])
+    np.testing.assert_allclose(out[2], [0.0, 0.0])  # looking across x: the midrange
+    np.testing.assert_allclose(out[3], [0.0, 0.0])
+    # rotated by 90 degrees the same object in world coordinates
+    rot = surface_centres(mean[:1], np.array([np.pi / 2]), q[:1], size[:1], np.array([[0.0, -10.0]]), np.ones(1),
+                          np.array([0]))
+    np.testing.assert_allclose(rot[0], [0.0, 0.9], atol=1e-12)
+    empty = surface_centres(np.zeros((0, 2)), np.zeros(0), np.zeros((0, 2, 2)), np.zeros((0, 2)), np.zeros((0, 2)),
+                            np.zeros(0), np.zeros(0, dtype=np.intp))
+    assert empty.shape == (0, 2)
+
+
+@pytest.mark.parametrize("centre_mode, tol", [("mean", None), ("surface", 0.08)])
+def test_single_camera_forklift_centre(centre_mode, tol):
+    """One camera sees a forklift's near faces: the cluster mean sits on them (biased towards the camera), the
+    surface centre with the rigid prior size puts the box where it is."""
+    from mtmc3d.lift.priors import ClassPriors
+
+    cam = Camera.look_at("Camera", [8.0, -1.0, 4.0], [0.0, 0.0, 0.5], width=480, height=320, hfov_deg=60)
+    size = (1.16, 2.02, 2.56)
+    gt = Boxes3D(centre=[[0.2, 0.1, size[2] / 2]], size=[size], yaw=[0.3], class_id=[1], track_id=[1])
+    depth, inst = render(cam, gt)
+    tracked = {"Camera": Detections(xyxy=project_boxes(cam, gt, inst), score=[0.9], class_id=[1])}
+    d = ClassPriors.default()
+    sz = d.size.copy()
+    sz[1] = size
+    priors = ClassPriors(size=sz, volume=np.prod(sz, axis=1), yaw_offset=d.yaw_offset, heading_axis=d.heading_axis,
+                         samples=np.full(6, 100), heading_samples=d.heading_samples, size_std=np.zeros((6, 3)))
+    tracks = LiftTracks(global_id=np.array([1]), class_id=np.array([1]), ground_xy=np.array([[0.2, 0.1]]),
+                        score=np.array([0.9]), members=[[("Camera", 0)]])
+    cfg = LiftConfig(segmenter="oracle", yaw_refine=False, default_yaw=0.3, xy_centre=centre_mode,
+                     rigid_size_cv=0.05)
+    out = Lifter(cfg, {"Camera": cam}, priors).update(0, tracks, tracked, {"Camera": depth}.get, {"Camera": inst}.get)
+    err = float(np.hypot(*(out.centre[0, :2] - gt.centre[0, :2])))
+    np.testing.assert_allclose(out.size[0], size)  # rigid class: the prior size
+    if tol is None:
+        assert err > 0.3  # the bias the surface centre removes
+    else:
+        assert err < tol

@@ -152,3 +152,22 @@ def test_loading_a_file_with_unlearned_offsets_rederives_them(tmp_path):
     assert p.yaw_offset[0] == 1.5
     assert p.heading_axis[1] == "y" and p.yaw_offset[1] == pytest.approx(-np.pi / 2)
     assert p.heading_axis[3] == "x"
+
+
+def test_size_spread_is_learned_saved_and_marks_rigid_classes(tmp_path):
+    from mtmc3d.lift.priors import ClassPriors, learn_priors_from_frames
+    from mtmc3d.types import Boxes3D
+
+    frames = []
+    for f in range(3):  # persons vary in height, forklifts do not
+        frames.append((f, Boxes3D(centre=[[0, 0, 1], [5, 5, 1]], size=[[0.6, 0.5, 1.6 + 0.2 * f], [1.2, 2.0, 2.5]],
+                                  yaw=[0, 0], class_id=[0, 1], track_id=[1, 2])))
+    p = learn_priors_from_frames(frames)
+    np.testing.assert_allclose(p.size_std[1], 0.0, atol=1e-6)
+    assert p.size_std[0, 2] == pytest.approx(np.std([1.6, 1.8, 2.0]))
+    assert p.rigid(0.05).tolist() == [False, True, False, False, False, False]  # unseen classes: unknown
+    p.save(tmp_path / "p.json")
+    q = ClassPriors.load(tmp_path / "p.json")
+    np.testing.assert_allclose(q.size_std[:2], p.size_std[:2], atol=1e-12)
+    assert np.all(np.isnan(q.size_std[2:])) and q.rigid(0.05).tolist() == p.rigid(0.05).tolist()
+    assert not ClassPriors.default().rigid(1.0).any()

@@ -375,9 +375,18 @@ def box_extents_many(stats: Sequence[ClusterStats], yaw: npt.ArrayLike, *, low: 
     ``stats[k]`` at ``yaw[k]`` (rad). Only the sorts stay per cluster; the
     interpolation follows ``np.interp``. Equal to the per-cluster function up to
     floating-point rounding (the weight cumsum runs over all clusters)."""
+    cxy, wl, _ = box_quantiles_many(stats, yaw, low=low, high=high, centre=centre)
+    return cxy, wl
+
+
+def box_quantiles_many(stats: Sequence[ClusterStats], yaw: npt.ArrayLike, *, low: float = 5.0,
+                       high: float = 95.0, centre: str = "mean") -> tuple[FloatArray, FloatArray, FloatArray]:
+    """:func:`box_extents_many` and the quantiles it measured: ``(centre_xy (n, 2), wl (n, 2), q (n, 2, 2))``
+    with ``q[k, axis] = (low, high)`` percentile of cluster ``k`` along local X (axis 0) and Y (axis 1), in
+    metres from its mean centre ``stats[k].centre_xy`` (the input of :func:`surface_centres`)."""
     n = len(stats)
     if n == 0:
-        return np.zeros((0, 2)), np.zeros((0, 2))
+        return np.zeros((0, 2)), np.zeros((0, 2)), np.zeros((0, 2, 2))
     counts = np.array([st.points.shape[0] for st in stats], dtype=np.int64)
     obj = np.repeat(np.arange(n), counts)
     p = np.concatenate([st.points[:, :2] for st in stats])
@@ -398,7 +407,47 @@ def box_extents_many(stats: Sequence[ClusterStats], yaw: npt.ArrayLike, *, low: 
     if centre == "midrange":
         mx, my = 0.5 * (qx[:, 0] + qx[:, 1]), 0.5 * (qy[:, 0] + qy[:, 1])
         xy += np.stack([mx * c - my * s, mx * s + my * c], axis=1)
-    return xy, wl
+    return xy, wl, np.stack([qx, qy], axis=1)
+
+
+def surface_centres(mean_xy: FloatArray, yaw: FloatArray, q: FloatArray, size_wl: FloatArray,
+                    view_xy: FloatArray, view_weight: FloatArray, view_obj: npt.NDArray[np.intp]) -> FloatArray:
+    """(n, 2) box centres that account for where the cameras look from (``lift.xy_centre = "surface"``).
+
+    A depth camera sees only the faces of an object that face it, so along a box axis on which the cloud
+    is shorter than the box's side ``s`` the visible points mark the near face: the centre lies ``s / 2``
+    beyond it, away from the cameras. Along each local axis the centre is the midrange when the cloud spans
+    at least ``s``; otherwise ``a (lo + s/2) + (1 - a) (hi - s/2)``, where ``a = (1 - m) / 2`` and ``m`` is the
+    weighted mean component, along the axis, of the unit horizontal directions from the cluster to the
+    cameras that saw it (negative = cameras on the low side): a camera looking along the axis moves the
+    centre by the full amount, one looking across it not at all. Cost O(n + views).
+
+    Args:
+        mean_xy: (n, 2) cluster means (world m); yaw: (n,) box yaw (rad).
+        q: (n, 2, 2) percentiles of the cluster along local X / Y, relative to ``mean_xy``
+            (:func:`box_quantiles_many`).
+        size_wl: (n, 2) the box's sides along local X (w) and Y (l), metres.
+        view_xy: (V, 2) world xy of the camera centre of each view; view_weight: (V,) its weight in the
+            cloud; view_obj: (V,) object index of each view.
+    """
+    n = mean_xy.shape[0]
+    c, s = np.cos(yaw), np.sin(yaw)
+    d = view_xy - mean_xy[view_obj]
+    norm = np.hypot(d[:, 0], d[:, 1])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ux = np.where(norm > 0, (d[:, 0] * c[view_obj] + d[:, 1] * s[view_obj]) / norm, 0.0)
+        uy = np.where(norm > 0, (-d[:, 0] * s[view_obj] + d[:, 1] * c[view_obj]) / norm, 0.0)
+    wsum = np.bincount(view_obj, weights=view_weight, minlength=n)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        m = np.stack([np.bincount(view_obj, weights=view_weight * ux, minlength=n),
+                      np.bincount(view_obj, weights=view_weight * uy, minlength=n)], axis=1) / wsum[:, None]
+    m = np.where(np.isfinite(m), m, 0.0)
+    a = 0.5 * (1.0 - m)  # weight of "cameras on the low side": the near face is the low quantile
+    lo, hi = q[:, :, 0], q[:, :, 1]
+    mid = 0.5 * (lo + hi)
+    shifted = a * (lo + 0.5 * size_wl) + (1.0 - a) * (hi - 0.5 * size_wl)
+    local = np.where(hi - lo >= size_wl, mid, shifted)
+    return mean_xy + np.stack([local[:, 0] * c - local[:, 1] * s, local[:, 0] * s + local[:, 1] * c], axis=1)
 
 
 def _grouped_quantiles(values: FloatArray, weights: FloatArray, obj: npt.NDArray[np.intp],

@@ -101,8 +101,14 @@ class LiftConfig:
                                    lo=50.0, hi=100.0)
     height_percentile: float = param(100.0, "box height = this percentile of the cluster's z (paper: max)",
                                      lo=50.0, hi=100.0)
-    xy_centre: str = param("mean", "box xy centre: 'mean' of the cluster (paper) or 'midrange' of the "
-                           "percentiles along the box axes", choices=("mean", "midrange"))
+    xy_centre: str = param("mean", "box xy centre: 'mean' of the cluster (paper), 'midrange' of the "
+                           "percentiles along the box axes, or 'surface': the midrange where the cloud spans the "
+                           "box's side, else the side's half beyond the face the cameras see "
+                           "(mtmc3d.lift.boxfit.surface_centres)", choices=("mean", "midrange", "surface"))
+    rigid_size_cv: float = param(0.0, "classes whose training boxes vary in size by at most this coefficient of "
+                                 "variation (std / mean, every dimension; from the priors) take the prior size "
+                                 "instead of the fitted one; 0 = never (paper); needs priors learned by "
+                                 "`mtmc3d priors`", lo=0.0, hi=1.0)
     alpha_lower: float = param(0.7, "if the fitted volume < alpha_lower x class mean volume, use the class "
                                "mean size (paper: 0.7)", lo=0.0)
     alpha_upper: float = param(1.5, "if the fitted volume > alpha_upper x class mean volume, use the class "

@@ -46,7 +46,14 @@ import numpy.typing as npt
 from mtmc3d.errors import ConfigError
 from mtmc3d.geometry.camera import Camera
 from mtmc3d.lift.baseline import baseline_boxes
-from mtmc3d.lift.boxfit import ClusterStats, box_extents_many, gate_sizes, select_cluster, select_clusters
+from mtmc3d.lift.boxfit import (
+    ClusterStats,
+    box_quantiles_many,
+    gate_sizes,
+    select_cluster,
+    select_clusters,
+    surface_centres,
+)
 from mtmc3d.lift.config import LiftConfig
 from mtmc3d.lift.footprint import footprint_yaw
 from mtmc3d.lift.fusion import fuse_boxes
@@ -101,6 +108,15 @@ class LiftTracks:
     members: Sequence[Sequence[tuple[str, int]]] = field(default_factory=tuple)
 
 
+@dataclass(frozen=True, eq=False)
+class _Views:
+    """The views behind one frame's clouds: (V,) object index, (V, 2) camera centre xy, (V,) weight."""
+
+    obj: npt.NDArray[np.intp]
+    xy: npt.NDArray[np.float64]
+    weight: npt.NDArray[np.float64]
+
+
 def make_segmenter(config: LiftConfig, priors: ClassPriors, *, mask_paths: Mapping[str, str | Path] | None = None,
                    sam: Any = None) -> Segmenter:
     """The segmenter named by ``config.segmenter``. ``mask_paths`` (camera -> masks/<cam>.h5) feeds the oracle;
@@ -152,6 +168,7 @@ class Lifter:
                              for cid, cam in self.cameras.items()}
         self.yaw = YawRefiner(priors, interval=config.yaw_interval, min_displacement=config.yaw_min_displacement,
                               default_yaw=config.default_yaw, forget_frames=config.yaw_forget_frames)
+        self._rigid = priors.rigid(config.rigid_size_cv)  # (C,) classes boxed at the prior size
         self.warnings: Counter[str] = Counter()
         self.stats: Counter[str] = Counter()
         self.timings: dict[str, float] = dict.fromkeys(STAGES, 0.0)
@@ -208,8 +225,8 @@ class Lifter:
         if self.config.mode == "baseline":
             yaw = self._yaw(frame, ids, cls, gxy)
             return baseline_boxes(ids, cls, gxy, score, self.priors, yaw)
-        clouds = self._collect_points(frame, members, cls, tracked, depth_source, mask_source)
-        boxes = self._fit(frame, ids, cls, gxy, score, clouds)
+        clouds, views = self._collect_points(frame, members, cls, tracked, depth_source, mask_source)
+        boxes = self._fit(frame, ids, cls, gxy, score, clouds, views)
         if self.config.fusion and len(boxes) > 1:
             t0 = self.clock()
             n0 = len(boxes)
@@ -271,13 +288,14 @@ class Lifter:
     def _collect_points(self, frame: int, members: list[list[tuple[str, int]]], cls: np.ndarray,
                         tracked: Mapping[str, Detections],
                         depth_source: DepthSource | None,
-                        mask_source: MaskSource | None) -> list[tuple[np.ndarray, np.ndarray]]:
+                        mask_source: MaskSource | None) -> tuple[list[tuple[np.ndarray, np.ndarray]], _Views]:
         cfg = self.config
         by_cam: dict[str, list[tuple[int, int]]] = {}
         for t, mem in enumerate(members):
             for cam, row in mem:
                 by_cam.setdefault(str(cam), []).append((t, int(row)))
         parts: list[list[tuple[np.ndarray, np.ndarray]]] = [[] for _ in members]
+        views: list[tuple[int, float, float, float]] = []  # (object, camera x, camera y, weight) per view
         eps = np.asarray(cfg.eps)
         spacing = cfg.max_spacing_factor * eps[np.clip(cls, 0, eps.shape[0] - 1)]
         for cam in sorted(by_cam):
@@ -314,9 +332,11 @@ class Lifter:
                 wfull = np.repeat(wts * self.pixel_weight[cam], counts)
                 ends = np.cumsum(counts).tolist()
                 start = 0
+                cx, cy = float(geom.camera.centre[0]), float(geom.camera.centre[1])
                 for (t, _), end in zip(inside, ends, strict=True):
                     if end > start:
                         parts[t].append((pts[start:end], wfull[start:end]))
+                        views.append((t, cx, cy, float(wfull[start:end].sum())))
                     start = end
             self.timings["mask"] += t1 - t0
             self.timings["backproject"] += self.clock() - t1
@@ -326,7 +346,8 @@ class Lifter:
                 out.append((np.zeros((0, 3)), np.zeros(0)))
             else:
                 out.append((np.concatenate([a for a, _ in p]), np.concatenate([b for _, b in p])))
-        return out
+        v = np.array(views, dtype=np.float64).reshape(-1, 4)
+        return out, _Views(obj=v[:, 0].astype(np.intp), xy=v[:, 1:3], weight=v[:, 3])
 
     def _footprint_yaw(self, ids: npt.NDArray[np.int64], cls: npt.NDArray[np.int64], fitted: npt.NDArray[np.bool_],
                        stats: list[ClusterStats | None], yaw: npt.NDArray[np.float64]) -> None:
@@ -342,7 +363,7 @@ class Lifter:
                 self.stats["footprint_yaw"] += 1
 
     def _fit(self, frame: int, ids: npt.NDArray[np.int64], cls: npt.NDArray[np.int64], gxy: npt.NDArray[np.float64],
-             score: npt.NDArray[np.float64], clouds: list[tuple[np.ndarray, np.ndarray]]) -> Boxes3D:
+             score: npt.NDArray[np.float64], clouds: list[tuple[np.ndarray, np.ndarray]], views: _Views) -> Boxes3D:
         cfg = self.config
         n = ids.shape[0]
         stats: list[ClusterStats | None] = [None] * n
@@ -381,13 +402,22 @@ class Lifter:
         fit_idx = np.flatnonzero(fitted)
         if fit_idx.size:
             sel = [stats[k] for k in fit_idx.tolist()]
-            xy, wl = box_extents_many(sel, yaw[fit_idx], low=cfg.percentile_low, high=cfg.percentile_high,
-                                      centre=cfg.xy_centre)
+            xy, wl, q = box_quantiles_many(sel, yaw[fit_idx], low=cfg.percentile_low, high=cfg.percentile_high,
+                                           centre="mean" if cfg.xy_centre == "surface" else cfg.xy_centre)
             c = cls[fit_idx]
             sz = np.column_stack([wl, [st.height for st in sel]])  # type: ignore[union-attr]
             sz, gated = gate_sizes(sz, self.priors.size[c], self.priors.volume[c].astype(np.float64),
                                    cfg.alpha_lower, cfg.alpha_upper)
             self.stats["size_gate"] += int(gated.sum())
+            if cfg.rigid_size_cv > 0:
+                rigid = self._rigid[c]
+                sz[rigid] = self.priors.size[c[rigid]]
+            if cfg.xy_centre == "surface":
+                slot = np.full(n, -1, dtype=np.intp)
+                slot[fit_idx] = np.arange(fit_idx.size)
+                keep_v = slot[views.obj] >= 0
+                xy = surface_centres(xy, yaw[fit_idx], q, sz[:, :2], views.xy[keep_v], views.weight[keep_v],
+                                     slot[views.obj[keep_v]])
             ck = np.column_stack([xy, 0.5 * sz[:, 2]])
             good = np.all(np.isfinite(ck), axis=1) & np.all(np.isfinite(sz), axis=1) & np.all(sz > 0, axis=1)
             centre[fit_idx[good]], size[fit_idx[good]] = ck[good], sz[good]

@@ -14,7 +14,8 @@ metric (rotated 3D IoU); :func:`learn_priors` estimates it modulo pi (doubled-an
 JSON layout (``save`` / ``load``)::
 
     {"format": "mtmc3d-priors/1", "classes": {"Person": {"size": [w, l, h], "volume": v,
-     "yaw_offset": rad, "heading_axis": "x"|"y", "samples": n, "heading_samples": m}, ...}}
+     "yaw_offset": rad, "heading_axis": "x"|"y", "samples": n, "heading_samples": m,
+     "size_std": [sw, sl, sh]}, ...}}   (size_std optional: absent = unknown)
 """
 
 from __future__ import annotations
@@ -81,6 +82,8 @@ class ClassPriors:
         heading_axis: (C,) ``"x"`` or ``"y"``: the local axis along which a moving object's heading lies.
         samples: (C,) number of boxes the sizes were learned from (0 = built-in default).
         heading_samples: (C,) number of motion samples the offset was learned from (0 = default 0 rad).
+        size_std: (C, 3) standard deviation of ``(w, l, h)`` over the class's boxes (m); NaN = unknown
+            (built-in priors, or a file written before it was recorded).
     """
 
     size: npt.NDArray[np.float64]
@@ -89,8 +92,14 @@ class ClassPriors:
     heading_axis: tuple[str, ...]
     samples: npt.NDArray[np.int64]
     heading_samples: npt.NDArray[np.int64]
+    size_std: npt.NDArray[np.float64] = None  # type: ignore[assignment]  # None -> all NaN (unknown)
 
     def __post_init__(self) -> None:
+        std = np.full((NUM_CLASSES, 3), np.nan) if self.size_std is None else \
+            np.asarray(self.size_std, dtype=np.float64)
+        if std.shape != (NUM_CLASSES, 3) or np.any(std < 0):
+            raise ValueError(f"ClassPriors.size_std: expected shape {(NUM_CLASSES, 3)} of values >= 0 or NaN")
+        object.__setattr__(self, "size_std", std)
         for name, shape in (("size", (NUM_CLASSES, 3)), ("volume", (NUM_CLASSES,)),
                             ("yaw_offset", (NUM_CLASSES,)), ("samples", (NUM_CLASSES,)),
                             ("heading_samples", (NUM_CLASSES,))):
@@ -107,6 +116,13 @@ class ClassPriors:
             raise ValueError(f"ClassPriors.heading_axis: expected {NUM_CLASSES} of 'x'/'y', got {axes!r}")
         object.__setattr__(self, "heading_axis", axes)
 
+    def rigid(self, max_cv: float) -> npt.NDArray[np.bool_]:
+        """(C,) classes whose learned sizes vary by at most ``max_cv`` (std / mean, every dimension) over the
+        training boxes: their boxes are taken at the prior size. False where the spread is unknown."""
+        with np.errstate(invalid="ignore"):
+            cv = self.size_std / self.size
+        return (self.samples > 0) & np.all(np.isfinite(cv), axis=1) & np.all(cv <= max_cv, axis=1)
+
     @classmethod
     def default(cls) -> ClassPriors:
         """Built-in priors: sizes of :data:`mtmc3d.types.CLASSES` with the heading axes of that table
@@ -121,7 +137,9 @@ class ClassPriors:
         return {"format": FORMAT, "classes": {
             CLASS_NAMES[c]: {"size": [float(v) for v in self.size[c]], "volume": float(self.volume[c]),
                              "yaw_offset": float(self.yaw_offset[c]), "heading_axis": self.heading_axis[c],
-                             "samples": int(self.samples[c]), "heading_samples": int(self.heading_samples[c])}
+                             "samples": int(self.samples[c]), "heading_samples": int(self.heading_samples[c]),
+                             **({"size_std": [float(v) for v in self.size_std[c]]}
+                                if np.all(np.isfinite(self.size_std[c])) else {})}
             for c in range(NUM_CLASSES)}}
 
     def save(self, path: str | Path) -> None:
@@ -145,6 +163,7 @@ class ClassPriors:
         d = cls.default()
         size, volume, offset = d.size.copy(), d.volume.copy(), d.yaw_offset.copy()
         axis, samples, hs = list(d.heading_axis), d.samples.copy(), d.heading_samples.copy()
+        std = d.size_std.copy()
         defaulted: list[int] = []
         for name, rec in doc["classes"].items():
             if name not in CLASS_NAMES:
@@ -157,6 +176,8 @@ class ClassPriors:
                 axis[c] = str(rec.get("heading_axis", "x"))
                 samples[c] = int(rec.get("samples", 0))
                 hs[c] = int(rec.get("heading_samples", 0))
+                if "size_std" in rec:
+                    std[c] = np.asarray(rec["size_std"], dtype=np.float64).reshape(3)
             except (KeyError, TypeError, ValueError) as exc:
                 raise SceneFormatError(f"{path}: classes: {name}: bad or missing field ({exc})") from None
             if "heading_samples" in rec and hs[c] == 0:
@@ -171,7 +192,7 @@ class ClassPriors:
                 offset[c] = axis_offsets(fix)[c]
         try:
             return cls(size=size, volume=volume, yaw_offset=offset, heading_axis=tuple(axis), samples=samples,
-                       heading_samples=hs)
+                       heading_samples=hs, size_std=std)
         except ValueError as exc:
             raise SceneFormatError(f"{path}: {exc}") from None
 
@@ -192,6 +213,7 @@ def learn_priors_from_frames(frames: Iterable[tuple[int, Boxes3D]], *, interval:
     """
     d = ClassPriors.default()
     size_sum = np.zeros((NUM_CLASSES, 3))
+    size_sq = np.zeros((NUM_CLASSES, 3))
     vol_sum = np.zeros(NUM_CLASSES)
     count = np.zeros(NUM_CLASSES, dtype=np.int64)
     dbl = np.zeros((NUM_CLASSES, 2))  # sum of (cos 2 delta, sin 2 delta)
@@ -203,6 +225,7 @@ def learn_priors_from_frames(frames: Iterable[tuple[int, Boxes3D]], *, interval:
         cls = boxes.class_id
         ok = (cls >= 0) & (cls < NUM_CLASSES)
         np.add.at(size_sum, cls[ok], boxes.size[ok])
+        np.add.at(size_sq, cls[ok], boxes.size[ok] ** 2)
         np.add.at(vol_sum, cls[ok], boxes.volume[ok])
         np.add.at(count, cls[ok], 1)
         for i in np.flatnonzero(ok):
@@ -228,12 +251,14 @@ def learn_priors_from_frames(frames: Iterable[tuple[int, Boxes3D]], *, interval:
     have = count > 0
     size[have] = size_sum[have] / count[have, None]
     volume[have] = vol_sum[have] / count[have]
+    std = np.full((NUM_CLASSES, 3), np.nan)
+    std[have] = np.sqrt(np.maximum(size_sq[have] / count[have, None] - size[have] ** 2, 0.0))
     offset = axis_offsets(consistent_default_axis(size))
     hv = hcount > 0
     offset[hv] = 0.5 * np.arctan2(dbl[hv, 1], dbl[hv, 0])  # in (-pi/2, pi/2]
     axis = tuple("y" if abs(o) > np.pi / 4 else "x" for o in offset)
     return ClassPriors(size=size, volume=volume, yaw_offset=offset, heading_axis=axis, samples=count,
-                       heading_samples=hcount)
+                       heading_samples=hcount, size_std=std)
 
 
 def learn_priors(gt_paths: Iterable[str | Path], *, interval: int = 10,
