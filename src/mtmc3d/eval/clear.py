@@ -19,6 +19,7 @@ single-pair components are matched up front and only ambiguous components are so
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 
 from mtmc3d.eval.hota import EPS, id_tables
 from mtmc3d.eval.matching import components, solve_component, split_trivial
@@ -53,20 +54,16 @@ def _empty() -> dict[str, float]:
     return {k: 0.0 for k in INT_FIELDS + FLOAT_FIELDS}
 
 
-def clear_sequence(seq: Sequence, threshold: float = 0.5) -> dict[str, float]:
-    """CLEAR metrics of one sequence (values as TrackEval's ``CLEAR().eval_sequence``; ratios in [0, 1])."""
-    r = _empty()
-    gi, ti, n_gid, _ = id_tables(seq)
-    if seq.num_tr == 0:
-        r["CLR_FN"] = float(seq.num_gt)
-        r["ML"] = float(n_gid)
-        r["MLR"] = 1.0
-        return r
-    if seq.num_gt == 0:
-        r["CLR_FP"] = float(seq.num_tr)
-        r["MLR"] = 1.0
-        return r
+def clear_matches(seq: Sequence, threshold: float = 0.5) -> npt.NDArray[np.bool_]:
+    """CLEAR's per-frame matching: a mask over ``seq``'s pairs (``pair_gt``, ``pair_tr``) of the matched ones.
 
+    Per frame, the Hungarian assignment maximising ``1000 * continues + S`` over pairs with
+    ``S >= threshold - eps`` (see module docstring); each GT row and each prediction is in at most one match.
+    """
+    out = np.zeros(seq.pair_sim.shape[0], dtype=bool)
+    if seq.num_tr == 0 or seq.num_gt == 0:
+        return out
+    gi, ti, n_gid, _ = id_tables(seq)
     cand = np.nonzero(seq.pair_sim >= threshold - EPS)[0]
     pg, pt, sim = seq.pair_gt[cand], seq.pair_tr[cand], seq.pair_sim[cand]
     time = seq.gt_time[pg]
@@ -100,7 +97,28 @@ def clear_sequence(seq: Sequence, threshold: float = 0.5) -> dict[str, float]:
         for kk, tid in zip(a * n_gid + g_ids[m], ti[pt[comp[m]]], strict=True):
             solved[int(kk)] = int(tid)
 
-    mg, mt, ms, ma = gi[pg[matched]], ti[pt[matched]], sim[matched], act_of[matched]
+    out[cand[matched]] = True
+    return out
+
+
+def clear_sequence(seq: Sequence, threshold: float = 0.5) -> dict[str, float]:
+    """CLEAR metrics of one sequence (values as TrackEval's ``CLEAR().eval_sequence``; ratios in [0, 1])."""
+    r = _empty()
+    gi, ti, n_gid, _ = id_tables(seq)
+    if seq.num_tr == 0:
+        r["CLR_FN"] = float(seq.num_gt)
+        r["ML"] = float(n_gid)
+        r["MLR"] = 1.0
+        return r
+    if seq.num_gt == 0:
+        r["CLR_FP"] = float(seq.num_tr)
+        r["MLR"] = 1.0
+        return r
+
+    hit = np.flatnonzero(clear_matches(seq, threshold))
+    pg, pt = seq.pair_gt[hit], seq.pair_tr[hit]
+    active = np.intersect1d(np.unique(seq.gt_time), np.unique(seq.tr_time))
+    mg, mt, ms, ma = gi[pg], ti[pt], seq.pair_sim[hit], np.searchsorted(active, seq.gt_time[pg])
     n_match = mg.size
     r["CLR_TP"] = float(n_match)
     r["CLR_FN"] = float(seq.num_gt - n_match)
