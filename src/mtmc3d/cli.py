@@ -26,6 +26,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "ablate": ("mtmc3d.commands.ablate", "run the paper's ablation rows (Table 2) on a scene"),
     "batch": ("mtmc3d.commands.batch", "track many scenes (process pool or dask) into one submission"),
     "eval": ("mtmc3d.commands.eval", "official AIC25 3D HOTA of a submission"),
+    "diagnose": ("mtmc3d.commands.diagnose", "explain a submission's score per class: id switches, misses and "
+                 "false rows by cause, errors, jumps"),
     "eval2d": ("mtmc3d.commands.eval2d", "2D per-camera / multi-camera HOTA of MOT-format track files"),
     "priors": ("mtmc3d.commands.priors", "learn per-class size and heading-to-yaw priors from ground truth"),
     "config": ("mtmc3d.commands.config", "print the default configuration (TOML with comments)"),
