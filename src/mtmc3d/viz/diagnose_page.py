@@ -135,7 +135,7 @@ def speed_plot(parts: list[ClassDiagnosis], max_speed: tuple[float, ...], path: 
             ax.scatter(d.speed_frame[tp], d.speed[tp], marker="x", color="#D55E00", s=18, zorder=3)
         ax.set_yscale("log")
         ax.set_ylim(1e-2 * 0.8, max(10 * vmax, float(d.speed.max(initial=0.0)) * 1.5))
-        ax.set_title(f"{d.name}: {ids.size} tracks, {d.teleport_jump.size} teleports (x)", fontsize=8)
+        ax.set_title(f"{d.name}: {ids.size} tracks, {d.teleport_jump.size} teleport(s) (x)", fontsize=8)
         ax.set_xlabel("frame", fontsize=7)
         ax.set_ylabel("speed (m/s)", fontsize=7)
         ax.tick_params(labelsize=7)
@@ -154,7 +154,8 @@ def _rows(summaries: list[dict[str, Any]]) -> tuple[list[dict[str, Any]], list[d
                       "id switches": s["id_switches"], "fragments": s["fragments"], "teleports": tel["events"],
                       "ids with teleport": tel["ids"],
                       "largest jump (m)": big["jump_m"] if big else None,
-                      "at": f"id {big['object_id']}, frame {big['prev_frame']}->{big['frame']}" if big else ""})
+                      "at": f"{big['class']} {big['object_id']}, frames {big['prev_frame']}->{big['frame']}"
+                      if big else ""})
         m, f = s["missed"], s["false"]
         rows.append({"class": s["class"], "GT rows": s["gt_rows"], "matched": s["matched_rows"],
                      "missed": m["total"], "invisible": m["invisible"], "confirmation delay": m["confirmation_delay"],
