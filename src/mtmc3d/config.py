@@ -22,6 +22,7 @@ from mtmc3d.lift.config import LiftConfig
 from mtmc3d.mtmc.config import MTMCConfig
 from mtmc3d.perception.config import PerceptionConfig
 from mtmc3d.sct.config import SCTConfig
+from mtmc3d.state.config import StateConfig
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -50,6 +51,7 @@ SECTIONS: dict[str, type] = {
     "sct": SCTConfig,
     "mtmc": MTMCConfig,
     "lift": LiftConfig,
+    "state": StateConfig,
     "run": RunConfig,
 }
 
@@ -62,6 +64,7 @@ class PipelineConfig:
     sct: SCTConfig = field(default_factory=SCTConfig)
     mtmc: MTMCConfig = field(default_factory=MTMCConfig)
     lift: LiftConfig = field(default_factory=LiftConfig)
+    state: StateConfig = field(default_factory=StateConfig)
     run: RunConfig = field(default_factory=RunConfig)
 
     def with_overrides(self, overrides: Mapping[str, Any] | Iterable[str]) -> PipelineConfig:

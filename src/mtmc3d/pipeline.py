@@ -103,6 +103,12 @@ class Pipeline:
         # priors=None: the Lifter loads lift.priors_path, or uses the built-in priors
         self.lifter = Lifter(config.lift, scene.cameras, priors, segmenter=segmenter, mask_paths=mask_paths)
         self.priors = self.lifter.priors
+        self.states = None
+        if config.state.enabled:
+            from mtmc3d.state import TrackStates
+
+            fps = float(np.median([c.fps for c in scene.cameras.values()]))
+            self.states = TrackStates(config.state, fps, rigid=self.lifter.rigid)
         self._depth: dict[str, Any] = {}
         self._pool = ThreadPoolExecutor(config.run.camera_workers) if config.run.camera_workers > 1 else None
         self._depth_pool: ThreadPoolExecutor | None = None  # run.depth_threads, made on first use
@@ -137,16 +143,24 @@ class Pipeline:
         """
         return FrameDepth(frame, self._depth_reader, self.timer, boxes)
 
-    def _frame_depth(self, frame: int, tracked: Mapping[str, Detections], lift_view: _LiftView) -> FrameDepth:
-        """The lift stage's depth source; with ``run.depth_threads = 2`` the cameras the Lifter will use are
-        decoded before it starts, on two threads (:mod:`mtmc3d.depthsource`)."""
+    def _frame_depth(self, frame: int, tracked: Mapping[str, Detections], used: list[str]) -> FrameDepth:
+        """The frame's depth source for the cameras ``used``; with ``run.depth_threads = 2`` they are decoded
+        before the Lifter starts, on two threads (:mod:`mtmc3d.depthsource`)."""
         src = self.depth_source(frame, tracked if self.config.run.depth_regions else None)
         if self.config.run.depth_threads > 1 and self.config.lift.mode == "late" and isinstance(src, FrameDepth):
             if self._depth_pool is None:
                 self._depth_pool = ThreadPoolExecutor(1, thread_name_prefix="mtmc3d-depth")
-            used = sorted({cam for mem in lift_view.members for cam, _ in mem})
             src.preload(used, self._depth_pool)
         return src
+
+    def _absent(self, depth: FrameDepth) -> Callable[[Boxes3D], np.ndarray] | None:
+        """The track-state stage's test of predicted boxes against the frame's depth (coast_see_through)."""
+        sc = self.config.state
+        if not sc.coast_see_through:
+            return None
+        from mtmc3d.state.visibility import seen_through
+
+        return lambda boxes: seen_through(boxes, self.scene.cameras, depth, margin=sc.see_through_margin)
 
     def mask_source(self, frame: int) -> Callable[[str], Any] | None:
         """Auxiliary segmenter input: the camera image for ``lift.segmenter = 'sam'``, else None."""
@@ -165,12 +179,21 @@ class Pipeline:
             dets = self.sources.frame(frame, self._map)
         with t.stage("sct"):
             tracked = self._map(lambda cam: self.trackers[cam].update(dets[cam]))
+        depth, positions = None, None
+        if self.config.mtmc.position == "depth" and self.config.lift.mode == "late":
+            with t.stage("observe"):
+                depth = self._frame_depth(frame, tracked, sorted(c for c, d in tracked.items() if len(d)))
+                positions = self.lifter.observe(frame, tracked, depth, self.mask_source(frame))
         with t.stage("mtmc"):
-            mf = self.mtmc.update(frame, tracked)
+            mf = self.mtmc.update(frame, tracked, positions)
         with t.stage("lift"):
             view = _LiftView(mf)
-            depth = self._frame_depth(frame, tracked, view)
+            if depth is None:
+                depth = self._frame_depth(frame, tracked, sorted({cam for mem in view.members for cam, _ in mem}))
             boxes = self.lifter.update(frame, view, tracked, depth, self.mask_source(frame))
+        if self.states is not None:
+            with t.stage("state"):
+                boxes = self.states.update(frame, boxes, self._absent(depth))
         if self.config.run.min_score_out > 0 and len(boxes):
             boxes = boxes[boxes.score >= self.config.run.min_score_out]
         return FrameOutput(frame=frame, boxes=boxes, tracked=tracked, global_ids=dict(mf.global_ids), mtmc=mf)
@@ -203,6 +226,9 @@ class Pipeline:
             if writer is not None:
                 writer.close(ok=ok)
         self.timer.counters.update({f"lift_{k}": v for k, v in self.lifter.warnings.items()})
+        if self.states is not None:
+            self.timer.counters["state_coasted"] = self.states.coasted
+            self.timer.counters["state_seen_gone"] = self.states.seen_gone
         for k, v in self.lifter.timings.items():
             self.timer.seconds[f"lift.{k}"] = v
         return RunSummary(frames=len(frame_list), rows=writer.rows if writer else 0,

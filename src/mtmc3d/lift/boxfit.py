@@ -36,6 +36,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from concurrent.futures import Executor
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -500,3 +501,43 @@ def stable_argsort(values: FloatArray) -> npt.NDArray[np.intp]:
     if v.shape[0] > 1 and (np.any(v[1:] == v[:-1]) or np.isnan(v[-1])):
         return np.argsort(values, kind="stable")
     return order
+
+
+def view_positions(clouds: Sequence[tuple[FloatArray, FloatArray]], views: Any, footprint_wl: FloatArray, *,
+                   low: float = 5.0, high: float = 95.0) -> FloatArray:
+    """(n, 2) world floor position of each single-view object from its points (the association's cue).
+
+    Object ``k``'s cloud ``clouds[k] = (points (m, 3), weights (m,))`` was seen from the camera at
+    ``views.xy[views.obj == k]`` (one view). In the frame of the camera's horizontal line of sight to the
+    cloud's weighted median: across it, the midrange of the ``low`` / ``high`` percentiles; along it, the
+    ``low`` percentile (the visible near surface) plus half the mean of the class's footprint sides
+    ``footprint_wl[k] = (w, l)`` (the yaw is not known yet). NaN without points or view. Cost O(total points
+    log), vectorised over all objects.
+    """
+    n = len(clouds)
+    out = np.full((n, 2), np.nan)
+    cam = np.full((n, 2), np.nan)
+    cam[np.asarray(views.obj, dtype=np.intp)] = views.xy
+    counts = np.array([c[0].shape[0] for c in clouds], dtype=np.int64)
+    ok = np.flatnonzero((counts > 0) & np.all(np.isfinite(cam), axis=1))
+    if ok.size == 0:
+        return out
+    p = np.concatenate([clouds[k][0][:, :2] for k in ok])
+    w = np.concatenate([clouds[k][1] for k in ok]).astype(np.float64, copy=False)
+    obj = np.repeat(np.arange(ok.size), counts[ok])
+    bounds = np.r_[0, np.cumsum(counts[ok])]
+    med = np.stack([_grouped_quantiles(p[:, 0], w, obj, bounds, np.array([0.5]))[:, 0],
+                    _grouped_quantiles(p[:, 1], w, obj, bounds, np.array([0.5]))[:, 0]], axis=1)
+    u = med - cam[ok]
+    norm = np.hypot(u[:, 0], u[:, 1])
+    u = np.where(norm[:, None] > 0, u / np.maximum(norm, 1e-300)[:, None], np.array([1.0, 0.0]))
+    v = np.stack([-u[:, 1], u[:, 0]], axis=1)
+    a = np.einsum("ij,ij->i", p, u[obj])
+    b = np.einsum("ij,ij->i", p, v[obj])
+    qa = _grouped_quantiles(a, w, obj, bounds, np.array([low / 100.0]))[:, 0]
+    qb = _grouped_quantiles(b, w, obj, bounds, np.array([low, high]) / 100.0)
+    along = qa + 0.25 * (footprint_wl[ok, 0] + footprint_wl[ok, 1])
+    across = 0.5 * (qb[:, 0] + qb[:, 1])
+    res = along[:, None] * u + across[:, None] * v
+    out[ok[norm > 0]] = res[norm > 0]
+    return out

@@ -105,6 +105,14 @@ class LiftConfig:
                            "percentiles along the box axes, or 'surface': the midrange where the cloud spans the "
                            "box's side, else the side's half beyond the face the cameras see "
                            "(mtmc3d.lift.boxfit.surface_centres)", choices=("mean", "midrange", "surface"))
+    observe_range_factor: float = param(1.3, "Lifter.observe (mtmc.position = 'depth'): a row's depth position "
+                                        "is dropped (the foot point is used) when the class's prior box placed "
+                                        "there projects this many times smaller than the detected box (occlusion "
+                                        "only shrinks boxes, so a smaller projection means the mask found the "
+                                        "background); higher trusts depth more", lo=1.0)
+    observe_max_foot_distance: float = param(2.0, "Lifter.observe: a row's depth position farther than this (m) "
+                                             "from its box's bottom-centre floor point is dropped (the mask "
+                                             "found an occluder in front)", lo=0.0, lo_open=True)
     rigid_size_cv: float = param(0.0, "classes whose training boxes vary in size by at most this coefficient of "
                                  "variation (std / mean, every dimension; from the priors) take the prior size "
                                  "instead of the fitted one; 0 = never (paper); needs priors learned by "

@@ -53,6 +53,7 @@ from mtmc3d.lift.boxfit import (
     select_cluster,
     select_clusters,
     surface_centres,
+    view_positions,
 )
 from mtmc3d.lift.config import LiftConfig
 from mtmc3d.lift.footprint import footprint_yaw
@@ -168,7 +169,9 @@ class Lifter:
                              for cid, cam in self.cameras.items()}
         self.yaw = YawRefiner(priors, interval=config.yaw_interval, min_displacement=config.yaw_min_displacement,
                               default_yaw=config.default_yaw, forget_frames=config.yaw_forget_frames)
-        self._rigid = priors.rigid(config.rigid_size_cv)  # (C,) classes boxed at the prior size
+        self.rigid = priors.rigid(config.rigid_size_cv) if config.rigid_size_cv > 0 else \
+            np.zeros(priors.size.shape[0], dtype=bool)  # (C,) classes boxed at the prior size
+        self._observed: tuple[int, dict[tuple[str, int], Any]] | None = None  # observe() of the current frame
         self.warnings: Counter[str] = Counter()
         self.stats: Counter[str] = Counter()
         self.timings: dict[str, float] = dict.fromkeys(STAGES, 0.0)
@@ -196,6 +199,68 @@ class Lifter:
         return self._pool
 
     # ------------------------------------------------------------------------------------------- public
+    def observe(self, frame: int, tracked: Mapping[str, Detections], depth_source: DepthSource | None = None,
+                mask_source: MaskSource | None = None) -> dict[str, npt.NDArray[np.float64]]:
+        """World floor position of every tracked row from its own depth points, before association.
+
+        Runs steps 1-2 (masks, back-projection) for every row with a local id, as if each were an object
+        seen by one camera, keeps the points for :meth:`update` of the same frame (which then pools them per
+        global track instead of sampling again), and places each row's object with
+        :func:`mtmc3d.lift.boxfit.view_positions`: the midrange across the camera's line of sight, the near
+        surface plus half the class's mean footprint side along it.
+
+        Returns:
+            camera id -> (N_cam, 2) world xy (m) of each row of ``tracked[camera]``; NaN where the row has no
+            local id or no usable points (the caller falls back to the foot point).
+        """
+        rows = [(cam, r) for cam in sorted(tracked) if tracked[cam].track_id is not None
+                for r in np.flatnonzero(tracked[cam].track_id >= 0).tolist()]
+        cls = np.array([int(tracked[cam].class_id[r]) for cam, r in rows], dtype=np.int64)
+        members = [[m] for m in rows]
+        clouds, views = self._collect_points(frame, members, cls, tracked, depth_source, mask_source)
+        out = {cam: np.full((len(d), 2), np.nan) for cam, d in tracked.items()}
+        if rows:
+            pos = view_positions(clouds, views, self.priors.size[cls, :2], low=self.config.percentile_low,
+                                 high=self.config.percentile_high)
+            for k, (cam, r) in enumerate(rows):
+                out[cam][r] = pos[k]
+            for cam in out:
+                if len(tracked[cam]):
+                    out[cam][self._implausible(cam, tracked[cam], out[cam])] = np.nan
+        slot = np.full(len(rows), -1, dtype=np.intp)
+        slot[views.obj] = np.arange(views.obj.size)  # one view per row that had points
+        none = (np.zeros((0, 2)), np.zeros(0))
+        self._observed = (int(frame), {m: (clouds[k], *((views.xy[j:j + 1], views.weight[j:j + 1]) if j >= 0 else none))
+                                       for k, (m, j) in enumerate(zip(rows, slot.tolist(), strict=True))})
+        return out
+
+    def _implausible(self, cam: str, dets: Detections, xy: npt.NDArray[np.float64]) -> npt.NDArray[np.bool_]:
+        """(N,) rows whose depth position ``xy`` (N, 2) the 2D box contradicts: the class's prior box placed
+        there projects smaller than the detected box by more than ``observe_range_factor`` (occlusion only
+        shrinks boxes: the mask found the background), or it lies more than ``observe_max_foot_distance``
+        from the foot point (the mask found an occluder)."""
+        from mtmc3d.geometry.boxes import corners_bev
+
+        c = self.cameras[cam]
+        n = len(dets)
+        size = self.priors.size[dets.class_id]
+        expected = np.zeros(n)
+        for yaw in (0.0, 0.5 * np.pi):
+            bev = corners_bev(np.nan_to_num(xy), size[:, :2], np.full(n, yaw))  # (N, 4, 2)
+            pts = np.concatenate([np.concatenate([bev, np.broadcast_to(z[:, None, None], (n, 4, 1))], axis=2)
+                                  for z in (np.zeros(n), size[:, 2])], axis=1)
+            uv, zc = c.project(pts.reshape(-1, 3))
+            v = uv[:, 1].reshape(n, 8)
+            ok = np.all(zc.reshape(n, 8) > 0, axis=1)
+            expected = np.maximum(expected, np.where(ok, v.max(axis=1) - v.min(axis=1), np.inf))
+        px = dets.xyxy[:, 3] - dets.xyxy[:, 1]
+        bad = expected * self.config.observe_range_factor < px
+        foot = c.ground_point(dets.bottom_centre)
+        with np.errstate(invalid="ignore"):
+            bad |= np.hypot(*(xy - foot).T) > self.config.observe_max_foot_distance
+        self.stats["observe_implausible"] += int(np.count_nonzero(bad & np.all(np.isfinite(xy), axis=1)))
+        return bad
+
     def update(self, frame: int, mtmc_frame: TrackedObjects, tracked: Mapping[str, Detections],
                depth_source: DepthSource | None = None, mask_source: MaskSource | None = None) -> Boxes3D:
         """3D boxes of the output tracks of one frame.
@@ -225,7 +290,11 @@ class Lifter:
         if self.config.mode == "baseline":
             yaw = self._yaw(frame, ids, cls, gxy)
             return baseline_boxes(ids, cls, gxy, score, self.priors, yaw)
-        clouds, views = self._collect_points(frame, members, cls, tracked, depth_source, mask_source)
+        if self._observed is not None and self._observed[0] == frame:
+            clouds, views = self._pooled(members, self._observed[1])
+        else:
+            clouds, views = self._collect_points(frame, members, cls, tracked, depth_source, mask_source)
+        self._observed = None
         boxes = self._fit(frame, ids, cls, gxy, score, clouds, views)
         if self.config.fusion and len(boxes) > 1:
             t0 = self.clock()
@@ -349,6 +418,38 @@ class Lifter:
         v = np.array(views, dtype=np.float64).reshape(-1, 4)
         return out, _Views(obj=v[:, 0].astype(np.intp), xy=v[:, 1:3], weight=v[:, 3])
 
+    def _pooled(self, members: list[list[tuple[str, int]]], seen: dict[tuple[str, int], Any]
+                ) -> tuple[list[tuple[np.ndarray, np.ndarray]], _Views]:
+        """The clouds of the objects ``members`` from the rows' points kept by :meth:`observe`; a view whose
+        points exceed the object's per-view cap (objects seen by many cameras) is thinned with a fixed stride,
+        its weights scaled to keep its total."""
+        out: list[tuple[np.ndarray, np.ndarray]] = []
+        vo, vxy, vw = [], [], []
+        for t, mem in enumerate(members):
+            cap = self._view_cap(len(mem))
+            pts, wts = [], []
+            for key in mem:
+                got = seen.get((str(key[0]), int(key[1])))
+                if got is None:
+                    continue
+                (p, w), cxy, cw = got
+                if cap > 0 and p.shape[0] > cap:
+                    k = int(np.ceil(p.shape[0] / cap))
+                    total = w.sum()
+                    p, w = p[::k], w[::k]
+                    w = w * (total / max(w.sum(), 1e-300))
+                if p.shape[0]:
+                    pts.append(p)
+                    wts.append(w)
+                    vo.extend([t] * cxy.shape[0])
+                    vxy.append(cxy)
+                    vw.append(cw)
+            out.append((np.concatenate(pts), np.concatenate(wts)) if pts else (np.zeros((0, 3)), np.zeros(0)))
+        views = _Views(obj=np.asarray(vo, dtype=np.intp),
+                       xy=np.concatenate(vxy) if vxy else np.zeros((0, 2)),
+                       weight=np.concatenate(vw) if vw else np.zeros(0))
+        return out, views
+
     def _footprint_yaw(self, ids: npt.NDArray[np.int64], cls: npt.NDArray[np.int64], fitted: npt.NDArray[np.bool_],
                        stats: list[ClusterStats | None], yaw: npt.NDArray[np.float64]) -> None:
         """In place: the yaw of fitted objects without a motion heading (or of a class without learned heading
@@ -410,7 +511,7 @@ class Lifter:
                                    cfg.alpha_lower, cfg.alpha_upper)
             self.stats["size_gate"] += int(gated.sum())
             if cfg.rigid_size_cv > 0:
-                rigid = self._rigid[c]
+                rigid = self.rigid[c]
                 sz[rigid] = self.priors.size[c[rigid]]
             if cfg.xy_centre == "surface":
                 slot = np.full(n, -1, dtype=np.intp)

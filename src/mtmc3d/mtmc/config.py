@@ -27,6 +27,11 @@ class MTMCConfig:
                           "consistency matching, 'consistency+split' = plus track splitting (paper, Table 1)",
                           choices=("hungarian", "consistency", "consistency+split"))
 
+    position: str = param("foot", "where an observation is on the floor: 'foot' = the foot point through the "
+                          "ground homography (paper); 'depth' = from the row's own depth points before "
+                          "association (the lift stage's masks, mtmc3d.lift.Lifter.observe), the foot point "
+                          "where it has none", choices=("foot", "depth"))
+
     # ------------------------------------------------------------------------------------------ foot point
     ankle_indices: tuple = param((10, 11), "keypoint indices of the two ankles (CrowdPose 14-point layout: "
                                  "10 = left ankle, 11 = right ankle)")

@@ -77,7 +77,8 @@ class Observations:
 
 
 def gather(frame: int, camera_ids: Sequence[str], cameras: Mapping[str, Camera],
-           tracked: Mapping[str, Detections], config: MTMCConfig) -> tuple[Observations, dict[str, FloatArray]]:
+           tracked: Mapping[str, Detections], config: MTMCConfig,
+           positions: Mapping[str, FloatArray] | None = None) -> tuple[Observations, dict[str, FloatArray]]:
     """Flatten one frame of single-camera tracks into :class:`Observations`.
 
     Args:
@@ -86,6 +87,8 @@ def gather(frame: int, camera_ids: Sequence[str], cameras: Mapping[str, Camera],
         cameras: calibrated cameras by id.
         tracked: per camera the single-camera tracker's output (``track_id`` required).
         config: foot-point settings.
+        positions: per camera, (N_cam, 2) world xy of each row measured otherwise (from depth,
+            :meth:`mtmc3d.lift.Lifter.observe`); it replaces the foot point where finite.
 
     Returns:
         ``(observations, foot_xy)`` where ``foot_xy[cam]`` is the (N_cam, 2) ground point of every input row
@@ -130,6 +133,10 @@ def gather(frame: int, camera_ids: Sequence[str], cameras: Mapping[str, Camera],
                                        f"{dets.embedding.shape[1]} differs from other cameras' {dim}")
             dim = dets.embedding.shape[1]
         xy, _ = ground_points(dets, cameras[cam], config, frame=frame)
+        if positions is not None and cam in positions:
+            pos = np.asarray(positions[cam], dtype=np.float64).reshape(len(dets), 2)
+            measured = np.all(np.isfinite(pos), axis=1)
+            xy = np.where(measured[:, None], pos, xy)
         foot[cam] = xy
         parts.append((ci, dets, xy))
     rows = [(ci, d, xy, np.flatnonzero((d.track_id >= 0) & np.all(np.isfinite(xy), axis=1)))

@@ -112,13 +112,16 @@ class MultiCameraTracker:
         self.last_observations: Observations = Observations.empty()
         self.last_clusters: Clusters | None = None
 
-    def update(self, frame: int, tracked: Mapping[str, Detections]) -> MTMCFrame:
+    def update(self, frame: int, tracked: Mapping[str, Detections],
+               positions: Mapping[str, FloatArray] | None = None) -> MTMCFrame:
         """Associate one frame of single-camera tracks.
 
         Args:
             frame: frame index, strictly increasing over calls.
             tracked: per camera the single-camera tracker's output rows (``track_id`` = local id, optional
                 ``embedding`` (N, D) and ``keypoints`` (N, K, 3)); missing cameras have no rows.
+            positions: optional per camera (N_cam, 2) world xy of the rows from depth
+                (``mtmc.position = "depth"``); NaN rows keep their foot point.
 
         Returns:
             The frame's :class:`MTMCFrame`.
@@ -128,7 +131,7 @@ class MultiCameraTracker:
             raise SceneFormatError(f"{where(frame=frame)}: frames must increase (previous frame "
                                    f"{self._last_frame})")
         self._last_frame = frame
-        obs, foot = gather(frame, self.camera_ids, self.cameras, tracked, self.config)
+        obs, foot = gather(frame, self.camera_ids, self.cameras, tracked, self.config, positions)
         clusters = cluster(obs, self.config)
         out_tracks = self.associator.step(frame, obs, clusters)
         self.last_observations, self.last_clusters = obs, clusters
