@@ -83,6 +83,22 @@ class MTMCConfig:
                                             "(m) from the track's last position cannot take its id even with "
                                             "local-id overlap (guards against far single-camera id switches)",
                                             lo=0.0, lo_open=True)
+    consistency_max_appearance_distance: float = param(2.0, "stage 1 / 3: with embeddings on both sides, a "
+                                                       "cluster whose mean embedding is farther than this cosine "
+                                                       "distance from the track's cannot take its id by local-id "
+                                                       "overlap (a single-camera id switch to another object); "
+                                                       "2 = never (paper)", lo=0.0, hi=2.0, lo_open=True)
+    motion: bool = param(False, "global tracks keep a floor velocity (a constant-velocity filter on their "
+                         "positions): stage 1 / 3 gate a cluster on the track's predicted position with a per-class "
+                         "radius (motion_gate, max_speed) instead of consistency_max_distance from the last one")
+    velocity_gain: float = param(0.3, "with motion: weight of a new position difference in the velocity estimate "
+                                 "(higher follows turns faster, noisier)", lo=0.0, hi=1.0, lo_open=True)
+    motion_gate: tuple = param((1.0, 1.5, 1.0, 1.0, 1.0, 1.0), "with motion: per class, how far (m) a cluster may be "
+                               "from the track's predicted position to continue it", lo=0.0, lo_open=True,
+                               per_class=True)
+    max_speed: tuple = param((3.0, 4.0, 3.0, 3.0, 2.0, 2.0), "with motion: per class, top speed (m/s): caps the "
+                             "velocity estimate and grows the gate by this per second without a match", lo=0.0,
+                             lo_open=True, per_class=True)
     split_margin: float = param(0.0, "track splitting: an unexpected element takes over from the competing old "
                                 "local id of its camera when its cosine similarity to the expected elements "
                                 "exceeds the old one's by more than this; higher keeps old mappings more",

@@ -92,7 +92,8 @@ def overlap_matrix(tracks: list[Track], obs: Observations, label: IntArray, k: i
 
 
 def consistency_match(tracks: list[Track], obs: Observations, groups: list[IntArray], config: MTMCConfig,
-                      split: bool, step: int) -> tuple[list[tuple[Track, IntArray]], list[IntArray], list[int]]:
+                      split: bool, step: int, book: TrackBook | None = None, frame: int | None = None
+                      ) -> tuple[list[tuple[Track, IntArray]], list[IntArray], list[int]]:
     """MOT-ID-consistency matching of tracks to clusters (stage 1 and 3).
 
     Args:
@@ -102,6 +103,10 @@ def consistency_match(tracks: list[Track], obs: Observations, groups: list[IntAr
         config: thresholds.
         split: apply track splitting to unexpected elements.
         step: the current update step (for the age of the tracks' keys).
+        book, frame: with both, each track's gate is centred on its predicted position with its per-class
+            radius (:meth:`TrackBook.predicted_xy`, :meth:`TrackBook.gate`); else the last position and
+            ``consistency_max_distance``. With embeddings on both sides a cluster whose mean embedding is
+            farther than ``consistency_max_appearance_distance`` from the track's is inadmissible too.
 
     Returns:
         ``(matches, leftover, unmatched_tracks)``: per matched track the observations it takes, the groups
@@ -116,15 +121,22 @@ def consistency_match(tracks: list[Track], obs: Observations, groups: list[IntAr
         label[g] = j
     ov = overlap_matrix(tracks, obs, label, k)
     cen = np.stack([obs.xy[g].mean(axis=0) for g in groups])
-    txy = np.stack([t.xy for t in tracks])
+    if book is not None and frame is not None:
+        txy = np.stack([book.predicted_xy(t, frame) for t in tracks])
+        gate = np.array([book.gate(t, frame) for t in tracks])
+    else:
+        txy = np.stack([t.xy for t in tracks])
+        gate = np.full(len(tracks), config.consistency_max_distance)
     dist = np.linalg.norm(txy[:, None, :] - cen[None, :, :], axis=2)
-    ov[dist > config.consistency_max_distance] = 0.0
+    ov[dist > gate[:, None]] = 0.0
+    if config.consistency_max_appearance_distance < 2.0 and obs.embedding is not None:
+        _appearance_gate(ov, tracks, obs, groups, config.consistency_max_appearance_distance)
     # lexicographic objective: overlap count first; among equal counts the cluster holding the track's
     # longest-held keys (share of the track's key age), then the nearer one. Every tie term is < 1 and
     # scaled by 1 / (min(T, K) + 1), so no sum of tie terms can outweigh one shared key.
     age = overlap_matrix(tracks, obs, label, k, step=step)
     total = np.array([max(float((step - t.key_since).sum()), 1.0) for t in tracks])
-    tie = 0.9 * age / total[:, None] + 0.09 * (1.0 - np.minimum(dist / config.consistency_max_distance, 1.0))
+    tie = 0.9 * age / total[:, None] + 0.09 * (1.0 - np.minimum(dist / gate[:, None], 1.0))
     cost = np.where(ov > 0, -(ov + tie / (min(len(tracks), k) + 1)), 0.0)
     rows, cols = linear_sum_assignment(cost)
     present = _KeyIndex(obs)
@@ -144,6 +156,27 @@ def consistency_match(tracks: list[Track], obs: Observations, groups: list[IntAr
     leftover.extend(groups[j] for j in range(k) if j not in matched_cols)
     unmatched = [i for i in range(len(tracks)) if i not in matched_rows]
     return matches, leftover, unmatched
+
+
+def _appearance_gate(ov: FloatArray, tracks: list[Track], obs: Observations, groups: list[IntArray],
+                     max_distance: float) -> None:
+    """In place: zero the overlap of track / cluster pairs whose appearances disagree (cluster mean embedding
+    to the track's EMA embedding, cosine distance > ``max_distance``); pairs without embeddings stay."""
+    emb, has = obs.embedding, obs.has_embedding
+    assert emb is not None
+    for j in np.flatnonzero(ov.any(axis=0)):
+        g = groups[j][has[groups[j]]]
+        if g.size == 0:
+            continue
+        v = emb[g].astype(np.float64).sum(axis=0)
+        nv = np.linalg.norm(v)
+        if nv <= 0:
+            continue
+        v /= nv
+        for i in np.flatnonzero(ov[:, j] > 0):
+            t = tracks[i]
+            if t.embedding is not None and 1.0 - float(t.embedding.astype(np.float64) @ v) > max_distance:
+                ov[i, j] = 0.0
 
 
 class _KeyIndex(dict):
@@ -287,6 +320,7 @@ class StagedAssociator:
     def __init__(self, config: MTMCConfig, fps: float = 30.0) -> None:
         self.config = config
         self.book = TrackBook(config, fps)
+        self._frame: int | None = None  # the frame being associated
 
     def match(self, tracks: list[Track], obs: Observations, groups: list[IntArray], tentative: bool
               ) -> tuple[list[tuple[Track, IntArray]], list[IntArray], list[int]]:
@@ -297,6 +331,7 @@ class StagedAssociator:
         """Associate one frame; returns the tracks output at this frame (confirmed and matched now)."""
         c = self.config
         book = self.book
+        self._frame = frame
         book.begin_frame()
         groups = clusters.groups()
         confirmed = book.with_state(TrackState.CONFIRMED)
@@ -330,4 +365,5 @@ class ConsistencyAssociator(StagedAssociator):
 
     def match(self, tracks: list[Track], obs: Observations, groups: list[IntArray], tentative: bool
               ) -> tuple[list[tuple[Track, IntArray]], list[IntArray], list[int]]:
-        return consistency_match(tracks, obs, groups, self.config, self.config.split, self.book.step)
+        return consistency_match(tracks, obs, groups, self.config, self.config.split, self.book.step,
+                                 self.book, self._frame)

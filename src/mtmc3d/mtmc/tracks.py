@@ -62,6 +62,7 @@ class Track:
     score: float = 0.0            # mean member score of the last match
     members: IntArray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))  # obs indices this frame
     key_since: IntArray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))  # (k,) step each key joined
+    velocity: FloatArray = field(default_factory=lambda: np.zeros(2))  # (2,) floor velocity estimate, m/s
 
     @property
     def class_id(self) -> int:
@@ -101,6 +102,24 @@ class TrackBook:
 
     def matched_now(self, track: Track) -> bool:
         return track.last_step == self.step
+
+    def predicted_xy(self, track: Track, frame: int) -> FloatArray:
+        """(2,) where the track should be at ``frame``: its last position moved by its velocity (``motion``;
+        the last position without it)."""
+        if not self.config.motion:
+            return track.xy
+        return track.xy + track.velocity * ((frame - track.last_frame) / self.fps)
+
+    def gate(self, track: Track, frame: int) -> float:
+        """Largest distance (m) from :meth:`predicted_xy` at which a cluster can continue ``track`` by MOT ID
+        consistency: ``consistency_max_distance``, or with ``motion`` the class's ``motion_gate`` plus its
+        top speed times the frames missed."""
+        c = self.config
+        if not c.motion:
+            return c.consistency_max_distance
+        k = track.class_id
+        missed = max(frame - track.last_frame - 1, 0) / self.fps
+        return float(np.asarray(c.motion_gate)[k] + np.asarray(c.max_speed)[k] * missed)
 
     def lost_radius(self, track: Track, frame: int) -> float:
         """Admissible re-match radius (m) of a lost track, growing with the frames since its last match."""
@@ -160,7 +179,16 @@ class TrackBook:
                         since[i] = track.key_since[j]
             track.keys = new_keys
             track.key_since = since
-            track.xy = summary.centroid[k].copy()
+            z = summary.centroid[k]
+            if self.config.motion and track.matches > 0 and frame > track.last_frame:
+                dt = (frame - track.last_frame) / self.fps
+                b = self.config.velocity_gain
+                track.velocity = (1.0 - b) * track.velocity + b * (z - track.xy) / dt
+                cap = float(np.asarray(self.config.max_speed)[int(np.argmax(track.class_votes + votes[k]))])
+                sp = float(np.hypot(*track.velocity))
+                if sp > cap:
+                    track.velocity *= cap / sp
+            track.xy = z.copy()
             track.score = float(score[k])
             track.class_votes += votes[k]
             track.hits = track.hits + 1 if track.last_step == self.step - 1 or track.matches == 0 else 1
