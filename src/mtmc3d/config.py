@@ -129,8 +129,12 @@ def load_config(path: str | Path | None = None, overrides: Iterable[str] | Mappi
             doc = tomllib.loads(p.read_text(encoding="utf-8"))
         except OSError as exc:
             raise ConfigError(f"{p}: cannot read config ({exc.strerror})") from None
+        except UnicodeDecodeError as exc:
+            raise ConfigError(f"{p}: config is not UTF-8 text ({exc.reason} at byte {exc.start})") from None
         except tomllib.TOMLDecodeError as exc:
             raise ConfigError(f"{p}: malformed TOML ({exc})") from None
+        except RecursionError:
+            raise ConfigError(f"{p}: malformed TOML (nested too deeply)") from None
         doc = {s: {k: tuple(v) if isinstance(v, list) else v for k, v in t.items()} if isinstance(t, dict) else t
                for s, t in doc.items()}
         cfg = _merge(cfg, doc, source=str(p))

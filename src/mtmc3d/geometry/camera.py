@@ -23,6 +23,12 @@ from mtmc3d.errors import SceneFormatError
 FloatArray = npt.NDArray[np.float64]
 
 _ROTATION_TOL = 1e-4
+# Largest camera distance from the world origin accepted, in metres: a warehouse is hundreds of metres
+# across, so anything beyond this is a unit or typing error (1e300 m overflows every projection).
+MAX_CAMERA_DISTANCE_M = 1e6
+# Largest condition number of the file's ground -> image homography: beyond it the inverse (image ->
+# floor) is numerically meaningless (an all-zero or rank-deficient matrix has an infinite one).
+MAX_HOMOGRAPHY_COND = 1e12
 
 
 @dataclass(frozen=True, eq=False)
@@ -68,6 +74,13 @@ class Camera:
             raise SceneFormatError(f"camera {self.id}: field intrinsicMatrix: focal lengths must be positive")
         if int(self.width) <= 0 or int(self.height) <= 0:
             raise SceneFormatError(f"camera {self.id}: frame size must be positive, got {self.width}x{self.height}")
+        if not (np.isfinite(self.fps) and self.fps > 0):
+            raise SceneFormatError(f"camera {self.id}: field attributes.fps: expected a positive frame rate, "
+                                   f"got {self.fps}")
+        dist = float(np.abs(t).max())  # |centre| = |R^T t| = |t| >= max |t_i|; max does not overflow
+        if dist > MAX_CAMERA_DISTANCE_M:
+            raise SceneFormatError(f"camera {self.id}: field extrinsicMatrix: the camera is {dist:.3g} m from the "
+                                   f"world origin (more than {MAX_CAMERA_DISTANCE_M:g} m: wrong units?)")
         object.__setattr__(self, "K", K / K[2, 2])
         object.__setattr__(self, "R", R)
         object.__setattr__(self, "t", t)
@@ -77,6 +90,10 @@ class Camera:
             H = np.asarray(self.homography, dtype=np.float64)
             if H.shape != (3, 3) or not np.all(np.isfinite(H)):
                 raise SceneFormatError(f"camera {self.id}: field homography: expected a finite 3x3 matrix")
+            cond = float(np.linalg.cond(H)) if np.any(H) else np.inf
+            if not cond < MAX_HOMOGRAPHY_COND:
+                raise SceneFormatError(f"camera {self.id}: field homography: the matrix is singular (condition "
+                                       f"number {cond:.3g}); it must map the floor to the image invertibly")
             object.__setattr__(self, "homography", H)
 
     # ---------------------------------------------------------------------------------------------- matrices

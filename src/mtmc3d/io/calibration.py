@@ -89,6 +89,19 @@ def _number(path: Path, cam: str, value: Any, key: str) -> float:
     return out
 
 
+def check_camera_id(path: Path, index: int, cam: Any) -> str:
+    """``cam`` when it is a plain file name (it names ``DETS/<id>.txt``, ``depth_maps/<id>.h5`` and the
+    per-camera outputs), else :class:`SceneFormatError` naming the file, the sensor index and the field."""
+    at = f"{path}: sensors[{index}]: field 'id'"
+    if not isinstance(cam, str) or not cam:
+        raise SceneFormatError(f"{at} is missing or not a string")
+    bad = [c for c in ("/", "\\", "\0") if c in cam]
+    if bad or cam in (".", "..") or any(not ch.isprintable() for ch in cam):
+        raise SceneFormatError(f"{at}: {cam!r} is not a plain file name (camera ids name files: no path "
+                               "separators, no '.' or '..', no control characters)")
+    return cam
+
+
 def read_calibration(path: str | Path) -> Calibration:
     """Read a calibration.json. Raises :class:`SceneFormatError` naming the file, camera and field."""
     path = Path(path)
@@ -100,6 +113,8 @@ def read_calibration(path: str | Path) -> Calibration:
         doc = json.loads(raw)
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise SceneFormatError(f"{path}: malformed JSON ({exc})") from None
+    except RecursionError:
+        raise SceneFormatError(f"{path}: malformed JSON (nested too deeply)") from None
     if not isinstance(doc, dict) or not isinstance(doc.get("sensors"), list):
         raise SceneFormatError(f"{path}: field 'sensors': expected a list of sensors at the top level")
     cams: dict[str, Camera] = {}
@@ -112,9 +127,7 @@ def read_calibration(path: str | Path) -> Calibration:
             raise SceneFormatError(f"{path}: sensors[{i}]: expected an object")
         if str(sensor.get("type", "camera")).lower() != "camera":
             continue
-        cam = sensor.get("id")
-        if not isinstance(cam, str) or not cam:
-            raise SceneFormatError(f"{path}: sensors[{i}]: field 'id' is missing or not a string")
+        cam = check_camera_id(path, i, sensor.get("id"))
         if cam in cams:
             raise SceneFormatError(f"{path}: camera {cam}: duplicate sensor id")
         attrs: dict[str, str] = {}

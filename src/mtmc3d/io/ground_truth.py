@@ -25,6 +25,9 @@ from mtmc3d.io.atomic import atomic_write
 from mtmc3d.types import CLASS_NAMES, Boxes3D, class_id
 
 CHUNK_BYTES = 4 << 20
+INT64_MAX = (1 << 63) - 1
+# Largest box side accepted, in metres: beyond it a value is a unit or typing error, not an object.
+MAX_BOX_SIZE_M = 1e3
 _WS = " \t\r\n"
 
 
@@ -69,10 +72,13 @@ def parse_frame(path: Path, frame: int, objects: Any) -> GTFrame:
             raise SceneFormatError(f"{path}: frame {frame}: object #{i}: expected an object")
         oid = obj.get("object id")
         try:
-            ids[i] = int(oid)  # type: ignore[arg-type]
-            if float(oid) != ids[i]:  # type: ignore[arg-type]
+            if isinstance(oid, bool) or not isinstance(oid, (int, float, str)):
+                raise TypeError
+            as_int = int(oid)
+            if float(oid) != as_int or not -INT64_MAX <= as_int <= INT64_MAX:
                 raise ValueError
-        except (TypeError, ValueError):
+            ids[i] = as_int
+        except (TypeError, ValueError, OverflowError):
             raise SceneFormatError(f"{path}: frame {frame}: object #{i}: field 'object id': "
                                    f"expected an integer, got {oid!r}") from None
         name = obj.get("object type")
@@ -88,6 +94,9 @@ def parse_frame(path: Path, frame: int, objects: Any) -> GTFrame:
         if np.any(size[i] < 0):
             raise SceneFormatError(f"{path}: frame {frame}: object {oid}: field '3d bounding box scale': "
                                    f"negative size {size[i].tolist()}")
+        if np.any(size[i] > MAX_BOX_SIZE_M):
+            raise SceneFormatError(f"{path}: frame {frame}: object {oid}: field '3d bounding box scale': "
+                                   f"size {size[i].tolist()} larger than {MAX_BOX_SIZE_M:g} m")
         rot = obj.get("3d bounding box rotation", [0.0, 0.0, 0.0])
         yaw[i] = _vec(path, frame, oid, {"r": rot}, "r", 3)[2] if rot is not None else 0.0
         v2d = obj.get("2d bounding box visible") or {}
@@ -152,6 +161,9 @@ def _iter_raw(path: Path) -> Iterator[tuple[str, Any]]:
                     if end < len(buf) or eof:
                         pos = end
                         return value
+                except RecursionError:
+                    raise SceneFormatError(f"{path}: malformed JSON (nested too deeply near character "
+                                           f"{pos})") from None
                 except json.JSONDecodeError as exc:
                     if eof:
                         raise SceneFormatError(f"{path}: malformed JSON ({exc.msg} near character "
@@ -204,9 +216,9 @@ def iter_ground_truth(path: str | Path) -> Iterator[tuple[int, GTFrame]]:
         try:
             frame = int(key)
         except ValueError:
-            raise SceneFormatError(f"{path}: frame key {key!r} is not an integer") from None
-        if frame < 0:
-            raise SceneFormatError(f"{path}: frame {frame}: negative frame number")
+            raise SceneFormatError(f"{path}: frame key {key[:40]!r} is not an integer") from None
+        if not 0 <= frame <= INT64_MAX:
+            raise SceneFormatError(f"{path}: frame key {key[:40]!r}: expected 0 <= frame < 2^63")
         yield frame, parse_frame(path, frame, value)
 
 
