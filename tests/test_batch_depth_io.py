@@ -42,7 +42,7 @@ def depth_files(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
 
     name = depth_dataset_name(0)
     for key, kw, data in (("shuffle", {"compression": "gzip", "shuffle": True}, frame),
-                          ("float", {"compression": "gzip"}, frame.astype(np.float32)),
+                          ("bigendian", {"compression": "gzip"}, frame.astype(">u2")),
                           ("partial", {"compression": "gzip"}, None)):
         p = tmp_path_factory.mktemp("depth") / f"{key}.h5"
         with h5py.File(p, "w") as f:
@@ -83,7 +83,7 @@ def test_chunk_rects_cover_each_needed_chunk_once(case: str) -> None:
         assert len(rects) == 0  # nothing to read
 
 
-@pytest.mark.parametrize("comp", ["gzip", "None", "shuffle", "float", "partial"])
+@pytest.mark.parametrize("comp", ["gzip", "None", "shuffle", "bigendian", "partial"])
 @pytest.mark.parametrize("case", list(BOXES))
 def test_read_regions_equals_full_read_inside_the_boxes(depth_files: dict[str, Path], comp: str, case: str) -> None:
     boxes = BOXES[case]

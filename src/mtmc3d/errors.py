@@ -38,3 +38,12 @@ def where(path: object = None, *, camera: str | None = None, frame: int | None =
     if field is not None:
         parts.append(f"field {field!r}")
     return ": ".join(parts)
+
+
+class DepthFileError(SceneFormatError):
+    """A depth file cannot be used: not HDF5, truncated, a chunk that does not decode, or a frame dataset
+    that is not a 2-D integer array of millimetres (a float array is usually metres).
+
+    Distinct from a frame that is legitimately absent from a readable file (the depth reader then reports
+    "no depth", a counted warning): this error must stop the run, naming the file, frame and reason.
+    """

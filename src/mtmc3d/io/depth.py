@@ -16,11 +16,15 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from mtmc3d.errors import SceneFormatError
+from mtmc3d.errors import DepthFileError, SceneFormatError, where
 from mtmc3d.io.atomic import AtomicOutput, atomic_path
 
 DEPTH_NAME = "distance_to_image_plane_{frame:05d}.png"
 _DEPTH_RE = re.compile(r"^distance_to_image_plane_(\d+)\.png$")
+
+# What h5py raises for a file that is truncated or corrupt after a successful open (a chunk that does not
+# inflate, a damaged object header or B-tree).
+_H5_READ_ERRORS = (OSError, RuntimeError, KeyError)
 
 Roi = tuple[int, int, int, int]  # x1, y1, x2, y2 in pixels, half-open, clipped to the image
 
@@ -40,14 +44,28 @@ class DepthReader:
         try:
             self._f: Any = open_read(self.path)
         except (OSError, ValueError) as exc:
-            raise SceneFormatError(f"{self.path}: cannot open depth file as HDF5 ({exc})") from None
+            raise DepthFileError(f"{self._at()}: cannot open depth file as HDF5 ({exc})") from None
+        try:
+            names = list(self._f.keys())
+        except _H5_READ_ERRORS as exc:
+            self._f.close()
+            raise DepthFileError(f"{self._at()}: cannot list the depth datasets ({exc})") from None
         frames = []
-        for name in self._f.keys():
+        for name in names:
             m = _DEPTH_RE.match(name)
             if m:
                 frames.append(int(m.group(1)))
         self._frames = sorted(frames)
         self._shape: tuple[int, int] | None = None
+        if self._frames:  # the kind of the file is checked now, not at the first frame the tracker reads
+            try:
+                self._dataset(self._frames[0])
+            except DepthFileError:
+                self._f.close()
+                raise
+
+    def _at(self, frame: int | None = None) -> str:
+        return where(self.path, camera=self.camera, frame=frame)
 
     @property
     def frames(self) -> list[int]:
@@ -55,17 +73,35 @@ class DepthReader:
         return list(self._frames)
 
     def __contains__(self, frame: int) -> bool:
-        return depth_dataset_name(frame) in self._f
+        """Whether the file has a dataset for ``frame`` (False = the frame's depth is legitimately absent)."""
+        try:
+            return depth_dataset_name(frame) in self._f
+        except _H5_READ_ERRORS as exc:
+            raise DepthFileError(f"{self._at(frame)}: cannot look up the depth dataset ({exc})") from None
 
     def _dataset(self, frame: int) -> Any:
+        """The frame's dataset; :class:`DepthFileError` when it is not a 2-D integer (millimetre) array."""
+        import h5py
+
         name = depth_dataset_name(frame)
         try:
             ds = self._f[name]
         except KeyError:
-            raise SceneFormatError(f"{self.path}: frame {frame}: dataset {name!r} not found") from None
-        if ds.ndim != 2 or ds.dtype.kind not in "uif":
-            raise SceneFormatError(f"{self.path}: frame {frame}: dataset {name!r}: expected a 2-D numeric array, "
-                                   f"got shape {ds.shape} dtype {ds.dtype}")
+            raise SceneFormatError(f"{self._at(frame)}: dataset {name!r} not found") from None
+        except _H5_READ_ERRORS as exc:
+            raise DepthFileError(f"{self._at(frame)}: dataset {name!r}: cannot open ({exc})") from None
+        if not isinstance(ds, h5py.Dataset):
+            raise DepthFileError(f"{self._at(frame)}: {name!r} is a {type(ds).__name__}, expected a dataset")
+        if ds.ndim != 2:
+            raise DepthFileError(f"{self._at(frame)}: dataset {name!r}: expected a 2-D (H, W) array, got shape "
+                                 f"{ds.shape}")
+        if ds.dtype.kind == "f":
+            raise DepthFileError(f"{self._at(frame)}: dataset {name!r}: dtype {ds.dtype} is floating point; AIC25 "
+                                 "depth is uint16 millimetres (metres stored as float would be read 1000x too "
+                                 "near): convert it with round(depth_m * 1000).astype(uint16)")
+        if ds.dtype.kind not in "ui":
+            raise DepthFileError(f"{self._at(frame)}: dataset {name!r}: dtype {ds.dtype}, expected uint16 "
+                                 "millimetres")
         return ds
 
     def shape(self, frame: int) -> tuple[int, int]:
@@ -82,8 +118,8 @@ class DepthReader:
             x1, x2 = max(0, min(x1, w)), max(0, min(x2, w))
             y1, y2 = max(0, min(y1, h)), max(0, min(y2, h))
             return ds[y1:y2, x1:x2]
-        except OSError as exc:
-            raise SceneFormatError(f"{self.path}: frame {frame}: cannot decode depth ({exc})") from None
+        except _H5_READ_ERRORS as exc:
+            raise DepthFileError(f"{self._at(frame)}: cannot decode depth ({exc})") from None
 
     def read(self, frame: int, roi: Roi | None = None) -> npt.NDArray[np.float32]:
         """Depth of ``frame`` in metres (float32, NaN = invalid / no surface), optionally a region."""
@@ -117,8 +153,8 @@ class DepthReader:
                     # an unallocated or odd chunk is left to h5py
                     mm_to_metres(ds[y0:y0 + hh, cx:cx + ww] if raw is None else raw[:hh, :ww],
                                  out=out[y0:y0 + hh, cx:cx + ww])
-        except OSError as exc:
-            raise SceneFormatError(f"{self.path}: frame {frame}: cannot decode depth ({exc})") from None
+        except _H5_READ_ERRORS as exc:
+            raise DepthFileError(f"{self._at(frame)}: cannot decode depth ({exc})") from None
         return out
 
     def close(self) -> None:
