@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from mtmc3d.cli import main
@@ -131,3 +132,162 @@ def test_config_nested_too_deeply_is_a_config_error(tmp_path: Path):
     p.write_text("v = " + _deep_json(100_000) + "\n")
     with pytest.raises(ConfigError):
         load_config(p)
+
+
+# ------------------------------------------------------------------------------------------ submission
+def _sub_line(**kw) -> str:
+    f = {"scene": 1, "cls": 0, "oid": 5, "frame": 0, "w": 0.6, "score": None}
+    f.update(kw)
+    return f"{f['scene']} {f['cls']} {f['oid']} {f['frame']} 1.0 2.0 0.9 {f['w']} 0.5 1.8 0.0\n"
+
+
+@pytest.mark.parametrize(("line", "field"), [
+    (_sub_line(oid=10 ** 20), "object_id"),
+    (_sub_line(oid=2 ** 63), "object_id"),
+    (_sub_line(frame=2 ** 60), "frame_id"),
+    (_sub_line(scene=2 ** 63), "scene_id"),
+    (_sub_line(w=1e30), "width"),
+])
+def test_submission_rejects_out_of_range_values_with_file_and_line(tmp_path: Path, line: str, field: str):
+    from mtmc3d.io.submission import read_submission
+
+    p = tmp_path / "pred.txt"
+    p.write_text(_sub_line() + line)
+    with pytest.raises(SceneFormatError, match=rf"line 2: field '{field}'") as err:
+        read_submission(p)
+    assert str(p) in str(err.value)
+
+
+@pytest.mark.parametrize("content", [b"\0" * (3 << 20), b"1 0 5 0 " + b"9" * (2 << 20) + b"\n"])
+def test_text_readers_refuse_binary_or_endless_lines(tmp_path: Path, content: bytes):
+    from mtmc3d.io.submission import read_submission
+
+    p = tmp_path / "pred.txt"
+    p.write_bytes(content)
+    with pytest.raises(SceneFormatError, match="not a text"):
+        read_submission(p)
+
+
+@pytest.mark.skipif(not Path("/dev/zero").exists(), reason="no /dev/zero")
+def test_eval_pred_dev_zero_is_one_line_error(tmp_path: Path, capsys: pytest.CaptureFixture[str]):
+    root = make_scene(tmp_path / "scene", frames=1)
+    assert main(["eval", "--gt", str(root / "ground_truth.json"), "--scene-id", "1", "--pred", "/dev/zero"]) == 2
+    _one_line_error(capsys, "/dev/zero", "NUL byte")
+
+
+# ------------------------------------------------------------------------------------------ detections
+def _dets(tmp_path: Path, rows: str) -> Path:
+    d = tmp_path / "dets"
+    d.mkdir(exist_ok=True)
+    (d / "Camera.txt").write_text(rows)
+    return d / "Camera.txt"
+
+
+@pytest.mark.parametrize(("rows", "needle"), [
+    ("1,-1,10,10,20,40,5.0,0\n", "'score'"),
+    ("1,-1,10,10,20,40,-0.1,0\n", "'score'"),
+    ("1,1e20,10,10,20,40,0.9,0\n", "'id'"),
+    ("3000000000,-1,10,10,20,40,0.9,0\n", "'frame'"),
+])
+def test_detections_reject_out_of_range_values(tmp_path: Path, rows: str, needle: str):
+    from mtmc3d.io.motdet import read_detections
+
+    p = _dets(tmp_path, "1,-1,0,0,5,5,0.5,0\n" + rows)
+    with pytest.raises(SceneFormatError, match=rf"line 2: field {needle}"):
+        read_detections(p)
+
+
+@pytest.mark.parametrize("arr", [np.array([["a", "b"]] * 2), np.ones((2, 3), dtype=bool),
+                                 np.ones((2, 3), dtype=np.complex64)])
+def test_embedding_side_file_of_wrong_dtype_is_rejected(tmp_path: Path, arr: np.ndarray):
+    from mtmc3d.io.detstream import open_detections
+    from mtmc3d.io.motdet import read_detections
+
+    p = _dets(tmp_path, "1,-1,0,0,5,5,0.5,0\n2,-1,0,0,5,5,0.5,0\n")
+    np.save(p.with_name("Camera.emb.npy"), arr)
+    with pytest.raises(SceneFormatError, match="emb"):
+        read_detections(p)
+    with pytest.raises(SceneFormatError, match="emb"):
+        open_detections(p)
+
+
+# ------------------------------------------------------------------------------------------ command line
+@pytest.mark.parametrize("sid", ["-1", str(2 ** 63), "1e3"])
+def test_scene_id_out_of_range_is_a_usage_error(tmp_path: Path, sid: str, capsys: pytest.CaptureFixture[str]):
+    root = make_scene(tmp_path / "scene", frames=1)
+    with pytest.raises(SystemExit) as ex:
+        main(["track", str(root), "-o", str(tmp_path / "t.txt"), "--scene-id", sid])
+    assert ex.value.code == 2
+    assert "--scene-id" in capsys.readouterr().err
+    assert not (tmp_path / "t.txt").exists()
+
+
+def test_scene_number_in_folder_name_too_large(tmp_path: Path, capsys: pytest.CaptureFixture[str]):
+    root = make_scene(tmp_path / ("Warehouse_" + "9" * 30), frames=1)
+    assert main(["track", str(root), "-o", str(tmp_path / "t.txt"), "--no-progress"]) == 2
+    _one_line_error(capsys, "too large for a scene id")
+
+
+@pytest.mark.parametrize("target", ["existing_dir", "file/child.txt", "file/sub/child.txt"])
+def test_track_bad_output_path_fails_before_the_run(tmp_path: Path, target: str, capsys, monkeypatch):
+    import mtmc3d.pipeline
+
+    root = make_scene(tmp_path / "scene", frames=1)
+    (tmp_path / "existing_dir").mkdir()
+    (tmp_path / "file").write_text("x")
+
+    def never(*a, **k):
+        raise AssertionError("the run started")
+
+    monkeypatch.setattr(mtmc3d.pipeline, "track_scene", never)
+    assert main(["track", str(root), "-o", str(tmp_path / target), "--no-progress"]) == 2
+    _one_line_error(capsys, "-o")
+    for opt in ("--sct-out", "--mtmc-out", "--timings-json"):
+        assert main(["track", str(root), "-o", str(tmp_path / "ok.txt"), opt, str(tmp_path / "file" / "x"),
+                     "--no-progress"]) == 2
+        _one_line_error(capsys, opt, "is not a folder")
+
+
+def test_eval_json_into_bad_path_fails_before_scoring(tmp_path: Path, capsys: pytest.CaptureFixture[str]):
+    root = make_scene(tmp_path / "scene", frames=1)
+    (tmp_path / "file").write_text("x")
+    pred = tmp_path / "p.txt"
+    pred.write_text(_sub_line())
+    assert main(["eval", "--gt", str(root), "--scene-id", "1", "--pred", str(pred),
+                 "--json", str(tmp_path / "file" / "s.json")]) == 2
+    _one_line_error(capsys, "--json", "is not a folder")
+
+
+def test_os_error_while_writing_is_one_line(tmp_path: Path, capsys, monkeypatch):
+    import errno
+
+    import mtmc3d.commands.track as track
+
+    def full(args):
+        raise OSError(errno.ENOSPC, "No space left on device", str(tmp_path / "t.txt"))
+
+    monkeypatch.setattr(track, "run", full)
+    assert main(["track", str(tmp_path), "-o", str(tmp_path / "t.txt")]) == 2
+    _one_line_error(capsys, "No space left on device", "t.txt")
+
+
+def test_sigterm_unwinds_and_removes_the_temporary_file(tmp_path: Path, capsys, monkeypatch):
+    import os
+    import signal
+
+    import mtmc3d.commands.track as track
+    from mtmc3d.io.atomic import atomic_write
+
+    def run(args):
+        with atomic_write(args.out) as fh:
+            fh.write("partial")
+            os.kill(os.getpid(), signal.SIGTERM)
+            fh.write("never")  # pragma: no cover - the handler raises before this
+        return 0
+
+    monkeypatch.setattr(track, "run", run)
+    before = signal.getsignal(signal.SIGTERM)
+    assert main(["track", str(tmp_path), "-o", str(tmp_path / "t.txt")]) == 128 + signal.SIGTERM
+    assert list(tmp_path.iterdir()) == []  # neither the target nor a hidden .tmp
+    assert "terminated" in capsys.readouterr().err
+    assert signal.getsignal(signal.SIGTERM) == before

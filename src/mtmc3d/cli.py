@@ -8,10 +8,13 @@ one command never breaks another.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import os
+import signal
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from typing import Any
 
 from mtmc3d.errors import Mtmc3dError
 
@@ -55,6 +58,29 @@ def build_parser(commands: Sequence[str] | None = None) -> argparse.ArgumentPars
 _SINGLE_THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread so that every ``with`` block unwinds: the atomic writers remove
+    their temporary files and pools stop their workers, exactly as after Ctrl-C."""
+
+
+def _on_sigterm(signum: int, frame: Any) -> None:
+    raise Terminated
+
+
+@contextlib.contextmanager
+def _sigterm_unwinds() -> Iterator[None]:
+    """Turn SIGTERM into :class:`Terminated` while a command runs (main thread only; restored after)."""
+    try:
+        previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    except ValueError:  # not the main thread (main() called from a thread): leave signals alone
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     for var in _SINGLE_THREAD_ENV:
         os.environ.setdefault(var, "1")
@@ -68,13 +94,25 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     module = importlib.import_module(COMMANDS[args.command][0])
     try:
-        return int(module.run(args) or 0)
+        with _sigterm_unwinds():
+            return int(module.run(args) or 0)
     except Mtmc3dError as exc:
         print(f"mtmc3d {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except Terminated:
+        print(f"mtmc3d {args.command}: terminated", file=sys.stderr)
+        return 128 + signal.SIGTERM
     except KeyboardInterrupt:
         print(f"mtmc3d {args.command}: interrupted", file=sys.stderr)
         return 130
+    except OSError as exc:  # the file system refused an output: read-only, full disk, file size limit
+        name = f": {exc.filename}" if exc.filename else ""
+        print(f"mtmc3d {args.command}: error: {exc.strerror or exc}{name}", file=sys.stderr)
+        return 2
+    except MemoryError:
+        print(f"mtmc3d {args.command}: error: out of memory (an input far larger than expected?)",
+              file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

@@ -9,6 +9,53 @@ from typing import Any
 
 from mtmc3d.errors import ConfigError
 
+# Largest scene id accepted: ids go through float64 in the submission reader, exact only below 2^53.
+MAX_SCENE_ID = (1 << 53) - 1
+
+
+def scene_id_arg(text: str) -> int:
+    """argparse type of ``--scene-id``: an integer 0 <= id < 2^53 (what a submission can hold exactly)."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if not 0 <= v <= MAX_SCENE_ID:
+        raise argparse.ArgumentTypeError(f"{text}: expected 0 <= scene id < 2^53")
+    return v
+
+
+def check_output_file(path: str | Path, option: str) -> Path:
+    """Fail now, before any work, when ``path`` cannot be written as a file: it is a folder, a parent is a
+    file, or the nearest existing folder above it refuses a new file (read-only, no permission)."""
+    p = Path(path)
+    if p.is_dir():
+        raise ConfigError(f"{option} {p}: is a folder, expected a file path")
+    check_output_dir(p.parent, option, creating=str(p))
+    return p
+
+
+def check_output_dir(path: str | Path, option: str, creating: str | None = None) -> Path:
+    """Fail now when folder ``path`` cannot be created or written into: a temporary file is created (and
+    removed at once) in the nearest existing folder, which is what the atomic writers will do."""
+    import os
+    import tempfile
+
+    p = Path(path)
+    what = f"{option} {creating or p}"
+    for a in (p, *p.parents):
+        if not a.exists() and not a.is_symlink():
+            continue
+        if not a.is_dir():
+            raise ConfigError(f"{what}: {a} is not a folder")
+        try:
+            fd, tmp = tempfile.mkstemp(prefix=".mtmc3d-probe.", dir=a)
+        except OSError as exc:
+            raise ConfigError(f"{what}: cannot write in folder {a} ({exc.strerror})") from None
+        os.close(fd)
+        os.unlink(tmp)
+        break
+    return p
+
 
 def add_config_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", metavar="FILE", help="TOML configuration file (see `mtmc3d config --defaults`)")
@@ -20,7 +67,7 @@ def add_config_arguments(p: argparse.ArgumentParser) -> None:
 def add_scene_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("scene", help="scene folder (AIC25 layout)")
     p.add_argument("--detections", metavar="DIR", help="per-camera detection files (default: SCENE/detections)")
-    p.add_argument("--scene-id", type=int, default=None,
+    p.add_argument("--scene-id", type=scene_id_arg, default=None,
                    help="scene id written to the submission (default: the number in the folder name, else 0)")
     p.add_argument("--frames", metavar="A:B", help="process frames A <= f < B only")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -29,8 +76,14 @@ def add_scene_arguments(p: argparse.ArgumentParser) -> None:
 def scene_id_of(scene: str | Path, given: int | None) -> int:
     if given is not None:
         return given
-    m = re.search(r"(\d+)$", Path(scene).resolve().name)
-    return int(m.group(1)) if m else 0
+    name = Path(scene).resolve().name
+    m = re.search(r"(\d+)$", name)
+    if not m:
+        return 0
+    if len(m.group(1)) > 16 or int(m.group(1)) > MAX_SCENE_ID:
+        raise ConfigError(f"{scene}: the number in the folder name {name!r} is too large for a scene id; "
+                          "give one with --scene-id")
+    return int(m.group(1))
 
 
 def parse_frames(text: str | None) -> range | None:

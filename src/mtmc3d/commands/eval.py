@@ -12,12 +12,14 @@ import sys
 import time
 from pathlib import Path
 
+from mtmc3d.commands.common import scene_id_arg
+
 HELP = "official AIC25 3D HOTA of a submission"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--gt", required=True, help="ground_truth.json, a scene folder, or an AIC25 GT text file")
-    p.add_argument("--scene-id", type=int, default=None,
+    p.add_argument("--scene-id", type=scene_id_arg, default=None,
                    help="scene id of a ground_truth.json (required for JSON GT); filters a text GT")
     p.add_argument("--pred", required=True, help="submission text (scene class id frame x y z w l h yaw)")
     p.add_argument("--metric", choices=("iou", "location"), default="iou",
@@ -70,6 +72,10 @@ def run(args: argparse.Namespace) -> int:
     from mtmc3d.io.submission import read_submission
 
     cfg = _config(args)
+    if args.json:
+        from mtmc3d.commands.common import check_output_file
+
+        check_output_file(args.json, "--json")
     gt_path = Path(args.gt)
     if gt_path.is_dir():
         gt_path = gt_path / "ground_truth.json"

@@ -8,6 +8,8 @@ import sys
 from mtmc3d.commands.common import (
     add_config_arguments,
     add_scene_arguments,
+    check_output_dir,
+    check_output_file,
     load_from_args,
     parse_frames,
     scene_id_of,
@@ -35,6 +37,12 @@ def run(args: argparse.Namespace) -> int:
 
     cfg, priors = load_from_args(args)
     sid = scene_id_of(args.scene, args.scene_id)
+    check_output_file(args.out, "-o")  # every output is checked before the run, not at its end
+    if args.timings_json:
+        check_output_file(args.timings_json, "--timings-json")
+    for opt, d in (("--sct-out", args.sct_out), ("--mtmc-out", args.mtmc_out)):
+        if d:
+            check_output_dir(d, opt)
     extra = {}
     if args.sct_out:
         extra["sct"] = Path(args.sct_out)

@@ -25,6 +25,10 @@ from mtmc3d.io.textrows import read_text, split_rows, to_matrix
 from mtmc3d.types import NUM_CLASSES, Detections
 
 COLUMNS = ("frame", "id", "left", "top", "width", "height", "score", "class_id")
+# Ids are read through float64: exact only below 2^53.
+MAX_EXACT_INT = float(1 << 53)
+# Frames at or beyond this (1-based, 2^31; 9000 frames is 5 minutes at 30 fps) are a typing or unit error.
+MAX_FRAME = float(1 << 31)
 
 
 def side_paths(txt: str | Path) -> tuple[Path, Path]:
@@ -65,6 +69,9 @@ def _parse_rows(path: Path) -> np.ndarray:
     check((m[:, 7] < 0) | (m[:, 7] >= NUM_CLASSES) | (m[:, 7] != np.round(m[:, 7])), 7,
           f"class id must be an integer in 0..{NUM_CLASSES - 1}")
     check((m[:, 4] < 0) | (m[:, 5] < 0), 4, "negative width or height")
+    check((m[:, 6] < 0) | (m[:, 6] > 1), 6, "score must be in [0, 1]")
+    check(np.abs(m[:, 1]) >= MAX_EXACT_INT, 1, "id out of range (|id| must be below 2^53)")
+    check(m[:, 0] >= MAX_FRAME, 0, f"frame beyond {MAX_FRAME:g}")
     return m
 
 
@@ -72,14 +79,17 @@ def _rows_ok(m: np.ndarray) -> bool:
     """The checks of :func:`_parse_rows`, as one boolean (the slow path names the failure)."""
     if not np.isfinite(m).all():
         return False
-    f, c = m[:, 0], m[:, 7]
-    return bool(((f >= 1) & (f == np.round(f)) & (c >= 0) & (c < NUM_CLASSES) & (c == np.round(c))
-                 & (m[:, 4] >= 0) & (m[:, 5] >= 0)).all())
+    f, c, s = m[:, 0], m[:, 7], m[:, 6]
+    return bool(((f >= 1) & (f == np.round(f)) & (f < MAX_FRAME) & (c >= 0) & (c < NUM_CLASSES)
+                 & (c == np.round(c)) & (m[:, 4] >= 0) & (m[:, 5] >= 0) & (s >= 0) & (s <= 1)
+                 & (np.abs(m[:, 1]) < MAX_EXACT_INT)).all())
 
 
 def _parse_rows_fast(path: Path) -> np.ndarray | None:
     import warnings
 
+    if not path.is_file():  # a device or pipe (e.g. /dev/zero): the bounded line reader of the slow path
+        return None
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # "input contained no data": handled by the slow path
@@ -143,8 +153,10 @@ class DetectionTable:
 def _load_side(path: Path, n: int, ndim: int, what: str) -> np.ndarray:
     try:
         arr = np.load(path, mmap_mode="r", allow_pickle=False)
-    except (OSError, ValueError) as exc:
+    except (OSError, ValueError, EOFError) as exc:
         raise SceneFormatError(f"{path}: cannot read {what} array ({exc})") from None
+    if arr.dtype.kind not in "fiu":
+        raise SceneFormatError(f"{path}: {what}: dtype {arr.dtype}, expected float32 numbers")
     if arr.ndim != ndim or (ndim == 3 and arr.shape[2] != 3):
         want = "(N, D)" if ndim == 2 else "(N, K, 3)"
         raise SceneFormatError(f"{path}: {what}: expected shape {want}, got {arr.shape}")

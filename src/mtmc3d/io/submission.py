@@ -21,6 +21,11 @@ from mtmc3d.io.textrows import read_text, split_rows, to_matrix
 from mtmc3d.types import NUM_CLASSES, Boxes3D
 
 NUM_FIELDS = 11
+# Integer fields (scene, class, object id, frame) are read exactly only below 2^53 (they go through float64);
+# larger ones would be silently rounded or wrap to the int64 minimum.
+MAX_EXACT_INT = float(1 << 53)
+# Largest box side accepted, in metres (as in ground_truth.json): beyond it a value is a unit error.
+MAX_BOX_SIZE_M = 1e3
 FIELD_NAMES = ("scene_id", "class_id", "object_id", "frame_id", "x", "y", "z", "width", "length", "height", "yaw")
 
 
@@ -104,7 +109,11 @@ def _fast_parse(text: str) -> np.ndarray | None:
     ints = m[:, :4]
     if (ints != np.round(ints)).any() or (m[:, 0] < 0).any() or (m[:, 3] < 0).any():
         return None
+    if (np.abs(ints) >= MAX_EXACT_INT).any():
+        return None
     if ((m[:, 1] < 0) | (m[:, 1] >= NUM_CLASSES)).any() or (m[:, 7:10] < 0).any():
+        return None
+    if (m[:, 7:10] > MAX_BOX_SIZE_M).any():
         return None
     return m
 
@@ -140,6 +149,9 @@ def parse_submission_text(text: str, source: str = "<text>") -> BoxTable:
         nonint = m[:, col] != np.round(m[:, col])
         if nonint.any():
             fail(nonint, col, "expected an integer")
+        huge = np.abs(m[:, col]) >= MAX_EXACT_INT
+        if huge.any():
+            fail(huge, col, "integer out of range (|value| must be below 2^53)")
     if (m[:, 0] < 0).any():
         fail(m[:, 0] < 0, 0, "negative scene id")
     badcls = (m[:, 1] < 0) | (m[:, 1] >= NUM_CLASSES)
@@ -150,6 +162,8 @@ def parse_submission_text(text: str, source: str = "<text>") -> BoxTable:
     for col in (7, 8, 9):
         if (m[:, col] < 0).any():
             fail(m[:, col] < 0, col, "negative size")
+        if (m[:, col] > MAX_BOX_SIZE_M).any():
+            fail(m[:, col] > MAX_BOX_SIZE_M, col, f"size larger than {MAX_BOX_SIZE_M:g} m")
     ints = m[:, :4].astype(np.int64)
     return BoxTable(ints[:, 0], ints[:, 1], ints[:, 2], ints[:, 3], m[:, 4:7], m[:, 7:10], m[:, 10])
 

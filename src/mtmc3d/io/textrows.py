@@ -13,13 +13,37 @@ import numpy as np
 
 from mtmc3d.errors import SceneFormatError
 
+# Longest line accepted, in bytes: a table line is ~100 bytes, so a longer one means the file is not a text
+# table (e.g. /dev/zero or a binary file), which would otherwise be read into memory whole.
+MAX_LINE_BYTES = 1 << 20
+_READ_BYTES = 1 << 22
+
 
 def read_text(path: Path) -> str:
-    """A UTF-8 text file's content; unreadable or undecodable files raise naming the file."""
+    """A UTF-8 text file's content; unreadable, binary (NUL bytes, a line over :data:`MAX_LINE_BYTES`) or
+    undecodable files raise naming the file. Read in chunks, so an endless device fails early."""
+    parts: list[bytes] = []
+    offset = 0
+    line_start = 0  # byte offset where the current line began
     try:
-        return path.read_text(encoding="utf-8")
+        with open(path, "rb") as fh:
+            while chunk := fh.read(_READ_BYTES):
+                nul = chunk.find(b"\0")
+                if nul >= 0:
+                    raise SceneFormatError(f"{path}: not a text file (NUL byte at byte {offset + nul})")
+                nl = chunk.rfind(b"\n")
+                first_nl = chunk.find(b"\n")
+                if (first_nl if first_nl >= 0 else len(chunk)) + offset - line_start > MAX_LINE_BYTES:
+                    raise SceneFormatError(f"{path}: not a text table (a line longer than {MAX_LINE_BYTES} "
+                                           f"bytes at byte {line_start})")
+                if nl >= 0:
+                    line_start = offset + nl + 1
+                parts.append(chunk)
+                offset += len(chunk)
     except OSError as exc:
         raise SceneFormatError(f"{path}: cannot read ({exc.strerror})") from None
+    try:
+        return b"".join(parts).decode("utf-8")
     except UnicodeDecodeError as exc:
         raise SceneFormatError(f"{path}: not UTF-8 text ({exc})") from None
 
