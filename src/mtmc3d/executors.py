@@ -13,6 +13,7 @@ arrives; a scene's error never stops the others.
 
 from __future__ import annotations
 
+import os
 import uuid
 from typing import Any
 
@@ -30,7 +31,8 @@ def run_local(tasks: list[SceneTask], workers: int, scene_fn: SceneFn | None, on
     ctx = multiprocessing.get_context("spawn")
     results: list[SceneResult] = []
     broken: list[SceneTask] = []
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=die_with_parent,
+                               initargs=(os.getpid(),))
     futs = {pool.submit(execute_scene, t, scene_fn): t for t in tasks}
     pending = set(futs)
     try:
@@ -67,6 +69,48 @@ def run_local(tasks: list[SceneTask], workers: int, scene_fn: SceneFn | None, on
     return results
 
 
+# Seconds between two checks of the watchdog thread of a worker whose platform has no parent-death signal.
+PARENT_POLL_S = 1.0
+
+
+def die_with_parent(parent: int) -> None:
+    """Worker initializer: the worker ends when the batch process ``parent`` dies (even by SIGKILL), instead
+    of tracking queued scenes into the output folder for good.
+
+    On Linux the kernel sends SIGTERM on the parent's death (``prctl(PR_SET_PDEATHSIG)``), which the handler
+    installed here turns into ``SystemExit`` so that the worker's atomic writers remove their temporary files;
+    elsewhere a daemon thread polls the parent pid every :data:`PARENT_POLL_S` s.
+    """
+    import signal
+    import sys
+
+    def _stop(signum: int, frame: Any) -> None:
+        raise SystemExit(128 + signum)
+
+    signal.signal(signal.SIGTERM, _stop)
+    armed = False
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            armed = libc.prctl(1, int(signal.SIGTERM), 0, 0, 0) == 0  # 1 = PR_SET_PDEATHSIG
+        except (OSError, AttributeError):
+            armed = False
+    if not armed:
+        import threading
+        import time
+
+        def watch() -> None:
+            while os.getppid() == parent:
+                time.sleep(PARENT_POLL_S)
+            os.kill(os.getpid(), signal.SIGTERM)
+
+        threading.Thread(target=watch, name="mtmc3d-parent-watch", daemon=True).start()
+    if os.getppid() != parent:  # the parent died before the signal was armed
+        os._exit(128 + int(signal.SIGTERM))
+
+
 def _terminate(pool: Any) -> None:
     """Stop a process pool's workers now (after a timeout: running scenes would otherwise be waited for)."""
     for proc in list(getattr(pool, "_processes", {}).values()):
@@ -78,7 +122,8 @@ def _run_isolated(task: SceneTask, scene_fn: SceneFn | None, ctx: Any, timeout: 
     from concurrent.futures import ProcessPoolExecutor
     from concurrent.futures.process import BrokenProcessPool
 
-    with ProcessPoolExecutor(max_workers=1, mp_context=ctx) as pool:
+    with ProcessPoolExecutor(max_workers=1, mp_context=ctx, initializer=die_with_parent,
+                             initargs=(os.getpid(),)) as pool:
         try:
             return pool.submit(execute_scene, task, scene_fn).result(timeout=timeout)
         except BrokenProcessPool as exc:

@@ -20,13 +20,14 @@ runs in the workers, each limited to ``blas_threads`` BLAS/OpenMP threads so tha
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import json
 import os
 import time
 import traceback
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -174,12 +175,31 @@ def file_digest(path: str | Path) -> tuple[int, str]:
 
 
 # ---------------------------------------------------------------------------------------------- planning
-def config_hash(config: PipelineConfig, priors: Any, frames: tuple[int, int] | None, scene_id: int) -> str:
-    """sha256 of everything besides the input files that decides a scene's output."""
+def config_files(config: PipelineConfig) -> dict[str, tuple[int, str]]:
+    """``section.key -> (size, sha256)`` of every file a configuration value names (``lift.priors_path``,
+    the perception model paths, ...): any non-empty string value that is an existing file. Editing such a
+    file in place changes the config hash, so a resumed batch re-runs the scenes it affects."""
+    out: dict[str, tuple[int, str]] = {}
+    for section, values in config.as_dict().items():
+        for key, v in values.items():
+            if isinstance(v, str) and v and "\0" not in v and Path(v).is_file():
+                try:
+                    out[f"{section}.{key}"] = file_digest(v)
+                except OSError as exc:
+                    raise ConfigError(f"{section}.{key} = {v!r}: cannot read ({exc.strerror})") from None
+    return out
+
+
+def config_hash(config: PipelineConfig, priors: Any, frames: tuple[int, int] | None, scene_id: int,
+                files: Mapping[str, tuple[int, str]] | None = None) -> str:
+    """sha256 of everything besides the scene's input files that decides a scene's output: the config, the
+    contents of the files its values name (``files``, default :func:`config_files`), priors, frames, id."""
     from mtmc3d import __version__
 
+    files = config_files(config) if files is None else files
     doc = {"version": __version__, "config": config.as_dict(), "frames": frames, "scene_id": scene_id,
-           "priors": priors.to_json() if priors is not None else None}
+           "priors": priors.to_json() if priors is not None else None,
+           "config_files": {k: list(v) for k, v in sorted(files.items())}}
     return hashlib.sha256(json.dumps(doc, sort_keys=True, default=repr).encode()).hexdigest()
 
 
@@ -225,6 +245,7 @@ def plan_tasks(scene_dirs: Sequence[str | Path], detections_root: str | Path | N
     from mtmc3d.commands.common import scene_id_of
 
     scenes_dir = Path(out_dir).resolve() / "scenes"
+    files = config_files(config)  # read once for all scenes
     tasks: list[SceneTask] = []
     for sd in scene_dirs:
         root = Path(sd).resolve()
@@ -234,7 +255,7 @@ def plan_tasks(scene_dirs: Sequence[str | Path], detections_root: str | Path | N
         tasks.append(SceneTask(
             name=name, scene_dir=str(root), detections=str(det) if det is not None else None, scene_id=sid,
             output=str(scenes_dir / f"{name}.txt"), status=str(scenes_dir / f"{name}.json"), config=config,
-            priors=priors, frames=frames, config_hash=config_hash(config, priors, frames, sid),
+            priors=priors, frames=frames, config_hash=config_hash(config, priors, frames, sid, files),
             inputs_hash=inputs_hash(root, det), blas_threads=blas_threads))
     for attr in ("name", "scene_id"):
         seen: dict[Any, str] = {}
@@ -304,8 +325,47 @@ def run_batch(scene_dirs: Sequence[str | Path], detections_root: str | Path | No
     cfg = (config or PipelineConfig()).with_overrides(overrides)
     fr = (frames.start, frames.stop) if isinstance(frames, range) else frames
     out = Path(out_dir)
-    (out / "scenes").mkdir(parents=True, exist_ok=True)
-    tasks = plan_tasks(scene_dirs, detections_root, out, cfg, priors, fr, blas_threads)
+    try:
+        (out / "scenes").mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(f"batch -o {out}: cannot create the output folder ({exc.strerror})") from None
+    with output_lock(out):
+        return _run_locked(tasks=plan_tasks(scene_dirs, detections_root, out, cfg, priors, fr, blas_threads),
+                           out=out, executor=executor, address=address, workers=workers, force=force,
+                           evaluate=evaluate, timeout=timeout, on_result=on_result, on_plan=on_plan,
+                           scene_fn=scene_fn, t0=t0)
+
+
+LOCK_NAME = ".mtmc3d-batch.lock"
+
+
+@contextlib.contextmanager
+def output_lock(out: Path) -> Iterator[None]:
+    """Hold an exclusive lock on ``OUT_DIR/.mtmc3d-batch.lock`` (``flock``, non-blocking): a second batch into
+    the same folder fails at once with a clear message instead of deleting or merging the first one's files.
+    The lock goes with the process (also on SIGKILL); the empty lock file stays."""
+    import fcntl
+
+    path = out / LOCK_NAME
+    try:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
+    except OSError as exc:
+        raise ConfigError(f"batch -o {out}: cannot create the lock file {path} ({exc.strerror})") from None
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise ConfigError(f"batch -o {out}: another batch is writing into this folder (it holds {path}); "
+                              "wait for it or use another output folder") from None
+        yield
+    finally:
+        os.close(fd)  # releases the lock
+
+
+def _run_locked(*, tasks: list[SceneTask], out: Path, executor: str, address: str | None, workers: int | None,
+                force: bool, evaluate: bool, timeout: float | None, on_result: OnResult | None,
+                on_plan: Callable[[list[SceneTask], list[SceneTask]], None] | None, scene_fn: SceneFn | None,
+                t0: float) -> BatchResult:
     report = on_result or (lambda r: None)
     results: dict[str, SceneResult] = {}
     todo: list[SceneTask] = []

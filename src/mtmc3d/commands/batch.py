@@ -13,7 +13,7 @@ import argparse
 import sys
 from typing import Any
 
-from mtmc3d.commands.common import add_config_arguments, load_from_args, parse_frames
+from mtmc3d.commands.common import add_config_arguments, check_output_dir, load_from_args, parse_frames
 
 HELP = "track many scenes (process pool or dask) into one submission"
 
@@ -52,6 +52,7 @@ def run(args: argparse.Namespace) -> int:
     from mtmc3d.runner import expand_scenes, run_batch
 
     cfg, priors = load_from_args(args)
+    check_output_dir(args.out, "-o")
     frames = parse_frames(args.frames)
     scenes = expand_scenes(args.scenes)
     count = {"k": 0, "n": len(scenes)}

@@ -49,7 +49,7 @@ def track_file(txt: Path, out: Path, config: SCTConfig, *, embeddings: bool, cam
     """Track one camera's detection file into ``out``; returns (frames, input rows, output rows)."""
     from mtmc3d.errors import SceneFormatError
     from mtmc3d.io.motdet import read_detections, side_paths, write_tracks
-    from mtmc3d.progress import progress as bar
+    from mtmc3d.progress import make_bar
     from mtmc3d.sct import make_tracker
 
     emb_path = side_paths(txt)[0]
@@ -58,17 +58,29 @@ def track_file(txt: Path, out: Path, config: SCTConfig, *, embeddings: bool, cam
         raise SceneFormatError(f"{emb_path}: missing (--embeddings needs a row-aligned (N, D) float32 array "
                                f"beside {txt.name})")
     tracker = make_tracker(config, camera=camera)
-    n_frames = (max(table.frames) + 1) if table.frames else 0
+    busy = table.frames  # sorted frames with rows
+    n_frames = (busy[-1] + 1) if busy else 0
     results = []
     n_out = 0
-    for f in bar(range(n_frames), total=n_frames, desc=camera, enabled=progress):
-        try:
-            tracked = tracker.update(table.frame(f))
-        except SceneFormatError as exc:
-            raise SceneFormatError(f"{txt}: {exc}") from None
-        if len(tracked):
-            results.append((f, tracked))
-            n_out += len(tracked)
+    f, k = 0, 0  # frame, index in busy of the first busy frame >= f
+    with make_bar(total=n_frames, desc=camera, enabled=progress) as bar:
+        while f < n_frames:
+            while busy[k] < f:
+                k += 1
+            if busy[k] > f and tracker.num_tracks == 0:  # an empty stretch with nothing alive: jump over it
+                tracker.skip_empty(busy[k] - f)
+                bar.update(busy[k] - f)
+                f = busy[k]
+                continue
+            try:
+                tracked = tracker.update(table.frame(f))
+            except SceneFormatError as exc:
+                raise SceneFormatError(f"{txt}: {exc}") from None
+            if len(tracked):
+                results.append((f, tracked))
+                n_out += len(tracked)
+            bar.update(1)
+            f += 1
     write_tracks(out, results)
     return n_frames, len(table), n_out
 

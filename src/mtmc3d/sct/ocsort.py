@@ -124,6 +124,16 @@ class OCSortTracker:
         """Number of frames processed so far."""
         return self._frame
 
+    def skip_empty(self, n: int) -> None:
+        """Advance ``n`` frames without detections while no track is alive: exactly what ``n`` calls of
+        ``update(Detections.empty())`` would do then (only the frame counter moves), in O(1). Lets a caller
+        jump over long empty stretches (a row at frame 5,000,000) instead of looping over them."""
+        if n < 0:
+            raise ValueError(f"skip_empty: n = {n} < 0")
+        if self.num_tracks:
+            raise ValueError("skip_empty: live tracks must see every frame (call update)")
+        self._frame += int(n)
+
     @property
     def num_tracks(self) -> int:
         """Live tracks (confirmed, tentative and lost)."""
