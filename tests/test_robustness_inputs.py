@@ -291,3 +291,37 @@ def test_sigterm_unwinds_and_removes_the_temporary_file(tmp_path: Path, capsys, 
     assert list(tmp_path.iterdir()) == []  # neither the target nor a hidden .tmp
     assert "terminated" in capsys.readouterr().err
     assert signal.getsignal(signal.SIGTERM) == before
+
+
+# ------------------------------------------------------------------------------------------ track inputs
+def _scene_with_dets(tmp_path: Path) -> Path:
+    root = make_scene(tmp_path / "scene", frames=3)
+    det = root / "detections"
+    det.mkdir()
+    for cam in ("Camera", "Camera_01", "Camera_02", "Camera_99"):
+        (det / f"{cam}.txt").write_text("".join(f"{f},-1,100,50,30,80,0.9,0\n" for f in (1, 2, 3)))
+    return root
+
+
+def test_detection_file_for_an_unknown_camera_is_named(tmp_path: Path):
+    from mtmc3d.io.scene import Scene
+    from mtmc3d.perception.config import PerceptionConfig
+    from mtmc3d.sources import SceneSources
+
+    root = _scene_with_dets(tmp_path)
+    with pytest.warns(UserWarning, match="Camera_99 which calibration.json does not have"):
+        SceneSources(PerceptionConfig(embedder="none", pose="none"), Scene.open(root), root / "detections")
+
+
+def test_track_frames_far_past_the_end_is_capped_and_reported(tmp_path: Path, capsys):
+    root = _scene_with_dets(tmp_path)
+    out = tmp_path / "t.txt"
+    args = ["track", str(root), "-o", str(out), "--no-progress", "--set", "perception.embedder=none",
+            "--set", "run.max_frame=20"]
+    assert main([*args, "--frames", "0:100000000"]) == 0
+    err = capsys.readouterr().err
+    assert "capped to 0:20" in err
+    assert main([*args, "--frames", "10:15"]) == 0
+    assert "gave no boxes" in capsys.readouterr().err
+    assert main([*args, "--frames", "20:100"]) == 2
+    _one_line_error(capsys, "--frames", "run.max_frame")

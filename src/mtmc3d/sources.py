@@ -59,6 +59,12 @@ class SceneSources:
                                        f"(expected e.g. {self.cams[0]}.txt)")
             for c in missing:
                 warnings.warn(f"{self.det_dir}: no detections for camera {c}; it is treated as empty", stacklevel=2)
+            known = set(self.cams)
+            unknown = sorted(p.stem for p in self.det_dir.glob("*.txt")
+                             if not p.name.startswith(".") and p.stem not in known)
+            if unknown:
+                warnings.warn(f"{self.det_dir}: detection files for camera(s) {', '.join(unknown)} which "
+                              f"calibration.json does not have; they are ignored", stacklevel=2)
             want_emb = config.embedder in ("files", "auto")
             want_kpt = config.pose in ("files", "auto")
             for c in self.cams:

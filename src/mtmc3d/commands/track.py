@@ -14,6 +14,7 @@ from mtmc3d.commands.common import (
     parse_frames,
     scene_id_of,
 )
+from mtmc3d.errors import ConfigError
 
 HELP = "run the online 3D multi-camera tracker on a scene"
 
@@ -48,9 +49,20 @@ def run(args: argparse.Namespace) -> int:
         extra["sct"] = Path(args.sct_out)
     if args.mtmc_out:
         extra["mtmc"] = Path(args.mtmc_out)
+    frames = parse_frames(args.frames)
+    if frames is not None:  # never materialise more frames than the run may process (run.max_frame)
+        cap = cfg.run.max_frame
+        if frames.start >= cap:
+            raise ConfigError(f"--frames {args.frames}: starts at or beyond run.max_frame = {cap}; nothing to do")
+        if frames.stop > cap:
+            print(f"mtmc3d track: note: --frames {args.frames} capped to {frames.start}:{cap} (run.max_frame)",
+                  file=sys.stderr)
+            frames = range(frames.start, cap)
     summary = track_scene(cfg, args.scene, args.out, detections=args.detections, scene_id=sid, priors=priors,
-                          frames=parse_frames(args.frames), progress=False if args.no_progress else None,
-                          extra_outputs=extra)
+                          frames=frames, progress=False if args.no_progress else None, extra_outputs=extra)
+    if frames is not None and summary.rows == 0:
+        print(f"mtmc3d track: warning: --frames {args.frames} gave no boxes (past the end of the scene's "
+              "detections?)", file=sys.stderr)
     fps = summary.frames / max(summary.seconds, 1e-9)
     inp = summary.inputs
     given = "" if args.scene_id is not None else " (from the folder name; set it with --scene-id)"
