@@ -8,10 +8,13 @@ import sys
 from mtmc3d.commands.common import (
     add_config_arguments,
     add_scene_arguments,
+    check_output_dir,
+    check_output_file,
     load_from_args,
     parse_frames,
     scene_id_of,
 )
+from mtmc3d.errors import ConfigError
 
 HELP = "run the online 3D multi-camera tracker on a scene"
 
@@ -35,14 +38,31 @@ def run(args: argparse.Namespace) -> int:
 
     cfg, priors = load_from_args(args)
     sid = scene_id_of(args.scene, args.scene_id)
+    check_output_file(args.out, "-o")  # every output is checked before the run, not at its end
+    if args.timings_json:
+        check_output_file(args.timings_json, "--timings-json")
+    for opt, d in (("--sct-out", args.sct_out), ("--mtmc-out", args.mtmc_out)):
+        if d:
+            check_output_dir(d, opt)
     extra = {}
     if args.sct_out:
         extra["sct"] = Path(args.sct_out)
     if args.mtmc_out:
         extra["mtmc"] = Path(args.mtmc_out)
+    frames = parse_frames(args.frames)
+    if frames is not None:  # never materialise more frames than the run may process (run.max_frame)
+        cap = cfg.run.max_frame
+        if frames.start >= cap:
+            raise ConfigError(f"--frames {args.frames}: starts at or beyond run.max_frame = {cap}; nothing to do")
+        if frames.stop > cap:
+            print(f"mtmc3d track: note: --frames {args.frames} capped to {frames.start}:{cap} (run.max_frame)",
+                  file=sys.stderr)
+            frames = range(frames.start, cap)
     summary = track_scene(cfg, args.scene, args.out, detections=args.detections, scene_id=sid, priors=priors,
-                          frames=parse_frames(args.frames), progress=False if args.no_progress else None,
-                          extra_outputs=extra)
+                          frames=frames, progress=False if args.no_progress else None, extra_outputs=extra)
+    if frames is not None and summary.rows == 0:
+        print(f"mtmc3d track: warning: --frames {args.frames} gave no boxes (past the end of the scene's "
+              "detections?)", file=sys.stderr)
     fps = summary.frames / max(summary.seconds, 1e-9)
     inp = summary.inputs
     given = "" if args.scene_id is not None else " (from the folder name; set it with --scene-id)"
