@@ -22,7 +22,7 @@ def test_defaults_are_the_paper_system():
 def test_defaults_toml_round_trip(tmp_path):
     text = to_toml()
     doc = tomllib.loads(text)
-    assert set(doc) == {"perception", "sct", "mtmc", "lift", "run"}
+    assert set(doc) == {"perception", "sct", "mtmc", "lift", "state", "run"}
     assert "# " in text
     (tmp_path / "c.toml").write_text(text)
     assert load_config(tmp_path / "c.toml").as_dict() == PipelineConfig().as_dict()
@@ -76,3 +76,20 @@ def test_config_command_prints_defaults(capsys):
     out = capsys.readouterr().out
     assert tomllib.loads(out)["mtmc"]["temporal"] == "consistency+split"
     assert main(["config", "--set", "lift.mode=nope"]) == 2
+
+
+def test_presets_and_the_paper_rows():
+    from mtmc3d.ablation import BEYOND_ROWS, TABLE2_ROWS
+    from mtmc3d.config import PRESETS, PipelineConfig, load_config, preset_config
+
+    assert preset_config("default") == PipelineConfig() == load_config()
+    paper = preset_config("paper")
+    assert paper.lift.xy_centre == "mean" and paper.mtmc.position == "foot" and paper.lift.rigid_size_cv == 0
+    assert paper != PipelineConfig()
+    # the paper's full system is the last Table 2 row; the last beyond-the-paper row is the default
+    assert PipelineConfig().with_overrides(TABLE2_ROWS[-1].overrides) == paper
+    assert PipelineConfig().with_overrides(BEYOND_ROWS[-1].overrides) == PipelineConfig()
+    assert load_config(None, ["lift.xy_centre=midrange"], preset="paper").lift.xy_centre == "midrange"
+    assert set(PRESETS) == {"default", "paper"}
+    with pytest.raises(ConfigError, match="unknown preset"):
+        preset_config("nope")

@@ -219,3 +219,49 @@ def test_parked_forklift_gets_its_yaw_from_the_footprint(static_yaw, yaw):
     else:
         assert err < np.radians(8) and lifter.stats["footprint_yaw"] == 3
         np.testing.assert_allclose(out.size[0, :2], [1.16, 2.02], atol=0.2)
+
+
+# ---------------------------------------------------------------------------------------------- observe
+def _with_ids(tracked: dict) -> dict:
+    return {c: d.with_(track_id=np.arange(len(d), dtype=np.int64)) for c, d in tracked.items()}
+
+
+@pytest.mark.parametrize("segmenter", ["oracle", "depth"])
+def test_observe_places_each_view_and_update_reuses_its_points(segmenter):
+    """Every row gets its own depth position (near its object, far better than a fixed offset would), and the
+    boxes of update() after observe() equal those of update() alone (objects seen by <= 3 cameras keep all
+    their points)."""
+    gt = _gt([_person(-2.0, 1.5, 0.4), _person(2.0, -1.5), (0.5, 0.2, 1.16, 2.02, 2.56, 0.7, 1)])
+    tracks, tracked, depth, inst = _frame(gt)
+    tracked = _with_ids(tracked)
+    cfg = LiftConfig(segmenter=segmenter)
+    ref = Lifter(cfg, CAMS).update(0, tracks, tracked, depth.get, inst.get)
+    lifter = Lifter(cfg, CAMS)
+    pos = lifter.observe(0, tracked, depth.get, inst.get)
+    for g, mem in zip(tracks.global_id.tolist(), tracks.members, strict=True):
+        for cam, row in mem:
+            err = np.hypot(*(pos[cam][row] - gt.centre[g, :2]))
+            assert err < (0.5 if gt.class_id[g] == 1 else 0.2), (cam, row, err)
+    out = lifter.update(0, tracks, tracked, depth.get, inst.get)
+    for f in ("centre", "size", "yaw", "track_id", "class_id"):
+        np.testing.assert_array_equal(getattr(out, f), getattr(ref, f))
+    # the kept points are for that frame only: the next frame samples again
+    assert lifter._observed is None
+
+
+def test_observe_drops_positions_the_box_contradicts():
+    """A depth position on the background behind a person (its box is larger than the prior box would look
+    there) or far from the box's foot point falls back (NaN)."""
+    gt = _gt([_person(0.0, 0.0)])
+    _, tracked, depth, inst = _frame(gt)
+    tracked = _with_ids(tracked)
+    lifter = Lifter(LiftConfig(segmenter="oracle"), CAMS)
+    cam = next(iter(CAMS))
+    d = tracked[cam]
+    c = CAMS[cam]
+    good = lifter.observe(0, tracked, depth.get, inst.get)[cam]
+    assert not lifter._implausible(cam, d, good).any()
+    away = good - 3.0 * (c.centre[:2] - good) / np.linalg.norm(c.centre[:2] - good)  # 3 m farther away
+    side = good + np.array([[0.0, 2.5]])
+    assert lifter._implausible(cam, d, away).all() and lifter._implausible(cam, d, side).all()
+    assert lifter.stats["observe_implausible"] >= 2

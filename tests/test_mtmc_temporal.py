@@ -256,3 +256,32 @@ def test_lost_cascade_prefers_the_track_seen_last(cascade, winner):
     got = res[-1][("C", 3)]
     # without the cascade the equal appearance costs tie and the older track (first in the list) takes it
     assert got == (g_recent if winner == "recent" else g_old)
+
+
+@pytest.mark.parametrize("gate, follows", [(2.0, True), (0.4, False)])
+def test_appearance_gate_stops_following_a_single_camera_id_switch(gate, follows):
+    """Camera A's local id 5 jumps to another object (other appearance) 0.5 m away: the paper's consistency
+    matching keeps giving it the track's id; with the appearance gate the track does not take it."""
+    assoc = ConsistencyAssociator(cfg(temporal="consistency+split", consistency_max_appearance_distance=gate))
+    before = [("A", 5, 0, (0.0, 0.0), 0)]
+    after = [("A", 5, 0, (0.5, 0.0), 1)]
+    res = run(assoc, [before] * 5 + [after] * 3)
+    assert res[4] == {("A", 5): 1}
+    assert (res[5].get(("A", 5)) == 1) is follows
+
+
+@pytest.mark.parametrize("motion, jump, keeps", [(False, 2.0, True), (True, 2.0, False), (True, 0.3, True)])
+def test_motion_gate_on_the_predicted_position(motion, jump, keeps):
+    """An object walking at 1.5 m/s keeps its id with the motion gate (the gate follows the prediction); a
+    local id that jumps 2 m in one frame (1 m gate) loses it, where the paper's 3 m gate from the last
+    position keeps it."""
+    assoc = ConsistencyAssociator(cfg(temporal="consistency", motion=True, velocity_gain=0.5) if motion
+                                  else cfg(temporal="consistency"), fps=30.0)
+    walk = [[("A", 5, 0, (0.05 * f, 0.0), 0)] for f in range(20)]
+    res = run(assoc, walk)
+    assert all(r == {("A", 5): 1} for r in res[2:20])
+    if motion:
+        assert assoc.book.tracks[0].velocity[0] == pytest.approx(1.5, rel=0.01)
+    obs, cl = frame_of([("A", 5, 0, (0.05 * 19 + jump, 0.0), 0)])
+    out = assoc.step(20, obs, cl)
+    assert (len(out) == 1 and out[0].gid == 1) is keeps

@@ -17,7 +17,9 @@ from mtmc3d.pipeline import Pipeline
 
 # The official 3D HOTA of the default system on the tiny preset (seed 3, medium detection noise) when this
 # test was written; a change of more than the tolerance means the tracker's behaviour changed.
-STORED_HOTA = 59.40  # 53.67 before the built-in priors got heading axes consistent with their sizes
+# the default system, and the paper's (--preset paper; 53.67 before the built-in priors got heading axes
+# consistent with their sizes)
+STORED_HOTA = {"default": 63.38, "paper": 59.40}
 TOLERANCE = 0.5
 
 
@@ -28,9 +30,11 @@ def tiny(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return generate_scene(tmp_path_factory.mktemp("e2e") / "Warehouse_003", preset_config("tiny"))
 
 
-def test_track_then_eval_matches_stored_score(tiny: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]):
+@pytest.mark.parametrize("preset", ["default", "paper"])
+def test_track_then_eval_matches_stored_score(tiny: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                              preset: str):
     out = tmp_path / "track1.txt"
-    assert main(["track", str(tiny), "-o", str(out), "--no-progress"]) == 0
+    assert main(["track", str(tiny), "-o", str(out), "--no-progress", "--preset", preset]) == 0
     sub = read_submission(out)
     assert len(sub) > 0 and set(sub.scene_id.tolist()) == {3}  # scene id from the folder name
     assert np.isfinite(sub.centre).all() and (sub.size > 0).all()
@@ -40,7 +44,7 @@ def test_track_then_eval_matches_stored_score(tiny: Path, tmp_path: Path, capsys
     text = capsys.readouterr().out
     assert "HOTA=" in text.splitlines()[-1]
     scores = json.loads((tmp_path / "scores.json").read_text())
-    assert abs(scores["final"]["HOTA"] - STORED_HOTA) < TOLERANCE, scores["final"]
+    assert abs(scores["final"]["HOTA"] - STORED_HOTA[preset]) < TOLERANCE, scores["final"]
 
 
 def test_same_input_same_bytes(tiny: Path, tmp_path: Path):
@@ -109,7 +113,9 @@ def test_ablate_json(tiny: Path, tmp_path: Path):
                  "--out", str(tmp_path / "rows")]) == 0
     doc = json.loads((tmp_path / "a.json").read_text())
     names = [r["name"] for r in doc["rows"]]
-    assert names == ["Baseline", "+ MOT ID Consistency", "+ Late 3D Aggregation", "+ Yaw Refinement"]
+    assert names == ["Baseline", "+ MOT ID Consistency", "+ Late 3D Aggregation", "+ Yaw Refinement",
+                     "+ surface centre, rigid sizes", "+ footprint yaw when still", "+ depth positions",
+                     "+ appearance gate (default)"]
     for r in doc["rows"]:
         assert {"HOTA", "DetA", "AssA", "LocA"} <= set(r) and Path(r["submission"]).is_file()
 

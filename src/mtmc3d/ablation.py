@@ -9,6 +9,9 @@ Baseline                   mtmc.temporal=hungarian, lift.mode=baseline (fixed cl
 + Late 3D Aggregation      mtmc.temporal=consistency+split, lift.mode=late, lift.yaw_refine=false
 + Yaw Refinement           mtmc.temporal=consistency+split, lift.mode=late, lift.yaw_refine=true
 =========================  ================================================================
+
+each on top of the ``paper`` preset (:data:`mtmc3d.config.PRESETS`); :data:`BEYOND_ROWS` then switch on the
+default system's components one by one.
 """
 
 from __future__ import annotations
@@ -18,7 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from mtmc3d.config import PipelineConfig
+from mtmc3d.config import PRESETS, PipelineConfig
 
 
 @dataclass(frozen=True)
@@ -31,20 +34,37 @@ class AblationRow:
         return "".join(c if c.isalnum() else "_" for c in self.name.lower()).strip("_").replace("__", "_")
 
 
+def _paper(**row: Any) -> dict[str, Any]:
+    """A row of the paper's ablation: the ``paper`` preset plus the row's switches."""
+    return {**PRESETS["paper"], **{k.replace("__", "."): v for k, v in row.items()}}
+
+
 TABLE2_ROWS: tuple[AblationRow, ...] = (
-    AblationRow("Baseline", {"mtmc.temporal": "hungarian", "lift.mode": "baseline"}),
-    AblationRow("+ MOT ID Consistency", {"mtmc.temporal": "consistency+split", "lift.mode": "baseline"}),
-    AblationRow("+ Late 3D Aggregation", {"mtmc.temporal": "consistency+split", "lift.mode": "late",
-                                          "lift.yaw_refine": False}),
-    AblationRow("+ Yaw Refinement", {"mtmc.temporal": "consistency+split", "lift.mode": "late",
-                                     "lift.yaw_refine": True}),
+    AblationRow("Baseline", _paper(mtmc__temporal="hungarian", lift__mode="baseline")),
+    AblationRow("+ MOT ID Consistency", _paper(mtmc__temporal="consistency+split", lift__mode="baseline")),
+    AblationRow("+ Late 3D Aggregation", _paper(mtmc__temporal="consistency+split", lift__mode="late",
+                                                lift__yaw_refine=False)),
+    AblationRow("+ Yaw Refinement", _paper(mtmc__temporal="consistency+split", lift__mode="late",
+                                           lift__yaw_refine=True)),
 )
 
-#: Beyond the paper: the same system with the box centred on the middle of its percentile extents instead of
-#: the cluster mean (which the visible faces pull towards the cameras); see docs/benchmarks.md.
+
+def _beyond(*keys: str) -> dict[str, Any]:
+    """The paper's full system with the default's values of ``keys`` (the components beyond the paper)."""
+    full = dict(TABLE2_ROWS[-1].overrides)
+    for k in keys:
+        full.pop(k)
+    return full
+
+
+#: Beyond the paper, cumulative: each row switches one more of the default's components on, the last row
+#: is the default system (docs/benchmarks.md measures each).
 BEYOND_ROWS: tuple[AblationRow, ...] = (
-    AblationRow("+ midrange box centre", {"mtmc.temporal": "consistency+split", "lift.mode": "late",
-                                          "lift.yaw_refine": True, "lift.xy_centre": "midrange"}),
+    AblationRow("+ surface centre, rigid sizes", _beyond("lift.xy_centre", "lift.rigid_size_cv")),
+    AblationRow("+ footprint yaw when still", _beyond("lift.xy_centre", "lift.rigid_size_cv", "lift.static_yaw")),
+    AblationRow("+ depth positions", _beyond("lift.xy_centre", "lift.rigid_size_cv", "lift.static_yaw",
+                                             "mtmc.position")),
+    AblationRow("+ appearance gate (default)", _beyond(*PRESETS["paper"])),
 )
 
 METRICS = ("HOTA", "DetA", "AssA", "LocA")
@@ -91,7 +111,7 @@ def run_ablation(config: PipelineConfig, scene_dir: str | Path, out_dir: str | P
 
 
 def format_table(rows: list[dict[str, Any]]) -> str:
-    lines = [f"{'Method':<24} " + " ".join(f"{m:>7}" for m in METRICS)]
+    lines = [f"{'Method':<30} " + " ".join(f"{m:>7}" for m in METRICS)]
     for r in rows:
-        lines.append(f"{r['name']:<24} " + " ".join(f"{r[m]:>7.2f}" for m in METRICS))
+        lines.append(f"{r['name']:<30} " + " ".join(f"{r[m]:>7.2f}" for m in METRICS))
     return "\n".join(lines)

@@ -56,9 +56,26 @@ SECTIONS: dict[str, type] = {
 }
 
 
+#: Named sets of values applied under a configuration file and ``--set`` (``--preset NAME``). ``default`` is the
+#: best configuration we have measured (docs/benchmarks.md: the foreign scene and our simulator); ``paper``
+#: restores the paper's system where the default goes beyond it, and the paper's ablation rows (Table 2) are
+#: variants of it (:mod:`mtmc3d.ablation`).
+PRESETS: dict[str, dict[str, Any]] = {
+    "default": {},
+    "paper": {
+        "lift.xy_centre": "mean",             # the cluster's mean xy
+        "lift.rigid_size_cv": 0.0,            # fitted sizes, gated by the class volume
+        "lift.static_yaw": "default",         # no footprint yaw before the object moves
+        "mtmc.position": "foot",              # homography foot points for association
+        "mtmc.consistency_max_appearance_distance": 2.0,  # local-id overlap alone decides
+    },
+}
+
+
 @dataclass(frozen=True, kw_only=True)
 class PipelineConfig:
-    """All stages' settings; the defaults are the paper's system."""
+    """All stages' settings; the defaults are the best measured system (``PRESETS["paper"]`` gives the
+    paper's)."""
 
     perception: PerceptionConfig = field(default_factory=PerceptionConfig)
     sct: SCTConfig = field(default_factory=SCTConfig)
@@ -123,9 +140,17 @@ def parse_overrides(items: Iterable[str]) -> dict[str, Any]:
     return out
 
 
-def load_config(path: str | Path | None = None, overrides: Iterable[str] | Mapping[str, Any] = ()) -> PipelineConfig:
-    """Defaults, then the TOML file (if any), then the overrides; everything validated."""
-    cfg = PipelineConfig()
+def preset_config(name: str = "default") -> PipelineConfig:
+    """The configuration of preset ``name`` (:data:`PRESETS`)."""
+    if name not in PRESETS:
+        raise ConfigError(f"--preset {name!r}: unknown preset (known: {', '.join(PRESETS)})")
+    return PipelineConfig().with_overrides(PRESETS[name])
+
+
+def load_config(path: str | Path | None = None, overrides: Iterable[str] | Mapping[str, Any] = (), *,
+                preset: str = "default") -> PipelineConfig:
+    """The preset, then the TOML file (if any), then the overrides; everything validated."""
+    cfg = preset_config(preset)
     if path is not None:
         p = Path(path)
         try:

@@ -71,12 +71,12 @@ def run_demo(out_dir: str | Path, *, seed: int = 3, quick: bool = False, workers
     scene_dir = generate_scene(out / "scene", scene_cfg)
     t_sim = time.perf_counter() - t_start
 
-    log("[3/4] tracking: the paper's ablation rows (Table 2) and one step beyond the paper")
+    log("[3/4] tracking: the paper's ablation rows (Table 2), then the default system's additions one by one")
     scene_id = 1
     cfg = PipelineConfig()
 
     def show(row: dict[str, Any]) -> None:
-        log(f"      {row['name']:<24} HOTA={row['HOTA']:.2f} DetA={row['DetA']:.2f} AssA={row['AssA']:.2f} "
+        log(f"      {row['name']:<30} HOTA={row['HOTA']:.2f} DetA={row['DetA']:.2f} AssA={row['AssA']:.2f} "
             f"LocA={row['LocA']:.2f} ({row['seconds']:.1f} s)")
 
     rows = run_ablation(cfg, scene_dir, out / "rows", scene_id=scene_id, priors=priors, progress=progress,
@@ -85,7 +85,7 @@ def run_demo(out_dir: str | Path, *, seed: int = 3, quick: bool = False, workers
     for r in rows:  # the 2D-MTMC view of each row (paper Table 1 scores ground positions)
         loc = score_submission(gt_path, r["submission"], scene_id=scene_id, metric="location")
         r["HOTA (location)"] = 100.0 * loc.final["HOTA"]
-    final = rows[len(TABLE2_ROWS) - 1]  # the paper's full system (the defaults)
+    final = rows[-1]  # the default system
     res = score_submission(gt_path, final["submission"], scene_id=scene_id)
 
     log("[4/4] writing the report")
@@ -109,16 +109,17 @@ def run_demo(out_dir: str | Path, *, seed: int = 3, quick: bool = False, workers
              f"{scene_cfg.det_noise} noise, simulated ReID embeddings and keypoints; class priors learned from a "
              f"separate training scene (seed {train_cfg.seed}). Scores are the official AIC25 protocol (rotated "
              "3D IoU HOTA); 'HOTA (location)' uses the centre-distance similarity max(0, 1 - d / 2 m).\n"
-             "The first four rows are the paper's Table 2 (the fourth is the default configuration, shown in "
-             "the per-class table and figures); the last row goes beyond the paper. Each row is a plain "
-             f"configuration variant, rerunnable with mtmc3d track --set ...:\n{settings}\n"
+             "The first four rows are the paper's Table 2 (variants of the 'paper' preset); each later row "
+             "switches on one more component of the default system, and the last row is the default "
+             "configuration, shown in the per-class table and figures. Each row is a plain configuration "
+             f"variant, rerunnable with mtmc3d track --set ...:\n{settings}\n"
              f"Simulation took {t_sim:.0f} s; the full system tracked {n_frames} frames in "
              f"{final['seconds']:.1f} s ({n_frames / max(final['seconds'], 1e-9):.1f} frames/s).")
     report = write_report(
         out, title="mtmc3d demo", subtitle="online 3D multi-camera tracking with late 3D aggregation",
         metrics_rows=table_rows, per_class=per_class, timings=timings, images=images,
         extra_sections=[Section("About this run", about)],
-        links=[("submission of the full system", final["submission"]), ("class priors", out / "priors.json"),
+        links=[("submission of the default system", final["submission"]), ("class priors", out / "priors.json"),
                ("scene", scene_dir)])
     with atomic_write(out / "ablation.json") as fh:
         json.dump({"rows": [{k: r[k] for k in ("name", *METRICS, "HOTA (location)", "submission")}

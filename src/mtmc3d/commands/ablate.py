@@ -29,7 +29,7 @@ def run(args: argparse.Namespace) -> int:
     import tempfile
     from pathlib import Path
 
-    from mtmc3d.ablation import format_table, run_ablation
+    from mtmc3d.ablation import BEYOND_ROWS, TABLE2_ROWS, format_table, run_ablation
     from mtmc3d.io.atomic import atomic_write
 
     cfg, priors = load_from_args(args)
@@ -38,12 +38,13 @@ def run(args: argparse.Namespace) -> int:
         out = Path(args.out) if args.out else Path(tmp)
 
         def show(row: dict) -> None:
-            print(f"{row['name']:<24} HOTA={row['HOTA']:.2f} DetA={row['DetA']:.2f} AssA={row['AssA']:.2f} "
+            print(f"{row['name']:<30} HOTA={row['HOTA']:.2f} DetA={row['DetA']:.2f} AssA={row['AssA']:.2f} "
                   f"LocA={row['LocA']:.2f} ({row['seconds']:.1f} s)", flush=True)
 
         rows = run_ablation(cfg, args.scene, out, detections=args.detections, scene_id=sid, priors=priors,
                             frames=parse_frames(args.frames), metric=args.metric,
-                            progress=False if args.no_progress else None, on_row=show)
+                            progress=False if args.no_progress else None, on_row=show,
+                            rows=TABLE2_ROWS + BEYOND_ROWS)
         print()
         print(format_table(rows))
         if args.json:

@@ -58,6 +58,9 @@ def check_output_dir(path: str | Path, option: str, creating: str | None = None)
 
 
 def add_config_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--preset", default="default", choices=("default", "paper"),
+                   help="base settings: 'default' = the best measured system, 'paper' = the paper's (its Table 2 "
+                        "rows are variants of it); --config and --set apply on top")
     p.add_argument("--config", metavar="FILE", help="TOML configuration file (see `mtmc3d config --defaults`)")
     p.add_argument("--set", metavar="SECTION.KEY=VALUE", action="append", default=[], dest="overrides",
                    help="override one configuration key (repeatable), e.g. --set mtmc.temporal=hungarian")
@@ -102,7 +105,7 @@ def load_from_args(args: argparse.Namespace) -> tuple[Any, Any]:
     """``(PipelineConfig, ClassPriors | None)`` from --config / --set / --priors."""
     from mtmc3d.config import load_config
 
-    cfg = load_config(args.config, args.overrides)
+    cfg = load_config(args.config, args.overrides, preset=getattr(args, "preset", "default"))
     priors = None
     if getattr(args, "priors", None):
         from mtmc3d.lift.priors import ClassPriors

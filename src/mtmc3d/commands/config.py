@@ -8,7 +8,9 @@ HELP = "print the default configuration (TOML with comments)"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--defaults", action="store_true", help="print the defaults (the paper's system)")
+    p.add_argument("--defaults", action="store_true", help="print the defaults (the best measured system)")
+    p.add_argument("--preset", default="default", choices=("default", "paper"),
+                   help="print this preset's values ('paper' = the paper's system)")
     p.add_argument("--config", metavar="FILE", help="print this file merged over the defaults, validated")
     p.add_argument("--set", metavar="SECTION.KEY=VALUE", action="append", default=[], dest="overrides")
     p.add_argument("--no-comments", action="store_true", help="keys and values only")
@@ -17,6 +19,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from mtmc3d.config import load_config, to_toml
 
-    cfg = load_config(args.config, args.overrides)
+    cfg = load_config(args.config, args.overrides, preset=args.preset)
     print(to_toml(cfg, comments=not args.no_comments), end="")
     return 0

@@ -101,7 +101,7 @@ class LiftConfig:
                                    lo=50.0, hi=100.0)
     height_percentile: float = param(100.0, "box height = this percentile of the cluster's z (paper: max)",
                                      lo=50.0, hi=100.0)
-    xy_centre: str = param("mean", "box xy centre: 'mean' of the cluster (paper), 'midrange' of the "
+    xy_centre: str = param("surface", "box xy centre: 'mean' of the cluster (paper), 'midrange' of the "
                            "percentiles along the box axes, or 'surface': the midrange where the cloud spans the "
                            "box's side, else the side's half beyond the face the cameras see "
                            "(mtmc3d.lift.boxfit.surface_centres)", choices=("mean", "midrange", "surface"))
@@ -113,7 +113,7 @@ class LiftConfig:
     observe_max_foot_distance: float = param(2.0, "Lifter.observe: a row's depth position farther than this (m) "
                                              "from its box's bottom-centre floor point is dropped (the mask "
                                              "found an occluder in front)", lo=0.0, lo_open=True)
-    rigid_size_cv: float = param(0.0, "classes whose training boxes vary in size by at most this coefficient of "
+    rigid_size_cv: float = param(0.05, "classes whose training boxes vary in size by at most this coefficient of "
                                  "variation (std / mean, every dimension; from the priors) take the prior size "
                                  "instead of the fitted one; 0 = never (paper); needs priors learned by "
                                  "`mtmc3d priors`", lo=0.0, hi=1.0)
@@ -135,7 +135,7 @@ class LiftConfig:
                             "from the multi-camera stage", choices=("box", "ground"))
     default_yaw: float = param(0.0, "yaw (rad) of a box before its track has moved (and with yaw_refine off)",
                                lo=-3.1416, hi=3.1416)
-    static_yaw: str = param("default", "with yaw_refine, the yaw of a fitted box whose track has no motion heading "
+    static_yaw: str = param("footprint", "with yaw_refine, the yaw of a fitted box whose track has no motion heading "
                             "yet (or whose class has no heading learned in the priors): 'default' = default_yaw "
                             "(or heading + default offset); 'footprint' = from the "
                             "cloud's footprint matched to the class prior's w / l (mtmc3d.lift.footprint; "

@@ -43,7 +43,7 @@ from typing import Any, Protocol
 import numpy as np
 import numpy.typing as npt
 
-from mtmc3d.errors import ConfigError
+from mtmc3d.errors import ConfigError, DepthFileError
 from mtmc3d.geometry.camera import Camera
 from mtmc3d.lift.baseline import baseline_boxes
 from mtmc3d.lift.boxfit import (
@@ -324,6 +324,8 @@ class Lifter:
         geom = self.geometry[cam]
         try:
             depth = None if depth_source is None else depth_source(cam)
+        except DepthFileError:
+            raise  # an unreadable or wrong-kind depth file stops the run, naming it
         except (OSError, KeyError, ValueError) as exc:
             log.debug("lift: camera %s: frame %d: depth source failed: %s", cam, frame, exc)
             depth = None
@@ -420,15 +422,18 @@ class Lifter:
 
     def _pooled(self, members: list[list[tuple[str, int]]], seen: dict[tuple[str, int], Any]
                 ) -> tuple[list[tuple[np.ndarray, np.ndarray]], _Views]:
-        """The clouds of the objects ``members`` from the rows' points kept by :meth:`observe`; a view whose
-        points exceed the object's per-view cap (objects seen by many cameras) is thinned with a fixed stride,
-        its weights scaled to keep its total."""
+        """The clouds of the objects ``members`` from the rows' points kept by :meth:`observe` (sampled with
+        the cap of a one-view object). Where the object's per-view cap is lower (objects seen by more cameras
+        than ``max_pixels_per_object / max_pixels_per_view``) a view with more points is thinned with a fixed
+        stride, its weights scaled to keep its total; otherwise the clouds equal :meth:`_collect_points`'."""
         out: list[tuple[np.ndarray, np.ndarray]] = []
         vo, vxy, vw = [], [], []
         for t, mem in enumerate(members):
             cap = self._view_cap(len(mem))
+            if cap >= self._view_cap(1):
+                cap = 0  # the rows were sampled with this object's cap already
             pts, wts = [], []
-            for key in mem:
+            for key in sorted(mem, key=lambda m: str(m[0])):  # camera order, as _collect_points pools them
                 got = seen.get((str(key[0]), int(key[1])))
                 if got is None:
                     continue

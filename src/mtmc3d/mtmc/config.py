@@ -27,7 +27,7 @@ class MTMCConfig:
                           "consistency matching, 'consistency+split' = plus track splitting (paper, Table 1)",
                           choices=("hungarian", "consistency", "consistency+split"))
 
-    position: str = param("foot", "where an observation is on the floor: 'foot' = the foot point through the "
+    position: str = param("depth", "where an observation is on the floor: 'foot' = the foot point through the "
                           "ground homography (paper); 'depth' = from the row's own depth points before "
                           "association (the lift stage's masks, mtmc3d.lift.Lifter.observe), the foot point "
                           "where it has none", choices=("foot", "depth"))
@@ -83,7 +83,7 @@ class MTMCConfig:
                                             "(m) from the track's last position cannot take its id even with "
                                             "local-id overlap (guards against far single-camera id switches)",
                                             lo=0.0, lo_open=True)
-    consistency_max_appearance_distance: float = param(2.0, "stage 1 / 3: with embeddings on both sides, a "
+    consistency_max_appearance_distance: float = param(0.4, "stage 1 / 3: with embeddings on both sides, a "
                                                        "cluster whose mean embedding is farther than this cosine "
                                                        "distance from the track's cannot take its id by local-id "
                                                        "overlap (a single-camera id switch to another object); "

@@ -1,0 +1,126 @@
+"""The 3D track state stage: pass-through of observed boxes, coasting bounds, the overlap and see-through
+stops, velocity decay, size averaging, the empty case."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mtmc3d.errors import ConfigError
+from mtmc3d.geometry.camera import Camera
+from mtmc3d.state import StateConfig, TrackStates
+from mtmc3d.state.visibility import seen_through
+from mtmc3d.types import Boxes3D
+
+
+def _box(gid: int, x: float, y: float, cls: int = 0, size=(0.6, 0.5, 1.8), yaw: float = 0.0) -> Boxes3D:
+    return Boxes3D(centre=[[x, y, size[2] / 2]], size=[size], yaw=[yaw], class_id=[cls], score=[0.9],
+                   track_id=[gid])
+
+
+def _cfg(**kw) -> StateConfig:
+    base = dict(enabled=True, smooth=False, coast_seconds=(1.0,) * 6, coast_min_frames=3, yaw_still_speed=0.0)
+    return StateConfig(**(base | kw))
+
+
+def test_config_bounds():
+    with pytest.raises(ConfigError, match="state.coast_min_frames"):
+        StateConfig(coast_min_frames=0)
+    with pytest.raises(ConfigError, match="state.coast_seconds"):
+        StateConfig(coast_seconds=(1.0,) * 5)
+
+
+def test_empty_and_observed_pass_through():
+    st = TrackStates(_cfg(), fps=10)
+    assert len(st.update(0, Boxes3D.empty())) == 0
+    out = st.update(1, _box(4, 1.0, 2.0))
+    np.testing.assert_allclose(out.centre, [[1.0, 2.0, 0.9]])
+    assert out.track_id.tolist() == [4] and out.score.tolist() == [0.9]
+
+
+def test_coasting_is_bounded_and_needs_history():
+    st = TrackStates(_cfg(coast_velocity_decay=1.0), fps=10)  # 1 s = 10 frames
+    st.update(0, _box(1, 0.0, 0.0))
+    st.update(1, _box(1, 0.1, 0.0))
+    assert len(st.update(2, Boxes3D.empty())) == 0  # only 2 frames of history
+    st = TrackStates(_cfg(coast_velocity_decay=1.0), fps=10)
+    for f in range(5):  # moving at 1 m/s along x
+        st.update(f, _box(1, 0.1 * f, 0.0))
+    xs = []
+    for f in range(5, 20):
+        out = st.update(f, Boxes3D.empty())
+        xs.append(out.centre[0, 0] if len(out) else None)
+    assert all(x is not None for x in xs[:10]) and all(x is None for x in xs[10:])  # 1 s, then gone
+    assert xs[0] > 0.4 and np.all(np.diff(xs[:10]) > 0)  # it keeps moving
+    assert st.coasted == 10
+
+
+def test_coast_speed_cap_and_decay():
+    st = TrackStates(_cfg(coast_velocity_decay=0.5, coast_max_speed=0.5), fps=10)
+    for f in range(5):
+        st.update(f, _box(1, 0.3 * f, 0.0))  # 3 m/s
+    out = [st.update(f, Boxes3D.empty()).centre[0, 0] for f in range(5, 9)]
+    steps = np.diff([1.2, *out])
+    assert steps[0] <= 0.05 + 1e-9 and np.all(np.diff(steps) < 0)  # capped at 0.5 m/s, then slowing
+
+
+def test_a_coasted_box_on_an_observed_one_is_not_output():
+    st = TrackStates(_cfg(), fps=10)
+    for f in range(5):
+        st.update(f, _box(1, 0.0, 0.0))
+    out = st.update(5, _box(2, 0.1, 0.0))  # the object is back under another id
+    assert out.track_id.tolist() == [2]
+    out = st.update(6, _box(2, 5.0, 0.0))  # far apart: both
+    assert sorted(out.track_id.tolist()) == [1, 2]
+
+
+def test_seen_through_stops_coasting():
+    st = TrackStates(_cfg(), fps=10)
+    for f in range(5):
+        st.update(f, _box(1, 0.0, 0.0))
+    out = st.update(5, Boxes3D.empty(), absent=lambda b: np.ones(len(b), dtype=bool))
+    assert len(out) == 0 and st.seen_gone == 1
+    assert len(st.update(6, Boxes3D.empty())) == 0  # stopped for good (until output again)
+
+
+def test_size_average_for_non_rigid_and_prior_for_rigid():
+    rigid = np.zeros(6, dtype=bool)
+    rigid[1] = True
+    st = TrackStates(_cfg(size_momentum=0.5), fps=10, rigid=rigid)
+    st.update(0, _box(1, 0, 0, size=(0.6, 0.5, 1.6)))
+    out = st.update(1, _box(1, 0, 0, size=(0.6, 0.5, 2.0)))
+    np.testing.assert_allclose(out.size[0], [0.6, 0.5, 1.8])
+    np.testing.assert_allclose(out.centre[0, 2], 0.9)
+    st.update(0, _box(2, 5, 5, cls=1, size=(1.2, 2.0, 2.5)))
+    out = st.update(1, _box(2, 5, 5, cls=1, size=(1.1, 2.1, 2.5)))
+    np.testing.assert_allclose(out.size[0], [1.1, 2.1, 2.5])
+
+
+def test_smoothing_reduces_jitter():
+    rng = np.random.default_rng(0)
+    st = TrackStates(_cfg(smooth=True), fps=30)
+    xs = 0.5 * np.arange(60) / 30 + rng.normal(0, 0.05, 60)
+    out = np.array([st.update(f, _box(1, x, 0.0)).centre[0, 0] for f, x in enumerate(xs)])
+    truth = 0.5 * np.arange(60) / 30
+    assert np.abs(out - truth)[20:].mean() < 0.7 * np.abs(xs - truth)[20:].mean()
+
+
+def test_seen_through_by_depth():
+    cam = Camera.look_at("Camera", [0.0, -8.0, 3.0], [0.0, 0.0, 0.8], width=320, height=240, hfov_deg=60)
+    box = _box(1, 0.0, 0.0)
+    _, z = cam.project(box.centre)
+    far = np.full((240, 320), float(z[0]) + 3.0, dtype=np.float32)  # background well behind the box
+    near = np.full((240, 320), float(z[0]) - 2.0, dtype=np.float32)  # an occluder in front
+    on = np.full((240, 320), float(z[0]) - 0.2, dtype=np.float32)  # the object's own surface
+
+    def src(d):
+        return lambda cid, roi: d[roi[1]:roi[3], roi[0]:roi[2]]
+
+    cams = {"Camera": cam}
+    assert seen_through(box, cams, src(far)).tolist() == [True]
+    assert seen_through(box, cams, src(near)).tolist() == [False]
+    assert seen_through(box, cams, src(on)).tolist() == [False]
+    assert seen_through(box, cams, lambda cid, roi: None).tolist() == [False]  # no depth: no evidence
+    outside = _box(1, 0.0, -20.0)  # behind the camera
+    assert seen_through(outside, cams, src(far)).tolist() == [False]
+    assert seen_through(Boxes3D.empty(), cams, src(far)).shape == (0,)
