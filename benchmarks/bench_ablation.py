@@ -1,5 +1,6 @@
 """The paper's Table 2 on simulated scenes: Baseline, + MOT ID Consistency, + Late 3D Aggregation, + Yaw.
 
+Then the rows beyond the paper (``mtmc3d.ablation.BEYOND_ROWS``), the last one the default system.
 Per seed: a training scene (ground truth only) gives the class priors (``mtmc3d priors``), a test scene
 (simulated detections with medium noise, ReID embeddings, keypoints) is tracked once per ablation row and
 scored with the official AIC25 3D HOTA; the location-variant HOTA (centre distance) is printed beside it.
@@ -29,7 +30,7 @@ def main() -> None:
     ap.add_argument("--keep", metavar="DIR", help="keep scenes and submissions here (scenes already there are reused)")
     args = ap.parse_args()
 
-    from mtmc3d.ablation import METRICS, TABLE2_ROWS, format_table, run_ablation, score_submission
+    from mtmc3d.ablation import BEYOND_ROWS, METRICS, TABLE2_ROWS, format_table, run_ablation, score_submission
     from mtmc3d.config import PipelineConfig
     from mtmc3d.lift.priors import learn_priors
     from mtmc3d.sim.config import SimConfig
@@ -54,7 +55,8 @@ def main() -> None:
                 generate_scene(path, sim_cfg)
         priors = learn_priors([train / "ground_truth.json"])
         t_sim = time.perf_counter() - t0
-        rows = run_ablation(cfg, scene, root / f"rows_{seed}", scene_id=seed, priors=priors, progress=False)
+        rows = run_ablation(cfg, scene, root / f"rows_{seed}", scene_id=seed, priors=priors, progress=False,
+                            rows=TABLE2_ROWS + BEYOND_ROWS)
         loc = {}
         for r in rows:
             res = score_submission(scene / "ground_truth.json", r["submission"], scene_id=seed, metric="location")
@@ -69,12 +71,12 @@ def main() -> None:
     total = sum(w["weight"] for _, _, w in per_seed)
     print(f"Table 2 on {len(per_seed)} simulated scene(s) ({args.cameras} cameras, {args.width}x{args.height}, "
           f"{args.frames} frames, {args.agents} agents, medium detection noise, segmenter {args.segmenter}):")
-    print(f"| {'Method':<24} | " + " | ".join(f"{m:>6}" for m in METRICS) + " | HOTA (location) |")
+    print(f"| {'Method':<30} | " + " | ".join(f"{m:>6}" for m in METRICS) + " | HOTA (location) |")
     print("|---|" + "---|" * (len(METRICS) + 1))
-    for k, row in enumerate(TABLE2_ROWS):
+    for k, row in enumerate(TABLE2_ROWS + BEYOND_ROWS):
         vals = {m: sum(w["weight"] * rows[k][m] for _, rows, w in per_seed) / total for m in METRICS}
         locv = sum(w["weight"] * w[row.name] for _, _, w in per_seed) / total
-        print(f"| {row.name:<24} | " + " | ".join(f"{vals[m]:6.2f}" for m in METRICS) + f" | {locv:15.2f} |")
+        print(f"| {row.name:<30} | " + " | ".join(f"{vals[m]:6.2f}" for m in METRICS) + f" | {locv:15.2f} |")
     root_ctx.cleanup()
 
 

@@ -19,7 +19,7 @@ def _box(gid: int, x: float, y: float, cls: int = 0, size=(0.6, 0.5, 1.8), yaw: 
 
 
 def _cfg(**kw) -> StateConfig:
-    base = dict(enabled=True, smooth=False, coast_seconds=(1.0,) * 6, coast_min_frames=3, yaw_still_speed=0.0)
+    base = dict(enabled="on", smooth=False, coast_seconds=(1.0,) * 6, coast_min_frames=3, yaw_still_speed=0.0)
     return StateConfig(**(base | kw))
 
 

@@ -104,7 +104,8 @@ class Pipeline:
         self.lifter = Lifter(config.lift, scene.cameras, priors, segmenter=segmenter, mask_paths=mask_paths)
         self.priors = self.lifter.priors
         self.states = None
-        if config.state.enabled:
+        sc = config.state
+        if sc.enabled == "on" or (sc.enabled == "auto" and self.priors.unseen_fraction > sc.auto_unseen_fraction):
             from mtmc3d.state import TrackStates
 
             fps = float(np.median([c.fps for c in scene.cameras.values()]))
@@ -241,7 +242,8 @@ class Pipeline:
                 "detections": "files" if self.sources.detector is None else "yolo",
                 "embeddings": self.sources.embed_mode, "keypoints": self.sources.pose_mode,
                 "segmenter": self.config.lift.segmenter if self.config.lift.mode == "late" else "-",
-                "lift": self.config.lift.mode, "temporal": self.config.mtmc.temporal}
+                "lift": self.config.lift.mode, "temporal": self.config.mtmc.temporal,
+                "track_state": "on" if self.states is not None else "off"}
 
     def close(self) -> None:
         if self._depth_pool is not None:  # before the readers it uses are closed

@@ -110,9 +110,11 @@ class LiftConfig:
                                         "there projects this many times smaller than the detected box (occlusion "
                                         "only shrinks boxes, so a smaller projection means the mask found the "
                                         "background); higher trusts depth more", lo=1.0)
-    observe_max_foot_distance: float = param(2.0, "Lifter.observe: a row's depth position farther than this (m) "
-                                             "from its box's bottom-centre floor point is dropped (the mask "
-                                             "found an occluder in front)", lo=0.0, lo_open=True)
+    observe_foot_factor: float = param(0.65, "Lifter.observe: a row's depth position farther from its box's "
+                                       "bottom-centre floor point than this times the class's footprint diagonal "
+                                       "(prior w, l) is dropped: the mask found an occluder or a neighbour (a "
+                                       "foot point errs by about half the footprint, so big classes get more "
+                                       "room); higher trusts depth more", lo=0.0, lo_open=True)
     rigid_size_cv: float = param(0.05, "classes whose training boxes vary in size by at most this coefficient of "
                                  "variation (std / mean, every dimension; from the priors) take the prior size "
                                  "instead of the fitted one; 0 = never (paper); needs priors learned by "
@@ -135,14 +137,15 @@ class LiftConfig:
                             "from the multi-camera stage", choices=("box", "ground"))
     default_yaw: float = param(0.0, "yaw (rad) of a box before its track has moved (and with yaw_refine off)",
                                lo=-3.1416, hi=3.1416)
-    static_yaw: str = param("footprint", "with yaw_refine, the yaw of a fitted box whose track has no motion heading "
+    static_yaw: str = param("stopped", "with yaw_refine, the yaw of a fitted box whose track has no motion heading "
                             "yet (or whose class has no heading learned in the priors): 'default' = default_yaw "
                             "(or heading + default offset); 'footprint' = from the "
                             "cloud's footprint matched to the class prior's w / l (mtmc3d.lift.footprint; "
                             "default_yaw / the heading when the footprint is undecided; ~1 ms per box, so off by "
                             "default: within 0.05 HOTA on simulated scenes, +2 only where objects move sideways "
-                            "to their prior)",
-                            choices=("default", "footprint"))
+                            "to their prior); 'stopped' = the footprint also for a track that did not move over "
+                            "its last yaw interval (objects that turn in place)",
+                            choices=("default", "footprint", "stopped"))
     yaw_forget_frames: int = param(300, "a track unseen for this many frames loses its yaw state (bounds "
                                    "memory)", lo=1)
 

@@ -237,8 +237,8 @@ class Lifter:
     def _implausible(self, cam: str, dets: Detections, xy: npt.NDArray[np.float64]) -> npt.NDArray[np.bool_]:
         """(N,) rows whose depth position ``xy`` (N, 2) the 2D box contradicts: the class's prior box placed
         there projects smaller than the detected box by more than ``observe_range_factor`` (occlusion only
-        shrinks boxes: the mask found the background), or it lies more than ``observe_max_foot_distance``
-        from the foot point (the mask found an occluder)."""
+        shrinks boxes: the mask found the background), or it lies farther from the foot point than
+        ``observe_foot_factor`` times the class's footprint diagonal (the mask found an occluder)."""
         from mtmc3d.geometry.boxes import corners_bev
 
         c = self.cameras[cam]
@@ -256,8 +256,9 @@ class Lifter:
         px = dets.xyxy[:, 3] - dets.xyxy[:, 1]
         bad = expected * self.config.observe_range_factor < px
         foot = c.ground_point(dets.bottom_centre)
+        room = self.config.observe_foot_factor * np.hypot(size[:, 0], size[:, 1])
         with np.errstate(invalid="ignore"):
-            bad |= np.hypot(*(xy - foot).T) > self.config.observe_max_foot_distance
+            bad |= np.hypot(*(xy - foot).T) > room
         self.stats["observe_implausible"] += int(np.count_nonzero(bad & np.all(np.isfinite(xy), axis=1)))
         return bad
 
@@ -460,6 +461,8 @@ class Lifter:
         """In place: the yaw of fitted objects without a motion heading (or of a class without learned heading
         samples) from their cloud's footprint (:func:`mtmc3d.lift.footprint.footprint_yaw`), when decided."""
         still = ~self.yaw.has_heading(ids) | (self.priors.heading_samples[cls] == 0)
+        if self.config.static_yaw == "stopped":
+            still |= ~self.yaw.moving(ids)
         for k in np.flatnonzero(fitted & still):
             st = stats[k]
             assert st is not None
@@ -501,7 +504,7 @@ class Lifter:
         for k in np.flatnonzero(fitted):
             centre_xy[k] = stats[k].centre_xy  # type: ignore[union-attr]
         yaw = self._yaw(frame, ids, cls, centre_xy if cfg.yaw_source == "box" else gxy)
-        if cfg.static_yaw == "footprint" and cfg.yaw_refine:
+        if cfg.static_yaw != "default" and cfg.yaw_refine:
             self._footprint_yaw(ids, cls, fitted, stats, yaw)
         boxes = baseline_boxes(ids, cls, gxy, score, self.priors, yaw)
         centre, size = boxes.centre.copy(), boxes.size.copy()

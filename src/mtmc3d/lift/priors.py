@@ -13,7 +13,7 @@ metric (rotated 3D IoU); :func:`learn_priors` estimates it modulo pi (doubled-an
 
 JSON layout (``save`` / ``load``)::
 
-    {"format": "mtmc3d-priors/1", "classes": {"Person": {"size": [w, l, h], "volume": v,
+    {"format": "mtmc3d-priors/1", "unseen_fraction": f, "classes": {"Person": {"size": [w, l, h], "volume": v,
      "yaw_offset": rad, "heading_axis": "x"|"y", "samples": n, "heading_samples": m,
      "size_std": [sw, sl, sh]}, ...}}   (size_std optional: absent = unknown)
 """
@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -84,6 +84,9 @@ class ClassPriors:
         heading_samples: (C,) number of motion samples the offset was learned from (0 = default 0 rad).
         size_std: (C, 3) standard deviation of ``(w, l, h)`` over the class's boxes (m); NaN = unknown
             (built-in priors, or a file written before it was recorded).
+        unseen_fraction: share of the training GT's rows that no camera sees (no visible 2D box): whether
+            the GT convention keeps objects that nobody sees (then an output for them can score); NaN =
+            unknown.
     """
 
     size: npt.NDArray[np.float64]
@@ -93,6 +96,7 @@ class ClassPriors:
     samples: npt.NDArray[np.int64]
     heading_samples: npt.NDArray[np.int64]
     size_std: npt.NDArray[np.float64] = None  # type: ignore[assignment]  # None -> all NaN (unknown)
+    unseen_fraction: float = float("nan")
 
     def __post_init__(self) -> None:
         std = np.full((NUM_CLASSES, 3), np.nan) if self.size_std is None else \
@@ -134,7 +138,8 @@ class ClassPriors:
 
     # ------------------------------------------------------------------------------------------- JSON
     def to_json(self) -> dict[str, object]:
-        return {"format": FORMAT, "classes": {
+        extra = {} if not np.isfinite(self.unseen_fraction) else {"unseen_fraction": float(self.unseen_fraction)}
+        return {"format": FORMAT, **extra, "classes": {
             CLASS_NAMES[c]: {"size": [float(v) for v in self.size[c]], "volume": float(self.volume[c]),
                              "yaw_offset": float(self.yaw_offset[c]), "heading_axis": self.heading_axis[c],
                              "samples": int(self.samples[c]), "heading_samples": int(self.heading_samples[c]),
@@ -191,9 +196,10 @@ class ClassPriors:
                 axis[c] = fix[c]
                 offset[c] = axis_offsets(fix)[c]
         try:
+            unseen = float(doc.get("unseen_fraction", float("nan")))
             return cls(size=size, volume=volume, yaw_offset=offset, heading_axis=tuple(axis), samples=samples,
-                       heading_samples=hs, size_std=std)
-        except ValueError as exc:
+                       heading_samples=hs, size_std=std, unseen_fraction=unseen)
+        except (TypeError, ValueError) as exc:
             raise SceneFormatError(f"{path}: {exc}") from None
 
 
@@ -269,11 +275,17 @@ def learn_priors(gt_paths: Iterable[str | Path], *, interval: int = 10,
     """
     from mtmc3d.io.ground_truth import iter_ground_truth
 
+    rows = [0, 0]  # GT rows, rows no camera sees
+
     def frames() -> Iterable[tuple[int, Boxes3D]]:
         for k, path in enumerate(gt_paths):
             offset = (k + 1) << 40  # separate id spaces per file
             for frame, gt in iter_ground_truth(path):
                 b = gt.boxes
+                seen = np.concatenate([ids for ids, _ in gt.visible.values()]) if gt.visible else np.zeros(0)
+                rows[0] += len(b)
+                rows[1] += int(np.count_nonzero(~np.isin(b.track_id, seen)))
                 yield frame, b.with_(track_id=b.track_id + offset)
 
-    return learn_priors_from_frames(frames(), interval=interval, min_displacement=min_displacement)
+    pri = learn_priors_from_frames(frames(), interval=interval, min_displacement=min_displacement)
+    return replace(pri, unseen_fraction=rows[1] / rows[0] if rows[0] else float("nan"))

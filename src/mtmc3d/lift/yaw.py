@@ -31,6 +31,7 @@ class _TrackYaw:
     anchor_xy: tuple[float, float]
     last_seen: int
     heading: float | None = None
+    moving: bool = False  # moved more than min_displacement over the last interval
 
 
 class YawRefiner:
@@ -68,6 +69,11 @@ class YawRefiner:
             out[k] = st is not None and st.heading is not None
         return out
 
+    def moving(self, track_ids: npt.ArrayLike) -> npt.NDArray[np.bool_]:
+        """(T,) whether each track moved more than ``min_displacement`` over its last sampling interval."""
+        ids = np.asarray(track_ids, dtype=np.int64).reshape(-1)
+        return np.array([bool(getattr(self._tracks.get(t), "moving", False)) for t in ids.tolist()], dtype=bool)
+
     def update(self, frame: int, track_ids: npt.ArrayLike, class_ids: npt.ArrayLike,
                xy: npt.ArrayLike) -> FloatArray:
         """Feed the world xy (T, 2) metres of tracks seen at ``frame``; returns their (T,) yaw in radians.
@@ -87,7 +93,8 @@ class YawRefiner:
             if frame - st.anchor_frame < self.interval:
                 continue
             dx, dy = x - st.anchor_xy[0], y - st.anchor_xy[1]
-            if np.hypot(dx, dy) > self.min_displacement:
+            st.moving = bool(np.hypot(dx, dy) > self.min_displacement)
+            if st.moving:
                 st.heading = float(np.arctan2(dy, dx))
             st.anchor_frame, st.anchor_xy = frame, (x, y)
         self._forget(frame)

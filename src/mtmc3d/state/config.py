@@ -1,6 +1,6 @@
 """Configuration of the 3D track state stage (config section ``state``).
 
-Not in the paper, whose boxes are re-estimated from scratch every frame; ``enabled = false`` (the ``paper``
+Not in the paper, whose boxes are re-estimated from scratch every frame; ``enabled = "off"`` (the ``paper``
 preset) reproduces that. Times are in seconds (turned into frames with the cameras' fps), distances in
 metres, per-class tuples in class-id order (Person, Forklift, NovaCarter, Transporter, FourierGR1T2,
 AgilityDigit).
@@ -17,9 +17,14 @@ from mtmc3d.configbase import param, validate
 class StateConfig:
     """Settings of :class:`mtmc3d.state.TrackStates` (section ``state``)."""
 
-    enabled: bool = param(False, "keep one 3D state per global track (motion, size, yaw) that owns its output "
-                          "box and coasts it through short misses; false = the paper's per-frame boxes")
-    smooth: bool = param(True, "output the filtered centre of a constant-velocity Kalman filter on the floor "
+    enabled: str = param("auto", "keep one 3D state per global track (motion, size, yaw) that owns its output box "
+                         "and coasts it through short misses: 'on', 'off' (the paper's per-frame boxes), or 'auto' "
+                         "= on when the class priors were learned from a ground truth that keeps objects no camera "
+                         "sees (more than auto_unseen_fraction of its rows; then boxes for unseen objects score)",
+                         choices=("off", "on", "auto"))
+    auto_unseen_fraction: float = param(0.01, "with enabled = 'auto': the share of unseen training GT rows above "
+                                        "which the stage runs", lo=0.0, hi=1.0)
+    smooth: bool = param(False, "output the filtered centre of a constant-velocity Kalman filter on the floor "
                          "plane instead of the frame's fitted centre (less jitter, a little lag)")
     acceleration: tuple = param((2.0, 1.0, 1.0, 1.0, 2.0, 2.0), "per class, the filter's acceleration noise "
                                 "(m/s^2): higher follows turns faster but smooths less", lo=0.0, lo_open=True,
@@ -45,7 +50,7 @@ class StateConfig:
                                  "this 3D IoA is not output (it would duplicate that object)", lo=0.0, hi=1.0)
     size_momentum: float = param(0.95, "EMA weight of a track's old size for classes not boxed at the prior size "
                                  "(0 = the frame's fit)", lo=0.0, hi=1.0, hi_open=True)
-    yaw_still_speed: float = param(0.3, "below this filtered speed (m/s) a track counts as still: its yaw is the "
+    yaw_still_speed: float = param(0.0, "below this filtered speed (m/s) a track counts as still: its yaw is the "
                                    "running mean (modulo pi) of its recent yaws instead of the frame's", lo=0.0)
     yaw_momentum: float = param(0.9, "EMA weight (doubled-angle) of the still-yaw mean", lo=0.0, hi=1.0,
                                 hi_open=True)
