@@ -276,6 +276,29 @@ def bench_core(work: Path, repeats: int) -> dict[str, Any]:
     return {"core": best, "core_runs_fps": [r["fps"] for r in runs], "core_camera_workers_2": thr2}
 
 
+def bench_presets(work: Path, repeats: int) -> dict[str, Any]:
+    """The tracker core with the default configuration and with the paper's, interleaved in one process (the
+    ratio is what the machine's noise leaves comparable)."""
+    from mtmc3d.config import PRESETS
+
+    model = make_model(8, 20, 70, seed=1)
+    runs: dict[str, list[dict[str, Any]]] = {"default": [], "paper": []}
+    for _ in range(repeats):
+        for name in runs:
+            runs[name].append(run_core(model, work, overrides=PRESETS[name]))
+    print("\n## Tracker core by preset: 8 cameras x 20 objects, 1920x1080, depth in memory (interleaved)")
+    print(f"{'preset':<10} {'scene-frames/s':>14} {'ms/frame':>9} {'CPU ms/frame':>12}  stages (ms/frame)")
+    out = {}
+    for name, rs in runs.items():
+        best = sorted(rs, key=lambda r: r["ms_per_frame"])[len(rs) // 2]
+        out[name] = best
+        st = {k: v for k, v in best["stage_ms"].items() if not k.startswith("lift.")}
+        print(f"{name:<10} {best['fps']:>14.1f} {best['ms_per_frame']:>9.1f} {best['cpu_ms_per_frame']:>12.1f}  "
+              + ", ".join(f"{k} {v:.1f}" for k, v in sorted(st.items(), key=lambda kv: -kv[1])))
+    print(f"default / paper time per frame: {out['default']['ms_per_frame'] / out['paper']['ms_per_frame']:.2f}")
+    return {"presets": out}
+
+
 VARIANTS = [{}, {"lift.voxel_size": 0.1}, {"lift.max_pixels_per_view": 500},
             {"lift.voxel_size": 0.1, "lift.max_pixels_per_view": 500}, {"lift.mode": "baseline"}]
 
@@ -657,7 +680,8 @@ def bench_batch(work: Path) -> dict[str, Any]:
 
 
 # ============================================================================================ main
-PARTS = {"core": bench_core, "core_variants": bench_core_variants, "kernels": bench_kernels, "e2e": bench_e2e,
+PARTS = {"core": bench_core, "presets": bench_presets, "core_variants": bench_core_variants,
+         "kernels": bench_kernels, "e2e": bench_e2e,
          "detections": bench_detections, "curves": bench_curves,
          "rss": bench_rss, "rss_breakdown": bench_rss_breakdown, "depth": bench_depth, "batch": bench_batch}
 
@@ -684,7 +708,7 @@ def main(argv: list[str] | None = None) -> int:
     results: dict[str, Any] = {"load_at_start": os.getloadavg()}
     for name in parts:
         t0 = time.perf_counter()
-        kw = {"repeats": args.repeats} if name in ("core", "kernels") else {}
+        kw = {"repeats": args.repeats} if name in ("core", "kernels", "presets") else {}
         results.update(PARTS[name](work, **kw))
         print(f"({name}: {time.perf_counter() - t0:.0f} s, load average {os.getloadavg()[0]:.1f})")
     results["peak_rss_self_mib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
