@@ -164,6 +164,8 @@ def load_config(path: str | Path | None = None, overrides: Iterable[str] | Mappi
             raise ConfigError(f"{p}: malformed TOML ({exc})") from None
         except RecursionError:
             raise ConfigError(f"{p}: malformed TOML (nested too deeply)") from None
+        except ValueError as exc:  # e.g. an integer of more than 4300 digits (int's string conversion limit)
+            raise ConfigError(f"{p}: malformed TOML ({exc})") from None
         doc = {s: {k: tuple(v) if isinstance(v, list) else v for k, v in t.items()} if isinstance(t, dict) else t
                for s, t in doc.items()}
         cfg = _merge(cfg, doc, source=str(p))

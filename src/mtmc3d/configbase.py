@@ -65,8 +65,12 @@ def validate(obj: Any, section: str) -> None:
             continue
         expected_type = type(f.default) if f.default is not dataclasses.MISSING else None
         if expected_type is float and isinstance(value, int) and not isinstance(value, bool):
-            object.__setattr__(obj, f.name, float(value))
-            value = float(value)
+            try:
+                value = float(value)
+            except OverflowError:
+                raise ConfigError(f"config {key}: an integer of {len(str(abs(value)))} digits is too large "
+                                  "for a number") from None
+            object.__setattr__(obj, f.name, value)
         if meta.get("per_class"):
             if isinstance(value, list):
                 value = tuple(value)

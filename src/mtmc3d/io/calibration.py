@@ -70,7 +70,7 @@ def _matrix(path: Path, cam: str, sensor: dict[str, Any], key: str, shape: tuple
         return None
     try:
         arr = np.asarray(sensor[key], dtype=np.float64)
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, OverflowError) as exc:
         raise SceneFormatError(f"{path}: camera {cam}: field {key!r} is not a numeric matrix ({exc})") from None
     if arr.shape != shape:
         raise SceneFormatError(f"{path}: camera {cam}: field {key!r}: expected shape {shape}, got {arr.shape}")
@@ -82,7 +82,7 @@ def _matrix(path: Path, cam: str, sensor: dict[str, Any], key: str, shape: tuple
 def _number(path: Path, cam: str, value: Any, key: str) -> float:
     try:
         out = float(value)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise SceneFormatError(f"{path}: camera {cam}: field {key!r}: expected a number, got {value!r}") from None
     if not np.isfinite(out):
         raise SceneFormatError(f"{path}: camera {cam}: field {key!r} is not finite")
@@ -111,10 +111,10 @@ def read_calibration(path: str | Path) -> Calibration:
         raise SceneFormatError(f"{path}: cannot read calibration ({exc.strerror})") from None
     try:
         doc = json.loads(raw)
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise SceneFormatError(f"{path}: malformed JSON ({exc})") from None
     except RecursionError:
         raise SceneFormatError(f"{path}: malformed JSON (nested too deeply)") from None
+    except ValueError as exc:  # JSONDecodeError, UnicodeDecodeError, an integer of more than 4300 digits
+        raise SceneFormatError(f"{path}: malformed JSON ({exc})") from None
     if not isinstance(doc, dict) or not isinstance(doc.get("sensors"), list):
         raise SceneFormatError(f"{path}: field 'sensors': expected a list of sensors at the top level")
     cams: dict[str, Camera] = {}
@@ -131,6 +131,9 @@ def read_calibration(path: str | Path) -> Calibration:
         if cam in cams:
             raise SceneFormatError(f"{path}: camera {cam}: duplicate sensor id")
         attrs: dict[str, str] = {}
+        if not isinstance(sensor.get("attributes", []) or [], list):
+            raise SceneFormatError(f"{path}: camera {cam}: field 'attributes': expected a list of "
+                                   "{\"name\", \"value\"} objects")
         for a in sensor.get("attributes", []) or []:
             if isinstance(a, dict) and "name" in a:
                 attrs[str(a["name"])] = str(a.get("value", ""))
@@ -164,6 +167,9 @@ def read_calibration(path: str | Path) -> Calibration:
                               _number(path, cam, coords["y"], "coordinates.y"))
         if map_info is None and "scaleFactor" in sensor:
             tr = sensor.get("translationToGlobalCoordinates") or {}
+            if not isinstance(tr, dict):
+                raise SceneFormatError(f"{path}: camera {cam}: field 'translationToGlobalCoordinates': expected "
+                                       "an object {\"x\", \"y\"}")
             map_info = MapInfo(scale=_number(path, cam, sensor["scaleFactor"], "scaleFactor"),
                                tx=_number(path, cam, tr.get("x", 0.0), "translationToGlobalCoordinates.x"),
                                ty=_number(path, cam, tr.get("y", 0.0), "translationToGlobalCoordinates.y"))

@@ -25,6 +25,7 @@ Memory: O(frames) for the index + O(window x rows per frame x (1 + embedding dim
 from __future__ import annotations
 
 import io
+import math
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,7 +34,15 @@ import numpy as np
 import numpy.typing as npt
 
 from mtmc3d.errors import SceneFormatError
-from mtmc3d.io.motdet import COLUMNS, DetectionTable, _parse_rows, _rows_ok, read_detections, resolve_side_paths
+from mtmc3d.io.motdet import (
+    COLUMNS,
+    NPY_HEADER_ERRORS,
+    DetectionTable,
+    _parse_rows,
+    _rows_ok,
+    read_detections,
+    resolve_side_paths,
+)
 from mtmc3d.types import Detections
 
 BLOCK_BYTES = 1 << 20  # text read per step of the index pass
@@ -83,7 +92,7 @@ def _open_side(path: Path, n: int, ndim: int, what: str) -> _Side:
                 np.lib.format.read_array_header_2_0
             shape, fortran, dtype = read_header(fh)
             offset = fh.tell()
-    except (OSError, ValueError) as exc:
+    except NPY_HEADER_ERRORS as exc:
         raise SceneFormatError(f"{path}: cannot read {what} array ({exc})") from None
     if len(shape) != ndim or (ndim == 3 and shape[2] != 3):
         want = "(N, D)" if ndim == 2 else "(N, K, 3)"
@@ -91,6 +100,11 @@ def _open_side(path: Path, n: int, ndim: int, what: str) -> _Side:
     if shape[0] != n:
         raise SceneFormatError(f"{path}: {what}: {shape[0]} rows but the detection file has {n} rows "
                                "(side files must be row-aligned with the .txt)")
+    need = math.prod(int(v) for v in shape) * np.dtype(dtype).itemsize
+    have = path.stat().st_size - offset
+    if have < need:
+        raise SceneFormatError(f"{path}: {what}: truncated: shape {tuple(shape)} needs {need} bytes of data, the "
+                               f"file has {have}")
     if (fortran and len(shape) > 1 and shape[0] > 1 and int(np.prod(shape[1:])) > 1) or dtype.kind not in "fiu":
         raise _Unstreamable("side file not readable by rows")  # (e.g. saved as X.T, or bool): read whole
     side = _Side(path=path, what=what, offset=offset, row_shape=tuple(int(v) for v in shape[1:]), dtype=np.dtype(dtype))

@@ -49,7 +49,7 @@ def _vec(path: Path, frame: int, oid: Any, obj: dict[str, Any], key: str, n: int
         raise SceneFormatError(f"{path}: frame {frame}: object {oid}: field {key!r}: expected a list of {n} numbers")
     try:
         out = [float(x) for x in v]
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise SceneFormatError(f"{path}: frame {frame}: object {oid}: field {key!r}: non-numeric value") from None
     if not all(np.isfinite(out)):
         raise SceneFormatError(f"{path}: frame {frame}: object {oid}: field {key!r}: NaN or infinite value")
@@ -168,6 +168,8 @@ def _iter_raw(path: Path) -> Iterator[tuple[str, Any]]:
                     if eof:
                         raise SceneFormatError(f"{path}: malformed JSON ({exc.msg} near character "
                                                f"{exc.pos})") from None
+                except ValueError as exc:  # an integer of more than 4300 digits (int's conversion limit)
+                    raise SceneFormatError(f"{path}: malformed JSON near character {pos} ({exc})") from None
                 buf = buf[pos:]
                 pos = 0
                 chunk = min(chunk * 2, 1 << 30)

@@ -15,6 +15,7 @@ from __future__ import annotations
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
+from tokenize import TokenError
 
 import numpy as np
 import numpy.typing as npt
@@ -23,6 +24,10 @@ from mtmc3d.errors import SceneFormatError
 from mtmc3d.io.atomic import AtomicOutput, atomic_path, atomic_write
 from mtmc3d.io.textrows import read_text, split_rows, to_matrix
 from mtmc3d.types import NUM_CLASSES, Detections
+
+# What numpy's .npy reader raises for a damaged header (besides OSError / ValueError): a header that does not
+# tokenize or parse as a dict literal, a shape too large for a C long or for a memory map, a short file.
+NPY_HEADER_ERRORS = (OSError, ValueError, EOFError, OverflowError, SyntaxError, TokenError, TypeError)
 
 COLUMNS = ("frame", "id", "left", "top", "width", "height", "score", "class_id")
 # Ids are read through float64: exact only below 2^53.
@@ -153,7 +158,7 @@ class DetectionTable:
 def _load_side(path: Path, n: int, ndim: int, what: str) -> np.ndarray:
     try:
         arr = np.load(path, mmap_mode="r", allow_pickle=False)
-    except (OSError, ValueError, EOFError) as exc:
+    except NPY_HEADER_ERRORS as exc:
         raise SceneFormatError(f"{path}: cannot read {what} array ({exc})") from None
     if arr.dtype.kind not in "fiu":
         raise SceneFormatError(f"{path}: {what}: dtype {arr.dtype}, expected float32 numbers")
