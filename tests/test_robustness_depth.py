@@ -111,3 +111,106 @@ def test_frame_depth_absent_frame_is_missing_but_a_bad_file_raises(tmp_path: Pat
             src("c")
     good.close()
     bad.close()
+
+
+# ------------------------------------------------------------------------------------------ run.on_bad_depth
+@pytest.fixture(scope="module")
+def sim_scene(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    from mtmc3d.sim.generate import generate_scene, preset_config
+
+    return generate_scene(tmp_path_factory.mktemp("bad_depth") / "scene", preset_config("tiny", num_frames=8))
+
+
+def _scene_with(sim_scene: Path, root: Path, camera_file: bytes | None) -> Path:
+    """``sim_scene`` (linked) with ``depth_maps/Camera_01.h5`` replaced by ``camera_file`` (None: absent)."""
+    root.mkdir()
+    for p in sim_scene.iterdir():
+        if p.name != "depth_maps":
+            (root / p.name).symlink_to(p)
+    (root / "depth_maps").mkdir()
+    for p in (sim_scene / "depth_maps").iterdir():
+        if p.name != "Camera_01.h5":
+            (root / "depth_maps" / p.name).symlink_to(p)
+    if camera_file is not None:
+        (root / "depth_maps" / "Camera_01.h5").write_bytes(camera_file)
+    return root
+
+
+def _corrupt_frame(path: Path, frame: int) -> bytes:
+    with h5py.File(path) as f:
+        info = f[depth_dataset_name(frame)].id.get_chunk_info(0)
+    data = bytearray(path.read_bytes())
+    for i in range(info.byte_offset + 2, info.byte_offset + info.size - 2):
+        data[i] ^= 0x5A
+    return bytes(data)
+
+
+def _track(root: Path, out: Path, *extra: str) -> int:
+    from mtmc3d.cli import main
+
+    return main(["track", str(root), "-o", str(out), "--no-progress", "--scene-id", "1", *extra])
+
+
+def test_bad_depth_file_stops_the_run_by_default(sim_scene: Path, tmp_path: Path, capsys):
+    root = _scene_with(sim_scene, tmp_path / "scene", b"not HDF5\n" * 100)
+    assert _track(root, tmp_path / "t.txt") == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "Camera_01.h5" in err and "cannot open depth file as HDF5" in err, err
+    assert not (tmp_path / "t.txt").exists()
+
+
+def test_on_bad_depth_skip_goes_on_as_without_the_file_and_counts_the_views(sim_scene: Path, tmp_path: Path,
+                                                                            capsys):
+    from mtmc3d.config import load_config
+    from mtmc3d.pipeline import track_scene
+
+    bad = _scene_with(sim_scene, tmp_path / "bad", b"not HDF5\n" * 100)
+    absent = _scene_with(sim_scene, tmp_path / "absent", None)
+    assert _track(bad, tmp_path / "bad.txt", "--set", "run.on_bad_depth=skip") == 0
+    err = capsys.readouterr().err
+    assert "camera views went without depth" in err and "Camera_01 not_hdf5" in err, err
+    assert _track(absent, tmp_path / "absent.txt") == 0
+    # the camera's objects fall back exactly as when its depth file is absent
+    assert (tmp_path / "bad.txt").read_bytes() == (tmp_path / "absent.txt").read_bytes()
+    assert (tmp_path / "bad.txt").stat().st_size > 0
+
+    cfg = load_config(overrides=["run.on_bad_depth=skip", "perception.embedder=none"])
+    summary = track_scene(cfg, bad, tmp_path / "api.txt", scene_id=1, progress=False)
+    c = summary.timings["counters"]
+    assert c["lift_depth_lost_views"] == c["lift_depth_lost_views.Camera_01.not_hdf5"] > 0
+    assert not any(k.startswith("lift_depth_lost_views.Camera.") for k in c)
+
+
+def test_on_bad_depth_skip_counts_a_corrupt_frame_and_keeps_the_others(sim_scene: Path, tmp_path: Path):
+    from mtmc3d.config import load_config
+    from mtmc3d.pipeline import track_scene
+
+    root = _scene_with(sim_scene, tmp_path / "scene", _corrupt_frame(sim_scene / "depth_maps" / "Camera_01.h5", 3))
+    stop = load_config(overrides=["perception.embedder=none"])
+    with pytest.raises(DepthFileError, match="Camera_01.h5: camera Camera_01: frame 3: cannot decode depth"):
+        track_scene(stop, root, tmp_path / "stop.txt", scene_id=1, progress=False)
+    skip = load_config(overrides=["perception.embedder=none", "run.on_bad_depth=skip"])
+    c = track_scene(skip, root, tmp_path / "skip.txt", scene_id=1, progress=False).timings["counters"]
+    assert c["lift_depth_lost_views"] == c["lift_depth_lost_views.Camera_01.corrupt"] > 0
+    assert (tmp_path / "skip.txt").stat().st_size > 0
+
+
+def test_on_bad_depth_is_checked():
+    from mtmc3d.config import load_config
+    from mtmc3d.errors import ConfigError
+
+    assert load_config().run.on_bad_depth == "stop"
+    with pytest.raises(ConfigError, match="on_bad_depth"):
+        load_config(overrides=["run.on_bad_depth=ignore"])
+
+
+@pytest.mark.parametrize(("make", "reason"), [
+    (_not_hdf5, "not_hdf5"), (_truncated, "not_hdf5"),
+    (lambda t: _with_dataset(t, np.zeros((4, H, W), np.uint16)), "not_2d"),
+    (lambda t: _with_dataset(t, np.full((H, W), 2.5, np.float32)), "float_depth"),
+    (lambda t: _with_dataset(t, np.zeros((H, W), "S2")), "wrong_dtype"),
+])
+def test_depth_file_errors_carry_a_reason_key(tmp_path: Path, make, reason: str):
+    with pytest.raises(DepthFileError) as err:
+        DepthReader(make(tmp_path), "Camera")
+    assert err.value.reason == reason

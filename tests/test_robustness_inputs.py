@@ -325,3 +325,26 @@ def test_track_frames_far_past_the_end_is_capped_and_reported(tmp_path: Path, ca
     assert "gave no boxes" in capsys.readouterr().err
     assert main([*args, "--frames", "20:100"]) == 2
     _one_line_error(capsys, "--frames", "run.max_frame")
+
+
+def test_track_frames_past_the_scenes_end_processes_only_the_scenes_frames(tmp_path: Path, capsys):
+    root = _scene_with_dets(tmp_path)  # detections on frames 0..2
+    out = tmp_path / "t.txt"
+    args = ["track", str(root), "-o", str(out), "--no-progress", "--set", "perception.embedder=none"]
+    assert main([*args, "--frames", "1:100000000"]) == 0  # capped to run.max_frame, then to the scene: 2 frames
+    cap = capsys.readouterr()
+    assert "tracked 2 frames" in cap.out
+    assert "2 of the 8999 frames asked for were processed" in cap.err
+
+
+@pytest.mark.parametrize(("frames", "n", "want"), [
+    (None, 0, []), (None, 3, [0, 1, 2]), (range(0), 5, []), (range(0, 10**9), 4, [0, 1, 2, 3]),
+    (range(-5, 10**12, 3), 9, [1, 4, 7]), (range(7, 10**8), 5, []), ([4, -1, 2, 9], 5, [4, 2]),
+])
+def test_clip_frames_keeps_requested_frames_inside_the_scene(frames, n, want):
+    from mtmc3d.pipeline import clip_frames
+
+    got = clip_frames(frames, n)
+    assert list(got) == want
+    if isinstance(frames, range):
+        assert isinstance(got, range)  # lazy: never a list of the request

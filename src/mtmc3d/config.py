@@ -41,6 +41,11 @@ class RunConfig:
     depth_threads: int = param(2, "threads decoding a frame's depth before the lift stage (2: zlib releases the "
                                "GIL, so two threads inflate in parallel; holds the frame's decoded cameras at "
                                "once); results do not depend on it", lo=1, hi=2)
+    on_bad_depth: str = param("stop", "a depth file that cannot be used (not HDF5, truncated, a chunk that does not "
+                              "decode, float or non-2-D frames): 'stop' ends the run naming it; 'skip' goes on "
+                              "without that camera's depth where it fails (its objects get the box a missing depth "
+                              "gives) and counts the views that lost depth per camera and reason in the summary",
+                              choices=("stop", "skip"))
 
     def __post_init__(self) -> None:
         validate(self, "run")

@@ -45,5 +45,14 @@ class DepthFileError(SceneFormatError):
     that is not a 2-D integer array of millimetres (a float array is usually metres).
 
     Distinct from a frame that is legitimately absent from a readable file (the depth reader then reports
-    "no depth", a counted warning): this error must stop the run, naming the file, frame and reason.
+    "no depth", a counted warning): this error stops the run, naming the file, frame and reason, unless
+    ``run.on_bad_depth = "skip"`` (then the views that lose depth are counted per camera and ``reason``).
+
+    ``reason`` is a short key for counters: ``not_hdf5`` (the file does not open as HDF5: not HDF5, truncated),
+    ``corrupt`` (a listing, dataset header or chunk that does not decode), ``not_dataset``, ``not_2d``,
+    ``float_depth`` (floating point, usually metres), ``wrong_dtype``.
     """
+
+    def __init__(self, message: str, reason: str = "unreadable"):
+        super().__init__(message)
+        self.reason = reason

@@ -13,7 +13,7 @@ Per-stage wall-clock time and counters are collected in :attr:`Pipeline.timer`.
 from __future__ import annotations
 
 import itertools
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,7 +23,7 @@ import numpy as np
 
 from mtmc3d.config import PipelineConfig
 from mtmc3d.depthsource import FrameDepth
-from mtmc3d.errors import SceneFormatError
+from mtmc3d.errors import DepthFileError, SceneFormatError
 from mtmc3d.io.scene import Scene
 from mtmc3d.io.submission import SubmissionWriter
 from mtmc3d.profiling import StageTimer
@@ -101,7 +101,8 @@ class Pipeline:
                 raise SceneFormatError(f"{missing[0]}: lift.segmenter = 'oracle' needs instance masks "
                                        "(`mtmc3d sim --masks` writes them)")
         # priors=None: the Lifter loads lift.priors_path, or uses the built-in priors
-        self.lifter = Lifter(config.lift, scene.cameras, priors, segmenter=segmenter, mask_paths=mask_paths)
+        self.lifter = Lifter(config.lift, scene.cameras, priors, segmenter=segmenter, mask_paths=mask_paths,
+                             on_bad_depth=config.run.on_bad_depth)
         self.priors = self.lifter.priors
         self.states = None
         sc = config.state
@@ -111,6 +112,7 @@ class Pipeline:
             fps = float(np.median([c.fps for c in scene.cameras.values()]))
             self.states = TrackStates(config.state, fps, rigid=self.lifter.rigid)
         self._depth: dict[str, Any] = {}
+        self._depth_bad: dict[str, DepthFileError] = {}
         self._pool = ThreadPoolExecutor(config.run.camera_workers) if config.run.camera_workers > 1 else None
         self._depth_pool: ThreadPoolExecutor | None = None  # run.depth_threads, made on first use
         self._last_frame = -1
@@ -128,9 +130,16 @@ class Pipeline:
     def _depth_reader(self, cam: str) -> Any:
         from mtmc3d.io.depth import DepthReader
 
+        if cam in self._depth_bad:  # a file that does not open is not reopened every frame (on_bad_depth=skip)
+            bad = self._depth_bad[cam]
+            raise DepthFileError(str(bad), bad.reason)
         if cam not in self._depth:
             p = self.scene.depth_path(cam)
-            self._depth[cam] = DepthReader(p, cam) if p.is_file() else None
+            try:
+                self._depth[cam] = DepthReader(p, cam) if p.is_file() else None
+            except DepthFileError as exc:
+                self._depth_bad[cam] = exc
+                raise
             if self._depth[cam] is None:
                 self.timer.counters["camera_without_depth"] += 1
         return self._depth[cam]
@@ -161,7 +170,15 @@ class Pipeline:
             return None
         from mtmc3d.state.visibility import seen_through
 
-        return lambda boxes: seen_through(boxes, self.scene.cameras, depth, margin=sc.see_through_margin)
+        def roi_depth(cam: str, roi: tuple[int, int, int, int]) -> Any:
+            try:
+                return depth(cam, roi)
+            except DepthFileError:  # counted by the lift stage of this frame; no see-through evidence here
+                if self.config.run.on_bad_depth != "skip":
+                    raise
+                return None
+
+        return lambda boxes: seen_through(boxes, self.scene.cameras, roi_depth, margin=sc.see_through_margin)
 
     def mask_source(self, frame: int) -> Callable[[str], Any] | None:
         """Auxiliary segmenter input: the camera image for ``lift.segmenter = 'sam'``, else None."""
@@ -205,7 +222,7 @@ class Pipeline:
         """Run over ``frames`` (default: all), streaming boxes to the submission file ``out``."""
         import time
 
-        frame_list = list(range(self.frame_count())) if frames is None else list(frames)
+        frame_list = clip_frames(frames, self.frame_count())  # a range stays lazy: --frames 0:100000000
         writer = SubmissionWriter(out, self.scene_id) if out is not None else None
         bar = make_bar(total=len(frame_list), desc=f"track {self.scene.root.name}", enabled=progress)
         t0 = time.perf_counter()
@@ -262,6 +279,19 @@ class Pipeline:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def clip_frames(frames: Iterable[int] | None, n: int) -> Sequence[int]:
+    """The frames of ``frames`` (all when None) inside ``0 <= f < n``, in their order; a range is clipped
+    as a range (no list of a huge request is ever made)."""
+    if frames is None:
+        return range(max(n, 0))
+    if isinstance(frames, range) and frames.step > 0:
+        step = frames.step
+        first = max(0, -(-(0 - frames.start) // step))  # index of the first element >= 0
+        stop = max(0, -(-(n - frames.start) // step))  # index of the first element >= n
+        return frames[first:stop]
+    return [int(f) for f in frames if 0 <= f < n]
 
 
 def track_scene(config: PipelineConfig, scene_dir: str | Path, out: str | Path, *,

@@ -60,6 +60,15 @@ def run(args: argparse.Namespace) -> int:
             frames = range(frames.start, cap)
     summary = track_scene(cfg, args.scene, args.out, detections=args.detections, scene_id=sid, priors=priors,
                           frames=frames, progress=False if args.no_progress else None, extra_outputs=extra)
+    if frames is not None and summary.frames < len(frames):
+        print(f"mtmc3d track: note: --frames {args.frames}: {summary.frames} of the {len(frames)} frames asked for "
+              "were processed (the scene's detections end before the rest)", file=sys.stderr)
+    counters = summary.timings["counters"]
+    if counters.get("lift_depth_lost_views"):
+        why = ", ".join(f"{k.split('.', 1)[1].replace('.', ' ')} {v}" for k, v in sorted(counters.items())
+                        if k.startswith("lift_depth_lost_views."))
+        print(f"mtmc3d track: warning: {counters['lift_depth_lost_views']} camera views went without depth "
+              f"because a depth file could not be used (run.on_bad_depth=skip): {why}", file=sys.stderr)
     if frames is not None and summary.rows == 0:
         print(f"mtmc3d track: warning: --frames {args.frames} gave no boxes (past the end of the scene's "
               "detections?)", file=sys.stderr)

@@ -44,12 +44,12 @@ class DepthReader:
         try:
             self._f: Any = open_read(self.path)
         except (OSError, ValueError) as exc:
-            raise DepthFileError(f"{self._at()}: cannot open depth file as HDF5 ({exc})") from None
+            raise DepthFileError(f"{self._at()}: cannot open depth file as HDF5 ({exc})", "not_hdf5") from None
         try:
             names = list(self._f.keys())
         except _H5_READ_ERRORS as exc:
             self._f.close()
-            raise DepthFileError(f"{self._at()}: cannot list the depth datasets ({exc})") from None
+            raise DepthFileError(f"{self._at()}: cannot list the depth datasets ({exc})", "corrupt") from None
         frames = []
         for name in names:
             m = _DEPTH_RE.match(name)
@@ -77,7 +77,7 @@ class DepthReader:
         try:
             return depth_dataset_name(frame) in self._f
         except _H5_READ_ERRORS as exc:
-            raise DepthFileError(f"{self._at(frame)}: cannot look up the depth dataset ({exc})") from None
+            raise DepthFileError(f"{self._at(frame)}: cannot look up the depth dataset ({exc})", "corrupt") from None
 
     def _dataset(self, frame: int) -> Any:
         """The frame's dataset; :class:`DepthFileError` when it is not a 2-D integer (millimetre) array."""
@@ -89,19 +89,20 @@ class DepthReader:
         except KeyError:
             raise SceneFormatError(f"{self._at(frame)}: dataset {name!r} not found") from None
         except _H5_READ_ERRORS as exc:
-            raise DepthFileError(f"{self._at(frame)}: dataset {name!r}: cannot open ({exc})") from None
+            raise DepthFileError(f"{self._at(frame)}: dataset {name!r}: cannot open ({exc})", "corrupt") from None
         if not isinstance(ds, h5py.Dataset):
-            raise DepthFileError(f"{self._at(frame)}: {name!r} is a {type(ds).__name__}, expected a dataset")
+            raise DepthFileError(f"{self._at(frame)}: {name!r} is a {type(ds).__name__}, expected a dataset",
+                                 "not_dataset")
         if ds.ndim != 2:
             raise DepthFileError(f"{self._at(frame)}: dataset {name!r}: expected a 2-D (H, W) array, got shape "
-                                 f"{ds.shape}")
+                                 f"{ds.shape}", "not_2d")
         if ds.dtype.kind == "f":
             raise DepthFileError(f"{self._at(frame)}: dataset {name!r}: dtype {ds.dtype} is floating point; AIC25 "
                                  "depth is uint16 millimetres (metres stored as float would be read 1000x too "
-                                 "near): convert it with round(depth_m * 1000).astype(uint16)")
+                                 "near): convert it with round(depth_m * 1000).astype(uint16)", "float_depth")
         if ds.dtype.kind not in "ui":
             raise DepthFileError(f"{self._at(frame)}: dataset {name!r}: dtype {ds.dtype}, expected uint16 "
-                                 "millimetres")
+                                 "millimetres", "wrong_dtype")
         return ds
 
     def shape(self, frame: int) -> tuple[int, int]:
@@ -119,7 +120,7 @@ class DepthReader:
             y1, y2 = max(0, min(y1, h)), max(0, min(y2, h))
             return ds[y1:y2, x1:x2]
         except _H5_READ_ERRORS as exc:
-            raise DepthFileError(f"{self._at(frame)}: cannot decode depth ({exc})") from None
+            raise DepthFileError(f"{self._at(frame)}: cannot decode depth ({exc})", "corrupt") from None
 
     def read(self, frame: int, roi: Roi | None = None) -> npt.NDArray[np.float32]:
         """Depth of ``frame`` in metres (float32, NaN = invalid / no surface), optionally a region."""
@@ -154,7 +155,7 @@ class DepthReader:
                     mm_to_metres(ds[y0:y0 + hh, cx:cx + ww] if raw is None else raw[:hh, :ww],
                                  out=out[y0:y0 + hh, cx:cx + ww])
         except _H5_READ_ERRORS as exc:
-            raise DepthFileError(f"{self._at(frame)}: cannot decode depth ({exc})") from None
+            raise DepthFileError(f"{self._at(frame)}: cannot decode depth ({exc})", "corrupt") from None
         return out
 
     def close(self) -> None:

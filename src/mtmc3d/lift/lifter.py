@@ -153,8 +153,9 @@ class Lifter:
 
     def __init__(self, config: LiftConfig, cameras: Mapping[str, Camera], priors: ClassPriors | None = None, *,
                  segmenter: Segmenter | None = None, mask_paths: Mapping[str, str | Path] | None = None,
-                 clock: Callable[[], float] = time.perf_counter):
+                 clock: Callable[[], float] = time.perf_counter, on_bad_depth: str = "stop"):
         self.config = config
+        self.on_bad_depth = on_bad_depth  # run.on_bad_depth: "stop" re-raises DepthFileError, "skip" counts it
         self.clock = clock
         self.cameras = dict(cameras)
         if priors is None:
@@ -321,12 +322,19 @@ class Lifter:
             return np.full(ids.shape[0], self.config.default_yaw)
         return self.yaw.update(frame, ids, cls, xy)
 
-    def _camera_depth(self, frame: int, cam: str, depth_source: DepthSource | None) -> Any:
+    def _camera_depth(self, frame: int, cam: str, depth_source: DepthSource | None, views: int = 1) -> Any:
         geom = self.geometry[cam]
         try:
             depth = None if depth_source is None else depth_source(cam)
-        except DepthFileError:
-            raise  # an unreadable or wrong-kind depth file stops the run, naming it
+        except DepthFileError as exc:
+            if self.on_bad_depth != "skip":
+                raise  # an unreadable or wrong-kind depth file stops the run, naming it
+            key = f"depth_lost_views.{cam}.{exc.reason}"  # the camera's views of this frame go without depth
+            if self.warnings[key] == 0:
+                log.warning("lift: run.on_bad_depth=skip: going on without depth where it fails: %s", exc)
+            self.warnings[key] += views
+            self.warnings["depth_lost_views"] += views
+            return None
         except (OSError, KeyError, ValueError) as exc:
             log.debug("lift: camera %s: frame %d: depth source failed: %s", cam, frame, exc)
             depth = None
@@ -380,7 +388,7 @@ class Lifter:
             self._warn("bad_member_row", len(pairs) - len(pairs_ok), frame, cam)
             if not pairs_ok:
                 continue
-            depth = self._camera_depth(frame, cam, depth_source)
+            depth = self._camera_depth(frame, cam, depth_source, len(pairs_ok))
             if depth is None:
                 continue
             t0 = self.clock()
