@@ -115,7 +115,7 @@ def test_ablate_json(tiny: Path, tmp_path: Path):
     names = [r["name"] for r in doc["rows"]]
     assert names == ["Baseline", "+ MOT ID Consistency", "+ Late 3D Aggregation", "+ Yaw Refinement",
                      "+ surface centre, rigid sizes", "+ footprint yaw when still", "+ depth positions",
-                     "+ appearance gate", "+ track state (default)"]
+                     "+ track state (default)"]
     for r in doc["rows"]:
         assert {"HOTA", "DetA", "AssA", "LocA"} <= set(r) and Path(r["submission"]).is_file()
 

@@ -64,8 +64,6 @@ BEYOND_ROWS: tuple[AblationRow, ...] = (
     AblationRow("+ footprint yaw when still", _beyond("lift.xy_centre", "lift.rigid_size_cv", "lift.static_yaw")),
     AblationRow("+ depth positions", _beyond("lift.xy_centre", "lift.rigid_size_cv", "lift.static_yaw",
                                              "mtmc.position")),
-    AblationRow("+ appearance gate", _beyond("lift.xy_centre", "lift.rigid_size_cv", "lift.static_yaw",
-                                             "mtmc.position", "mtmc.consistency_max_appearance_distance")),
     AblationRow("+ track state (default)", _beyond(*PRESETS["paper"])),
 )
 

@@ -72,7 +72,6 @@ PRESETS: dict[str, dict[str, Any]] = {
         "lift.rigid_size_cv": 0.0,            # fitted sizes, gated by the class volume
         "lift.static_yaw": "default",         # no footprint yaw before the object moves
         "mtmc.position": "foot",              # homography foot points for association
-        "mtmc.consistency_max_appearance_distance": 2.0,  # local-id overlap alone decides
         "state.enabled": "off",               # boxes fitted from scratch every frame, no coasting
     },
 }

@@ -83,11 +83,13 @@ class MTMCConfig:
                                             "(m) from the track's last position cannot take its id even with "
                                             "local-id overlap (guards against far single-camera id switches)",
                                             lo=0.0, lo_open=True)
-    consistency_max_appearance_distance: float = param(0.4, "stage 1 / 3: with embeddings on both sides, a "
+    consistency_max_appearance_distance: float = param(2.0, "stage 1 / 3: with embeddings on both sides, a "
                                                        "cluster whose mean embedding is farther than this cosine "
                                                        "distance from the track's cannot take its id by local-id "
                                                        "overlap (a single-camera id switch to another object); "
-                                                       "2 = never (paper)", lo=0.0, hi=2.0, lo_open=True)
+                                                       "2 = never (paper, and the default; 0.4 measured +0.8 to "
+                                                       "-0.8 HOTA on simulated scenes, 0 on the foreign one)",
+                                                       lo=0.0, hi=2.0, lo_open=True)
     motion: bool = param(False, "global tracks keep a floor velocity (a constant-velocity filter on their "
                          "positions): stage 1 / 3 gate a cluster on the track's predicted position with a per-class "
                          "radius (motion_gate, max_speed) instead of consistency_max_distance from the last one")
