@@ -68,6 +68,16 @@ class _LiftView:
                         for a, b in itertools.pairwise(bounds)]
 
 
+def _views_per_key(mf: Any, tracked: Mapping[str, Detections]) -> dict[tuple[str, int], int]:
+    """``(camera, local id) -> number of cameras`` of the output track each tracked row belongs to."""
+    n = np.bincount(mf.member_track, minlength=len(mf))
+    out: dict[tuple[str, int], int] = {}
+    for t, c, r in zip(mf.member_track.tolist(), mf.member_camera.tolist(), mf.member_row.tolist(), strict=True):
+        cam = mf.camera_ids[c]
+        out[(cam, int(tracked[cam].track_id[r]))] = int(n[t])
+    return out
+
+
 class Pipeline:
     """One scene's online tracker (see module docstring)."""
 
@@ -116,6 +126,7 @@ class Pipeline:
         self._pool = ThreadPoolExecutor(config.run.camera_workers) if config.run.camera_workers > 1 else None
         self._depth_pool: ThreadPoolExecutor | None = None  # run.depth_threads, made on first use
         self._last_frame = -1
+        self._views: dict[tuple[str, int], int] = {}  # (camera, local id) -> cameras of its object, last frame
 
     # ------------------------------------------------------------------------------------------ inputs
     def frame_count(self) -> int:
@@ -201,9 +212,11 @@ class Pipeline:
         if self.config.mtmc.position == "depth" and self.config.lift.mode == "late":
             with t.stage("observe"):
                 depth = self._frame_depth(frame, tracked, sorted(c for c, d in tracked.items() if len(d)))
-                positions = self.lifter.observe(frame, tracked, depth, self.mask_source(frame))
+                positions = self.lifter.observe(frame, tracked, depth, self.mask_source(frame), self._views)
         with t.stage("mtmc"):
             mf = self.mtmc.update(frame, tracked, positions)
+            if positions is not None:
+                self._views = _views_per_key(mf, tracked)
         with t.stage("lift"):
             view = _LiftView(mf)
             if depth is None:

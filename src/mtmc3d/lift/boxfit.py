@@ -504,15 +504,16 @@ def stable_argsort(values: FloatArray) -> npt.NDArray[np.intp]:
 
 
 def view_positions(clouds: Sequence[tuple[FloatArray, FloatArray]], views: Any, footprint_wl: FloatArray, *,
-                   low: float = 5.0, high: float = 95.0) -> FloatArray:
+                   low: float = 5.0, high: float = 95.0, max_points: int = 0) -> FloatArray:
     """(n, 2) world floor position of each single-view object from its points (the association's cue).
 
     Object ``k``'s cloud ``clouds[k] = (points (m, 3), weights (m,))`` was seen from the camera at
     ``views.xy[views.obj == k]`` (one view). In the frame of the camera's horizontal line of sight to the
-    cloud's weighted median: across it, the midrange of the ``low`` / ``high`` percentiles; along it, the
+    cloud's weighted mean: across it, the midrange of the ``low`` / ``high`` percentiles; along it, the
     ``low`` percentile (the visible near surface) plus half the mean of the class's footprint sides
-    ``footprint_wl[k] = (w, l)`` (the yaw is not known yet). NaN without points or view. Cost O(total points
-    log), vectorised over all objects.
+    ``footprint_wl[k] = (w, l)`` (the yaw is not known yet). NaN without points or view. A cloud of more than
+    ``max_points`` points is read with a fixed stride (0 = all). Cost: two sorts of those points
+    (:func:`grouped_step_quantiles`), O(n log n).
     """
     n = len(clouds)
     out = np.full((n, 2), np.nan)
@@ -522,22 +523,48 @@ def view_positions(clouds: Sequence[tuple[FloatArray, FloatArray]], views: Any, 
     ok = np.flatnonzero((counts > 0) & np.all(np.isfinite(cam), axis=1))
     if ok.size == 0:
         return out
-    p = np.concatenate([clouds[k][0][:, :2] for k in ok])
-    w = np.concatenate([clouds[k][1] for k in ok]).astype(np.float64, copy=False)
-    obj = np.repeat(np.arange(ok.size), counts[ok])
-    bounds = np.r_[0, np.cumsum(counts[ok])]
-    med = np.stack([_grouped_quantiles(p[:, 0], w, obj, bounds, np.array([0.5]))[:, 0],
-                    _grouped_quantiles(p[:, 1], w, obj, bounds, np.array([0.5]))[:, 0]], axis=1)
-    u = med - cam[ok]
+    step = np.maximum(1, -(-counts[ok] // max_points)) if max_points > 0 else np.ones(ok.size, dtype=np.int64)
+    p = np.concatenate([clouds[k][0][::st, :2] for k, st in zip(ok.tolist(), step.tolist(), strict=True)])
+    w = np.concatenate([clouds[k][1][::st] for k, st in zip(ok.tolist(), step.tolist(), strict=True)])
+    w = w.astype(np.float64, copy=False)
+    obj = np.repeat(np.arange(ok.size), -(-counts[ok] // step))
+    wsum = np.bincount(obj, weights=w, minlength=ok.size)
+    mean = np.stack([np.bincount(obj, weights=w * p[:, 0], minlength=ok.size),
+                     np.bincount(obj, weights=w * p[:, 1], minlength=ok.size)], axis=1) / wsum[:, None]
+    u = mean - cam[ok]
     norm = np.hypot(u[:, 0], u[:, 1])
     u = np.where(norm[:, None] > 0, u / np.maximum(norm, 1e-300)[:, None], np.array([1.0, 0.0]))
     v = np.stack([-u[:, 1], u[:, 0]], axis=1)
     a = np.einsum("ij,ij->i", p, u[obj])
     b = np.einsum("ij,ij->i", p, v[obj])
-    qa = _grouped_quantiles(a, w, obj, bounds, np.array([low / 100.0]))[:, 0]
-    qb = _grouped_quantiles(b, w, obj, bounds, np.array([low, high]) / 100.0)
+    qa = grouped_step_quantiles(a, w, obj, ok.size, np.array([low / 100.0]))[:, 0]
+    qb = grouped_step_quantiles(b, w, obj, ok.size, np.array([low, high]) / 100.0)
     along = qa + 0.25 * (footprint_wl[ok, 0] + footprint_wl[ok, 1])
     across = 0.5 * (qb[:, 0] + qb[:, 1])
     res = along[:, None] * u + across[:, None] * v
     out[ok[norm > 0]] = res[norm > 0]
+    return out
+
+
+def grouped_step_quantiles(values: FloatArray, weights: FloatArray, obj: npt.NDArray[np.intp], n: int,
+                           q: FloatArray) -> FloatArray:
+    """(n, len(q)) weighted quantiles of each group (``obj`` = group 0..n-1 of each value, weights > 0) as
+    the first sorted value whose cumulative weight reaches ``q`` of the group's total (no interpolation):
+    one lexsort of all values instead of a sort per group. NaN for empty groups."""
+    out = np.full((n, q.shape[0]), np.nan)
+    if values.size == 0:
+        return out
+    order = np.lexsort((values, obj))
+    v, w, g = values[order], weights[order], obj[order]
+    cw = np.cumsum(w)
+    counts = np.bincount(g, minlength=n)
+    end = np.cumsum(counts)
+    start = end - counts
+    have = counts > 0
+    base = np.where(have, cw[np.minimum(start, cw.size - 1)] - w[np.minimum(start, w.size - 1)], 0.0)
+    total = np.where(have, cw[np.maximum(end - 1, 0)] - base, 0.0)
+    for j, qj in enumerate(q.tolist()):
+        idx = np.searchsorted(cw, base + qj * total, side="left")
+        idx = np.clip(idx, start, np.maximum(end - 1, start))
+        out[have, j] = v[idx[have]]
     return out

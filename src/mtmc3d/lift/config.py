@@ -146,6 +146,9 @@ class LiftConfig:
                             "to their prior); 'stopped' = the footprint also for a track that did not move over "
                             "its last yaw interval (objects that turn in place)",
                             choices=("default", "footprint", "stopped"))
+    footprint_interval: int = param(3, "with static_yaw 'footprint' / 'stopped': a track's footprint yaw is "
+                                    "estimated every this many frames and held in between (1 = every frame: "
+                                    "~1 ms per still object per frame)", lo=1)
     yaw_forget_frames: int = param(300, "a track unseen for this many frames loses its yaw state (bounds "
                                    "memory)", lo=1)
 

@@ -173,6 +173,7 @@ class Lifter:
         self.rigid = priors.rigid(config.rigid_size_cv) if config.rigid_size_cv > 0 else \
             np.zeros(priors.size.shape[0], dtype=bool)  # (C,) classes boxed at the prior size
         self._observed: tuple[int, dict[tuple[str, int], Any]] | None = None  # observe() of the current frame
+        self._footprints: dict[int, tuple[int, float | None]] = {}  # global id -> (frame, footprint yaw)
         self.warnings: Counter[str] = Counter()
         self.stats: Counter[str] = Counter()
         self.timings: dict[str, float] = dict.fromkeys(STAGES, 0.0)
@@ -201,7 +202,8 @@ class Lifter:
 
     # ------------------------------------------------------------------------------------------- public
     def observe(self, frame: int, tracked: Mapping[str, Detections], depth_source: DepthSource | None = None,
-                mask_source: MaskSource | None = None) -> dict[str, npt.NDArray[np.float64]]:
+                mask_source: MaskSource | None = None, views: Mapping[tuple[str, int], int] | None = None
+                ) -> dict[str, npt.NDArray[np.float64]]:
         """World floor position of every tracked row from its own depth points, before association.
 
         Runs steps 1-2 (masks, back-projection) for every row with a local id, as if each were an object
@@ -209,6 +211,10 @@ class Lifter:
         global track instead of sampling again), and places each row's object with
         :func:`mtmc3d.lift.boxfit.view_positions`: the midrange across the camera's line of sight, the near
         surface plus half the class's mean footprint side along it.
+
+        ``views`` maps ``(camera, local id)`` to the number of cameras its object was seen by in the previous
+        frame: each row is sampled with that object's per-view pixel cap (one view where unknown), so that
+        the points equal those :meth:`update` would sample when the object keeps its cameras.
 
         Returns:
             camera id -> (N_cam, 2) world xy (m) of each row of ``tracked[camera]``; NaN where the row has no
@@ -218,10 +224,12 @@ class Lifter:
                 for r in np.flatnonzero(tracked[cam].track_id >= 0).tolist()]
         cls = np.array([int(tracked[cam].class_id[r]) for cam, r in rows], dtype=np.int64)
         members = [[m] for m in rows]
-        clouds, views = self._collect_points(frame, members, cls, tracked, depth_source, mask_source)
+        seen = views or {}
+        caps = [self._view_cap(seen.get((cam, int(tracked[cam].track_id[r])), 1)) for cam, r in rows]
+        clouds, vw = self._collect_points(frame, members, cls, tracked, depth_source, mask_source, caps=caps)
         out = {cam: np.full((len(d), 2), np.nan) for cam, d in tracked.items()}
         if rows:
-            pos = view_positions(clouds, views, self.priors.size[cls, :2], low=self.config.percentile_low,
+            pos = view_positions(clouds, vw, self.priors.size[cls, :2], low=self.config.percentile_low,
                                  high=self.config.percentile_high)
             for k, (cam, r) in enumerate(rows):
                 out[cam][r] = pos[k]
@@ -229,10 +237,11 @@ class Lifter:
                 if len(tracked[cam]):
                     out[cam][self._implausible(cam, tracked[cam], out[cam])] = np.nan
         slot = np.full(len(rows), -1, dtype=np.intp)
-        slot[views.obj] = np.arange(views.obj.size)  # one view per row that had points
+        slot[vw.obj] = np.arange(vw.obj.size)  # one view per row that had points
         none = (np.zeros((0, 2)), np.zeros(0))
-        self._observed = (int(frame), {m: (clouds[k], *((views.xy[j:j + 1], views.weight[j:j + 1]) if j >= 0 else none))
-                                       for k, (m, j) in enumerate(zip(rows, slot.tolist(), strict=True))})
+        self._observed = (int(frame), {
+            m: (clouds[k], *((vw.xy[j:j + 1], vw.weight[j:j + 1]) if j >= 0 else none), caps[k])
+            for k, (m, j) in enumerate(zip(rows, slot.tolist(), strict=True))})
         return out
 
     def _implausible(self, cam: str, dets: Detections, xy: npt.NDArray[np.float64]) -> npt.NDArray[np.bool_]:
@@ -240,20 +249,21 @@ class Lifter:
         there projects smaller than the detected box by more than ``observe_range_factor`` (occlusion only
         shrinks boxes: the mask found the background), or it lies farther from the foot point than
         ``observe_foot_factor`` times the class's footprint diagonal (the mask found an occluder)."""
-        from mtmc3d.geometry.boxes import corners_bev
-
         c = self.cameras[cam]
         n = len(dets)
         size = self.priors.size[dets.class_id]
-        expected = np.zeros(n)
-        for yaw in (0.0, 0.5 * np.pi):
-            bev = corners_bev(np.nan_to_num(xy), size[:, :2], np.full(n, yaw))  # (N, 4, 2)
-            pts = np.concatenate([np.concatenate([bev, np.broadcast_to(z[:, None, None], (n, 4, 1))], axis=2)
-                                  for z in (np.zeros(n), size[:, 2])], axis=1)
-            uv, zc = c.project(pts.reshape(-1, 3))
-            v = uv[:, 1].reshape(n, 8)
-            ok = np.all(zc.reshape(n, 8) > 0, axis=1)
-            expected = np.maximum(expected, np.where(ok, v.max(axis=1) - v.min(axis=1), np.inf))
+        # the prior box's vertical extent in the image, from its near and far edge along the line of sight
+        # (the footprint's half-diagonal either side of the position), at floor and top height
+        d = np.nan_to_num(xy) - c.centre[:2]
+        u = d / np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-9)[:, None]
+        r = 0.5 * np.hypot(size[:, 0], size[:, 1])
+        pts = np.empty((n, 4, 3))
+        for k, (sgn, top) in enumerate(((-1, 0), (-1, 1), (1, 0), (1, 1))):
+            pts[:, k, :2] = np.nan_to_num(xy) + sgn * r[:, None] * u
+            pts[:, k, 2] = top * size[:, 2]
+        uv, zc = c.project(pts.reshape(-1, 3))
+        v = uv[:, 1].reshape(n, 4)
+        expected = np.where(np.all(zc.reshape(n, 4) > 0, axis=1), v.max(axis=1) - v.min(axis=1), np.inf)
         px = dets.xyxy[:, 3] - dets.xyxy[:, 1]
         bad = expected * self.config.observe_range_factor < px
         foot = c.ground_point(dets.bottom_centre)
@@ -368,8 +378,11 @@ class Lifter:
     def _collect_points(self, frame: int, members: list[list[tuple[str, int]]], cls: np.ndarray,
                         tracked: Mapping[str, Detections],
                         depth_source: DepthSource | None,
-                        mask_source: MaskSource | None) -> tuple[list[tuple[np.ndarray, np.ndarray]], _Views]:
+                        mask_source: MaskSource | None, caps: list[int] | None = None
+                        ) -> tuple[list[tuple[np.ndarray, np.ndarray]], _Views]:
         cfg = self.config
+        if caps is None:
+            caps = [self._view_cap(len(m)) for m in members]
         by_cam: dict[str, list[tuple[int, int]]] = {}
         for t, mem in enumerate(members):
             for cam, row in mem:
@@ -405,7 +418,7 @@ class Lifter:
             if inside:  # the samples of all views of the camera at once, then one back-projection
                 rr, cc, z, counts, wts = camera_samples(
                     geom, depth, masks.roi, masks.masks, masks.step, [r for _, r in inside],
-                    [self._view_cap(len(members[t])) for t, _ in inside], [spacing[t] for t, _ in inside],
+                    [caps[t] for t, _ in inside], [spacing[t] for t, _ in inside],
                     stride=cfg.pixel_stride, depth_min=cfg.depth_min, depth_max=cfg.depth_max)
                 self._warn("empty_mask_or_invalid_depth", int(np.count_nonzero(counts == 0)), frame, cam)
                 pts = geom.backproject(rr, cc, z)
@@ -431,23 +444,21 @@ class Lifter:
 
     def _pooled(self, members: list[list[tuple[str, int]]], seen: dict[tuple[str, int], Any]
                 ) -> tuple[list[tuple[np.ndarray, np.ndarray]], _Views]:
-        """The clouds of the objects ``members`` from the rows' points kept by :meth:`observe` (sampled with
-        the cap of a one-view object). Where the object's per-view cap is lower (objects seen by more cameras
-        than ``max_pixels_per_object / max_pixels_per_view``) a view with more points is thinned with a fixed
-        stride, its weights scaled to keep its total; otherwise the clouds equal :meth:`_collect_points`'."""
+        """The clouds of the objects ``members`` from the rows' points kept by :meth:`observe`. A view sampled
+        with a higher per-view cap than the object's now (it gained cameras since the previous frame) is thinned
+        with a fixed stride, its weights scaled to keep its total; where the caps agree the clouds equal
+        :meth:`_collect_points`'."""
         out: list[tuple[np.ndarray, np.ndarray]] = []
         vo, vxy, vw = [], [], []
         for t, mem in enumerate(members):
             cap = self._view_cap(len(mem))
-            if cap >= self._view_cap(1):
-                cap = 0  # the rows were sampled with this object's cap already
             pts, wts = [], []
             for key in sorted(mem, key=lambda m: str(m[0])):  # camera order, as _collect_points pools them
                 got = seen.get((str(key[0]), int(key[1])))
                 if got is None:
                     continue
-                (p, w), cxy, cw = got
-                if cap > 0 and p.shape[0] > cap:
+                (p, w), cxy, cw, sampled_cap = got
+                if 0 < cap < sampled_cap and p.shape[0] > cap:  # sampled for fewer views than it has now
                     k = int(np.ceil(p.shape[0] / cap))
                     total = w.sum()
                     p, w = p[::k], w[::k]
@@ -464,20 +475,32 @@ class Lifter:
                        weight=np.concatenate(vw) if vw else np.zeros(0))
         return out, views
 
-    def _footprint_yaw(self, ids: npt.NDArray[np.int64], cls: npt.NDArray[np.int64], fitted: npt.NDArray[np.bool_],
-                       stats: list[ClusterStats | None], yaw: npt.NDArray[np.float64]) -> None:
+    def _footprint_yaw(self, frame: int, ids: npt.NDArray[np.int64], cls: npt.NDArray[np.int64],
+                       fitted: npt.NDArray[np.bool_], stats: list[ClusterStats | None],
+                       yaw: npt.NDArray[np.float64]) -> None:
         """In place: the yaw of fitted objects without a motion heading (or of a class without learned heading
-        samples) from their cloud's footprint (:func:`mtmc3d.lift.footprint.footprint_yaw`), when decided."""
+        samples; with ``static_yaw = "stopped"`` also of tracks that did not move over their last yaw interval)
+        from their cloud's footprint (:func:`mtmc3d.lift.footprint.footprint_yaw`), when decided. A track's
+        footprint is estimated once per ``footprint_interval`` frames and held in between (a still object
+        turns slowly; the estimate costs about a millisecond)."""
         still = ~self.yaw.has_heading(ids) | (self.priors.heading_samples[cls] == 0)
         if self.config.static_yaw == "stopped":
             still |= ~self.yaw.moving(ids)
+        held = self._footprints
         for k in np.flatnonzero(fitted & still):
-            st = stats[k]
-            assert st is not None
-            fy = footprint_yaw(st.points[:, :2], self.priors.size[int(cls[k]), :2])
-            if fy is not None:
-                yaw[k] = fy
+            gid = int(ids[k])
+            got = held.get(gid)
+            if got is None or frame - got[0] >= self.config.footprint_interval or frame < got[0]:
+                st = stats[k]
+                assert st is not None
+                got = (frame, footprint_yaw(st.points[:, :2], self.priors.size[int(cls[k]), :2]))
+                held[gid] = got
+            if got[1] is not None:
+                yaw[k] = got[1]
                 self.stats["footprint_yaw"] += 1
+        if len(held) > 4 * max(len(ids), 64):  # bounded: drop the tracks not refreshed for a while
+            for gid in [g for g, (f, _) in held.items() if frame - f > self.config.yaw_forget_frames]:
+                del held[gid]
 
     def _fit(self, frame: int, ids: npt.NDArray[np.int64], cls: npt.NDArray[np.int64], gxy: npt.NDArray[np.float64],
              score: npt.NDArray[np.float64], clouds: list[tuple[np.ndarray, np.ndarray]], views: _Views) -> Boxes3D:
@@ -513,7 +536,7 @@ class Lifter:
             centre_xy[k] = stats[k].centre_xy  # type: ignore[union-attr]
         yaw = self._yaw(frame, ids, cls, centre_xy if cfg.yaw_source == "box" else gxy)
         if cfg.static_yaw != "default" and cfg.yaw_refine:
-            self._footprint_yaw(ids, cls, fitted, stats, yaw)
+            self._footprint_yaw(frame, ids, cls, fitted, stats, yaw)
         boxes = baseline_boxes(ids, cls, gxy, score, self.priors, yaw)
         centre, size = boxes.centre.copy(), boxes.size.copy()
         fit_idx = np.flatnonzero(fitted)
