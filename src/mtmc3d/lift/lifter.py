@@ -170,8 +170,7 @@ class Lifter:
                              for cid, cam in self.cameras.items()}
         self.yaw = YawRefiner(priors, interval=config.yaw_interval, min_displacement=config.yaw_min_displacement,
                               default_yaw=config.default_yaw, forget_frames=config.yaw_forget_frames)
-        self.rigid = priors.rigid(config.rigid_size_cv) if config.rigid_size_cv > 0 else \
-            np.zeros(priors.size.shape[0], dtype=bool)  # (C,) classes boxed at the prior size
+        self.rigid = priors.rigid(config.rigid_size_cv)  # (C,) classes boxed at the prior size
         self._observed: tuple[int, dict[tuple[str, int], Any]] | None = None  # observe() of the current frame
         self._footprints: dict[int, tuple[int, float | None]] = {}  # global id -> (frame, footprint yaw)
         self.warnings: Counter[str] = Counter()
@@ -549,9 +548,8 @@ class Lifter:
             sz, gated = gate_sizes(sz, self.priors.size[c], self.priors.volume[c].astype(np.float64),
                                    cfg.alpha_lower, cfg.alpha_upper)
             self.stats["size_gate"] += int(gated.sum())
-            if cfg.rigid_size_cv > 0:
-                rigid = self.rigid[c]
-                sz[rigid] = self.priors.size[c[rigid]]
+            rigid = self.rigid[c]
+            sz[rigid] = self.priors.size[c[rigid]]
             if cfg.xy_centre == "surface":
                 slot = np.full(n, -1, dtype=np.intp)
                 slot[fit_idx] = np.arange(fit_idx.size)

@@ -122,7 +122,10 @@ class ClassPriors:
 
     def rigid(self, max_cv: float) -> npt.NDArray[np.bool_]:
         """(C,) classes whose learned sizes vary by at most ``max_cv`` (std / mean, every dimension) over the
-        training boxes: their boxes are taken at the prior size. False where the spread is unknown."""
+        training boxes: their boxes are taken at the prior size. False where the spread is unknown, and for
+        every class when ``max_cv <= 0`` (``lift.rigid_size_cv = 0``: never)."""
+        if max_cv <= 0:
+            return np.zeros(NUM_CLASSES, dtype=bool)
         with np.errstate(invalid="ignore"):
             cv = self.size_std / self.size
         return (self.samples > 0) & np.all(np.isfinite(cv), axis=1) & np.all(cv <= max_cv, axis=1)

@@ -72,7 +72,11 @@ class YawRefiner:
     def moving(self, track_ids: npt.ArrayLike) -> npt.NDArray[np.bool_]:
         """(T,) whether each track moved more than ``min_displacement`` over its last sampling interval."""
         ids = np.asarray(track_ids, dtype=np.int64).reshape(-1)
-        return np.array([bool(getattr(self._tracks.get(t), "moving", False)) for t in ids.tolist()], dtype=bool)
+        out = np.zeros(ids.shape[0], dtype=bool)
+        for k, tid in enumerate(ids.tolist()):
+            st = self._tracks.get(tid)
+            out[k] = st is not None and st.moving
+        return out
 
     def update(self, frame: int, track_ids: npt.ArrayLike, class_ids: npt.ArrayLike,
                xy: npt.ArrayLike) -> FloatArray:

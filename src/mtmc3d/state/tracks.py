@@ -28,6 +28,8 @@ from mtmc3d.state.config import StateConfig
 from mtmc3d.types import NUM_CLASSES, Boxes3D, FloatArray, IntArray
 
 Evidence = Callable[[Boxes3D], np.ndarray]
+# the per-slot arrays of TrackStates, one row per live state (grown by _slots, filtered by _prune)
+_FIELDS = ("gid", "x", "P", "t", "last_seen", "hits", "cls", "size", "yaw", "yaw_vec", "score")
 
 
 class TrackStates:
@@ -91,11 +93,12 @@ class TrackStates:
     def _slots(self, gids: IntArray, boxes: Boxes3D, frame: int) -> IntArray:
         """Slot of each observed gid; new gids get a fresh state at their box."""
         order = np.argsort(self.gid, kind="stable")
-        pos = np.searchsorted(self.gid[order], gids)
-        pos = np.minimum(pos, max(order.size - 1, 0))
-        found = (order.size > 0) & (self.gid[order[pos]] == gids) if order.size else np.zeros(gids.size, bool)
-        slot = np.where(found, order[pos] if order.size else 0, -1)
-        new = np.flatnonzero(~found)
+        slot = np.full(gids.size, -1, dtype=np.int64)
+        if order.size:
+            pos = np.minimum(np.searchsorted(self.gid[order], gids), order.size - 1)
+            hit = self.gid[order[pos]] == gids
+            slot[hit] = order[pos[hit]]
+        new = np.flatnonzero(slot < 0)
         if new.size:
             m = new.size
             c = boxes.class_id[new]
@@ -104,19 +107,13 @@ class TrackStates:
             P0[:, 2, 2] = P0[:, 3, 3] = 1.0
             x0 = np.zeros((m, 4))
             x0[:, :2] = boxes.centre[new, :2]
-            yv = np.stack([np.cos(2 * boxes.yaw[new]), np.sin(2 * boxes.yaw[new])], axis=1)
+            fresh = {"gid": gids[new], "x": x0, "P": P0, "t": np.full(m, frame), "last_seen": np.full(m, frame),
+                     "hits": np.zeros(m, dtype=np.int64), "cls": c, "size": boxes.size[new], "yaw": boxes.yaw[new],
+                     "yaw_vec": np.stack([np.cos(2 * boxes.yaw[new]), np.sin(2 * boxes.yaw[new])], axis=1),
+                     "score": boxes.score[new]}
             base = self.gid.size
-            self.gid = np.r_[self.gid, gids[new]]
-            self.x = np.r_[self.x, x0]
-            self.P = np.r_[self.P, P0]
-            self.t = np.r_[self.t, np.full(m, frame)]
-            self.last_seen = np.r_[self.last_seen, np.full(m, frame)]
-            self.hits = np.r_[self.hits, np.zeros(m, dtype=np.int64)]
-            self.cls = np.r_[self.cls, c]
-            self.size = np.r_[self.size, boxes.size[new]]
-            self.yaw = np.r_[self.yaw, boxes.yaw[new]]
-            self.yaw_vec = np.r_[self.yaw_vec, yv]
-            self.score = np.r_[self.score, boxes.score[new]]
+            for name in _FIELDS:
+                setattr(self, name, np.concatenate([getattr(self, name), fresh[name]]))
             slot[new] = base + np.arange(m)
         return slot
 
@@ -128,7 +125,7 @@ class TrackStates:
             keep = np.zeros_like(keep)
             keep[recent] = True
         if not keep.all():
-            for name in ("gid", "x", "P", "t", "last_seen", "hits", "cls", "size", "yaw", "yaw_vec", "score"):
+            for name in _FIELDS:
                 setattr(self, name, getattr(self, name)[keep])
 
     # ------------------------------------------------------------------------------------------ the step
