@@ -310,11 +310,12 @@ def clip_frames(frames: Iterable[int] | None, n: int) -> Sequence[int]:
 def track_scene(config: PipelineConfig, scene_dir: str | Path, out: str | Path, *,
                 detections: str | Path | None = None, scene_id: int = 0, priors: Any = None,
                 frames: Iterable[int] | None = None, progress: bool | None = None,
-                extra_outputs: Mapping[str, Path] | None = None) -> RunSummary:
-    """Open a scene, run the pipeline over it and write the submission ``out`` (the ``track`` command's core)."""
+                extra_outputs: Mapping[str, Path] | None = None, file_format: str = "mtmc3d") -> RunSummary:
+    """Open a scene, run the pipeline over it and write the submission ``out`` (the ``track`` command's core);
+    ``extra_outputs`` (``sct`` / ``mtmc`` -> folder) are written in the 2D layout ``file_format``."""
     scene = Scene.open(scene_dir)
     with Pipeline(config, scene, detections, scene_id=scene_id, priors=priors) as pipe:
-        hooks = _OutputHooks(pipe, extra_outputs or {})
+        hooks = _OutputHooks(pipe, extra_outputs or {}, file_format)
         try:
             summary = pipe.run(out, frames, progress=progress, on_frame=hooks if hooks.active else None)
         except BaseException:
@@ -327,11 +328,11 @@ def track_scene(config: PipelineConfig, scene_dir: str | Path, out: str | Path, 
 class _OutputHooks:
     """Optional per-camera outputs of the intermediate stages (``--sct-out``, ``--mtmc-out``), streamed to disk."""
 
-    def __init__(self, pipe: Pipeline, outputs: Mapping[str, Path]):
+    def __init__(self, pipe: Pipeline, outputs: Mapping[str, Path], file_format: str = "mtmc3d"):
         from mtmc3d.io.motdet import TrackWriter
 
         self.writers: dict[str, dict[str, TrackWriter]] = {
-            kind: {cam: TrackWriter(Path(folder) / f"{cam}.txt") for cam in pipe.camera_ids}
+            kind: {cam: TrackWriter(Path(folder) / f"{cam}.txt", file_format) for cam in pipe.camera_ids}
             for kind, folder in outputs.items() if kind in ("sct", "mtmc")}
         self.active = bool(self.writers)
 

@@ -112,3 +112,10 @@ def load_from_args(args: argparse.Namespace) -> tuple[Any, Any]:
 
         priors = ClassPriors.load(args.priors)
     return cfg, priors
+
+
+def add_format_argument(p: argparse.ArgumentParser, what: str) -> None:
+    """``--format mtmc3d|mot``: the layout of the 2D ``<cam>.txt`` files a command writes (docs/formats.md)."""
+    p.add_argument("--format", choices=("mtmc3d", "mot"), default="mtmc3d", dest="file_format",
+                   help=f"layout of the {what}: 'mtmc3d' (8 fields, class in field 8) or 'mot' (MOTChallenge "
+                        "10 fields, x,y,z = -1, no class; TrackEval's MOT loader reads it); readers take both")

@@ -22,6 +22,8 @@ from typing import Any
 
 import numpy as np
 
+from mtmc3d.commands.common import add_format_argument
+
 HELP = "run ONNX detector / ReID / pose models over a scene's videos"
 
 
@@ -39,6 +41,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--set", metavar="KEY=VALUE", action="append", default=[], dest="overrides",
                    help="override a perception key, e.g. --set det_conf=0.3 or perception.det_class_map=[...]")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_format_argument(p, "detection files")
 
 
 class _Spool:
@@ -62,7 +65,8 @@ class _Spool:
         self.dets.append(dets.with_(embedding=None, keypoints=None))
         self.rows += len(dets)
 
-    def finish(self, txt: Path, embeddings: bool, keypoints: bool, kpt_dims: tuple[int, ...]) -> None:
+    def finish(self, txt: Path, embeddings: bool, keypoints: bool, kpt_dims: tuple[int, ...],
+               file_format: str = "mtmc3d") -> None:
         from mtmc3d.io.motdet import write_detections
 
         for f in self.files.values():
@@ -82,7 +86,7 @@ class _Spool:
             kw = {k: v[start:start + n] for k, v in side.items() if v is not None}
             pairs.append((f, d.with_(**kw) if kw else d))
             start += n
-        write_detections(txt, pairs, embeddings=embeddings, keypoints=keypoints)
+        write_detections(txt, pairs, embeddings=embeddings, keypoints=keypoints, fmt=file_format)
 
 
 def _perception_config(args: argparse.Namespace) -> Any:
@@ -157,7 +161,7 @@ def run(args: argparse.Namespace) -> int:
             bar.close()
             for c in cams:
                 spools[c].finish(out_dir / f"{c}.txt", embeddings=embedder is not None, keypoints=pose is not None,
-                                 kpt_dims=(NUM_KEYPOINTS, 3))
+                                 kpt_dims=(NUM_KEYPOINTS, 3), file_format=args.file_format)
     finally:
         for v in videos.values():
             v.close()

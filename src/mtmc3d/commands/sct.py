@@ -14,6 +14,8 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from mtmc3d.commands.common import add_format_argument
+
 if TYPE_CHECKING:
     from mtmc3d.sct.config import SCTConfig
 
@@ -31,6 +33,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--set", metavar="KEY=VALUE", action="append", default=[],
                    help="override a config key, e.g. --set max_age=40 or --set sct.det_thresh=0.5 (repeatable)")
     p.add_argument("--cameras", nargs="+", default=None, help="only these camera ids (file stems)")
+    add_format_argument(p, "track files")
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
                    help="show a progress bar (default: when stderr is a terminal)")
 
@@ -45,7 +48,7 @@ def _sct_config(args: argparse.Namespace) -> SCTConfig:
 
 
 def track_file(txt: Path, out: Path, config: SCTConfig, *, embeddings: bool, camera: str,
-               progress: bool | None = None) -> tuple[int, int, int]:
+               progress: bool | None = None, file_format: str = "mtmc3d") -> tuple[int, int, int]:
     """Track one camera's detection file into ``out``; returns (frames, input rows, output rows)."""
     from mtmc3d.errors import SceneFormatError
     from mtmc3d.io.motdet import read_detections, side_paths, write_tracks
@@ -81,7 +84,7 @@ def track_file(txt: Path, out: Path, config: SCTConfig, *, embeddings: bool, cam
                 n_out += len(tracked)
             bar.update(1)
             f += 1
-    write_tracks(out, results)
+    write_tracks(out, results, file_format)
     return n_frames, len(table), n_out
 
 
@@ -107,6 +110,6 @@ def run(args: argparse.Namespace) -> int:
     out_dir.mkdir(parents=True, exist_ok=True)
     for txt in files:
         frames, rows, out_rows = track_file(txt, out_dir / txt.name, cfg, embeddings=args.embeddings,
-                                            camera=txt.stem, progress=args.progress)
+                                            camera=txt.stem, progress=args.progress, file_format=args.file_format)
         print(f"{txt.stem}: {frames} frames, {rows} detections -> {out_rows} tracked rows ({cfg.method})")
     return 0

@@ -7,6 +7,7 @@ import sys
 
 from mtmc3d.commands.common import (
     add_config_arguments,
+    add_format_argument,
     add_scene_arguments,
     check_output_dir,
     check_output_file,
@@ -25,6 +26,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("-o", "--out", required=True, metavar="TXT", help="AIC25 submission file to write")
     p.add_argument("--sct-out", metavar="DIR", help="also write the single-camera tracks (<cam>.txt, local ids)")
     p.add_argument("--mtmc-out", metavar="DIR", help="also write per-camera tracks with global ids")
+    add_format_argument(p, "--sct-out / --mtmc-out track files")
     p.add_argument("--profile", action="store_true", help="print the full per-stage timing table")
     p.add_argument("--timings-json", metavar="JSON", help="write timings and counters as JSON")
     p.add_argument("--eval", action="store_true", help="score the result against SCENE/ground_truth.json")
@@ -59,7 +61,8 @@ def run(args: argparse.Namespace) -> int:
                   file=sys.stderr)
             frames = range(frames.start, cap)
     summary = track_scene(cfg, args.scene, args.out, detections=args.detections, scene_id=sid, priors=priors,
-                          frames=frames, progress=False if args.no_progress else None, extra_outputs=extra)
+                          frames=frames, progress=False if args.no_progress else None, extra_outputs=extra,
+                          file_format=args.file_format)
     if frames is not None and summary.frames < len(frames):
         print(f"mtmc3d track: note: --frames {args.frames}: {summary.frames} of the {len(frames)} frames asked for "
               "were processed (the scene's detections end before the rest)", file=sys.stderr)

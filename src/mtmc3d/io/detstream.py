@@ -36,10 +36,12 @@ import numpy.typing as npt
 from mtmc3d.errors import SceneFormatError
 from mtmc3d.io.motdet import (
     COLUMNS,
+    MOT_COLUMNS,
     NPY_HEADER_ERRORS,
     DetectionTable,
     _parse_rows,
     _rows_ok,
+    native_rows,
     read_detections,
     resolve_side_paths,
 )
@@ -115,7 +117,8 @@ def _open_side(path: Path, n: int, ndim: int, what: str) -> _Side:
 
 
 def _block_rows(chunk: bytes) -> tuple[np.ndarray, npt.NDArray[np.int64]]:
-    """``(rows (k, 8), line start offsets (k + 1,))`` of a block of whole lines; raises ``_Unstreamable``
+    """``(rows (k, 8), line start offsets (k + 1,))`` of a block of whole lines (either layout, as ``mtmc3d``
+    rows); raises ``_Unstreamable``
     for blank / comment lines and ``ValueError`` for anything numpy's parser or the checks reject."""
     buf = np.frombuffer(chunk, dtype=np.uint8)
     ends = np.flatnonzero(buf == 10)
@@ -131,7 +134,10 @@ def _block_rows(chunk: bytes) -> tuple[np.ndarray, npt.NDArray[np.int64]]:
         warnings.simplefilter("ignore")
         m = np.loadtxt(io.StringIO(chunk.decode("utf-8"), newline=None), delimiter=",", comments=None,
                        dtype=np.float64, ndmin=2)
-    if m.shape != (starts.shape[0], len(COLUMNS)) or not _rows_ok(m):
+    if m.shape[0] != starts.shape[0] or m.shape[1] not in (len(COLUMNS), len(MOT_COLUMNS)):
+        raise ValueError("rows rejected")
+    m = native_rows(m)
+    if not _rows_ok(m):
         raise ValueError("rows rejected")
     return m, np.append(starts, len(chunk)).astype(np.int64)
 
@@ -236,6 +242,7 @@ def _index(path: Path) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64], np
     offset = 0
     last = -1
     rest = b""
+    width = None  # fields per line of the first block (8 mtmc3d, 10 mot)
     with open(path, "rb") as fh:
         while True:
             data = fh.read(BLOCK_BYTES)
@@ -247,6 +254,10 @@ def _index(path: Path) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64], np
                 rest = buf
                 continue
             chunk, rest = buf[:cut], buf[cut:]
+            fields = chunk[:chunk.find(b"\n")].count(b",") + 1
+            if width not in (None, fields):  # one layout per file: the table reader names the line
+                raise ValueError("layouts mixed")
+            width = fields
             m, starts = _block_rows(chunk)
             f = m[:, 0].astype(np.int64) - 1
             if f[0] < last or np.any(f[1:] < f[:-1]):

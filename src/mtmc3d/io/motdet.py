@@ -1,10 +1,15 @@
-"""Per-camera detection and track files in MOTChallenge style.
+"""Per-camera detection and track files in MOTChallenge style, in two layouts (docs/formats.md).
 
-Detections (bring-your-own), ``<cam>.txt``: ``frame,-1,left,top,width,height,score,class_id`` with frame
-1-based (AIC frame + 1); optional side files ``<cam>.emb.npy`` (N_rows x D float32) and ``<cam>.kpt.npy``
-(N_rows x K x 3 float32, ``x, y, confidence``), row-aligned with the text file.
+- ``mtmc3d`` (the default, 8 fields): ``frame,id,left,top,width,height,score,class_id`` with the AIC25 class
+  id (0-based) in field 8. Detections have id -1, tracks id >= 1.
+- ``mot`` (MOTChallenge results / public detections, 10 fields): ``frame,id,left,top,width,height,score,x,y,z``
+  with ``x, y, z = -1``. It has no class field: TrackEval's MOT loader reads field 8 as the class and accepts
+  only pedestrians (<= 1), so the class is not written; rows read from a ``mot`` file get class ``mot_class``
+  (default Person). 2D evaluation (:mod:`mtmc3d.eval.eval2d`) is class-agnostic, so both layouts score alike.
 
-Tracks, ``<cam>.txt``: ``frame,id,left,top,width,height,score,class_id`` (same columns, id >= 1).
+Readers tell the layouts apart by the number of fields (8 or 10, the same in every line). Frames are 1-based
+(AIC frame + 1). Optional side files ``<cam>.emb.npy`` (N_rows x D float32) and ``<cam>.kpt.npy``
+(N_rows x K x 3 float32, ``x, y, confidence``) are row-aligned with the text file.
 
 :class:`DetectionTable` keeps all rows as arrays sorted by frame (stable, so rows of one frame keep file
 order) and hands out one frame as :class:`~mtmc3d.types.Detections` whose ``det_index`` is the file row.
@@ -30,6 +35,9 @@ from mtmc3d.types import NUM_CLASSES, Detections
 NPY_HEADER_ERRORS = (OSError, ValueError, EOFError, OverflowError, SyntaxError, TokenError, TypeError)
 
 COLUMNS = ("frame", "id", "left", "top", "width", "height", "score", "class_id")
+MOT_COLUMNS = ("frame", "id", "left", "top", "width", "height", "score", "x", "y", "z")
+FORMATS = ("mtmc3d", "mot")  # the writers' layouts; readers accept both
+MOT_CLASS = 0  # class of rows read from a ``mot`` file (MOTChallenge tracks pedestrians): Person
 # Ids are read through float64: exact only below 2^53.
 MAX_EXACT_INT = float(1 << 53)
 # Frames at or beyond this (1-based, 2^31; 9000 frames is 5 minutes at 30 fps) are a typing or unit error.
@@ -54,11 +62,12 @@ def _parse_rows(path: Path) -> np.ndarray:
     if fast is not None:
         return fast
     text = read_text(path)
-    rows, lines = split_rows(text, str(path), COLUMNS, lambda s: [p.strip() for p in s.split(",")],
+    names = _layout(text)
+    rows, lines = split_rows(text, str(path), names, lambda s: [p.strip() for p in s.split(",")],
                              "comma-separated", comments=True)
     if not rows:
         return np.zeros((0, len(COLUMNS)))
-    m = to_matrix(rows, lines, str(path), COLUMNS)
+    m = native_rows(to_matrix(rows, lines, str(path), names))
     ln = np.asarray(lines)
 
     def check(mask: np.ndarray, col: int, why: str) -> None:
@@ -77,6 +86,25 @@ def _parse_rows(path: Path) -> np.ndarray:
     check((m[:, 6] < 0) | (m[:, 6] > 1), 6, "score must be in [0, 1]")
     check(np.abs(m[:, 1]) >= MAX_EXACT_INT, 1, "id out of range (|id| must be below 2^53)")
     check(m[:, 0] >= MAX_FRAME, 0, f"frame beyond {MAX_FRAME:g}")
+    return m
+
+
+def _layout(text: str) -> tuple[str, ...]:
+    """The field names of a file: ``mot`` when its first data line has 10 fields, else ``mtmc3d``."""
+    for line in text.splitlines():
+        s = line.strip()
+        if s and not s.startswith("#"):
+            return MOT_COLUMNS if s.count(",") == len(MOT_COLUMNS) - 1 else COLUMNS
+    return COLUMNS
+
+
+def native_rows(m: np.ndarray) -> np.ndarray:
+    """(N, 8) ``mtmc3d`` rows from parsed rows of either layout: a ``mot`` matrix (N, 10) drops ``x, y, z``
+    and gets class :data:`MOT_CLASS`; an (N, 8) matrix is returned as is."""
+    if m.ndim == 2 and m.shape[1] == len(MOT_COLUMNS):
+        out = m[:, :len(COLUMNS)].copy()
+        out[:, 7] = MOT_CLASS
+        return out
     return m
 
 
@@ -101,9 +129,10 @@ def _parse_rows_fast(path: Path) -> np.ndarray | None:
             m = np.loadtxt(path, delimiter=",", comments=None, dtype=np.float64, ndmin=2, encoding="utf-8")
     except (OSError, ValueError, UnicodeDecodeError):
         return None
-    if m.shape[0] == 0 or m.shape[1] != len(COLUMNS) or not _rows_ok(m):
+    if m.shape[0] == 0 or m.shape[1] not in (len(COLUMNS), len(MOT_COLUMNS)):
         return None
-    return m
+    m = native_rows(m)
+    return m if _rows_ok(m) else None
 
 
 @dataclass(frozen=True, eq=False)
@@ -226,7 +255,14 @@ def read_tracks(txt: str | Path) -> DetectionTable:
     return t
 
 
-def _format_rows(frames: list[int], dets: list[Detections], use_track_id: bool) -> str:
+def check_format(fmt: str) -> str:
+    """``fmt`` if it is one of :data:`FORMATS`, else a ValueError naming them."""
+    if fmt not in FORMATS:
+        raise ValueError(f"2D file format {fmt!r}: expected one of {', '.join(FORMATS)}")
+    return fmt
+
+
+def _format_rows(frames: list[int], dets: list[Detections], use_track_id: bool, fmt: str = "mtmc3d") -> str:
     import io
 
     mats = []
@@ -235,24 +271,27 @@ def _format_rows(frames: list[int], dets: list[Detections], use_track_id: bool) 
             continue
         ids = d.track_id if use_track_id and d.track_id is not None else np.full(len(d), -1)
         wh = d.xyxy[:, 2:] - d.xyxy[:, :2]
-        mats.append(np.column_stack([np.full(len(d), f + 1), ids, d.xyxy[:, :2], wh, d.score, d.class_id]))
+        tail = [d.class_id] if fmt == "mtmc3d" else [np.full((len(d), 3), -1)]
+        mats.append(np.column_stack([np.full(len(d), f + 1), ids, d.xyxy[:, :2], wh, d.score, *tail]))
     buf = io.StringIO()
     if mats:
-        np.savetxt(buf, np.concatenate(mats), fmt=["%d", "%d", "%.2f", "%.2f", "%.2f", "%.2f", "%.5f", "%d"],
+        tail_fmt = ["%d"] * (1 if fmt == "mtmc3d" else 3)
+        np.savetxt(buf, np.concatenate(mats), fmt=["%d", "%d", "%.2f", "%.2f", "%.2f", "%.2f", "%.5f", *tail_fmt],
                    delimiter=",")
     return buf.getvalue()
 
 
 def write_detections(txt: str | Path, per_frame: Iterable[tuple[int, Detections]], *,
-                     embeddings: bool | None = None, keypoints: bool | None = None) -> None:
+                     embeddings: bool | None = None, keypoints: bool | None = None, fmt: str = "mtmc3d") -> None:
     """Write ``(frame, Detections)`` pairs (0-based frames) to ``<cam>.txt`` and its side files, atomically.
 
-    Side files are written when the detections carry them (``None``) or as forced by the flags.
+    Side files are written when the detections carry them (``None``) or as forced by the flags; ``fmt`` is the
+    text layout (``mtmc3d`` or ``mot``, module docstring).
     """
     pairs = list(per_frame)
     frames = [int(f) for f, _ in pairs]
     dets = [d for _, d in pairs]
-    text = _format_rows(frames, dets, use_track_id=False)
+    text = _format_rows(frames, dets, use_track_id=False, fmt=check_format(fmt))
     ep, kp = side_paths(txt)
     nonempty = [d for d in dets if len(d)]
     want_emb = embeddings if embeddings is not None else bool(nonempty) and all(d.embedding is not None
@@ -277,9 +316,9 @@ def write_detections(txt: str | Path, per_frame: Iterable[tuple[int, Detections]
             np.save(fh, arr, allow_pickle=False)
 
 
-def write_tracks(txt: str | Path, per_frame: Iterable[tuple[int, Detections]]) -> None:
-    """Write ``(frame, Detections with track_id)`` pairs (0-based frames) as a MOT track file, atomically."""
-    with TrackWriter(txt) as w:
+def write_tracks(txt: str | Path, per_frame: Iterable[tuple[int, Detections]], fmt: str = "mtmc3d") -> None:
+    """Write ``(frame, Detections with track_id)`` pairs (0-based frames) as a track file, atomically."""
+    with TrackWriter(txt, fmt) as w:
         for f, d in per_frame:
             w.write(f, d)
 
@@ -287,11 +326,12 @@ def write_tracks(txt: str | Path, per_frame: Iterable[tuple[int, Detections]]) -
 class TrackWriter(AtomicOutput):
     """Streams ``frame,id,...`` track rows frame by frame; the file appears atomically on :meth:`close`."""
 
-    def __init__(self, txt: str | Path):
+    def __init__(self, txt: str | Path, fmt: str = "mtmc3d"):
+        self._fmt = check_format(fmt)
         self._atomic = atomic_write(txt)
         self._fh = self._atomic.__enter__()
 
     def write(self, frame: int, dets: Detections) -> None:
         """Rows of ``dets`` (with ``track_id``) at 0-based ``frame``."""
         if len(dets):
-            self._fh.write(_format_rows([int(frame)], [dets], use_track_id=True))
+            self._fh.write(_format_rows([int(frame)], [dets], use_track_id=True, fmt=self._fmt))
