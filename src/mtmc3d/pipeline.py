@@ -82,7 +82,11 @@ class Pipeline:
     """One scene's online tracker (see module docstring)."""
 
     def __init__(self, config: PipelineConfig, scene: Scene, detections: str | Path | None = None, *,
-                 scene_id: int = 0, priors: Any = None):
+                 scene_id: int = 0, priors: Any = None, sources: Any = None,
+                 depth_readers: Callable[[str], Any] | None = None):
+        """``sources`` / ``depth_readers`` replace the scene's files (the push API, :mod:`mtmc3d.live`):
+        an object with :class:`~mtmc3d.sources.SceneSources`' ``frame`` / ``image`` / ``close`` and
+        ``camera -> DepthReader-like or None``."""
         from mtmc3d.lift import Lifter
         from mtmc3d.mtmc import MultiCameraTracker
         from mtmc3d.sct import make_tracker
@@ -92,9 +96,13 @@ class Pipeline:
         self.scene_id = int(scene_id)
         self.timer = StageTimer()
         self.camera_ids = scene.camera_ids
-        det_dir = Path(detections) if detections is not None else scene.detections_dir()
-        with self.timer.stage("open_inputs"):
-            self.sources = build_sources(config.perception, scene, det_dir)
+        if sources is not None:
+            self.sources = sources
+        else:
+            det_dir = Path(detections) if detections is not None else scene.detections_dir()
+            with self.timer.stage("open_inputs"):
+                self.sources = build_sources(config.perception, scene, det_dir)
+        self._depth_readers = depth_readers
         self.trackers = {cam: make_tracker(config.sct, camera=cam) for cam in self.camera_ids}
         self.mtmc = MultiCameraTracker(config.mtmc, scene.cameras)
         segmenter = None
@@ -144,6 +152,8 @@ class Pipeline:
         if cam in self._depth_bad:  # a file that does not open is not reopened every frame (on_bad_depth=skip)
             bad = self._depth_bad[cam]
             raise DepthFileError(str(bad), bad.reason)
+        if cam not in self._depth and self._depth_readers is not None:
+            self._depth[cam] = self._depth_readers(cam)
         if cam not in self._depth:
             p = self.scene.depth_path(cam)
             try:
