@@ -154,3 +154,20 @@ def test_from_ultralytics_maps_classes_and_pose_keypoints():
     assert len(empty) == 0
     with pytest.raises(TypeError, match="Results with .boxes"):
         detections_from_ultralytics(object())
+
+
+def test_example_runs_on_frames_of_the_video(tiny: Path, tmp_path: Path, monkeypatch, capsys):
+    import runpy
+
+    example = Path(__file__).resolve().parents[1] / "examples" / "live_video.py"
+    out = tmp_path / "boxes.txt"
+    monkeypatch.setattr("sys.argv", [str(example), str(tiny), "--frames", "12", "-o", str(out)])
+    with pytest.raises(SystemExit) as done:
+        runpy.run_path(str(example), run_name="__main__")
+    assert done.value.code == 0
+    text = capsys.readouterr().out
+    assert "frame 0:" in text and "frame 11:" in text
+    from mtmc3d.io.submission import read_submission
+
+    sub = read_submission(out)
+    assert len(sub) > 0 and sub.frame.max() <= 11
