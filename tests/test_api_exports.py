@@ -32,3 +32,17 @@ def test_import_is_lazy():
     code = "import sys; from mtmc3d import Scene; print('numpy' in sys.modules, 'mtmc3d.pipeline' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.split() == ["True", "False"]  # only what the name needs
+
+
+def test_docs_named_in_the_sources_exist():
+    """Every ``docs/....md`` / ``X.md`` a module names is a file of the project (no DESIGN.md outside it)."""
+    import re
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    missing = []
+    for py in sorted((root / "src" / "mtmc3d").rglob("*.py")):
+        for ref in set(re.findall(r"[\w./-]+\.md\b", py.read_text())):
+            if not ((root / ref).is_file() or (root / "docs" / ref).is_file()):
+                missing.append(f"{py.relative_to(root)}: {ref}")
+    assert not missing, missing

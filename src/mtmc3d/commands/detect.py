@@ -1,7 +1,7 @@
 """``mtmc3d detect SCENE --detector yolo.onnx [--reid reid.onnx] [--pose pose.onnx] -o DETS_DIR``.
 
 Runs ONNX models over a scene's videos and writes, per camera, the detection files that ``mtmc3d track``
-reads (DESIGN.md section 2): ``DETS_DIR/<cam>.txt`` (``frame,-1,left,top,width,height,score,class_id``,
+reads (docs/formats.md): ``DETS_DIR/<cam>.txt`` (``frame,-1,left,top,width,height,score,class_id``,
 frame 1-based), plus ``<cam>.emb.npy`` (with ``--reid``, or ``--classic`` for the colour-histogram
 appearance) and ``<cam>.kpt.npy`` (with ``--pose``; CrowdPose-14 keypoints), row-aligned with the text.
 

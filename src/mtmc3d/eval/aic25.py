@@ -1,6 +1,6 @@
 """The official AIC25 Track 1 protocol: 3D HOTA per (scene, class), class mean per scene, GT-weighted final.
 
-Protocol (DESIGN.md section 2, as NVIDIA's TrackEval-based validation server):
+Protocol (docs/formats.md, "Scoring"; as NVIDIA's TrackEval-based validation server):
 
 1. keep rows with ``min_frame <= frame < max_frame`` (default 0 <= f < 9000) in GT and predictions;
    values are rounded to 5 decimals, as the server's '%.5f' rewrite does (``round_decimals``);

@@ -1,6 +1,6 @@
 """Yaw-only rotated 3D boxes: bird's-eye corners, exact pairwise intersection, IoU / IoA, 2D box IoU.
 
-Box convention (DESIGN.md section 2, as the official AIC25 scorer): centre ``(x, y, z)`` in world metres,
+Box convention (docs/formats.md, as the official AIC25 scorer): centre ``(x, y, z)`` in world metres,
 size ``(w, l, h)`` with w along the box's local X = ``(cos yaw, sin yaw)``, l along local Y, h along world Z;
 pitch = roll = 0. The intersection of two boxes is the exact area of the intersection of their two ground
 rectangles times the overlap of their z intervals.

@@ -1,6 +1,6 @@
 """AIC25 ``calibration.json``: reader and writer.
 
-Layout (DESIGN.md section 2)::
+Layout (docs/formats.md)::
 
     {"calibrationType": "cartesian",
      "sensors": [{"type": "camera", "id": "Camera_01",

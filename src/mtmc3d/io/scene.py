@@ -1,6 +1,6 @@
 """An AIC25 scene folder: calibration, ground truth, depth maps, videos, map, (simulator) masks.
 
-Layout (DESIGN.md section 2)::
+Layout (docs/formats.md)::
 
     SCENE/calibration.json  ground_truth.json (absent in test scenes)  map.png
           depth_maps/<cam>.h5  videos/<cam>.mp4  [masks/<cam>.h5]  [detections/<cam>.txt ...]

@@ -1,6 +1,6 @@
 """Scene generation: world + agents + motion -> per-camera renders and simulated perception, AIC25 layout.
 
-``generate_scene(out_dir, cfg)`` writes (DESIGN.md section 2)::
+``generate_scene(out_dir, cfg)`` writes (docs/formats.md)::
 
     calibration.json  ground_truth.json  map.png  depth_maps/<cam>.h5  videos/<cam>.mp4
     [masks/<cam>.h5]  [detections/<cam>.txt  <cam>.emb.npy  <cam>.kpt.npy]
