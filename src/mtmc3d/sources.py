@@ -8,7 +8,8 @@ Chooses the backends by ``perception`` config (the only place where a name picks
 - embeddings: ``files`` (``<cam>.emb.npy``), ``classic`` (HSV colour histograms of the video crops),
   ``onnx`` (a ReID model on the crops), ``none``; ``auto`` = files when every camera has them, else classic
   when the videos exist, else none;
-- keypoints: ``files`` (``<cam>.kpt.npy``), ``onnx`` (YOLO-pose), ``none``; ``auto`` = files when present.
+- keypoints: ``files`` (``<cam>.kpt.npy``), ``onnx`` (YOLO-pose), ``rtmpose`` (RTMPose, top-down on the
+  boxes), ``none``; ``auto`` = files when present.
 
 Video frames are decoded only when a backend needs pixels, once per camera and frame, sequentially.
 """
@@ -96,6 +97,10 @@ class SceneSources:
             from mtmc3d.perception.pose import YoloPoseEstimator
 
             self.pose = YoloPoseEstimator(_model(config.pose_model, "perception.pose_model"), config)
+        elif self.pose_mode == "rtmpose":
+            from mtmc3d.perception.rtmpose import RTMPoseEstimator
+
+            self.pose = RTMPoseEstimator(_model(config.pose_model, "perception.pose_model"), config)
 
     # ------------------------------------------------------------------------------------------ choices
     def _have_files(self, which: int) -> bool:
@@ -131,7 +136,8 @@ class SceneSources:
 
     @property
     def needs_video(self) -> bool:
-        return self.detector is not None or self.embed_mode in ("classic", "onnx") or self.pose_mode == "onnx"
+        return (self.detector is not None or self.embed_mode in ("classic", "onnx")
+                or self.pose_mode in ("onnx", "rtmpose"))
 
     # ------------------------------------------------------------------------------------------ per frame
     def frame_count(self) -> int:

@@ -24,11 +24,13 @@ class PerceptionConfig:
                           "'auto' = files when present, else classic",
                           choices=("auto", "files", "classic", "onnx", "none"))
     pose: str = param("auto", "keypoint source: 'files' (<cam>.kpt.npy), 'onnx' (YOLO-pose export, "
-                      "pose_model), 'none', or 'auto' = files when present, else none",
-                      choices=("auto", "files", "onnx", "none"))
+                      "pose_model), 'rtmpose' (RTMPose SimCC export, pose_model, top-down on the boxes), 'none', "
+                      "or 'auto' = files when present, else none",
+                      choices=("auto", "files", "onnx", "rtmpose", "none"))
     detector_model: str = param("", "path of the YOLO detect ONNX export (detector = 'yolo')")
     reid_model: str = param("", "path of the ReID ONNX model (embedder = 'onnx')")
-    pose_model: str = param("", "path of the YOLO-pose ONNX export (pose = 'onnx')")
+    pose_model: str = param("", "path of the YOLO-pose ONNX export (pose = 'onnx') or RTMPose export "
+                            "(pose = 'rtmpose')")
     sam_encoder: str = param("", "path of the SAM / SAM 2 image-encoder ONNX export (lift.segmenter = 'sam')")
     sam_decoder: str = param("", "path of the SAM / SAM 2 prompt-decoder ONNX export (lift.segmenter = 'sam')")
     num_threads: int = param(0, "onnxruntime intra-op threads per session (0 = onnxruntime's default)",
