@@ -28,3 +28,15 @@ lint: $(STAMP)
 
 clean-venv:
 	rm -rf $(VENV)
+
+# The wheel and sdist, installed into a clean venv (no --system-site-packages; pip's cache makes reruns
+# fast), then the smoke demo from the installed package. Nothing is uploaded. Separate from `test`.
+DIST_TMP ?= /tmp/mtmc3d-dist-check
+.PHONY: dist-check
+dist-check:
+	rm -rf dist $(DIST_TMP) && mkdir -p $(DIST_TMP)
+	$(PY) -m venv $(DIST_TMP)/build-venv && $(DIST_TMP)/build-venv/bin/python -m pip install -q build
+	$(DIST_TMP)/build-venv/bin/python -m build -q --sdist --wheel -o dist .
+	$(PY) -m venv $(DIST_TMP)/venv
+	$(DIST_TMP)/venv/bin/python -m pip install -q dist/*.whl
+	cd $(DIST_TMP) && $(DIST_TMP)/venv/bin/mtmc3d demo --quick --no-progress >demo.log && tail -3 demo.log
