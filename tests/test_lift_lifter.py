@@ -265,3 +265,42 @@ def test_observe_drops_positions_the_box_contradicts():
     side = good + np.array([[0.0, 2.5]])
     assert lifter._implausible(cam, d, away).all() and lifter._implausible(cam, d, side).all()
     assert lifter.stats["observe_implausible"] >= 2
+
+
+def _box_shaped(c: int, error: float = 1.0) -> ClassPriors:
+    from dataclasses import replace
+
+    bye = np.full(6, np.nan)
+    bye[c] = error
+    return replace(ClassPriors.default(), box_yaw_error=bye)
+
+
+@pytest.mark.parametrize("yaw", [0.5, 2.3])
+def test_a_still_box_shaped_object_takes_the_yaw_of_its_2d_boxes(yaw):
+    """A parked transporter without depth (no cloud, no footprint): with its class learned box-shaped, the
+    silhouette of its boxes in three cameras gives its yaw; without (box_yaw_error unknown) it keeps 0."""
+    size = ClassPriors.default().size[3]
+    gt = _gt([(0.4, -0.3, *size, yaw, 3)])
+    tracks, tracked, _, _ = _frame(gt)
+    learned = Lifter(LiftConfig(segmenter="oracle"), CAMS, _box_shaped(3))
+    unknown = Lifter(LiftConfig(segmenter="oracle"), CAMS, ClassPriors.default())
+    a = learned.update(0, tracks, tracked, None)
+    b = unknown.update(0, tracks, tracked, None)
+    assert abs((a.yaw[0] - yaw + np.pi / 2) % np.pi - np.pi / 2) < np.radians(4)
+    assert learned.stats["silhouette_yaw"] == 1
+    assert b.yaw[0] == 0.0 and unknown.stats["silhouette_yaw"] == 0
+    off = Lifter(LiftConfig(segmenter="oracle", silhouette_max_error=0.0), CAMS, _box_shaped(3))
+    assert off.update(0, tracks, tracked, None).yaw[0] == 0.0
+
+
+@pytest.mark.parametrize("hold", [True, False])
+def test_an_undecided_frame_keeps_the_last_decided_still_yaw(hold):
+    """A parked forklift's footprint decides its yaw while depth lasts; when depth goes, its box keeps that yaw
+    (still_yaw_hold) instead of falling back to default_yaw."""
+    gt = _gt([(0.3, -0.2, 1.16, 2.02, 2.5, 0.6, 1)])
+    tracks, tracked, depth, inst = _frame(gt)
+    lifter = Lifter(LiftConfig(segmenter="oracle", still_yaw_hold=hold, footprint_interval=1), CAMS)
+    first = lifter.update(0, tracks, tracked, depth.get, inst.get)
+    later = lifter.update(1, tracks, tracked, None)
+    assert abs((first.yaw[0] - 0.6 + np.pi / 2) % np.pi - np.pi / 2) < np.radians(8)
+    assert later.yaw[0] == (first.yaw[0] if hold else 0.0)

@@ -19,6 +19,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
+    import numpy as np
+
     from mtmc3d.errors import SceneFormatError
     from mtmc3d.lift.priors import learn_priors
     from mtmc3d.types import CLASS_NAMES
@@ -35,10 +37,12 @@ def run(args: argparse.Namespace) -> int:
         raise SceneFormatError("priors: --interval must be >= 1 and --min-displacement >= 0")
     priors = learn_priors(paths, interval=args.interval, min_displacement=args.min_displacement)
     priors.save(args.output)
-    print(f"{'class':<14} {'boxes':>7} {'w':>6} {'l':>6} {'h':>6} {'volume':>7} {'moves':>7} {'yaw offset':>10}")
+    print(f"{'class':<14} {'boxes':>7} {'w':>6} {'l':>6} {'h':>6} {'volume':>7} {'moves':>7} {'yaw offset':>10} "
+          f"{'2D-box yaw err':>14}")
     for c, name in enumerate(CLASS_NAMES):
         w, l, h = priors.size[c]
         print(f"{name:<14} {priors.samples[c]:>7} {w:>6.2f} {l:>6.2f} {h:>6.2f} {priors.volume[c]:>7.3f} "
-              f"{priors.heading_samples[c]:>7} {priors.yaw_offset[c]:>+10.3f}")
+              f"{priors.heading_samples[c]:>7} {priors.yaw_offset[c]:>+10.3f} "
+              + (f"{priors.box_yaw_error[c]:>12.1f} deg" if np.isfinite(priors.box_yaw_error[c]) else f"{'-':>14}"))
     print(f"wrote {args.output}")
     return 0

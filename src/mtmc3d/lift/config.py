@@ -137,15 +137,21 @@ class LiftConfig:
                             "from the multi-camera stage", choices=("box", "ground"))
     default_yaw: float = param(0.0, "yaw (rad) of a box before its track has moved (and with yaw_refine off)",
                                lo=-3.1416, hi=3.1416)
-    static_yaw: str = param("stopped", "with yaw_refine, the yaw of a fitted box whose track has no motion heading "
-                            "yet (or whose class has no heading learned in the priors): 'default' = default_yaw "
-                            "(or heading + default offset); 'footprint' = from the "
-                            "cloud's footprint matched to the class prior's w / l (mtmc3d.lift.footprint; "
-                            "default_yaw / the heading when the footprint is undecided; ~1 ms per box, so off by "
-                            "default: within 0.05 HOTA on simulated scenes, +2 only where objects move sideways "
-                            "to their prior); 'stopped' = the footprint also for a track that did not move over "
-                            "its last yaw interval (objects that turn in place)",
-                            choices=("default", "footprint", "stopped"))
+    static_yaw: str = param("stopped", "with yaw_refine, the yaw of a box whose track has no motion heading yet "
+                            "(or whose class has no heading learned in the priors): 'default' = default_yaw "
+                            "(or heading + default offset); 'footprint' = from the object's 2D boxes where its "
+                            "class is box-shaped (silhouette_max_error) and two cameras see it, else from the "
+                            "cloud's footprint matched to the class prior's w / l (mtmc3d.lift.footprint); "
+                            "an undecided frame keeps the track's last decided yaw; 'stopped' = the same also "
+                            "for a track that did not move over its last yaw interval (objects that turn in "
+                            "place)", choices=("default", "footprint", "stopped"))
+    silhouette_max_error: float = param(10.0, "with static_yaw 'footprint' / 'stopped': classes whose silhouette "
+                                        "yaw (mtmc3d.lift.boxyaw) erred by at most this (median degrees) on the "
+                                        "training GT (priors box_yaw_error) take their still yaw from their 2D "
+                                        "boxes in two or more cameras; 0 = never (footprint only)", lo=0.0,
+                                        hi=90.0)
+    still_yaw_hold: bool = param(True, "a still track whose yaw estimate is undecided on a frame keeps its last "
+                                 "decided one (False: default_yaw / the stale heading)")
     footprint_interval: int = param(3, "with static_yaw 'footprint' / 'stopped': a track's footprint yaw is "
                                     "estimated every this many frames and held in between (1 = every frame: "
                                     "~1 ms per still object per frame)", lo=1)

@@ -55,6 +55,7 @@ from mtmc3d.lift.boxfit import (
     surface_centres,
     view_positions,
 )
+from mtmc3d.lift.boxyaw import silhouette_yaw
 from mtmc3d.lift.config import LiftConfig
 from mtmc3d.lift.footprint import footprint_yaw
 from mtmc3d.lift.fusion import fuse_boxes
@@ -118,6 +119,18 @@ class _Views:
     weight: npt.NDArray[np.float64]
 
 
+@dataclass(frozen=True, eq=False)
+class _Boxes2D:
+    """The 2D boxes behind one frame's objects: (V,) object index, (V,) camera index, (V, 3, 4) camera matrix,
+    (V, 2) image size, (V, 4) xyxy."""
+
+    obj: npt.NDArray[np.intp]
+    cam: npt.NDArray[np.int64]
+    P: npt.NDArray[np.float64]
+    wh: npt.NDArray[np.float64]
+    xyxy: npt.NDArray[np.float64]
+
+
 def make_segmenter(config: LiftConfig, priors: ClassPriors, *, mask_paths: Mapping[str, str | Path] | None = None,
                    sam: Any = None) -> Segmenter:
     """The segmenter named by ``config.segmenter``. ``mask_paths`` (camera -> masks/<cam>.h5) feeds the oracle;
@@ -172,7 +185,8 @@ class Lifter:
                               default_yaw=config.default_yaw, forget_frames=config.yaw_forget_frames)
         self.rigid = priors.rigid(config.rigid_size_cv)  # (C,) classes boxed at the prior size
         self._observed: tuple[int, dict[tuple[str, int], Any]] | None = None  # observe() of the current frame
-        self._footprints: dict[int, tuple[int, float | None]] = {}  # global id -> (frame, footprint yaw)
+        self._footprints: dict[int, tuple[int, float | None]] = {}  # global id -> (frame, still yaw)
+        self._footprint_frame: dict[int, int] = {}  # global id -> last frame its footprint decided its yaw
         self.warnings: Counter[str] = Counter()
         self.stats: Counter[str] = Counter()
         self.timings: dict[str, float] = dict.fromkeys(STAGES, 0.0)
@@ -306,7 +320,7 @@ class Lifter:
         else:
             clouds, views = self._collect_points(frame, members, cls, tracked, depth_source, mask_source)
         self._observed = None
-        boxes = self._fit(frame, ids, cls, gxy, score, clouds, views)
+        boxes = self._fit(frame, ids, cls, gxy, score, clouds, views, self._boxes2d(members, tracked))
         if self.config.fusion and len(boxes) > 1:
             t0 = self.clock()
             n0 = len(boxes)
@@ -441,6 +455,24 @@ class Lifter:
         v = np.array(views, dtype=np.float64).reshape(-1, 4)
         return out, _Views(obj=v[:, 0].astype(np.intp), xy=v[:, 1:3], weight=v[:, 3])
 
+    def _boxes2d(self, members: list[list[tuple[str, int]]], tracked: Mapping[str, Detections]) -> _Boxes2D:
+        """The detected boxes of every member view (rows outside ``tracked`` or of unknown cameras skipped)."""
+        order = {cid: k for k, cid in enumerate(sorted(self.cameras))}
+        obj, cam, rows = [], [], []
+        for t, mem in enumerate(members):
+            for c, r in mem:
+                dets = tracked.get(str(c))
+                if dets is not None and str(c) in order and 0 <= int(r) < len(dets):
+                    obj.append(t)
+                    cam.append(order[str(c)])
+                    rows.append(dets.xyxy[int(r)])
+        cams = [self.cameras[cid] for cid in sorted(self.cameras)]
+        ci = np.asarray(cam, dtype=np.int64)
+        P = np.array([c.P for c in cams]).reshape(-1, 3, 4)[ci]
+        wh = np.array([(c.width, c.height) for c in cams], dtype=np.float64).reshape(-1, 2)[ci]
+        return _Boxes2D(obj=np.asarray(obj, dtype=np.intp), cam=ci, P=P, wh=wh,
+                        xyxy=np.asarray(rows, dtype=np.float64).reshape(-1, 4))
+
     def _pooled(self, members: list[list[tuple[str, int]]], seen: dict[tuple[str, int], Any]
                 ) -> tuple[list[tuple[np.ndarray, np.ndarray]], _Views]:
         """The clouds of the objects ``members`` from the rows' points kept by :meth:`observe`. A view sampled
@@ -474,35 +506,74 @@ class Lifter:
                        weight=np.concatenate(vw) if vw else np.zeros(0))
         return out, views
 
-    def _footprint_yaw(self, frame: int, ids: npt.NDArray[np.int64], cls: npt.NDArray[np.int64],
-                       fitted: npt.NDArray[np.bool_], stats: list[ClusterStats | None],
-                       yaw: npt.NDArray[np.float64]) -> None:
-        """In place: the yaw of fitted objects without a motion heading (or of a class without learned heading
-        samples; with ``static_yaw = "stopped"`` also of tracks that did not move over their last yaw interval)
-        from their cloud's footprint (:func:`mtmc3d.lift.footprint.footprint_yaw`), when decided. A track's
-        footprint is estimated once per ``footprint_interval`` frames and held in between (a still object
-        turns slowly; the estimate costs about a millisecond)."""
+    def _still_yaw(self, frame: int, ids: npt.NDArray[np.int64], cls: npt.NDArray[np.int64],
+                   fitted: npt.NDArray[np.bool_], stats: list[ClusterStats | None],
+                   yaw: npt.NDArray[np.float64]) -> npt.NDArray[np.bool_]:
+        """In place: the yaw of objects without a motion heading (or of a class without learned heading samples;
+        with ``static_yaw = "stopped"`` also of tracks that did not move over their last yaw interval).
+
+        Returns the still objects of box-shaped classes (learned ``box_yaw_error`` within
+        ``silhouette_max_error``): their yaw comes from their 2D boxes once their centres are fitted
+        (:meth:`_silhouette_yaw`); here they keep their last decided one. The other fitted still objects take
+        the footprint of their cloud (:func:`mtmc3d.lift.footprint.footprint_yaw`), estimated once per
+        ``footprint_interval`` frames and held in between (a still object turns slowly; the estimate costs about
+        a millisecond). With ``still_yaw_hold`` a frame on which it is undecided keeps the last decided yaw."""
+        cfg = self.config
         still = ~self.yaw.has_heading(ids) | (self.priors.heading_samples[cls] == 0)
-        if self.config.static_yaw == "stopped":
+        if cfg.static_yaw == "stopped":
             still |= ~self.yaw.moving(ids)
         held = self._footprints
+        boxy = np.zeros(ids.shape[0], dtype=bool)
+        if cfg.silhouette_max_error > 0:
+            with np.errstate(invalid="ignore"):
+                boxy = still & (self.priors.box_yaw_error[cls] <= cfg.silhouette_max_error)
+        decided = np.zeros(ids.shape[0], dtype=bool)  # a footprint decided within the footprint interval
         for k in np.flatnonzero(fitted & still):
             gid = int(ids[k])
             got = held.get(gid)
-            if got is None or frame - got[0] >= self.config.footprint_interval or frame < got[0]:
+            if got is None or frame - got[0] >= cfg.footprint_interval or frame < got[0]:
                 st = stats[k]
                 assert st is not None
-                got = (frame, footprint_yaw(st.points[:, :2], self.priors.size[int(cls[k]), :2]))
+                new = footprint_yaw(st.points[:, :2], self.priors.size[int(cls[k]), :2])
+                if new is not None:
+                    self._footprint_frame[gid] = frame
+                elif cfg.still_yaw_hold and got is not None:
+                    new = got[1]
+                got = (frame, new)
                 held[gid] = got
+            decided[k] = frame - self._footprint_frame.get(gid, -10**9) < cfg.footprint_interval
             if got[1] is not None:
                 yaw[k] = got[1]
                 self.stats["footprint_yaw"] += 1
+        for k in np.flatnonzero(still & ~fitted):
+            got = held.get(int(ids[k]))
+            if cfg.still_yaw_hold and got is not None and got[1] is not None:
+                yaw[k] = got[1]
         if len(held) > 4 * max(len(ids), 64):  # bounded: drop the tracks not refreshed for a while
-            for gid in [g for g, (f, _) in held.items() if frame - f > self.config.yaw_forget_frames]:
+            for gid in [g for g, (f, _) in held.items() if frame - f > cfg.yaw_forget_frames]:
                 del held[gid]
+                self._footprint_frame.pop(gid, None)
+        return boxy & ~decided
+
+    def _silhouette_yaw(self, frame: int, ids: npt.NDArray[np.int64], cls: npt.NDArray[np.int64],
+                        boxy: npt.NDArray[np.bool_], centre_xy: npt.NDArray[np.float64], boxes2d: _Boxes2D,
+                        yaw: npt.NDArray[np.float64]) -> None:
+        """In place: the yaw of the objects ``boxy`` from their 2D boxes in two or more cameras at ``centre_xy``
+        (:func:`mtmc3d.lift.boxyaw.silhouette_yaw`); undecided ones keep their yaw (the last decided one with
+        ``still_yaw_hold``, see :meth:`_still_yaw`)."""
+        sel = boxy[boxes2d.obj]
+        slot = np.cumsum(boxy) - 1
+        sil = silhouette_yaw(centre_xy[boxy], self.priors.size[cls[boxy]], slot[boxes2d.obj[sel]],
+                             boxes2d.P[sel], boxes2d.wh[sel], boxes2d.xyxy[sel], boxes2d.cam[sel])
+        for k, v in zip(np.flatnonzero(boxy).tolist(), sil.tolist(), strict=True):
+            if np.isfinite(v):
+                self._footprints[int(ids[k])] = (frame, float(v))
+                yaw[k] = v
+                self.stats["silhouette_yaw"] += 1
 
     def _fit(self, frame: int, ids: npt.NDArray[np.int64], cls: npt.NDArray[np.int64], gxy: npt.NDArray[np.float64],
-             score: npt.NDArray[np.float64], clouds: list[tuple[np.ndarray, np.ndarray]], views: _Views) -> Boxes3D:
+             score: npt.NDArray[np.float64], clouds: list[tuple[np.ndarray, np.ndarray]], views: _Views,
+             boxes2d: _Boxes2D) -> Boxes3D:
         cfg = self.config
         n = ids.shape[0]
         stats: list[ClusterStats | None] = [None] * n
@@ -534,34 +605,51 @@ class Lifter:
         for k in np.flatnonzero(fitted):
             centre_xy[k] = stats[k].centre_xy  # type: ignore[union-attr]
         yaw = self._yaw(frame, ids, cls, centre_xy if cfg.yaw_source == "box" else gxy)
+        boxy = np.zeros(n, dtype=bool)
         if cfg.static_yaw != "default" and cfg.yaw_refine:
-            self._footprint_yaw(frame, ids, cls, fitted, stats, yaw)
+            boxy = self._still_yaw(frame, ids, cls, fitted, stats, yaw)
         boxes = baseline_boxes(ids, cls, gxy, score, self.priors, yaw)
         centre, size = boxes.centre.copy(), boxes.size.copy()
         fit_idx = np.flatnonzero(fitted)
         if fit_idx.size:
-            sel = [stats[k] for k in fit_idx.tolist()]
-            xy, wl, q = box_quantiles_many(sel, yaw[fit_idx], low=cfg.percentile_low, high=cfg.percentile_high,
-                                           centre="mean" if cfg.xy_centre == "surface" else cfg.xy_centre)
-            c = cls[fit_idx]
-            sz = np.column_stack([wl, [st.height for st in sel]])  # type: ignore[union-attr]
-            sz, gated = gate_sizes(sz, self.priors.size[c], self.priors.volume[c].astype(np.float64),
-                                   cfg.alpha_lower, cfg.alpha_upper)
-            self.stats["size_gate"] += int(gated.sum())
-            rigid = self.rigid[c]
-            sz[rigid] = self.priors.size[c[rigid]]
-            if cfg.xy_centre == "surface":
-                slot = np.full(n, -1, dtype=np.intp)
-                slot[fit_idx] = np.arange(fit_idx.size)
-                keep_v = slot[views.obj] >= 0
-                xy = surface_centres(xy, yaw[fit_idx], q, sz[:, :2], views.xy[keep_v], views.weight[keep_v],
-                                     slot[views.obj[keep_v]])
-            ck = np.column_stack([xy, 0.5 * sz[:, 2]])
-            good = np.all(np.isfinite(ck), axis=1) & np.all(np.isfinite(sz), axis=1) & np.all(sz > 0, axis=1)
-            centre[fit_idx[good]], size[fit_idx[good]] = ck[good], sz[good]
-            self.stats["fitted"] += int(good.sum())
-            self._warn("non_finite_fit", int((~good).sum()), frame)
+            self._extents(frame, fit_idx, stats, cls, yaw, views, centre, size)
+        if boxy.any():  # the silhouette yaw at the fitted centres, then the extents again with it
+            before = yaw.copy()
+            self._silhouette_yaw(frame, ids, cls, boxy, centre[:, :2], boxes2d, yaw)
+            redo = fit_idx[yaw[fit_idx] != before[fit_idx]]
+            if redo.size:
+                self._extents(frame, redo, stats, cls, yaw, views, centre, size, count=False)
         self.stats["baseline"] += n - int(fitted.sum())
         self.timings["dbscan"] += t1 - t0
         self.timings["fit"] += self.clock() - t1
-        return boxes.with_(centre=centre, size=size)
+        return boxes.with_(centre=centre, size=size, yaw=yaw)
+
+    def _extents(self, frame: int, fit_idx: npt.NDArray[np.intp], stats: list[ClusterStats | None],
+                 cls: npt.NDArray[np.int64], yaw: npt.NDArray[np.float64], views: _Views,
+                 centre: npt.NDArray[np.float64], size: npt.NDArray[np.float64], *, count: bool = True) -> None:
+        """In place: the centres and sizes of the fitted objects ``fit_idx`` from their clusters at ``yaw``
+        (``centre``, ``size``: (n, 3) of all objects; an object whose fit is not finite keeps its entry)."""
+        cfg = self.config
+        n = centre.shape[0]
+        sel = [stats[k] for k in fit_idx.tolist()]
+        xy, wl, q = box_quantiles_many(sel, yaw[fit_idx], low=cfg.percentile_low, high=cfg.percentile_high,
+                                       centre="mean" if cfg.xy_centre == "surface" else cfg.xy_centre)
+        c = cls[fit_idx]
+        sz = np.column_stack([wl, [st.height for st in sel]])  # type: ignore[union-attr]
+        sz, gated = gate_sizes(sz, self.priors.size[c], self.priors.volume[c].astype(np.float64),
+                               cfg.alpha_lower, cfg.alpha_upper)
+        rigid = self.rigid[c]
+        sz[rigid] = self.priors.size[c[rigid]]
+        if cfg.xy_centre == "surface":
+            slot = np.full(n, -1, dtype=np.intp)
+            slot[fit_idx] = np.arange(fit_idx.size)
+            keep_v = slot[views.obj] >= 0
+            xy = surface_centres(xy, yaw[fit_idx], q, sz[:, :2], views.xy[keep_v], views.weight[keep_v],
+                                 slot[views.obj[keep_v]])
+        ck = np.column_stack([xy, 0.5 * sz[:, 2]])
+        good = np.all(np.isfinite(ck), axis=1) & np.all(np.isfinite(sz), axis=1) & np.all(sz > 0, axis=1)
+        centre[fit_idx[good]], size[fit_idx[good]] = ck[good], sz[good]
+        if count:
+            self.stats["size_gate"] += int(gated.sum())
+            self.stats["fitted"] += int(good.sum())
+            self._warn("non_finite_fit", int((~good).sum()), frame)

@@ -15,7 +15,7 @@ JSON layout (``save`` / ``load``)::
 
     {"format": "mtmc3d-priors/1", "unseen_fraction": f, "classes": {"Person": {"size": [w, l, h], "volume": v,
      "yaw_offset": rad, "heading_axis": "x"|"y", "samples": n, "heading_samples": m,
-     "size_std": [sw, sl, sh]}, ...}}   (size_std optional: absent = unknown)
+     "size_std": [sw, sl, sh], "box_yaw_error": deg}, ...}}   (size_std, box_yaw_error optional: absent = unknown)
 """
 
 from __future__ import annotations
@@ -87,6 +87,9 @@ class ClassPriors:
         unseen_fraction: share of the training GT's rows that no camera sees (no visible 2D box): whether
             the GT convention keeps objects that nobody sees (then an output for them can score); NaN =
             unknown.
+        box_yaw_error: (C,) median error (degrees, modulo 180) of the silhouette yaw
+            (:mod:`mtmc3d.lift.boxyaw`) on the training GT's objects seen by two or more cameras: small for
+            box-shaped classes whose visible 2D boxes are the projections of their 3D boxes; NaN = unknown.
     """
 
     size: npt.NDArray[np.float64]
@@ -97,8 +100,14 @@ class ClassPriors:
     heading_samples: npt.NDArray[np.int64]
     size_std: npt.NDArray[np.float64] = None  # type: ignore[assignment]  # None -> all NaN (unknown)
     unseen_fraction: float = float("nan")
+    box_yaw_error: npt.NDArray[np.float64] = None  # type: ignore[assignment]  # None -> all NaN (unknown)
 
     def __post_init__(self) -> None:
+        bye = np.full(NUM_CLASSES, np.nan) if self.box_yaw_error is None else \
+            np.asarray(self.box_yaw_error, dtype=np.float64)
+        if bye.shape != (NUM_CLASSES,) or np.any(bye < 0):
+            raise ValueError(f"ClassPriors.box_yaw_error: expected shape {(NUM_CLASSES,)} of values >= 0 or NaN")
+        object.__setattr__(self, "box_yaw_error", bye)
         std = np.full((NUM_CLASSES, 3), np.nan) if self.size_std is None else \
             np.asarray(self.size_std, dtype=np.float64)
         if std.shape != (NUM_CLASSES, 3) or np.any(std < 0):
@@ -147,7 +156,9 @@ class ClassPriors:
                              "yaw_offset": float(self.yaw_offset[c]), "heading_axis": self.heading_axis[c],
                              "samples": int(self.samples[c]), "heading_samples": int(self.heading_samples[c]),
                              **({"size_std": [float(v) for v in self.size_std[c]]}
-                                if np.all(np.isfinite(self.size_std[c])) else {})}
+                                if np.all(np.isfinite(self.size_std[c])) else {}),
+                             **({"box_yaw_error": float(self.box_yaw_error[c])}
+                                if np.isfinite(self.box_yaw_error[c]) else {})}
             for c in range(NUM_CLASSES)}}
 
     def save(self, path: str | Path) -> None:
@@ -171,7 +182,7 @@ class ClassPriors:
         d = cls.default()
         size, volume, offset = d.size.copy(), d.volume.copy(), d.yaw_offset.copy()
         axis, samples, hs = list(d.heading_axis), d.samples.copy(), d.heading_samples.copy()
-        std = d.size_std.copy()
+        std, bye = d.size_std.copy(), d.box_yaw_error.copy()
         defaulted: list[int] = []
         for name, rec in doc["classes"].items():
             if name not in CLASS_NAMES:
@@ -186,6 +197,8 @@ class ClassPriors:
                 hs[c] = int(rec.get("heading_samples", 0))
                 if "size_std" in rec:
                     std[c] = np.asarray(rec["size_std"], dtype=np.float64).reshape(3)
+                if "box_yaw_error" in rec:
+                    bye[c] = float(rec["box_yaw_error"])
             except (KeyError, TypeError, ValueError) as exc:
                 raise SceneFormatError(f"{path}: classes: {name}: bad or missing field ({exc})") from None
             if "heading_samples" in rec and hs[c] == 0:
@@ -201,7 +214,7 @@ class ClassPriors:
         try:
             unseen = float(doc.get("unseen_fraction", float("nan")))
             return cls(size=size, volume=volume, yaw_offset=offset, heading_axis=tuple(axis), samples=samples,
-                       heading_samples=hs, size_std=std, unseen_fraction=unseen)
+                       heading_samples=hs, size_std=std, unseen_fraction=unseen, box_yaw_error=bye)
         except (TypeError, ValueError) as exc:
             raise SceneFormatError(f"{path}: {exc}") from None
 
@@ -271,24 +284,42 @@ def learn_priors_from_frames(frames: Iterable[tuple[int, Boxes3D]], *, interval:
 
 
 def learn_priors(gt_paths: Iterable[str | Path], *, interval: int = 10,
-                 min_displacement: float = 0.15) -> ClassPriors:
+                 min_displacement: float = 0.15, box_yaw_every: int = 5) -> ClassPriors:
     """Learn priors from one or more ``ground_truth.json`` files (streamed frame by frame).
 
-    Object ids of different files are kept apart, so the same id in two scenes is not one object.
+    Object ids of different files are kept apart, so the same id in two scenes is not one object. Where a
+    ``calibration.json`` lies beside a GT file, every ``box_yaw_every``-th frame of it also measures the
+    silhouette yaw per class (:class:`mtmc3d.lift.boxyaw.SilhouetteErrors`, ``box_yaw_error``).
     """
+    from mtmc3d.io.calibration import read_calibration
     from mtmc3d.io.ground_truth import iter_ground_truth
+    from mtmc3d.lift.boxyaw import SilhouetteErrors
 
     rows = [0, 0]  # GT rows, rows no camera sees
+    silhouettes: list[SilhouetteErrors] = []
 
     def frames() -> Iterable[tuple[int, Boxes3D]]:
         for k, path in enumerate(gt_paths):
             offset = (k + 1) << 40  # separate id spaces per file
+            calib = Path(path).parent / "calibration.json"
+            sil = SilhouetteErrors(read_calibration(calib).cameras, NUM_CLASSES) if calib.is_file() else None
+            if sil is not None:
+                silhouettes.append(sil)
             for frame, gt in iter_ground_truth(path):
                 b = gt.boxes
                 seen = np.concatenate([ids for ids, _ in gt.visible.values()]) if gt.visible else np.zeros(0)
                 rows[0] += len(b)
                 rows[1] += int(np.count_nonzero(~np.isin(b.track_id, seen)))
+                if sil is not None and box_yaw_every > 0 and frame % box_yaw_every == 0:
+                    sil.add(b, gt.visible)
                 yield frame, b.with_(track_id=b.track_id + offset)
 
     pri = learn_priors_from_frames(frames(), interval=interval, min_displacement=min_displacement)
-    return replace(pri, unseen_fraction=rows[1] / rows[0] if rows[0] else float("nan"))
+    bye = None
+    if silhouettes:
+        merged = SilhouetteErrors({}, NUM_CLASSES)
+        for sil in silhouettes:
+            for c in range(NUM_CLASSES):
+                merged.errors[c].extend(sil.errors[c])
+        bye = merged.median()
+    return replace(pri, unseen_fraction=rows[1] / rows[0] if rows[0] else float("nan"), box_yaw_error=bye)
