@@ -79,3 +79,24 @@ def test_bad_ground_truth_is_reported_without_losing_the_submission(tiny_scenes,
     assert res.evaluation_error and "ground_truth.json" in res.evaluation_error
     assert (out / "track1.txt").read_bytes() == b"".join(
         (ref_out / "scenes" / f"{n}.txt").read_bytes() for n in ("scene_001", "scene_002"))
+
+
+def test_frames_window_is_what_the_batch_scores(tiny_scenes, tmp_path: Path) -> None:  # noqa: F811
+    import numpy as np
+
+    from mtmc3d.eval.aic25 import evaluate_aic25, load_ground_truth_table
+    from mtmc3d.io.submission import BoxTable, read_submission
+
+    res = run_batch(tiny_scenes, None, tmp_path / "out", workers=2, timeout=TIMEOUT, frames=(0, 6))
+    assert res.ok and res.evaluation is not None
+    gt = BoxTable.concat([load_ground_truth_table(s / "ground_truth.json", k)
+                          for k, s in enumerate(tiny_scenes, start=1)])
+    inside = gt[gt.frame < 6]
+    assert 0 < len(inside) < len(gt)
+    pred = read_submission(res.submission)
+    want = evaluate_aic25(inside, pred)
+    assert res.evaluation.per_class.keys() == want.per_class.keys()
+    for key, v in want.per_class.items():
+        assert res.evaluation.per_class[key]["GT_rows"] == v["GT_rows"]
+    assert np.isclose(res.evaluation.final["HOTA"], want.final["HOTA"])
+    assert not np.isclose(res.evaluation.final["HOTA"], evaluate_aic25(gt, pred).final["HOTA"])

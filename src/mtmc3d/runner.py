@@ -420,9 +420,12 @@ def merge_outputs(results: Sequence[SceneResult], path: Path) -> Path | None:
 def evaluate_batch(tasks: Sequence[SceneTask], results: Sequence[SceneResult], submission: Path,
                    json_out: Path | None = None) -> Any:
     """Official AIC25 score (:func:`mtmc3d.eval.aic25.evaluate_aic25`) of the finished scenes that have
-    ``ground_truth.json``; None when none has. The scores are also written to ``json_out`` when given."""
+    ``ground_truth.json``; None when none has. The scores are also written to ``json_out`` when given.
+    Scenes run with ``frames`` are scored on the frames each processed only (ground truth outside is left out).
+    """
     import numpy as np
 
+    from mtmc3d.ablation import processed_window
     from mtmc3d.eval.aic25 import evaluate_aic25, load_ground_truth_table
     from mtmc3d.io.submission import BoxTable, read_submission
 
@@ -431,10 +434,23 @@ def evaluate_batch(tasks: Sequence[SceneTask], results: Sequence[SceneResult], s
     gts = {sid: p for sid, p in gts.items() if p.is_file()}
     if not gts:
         return None
-    gt = BoxTable.concat([load_ground_truth_table(p, sid) for sid, p in sorted(gts.items())])
+    windows = {r.scene_id: processed_window(range(*by_name[r.name].frames), r.frames)
+               for r in results if r.ok and by_name[r.name].frames is not None}
+    gt = BoxTable.concat([_in_window(load_ground_truth_table(p, sid), windows.get(sid))
+                          for sid, p in sorted(gts.items())])
     pred = read_submission(submission)
     pred = pred[np.isin(pred.scene_id, np.array(sorted(gts), dtype=np.int64))]
+    for sid, window in windows.items():  # a --frames run is scored on the frames it processed, per scene
+        outside = (pred.scene_id == sid) & ((pred.frame < window.start) | (pred.frame >= window.stop))
+        pred = pred[~outside]
     res = evaluate_aic25(gt, pred)
     if json_out is not None:
         res.write_json(json_out)
     return res
+
+
+def _in_window(table: Any, window: range | None) -> Any:
+    """The rows of ``table`` whose frame is in ``window`` (all when None)."""
+    if window is None:
+        return table
+    return table[(table.frame >= window.start) & (table.frame < window.stop)]
