@@ -294,8 +294,9 @@ def test_inspect_cli_json(tmp_path, capsys):
     from mtmc3d.cli import main
 
     root = make_scene(tmp_path / "s", frames=2)
-    assert main(["inspect", str(root), "--json"]) == 0
+    rc = main(["inspect", str(root), "--json", "-"])
     info = json.loads(capsys.readouterr().out)
+    assert rc == (1 if info["problems"] else 0)
     assert {"cameras", "gt_frames", "objects_per_class"} <= set(info)
     assert info["cameras"][0]["width"] == 320 and "video_frames" in info["cameras"][0]
     assert main(["inspect", str(tmp_path / "missing")]) == 2

@@ -3,10 +3,18 @@
 Frames are returned as (H, W, 3) uint8 **RGB** arrays (OpenCV's BGR is converted at this boundary).
 Random access seeks only when the requested frame is not the next one, so a sequential pass decodes each
 frame once.
+
+FFmpeg (``av_log``) and OpenCV's C++ logger write straight to file descriptor 2 ("moov atom not found" on a
+truncated file), past Python's ``sys.stderr``: opening a file runs with that descriptor pointed at ``os.devnull``
+(:func:`native_stderr_quiet`), and a failure is raised as a :class:`SceneFormatError` instead.
 """
 
 from __future__ import annotations
 
+import contextlib
+import os
+import sys
+import threading
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -18,6 +26,31 @@ from mtmc3d.errors import SceneFormatError
 from mtmc3d.io.atomic import AtomicOutput, atomic_path
 
 
+# Descriptor 2 is process-wide: two threads swapping it at once could restore each other's /dev/null.
+_FD2_LOCK = threading.Lock()
+
+
+@contextlib.contextmanager
+def native_stderr_quiet() -> Iterator[None]:
+    """Point file descriptor 2 at ``os.devnull`` for the block (process-wide, so one thread at a time and the
+    block kept short), so that native libraries cannot print; ``sys.stderr`` is flushed first, restored after."""
+    with _FD2_LOCK:
+        try:
+            sys.stderr.flush()
+            saved = os.dup(2)
+        except (OSError, ValueError):  # no descriptor 2 (embedded interpreter): nothing to silence
+            yield
+            return
+        null = os.open(os.devnull, os.O_WRONLY)
+        try:
+            os.dup2(null, 2)
+            yield
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            os.close(null)
+
+
 class VideoReader:
     def __init__(self, path: str | Path):
         import cv2
@@ -25,7 +58,8 @@ class VideoReader:
         self.path = Path(path)
         if not self.path.is_file():
             raise SceneFormatError(f"{self.path}: video file not found")
-        self._cap: Any = cv2.VideoCapture(str(self.path))
+        with native_stderr_quiet():
+            self._cap: Any = cv2.VideoCapture(str(self.path))
         if not self._cap.isOpened():
             raise SceneFormatError(f"{self.path}: cannot open video")
         self._next = 0
