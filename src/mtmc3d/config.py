@@ -188,6 +188,11 @@ def _toml_value(v: Any) -> str:
     raise TypeError(f"cannot write {v!r} as TOML")
 
 
+def override_text(key: str, value: Any) -> str:
+    """``section.key=value`` with the value in TOML (``lift.yaw_refine=false``), as ``--set`` reads it back."""
+    return f"{key}={_toml_value(value)}"
+
+
 def to_toml(cfg: PipelineConfig | None = None, comments: bool = True) -> str:
     """The configuration as TOML; with ``comments`` each key is preceded by its documentation."""
     import textwrap

@@ -9,7 +9,13 @@ Everything runs offline on a fresh install:
 3. the four rows of the paper's Table 2 (``mtmc3d ablate``), scored with the official AIC25 3D HOTA and the
    centre-distance location variant;
 4. ``report.html`` with the metrics, the per-class scores of the full system, a bird's-eye plot GT vs
-   prediction, camera frames with the projected 3D boxes and the stage timings.
+   prediction, camera frames with the projected 3D boxes, the stage timings and the configuration as TOML
+   (each row as ``--set`` options, the default system as a ``--config`` file).
+
+The scene id is the one rule of every command (:func:`mtmc3d.commands.common.scene_id_of`: the demo's folder
+``scene`` ends in no number, so 0), so ``mtmc3d track`` / ``eval`` on ``OUT/scene`` agree with the demo.
+``quick=True`` is a smoke test: one object of most classes, so HOTA = DetA = AssA per class and the rows'
+order is noise, which it says.
 """
 
 from __future__ import annotations
@@ -34,6 +40,19 @@ DEMO_SCENE: dict[str, Any] = {
 QUICK_SCENE: dict[str, Any] = {**DEMO_SCENE, "num_cameras": 3, "num_frames": 60, "width": 480, "height": 270,
                                "class_counts": (3, 1, 1, 1, 1, 1)}
 QUICK_TRAIN: dict[str, Any] = {**TRAIN_SCENE, "num_frames": 90}
+QUICK_NOTE = ("--quick is a smoke test, not a measurement: with one object of most classes each class's HOTA, "
+              "DetA and AssA are that object's luck, so the rows need not keep the paper's order (run "
+              "`mtmc3d demo` without --quick for the real table)")
+
+
+def config_sections(rows: Any, cfg: Any) -> tuple[str, str]:
+    """The report's configuration texts: one line of ``--set`` options per ablation row (values in TOML, as
+    ``--set`` reads them back) and ``cfg`` as a TOML file that ``--config`` loads."""
+    from mtmc3d.config import override_text, to_toml
+
+    settings = "\n".join(f"{row.name}: " + " ".join(f"--set {override_text(k, v)}" for k, v in row.overrides.items())
+                         for row in rows)
+    return settings, to_toml(cfg, comments=False)
 
 
 def run_demo(out_dir: str | Path, *, seed: int = 3, quick: bool = False, workers: int = 2,
@@ -42,6 +61,7 @@ def run_demo(out_dir: str | Path, *, seed: int = 3, quick: bool = False, workers
     import json
 
     from mtmc3d.ablation import BEYOND_ROWS, METRICS, TABLE2_ROWS, format_table, run_ablation, score_submission
+    from mtmc3d.commands.common import scene_id_of, scene_id_story
     from mtmc3d.config import PipelineConfig
     from mtmc3d.eval.aic25 import load_ground_truth_table
     from mtmc3d.io.atomic import atomic_write
@@ -65,14 +85,22 @@ def run_demo(out_dir: str | Path, *, seed: int = 3, quick: bool = False, workers
     priors = learn_priors([train_dir / "ground_truth.json"])
     priors.save(out / "priors.json")
 
+    if quick:
+        log(f"note: {QUICK_NOTE}")
     log(f"[2/4] simulating the demo scene ({scene_cfg.num_cameras} cameras x {scene_cfg.num_frames} frames at "
         f"{scene_cfg.width}x{scene_cfg.height}, {sum(scene_cfg.class_counts)} agents, detections with "
         f"{scene_cfg.det_noise} noise)")
     scene_dir = generate_scene(out / "scene", scene_cfg)
     t_sim = time.perf_counter() - t_start
+    scene_id = scene_id_of(scene_dir, None)
+    gt_path = scene_dir / "ground_truth.json"
+    gt = load_ground_truth_table(gt_path, scene_id)
+    n_objects = len(set(zip(gt.class_id.tolist(), gt.object_id.tolist(), strict=True)))
+    unseen = sum(scene_cfg.class_counts) - n_objects
+    log(f"      ground truth: {n_objects} objects" + (f" (the other {unseen} agents are never seen well enough "
+        "by a camera to be in it)" if unseen > 0 else "") + f"; {scene_id_story(scene_dir, None)}")
 
     log("[3/4] tracking: the paper's ablation rows (Table 2), then the default system's additions one by one")
-    scene_id = 1
     cfg = PipelineConfig()
 
     def show(row: dict[str, Any]) -> None:
@@ -81,7 +109,6 @@ def run_demo(out_dir: str | Path, *, seed: int = 3, quick: bool = False, workers
 
     rows = run_ablation(cfg, scene_dir, out / "rows", scene_id=scene_id, priors=priors, progress=progress,
                         on_row=show, rows=TABLE2_ROWS + BEYOND_ROWS)
-    gt_path = scene_dir / "ground_truth.json"
     for r in rows:  # the 2D-MTMC view of each row (paper Table 1 scores ground positions)
         loc = score_submission(gt_path, r["submission"], scene_id=scene_id, metric="location")
         r["HOTA (location)"] = 100.0 * loc.final["HOTA"]
@@ -90,7 +117,6 @@ def run_demo(out_dir: str | Path, *, seed: int = 3, quick: bool = False, workers
 
     log("[4/4] writing the report")
     scene = Scene.open(scene_dir)
-    gt = load_ground_truth_table(gt_path, scene_id)
     pred = read_submission(final["submission"])
     for stale in out.glob("frame_*.png"):  # figures of an earlier run into the same folder
         stale.unlink()
@@ -102,29 +128,39 @@ def run_demo(out_dir: str | Path, *, seed: int = 3, quick: bool = False, workers
     n_frames = final["timings"]["frames"]
     table_rows = [{"name": r["name"], **{m: r[m] for m in METRICS}, "HOTA (location)": r["HOTA (location)"],
                    "seconds": r["seconds"]} for r in rows]
-    settings = "\n".join(f"{row.name}: " + " ".join(f"{k}={v}" for k, v in row.overrides.items())
-                         for row in TABLE2_ROWS + BEYOND_ROWS)
-    about = (f"Simulated warehouse: {scene_cfg.num_cameras} cameras at {scene_cfg.width}x{scene_cfg.height}, "
-             f"{scene_cfg.num_frames} frames, {sum(scene_cfg.class_counts)} agents of all classes; detections with "
+    settings, default_toml = config_sections(TABLE2_ROWS + BEYOND_ROWS, cfg)
+    about = (("" if not quick else f"{QUICK_NOTE}.\n")
+             + f"Simulated warehouse: {scene_cfg.num_cameras} cameras at {scene_cfg.width}x{scene_cfg.height}, "
+             f"{scene_cfg.num_frames} frames, {n_objects} objects of all classes in the ground truth (scene id "
+             f"{scene_id}); detections with "
              f"{scene_cfg.det_noise} noise, simulated ReID embeddings and keypoints; class priors learned from a "
              f"separate training scene (seed {train_cfg.seed}). Scores are the official AIC25 protocol (rotated "
              "3D IoU HOTA); 'HOTA (location)' uses the centre-distance similarity max(0, 1 - d / 2 m).\n"
              "The first four rows are the paper's Table 2 (variants of the 'paper' preset); each later row "
              "switches on one more component of the default system, and the last row is the default "
              "configuration, shown in the per-class table and figures. Each row is a plain configuration "
-             f"variant, rerunnable with mtmc3d track --set ...:\n{settings}\n"
+             "variant (below: its --set options).\n"
              f"Simulation took {t_sim:.0f} s; the full system tracked {n_frames} frames in "
              f"{final['seconds']:.1f} s ({n_frames / max(final['seconds'], 1e-9):.1f} frames/s).")
     report = write_report(
         out, title="mtmc3d demo", subtitle="online 3D multi-camera tracking with late 3D aggregation",
         metrics_rows=table_rows, per_class=per_class, timings=timings, images=images,
-        extra_sections=[Section("About this run", about)],
+        extra_sections=[
+            Section("About this run", about),
+            Section("Each row as options of mtmc3d track SCENE (values in TOML, as --set reads them)", pre=settings),
+            Section("Configuration of the default system (TOML: save it and pass --config FILE)",
+                    pre=default_toml)],
         links=[("submission of the default system", final["submission"]), ("class priors", out / "priors.json"),
                ("scene", scene_dir)])
     with atomic_write(out / "ablation.json") as fh:
         json.dump({"rows": [{k: r[k] for k in ("name", *METRICS, "HOTA (location)", "submission")}
                             for r in rows]}, fh, indent=1)
+    counters = final["timings"]["counters"]
+    if counters:
+        log("counters of the default system: " + ", ".join(f"{k}={v}" for k, v in sorted(counters.items())))
     log("")
+    if quick:
+        log(f"note: {QUICK_NOTE}")
     log(format_table(rows))
     log(f"\nreport: {report.resolve()}  ({time.perf_counter() - t_start:.0f} s in all)")
     return report

@@ -1,8 +1,11 @@
 """``mtmc3d eval --gt GT --pred track1.txt``: the official AIC25 3D HOTA of a submission.
 
-GT is a scene's ``ground_truth.json`` (or its scene folder) with ``--scene-id``, or an AIC25 text file with
-any number of scenes (optionally restricted with ``--scene-id``). Prints a per-(scene, class) table, a
-per-scene table and the final line ``HOTA=xx.xx DetA=xx.xx AssA=xx.xx LocA=xx.xx`` (0-100).
+GT is a scene's ``ground_truth.json`` (or its scene folder), whose scene id is ``--scene-id`` or else the
+one rule of every command (the number at the end of the scene folder's name, else 0: see
+:func:`mtmc3d.commands.common.scene_id_of`), or an AIC25 text file with any number of scenes (optionally
+restricted with ``--scene-id``). A scene id that the ground truth or the submission does not hold is an
+error naming the ids each holds (not a table of zeros). Prints a per-(scene, class) table, a per-scene table
+and the final line ``HOTA=xx.xx DetA=xx.xx AssA=xx.xx LocA=xx.xx`` (0-100).
 """
 
 from __future__ import annotations
@@ -12,7 +15,7 @@ import sys
 import time
 from pathlib import Path
 
-from mtmc3d.commands.common import scene_id_arg
+from mtmc3d.commands.common import add_json_argument, scene_id_arg
 
 HELP = "official AIC25 3D HOTA of a submission"
 
@@ -20,7 +23,8 @@ HELP = "official AIC25 3D HOTA of a submission"
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--gt", required=True, help="ground_truth.json, a scene folder, or an AIC25 GT text file")
     p.add_argument("--scene-id", type=scene_id_arg, default=None,
-                   help="scene id of a ground_truth.json (required for JSON GT); filters a text GT")
+                   help="scene id of a ground_truth.json (default: the number at the end of its folder's "
+                        "name, else 0, as track gives it); filters a text GT")
     p.add_argument("--pred", required=True, help="submission text (scene class id frame x y z w l h yaw)")
     p.add_argument("--metric", choices=("iou", "location"), default="iou",
                    help="similarity: exact rotated 3D IoU (official) or centre distance max(0, 1 - d / 2 m)")
@@ -32,7 +36,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="an object id twice in one frame: fail (default) or leave that class out, as the "
                         "official server's failed run does")
     p.add_argument("--no-extra", action="store_true", help="skip MOTA / IDF1 (faster)")
-    p.add_argument("--json", metavar="OUT", default=None, help="also write every number to this JSON file")
+    add_json_argument(p)
 
 
 def _config(args: argparse.Namespace):
@@ -67,28 +71,56 @@ def print_report(result, out=None) -> None:
     print(result.headline(), file=out)
 
 
+def check_scene_ids(gt, pred, gt_source: str, pred_source: str, story: str) -> None:
+    """Fail (SceneFormatError) when the ground truth and the submission share no scene id, naming the ids
+    each holds, instead of scoring zeros."""
+    import numpy as np
+
+    from mtmc3d.errors import SceneFormatError
+
+    g, p = np.unique(gt.scene_id).tolist(), np.unique(pred.scene_id).tolist()
+    if not g:
+        raise SceneFormatError(f"{gt_source}: no ground-truth rows{' of ' + story if story else ''}")
+    if p and not set(g) & set(p):
+        raise SceneFormatError(f"{pred_source}: holds scene id(s) {_ids(p)}, the ground truth {_ids(g)}"
+                               f"{' (' + story + ')' if story else ''}; give the matching --scene-id")
+
+
+def _ids(ids: list[int]) -> str:
+    return ", ".join(map(str, ids[:10])) + (f" (+{len(ids) - 10} more)" if len(ids) > 10 else "")
+
+
 def run(args: argparse.Namespace) -> int:
+    from mtmc3d.commands.common import check_json_target, json_to_stdout, scene_id_of, scene_id_story
     from mtmc3d.eval.aic25 import evaluate_aic25, load_ground_truth_table
     from mtmc3d.io.submission import read_submission
 
     cfg = _config(args)
-    if args.json:
-        from mtmc3d.commands.common import check_output_file
-
-        check_output_file(args.json, "--json")
+    check_json_target(args)
     gt_path = Path(args.gt)
     if gt_path.is_dir():
         gt_path = gt_path / "ground_truth.json"
+    scene_id, story = args.scene_id, "--scene-id" if args.scene_id is not None else ""
+    if gt_path.suffix.lower() == ".json":  # one scene: its id by the rule track uses
+        scene_id, story = scene_id_of(gt_path, args.scene_id), scene_id_story(gt_path, args.scene_id)
+    elif scene_id is not None:
+        story = f"scene id {scene_id} (--scene-id)"
     t0 = time.perf_counter()
-    gt = load_ground_truth_table(gt_path, args.scene_id)
+    gt = load_ground_truth_table(gt_path, scene_id)
     pred = read_submission(args.pred)
     t1 = time.perf_counter()
+    check_scene_ids(gt, pred, str(gt_path), str(args.pred), story)
+    if scene_id is not None:
+        pred = pred[pred.scene_id == scene_id]
     result = evaluate_aic25(gt, pred, config=cfg)
     t2 = time.perf_counter()
-    print(f"read {len(gt)} GT rows and {len(pred)} prediction rows in {t1 - t0:.1f} s; "
-          f"scored in {t2 - t1:.1f} s (metric {cfg.metric}, frames {cfg.min_frame} <= f < {cfg.max_frame})",
-          file=sys.stderr)
-    print_report(result)
+    print(f"{story + '; ' if story else ''}read {len(gt)} GT rows and {len(pred)} prediction rows in "
+          f"{t1 - t0:.1f} s; scored in {t2 - t1:.1f} s (metric {cfg.metric}, frames {cfg.min_frame} <= f < "
+          f"{cfg.max_frame})", file=sys.stderr)
+    if not json_to_stdout(args):
+        print_report(result)
     if args.json:
-        result.write_json(args.json)
+        from mtmc3d.commands.common import write_json_doc
+
+        write_json_doc(args.json, result.to_json())
     return 0
