@@ -1,28 +1,38 @@
 # One-command set-up: every target creates and fills .venv itself when it is missing.
+# `make demo` installs only what the demo needs (the runtime + numba); `make test` adds the dev toolchain.
 PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
-STAMP := $(VENV)/.installed-dev
+PIP := $(BIN)/python -m pip install --quiet --disable-pip-version-check
+RUNTIME := $(VENV)/.installed-runtime
+DEV := $(VENV)/.installed-dev
 
 .PHONY: demo test lint bench clean-venv
 
 $(BIN)/python:
-	$(PY) -m venv $(VENV)
-	$(BIN)/python -m pip install --upgrade pip >/dev/null
+	@echo "creating $(VENV) ..."
+	@$(PY) -m venv $(VENV)
+	@$(PIP) --upgrade pip
 
-$(STAMP): pyproject.toml | $(BIN)/python
-	$(BIN)/python -m pip install -e ".[dev]"
-	$(BIN)/python -m pip install --no-deps "trackeval==1.3.0" || echo "trackeval not installed: its cross-check tests will be skipped"
-	touch $(STAMP)
+$(RUNTIME): pyproject.toml | $(BIN)/python
+	@echo "installing mtmc3d and its runtime dependencies + numba into $(VENV) (first time only, about a minute) ..."
+	@$(PIP) -e ".[fast]"
+	@touch $(RUNTIME)
 
-demo: $(STAMP)
+$(DEV): pyproject.toml | $(BIN)/python
+	@echo "installing mtmc3d with the dev toolchain into $(VENV) (first time only) ..."
+	@$(PIP) -e ".[dev]"
+	@$(PIP) --no-deps "trackeval==1.3.0" || echo "trackeval not installed: its cross-check tests will be skipped"
+	@touch $(DEV) $(RUNTIME)
+
+demo: $(RUNTIME)
 	$(BIN)/mtmc3d demo
 
-test: $(STAMP)
+test: $(DEV)
 	$(BIN)/ruff check src tests benchmarks
 	$(BIN)/python -m pytest -q
 
-lint: $(STAMP)
+lint: $(DEV)
 	$(BIN)/ruff check src tests benchmarks
 	$(BIN)/ruff format --check src tests benchmarks
 

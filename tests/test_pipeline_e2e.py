@@ -71,7 +71,7 @@ def test_online_causality(tiny: Path):
 def test_intermediate_outputs_and_frames(tiny: Path, tmp_path: Path):
     args = ["track", str(tiny), "-o", str(tmp_path / "t.txt"), "--frames", "10:40", "--no-progress",
             "--sct-out", str(tmp_path / "sct"), "--mtmc-out", str(tmp_path / "mtmc"), "--scene-id", "9",
-            "--timings-json", str(tmp_path / "timings.json")]
+            "--json", str(tmp_path / "timings.json")]
     assert main(args) == 0
     sub = read_submission(tmp_path / "t.txt")
     assert sub.frame.min() >= 10 and sub.frame.max() < 40 and set(sub.scene_id.tolist()) == {9}
@@ -125,9 +125,83 @@ def test_demo_quick(tmp_path: Path):
 
     from mtmc3d.demo import run_demo
 
-    report = run_demo(tmp_path / "demo", quick=True, workers=1, progress=False, log=lambda s: None)
+    from mtmc3d.demo import QUICK_NOTE
+
+    lines: list[str] = []
+    report = run_demo(tmp_path / "demo", quick=True, workers=1, progress=False, log=lines.append)
     html = report.read_text()
     assert "Metrics" in html and "+ Yaw Refinement" in html
     for ref in re.findall(r'(?:src|href)="([^"#:]+)"', html):
         assert (report.parent / ref).exists(), ref
     assert (tmp_path / "demo" / "priors.json").is_file()
+    # a smoke test that says so, in the log (before the table) and in the report
+    assert f"note: {QUICK_NOTE}" in lines and QUICK_NOTE.split(":")[0] in html
+    assert "--set lift.yaw_refine=false" in html and "yaw_refine=False" not in html
+    # the announced object count is the ground truth's, and the scene id is the one track / eval give it
+    scene = tmp_path / "demo" / "scene"
+    gt = read_submission_gt(scene)
+    announced = int(re.search(r"ground truth: (\d+) objects", "\n".join(lines)).group(1))
+    assert announced == len(set(zip(gt.class_id.tolist(), gt.object_id.tolist(), strict=True)))
+    sub = tmp_path / "demo" / "rows" / "track_state_default.txt"
+    assert set(read_submission(sub).scene_id.tolist()) == {0}
+    assert main(["eval", "--gt", str(scene), "--pred", str(sub)]) == 0
+
+
+def read_submission_gt(scene: Path):
+    from mtmc3d.eval.aic25 import load_ground_truth_table
+
+    return load_ground_truth_table(scene / "ground_truth.json", 0)
+
+
+def test_frames_window_is_what_eval_scores(tiny: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]):
+    out = tmp_path / "part.txt"
+    assert main(["track", str(tiny), "-o", str(out), "--frames", "0:20", "--no-progress", "--eval",
+                 "--json", str(tmp_path / "run.json")]) == 0
+    text = capsys.readouterr().out
+    assert "scored frames 0 <= f < 20 only" in text
+    run = json.loads((tmp_path / "run.json").read_text())
+    assert run["eval"]["config"]["max_frame"] == 20 and run["scene_id"] == 3
+    # the same numbers as scoring the 20 frames by hand, and not those of the whole ground truth
+    assert main(["eval", "--gt", str(tiny), "--pred", str(out), "--max-frame", "20"]) == 0
+    assert capsys.readouterr().out.splitlines()[-1] == text.splitlines()[-1]
+    assert main(["eval", "--gt", str(tiny), "--pred", str(out)]) == 0
+    assert capsys.readouterr().out.splitlines()[-1] != text.splitlines()[-1]
+
+
+def test_one_scene_id_story(tiny: Path, tmp_path: Path, capfd: pytest.CaptureFixture[str]):
+    out = tmp_path / "t.txt"
+    assert main(["track", str(tiny), "-o", str(out), "--frames", "0:10", "--no-progress"]) == 0
+    assert "scene id 3 (from the folder name 'Warehouse_003'" in capfd.readouterr().out
+    # eval on the folder track read takes the same id without --scene-id, and says which
+    assert main(["eval", "--gt", str(tiny / "ground_truth.json"), "--pred", str(out)]) == 0
+    assert "scene id 3" in capfd.readouterr().err
+    # an id that the submission does not hold: one line, exit 2, no Python warning and no table of zeros
+    assert main(["eval", "--gt", str(tiny), "--pred", str(out), "--scene-id", "4"]) == 2
+    cap = capfd.readouterr()
+    assert cap.out == ""
+    assert cap.err.count("\n") == 1 and "holds scene id(s) 3, the ground truth 4" in cap.err
+    assert "Warning" not in cap.err
+    # a text GT without the id asked for
+    assert main(["eval", "--gt", str(out), "--pred", str(out), "--scene-id", "5"]) == 2
+    assert "no ground-truth rows" in capfd.readouterr().err
+
+
+def test_inspect_fails_on_problems_and_keeps_ffmpeg_quiet(tiny: Path, tmp_path: Path,
+                                                          capfd: pytest.CaptureFixture[str]):
+    import shutil
+
+    scene = tmp_path / "Warehouse_003"
+    shutil.copytree(tiny, scene)
+    assert main(["inspect", str(scene)]) == 0
+    capfd.readouterr()
+    cams = Scene.open(scene).camera_ids
+    video = scene / "videos" / f"{cams[0]}.mp4"
+    video.write_bytes(video.read_bytes()[:200])  # truncated: no moov atom
+    (scene / "depth_maps" / f"{cams[1]}.h5").unlink()
+    assert main(["inspect", str(scene)]) == 1
+    cap = capfd.readouterr()
+    problems = [ln for ln in cap.out.splitlines() if ln.startswith("problem:")]
+    assert any(str(video) in p for p in problems) and any("no depth file" in p for p in problems)
+    assert cap.err.splitlines() == [f"mtmc3d inspect: 2 problem(s) found in {scene}"]  # nothing from ffmpeg
+    assert main(["inspect", str(scene), "--json", "-"]) == 1
+    assert len(json.loads(capfd.readouterr().out)["problems"]) == 2

@@ -242,7 +242,7 @@ def test_track_bad_output_path_fails_before_the_run(tmp_path: Path, target: str,
     monkeypatch.setattr(mtmc3d.pipeline, "track_scene", never)
     assert main(["track", str(root), "-o", str(tmp_path / target), "--no-progress"]) == 2
     _one_line_error(capsys, "-o")
-    for opt in ("--sct-out", "--mtmc-out", "--timings-json"):
+    for opt in ("--sct-out", "--mtmc-out", "--json"):
         assert main(["track", str(root), "-o", str(tmp_path / "ok.txt"), opt, str(tmp_path / "file" / "x"),
                      "--no-progress"]) == 2
         _one_line_error(capsys, opt, "is not a folder")

@@ -2,7 +2,9 @@
 
 Each command module defines ``HELP`` (one line), ``add_arguments(parser)`` and ``run(args) -> int``. Modules
 are imported only when their command runs, so ``mtmc3d --help`` stays fast and an optional dependency of
-one command never breaks another.
+one command never breaks another. Every command also gets ``-q/--quiet`` and ``-v/--verbose``; while it runs,
+log records and Python warnings become one line each on stderr (``mtmc3d CMD: warning: ...``), written
+above any progress bar rather than through it (docs/cli.md lists the whole flag vocabulary).
 """
 
 from __future__ import annotations
@@ -48,11 +50,53 @@ def build_parser(commands: Sequence[str] | None = None) -> argparse.ArgumentPars
                "simulated scene.")
     parser.add_argument("--version", action="version", version=f"mtmc3d {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    from mtmc3d.commands.common import add_logging_arguments
+
     for name, (module, help_) in COMMANDS.items():
         p = sub.add_parser(name, help=help_, description=help_)
         if commands is None or name in commands:
             importlib.import_module(module).add_arguments(p)
+            add_logging_arguments(p)
     return parser
+
+
+def _log_level(args: argparse.Namespace) -> int:
+    import logging
+
+    if getattr(args, "quiet", False):
+        return logging.ERROR
+    return {0: logging.WARNING, 1: logging.INFO}.get(getattr(args, "verbose", 0), logging.DEBUG)
+
+
+@contextlib.contextmanager
+def _one_line_diagnostics(command: str, level: int) -> Iterator[None]:
+    """While a command runs: the ``mtmc3d`` loggers at ``level`` through a handler that writes above progress
+    bars, and Python warnings as ``mtmc3d CMD: warning: message`` (no source line), errors-only with -q."""
+    import logging
+    import warnings
+
+    from mtmc3d.progress import BarSafeHandler
+
+    root = logging.getLogger("mtmc3d")
+    handler = BarSafeHandler(f"mtmc3d {command}: ")
+    old_level, old_propagate = root.level, root.propagate
+    root.addHandler(handler)
+    root.setLevel(level)
+    root.propagate = False
+    show = warnings.showwarning
+
+    def one_line(message: Warning | str, category: type[Warning], *rest: Any, **kw: Any) -> None:
+        if level <= logging.WARNING:
+            handler.write_line(f"warning: {message}")
+
+    warnings.showwarning = one_line
+    try:
+        yield
+    finally:
+        warnings.showwarning = show
+        root.removeHandler(handler)
+        root.setLevel(old_level)
+        root.propagate = old_propagate
 
 
 # The tracker's matrices are small (tens of rows): multi-threaded BLAS only adds synchronisation, and on a
@@ -96,7 +140,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     module = importlib.import_module(COMMANDS[args.command][0])
     try:
-        with _sigterm_unwinds():
+        with _sigterm_unwinds(), _one_line_diagnostics(args.command, _log_level(args)):
             return int(module.run(args) or 0)
     except Mtmc3dError as exc:
         print(f"mtmc3d {args.command}: error: {exc}", file=sys.stderr)

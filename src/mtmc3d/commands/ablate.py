@@ -6,10 +6,16 @@ import argparse
 
 from mtmc3d.commands.common import (
     add_config_arguments,
+    add_json_argument,
+    add_out_argument,
     add_scene_arguments,
+    check_json_target,
+    json_to_stdout,
     load_from_args,
     parse_frames,
     scene_id_of,
+    scene_id_story,
+    write_json_doc,
 )
 
 HELP = "run the paper's ablation rows (Table 2) on a scene"
@@ -18,42 +24,46 @@ HELP = "run the paper's ablation rows (Table 2) on a scene"
 def add_arguments(p: argparse.ArgumentParser) -> None:
     add_scene_arguments(p)
     add_config_arguments(p)
-    p.add_argument("--out", metavar="DIR", help="keep each row's submission file here (default: a temp folder)")
-    p.add_argument("--json", metavar="OUT.json", help="write {\"rows\": [{name, HOTA, DetA, AssA, LocA, submission}]}")
+    add_out_argument(p, metavar="DIR", required=False,
+                     help="keep each row's submission file here (default: a temporary folder)")
+    add_json_argument(p, '{"rows": [{name, HOTA, DetA, AssA, LocA, submission, overrides}]}')
     p.add_argument("--metric", choices=("iou", "location"), default="iou",
                    help="similarity: official rotated 3D IoU, or the centre-distance location variant")
 
 
 def run(args: argparse.Namespace) -> int:
-    import json
+    import sys
     import tempfile
     from pathlib import Path
 
     from mtmc3d.ablation import BEYOND_ROWS, TABLE2_ROWS, format_table, run_ablation
-    from mtmc3d.io.atomic import atomic_write
 
     cfg, priors = load_from_args(args)
     sid = scene_id_of(args.scene, args.scene_id)
+    check_json_target(args)
+    text = sys.stderr if json_to_stdout(args) else sys.stdout
+    frames = parse_frames(args.frames)
+    print(scene_id_story(args.scene, args.scene_id)
+          + ("" if frames is None else f"; each row is scored on the frames it processed of --frames {args.frames}"
+             " only"), file=text)
     with tempfile.TemporaryDirectory(prefix="mtmc3d-ablate-") as tmp:
         out = Path(args.out) if args.out else Path(tmp)
 
         def show(row: dict) -> None:
             print(f"{row['name']:<30} HOTA={row['HOTA']:.2f} DetA={row['DetA']:.2f} AssA={row['AssA']:.2f} "
-                  f"LocA={row['LocA']:.2f} ({row['seconds']:.1f} s)", flush=True)
+                  f"LocA={row['LocA']:.2f} ({row['seconds']:.1f} s)", file=text, flush=True)
 
         rows = run_ablation(cfg, args.scene, out, detections=args.detections, scene_id=sid, priors=priors,
-                            frames=parse_frames(args.frames), metric=args.metric,
-                            progress=False if args.no_progress else None, on_row=show,
+                            frames=frames, metric=args.metric, progress=args.progress, on_row=show,
                             rows=TABLE2_ROWS + BEYOND_ROWS)
-        print()
-        print(format_table(rows))
+        print(file=text)
+        print(format_table(rows), file=text)
         if args.json:
             keep = [{k: r[k] for k in ("name", "HOTA", "DetA", "AssA", "LocA", "submission", "overrides")}
                     for r in rows]
             if not args.out:
                 for r in keep:
                     r["submission"] = None
-            with atomic_write(args.json) as fh:
-                json.dump({"scene": str(args.scene), "scene_id": sid, "metric": args.metric, "rows": keep}, fh,
-                          indent=1)
+            write_json_doc(args.json, {"scene": str(args.scene), "scene_id": sid, "metric": args.metric,
+                                       "rows": keep})
     return 0

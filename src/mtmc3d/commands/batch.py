@@ -13,7 +13,15 @@ import argparse
 import sys
 from typing import Any
 
-from mtmc3d.commands.common import add_config_arguments, check_output_dir, load_from_args, parse_frames
+from mtmc3d.commands.common import (
+    DEFAULT_SCENE_ID,
+    add_config_arguments,
+    add_out_argument,
+    add_progress_argument,
+    check_output_dir,
+    load_from_args,
+    parse_frames,
+)
 
 HELP = "track many scenes (process pool or dask) into one submission"
 
@@ -23,18 +31,20 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="scene folders (AIC25 layout), or folders holding scene folders")
     p.add_argument("--detections-root", metavar="DIR",
                    help="per-scene detections DIR/<scene name>/<cam>.txt (default: SCENE/detections)")
-    p.add_argument("-o", "--out", required=True, metavar="OUT_DIR", help="output folder")
+    add_out_argument(p, metavar="OUT_DIR", help="output folder")
     p.add_argument("--executor", choices=("local", "dask"), default="local",
                    help="local process pool (default) or dask.distributed")
     p.add_argument("--address", metavar="tcp://HOST:PORT",
                    help="dask scheduler to use (default: start a LocalCluster); workers must share the paths")
     p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="worker processes (default: CPU count, at most the number of scenes)")
-    p.add_argument("--frames", metavar="A:B", help="process frames A <= f < B of every scene")
+    p.add_argument("--frames", metavar="A:B",
+                   help="process frames A <= f < B of every scene (the scores then cover only those frames)")
     p.add_argument("--force", action="store_true", help="recompute scenes whose outputs are current")
     p.add_argument("--no-eval", action="store_true", help="do not score against ground truth")
     p.add_argument("--timeout", type=float, default=None, metavar="S",
                    help="give up on scenes unfinished after S seconds (they are reported as failed)")
+    add_progress_argument(p)
     add_config_arguments(p)
 
 
@@ -49,6 +59,7 @@ def _line(res: Any, k: int, n: int) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    from mtmc3d.progress import make_bar
     from mtmc3d.runner import expand_scenes, run_batch
 
     cfg, priors = load_from_args(args)
@@ -56,19 +67,24 @@ def run(args: argparse.Namespace) -> int:
     frames = parse_frames(args.frames)
     scenes = expand_scenes(args.scenes)
     count = {"k": 0, "n": len(scenes)}
+    bar = make_bar(total=len(scenes), desc="batch", enabled=args.progress, unit="scene")
 
     def on_plan(tasks: list, todo: list) -> None:
         where = args.address or f"{args.executor}, workers {args.workers or 'auto'}"
-        print(f"batch: {len(tasks)} scenes, {len(tasks) - len(todo)} up to date, {len(todo)} to run "
-              f"({where}) -> {args.out}", flush=True)
+        bar.write(f"batch: {len(tasks)} scenes, {len(tasks) - len(todo)} up to date, {len(todo)} to run "
+                  f"({where}) -> {args.out}; scene ids from the folder names (Warehouse_017 -> 17, else "
+                  f"{DEFAULT_SCENE_ID})", file=sys.stdout)
 
     def on_result(res: Any) -> None:
         count["k"] += 1
-        print(_line(res, count["k"], count["n"]), flush=True)
+        bar.write(_line(res, count["k"], count["n"]), file=sys.stdout)
+        bar.update(1)
 
-    result = run_batch(scenes, args.detections_root, args.out, executor=args.executor, address=args.address,
-                       workers=args.workers, config=cfg, priors=priors, frames=frames, force=args.force,
-                       evaluate=not args.no_eval, timeout=args.timeout, on_result=on_result, on_plan=on_plan)
+    with bar:
+        result = run_batch(scenes, args.detections_root, args.out, executor=args.executor, address=args.address,
+                           workers=args.workers, config=cfg, priors=priors, frames=frames, force=args.force,
+                           evaluate=not args.no_eval, timeout=args.timeout, on_result=on_result,
+                           on_plan=on_plan)
     for res in result.failed:
         print(f"\nscene {res.name} failed: {res.error.type}: {res.error.message}\n{res.error.traceback}",
               file=sys.stderr)
@@ -82,6 +98,9 @@ def run(args: argparse.Namespace) -> int:
     if result.evaluation is not None:
         from mtmc3d.commands.eval import print_report
 
+        if frames is not None:
+            print(f"scored only the frames each scene processed of --frames {args.frames} (ground truth outside "
+                  "them is left out)")
         print_report(result.evaluation)
     if result.evaluation_error:
         print(f"batch: not scored: {result.evaluation_error}", file=sys.stderr)

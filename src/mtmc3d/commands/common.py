@@ -1,4 +1,10 @@
-"""Arguments and helpers shared by the commands that run the tracker (track, ablate, batch, demo)."""
+"""Arguments and helpers shared by the commands: the one flag vocabulary (docs/cli.md) and the tracker's options.
+
+Every command takes its options from here, so that a flag means the same everywhere: ``-o/--out`` the main
+output (``--output`` is a hidden alias), ``--json FILE`` every number as JSON (``-`` = stdout, the tables are
+then left out), ``--progress/--no-progress`` on the long commands, and ``-q/--quiet`` / ``-v/--verbose`` (the
+logging level, added to every command by :func:`mtmc3d.cli.build_parser`).
+"""
 
 from __future__ import annotations
 
@@ -11,6 +17,8 @@ from mtmc3d.errors import ConfigError
 
 # Largest scene id accepted: ids go through float64 in the submission reader, exact only below 2^53.
 MAX_SCENE_ID = (1 << 53) - 1
+# Scene id of a folder whose name does not end in a number (see scene_id_of).
+DEFAULT_SCENE_ID = 0
 
 
 def scene_id_arg(text: str) -> int:
@@ -57,6 +65,59 @@ def check_output_dir(path: str | Path, option: str, creating: str | None = None)
     return p
 
 
+def add_out_argument(p: argparse.ArgumentParser, *, metavar: str, help: str, required: bool = True,
+                     default: str | None = None) -> None:
+    """``-o/--out``: the command's main output (a file or a folder); ``--output`` is kept as a hidden alias."""
+    p.add_argument("-o", "--out", required=required, default=default, metavar=metavar, help=help)
+    p.add_argument("--output", dest="out", help=argparse.SUPPRESS)
+
+
+def add_json_argument(p: argparse.ArgumentParser, what: str = "every number") -> None:
+    """``--json FILE``: write ``what`` as JSON to FILE (atomically), or to stdout with ``-``."""
+    p.add_argument("--json", metavar="FILE", default=None,
+                   help=f"write {what} as JSON to FILE ('-' = stdout, instead of the tables)")
+
+
+def add_progress_argument(p: argparse.ArgumentParser) -> None:
+    """``--progress/--no-progress``; the default shows bars only when stderr is a terminal."""
+    p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
+                   help="show progress bars on stderr (default: when stderr is a terminal)")
+
+
+def add_logging_arguments(p: argparse.ArgumentParser) -> None:
+    """``-q/--quiet`` and ``-v/--verbose`` (repeatable): the logging level of the run."""
+    g = p.add_argument_group("logging")
+    g.add_argument("-q", "--quiet", action="store_true", help="errors only (warnings are still counted)")
+    g.add_argument("-v", "--verbose", action="count", default=0, help="more log lines (-v info, -vv debug)")
+
+
+def json_to_stdout(args: argparse.Namespace) -> bool:
+    """True when ``--json -`` sends the JSON to stdout (the command then prints no tables there)."""
+    return getattr(args, "json", None) == "-"
+
+
+def check_json_target(args: argparse.Namespace) -> None:
+    """Fail before any work when ``--json FILE`` cannot be written."""
+    if getattr(args, "json", None) and not json_to_stdout(args):
+        check_output_file(args.json, "--json")
+
+
+def write_json_doc(target: str, doc: Any) -> None:
+    """Write ``doc`` as indented JSON to file ``target`` (atomically) or to stdout when ``target`` is ``-``."""
+    import json
+    import sys
+
+    if target == "-":
+        json.dump(doc, sys.stdout, indent=1)
+        sys.stdout.write("\n")
+        return
+    from mtmc3d.io.atomic import atomic_write
+
+    with atomic_write(target) as fh:
+        json.dump(doc, fh, indent=1)
+        fh.write("\n")
+
+
 def add_config_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--preset", default="default", choices=("default", "paper"),
                    help="base settings: 'default' = the best measured system, 'paper' = the paper's (its Table 2 "
@@ -71,22 +132,41 @@ def add_scene_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("scene", help="scene folder (AIC25 layout)")
     p.add_argument("--detections", metavar="DIR", help="per-camera detection files (default: SCENE/detections)")
     p.add_argument("--scene-id", type=scene_id_arg, default=None,
-                   help="scene id written to the submission (default: the number in the folder name, else 0)")
-    p.add_argument("--frames", metavar="A:B", help="process frames A <= f < B only")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+                   help="scene id written to the submission (default: the number at the end of the folder "
+                        f"name, e.g. Warehouse_017 -> 17, else {DEFAULT_SCENE_ID})")
+    p.add_argument("--frames", metavar="A:B", help="process frames A <= f < B only (--eval then scores only them)")
+    add_progress_argument(p)
 
 
 def scene_id_of(scene: str | Path, given: int | None) -> int:
+    """The scene id of a scene folder, the one rule of every command (track, ablate, batch, demo, eval):
+    ``given`` (``--scene-id``) when set, else the number at the end of the folder's name (``Warehouse_017``
+    -> 17), else :data:`DEFAULT_SCENE_ID`. ``scene`` may also be the folder's ``ground_truth.json``."""
     if given is not None:
         return given
-    name = Path(scene).resolve().name
+    path = Path(scene).resolve()
+    if path.suffix.lower() == ".json":
+        path = path.parent
+    name = path.name
     m = re.search(r"(\d+)$", name)
     if not m:
-        return 0
+        return DEFAULT_SCENE_ID
     if len(m.group(1)) > 16 or int(m.group(1)) > MAX_SCENE_ID:
         raise ConfigError(f"{scene}: the number in the folder name {name!r} is too large for a scene id; "
                           "give one with --scene-id")
     return int(m.group(1))
+
+
+def scene_id_story(scene: str | Path, given: int | None) -> str:
+    """Where the scene id of ``scene`` comes from, for the line a command prints (see :func:`scene_id_of`)."""
+    sid = scene_id_of(scene, given)
+    if given is not None:
+        return f"scene id {sid} (--scene-id)"
+    path = Path(scene).resolve()
+    name = (path.parent if path.suffix.lower() == ".json" else path).name
+    if re.search(r"(\d+)$", name):
+        return f"scene id {sid} (from the folder name {name!r}; --scene-id sets another)"
+    return f"scene id {sid} (the folder name {name!r} ends in no number: the default; --scene-id sets another)"
 
 
 def parse_frames(text: str | None) -> range | None:

@@ -4,23 +4,23 @@ from __future__ import annotations
 
 import argparse
 
+from mtmc3d.commands.common import add_out_argument, add_progress_argument
+
 HELP = "simulate a small scene, track it, score it and write a report"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--out", default="demo_out", metavar="DIR", help="output folder (default: demo_out)")
+    add_out_argument(p, metavar="DIR", required=False, default="demo_out", help="output folder (default: demo_out)")
     p.add_argument("--seed", type=int, default=3, help="simulation seed (same seed -> same files)")
-    p.add_argument("--quick", action="store_true", help="a much smaller scene (for smoke tests)")
+    p.add_argument("--quick", action="store_true",
+                   help="a smoke test: a much smaller scene, one object of most classes, so its scores are noise "
+                        "and its rows need not keep the paper's order")
     p.add_argument("--workers", type=int, default=2, help="processes rendering cameras (default 2)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    add_progress_argument(p)
 
 
 def run(args: argparse.Namespace) -> int:
-    import logging
-
     from mtmc3d.demo import run_demo
 
-    logging.basicConfig(level=logging.ERROR)
-    run_demo(args.out, seed=args.seed, quick=args.quick, workers=args.workers,
-             progress=False if args.no_progress else None)
+    run_demo(args.out, seed=args.seed, quick=args.quick, workers=args.workers, progress=args.progress)
     return 0

@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from mtmc3d.commands.common import add_format_argument
+from mtmc3d.commands.common import add_format_argument, add_out_argument, add_progress_argument
 
 HELP = "run ONNX detector / ReID / pose models over a scene's videos"
 
@@ -34,13 +34,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--classic", action="store_true",
                    help="without --reid: write the classic colour-histogram appearance as <cam>.emb.npy")
     p.add_argument("--pose", metavar="ONNX", help="YOLO-pose export (.onnx): writes <cam>.kpt.npy")
-    p.add_argument("-o", "--output", required=True, metavar="DETS_DIR", help="folder for the per-camera files")
+    add_out_argument(p, metavar="DETS_DIR", help="folder for the per-camera files")
     p.add_argument("--cameras", nargs="+", default=None, help="only these camera ids (default: all)")
     p.add_argument("--frames", metavar="A:B", help="process frames A <= f < B only")
     p.add_argument("--config", metavar="FILE", help="TOML configuration (section [perception] is used)")
     p.add_argument("--set", metavar="KEY=VALUE", action="append", default=[], dest="overrides",
                    help="override a perception key, e.g. --set det_conf=0.3 or perception.det_class_map=[...]")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_progress_argument(p)
     add_format_argument(p, "detection files")
 
 
@@ -131,7 +131,7 @@ def run(args: argparse.Namespace) -> int:
         pose = YoloPoseEstimator(args.pose, config)
 
     videos = {c: VideoReader(scene.video_path(c)) for c in cams}
-    out_dir = Path(args.output)
+    out_dir = Path(args.out)
     out_dir.mkdir(parents=True, exist_ok=True)
     try:
         counts = {c: v.frame_count for c, v in videos.items()}
@@ -143,7 +143,7 @@ def run(args: argparse.Namespace) -> int:
         frames = range(frames.start, min(frames.stop, n_frames))
         with tempfile.TemporaryDirectory(prefix=".detect-", dir=out_dir) as tmp:
             spools = {c: _Spool(Path(tmp), c) for c in cams}
-            bar = make_bar(total=len(frames), desc="detect", enabled=False if args.no_progress else None)
+            bar = make_bar(total=len(frames), desc="detect", enabled=args.progress)
             total = 0
             for f in frames:
                 images = {c: np.ascontiguousarray(videos[c].read(f)[..., ::-1]) for c in cams}  # RGB -> BGR

@@ -16,6 +16,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from mtmc3d.commands.common import add_json_argument, check_json_target, json_to_stdout, scene_id_arg, write_json_doc
+
 HELP = "explain a submission's score per class: id switches, misses and false rows by cause, errors, jumps"
 
 
@@ -26,7 +28,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     speeds = ", ".join(f"{n} {v:g}" for n, v in zip(CLASS_NAMES, DEFAULT_MAX_SPEED, strict=True))
     p.add_argument("--gt", required=True, help="the scene's ground_truth.json (or its scene folder)")
     p.add_argument("--pred", required=True, help="submission text (scene class id frame x y z w l h yaw)")
-    p.add_argument("--scene-id", type=int, default=None,
+    p.add_argument("--scene-id", type=scene_id_arg, default=None,
                    help="scene whose submission rows are diagnosed (default: the only scene id present)")
     p.add_argument("--max-distance", type=float, default=1.0, metavar="M",
                    help="matching gate in metres between GT and predicted centres (default 1.0)")
@@ -46,8 +48,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--teleport-slack", type=float, default=0.0, metavar="M",
                    help="metres a jump may exceed max speed x time before it counts (default 0; e.g. 0.3 "
                         "ignores box jitter)")
-    p.add_argument("--json", metavar="OUT", default=None, help="also write every figure to this JSON file")
-    p.add_argument("--html", metavar="OUT", default=None, help="also write a self-contained HTML page with plots")
+    add_json_argument(p, "every figure")
+    p.add_argument("--html", metavar="FILE", default=None, help="also write a self-contained HTML page with plots")
 
 
 def parse_max_speed(items: list[str]) -> tuple[float, ...]:
@@ -154,6 +156,7 @@ def run(args: argparse.Namespace) -> int:
     from mtmc3d.viz.common import select_scene
 
     cfg = _config(args)
+    check_json_target(args)
     gt_path = Path(args.gt)
     if gt_path.is_dir():
         gt_path = gt_path / "ground_truth.json"
@@ -175,9 +178,10 @@ def run(args: argparse.Namespace) -> int:
     print(f"read {len(gt)} GT rows and {len(pred)} prediction rows (scene {scene_id}) in {t1 - t0:.1f} s; "
           f"diagnosed in {t2 - t1:.1f} s (gate {cfg.max_distance:g} m)", file=sys.stderr)
     data = {"gt": str(gt_path), "pred": str(args.pred), "scene_id": int(scene_id), **diag.to_json()}
-    print(format_report(data))
+    if not json_to_stdout(args):
+        print(format_report(data))
     if args.json:
-        diag.write_json(args.json, gt=str(gt_path), pred=str(args.pred), scene_id=int(scene_id))
+        write_json_doc(args.json, data)
     if args.html:
         from mtmc3d.viz.diagnose_page import write_diagnose_page
 

@@ -8,9 +8,10 @@ as one sequence, where an id must mean the same object in every camera.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
+
+from mtmc3d.commands.common import add_json_argument, check_json_target, json_to_stdout, write_json_doc
 
 HELP = "2D per-camera / multi-camera HOTA of MOT-format track files"
 
@@ -22,19 +23,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--multi-camera", action="store_true", help="also score ids across cameras")
     p.add_argument("--min-frame", type=int, default=None, help="first evaluated frame (default 0)")
     p.add_argument("--max-frame", type=int, default=None, help="evaluate frames < this (default 9000)")
-    p.add_argument("--json", metavar="OUT", default=None, help="also write every number to this JSON file")
+    add_json_argument(p)
 
 
 def run(args: argparse.Namespace) -> int:
     from mtmc3d.errors import SceneFormatError
     from mtmc3d.eval.config import EvalConfig
     from mtmc3d.eval.eval2d import evaluate_2d, gt_2d_tables, track_table
-    from mtmc3d.io.atomic import atomic_write
     from mtmc3d.io.ground_truth import iter_ground_truth
     from mtmc3d.io.motdet import read_tracks
 
     kw = {k: getattr(args, k) for k in ("min_frame", "max_frame") if getattr(args, k) is not None}
     cfg = EvalConfig(**kw)
+    check_json_target(args)
     gt_path = Path(args.gt)
     if gt_path.is_dir():
         gt_path = gt_path / "ground_truth.json"
@@ -49,18 +50,17 @@ def run(args: argparse.Namespace) -> int:
     result = evaluate_2d(gt, pred, config=cfg, multi_camera=args.multi_camera)
     cols = ("HOTA", "DetA", "AssA", "LocA", "MOTA", "IDF1")
     head = " ".join(f"{c:>7}" for c in cols)
-    print(f"{'camera':<14} {head} {'GT':>8} {'pred':>8}")
+    text = sys.stderr if json_to_stdout(args) else sys.stdout
+    print(f"{'camera':<14} {head} {'GT':>8} {'pred':>8}", file=text)
     rows = [*result.per_camera.items(), ("COMBINED", result.combined)]
     if result.multi_camera is not None:
         rows.append(("MULTI-CAMERA", result.multi_camera))
     for name, v in rows:
         vals = " ".join(f"{v[k] * 100:7.2f}" if k in v else f"{'-':>7}" for k in cols)
-        print(f"{name:<14} {vals} {int(v.get('GT_rows', 0)):>8} {int(v.get('pred_rows', 0)):>8}")
+        print(f"{name:<14} {vals} {int(v.get('GT_rows', 0)):>8} {int(v.get('pred_rows', 0)):>8}", file=text)
     for s in result.skipped:
         print(f"skipped {s}", file=sys.stderr)
-    print(result.headline("multi_camera" if args.multi_camera else "combined"))
+    print(result.headline("multi_camera" if args.multi_camera else "combined"), file=text)
     if args.json:
-        with atomic_write(args.json) as fh:
-            json.dump(result.to_json(), fh, indent=1)
-            fh.write("\n")
+        write_json_doc(args.json, result.to_json())
     return 0

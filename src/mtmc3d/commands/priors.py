@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import argparse
 
+from mtmc3d.commands.common import add_out_argument
+
 HELP = "learn per-class size and heading-to-yaw priors from ground truth"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("gt", nargs="+", help="ground_truth.json files (or scene folders holding one)")
-    p.add_argument("-o", "--output", required=True, help="priors JSON to write (atomically)")
+    add_out_argument(p, metavar="JSON", help="priors JSON to write (atomically)")
     p.add_argument("--interval", type=int, default=10,
                    help="frames between the two positions giving the motion heading (default 10)")
     p.add_argument("--min-displacement", type=float, default=0.15,
@@ -34,11 +36,11 @@ def run(args: argparse.Namespace) -> int:
     if args.interval < 1 or args.min_displacement < 0:
         raise SceneFormatError("priors: --interval must be >= 1 and --min-displacement >= 0")
     priors = learn_priors(paths, interval=args.interval, min_displacement=args.min_displacement)
-    priors.save(args.output)
+    priors.save(args.out)
     print(f"{'class':<14} {'boxes':>7} {'w':>6} {'l':>6} {'h':>6} {'volume':>7} {'moves':>7} {'yaw offset':>10}")
     for c, name in enumerate(CLASS_NAMES):
         w, l, h = priors.size[c]
         print(f"{name:<14} {priors.samples[c]:>7} {w:>6.2f} {l:>6.2f} {h:>6.2f} {priors.volume[c]:>7.3f} "
               f"{priors.heading_samples[c]:>7} {priors.yaw_offset[c]:>+10.3f}")
-    print(f"wrote {args.output}")
+    print(f"wrote {args.out}")
     return 0

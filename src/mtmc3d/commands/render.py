@@ -11,6 +11,8 @@ import argparse
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from mtmc3d.commands.common import add_out_argument, scene_id_arg
+
 if TYPE_CHECKING:
     from mtmc3d.viz.config import VizConfig
 
@@ -41,12 +43,12 @@ def add_common(p: argparse.ArgumentParser, out_help: str = "output file") -> Non
     p.add_argument("scene", help="scene folder (AIC25 layout)")
     p.add_argument("--pred", help="prediction / submission file (scene_id class_id object_id frame x y z w l h yaw)")
     p.add_argument("--gt", action="store_true", help="also draw the scene's ground_truth.json")
-    p.add_argument("--scene-id", type=int, default=None,
+    p.add_argument("--scene-id", type=scene_id_arg, default=None,
                    help="rows of this scene id of --pred (needed when the file holds several scenes)")
     p.add_argument("--frames", default=None, metavar="A:B", help="only frames A <= f < B")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="viz.KEY=VALUE",
                    help="drawing setting (see mtmc3d.viz.config.VizConfig), repeatable")
-    p.add_argument("-o", "--out", required=True, help=out_help)
+    add_out_argument(p, metavar="FILE", help=out_help)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

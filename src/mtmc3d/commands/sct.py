@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from mtmc3d.commands.common import add_format_argument
+from mtmc3d.commands.common import add_format_argument, add_out_argument, add_progress_argument
 
 if TYPE_CHECKING:
     from mtmc3d.sct.config import SCTConfig
@@ -24,7 +24,7 @@ HELP = "single-camera tracking (Deep OC-SORT) of per-camera detection files"
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("dets_dir", metavar="DETS_DIR", help="folder of per-camera detection files <cam>.txt")
-    p.add_argument("-o", "--output", metavar="TRACKS_DIR", required=True, help="folder for <cam>.txt track files")
+    add_out_argument(p, metavar="TRACKS_DIR", help="folder for <cam>.txt track files")
     p.add_argument("--embeddings", action="store_true",
                    help="use the appearance embeddings <cam>.emb.npy beside each file (required to exist)")
     p.add_argument("--method", choices=("deepocsort", "ocsort", "sort"), default=None,
@@ -34,8 +34,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="override a config key, e.g. --set max_age=40 or --set sct.det_thresh=0.5 (repeatable)")
     p.add_argument("--cameras", nargs="+", default=None, help="only these camera ids (file stems)")
     add_format_argument(p, "track files")
-    p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
-                   help="show a progress bar (default: when stderr is a terminal)")
+    add_progress_argument(p)
 
 
 def _sct_config(args: argparse.Namespace) -> SCTConfig:
@@ -106,7 +105,7 @@ def run(args: argparse.Namespace) -> int:
         raise SceneFormatError(f"{dets_dir}: no <cam>.txt detection files")
     if cfg.method == "deepocsort" and not args.embeddings and not cfg.embedding_off:
         print("mtmc3d sct: note: no --embeddings, Deep OC-SORT runs as OC-SORT (motion only)", file=sys.stderr)
-    out_dir = Path(args.output)
+    out_dir = Path(args.out)
     out_dir.mkdir(parents=True, exist_ok=True)
     for txt in files:
         frames, rows, out_rows = track_file(txt, out_dir / txt.name, cfg, embeddings=args.embeddings,

@@ -8,12 +8,18 @@ import sys
 from mtmc3d.commands.common import (
     add_config_arguments,
     add_format_argument,
+    add_json_argument,
+    add_out_argument,
     add_scene_arguments,
+    check_json_target,
     check_output_dir,
     check_output_file,
+    json_to_stdout,
     load_from_args,
     parse_frames,
     scene_id_of,
+    scene_id_story,
+    write_json_doc,
 )
 from mtmc3d.errors import ConfigError
 
@@ -23,17 +29,18 @@ HELP = "run the online 3D multi-camera tracker on a scene"
 def add_arguments(p: argparse.ArgumentParser) -> None:
     add_scene_arguments(p)
     add_config_arguments(p)
-    p.add_argument("-o", "--out", required=True, metavar="TXT", help="AIC25 submission file to write")
+    add_out_argument(p, metavar="TXT", help="AIC25 submission file to write")
     p.add_argument("--sct-out", metavar="DIR", help="also write the single-camera tracks (<cam>.txt, local ids)")
     p.add_argument("--mtmc-out", metavar="DIR", help="also write per-camera tracks with global ids")
     add_format_argument(p, "--sct-out / --mtmc-out track files")
     p.add_argument("--profile", action="store_true", help="print the full per-stage timing table")
-    p.add_argument("--timings-json", metavar="JSON", help="write timings and counters as JSON")
-    p.add_argument("--eval", action="store_true", help="score the result against SCENE/ground_truth.json")
+    add_json_argument(p, "the run's timings and counters (and with --eval its scores)")
+    p.add_argument("--timings-json", dest="json", help=argparse.SUPPRESS)  # the old name of --json
+    p.add_argument("--eval", action="store_true",
+                   help="score the result against SCENE/ground_truth.json (only the frames processed)")
 
 
 def run(args: argparse.Namespace) -> int:
-    import json
     from pathlib import Path
 
     from mtmc3d.pipeline import track_scene
@@ -41,8 +48,7 @@ def run(args: argparse.Namespace) -> int:
     cfg, priors = load_from_args(args)
     sid = scene_id_of(args.scene, args.scene_id)
     check_output_file(args.out, "-o")  # every output is checked before the run, not at its end
-    if args.timings_json:
-        check_output_file(args.timings_json, "--timings-json")
+    check_json_target(args)
     for opt, d in (("--sct-out", args.sct_out), ("--mtmc-out", args.mtmc_out)):
         if d:
             check_output_dir(d, opt)
@@ -61,7 +67,7 @@ def run(args: argparse.Namespace) -> int:
                   file=sys.stderr)
             frames = range(frames.start, cap)
     summary = track_scene(cfg, args.scene, args.out, detections=args.detections, scene_id=sid, priors=priors,
-                          frames=frames, progress=False if args.no_progress else None, extra_outputs=extra,
+                          frames=frames, progress=args.progress, extra_outputs=extra,
                           file_format=args.file_format)
     if frames is not None and summary.frames < len(frames):
         print(f"mtmc3d track: note: --frames {args.frames}: {summary.frames} of the {len(frames)} frames asked for "
@@ -77,35 +83,39 @@ def run(args: argparse.Namespace) -> int:
               "detections?)", file=sys.stderr)
     fps = summary.frames / max(summary.seconds, 1e-9)
     inp = summary.inputs
-    given = "" if args.scene_id is not None else " (from the folder name; set it with --scene-id)"
-    print(f"scene id {inp['scene_id']}{given}; {inp['cameras']} cameras; detections {inp['detections']}, "
-          f"embeddings {inp['embeddings']}, keypoints {inp['keypoints']}; temporal {inp['temporal']}, "
-          f"lift {inp['lift']} (segmenter {inp['segmenter']})")
+    # with --json - the JSON alone goes to stdout, the human lines to stderr
+    out = sys.stderr if json_to_stdout(args) else sys.stdout
+    print(f"{scene_id_story(args.scene, args.scene_id)}; {inp['cameras']} cameras; detections "
+          f"{inp['detections']}, embeddings {inp['embeddings']}, keypoints {inp['keypoints']}; temporal "
+          f"{inp['temporal']}, lift {inp['lift']} (segmenter {inp['segmenter']})", file=out)
     print(f"tracked {summary.frames} frames in {summary.seconds:.1f} s ({fps:.1f} frames/s), "
-          f"{summary.rows} boxes -> {args.out}")
+          f"{summary.rows} boxes -> {args.out}", file=out)
     timings = summary.timings
     ms = timings["ms_per_frame"]
     main = ", ".join(f"{k} {v:.1f}" for k, v in sorted(ms.items(), key=lambda kv: -kv[1])[:6])
-    print(f"ms per frame: {main}")
+    print(f"ms per frame: {main}", file=out)
     if timings["counters"]:
-        print("counters: " + ", ".join(f"{k}={v}" for k, v in sorted(timings["counters"].items())))
+        print("counters: " + ", ".join(f"{k}={v}" for k, v in sorted(timings["counters"].items())), file=out)
     if args.profile:
         from mtmc3d.profiling import StageTimer
 
         t = StageTimer(seconds=dict(timings["seconds"]), calls=dict(timings["calls"]))
-        print(t.table(summary.frames))
-    if args.timings_json:
-        from mtmc3d.io.atomic import atomic_write
-
-        with atomic_write(args.timings_json) as fh:
-            json.dump(timings, fh, indent=1)
+        print(t.table(summary.frames), file=out)
+    doc = {**timings, "scene_id": sid}
     if args.eval:
-        from mtmc3d.ablation import score_submission
+        from mtmc3d.ablation import processed_window, score_submission
 
         gt = Path(args.scene) / "ground_truth.json"
         if not gt.is_file():
-            print(f"--eval: {gt} not found", file=sys.stderr)
-            return 2
-        res = score_submission(gt, args.out, scene_id=sid)
-        print(res.headline())
+            raise ConfigError(f"--eval: {gt} not found")
+        window = processed_window(frames, summary.frames)
+        res = score_submission(gt, args.out, scene_id=sid, frames=window)
+        if window is not None:
+            print(f"scored frames {window.start} <= f < {window.stop} only, the frames processed (ground truth "
+                  "outside them is left out)", file=out)
+        print(res.headline(), file=out)
+        doc["eval"] = res.to_json()
+    if args.json:
+        write_json_doc(args.json, doc)
     return 0
+

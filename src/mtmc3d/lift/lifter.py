@@ -319,10 +319,11 @@ class Lifter:
     def _warn(self, reason: str, n: int, frame: int, camera: str | None = None) -> None:
         if n <= 0:
             return
-        if self.warnings[reason] == 0:
+        if self.warnings[reason] == 0:  # an expected fallback: counted, reported with the end-of-run counters
             where = f"camera {camera}: " if camera else ""
-            log.warning("lift: %sframe %d: %s (objects left without usable points get the baseline box; "
-                        "further cases are counted in Lifter.warnings)", where, frame, reason.replace("_", " "))
+            log.info("lift: %sframe %d: %s (objects left without usable points get the baseline box; "
+                     "further cases are counted: lift_%s in the run's counters)", where, frame,
+                     reason.replace("_", " "), reason)
         self.warnings[reason] += n
 
     def _yaw(self, frame: int, ids: npt.NDArray[np.int64], cls: npt.NDArray[np.int64],
@@ -339,8 +340,8 @@ class Lifter:
             if self.on_bad_depth != "skip":
                 raise  # an unreadable or wrong-kind depth file stops the run, naming it
             key = f"depth_lost_views.{cam}.{exc.reason}"  # the camera's views of this frame go without depth
-            if self.warnings[key] == 0:
-                log.warning("lift: run.on_bad_depth=skip: going on without depth where it fails: %s", exc)
+            if self.warnings[key] == 0:  # `track` warns with the count at the end of the run
+                log.info("lift: run.on_bad_depth=skip: going on without depth where it fails: %s", exc)
             self.warnings[key] += views
             self.warnings["depth_lost_views"] += views
             return None
