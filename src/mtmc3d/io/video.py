@@ -25,7 +25,6 @@ import numpy.typing as npt
 from mtmc3d.errors import SceneFormatError
 from mtmc3d.io.atomic import AtomicOutput, atomic_path
 
-
 # Descriptor 2 is process-wide: two threads swapping it at once could restore each other's /dev/null.
 _FD2_LOCK = threading.Lock()
 
