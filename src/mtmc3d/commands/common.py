@@ -87,7 +87,8 @@ def add_progress_argument(p: argparse.ArgumentParser) -> None:
 def add_logging_arguments(p: argparse.ArgumentParser) -> None:
     """``-q/--quiet`` and ``-v/--verbose`` (repeatable): the logging level of the run."""
     g = p.add_argument_group("logging")
-    g.add_argument("-q", "--quiet", action="store_true", help="errors only (warnings are still counted)")
+    g.add_argument("-q", "--quiet", action="store_true",
+                   help="log errors only: no warnings or info lines on stderr (results are still printed)")
     g.add_argument("-v", "--verbose", action="count", default=0, help="more log lines (-v info, -vv debug)")
 
 
