@@ -265,3 +265,15 @@ def test_observe_drops_positions_the_box_contradicts():
     side = good + np.array([[0.0, 2.5]])
     assert lifter._implausible(cam, d, away).all() and lifter._implausible(cam, d, side).all()
     assert lifter.stats["observe_implausible"] >= 2
+
+
+def test_repeated_fallbacks_are_counted_not_logged_as_warnings(caplog):
+    import logging
+
+    lifter = Lifter(LiftConfig(), CAMS)
+    with caplog.at_level(logging.INFO, logger="mtmc3d.lift"):
+        for frame in range(3):
+            lifter._warn("no_points", 2, frame, camera="Camera")
+    assert lifter.warnings["no_points"] == 6  # the end-of-run counter lift_no_points
+    records = [r for r in caplog.records if "no points" in r.getMessage()]
+    assert len(records) == 1 and records[0].levelno == logging.INFO  # -v shows the first; never a warning
