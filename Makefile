@@ -15,7 +15,7 @@ $(BIN)/python:
 	@$(PIP) --upgrade pip
 
 $(RUNTIME): pyproject.toml | $(BIN)/python
-	@echo "installing mtmc3d and its runtime dependencies + numba into $(VENV) (first time only, about a minute) ..."
+	@echo "installing mtmc3d and its runtime dependencies + numba into $(VENV) (first time only, a minute or two) ..."
 	@$(PIP) -e ".[fast]"
 	@touch $(RUNTIME)
 
