@@ -156,7 +156,10 @@ def test_eval_cli_bad_prediction_line(gt_frames, tmp_path, capsys, line, message
 def test_eval_cli_empty_prediction_file(gt_frames, tmp_path, capsys):
     write_ground_truth(tmp_path / "ground_truth.json", gt_frames)
     (tmp_path / "empty.txt").write_text("")
-    with pytest.warns(UserWarning, match="every score is 0"):
-        rc = main(["eval", "--gt", str(tmp_path), "--scene-id", "3", "--pred", str(tmp_path / "empty.txt")])
+    rc = main(["eval", "--gt", str(tmp_path), "--scene-id", "3", "--pred", str(tmp_path / "empty.txt")])
     assert rc == 0
-    assert capsys.readouterr().out.strip().splitlines()[-1] == "HOTA=0.00 DetA=0.00 AssA=0.00 LocA=0.00"
+    cap = capsys.readouterr()
+    assert cap.out.strip().splitlines()[-1] == "HOTA=0.00 DetA=0.00 AssA=0.00 LocA=0.00"
+    # the Python warning becomes one line, without a source line
+    warned = [ln for ln in cap.err.splitlines() if "every score is 0" in ln]
+    assert len(warned) == 1 and warned[0].startswith("mtmc3d eval: warning: evaluate_aic25:")
