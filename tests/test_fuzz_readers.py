@@ -267,14 +267,17 @@ def test_fuzz_config(real: dict[str, Any], data: st.DataObject):
 
 # ------------------------------------------------------------------------------------------- commands
 def _cli(capsys: pytest.CaptureFixture[str], argv: list[str]) -> None:
-    """``mtmc3d ARGV`` in-process: exit 0, or exit 2 with one line on stderr; never a traceback."""
+    """``mtmc3d ARGV`` in-process: exit 0, exit 1 (``inspect``: problems found, said in one line) or exit 2 with
+    one line on stderr; never a traceback."""
     capsys.readouterr()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         rc = main(argv)
     err = capsys.readouterr().err.strip()
     assert "Traceback" not in err, err
-    assert rc in (0, 2), (rc, err)
+    assert rc in ((0, 1, 2) if argv[0] == "inspect" else (0, 2)), (rc, err)
+    if rc == 1:
+        assert err.endswith("problem(s) found in " + argv[1]) and len(err.splitlines()) == 1, err
     if rc == 2:
         assert len(err.splitlines()) == 1 and err.startswith(f"mtmc3d {argv[0]}: error: "), err
 
