@@ -67,7 +67,7 @@ def test_a_square_box_is_undecided_and_objects_do_not_mix() -> None:
 
 def test_occlusion_shrinking_a_side_costs_less_than_a_box_too_large() -> None:
     xy, size = np.array([6.0, 4.0]), np.array([1.4, 0.6, 0.3])
-    obj, P, wh, boxes, cam = _views(xy, size, 0.7, CAMS[:1])
+    obj, P, wh, boxes, _ = _views(xy, size, 0.7, CAMS[:1])
     h = boxes[0, 3] - boxes[0, 1]
     shrunk, grown = boxes.copy(), boxes.copy()
     shrunk[0, 0] += 0.05 * h  # the left side hidden by an occluder

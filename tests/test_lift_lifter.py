@@ -304,3 +304,15 @@ def test_an_undecided_frame_keeps_the_last_decided_still_yaw(hold):
     later = lifter.update(1, tracks, tracked, None)
     assert abs((first.yaw[0] - 0.6 + np.pi / 2) % np.pi - np.pi / 2) < np.radians(8)
     assert later.yaw[0] == (first.yaw[0] if hold else 0.0)
+
+
+def test_repeated_fallbacks_are_counted_not_logged_as_warnings(caplog):
+    import logging
+
+    lifter = Lifter(LiftConfig(), CAMS)
+    with caplog.at_level(logging.INFO, logger="mtmc3d.lift"):
+        for frame in range(3):
+            lifter._warn("no_points", 2, frame, camera="Camera")
+    assert lifter.warnings["no_points"] == 6  # the end-of-run counter lift_no_points
+    records = [r for r in caplog.records if "no points" in r.getMessage()]
+    assert len(records) == 1 and records[0].levelno == logging.INFO  # -v shows the first; never a warning
