@@ -114,7 +114,8 @@ def test_ablate_json(tiny: Path, tmp_path: Path):
     doc = json.loads((tmp_path / "a.json").read_text())
     names = [r["name"] for r in doc["rows"]]
     assert names == ["Baseline", "+ MOT ID Consistency", "+ Late 3D Aggregation", "+ Yaw Refinement",
-                     "+ surface centre, rigid sizes", "+ footprint yaw when still", "+ depth positions",
+                     "+ surface centre, rigid sizes", "+ footprint yaw when still", "+ 2D-box yaw, held yaw",
+                     "+ depth positions",
                      "+ track state (default)"]
     for r in doc["rows"]:
         assert {"HOTA", "DetA", "AssA", "LocA"} <= set(r) and Path(r["submission"]).is_file()

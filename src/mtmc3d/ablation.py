@@ -62,8 +62,10 @@ def _beyond(*keys: str) -> dict[str, Any]:
 BEYOND_ROWS: tuple[AblationRow, ...] = (
     AblationRow("+ surface centre, rigid sizes", _beyond("lift.xy_centre", "lift.rigid_size_cv")),
     AblationRow("+ footprint yaw when still", _beyond("lift.xy_centre", "lift.rigid_size_cv", "lift.static_yaw")),
+    AblationRow("+ 2D-box yaw, held yaw", _beyond("lift.xy_centre", "lift.rigid_size_cv", "lift.static_yaw",
+                                                  "lift.silhouette_max_error", "lift.still_yaw_hold")),
     AblationRow("+ depth positions", _beyond("lift.xy_centre", "lift.rigid_size_cv", "lift.static_yaw",
-                                             "mtmc.position")),
+                                             "lift.silhouette_max_error", "lift.still_yaw_hold", "mtmc.position")),
     AblationRow("+ track state (default)", _beyond(*PRESETS["paper"])),
 )
 

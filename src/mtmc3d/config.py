@@ -71,6 +71,8 @@ PRESETS: dict[str, dict[str, Any]] = {
         "lift.xy_centre": "mean",             # the cluster's mean xy
         "lift.rigid_size_cv": 0.0,            # fitted sizes, gated by the class volume
         "lift.static_yaw": "default",         # no footprint yaw before the object moves
+        "lift.silhouette_max_error": 0.0,     # no yaw from the 2D boxes of a still object
+        "lift.still_yaw_hold": False,         # an undecided still yaw falls back to default_yaw
         "mtmc.position": "foot",              # homography foot points for association
         "state.enabled": "off",               # boxes fitted from scratch every frame, no coasting
     },

@@ -185,8 +185,8 @@ class Lifter:
                               default_yaw=config.default_yaw, forget_frames=config.yaw_forget_frames)
         self.rigid = priors.rigid(config.rigid_size_cv)  # (C,) classes boxed at the prior size
         self._observed: tuple[int, dict[tuple[str, int], Any]] | None = None  # observe() of the current frame
-        self._footprints: dict[int, tuple[int, float | None]] = {}  # global id -> (frame, still yaw)
-        self._footprint_frame: dict[int, int] = {}  # global id -> last frame its footprint decided its yaw
+        self._footprints: dict[int, tuple[int, float | None]] = {}  # global id -> (frame, footprint yaw)
+        self._decided: dict[int, tuple[int, float]] = {}  # global id -> (frame, last decided still yaw)
         self.warnings: Counter[str] = Counter()
         self.stats: Counter[str] = Counter()
         self.timings: dict[str, float] = dict.fromkeys(STAGES, 0.0)
@@ -513,48 +513,51 @@ class Lifter:
         """In place: the yaw of objects without a motion heading (or of a class without learned heading samples;
         with ``static_yaw = "stopped"`` also of tracks that did not move over their last yaw interval).
 
-        Returns the still objects of box-shaped classes (learned ``box_yaw_error`` within
-        ``silhouette_max_error``): their yaw comes from their 2D boxes once their centres are fitted
-        (:meth:`_silhouette_yaw`); here they keep their last decided one. The other fitted still objects take
-        the footprint of their cloud (:func:`mtmc3d.lift.footprint.footprint_yaw`), estimated once per
-        ``footprint_interval`` frames and held in between (a still object turns slowly; the estimate costs about
-        a millisecond). With ``still_yaw_hold`` a frame on which it is undecided keeps the last decided yaw."""
+        Fitted still objects take the footprint of their cloud (:func:`mtmc3d.lift.footprint.footprint_yaw`),
+        estimated once per ``footprint_interval`` frames and held in between (a still object turns slowly; the
+        estimate costs about a millisecond). Returns the still objects of box-shaped classes (learned
+        ``box_yaw_error`` within ``silhouette_max_error``) without a decided footprint: their yaw comes from
+        their 2D boxes once their centres are fitted (:meth:`_silhouette_yaw`). With ``still_yaw_hold`` the
+        others keep the last yaw decided for them (footprint or silhouette) where that is newer than their
+        motion heading."""
         cfg = self.config
         still = ~self.yaw.has_heading(ids) | (self.priors.heading_samples[cls] == 0)
         if cfg.static_yaw == "stopped":
             still |= ~self.yaw.moving(ids)
-        held = self._footprints
         boxy = np.zeros(ids.shape[0], dtype=bool)
         if cfg.silhouette_max_error > 0:
             with np.errstate(invalid="ignore"):
                 boxy = still & (self.priors.box_yaw_error[cls] <= cfg.silhouette_max_error)
-        decided = np.zeros(ids.shape[0], dtype=bool)  # a footprint decided within the footprint interval
+        fresh = np.zeros(ids.shape[0], dtype=bool)  # a footprint decided within the footprint interval
+        held = self._footprints
         for k in np.flatnonzero(fitted & still):
             gid = int(ids[k])
             got = held.get(gid)
             if got is None or frame - got[0] >= cfg.footprint_interval or frame < got[0]:
                 st = stats[k]
                 assert st is not None
-                new = footprint_yaw(st.points[:, :2], self.priors.size[int(cls[k]), :2])
-                if new is not None:
-                    self._footprint_frame[gid] = frame
-                elif cfg.still_yaw_hold and got is not None:
-                    new = got[1]
-                got = (frame, new)
+                got = (frame, footprint_yaw(st.points[:, :2], self.priors.size[int(cls[k]), :2]))
                 held[gid] = got
-            decided[k] = frame - self._footprint_frame.get(gid, -10**9) < cfg.footprint_interval
+                if got[1] is not None:
+                    self._decided[gid] = got
             if got[1] is not None:
                 yaw[k] = got[1]
+                fresh[k] = True
                 self.stats["footprint_yaw"] += 1
-        for k in np.flatnonzero(still & ~fitted):
-            got = held.get(int(ids[k]))
-            if cfg.still_yaw_hold and got is not None and got[1] is not None:
-                yaw[k] = got[1]
+        if cfg.still_yaw_hold:
+            since = self.yaw.heading_frames(ids)
+            for k in np.flatnonzero(still & ~fresh):
+                got = self._decided.get(int(ids[k]))
+                if got is not None and got[0] > since[k]:
+                    yaw[k] = got[1]
+                    self.stats["held_yaw"] += 1
         if len(held) > 4 * max(len(ids), 64):  # bounded: drop the tracks not refreshed for a while
             for gid in [g for g, (f, _) in held.items() if frame - f > cfg.yaw_forget_frames]:
                 del held[gid]
-                self._footprint_frame.pop(gid, None)
-        return boxy & ~decided
+        if len(self._decided) > 4 * max(len(ids), 64):
+            for gid in [g for g, (f, _) in self._decided.items() if frame - f > cfg.yaw_forget_frames]:
+                del self._decided[gid]
+        return boxy & ~fresh
 
     def _silhouette_yaw(self, frame: int, ids: npt.NDArray[np.int64], cls: npt.NDArray[np.int64],
                         boxy: npt.NDArray[np.bool_], centre_xy: npt.NDArray[np.float64], boxes2d: _Boxes2D,
@@ -568,7 +571,7 @@ class Lifter:
                              boxes2d.P[sel], boxes2d.wh[sel], boxes2d.xyxy[sel], boxes2d.cam[sel])
         for k, v in zip(np.flatnonzero(boxy).tolist(), sil.tolist(), strict=True):
             if np.isfinite(v):
-                self._footprints[int(ids[k])] = (frame, float(v))
+                self._decided[int(ids[k])] = (frame, float(v))
                 yaw[k] = v
                 self.stats["silhouette_yaw"] += 1
 

@@ -32,6 +32,7 @@ class _TrackYaw:
     last_seen: int
     heading: float | None = None
     moving: bool = False  # moved more than min_displacement over the last interval
+    heading_frame: int = -1  # the frame its heading was last measured (-1: never)
 
 
 class YawRefiner:
@@ -78,6 +79,16 @@ class YawRefiner:
             out[k] = st is not None and st.moving
         return out
 
+    def heading_frames(self, track_ids: npt.ArrayLike) -> npt.NDArray[np.int64]:
+        """(T,) the frame each track's heading was last measured (-1: no heading yet)."""
+        ids = np.asarray(track_ids, dtype=np.int64).reshape(-1)
+        out = np.full(ids.shape[0], -1, dtype=np.int64)
+        for k, tid in enumerate(ids.tolist()):
+            st = self._tracks.get(tid)
+            if st is not None:
+                out[k] = st.heading_frame
+        return out
+
     def update(self, frame: int, track_ids: npt.ArrayLike, class_ids: npt.ArrayLike,
                xy: npt.ArrayLike) -> FloatArray:
         """Feed the world xy (T, 2) metres of tracks seen at ``frame``; returns their (T,) yaw in radians.
@@ -100,6 +111,7 @@ class YawRefiner:
             st.moving = bool(np.hypot(dx, dy) > self.min_displacement)
             if st.moving:
                 st.heading = float(np.arctan2(dy, dx))
+                st.heading_frame = frame
             st.anchor_frame, st.anchor_xy = frame, (x, y)
         self._forget(frame)
         return self.current(ids, class_ids)
