@@ -53,3 +53,13 @@ def test_deterministic_and_ignores_non_finite_points():
     q = np.vstack([p, [[np.nan, 0.0]]])
     assert a == footprint_yaw(p, (1.43, 0.65)) == footprint_yaw(q, (1.43, 0.65))
     assert _mod_pi(a - (0.9 + np.pi / 2)) < np.radians(6)  # long side (1.43) along local X
+
+
+def test_row_percentiles_equal_numpy_bit_for_bit():
+    from mtmc3d.lift.footprint import percentiles_rows
+
+    rng = np.random.default_rng(1)
+    for n in (3, 4, 20, 21, 599, 600):
+        for lo, hi in ((5, 95), (0, 100), (10, 90), (2.5, 97.5)):
+            x = rng.normal(size=(7, n)) * rng.uniform(0.1, 100)
+            np.testing.assert_array_equal(percentiles_rows(x, lo, hi), np.percentile(x, [lo, hi], axis=1))

@@ -95,11 +95,29 @@ def _closeness(p: FloatArray, theta: FloatArray, low: float, high: float, edge_c
     c, s = np.cos(theta)[:, None], np.sin(theta)[:, None]
     u = p[None, :, 0] * c + p[None, :, 1] * s  # (k, n) along the rotated local X
     v = -p[None, :, 0] * s + p[None, :, 1] * c  # along the rotated local Y
-    qu = np.percentile(u, [low, high], axis=1)  # (2, k)
-    qv = np.percentile(v, [low, high], axis=1)
+    q = percentiles_rows(np.concatenate([u, v]), low, high)  # (2, 2k)
+    qu, qv = q[:, : u.shape[0]], q[:, u.shape[0]:]
     d = np.minimum(np.minimum(np.abs(u - qu[0][:, None]), np.abs(u - qu[1][:, None])),
                    np.minimum(np.abs(v - qv[0][:, None]), np.abs(v - qv[1][:, None])))
     return qu[1] - qu[0], qv[1] - qv[0], np.minimum(d, edge_cap).mean(axis=1)
 
 
-__all__ = ["footprint_yaw"]
+def percentiles_rows(x: FloatArray, low: float, high: float) -> FloatArray:
+    """``np.percentile(x, [low, high], axis=1)`` (linear interpolation) of a (k, n) array, bit for bit, from one
+    ``np.partition`` of the four order statistics it needs (``np.percentile`` costs about three times as
+    much on the (36, 600) arrays of :func:`footprint_yaw`)."""
+    n = x.shape[1]
+    q = np.array([low, high], dtype=np.float64) / 100.0
+    virtual = (n - 1) * q
+    prev = np.floor(virtual).astype(np.intp)
+    nxt = np.minimum(prev + 1, n - 1)
+    gamma = virtual - prev
+    part = np.partition(x, np.unique(np.concatenate([prev, nxt])), axis=1)
+    a, b = part[:, prev].T, part[:, nxt].T  # (2, k)
+    t = gamma[:, None]
+    diff = b - a
+    out = a + diff * t
+    return np.where(t >= 0.5, b - diff * (1 - t), out)
+
+
+__all__ = ["footprint_yaw", "percentiles_rows"]
