@@ -1,5 +1,5 @@
 """Batch faults (issue 18): resume sees edits of files named by the config, one batch per output folder,
-no worker outlives its parent."""
+no child process outlives the batch (SIGTERM or SIGKILL, local pool or dask) and nothing half-written stays."""
 
 from __future__ import annotations
 
@@ -101,3 +101,119 @@ def test_pool_worker_dies_when_the_parent_is_killed(tmp_path: Path):
         assert not _alive(worker)
     finally:
         parent.kill()
+
+
+# A batch whose scenes each write part of their submission through atomic_write, say so, then wait: the test
+# signals the batch process while every worker is mid-write.
+_BATCH = textwrap.dedent("""
+    import os, sys, time
+    from pathlib import Path
+
+    from mtmc3d.io.atomic import atomic_write
+
+    def half_written(task):
+        with atomic_write(task.output) as fh:
+            fh.write("1 0 1 0 0 0 1 1 1 0\\n")
+            fh.flush()
+            print("writing", os.getpid(), flush=True)
+            time.sleep(600)
+        return {"frames": 0, "rows": 0, "timings": {}}
+
+    if __name__ == "__main__":
+        import batch_parent
+        from mtmc3d.cli import _sigterm_unwinds
+        from mtmc3d.runner import run_batch
+
+        scenes, out, executor = [Path(p) for p in sys.argv[3:]], Path(sys.argv[1]), sys.argv[2]
+        with _sigterm_unwinds():  # as the command line does: SIGTERM unwinds like Ctrl-C
+            run_batch(scenes, None, out, executor=executor, workers=2, evaluate=False,
+                      scene_fn=batch_parent.half_written)
+""")
+
+
+def _descendants(pid: int) -> set[int]:
+    out: set[int] = set()
+    for task in Path(f"/proc/{pid}/task").glob("*"):
+        try:
+            kids = [int(k) for k in (task / "children").read_text().split()]
+        except OSError:
+            continue
+        for k in kids:
+            out |= {k} | _descendants(k)
+    return out
+
+
+def _read_lines(stream, n: int, deadline: float) -> list[str]:
+    """``n`` lines of a child's stdout, waiting at most until ``deadline`` (an event wait, not a timing test)."""
+    import selectors
+
+    sel = selectors.DefaultSelector()
+    sel.register(stream, selectors.EVENT_READ)
+    lines: list[str] = []
+    while len(lines) < n and time.monotonic() < deadline:
+        if sel.select(timeout=1.0):
+            line = stream.readline()
+            if not line:
+                break  # the batch process ended early
+            lines.append(line)
+    return lines
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="uses /proc")
+@pytest.mark.parametrize("executor", ["local", "dask"])
+@pytest.mark.parametrize("sig", ["SIGTERM", "SIGKILL"])
+def test_no_child_outlives_a_signalled_batch_and_nothing_half_written_stays(tmp_path: Path, executor: str,
+                                                                           sig: str):
+    import signal
+
+    if executor == "dask":
+        pytest.importorskip("distributed")
+    (tmp_path / "batch_parent.py").write_text(_BATCH)
+    scenes = [make_scene(tmp_path / f"scene_00{k}", frames=1) for k in (1, 2, 3)]
+    out = tmp_path / "out"
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(Path(__file__).parents[1] / "src"), str(tmp_path)]))
+    parent = subprocess.Popen([sys.executable, str(tmp_path / "batch_parent.py"), str(out), executor,
+                               *map(str, scenes)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                              env=env, cwd=tmp_path)
+    try:
+        lines = _read_lines(parent.stdout, 2, time.monotonic() + 180)
+        assert len(lines) == 2, parent.stderr.read() if parent.poll() is not None else lines
+        children = _descendants(parent.pid)
+        workers = {int(line.split()[1]) for line in lines}
+        assert workers <= children and all(_alive(c) for c in workers)
+        assert not [p for p in (out / "scenes").iterdir() if p.name.endswith(".tmp")]  # nameless while written
+        parent.send_signal(getattr(signal, sig))
+        parent.wait(timeout=120)
+        deadline = time.monotonic() + 60  # a wait for an event, not a timing assertion
+        while any(_alive(c) for c in children) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert not [c for c in children if _alive(c)]  # workers, resource tracker, everything
+        left = sorted(p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file())
+        assert left == [LOCK_NAME]  # no scene output, no status, no hidden temporary file
+    finally:
+        parent.kill()
+        parent.wait()
+
+
+def test_atomic_write_leaves_nothing_when_the_writer_is_killed(tmp_path: Path):
+    script = textwrap.dedent("""
+        import sys, time
+        from mtmc3d.io.atomic import atomic_write
+        with atomic_write(sys.argv[1]) as fh:
+            fh.write("half")
+            fh.flush()
+            print("writing", flush=True)
+            time.sleep(600)
+    """)
+    env = dict(os.environ, PYTHONPATH=str(Path(__file__).parents[1] / "src"))
+    out = tmp_path / "out"
+    out.mkdir()
+    proc = subprocess.Popen([sys.executable, "-c", script, str(out / "t.txt")], stdout=subprocess.PIPE, text=True,
+                            env=env)
+    try:
+        assert _read_lines(proc.stdout, 1, time.monotonic() + 60) == ["writing\n"]
+        proc.kill()
+        proc.wait()
+    finally:
+        proc.kill()
+    assert list(out.iterdir()) == []

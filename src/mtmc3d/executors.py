@@ -9,12 +9,19 @@ arrives; a scene's error never stops the others.
   are stopped at once (finished scenes are kept for the re-run).
 - :func:`run_dask`: a :class:`distributed.Client` on ``LocalCluster(n_workers, threads_per_worker=1,
   processes=True)`` or on the scheduler at ``address``; client and cluster are closed in ``finally``.
+
+No process of ours outlives the batch process, whether it is stopped (SIGTERM, Ctrl-C) or killed (SIGKILL):
+pool workers arm a parent-death signal (:func:`die_with_parent`) and exit once the scene has unwound
+(:func:`execute_in_pool`); LocalCluster workers get a plugin that polls the parent pid (:func:`watch_parent`).
+multiprocessing's resource tracker ends when the last of them has. A worker stopped mid-scene leaves no file:
+its submission and status are written by :func:`~mtmc3d.io.atomic.atomic_write`, nameless until complete.
 """
 
 from __future__ import annotations
 
 import os
 import uuid
+from collections.abc import Callable
 from typing import Any
 
 from mtmc3d.errors import ConfigError
@@ -33,7 +40,7 @@ def run_local(tasks: list[SceneTask], workers: int, scene_fn: SceneFn | None, on
     broken: list[SceneTask] = []
     pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=die_with_parent,
                                initargs=(os.getpid(),))
-    futs = {pool.submit(execute_scene, t, scene_fn): t for t in tasks}
+    futs = {pool.submit(execute_in_pool, t, scene_fn): t for t in tasks}
     pending = set(futs)
     try:
         for fut in as_completed(futs, timeout=timeout):
@@ -69,6 +76,17 @@ def run_local(tasks: list[SceneTask], workers: int, scene_fn: SceneFn | None, on
     return results
 
 
+def execute_in_pool(task: SceneTask, scene_fn: SceneFn | None) -> SceneResult:
+    """:func:`~mtmc3d.runner.execute_scene` in a pool worker. The ``SystemExit`` that SIGTERM raises there (the
+    batch stops, or its parent died: see :func:`die_with_parent`) ends the process once the scene's ``with``
+    blocks have unwound; the pool would otherwise return it as the task's result and start the next queued
+    scene in the same worker, and the batch would wait for that scene before it could stop."""
+    try:
+        return execute_scene(task, scene_fn)
+    except SystemExit as exc:
+        os._exit(exc.code if isinstance(exc.code, int) else 1)
+
+
 # Seconds between two checks of the watchdog thread of a worker whose platform has no parent-death signal.
 PARENT_POLL_S = 1.0
 
@@ -98,17 +116,43 @@ def die_with_parent(parent: int) -> None:
         except (OSError, AttributeError):
             armed = False
     if not armed:
-        import threading
-        import time
-
-        def watch() -> None:
-            while os.getppid() == parent:
-                time.sleep(PARENT_POLL_S)
-            os.kill(os.getpid(), signal.SIGTERM)
-
-        threading.Thread(target=watch, name="mtmc3d-parent-watch", daemon=True).start()
+        watch_parent(parent, lambda: os.kill(os.getpid(), signal.SIGTERM))
     if os.getppid() != parent:  # the parent died before the signal was armed
         os._exit(128 + int(signal.SIGTERM))
+
+
+def watch_parent(parent: int, on_death: Callable[[], object]) -> None:
+    """Call ``on_death`` from a daemon thread once this process's parent is no longer ``parent`` (it died and
+    the process was re-parented); checked every :data:`PARENT_POLL_S` s."""
+    import threading
+    import time
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(PARENT_POLL_S)
+        on_death()
+
+    threading.Thread(target=watch, name="mtmc3d-parent-watch", daemon=True).start()
+
+
+def _exit_now() -> None:
+    os._exit(128 + 15)  # as if killed by SIGTERM; atomic_write's files have no name yet, so nothing is left
+
+
+def _parent_watch_plugin(parent: int) -> Any:
+    """A dask WorkerPlugin that ends each worker process of our LocalCluster (also one the nanny restarts)
+    when the batch process ``parent`` dies, by SIGKILL too. distributed's own worker processes watch a pipe
+    from their nanny for the same purpose; this does not depend on that internal."""
+    from distributed import WorkerPlugin
+
+    class ParentWatch(WorkerPlugin):
+        name = "mtmc3d-parent-watch"
+
+        def setup(self, worker: Any) -> None:
+            if os.getppid() == parent:  # a worker process of our LocalCluster (not one of a remote cluster)
+                watch_parent(parent, _exit_now)
+
+    return ParentWatch()
 
 
 def _terminate(pool: Any) -> None:
@@ -125,7 +169,7 @@ def _run_isolated(task: SceneTask, scene_fn: SceneFn | None, ctx: Any, timeout: 
     with ProcessPoolExecutor(max_workers=1, mp_context=ctx, initializer=die_with_parent,
                              initargs=(os.getpid(),)) as pool:
         try:
-            return pool.submit(execute_scene, task, scene_fn).result(timeout=timeout)
+            return pool.submit(execute_in_pool, task, scene_fn).result(timeout=timeout)
         except BrokenProcessPool as exc:
             return failed_result(task, exc, "the worker process died while tracking this scene (out of memory or a "
                                       "crash in native code)")
@@ -152,6 +196,7 @@ def run_dask(tasks: list[SceneTask], workers: int, address: str | None, scene_fn
             cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
                                    silence_logs=logging.ERROR)
             client = Client(cluster, timeout=connect_timeout)
+            client.register_plugin(_parent_watch_plugin(os.getpid()))
         client.wait_for_workers(1, timeout=connect_timeout)
         run = uuid.uuid4().hex[:8]
         futs = [client.submit(execute_scene, t, scene_fn, key=f"mtmc3d-scene-{t.name}-{t.config_hash[:12]}-{run}",
