@@ -4,6 +4,8 @@ naming the file and field, and the command line turns that into one line and exi
 from __future__ import annotations
 
 import json
+import os
+import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -348,3 +350,85 @@ def test_clip_frames_keeps_requested_frames_inside_the_scene(frames, n, want):
     assert list(got) == want
     if isinstance(frames, range):
         assert isinstance(got, range)  # lazy: never a list of the request
+
+
+# ------------------------------------------------------------------------------------------ full disk, read-only
+def _cli_with_file_size_limit(args: list[str], limit: int) -> subprocess.CompletedProcess[str]:
+    """``mtmc3d ARGS`` in a child process that may write files of at most ``limit`` bytes (``ulimit -f``; Python
+    ignores SIGXFSZ, so a write past the limit fails with EFBIG as on a full disk)."""
+    import resource
+    import sys
+
+    def limit_writes() -> None:
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+
+    env = dict(os.environ, PYTHONPATH=str(Path(__file__).parents[1] / "src"), PYTHONDONTWRITEBYTECODE="1")
+    return subprocess.run([sys.executable, "-m", "mtmc3d.cli", *args], capture_output=True, text=True, env=env,
+                          preexec_fn=limit_writes, timeout=600)
+
+
+def _files_under(root: Path) -> list[str]:
+    return sorted(p.relative_to(root).as_posix() for p in root.rglob("*") if p.is_file())
+
+
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="needs setrlimit in the child (POSIX)")
+def test_file_size_limit_is_one_line_and_leaves_no_partial_file(tmp_path: Path):
+    from mtmc3d.sim.generate import generate_scene, preset_config
+
+    sim = ["sim", "--preset", "tiny", "--frames", "4", "--no-video", "--no-masks", "--no-keypoints",
+           "--no-progress", "--workers", "1"]
+    res = _cli_with_file_size_limit([*sim, str(tmp_path / "sim")], 4096)  # the depth files need more
+    err = res.stderr.strip()
+    assert res.returncode == 2 and len(err.splitlines()) == 1 and "Traceback" not in err, err
+    assert "File too large" in err
+    assert not [f for f in _files_under(tmp_path / "sim") if Path(f).name.startswith(".")]
+
+    scene = generate_scene(tmp_path / "scene", preset_config("tiny", num_frames=8, video=False, masks=False,
+                                                             keypoints=False))
+    out = tmp_path / "out"
+    out.mkdir()
+    res = _cli_with_file_size_limit(["track", str(scene), "-o", str(out / "t.txt"), "--no-progress"], 64)
+    assert res.returncode == 2, res.stdout + res.stderr
+    err = res.stderr.strip().splitlines()[-1]
+    assert res.returncode == 2 and "File too large" in err and str(out / "t.txt") in err, res.stderr
+    assert "Traceback" not in res.stderr and _files_under(out) == []
+
+
+def _folder_refusing_new_files(tmp_path: Path) -> Path:
+    """A folder in which creating a file fails: mode 0500, or (as root, whom modes do not stop) sysfs."""
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o500)
+    for folder in (ro, Path("/sys/kernel")):
+        try:
+            (folder / ".mtmc3d-test").touch()
+        except OSError:
+            return folder
+        (folder / ".mtmc3d-test").unlink()
+    pytest.skip("no folder that refuses new files")
+
+
+@pytest.mark.parametrize("command", ["track", "batch", "eval"])
+def test_output_into_a_folder_refusing_new_files_fails_before_the_run(tmp_path: Path, command: str, capsys,
+                                                                      monkeypatch):
+    import mtmc3d.pipeline
+    import mtmc3d.runner
+
+    def never(*a, **k):
+        raise AssertionError("the run started")
+
+    monkeypatch.setattr(mtmc3d.pipeline, "track_scene", never)
+    monkeypatch.setattr(mtmc3d.runner, "run_batch", never)
+    root = make_scene(tmp_path / "scene", frames=1)
+    pred = tmp_path / "p.txt"
+    pred.write_text(_sub_line())
+    folder = _folder_refusing_new_files(tmp_path)
+    try:
+        args = {"track": ["track", str(root), "-o", str(folder / "t.txt"), "--no-progress"],
+                "batch": ["batch", str(root), "-o", str(folder / "out"), "--no-eval"],
+                "eval": ["eval", "--gt", str(root), "--scene-id", "1", "--pred", str(pred), "--json",
+                         str(folder / "s.json")]}[command]
+        assert main(args) == 2
+        _one_line_error(capsys, "cannot write in folder", str(folder))
+    finally:
+        (tmp_path / "ro").chmod(0o700)

@@ -153,7 +153,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
     except OSError as exc:  # the file system refused an output: read-only, full disk, file size limit
         name = f": {exc.filename}" if exc.filename else ""
-        print(f"mtmc3d {args.command}: error: {exc.strerror or exc}{name}", file=sys.stderr)
+        what = " ".join(str(exc.strerror or exc).split())  # one line (h5py's messages span several)
+        print(f"mtmc3d {args.command}: error: {what}{name}", file=sys.stderr)
         return 2
     except MemoryError:
         print(f"mtmc3d {args.command}: error: out of memory (an input far larger than expected?)",

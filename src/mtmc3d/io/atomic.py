@@ -74,9 +74,21 @@ def _link_and_publish(fd: int, target: Path) -> None:
 @contextlib.contextmanager
 def atomic_write(path: str | os.PathLike[str], mode: str = "w", **open_kw: Any) -> Iterator[IO[Any]]:
     """Open a temporary file for writing that replaces ``path`` only when the block exits without error
-    (nameless until then where the platform allows it, see the module docstring)."""
+    (nameless until then where the platform allows it, see the module docstring). An ``OSError`` without a
+    file name (a write that met a full disk or ``ulimit -f``) is re-raised naming ``path``."""
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        with _temporary_file(target, mode, **open_kw) as fh:
+            yield fh
+    except OSError as exc:
+        if exc.filename is None and exc.errno is not None:
+            raise OSError(exc.errno, exc.strerror, str(target)) from exc
+        raise
+
+
+@contextlib.contextmanager
+def _temporary_file(target: Path, mode: str, **open_kw: Any) -> Iterator[IO[Any]]:
     fd = _anonymous_file(target.parent)
     if fd is not None:
         with os.fdopen(fd, mode, **open_kw) as fh:  # an exception closes it: the kernel frees the file
@@ -128,10 +140,23 @@ class AtomicOutput:
         """Close the subclass's own handle on the temporary file (before it is renamed or removed)."""
 
     def close(self, ok: bool = True) -> None:
-        self._release()
         if ok:
+            try:
+                self._release()
+            except Exception as exc:  # e.g. h5py's RuntimeError when the final flush meets a full disk
+                self._discard()
+                if isinstance(exc, OSError):
+                    raise
+                raise OSError(f"cannot complete {type(self).__name__}'s file: {exc}") from exc
             self._atomic.__exit__(None, None, None)
             return
+        # Aborting: the file is thrown away, so an error while closing it (the disk that filled up and made the
+        # write fail fails the close too) must not hide the error that aborted the write.
+        with contextlib.suppress(Exception):
+            self._release()
+        self._discard()
+
+    def _discard(self) -> None:
         err = RuntimeError(f"{type(self).__name__} aborted")
         try:
             self._atomic.__exit__(type(err), err, None)
