@@ -115,15 +115,19 @@ def test_bev_png_is_deterministic_and_handles_empty_tables(scene_pair, tmp_path)
     assert len(fig.axes) == 1 and fig.axes[0].get_title().startswith("ground truth: 3 ids")
 
 
-def test_bev_figure_draws_on_map_pixels(scene_pair):
+def test_bev_figure_axes_are_world_metres_over_the_map(scene_pair):
     root, _, pred = scene_pair
     cv2.imwrite(str(root / "map.png"), np.full((240, 320, 3), 200, np.uint8))
     scene = Scene.open(root)
     assert scene.map_info == MapInfo(scale=20.0, tx=1.0, ty=1.0)
     ax = bev_figure(scene, pred, None).axes[0]
-    assert ax.get_xlabel() == "map x (px)"
-    lo, hi = sorted(ax.get_ylim())
-    assert lo <= 0 and hi >= 240  # the whole map is shown (grown to show the cameras at y = -1 m)
+    assert ax.get_xlabel() == "world x (m)" and ax.get_ylabel() == "world y (m)"
+    # the map (320 x 240 px at 20 px/m, origin 1 m inside) spans x -1..15 m, y -1..11 m
+    assert np.allclose(ax.images[0].get_extent(), (-1.0, 15.0, -1.0, 11.0))
+    x0, x1 = ax.get_xlim()
+    y0, y1 = ax.get_ylim()
+    assert x0 <= -1.0 and x1 >= 15.0 and y0 <= -1.0 and y1 >= 11.0  # the whole map, grown for the cameras
+    assert y1 > y0  # y up
 
 
 def test_draw_bev_frame_places_footprints_by_world_to_map(scene_pair):
@@ -182,7 +186,7 @@ def test_trajectory_runs(spec, max_gap, expected):
     assert got == sorted(expected)
 
 
-def test_bev_figure_footprints_are_at_world_to_map_of_the_corners(scene_pair):
+def test_bev_figure_footprints_are_at_the_world_corners(scene_pair):
     from matplotlib.collections import PolyCollection
 
     from mtmc3d.geometry.boxes import corners_bev
@@ -195,6 +199,43 @@ def test_bev_figure_footprints_are_at_world_to_map_of_the_corners(scene_pair):
     assert len(polys) == 1
     got = np.array([p.vertices[:4] for p in polys[0].get_paths()])
     rows4 = gt[gt.frame == 4]
-    want = scene.map_info.world_to_map(corners_bev(rows4.centre[:, :2], rows4.size[:, :2], rows4.yaw).reshape(-1, 2),
-                                       240).reshape(-1, 4, 2)
+    want = corners_bev(rows4.centre[:, :2], rows4.size[:, :2], rows4.yaw).reshape(-1, 4, 2)
     assert got.shape == want.shape and np.allclose(got, want)
+
+
+def _switch_and_teleport() -> tuple[BoxTable, BoxTable]:
+    """GT objects 1 (x = 0) and 2 (x = 5) over frames 0-9. Prediction: id 10 on object 1 for frames 0-4, id 11
+    on it for 5-9 (an id switch at frame 5), id 20 on object 2 for frames 0-4 that jumps to x = 40 at frame 5."""
+    gt = rows([(0, 1, f, 0.0, 0.0) for f in range(10)] + [(0, 2, f, 5.0, 0.0) for f in range(10)])
+    pred = rows([(0, 10 if f < 5 else 11, f, 0.0, 0.05) for f in range(10)]
+                + [(0, 20, f, 5.0 if f < 5 else 40.0, 0.0) for f in range(6)])
+    return gt, pred
+
+
+def test_row_events_match_switches_and_teleports():
+    from mtmc3d.eval.diagnose import row_events
+
+    gt, pred = _switch_and_teleport()
+    ev = row_events(gt, pred)
+    assert ev.gt_object.tolist() == [1] * 10 + [2] * 5 + [-1]
+    assert ev.switch_rows.tolist() == [5]  # id 11's first row
+    assert ev.teleport_rows.tolist() == [15] and ev.teleport_from.tolist() == [14]
+
+
+def test_bev_prediction_is_coloured_by_matched_gt_object_with_events_marked():
+    from matplotlib.collections import LineCollection, PathCollection
+
+    gt, pred = _switch_and_teleport()
+    fig = bev_figure(None, pred, gt, frame=4, cameras=False)
+    ax_gt, ax_pred = fig.axes
+    lines = [c for c in ax_pred.collections if isinstance(c, LineCollection)][0]
+    colours = np.round(lines.get_colors()[:, :3] * 255).astype(int)
+    want = id_colours([1] * 8 + [2] * 4 + [-1]).astype(int)  # per segment: its later row's GT object
+    assert np.abs(np.sort(colours, axis=0) - np.sort(want, axis=0)).max() <= 1
+    crosses = [c for c in ax_pred.collections if isinstance(c, PathCollection)]
+    assert len(crosses) == 1 and np.allclose(crosses[0].get_offsets(), [[0.0, 0.05]])
+    arrows = [t for t in ax_pred.texts if getattr(t, "arrow_patch", None) is not None]
+    assert len(arrows) == 1 and np.allclose(arrows[0].xy, (40.0, 0.0))
+    assert "1 id switch" in ax_pred.get_title() and "1 teleport" in ax_pred.get_title()
+    own = bev_figure(None, pred, gt, frame=4, cameras=False, match=False).axes[1]  # by its own ids
+    assert "switch" not in own.get_title()

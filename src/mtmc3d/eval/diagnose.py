@@ -337,13 +337,19 @@ def _gt_speed(gt: BoxTable, cfg: DiagnoseConfig) -> FloatArray:
     return speed
 
 
+def _track_pairs(pred: BoxTable) -> tuple[IntArray, IntArray]:
+    """``(o, k)``: rows sorted by (class, id, frame), and the sorted positions k whose row follows row k - 1 of
+    the same track (the later row of each consecutive pair)."""
+    o = np.lexsort((pred.frame, pred.object_id, pred.class_id))
+    cls, tid = pred.class_id[o], pred.object_id[o]
+    return o, np.flatnonzero((tid[1:] == tid[:-1]) & (cls[1:] == cls[:-1])) + 1
+
+
 def _track_jumps(pred: BoxTable, cfg: DiagnoseConfig) -> tuple[IntArray, IntArray, IntArray, FloatArray,
                                                                 FloatArray, BoolArray]:
     """Per consecutive pair of rows of a predicted track: (id, frame, prev frame, jump m, speed m/s, teleport)."""
-    o = np.lexsort((pred.frame, pred.object_id, pred.class_id))
+    o, k = _track_pairs(pred)
     cls, tid, f, xy = pred.class_id[o], pred.object_id[o], pred.frame[o], pred.centre[o, :2]
-    same = (tid[1:] == tid[:-1]) & (cls[1:] == cls[:-1])
-    k = np.flatnonzero(same) + 1
     jump = np.linalg.norm(xy[k] - xy[k - 1], axis=1)
     dt = (f[k] - f[k - 1]) / cfg.fps
     limit = np.asarray(cfg.max_speed, dtype=np.float64)[cls[k]] * dt + cfg.teleport_slack
@@ -400,6 +406,56 @@ def combine(parts: list[ClassDiagnosis]) -> ClassDiagnosis:
                                              ("teleport_jump", "speed") else np.int64)
             kw[f.name] = np.concatenate(vals).astype(dtype) if vals else np.zeros(0, dtype=dtype)
     return ClassDiagnosis(**kw)
+
+
+@dataclass(frozen=True, eq=False)
+class RowEvents:
+    """Per predicted row of a whole scene (all classes), for pictures: the GT object it matches and where the
+    identity events of :func:`diagnose` happen (same matching, same rules).
+
+    Attributes:
+        gt_object: (T,) object id of the GT row each predicted row is matched to, -1 = unmatched.
+        switch_rows: indices of predicted rows at which a GT object changes predicted id (an id switch).
+        teleport_rows: indices of predicted rows reached by a teleport, and ``teleport_from`` the index of the
+            same track's row before the jump.
+    """
+
+    gt_object: IntArray
+    switch_rows: IntArray
+    teleport_rows: IntArray
+    teleport_from: IntArray
+
+
+def row_events(gt: BoxTable, pred: BoxTable, config: DiagnoseConfig | None = None) -> RowEvents:
+    """:class:`RowEvents` of ``pred`` against ``gt`` (one scene), class by class. Cost as :func:`diagnose`."""
+    cfg = config or DiagnoseConfig()
+    gt_object = np.full(len(pred), -1, dtype=np.int64)
+    switches, tele_to, tele_from = [], [], []
+    for c in np.unique(pred.class_id).tolist():
+        pi = np.flatnonzero(pred.class_id == c)
+        gi = np.flatnonzero(gt.class_id == c)
+        p, g = pred[pi], gt[gi]
+        if len(g):
+            gt_match, pred_match, _ = _match(g, p, cfg)
+            hit = pred_match >= 0
+            gt_object[pi[hit]] = g.object_id[pred_match[hit]]
+            o = np.lexsort((g.frame, g.object_id))  # each object's matches in frame order, as _identity
+            m = gt_match[o][gt_match[o] >= 0]
+            gid = g.object_id[o][gt_match[o] >= 0]
+            sw = (gid[1:] == gid[:-1]) & (p.object_id[m[1:]] != p.object_id[m[:-1]])
+            switches.append(pi[m[1:][sw]])
+        o, k = _track_pairs(p)
+        *_, tele = _track_jumps(p, cfg)
+        tele_to.append(pi[o[k[tele]]])
+        tele_from.append(pi[o[k[tele] - 1]])
+
+    def cat(parts: list[IntArray]) -> IntArray:
+        return np.sort(np.concatenate(parts)).astype(np.int64) if parts else np.zeros(0, np.int64)
+
+    order = np.argsort(np.concatenate(tele_to)) if tele_to else np.zeros(0, np.int64)
+    return RowEvents(gt_object=gt_object, switch_rows=cat(switches),
+                     teleport_rows=np.concatenate(tele_to)[order].astype(np.int64) if tele_to else order,
+                     teleport_from=np.concatenate(tele_from)[order].astype(np.int64) if tele_from else order)
 
 
 def diagnose(gt: BoxTable, gt_visible: npt.ArrayLike, pred: BoxTable, config: DiagnoseConfig | None = None, *,

@@ -1,19 +1,25 @@
 """Bird's-eye views of 3D tracks: matplotlib figures (GT vs prediction) and per-frame OpenCV videos.
 
-Coordinates: when the scene has ``map.png`` and the calibration gives the map transform
-(:class:`mtmc3d.io.calibration.MapInfo`), everything is drawn in map pixels on top of the map
-(``px = (x + tx) s``, ``py = H_map - (y + ty) s``); otherwise on world axes in metres (x right, y up) for
-figures, or on a white canvas with a 1 m grid at ``VizConfig.px_per_m`` for videos.
+Coordinates: figures are always on world axes in metres (x right, y up), with ``map.png`` drawn underneath
+when the scene has it and the calibration gives the map transform (:class:`mtmc3d.io.calibration.MapInfo`:
+the image spans x in [-tx, W/s - tx], y in [-ty, H/s - ty]). Videos are drawn in map pixels
+(``px = (x + tx) s``, ``py = H_map - (y + ty) s``), or on a white canvas with a 1 m grid at
+``VizConfig.px_per_m`` without a map.
 
 What is drawn: one trajectory line per (class, object id) in the id's colour (:func:`mtmc3d.viz.common.id_colours`),
 broken where the id is missing for more than ``max_gap_frames``; the rotated footprints of the boxes of one
 frame (filled, with a tick from the centre to the +X face showing the yaw, and the id); optionally the
-cameras (a triangle at the centre and the floor area seen within ``frustum_range_m``).
+cameras (a triangle at the centre and the floor area seen within ``frustum_range_m``). With ground truth,
+figures colour the prediction by the GT object each row matches (:func:`mtmc3d.eval.diagnose.row_events`,
+the matching of ``mtmc3d diagnose``; grey = unmatched), so a prediction in its object's colour is right and a
+colour change along one track is that track taking over another object; id switches are marked with a red
+cross and teleports with a magenta arrow from the track's previous position.
 
 Cost: trajectories are one ``LineCollection`` of one polyline per track run (built with one lexsort,
-O(N log N) for N rows); videos draw O(ids alive) polylines per frame. Measured (benchmarks/bench_viz.py,
-docs/benchmarks/viz.md, CPU time): a GT + prediction PNG of 100 ids x 900 frames ~0.6 s; a video frame with 20
-ids and 60-frame trails ~2 ms to draw, ~270 frames/s written.
+O(N log N) for N rows), or of one segment per row pair when coloured by match; the match is the diagnose
+matching, O(N log N) plus small Hungarians. Videos draw O(ids alive) polylines per frame. Measured
+(benchmarks/bench_viz.py, docs/benchmarks/viz.md, CPU time): a GT + prediction PNG of 100 ids x 900 frames
+~0.6 s; a video frame with 20 ids and 60-frame trails ~2 ms to draw, ~270 frames/s written.
 """
 
 from __future__ import annotations
@@ -44,21 +50,27 @@ LAYOUTS = ("side", "overlay")
 
 
 # ------------------------------------------------------------------------------------------------ geometry
+def _consecutive(table: BoxTable, max_gap: int) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.bool_]]:
+    """``(order, ok)``: rows sorted by (class, id, frame), and for each sorted row after the first whether it
+    continues the previous one (same class and id, at most ``max_gap`` frames later)."""
+    order = np.lexsort((table.frame, table.object_id, table.class_id))
+    c, i, f = table.class_id[order], table.object_id[order], table.frame[order]
+    return order, (c[1:] == c[:-1]) & (i[1:] == i[:-1]) & (f[1:] - f[:-1] <= max_gap)
+
+
 def trajectory_segments(table: BoxTable, max_gap: int) -> tuple[FloatArray, npt.NDArray[np.int64]]:
     """Consecutive-position segments of every (class, id) track.
 
     Returns ``(segments (S, 2, 2) world xy, object_id (S,))``: one segment between each pair of rows of the
     same (class, object id) that follow each other in frame order with a frame gap of at most ``max_gap``.
+    Segment k ends at row ``order[1:][ok][k]`` of :func:`_consecutive`.
     """
     if len(table) < 2:
         return np.zeros((0, 2, 2)), np.zeros(0, np.int64)
-    order = np.lexsort((table.frame, table.object_id, table.class_id))
-    t = table[order]
-    same = (t.class_id[1:] == t.class_id[:-1]) & (t.object_id[1:] == t.object_id[:-1])
-    ok = same & (t.frame[1:] - t.frame[:-1] <= max_gap)
-    xy = t.centre[:, :2]
+    order, ok = _consecutive(table, max_gap)
+    xy = table.centre[order, :2]
     seg = np.stack([xy[:-1][ok], xy[1:][ok]], axis=1)
-    return seg, t.object_id[1:][ok]
+    return seg, table.object_id[order][1:][ok]
 
 
 def trajectory_runs(table: BoxTable, max_gap: int) -> tuple[list[FloatArray], npt.NDArray[np.int64]]:
@@ -67,15 +79,12 @@ def trajectory_runs(table: BoxTable, max_gap: int) -> tuple[list[FloatArray], np
     per segment keeps matplotlib fast on long sequences."""
     if len(table) < 2:
         return [], np.zeros(0, np.int64)
-    order = np.lexsort((table.frame, table.object_id, table.class_id))
-    t = table[order]
-    same = (t.class_id[1:] == t.class_id[:-1]) & (t.object_id[1:] == t.object_id[:-1])
-    ok = same & (t.frame[1:] - t.frame[:-1] <= max_gap)
+    order, ok = _consecutive(table, max_gap)
     starts = np.flatnonzero(np.concatenate([[True], ~ok]))
-    ends = np.append(starts[1:], len(t))
+    ends = np.append(starts[1:], len(order))
     long_ = ends - starts >= 2
-    xy = t.centre[:, :2]
-    return [xy[a:b] for a, b in zip(starts[long_], ends[long_], strict=True)], t.object_id[starts[long_]]
+    xy = table.centre[order, :2]
+    return [xy[a:b] for a, b in zip(starts[long_], ends[long_], strict=True)], table.object_id[order][starts[long_]]
 
 
 def camera_floor_fov(camera: Camera, range_m: float, samples_per_side: int = 12) -> FloatArray:
@@ -132,67 +141,85 @@ def _world_bounds(tables: list[BoxTable], cameras: list[Camera], margin: float) 
     return float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1])
 
 
-def _map_limits(mf: _MapFrame, tables: list[BoxTable], cameras: list[Camera], margin_m: float
-                ) -> tuple[float, float, float, float]:
-    """(x0, x1, y0, y1) map-pixel limits: the whole map, grown to show every box and camera that lies off it."""
+def map_extent(mf: _MapFrame) -> tuple[float, float, float, float]:
+    """(x0, x1, y0, y1) world metres covered by the map image (its left, right, bottom and top edges)."""
     h, w = mf.image.shape[:2]
-    pts = [t.centre[:, :2] for t in tables if len(t)] + [c.centre[None, :2] for c in cameras]
-    if not pts:
-        return 0.0, float(w), 0.0, float(h)
-    p = mf(np.concatenate(pts))
-    m = margin_m * mf.map_info.scale * mf.factor
-    lo, hi = p.min(0) - m, p.max(0) + m
-    return min(0.0, lo[0]), max(float(w), hi[0]), min(0.0, lo[1]), max(float(h), hi[1])
+    (x0, y1), (x1, y0) = mf.map_info.map_to_world(np.array([[0.0, 0.0], [w, h]]), mf.map_height)
+    return float(x0), float(x1), float(y0), float(y1)
 
 
 # ------------------------------------------------------------------------------------------------ figures
-def _draw_panel(ax: Any, table: BoxTable, frame: int | None, to_plot: Any, cfg: VizConfig, *, dashed: bool = False,
-                mono: tuple[float, float, float] | None = None, labels: bool = True) -> None:
+def _draw_panel(ax: Any, table: BoxTable, frame: int | None, cfg: VizConfig, *, dashed: bool = False,
+                mono: tuple[float, float, float] | None = None, labels: bool = True,
+                colour_ids: npt.NDArray[np.int64] | None = None) -> None:
+    """Trajectories and the footprints at ``frame`` of ``table``, in world metres. ``colour_ids`` (one per row)
+    picks each row's colour instead of its own id (the GT object it matches; -1 grey)."""
     from matplotlib.collections import LineCollection, PolyCollection
 
-    runs, ids = trajectory_runs(table, cfg.max_gap_frames)
-    if runs:
-        segp = [to_plot(r) for r in runs]
-        colours = np.tile(mono, (len(ids), 1)) if mono is not None else id_colours(ids) / 255.0
-        ax.add_collection(LineCollection(segp, colors=colours, linewidths=0.9 if dashed else 1.3,
-                                         linestyles="--" if dashed else "-", alpha=0.9, zorder=2))
+    if colour_ids is not None:  # one segment per row pair, coloured by the later row's match
+        seg, _ = trajectory_segments(table, cfg.max_gap_frames)
+        if len(seg):
+            order, ok = _consecutive(table, cfg.max_gap_frames)
+            ax.add_collection(LineCollection(seg, colors=id_colours(colour_ids[order][1:][ok]) / 255.0,
+                                             linewidths=1.3, alpha=0.9, zorder=2))
+    else:
+        runs, ids = trajectory_runs(table, cfg.max_gap_frames)
+        if runs:
+            colours = np.tile(mono, (len(ids), 1)) if mono is not None else id_colours(ids) / 255.0
+            ax.add_collection(LineCollection(runs, colors=colours, linewidths=0.9 if dashed else 1.3,
+                                             linestyles="--" if dashed else "-", alpha=0.9, zorder=2))
     if frame is None:
         return
-    rows = table[table.frame == frame]
+    at = table.frame == frame
+    rows = table[at]
     if not len(rows):
         return
-    poly = to_plot(corners_bev(rows.centre[:, :2], rows.size[:, :2], rows.yaw).reshape(-1, 2)).reshape(-1, 4, 2)
-    colours = np.tile(mono, (len(rows), 1)) if mono is not None else id_colours(rows.object_id) / 255.0
+    poly = corners_bev(rows.centre[:, :2], rows.size[:, :2], rows.yaw).reshape(-1, 4, 2)
+    if mono is not None:
+        colours = np.tile(mono, (len(rows), 1))
+    else:
+        colours = id_colours(rows.object_id if colour_ids is None else colour_ids[at]) / 255.0
     face = np.concatenate([colours, np.full((len(rows), 1), 0.0 if dashed else cfg.fill_alpha)], axis=1)
     ax.add_collection(PolyCollection(poly, facecolors=face, edgecolors=colours, linewidths=1.0,
                                      linestyles="--" if dashed else "-", zorder=3))
     c = rows.centre[:, :2]
     front = c + (rows.size[:, 0] / 2)[:, None] * np.stack([np.cos(rows.yaw), np.sin(rows.yaw)], axis=1)
-    ticks = np.stack([to_plot(c), to_plot(front)], axis=1)
-    ax.add_collection(LineCollection(ticks, colors=colours, linewidths=1.0, zorder=4))
+    ax.add_collection(LineCollection(np.stack([c, front], axis=1), colors=colours, linewidths=1.0, zorder=4))
     if labels:
-        pc = to_plot(c)
-        for (x, y), oid in zip(pc.tolist(), rows.object_id.tolist(), strict=True):
+        for (x, y), oid in zip(c.tolist(), rows.object_id.tolist(), strict=True):
             ax.annotate(str(oid), (x, y), xytext=(3, 3), textcoords="offset points", fontsize=6, zorder=5)
 
 
-def _draw_cameras(ax: Any, cameras: list[Camera], to_plot: Any, cfg: VizConfig) -> None:
+def _draw_cameras(ax: Any, cameras: list[Camera], cfg: VizConfig) -> None:
     from matplotlib.patches import Polygon
 
     for cam in cameras:
         if cfg.frustum_range_m > 0:
-            fov = to_plot(camera_floor_fov(cam, cfg.frustum_range_m))
+            fov = camera_floor_fov(cam, cfg.frustum_range_m)
             ax.add_patch(Polygon(fov, closed=True, fill=False, edgecolor=(0.3, 0.3, 0.3), linewidth=0.6,
                                  linestyle=":", zorder=1))
-        p = to_plot(cam.centre[None, :2])[0]
+        p = cam.centre[:2]
         ax.plot(p[0], p[1], marker="^", markersize=6, color="black", zorder=6)
         ax.annotate(cam.id, (p[0], p[1]), xytext=(4, -8), textcoords="offset points", fontsize=6, zorder=6)
 
 
+def _draw_events(ax: Any, pred: BoxTable, events: Any) -> tuple[int, int]:
+    """Id switches (red crosses) and teleports (magenta arrows from the previous position); their counts."""
+    sw, tt, tf = events.switch_rows, events.teleport_rows, events.teleport_from
+    if sw.size:
+        xy = pred.centre[sw, :2]
+        ax.scatter(xy[:, 0], xy[:, 1], marker="x", s=28, linewidths=1.4, color="#d62728", zorder=7)
+    for a, b in zip(pred.centre[tf, :2].tolist(), pred.centre[tt, :2].tolist(), strict=True):
+        ax.annotate("", xy=b, xytext=a, zorder=7,
+                    arrowprops={"arrowstyle": "->", "color": "#c020c0", "linewidth": 1.0, "shrinkA": 0, "shrinkB": 0})
+    return int(sw.size), int(tt.size)
+
+
 def bev_figure(scene: Scene | None, pred: BoxTable | None, gt: BoxTable | None = None, *, frame: int | None = None,
                layout: str = "side", cameras: bool = True, title: str | None = None,
-               config: VizConfig | None = None) -> Figure:
-    """A matplotlib figure (Agg, never shown) of the trajectories of ``pred`` and ``gt``.
+               config: VizConfig | None = None, match: bool = True, diagnose_config: Any = None) -> Figure:
+    """A matplotlib figure (Agg, never shown) of the trajectories of ``pred`` and ``gt``, on world axes in
+    metres (map.png underneath when the scene has one).
 
     Args:
         scene: gives map.png / map transform and cameras; None draws on world axes without cameras.
@@ -200,6 +227,10 @@ def bev_figure(scene: Scene | None, pred: BoxTable | None, gt: BoxTable | None =
         frame: the frame whose footprints are drawn; None = the last frame of ``pred`` and ``gt``.
         layout: ``"side"`` = GT and prediction panels side by side (one panel if ``gt`` is None);
             ``"overlay"`` = one panel, prediction in id colours, GT dashed black.
+        match: with ``gt`` and ``layout="side"``, colour the prediction by the GT object each row matches and
+            mark id switches and teleports (see the module docstring); False = by its own ids.
+        diagnose_config: the :class:`mtmc3d.eval.diagnose.DiagnoseConfig` of that matching (default: its
+            defaults at the scene's frame rate).
     """
     from matplotlib.figure import Figure
 
@@ -213,15 +244,11 @@ def bev_figure(scene: Scene | None, pred: BoxTable | None, gt: BoxTable | None =
         frame = rng[1] if rng else None
     mf = _map_frame(scene)
     cams = list(scene.cameras.values()) if (scene is not None and cameras) else []
-    if mf is not None:
-        to_plot: Any = mf
-        px_lim = _map_limits(mf, [t for t in (pred, gt) if t is not None], cams, cfg.margin_m)
-        aspect = (px_lim[3] - px_lim[2]) / max(px_lim[1] - px_lim[0], 1e-9)
-    else:
-        def to_plot(xy: npt.ArrayLike) -> FloatArray:
-            return np.asarray(xy, dtype=np.float64).reshape(-1, 2)
-        x0, x1, y0, y1 = _world_bounds([t for t in (pred, gt) if t is not None], cams, cfg.margin_m)
-        aspect = (y1 - y0) / max(x1 - x0, 1e-9)
+    x0, x1, y0, y1 = _world_bounds([t for t in (pred, gt) if t is not None], cams, cfg.margin_m)
+    if mf is not None:  # show the whole map, grown to show every box and camera off it
+        m = map_extent(mf)
+        x0, x1, y0, y1 = min(x0, m[0]), max(x1, m[1]), min(y0, m[2]), max(y1, m[3])
+    aspect = (y1 - y0) / max(x1 - x0, 1e-9)
     panels: list[tuple[str, BoxTable | None, bool]]
     if pred_given is False and gt is not None:
         panels = [("ground truth", gt, False)]
@@ -231,31 +258,43 @@ def bev_figure(scene: Scene | None, pred: BoxTable | None, gt: BoxTable | None =
         panels = [("prediction", pred, False)]
     else:
         panels = [("prediction (solid) vs ground truth (dashed)", pred, True)]
+    events = None
+    if match and pred_given and gt is not None and layout == "side" and len(pred):
+        from mtmc3d.eval.diagnose import DiagnoseConfig, row_events
+
+        if diagnose_config is None:
+            fps = next(iter(scene.cameras.values())).fps if scene is not None and scene.cameras else 30.0
+            diagnose_config = DiagnoseConfig(fps=fps)
+        events = row_events(gt, pred, diagnose_config)
     w_in = cfg.panel_inches
-    fig = Figure(figsize=(w_in * len(panels), w_in * float(np.clip(aspect, 0.3, 3.0)) + 0.6), dpi=cfg.dpi)
+    height = w_in * float(np.clip(aspect, 0.3, 3.0)) + 0.6 + (0.2 if events is not None else 0.0)
+    fig = Figure(figsize=(w_in * len(panels), height), dpi=cfg.dpi)
     axes = fig.subplots(1, len(panels), squeeze=False)[0]
     for ax, (name, table, overlay) in zip(axes, panels, strict=True):
         if mf is not None:
-            ax.imshow(mf.image, extent=(0, mf.image.shape[1], mf.image.shape[0], 0), zorder=0, interpolation="bilinear")
-            ax.set_xlim(px_lim[0], px_lim[1])
-            ax.set_ylim(px_lim[3], px_lim[2])
-            ax.set_xlabel("map x (px)")
-            ax.set_ylabel("map y (px)")
+            m = map_extent(mf)
+            ax.imshow(mf.image, extent=(m[0], m[1], m[2], m[3]), zorder=0, interpolation="bilinear")
         else:
-            ax.set_xlim(x0, x1)
-            ax.set_ylim(y0, y1)
-            ax.set_aspect("equal")
             ax.grid(True, linewidth=0.3, alpha=0.5)
-            ax.set_xlabel("world x (m)")
-            ax.set_ylabel("world y (m)")
+        ax.set_xlim(x0, x1)
+        ax.set_ylim(y0, y1)
+        ax.set_aspect("equal")
+        ax.set_xlabel("world x (m)")
+        ax.set_ylabel("world y (m)")
         if cams:
-            _draw_cameras(ax, cams, to_plot, cfg)
+            _draw_cameras(ax, cams, cfg)
         if overlay and gt is not None:
-            _draw_panel(ax, gt, frame, to_plot, cfg, dashed=True, mono=(0.0, 0.0, 0.0), labels=False)
+            _draw_panel(ax, gt, frame, cfg, dashed=True, mono=(0.0, 0.0, 0.0), labels=False)
+        by_match = events is not None and table is pred
         if table is not None:
-            _draw_panel(ax, table, frame, to_plot, cfg)
+            _draw_panel(ax, table, frame, cfg, colour_ids=events.gt_object if by_match else None)
         n_ids = 0 if table is None else len(np.unique(np.stack([table.class_id, table.object_id]), axis=1).T)
-        ax.set_title(f"{name}: {n_ids} ids" + (f", boxes at frame {frame}" if frame is not None else ""), fontsize=9)
+        head = f"{name}: {n_ids} ids" + (f", boxes at frame {frame}" if frame is not None else "")
+        if by_match:
+            n_sw, n_tp = _draw_events(ax, pred, events)
+            head += (f"\ncoloured by matched GT object (grey: none); {n_sw} id switch(es) (red x), "
+                     f"{n_tp} teleport(s) (magenta arrow)")
+        ax.set_title(head, fontsize=9 if not by_match else 8)
         ax.tick_params(labelsize=7)
     if title:
         fig.suptitle(title, fontsize=10)
