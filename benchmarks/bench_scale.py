@@ -414,9 +414,12 @@ def bench_e2e(work: Path) -> dict[str, Any]:
     print(f"camera_workers=1: {r['fps']:.2f} scene-frames/s wall ({1000 * r['seconds'] / n:.0f} ms/frame, CPU "
           f"{1000 * r['cpu'] / n:.0f} ms/frame); camera_workers=2: {out[2]['fps']:.2f} scene-frames/s wall")
     st = r["stages"]
-    depth = st.get("lift.depth_read", 0.0)  # the depth source is called by the lifter, inside its stage
+    # depth is read inside the stage that needs it first (observe.depth_read, lift.depth_read)
+    depth = sum(v for k, v in st.items() if k.endswith(".depth_read"))
     parts = {"perception (detection files)": st.get("perception", 0.0), "sct": st.get("sct", 0.0),
-             "mtmc": st.get("mtmc", 0.0), "lift without depth read": st.get("lift", 0.0) - depth,
+             "mtmc": st.get("mtmc", 0.0),
+             **{f"{k} without depth read": st.get(k, 0.0) - st.get(f"{k}.depth_read", 0.0)
+                for k in ("observe", "lift") if k in st},
              "depth read (gzip decode + mm->m)": depth}
     tot = sum(parts.values())
     print(f"{'part':<34} {'ms/frame':>9} {'share':>7}")
@@ -426,7 +429,7 @@ def bench_e2e(work: Path) -> dict[str, Any]:
     ranked = sorted(sub.items(), key=lambda kv: -kv[1])
     print("  inside lift (ms/frame): " + ", ".join(f"{k[5:]} {1000 * v / n:.1f}" for k, v in ranked))
     r0 = out["full"]
-    d0 = r0["stages"].get("lift.depth_read", 0.0)
+    d0 = sum(v for k, v in r0["stages"].items() if k.endswith(".depth_read"))
     print(f"run.depth_regions=false (whole frames decoded): depth read {1000 * d0 / n:.1f} ms/frame, CPU "
           f"{1000 * r0['cpu'] / n:.0f} ms/frame, same output bytes: {r0['sha'] == r['sha']}")
     return {"e2e": out}

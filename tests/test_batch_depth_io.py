@@ -192,6 +192,9 @@ def test_frame_depth_preload_equals_reads_on_request(depth_files: dict[str, Path
     with pytest.raises(ValueError, match="cannot open"):
         src("corrupt")
     assert src("none") is None and timer.counters["depth_frame_missing"] == 1
+    assert timer.seconds["depth_read"] > 0  # read outside any timed stage: a stage of its own
+    with timer.stage("lift"):
+        FrameDepth(0, reader, timer, boxes)("a")
     assert timer.seconds["lift.depth_read"] > 0
     for r in readers.values():
         r.close()

@@ -227,8 +227,8 @@ def test_bev_prediction_is_coloured_by_matched_gt_object_with_events_marked():
 
     gt, pred = _switch_and_teleport()
     fig = bev_figure(None, pred, gt, frame=4, cameras=False)
-    ax_gt, ax_pred = fig.axes
-    lines = [c for c in ax_pred.collections if isinstance(c, LineCollection)][0]
+    ax_pred = fig.axes[1]
+    lines = next(c for c in ax_pred.collections if isinstance(c, LineCollection))
     colours = np.round(lines.get_colors()[:, :3] * 255).astype(int)
     want = id_colours([1] * 8 + [2] * 4 + [-1]).astype(int)  # per segment: its later row's GT object
     assert np.abs(np.sort(colours, axis=0) - np.sort(want, axis=0)).max() <= 1

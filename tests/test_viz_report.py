@@ -59,9 +59,9 @@ def check_refs(report: Path) -> list[bytes]:
             continue
         if ref.startswith("data:"):
             head, _, payload = ref.partition(",")
-            assert head == "data:image/png;base64"
+            assert head in ("data:image/png;base64", "data:image/webp;base64")
             data = base64.b64decode(payload)
-            assert data[:8] == b"\x89PNG\r\n\x1a\n"
+            assert data[:8] == b"\x89PNG\r\n\x1a\n" or (data[:4] == b"RIFF" and data[8:12] == b"WEBP")
             images.append(data)
             continue
         assert "://" not in ref and not ref.startswith("/"), ref  # relative only
@@ -149,6 +149,8 @@ def test_bad_layout_is_rejected(tmp_path):
 
 
 def test_scene_figures_feed_the_report(tmp_path):
+    from PIL import Image
+
     from mtmc3d.io.ground_truth import read_ground_truth
     from mtmc3d.io.scene import Scene
     from scene_factory import make_scene
@@ -156,14 +158,59 @@ def test_scene_figures_feed_the_report(tmp_path):
     root = make_scene(tmp_path / "scene", frames=6, width=160, height=90)
     scene = Scene.open(root)
     gt = read_ground_truth(scene.gt_path).to_table(0)
-    figs = scene_figures(tmp_path / "out", scene, gt, gt, max_cameras=2)
-    assert [f[2] for f in figs] == ["wide", "tile", "tile"]
+    figs = scene_figures(tmp_path / "out", scene, gt, gt)
+    assert [f[2] for f in figs] == ["wide", "wide", "tile", "tile", "tile"]
     assert "frame 3" in figs[0][0]  # every frame has 3 GT boxes: the middle of the busiest frames
+    # every camera, in the calibration's order (not only those that see most)
+    assert [f[0].split(",")[0] for f in figs[2:]] == list(scene.cameras) == ["Camera", "Camera_01", "Camera_02"]
     for _, path, _ in figs:
         assert path.parent == tmp_path / "out" and path.stat().st_size > 0
-    assert cv2.imread(str(figs[1][1])).shape == (90, 160, 3)
+    assert cv2.imread(str(figs[2][1])).shape == (90, 160, 3)
+    with Image.open(figs[1][1]) as anim:  # the animated bird's-eye preview: one picture per frame
+        assert anim.format == "WEBP" and anim.n_frames == 6 and anim.is_animated
+    assert [f[2] for f in scene_figures(tmp_path / "two", scene, gt, gt, max_cameras=2)].count("tile") == 2
     report = write_report(tmp_path / "out", title="t", images=figs)
-    assert len(check_refs(report)) == 3
+    assert len(check_refs(report)) == 5
+
+
+def test_numbers_of_a_column_share_one_format(tmp_path):
+    rows = [{"name": "a", "MOTA": 1.6667, "seconds": 0.4531, "GT rows": 60},
+            {"name": "b", "MOTA": 86.666, "seconds": 6.3529, "GT rows": 13}]
+    text = write_report(tmp_path, title="t", metrics_rows=rows, charts=False).read_text()
+    for cell in (">1.67<", ">86.67<", ">0.453<", ">6.353<", ">60<", ">13<"):
+        assert cell in text, cell
+    assert ">1.667<" not in text
+
+
+def test_timings_are_nested_under_their_parent_with_shares(tmp_path):
+    from mtmc3d.viz.report import nest_stages
+
+    timings = {"sct": 1.0, "observe.depth_read": 0.5, "lift.dbscan": 1.5, "lift": 3.0, "observe": 2.0,
+               "lift.dbscan.grid": 0.3, "orphan.part": 0.2}
+    assert nest_stages(list(timings)) == [("sct", 0), ("lift", 0), ("lift.dbscan", 1), ("lift.dbscan.grid", 2),
+                                          ("observe", 0), ("observe.depth_read", 1), ("orphan.part", 0)]
+    text = write_report(tmp_path, title="t", timings=timings, charts=False).read_text()
+    body = text[text.index("<tbody>", text.index('id="timings"')):]
+    stages = [c.split(">")[-1] for c in body.split("</td>")[::4]][:8]
+    assert stages == ["sct", "lift", "dbscan", "grid", "observe", "depth_read", "orphan.part", "total"]
+    # total = 1 + 3 + 2 + 0.2 (an orphan sub-stage has no parent to be inside): 6.2 s
+    assert "<td>total</td><td>6.200</td><td>100.0</td>" in text
+    assert 'padding-left:30px">dbscan</td><td>1.500</td><td>24.2</td><td>50.0</td>' in text  # of total, of lift
+    assert 'padding-left:48px">grid</td><td>0.300</td><td>4.8</td><td>20.0</td>' in text  # of dbscan
+
+
+def test_hota_alpha_curves_section(tmp_path):
+    from mtmc3d.viz.plots import alpha_curves
+
+    alphas = [round(0.05 * k, 2) for k in range(1, 20)]
+    curves = {"Person": {"HOTA": [90.0 - 4 * k for k in range(19)], "DetA": [95.0] * 19, "AssA": [80.0] * 19},
+              "Forklift": {"HOTA": [60.0] * 19, "DetA": [70.0] * 19, "AssA": [50.0] * 19}}
+    report = write_report(tmp_path, title="t", alpha_curves=(alphas, curves))
+    text = report.read_text()
+    assert 'id="hota-alpha"' in text and "HOTA(alpha)" in text and (tmp_path / "hota_alpha.png").stat().st_size
+    assert len(check_refs(report)) == 1
+    with pytest.raises(ValueError, match="Person: 3 values for 19 alphas"):
+        alpha_curves(alphas, {"Person": {"HOTA": [1.0, 2.0, 3.0]}}, tmp_path / "bad.png")
 
 
 def test_best_values_are_marked_in_metric_columns_only(tmp_path):
@@ -177,5 +224,6 @@ def test_timing_shares_count_sub_stages_once(tmp_path):
     text = write_report(tmp_path, title="t", timings={"sct": 1.0, "lift": 3.0, "lift.dbscan": 1.5},
                         charts=False).read_text()
     # total = 4 s (lift.dbscan is inside lift): shares 25 %, 75 %, 37.5 %; a total row of 4 s
-    for cell in ("<td>25.0</td>", "<td>75.0</td>", "<td>37.5</td>", "<td>total</td><td>4.000</td><td>100.0</td>"):
+    for cell in ("<td>25.0</td>", "<td>75.0</td>", "<td>37.5</td>", "<td>total</td><td>4.000</td><td>100.0</td>",
+                 "<td>50.0</td>"):  # dbscan is 50 % of lift
         assert cell in text

@@ -8,9 +8,11 @@ Everything runs offline on a fresh install:
    keypoints, depth maps and videos;
 3. the four rows of the paper's Table 2 (``mtmc3d ablate``), scored with the official AIC25 3D HOTA and the
    centre-distance location variant;
-4. ``report.html`` with the metrics, the per-class scores of the full system, a bird's-eye plot GT vs
-   prediction, camera frames with the projected 3D boxes, the stage timings and the configuration as TOML
-   (each row as ``--set`` options, the default system as a ``--config`` file).
+4. ``report.html`` with the metrics, the per-class scores and HOTA(alpha) curves of the full system, a
+   bird's-eye plot GT vs prediction (prediction coloured by matched GT object, id switches and teleports
+   marked), an animated bird's-eye preview, every camera's frame with the projected 3D boxes, the nested
+   stage timings and the configuration as TOML (each row as ``--set`` options, the default system as a
+   ``--config`` file); ``bev.mp4`` (H.264, linked) when an encoder is installed (``mtmc3d[video]``).
 
 The scene id is the one rule of every command (:func:`mtmc3d.commands.common.scene_id_of`: the demo's folder
 ``scene`` ends in no number, so 0), so ``mtmc3d track`` / ``eval`` on ``OUT/scene`` agree with the demo.
@@ -63,14 +65,17 @@ def run_demo(out_dir: str | Path, *, seed: int = 3, quick: bool = False, workers
     from mtmc3d.ablation import BEYOND_ROWS, METRICS, TABLE2_ROWS, format_table, run_ablation, score_submission
     from mtmc3d.commands.common import scene_id_of, scene_id_story
     from mtmc3d.config import PipelineConfig
-    from mtmc3d.eval.aic25 import load_ground_truth_table
+    from mtmc3d.eval.aic25 import ALPHAS, load_ground_truth_table
     from mtmc3d.io.atomic import atomic_write
     from mtmc3d.io.scene import Scene
     from mtmc3d.io.submission import read_submission
+    from mtmc3d.io.video import find_ffmpeg
     from mtmc3d.lift.priors import learn_priors
     from mtmc3d.sim.config import SimConfig
     from mtmc3d.sim.generate import generate_scene
     from mtmc3d.types import CLASS_NAMES
+    from mtmc3d.viz.bev import bev_video
+    from mtmc3d.viz.config import VizConfig
     from mtmc3d.viz.report import Section, scene_figures, write_report
 
     out = Path(out_dir)
@@ -120,7 +125,16 @@ def run_demo(out_dir: str | Path, *, seed: int = 3, quick: bool = False, workers
     pred = read_submission(final["submission"])
     for stale in out.glob("frame_*.png"):  # figures of an earlier run into the same folder
         stale.unlink()
+    for stale in ("bev.mp4",):
+        (out / stale).unlink(missing_ok=True)
     images = scene_figures(out, scene, pred, gt)
+    video_links = []
+    if find_ffmpeg() is not None:  # a browser-playable H.264 bird's-eye video of the whole run
+        video_links = [("bird's-eye video (H.264)", bev_video(scene, pred, out / "bev.mp4", gt=gt,
+                                                               config=VizConfig(video_codec="h264")))]
+    alphas = [float(a) for a in ALPHAS]
+    curves = {CLASS_NAMES[c]: {k: [100.0 * x for x in v] for k, v in cv.items()}
+              for (_, c), cv in sorted(res.curves.items())}
     per_class = {CLASS_NAMES[c]: {m: 100.0 * v[m] for m in (*METRICS, "IDF1", "MOTA")} | {
         "GT rows": int(v.get("GT_rows", 0)), "pred rows": int(v.get("pred_rows", 0))}
         for (_, c), v in sorted(res.per_class.items())}
@@ -150,8 +164,9 @@ def run_demo(out_dir: str | Path, *, seed: int = 3, quick: bool = False, workers
             Section("Each row as options of mtmc3d track SCENE (values in TOML, as --set reads them)", pre=settings),
             Section("Configuration of the default system (TOML: save it and pass --config FILE)",
                     pre=default_toml)],
-        links=[("submission of the default system", final["submission"]), ("class priors", out / "priors.json"),
-               ("scene", scene_dir)])
+        alpha_curves=(alphas, curves),
+        links=[("submission of the default system", final["submission"]), *video_links,
+               ("class priors", out / "priors.json"), ("scene", scene_dir)])
     with atomic_write(out / "ablation.json") as fh:
         json.dump({"rows": [{k: r[k] for k in ("name", *METRICS, "HOTA (location)", "submission")}
                             for r in rows]}, fh, indent=1)

@@ -31,7 +31,8 @@ class FrameDepth:
     Args:
         frame: AIC frame number.
         reader: camera -> its ``DepthReader`` (None when the camera has no depth file).
-        timer: the time spent reading is added to its ``lift.depth_read`` stage; frames without depth are
+        timer: the time spent reading is added to a ``depth_read`` sub-stage of the stage it happens in
+            (``observe.depth_read``, ``lift.depth_read``: :meth:`StageTimer.child`); frames without depth are
             counted in ``depth_frame_missing``.
         boxes: camera -> this frame's tracked boxes (region reads), or None for whole frames.
     """
@@ -68,7 +69,7 @@ class FrameDepth:
                     cams.append(c)
             except Exception as exc:  # e.g. a corrupt file: raised when the Lifter asks for this camera
                 self._ready[c] = (None, exc)
-        with self._timer.stage("lift.depth_read"):
+        with self._timer.stage(self._timer.child("depth_read")):
             theirs = pool.submit(lambda: {c: self._held(c) for c in cams[1::2]})
             mine = {c: self._held(c) for c in cams[::2]}
             self._ready.update(mine)
@@ -81,7 +82,7 @@ class FrameDepth:
             if exc is not None:
                 raise exc
         else:
-            with self._timer.stage("lift.depth_read"):
+            with self._timer.stage(self._timer.child("depth_read")):
                 out = self._decode(cam, roi)
         if out is None:
             self._timer.counters["depth_frame_missing"] += 1

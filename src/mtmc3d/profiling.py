@@ -20,14 +20,23 @@ class StageTimer:
     seconds: dict[str, float] = field(default_factory=dict)
     calls: dict[str, int] = field(default_factory=dict)
     counters: Counter[str] = field(default_factory=Counter)
+    _open: list[str] = field(default_factory=list, repr=False, compare=False)  # stages being timed, innermost last
 
     @contextmanager
     def stage(self, name: str) -> Iterator[None]:
         t0 = time.perf_counter()
+        self._open.append(name)
         try:
             yield
         finally:
+            self._open.pop()
             self.add(name, time.perf_counter() - t0)
+
+    def child(self, name: str) -> str:
+        """``name`` as a sub-stage of the innermost stage being timed (``observe.depth_read`` inside
+        ``observe``), or ``name`` itself outside every stage: for work done from several stages, so that a
+        sub-stage's time is always part of its parent's."""
+        return f"{self._open[-1]}.{name}" if self._open else name
 
     def add(self, name: str, seconds: float, calls: int = 1) -> None:
         self.seconds[name] = self.seconds.get(name, 0.0) + seconds

@@ -426,7 +426,7 @@ def bev_video(scene: Scene | None, table: BoxTable, out: str | Path, *, gt: BoxT
 
     Returns the path written (atomically).
     """
-    from mtmc3d.io.video import VideoWriter
+    from mtmc3d.io.video import open_video_writer
     from mtmc3d.progress import progress
 
     cfg = config or VizConfig()
@@ -443,8 +443,42 @@ def bev_video(scene: Scene | None, table: BoxTable, out: str | Path, *, gt: BoxT
     pred_idx = FrameIndex(table)
     gt_idx = FrameIndex(gt) if gt is not None else None
     h, w = canvas.image.shape[:2]
-    with VideoWriter(out, fps, (w, h)) as writer:
+    with open_video_writer(out, fps, (w, h), cfg.video_codec) as writer:
         for f in progress(frame_list, total=len(frame_list), desc="bev", enabled=show_progress):
             window = pred_idx.window(f - cfg.trail_frames, f)
             writer.write(draw_bev_frame(canvas, window, f, gt_idx.rows(f) if gt_idx is not None else None, cfg))
+    return Path(out)
+
+
+def bev_preview(scene: Scene | None, table: BoxTable, out: str | Path, *, gt: BoxTable | None = None,
+                cameras: bool = True, config: VizConfig | None = None) -> Path | None:
+    """An animated WebP of the bird's-eye video for the report: ``preview_frames`` frames evenly spaced over
+    the run, ``preview_width`` pixels wide, played at the scene's speed (at most 20 pictures a second). Needs
+    no video encoder (Pillow writes it), so every report can show the motion. None when there is nothing to
+    draw or ``preview_frames`` is 0. Deterministic; written atomically."""
+    import cv2
+    from PIL import Image
+
+    from mtmc3d.io.atomic import atomic_path
+
+    cfg = config or VizConfig()
+    rng = frame_range(table, gt)
+    if rng is None or cfg.preview_frames <= 0:
+        return None
+    lo, hi = rng
+    step = max(1, -(-(hi - lo + 1) // cfg.preview_frames))
+    fps = next(iter(scene.cameras.values())).fps if scene is not None and scene.cameras else 30.0
+    canvas = video_canvas(scene, [t for t in (table, gt) if t is not None], cfg, cameras)
+    pred_idx, gt_idx = FrameIndex(table), FrameIndex(gt) if gt is not None else None
+    h, w = canvas.image.shape[:2]
+    size = (cfg.preview_width, max(2, int(round(h * cfg.preview_width / w))))
+    pictures = []
+    for f in range(lo, hi + 1, step):
+        img = draw_bev_frame(canvas, pred_idx.window(f - cfg.trail_frames, f), f,
+                             gt_idx.rows(f) if gt_idx is not None else None, cfg)
+        pictures.append(Image.fromarray(cv2.resize(img, size, interpolation=cv2.INTER_AREA)))
+    duration = max(50, int(round(1000.0 * step / fps)))
+    with atomic_path(out) as tmp:
+        pictures[0].save(tmp, format="WEBP", save_all=True, append_images=pictures[1:], duration=duration, loop=0,
+                         quality=70, method=4)
     return Path(out)

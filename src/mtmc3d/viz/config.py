@@ -44,5 +44,14 @@ class VizConfig:
     panel_inches: float = param(6.0, "matplotlib figures: width of one bird's-eye panel in inches", lo=1.0, hi=40.0)
     dpi: int = param(110, "matplotlib figures: dots per inch of the saved PNG", lo=30, hi=600)
 
+    # ------------------------------------------------------------------------------------------- videos
+    video_codec: str = param("auto", "mp4 videos of render / bev: 'h264' (browsers play it; needs imageio-ffmpeg "
+                             "or an ffmpeg with libx264), 'mp4v' (OpenCV's MPEG-4 Part 2, no extra dependency), "
+                             "'auto' = h264 when an encoder is found, else mp4v with a warning",
+                             choices=("auto", "h264", "mp4v"))
+    preview_frames: int = param(90, "report: frames of the animated bird's-eye preview (evenly spaced over the "
+                                "run; 0 = no preview)", lo=0, hi=2000)
+    preview_width: int = param(480, "report: width in pixels of the animated bird's-eye preview", lo=64, hi=4096)
+
     def __post_init__(self) -> None:
         validate(self, "viz")

@@ -191,7 +191,7 @@ def render_video(scene: Scene, table: BoxTable, camera_id: str, out: str | Path,
 
     Returns the path written (atomically, on success only).
     """
-    from mtmc3d.io.video import VideoReader, VideoWriter
+    from mtmc3d.io.video import VideoReader, open_video_writer
     from mtmc3d.progress import progress
 
     cfg = config or VizConfig()
@@ -215,7 +215,7 @@ def render_video(scene: Scene, table: BoxTable, camera_id: str, out: str | Path,
         pred_idx = FrameIndex(table)
         gt_idx = FrameIndex(gt) if gt is not None else None
         fps = reader.fps if reader is not None and reader.fps > 0 else cam.fps
-        with VideoWriter(out, fps, (cam.width, cam.height)) as writer:
+        with open_video_writer(out, fps, (cam.width, cam.height), cfg.video_codec) as writer:
             for f in progress(frame_list, total=len(frame_list), desc=f"render {camera_id}",
                               enabled=show_progress):
                 img = reader.read(f) if reader is not None else _canvas(cam, cfg)

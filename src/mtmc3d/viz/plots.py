@@ -128,3 +128,41 @@ def timings_bars(timings: Mapping[str, float], path: str | Path, *, unit: str = 
         ax.set_title(title, fontsize=9)
     fig.tight_layout()
     return save_figure(fig, path)
+
+
+def alpha_curves(alphas: Sequence[float], curves: Mapping[str, Mapping[str, Sequence[float]]], path: str | Path, *,
+                 title: str = "HOTA over the localisation threshold alpha") -> Path:
+    """HOTA(alpha) per class (thin lines, one colour each) and their mean (thick), with the mean's DetA(alpha)
+    and AssA(alpha) dashed: ``curves`` is class name -> {"HOTA" | "DetA" | "AssA": one value per alpha}, in
+    percent (as the eval JSON) or fractions. The alpha-average of each curve is the reported score."""
+    from matplotlib.figure import Figure
+
+    a = np.asarray(alphas, dtype=np.float64)
+    fig = Figure(figsize=(6.4, 3.6), dpi=110)
+    ax = fig.subplots()
+    hota = []
+    for k, (name, cv) in enumerate(curves.items()):
+        y = np.array([_number(v) for v in cv.get("HOTA", [])], dtype=np.float64)
+        if y.shape != a.shape:
+            raise ValueError(f"HOTA(alpha) curve of {name}: {y.size} values for {a.size} alphas")
+        hota.append(y)
+        ax.plot(a, y, color=_PALETTE[(k + 4) % len(_PALETTE)], linewidth=1.0, alpha=0.8,
+                label=f"{name} ({np.nanmean(y):.1f})")
+    if hota:
+        mean = {f: np.nanmean(np.array([[_number(v) for v in cv.get(f, [np.nan] * a.size)] for cv in curves.values()],
+                                       dtype=np.float64), axis=0) for f in ("HOTA", "DetA", "AssA")}
+        ax.plot(a, mean["HOTA"], color="black", linewidth=2.2, label=f"mean HOTA ({np.nanmean(mean['HOTA']):.1f})")
+        ax.plot(a, mean["DetA"], color=_PALETTE[0], linewidth=1.4, linestyle="--", label="mean DetA")
+        ax.plot(a, mean["AssA"], color=_PALETTE[2], linewidth=1.4, linestyle="--", label="mean AssA")
+    top = max([float(np.nanmax(y)) for y in hota if np.isfinite(y).any()] + [0.0])
+    ax.set_ylim(0, 1.02 if top <= 1.0 else 102)
+    ax.set_xlim(float(a.min()) if a.size else 0, float(a.max()) if a.size else 1)
+    ax.set_xlabel("alpha (similarity threshold of a match)", fontsize=8)
+    ax.set_ylabel("score", fontsize=8)
+    ax.tick_params(labelsize=7)
+    ax.grid(True, linewidth=0.3, alpha=0.6)
+    ax.legend(fontsize=6.5, loc="lower left", frameon=False, ncols=2)
+    if title:
+        ax.set_title(title, fontsize=9)
+    fig.tight_layout()
+    return save_figure(fig, path)

@@ -72,7 +72,8 @@ class _Percent(float):
     """A share in percent: printed with one decimal."""
 
 
-def _fmt(v: Any) -> str:
+def _fmt(v: Any, decimals: int | None = None) -> str:
+    """One value as text; ``decimals`` is its column's (see :func:`_column_decimals`), None = by magnitude."""
     if isinstance(v, _Percent):
         return f"{float(v):.1f}" if math.isfinite(v) else "–"
     if isinstance(v, bool) or v is None:
@@ -82,16 +83,30 @@ def _fmt(v: Any) -> str:
     if isinstance(v, float):
         if not math.isfinite(v):
             return "–"
-        return f"{v:.3f}" if abs(v) < 10 else f"{v:.2f}"
+        if decimals is None:
+            decimals = 3 if abs(v) < 10 else 2
+        return f"{v:.{decimals}f}"
     return str(v)
+
+
+def _column_decimals(values: Sequence[Any]) -> int | None:
+    """One number format per column: the decimals of its largest finite float (3 below 10, else 2), so that
+    0.453 and 6.353 or 1.67 and 86.67 line up; None for a column without floats."""
+    floats = [abs(float(v)) for v in values if isinstance(v, float) and not isinstance(v, _Percent)
+              and math.isfinite(v)]
+    if not floats:
+        return None
+    return 3 if max(floats) < 10 else 2
 
 
 def _is_number(v: Any) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
-def _table(rows: Sequence[Mapping[str, Any]], first: str | None = None, highlight: Sequence[str] = ()) -> str:
-    """An HTML table of dict rows; the best (max) value of each column in ``highlight`` is bold."""
+def _table(rows: Sequence[Mapping[str, Any]], first: str | None = None, highlight: Sequence[str] = (),
+           indent: Sequence[int] = ()) -> str:
+    """An HTML table of dict rows; the best (max) value of each column in ``highlight`` is bold; numbers of a
+    column share one format; ``indent`` (one level per row) indents the first column (nested rows)."""
     if not rows:
         return '<p class="muted">(no rows)</p>'
     cols: list[str] = [first] if first else []
@@ -104,8 +119,9 @@ def _table(rows: Sequence[Mapping[str, Any]], first: str | None = None, highligh
                 vals = [float(r[c]) for r in rows if _is_number(r.get(c)) and math.isfinite(float(r[c]))]
                 if vals:
                     best[c] = max(vals)
+    decimals = {c: _column_decimals([r.get(c) for r in rows]) for c in cols}
     out = ["<table><thead><tr>", *(f"<th>{html.escape(str(c))}</th>" for c in cols), "</tr></thead><tbody>"]
-    for r in rows:
+    for k, r in enumerate(rows):
         out.append("<tr>")
         for c in cols:
             v = r.get(c)
@@ -115,7 +131,10 @@ def _table(rows: Sequence[Mapping[str, Any]], first: str | None = None, highligh
             if c in best and _is_number(v) and float(v) == best[c]:
                 cls.append("best")
             attr = f' class="{" ".join(cls)}"' if cls else ""
-            out.append(f"<td{attr}>{html.escape(_fmt(v))}</td>")
+            level = indent[k] if k < len(indent) and c == cols[0] else 0
+            if level:
+                attr += f' style="padding-left:{12 + 18 * level}px"'
+            out.append(f"<td{attr}>{html.escape(_fmt(v, decimals[c]))}</td>")
         out.append("</tr>")
     out.append("</tbody></table>")
     return "".join(out)
@@ -167,28 +186,64 @@ class _Images:
         return f'<div class="gallery">{"".join(out)}</div>'
 
 
-def _timings_rows(timings: Mapping[str, Any]) -> list[dict[str, Any]]:
-    """stage -> seconds, or stage -> {column: value} -> table rows.
+def _parent(stage: str, names: Sequence[str]) -> str | None:
+    """The nearest enclosing stage of ``stage`` among ``names`` (``a.b.c`` -> ``a.b``, else ``a``), or None."""
+    parts = stage.split(".")
+    for k in range(len(parts) - 1, 0, -1):
+        if (p := ".".join(parts[:k])) in names:
+            return p
+    return None
 
-    For plain seconds a share column is added and a total row appended. Stage names with a dot
-    (``lift.dbscan``) are sub-stages of the part before the dot: they are not added to the total (their parent
-    already contains them) and their share is of the same total.
+
+def nest_stages(names: Sequence[str]) -> list[tuple[str, int]]:
+    """``(stage, depth)`` in display order: each stage followed by its sub-stages (``parent.child`` names whose
+    parent is present), recursively; otherwise in the given order. A dotted name without its parent is a
+    top-level stage."""
+    kids: dict[str | None, list[str]] = {}
+    for n in names:
+        kids.setdefault(_parent(n, names), []).append(n)
+    out: list[tuple[str, int]] = []
+
+    def walk(parent: str | None, depth: int) -> None:
+        for n in kids.get(parent, []):
+            out.append((n, depth))
+            walk(n, depth + 1)
+
+    walk(None, 0)
+    return out
+
+
+def _timings_rows(timings: Mapping[str, Any]) -> tuple[list[dict[str, Any]], list[int]]:
+    """stage -> seconds, or stage -> {column: value} -> (table rows, indent level per row).
+
+    Plain seconds are nested (:func:`nest_stages`: sub-stages under their parent, shown by their own name),
+    with the share of the total (the sum of the top-level stages; sub-stages are inside their parent) and of
+    the parent, and a total row at the end.
     """
-    rows: list[dict[str, Any]] = []
-    if all(_is_number(v) for v in timings.values()):
-        top = [float(v) for k, v in timings.items() if "." not in k]
-        total = sum(top) if top else sum(float(v) for v in timings.values())
+    if not all(_is_number(v) for v in timings.values()):
+        rows = []
         for stage, v in timings.items():
-            rows.append({"stage": stage, "seconds": float(v),
-                         "share (%)": _Percent(100.0 * float(v) / total if total > 0 else float("nan"))})
-        if len(rows) > 1:
-            rows.append({"stage": "total", "seconds": total, "share (%)": _Percent(100.0 if total > 0 else "nan")})
-        return rows
-    for stage, v in timings.items():
-        row: dict[str, Any] = {"stage": stage}
-        row.update(v if isinstance(v, Mapping) else {"seconds": v})
-        rows.append(row)
-    return rows
+            row: dict[str, Any] = {"stage": stage}
+            row.update(v if isinstance(v, Mapping) else {"seconds": v})
+            rows.append(row)
+        return rows, [0] * len(rows)
+    names = list(timings)
+    order = nest_stages(names)
+    total = sum(float(timings[n]) for n, d in order if d == 0)
+    rows, levels = [], []
+    for stage, depth in order:
+        v = float(timings[stage])
+        parent = _parent(stage, names)
+        of_parent = float(timings[parent]) if parent is not None else float("nan")
+        rows.append({"stage": stage[len(parent) + 1:] if parent else stage, "seconds": v,
+                     "share of total (%)": _Percent(100.0 * v / total if total > 0 else float("nan")),
+                     "share of parent (%)": _Percent(100.0 * v / of_parent if of_parent > 0 else float("nan"))})
+        levels.append(depth)
+    if len(rows) > 1:
+        rows.append({"stage": "total", "seconds": total, "share of total (%)": _Percent(100.0 if total > 0 else "nan"),
+                     "share of parent (%)": _Percent("nan")})
+        levels.append(0)
+    return rows, levels
 
 
 def write_report(out_dir: str | os.PathLike[str], *, title: str,
@@ -199,7 +254,9 @@ def write_report(out_dir: str | os.PathLike[str], *, title: str,
                  extra_sections: Sequence[Section] = (),
                  links: Sequence[tuple[str, str | os.PathLike[str]]] = (),
                  subtitle: str = "", embed_images: bool = True, charts: bool = True,
-                 metrics: Sequence[str] = ("HOTA", "DetA", "AssA", "LocA")) -> Path:
+                 metrics: Sequence[str] = ("HOTA", "DetA", "AssA", "LocA"),
+                 alpha_curves: tuple[Sequence[float], Mapping[str, Mapping[str, Sequence[float]]]] | None = None
+                 ) -> Path:
     """Write ``<out_dir>/report.html`` and return its path.
 
     Args:
@@ -218,6 +275,8 @@ def write_report(out_dir: str | os.PathLike[str], *, title: str,
         embed_images: embed images as base64 (default, see module docstring) or link copies in the folder.
         charts: draw the per-class, metric-row and timing charts.
         metrics: metric columns charted for ``metrics_rows`` / ``per_class``.
+        alpha_curves: ``(alphas, class name -> {"HOTA" | "DetA" | "AssA": one value per alpha})`` (the eval
+            JSON's ``alphas`` / ``curves``): a HOTA(alpha) chart ``hota_alpha.png`` after the per-class table.
     """
     from mtmc3d import __version__
     from mtmc3d.viz import plots
@@ -240,13 +299,22 @@ def write_report(out_dir: str | os.PathLike[str], *, title: str,
                                    plots.per_class_bars(per_class, out / "per_class.png", metrics=metrics))],
                                  wide=True)
         body.append(("per-class", "Per-class scores", part))
+    if alpha_curves is not None and alpha_curves[1]:
+        chart = plots.alpha_curves(alpha_curves[0], alpha_curves[1], out / "hota_alpha.png")
+        body.append(("hota-alpha", "HOTA(alpha)", _paragraphs(
+            "HOTA at each localisation threshold alpha (a match needs similarity >= alpha); the reported HOTA is "
+            "the mean over the 19 alphas (in brackets). A curve that falls early means boxes are found but "
+            "placed loosely (LocA); a low start means detection or association fails even for loose matches.")
+            + imgs.figures([("HOTA(alpha) per class and mean; DetA / AssA of the mean dashed", chart)], wide=True)))
     if images:
         body.append(("figures", "Figures", imgs.figures(images)))
     if timings:
-        part = _table(_timings_rows(timings), "stage")
+        trows, levels = _timings_rows(timings)
+        part = _table(trows, "stage", indent=levels)
         if charts and all(_is_number(v) for v in timings.values()) and len(timings) > 1:
-            part += imgs.figures([("wall time per stage", plots.timings_bars(timings, out / "timings.png"))],
-                                 wide=True)
+            nested = {n: timings[n] for n, _ in nest_stages(list(timings))}
+            part += imgs.figures([("wall time per stage (sub-stages lighter, under their parent)",
+                                   plots.timings_bars(nested, out / "timings.png"))], wide=True)
         body.append(("timings", "Stage timings", part))
     for k, sec in enumerate(extra_sections):
         part = _paragraphs(sec.text) if sec.text else ""
@@ -289,13 +357,15 @@ def write_report(out_dir: str | os.PathLike[str], *, title: str,
 
 
 def scene_figures(out_dir: str | os.PathLike[str], scene: Any, pred: Any, gt: Any = None, *,
-                  frame: int | None = None, max_cameras: int = 3, config: Any = None
+                  frame: int | None = None, max_cameras: int | None = None, config: Any = None
                   ) -> list[ImageSpec]:
     """The standard pictures of a run, written as PNGs into ``out_dir``, ready for ``write_report(images=...)``.
 
-    A bird's-eye plot (GT and prediction side by side when ``gt`` is given) and, for the ``max_cameras``
-    cameras that see the most boxes at ``frame``, the camera frame with the projected predicted boxes (and GT
-    boxes in white). ``frame`` defaults to the frame with the most GT boxes (or predicted boxes without GT).
+    A bird's-eye plot (GT and prediction side by side when ``gt`` is given, the prediction coloured by the GT
+    object it matches, id switches and teleports marked), an animated bird's-eye preview of the whole run
+    (``bev_preview.webp``, :func:`mtmc3d.viz.bev.bev_preview`) and, for every camera in the calibration's order
+    (the first ``max_cameras`` when given), the camera frame with the projected predicted boxes (and GT boxes
+    in white). ``frame`` defaults to the frame with the most GT boxes (or predicted boxes without GT).
 
     Args:
         scene: a :class:`mtmc3d.io.scene.Scene`; pred, gt: :class:`~mtmc3d.io.submission.BoxTable` s of it.
@@ -306,7 +376,7 @@ def scene_figures(out_dir: str | os.PathLike[str], scene: Any, pred: Any, gt: An
     import numpy as np
 
     from mtmc3d.io.atomic import atomic_path
-    from mtmc3d.viz.bev import save_bev_png
+    from mtmc3d.viz.bev import bev_preview, save_bev_png
     from mtmc3d.viz.overlay import snapshot
 
     out = Path(out_dir)
@@ -320,14 +390,14 @@ def scene_figures(out_dir: str | os.PathLike[str], scene: Any, pred: Any, gt: An
         else "bird's-eye view of the predicted tracks"
     figs: list[ImageSpec] = [(f"{caption}; box footprints at frame {frame}" if frame is not None else caption,
                               save_bev_png(out / "bev.png", scene, pred, gt, frame=frame, config=config), "wide")]
-    if frame is None or max_cameras <= 0:
+    preview = bev_preview(scene, pred, out / "bev_preview.webp", gt=gt, config=config)
+    if preview is not None:
+        figs.append(("bird's-eye view over the whole run (animated; prediction in id colours, ground truth as "
+                     "black outlines)", preview, "wide"))
+    if frame is None:
         return figs
-    boxes = ref[ref.frame == frame]
-    seen = []
-    for cid, cam in scene.cameras.items():
-        uv, z = cam.project(boxes.centre)
-        seen.append((-int(np.sum((z > 0) & cam.in_image(uv))), cid))
-    for _, cid in sorted(seen)[:max_cameras]:
+    cams = list(scene.cameras)[:max_cameras] if max_cameras is not None else list(scene.cameras)
+    for cid in cams:
         img = snapshot(scene, pred[pred.frame == frame], cid, frame, gt=gt, config=config)
         path = out / f"frame_{frame:05d}_{cid}.png"
         with atomic_path(path) as tmp:
