@@ -377,10 +377,10 @@ def test_file_size_limit_is_one_line_and_leaves_no_partial_file(tmp_path: Path):
 
     sim = ["sim", "--preset", "tiny", "--frames", "4", "--no-video", "--no-masks", "--no-keypoints",
            "--no-progress", "--workers", "1"]
-    res = _cli_with_file_size_limit([*sim, str(tmp_path / "sim")], 4096)  # the depth files need more
-    err = res.stderr.strip()
-    assert res.returncode == 2 and len(err.splitlines()) == 1 and "Traceback" not in err, err
-    assert "File too large" in err
+    res = _cli_with_file_size_limit([*sim, str(tmp_path / "sim")], 32 << 10)  # the depth files need more
+    err = res.stderr.strip().splitlines()[-1]  # (sim's plan line comes first)
+    assert res.returncode == 2 and "Traceback" not in res.stderr, res.stderr
+    assert err.startswith("mtmc3d sim: error:") and "File too large" in err and ".h5" in err, err
     assert not [f for f in _files_under(tmp_path / "sim") if Path(f).name.startswith(".")]
 
     scene = generate_scene(tmp_path / "scene", preset_config("tiny", num_frames=8, video=False, masks=False,
