@@ -103,8 +103,8 @@ def test_pool_worker_dies_when_the_parent_is_killed(tmp_path: Path):
         parent.kill()
 
 
-# A batch whose scenes each write part of their submission through atomic_write, say so, then wait: the test
-# signals the batch process while every worker is mid-write.
+# A batch whose scenes each write part of their submission through atomic_write, say so (a file named by the
+# worker's pid in $MTMC3D_TEST_READY), then wait: the test signals the batch process while every worker is mid-write.
 _BATCH = textwrap.dedent("""
     import os, sys, time
     from pathlib import Path
@@ -115,7 +115,7 @@ _BATCH = textwrap.dedent("""
         with atomic_write(task.output) as fh:
             fh.write("1 0 1 0 0 0 1 1 1 0\\n")
             fh.flush()
-            print("writing", os.getpid(), flush=True)
+            Path(os.environ["MTMC3D_TEST_READY"], str(os.getpid())).touch()  # "I am mid-write"
             time.sleep(600)
         return {"frames": 0, "rows": 0, "timings": {}}
 
@@ -171,15 +171,20 @@ def test_no_child_outlives_a_signalled_batch_and_nothing_half_written_stays(tmp_
     (tmp_path / "batch_parent.py").write_text(_BATCH)
     scenes = [make_scene(tmp_path / f"scene_00{k}", frames=1) for k in (1, 2, 3)]
     out = tmp_path / "out"
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(Path(__file__).parents[1] / "src"), str(tmp_path)]))
+    ready = tmp_path / "ready"
+    ready.mkdir()
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(Path(__file__).parents[1] / "src"), str(tmp_path)]),
+               MTMC3D_TEST_READY=str(ready))
+    log = (tmp_path / "parent.log").open("w")
     parent = subprocess.Popen([sys.executable, str(tmp_path / "batch_parent.py"), str(out), executor,
-                               *map(str, scenes)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                              env=env, cwd=tmp_path)
+                               *map(str, scenes)], stdout=log, stderr=subprocess.STDOUT, env=env, cwd=tmp_path)
     try:
-        lines = _read_lines(parent.stdout, 2, time.monotonic() + 180)
-        assert len(lines) == 2, parent.stderr.read() if parent.poll() is not None else lines
+        deadline = time.monotonic() + 180  # waits for events, never a timing assertion
+        while len(list(ready.iterdir())) < 2 and parent.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.1)
+        workers = {int(p.name) for p in ready.iterdir()}
+        assert len(workers) == 2, (tmp_path / "parent.log").read_text()
         children = _descendants(parent.pid)
-        workers = {int(line.split()[1]) for line in lines}
         assert workers <= children and all(_alive(c) for c in workers)
         assert not [p for p in (out / "scenes").iterdir() if p.name.endswith(".tmp")]  # nameless while written
         parent.send_signal(getattr(signal, sig))
@@ -193,6 +198,7 @@ def test_no_child_outlives_a_signalled_batch_and_nothing_half_written_stays(tmp_
     finally:
         parent.kill()
         parent.wait()
+        log.close()
 
 
 def test_atomic_write_leaves_nothing_when_the_writer_is_killed(tmp_path: Path):
