@@ -1,5 +1,6 @@
 # One-command set-up: every target creates and fills .venv itself when it is missing.
-# `make demo` installs only what the demo needs (the runtime + numba); `make test` adds the dev toolchain.
+# `make demo` installs only what the demo needs (the runtime, numba and an H.264 encoder for its videos);
+# `make test` adds the dev toolchain.
 PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
@@ -15,8 +16,8 @@ $(BIN)/python:
 	@$(PIP) --upgrade pip
 
 $(RUNTIME): pyproject.toml | $(BIN)/python
-	@echo "installing mtmc3d and its runtime dependencies + numba into $(VENV) (first time only, a minute or two) ..."
-	@$(PIP) -e ".[fast]"
+	@echo "installing mtmc3d, its runtime dependencies, numba and imageio-ffmpeg into $(VENV) (first time only) ..."
+	@$(PIP) -e ".[fast,video]"
 	@touch $(RUNTIME)
 
 $(DEV): pyproject.toml | $(BIN)/python
