@@ -285,3 +285,22 @@ def test_motion_gate_on_the_predicted_position(motion, jump, keeps):
     obs, cl = frame_of([("A", 5, 0, (0.05 * 19 + jump, 0.0), 0)])
     out = assoc.step(20, obs, cl)
     assert (len(out) == 1 and out[0].gid == 1) is keeps
+
+
+@pytest.mark.parametrize("keys_stay", [False, True])
+def test_a_cluster_merging_on_alternate_frames_keeps_or_flips_its_ids(keys_stay):
+    """Camera A's and camera B's views of one object were never clustered (two tracks X = {A:1}, Y = {B:1}),
+    then the spatial stage merges them on every other frame. By default the merged cluster's track takes both
+    keys and the other id comes back when they split again (the ids flip); with ``keys_stay`` each key stays
+    with the track that held it."""
+    assoc = ConsistencyAssociator(cfg(temporal="consistency+split", keys_stay=keys_stay))
+    apart = [("A", 1, 0, (0.0, 0.0), 0), ("B", 1, 1, (1.0, 0.0), 0)]
+    merged = [("A", 1, 0, (0.0, 0.0), 0), ("B", 1, 0, (1.0, 0.0), 0)]
+    res = run(assoc, [apart] * 4 + [merged, apart] * 3)
+    x, y = res[3][("A", 1)], res[3][("B", 1)]
+    assert x != y
+    ids = {res[f][("A", 1)] for f in range(4, 10)} | {res[f][("B", 1)] for f in range(4, 10)}
+    if keys_stay:
+        assert all(res[f] == {("A", 1): x, ("B", 1): y} for f in range(4, 10))
+    else:
+        assert any(res[f][("A", 1)] == res[f][("B", 1)] for f in range(4, 10)) and ids >= {x}

@@ -105,6 +105,10 @@ class MTMCConfig:
                                 "local id of its camera when its cosine similarity to the expected elements "
                                 "exceeds the old one's by more than this; higher keeps old mappings more",
                                 lo=-2.0, hi=2.0)
+    keys_stay: bool = param(False, "stage 1 / 3: an element of a matched cluster whose (camera, local id) another "
+                            "candidate track held at t-1 stays with that track (within its gate) instead of "
+                            "joining the cluster's track: MOT ID consistency over a spatial merge, so that a "
+                            "cluster that merges and splits on alternate frames does not flip its ids")
 
     # ------------------------------------------------------------------------------------------ lost tracks
     lost_max_appearance_distance: float = param(0.3, "stage 2: highest cosine distance (cluster to the track's "

@@ -144,18 +144,45 @@ def consistency_match(tracks: list[Track], obs: Observations, groups: list[IntAr
     leftover: list[IntArray] = []
     matched_rows: set[int] = set()
     matched_cols: set[int] = set()
+    taken: dict[int, list[IntArray]] = {}
     for r, c in zip(rows.tolist(), cols.tolist(), strict=True):
         if ov[r, c] <= 0:
             continue
         matched_rows.add(r)
         matched_cols.add(c)
         take, rejected = _expected_and_accepted(tracks[r], groups[c], obs, present, config, split)
-        matches.append((tracks[r], take))
+        taken.setdefault(r, []).append(take)
         if rejected.size:
             leftover.append(rejected)
+    if config.keys_stay:
+        _keys_stay(taken, tracks, obs, txy, gate)
+        matched_rows = set(taken)
+    matches = [(tracks[r], np.concatenate(parts)) for r, parts in taken.items()]
     leftover.extend(groups[j] for j in range(k) if j not in matched_cols)
     unmatched = [i for i in range(len(tracks)) if i not in matched_rows]
     return matches, leftover, unmatched
+
+
+def _keys_stay(taken: dict[int, list[IntArray]], tracks: list[Track], obs: Observations, txy: FloatArray,
+               gate: FloatArray) -> None:
+    """In place (``mtmc.keys_stay``): the elements a track took whose keys another of ``tracks`` held at t-1
+    move to that track when they lie within its gate (it then counts as matched)."""
+    owner: dict[int, int] = {}
+    for i, t in enumerate(tracks):
+        for q in t.keys.tolist():
+            owner.setdefault(int(q), i)
+    for r in list(taken):
+        take = np.concatenate(taken[r])
+        own = np.array([owner.get(int(q), r) for q in obs.key[take].tolist()], dtype=np.int64)
+        near = np.linalg.norm(obs.xy[take] - txy[own], axis=1) <= gate[own]
+        move = (own != r) & near
+        if not move.any():
+            continue
+        taken[r] = [take[~move]]
+        for o in np.unique(own[move]).tolist():
+            taken.setdefault(int(o), []).append(take[move & (own == o)])
+    for r in [r for r, parts in taken.items() if sum(p.size for p in parts) == 0]:
+        del taken[r]
 
 
 def _appearance_gate(ov: FloatArray, tracks: list[Track], obs: Observations, groups: list[IntArray],
