@@ -41,6 +41,9 @@ class RunConfig:
     depth_threads: int = param(2, "threads decoding a frame's depth before the lift stage (2: zlib releases the "
                                "GIL, so two threads inflate in parallel; holds the frame's decoded cameras at "
                                "once); results do not depend on it", lo=1, hi=2)
+    inflate: str = param("auto", "library inflating the depth chunks: auto = the fastest installed (zlib-ng, "
+                         "libdeflate, isal, then the standard zlib; mtmc3d.io.inflate); results do not depend on it",
+                         choices=("auto", "zlib-ng", "libdeflate", "isal", "zlib"))
     on_bad_depth: str = param("stop", "a depth file that cannot be used (not HDF5, truncated, a chunk that does not "
                               "decode, float or non-2-D frames): 'stop' ends the run naming it; 'skip' goes on "
                               "without that camera's depth where it fails (its objects get the box a missing depth "

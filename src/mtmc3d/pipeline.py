@@ -129,6 +129,9 @@ class Pipeline:
 
             fps = float(np.median([c.fps for c in scene.cameras.values()]))
             self.states = TrackStates(config.state, fps, rigid=self.lifter.rigid)
+        from mtmc3d.io.inflate import resolve
+
+        self.inflate_backend = resolve(config.run.inflate)[0]  # a backend that is not installed fails here
         self._depth: dict[str, Any] = {}
         self._depth_bad: dict[str, DepthFileError] = {}
         self._pool = ThreadPoolExecutor(config.run.camera_workers) if config.run.camera_workers > 1 else None
@@ -157,7 +160,7 @@ class Pipeline:
         if cam not in self._depth:
             p = self.scene.depth_path(cam)
             try:
-                self._depth[cam] = DepthReader(p, cam) if p.is_file() else None
+                self._depth[cam] = DepthReader(p, cam, inflate=self.config.run.inflate) if p.is_file() else None
             except DepthFileError as exc:
                 self._depth_bad[cam] = exc
                 raise
@@ -283,7 +286,7 @@ class Pipeline:
                 "embeddings": self.sources.embed_mode, "keypoints": self.sources.pose_mode,
                 "segmenter": self.config.lift.segmenter if self.config.lift.mode == "late" else "-",
                 "lift": self.config.lift.mode, "temporal": self.config.mtmc.temporal,
-                "track_state": "on" if self.states is not None else "off"}
+                "track_state": "on" if self.states is not None else "off", "inflate": self.inflate_backend}
 
     def close(self) -> None:
         if self._depth_pool is not None:  # before the readers it uses are closed

@@ -10,6 +10,7 @@ the depth is invalid.
 from __future__ import annotations
 
 import re
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -18,6 +19,7 @@ import numpy.typing as npt
 
 from mtmc3d.errors import DepthFileError, SceneFormatError, where
 from mtmc3d.io.atomic import AtomicOutput, atomic_path
+from mtmc3d.io.inflate import INFLATE_ERRORS, Inflate, resolve
 
 DEPTH_NAME = "distance_to_image_plane_{frame:05d}.png"
 _DEPTH_RE = re.compile(r"^distance_to_image_plane_(\d+)\.png$")
@@ -34,13 +36,18 @@ def depth_dataset_name(frame: int) -> str:
 
 
 class DepthReader:
-    """Frame-by-frame reader of one camera's depth file. Use as a context manager or call :meth:`close`."""
+    """Frame-by-frame reader of one camera's depth file. Use as a context manager or call :meth:`close`.
 
-    def __init__(self, path: str | Path, camera: str | None = None):
+    ``inflate``: the library that inflates raw chunks in :meth:`read_regions` (``run.inflate``,
+    :mod:`mtmc3d.io.inflate`: ``auto`` = the fastest installed); every choice gives the same values.
+    """
+
+    def __init__(self, path: str | Path, camera: str | None = None, *, inflate: str = "auto"):
         from mtmc3d.io.hdf5 import open_read
 
         self.path = Path(path)
         self.camera = camera
+        self.inflate_backend, self._inflate = resolve(inflate)
         try:
             self._f: Any = open_read(self.path)
         except (OSError, ValueError) as exc:
@@ -131,10 +138,11 @@ class DepthReader:
         ``x1, y1, x2, y2`` need it, NaN elsewhere.
 
         Every storage chunk overlapping a box is decompressed once; inside every box the values equal
-        :meth:`read`'s. uint16 datasets whose only filter is deflate (gzip, the AIC25 files) or that have no
-        filter are read as raw chunks and inflated with :mod:`zlib`, which releases the GIL (so two threads
-        decode two cameras in parallel, ``run.depth_threads``; h5py's own decoding holds it); others go
-        through h5py, one slab per run of adjacent chunks. Cost: proportional to the chunk area the
+        :meth:`read`'s. uint16 datasets with deflate (gzip, the AIC25 files), shuffle + deflate (the
+        simulator's) or no filter are read as raw chunks and inflated by the reader's backend
+        (:mod:`mtmc3d.io.inflate`; zlib-ng is 2.5-10x zlib), which releases the GIL (so two threads decode
+        two cameras in parallel, ``run.depth_threads``; h5py's own decoding holds it); others go through
+        h5py, one slab per run of adjacent chunks. Cost: proportional to the chunk area the
         boxes touch instead of the frame (see docs/benchmarks/scale.md).
         """
         ds = self._dataset(frame)
@@ -142,14 +150,14 @@ class DepthReader:
         out = np.full((h, w), np.nan, dtype=np.float32)
         rects = chunk_rects(boxes, (h, w), ds.chunks).tolist()
         try:
-            deflate = _raw_chunk_filter(ds)
+            kind = _raw_chunk_filter(ds)
             for x0, y0, x1, y1 in rects:
-                if deflate is None:
+                if kind is None:
                     mm_to_metres(ds[y0:y1, x0:x1], out=out[y0:y1, x0:x1])
                     continue
                 ch, cw = ds.chunks
                 for cx in range(x0, x1, cw):
-                    raw = _read_chunk(ds, (y0, cx), (ch, cw), deflate)
+                    raw = _read_chunk(ds, (y0, cx), (ch, cw), kind, self._inflate)
                     hh, ww = min(ch, h - y0), min(cw, w - cx)
                     # an unallocated or odd chunk is left to h5py
                     mm_to_metres(ds[y0:y0 + hh, cx:cx + ww] if raw is None else raw[:hh, :ww],
@@ -168,39 +176,52 @@ class DepthReader:
         self.close()
 
 
-def _raw_chunk_filter(ds: Any) -> bool | None:
-    """For a chunked uint16 dataset: ``True`` when its only filter is deflate, ``False`` when it has none,
-    ``None`` when its chunks must be decoded by h5py (other filters, other dtypes, contiguous storage)."""
+@dataclass(frozen=True)
+class RawChunks:
+    """How the stored chunks of a chunked uint16 dataset decode outside h5py: HDF5's byte shuffle undone
+    (``shuffle``) after inflating (``deflate``)."""
+
+    shuffle: bool
+    deflate: bool
+
+
+def _raw_chunk_filter(ds: Any) -> RawChunks | None:
+    """For a chunked uint16 dataset whose filters are none, deflate, or shuffle + deflate (the AIC25 and the
+    simulator's files): how to decode its stored chunks; ``None`` when h5py must (other filters, other dtypes,
+    contiguous storage)."""
     import h5py
 
     if ds.chunks is None or ds.dtype != np.dtype("<u2"):
         return None
     plist = ds.id.get_create_plist()
-    n = plist.get_nfilters()
-    if n == 0:
-        return False
-    if n == 1 and plist.get_filter(0)[0] == h5py.h5z.FILTER_DEFLATE:
-        return True
-    return None
+    ids = tuple(plist.get_filter(i)[0] for i in range(plist.get_nfilters()))
+    kinds = {(): RawChunks(False, False), (h5py.h5z.FILTER_DEFLATE,): RawChunks(False, True),
+             (h5py.h5z.FILTER_SHUFFLE, h5py.h5z.FILTER_DEFLATE): RawChunks(True, True)}
+    return kinds.get(ids)
 
 
-def _read_chunk(ds: Any, offset: tuple[int, int], chunks: tuple[int, int], deflate: bool) -> npt.NDArray[Any] | None:
-    """The (ch, cw) uint16 chunk at ``offset`` from its stored bytes (inflated with zlib when the deflate
-    filter was applied to it), or None when the chunk is not stored or does not decode to a whole chunk."""
-    import zlib
-
+def _read_chunk(ds: Any, offset: tuple[int, int], chunks: tuple[int, int], kind: RawChunks,
+                inflate: Inflate) -> npt.NDArray[Any] | None:
+    """The (ch, cw) uint16 chunk at ``offset`` from its stored bytes (inflated with ``inflate`` and
+    un-shuffled as its filters say), or None when the chunk is not stored or does not decode to a whole chunk
+    (h5py then decodes it, or reports the error)."""
+    ch, cw = chunks
+    size = ch * cw * 2
     try:
         mask, data = ds.id.read_direct_chunk(offset)
     except (OSError, ValueError, KeyError, RuntimeError):
         return None
-    if deflate and not (mask & 1):  # bit 0 set = the deflate filter was skipped for this chunk
-        try:
-            data = zlib.decompress(data)
-        except zlib.error:
-            return None
-    ch, cw = chunks
-    if len(data) != ch * cw * 2:
+    if mask:  # a filter was skipped for this chunk (HDF5 does that when a chunk does not compress): h5py's
         return None
+    if kind.deflate:
+        try:
+            data = inflate(data, size)
+        except INFLATE_ERRORS:
+            return None
+    if len(data) != size:
+        return None
+    if kind.shuffle:  # HDF5 shuffle: all low bytes, then all high bytes
+        return np.frombuffer(data, dtype=np.uint8).reshape(2, ch * cw).T.copy().view("<u2").reshape(ch, cw)
     return np.frombuffer(data, dtype="<u2").reshape(ch, cw)
 
 

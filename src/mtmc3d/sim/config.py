@@ -100,6 +100,13 @@ class SimConfig:
     depth_gzip_level: int = param(1, "gzip level of depth and mask datasets (fixed for reproducibility).",
                                   lo=0, hi=9)
     depth_noise: float = param(0.0, "Std of multiplicative depth noise (0.01 = 1 %).", lo=0.0, hi=0.5)
+    depth_quant_rel: float = param(0.0, "Depth quantisation: levels (1 + this) apart, steps of about this times the "
+                                   "depth, as a disparity sensor (mtmc3d.sim.sensor); bounds the bits noise adds.",
+                                   lo=0.0, hi=0.1)
+    depth_texture_mm: float = param(0.0, "Static per-camera surface relief added to the depth, uniform in +-this "
+                                    "many mm. With depth_noise 0.002 and depth_quant_rel 0.001, texture 2 gives "
+                                    "depth files of AIC25's size per frame (mtmc3d.sim.sensor.AIC25_LIKE).",
+                                    lo=0.0, hi=1000.0)
     depth_hole_fraction: float = param(0.0, "Expected fraction of pixels inside missing-depth holes.",
                                        lo=0.0, hi=0.5)
     depth_hole_size: int = param(12, "Side of a square missing-depth hole (pixels).", lo=1)

@@ -35,11 +35,12 @@ from mtmc3d.sim.h5chunks import StaticChunkDepthWriter, StaticChunkMaskWriter
 from mtmc3d.sim.motion import simulate
 from mtmc3d.sim.perception import NOISE_LEVELS, identity_latents, simulate_detections
 from mtmc3d.sim.render import CameraRenderer
+from mtmc3d.sim.sensor import sensor_depth, texture_field
 from mtmc3d.sim.world import World, build_world, draw_map, place_cameras
 from mtmc3d.types import CLASSES, Boxes3D
 
 F64 = npt.NDArray[np.float64]
-S_WORLD, S_CAMERAS, S_AGENTS, S_MOTION, S_LATENT, S_DETECT, S_DEPTH, S_COLOUR = range(8)
+S_WORLD, S_CAMERAS, S_AGENTS, S_MOTION, S_LATENT, S_DETECT, S_DEPTH, S_COLOUR, S_TEXTURE = range(9)
 SWING_SPEED = 1.2  # m/s at which the gait swing is full
 
 PRESETS: dict[str, dict[str, Any]] = {
@@ -142,12 +143,9 @@ class CameraResult:
     visible: list[tuple[npt.NDArray[np.int64], F64]]
 
 
-def _add_depth_noise(mm: npt.NDArray[np.uint16], cfg: SimConfig, rng: np.random.Generator) -> npt.NDArray[np.uint16]:
-    out = mm
-    if cfg.depth_noise > 0:
-        z = mm.astype(np.float32) * (1.0 + np.float32(cfg.depth_noise) * rng.standard_normal(mm.shape,
-                                                                                              dtype=np.float32))
-        out = np.where(mm > 0, np.clip(np.rint(z), 1, 65535), 0).astype(np.uint16)
+def _add_depth_noise(mm: npt.NDArray[np.uint16], cfg: SimConfig, rng: np.random.Generator,
+                     texture: npt.NDArray[np.float32] | None = None) -> npt.NDArray[np.uint16]:
+    out = sensor_depth(mm, rng, noise=cfg.depth_noise, quant_rel=cfg.depth_quant_rel, texture=texture)
     if cfg.depth_hole_fraction > 0:
         out = out.copy() if out is mm else out
         H, W = mm.shape
@@ -169,6 +167,8 @@ def render_camera(model: SceneModel, k: int, out: Path, on_frame: Callable[[int]
     gain = 1.0 + cfg.colour_jitter * np.clip(rng_for(cfg, S_COLOUR, k).standard_normal(3), -2.5, 2.5)
     renderer = CameraRenderer(cam, model.world, cfg.max_depth, gain=tuple(gain.tolist()))
     det_rng, depth_rng = rng_for(cfg, S_DETECT, k), rng_for(cfg, S_DEPTH, k)
+    texture = (texture_field((cam.height, cam.width), cfg.depth_texture_mm, rng_for(cfg, S_TEXTURE, k))
+               if cfg.depth_texture_mm > 0 else None)
     noise = NOISE_LEVELS[cfg.det_noise]
     visible: list[tuple[npt.NDArray[np.int64], F64]] = []
     dets = []
@@ -184,7 +184,7 @@ def render_camera(model: SceneModel, k: int, out: Path, on_frame: Callable[[int]
             fr = renderer.render(model.frame_agents(f))
             keep = fr.visible_px >= cfg.gt_min_visible_pixels
             visible.append((fr.ids[keep], fr.visible_xyxy[keep]))
-            writers[0].write(f, _add_depth_noise(fr.depth_mm, cfg, depth_rng))
+            writers[0].write(f, _add_depth_noise(fr.depth_mm, cfg, depth_rng, texture))
             if video is not None:
                 video.write(fr.rgb)
             if masks is not None:
