@@ -165,12 +165,57 @@ def frame_detections(model: Model, cam: Camera, f: int, rng: np.random.Generator
                       embedding=emb.astype(np.float32))
 
 
+def depth_frames(model: Model, k: int, sensor: bool = False) -> Iterator[np.ndarray]:
+    """Camera ``k``'s depth frames, uint16 mm: exact, or through the simulator's AIC25-like sensor model
+    (:data:`mtmc3d.sim.sensor.AIC25_LIKE`: texture, noise, quantisation; seeded per camera)."""
+    from mtmc3d.sim.sensor import AIC25_LIKE, sensor_depth, texture_field
+
+    cam = model.cameras[k]
+    r = DepthRenderer(cam)
+    rng = np.random.default_rng([model.seed, k, 77])
+    tex = texture_field((cam.height, cam.width), AIC25_LIKE["texture_mm"], rng) if sensor else None
+    for f in range(model.frames):
+        d = r.render(model.centre[f], model.size, model.yaw[f])
+        mm = np.nan_to_num(d * 1000.0, nan=0.0).round().clip(0, 65535).astype(np.uint16)
+        yield sensor_depth(mm, rng, noise=AIC25_LIKE["noise"], quant_rel=AIC25_LIKE["quant_rel"],
+                           texture=tex) if sensor else mm
+
+
+def write_video(path: Path, model: Model, k: int) -> None:
+    """Camera ``k``'s video (mp4v, 30 fps): a floor shaded by distance, every object a box of its own two
+    colours (top / bottom half) drawn far to near, with per-pixel sensor noise (so the codec has texture)."""
+    from mtmc3d.io.video import VideoWriter
+
+    cam = model.cameras[k]
+    rng = np.random.default_rng([model.seed, k, 99])
+    colours = np.random.default_rng(model.seed).integers(30, 230, (model.size.shape[0], 2, 3)).astype(np.uint8)
+    floor = DepthRenderer(cam).static
+    shade = np.where(np.isfinite(floor), 200 - 5 * np.nan_to_num(floor), 40).clip(20, 230).astype(np.uint8)
+    base = np.repeat(shade[..., None], 3, axis=2)
+    with VideoWriter(path, 30.0, (cam.width, cam.height)) as w:
+        for f in range(model.frames):
+            img = base.copy()
+            idx, xyxy = project_boxes(cam, model.centre[f], model.size, model.yaw[f], min_px=1.0)
+            dist = np.linalg.norm(model.centre[f][idx] - cam.centre, axis=1)
+            for j in np.argsort(-dist, kind="stable"):
+                x1, y1, x2, y2 = (int(v) for v in xyxy[j])
+                ym = (y1 + y2) // 2
+                img[y1:ym, x1:x2] = colours[idx[j], 0]
+                img[ym:y2, x1:x2] = colours[idx[j], 1]
+            w.write(np.clip(img + rng.integers(0, 6, img.shape, dtype=np.uint8), 0, 255).astype(np.uint8))
+
+
 def write_scene(root: Path, model: Model, *, depth: bool = True, compression: str | None = "gzip",
-                gt: bool = False) -> Path:
-    """The model as an AIC25 scene folder: calibration, detections (+ embeddings), depth, optional GT."""
+                gt: bool = False, sensor: bool = False, sim_format: bool = False, video: bool = False) -> Path:
+    """The model as an AIC25 scene folder: calibration, detections (+ embeddings), depth, optional GT.
+
+    ``sensor``: AIC25-sized depth (see :func:`depth_frames`); ``sim_format``: depth written as the simulator
+    writes it (shuffle + gzip 1, :class:`mtmc3d.sim.h5chunks.StaticChunkDepthWriter`) instead of gzip 4;
+    ``video``: ``videos/<cam>.mp4`` (:func:`write_video`) for the classic appearance."""
     from mtmc3d.io.calibration import MapInfo, write_calibration
     from mtmc3d.io.depth import DepthWriter
     from mtmc3d.io.motdet import write_detections
+    from mtmc3d.sim.h5chunks import StaticChunkDepthWriter
 
     root.mkdir(parents=True, exist_ok=True)
     write_calibration(root / "calibration.json", model.cameras, MapInfo(scale=10.0, tx=0.0, ty=0.0))
@@ -178,12 +223,13 @@ def write_scene(root: Path, model: Model, *, depth: bool = True, compression: st
         rng = np.random.default_rng([model.seed, k])
         dets = [(f, frame_detections(model, cam, f, rng)) for f in range(model.frames)]
         write_detections(root / "detections" / f"{cam.id}.txt", dets)
+        if video:
+            write_video(root / "videos" / f"{cam.id}.mp4", model, k)
         if depth:
-            r = DepthRenderer(cam)
-            with DepthWriter(root / "depth_maps" / f"{cam.id}.h5", compression=compression) as w:
-                for f in range(model.frames):
-                    d = r.render(model.centre[f], model.size, model.yaw[f])
-                    w.write(f, np.nan_to_num(d * 1000.0, nan=0.0).round().clip(0, 65535).astype(np.uint16))
+            path = root / "depth_maps" / f"{cam.id}.h5"
+            with (StaticChunkDepthWriter(path) if sim_format else DepthWriter(path, compression=compression)) as w:
+                for f, mm in enumerate(depth_frames(model, k, sensor)):
+                    w.write(f, mm)
     if gt:
         from mtmc3d.io.ground_truth import GTFrame, write_ground_truth
         from mtmc3d.types import Boxes3D
@@ -381,57 +427,77 @@ def bench_detections(work: Path) -> dict[str, Any]:
 
 
 # ============================================================================================ end to end
-def bench_e2e(work: Path) -> dict[str, Any]:
-    """``track`` on files (detections + gzip depth), 8 cameras x 20 objects at 1920x1080, 60 frames."""
+E2E_VARIANTS = {  # label -> overrides; interleaved in one process (the ratios are what a loaded machine keeps)
+    "embeddings, in step": {"run.decode_ahead": False},
+    "embeddings, ahead": {"run.decode_ahead": True},
+    "classic appearance, in step": {"perception.embedder": "classic", "run.decode_ahead": False},
+    "classic appearance, ahead": {"perception.embedder": "classic", "run.decode_ahead": True},
+}
+
+
+def run_track(root: Path, out: Path, overrides: dict[str, Any]) -> dict[str, Any]:
+    """``Pipeline.run`` on a scene as ``mtmc3d track`` does: wall and CPU time, main and worker stages, sha."""
+    import hashlib
+
     from mtmc3d.config import PipelineConfig
     from mtmc3d.io.scene import Scene
     from mtmc3d.pipeline import Pipeline
 
-    model = make_model(8, 20, 60, seed=1)
-    root = cached_scene("e2e_c8_o20_f60_1080", lambda r: write_scene(r, model), work)
-    out = {}
-    import hashlib
+    cfg = PipelineConfig().with_overrides(overrides)
+    with Pipeline(cfg, Scene.open(root), root / "detections", scene_id=1) as pipe:
+        c0 = time.process_time()
+        summary = pipe.run(out, progress=False)
+        cpu = time.process_time() - c0
+        backend = pipe.inflate_backend
+    n = summary.frames
+    return {"fps": n / summary.seconds, "ms_per_frame": 1000 * summary.seconds / n, "cpu_ms_per_frame": 1000 * cpu / n,
+            "frames": n, "stages_ms": summary.timings["ms_per_frame"], "inflate": backend,
+            "worker_ms": summary.timings["worker"]["ms_per_frame"], "sha": hashlib.sha256(out.read_bytes()).hexdigest()}
 
+
+def bench_e2e(work: Path, repeats: int = 1) -> dict[str, Any]:
+    """``track`` on files (detections + embeddings or video, gzip depth), 8 cameras x 20 objects at 1920x1080,
+    60 frames, with the bench's clean depth and with AIC25-sized depth (the simulator's sensor model)."""
     from mtmc3d.lift.kernels import HAVE_NUMBA, ensure_compiled
 
     if HAVE_NUMBA:  # a one-time cost per process (import + cached kernel), not per frame: reported apart
         t0 = time.perf_counter()
         ensure_compiled()
         print(f"(numba kernel loaded in {time.perf_counter() - t0:.2f} s, once per process)")
-
-    for key, over in ((1, {}), (2, {"run.camera_workers": 2}), ("full", {"run.depth_regions": False})):
-        cfg = PipelineConfig().with_overrides(over)
-        with Pipeline(cfg, Scene.open(root), root / "detections", scene_id=1) as pipe:
-            c0 = time.process_time()
-            summary = pipe.run(work / f"e2e_{key}.txt", progress=False)
-            cpu = time.process_time() - c0
-        out[key] = {"fps": summary.frames / summary.seconds, "seconds": summary.seconds, "cpu": cpu,
-                    "stages": dict(summary.timings["seconds"]), "frames": summary.frames,
-                    "sha": hashlib.sha256((work / f"e2e_{key}.txt").read_bytes()).hexdigest()}
-    r = out[1]
-    n = r["frames"]
-    print(f"\n## End-to-end track: 8 cameras x 20 objects, 1920x1080, gzip depth files, {n} frames")
-    print(f"camera_workers=1: {r['fps']:.2f} scene-frames/s wall ({1000 * r['seconds'] / n:.0f} ms/frame, CPU "
-          f"{1000 * r['cpu'] / n:.0f} ms/frame); camera_workers=2: {out[2]['fps']:.2f} scene-frames/s wall")
-    st = r["stages"]
-    # depth is read inside the stage that needs it first (observe.depth_read, lift.depth_read)
-    depth = sum(v for k, v in st.items() if k.endswith(".depth_read"))
-    parts = {"perception (detection files)": st.get("perception", 0.0), "sct": st.get("sct", 0.0),
-             "mtmc": st.get("mtmc", 0.0),
-             **{f"{k} without depth read": st.get(k, 0.0) - st.get(f"{k}.depth_read", 0.0)
-                for k in ("observe", "lift") if k in st},
-             "depth read (gzip decode + mm->m)": depth}
-    tot = sum(parts.values())
-    print(f"{'part':<34} {'ms/frame':>9} {'share':>7}")
-    for k, v in parts.items():
-        print(f"{k:<34} {1000 * v / n:>9.2f} {100 * v / tot:>6.1f}%")
-    sub = {k: v for k, v in st.items() if k.startswith("lift.") and k != "lift.depth_read"}
-    ranked = sorted(sub.items(), key=lambda kv: -kv[1])
-    print("  inside lift (ms/frame): " + ", ".join(f"{k[5:]} {1000 * v / n:.1f}" for k, v in ranked))
-    r0 = out["full"]
-    d0 = sum(v for k, v in r0["stages"].items() if k.endswith(".depth_read"))
-    print(f"run.depth_regions=false (whole frames decoded): depth read {1000 * d0 / n:.1f} ms/frame, CPU "
-          f"{1000 * r0['cpu'] / n:.0f} ms/frame, same output bytes: {r0['sha'] == r['sha']}")
+    model = make_model(8, 20, 60, seed=1)
+    roots = {"clean": cached_scene("e2e_video_c8_o20_f60_1080", lambda r: write_scene(r, model, video=True), work),
+             "AIC25-like": cached_scene("e2e_video_aic25_c8_o20_f60_1080",
+                                        lambda r: write_scene(r, model, video=True, sensor=True), work)}
+    runs: dict[tuple[str, str], list[dict[str, Any]]] = {}
+    for _ in range(repeats):
+        for dk, root in roots.items():
+            for label, over in E2E_VARIANTS.items():
+                runs.setdefault((dk, label), []).append(run_track(root, work / "e2e.txt", over))
+    full = run_track(roots["AIC25-like"], work / "e2e.txt", {"run.depth_regions": False, "run.decode_ahead": False})
+    print(f"\n## End-to-end track: 8 cameras x 20 objects, 1920x1080, gzip depth + detection files, 60 frames, "
+          f"median of {repeats}")
+    print(f"{'depth':<11} {'MiB/frame':>9} {'variant':<30} {'frames/s':>8} {'ms/frame':>8} {'CPU ms':>7}  "
+          "main thread (ms/frame) | worker")
+    out: dict[str, Any] = {}
+    for (dk, label), rs in runs.items():
+        r = sorted(rs, key=lambda x: x["ms_per_frame"])[len(rs) // 2]
+        mib = (roots[dk] / "depth_maps" / "Camera.h5").stat().st_size / 2**20 / 60
+        top = {k: v for k, v in r["stages_ms"].items() if "." not in k or k.endswith(".depth_read")}
+        worker = {k: v for k, v in r["worker_ms"].items() if k != "ahead"}
+        out[f"{dk} / {label}"] = {**r, "mib_per_frame": mib, "runs_fps": [x["fps"] for x in rs]}
+        print(f"{dk:<11} {mib:>9.2f} {label:<30} {r['fps']:>8.1f} {r['ms_per_frame']:>8.1f} "
+              f"{r['cpu_ms_per_frame']:>7.1f}  "
+              + ", ".join(f"{k} {v:.1f}" for k, v in sorted(top.items(), key=lambda kv: -kv[1]))
+              + " | " + ", ".join(f"{k} {v:.1f}" for k, v in sorted(worker.items(), key=lambda kv: -kv[1])))
+    shas = {r["sha"] for rs in runs.values() for r in rs}
+    by_depth = {dk: {r["sha"] for (d, _), rs in runs.items() if d == dk for r in rs} for dk in roots}
+    print(f"inflate backend: {full['inflate']}; submission bytes identical across variants: "
+          f"{all(len(v) == 1 for v in by_depth.values())} ({len(shas)} distinct for the {len(roots)} depth kinds); "
+          f"whole frames (run.depth_regions=false, in step): {full['fps']:.1f} frames/s, same bytes: "
+          f"{full['sha'] in by_depth['AIC25-like']}")
+    if not all(len(v) == 1 for v in by_depth.values()) or full["sha"] not in by_depth["AIC25-like"]:
+        raise SystemExit("e2e: outputs differ between variants")
+    out["whole frames"] = full
     return {"e2e": out}
 
 
@@ -652,6 +718,83 @@ def bench_depth(work: Path, frames: int = 12) -> dict[str, Any]:
     return {"depth": rows, "depth_8cams": par}
 
 
+INFLATE_FILES = {  # label -> write_scene options: the bench's files (gzip 4) and the simulator's (shuffle + gzip 1)
+    "bench gzip-4, clean": {}, "bench gzip-4, AIC25-like": {"sensor": True},
+    "sim shuffle+gzip-1, clean": {"sim_format": True}, "sim shuffle+gzip-1, AIC25-like": {"sim_format": True,
+                                                                                          "sensor": True}}
+
+
+def bench_inflate(work: Path, frames: int = 8) -> dict[str, Any]:
+    """Inflate backends on both kinds of file, clean and AIC25-sized: whole-frame raw-chunk inflate and the
+    region read of the frame's boxes for camera 0, and the 8 cameras' region reads on 1 and 2 threads."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from mtmc3d.io.depth import DepthReader
+    from mtmc3d.io.inflate import available, resolve
+
+    model = make_model(8, 20, frames, seed=5)
+    boxes = [[project_boxes(c, model.centre[f], model.size, model.yaw[f])[1] for f in range(frames)]
+             for c in model.cameras]
+    backends = available()
+    rows = []
+    print(f"\n## Inflate backends (installed: {', '.join(backends)}), 1920x1080 depth, median over {frames} frames")
+    print(f"{'file':<32} {'MiB/frame':>9} {'backend':<11} {'whole ms':>9} {'regions ms':>10} {'8 cams 1 thr':>12} "
+          f"{'8 cams 2 thr':>12}")
+    for label, kw in INFLATE_FILES.items():
+        tag = "inflate_" + "_".join(f"{k}" for k in kw) if kw else "inflate_clean"
+        root = cached_scene(tag, lambda r, kw=kw: write_scene(r, model, **kw), work)
+        paths = [root / "depth_maps" / f"{c.id}.h5" for c in model.cameras]
+        mib = paths[0].stat().st_size / 2**20 / frames
+        ref: list[np.ndarray] | None = None
+        for backend in backends:
+            _, fn = resolve(backend)
+            readers = [DepthReader(p, inflate=backend) for p in paths]
+            try:
+                ds0 = readers[0]._dataset(0)
+                ch, cw = ds0.chunks
+                whole, regions, serial, pair = [], [], [], []
+                outs = []
+                for f in range(frames):
+                    ds = readers[0]._dataset(f)
+                    raw = [ds.id.read_direct_chunk((y, x))[1] for y in range(0, ds.shape[0], ch)
+                           for x in range(0, ds.shape[1], cw)]
+                    t0 = time.perf_counter()
+                    for b in raw:
+                        fn(b, ch * cw * 2)
+                    whole.append(time.perf_counter() - t0)
+                    t0 = time.perf_counter()
+                    outs.append(readers[0].read_regions(f, boxes[0][f]))
+                    regions.append(time.perf_counter() - t0)
+                    t0 = time.perf_counter()
+                    for k, rd in enumerate(readers):
+                        rd.read_regions(f, boxes[k][f])
+                    serial.append(time.perf_counter() - t0)
+                    with ThreadPoolExecutor(1) as ex:
+                        t0 = time.perf_counter()
+                        theirs = ex.submit(lambda f=f, rs=readers: [rs[k].read_regions(f, boxes[k][f])
+                                                                    for k in range(1, 8, 2)])
+                        for k in range(0, 8, 2):
+                            readers[k].read_regions(f, boxes[k][f])
+                        theirs.result()
+                        pair.append(time.perf_counter() - t0)
+            finally:
+                for rd in readers:
+                    rd.close()
+            if ref is None:
+                ref = outs
+            exact = all(np.array_equal(a, b, equal_nan=True) for a, b in zip(ref, outs, strict=True))
+            if not exact:
+                raise SystemExit(f"inflate: {backend} decodes {label} differently from {backends[0]}")
+            row = {"file": label, "mib_per_frame": mib, "backend": backend, "whole_ms": 1000 * median(whole),
+                   "regions_ms": 1000 * median(regions), "cams8_1thread_ms": 1000 * median(serial),
+                   "cams8_2threads_ms": 1000 * median(pair)}
+            rows.append(row)
+            print(f"{label:<32} {mib:>9.2f} {backend:<11} {row['whole_ms']:>9.2f} {row['regions_ms']:>10.2f} "
+                  f"{row['cams8_1thread_ms']:>12.1f} {row['cams8_2threads_ms']:>12.1f}")
+    print("(region reads bit-identical across backends: checked)")
+    return {"inflate": rows}
+
+
 # ============================================================================================ batch
 def bench_batch(work: Path) -> dict[str, Any]:
     import hashlib
@@ -684,7 +827,7 @@ def bench_batch(work: Path) -> dict[str, Any]:
 
 # ============================================================================================ main
 PARTS = {"core": bench_core, "presets": bench_presets, "core_variants": bench_core_variants,
-         "kernels": bench_kernels, "e2e": bench_e2e,
+         "kernels": bench_kernels, "e2e": bench_e2e, "inflate": bench_inflate,
          "detections": bench_detections, "curves": bench_curves,
          "rss": bench_rss, "rss_breakdown": bench_rss_breakdown, "depth": bench_depth, "batch": bench_batch}
 
@@ -711,7 +854,7 @@ def main(argv: list[str] | None = None) -> int:
     results: dict[str, Any] = {"load_at_start": os.getloadavg()}
     for name in parts:
         t0 = time.perf_counter()
-        kw = {"repeats": args.repeats} if name in ("core", "kernels", "presets") else {}
+        kw = {"repeats": args.repeats} if name in ("core", "kernels", "presets", "e2e") else {}
         results.update(PARTS[name](work, **kw))
         print(f"({name}: {time.perf_counter() - t0:.0f} s, load average {os.getloadavg()[0]:.1f})")
     results["peak_rss_self_mib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024

@@ -59,9 +59,12 @@ class FrameDepth:
         except Exception as exc:  # kept and raised when the Lifter asks for this camera, as without preloading
             return None, exc
 
-    def preload(self, cameras: Iterable[str], pool: Executor) -> None:
-        """Decode these cameras now: every other one on a thread of ``pool``, the rest on this thread (open
-        the readers first from this thread: ``reader`` is called here for every camera)."""
+    def preload(self, cameras: Iterable[str], pool: Executor | None, timer: StageTimer | None = None,
+                stage: str | None = None) -> None:
+        """Decode these cameras now: every other one on a thread of ``pool``, the rest on this thread (all of
+        them here when ``pool`` is None); the time goes to ``stage`` of ``timer`` (default: this source's timer,
+        a ``depth_read`` sub-stage of the stage being timed).
+        ``reader`` is called from this thread for every camera."""
         cams = []
         for c in cameras:
             try:
@@ -69,7 +72,10 @@ class FrameDepth:
                     cams.append(c)
             except Exception as exc:  # e.g. a corrupt file: raised when the Lifter asks for this camera
                 self._ready[c] = (None, exc)
-        with self._timer.stage(self._timer.child("depth_read")):
+        with (timer or self._timer).stage(stage or self._timer.child("depth_read")):
+            if pool is None:
+                self._ready.update({c: self._held(c) for c in cams})
+                return
             theirs = pool.submit(lambda: {c: self._held(c) for c in cams[1::2]})
             mine = {c: self._held(c) for c in cams[::2]}
             self._ready.update(mine)

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import itertools
 from collections.abc import Callable, Iterable, Mapping, Sequence
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -136,6 +136,9 @@ class Pipeline:
         self._depth_bad: dict[str, DepthFileError] = {}
         self._pool = ThreadPoolExecutor(config.run.camera_workers) if config.run.camera_workers > 1 else None
         self._depth_pool: ThreadPoolExecutor | None = None  # run.depth_threads, made on first use
+        self._ahead_pool: ThreadPoolExecutor | None = None  # run.decode_ahead, made on first use
+        self._ahead: tuple[int, Future[tuple[dict[str, Detections], FrameDepth | None]]] | None = None
+        self.ahead_timer = StageTimer()  # the worker's time (merged into the summary's timings by run)
         self._last_frame = -1
         self._views: dict[tuple[str, int], int] = {}  # (camera, local id) -> cameras of its object, last frame
 
@@ -177,9 +180,57 @@ class Pipeline:
         """
         return FrameDepth(frame, self._depth_reader, self.timer, boxes)
 
-    def _frame_depth(self, frame: int, tracked: Mapping[str, Detections], used: list[str]) -> FrameDepth:
-        """The frame's depth source for the cameras ``used``; with ``run.depth_threads = 2`` they are decoded
-        before the Lifter starts, on two threads (:mod:`mtmc3d.depthsource`)."""
+    # ------------------------------------------------------------------------------------------ ahead
+    @property
+    def decodes_ahead(self) -> bool:
+        """Whether frame t+1's inputs are prepared on a worker during frame t (``run.decode_ahead``): with
+        detection files (a model detector and SAM masks read the sources on the main thread) and the real
+        depth source (not one handed in by a caller)."""
+        cfg = self.config
+        return (cfg.run.decode_ahead and self.sources.detector is None and cfg.lift.segmenter != "sam"
+                and "depth_source" not in self.__dict__)
+
+    def _prepare(self, frame: int) -> tuple[dict[str, Detections], FrameDepth | None]:
+        """(worker thread) Frame ``frame``'s detections (with appearance from the video when configured) and,
+        for late aggregation, its depth decoded under all its detection boxes: every box the tracker will
+        output is one of them, so the chunks the lift stage reads are among those decoded."""
+        t = self.ahead_timer
+        with t.stage("ahead"):
+            with t.stage("ahead.perception"):
+                dets = self.sources.frame(frame)
+            if self.config.lift.mode != "late":
+                return dets, None
+            src = self.depth_source(frame, dets if self.config.run.depth_regions else None)
+            src.preload(sorted(c for c, d in dets.items() if len(d)), None, t, "ahead.depth")
+        return dets, src
+
+    def _submit_ahead(self, frame: int) -> None:
+        if self._ahead_pool is None:
+            self._ahead_pool = ThreadPoolExecutor(1, thread_name_prefix="mtmc3d-ahead")
+            for cam in self.camera_ids:  # readers are opened here, on the main thread, once
+                try:
+                    self._depth_reader(cam)
+                except DepthFileError:
+                    pass  # raised again where the Lifter asks for the camera's depth
+        self._ahead = (frame, self._ahead_pool.submit(self._prepare, frame))
+
+    def _take_ahead(self, frame: int) -> tuple[dict[str, Detections], FrameDepth | None] | None:
+        """What the worker prepared for ``frame`` (waiting for it), or None when it prepared another frame."""
+        if self._ahead is None:
+            return None
+        f, fut = self._ahead
+        self._ahead = None
+        with self.timer.stage("wait_ahead"):
+            res = fut.result()  # the worker's exception, if any, is raised here: as if read on this thread
+        return res if f == frame else None
+
+    def _frame_depth(self, frame: int, tracked: Mapping[str, Detections], used: list[str],
+                     ready: FrameDepth | None = None) -> FrameDepth:
+        """The frame's depth source for the cameras ``used``: the one decoded ahead (``ready``), else with
+        ``run.depth_threads = 2`` they are decoded before the Lifter starts, on two threads
+        (:mod:`mtmc3d.depthsource`)."""
+        if ready is not None:
+            return ready
         src = self.depth_source(frame, tracked if self.config.run.depth_regions else None)
         if self.config.run.depth_threads > 1 and self.config.lift.mode == "late" and isinstance(src, FrameDepth):
             if self._depth_pool is None:
@@ -211,20 +262,28 @@ class Pipeline:
         return lambda cam: self.sources.image(cam, frame)
 
     # ------------------------------------------------------------------------------------------ the step
-    def step(self, frame: int) -> FrameOutput:
-        """Process frame ``frame`` (must be called with increasing frames)."""
+    def step(self, frame: int, next_frame: int | None = None) -> FrameOutput:
+        """Process frame ``frame`` (must be called with increasing frames). ``next_frame``: the frame the
+        next call will process, whose inputs are then prepared on a worker meanwhile (``run.decode_ahead``)."""
         if frame <= self._last_frame:
             raise ValueError(f"Pipeline.step: frame {frame} after frame {self._last_frame} (online, increasing)")
         self._last_frame = frame
         t = self.timer
-        with t.stage("perception"):
-            dets = self.sources.frame(frame, self._map)
+        ahead = self._take_ahead(frame)
+        ready = None
+        if ahead is not None:
+            dets, ready = ahead
+        else:
+            with t.stage("perception"):
+                dets = self.sources.frame(frame, self._map)
+        if next_frame is not None and next_frame > frame and self.decodes_ahead:
+            self._submit_ahead(next_frame)
         with t.stage("sct"):
             tracked = self._map(lambda cam: self.trackers[cam].update(dets[cam]))
         depth, positions = None, None
         if self.config.mtmc.position == "depth" and self.config.lift.mode == "late":
             with t.stage("observe"):
-                depth = self._frame_depth(frame, tracked, sorted(c for c, d in tracked.items() if len(d)))
+                depth = self._frame_depth(frame, tracked, sorted(c for c, d in tracked.items() if len(d)), ready)
                 positions = self.lifter.observe(frame, tracked, depth, self.mask_source(frame), self._views)
         with t.stage("mtmc"):
             mf = self.mtmc.update(frame, tracked, positions)
@@ -233,7 +292,8 @@ class Pipeline:
         with t.stage("lift"):
             view = _LiftView(mf)
             if depth is None:
-                depth = self._frame_depth(frame, tracked, sorted({cam for mem in view.members for cam, _ in mem}))
+                depth = self._frame_depth(frame, tracked, sorted({cam for mem in view.members for cam, _ in mem}),
+                                          ready)
             boxes = self.lifter.update(frame, view, tracked, depth, self.mask_source(frame))
         if self.states is not None:
             with t.stage("state"):
@@ -251,11 +311,11 @@ class Pipeline:
         frame_list = clip_frames(frames, self.frame_count())  # a range stays lazy: --frames 0:100000000
         writer = SubmissionWriter(out, self.scene_id) if out is not None else None
         bar = make_bar(total=len(frame_list), desc=f"track {self.scene.root.name}", enabled=progress)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         ok = False
         try:
             for k, f in enumerate(frame_list):
-                res = self.step(f)
+                res = self.step(f, frame_list[k + 1] if k + 1 < len(frame_list) else None)
                 if writer is not None:
                     writer.write(f, res.boxes)
                 if on_frame is not None:
@@ -275,9 +335,20 @@ class Pipeline:
             self.timer.counters["state_seen_gone"] = self.states.seen_gone
         for k, v in self.lifter.timings.items():
             self.timer.seconds[f"lift.{k}"] = v
+        self._drop_ahead()
+        src = self.sources.timer  # video decoding and appearance: on the worker when it prepared the frames
+        dest, prefix = ((self.ahead_timer, "ahead.") if self._ahead_pool is not None
+                        else (self.timer, "perception."))
+        for k, v in src.seconds.items():
+            dest.add(prefix + k, v, src.calls.get(k, 0))
+        src.seconds.clear()
+        src.calls.clear()
+        timings = self.timer.as_dict(len(frame_list))
+        timings["worker"] = self.ahead_timer.as_dict(len(frame_list))  # in parallel with the stages above
+        timings["cpu_seconds"] = time.process_time() - c0  # all threads of the process
         return RunSummary(frames=len(frame_list), rows=writer.rows if writer else 0,
                           seconds=time.perf_counter() - t0, output=Path(out) if out is not None else None,
-                          timings=self.timer.as_dict(len(frame_list)), inputs=self.describe_inputs())
+                          timings=timings, inputs=self.describe_inputs())
 
     def describe_inputs(self) -> dict[str, Any]:
         """The scene id and the input sources chosen (``perception.*`` = auto resolves to one of them)."""
@@ -288,7 +359,22 @@ class Pipeline:
                 "lift": self.config.lift.mode, "temporal": self.config.mtmc.temporal,
                 "track_state": "on" if self.states is not None else "off", "inflate": self.inflate_backend}
 
+    def _drop_ahead(self) -> None:
+        """Wait for (and discard) work prepared for a frame that will not be processed."""
+        if self._ahead is not None:
+            _, fut = self._ahead
+            self._ahead = None
+            fut.cancel()
+            try:
+                fut.result()
+            except BaseException:  # the frame is not processed: its errors do not matter
+                pass
+
     def close(self) -> None:
+        self._drop_ahead()
+        if self._ahead_pool is not None:  # before the sources and readers it uses are closed
+            self._ahead_pool.shutdown()
+            self._ahead_pool = None
         if self._depth_pool is not None:  # before the readers it uses are closed
             self._depth_pool.shutdown()
             self._depth_pool = None

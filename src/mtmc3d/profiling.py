@@ -1,4 +1,8 @@
-"""Per-stage wall-clock timings and event counters, collected always (cheap: two perf_counter calls a stage)."""
+"""Per-stage wall-clock timings and event counters, collected always (cheap: two perf_counter calls a stage).
+
+Also the per-frame time budget of a run (:func:`budget`, printed by ``mtmc3d track --profile``) and the
+estimated cost of a whole test run from it (:func:`estimate_run`: 23 AIC25 scenes on one machine or N).
+"""
 
 from __future__ import annotations
 
@@ -7,6 +11,7 @@ from collections import Counter
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
+from typing import Any
 
 
 @dataclass
@@ -71,3 +76,79 @@ class StageTimer:
         return {"frames": frames, "seconds": dict(self.seconds), "calls": dict(self.calls),
                 "ms_per_frame": {k: 1000 * v / max(frames, 1) for k, v in self.seconds.items()},
                 "counters": dict(self.counters)}
+
+
+# ---------------------------------------------------------------------------------------------- budgets
+#: (label, stage keys) of the per-frame time budget, by the work they measure; keys of the worker thread
+#: (``run.decode_ahead``) start with ``ahead.``. The first matching key of each list is counted.
+BUDGET: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("perception (detections + below)", ("perception", "ahead.perception")),
+    ("  of which decode video", ("perception.video", "ahead.video")),
+    ("  of which appearance descriptor", ("perception.appearance", "ahead.appearance")),
+    ("decode depth", ("lift.depth_read",)),
+    ("decode depth ahead", ("ahead.depth",)),
+    ("single-camera tracking", ("sct",)),
+    ("depth positions (observe)", ("observe",)),
+    ("multi-camera association", ("mtmc",)),
+    ("3D boxes (lift, without depth)", ("lift",)),
+    ("track state", ("state",)),
+    ("waiting for the worker", ("wait_ahead",)),
+)
+
+
+def budget(timings: dict[str, Any]) -> list[tuple[str, str, float]]:
+    """``(label, thread, ms per frame)`` of a run's ``timings`` (``RunSummary.timings``): where each frame's
+    time went, the worker's items marked ``worker`` (they overlap the main thread's)."""
+    main = timings.get("ms_per_frame", {})
+    worker = timings.get("worker", {}).get("ms_per_frame", {})
+    rows = []
+    for label, keys in BUDGET:
+        for k in keys:
+            src, thread = (worker, "worker") if k.startswith("ahead") else (main, "main")
+            if k in src:
+                ms = src[k]
+                if k == "lift":  # the depth decoded on request is timed inside the lift stage
+                    ms -= main.get("lift.depth_read", 0.0)
+                rows.append((label, thread, ms))
+                break
+    return rows
+
+
+@dataclass(frozen=True)
+class RunCost:
+    """Estimated wall time of a test run, from one measured scene (see :func:`estimate_run`)."""
+
+    machines: int
+    hours: float
+    scenes_per_machine: int
+    note: str
+
+
+def estimate_run(wall_ms: float, cpu_ms: float, cameras: int, *, scenes: int = 23, scene_cameras: int = 12,
+                 frames: int = 9000, cores: int = 2, machines: tuple[int, ...] = (1, 2, 4, 8, 12, 23)
+                 ) -> list[RunCost]:
+    """The cost of tracking ``scenes`` scenes of ``scene_cameras`` cameras x ``frames`` frames (the AIC25 test
+    set: 23 scenes, up to 12 cameras, 9000 frames) from one measured run: ``wall_ms`` and ``cpu_ms`` (all
+    threads) per frame with ``cameras`` cameras.
+
+    Model: the cost per frame is linear in the cameras (measured: docs/benchmarks/scale.md, cost curves), so a
+    scene takes ``frames * ms * scene_cameras / cameras``. A scene is the unit of work (``mtmc3d batch``, local
+    or dask, one process per core). A machine with at least ``cores`` scenes runs them in waves of ``cores``
+    processes of one core each (a scene then costs its CPU time); a machine with fewer scenes runs each alone
+    at the measured wall speed (its threads use the idle cores), or at its CPU time when that is less (a
+    measurement on a loaded machine). Cluster start-up and file transfer are not
+    counted (a shared file system; dask adds ~2 s per batch here).
+    """
+    scale = frames * scene_cameras / max(cameras, 1) / 1000.0  # ms per frame -> seconds per scene
+    wall_scene, cpu_scene = wall_ms * scale, cpu_ms * scale
+    out = []
+    for n in machines:
+        per = -(-scenes // n)
+        if per >= cores:
+            secs = -(-per // cores) * cpu_scene
+            note = f"{-(-per // cores)} waves of {cores} processes"
+        else:  # the measured wall time, unless a loaded machine made it longer than the CPU time
+            secs = min(wall_scene, cpu_scene) if per else 0.0
+            note = "one scene per machine, alone" if per else "nothing to do"
+        out.append(RunCost(machines=n, hours=secs / 3600, scenes_per_machine=per, note=note))
+    return out

@@ -11,7 +11,10 @@ Chooses the backends by ``perception`` config (the only place where a name picks
 - keypoints: ``files`` (``<cam>.kpt.npy``), ``onnx`` (YOLO-pose), ``rtmpose`` (RTMPose, top-down on the
   boxes), ``none``; ``auto`` = files when present.
 
-Video frames are decoded only when a backend needs pixels, once per camera and frame, sequentially.
+Video frames are decoded only when a backend needs pixels, once per camera and frame, sequentially, in OpenCV's
+BGR as decoded (no colour conversion of the frame); :attr:`SceneSources.timer` holds the time of video decoding
+(``video``) and of the appearance descriptor (``appearance``). With ``run.decode_ahead`` the pipeline calls
+:meth:`SceneSources.frame` for frame t+1 on its worker thread while it tracks frame t (one thread at a time).
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ from mtmc3d.io.detstream import DetectionStream, open_detections
 from mtmc3d.io.motdet import DetectionTable, side_paths
 from mtmc3d.io.scene import Scene
 from mtmc3d.perception.config import PerceptionConfig
+from mtmc3d.profiling import StageTimer
 from mtmc3d.types import Detections
 
 
@@ -50,6 +54,7 @@ class SceneSources:
         self._videos: dict[str, Any] = {}
         self._image_cache: dict[str, tuple[int, Any]] = {}
         self.detector: Any = None
+        self.timer = StageTimer()  # video decoding and appearance (used from one thread at a time)
         if config.detector == "files":
             if self.det_dir is None or not self.det_dir.is_dir():
                 raise SceneFormatError(f"{self.det_dir}: detections folder not found (expected <cam>.txt files; "
@@ -159,7 +164,8 @@ class SceneSources:
         cached = self._image_cache.get(cam)
         if cached is not None and cached[0] == frame:
             return cached[1]
-        img = np.ascontiguousarray(self._video(cam).read(frame)[..., ::-1])
+        with self.timer.stage("video"):
+            img = np.ascontiguousarray(self._video(cam).read_bgr(frame))
         self._image_cache[cam] = (frame, img)
         return img
 
@@ -187,7 +193,9 @@ class SceneSources:
             if self.pose_mode != "files" and dets.keypoints is not None:
                 dets = dets.with_(keypoints=None)
         if self.embedder is not None and len(dets):
-            dets = dets.with_(embedding=self.embedder.embed(cam, frame, self.image(cam, frame), dets))
+            image = self.image(cam, frame)
+            with self.timer.stage("appearance"):
+                dets = dets.with_(embedding=self.embedder.embed(cam, frame, image, dets))
         if self.pose is not None and len(dets):
             dets = dets.with_(keypoints=self.pose.estimate(cam, frame, self.image(cam, frame), dets))
         return dets

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from typing import Any
 
 from mtmc3d.commands.common import (
     add_config_arguments,
@@ -97,10 +98,7 @@ def run(args: argparse.Namespace) -> int:
     if timings["counters"]:
         print("counters: " + ", ".join(f"{k}={v}" for k, v in sorted(timings["counters"].items())), file=out)
     if args.profile:
-        from mtmc3d.profiling import StageTimer
-
-        t = StageTimer(seconds=dict(timings["seconds"]), calls=dict(timings["calls"]))
-        print(t.table(summary.frames), file=out)
+        print_profile(summary, out)
     doc = {**timings, "scene_id": sid}
     if args.eval:
         from mtmc3d.ablation import processed_window, score_submission
@@ -119,3 +117,28 @@ def run(args: argparse.Namespace) -> int:
         write_json_doc(args.json, doc)
     return 0
 
+
+def print_profile(summary: Any, out: Any = None) -> None:
+    """``--profile``: the stage tables of the main thread and of the worker, the time budget per frame and
+    the estimated cost of a whole AIC25 test run at this speed (:mod:`mtmc3d.profiling`)."""
+    from mtmc3d.profiling import StageTimer, budget, estimate_run
+
+    timings, n = summary.timings, summary.frames
+    print(StageTimer(seconds=dict(timings["seconds"]), calls=dict(timings["calls"])).table(n), file=out)
+    worker = timings.get("worker", {})
+    if worker.get("seconds"):
+        print("worker thread (run.decode_ahead: frame t+1 prepared while frame t is tracked):", file=out)
+        print(StageTimer(seconds=dict(worker["seconds"]), calls=dict(worker["calls"])).table(n), file=out)
+    wall = 1000 * summary.seconds / max(n, 1)
+    cpu = 1000 * timings.get("cpu_seconds", 0.0) / max(n, 1)
+    print(f"time budget per frame: {wall:.1f} ms wall, {cpu:.1f} ms CPU (all threads)", file=out)
+    for label, thread, ms in budget(timings):
+        print(f"  {label:<40} {ms:>8.2f} ms  {thread}", file=out)
+    import os
+
+    cams, cores = summary.inputs.get("cameras", 1), os.cpu_count() or 1
+    print(f"estimated AIC25 test run at this speed (23 scenes x 12 cameras x 9000 frames, cost linear in cameras "
+          f"from this scene's {cams}; machines like this one ({cores} cores), one process per core):", file=out)
+    for c in estimate_run(wall, cpu, cams, cores=cores):
+        print(f"  {c.machines:>3} machine(s): {c.hours:7.2f} h  ({c.scenes_per_machine} scenes each: {c.note})",
+              file=out)

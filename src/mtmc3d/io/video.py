@@ -96,13 +96,20 @@ class VideoReader:
         """Frame ``frame`` (0-based) as RGB uint8."""
         import cv2
 
+        return cv2.cvtColor(self.read_bgr(frame), cv2.COLOR_BGR2RGB)
+
+    def read_bgr(self, frame: int) -> npt.NDArray[np.uint8]:
+        """Frame ``frame`` (0-based) as OpenCV's BGR uint8, as decoded (no colour conversion: the perception
+        backends take BGR)."""
+        import cv2
+
         if frame != self._next:
             self._cap.set(cv2.CAP_PROP_POS_FRAMES, frame)
         ok, img = self._cap.read()
         if not ok:
             raise SceneFormatError(f"{self.path}: frame {frame}: cannot decode (video has {self.frame_count} frames)")
         self._next = frame + 1
-        return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+        return img
 
     def __iter__(self) -> Iterator[npt.NDArray[np.uint8]]:
         for f in range(self.frame_count):

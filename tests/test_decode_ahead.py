@@ -1,0 +1,58 @@
+"""run.decode_ahead: frame t+1's detections, video appearance and depth prepared on a worker thread during
+frame t give the same submission bytes as preparing them in step (with classic appearance from the video,
+with embedding files, with depth positions, and for a frame list with gaps)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from mtmc3d.config import PipelineConfig
+from mtmc3d.io.scene import Scene
+from mtmc3d.pipeline import Pipeline, track_scene
+from mtmc3d.sim.generate import generate_scene, preset_config
+
+
+@pytest.fixture(scope="module")
+def scene(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return generate_scene(tmp_path_factory.mktemp("ahead") / "scene_005", preset_config(
+        "tiny", num_frames=8, video=True, masks=False, keypoints=False, embeddings=True, seed=5,
+        depth_texture_mm=2.0, depth_noise=0.002, depth_quant_rel=0.001))
+
+
+@pytest.mark.parametrize("over", [{"perception.embedder": "classic"}, {"perception.embedder": "files"},
+                                  {"perception.embedder": "classic", "mtmc.position": "foot"},
+                                  {"perception.embedder": "classic", "run.depth_regions": False}])
+def test_output_does_not_depend_on_decoding_ahead(scene: Path, tmp_path: Path, over: dict[str, object]) -> None:
+    out = {}
+    for ahead in (False, True):
+        cfg = PipelineConfig().with_overrides({**over, "run.decode_ahead": ahead})
+        path = tmp_path / f"{ahead}.txt"
+        s = track_scene(cfg, scene, path, scene_id=5, progress=False, frames=[0, 1, 2, 4, 5, 7])
+        out[ahead] = (path.read_bytes(), {k: v for k, v in s.timings["counters"].items()})
+        worker = s.timings["worker"]["seconds"]
+        assert ("ahead" in worker) == ahead  # the worker did the work, or nobody did
+        if over["perception.embedder"] == "classic":  # video decoding and the descriptor are timed where they ran
+            assert (("ahead.video" in worker) if ahead else ("perception.video" in s.timings["seconds"]))
+    assert out[True][0] and out[True] == out[False]
+
+
+def test_step_without_next_frame_and_errors_of_the_worker(scene: Path, tmp_path: Path) -> None:
+    """step(f) alone never prepares; a frame prepared but never processed is dropped at close; an error of
+    the worker's reading surfaces in the step of its frame."""
+    cfg = PipelineConfig().with_overrides({"perception.embedder": "classic"})
+    with Pipeline(cfg, Scene.open(scene), scene / "detections", scene_id=5) as pipe:
+        assert pipe.decodes_ahead
+        pipe.step(0)
+        assert pipe._ahead is None
+        pipe.step(1, next_frame=3)
+        assert pipe._ahead is not None and pipe._ahead[0] == 3
+        pipe.step(2)  # not the prepared frame: read here, the prepared one dropped
+        assert pipe._ahead is None
+        pipe.step(3, next_frame=4)
+        pipe._ahead[1].result()  # frame 4 is prepared before the video "breaks" (no race with the worker)
+        pipe.sources.image = lambda cam, frame: (_ for _ in ()).throw(OSError("video gone"))  # type: ignore
+        pipe.step(4, next_frame=5)
+        with pytest.raises(OSError, match="video gone"):
+            pipe.step(5)
