@@ -473,7 +473,8 @@ def bench_e2e(work: Path, repeats: int = 1) -> dict[str, Any]:
         for dk, root in roots.items():
             for label, over in E2E_VARIANTS.items():
                 runs.setdefault((dk, label), []).append(run_track(root, work / "e2e.txt", over))
-    full = run_track(roots["AIC25-like"], work / "e2e.txt", {"run.depth_regions": False, "run.decode_ahead": False})
+    full = run_track(roots["AIC25-like"], work / "e2e.txt", {"run.depth_regions": False, "run.decode_ahead": False,
+                                                             "perception.embedder": "files"})
     print(f"\n## End-to-end track: 8 cameras x 20 objects, 1920x1080, gzip depth + detection files, 60 frames, "
           f"median of {repeats}")
     print(f"{'depth':<11} {'MiB/frame':>9} {'variant':<30} {'frames/s':>8} {'ms/frame':>8} {'CPU ms':>7}  "
@@ -489,13 +490,16 @@ def bench_e2e(work: Path, repeats: int = 1) -> dict[str, Any]:
               f"{r['cpu_ms_per_frame']:>7.1f}  "
               + ", ".join(f"{k} {v:.1f}" for k, v in sorted(top.items(), key=lambda kv: -kv[1]))
               + " | " + ", ".join(f"{k} {v:.1f}" for k, v in sorted(worker.items(), key=lambda kv: -kv[1])))
-    shas = {r["sha"] for rs in runs.values() for r in rs}
-    by_depth = {dk: {r["sha"] for (d, _), rs in runs.items() if d == dk for r in rs} for dk in roots}
-    print(f"inflate backend: {full['inflate']}; submission bytes identical across variants: "
-          f"{all(len(v) == 1 for v in by_depth.values())} ({len(shas)} distinct for the {len(roots)} depth kinds); "
-          f"whole frames (run.depth_regions=false, in step): {full['fps']:.1f} frames/s, same bytes: "
-          f"{full['sha'] in by_depth['AIC25-like']}")
-    if not all(len(v) == 1 for v in by_depth.values()) or full["sha"] not in by_depth["AIC25-like"]:
+    # in step and ahead give the same bytes for each depth kind and appearance source
+    groups: dict[tuple[str, str], set[str]] = {}
+    for (dk, label), rs in runs.items():
+        groups.setdefault((dk, label.split(",")[0]), set()).update(r["sha"] for r in rs)
+    same = all(len(v) == 1 for v in groups.values())
+    full_same = full["sha"] in groups[("AIC25-like", "embeddings")]
+    print(f"inflate backend: {full['inflate']}; submission bytes identical in step / ahead (each depth kind and "
+          f"appearance source): {same}; whole frames (run.depth_regions=false, in step): {full['fps']:.1f} "
+          f"frames/s, same bytes as region reads: {full_same}")
+    if not (same and full_same):
         raise SystemExit("e2e: outputs differ between variants")
     out["whole frames"] = full
     return {"e2e": out}
@@ -718,6 +722,50 @@ def bench_depth(work: Path, frames: int = 12) -> dict[str, Any]:
     return {"depth": rows, "depth_8cams": par}
 
 
+def bench_appearance(work: Path, frames: int = 30) -> dict[str, Any]:
+    """Classic appearance from the video: decoding a 1920x1080 mp4v camera-frame (as decoded, BGR; and the
+    former RGB read + flip back to BGR), and the descriptor's cost per box (crops vs histograms)."""
+    from mtmc3d.io.video import VideoReader
+    from mtmc3d.perception.classic import ClassicAppearance
+
+    model = make_model(8, 20, 60, seed=1)
+    root = cached_scene("e2e_video_c8_o20_f60_1080", lambda r: write_scene(r, model, video=True), work)
+    path = root / "videos" / "Camera.mp4"
+    res: dict[str, Any] = {}
+    for label, read in (("read_bgr (as decoded)", lambda v, f: v.read_bgr(f)),
+                        ("read RGB + flip to BGR (before)", lambda v, f: np.ascontiguousarray(v.read(f)[..., ::-1]))):
+        with VideoReader(path) as v:
+            ts = []
+            for f in range(frames):
+                t0 = time.perf_counter()
+                read(v, f)
+                ts.append(time.perf_counter() - t0)
+        res[label] = 1000 * median(ts)
+    emb = ClassicAppearance()
+    per_box, crops_ms, n_boxes = [], [], []
+    with VideoReader(path) as v:
+        for f in range(frames):
+            img = v.read_bgr(f)
+            _, xyxy = project_boxes(model.cameras[0], model.centre[f], model.size, model.yaw[f])
+            t0 = time.perf_counter()
+            emb.crops(img, xyxy, None)
+            t1 = time.perf_counter()
+            emb.describe(img, xyxy)
+            t2 = time.perf_counter()
+            per_box.append((t2 - t1) / max(len(xyxy), 1))
+            crops_ms.append((t1 - t0) / max(len(xyxy), 1))
+            n_boxes.append(len(xyxy))
+    res.update({"descriptor_us_per_box": 1e6 * median(per_box), "crops_us_per_box": 1e6 * median(crops_ms),
+                "boxes_per_frame": float(np.mean(n_boxes))})
+    print(f"\n## Classic appearance, 1920x1080 mp4v video of the e2e scene, median over {frames} frames")
+    for k in ("read_bgr (as decoded)", "read RGB + flip to BGR (before)"):
+        print(f"decode one camera-frame, {k:<32} {res[k]:6.2f} ms")
+    print(f"descriptor ({emb.dim}-D, {emb.config.classic_crop_height}x{emb.config.classic_crop_width} crops): "
+          f"{res['descriptor_us_per_box']:.0f} us per box, of which crops {res['crops_us_per_box']:.0f} us "
+          f"({res['boxes_per_frame']:.1f} boxes per camera-frame)")
+    return {"appearance": res}
+
+
 INFLATE_FILES = {  # label -> write_scene options: the bench's files (gzip 4) and the simulator's (shuffle + gzip 1)
     "bench gzip-4, clean": {}, "bench gzip-4, AIC25-like": {"sensor": True},
     "sim shuffle+gzip-1, clean": {"sim_format": True}, "sim shuffle+gzip-1, AIC25-like": {"sim_format": True,
@@ -827,7 +875,7 @@ def bench_batch(work: Path) -> dict[str, Any]:
 
 # ============================================================================================ main
 PARTS = {"core": bench_core, "presets": bench_presets, "core_variants": bench_core_variants,
-         "kernels": bench_kernels, "e2e": bench_e2e, "inflate": bench_inflate,
+         "kernels": bench_kernels, "e2e": bench_e2e, "inflate": bench_inflate, "appearance": bench_appearance,
          "detections": bench_detections, "curves": bench_curves,
          "rss": bench_rss, "rss_breakdown": bench_rss_breakdown, "depth": bench_depth, "batch": bench_batch}
 

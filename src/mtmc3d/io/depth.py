@@ -220,8 +220,10 @@ def _read_chunk(ds: Any, offset: tuple[int, int], chunks: tuple[int, int], kind:
             return None
     if len(data) != size:
         return None
-    if kind.shuffle:  # HDF5 shuffle: all low bytes, then all high bytes
-        return np.frombuffer(data, dtype=np.uint8).reshape(2, ch * cw).T.copy().view("<u2").reshape(ch, cw)
+    if kind.shuffle:  # HDF5 shuffle: all low bytes, then all high bytes (shift + or: 13x a transposed copy)
+        u8 = np.frombuffer(data, dtype=np.uint8)
+        n = ch * cw
+        return ((u8[n:].astype(np.uint16) << 8) | u8[:n]).reshape(ch, cw)
     return np.frombuffer(data, dtype="<u2").reshape(ch, cw)
 
 
