@@ -88,7 +88,7 @@ BUDGET: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("decode depth", ("lift.depth_read",)),
     ("decode depth ahead", ("ahead.depth",)),
     ("single-camera tracking", ("sct",)),
-    ("depth positions (observe)", ("observe",)),
+    ("depth positions (observe, without depth)", ("observe",)),
     ("multi-camera association", ("mtmc",)),
     ("3D boxes (lift, without depth)", ("lift",)),
     ("track state", ("state",)),
@@ -107,7 +107,9 @@ def budget(timings: dict[str, Any]) -> list[tuple[str, str, float]]:
             src, thread = (worker, "worker") if k.startswith("ahead") else (main, "main")
             if k in src:
                 ms = src[k]
-                if k == "lift":  # the depth decoded on request is timed inside the lift stage
+                # the depth decoded on the main thread is timed inside the stage that asked for it first:
+                # observe (depth positions, whose point clouds the lift stage reuses), else lift
+                if k == ("observe" if "observe" in main else "lift"):
                     ms -= main.get("lift.depth_read", 0.0)
                 rows.append((label, thread, ms))
                 break
