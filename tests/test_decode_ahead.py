@@ -39,9 +39,10 @@ def test_output_does_not_depend_on_decoding_ahead(scene: Path, tmp_path: Path, o
 
 
 def test_step_without_next_frame_and_errors_of_the_worker(scene: Path, tmp_path: Path) -> None:
-    """step(f) alone never prepares; a frame prepared but never processed is dropped at close; an error of
+    """step(f) alone never prepares (nor does a run without run.decode_ahead, nor a pipeline fed by other
+    sources); a frame prepared but never processed is dropped at close; an error of
     the worker's reading surfaces in the step of its frame."""
-    cfg = PipelineConfig().with_overrides({"perception.embedder": "classic"})
+    cfg = PipelineConfig().with_overrides({"perception.embedder": "classic", "run.decode_ahead": True})
     with Pipeline(cfg, Scene.open(scene), scene / "detections", scene_id=5) as pipe:
         assert pipe.decodes_ahead
         pipe.step(0)
@@ -56,3 +57,5 @@ def test_step_without_next_frame_and_errors_of_the_worker(scene: Path, tmp_path:
         pipe.step(4, next_frame=5)
         with pytest.raises(OSError, match="video gone"):
             pipe.step(5)
+    with Pipeline(PipelineConfig(), Scene.open(scene), scene / "detections", scene_id=5) as pipe:
+        assert not pipe.decodes_ahead  # off by default

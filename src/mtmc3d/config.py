@@ -41,10 +41,12 @@ class RunConfig:
     depth_threads: int = param(2, "threads decoding a frame's depth before the lift stage (2: zlib releases the "
                                "GIL, so two threads inflate in parallel; holds the frame's decoded cameras at "
                                "once); results do not depend on it", lo=1, hi=2)
-    decode_ahead: bool = param(True, "read frame t+1's detections, decode its video (classic / ONNX appearance) "
+    decode_ahead: bool = param(False, "read frame t+1's detections, decode its video (classic / ONNX appearance) "
                                "and its depth (the chunks under all its detections) on a worker thread while the "
-                               "tracker works on frame t; only with detection files and the depth segmenter; "
-                               "results do not depend on it")
+                               "tracker works on frame t; only with detection files and the depth segmenter. On "
+                               "this project's loaded 2-core machine it did not pay reliably (0.88-1.15x the time "
+                               "per frame, docs/benchmarks/scale.md); it should where a core is free. Results do "
+                               "not depend on it")
     inflate: str = param("auto", "library inflating the depth chunks: auto = the fastest installed (zlib-ng, "
                          "libdeflate, isal, then the standard zlib; mtmc3d.io.inflate); results do not depend on it",
                          choices=("auto", "zlib-ng", "libdeflate", "isal", "zlib"))

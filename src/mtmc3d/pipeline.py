@@ -186,9 +186,11 @@ class Pipeline:
         """Whether frame t+1's inputs are prepared on a worker during frame t (``run.decode_ahead``): with
         detection files (a model detector and SAM masks read the sources on the main thread) and the real
         depth source (not one handed in by a caller)."""
+        from mtmc3d.sources import SceneSources
+
         cfg = self.config
-        return (cfg.run.decode_ahead and self.sources.detector is None and cfg.lift.segmenter != "sam"
-                and "depth_source" not in self.__dict__)
+        return (cfg.run.decode_ahead and isinstance(self.sources, SceneSources) and self.sources.detector is None
+                and cfg.lift.segmenter != "sam" and "depth_source" not in self.__dict__)
 
     def _prepare(self, frame: int) -> tuple[dict[str, Detections], FrameDepth | None]:
         """(worker thread) Frame ``frame``'s detections (with appearance from the video when configured) and,
@@ -336,13 +338,14 @@ class Pipeline:
         for k, v in self.lifter.timings.items():
             self.timer.seconds[f"lift.{k}"] = v
         self._drop_ahead()
-        src = self.sources.timer  # video decoding and appearance: on the worker when it prepared the frames
-        dest, prefix = ((self.ahead_timer, "ahead.") if self._ahead_pool is not None
-                        else (self.timer, "perception."))
-        for k, v in src.seconds.items():
-            dest.add(prefix + k, v, src.calls.get(k, 0))
-        src.seconds.clear()
-        src.calls.clear()
+        src = getattr(self.sources, "timer", None)  # video decoding and appearance: on the worker if it ran
+        if src is not None:
+            dest, prefix = ((self.ahead_timer, "ahead.") if self._ahead_pool is not None
+                            else (self.timer, "perception."))
+            for k, v in src.seconds.items():
+                dest.add(prefix + k, v, src.calls.get(k, 0))
+            src.seconds.clear()
+            src.calls.clear()
         timings = self.timer.as_dict(len(frame_list))
         timings["worker"] = self.ahead_timer.as_dict(len(frame_list))  # in parallel with the stages above
         timings["cpu_seconds"] = time.process_time() - c0  # all threads of the process
