@@ -211,7 +211,7 @@ def _read_chunk(ds: Any, offset: tuple[int, int], chunks: tuple[int, int], kind:
         mask, data = ds.id.read_direct_chunk(offset)
     except (OSError, ValueError, KeyError, RuntimeError):
         return None
-    if mask:  # a filter was skipped for this chunk (HDF5 does that when a chunk does not compress): h5py's
+    if mask:  # a filter was skipped for this chunk (HDF5 does that when a chunk does not compress): h5py decodes it
         return None
     if kind.deflate:
         try:
