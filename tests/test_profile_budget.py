@@ -19,9 +19,9 @@ from mtmc3d.profiling import budget, estimate_run
      [("perception (detections + below)", "worker", 5.0), ("  of which decode video", "worker", 4.0),
       ("decode depth ahead", "worker", 4.0), ("single-camera tracking", "main", 3.0),
       ("3D boxes (lift, without depth)", "main", 8.0), ("waiting for the worker", "main", 0.5)]),
-    ({"ms_per_frame": {"observe": 9.0, "lift.depth_read": 4.0, "lift": 6.0}},
-     [("decode depth", "main", 4.0), ("depth positions (observe, without depth)", "main", 5.0),
-      ("3D boxes (lift, without depth)", "main", 6.0)]),
+    ({"ms_per_frame": {"observe": 9.0, "observe.depth_read": 4.0, "lift": 6.0, "lift.depth_read": 1.0}},
+     [("decode depth", "main", 5.0), ("depth positions (observe, without depth)", "main", 5.0),
+      ("3D boxes (lift, without depth)", "main", 5.0)]),
 ])
 def test_budget_lists_each_item_once_where_it_ran(timings: dict, expected: list) -> None:
     assert budget(timings) == expected

@@ -80,12 +80,13 @@ class StageTimer:
 
 # ---------------------------------------------------------------------------------------------- budgets
 #: (label, stage keys) of the per-frame time budget, by the work they measure; keys of the worker thread
-#: (``run.decode_ahead``) start with ``ahead.``. The first matching key of each list is counted.
+#: (``run.decode_ahead``) start with ``ahead.``. The first matching key of each list is counted; ``*.x`` sums
+#: the sub-stages ``x`` of every stage. A stage is counted without its depth decoding (``<stage>.depth_read``).
 BUDGET: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("perception (detections + below)", ("perception", "ahead.perception")),
     ("  of which decode video", ("perception.video", "ahead.video")),
     ("  of which appearance descriptor", ("perception.appearance", "ahead.appearance")),
-    ("decode depth", ("lift.depth_read",)),
+    ("decode depth", ("*.depth_read",)),
     ("decode depth ahead", ("ahead.depth",)),
     ("single-camera tracking", ("sct",)),
     ("depth positions (observe, without depth)", ("observe",)),
@@ -105,13 +106,13 @@ def budget(timings: dict[str, Any]) -> list[tuple[str, str, float]]:
     for label, keys in BUDGET:
         for k in keys:
             src, thread = (worker, "worker") if k.startswith("ahead") else (main, "main")
-            if k in src:
-                ms = src[k]
-                # the depth decoded on the main thread is timed inside the stage that asked for it first:
-                # observe (depth positions, whose point clouds the lift stage reuses), else lift
-                if k == ("observe" if "observe" in main else "lift"):
-                    ms -= main.get("lift.depth_read", 0.0)
-                rows.append((label, thread, ms))
+            if k.startswith("*."):
+                parts = [v for name, v in src.items() if name.endswith(k[1:]) and name.count(".") == 1]
+                if parts:
+                    rows.append((label, thread, sum(parts)))
+                    break
+            elif k in src:
+                rows.append((label, thread, src[k] - src.get(f"{k}.depth_read", 0.0)))
                 break
     return rows
 
