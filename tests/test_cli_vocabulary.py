@@ -152,3 +152,23 @@ def test_sim_expected_size_of_the_issue_run() -> None:
 
     size, _ = estimate(SimConfig(num_cameras=6, num_frames=600))
     assert 2.0e9 < size < 3.5e9  # measured 2.6 GB (issue 15)
+
+
+def test_sim_depth_like_aic25_sets_the_sensor_and_its_size() -> None:
+    import argparse
+
+    from mtmc3d.commands import sim as simcmd
+    from mtmc3d.sim.sensor import AIC25_LIKE
+
+    p = argparse.ArgumentParser()
+    simcmd.add_arguments(p)
+    plain = simcmd.config_from_args(p.parse_args(["-o", "x", "--cameras", "2", "--frames", "10"]))
+    real = simcmd.config_from_args(p.parse_args(["-o", "x", "--cameras", "2", "--frames", "10",
+                                                 "--depth-like-aic25"]))
+    assert (real.depth_noise, real.depth_quant_rel, real.depth_texture_mm) == \
+        (AIC25_LIKE["noise"], AIC25_LIKE["quant_rel"], AIC25_LIKE["texture_mm"])
+    assert plain.depth_texture_mm == 0 and plain.depth_quant_rel == 0
+    per_frame = simcmd.estimate(real)[0] / 20 - simcmd.estimate(plain)[0] / 20
+    assert 0.7e6 < per_frame < 1.1e6  # about 0.85 MB more per 1080p camera-frame
+    mine = simcmd.config_from_args(p.parse_args(["-o", "x", "--depth-like-aic25", "--depth-texture", "5"]))
+    assert mine.depth_texture_mm == 5.0

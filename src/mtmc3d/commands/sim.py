@@ -25,6 +25,9 @@ HELP = "generate a synthetic AIC25-format scene with simulated perception"
 # depth maps are 97 % of the bytes). Rough by nature: agents, masks and the machine change both.
 BYTES_PER_CAMERA_FRAME = 74e3
 BYTES_PER_PIXEL = 0.333
+# With sensor texture / quantisation (--depth-like-aic25): depth of 0.80-0.89 MiB per 1080p frame at gzip 4
+# instead of 0.12 (docs/benchmarks/scale.md), about 0.42 bytes per pixel more.
+SENSOR_BYTES_PER_PIXEL = 0.42
 SECONDS_PER_CAMERA_FRAME = 0.066
 SECONDS_PER_PIXEL = 5.1e-8
 # A run expected to be larger or longer than these is announced as a warning, with how to make it smaller.
@@ -79,6 +82,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="write the simulated detections (default: yes)")
     p.add_argument("--depth-noise", dest="depth_noise", type=float, help="multiplicative depth noise std")
     p.add_argument("--depth-holes", dest="depth_hole_fraction", type=float, help="fraction of missing depth")
+    p.add_argument("--depth-quant", dest="depth_quant_rel", type=float,
+                   help="relative depth quantisation step (0 = none)")
+    p.add_argument("--depth-texture", dest="depth_texture_mm", type=float,
+                   help="static surface relief of +-this many mm (0 = none)")
+    p.add_argument("--depth-like-aic25", action="store_true",
+                   help="sensor texture, noise and quantisation whose depth files have AIC25's size per frame "
+                        "(about 1 MB per 1080p frame instead of 0.12; mtmc3d.sim.sensor.AIC25_LIKE)")
     p.add_argument("--workers", type=int, help="processes rendering cameras in parallel")
     add_progress_argument(p)
 
@@ -87,8 +97,15 @@ def config_from_args(args: argparse.Namespace) -> Any:
     from mtmc3d.sim.generate import preset_config
 
     keys = ("num_cameras", "num_agents", "num_frames", "width", "height", "fps", "seed", "det_noise", "masks",
-            "embeddings", "keypoints", "video", "detections", "depth_noise", "depth_hole_fraction", "workers")
+            "embeddings", "keypoints", "video", "detections", "depth_noise", "depth_hole_fraction",
+            "depth_quant_rel", "depth_texture_mm", "workers")
     over = {k: getattr(args, k) for k in keys if getattr(args, k, None) is not None}
+    if getattr(args, "depth_like_aic25", False):
+        from mtmc3d.sim.sensor import AIC25_LIKE
+
+        over.setdefault("depth_noise", AIC25_LIKE["noise"])
+        over.setdefault("depth_quant_rel", AIC25_LIKE["quant_rel"])
+        over.setdefault("depth_texture_mm", AIC25_LIKE["texture_mm"])
     if args.classes:
         over["class_counts"] = parse_classes(args.classes)
     return preset_config(args.preset, **over)
@@ -100,7 +117,8 @@ def estimate(cfg: Any) -> tuple[float, float]:
 
     cam_frames = cfg.num_cameras * cfg.num_frames
     pixels = cfg.width * cfg.height
-    size = cam_frames * (BYTES_PER_CAMERA_FRAME + BYTES_PER_PIXEL * pixels)
+    sensor = SENSOR_BYTES_PER_PIXEL if (cfg.depth_texture_mm > 0 or cfg.depth_quant_rel > 0) else 0.0
+    size = cam_frames * (BYTES_PER_CAMERA_FRAME + (BYTES_PER_PIXEL + sensor) * pixels)
     parallel = max(1, min(cfg.workers, cfg.num_cameras, os.cpu_count() or 1))
     return size, cam_frames * (SECONDS_PER_CAMERA_FRAME + SECONDS_PER_PIXEL * pixels) / parallel
 
