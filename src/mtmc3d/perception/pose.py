@@ -61,6 +61,17 @@ def pairwise_iou(a: npt.ArrayLike, b: npt.ArrayLike) -> npt.NDArray[np.float64]:
     return np.where(union > 0, inter / np.where(union > 0, union, 1.0), 0.0)
 
 
+
+def pose_targets(model: OnnxModel, camera: str, frame: int, image: ImageBGR | None, dets: Detections
+                 ) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.intp]]:
+    """The zero (N, 14, 3) keypoints of ``dets`` and the rows a pose model fills (pedestrian classes); a
+    missing video frame is the model's error naming camera and frame."""
+    if image is None:
+        raise model.error(f"camera {camera}: frame {frame}: a pose model needs the video frame")
+    out = np.zeros((len(dets), NUM_KEYPOINTS, 3), dtype=np.float32)
+    ped = np.flatnonzero(is_pedestrian(dets.class_id)) if len(dets) else np.zeros(0, np.intp)
+    return out, ped
+
 class YoloPoseEstimator:
     """:class:`~mtmc3d.perception.protocols.PoseEstimator` backed by a YOLO-pose ONNX export."""
 
@@ -131,10 +142,7 @@ class YoloPoseEstimator:
     def estimate(self, camera: str, frame: int, image: ImageBGR | None,
                  dets: Detections) -> npt.NDArray[np.float32]:
         """(N, 14, 3) keypoints for the boxes of ``dets`` (confidence 0 where no pose detection matched)."""
-        if image is None:
-            raise self.model.error(f"camera {camera}: frame {frame}: a pose model needs the video frame")
-        out = np.zeros((len(dets), NUM_KEYPOINTS, 3), dtype=np.float32)
-        ped = np.flatnonzero(is_pedestrian(dets.class_id)) if len(dets) else np.zeros(0, np.int64)
+        out, ped = pose_targets(self.model, camera, frame, image, dets)
         if ped.size == 0:
             return out
         boxes, _, kp = self.detect_poses(image)

@@ -30,9 +30,9 @@ import numpy.typing as npt
 from mtmc3d.errors import ConfigError
 from mtmc3d.perception.config import PerceptionConfig
 from mtmc3d.perception.onnx_common import OnnxModel
-from mtmc3d.perception.pose import coco17_to_crowdpose14
+from mtmc3d.perception.pose import coco17_to_crowdpose14, pose_targets
 from mtmc3d.perception.protocols import NUM_KEYPOINTS, ImageBGR
-from mtmc3d.types import Detections, is_pedestrian
+from mtmc3d.types import Detections
 
 
 @dataclass(frozen=True)
@@ -156,10 +156,7 @@ class RTMPoseEstimator:
     def estimate(self, camera: str, frame: int, image: ImageBGR | None,
                  dets: Detections) -> npt.NDArray[np.float32]:
         """(N, 14, 3) keypoints for the boxes of ``dets`` (confidence 0 for non-pedestrian classes)."""
-        if image is None:
-            raise self.model.error(f"camera {camera}: frame {frame}: a pose model needs the video frame")
-        out = np.zeros((len(dets), NUM_KEYPOINTS, 3), dtype=np.float32)
-        ped = np.flatnonzero(is_pedestrian(dets.class_id)) if len(dets) else np.zeros(0, np.int64)
+        out, ped = pose_targets(self.model, camera, frame, image, dets)
         if ped.size:
             out[ped] = self.keypoints(image, dets.xyxy[ped])
         return out
