@@ -61,7 +61,6 @@ def pairwise_iou(a: npt.ArrayLike, b: npt.ArrayLike) -> npt.NDArray[np.float64]:
     return np.where(union > 0, inter / np.where(union > 0, union, 1.0), 0.0)
 
 
-
 def pose_targets(model: OnnxModel, camera: str, frame: int, image: ImageBGR | None, dets: Detections
                  ) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.intp]]:
     """The zero (N, 14, 3) keypoints of ``dets`` and the rows a pose model fills (pedestrian classes); a
@@ -71,6 +70,7 @@ def pose_targets(model: OnnxModel, camera: str, frame: int, image: ImageBGR | No
     out = np.zeros((len(dets), NUM_KEYPOINTS, 3), dtype=np.float32)
     ped = np.flatnonzero(is_pedestrian(dets.class_id)) if len(dets) else np.zeros(0, np.intp)
     return out, ped
+
 
 class YoloPoseEstimator:
     """:class:`~mtmc3d.perception.protocols.PoseEstimator` backed by a YOLO-pose ONNX export."""
