@@ -212,3 +212,16 @@ def test_ground_points_invert_the_projection():
     assert np.allclose(got, xy, atol=1e-6) and not used.any()
     empty, _ = ground_points(Detections.empty(with_track_id=True), cam, MTMCConfig())
     assert empty.shape == (0, 2)
+
+
+@pytest.mark.parametrize("same_place", [0.0, 0.3])
+def test_views_at_the_same_place_cluster_whatever_their_appearance(same_place):
+    """Two cameras' views of one person 0.1 m apart whose (weak) descriptors disagree: with
+    ``same_place_distance`` they are one cluster; with 0 (paper) appearance keeps them apart."""
+    a, b, c = unit(1, 0, 0), unit(0, 1, 0), unit(0, 0, 1)
+    rows = [(0, 1, (0.0, 0.0), a), (1, 1, (0.1, 0.0), b), (2, 1, (0.8, 0.0), c)]
+    cl = cluster(obs_of(rows), MTMCConfig(same_place_distance=same_place))
+    if same_place:
+        assert partition(cl.label) == {frozenset({0, 1}), frozenset({2})}  # 0.7 m away: appearance decides
+    else:
+        assert partition(cl.label) == {frozenset({0}), frozenset({1}), frozenset({2})}

@@ -204,3 +204,15 @@ def test_inspect_fails_on_problems_and_keeps_ffmpeg_quiet(tiny: Path, tmp_path: 
     assert cap.err.splitlines() == [f"mtmc3d inspect: 2 problem(s) found in {scene}"]  # nothing from ffmpeg
     assert main(["inspect", str(scene), "--json", "-"]) == 1
     assert len(json.loads(capfd.readouterr().out)["problems"]) == 2
+
+
+@pytest.mark.parametrize("embeddings, kept", [("files", 0.0), ("classic", 0.3)])
+def test_same_place_clustering_only_overrides_the_classic_descriptor(tiny: Path, embeddings: str, kept: float):
+    from mtmc3d.config import PipelineConfig
+    from mtmc3d.io.scene import Scene
+    from mtmc3d.pipeline import Pipeline
+
+    cfg = PipelineConfig().with_overrides({"perception.embedder": embeddings, "mtmc.same_place_distance": 0.3})
+    with Pipeline(cfg, Scene.open(tiny)) as pipe:
+        assert pipe.sources.embed_mode == embeddings
+        assert pipe.mtmc.config.same_place_distance == kept

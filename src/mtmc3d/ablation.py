@@ -65,7 +65,8 @@ BEYOND_ROWS: tuple[AblationRow, ...] = (
     AblationRow("+ 2D-box yaw, held yaw", _beyond("lift.xy_centre", "lift.rigid_size_cv", "lift.static_yaw",
                                                   "lift.silhouette_max_error", "lift.still_yaw_hold")),
     AblationRow("+ depth positions", _beyond("lift.xy_centre", "lift.rigid_size_cv", "lift.static_yaw",
-                                             "lift.silhouette_max_error", "lift.still_yaw_hold", "mtmc.position")),
+                                             "lift.silhouette_max_error", "lift.still_yaw_hold", "mtmc.position",
+                                             "mtmc.same_place_distance")),
     AblationRow("+ track state (default)", _beyond(*PRESETS["paper"])),
 )
 

@@ -57,6 +57,15 @@ class MTMCConfig:
     max_appearance_distance: float = param(0.5, "constraint: two detections whose embeddings differ by more than "
                                            "this cosine distance are never clustered (all classes, when both "
                                            "have embeddings)", lo=0.0, hi=2.0, lo_open=True)
+    same_place_distance: float = param(0.3, "detections of one class whose floor positions lie closer than this (m) "
+                                       "are clustered by that distance alone: appearance neither forbids nor "
+                                       "outweighs it (depth positions place a view within about 0.1 m; a weak "
+                                       "descriptor differs most across viewpoints); 0 = appearance decides "
+                                       "(paper)", lo=0.0, hi=5.0)
+    same_place_appearance: str = param("classic", "the appearance sources same_place_distance applies to: "
+                                       "'classic' (the colour-histogram descriptor, which differs most across "
+                                       "viewpoints; a ReID model's embeddings keep deciding: measured -1.65 HOTA "
+                                       "on a ReID scene when they did not) or 'any'", choices=("classic", "any"))
     ground_cut: tuple = param((1.0, 2.0, 1.0, 1.5, 1.0, 1.0), "per class, clustering cut on the ground distance "
                               "(m) for classes clustered by location; larger tolerates worse foot points (big "
                               "vehicles) but merges neighbours", lo=0.0, lo_open=True, per_class=True)

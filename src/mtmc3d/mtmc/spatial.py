@@ -119,7 +119,8 @@ def pair_distances(obs: Observations, class_id: int, config: MTMCConfig) -> tupl
     both = np.zeros_like(forbidden)
     app = None
     if obs.embedding is not None and np.any(obs.has_embedding):
-        both = obs.has_embedding[:, None] & obs.has_embedding[None, :]
+        # appearance speaks for the pairs not at the same place (mtmc.same_place_distance)
+        both = obs.has_embedding[:, None] & obs.has_embedding[None, :] & (ground >= config.same_place_distance)
         e = obs.embedding
         app = np.clip(1.0 - e @ e.T, 0.0, 2.0).astype(np.float64)
         forbidden |= both & (app > config.max_appearance_distance)
