@@ -15,7 +15,6 @@ frame t is tracked; its time is in :attr:`Pipeline.ahead_timer` (measured: no re
 
 from __future__ import annotations
 
-import dataclasses
 import itertools
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
@@ -108,10 +107,7 @@ class Pipeline:
                 self.sources = build_sources(config.perception, scene, det_dir)
         self._depth_readers = depth_readers
         self.trackers = {cam: make_tracker(config.sct, camera=cam) for cam in self.camera_ids}
-        mtmc_cfg = config.mtmc
-        if mtmc_cfg.same_place_appearance == "classic" and self.sources.embed_mode != "classic":
-            mtmc_cfg = dataclasses.replace(mtmc_cfg, same_place_distance=0.0)  # ReID embeddings decide
-        self.mtmc = MultiCameraTracker(mtmc_cfg, scene.cameras)
+        self.mtmc = MultiCameraTracker(config.mtmc, scene.cameras, appearance=self.sources.embed_mode)
         segmenter = None
         if config.lift.mode == "late" and config.lift.segmenter == "sam":
             from mtmc3d.lift.lifter import PerceptionSegmenter

@@ -19,7 +19,7 @@ Cost per frame: gathering O(N) + spatial (:mod:`mtmc3d.mtmc.spatial`) + temporal
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import numpy.typing as npt
@@ -97,10 +97,17 @@ class MultiCameraTracker:
     Args:
         config: stage settings (defaults when None).
         cameras: calibrated cameras, as ``{id: Camera}`` or a sequence of cameras.
+        appearance: where the observations' embeddings come from (the pipeline's embedder: ``"classic"`` for
+            the colour-histogram descriptor, anything else for a ReID model or files): with
+            ``same_place_appearance = "classic"`` the same-place clustering applies to the classic one only.
     """
 
-    def __init__(self, config: MTMCConfig | None, cameras: Mapping[str, Camera] | Sequence[Camera]) -> None:
-        self.config = MTMCConfig() if config is None else config
+    def __init__(self, config: MTMCConfig | None, cameras: Mapping[str, Camera] | Sequence[Camera], *,
+                 appearance: str = "reid") -> None:
+        config = MTMCConfig() if config is None else config
+        if config.same_place_appearance == "classic" and appearance != "classic":
+            config = replace(config, same_place_distance=0.0)  # ReID embeddings decide (mtmc.same_place_*)
+        self.config = config
         cams = dict(cameras) if isinstance(cameras, Mapping) else {c.id: c for c in cameras}
         if not cams:
             raise SceneFormatError("MultiCameraTracker: no cameras")
