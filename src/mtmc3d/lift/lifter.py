@@ -7,8 +7,10 @@ Per frame (:meth:`Lifter.update`), for ``mode = "late"``:
    depth -> world points (:mod:`mtmc3d.lift.pointcloud`); all cameras' points of a track are pooled and
    voxel-downsampled with counts as weights;
 3. **DBSCAN**: per track, the largest cluster (:mod:`mtmc3d.lift.boxfit`);
-4. **fit**: xy centre, height; yaw from the motion (:mod:`mtmc3d.lift.yaw`); extents in the box's frame;
-   class-mean size when the volume is implausible;
+4. **fit**: xy centre, height; yaw from the motion (:mod:`mtmc3d.lift.yaw`), for still objects from the cloud's
+   footprint (:mod:`mtmc3d.lift.footprint`) or, for box-shaped classes seen by two cameras, from their 2D boxes
+   (:mod:`mtmc3d.lift.boxyaw`, then the extents again at that yaw); extents in the box's frame; class-mean size
+   when the volume is implausible;
 5. **fusion**: the paper's IoA fusion of overlapping boxes (:mod:`mtmc3d.lift.fusion`).
 
 ``mode = "baseline"`` places the class-mean box on the track's ground point instead (paper Table 2 rows
