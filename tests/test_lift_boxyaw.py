@@ -80,7 +80,7 @@ def test_occlusion_shrinking_a_side_costs_less_than_a_box_too_large() -> None:
 
 def test_learned_errors_separate_box_shaped_from_narrow_classes(tmp_path) -> None:
     cams = {c.id: c for c in CAMS}
-    sil = SilhouetteErrors(cams, 6)
+    sil = SilhouetteErrors(6)
     rng = np.random.default_rng(3)
     for _ in range(20):
         xy = rng.uniform([4.0, 3.0], [8.0, 5.0])
@@ -97,7 +97,7 @@ def test_learned_errors_separate_box_shaped_from_narrow_classes(tmp_path) -> Non
         boxes = Boxes3D(centre=np.array([[*xy, 0.15], [*xy, 0.85]]), size=np.array([box, [0.8, 0.5, 1.7]]),
                         yaw=np.array([yaw, yaw]), class_id=np.array([3, 4]), track_id=np.array([7, 8]),
                         score=np.ones(2))
-        sil.add(boxes, both)
+        sil.add(boxes, both, cams)
     med = sil.median()
     assert med[3] < 2.0 and med[4] > 10.0 and np.isnan(med[0])
     pri = ClassPriors.default()

@@ -30,10 +30,17 @@ Cost: O(V * steps) projections of 8 points for V views (a few (V, steps, 8) arra
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from typing import TYPE_CHECKING
+
 import numpy as np
 import numpy.typing as npt
 
 from mtmc3d.geometry.boxes import corners_bev
+
+if TYPE_CHECKING:
+    from mtmc3d.geometry.camera import Camera
+    from mtmc3d.types import Boxes3D
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -136,27 +143,28 @@ def silhouette_yaw(centre_xy: npt.ArrayLike, size: npt.ArrayLike, view_obj: npt.
 
 class SilhouetteErrors:
     """Accumulates the silhouette yaw's error per class on ground-truth frames (GT centre, GT size, the GT
-    visible 2D boxes as detections): :meth:`median` is :attr:`mtmc3d.lift.priors.ClassPriors.box_yaw_error`.
+    visible 2D boxes as detections), over any number of scenes: :meth:`median` is
+    :attr:`mtmc3d.lift.priors.ClassPriors.box_yaw_error`.
 
     Only objects seen by at least ``min_views`` cameras count (those the lift would use it for). Memory: one
     float per sampled object.
     """
 
-    def __init__(self, cameras: dict[str, object], num_classes: int, *, min_views: int = 2):
-        self.cameras = cameras
+    def __init__(self, num_classes: int, *, min_views: int = 2):
         self.min_views = int(min_views)
         self.errors: list[list[float]] = [[] for _ in range(num_classes)]
 
-    def add(self, boxes: object, visible: dict[str, tuple[np.ndarray, np.ndarray]]) -> None:
-        """One GT frame: ``boxes`` a :class:`mtmc3d.types.Boxes3D` (``track_id`` = object id), ``visible``
-        camera -> (object ids, (M, 4) xyxy) as in :class:`mtmc3d.io.ground_truth.GTFrame`."""
-        ids = np.asarray(boxes.track_id, dtype=np.int64)  # type: ignore[attr-defined]
+    def add(self, boxes: Boxes3D, visible: Mapping[str, tuple[np.ndarray, np.ndarray]],
+            cameras: Mapping[str, Camera]) -> None:
+        """One GT frame: ``boxes`` with ``track_id`` = object id, ``visible`` camera -> (object ids, (M, 4)
+        xyxy) as in :class:`mtmc3d.io.ground_truth.GTFrame`, ``cameras`` its scene's calibration."""
+        ids = np.asarray(boxes.track_id, dtype=np.int64)
         if ids.size == 0:
             return
         order = {int(t): k for k, t in enumerate(ids.tolist())}
         vo, vc, P, wh, xyxy = [], [], [], [], []
         for ci, cam_id in enumerate(sorted(visible)):
-            cam = self.cameras.get(cam_id)
+            cam = cameras.get(cam_id)
             if cam is None:
                 continue
             oids, boxes2d = visible[cam_id]
@@ -166,21 +174,18 @@ class SilhouetteErrors:
                     continue
                 vo.append(k)
                 vc.append(ci)
-                P.append(cam.P)  # type: ignore[attr-defined]
-                wh.append((cam.width, cam.height))  # type: ignore[attr-defined]
+                P.append(cam.P)
+                wh.append((cam.width, cam.height))
                 xyxy.append(bb)
         if not vo:
             return
-        centre = np.asarray(boxes.centre, dtype=np.float64)  # type: ignore[attr-defined]
-        yaw = silhouette_yaw(centre[:, :2], np.asarray(boxes.size, dtype=np.float64), vo,  # type: ignore[attr-defined]
-                             np.array(P), np.array(wh, dtype=np.float64), np.array(xyxy), vc,
-                             min_views=self.min_views, min_margin=0.0)
-        truth = np.asarray(boxes.yaw, dtype=np.float64)  # type: ignore[attr-defined]
-        cls = np.asarray(boxes.class_id, dtype=np.int64)  # type: ignore[attr-defined]
+        yaw = silhouette_yaw(boxes.centre[:, :2], boxes.size, vo, np.array(P), np.array(wh, dtype=np.float64),
+                             np.array(xyxy), vc, min_views=self.min_views, min_margin=0.0)
         for k in np.flatnonzero(np.isfinite(yaw)).tolist():
-            c = int(cls[k])
+            c = int(boxes.class_id[k])
             if 0 <= c < len(self.errors):
-                self.errors[c].append(float(np.degrees(np.abs(np.angle(np.exp(2j * (yaw[k] - truth[k])))) / 2)))
+                err = np.abs(np.angle(np.exp(2j * (yaw[k] - boxes.yaw[k])))) / 2
+                self.errors[c].append(float(np.degrees(err)))
 
     def median(self) -> FloatArray:
         """(C,) median error in degrees (modulo 180); NaN for classes without samples."""

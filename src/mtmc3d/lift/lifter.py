@@ -179,6 +179,11 @@ class Lifter:
         self.segmenter = segmenter if segmenter is not None else make_segmenter(config, priors,
                                                                                 mask_paths=mask_paths)
         self.geometry = {cid: PixelGeometry.build(cam, config.pixel_centre) for cid, cam in self.cameras.items()}
+        ordered = sorted(self.cameras)  # camera index, matrix and image size of the 2D-box yaw's views
+        self._cam_index = {cid: k for k, cid in enumerate(ordered)}
+        self._cam_P = np.array([self.cameras[c].P for c in ordered], dtype=np.float64).reshape(-1, 3, 4)
+        self._cam_wh = np.array([(self.cameras[c].width, self.cameras[c].height) for c in ordered],
+                                dtype=np.float64).reshape(-1, 2)
         ref_w, ref_h = config.reference_resolution
         # weight of one pixel in reference-resolution pixels (min_samples is a reference-pixel count)
         self.pixel_weight = {cid: (ref_w * ref_h) / float(cam.width * cam.height) if ref_w else 1.0
@@ -322,7 +327,7 @@ class Lifter:
         else:
             clouds, views = self._collect_points(frame, members, cls, tracked, depth_source, mask_source)
         self._observed = None
-        boxes = self._fit(frame, ids, cls, gxy, score, clouds, views, self._boxes2d(members, tracked))
+        boxes = self._fit(frame, ids, cls, gxy, score, clouds, views, members, tracked)
         if self.config.fusion and len(boxes) > 1:
             t0 = self.clock()
             n0 = len(boxes)
@@ -458,22 +463,20 @@ class Lifter:
         v = np.array(views, dtype=np.float64).reshape(-1, 4)
         return out, _Views(obj=v[:, 0].astype(np.intp), xy=v[:, 1:3], weight=v[:, 3])
 
-    def _boxes2d(self, members: list[list[tuple[str, int]]], tracked: Mapping[str, Detections]) -> _Boxes2D:
-        """The detected boxes of every member view (rows outside ``tracked`` or of unknown cameras skipped)."""
-        order = {cid: k for k, cid in enumerate(sorted(self.cameras))}
+    def _boxes2d(self, members: list[list[tuple[str, int]]], tracked: Mapping[str, Detections],
+                 objects: npt.NDArray[np.intp]) -> _Boxes2D:
+        """The detected boxes of every member view of ``objects`` (rows outside ``tracked`` or of unknown
+        cameras skipped); ``obj`` indexes ``objects``."""
         obj, cam, rows = [], [], []
-        for t, mem in enumerate(members):
-            for c, r in mem:
+        for t, k in enumerate(objects.tolist()):
+            for c, r in members[k]:
                 dets = tracked.get(str(c))
-                if dets is not None and str(c) in order and 0 <= int(r) < len(dets):
+                if dets is not None and str(c) in self._cam_index and 0 <= int(r) < len(dets):
                     obj.append(t)
-                    cam.append(order[str(c)])
+                    cam.append(self._cam_index[str(c)])
                     rows.append(dets.xyxy[int(r)])
-        cams = [self.cameras[cid] for cid in sorted(self.cameras)]
         ci = np.asarray(cam, dtype=np.int64)
-        P = np.array([c.P for c in cams]).reshape(-1, 3, 4)[ci]
-        wh = np.array([(c.width, c.height) for c in cams], dtype=np.float64).reshape(-1, 2)[ci]
-        return _Boxes2D(obj=np.asarray(obj, dtype=np.intp), cam=ci, P=P, wh=wh,
+        return _Boxes2D(obj=np.asarray(obj, dtype=np.intp), cam=ci, P=self._cam_P[ci], wh=self._cam_wh[ci],
                         xyxy=np.asarray(rows, dtype=np.float64).reshape(-1, 4))
 
     def _pooled(self, members: list[list[tuple[str, int]]], seen: dict[tuple[str, int], Any]
@@ -553,25 +556,23 @@ class Lifter:
                 if got is not None and got[0] > since[k]:
                     yaw[k] = got[1]
                     self.stats["held_yaw"] += 1
-        if len(held) > 4 * max(len(ids), 64):  # bounded: drop the tracks not refreshed for a while
-            for gid in [g for g, (f, _) in held.items() if frame - f > cfg.yaw_forget_frames]:
-                del held[gid]
-        if len(self._decided) > 4 * max(len(ids), 64):
-            for gid in [g for g, (f, _) in self._decided.items() if frame - f > cfg.yaw_forget_frames]:
-                del self._decided[gid]
+        for per_track in (held, self._decided):  # bounded: drop the tracks not refreshed for a while
+            if len(per_track) > 4 * max(len(ids), 64):
+                for gid in [g for g, (f, _) in per_track.items() if frame - f > cfg.yaw_forget_frames]:
+                    del per_track[gid]
         return boxy & ~fresh
 
     def _silhouette_yaw(self, frame: int, ids: npt.NDArray[np.int64], cls: npt.NDArray[np.int64],
-                        boxy: npt.NDArray[np.bool_], centre_xy: npt.NDArray[np.float64], boxes2d: _Boxes2D,
+                        boxy: npt.NDArray[np.bool_], centre_xy: npt.NDArray[np.float64],
+                        members: list[list[tuple[str, int]]], tracked: Mapping[str, Detections],
                         yaw: npt.NDArray[np.float64]) -> None:
         """In place: the yaw of the objects ``boxy`` from their 2D boxes in two or more cameras at ``centre_xy``
         (:func:`mtmc3d.lift.boxyaw.silhouette_yaw`); undecided ones keep their yaw (the last decided one with
         ``still_yaw_hold``, see :meth:`_still_yaw`)."""
-        sel = boxy[boxes2d.obj]
-        slot = np.cumsum(boxy) - 1
-        sil = silhouette_yaw(centre_xy[boxy], self.priors.size[cls[boxy]], slot[boxes2d.obj[sel]],
-                             boxes2d.P[sel], boxes2d.wh[sel], boxes2d.xyxy[sel], boxes2d.cam[sel])
-        for k, v in zip(np.flatnonzero(boxy).tolist(), sil.tolist(), strict=True):
+        which = np.flatnonzero(boxy)
+        b = self._boxes2d(members, tracked, which)
+        sil = silhouette_yaw(centre_xy[which], self.priors.size[cls[which]], b.obj, b.P, b.wh, b.xyxy, b.cam)
+        for k, v in zip(which.tolist(), sil.tolist(), strict=True):
             if np.isfinite(v):
                 self._decided[int(ids[k])] = (frame, float(v))
                 yaw[k] = v
@@ -579,7 +580,7 @@ class Lifter:
 
     def _fit(self, frame: int, ids: npt.NDArray[np.int64], cls: npt.NDArray[np.int64], gxy: npt.NDArray[np.float64],
              score: npt.NDArray[np.float64], clouds: list[tuple[np.ndarray, np.ndarray]], views: _Views,
-             boxes2d: _Boxes2D) -> Boxes3D:
+             members: list[list[tuple[str, int]]], tracked: Mapping[str, Detections]) -> Boxes3D:
         cfg = self.config
         n = ids.shape[0]
         stats: list[ClusterStats | None] = [None] * n
@@ -621,7 +622,7 @@ class Lifter:
             self._extents(frame, fit_idx, stats, cls, yaw, views, centre, size)
         if boxy.any():  # the silhouette yaw at the fitted centres, then the extents again with it
             before = yaw.copy()
-            self._silhouette_yaw(frame, ids, cls, boxy, centre[:, :2], boxes2d, yaw)
+            self._silhouette_yaw(frame, ids, cls, boxy, centre[:, :2], members, tracked, yaw)
             redo = fit_idx[yaw[fit_idx] != before[fit_idx]]
             if redo.size:
                 self._extents(frame, redo, stats, cls, yaw, views, centre, size, count=False)

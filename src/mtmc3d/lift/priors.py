@@ -296,30 +296,22 @@ def learn_priors(gt_paths: Iterable[str | Path], *, interval: int = 10,
     from mtmc3d.lift.boxyaw import SilhouetteErrors
 
     rows = [0, 0]  # GT rows, rows no camera sees
-    silhouettes: list[SilhouetteErrors] = []
+    silhouettes = SilhouetteErrors(NUM_CLASSES)
 
     def frames() -> Iterable[tuple[int, Boxes3D]]:
         for k, path in enumerate(gt_paths):
             offset = (k + 1) << 40  # separate id spaces per file
             calib = Path(path).parent / "calibration.json"
-            sil = SilhouetteErrors(read_calibration(calib).cameras, NUM_CLASSES) if calib.is_file() else None
-            if sil is not None:
-                silhouettes.append(sil)
+            cameras = read_calibration(calib).cameras if calib.is_file() and box_yaw_every > 0 else None
             for frame, gt in iter_ground_truth(path):
                 b = gt.boxes
                 seen = np.concatenate([ids for ids, _ in gt.visible.values()]) if gt.visible else np.zeros(0)
                 rows[0] += len(b)
                 rows[1] += int(np.count_nonzero(~np.isin(b.track_id, seen)))
-                if sil is not None and box_yaw_every > 0 and frame % box_yaw_every == 0:
-                    sil.add(b, gt.visible)
+                if cameras is not None and frame % box_yaw_every == 0:
+                    silhouettes.add(b, gt.visible, cameras)
                 yield frame, b.with_(track_id=b.track_id + offset)
 
     pri = learn_priors_from_frames(frames(), interval=interval, min_displacement=min_displacement)
-    bye = None
-    if silhouettes:
-        merged = SilhouetteErrors({}, NUM_CLASSES)
-        for sil in silhouettes:
-            for c in range(NUM_CLASSES):
-                merged.errors[c].extend(sil.errors[c])
-        bye = merged.median()
+    bye = silhouettes.median()  # NaN for classes without samples (no calibration beside the GT: all)
     return replace(pri, unseen_fraction=rows[1] / rows[0] if rows[0] else float("nan"), box_yaw_error=bye)
