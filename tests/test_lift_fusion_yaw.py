@@ -82,6 +82,17 @@ def test_fusion_is_deterministic_and_does_not_mutate():
     assert len(set(o1.track_id.tolist())) == len(o1)
 
 
+def test_same_class_fusion_keeps_a_person_beside_a_forklift():
+    # a person standing inside a (bloated) forklift box: the paper's fusion swallows the person; with
+    # same_class only boxes of one class fuse, so two forklift boxes of one object still merge
+    b = _boxes([(0.0, 0, 1.2, 2.0, 2.5, 0, 1, 0.9, 3), (0.3, 0.4, 0.6, 0.5, 1.8, 0, 0, 0.8, 7),
+                (0.2, 0.1, 1.2, 2.0, 2.5, 0, 1, 0.7, 5)])
+    assert sorted(fuse_boxes(b, 0.1).track_id.tolist()) == [3]
+    out = fuse_boxes(b, 0.1, same_class=True)
+    assert sorted(out.track_id.tolist()) == [3, 7]
+    assert out.class_id[out.track_id == 7][0] == 0
+
+
 # ---------------------------------------------------------------------------------------------- yaw
 def _refiner(offset: float = 0.0) -> YawRefiner:
     p = ClassPriors.default()
@@ -132,3 +143,41 @@ def test_yaw_ignores_nan_and_forgets_stale_tracks():
     assert out[0] == 0.0
     ref.update(30, [2], [0], [[0, 0]])
     assert len(ref) == 1
+
+
+def _jittery_straight_path(seed: int, n: int = 150, speed: float = 0.6, noise: float = 0.15) -> np.ndarray:
+    """(n, 2) positions of an object driving along +x at ``speed`` m/s (30 fps), each with Gaussian jitter."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) / 30.0
+    return np.column_stack([speed * t, np.zeros(n)]) + rng.normal(0.0, noise, (n, 2))
+
+
+def test_line_fit_heading_is_steady_on_jittery_centres_where_two_points_swing():
+    p = _refiner().priors  # heading offset 0 for class 0
+    errs = {}
+    for window in (0, 30):
+        e = []
+        for seed in range(5):
+            ref = YawRefiner(p, interval=10, min_displacement=0.15, window=window, min_z=6.0)
+            xy = _jittery_straight_path(seed)
+            yaws = np.array([ref.update(f, [1], [0], [xy[f]])[0] for f in range(len(xy))])
+            had = ref.has_heading([1])[0]
+            assert had
+            e.append(np.abs(np.angle(np.exp(1j * (yaws[60:] - 0.0)))))  # heading along +x, offset 0
+        errs[window] = np.concatenate(e)
+    assert np.percentile(errs[0], 90) > np.radians(30)  # the paper's two-point heading swings
+    assert np.percentile(errs[30], 90) < np.radians(20)  # heading standard error ~9 deg here
+    assert np.percentile(errs[30], 90) < 0.5 * np.percentile(errs[0], 90)
+
+
+def test_line_fit_does_not_invent_a_heading_for_a_still_jittery_object():
+    ref = YawRefiner(ClassPriors.default(), interval=10, min_displacement=0.15, window=30, min_z=6.0)
+    rng = np.random.default_rng(3)
+    for f in range(300):
+        ref.update(f, [4], [0], [rng.normal(0.0, 0.1, 2)])
+    assert not ref.has_heading([4])[0] and not ref.moving([4])[0]
+    two = YawRefiner(ClassPriors.default(), interval=10, min_displacement=0.15)
+    rng = np.random.default_rng(3)
+    for f in range(300):
+        two.update(f, [4], [0], [rng.normal(0.0, 0.1, 2)])
+    assert two.has_heading([4])[0]  # the two-point rule reads the jitter as motion

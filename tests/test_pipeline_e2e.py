@@ -19,7 +19,7 @@ from mtmc3d.pipeline import Pipeline
 # test was written; a change of more than the tolerance means the tracker's behaviour changed.
 # the default system, and the paper's (--preset paper; 53.67 before the built-in priors got heading axes
 # consistent with their sizes)
-STORED_HOTA = {"default": 63.38, "paper": 59.40}
+STORED_HOTA = {"default": 64.01, "paper": 59.40}
 TOLERANCE = 0.5
 
 
@@ -115,7 +115,7 @@ def test_ablate_json(tiny: Path, tmp_path: Path):
     names = [r["name"] for r in doc["rows"]]
     assert names == ["Baseline", "+ MOT ID Consistency", "+ Late 3D Aggregation", "+ Yaw Refinement",
                      "+ surface centre, rigid sizes", "+ footprint yaw when still", "+ 2D-box yaw, held yaw",
-                     "+ depth positions",
+                     "+ depth positions", "+ line-fit heading", "+ same-class fusion",
                      "+ track state (default)"]
     for r in doc["rows"]:
         assert {"HOTA", "DetA", "AssA", "LocA"} <= set(r) and Path(r["submission"]).is_file()

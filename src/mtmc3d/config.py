@@ -82,6 +82,8 @@ PRESETS: dict[str, dict[str, Any]] = {
         "lift.static_yaw": "default",         # no footprint yaw before the object moves
         "lift.silhouette_max_error": 0.0,     # no yaw from the 2D boxes of a still object
         "lift.still_yaw_hold": False,         # an undecided still yaw falls back to default_yaw
+        "lift.yaw_window": 0,                 # the two-point heading over yaw_interval frames
+        "lift.fusion_classes": "any",         # overlapping boxes fuse whatever their classes
         "mtmc.position": "foot",              # homography foot points for association
         "mtmc.same_place_distance": 0.0,      # appearance decides the clustering of pedestrians
         "state.enabled": "off",               # boxes fitted from scratch every frame, no coasting

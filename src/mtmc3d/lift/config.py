@@ -28,6 +28,9 @@ class LiftConfig:
                            "'sam' (a perception Segmenter passed to the Lifter)",
                            choices=("depth", "oracle", "box", "sam"))
     fusion: bool = param(True, "fuse overlapping boxes of different ids (paper's 6-step IoA fusion)")
+    fusion_classes: str = param("same", "which overlapping boxes fusion merges: 'any' classes (paper) or only "
+                                "boxes of the 'same' class (another class's box beside a big one is another "
+                                "object, not a duplicate)", choices=("any", "same"))
 
     # ------------------------------------------------------------------------------------------- masks
     erosion_kernel: int = param(3, "side of the square kernel eroding each camera's union of masks (paper: 3); "
@@ -130,6 +133,12 @@ class LiftConfig:
 
     # ------------------------------------------------------------------------------------------- yaw
     yaw_interval: int = param(10, "frames between yaw samples (paper: 10)", lo=1)
+    yaw_window: int = param(30, "frames of positions the heading is fitted over: <= yaw_interval = the "
+                            "two-point heading over the interval (paper); larger = a least-squares line through "
+                            "every position of the window, updated only where its velocity stands out from the "
+                            "fit's own residual noise (yaw_min_z) (mtmc3d.lift.yaw)", lo=0)
+    yaw_min_z: float = param(6.0, "with yaw_window: the fitted speed must exceed this many standard errors of "
+                             "the velocity (the heading's standard error below about 1 / this rad)", lo=0.0)
     yaw_min_displacement: float = param(0.15, "yaw is updated only when the target moved more than this (m) "
                                         "over the interval (paper: 0.15); held otherwise", lo=0.0)
     yaw_source: str = param("box", "positions the heading is measured from: 'box' = the fitted box centres "

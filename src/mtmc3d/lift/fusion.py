@@ -37,13 +37,16 @@ def _default_ioa() -> IoAFunction:
     return ioa_3d
 
 
-def fuse_boxes(boxes: Boxes3D, thr: float = 0.1, ioa: IoAFunction | None = None) -> Boxes3D:
+def fuse_boxes(boxes: Boxes3D, thr: float = 0.1, ioa: IoAFunction | None = None, *,
+               same_class: bool = False) -> Boxes3D:
     """Fuse overlapping boxes (see module docstring). Never mutates ``boxes``.
 
     Args:
         boxes: H boxes of one frame (``track_id`` = global ids, distinct).
         thr: IoA threshold (paper: 0.1); a pair is fused when IoA > thr.
         ioa: ``(a, b) -> (len(a), len(b))`` IoA matrix; default ``mtmc3d.geometry.boxes.ioa_3d``.
+        same_class: fuse only boxes of one class (a person beside a forklift overlaps its box but is another
+            object); False = any classes (paper).
 
     Returns:
         The fused boxes (at most H rows).
@@ -56,6 +59,8 @@ def fuse_boxes(boxes: Boxes3D, thr: float = 0.1, ioa: IoAFunction | None = None)
     b = boxes[order]
     m = np.asarray((ioa or _default_ioa())(b, b), dtype=np.float64)
     over = m > thr
+    if same_class:
+        over &= b.class_id[:, None] == b.class_id[None, :]
     used = np.zeros(n, dtype=bool)  # step 2
     groups: list[npt.NDArray[np.intp]] = []
     for i in range(n):  # step 3

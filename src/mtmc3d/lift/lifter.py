@@ -189,7 +189,8 @@ class Lifter:
         self.pixel_weight = {cid: (ref_w * ref_h) / float(cam.width * cam.height) if ref_w else 1.0
                              for cid, cam in self.cameras.items()}
         self.yaw = YawRefiner(priors, interval=config.yaw_interval, min_displacement=config.yaw_min_displacement,
-                              default_yaw=config.default_yaw, forget_frames=config.yaw_forget_frames)
+                              default_yaw=config.default_yaw, forget_frames=config.yaw_forget_frames,
+                              window=config.yaw_window, min_z=config.yaw_min_z)
         self.rigid = priors.rigid(config.rigid_size_cv)  # (C,) classes boxed at the prior size
         self._observed: tuple[int, dict[tuple[str, int], Any]] | None = None  # observe() of the current frame
         self._footprints: dict[int, tuple[int, float | None]] = {}  # global id -> (frame, footprint yaw)
@@ -331,7 +332,7 @@ class Lifter:
         if self.config.fusion and len(boxes) > 1:
             t0 = self.clock()
             n0 = len(boxes)
-            boxes = fuse_boxes(boxes, self.config.fusion_ioa)
+            boxes = fuse_boxes(boxes, self.config.fusion_ioa, same_class=self.config.fusion_classes == "same")
             self.stats["fused"] += n0 - len(boxes)
             self.timings["fusion"] += self.clock() - t0
         return boxes

@@ -10,7 +10,17 @@ The sampling clock is per track: a track is sampled when ``interval`` frames hav
 sample (so a track missing on a multiple of 10 is not skipped for a whole interval). State is one anchor
 (frame, x, y) and one yaw per track, forgotten after ``forget_frames`` frames unseen.
 
-Cost: O(T) per frame with T tracked objects (a dict look-up each); negligible next to DBSCAN.
+With ``window > interval`` (our extension) the heading at a sample is that of a least-squares line through
+all positions of the last ``window`` frames instead of the two-point difference: a per-frame box centre
+jitters by a good fraction of what a slow object moves in ``interval`` frames, and the two-point heading
+of a forklift driving straight at walking pace then swings by tens of degrees. The fit gives the velocity
+``v`` and, from its residuals, the standard error ``s_v`` of each velocity component; the track counts as
+moving (and its heading is updated) when it moved more than ``min_displacement`` over the window and
+``|v| > min_z * s_v`` (the heading's standard error below about ``1 / min_z`` rad), so the noise level is
+measured per track rather than assumed.
+
+Cost: O(T) per frame with T tracked objects (a dict look-up each), plus O(T * window) at the samples of the
+line fit; negligible next to DBSCAN.
 """
 
 from __future__ import annotations
@@ -33,14 +43,17 @@ class _TrackYaw:
     heading: float | None = None
     moving: bool = False  # moved more than min_displacement over the last interval
     heading_frame: int = -1  # the frame its heading was last measured (-1: never)
+    history: list[tuple[int, float, float]] | None = None  # (frame, x, y) of the last `window` frames
 
 
 class YawRefiner:
     """Per-track yaw state (one instance per tracker; no shared state)."""
 
     def __init__(self, priors: ClassPriors, *, interval: int = 10, min_displacement: float = 0.15,
-                 default_yaw: float = 0.0, forget_frames: int = 300):
+                 default_yaw: float = 0.0, forget_frames: int = 300, window: int = 0, min_z: float = 3.0):
         self.priors = priors
+        self.window = int(window)  # <= interval: the paper's two-point heading
+        self.min_z = float(min_z)
         self.interval = int(interval)
         self.min_displacement = float(min_displacement)
         self.default_yaw = float(default_yaw)
@@ -101,20 +114,51 @@ class YawRefiner:
             if not (np.isfinite(x) and np.isfinite(y)):
                 continue
             st = self._tracks.get(tid)
+            line = self.window > self.interval
             if st is None:
-                self._tracks[tid] = _TrackYaw(anchor_frame=frame, anchor_xy=(x, y), last_seen=frame)
+                self._tracks[tid] = _TrackYaw(anchor_frame=frame, anchor_xy=(x, y), last_seen=frame,
+                                              history=[(frame, x, y)] if line else None)
                 continue
             st.last_seen = frame
+            if line:
+                assert st.history is not None
+                st.history.append((frame, x, y))
+                while st.history[0][0] <= frame - self.window:
+                    st.history.pop(0)
             if frame - st.anchor_frame < self.interval:
                 continue
-            dx, dy = x - st.anchor_xy[0], y - st.anchor_xy[1]
-            st.moving = bool(np.hypot(dx, dy) > self.min_displacement)
-            if st.moving:
-                st.heading = float(np.arctan2(dy, dx))
+            heading = self._line_heading(st.history) if line else self._two_point(st, x, y)
+            st.moving = heading is not None
+            if heading is not None:
+                st.heading = heading
                 st.heading_frame = frame
             st.anchor_frame, st.anchor_xy = frame, (x, y)
         self._forget(frame)
         return self.current(ids, class_ids)
+
+    def _two_point(self, st: _TrackYaw, x: float, y: float) -> float | None:
+        """The paper's heading: the displacement since the anchor, if longer than ``min_displacement``."""
+        dx, dy = x - st.anchor_xy[0], y - st.anchor_xy[1]
+        return float(np.arctan2(dy, dx)) if np.hypot(dx, dy) > self.min_displacement else None
+
+    def _line_heading(self, history: list[tuple[int, float, float]] | None) -> float | None:
+        """Heading of the least-squares velocity over ``history`` (see the module docstring), or None."""
+        if history is None or len(history) < 3:
+            return None
+        h = np.asarray(history, dtype=np.float64)
+        t = h[:, 0] - h[:, 0].mean()
+        stt = float(t @ t)
+        if stt <= 0:
+            return None
+        p = h[:, 1:] - h[:, 1:].mean(axis=0)
+        v = t @ p / stt  # (2,) velocity, m per frame
+        speed = float(np.hypot(v[0], v[1]))
+        if speed * (h[-1, 0] - h[0, 0]) <= self.min_displacement:
+            return None
+        resid = p - t[:, None] * v[None, :]
+        dof = 2 * (h.shape[0] - 2)
+        s_v = float(np.sqrt(np.sum(resid * resid) / dof / stt)) if dof > 0 else 0.0
+        return float(np.arctan2(v[1], v[0])) if speed > self.min_z * s_v else None
 
     def _forget(self, frame: int) -> None:
         stale = [t for t, st in self._tracks.items() if frame - st.last_seen > self.forget_frames]
