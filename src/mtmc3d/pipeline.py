@@ -417,7 +417,9 @@ def track_scene(config: PipelineConfig, scene_dir: str | Path, out: str | Path, 
                 frames: Iterable[int] | None = None, progress: bool | None = None,
                 extra_outputs: Mapping[str, Path] | None = None, file_format: str = "mtmc3d") -> RunSummary:
     """Open a scene, run the pipeline over it and write the submission ``out`` (the ``track`` command's core);
-    ``extra_outputs`` (``sct`` / ``mtmc`` -> folder) are written in the 2D layout ``file_format``."""
+    ``extra_outputs`` (``sct`` / ``mtmc`` -> folder) are written in the 2D layout ``file_format``, and
+    ``extra_outputs["evidence"]`` (a file) gets the per-track evidence of the offline pass
+    (:mod:`mtmc3d.refine.evidence`)."""
     scene = Scene.open(scene_dir)
     with Pipeline(config, scene, detections, scene_id=scene_id, priors=priors) as pipe:
         hooks = _OutputHooks(pipe, extra_outputs or {}, file_format)
@@ -439,9 +441,16 @@ class _OutputHooks:
         self.writers: dict[str, dict[str, TrackWriter]] = {
             kind: {cam: TrackWriter(Path(folder) / f"{cam}.txt", file_format) for cam in pipe.camera_ids}
             for kind, folder in outputs.items() if kind in ("sct", "mtmc")}
-        self.active = bool(self.writers)
+        self.evidence = None
+        if outputs.get("evidence") is not None:
+            from mtmc3d.refine.evidence import EvidenceWriter
+
+            self.evidence = EvidenceWriter(outputs["evidence"], pipe.camera_ids)
+        self.active = bool(self.writers) or self.evidence is not None
 
     def __call__(self, res: FrameOutput) -> None:
+        if self.evidence is not None:
+            self.evidence(res)
         for cam, d in res.tracked.items():
             if "sct" in self.writers:
                 self.writers["sct"][cam].write(res.frame, d)
@@ -451,6 +460,8 @@ class _OutputHooks:
                 self.writers["mtmc"][cam].write(res.frame, d[keep].with_(track_id=gid[keep]))
 
     def close(self, ok: bool = True) -> None:
+        if self.evidence is not None:
+            self.evidence.close(ok=ok)
         for per_cam in self.writers.values():
             for w in per_cam.values():
                 w.close(ok=ok)

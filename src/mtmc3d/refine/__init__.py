@@ -1,0 +1,1 @@
+"""Offline refinement of a finished online run (``mtmc3d refine``, ``track --offline``)."""
