@@ -14,7 +14,8 @@ import pytest
 from mtmc3d.cli import COMMANDS, build_parser, main
 
 LONG_COMMANDS = {"demo", "sim", "detect", "sct", "track", "ablate", "batch"}  # the ones that show progress
-WRITES_OUTPUT = {"demo", "sim", "detect", "sct", "track", "ablate", "batch", "priors", "render", "bev", "config"}
+WRITES_OUTPUT = {"demo", "sim", "detect", "sct", "track", "refine", "ablate", "batch", "priors", "render", "bev",
+                 "config"}
 
 
 def _subparsers() -> dict[str, argparse.ArgumentParser]:

@@ -22,7 +22,7 @@ def test_defaults_are_the_paper_system():
 def test_defaults_toml_round_trip(tmp_path):
     text = to_toml()
     doc = tomllib.loads(text)
-    assert set(doc) == {"perception", "sct", "mtmc", "lift", "state", "run"}
+    assert set(doc) == {"perception", "sct", "mtmc", "lift", "state", "run", "refine"}
     assert "# " in text
     (tmp_path / "c.toml").write_text(text)
     assert load_config(tmp_path / "c.toml").as_dict() == PipelineConfig().as_dict()

@@ -28,6 +28,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "detect": ("mtmc3d.commands.detect", "run ONNX detector / ReID / pose models over a scene's videos"),
     "sct": ("mtmc3d.commands.sct", "single-camera tracking (Deep OC-SORT) of per-camera detection files"),
     "track": ("mtmc3d.commands.track", "run the online 3D multi-camera tracker on a scene"),
+    "refine": ("mtmc3d.commands.refine", "offline refinement of a submission: relink, smooth, fill, extend "
+               "(when latency does not matter)"),
     "ablate": ("mtmc3d.commands.ablate", "run the paper's ablation rows (Table 2) on a scene"),
     "batch": ("mtmc3d.commands.batch", "track many scenes (process pool or dask) into one submission"),
     "eval": ("mtmc3d.commands.eval", "official AIC25 3D HOTA of a submission"),

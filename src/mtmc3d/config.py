@@ -21,6 +21,7 @@ from mtmc3d.errors import ConfigError
 from mtmc3d.lift.config import LiftConfig
 from mtmc3d.mtmc.config import MTMCConfig
 from mtmc3d.perception.config import PerceptionConfig
+from mtmc3d.refine.config import RefineConfig
 from mtmc3d.sct.config import SCTConfig
 from mtmc3d.state.config import StateConfig
 
@@ -67,6 +68,7 @@ SECTIONS: dict[str, type] = {
     "lift": LiftConfig,
     "state": StateConfig,
     "run": RunConfig,
+    "refine": RefineConfig,
 }
 
 
@@ -100,6 +102,7 @@ class PipelineConfig:
     lift: LiftConfig = field(default_factory=LiftConfig)
     state: StateConfig = field(default_factory=StateConfig)
     run: RunConfig = field(default_factory=RunConfig)
+    refine: RefineConfig = field(default_factory=RefineConfig)  # the offline pass (refine, track --offline)
 
     def with_overrides(self, overrides: Mapping[str, Any] | Iterable[str]) -> PipelineConfig:
         """A copy with ``{"section.key": value}`` (or ``["section.key=value", ...]``) applied and validated."""

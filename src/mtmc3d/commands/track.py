@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 from typing import Any
 
 from mtmc3d.commands.common import (
@@ -34,6 +35,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--sct-out", metavar="DIR", help="also write the single-camera tracks (<cam>.txt, local ids)")
     p.add_argument("--mtmc-out", metavar="DIR", help="also write per-camera tracks with global ids")
     add_format_argument(p, "--sct-out / --mtmc-out track files")
+    p.add_argument("--evidence", metavar="FILE", nargs="?", const="auto", default=None,
+                   help="also write the per-track evidence of the offline pass (default FILE: OUT.evidence; "
+                        "the submission is the same with and without it)")
+    p.add_argument("--offline", action="store_true",
+                   help="then refine the run offline (`mtmc3d refine`, settings refine.*): OUT is the refined "
+                        "submission, the online one is written to OUT's name with .online before its suffix, "
+                        "with its evidence beside it")
     p.add_argument("--profile", action="store_true", help="print the full per-stage timing table")
     add_json_argument(p, "the run's timings and counters (and with --eval its scores)")
     p.add_argument("--timings-json", dest="json", help=argparse.SUPPRESS)  # the old name of --json
@@ -42,8 +50,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
     from mtmc3d.pipeline import track_scene
 
     cfg, priors = load_from_args(args)
@@ -58,6 +64,16 @@ def run(args: argparse.Namespace) -> int:
         extra["sct"] = Path(args.sct_out)
     if args.mtmc_out:
         extra["mtmc"] = Path(args.mtmc_out)
+    online_out = Path(args.out)
+    if args.offline:
+        online_out = online_path(args.out)
+        check_output_file(online_out, "-o (online submission)")
+        args.evidence = args.evidence or "auto"
+    if args.evidence:
+        from mtmc3d.refine.evidence import default_evidence_path
+
+        extra["evidence"] = default_evidence_path(online_out) if args.evidence == "auto" else Path(args.evidence)
+        check_output_file(extra["evidence"], "--evidence")
     frames = parse_frames(args.frames)
     if frames is not None:  # never materialise more frames than the run may process (run.max_frame)
         cap = cfg.run.max_frame
@@ -67,7 +83,7 @@ def run(args: argparse.Namespace) -> int:
             print(f"mtmc3d track: note: --frames {args.frames} capped to {frames.start}:{cap} (run.max_frame)",
                   file=sys.stderr)
             frames = range(frames.start, cap)
-    summary = track_scene(cfg, args.scene, args.out, detections=args.detections, scene_id=sid, priors=priors,
+    summary = track_scene(cfg, args.scene, online_out, detections=args.detections, scene_id=sid, priors=priors,
                           frames=frames, progress=args.progress, extra_outputs=extra,
                           file_format=args.file_format)
     if frames is not None and summary.frames < len(frames):
@@ -90,7 +106,7 @@ def run(args: argparse.Namespace) -> int:
           f"{inp['detections']}, embeddings {inp['embeddings']}, keypoints {inp['keypoints']}; temporal "
           f"{inp['temporal']}, lift {inp['lift']} (segmenter {inp['segmenter']})", file=out)
     print(f"tracked {summary.frames} frames in {summary.seconds:.1f} s ({fps:.1f} frames/s), "
-          f"{summary.rows} boxes -> {args.out}", file=out)
+          f"{summary.rows} boxes -> {online_out}", file=out)
     timings = summary.timings
     ms = timings["ms_per_frame"]
     main = ", ".join(f"{k} {v:.1f}" for k, v in sorted(ms.items(), key=lambda kv: -kv[1])[:6])
@@ -100,6 +116,14 @@ def run(args: argparse.Namespace) -> int:
     if args.profile:
         print_profile(summary, out)
     doc = {**timings, "scene_id": sid}
+    if args.offline:
+        from mtmc3d.commands.refine import print_summary
+        from mtmc3d.refine.refiner import refine_from_pipeline_config
+
+        rs = refine_from_pipeline_config(online_out, args.out, args.scene, cfg, evidence=extra["evidence"],
+                                         priors=priors)
+        print_summary(rs, args.out, extra["evidence"], out)
+        doc["refine"] = rs.as_dict()
     if args.eval:
         from mtmc3d.ablation import processed_window, score_submission
 
@@ -116,6 +140,12 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         write_json_doc(args.json, doc)
     return 0
+
+
+def online_path(out: str | Path) -> Path:
+    """Where ``track --offline -o OUT`` writes the online submission: ``track1.txt`` -> ``track1.online.txt``."""
+    p = Path(out)
+    return p.with_name(f"{p.stem}.online{p.suffix}")
 
 
 def print_profile(summary: Any, out: Any = None) -> None:

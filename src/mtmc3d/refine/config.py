@@ -1,0 +1,61 @@
+"""Configuration of the offline refinement (config section ``refine``, :mod:`mtmc3d.refine`).
+
+Not part of the online system: ``mtmc3d refine`` and ``mtmc3d track --offline`` read it. Each step has an
+on/off switch (an ablation row each, :data:`mtmc3d.ablation.REFINE_ROWS`); the numbers that decide are either
+learned from the online output itself (speeds, noise levels, appearance thresholds, entry/exit zones) or
+are the quantiles and factors below that say how those learned values are used.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from mtmc3d.configbase import param, validate
+
+
+@dataclass(frozen=True, kw_only=True)
+class RefineConfig:
+    """Settings of :func:`mtmc3d.refine.refine_submission` (section ``refine``)."""
+
+    relink: bool = param(True, "join tracklets of one class across gaps into one id (appearance, kinematic "
+                         "feasibility of the gap, entry/exit zones; never two tracklets that share a frame)")
+    smooth: bool = param(True, "fixed-interval smoothing of each track's centre (constant-velocity model), "
+                         "noise levels learned per class from the output")
+    smooth_yaw: bool = param(True, "fixed-interval smoothing of each track's yaw (doubled angle, modulo pi; "
+                             "random-walk model, noise learned per class from the output)")
+    size: bool = param(True, "one robust size per track (the median of its observed sizes): the AIC25 ground "
+                       "truth keeps one size per object")
+    fill: bool = param(True, "fill the frames missing inside a track (after relinking) with the smoothed "
+                       "state, where the object was visible to a camera or the ground truth keeps unseen "
+                       "objects; trim track ends held only by coasting")
+    head: bool = param(True, "resolve the online confirmation delay: extend each track's first frames "
+                       "backwards by the frames the online system held it back")
+    hold_unseen: bool = param(True, "where the ground truth keeps objects no camera sees (the priors' "
+                              "unseen_fraction above unseen_fraction): a still track whose start or end lies "
+                              "inside the floor (not at an entry/exit zone) is held in place to the sequence "
+                              "start / end")
+    max_gap_seconds: float = param(10.0, "longest gap (s) across which two tracklets may be relinked; longer "
+                                   "considers more pairs (O(T^2) at worst) and risks more wrong joins", lo=0.0)
+    speed_quantile: float = param(0.99, "per class, the quantile of the output's smoothed speeds that bounds "
+                                  "how far an object can have moved in a gap; higher allows longer jumps", lo=0.5,
+                                  hi=1.0)
+    gap_slack: float = param(0.5, "metres added to the speed bound of a gap (the position error at both ends)",
+                             lo=0.0)
+    appearance_quantile: float = param(0.05, "a relink's appearance distance must be below this quantile of "
+                                       "the distances between tracklets that share frames (certainly different "
+                                       "objects); lower is stricter", lo=0.0, hi=1.0)
+    zone_radius: float = param(1.5, "metres: a track start / end within this distance of the outermost starts "
+                               "and ends of the scene's tracks is at an entry / exit zone", lo=0.0)
+    fill_seconds: float = param(0.2, "where the ground truth drops objects no camera sees: the longest gap (s) "
+                                "filled (a longer one is an occlusion the ground truth leaves out); gaps are "
+                                "filled whatever their length where it keeps them", lo=0.0)
+    min_track_frames: int = param(5, "a track output on fewer frames than this, that relinking did not join, is "
+                                  "dropped (too little evidence)", lo=0)
+    unseen_fraction: float = param(0.01, "hold_unseen runs when the priors' unseen_fraction is above this", lo=0.0,
+                                   hi=1.0)
+    still_speed: float = param(0.2, "m/s: a track end whose smoothed speed is below this counts as still", lo=0.0)
+    head_frames: int = param(-1, "frames a track start is extended backwards; -1 = the online configuration's "
+                             "confirmation delay (sct.min_hits + mtmc.confirm_hits)", lo=-1)
+
+    def __post_init__(self) -> None:
+        validate(self, "refine")
