@@ -11,11 +11,14 @@ Baseline                   mtmc.temporal=hungarian, lift.mode=baseline (fixed cl
 =========================  ================================================================
 
 each on top of the ``paper`` preset (:data:`mtmc3d.config.PRESETS`); :data:`BEYOND_ROWS` then switch on the
-default system's components one by one.
+default system's components one by one, and :data:`REFINE_ROWS` the offline pass's steps (``mtmc3d refine``) on
+the default's output: an offline row tracks once (with evidence) and refines; its ``seconds`` are the
+refinement's.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,6 +31,7 @@ from mtmc3d.config import PRESETS, PipelineConfig
 class AblationRow:
     name: str
     overrides: dict[str, Any]
+    offline: bool = False  # the row refines the online run (``mtmc3d refine`` with its refine.* overrides)
 
     @property
     def slug(self) -> str:
@@ -68,6 +72,26 @@ BEYOND_ROWS: tuple[AblationRow, ...] = (
                                              "lift.silhouette_max_error", "lift.still_yaw_hold", "mtmc.position",
                                              "mtmc.same_place_distance")),
     AblationRow("+ track state (default)", _beyond(*PRESETS["paper"])),
+)
+
+_REFINE_STEPS = ("relink", "smooth", "smooth_yaw", "size", "fill", "head", "hold_unseen")
+
+
+def _offline(*steps: str) -> dict[str, Any]:
+    """The default online system refined offline with ``steps`` of :data:`_REFINE_STEPS` on, the others off."""
+    return {f"refine.{k}": k in steps for k in _REFINE_STEPS}
+
+
+#: The offline pass (:mod:`mtmc3d.refine`) after the online default, cumulative: each row refines the default
+#: system's output with one more step; the last row is ``track --offline``'s default.
+REFINE_ROWS: tuple[AblationRow, ...] = (
+    AblationRow("+ offline: relink", _offline("relink"), offline=True),
+    AblationRow("+ smoothed centre and yaw", _offline("relink", "smooth", "smooth_yaw"), offline=True),
+    AblationRow("+ one size per track", _offline("relink", "smooth", "smooth_yaw", "size"), offline=True),
+    AblationRow("+ short gaps filled", _offline("relink", "smooth", "smooth_yaw", "size", "fill"), offline=True),
+    AblationRow("+ confirmation delay", _offline("relink", "smooth", "smooth_yaw", "size", "fill", "head"),
+                offline=True),
+    AblationRow("+ unseen still held (offline)", _offline(*_REFINE_STEPS), offline=True),
 )
 
 METRICS = ("HOTA", "DetA", "AssA", "LocA")
@@ -120,11 +144,26 @@ def run_ablation(config: PipelineConfig, scene_dir: str | Path, out_dir: str | P
     out.mkdir(parents=True, exist_ok=True)
     gt = Path(scene_dir) / "ground_truth.json"
     results = []
+    online: dict[str, tuple[Path, Path, Any]] = {}  # offline rows: one online run per online configuration
     for row in rows:
         cfg = config.with_overrides(row.overrides)
         sub = out / f"{row.slug}.txt"
-        summary = track_scene(cfg, scene_dir, sub, detections=detections, scene_id=scene_id, priors=priors,
-                              frames=frames, progress=progress)
+        if row.offline:
+            from mtmc3d.refine.refiner import refine_from_pipeline_config
+
+            key = repr(dataclasses.replace(cfg, refine=config.refine))
+            if key not in online:
+                base = out / f"{row.slug}.online.txt"
+                ev = base.with_name(base.name + ".evidence")
+                s0 = track_scene(cfg, scene_dir, base, detections=detections, scene_id=scene_id, priors=priors,
+                                 frames=frames, progress=progress, extra_outputs={"evidence": ev})
+                online[key] = (base, ev, s0)
+            base, ev, summary = online[key]
+            rs = refine_from_pipeline_config(base, sub, scene_dir, cfg, evidence=ev, priors=priors)
+            summary = dataclasses.replace(summary, seconds=rs.seconds)
+        else:
+            summary = track_scene(cfg, scene_dir, sub, detections=detections, scene_id=scene_id, priors=priors,
+                                  frames=frames, progress=progress)
         res = score_submission(gt, sub, scene_id=scene_id, metric=metric,
                                frames=processed_window(frames, summary.frames))
         entry: dict[str, Any] = {"name": row.name}

@@ -36,7 +36,7 @@ def run(args: argparse.Namespace) -> int:
     import tempfile
     from pathlib import Path
 
-    from mtmc3d.ablation import BEYOND_ROWS, TABLE2_ROWS, format_table, run_ablation
+    from mtmc3d.ablation import BEYOND_ROWS, REFINE_ROWS, TABLE2_ROWS, format_table, run_ablation
 
     cfg, priors = load_from_args(args)
     sid = scene_id_of(args.scene, args.scene_id)
@@ -55,7 +55,7 @@ def run(args: argparse.Namespace) -> int:
 
         rows = run_ablation(cfg, args.scene, out, detections=args.detections, scene_id=sid, priors=priors,
                             frames=frames, metric=args.metric, progress=args.progress, on_row=show,
-                            rows=TABLE2_ROWS + BEYOND_ROWS)
+                            rows=TABLE2_ROWS + BEYOND_ROWS + REFINE_ROWS)
         print(file=text)
         print(format_table(rows), file=text)
         if args.json:

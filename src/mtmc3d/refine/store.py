@@ -22,7 +22,7 @@ import numpy.typing as npt
 from mtmc3d.errors import SceneFormatError
 from mtmc3d.io.submission import parse_submission_text
 
-BLOCK_ROWS = 1 << 18
+BLOCK_ROWS = 1 << 16
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
 
