@@ -316,3 +316,46 @@ def test_repeated_fallbacks_are_counted_not_logged_as_warnings(caplog):
     assert lifter.warnings["no_points"] == 6  # the end-of-run counter lift_no_points
     records = [r for r in caplog.records if "no points" in r.getMessage()]
     assert len(records) == 1 and records[0].levelno == logging.INFO  # -v shows the first; never a warning
+
+
+def test_a_view_cut_by_the_image_border_is_placed_beyond_its_visible_end():
+    """The visible half of a forklift's side (the rest beyond the image border): the midrange of its points
+    sits a quarter of the side off; anchored on the visible end plus half the mean side, it is near the
+    centre. Without a cut the midrange stays."""
+    from types import SimpleNamespace
+
+    from mtmc3d.lift.boxfit import view_positions
+
+    w, l = 1.16, 2.02
+    half = 0.25 * (w + l)
+    rng = np.random.default_rng(0)
+    # camera at the origin looking along +x at an object centred at (8, 0); its near face x = 8 - w / 2;
+    # points only on y in [-half, 0.1] (the part of the face inside the image)
+    y = rng.uniform(-half, 0.1, 400)
+    pts = np.column_stack([np.full(400, 8.0 - w / 2), y, rng.uniform(0, 2, 400)])
+    clouds = [(pts, np.ones(400))]
+    views = SimpleNamespace(obj=np.array([0]), xy=np.array([[0.0, 0.0]]))
+    wl = np.array([[w, l]])
+    plain = view_positions(clouds, views, wl)[0]
+    cut = view_positions(clouds, views, wl, cut=np.array([[0.0, 1.0]]))[0]  # cut on the +y side
+    assert abs(plain[1] - 0.0) > 0.3
+    assert abs(cut[1] - 0.0) < 0.15
+    np.testing.assert_allclose(view_positions(clouds, views, wl, cut=np.zeros((1, 2)))[0], plain)
+    # a cloud spanning the whole side is not moved even when its box touches the border
+    full = np.column_stack([np.full(400, 8.0 - w / 2), rng.uniform(-1.1, 1.1, 400), np.zeros(400)])
+    a = view_positions([(full, np.ones(400))], views, wl)[0]
+    b = view_positions([(full, np.ones(400))], views, wl, cut=np.array([[0.0, 1.0]]))[0]
+    np.testing.assert_allclose(a, b)
+
+
+def test_cut_sides_point_towards_the_border_the_box_touches():
+    cam_id, cam = next(iter(CAMS.items()))
+    d = Detections(xyxy=np.array([[cam.width - 40.0, 100, cam.width - 1.0, 180], [0.0, 100, 30, 180],
+                                  [100.0, 100, 140, 180]]), score=np.ones(3), class_id=np.ones(3, dtype=int))
+    lifter = Lifter(LiftConfig(), CAMS)
+    cut = lifter._cut_sides([(cam_id, 0), (cam_id, 1), (cam_id, 2)], {cam_id: d})
+    g = cam.ground_point(np.array([[cam.width - 40.0, 180.0], [cam.width - 1.0, 180.0]]))
+    right = g[1] - g[0]
+    assert cut[0] @ right > 0.99 * np.linalg.norm(right)
+    assert cut[1] @ right < -0.99 * np.linalg.norm(right)
+    np.testing.assert_array_equal(cut[2], [0.0, 0.0])

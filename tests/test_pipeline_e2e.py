@@ -115,7 +115,7 @@ def test_ablate_json(tiny: Path, tmp_path: Path):
     names = [r["name"] for r in doc["rows"]]
     assert names == ["Baseline", "+ MOT ID Consistency", "+ Late 3D Aggregation", "+ Yaw Refinement",
                      "+ surface centre, rigid sizes", "+ footprint yaw when still", "+ 2D-box yaw, held yaw",
-                     "+ depth positions", "+ line-fit heading", "+ same-class fusion",
+                     "+ depth positions", "+ line-fit heading", "+ same-class fusion", "+ border-cut views",
                      "+ track state (default)", "+ offline: relink", "+ smoothed centre and yaw",
                      "+ one size per track", "+ short gaps filled", "+ confirmation delay",
                      "+ unseen still held (offline)"]

@@ -74,7 +74,10 @@ BEYOND_ROWS: tuple[AblationRow, ...] = (
     AblationRow("+ line-fit heading", _beyond("lift.xy_centre", "lift.rigid_size_cv", "lift.static_yaw",
                                               "lift.silhouette_max_error", "lift.still_yaw_hold", "mtmc.position",
                                               "mtmc.same_place_distance", "lift.yaw_window")),
-    AblationRow("+ same-class fusion", _beyond(*(k for k in PRESETS["paper"] if k != "state.enabled"))),
+    AblationRow("+ same-class fusion", _beyond("lift.xy_centre", "lift.rigid_size_cv", "lift.static_yaw",
+                                               "lift.silhouette_max_error", "lift.still_yaw_hold", "mtmc.position",
+                                               "mtmc.same_place_distance", "lift.yaw_window", "lift.fusion_classes")),
+    AblationRow("+ border-cut views", _beyond(*(k for k in PRESETS["paper"] if k != "state.enabled"))),
     AblationRow("+ track state (default)", _beyond(*PRESETS["paper"])),
 )
 

@@ -504,14 +504,18 @@ def stable_argsort(values: FloatArray) -> npt.NDArray[np.intp]:
 
 
 def view_positions(clouds: Sequence[tuple[FloatArray, FloatArray]], views: Any, footprint_wl: FloatArray, *,
-                   low: float = 5.0, high: float = 95.0, max_points: int = 0) -> FloatArray:
+                   low: float = 5.0, high: float = 95.0, max_points: int = 0,
+                   cut: FloatArray | None = None) -> FloatArray:
     """(n, 2) world floor position of each single-view object from its points (the association's cue).
 
     Object ``k``'s cloud ``clouds[k] = (points (m, 3), weights (m,))`` was seen from the camera at
     ``views.xy[views.obj == k]`` (one view). In the frame of the camera's horizontal line of sight to the
     cloud's weighted mean: across it, the midrange of the ``low`` / ``high`` percentiles; along it, the
     ``low`` percentile (the visible near surface) plus half the mean of the class's footprint sides
-    ``footprint_wl[k] = (w, l)`` (the yaw is not known yet). NaN without points or view. A cloud of more than
+    ``footprint_wl[k] = (w, l)`` (the yaw is not known yet). Where the object's box is cut by the image border
+    (``cut[k]``: the floor direction of the cut side, zero if none) and its points span less than that mean
+    side across the line of sight, the position across is the visible end opposite the cut plus half that
+    side (the object goes on beyond the border). NaN without points or view. A cloud of more than
     ``max_points`` points is read with a fixed stride (0 = all). Cost: two sorts of those points
     (:func:`grouped_step_quantiles`), O(n log n).
     """
@@ -541,6 +545,12 @@ def view_positions(clouds: Sequence[tuple[FloatArray, FloatArray]], views: Any, 
     qb = grouped_step_quantiles(b, w, obj, ok.size, np.array([low, high]) / 100.0)
     along = qa + 0.25 * (footprint_wl[ok, 0] + footprint_wl[ok, 1])
     across = 0.5 * (qb[:, 0] + qb[:, 1])
+    if cut is not None:
+        side = np.einsum("ij,ij->i", np.asarray(cut, dtype=np.float64)[ok], v)  # > 0: cut towards +v
+        half = 0.25 * (footprint_wl[ok, 0] + footprint_wl[ok, 1])
+        short = (qb[:, 1] - qb[:, 0]) < 2.0 * half
+        across = np.where(short & (side > 0.5), qb[:, 0] + half,
+                          np.where(short & (side < -0.5), qb[:, 1] - half, across))
     res = along[:, None] * u + across[:, None] * v
     out[ok[norm > 0]] = res[norm > 0]
     return out

@@ -118,6 +118,14 @@ class LiftConfig:
                                        "(prior w, l) is dropped: the mask found an occluder or a neighbour (a "
                                        "foot point errs by about half the footprint, so big classes get more "
                                        "room); higher trusts depth more", lo=0.0, lo_open=True)
+    observe_truncated: bool = param(True, "Lifter.observe: a row whose box is cut by the left or right image "
+                                    "border is placed across the line of sight from its visible end plus half "
+                                    "the class's mean side (the object goes on beyond the border), not at the "
+                                    "midrange of its visible points")
+    observe_foot_pixels: float = param(0.0, "Lifter.observe: the foot-point check's room grows by how far the "
+                                       "foot point moves when the box's bottom edge is off by this many pixels "
+                                       "(far objects' foot points err by metres along the line of sight); 0 = "
+                                       "fixed room", lo=0.0)
     rigid_size_cv: float = param(0.05, "classes whose training boxes vary in size by at most this coefficient of "
                                  "variation (std / mean, every dimension; from the priors) take the prior size "
                                  "instead of the fitted one; 0 = never (paper); needs priors learned by "

@@ -250,8 +250,9 @@ class Lifter:
         clouds, vw = self._collect_points(frame, members, cls, tracked, depth_source, mask_source, caps=caps)
         out = {cam: np.full((len(d), 2), np.nan) for cam, d in tracked.items()}
         if rows:
+            cut = self._cut_sides(rows, tracked) if self.config.observe_truncated else None
             pos = view_positions(clouds, vw, self.priors.size[cls, :2], low=self.config.percentile_low,
-                                 high=self.config.percentile_high)
+                                 high=self.config.percentile_high, cut=cut)
             for k, (cam, r) in enumerate(rows):
                 out[cam][r] = pos[k]
             for cam in out:
@@ -263,6 +264,23 @@ class Lifter:
         self._observed = (int(frame), {
             m: (clouds[k], *((vw.xy[j:j + 1], vw.weight[j:j + 1]) if j >= 0 else none), caps[k])
             for k, (m, j) in enumerate(zip(rows, slot.tolist(), strict=True))})
+        return out
+
+    def _cut_sides(self, rows: list[tuple[str, int]], tracked: Mapping[str, Detections]) -> npt.NDArray[np.float64]:
+        """(n, 2) per row, the floor direction of the image side its box is cut at (the box touches the left or
+        right image border: the object goes on beyond it), zero where it is not cut."""
+        out = np.zeros((len(rows), 2))
+        for k, (cam, r) in enumerate(rows):
+            c = self.cameras[cam]
+            x0, _, x1, y1 = tracked[cam].xyxy[r].tolist()
+            side = 1.0 if x1 >= c.width - 1 else (-1.0 if x0 <= 1 else 0.0)
+            if side == 0.0 or (x0 <= 1 and x1 >= c.width - 1):
+                continue
+            g = c.ground_point(np.array([[x0, y1], [x1, y1]]))
+            d = g[1] - g[0]
+            norm = float(np.hypot(d[0], d[1]))
+            if np.isfinite(norm) and norm > 0:
+                out[k] = side * d / norm
         return out
 
     def _implausible(self, cam: str, dets: Detections, xy: npt.NDArray[np.float64]) -> npt.NDArray[np.bool_]:
