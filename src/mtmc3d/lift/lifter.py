@@ -270,17 +270,23 @@ class Lifter:
         """(n, 2) per row, the floor direction of the image side its box is cut at (the box touches the left or
         right image border: the object goes on beyond it), zero where it is not cut."""
         out = np.zeros((len(rows), 2))
-        for k, (cam, r) in enumerate(rows):
+        idx = np.arange(len(rows))
+        cams = np.array([cam for cam, _ in rows], dtype=object)
+        rr = np.array([r for _, r in rows], dtype=np.intp)
+        for cam in sorted(set(cams.tolist())):
             c = self.cameras[cam]
-            x0, _, x1, y1 = tracked[cam].xyxy[r].tolist()
-            side = 1.0 if x1 >= c.width - 1 else (-1.0 if x0 <= 1 else 0.0)
-            if side == 0.0 or (x0 <= 1 and x1 >= c.width - 1):
+            k = idx[cams == cam]
+            b = tracked[cam].xyxy[rr[k]]
+            right, left = b[:, 2] >= c.width - 1, b[:, 0] <= 1
+            one = right ^ left
+            if not one.any():
                 continue
-            g = c.ground_point(np.array([[x0, y1], [x1, y1]]))
-            d = g[1] - g[0]
-            norm = float(np.hypot(d[0], d[1]))
-            if np.isfinite(norm) and norm > 0:
-                out[k] = side * d / norm
+            k, b, side = k[one], b[one], np.where(right[one], 1.0, -1.0)
+            g = c.ground_point(np.concatenate([b[:, [0, 3]], b[:, [2, 3]]]))
+            d = g[len(k):] - g[:len(k)]
+            norm = np.hypot(d[:, 0], d[:, 1])
+            ok = np.isfinite(norm) & (norm > 0)
+            out[k[ok]] = side[ok, None] * d[ok] / norm[ok, None]
         return out
 
     def _implausible(self, cam: str, dets: Detections, xy: npt.NDArray[np.float64]) -> npt.NDArray[np.bool_]:
