@@ -78,7 +78,7 @@ BEYOND_ROWS: tuple[AblationRow, ...] = (
     AblationRow("+ track state (default)", _beyond(*PRESETS["paper"])),
 )
 
-_REFINE_STEPS = ("relink", "smooth", "smooth_yaw", "size", "fill", "head", "hold_unseen")
+_REFINE_STEPS = ("merge", "relink", "smooth", "smooth_yaw", "size", "fill", "head", "hold_unseen")
 
 
 def _offline(*steps: str) -> dict[str, Any]:
@@ -86,16 +86,24 @@ def _offline(*steps: str) -> dict[str, Any]:
     return {f"refine.{k}": k in steps for k in _REFINE_STEPS}
 
 
+def _cumulative(*names: tuple[str, tuple[str, ...]]) -> tuple[AblationRow, ...]:
+    rows, on = [], []
+    for name, steps in names:
+        on += steps
+        rows.append(AblationRow(name, _offline(*on), offline=True))
+    return tuple(rows)
+
+
 #: The offline pass (:mod:`mtmc3d.refine`) after the online default, cumulative: each row refines the default
 #: system's output with one more step; the last row is ``track --offline``'s default.
-REFINE_ROWS: tuple[AblationRow, ...] = (
-    AblationRow("+ offline: relink", _offline("relink"), offline=True),
-    AblationRow("+ smoothed centre and yaw", _offline("relink", "smooth", "smooth_yaw"), offline=True),
-    AblationRow("+ one size per track", _offline("relink", "smooth", "smooth_yaw", "size"), offline=True),
-    AblationRow("+ short gaps filled", _offline("relink", "smooth", "smooth_yaw", "size", "fill"), offline=True),
-    AblationRow("+ confirmation delay", _offline("relink", "smooth", "smooth_yaw", "size", "fill", "head"),
-                offline=True),
-    AblationRow("+ unseen still held (offline)", _offline(*_REFINE_STEPS), offline=True),
+REFINE_ROWS: tuple[AblationRow, ...] = _cumulative(
+    ("+ offline: alternating ids merged", ("merge",)),
+    ("+ relinked across gaps", ("relink",)),
+    ("+ smoothed centre and yaw", ("smooth", "smooth_yaw")),
+    ("+ one size per track", ("size",)),
+    ("+ short gaps filled", ("fill",)),
+    ("+ confirmation delay", ("head",)),
+    ("+ unseen still held (offline)", ("hold_unseen",)),
 )
 
 METRICS = ("HOTA", "DetA", "AssA", "LocA")

@@ -75,7 +75,8 @@ def print_summary(s: RefineSummary, out_path: Any, evidence: Any, out: IO[str]) 
     """The two lines every refinement prints: what went in and out, and what each step did."""
     print(f"refined {s.tracks_in} tracks ({s.rows_in} rows) into {s.tracks_out} ({s.rows_out} rows) in "
           f"{s.seconds:.2f} s -> {out_path}; evidence {evidence or 'none'}", file=out)
-    print(f"links {s.links}, filled {s.filled}, trimmed {s.trimmed}, dropped {s.dropped_rows}, "
+    print(f"merged rows {s.merged_rows} (tracks emptied {s.emptied}), duplicates dropped {s.duplicate_rows}, "
+          f"links {s.links}, filled {s.filled}, trimmed {s.trimmed}, dropped {s.dropped_rows}, "
           f"start rows {s.head_rows}, held rows {s.held_rows}", file=out)
 
 

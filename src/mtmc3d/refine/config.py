@@ -17,6 +17,10 @@ from mtmc3d.configbase import param, validate
 class RefineConfig:
     """Settings of :func:`mtmc3d.refine.refine_submission` (section ``refine``)."""
 
+    merge: bool = param(True, "resolve tracks on one object at the same time: a track's observed rows that lie on "
+                        "another track's smoothed path where that one has no observed row (ids alternating frame by "
+                        "frame) move to it, rows duplicating it are dropped; the distance bound learned per class "
+                        "(mtmc3d.refine.merge)")
     relink: bool = param(True, "join tracklets of one class across gaps into one id (appearance, kinematic "
                          "feasibility of the gap, entry/exit zones; never two tracklets that share a frame)")
     smooth: bool = param(True, "fixed-interval smoothing of each track's centre (constant-velocity model), "
@@ -34,6 +38,9 @@ class RefineConfig:
                               "unseen_fraction above unseen_fraction): a still track whose start or end lies "
                               "inside the floor (not at an entry/exit zone) is held in place to the sequence "
                               "start / end")
+    merge_window_seconds: float = param(0.5, "merge: a row moves to a track only on frames within this many seconds "
+                                        "of one of its observed rows (its path there interpolates a short gap)",
+                                        lo=0.0)
     max_gap_seconds: float = param(10.0, "longest gap (s) across which two tracklets may be relinked; longer "
                                    "considers more pairs (O(T^2) at worst) and risks more wrong joins", lo=0.0)
     speed_quantile: float = param(0.99, "per class, the quantile of the output's smoothed speeds that bounds "

@@ -36,6 +36,7 @@ from mtmc3d.geometry.camera import Camera
 from mtmc3d.io.atomic import atomic_write
 from mtmc3d.io.submission import BoxTable, format_submission
 from mtmc3d.refine.config import RefineConfig
+from mtmc3d.refine.merge import PathStats, Reassignment, fetch, reassign
 from mtmc3d.refine.relink import TrackSummaries, appearance_threshold, border_points, chains, relink
 from mtmc3d.refine.smooth import NoiseStats, robust_cv_smooth, smooth_yaw
 from mtmc3d.refine.store import Track, TrackStore
@@ -56,6 +57,9 @@ class RefineSummary:
     tracks_in: int
     tracks_out: int
     links: int
+    merged_rows: int
+    duplicate_rows: int
+    emptied: int
     rows_in: int
     rows_out: int
     filled: int
@@ -85,6 +89,8 @@ class _Context:
     ys: FloatArray = field(default_factory=lambda: np.full(NUM_CLASSES, 0.05))
     yr: FloatArray = field(default_factory=lambda: np.full(NUM_CLASSES, 0.3))
     speed: FloatArray = field(default_factory=lambda: np.full(NUM_CLASSES, 2.0))
+    re: Reassignment | None = None
+    bound: FloatArray = field(default_factory=lambda: np.zeros(NUM_CLASSES))
 
 
 def _measured(t: Track) -> npt.NDArray[np.bool_]:
@@ -146,14 +152,13 @@ class Refiner:
         with TrackStore(submission, evidence, tmp=tmp) as store:
             ids = store.object_ids
             ctx = _Context(self.config, self.fps, self.cameras, self.unseen_kept, self.head_frames, -1)
-            noise = NoiseStats(self.fps)
-            for i in ids.tolist():
-                t = store.track(i)
-                ctx.last_frame = max(ctx.last_frame, int(t.frame[-1]) if len(t) else -1)
-                m = _measured(t)
-                noise.add(t.class_id, t.frame[m], t.centre[m, :2], t.yaw[m])
-            ctx.q, ctx.r = noise.position_noise(*self.default_noise)
-            ctx.ys, ctx.yr = noise.yaw_noise()
+            self._noise(store, ctx)
+            emptied = 0
+            if self.config.merge:
+                ctx.re = self._merge(store, ctx)
+                if ctx.re:  # the noise of the cleaned tracks (id flicker inflated the first estimate)
+                    self._noise(store, ctx)
+                    emptied = sum(1 for i in ids.tolist() if len(_read(store, ctx, i)) == 0)
             summ, hull_xy = self._summaries(store, ctx, evidence)
             at_entry = border_points(hull_xy, self.config.zone_radius, summ.start_xy)
             at_exit = border_points(hull_xy, self.config.zone_radius, summ.end_xy)
@@ -170,7 +175,7 @@ class Refiner:
             sid = store.scene_id or 0
             with atomic_write(out) as fh:
                 for ch in chains(succ):
-                    t = store.track(ids[ch], int(np.bincount(summ.class_id[ch]).argmax()))
+                    t = _read(store, ctx, ids[ch], int(np.bincount(summ.class_id[ch]).argmax()))
                     table = self._chain(t, ctx, bool(at_entry[ch[0]]), bool(at_exit[ch[-1]]), counts, sid,
                                         linked=len(ch) > 1)
                     if table is not None and len(table):
@@ -181,8 +186,11 @@ class Refiner:
                        "yaw_step": ctx.ys.round(4).tolist(), "yaw_noise": ctx.yr.round(4).tolist(),
                        "speed": ctx.speed.round(3).tolist(), "appearance_threshold": thr,
                        "unseen_kept": self.unseen_kept, "head_frames": self.head_frames,
-                       "entry_zone_starts": int(at_entry.sum()), "exit_zone_ends": int(at_exit.sum())}
+                       "entry_zone_starts": int(at_entry.sum()), "exit_zone_ends": int(at_exit.sum()),
+                       "merge_bound": ctx.bound.round(3).tolist()}
+            re = ctx.re or Reassignment()
             return RefineSummary(tracks_in=len(ids), tracks_out=n_out, links=int((succ >= 0).sum()),
+                                 merged_rows=re.moved_rows, duplicate_rows=re.dropped_rows, emptied=emptied,
                                  rows_in=store.rows, seconds=time.perf_counter() - t0, learned=learned, **counts)
 
     def _summaries(self, store: TrackStore, ctx: _Context, evidence: str | Path | None) -> tuple[TrackSummaries,
@@ -195,7 +203,10 @@ class Refiner:
         hull: list[FloatArray] = []
         cls = store.class_ids.copy()
         for k, i in enumerate(ids.tolist()):
-            t = store.track(i)
+            t = _read(store, ctx, i)
+            if len(t) == 0:  # every row went to other tracks (merge): never linked
+                first[k], last[k] = -(10 ** 9), -(10 ** 9)
+                continue
             frames, p, v, _ = _smoothed(t, ctx)
             first[k], last[k], nobs[k] = t.frame[0], t.frame[-1], int(t.observed.sum())
             sxy[k], exy[k], sv[k], ev[k] = t.centre[0, :2], t.centre[-1, :2], v[0], v[-1]
@@ -226,6 +237,48 @@ class Refiner:
         s = TrackSummaries(object_id=ids, class_id=cls, first=first, last=last, observed=nobs, start_xy=sxy,
                            end_xy=exy, start_v=sv, end_v=ev, head=head, tail=tail)
         return s, np.concatenate(hull) if hull else np.zeros((0, 2))
+
+    def _noise(self, store: TrackStore, ctx: _Context) -> None:
+        noise = NoiseStats(self.fps)
+        for i in store.object_ids.tolist():
+            t = _read(store, ctx, i)
+            if len(t) == 0:
+                continue
+            ctx.last_frame = max(ctx.last_frame, int(t.frame[-1]))
+            m = _measured(t)
+            noise.add(t.class_id, t.frame[m], t.centre[m, :2], t.yaw[m])
+        ctx.q, ctx.r = noise.position_noise(*self.default_noise)
+        ctx.ys, ctx.yr = noise.yaw_noise()
+
+    def _path(self, t: Track, ctx: _Context) -> tuple[IntArray, FloatArray, FloatArray]:
+        """The robustly smoothed path over the observed rows: (frames (m,), xy (m, 2), residual of each
+        measured row)."""
+        m = _measured(t)
+        f, xy = t.frame[m], t.centre[m, :2]
+        frames, p, _, _ = robust_cv_smooth(f, xy, ctx.fps, float(ctx.q[t.class_id]), float(ctx.r[t.class_id]))
+        return frames, p, np.linalg.norm(xy - p[f - f[0]], axis=1)
+
+    def _merge(self, store: TrackStore, ctx: _Context) -> Reassignment:
+        ids = store.object_ids
+        n = ids.size
+        first, last, rows = (np.zeros(n, dtype=np.int64) for _ in range(3))
+        lo, hi = np.zeros((n, 2)), np.zeros((n, 2))
+        stats = PathStats()
+        for k, i in enumerate(ids.tolist()):
+            t = store.track(i)
+            _, p, res = self._path(t, ctx)
+            stats.add(t.class_id, res, t.size[_measured(t)])
+            first[k], last[k], rows[k] = t.frame[0], t.frame[-1], int(t.observed.sum())
+            lo[k], hi[k] = p.min(axis=0), p.max(axis=0)
+        ctx.bound = stats.bounds()
+
+        def read(i: int) -> tuple[Track, IntArray, FloatArray]:
+            t = store.track(i)
+            frames, p, _ = self._path(t, ctx)
+            return t, frames, p
+
+        window = int(round(self.config.merge_window_seconds * ctx.fps))
+        return reassign(read, ids, store.class_ids, first, last, lo, hi, rows, ctx.bound, window)
 
     # ------------------------------------------------------------------------------------------ one chain
     def _chain(self, t: Track, ctx: _Context, at_entry: bool, at_exit: bool, counts: dict[str, int], sid: int,
@@ -312,6 +365,15 @@ class Refiner:
         """Per frame, the size of the nearest row of the track at or before it (for filled frames)."""
         pos = np.clip(np.searchsorted(t.frame, frames, side="right") - 1, 0, len(t) - 1)
         return t.size[pos]
+
+
+def _read(store: TrackStore, ctx: _Context, ids: int | IntArray, class_id: int | None = None) -> Track:
+    """Tracks ``ids`` as one track, with the merge's reassignment applied when there is one."""
+    if ctx.re is None:
+        return store.track(ids, class_id)
+    idl = np.atleast_1d(np.asarray(ids, dtype=np.int64))
+    cls = class_id if class_id is not None else int(store.class_ids[np.searchsorted(store.object_ids, idl[0])])
+    return fetch(store.track, idl.tolist(), ctx.re, cls)
 
 
 def refine_submission(submission: str | Path, out: str | Path, *, cameras: Mapping[str, Camera],
