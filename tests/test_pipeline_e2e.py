@@ -116,7 +116,8 @@ def test_ablate_json(tiny: Path, tmp_path: Path):
     assert names == ["Baseline", "+ MOT ID Consistency", "+ Late 3D Aggregation", "+ Yaw Refinement",
                      "+ surface centre, rigid sizes", "+ footprint yaw when still", "+ 2D-box yaw, held yaw",
                      "+ depth positions", "+ line-fit heading", "+ same-class fusion",
-                     "+ track state (default)", "+ offline: relink", "+ smoothed centre and yaw",
+                     "+ track state (default)", "+ offline: alternating ids merged", "+ relinked across gaps",
+                     "+ smoothed centre and yaw",
                      "+ one size per track", "+ short gaps filled", "+ confirmation delay",
                      "+ unseen still held (offline)"]
     for r in doc["rows"]:
