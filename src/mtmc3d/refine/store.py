@@ -1,18 +1,22 @@
 """Tracks of a submission, one at a time, in memory bounded by the tracks, not by the sequence length.
 
 Algorithm: the submission (and the evidence file beside it, when given) is read in blocks of
-:data:`BLOCK_ROWS` lines; each block's rows are sorted by (object id, frame) and spilled to a temporary
-``.npy`` file, with, per block, the sorted object ids it holds and where each one's rows start. A track is
-then the concatenation of its slices of every block (memory-mapped), evidence columns joined by frame.
+:data:`BLOCK_ROWS` lines; each block's rows are sorted by (object id, frame) and appended to a temporary raw
+file, with, per block, the sorted object ids it holds and where each one's rows start. A track is then the
+concatenation of its slices of every block (read with ``pread``, one open file per table: no memory map, no
+file opened per read), evidence columns joined by frame.
 Reading costs O(N log B) for N rows in blocks of B; fetching a track of n rows O(n + blocks); memory
-O(B + n_max + T * blocks) for T tracks.
+O(B + n_max + T * blocks) for T tracks. Parsing a block allocates many small Python objects; glibc keeps
+the freed ones in its arenas, fragmented, so the resident size grew with the number of blocks although the
+live heap did not: after each block the freed memory is handed back (``malloc_trim``).
 """
 
 from __future__ import annotations
 
+import os
 import re
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -56,6 +60,29 @@ class Track:
                      self.yaw[keep], self.observed[keep], self.views[keep], self.cameras[keep], self.score[keep])
 
 
+def _malloc_trim() -> Callable[[], object] | None:
+    """glibc's ``malloc_trim(0)`` (None on other C libraries)."""
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL("libc.so.6")
+        trim = libc.malloc_trim
+    except (OSError, AttributeError):
+        return None
+    trim.argtypes, trim.restype = [ctypes.c_size_t], ctypes.c_int
+    return lambda: trim(0)
+
+
+_TRIM = _malloc_trim()
+
+
+def release_freed_memory() -> None:
+    """Give the memory freed since the last call back to the system (glibc keeps freed small blocks in its
+    arenas: parsing block after block of text otherwise leaves a resident size that grows with the file)."""
+    if _TRIM is not None:
+        _TRIM()
+
+
 def iter_blocks(path: Path, rows: int = BLOCK_ROWS) -> Iterator[tuple[int, str]]:
     """``(first line number, text)`` of consecutive blocks of at most ``rows`` lines of a text file."""
     try:
@@ -85,36 +112,51 @@ def _shift_lines(exc: SceneFormatError, first: int) -> SceneFormatError:
 
 @dataclass
 class _Spill:
-    """Row blocks of one table, each sorted by (id, frame), on disk."""
+    """Row blocks of one table, each sorted by (id, frame), appended to one raw float64 file on disk; a track's
+    slices are read back with ``os.pread`` (no memory map: nothing of the file stays resident)."""
 
     folder: Path
     name: str
-    files: list[Path] = field(default_factory=list)
+    width: int
+    base: list[int] = field(default_factory=list)          # per block: its first row in the file
     ids: list[IntArray] = field(default_factory=list)      # per block: sorted unique object ids
     starts: list[IntArray] = field(default_factory=list)   # per block: row where each id starts (+ end)
+    _fd: int = -1
+    _rows: int = 0
 
     def add(self, m: FloatArray, id_col: int, frame_col: int) -> None:
+        if m.shape[1] != self.width:
+            raise ValueError(f"spill {self.name}: rows of width {m.shape[1]}, expected {self.width}")
+        if self._fd < 0:
+            self._fd = os.open(self.folder / f"{self.name}.bin", os.O_RDWR | os.O_CREAT | os.O_TRUNC, 0o600)
         order = np.lexsort((m[:, frame_col], m[:, id_col]))
-        m = np.ascontiguousarray(m[order])
-        f = self.folder / f"{self.name}{len(self.files)}.npy"
-        np.save(f, m)
+        m = np.ascontiguousarray(m[order], dtype=np.float64)
+        data = m.tobytes()
+        done = 0
+        while done < len(data):
+            done += os.pwrite(self._fd, data[done:], self._rows * self.width * 8 + done)
         ids, first = np.unique(m[:, id_col].astype(np.int64), return_index=True)
-        self.files.append(f)
+        self.base.append(self._rows)
         self.ids.append(ids)
         self.starts.append(np.append(first, len(m)).astype(np.int64))
+        self._rows += len(m)
 
-    def rows(self, object_ids: IntArray, width: int) -> FloatArray:
+    def rows(self, object_ids: IntArray) -> FloatArray:
         parts = []
-        for f, ids, st in zip(self.files, self.ids, self.starts, strict=True):
+        for b0, ids, st in zip(self.base, self.ids, self.starts, strict=True):
             k = np.searchsorted(ids, object_ids)
             ok = k < ids.size
             ok[ok] = ids[k[ok]] == object_ids[ok]
-            k = k[ok]
-            if k.size == 0:
-                continue
-            mm = np.load(f, mmap_mode="r")
-            parts.extend(np.asarray(mm[st[j]:st[j + 1]]) for j in k.tolist())
-        return np.concatenate(parts) if parts else np.zeros((0, width))
+            for j in k[ok].tolist():
+                n = int(st[j + 1] - st[j])
+                buf = os.pread(self._fd, n * self.width * 8, (b0 + int(st[j])) * self.width * 8)
+                parts.append(np.frombuffer(buf, dtype=np.float64).reshape(n, self.width))
+        return np.concatenate(parts) if parts else np.zeros((0, self.width))
+
+    def close(self) -> None:
+        if self._fd >= 0:
+            os.close(self._fd)
+            self._fd = -1
 
 
 class TrackStore:
@@ -132,8 +174,8 @@ class TrackStore:
         self._tmp = tempfile.TemporaryDirectory(prefix="mtmc3d-refine-", dir=tmp)
         folder = Path(self._tmp.name)
         self.path = Path(submission)
-        self._sub = _Spill(folder, "sub")
-        self._ev = _Spill(folder, "ev") if evidence is not None else None
+        self._sub = _Spill(folder, "sub", 10)
+        self._ev = _Spill(folder, "ev", 7) if evidence is not None else None
         self.camera_ids: tuple[str, ...] = ()
         self.scene_id: int | None = None
         counts: dict[tuple[int, int], int] = {}
@@ -159,10 +201,12 @@ class TrackStore:
                 m = np.column_stack([t.object_id, t.frame, t.class_id, t.centre, t.size, t.yaw]).astype(np.float64)
                 self._sub.add(m, 0, 1)
                 self.rows += len(t)
+                del t, m
+                release_freed_memory()
             if self._ev is not None:
                 self.camera_ids = self._spill_evidence(Path(evidence), block_rows)
         except BaseException:
-            self._tmp.cleanup()
+            self.close()
             raise
         ids = sorted({o for o, _ in counts})
         # a track's class: the class of most of its rows
@@ -183,12 +227,14 @@ class TrackStore:
             m = parse_evidence_block(text, path, first)
             if len(m):
                 self._ev.add(m, 1, 0)
+            del m
+            release_freed_memory()
         return cams
 
     def track(self, object_ids: int | list[int] | IntArray, class_id: int | None = None) -> Track:
         """The rows of one object id, or of several (a relinked chain) as one track, in frame order."""
         ids = np.unique(np.atleast_1d(np.asarray(object_ids, dtype=np.int64)))
-        m = self._sub.rows(ids, 10)
+        m = self._sub.rows(ids)
         m = m[np.argsort(m[:, 1], kind="stable")]
         frame = m[:, 1].astype(np.int64)
         if frame.size > 1 and np.any(np.diff(frame) == 0):
@@ -200,7 +246,7 @@ class TrackStore:
         cams = np.zeros(n, dtype=np.int64)
         score = np.ones(n)
         if self._ev is not None:
-            e = self._ev.rows(ids, 7)
+            e = self._ev.rows(ids)
             e = e[np.argsort(e[:, 0], kind="stable")]
             pos = np.searchsorted(e[:, 0], frame)
             ok = pos < e.shape[0]
@@ -216,6 +262,9 @@ class TrackStore:
                      m[:, 9].copy(), observed, views, cams, score)
 
     def close(self) -> None:
+        self._sub.close()
+        if self._ev is not None:
+            self._ev.close()
         self._tmp.cleanup()
 
     def __enter__(self) -> TrackStore:
