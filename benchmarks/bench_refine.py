@@ -26,7 +26,7 @@ import numpy as np
 
 
 def accuracy(inputs: list[str]) -> None:
-    from mtmc3d.ablation import METRICS, REFINE_ROWS, score_submission
+    from mtmc3d.ablation import METRICS, REFINE_OPTIONAL_ROWS, REFINE_ROWS, score_submission
     from mtmc3d.config import load_config
     from mtmc3d.lift.priors import ClassPriors
     from mtmc3d.refine.refiner import refine_from_pipeline_config
@@ -44,17 +44,19 @@ def accuracy(inputs: list[str]) -> None:
             rows: dict[str, dict[str, float]] = {}
             res = score_submission(gt, sub, scene_id=sid)
             rows["online default"] = {m: 100 * float(res.final[m]) for m in METRICS}
-            secs = []
-            for row in REFINE_ROWS:
+            secs: list[float] = []
+            for row in REFINE_ROWS + REFINE_OPTIONAL_ROWS:
                 cfg = load_config(None, row.overrides)
                 out = Path(tmp) / f"{name}_{row.slug}.txt"
                 s = refine_from_pipeline_config(sub, out, scene, cfg, evidence=ev if ev.is_file() else None,
                                                 priors=priors)
-                secs.append(s.seconds)
+                if not row.name.startswith("offline +"):
+                    secs.append(s.seconds)
                 res = score_submission(gt, out, scene_id=sid)
                 rows[row.name] = {m: 100 * float(res.final[m]) for m in METRICS}
                 print(f"{name} {row.name:<32} " + " ".join(f"{m} {rows[row.name][m]:.2f}" for m in METRICS)
-                      + f"  ({s.seconds:.2f} s; links {s.links}, filled {s.filled}, start {s.head_rows}, held "
+                      + f"  ({s.seconds:.2f} s; merged {s.merged_rows}, dup {s.duplicate_rows}, cuts {s.cuts}, "
+                        f"links {s.links}, filled {s.filled}, start {s.head_rows}, held "
                         f"{s.held_rows}, dropped {s.dropped_rows})", flush=True)
             table[name] = rows
             log = Path(sub).with_suffix(".log")
@@ -114,7 +116,7 @@ def synthetic(folder: Path, frames: int, objects: int, seed: int = 0) -> Path:
 
 
 CHILD = """
-import resource, sys, time
+import sys, time
 from mtmc3d.geometry.camera import Camera
 from mtmc3d.refine.refiner import refine_submission
 import numpy as np
@@ -123,7 +125,10 @@ cams = {f"C{k}": Camera.look_at(f"C{k}", (10 + 15 * np.cos(k), 10 + 15 * np.sin(
         for k in range(12)}
 t = time.perf_counter()
 s = refine_submission(sys.argv[1], sys.argv[2], cameras=cams, evidence=sys.argv[1] + ".evidence")
-print(s.rows_in, s.tracks_in, time.perf_counter() - t, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
+# the peak of this process's own memory (VmHWM); ru_maxrss is not it: Linux keeps across exec the peak of the
+# forked parent's copy, i.e. the benchmark's memory after writing the synthetic scene
+hwm = int(open("/proc/self/status").read().split("VmHWM:")[1].split()[0])
+print(s.rows_in, s.tracks_in, time.perf_counter() - t, hwm / 1024)
 """
 
 

@@ -71,7 +71,7 @@ def test_alternating_ids_and_duplicates_are_merged(tmp_path: Path, cams) -> None
     assert t.frame[t.object_id == 2].min() == 71
     assert len(t.frame[t.object_id == 3]) == 120
     assert 4 not in set(t.object_id.tolist())
-    assert s.merged_rows == 15 and s.duplicate_rows == 20 and s.emptied == 1
+    assert s.merged_rows == 15 and s.duplicate_rows == 20 and s.emptied == 1 and s.cuts == 0
     assert 0.05 < s.learned["merge_bound"][0] <= 0.23 + 1e-9  # min(2 x residual spread, half the 0.46 m side)
     # switched off, the ids alternate as the online run wrote them
     s = refine_submission(sub, out, cameras=cams, config=RefineConfig(merge=False, relink=False, head=False,
@@ -92,7 +92,8 @@ def test_fetch_prefers_the_better_evidenced_row() -> None:
                      np.full(n, observed), np.ones(n, np.int64), np.zeros(n, np.int64), np.ones(n))
 
     tracks = {1: track(1, [0, 1, 2], 1.0, False), 2: track(2, [1, 2, 3], 2.0, True)}
-    re = Reassignment(moved={2: (np.array([1, 3]), np.array([1, 1]))}, into={1: [2]})
+    re = Reassignment()
+    re.move(2, np.array([1, 3]), 1, "merged")
     t = fetch(tracks.__getitem__, [1], re, 0)
     # frame 1: 2's observed row replaces 1's coasted one; frame 2 stays 1's (2's row there was not moved)
     assert t.frame.tolist() == [0, 1, 2, 3] and t.centre[:, 0].tolist() == [1.0, 2.0, 1.0, 2.0]
@@ -113,3 +114,48 @@ def test_pairs_and_bounds() -> None:
     bd = st.bounds()
     assert bd[0] == pytest.approx(0.11, abs=0.011) and bd[1] == pytest.approx(0.6)  # capped at half of 1.2 m
     assert bd[2] == 0.0
+
+
+def test_jumps_need_agreeing_rows_on_both_sides() -> None:
+    from mtmc3d.refine.refiner import jumps
+
+    f = np.arange(20)
+    xy = np.zeros((20, 2))
+    xy[10:, 0] = 2.0          # the track lands on another object 2 m away at frame 10 and stays there
+    xy[4, 1] = 3.0            # a single outlying row at frame 4: no jump
+    assert jumps(f, xy, 0.05, 0.5).tolist() == [10]
+    assert jumps(f, xy, 0.05, 2.5).size == 0        # within the bound
+    assert jumps(f[:3], xy[:3], 0.05, 0.5).size == 0
+
+
+def test_split_cuts_a_swap_and_rejoins_what_nothing_else_takes(tmp_path: Path, cams) -> None:
+    # id 1 follows P (y 4) for 0..59, then swaps onto R (y 6) for 60..119; id 2 follows R 0..57 and ends (P is
+    # lost). After the cut, 1's second piece continues 2 (R): relinked
+    rows = []
+    for f in range(120):
+        x = 2.0 + 0.6 * f / 30.0
+        rows.append((1, f, x, 4.0 if f < 60 else 6.0))
+        if f < 58:
+            rows.append((2, f, x, 6.0))
+    for k, (x, y) in enumerate([(0, 0), (10, 0), (10, 8), (0, 8)]):
+        rows += [(10 + k, f, x, y) for f in range(120)]
+    sub = tmp_path / "sub.txt"
+    write_submission(sub, _table(rows))
+    out = tmp_path / "o.txt"
+    base = dict(head=False, fill=False, hold_unseen=False, merge=False)
+    s = refine_submission(sub, out, cameras=cams, config=RefineConfig(split=True, split_strict=False, **base))
+    t = read_submission(out)
+    assert s.cuts == 1 and s.links == 1
+    assert t.frame[t.object_id == 1].max() == 59                     # P's id ends where the swap was
+    r = t.object_id == 2
+    assert t.frame[r].min() == 0 and t.frame[r].max() == 119         # R keeps one id throughout
+    # strict (the default): a cut end links only to its own other side, so here the two sides are joined back
+    s = refine_submission(sub, out, cameras=cams, config=RefineConfig(split=True, **base))
+    t = read_submission(out)
+    assert s.links == 0 and s.rejoined == 1 and t.frame[t.object_id == 1].max() == 119
+    # without the other track to continue, the two pieces are joined back
+    rows = [r_ for r_ in rows if r_[0] != 2]
+    write_submission(sub, _table(rows))
+    s = refine_submission(sub, out, cameras=cams, config=RefineConfig(split=True, **base))
+    assert s.cuts == 1 and s.rejoined == 1
+    assert read_submission(out).frame[read_submission(out).object_id == 1].tolist() == list(range(120))

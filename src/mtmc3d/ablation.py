@@ -78,7 +78,7 @@ BEYOND_ROWS: tuple[AblationRow, ...] = (
     AblationRow("+ track state (default)", _beyond(*PRESETS["paper"])),
 )
 
-_REFINE_STEPS = ("merge", "relink", "smooth", "smooth_yaw", "size", "fill", "head", "hold_unseen")
+_REFINE_STEPS = ("merge", "split", "relink", "smooth", "smooth_yaw", "size", "fill", "head", "hold_unseen")
 
 
 def _offline(*steps: str) -> dict[str, Any]:
@@ -104,6 +104,12 @@ REFINE_ROWS: tuple[AblationRow, ...] = _cumulative(
     ("+ short gaps filled", ("fill",)),
     ("+ confirmation delay", ("head",)),
     ("+ unseen still held (offline)", ("hold_unseen",)),
+)
+
+#: Offline steps that are not in the default, each on top of the offline default (``mtmc3d.refine`` docs).
+REFINE_OPTIONAL_ROWS: tuple[AblationRow, ...] = (
+    AblationRow("offline + tracks split at jumps", {**_offline(*(s for s in _REFINE_STEPS if s != "split")),
+                                                    "refine.split": True}, offline=True),
 )
 
 METRICS = ("HOTA", "DetA", "AssA", "LocA")

@@ -21,6 +21,14 @@ class RefineConfig:
                         "another track's smoothed path where that one has no observed row (ids alternating frame by "
                         "frame) move to it, rows duplicating it are dropped; the distance bound learned per class "
                         "(mtmc3d.refine.merge)")
+    split: bool = param(False, "cut each track where it jumps onto another object (three consecutive observed "
+                        "rows say so, the pieces on both sides hold at least merge_window_seconds of rows), so that "
+                        "relinking can give a piece to the track it continues; pieces left alone are joined back. "
+                        "Off by default: it helps the foreign scene and costs our own scene 8 "
+                        "(docs/benchmarks/refine.md)")
+    jump_factor: float = param(4.0, "split: a jump exceeds the class's speed bound by this many merge bounds",
+                               lo=0.0)
+    split_strict: bool = param(True, "split: the two sides of a cut may link only to each other (or stay apart)")
     relink: bool = param(True, "join tracklets of one class across gaps into one id (appearance, kinematic "
                          "feasibility of the gap, entry/exit zones; never two tracklets that share a frame)")
     smooth: bool = param(True, "fixed-interval smoothing of each track's centre (constant-velocity model), "

@@ -48,26 +48,43 @@ RES_BIN = 0.005         # metres per bin of the residual histograms
 RES_BINS = 2000         # up to 10 m
 
 
+DROP = -1  # destination of a row removed as a duplicate
+
+
 @dataclass
 class Reassignment:
-    """Rows moved between tracks: ``moved[src]`` = (frames, destination ids) taken from track ``src``;
-    ``dropped[src]`` = frames of ``src`` removed as duplicates. ``into[dst]`` = the sources giving ``dst``
-    rows."""
+    """Rows relabelled between tracks: ``moved[src]`` = (frames (k,), destination ids (k,)) of the rows of
+    track ``src`` (as the submission has them) that belong to another track (:data:`DROP`: removed as a
+    duplicate); ``into[dst]`` = the tracks giving ``dst`` rows. Later moves of a row override earlier ones, so
+    steps compose (a row merged into A, then A cut in two, ends in the second piece)."""
 
     moved: dict[int, tuple[IntArray, IntArray]] = field(default_factory=dict)
-    dropped: dict[int, IntArray] = field(default_factory=dict)
-    into: dict[int, list[int]] = field(default_factory=dict)
+    into: dict[int, set[int]] = field(default_factory=dict)
+    kind: dict[str, int] = field(default_factory=dict)
 
-    @property
-    def moved_rows(self) -> int:
-        return int(sum(f.size for f, _ in self.moved.values()))
+    def move(self, src: int, frames: IntArray, dst: IntArray | int, kind: str) -> None:
+        """Relabel the rows of ``src`` at ``frames`` to ``dst`` (counted under ``kind``)."""
+        frames = np.asarray(frames, dtype=np.int64)
+        if frames.size == 0:
+            return
+        dst_a = np.broadcast_to(np.asarray(dst, dtype=np.int64), frames.shape)
+        self.kind[kind] = self.kind.get(kind, 0) + int(frames.size)
+        if src in self.moved:
+            f0, d0 = self.moved[src]
+            for d in np.unique(d0).tolist():
+                self.into.get(int(d), set()).discard(src)
+            frames, dst_a = np.concatenate([frames, f0]), np.concatenate([dst_a, d0])  # new first: they win
+        fr, first = np.unique(frames, return_index=True)
+        self.moved[src] = (fr, dst_a[first].copy())
+        for d in np.unique(self.moved[src][1]).tolist():
+            if d not in (DROP, src):
+                self.into.setdefault(int(d), set()).add(src)
 
-    @property
-    def dropped_rows(self) -> int:
-        return int(sum(f.size for f in self.dropped.values()))
+    def count(self, kind: str) -> int:
+        return self.kind.get(kind, 0)
 
     def __bool__(self) -> bool:
-        return bool(self.moved or self.dropped)
+        return bool(self.moved)
 
 
 def _rank(t: Track) -> FloatArray:
@@ -75,40 +92,48 @@ def _rank(t: Track) -> FloatArray:
     return t.observed.astype(np.float64) * 1e6 + t.views * 10.0 + t.score
 
 
-def fetch(read: Callable[[int], Track], ids: Iterable[int], re: Reassignment | None, class_id: int) -> Track:
-    """The rows of tracks ``ids`` as one track with ``re`` applied (rows moved out removed, rows moved in
-    added, duplicates dropped); where two rows share a frame the better-evidenced one (:func:`_rank`) stays."""
+def fetch(read: Callable[[int], Track], ids: Iterable[int], re: Reassignment | None, class_id: int,
+          origin: bool = False) -> Track | tuple[Track, IntArray]:
+    """The rows of tracks ``ids`` as one track with ``re`` applied (rows moved away removed, rows moved in
+    added); where two rows share a frame the better-evidenced one (:func:`_rank`) stays. With ``origin`` also
+    the (n,) id of the submission track each row comes from."""
     ids = [int(i) for i in ids]
     parts: list[Track] = []
+    src_of: list[int] = []
     for i in ids:
-        t = read(i)
-        if re is not None:
-            gone = np.zeros(len(t), dtype=bool)
-            if i in re.moved:
-                gone |= np.isin(t.frame, re.moved[i][0])
-            if i in re.dropped:
-                gone |= np.isin(t.frame, re.dropped[i])
-            if gone.any():
-                t = t.select(~gone)
-            for src in re.into.get(i, ()):
+        srcs = sorted({i} | (re.into.get(i, set()) if re is not None else set()))
+        for src in srcs:
+            s = read(src)
+            if re is not None and src in re.moved:
                 f, dst = re.moved[src]
-                s = read(src)
-                parts.append(s.select(np.isin(s.frame, f[dst == i])))
-        parts.append(t)
-    parts = [p for p in parts if len(p)]
+                pos = np.searchsorted(f, s.frame)
+                hit = pos < f.size
+                hit[hit] = f[pos[hit]] == s.frame[hit]
+                to = np.full(len(s), src, dtype=np.int64)
+                to[hit] = dst[pos[hit]]
+                s = s.select(to == i)
+            elif src != i:
+                continue
+            if len(s):
+                parts.append(s)
+                src_of.append(src)
     if not parts:
         t = read(ids[0])
-        return t.select(np.zeros(len(t), dtype=bool))
-    cat = {k: np.concatenate([getattr(p, k) for p in parts]) for k in ("frame", "centre", "size", "yaw", "observed",
-                                                                         "views", "cameras", "score")}
+        t = Track(ids[0], class_id, *(getattr(t, k)[:0] for k in _FIELDS))
+        return (t, np.zeros(0, np.int64)) if origin else t
+    cat = {k: np.concatenate([getattr(p, k) for p in parts]) for k in _FIELDS}
+    org = np.concatenate([np.full(len(p), o, dtype=np.int64) for p, o in zip(parts, src_of, strict=True)])
     rank = np.concatenate([_rank(p) for p in parts])
     order = np.lexsort((-rank, cat["frame"]))
     f = cat["frame"][order]
     first = np.ones(f.size, dtype=bool)
     first[1:] = f[1:] != f[:-1]
     keep = order[first]
-    return Track(ids[0], class_id, *(cat[k][keep] for k in ("frame", "centre", "size", "yaw", "observed", "views",
-                                                              "cameras", "score")))
+    t = Track(ids[0], class_id, *(cat[k][keep] for k in _FIELDS))
+    return (t, org[keep]) if origin else t
+
+
+_FIELDS = ("frame", "centre", "size", "yaw", "observed", "views", "cameras", "score")
 
 
 @dataclass
@@ -140,7 +165,7 @@ class PathStats:
 class _Cache:
     """The latest ``size`` tracks read (paths and rows), least recently used dropped first."""
 
-    def __init__(self, read: Callable[[int], tuple[Track, IntArray, FloatArray]], size: int = 32):
+    def __init__(self, read: Callable[[int], tuple[Track, IntArray, FloatArray]], size: int = 256):
         self.read, self.size = read, size
         self._d: OrderedDict[int, tuple[Track, IntArray, FloatArray]] = OrderedDict()
 
@@ -240,20 +265,13 @@ def reassign(read: Callable[[int], tuple[Track, IntArray, FloatArray]], ids: Int
         if dup.size:
             dups.setdefault(src, set()).update(dup.tolist())
     re = Reassignment()
-    # a track that gives rows away keeps receiving none from its receivers on those frames: resolve chains
-    # (B -> A and A -> C) by keeping every move; fetch() reads the source's original rows
     for src, book in sorted(best.items()):
-        if not book:
-            continue
-        fr = np.fromiter(sorted(book), dtype=np.int64, count=len(book))
-        dst = np.asarray([book[int(x)][1] for x in fr.tolist()], dtype=np.int64)
-        re.moved[src] = (fr, dst)
-        for d in np.unique(dst).tolist():
-            re.into.setdefault(int(d), []).append(src)
-    for src, s in sorted(dups.items()):
-        fr = np.asarray(sorted(s), dtype=np.int64)
+        if book:
+            fr = np.fromiter(sorted(book), dtype=np.int64, count=len(book))
+            re.move(src, fr, np.asarray([book[int(x)][1] for x in fr.tolist()], dtype=np.int64), "merged")
+    for src, st in sorted(dups.items()):
+        fr = np.asarray(sorted(st), dtype=np.int64)
         if src in re.moved:
             fr = np.setdiff1d(fr, re.moved[src][0])
-        if fr.size:
-            re.dropped[src] = fr
+        re.move(src, fr, DROP, "duplicates")
     return re

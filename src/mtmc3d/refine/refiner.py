@@ -23,6 +23,7 @@ pairs; memory O(rows of the longest chain + T) for T tracks.
 
 from __future__ import annotations
 
+import itertools
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -39,7 +40,7 @@ from mtmc3d.refine.config import RefineConfig
 from mtmc3d.refine.merge import PathStats, Reassignment, fetch, reassign
 from mtmc3d.refine.relink import TrackSummaries, appearance_threshold, border_points, chains, relink
 from mtmc3d.refine.smooth import NoiseStats, robust_cv_smooth, smooth_yaw
-from mtmc3d.refine.store import Track, TrackStore
+from mtmc3d.refine.store import Track, TrackStore, release_freed_memory
 from mtmc3d.types import NUM_CLASSES
 
 FloatArray = npt.NDArray[np.float64]
@@ -60,6 +61,8 @@ class RefineSummary:
     merged_rows: int
     duplicate_rows: int
     emptied: int
+    cuts: int
+    rejoined: int
     rows_in: int
     rows_out: int
     filled: int
@@ -90,6 +93,8 @@ class _Context:
     yr: FloatArray = field(default_factory=lambda: np.full(NUM_CLASSES, 0.3))
     speed: FloatArray = field(default_factory=lambda: np.full(NUM_CLASSES, 2.0))
     re: Reassignment | None = None
+    klass: dict[int, int] = field(default_factory=dict)         # track id -> class, with the split pieces
+    pieces: list[list[int]] = field(default_factory=list)       # the ids of each split track's pieces, in order
     bound: FloatArray = field(default_factory=lambda: np.zeros(NUM_CLASSES))
 
 
@@ -150,31 +155,42 @@ class Refiner:
             tmp: str | Path | None = None) -> RefineSummary:
         t0 = time.perf_counter()
         with TrackStore(submission, evidence, tmp=tmp) as store:
-            ids = store.object_ids
             ctx = _Context(self.config, self.fps, self.cameras, self.unseen_kept, self.head_frames, -1)
+            ctx.klass = dict(zip(store.object_ids.tolist(), store.class_ids.tolist(), strict=True))
             self._noise(store, ctx)
-            emptied = 0
             if self.config.merge:
                 ctx.re = self._merge(store, ctx)
-                if ctx.re:  # the noise of the cleaned tracks (id flicker inflated the first estimate)
-                    self._noise(store, ctx)
-                    emptied = sum(1 for i in ids.tolist() if len(_read(store, ctx, i)) == 0)
-            summ, hull_xy = self._summaries(store, ctx, evidence)
+            if self.config.split:
+                if ctx.re is None:
+                    ctx.re = Reassignment()
+                self._split(store, ctx)
+            if ctx.re:  # the noise of the cleaned tracks (id flicker and swaps inflated the first estimate)
+                self._noise(store, ctx)
+            ids = np.asarray(sorted(ctx.klass), dtype=np.int64)
+            release_freed_memory()
+            summ, hull_xy = self._summaries(store, ctx, ids, evidence)
+            release_freed_memory()
+            emptied = int(np.sum(summ.observed[: store.object_ids.size] < 0))
             at_entry = border_points(hull_xy, self.config.zone_radius, summ.start_xy)
             at_exit = border_points(hull_xy, self.config.zone_radius, summ.end_xy)
             if self.config.relink:
                 thr = appearance_threshold(summ, self.config.appearance_quantile)
                 succ = relink(summ, fps=self.fps, speed=ctx.speed, slack=self.config.gap_slack,
                               max_gap=int(round(self.config.max_gap_seconds * self.fps)), app_threshold=thr,
-                              at_exit=at_exit, at_entry=at_entry)
+                              at_exit=at_exit, at_entry=at_entry, origin=_origins(ids, ctx.pieces),
+                              cut_ends=_cut_ends(ids, ctx.pieces) if self.config.split_strict else None)
             else:
                 thr = float("nan")
                 succ = np.full(len(summ), -1, dtype=np.int64)
+            links = int((succ >= 0).sum())
+            rejoined = _rejoin(succ, ids, ctx.pieces)
             counts = dict.fromkeys(("rows_out", "filled", "trimmed", "dropped_rows", "head_rows", "held_rows"), 0)
             n_out = 0
             sid = store.scene_id or 0
             with atomic_write(out) as fh:
-                for ch in chains(succ):
+                for n_ch, ch in enumerate(chains(succ)):
+                    if n_ch % 64 == 63:
+                        release_freed_memory()
                     t = _read(store, ctx, ids[ch], int(np.bincount(summ.class_id[ch]).argmax()))
                     table = self._chain(t, ctx, bool(at_entry[ch[0]]), bool(at_exit[ch[-1]]), counts, sid,
                                         linked=len(ch) > 1)
@@ -189,23 +205,23 @@ class Refiner:
                        "entry_zone_starts": int(at_entry.sum()), "exit_zone_ends": int(at_exit.sum()),
                        "merge_bound": ctx.bound.round(3).tolist()}
             re = ctx.re or Reassignment()
-            return RefineSummary(tracks_in=len(ids), tracks_out=n_out, links=int((succ >= 0).sum()),
-                                 merged_rows=re.moved_rows, duplicate_rows=re.dropped_rows, emptied=emptied,
+            return RefineSummary(tracks_in=store.object_ids.size, tracks_out=n_out, links=links,
+                                 merged_rows=re.count("merged"), duplicate_rows=re.count("duplicates"),
+                                 emptied=emptied, cuts=ids.size - store.object_ids.size, rejoined=rejoined,
                                  rows_in=store.rows, seconds=time.perf_counter() - t0, learned=learned, **counts)
 
-    def _summaries(self, store: TrackStore, ctx: _Context, evidence: str | Path | None) -> tuple[TrackSummaries,
-                                                                                              FloatArray]:
-        ids = store.object_ids
+    def _summaries(self, store: TrackStore, ctx: _Context, ids: IntArray,
+                   evidence: str | Path | None) -> tuple[TrackSummaries, FloatArray]:
         n = ids.size
         first, last, nobs = (np.zeros(n, dtype=np.int64) for _ in range(3))
         sxy, exy, sv, ev = (np.zeros((n, 2)) for _ in range(4))
         hist = np.zeros((NUM_CLASSES, SPEED_BINS), dtype=np.int64)
         hull: list[FloatArray] = []
-        cls = store.class_ids.copy()
+        cls = np.asarray([ctx.klass[i] for i in ids.tolist()], dtype=np.int64)
         for k, i in enumerate(ids.tolist()):
             t = _read(store, ctx, i)
             if len(t) == 0:  # every row went to other tracks (merge): never linked
-                first[k], last[k] = -(10 ** 9), -(10 ** 9)
+                first[k], last[k], nobs[k] = -(10 ** 9), -(10 ** 9), -1
                 continue
             frames, p, v, _ = _smoothed(t, ctx)
             first[k], last[k], nobs[k] = t.frame[0], t.frame[-1], int(t.observed.sum())
@@ -234,6 +250,12 @@ class Refiner:
                 ok = pos < aid.size
                 ok[ok] = aid[pos[ok]] == ids[ok]
                 head[ok], tail[ok] = h[pos[ok]], tl[pos[ok]]
+                # a split track: its first piece has the head appearance, its last one the tail
+                row = {int(i): k for k, i in enumerate(ids.tolist())}
+                for pcs in ctx.pieces:
+                    ks = [row[p] for p in pcs]
+                    tail[ks[-1]] = tail[ks[0]]
+                    tail[ks[:-1]] = 0.0
         s = TrackSummaries(object_id=ids, class_id=cls, first=first, last=last, observed=nobs, start_xy=sxy,
                            end_xy=exy, start_v=sv, end_v=ev, head=head, tail=tail)
         return s, np.concatenate(hull) if hull else np.zeros((0, 2))
@@ -260,6 +282,20 @@ class Refiner:
 
     def _merge(self, store: TrackStore, ctx: _Context) -> Reassignment:
         ids = store.object_ids
+        first, last, rows, lo, hi = self._path_stats(store, ctx)
+
+        def read(i: int) -> tuple[Track, IntArray, FloatArray]:
+            t = store.track(i)
+            frames, p, _ = self._path(t, ctx)
+            return t, frames, p
+
+        window = int(round(self.config.merge_window_seconds * ctx.fps))
+        return reassign(read, ids, store.class_ids, first, last, lo, hi, rows, ctx.bound, window)
+
+    def _path_stats(self, store: TrackStore, ctx: _Context) -> tuple[IntArray, IntArray, IntArray, FloatArray,
+                                                                       FloatArray]:
+        """Per track its span, observed rows and path bounding box; sets ``ctx.bound`` (the merge bound)."""
+        ids = store.object_ids
         n = ids.size
         first, last, rows = (np.zeros(n, dtype=np.int64) for _ in range(3))
         lo, hi = np.zeros((n, 2)), np.zeros((n, 2))
@@ -271,14 +307,62 @@ class Refiner:
             first[k], last[k], rows[k] = t.frame[0], t.frame[-1], int(t.observed.sum())
             lo[k], hi[k] = p.min(axis=0), p.max(axis=0)
         ctx.bound = stats.bounds()
+        return first, last, rows, lo, hi
 
-        def read(i: int) -> tuple[Track, IntArray, FloatArray]:
-            t = store.track(i)
-            frames, p, _ = self._path(t, ctx)
-            return t, frames, p
+    def _split(self, store: TrackStore, ctx: _Context) -> None:
+        """Cut every track (after the merge) where it jumps onto another object (:func:`jumps`): each later
+        piece gets a new id (its rows relabelled in ``ctx.re``), so relinking can give it to the track it
+        continues; pieces relinking leaves alone are joined back (:func:`_rejoin`)."""
+        assert ctx.re is not None
+        if not self.config.merge:
+            self._path_stats(store, ctx)
+        next_id = int(store.object_ids.max()) + 1 if store.object_ids.size else 1
+        speed = self._speeds(store, ctx)
+        window = max(1, int(round(self.config.merge_window_seconds * ctx.fps)))
+        for i in store.object_ids.tolist():
+            got = fetch(store.track, [i], ctx.re, ctx.klass[i], origin=True)
+            assert isinstance(got, tuple)
+            t, org = got
+            c = t.class_id
+            obs = t.observed
+            fo = t.frame[obs]
+            cuts = jumps(fo, t.centre[obs, :2], float(speed[c]) / ctx.fps,
+                         self.config.jump_factor * float(ctx.bound[c]))
+            if cuts.size == 0:
+                continue
+            # only cuts between two pieces of at least the merge window's observed rows each (a flicker of a
+            # few frames onto a neighbour is no swap)
+            seg = np.bincount(np.searchsorted(cuts, fo, side="right"), minlength=cuts.size + 1)
+            cuts = cuts[(seg[:-1] >= window) & (seg[1:] >= window)]
+            if cuts.size == 0:
+                continue
+            piece = np.searchsorted(cuts, t.frame, side="right")
+            chain = [i]
+            for k in range(1, cuts.size + 1):
+                sel = piece == k
+                for o in np.unique(org[sel]).tolist():
+                    ctx.re.move(int(o), t.frame[sel & (org == o)], next_id, "split")
+                ctx.klass[next_id] = ctx.klass[i]
+                chain.append(next_id)
+                next_id += 1
+            ctx.pieces.append(chain)
 
-        window = int(round(self.config.merge_window_seconds * ctx.fps))
-        return reassign(read, ids, store.class_ids, first, last, lo, hi, rows, ctx.bound, window)
+    def _speeds(self, store: TrackStore, ctx: _Context) -> FloatArray:
+        """(C,) per class the ``speed_quantile`` of the tracks' smoothed speeds (m/s)."""
+        hist = np.zeros((NUM_CLASSES, SPEED_BINS), dtype=np.int64)
+        for i in store.object_ids.tolist():
+            t = _read(store, ctx, i)
+            if len(t) == 0:
+                continue
+            _, _, v, _ = _smoothed(t, ctx)
+            sp = np.linalg.norm(v, axis=1)
+            np.add.at(hist[t.class_id], np.minimum((sp / SPEED_BIN).astype(np.int64), SPEED_BINS - 1), 1)
+        cum = np.cumsum(hist, axis=1)
+        out = ctx.speed.copy()
+        for c in range(NUM_CLASSES):
+            if cum[c, -1] >= 30:
+                out[c] = (np.searchsorted(cum[c], self.config.speed_quantile * cum[c, -1]) + 1) * SPEED_BIN
+        return out
 
     # ------------------------------------------------------------------------------------------ one chain
     def _chain(self, t: Track, ctx: _Context, at_entry: bool, at_exit: bool, counts: dict[str, int], sid: int,
@@ -367,13 +451,68 @@ class Refiner:
         return t.size[pos]
 
 
+def jumps(frame: IntArray, xy: FloatArray, step: float, slack: float) -> IntArray:
+    """Frames where a track's observed centres ``xy`` (n, 2) at ``frame`` (n,) jump onto another object: the
+    row k + 1 is farther from row k than ``step`` metres per frame (the class's speed bound) times their frame
+    difference plus ``slack``, and so are the pairs (k - 1, k + 1) and (k, k + 2): the rows before agree with
+    each other, the rows after too (a single outlying row is no jump). Returns the first frames after each
+    jump."""
+    n = frame.size
+    if n < 4 or slack <= 0:
+        return np.zeros(0, np.int64)
+
+    def far(i: IntArray, j: IntArray) -> npt.NDArray[np.bool_]:
+        return np.linalg.norm(xy[j] - xy[i], axis=1) > step * (frame[j] - frame[i]) + slack
+
+    k = np.arange(1, n - 2)
+    hit = far(k, k + 1) & far(k - 1, k + 1) & far(k, k + 2)
+    return frame[k[hit] + 1]
+
+
+def _origins(ids: IntArray, pieces: list[list[int]]) -> IntArray:
+    """(T,) the online track id each of ``ids`` is a piece of."""
+    org = {p: pcs[0] for pcs in pieces for p in pcs}
+    return np.asarray([org.get(i, i) for i in ids.tolist()], dtype=np.int64)
+
+
+def _cut_ends(ids: IntArray, pieces: list[list[int]]) -> tuple[npt.NDArray[np.bool_], npt.NDArray[np.bool_]]:
+    """(T,) x 2: whether each of ``ids`` ends / starts at a cut (not at the online track's own end / start)."""
+    row = {int(i): k for k, i in enumerate(ids.tolist())}
+    end, start = np.zeros(ids.size, dtype=bool), np.zeros(ids.size, dtype=bool)
+    for pcs in pieces:
+        end[[row[p] for p in pcs[:-1]]] = True
+        start[[row[p] for p in pcs[1:]]] = True
+    return end, start
+
+
+def _rejoin(succ: IntArray, ids: IntArray, pieces: list[list[int]]) -> int:
+    """Link each piece of a split track to the next one where relinking gave neither another partner (in
+    place); returns how many."""
+    if not pieces:
+        return 0
+    row = {int(i): k for k, i in enumerate(ids.tolist())}
+    has_pred = np.zeros(succ.size, dtype=bool)
+    has_pred[succ[succ >= 0]] = True
+    n = 0
+    for pcs in pieces:
+        for a, b in itertools.pairwise(pcs):
+            ka, kb = row[a], row[b]
+            if succ[ka] < 0 and not has_pred[kb]:
+                succ[ka] = kb
+                has_pred[kb] = True
+                n += 1
+    return n
+
+
 def _read(store: TrackStore, ctx: _Context, ids: int | IntArray, class_id: int | None = None) -> Track:
     """Tracks ``ids`` as one track, with the merge's reassignment applied when there is one."""
     if ctx.re is None:
         return store.track(ids, class_id)
     idl = np.atleast_1d(np.asarray(ids, dtype=np.int64))
-    cls = class_id if class_id is not None else int(store.class_ids[np.searchsorted(store.object_ids, idl[0])])
-    return fetch(store.track, idl.tolist(), ctx.re, cls)
+    cls = class_id if class_id is not None else ctx.klass[int(idl[0])]
+    t = fetch(store.track, idl.tolist(), ctx.re, cls)
+    assert isinstance(t, Track)
+    return t
 
 
 def refine_submission(submission: str | Path, out: str | Path, *, cameras: Mapping[str, Camera],

@@ -15,7 +15,8 @@ chain: each link goes forward in time). A pair is feasible when
   pair needs appearance evidence.
 
 Feasible pairs are linked greedily by increasing cost (the normalised kinematic distance plus the
-normalised appearance distance), each track getting at most one successor and one predecessor; chains are
+normalised appearance distance; links between pieces of one online track that :mod:`mtmc3d.refine` cut go
+first), each track getting at most one successor and one predecessor; chains are
 then read off the links. Cost: O(T log T) to sort, O(P log P) for the P candidate pairs (P <= T * the tracks
 starting within ``max_gap`` of a track's end), O(D) per pair for D-dimensional appearance.
 """
@@ -29,6 +30,8 @@ import numpy.typing as npt
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
+
+PRIOR_BONUS = 10.0  # subtracted from the cost of a link between two pieces of one online track (costs are <= 3)
 
 
 @dataclass(frozen=True, eq=False)
@@ -105,9 +108,13 @@ def candidate_pairs(s: TrackSummaries, max_gap: int) -> tuple[IntArray, IntArray
 
 
 def relink(s: TrackSummaries, *, fps: float, speed: FloatArray, slack: float, max_gap: int,
-           app_threshold: float, at_exit: npt.NDArray[np.bool_], at_entry: npt.NDArray[np.bool_]) -> IntArray:
+           app_threshold: float, at_exit: npt.NDArray[np.bool_], at_entry: npt.NDArray[np.bool_],
+           origin: IntArray | None = None,
+           cut_ends: tuple[npt.NDArray[np.bool_], npt.NDArray[np.bool_]] | None = None) -> IntArray:
     """(T,) successor of each track (index, -1 = none); see the module docstring. ``speed`` (C,) m/s per
-    class; ``at_exit`` / ``at_entry`` (T,) whether a track's end / start lies at a border zone."""
+    class; ``at_exit`` / ``at_entry`` (T,) whether a track's end / start lies at a border zone; ``origin``
+    (T,) the online track each one is a piece of (a feasible link between two pieces of one online track goes
+    before every other link: the online association, which saw every frame, joined them)."""
     succ = np.full(len(s), -1, dtype=np.int64)
     if len(s) < 2:
         return succ
@@ -136,6 +143,11 @@ def relink(s: TrackSummaries, *, fps: float, speed: FloatArray, slack: float, ma
         ok &= ~border | known
     else:
         ok &= ~(at_exit[a] & at_entry[b])
+    if origin is not None:
+        same = origin[a] == origin[b]
+        cost -= PRIOR_BONUS * same
+        if cut_ends is not None:  # a cut end links only to the other side of its own cut
+            ok &= same | ~(cut_ends[0][a] | cut_ends[1][b])
     a, b, cost = a[ok], b[ok], cost[ok]
     order = np.lexsort((b, a, cost))
     has_pred = np.zeros(len(s), dtype=bool)
