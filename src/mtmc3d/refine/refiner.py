@@ -1,15 +1,21 @@
-"""The offline pass over a finished online run: relink, smooth, size, fill, trim and extend its tracks.
+"""The offline pass over a finished online run: merge, relink, smooth, size, fill, trim and extend its tracks.
 
-Three passes over the tracks of the submission (:class:`~mtmc3d.refine.store.TrackStore`, one track in memory
-at a time):
+Passes over the tracks of the submission (:class:`~mtmc3d.refine.store.TrackStore`, one track in memory at a
+time; the rows the identity steps move between tracks are a :class:`~mtmc3d.refine.merge.Reassignment`
+applied whenever a track is read):
 
 1. **noise** -- per class, the measurement and process noise of the centre and yaw from the differences of
    consecutive observed rows (:class:`~mtmc3d.refine.smooth.NoiseStats`);
-2. **summaries** -- each track smoothed (:func:`~mtmc3d.refine.smooth.cv_smooth`) for its start / end
+2. **merge** (:mod:`mtmc3d.refine.merge`) -- every track's robust path, the per-class distance bound, and
+   the rows of tracks that alternate with another one on one object (or duplicate it) moved to it;
+3. **split** (optional) -- each track cut where it jumps onto another object (:func:`jumps`), the pieces
+   given new ids; then the noise is learned again on the cleaned tracks;
+4. **summaries** -- each track smoothed (:func:`~mtmc3d.refine.smooth.cv_smooth`) for its start / end
    position and velocity, its smoothed speeds into a per-class histogram (the speed bound of a gap is a high
    quantile of it), its appearance from the evidence; then the relinking
-   (:func:`~mtmc3d.refine.relink.relink`) and entry / exit zones (:func:`~mtmc3d.refine.relink.border_points`);
-3. **chains** -- each chain of relinked tracklets as one track: the centre smoothed across all its observed
+   (:func:`~mtmc3d.refine.relink.relink`, the two sides of a cut first) and entry / exit zones
+   (:func:`~mtmc3d.refine.relink.border_points`);
+5. **chains** -- each chain of relinked tracklets as one track: the centre smoothed across all its observed
    frames, the yaw smoothed modulo pi (:func:`~mtmc3d.refine.smooth.smooth_yaw`), one median size; frames
    missing inside the chain filled from the smoothed state (only where a camera's view holds the object,
    unless the ground truth keeps unseen objects), coasted-only ends trimmed, the start extended backwards by
@@ -17,8 +23,9 @@ at a time):
    the sequence's start / end where the ground truth keeps unseen objects. Rows are written chain by chain
    (object id, then frame) into an atomic file.
 
-Cost: O(N) array work per pass for N rows (banded solves), plus the relinking's O(P log P) for P candidate
-pairs; memory O(rows of the longest chain + T) for T tracks.
+Cost: O(N) array work per pass for N rows (banded solves), plus the merge's O(P (n_a + n_b)) over the P pairs
+of tracks of one class that overlap in time and space and the relinking's O(P' log P') for P' candidate
+pairs; memory O(rows of the longest chain + T + moved rows) for T tracks.
 """
 
 from __future__ import annotations
