@@ -79,7 +79,9 @@ def test_intermediate_outputs_and_frames(tiny: Path, tmp_path: Path):
         sct = read_tracks(tmp_path / "sct" / f"{cam}.txt")
         mtmc = read_tracks(tmp_path / "mtmc" / f"{cam}.txt")
         assert len(sct) >= len(mtmc) > 0
-        assert set(mtmc.ids.tolist()) <= set(sub.object_id.tolist()) | set(mtmc.ids.tolist())
+        # every (frame, global id) a camera's track file shows is a box of the submission in that frame
+        boxes = set(zip(sub.frame.tolist(), sub.object_id.tolist(), strict=True))
+        assert set(zip(mtmc.frame_of_row.tolist(), mtmc.ids.tolist(), strict=True)) <= boxes
     timings = json.loads((tmp_path / "timings.json").read_text())
     assert timings["frames"] == 30 and {"sct", "mtmc", "lift"} <= set(timings["seconds"])
 

@@ -1,5 +1,11 @@
-"""Stored-score regression: the three trackers on one synthetic camera (mtmc3d.sct.synthetic), scored with
-the project's TrackEval-equal engines. Update the stored numbers only for an intended behaviour change."""
+"""Stored-score regression: the three trackers, and OC-SORT without each of its additions, on one synthetic
+camera (the moving-boxes generator), scored with the project's TrackEval-equal engines. Update the stored
+numbers only for an intended behaviour change.
+
+The scene is crowded and fast with frequent misses (40 objects, 3-9 px / frame, 10 % random misses) so that
+every OC-SORT addition changes the output: each row below differs from ``ocsort`` by more than the
+tolerance, so a break in OCM, ORU or OCR moves ``ocsort`` off its stored score.
+"""
 
 from __future__ import annotations
 
@@ -9,18 +15,34 @@ import pytest
 from mtmc3d.sct import SCTConfig, make_tracker
 from mtmc3d.sct.synthetic import MovingBoxes, moving_boxes, rows, score_2d
 
-# seed 1, 20 objects, 150 frames (HOTA, IDF1) with the reference output rule, recorded 2026-12-12
-STORED = {"sort": (0.7041, 0.8713), "ocsort": (0.7041, 0.8713), "deepocsort": (0.7090, 0.8802)}
-TOL = 0.005
+SCENE = MovingBoxes(num_objects=40, num_frames=150, speed=(3.0, 9.0), miss_probability=0.1)
+# seed 1 (HOTA, IDF1) with the default output rule
+STORED = {
+    "sort": (0.6206, 0.7490),
+    "ocsort": (0.6300, 0.7718),
+    "deepocsort": (0.6354, 0.7777),
+    "ocsort without OCR": (0.6188, 0.7470),
+    "ocsort without ORU": (0.6316, 0.7733),
+    "ocsort without OCM": (0.6318, 0.7737),
+}
+VARIANTS = {
+    "sort": SCTConfig(method="sort"),
+    "ocsort": SCTConfig(method="ocsort"),
+    "deepocsort": SCTConfig(method="deepocsort"),
+    "ocsort without OCR": SCTConfig(method="ocsort", use_ocr=False),
+    "ocsort without ORU": SCTConfig(method="ocsort", use_oru=False),
+    "ocsort without OCM": SCTConfig(method="ocsort", inertia=0.0),
+}
+TOL = 0.0008  # the scores are deterministic; the nearest two rows above are 0.0016 apart
 
 
 @pytest.fixture(scope="module")
 def frames():
-    return list(moving_boxes(1, MovingBoxes(num_objects=20, num_frames=150)))
+    return list(moving_boxes(1, SCENE))
 
 
-def _score(frames, method: str) -> dict[str, float]:
-    tr = make_tracker(SCTConfig(method=method, output_confirmed=False))  # the reference output rule
+def _score(frames, config: SCTConfig) -> dict[str, float]:
+    tr = make_tracker(config)
     g, o = [], []
     for f, fr in enumerate(frames):
         g.append(rows(f, fr.gt_id, fr.gt_class, fr.gt_xyxy))
@@ -30,11 +52,18 @@ def _score(frames, method: str) -> dict[str, float]:
 
 
 def test_stored_scores_and_ranking(frames):
-    got = {m: _score(frames, m) for m in STORED}
-    for m, (hota, idf1) in STORED.items():
-        assert got[m]["HOTA"] == pytest.approx(hota, abs=TOL), m
-        assert got[m]["IDF1"] == pytest.approx(idf1, abs=TOL), m
-    assert got["deepocsort"]["HOTA"] >= max(got["sort"]["HOTA"], got["ocsort"]["HOTA"])
+    got = {name: _score(frames, cfg) for name, cfg in VARIANTS.items()}
+    for name, (hota, idf1) in STORED.items():
+        assert got[name]["HOTA"] == pytest.approx(hota, abs=TOL), name
+        assert got[name]["IDF1"] == pytest.approx(idf1, abs=TOL), name
+    assert got["deepocsort"]["HOTA"] > got["ocsort"]["HOTA"] > got["sort"]["HOTA"]
+
+
+def test_each_addition_is_visible_on_the_scene():
+    """The stored table can see a break: every ablation row is further than 2 TOL from ``ocsort``."""
+    for name, (hota, _) in STORED.items():
+        if name != "ocsort":
+            assert abs(hota - STORED["ocsort"][0]) > 2 * TOL, name
 
 
 def test_generator_is_deterministic():
