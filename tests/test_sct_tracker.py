@@ -10,7 +10,6 @@ import pytest
 
 from mtmc3d.errors import ConfigError, SceneFormatError
 from mtmc3d.sct import SCTConfig, make_tracker
-from mtmc3d.sct.sort import make_sort
 from mtmc3d.types import Detections
 
 METHODS = ("sort", "ocsort", "deepocsort")
@@ -81,7 +80,7 @@ def test_target_occluded_20_frames_keeps_id(method, stop):
 
 def test_sort_loses_a_target_that_stopped_while_occluded():
     """The same sequence that OC-SORT keeps (OCR on the last observation): SORT's coasted prediction has left."""
-    out = run(make_sort(SCTConfig()), occluded(stop=True))
+    out = run(make_tracker(SCTConfig(method="sort")), occluded(stop=True))
     assert len(ids_of(out, 0)) == 2
 
 

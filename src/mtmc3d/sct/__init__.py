@@ -9,7 +9,7 @@
 
 Modules: :mod:`~mtmc3d.sct.kalman` (batched box Kalman filter + ORU), :mod:`~mtmc3d.sct.association` (cost
 functions, rows = tracks), :mod:`~mtmc3d.sct.ocsort` (the tracker), :mod:`~mtmc3d.sct.deepocsort`
-(appearance), :mod:`~mtmc3d.sct.sort` (baseline), :mod:`~mtmc3d.sct.config` (``SCTConfig``).
+(appearance), :mod:`~mtmc3d.sct.config` (``SCTConfig``).
 """
 
 from __future__ import annotations

@@ -20,12 +20,16 @@ frames). Each frame:
 
 Every stage only pairs a detection with tracks of its class. Public ids are assigned when a track is first
 output, so they are 1, 2, 3, ... per tracker instance without gaps (the references number every spawned
-track, output or not). SORT is the same loop with OCM, ORU, OCR and appearance off (:mod:`mtmc3d.sct.sort`).
+track, output or not).
 
-Complexity per frame: O(T N) cost matrices + Hungarian O((T + N)^3) worst case + O(gap) for each ORU.
-Measured (benchmarks/bench_sct.py, process CPU time, shared 2-core machine): Deep OC-SORT 1596 frames/s
-at 20 detections per frame with 64-D embeddings (OC-SORT 1971, SORT 3514), 202 frames/s at 200; see
-docs/benchmarks/sct.md.
+SORT (Bewley et al. 2016, ``method = 'sort'``) is the same loop with every OC-SORT / Deep OC-SORT addition
+off (:meth:`Features.for_config`): the same box Kalman filter, one Hungarian stage on the IoU of *predicted*
+boxes, no direction term (OCM), no re-update after occlusion (ORU), no recovery on last observations (OCR),
+no BYTE stage, no appearance; it shares the ``sct`` lifecycle fields, so comparing ``method = sort | ocsort |
+deepocsort`` isolates the additions (the SORT paper's own ``max_age`` is 1).
+
+Complexity per frame: O(T N) cost matrices + Hungarian O((T + N)^3) worst case + O(gap) for each ORU
+(speed: docs/benchmarks/sct.md).
 """
 
 from __future__ import annotations
