@@ -24,19 +24,15 @@ from __future__ import annotations
 
 import numpy as np
 import numpy.typing as npt
-from scipy.optimize import linear_sum_assignment
 
 from mtmc3d.mtmc.config import MTMCConfig
 from mtmc3d.mtmc.observations import Observations
 from mtmc3d.mtmc.spatial import Clusters
-from mtmc3d.mtmc.temporal import StagedAssociator, pool_clusters
+from mtmc3d.mtmc.temporal import INADMISSIBLE, StagedAssociator, assign_admissible, pool_clusters
 from mtmc3d.mtmc.tracks import Track
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
-
-_INADMISSIBLE = 1e6
-
 
 def _minmax(x: FloatArray) -> FloatArray:
     span = float(x.max() - x.min()) if x.size else 0.0
@@ -44,7 +40,7 @@ def _minmax(x: FloatArray) -> FloatArray:
 
 
 def combined_cost(tracks: list[Track], clusters: Clusters, config: MTMCConfig, max_distance: float) -> FloatArray:
-    """(T, K) baseline cost of tracks (rows) against clusters (columns); inadmissible pairs are 1e6."""
+    """(T, K) baseline cost of tracks (rows) against clusters (columns); inadmissible pairs are INADMISSIBLE."""
     if not tracks or len(clusters) == 0:
         return np.zeros((len(tracks), len(clusters)))
     txy = np.stack([t.xy for t in tracks])
@@ -64,7 +60,7 @@ def combined_cost(tracks: list[Track], clusters: Clusters, config: MTMCConfig, m
         app[ok] = _minmax(app[ok])
     cost = np.where(ok, w * np.where(ok, app, 0.0) + (1.0 - w) * ground, ground)
     bad = (dist > max_distance) | (cost > config.hungarian_max_cost)
-    return np.where(bad, _INADMISSIBLE, cost)
+    return np.where(bad, INADMISSIBLE, cost)
 
 
 def hungarian_match(tracks: list[Track], obs: Observations, groups: list[IntArray], config: MTMCConfig,
@@ -72,19 +68,7 @@ def hungarian_match(tracks: list[Track], obs: Observations, groups: list[IntArra
     """Returns ``(matches, leftover groups, unmatched track indices)``."""
     if not tracks or not groups:
         return [], list(groups), list(range(len(tracks)))
-    cost = combined_cost(tracks, pool_clusters(obs, groups), config, max_distance)
-    rows, cols = linear_sum_assignment(cost)
-    matches = []
-    used_r: set[int] = set()
-    used_c: set[int] = set()
-    for r, c in zip(rows.tolist(), cols.tolist(), strict=True):
-        if cost[r, c] >= _INADMISSIBLE:
-            continue
-        matches.append((tracks[r], groups[c]))
-        used_r.add(r)
-        used_c.add(c)
-    left = [g for j, g in enumerate(groups) if j not in used_c]
-    return matches, left, [i for i in range(len(tracks)) if i not in used_r]
+    return assign_admissible(combined_cost(tracks, pool_clusters(obs, groups), config, max_distance), tracks, groups)
 
 
 class HungarianAssociator(StagedAssociator):

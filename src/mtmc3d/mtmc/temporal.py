@@ -48,7 +48,21 @@ from mtmc3d.mtmc.tracks import Track, TrackBook, TrackState
 IntArray = npt.NDArray[np.int64]
 FloatArray = npt.NDArray[np.float64]
 
-_INADMISSIBLE = 1e6
+INADMISSIBLE = 1e6  # the cost of a (track, cluster) pair that may not match
+
+
+def assign_admissible(cost: FloatArray, tracks: list[Track], groups: list[IntArray]
+                      ) -> tuple[list[tuple[Track, IntArray]], list[IntArray], list[int]]:
+    """Minimum-cost assignment of tracks (rows of ``cost``) to observation groups (columns), then the pairs
+    whose cost is :data:`INADMISSIBLE` (or more) dropped. Returns ``(matches in track-row order, leftover
+    groups, unmatched track rows)``."""
+    rows, cols = linear_sum_assignment(cost)
+    keep = cost[rows, cols] < INADMISSIBLE
+    rows, cols = rows[keep].tolist(), cols[keep].tolist()
+    used_r, used_c = set(rows), set(cols)
+    matches = [(tracks[r], groups[c]) for r, c in zip(rows, cols, strict=True)]
+    return (matches, [g for j, g in enumerate(groups) if j not in used_c],
+            [i for i in range(len(tracks)) if i not in used_r])
 
 
 def pool_clusters(obs: Observations, groups: list[IntArray]) -> Clusters:
@@ -308,16 +322,9 @@ def _match_lost(book: TrackBook, tracks: list[Track], obs: Observations, groups:
                 continue
             app = t.gallery_distance(cl.embedding)
             cost[i] = np.where(cl.has_embedding, app, cost[i])
-    cost = np.where(~near | (cost > gmax), _INADMISSIBLE, cost)
-    rows, cols = linear_sum_assignment(cost)
-    matches = []
-    used: set[int] = set()
-    for r, c in zip(rows.tolist(), cols.tolist(), strict=True):
-        if cost[r, c] >= _INADMISSIBLE:
-            continue
-        matches.append((tracks[r], groups[c]))
-        used.add(c)
-    return matches, [g for j, g in enumerate(groups) if j not in used]
+    cost = np.where(~near | (cost > gmax), INADMISSIBLE, cost)
+    matches, left, _ = assign_admissible(cost, tracks, groups)
+    return matches, left
 
 
 def apply_lost_matches(book: TrackBook, matches: list[tuple[Track, IntArray]], obs: Observations,
