@@ -7,10 +7,11 @@ import pytest
 
 from mtmc3d.errors import SceneFormatError
 from mtmc3d.geometry.camera import Camera
-from mtmc3d.io.motdet import read_tracks
-from mtmc3d.io.submission import read_submission
-from mtmc3d.mtmc import MTMCConfig, MTMCRecorder, MultiCameraTracker, baseline_boxes
-from mtmc3d.types import Detections, default_sizes
+from mtmc3d.io.motdet import TrackWriter, read_tracks
+from mtmc3d.lift.baseline import baseline_boxes
+from mtmc3d.lift.priors import ClassPriors
+from mtmc3d.mtmc import MTMCConfig, MultiCameraTracker, global_id_detections
+from mtmc3d.types import Detections
 
 DIM = 16
 
@@ -161,35 +162,22 @@ def test_embedding_dimensions_must_agree_and_frames_increase():
 def test_outputs_round_trip(tmp_path):
     cams, frames = scene(3, 12, seed=2)
     tr = MultiCameraTracker(MTMCConfig(confirm_hits=2), cams)
-    rec = MTMCRecorder([c.id for c in cams])
+    cam = cams[0].id
     outs = []
-    for f, (tracked, _) in enumerate(frames):
-        out = tr.update(f, tracked)
-        rec.add(out, tracked)
-        outs.append(out)
-    paths = rec.write_mot(tmp_path / "mot")
-    t = read_tracks(paths[0])
-    first = outs[-1].global_ids[cams[0].id]
+    with TrackWriter(tmp_path / "mot" / f"{cam}.txt") as w:
+        for f, (tracked, _) in enumerate(frames):
+            out = tr.update(f, tracked)
+            w.write(f, global_id_detections(out, cam, tracked[cam]))
+            outs.append(out)
+    t = read_tracks(tmp_path / "mot" / f"{cam}.txt")
+    first = outs[-1].global_ids[cam]
     assert sorted(set(t.frame(11, with_ids=True).track_id.tolist())) == sorted(set(first[first >= 0].tolist()))
-    rec.write_submission(tmp_path / "track1.txt", scene_id=7)
-    sub = read_submission(tmp_path / "track1.txt")
-    n_rows = sum(len(o) for o in outs)
-    assert len(sub) == n_rows and set(sub.scene_id.tolist()) == {7}
-    last = sub[sub.frame == 11]
-    assert np.allclose(np.sort(last.centre[:, 0]), np.sort(outs[-1].xy[:, 0]), atol=1e-3)
-    assert np.allclose(last.size, default_sizes()[0], atol=1e-4)
-    assert np.allclose(last.centre[:, 2], default_sizes()[0, 2] / 2, atol=1e-4)
-
-
-def test_baseline_boxes_use_given_priors():
-    cams, frames = scene(2, 6, seed=2)
-    outs = run(MTMCConfig(confirm_hits=1), cams, frames)
-    pri = np.full((6, 3), 2.0)
-    b = baseline_boxes(outs[-1], pri)
-    assert np.allclose(b.size, 2.0) and np.allclose(b.centre[:, 2], 1.0)
-    assert b.track_id.tolist() == outs[-1].track_id.tolist()
-    with pytest.raises(ValueError, match="priors"):
-        baseline_boxes(outs[-1], np.ones((2, 3)))
+    assert len(global_id_detections(outs[-1], "Camera_99", tracked[cam])) == 0
+    last = outs[-1]
+    b = baseline_boxes(last.track_id, last.class_id, last.xy, last.score, ClassPriors.default())
+    assert b.track_id.tolist() == last.track_id.tolist() and np.allclose(b.centre[:, :2], last.xy)
+    assert np.allclose(b.size, ClassPriors.default().size[last.class_id])
+    assert np.allclose(b.centre[:, 2], b.size[:, 2] / 2)
 
 
 def crossing(n_frames: int = 60, seed: int = 0):

@@ -442,13 +442,13 @@ class _OutputHooks:
         self.active = bool(self.writers)
 
     def __call__(self, res: FrameOutput) -> None:
+        from mtmc3d.mtmc.output import global_id_detections
+
         for cam, d in res.tracked.items():
             if "sct" in self.writers:
                 self.writers["sct"][cam].write(res.frame, d)
-            gid = res.global_ids.get(cam)
-            if "mtmc" in self.writers and gid is not None and len(d):
-                keep = gid >= 0
-                self.writers["mtmc"][cam].write(res.frame, d[keep].with_(track_id=gid[keep]))
+            if "mtmc" in self.writers:
+                self.writers["mtmc"][cam].write(res.frame, global_id_detections(res.mtmc, cam, d))
 
     def close(self, ok: bool = True) -> None:
         for per_cam in self.writers.values():
