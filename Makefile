@@ -8,7 +8,7 @@ PIP := $(BIN)/python -m pip install --quiet --disable-pip-version-check
 RUNTIME := $(VENV)/.installed-runtime
 DEV := $(VENV)/.installed-dev
 
-.PHONY: demo test lint bench clean-venv
+.PHONY: demo test quick lint bench clean-venv
 
 $(BIN)/python:
 	@echo "creating $(VENV) ..."
@@ -32,6 +32,10 @@ demo: $(RUNTIME)
 test: $(DEV)
 	$(BIN)/ruff check src tests benchmarks
 	$(BIN)/python -m pytest -q
+
+quick: $(DEV)
+	$(BIN)/ruff check src tests benchmarks
+	$(BIN)/python -m pytest -q -m "not slow"
 
 lint: $(DEV)
 	$(BIN)/ruff check src tests benchmarks

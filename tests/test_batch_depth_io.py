@@ -97,6 +97,7 @@ def test_read_regions_equals_full_read_inside_the_boxes(depth_files: dict[str, P
     assert np.isnan(part[~cov]).all()
 
 
+@pytest.mark.slow
 def test_pipeline_output_does_not_depend_on_region_reads(tmp_path: Path) -> None:
     from mtmc3d.config import PipelineConfig
     from mtmc3d.pipeline import track_scene
@@ -112,6 +113,7 @@ def test_pipeline_output_does_not_depend_on_region_reads(tmp_path: Path) -> None
     assert out[True][0] and out[True] == out[False]
 
 
+@pytest.mark.slow
 def test_pipeline_output_does_not_depend_on_threads_or_kernels(tmp_path: Path) -> None:
     """run.camera_workers, run.depth_threads, lift.threads and (with numba) lift.kernels change only who
     computes, never the submission bytes (the tiny preset's pixel weights are integers, so the densities are

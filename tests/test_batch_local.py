@@ -10,6 +10,8 @@ import pytest
 from mtmc3d.runner import run_batch
 from test_batch_scenes import TIMEOUT, copy_detections, corrupt, reference, tiny_scenes  # noqa: F401  (fixtures)
 
+pytestmark = pytest.mark.slow  # the module's scene fixture takes seconds; `pytest -m 'not slow'` skips it
+
 
 def test_all_scenes_merge_in_scene_id_order_with_their_ids(reference) -> None:  # noqa: F811
     out, res, seen = reference

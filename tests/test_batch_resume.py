@@ -12,6 +12,8 @@ from mtmc3d.config import PipelineConfig
 from mtmc3d.runner import SceneTask, is_complete, plan_tasks, run_batch, track_task
 from test_batch_scenes import TIMEOUT, reference, tiny_scenes  # noqa: F401  (fixtures)
 
+pytestmark = pytest.mark.slow  # the module's scene fixture takes seconds; `pytest -m 'not slow'` skips it
+
 
 def die_on_scene_002(task: SceneTask) -> dict:
     """A per-scene function whose worker process dies on one scene (as if killed for memory)."""

@@ -68,6 +68,7 @@ def corrupt(det_root: Path, scene: str, camera: str = "Camera_01") -> Path:
     return p
 
 
+@pytest.mark.slow
 def test_tiny_scenes_have_the_inputs_a_batch_needs(tiny_scenes: list[Path]) -> None:
     from mtmc3d.io.scene import Scene
 

@@ -13,6 +13,8 @@ from mtmc3d.io.scene import Scene
 from mtmc3d.pipeline import Pipeline, track_scene
 from mtmc3d.sim.generate import generate_scene, preset_config
 
+pytestmark = pytest.mark.slow  # the module's scene fixture takes seconds; `pytest -m 'not slow'` skips it
+
 
 @pytest.fixture(scope="module")
 def scene(tmp_path_factory: pytest.TempPathFactory) -> Path:

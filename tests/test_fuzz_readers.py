@@ -37,6 +37,9 @@ from mtmc3d.io.submission import format_submission, read_submission
 FUZZ = settings(max_examples=40, deadline=None, derandomize=True,
                 suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow,
                                        HealthCheck.data_too_large])
+
+pytestmark = pytest.mark.slow  # the module's scene fixture takes seconds; `pytest -m 'not slow'` skips it
+
 ROWS = 40  # detection rows kept (and side-file rows): small files, so mutations hit every part
 GT_FRAMES = 3
 

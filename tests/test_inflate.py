@@ -105,6 +105,7 @@ def test_region_reads_do_not_depend_on_the_backend(tmp_path: Path, kind: str) ->
         assert np.isnan(part[~cov]).all()
 
 
+@pytest.mark.slow
 def test_tracking_output_does_not_depend_on_the_backend(tmp_path: Path) -> None:
     """A tiny simulated scene with AIC25-like sensor depth (texture, noise, quantisation), tracked with every
     installed backend and with plain zlib: the same submission bytes."""

@@ -98,6 +98,7 @@ def _partition(labels: np.ndarray, core: np.ndarray) -> set[frozenset[int]]:
     return {frozenset(np.flatnonzero((labels == k) & core).tolist()) for k in np.unique(labels[labels >= 0])}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed, n, eps, min_samples", [(0, 0, 0.2, 5), (1, 200, 0.2, 20), (2, 400, 0.15, 50),
                                                        (3, 100, 0.3, 1000)])
 def test_graph_dbscan_matches_sklearn(seed, n, eps, min_samples):

@@ -88,6 +88,7 @@ def _heading_along_x() -> ClassPriors:
                        heading_samples=d.heading_samples + 100)  # as if learned
 
 
+@pytest.mark.slow
 def test_yaw_refinement_through_the_lifter():
     prior = _heading_along_x()
     lifter = Lifter(LiftConfig(segmenter="oracle"), CAMS, prior)

@@ -16,6 +16,8 @@ from mtmc3d.live import LivePipeline, detections_from_numpy, detections_from_ult
 from mtmc3d.pipeline import Pipeline
 from mtmc3d.types import Detections
 
+pytestmark = pytest.mark.slow  # the module's scene fixture takes seconds; `pytest -m 'not slow'` skips it
+
 FRAMES = 40
 
 

@@ -15,6 +15,8 @@ from mtmc3d.io.scene import Scene
 from mtmc3d.io.submission import read_submission
 from mtmc3d.pipeline import Pipeline
 
+pytestmark = pytest.mark.slow  # the module's scene fixture takes seconds; `pytest -m 'not slow'` skips it
+
 # The official 3D HOTA of the default system on the tiny preset (seed 3, medium detection noise) when this
 # test was written; a change of more than the tolerance means the tracker's behaviour changed.
 # the default system, and the paper's (--preset paper; 53.67 before the built-in priors got heading axes

@@ -83,6 +83,7 @@ def _alive(pid: int) -> bool:
         return True
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(sys.platform != "linux", reason="uses /proc")
 def test_pool_worker_dies_when_the_parent_is_killed(tmp_path: Path):
     script = tmp_path / "parent.py"
@@ -159,6 +160,7 @@ def _read_lines(stream, n: int, deadline: float) -> list[str]:
     return lines
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(sys.platform != "linux", reason="uses /proc")
 @pytest.mark.parametrize("executor", ["local", "dask"])
 @pytest.mark.parametrize("sig", ["SIGTERM", "SIGKILL"])

@@ -151,6 +151,7 @@ def _track(root: Path, out: Path, *extra: str) -> int:
     return main(["track", str(root), "-o", str(out), "--no-progress", "--scene-id", "1", *extra])
 
 
+@pytest.mark.slow
 def test_bad_depth_file_stops_the_run_by_default(sim_scene: Path, tmp_path: Path, capsys):
     root = _scene_with(sim_scene, tmp_path / "scene", b"not HDF5\n" * 100)
     assert _track(root, tmp_path / "t.txt") == 2
@@ -159,6 +160,7 @@ def test_bad_depth_file_stops_the_run_by_default(sim_scene: Path, tmp_path: Path
     assert not (tmp_path / "t.txt").exists()
 
 
+@pytest.mark.slow
 def test_on_bad_depth_skip_goes_on_as_without_the_file_and_counts_the_views(sim_scene: Path, tmp_path: Path,
                                                                             capsys):
     from mtmc3d.config import load_config
@@ -181,6 +183,7 @@ def test_on_bad_depth_skip_goes_on_as_without_the_file_and_counts_the_views(sim_
     assert not any(k.startswith("lift_depth_lost_views.Camera.") for k in c)
 
 
+@pytest.mark.slow
 def test_on_bad_depth_skip_counts_a_corrupt_frame_and_keeps_the_others(sim_scene: Path, tmp_path: Path):
     from mtmc3d.config import load_config
     from mtmc3d.pipeline import track_scene

@@ -371,6 +371,7 @@ def _files_under(root: Path) -> list[str]:
     return sorted(p.relative_to(root).as_posix() for p in root.rglob("*") if p.is_file())
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not hasattr(os, "fork"), reason="needs setrlimit in the child (POSIX)")
 def test_file_size_limit_is_one_line_and_leaves_no_partial_file(tmp_path: Path):
     from mtmc3d.sim.generate import generate_scene, preset_config

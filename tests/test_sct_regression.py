@@ -51,6 +51,7 @@ def _score(frames, config: SCTConfig) -> dict[str, float]:
     return score_2d(np.concatenate(g), np.concatenate(o))
 
 
+@pytest.mark.slow
 def test_stored_scores_and_ranking(frames):
     got = {name: _score(frames, cfg) for name, cfg in VARIANTS.items()}
     for name, (hota, idf1) in STORED.items():

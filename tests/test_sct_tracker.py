@@ -93,6 +93,7 @@ def test_stationary_noisy_target_never_switches(method):
     assert ids_of(out, 0) == [1] and all(0 in o for o in out)
 
 
+@pytest.mark.slow
 def test_appearance_resolves_a_crossing_that_motion_gets_wrong():
     ocs = run(make_tracker(SCTConfig(method="ocsort")), bounce())
     deep = run(make_tracker(SCTConfig(method="deepocsort")), bounce())

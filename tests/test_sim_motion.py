@@ -20,6 +20,7 @@ def model() -> SceneModel:
     return SceneModel.build(preset_config("tiny", **SHORT))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("axis", ["x", "y"])
 def test_yaw_follows_heading(axis: str) -> None:
     m = SceneModel.build(preset_config("tiny", **SHORT, heading_axis=(axis,) * 6))
@@ -36,6 +37,7 @@ def test_yaw_follows_heading(axis: str) -> None:
     assert np.median(err) < 0.05 and np.mean(err < 0.5) > 0.85
 
 
+@pytest.mark.slow
 def test_agents_stay_clear_of_shelves_and_each_other(model: SceneModel) -> None:
     tr, a, w = model.traj, model.agents, model.world
     half_width = 0.5 * a.size[:, :2].min(axis=1)

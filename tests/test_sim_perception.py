@@ -112,6 +112,7 @@ def test_keypoints_layout_and_visibility() -> None:
     assert np.all(np.abs(d.keypoints[0, [LEFT_ANKLE, RIGHT_ANKLE], :2] - uv[[LEFT_ANKLE, RIGHT_ANKLE]]) < 5)
 
 
+@pytest.mark.slow
 def test_scene_detections_read_back(tmp_path: Path) -> None:
     from mtmc3d.io.ground_truth import read_ground_truth
     from mtmc3d.sim.generate import generate_scene, preset_config

@@ -17,6 +17,8 @@ from mtmc3d.io.scene import Scene
 from mtmc3d.sim.bodies import BOX, CAP, VCAP, Prim
 from mtmc3d.sim.generate import SceneModel, box_corners, generate_scene, preset_config
 
+pytestmark = pytest.mark.slow  # the module's scene fixture takes seconds; `pytest -m 'not slow'` skips it
+
 TINY = preset_config("tiny")
 
 

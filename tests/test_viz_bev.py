@@ -88,6 +88,7 @@ def scene_pair(tmp_path):
     return root, gt, pred
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("with_map", [False, True])
 @pytest.mark.parametrize("layout, with_gt, panels", [("side", True, 2), ("side", False, 1), ("overlay", True, 1)])
 def test_bev_png(scene_pair, tmp_path, with_map, layout, with_gt, panels):
@@ -102,6 +103,7 @@ def test_bev_png(scene_pair, tmp_path, with_map, layout, with_gt, panels):
     assert w == panels * 3 * 50
 
 
+@pytest.mark.slow
 def test_bev_png_is_deterministic_and_handles_empty_tables(scene_pair, tmp_path):
     root, gt, pred = scene_pair
     scene = Scene.open(root)
@@ -147,6 +149,7 @@ def test_draw_bev_frame_places_footprints_by_world_to_map(scene_pair):
     assert (img[140 + 25, 120 - 10] != 255).any() and (img[140 + 35, 120 - 10] == 255).all()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("with_map", [False, True])
 def test_bev_video(scene_pair, tmp_path, with_map):
     root, gt, pred = scene_pair

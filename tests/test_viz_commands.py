@@ -51,6 +51,7 @@ def test_render_mp4_and_png(scene, capsys):
     assert "wrote" in capsys.readouterr().out
 
 
+@pytest.mark.slow
 def test_bev_png_and_mp4(scene):
     root, tmp = scene
     assert main(["bev", str(root), "--pred", str(tmp / "two_scenes.txt"), "--scene-id", "4", "--gt",

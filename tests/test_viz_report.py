@@ -72,6 +72,7 @@ def check_refs(report: Path) -> list[bytes]:
     return images
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("embed", [True, False])
 def test_full_report(tmp_path, embed):
     out = tmp_path / "out"
@@ -103,6 +104,7 @@ def test_full_report(tmp_path, embed):
     assert not list(out.glob(".*.tmp"))  # atomic write leaves no temporary file
 
 
+@pytest.mark.slow
 def test_report_is_deterministic(tmp_path):
     kw = dict(title="t", metrics_rows=ROWS, per_class=PER_CLASS, timings=TIMINGS)
     a = write_report(tmp_path / "a", **kw).read_text()
@@ -148,6 +150,7 @@ def test_bad_layout_is_rejected(tmp_path):
         write_report(tmp_path, title="t", images=[("x", png(tmp_path / "a.png", 10, 10), "huge")])
 
 
+@pytest.mark.slow
 def test_scene_figures_feed_the_report(tmp_path):
     from PIL import Image
 
