@@ -45,11 +45,7 @@ from mtmc3d.eval.clear import clear_matches
 from mtmc3d.eval.sequence import build_sequence, duplicate_rows, near_pairs
 from mtmc3d.eval.similarity import location_pairs
 from mtmc3d.io.submission import BoxTable
-from mtmc3d.types import CLASS_NAMES, NUM_CLASSES
-
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
-BoolArray = npt.NDArray[np.bool_]
+from mtmc3d.types import CLASS_NAMES, NUM_CLASSES, BoolArray, FloatArray, IntArray
 
 MISS_CAUSES = ("invisible", "confirmation_delay", "no_track")
 FALSE_CAUSES = ("duplicate", "no_object")

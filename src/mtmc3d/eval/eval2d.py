@@ -21,16 +21,13 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-import numpy.typing as npt
 
 from mtmc3d.errors import SceneFormatError
 from mtmc3d.eval import clear, hota, identity
 from mtmc3d.eval.config import EvalConfig
 from mtmc3d.eval.sequence import Sequence, build_sequence
 from mtmc3d.eval.similarity import iou_2d_pairs
-
-IntArray = npt.NDArray[np.int64]
-FloatArray = npt.NDArray[np.float64]
+from mtmc3d.types import FloatArray, IntArray
 
 
 @dataclass(frozen=True)

@@ -29,8 +29,8 @@ import numpy.typing as npt
 
 from mtmc3d.eval.matching import max_weight_matching
 from mtmc3d.eval.sequence import Sequence
+from mtmc3d.types import FloatArray
 
-FloatArray = npt.NDArray[np.float64]
 EPS = float(np.finfo("float").eps)
 #: TrackEval's localisation thresholds (19 values, 0.05 .. 0.95).
 ALPHAS: FloatArray = np.arange(0.05, 0.99, 0.05)

@@ -23,9 +23,7 @@ import numpy as np
 import numpy.typing as npt
 
 from mtmc3d.errors import SceneFormatError
-
-IntArray = npt.NDArray[np.int64]
-FloatArray = npt.NDArray[np.float64]
+from mtmc3d.types import FloatArray, IntArray
 
 #: Callable computing similarities of aligned row pairs: ``sim(gt_rows (K,), tr_rows (K,)) -> (K,)``.
 PairSimilarity = Callable[[IntArray, IntArray], FloatArray]

@@ -8,11 +8,9 @@ the 3D IoU rejects pairs whose bounding circles or z intervals do not overlap be
 from __future__ import annotations
 
 import numpy as np
-import numpy.typing as npt
 
 from mtmc3d.geometry.boxes import iou_2d_xyxy, pair_intersection_volume
-
-FloatArray = npt.NDArray[np.float64]
+from mtmc3d.types import FloatArray
 
 
 def iou_3d_pairs(ca: FloatArray, sa: FloatArray, ya: FloatArray, cb: FloatArray, sb: FloatArray,

@@ -19,8 +19,7 @@ import numpy as np
 import numpy.typing as npt
 
 from mtmc3d.errors import SceneFormatError
-
-FloatArray = npt.NDArray[np.float64]
+from mtmc3d.types import FloatArray
 
 _ROTATION_TOL = 1e-4
 # Largest camera distance from the world origin accepted, in metres: a warehouse is hundreds of metres

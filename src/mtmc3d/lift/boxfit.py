@@ -43,9 +43,7 @@ import numpy.typing as npt
 from scipy.spatial import cKDTree
 
 from mtmc3d.lift.pointcloud import group_rows
-
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
+from mtmc3d.types import FloatArray, IntArray
 
 
 def dbscan_labels(points: FloatArray, weights: FloatArray | None, eps: float, min_samples: float,

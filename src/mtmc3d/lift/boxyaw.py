@@ -37,12 +37,12 @@ import numpy as np
 import numpy.typing as npt
 
 from mtmc3d.geometry.boxes import corners_bev
+from mtmc3d.types import FloatArray
 
 if TYPE_CHECKING:
     from mtmc3d.geometry.camera import Camera
     from mtmc3d.types import Boxes3D
 
-FloatArray = npt.NDArray[np.float64]
 
 
 def _prisms(centre_xy: FloatArray, size: FloatArray, theta: FloatArray) -> FloatArray:

@@ -33,9 +33,7 @@ import numpy as np
 import numpy.typing as npt
 
 from mtmc3d.geometry.camera import Camera
-
-FloatArray = npt.NDArray[np.float64]
-BoolArray = npt.NDArray[np.bool_]
+from mtmc3d.types import BoolArray, FloatArray
 
 
 @dataclass(frozen=True, eq=False)

@@ -48,10 +48,7 @@ import numpy.typing as npt
 
 from mtmc3d.errors import SceneFormatError
 from mtmc3d.lift.pointcloud import PixelGeometry
-
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
-BoolArray = npt.NDArray[np.bool_]
+from mtmc3d.types import BoolArray, FloatArray, IntArray
 
 
 def grid_shape(roi: npt.ArrayLike, step: int) -> tuple[int, int]:

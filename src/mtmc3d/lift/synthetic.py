@@ -12,9 +12,7 @@ import numpy as np
 import numpy.typing as npt
 
 from mtmc3d.geometry.camera import Camera
-from mtmc3d.types import Boxes3D
-
-FloatArray = npt.NDArray[np.float64]
+from mtmc3d.types import Boxes3D, FloatArray
 
 
 def render(camera: Camera, boxes: Boxes3D, *, floor: bool = True, max_depth: float = 100.0,

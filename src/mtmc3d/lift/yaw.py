@@ -21,8 +21,7 @@ import numpy as np
 import numpy.typing as npt
 
 from mtmc3d.lift.priors import ClassPriors, wrap_angle
-
-FloatArray = npt.NDArray[np.float64]
+from mtmc3d.types import FloatArray
 
 
 @dataclass

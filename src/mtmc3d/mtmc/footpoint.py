@@ -13,15 +13,11 @@ the mean of those ankles. Cost: O(N) vectorised, a few microseconds per camera.
 from __future__ import annotations
 
 import numpy as np
-import numpy.typing as npt
 
 from mtmc3d.errors import SceneFormatError, where
 from mtmc3d.geometry.camera import Camera
 from mtmc3d.mtmc.config import MTMCConfig
-from mtmc3d.types import Detections, is_pedestrian
-
-FloatArray = npt.NDArray[np.float64]
-BoolArray = npt.NDArray[np.bool_]
+from mtmc3d.types import BoolArray, Detections, FloatArray, is_pedestrian
 
 
 def foot_pixels(dets: Detections, config: MTMCConfig, *, camera: str | None = None,

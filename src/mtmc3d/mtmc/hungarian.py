@@ -23,16 +23,14 @@ Cost: O(T x K x D) for the cost matrix plus the Hungarian on T x K; about the sa
 from __future__ import annotations
 
 import numpy as np
-import numpy.typing as npt
 
 from mtmc3d.mtmc.config import MTMCConfig
 from mtmc3d.mtmc.observations import Observations
 from mtmc3d.mtmc.spatial import Clusters
 from mtmc3d.mtmc.temporal import INADMISSIBLE, StagedAssociator, assign_admissible, pool_clusters
 from mtmc3d.mtmc.tracks import Track
+from mtmc3d.types import FloatArray, IntArray
 
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
 
 def _minmax(x: FloatArray) -> FloatArray:
     span = float(x.max() - x.min()) if x.size else 0.0

@@ -22,11 +22,7 @@ from mtmc3d.errors import SceneFormatError, where
 from mtmc3d.geometry.camera import Camera
 from mtmc3d.mtmc.config import MTMCConfig
 from mtmc3d.mtmc.footpoint import ground_points
-from mtmc3d.types import NUM_CLASSES, Detections
-
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
-BoolArray = npt.NDArray[np.bool_]
+from mtmc3d.types import NUM_CLASSES, BoolArray, Detections, FloatArray, IntArray
 
 KEY_STRIDE = 1 << 40  # local ids must stay below this (about 1.1e12)
 

@@ -34,11 +34,7 @@ import numpy.typing as npt
 
 from mtmc3d.mtmc.config import MTMCConfig
 from mtmc3d.mtmc.observations import Observations
-from mtmc3d.types import is_pedestrian
-
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
-BoolArray = npt.NDArray[np.bool_]
+from mtmc3d.types import BoolArray, FloatArray, IntArray, is_pedestrian
 
 
 @dataclass(frozen=True, eq=False)

@@ -37,16 +37,13 @@ docs/benchmarks/mtmc.md (0.9 ms CPU per frame for 8 cameras x 20 objects, 3.7 ms
 from __future__ import annotations
 
 import numpy as np
-import numpy.typing as npt
 from scipy.optimize import linear_sum_assignment
 
 from mtmc3d.mtmc.config import MTMCConfig
 from mtmc3d.mtmc.observations import KEY_STRIDE, Observations
 from mtmc3d.mtmc.spatial import Clusters, summarise
 from mtmc3d.mtmc.tracks import Track, TrackBook, TrackState
-
-IntArray = npt.NDArray[np.int64]
-FloatArray = npt.NDArray[np.float64]
+from mtmc3d.types import FloatArray, IntArray
 
 INADMISSIBLE = 1e6  # the cost of a (track, cluster) pair that may not match
 

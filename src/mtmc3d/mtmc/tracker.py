@@ -22,7 +22,6 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
-import numpy.typing as npt
 
 from mtmc3d.errors import SceneFormatError, where
 from mtmc3d.geometry.camera import Camera
@@ -32,10 +31,7 @@ from mtmc3d.mtmc.observations import Observations, gather
 from mtmc3d.mtmc.spatial import Clusters, cluster
 from mtmc3d.mtmc.temporal import ConsistencyAssociator, StagedAssociator
 from mtmc3d.mtmc.tracks import Track
-from mtmc3d.types import Detections
-
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
+from mtmc3d.types import Detections, FloatArray, IntArray
 
 
 @dataclass(frozen=True, eq=False)

@@ -27,10 +27,7 @@ import numpy.typing as npt
 from mtmc3d.mtmc.config import MTMCConfig
 from mtmc3d.mtmc.observations import Observations
 from mtmc3d.mtmc.spatial import summarise
-from mtmc3d.types import NUM_CLASSES
-
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
+from mtmc3d.types import NUM_CLASSES, FloatArray, IntArray
 
 
 class TrackState(IntEnum):

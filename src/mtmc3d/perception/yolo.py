@@ -35,10 +35,7 @@ from mtmc3d.errors import ConfigError
 from mtmc3d.perception.config import PerceptionConfig
 from mtmc3d.perception.onnx_common import OnnxModel, parse_metadata_literal
 from mtmc3d.perception.protocols import ImageBGR
-from mtmc3d.types import CLASS_NAMES, Detections
-
-FloatArray = npt.NDArray[np.float64]
-
+from mtmc3d.types import CLASS_NAMES, Detections, FloatArray
 
 # --------------------------------------------------------------------------------------------------------------
 # Letterbox

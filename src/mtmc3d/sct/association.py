@@ -22,12 +22,9 @@ first stage (IoU + direction + adaptive appearance + assignment) 180 us.
 from __future__ import annotations
 
 import numpy as np
-import numpy.typing as npt
 from scipy.optimize import linear_sum_assignment
 
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
-BoolArray = npt.NDArray[np.bool_]
+from mtmc3d.types import BoolArray, FloatArray, IntArray
 
 _FORBIDDEN = 1.0e6     # cost of a disallowed pair: larger than any sum of allowed similarities
 _DIR_EPS = 1.0e-6      # added to a displacement norm (as the reference) so a zero displacement gives 0

@@ -23,12 +23,9 @@ Complexity: O(N D) per frame for the checks and O(M D) for the EMA of M matched 
 from __future__ import annotations
 
 import numpy as np
-import numpy.typing as npt
 
 from mtmc3d.errors import SceneFormatError
-from mtmc3d.types import Detections
-
-FloatArray = npt.NDArray[np.float64]
+from mtmc3d.types import Detections, FloatArray
 
 
 def prepare_embeddings(dets: Detections, expected_dim: int | None, where: str) -> FloatArray | None:

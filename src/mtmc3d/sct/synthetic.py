@@ -22,10 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from mtmc3d.types import Detections
-
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
+from mtmc3d.types import Detections, FloatArray, IntArray
 
 
 @dataclass(frozen=True, kw_only=True)

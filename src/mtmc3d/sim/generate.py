@@ -37,9 +37,8 @@ from mtmc3d.sim.perception import NOISE_LEVELS, identity_latents, simulate_detec
 from mtmc3d.sim.render import CameraRenderer
 from mtmc3d.sim.sensor import sensor_depth, texture_field
 from mtmc3d.sim.world import World, build_world, draw_map, place_cameras
-from mtmc3d.types import CLASSES, Boxes3D
+from mtmc3d.types import CLASSES, Boxes3D, FloatArray
 
-F64 = npt.NDArray[np.float64]
 S_WORLD, S_CAMERAS, S_AGENTS, S_MOTION, S_LATENT, S_DETECT, S_DEPTH, S_COLOUR, S_TEXTURE = range(9)
 SWING_SPEED = 1.2  # m/s at which the gait swing is full
 
@@ -89,7 +88,7 @@ class SceneModel:
         return cls(cfg, world, cams, agents, traj)
 
     @cached_property
-    def yaw(self) -> F64:
+    def yaw(self) -> FloatArray:
         return self.traj.yaw(self.agents, self.cfg.heading_axis)
 
     def boxes(self, f: int) -> Boxes3D:
@@ -108,7 +107,7 @@ class SceneModel:
         return Pose(float(self.traj.xy[f, i, 0]), float(self.traj.xy[f, i, 1]), float(self.traj.heading[f, i]),
                     dims, float(self.traj.phase[f, i]), swing)
 
-    def frame_agents(self, f: int) -> list[tuple[int, list[Prim], F64]]:
+    def frame_agents(self, f: int) -> list[tuple[int, list[Prim], FloatArray]]:
         """(object id, primitives, (8, 3) GT box corners) of every agent present in frame ``f``."""
         b = self.boxes(f)
         corners = box_corners(b.centre, b.size, b.yaw)
@@ -119,13 +118,13 @@ class SceneModel:
             out.append((i, prims, corners[k]))
         return out
 
-    def keypoints(self, f: int) -> dict[int, F64]:
+    def keypoints(self, f: int) -> dict[int, FloatArray]:
         """Object id -> (14, 3) world keypoints of the legged agents present in frame ``f``."""
         ids = np.flatnonzero(self.traj.active[f]).tolist()
         return {i: keypoints_3d(self.pose(f, i)) for i in ids if CLASSES[int(self.agents.class_id[i])].pedestrian}
 
 
-def box_corners(centre: F64, size: F64, yaw: F64) -> F64:
+def box_corners(centre: FloatArray, size: FloatArray, yaw: FloatArray) -> FloatArray:
     """(N, 8, 3) corners of yaw-rotated boxes (AIC25 convention: w along local X, l along local Y)."""
     s = np.array([[x, y, z] for x in (-0.5, 0.5) for y in (-0.5, 0.5) for z in (-0.5, 0.5)])
     loc = s[None] * size[:, None, :]
@@ -140,7 +139,7 @@ class CameraResult:
     """Per frame: object ids and visible boxes (pixel edges) of the objects the camera sees."""
 
     camera: str
-    visible: list[tuple[npt.NDArray[np.int64], F64]]
+    visible: list[tuple[npt.NDArray[np.int64], FloatArray]]
 
 
 def _add_depth_noise(mm: npt.NDArray[np.uint16], cfg: SimConfig, rng: np.random.Generator,
@@ -158,7 +157,7 @@ def _add_depth_noise(mm: npt.NDArray[np.uint16], cfg: SimConfig, rng: np.random.
 
 
 def render_camera(model: SceneModel, k: int, out: Path, on_frame: Callable[[int], None] | None = None,
-                  latents: F64 | None = None) -> CameraResult:
+                  latents: FloatArray | None = None) -> CameraResult:
     """Render camera ``k`` over all frames and write its depth, video, masks and detections."""
     from mtmc3d.io.motdet import write_detections
     from mtmc3d.io.video import VideoWriter
@@ -170,7 +169,7 @@ def render_camera(model: SceneModel, k: int, out: Path, on_frame: Callable[[int]
     texture = (texture_field((cam.height, cam.width), cfg.depth_texture_mm, rng_for(cfg, S_TEXTURE, k))
                if cfg.depth_texture_mm > 0 else None)
     noise = NOISE_LEVELS[cfg.det_noise]
-    visible: list[tuple[npt.NDArray[np.int64], F64]] = []
+    visible: list[tuple[npt.NDArray[np.int64], FloatArray]] = []
     dets = []
     writers: list[Any] = [StaticChunkDepthWriter(out / "depth_maps" / f"{cam.id}.h5", level=cfg.depth_gzip_level,
                                                  reference=renderer.static_mm)]
@@ -207,12 +206,12 @@ def render_camera(model: SceneModel, k: int, out: Path, on_frame: Callable[[int]
     return CameraResult(cam.id, visible)
 
 
-def _worker(args: tuple[SceneModel, int, str, F64]) -> CameraResult:
+def _worker(args: tuple[SceneModel, int, str, FloatArray]) -> CameraResult:
     model, k, out, latents = args
     return render_camera(model, k, Path(out), latents=latents)
 
 
-def _latents(model: SceneModel) -> F64:
+def _latents(model: SceneModel) -> FloatArray:
     return identity_latents(model.agents.group, model.cfg, rng_for(model.cfg, S_LATENT))
 
 

@@ -16,16 +16,12 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import numpy.typing as npt
 
 from mtmc3d.sim.agents import NAV_MARGIN, Agents, Trajectories, wrap
 from mtmc3d.sim.config import SimConfig
 from mtmc3d.sim.navigation import Planner
 from mtmc3d.sim.world import World
-from mtmc3d.types import CLASSES
-
-FloatArray = npt.NDArray[np.float64]
-BoolArray = npt.NDArray[np.bool_]
+from mtmc3d.types import CLASSES, BoolArray, FloatArray
 
 INACTIVE, MOVING, IDLE, GONE, FOLLOW = 0, 1, 2, 3, 4  # agent modes
 LIVE = (MOVING, IDLE, FOLLOW)

@@ -13,13 +13,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import numpy.typing as npt
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from mtmc3d.sim.world import World
+from mtmc3d.types import FloatArray
 
-FloatArray = npt.NDArray[np.float64]
 CORNER_CUT = 0.6  # metres: longest corner cut of the smoothing
 
 

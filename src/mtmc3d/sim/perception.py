@@ -42,9 +42,8 @@ import numpy.typing as npt
 from mtmc3d.geometry.camera import Camera
 from mtmc3d.sim.bodies import NUM_KEYPOINTS
 from mtmc3d.sim.config import SimConfig
-from mtmc3d.types import Detections
+from mtmc3d.types import Detections, FloatArray
 
-F64 = npt.NDArray[np.float64]
 PEDESTRIAN_SET = (0, 4, 5)
 ROBOT_SET = (2, 3)
 
@@ -73,7 +72,7 @@ NOISE_LEVELS: dict[str, NoiseModel] = {
 }
 
 
-def identity_latents(groups: npt.NDArray[np.int64], cfg: SimConfig, rng: np.random.Generator) -> F64:
+def identity_latents(groups: npt.NDArray[np.int64], cfg: SimConfig, rng: np.random.Generator) -> FloatArray:
     """(N, D) unit latents; identities sharing a group id >= 0 lie within ~lookalike_spread of each other."""
     n, d = len(groups), cfg.embedding_dim
     own = rng.standard_normal((n, d))
@@ -89,7 +88,7 @@ def identity_latents(groups: npt.NDArray[np.int64], cfg: SimConfig, rng: np.rand
     return out
 
 
-def _iou(a: F64, b: F64) -> F64:
+def _iou(a: FloatArray, b: FloatArray) -> FloatArray:
     x1, y1 = np.maximum(a[:, 0], b[:, 0]), np.maximum(a[:, 1], b[:, 1])
     x2, y2 = np.minimum(a[:, 2], b[:, 2]), np.minimum(a[:, 3], b[:, 3])
     inter = np.clip(x2 - x1, 0, None) * np.clip(y2 - y1, 0, None)
@@ -97,11 +96,11 @@ def _iou(a: F64, b: F64) -> F64:
     return inter / np.maximum(area(a) + area(b) - inter, 1e-9)
 
 
-def simulate_detections(cam: Camera, ids: npt.NDArray[np.int64], visible_xyxy: F64, amodal_xyxy: F64,
+def simulate_detections(cam: Camera, ids: npt.NDArray[np.int64], visible_xyxy: FloatArray, amodal_xyxy: FloatArray,
                         visible_px: npt.NDArray[np.int64], amodal_px: npt.NDArray[np.int64],
                         class_of: npt.NDArray[np.int64], model: NoiseModel, rng: np.random.Generator, *,
-                        cfg: SimConfig, latents: F64 | None = None,
-                        keypoints_3d: dict[int, F64] | None = None,
+                        cfg: SimConfig, latents: FloatArray | None = None,
+                        keypoints_3d: dict[int, FloatArray] | None = None,
                         instance: npt.NDArray[np.uint16] | None = None) -> Detections:
     """Detections of one camera frame from the ground-truth-visible objects (M rows of the arguments).
 
@@ -181,14 +180,14 @@ def simulate_detections(cam: Camera, ids: npt.NDArray[np.int64], visible_xyxy: F
                       keypoints=None if kpt is None else kpt[order])
 
 
-def _clip_boxes(b: F64, W: int, H: int) -> F64:
+def _clip_boxes(b: FloatArray, W: int, H: int) -> FloatArray:
     out = b.copy()
     out[:, [0, 2]] = np.clip(np.sort(out[:, [0, 2]], axis=1), 0, W)
     out[:, [1, 3]] = np.clip(np.sort(out[:, [1, 3]], axis=1), 0, H)
     return out
 
 
-def _keypoints(cam: Camera, xyxy: F64, oid: npt.NDArray[np.int64], kp3d: dict[int, F64],
+def _keypoints(cam: Camera, xyxy: FloatArray, oid: npt.NDArray[np.int64], kp3d: dict[int, FloatArray],
                instance: npt.NDArray[np.uint16], cfg: SimConfig, rng: np.random.Generator) -> npt.NDArray[np.float32]:
     n = len(oid)
     out = np.zeros((n, NUM_KEYPOINTS, 3), dtype=np.float32)

@@ -17,8 +17,7 @@ import numpy.typing as npt
 
 from mtmc3d.geometry.camera import Camera
 from mtmc3d.sim.bodies import BOX, CAP, VCAP, Prim
-
-F64 = npt.NDArray[np.float64]
+from mtmc3d.types import FloatArray
 
 NEAR = 0.05                               # metres: hits closer than this are ignored
 LIGHT = np.array([0.35, 0.25, 1.0]) / np.linalg.norm([0.35, 0.25, 1.0])
@@ -30,10 +29,10 @@ STRIPE = 0.07                              # metres: period / 2 of the stripe te
 class Rays:
     """World-frame ray directions ``dx, dy, dz`` (H, W) of one camera from ``origin`` (3,); unit camera z."""
 
-    origin: F64
-    dx: F64
-    dy: F64
-    dz: F64
+    origin: FloatArray
+    dx: FloatArray
+    dy: FloatArray
+    dz: FloatArray
 
     @cached_property
     def f32(self) -> tuple[npt.NDArray[np.float32], ...]:
@@ -52,13 +51,13 @@ class Rays:
         d = [Rt[k, 0] * u[None, :] + Rt[k, 1] * v[:, None] + Rt[k, 2] for k in range(3)]
         return cls(cam.centre.astype(np.float64), *(np.ascontiguousarray(x) for x in d))
 
-    def rect(self, r: tuple[int, int, int, int]) -> tuple[F64, F64, F64]:
+    def rect(self, r: tuple[int, int, int, int]) -> tuple[FloatArray, FloatArray, FloatArray]:
         r0, r1, c0, c1 = r
         return self.dx[r0:r1, c0:c1], self.dy[r0:r1, c0:c1], self.dz[r0:r1, c0:c1]
 
 
 # ---------------------------------------------------------------------------------------------- intersections
-def intersect(prim: Prim, o: F64, dx: npt.NDArray[np.floating], dy: npt.NDArray[np.floating],
+def intersect(prim: Prim, o: FloatArray, dx: npt.NDArray[np.floating], dy: npt.NDArray[np.floating],
               dz: npt.NDArray[np.floating]) -> npt.NDArray[np.floating]:
     """z-depth t of the first hit of rays ``o + t d`` with a primitive, shaped like ``dx``; inf where the ray
     misses. Boxes are cast in the precision of the rays given (float32 is exact enough for slabs); capsules
@@ -72,7 +71,7 @@ def intersect(prim: Prim, o: F64, dx: npt.NDArray[np.floating], dy: npt.NDArray[
         return _cap(prim.p, o, dx, dy, dz)
 
 
-def normals(prim: Prim, px: F64, py: F64, pz: F64) -> tuple[F64, F64, F64]:
+def normals(prim: Prim, px: FloatArray, py: FloatArray, pz: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Outward unit normals (world) of a primitive at surface points ``(px, py, pz)`` (1-D arrays)."""
     p = prim.p
     if prim.kind == CAP:
@@ -103,7 +102,7 @@ def normals(prim: Prim, px: F64, py: F64, pz: F64) -> tuple[F64, F64, F64]:
     return c * nlx - s * nly, s * nlx + c * nly, nlz
 
 
-def _box(p: tuple[float, ...], o: F64, dx: npt.NDArray[np.floating], dy: npt.NDArray[np.floating],
+def _box(p: tuple[float, ...], o: FloatArray, dx: npt.NDArray[np.floating], dy: npt.NDArray[np.floating],
          dz: npt.NDArray[np.floating]) -> npt.NDArray[np.floating]:
     cx, cy, cz, yaw, hx, hy, hz = p
     c, s = math.cos(yaw), math.sin(yaw)
@@ -122,7 +121,7 @@ def _box(p: tuple[float, ...], o: F64, dx: npt.NDArray[np.floating], dy: npt.NDA
     return np.where((tn <= tf) & (tn > NEAR), tn, dt(np.inf))
 
 
-def _vcap(p: tuple[float, ...], o: F64, dx: F64, dy: F64, dz: F64) -> F64:
+def _vcap(p: tuple[float, ...], o: FloatArray, dx: FloatArray, dy: FloatArray, dz: FloatArray) -> FloatArray:
     cx, cy, yaw, a, b, z0, z1, cc = p
     c, s = math.cos(yaw), math.sin(yaw)
     ox, oy = o[0] - cx, o[1] - cy
@@ -148,7 +147,7 @@ def _vcap(p: tuple[float, ...], o: F64, dx: F64, dy: F64, dz: F64) -> F64:
     return t
 
 
-def _cap(p: tuple[float, ...], o: F64, dx: F64, dy: F64, dz: F64) -> F64:
+def _cap(p: tuple[float, ...], o: FloatArray, dx: FloatArray, dy: FloatArray, dz: FloatArray) -> FloatArray:
     pa, pb, r = np.array(p[0:3]), np.array(p[3:6]), p[6]
     ln = np.sqrt(dx * dx + dy * dy + dz * dz)
     rx, ry, rz = dx / ln, dy / ln, dz / ln
@@ -175,7 +174,7 @@ def _cap(p: tuple[float, ...], o: F64, dx: F64, dy: F64, dz: F64) -> F64:
     return np.where(t > NEAR, t, np.inf)
 
 
-def shade(colour: F64, nx: F64, ny: F64, nz: F64) -> F64:
+def shade(colour: FloatArray, nx: FloatArray, ny: FloatArray, nz: FloatArray) -> FloatArray:
     """Lambert shading (fixed light) of base colour(s) (..., 3) with unit normals; returns float RGB."""
     lam = AMBIENT + DIFFUSE * np.clip(nx * LIGHT[0] + ny * LIGHT[1] + nz * LIGHT[2], 0.0, 1.0)
     return colour * lam[..., None]
@@ -185,7 +184,7 @@ def shade(colour: F64, nx: F64, ny: F64, nz: F64) -> F64:
 _EDGES = np.array([(i, j) for i in range(8) for j in range(i + 1, 8) if bin(i ^ j).count("1") == 1])
 
 
-def project_rect(cam: Camera, corners: F64) -> tuple[int, int, int, int] | None:
+def project_rect(cam: Camera, corners: FloatArray) -> tuple[int, int, int, int] | None:
     """(row0, row1, col0, col1) half-open image rectangle covering the projection of the box with the given
     (8, 3) world corners (indexed so that corners i, j share an edge when i ^ j has one bit set), None when it
     is off-image or behind the camera. A box crossing the near plane is clipped against it."""

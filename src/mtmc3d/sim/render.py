@@ -30,8 +30,8 @@ from mtmc3d.geometry.camera import Camera
 from mtmc3d.sim.bodies import BOX, Prim
 from mtmc3d.sim.raycast import NEAR, STRIPE, Rays, intersect, normals, project_rect, shade
 from mtmc3d.sim.world import WALL, World
+from mtmc3d.types import FloatArray
 
-F64 = npt.NDArray[np.float64]
 __all__ = ["CameraRenderer", "FrameRender", "Rays", "depth_to_mm", "intersect", "project_rect", "render_static"]
 
 FLOOR_RGB, OUTSIDE_RGB = np.array([150.0, 150.0, 142.0]), np.array([95.0, 98.0, 100.0])
@@ -81,7 +81,7 @@ def _render_static(cam: Camera, rays: Rays, world: World) -> tuple[npt.NDArray[n
     return depth.astype(np.float32), np.clip(rgb, 0, 255).astype(np.uint8)
 
 
-def _shelf_texture(k: int, px: F64, py: F64, pz: F64, level_h: float) -> F64:
+def _shelf_texture(k: int, px: FloatArray, py: FloatArray, pz: FloatArray, level_h: float) -> FloatArray:
     """Orange beams every shelf level, cardboard boxes of varying shades between them."""
     level = np.floor(pz / level_h)
     cell = np.floor((px + py) / 0.8)
@@ -108,8 +108,8 @@ class FrameRender:
     ids: npt.NDArray[np.int64]
     visible_px: npt.NDArray[np.int64]
     amodal_px: npt.NDArray[np.int64]
-    visible_xyxy: F64
-    amodal_xyxy: F64
+    visible_xyxy: FloatArray
+    amodal_xyxy: FloatArray
 
 
 def _bbox(mask: npt.NDArray[np.bool_], r0: int, c0: int) -> tuple[float, float, float, float]:
@@ -150,7 +150,7 @@ class CameraRenderer:
             self._inst[r0:r1, c0:c1] = 0
         self._dirty = []
 
-    def _cast_agent(self, prims: list[Prim], R: tuple[int, int, int, int]) -> tuple[F64, F64]:
+    def _cast_agent(self, prims: list[Prim], R: tuple[int, int, int, int]) -> tuple[FloatArray, FloatArray]:
         """Per-agent z-buffer over rectangle R: (t (h, w) inf = miss, colour (h, w, 3))."""
         cam, rays, o = self.cam, self.rays, self.rays.origin
         r0, r1, c0, c1 = R
@@ -180,7 +180,7 @@ class CameraRenderer:
             lc[p0 - r0:p1 - r0, q0 - c0:q1 - c0][win] = shade(base, *normals(prim, px, py, pz)) * self.gain
         return lt, lc
 
-    def render(self, agents: list[tuple[int, list[Prim], F64]]) -> FrameRender:
+    def render(self, agents: list[tuple[int, list[Prim], FloatArray]]) -> FrameRender:
         """``agents``: (object id, primitives, (8, 3) corners of its ground-truth box) per present agent."""
         self._restore()
         depth, mm, rgb, inst = self._depth, self._mm, self._rgb, self._inst

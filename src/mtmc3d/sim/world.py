@@ -22,9 +22,7 @@ from scipy import ndimage
 from mtmc3d.geometry.camera import Camera
 from mtmc3d.io.calibration import MapInfo
 from mtmc3d.sim.config import SimConfig
-
-FloatArray = npt.NDArray[np.float64]
-BoolArray = npt.NDArray[np.bool_]
+from mtmc3d.types import BoolArray, FloatArray
 
 WALL, SHELF = 0, 1
 OUTSIDE_MARGIN = 3.0  # metres of floor modelled outside the walls (navigation only)

@@ -36,6 +36,7 @@ from mtmc3d.errors import SceneFormatError
 from mtmc3d.geometry.boxes import corners_bev
 from mtmc3d.geometry.camera import Camera
 from mtmc3d.io.submission import BoxTable
+from mtmc3d.types import FloatArray
 from mtmc3d.viz.common import FrameIndex, frame_range, id_colours
 from mtmc3d.viz.config import VizConfig
 from mtmc3d.viz.plots import save_figure
@@ -45,7 +46,6 @@ if TYPE_CHECKING:
 
     from mtmc3d.io.scene import Scene
 
-FloatArray = npt.NDArray[np.float64]
 LAYOUTS = ("side", "overlay")
 
 

@@ -12,9 +12,7 @@ import numpy.typing as npt
 
 from mtmc3d.errors import SceneFormatError
 from mtmc3d.io.submission import BoxTable
-from mtmc3d.types import CLASS_NAMES
-
-FloatArray = npt.NDArray[np.float64]
+from mtmc3d.types import CLASS_NAMES, FloatArray
 
 _GOLDEN = 0.6180339887498949
 #: the 12 edges of a box as corner index pairs: bottom ring, top ring, 4 verticals (corner order of

@@ -24,13 +24,13 @@ import numpy.typing as npt
 from mtmc3d.errors import SceneFormatError
 from mtmc3d.geometry.camera import Camera
 from mtmc3d.io.submission import BoxTable
+from mtmc3d.types import FloatArray
 from mtmc3d.viz.common import BOX_EDGES, FrameIndex, box_corners_3d, class_name, frame_range, id_colours
 from mtmc3d.viz.config import VizConfig
 
 if TYPE_CHECKING:
     from mtmc3d.io.scene import Scene
 
-FloatArray = npt.NDArray[np.float64]
 _SHIFT = 4  # fractional bits of the fixed-point coordinates handed to OpenCV (1/16 px)
 
 
