@@ -24,6 +24,7 @@ from mtmc3d.geometry.boxes import iou_3d
 from mtmc3d.lift import LiftConfig, Lifter, LiftTracks
 from mtmc3d.lift.lifter import STAGES
 from mtmc3d.lift.synthetic import project_boxes, render, ring_cameras
+from mtmc3d.profiling import StageTimer
 from mtmc3d.types import Boxes3D, Detections
 
 SIZES = {0: (0.6, 0.46, 1.8), 1: (1.16, 2.02, 2.5), 2: (0.7, 0.45, 0.43), 5: (0.54, 0.8, 1.7)}
@@ -64,12 +65,12 @@ def run(cfg: LiftConfig, scene, repeats: int) -> tuple[dict[str, float], Boxes3D
     per = {s: [] for s in (*STAGES, "total")}
     out = None
     for _ in range(repeats):
-        lifter = Lifter(cfg, cams, clock=time.process_time)
+        lifter = Lifter(cfg, cams, timer=StageTimer(clock=time.process_time))
         t0 = time.process_time()
         out = lifter.update(0, tracks, tracked, depth.get, inst.get)
         total = time.process_time() - t0
         for s in STAGES:
-            per[s].append(lifter.timings[s])
+            per[s].append(lifter.timer.seconds.get(s, 0.0))
         per["total"].append(total)
     n = len(tracks.global_id)
     return {s: 1e3 * float(np.median(v)) / n for s, v in per.items()}, out

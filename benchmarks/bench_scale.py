@@ -280,13 +280,11 @@ def run_core(model: Model, work: Path, *, warmup: int = 10, camera_workers: int 
     boxes = 0
     with Pipeline(cfg, Scene.open(root), root / "detections", scene_id=1) as pipe:
         snap: dict[str, float] = {}
-        lsnap: dict[str, float] = {}
         for f in range(model.frames):
             depth = {cid: r.render(model.centre[f], model.size, model.yaw[f]) for cid, r in renderers.items()}
             pipe.depth_source = lambda frame, boxes=None, d=depth: (lambda cam, roi=None: d.get(cam))  # type: ignore
             if f == warmup:
                 snap = dict(pipe.timer.seconds)
-                lsnap = dict(pipe.lifter.timings)
             t0, c0 = time.perf_counter(), time.process_time()
             out = pipe.step(f)
             dt, dc = time.perf_counter() - t0, time.process_time() - c0
@@ -295,13 +293,12 @@ def run_core(model: Model, work: Path, *, warmup: int = 10, camera_workers: int 
                 cpu_s += dc
                 boxes += len(out.boxes)
         stages = {k: v - snap.get(k, 0.0) for k, v in pipe.timer.seconds.items() if k not in ("open_inputs",)}
-        lift = {f"lift.{k}": v - lsnap.get(k, 0.0) for k, v in pipe.lifter.timings.items()}
     n = len(step_s)
     total = sum(step_s)
     return {"frames": n, "seconds": total, "fps": n / total, "ms_per_frame": 1000 * total / n,
             "cpu_ms_per_frame": 1000 * cpu_s / n, "fps_cpu": n / max(cpu_s, 1e-9),
             "ms_median": 1000 * median(step_s), "boxes_per_frame": boxes / n,
-            "stage_ms": {k: 1000 * v / n for k, v in {**stages, **lift}.items()}}
+            "stage_ms": {k: 1000 * v / n for k, v in stages.items()}}
 
 
 def bench_core(work: Path, repeats: int) -> dict[str, Any]:
@@ -315,9 +312,9 @@ def bench_core(work: Path, repeats: int) -> dict[str, Any]:
           f"({best['fps_cpu']:.1f} frames per CPU-second), {best['boxes_per_frame']:.1f} boxes/frame; "
           f"camera_workers=2: {thr2['fps']:.1f} scene-frames/s wall")
     print(f"{'stage':<20} {'ms/frame':>9} {'share':>7}")
-    top = {k: v for k, v in best["stage_ms"].items() if not k.startswith("lift.")}
+    top = {k: v for k, v in best["stage_ms"].items() if "." not in k}
     tot = sum(top.values())
-    for k, v in sorted(best["stage_ms"].items(), key=lambda kv: (kv[0].startswith("lift."), -kv[1])):
+    for k, v in sorted(best["stage_ms"].items(), key=lambda kv: ("." in kv[0], -kv[1])):
         print(f"{k:<20} {v:>9.2f} {100 * v / tot:>6.1f}%")
     return {"core": best, "core_runs_fps": [r["fps"] for r in runs], "core_camera_workers_2": thr2}
 
@@ -338,7 +335,7 @@ def bench_presets(work: Path, repeats: int) -> dict[str, Any]:
     for name, rs in runs.items():
         best = sorted(rs, key=lambda r: r["ms_per_frame"])[len(rs) // 2]
         out[name] = best
-        st = {k: v for k, v in best["stage_ms"].items() if not k.startswith("lift.")}
+        st = {k: v for k, v in best["stage_ms"].items() if "." not in k}
         print(f"{name:<10} {best['fps']:>14.1f} {best['ms_per_frame']:>9.1f} {best['cpu_ms_per_frame']:>12.1f}  "
               + ", ".join(f"{k} {v:.1f}" for k, v in sorted(st.items(), key=lambda kv: -kv[1])))
     print(f"default / paper time per frame: {out['default']['ms_per_frame'] / out['paper']['ms_per_frame']:.2f}")
@@ -361,7 +358,7 @@ def bench_core_variants(work: Path) -> dict[str, Any]:
         label = " ".join(f"{k}={v}" for k, v in over.items()) or "(defaults)"
         rows.append({"overrides": over, **{k: r[k] for k in ("cpu_ms_per_frame", "fps_cpu", "ms_per_frame")}})
         print(f"{label:<56} {r['cpu_ms_per_frame']:>12.1f} {r['fps_cpu']:>12.1f} {st.get('lift.dbscan', 0):>7.1f} "
-              f"{st.get('lift.mask', 0):>6.1f}")
+              f"{st.get('lift.mask', 0) + st.get('observe.mask', 0):>6.1f}")
     return {"core_variants": rows}
 
 

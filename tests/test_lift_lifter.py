@@ -169,7 +169,7 @@ def test_deterministic_and_inputs_untouched():
         assert getattr(a, f).tobytes() == getattr(b, f).tobytes()
     for c in depth:
         np.testing.assert_array_equal(depth[c], before[c])
-    assert sum(Lifter(LiftConfig(), CAMS).timings.values()) == 0.0
+    assert Lifter(LiftConfig(), CAMS).timer.seconds == {}
 
 
 def test_sam_needs_a_model_and_box_segmenter_runs():

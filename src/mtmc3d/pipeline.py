@@ -123,7 +123,7 @@ class Pipeline:
                                        "(`mtmc3d sim --masks` writes them)")
         # priors=None: the Lifter loads lift.priors_path, or uses the built-in priors
         self.lifter = Lifter(config.lift, scene.cameras, priors, segmenter=segmenter, mask_paths=mask_paths,
-                             on_bad_depth=config.run.on_bad_depth)
+                             timer=self.timer, on_bad_depth=config.run.on_bad_depth)
         self.priors = self.lifter.priors
         self.states = None
         sc = config.state
@@ -338,8 +338,6 @@ class Pipeline:
         if self.states is not None:
             self.timer.counters["state_coasted"] = self.states.coasted
             self.timer.counters["state_seen_gone"] = self.states.seen_gone
-        for k, v in self.lifter.timings.items():
-            self.timer.seconds[f"lift.{k}"] = v
         self._drop_ahead()
         src = getattr(self.sources, "timer", None)  # video decoding and appearance: on the worker if it ran
         if src is not None:

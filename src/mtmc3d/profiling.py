@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import time
 from collections import Counter
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
@@ -19,23 +19,25 @@ class StageTimer:
     """Accumulates seconds and calls per named stage, plus free-form counters (warnings, fallbacks, ...).
 
     A name with a dot (``lift.dbscan``) is a sub-stage: its time is part of its parent's (``lift``) and is
-    not added again to :attr:`total`.
+    not added again to :attr:`total`. ``clock`` is wall time by default (benchmarks pass
+    ``time.process_time``).
     """
 
     seconds: dict[str, float] = field(default_factory=dict)
     calls: dict[str, int] = field(default_factory=dict)
     counters: Counter[str] = field(default_factory=Counter)
+    clock: Callable[[], float] = field(default=time.perf_counter, repr=False, compare=False)
     _open: list[str] = field(default_factory=list, repr=False, compare=False)  # stages being timed, innermost last
 
     @contextmanager
     def stage(self, name: str) -> Iterator[None]:
-        t0 = time.perf_counter()
+        t0 = self.clock()
         self._open.append(name)
         try:
             yield
         finally:
             self._open.pop()
-            self.add(name, time.perf_counter() - t0)
+            self.add(name, self.clock() - t0)
 
     def child(self, name: str) -> str:
         """``name`` as a sub-stage of the innermost stage being timed (``observe.depth_read`` inside

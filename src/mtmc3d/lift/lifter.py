@@ -18,7 +18,8 @@ Per frame (:meth:`Lifter.update`), for ``mode = "late"``:
 the image, empty mask, all-invalid depth, no DBSCAN cluster, a non-finite fit) gets the baseline box for
 that frame and the reason is counted in :attr:`Lifter.warnings`; the output never holds NaN.
 
-Time per stage accumulates in :attr:`Lifter.timings` (seconds). Cost O(objects x views x sampled pixels).
+Time per step goes to :attr:`Lifter.timer` (a :class:`~mtmc3d.profiling.StageTimer`; the pipeline's own, so that
+the steps are sub-stages of ``observe`` and ``lift``). Cost O(objects x views x sampled pixels).
 Steps 2-4 run vectorised over all views of a camera (one back-projection) and all objects of the frame
 (one DBSCAN / extents pass, :func:`mtmc3d.lift.boxfit.select_clusters`); the per-object functions remain
 the reference path (``dbscan_backend = "sklearn"`` or ``voxel_size = 0``).
@@ -34,7 +35,6 @@ stage with the numba kernels — DBSCAN 5.3 (9.0 numpy), masks 5.1 (8.2 numpy), 
 from __future__ import annotations
 
 import logging
-import time
 from collections import Counter
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
@@ -74,6 +74,7 @@ from mtmc3d.lift.segment import (
     erode_union,
 )
 from mtmc3d.lift.yaw import YawRefiner
+from mtmc3d.profiling import StageTimer
 from mtmc3d.types import Boxes3D, Detections
 
 log = logging.getLogger(__name__)
@@ -163,15 +164,16 @@ class Lifter:
         priors: class priors (default: ``config.priors_path`` or the built-in ones).
         segmenter: overrides the segmenter built from ``config.segmenter``.
         mask_paths: camera id -> ``masks/<cam>.h5`` for the oracle segmenter.
-        clock: the clock of :attr:`timings` (wall time by default; benchmarks pass ``time.process_time``).
+        timer: where the steps' times go (:attr:`timer`, as sub-stages of the stage being timed; a fresh
+            :class:`~mtmc3d.profiling.StageTimer` by default, benchmarks pass one with ``time.process_time``).
     """
 
     def __init__(self, config: LiftConfig, cameras: Mapping[str, Camera], priors: ClassPriors | None = None, *,
                  segmenter: Segmenter | None = None, mask_paths: Mapping[str, str | Path] | None = None,
-                 clock: Callable[[], float] = time.perf_counter, on_bad_depth: str = "stop"):
+                 timer: StageTimer | None = None, on_bad_depth: str = "stop"):
         self.config = config
         self.on_bad_depth = on_bad_depth  # run.on_bad_depth: "stop" re-raises DepthFileError, "skip" counts it
-        self.clock = clock
+        self.timer = timer if timer is not None else StageTimer()
         self.cameras = dict(cameras)
         if priors is None:
             priors = ClassPriors.load(config.priors_path) if config.priors_path else ClassPriors.default()
@@ -196,7 +198,6 @@ class Lifter:
         self._decided: dict[int, tuple[int, float]] = {}  # global id -> (frame, last decided still yaw)
         self.warnings: Counter[str] = Counter()
         self.stats: Counter[str] = Counter()
-        self.timings: dict[str, float] = dict.fromkeys(STAGES, 0.0)
         self._pool: ThreadPoolExecutor | None = None  # the DBSCAN helper thread (lift.threads = 2), made on first use
         if config.kernels == "numba":  # asked for explicitly: fail now, naming the setting, when it cannot run
             self._use_kernels()
@@ -329,14 +330,18 @@ class Lifter:
         self._observed = None
         boxes = self._fit(frame, ids, cls, gxy, score, clouds, views, members, tracked)
         if self.config.fusion and len(boxes) > 1:
-            t0 = self.clock()
+            t0 = self.timer.clock()
             n0 = len(boxes)
             boxes = fuse_boxes(boxes, self.config.fusion_ioa)
             self.stats["fused"] += n0 - len(boxes)
-            self.timings["fusion"] += self.clock() - t0
+            self._time("fusion", self.timer.clock() - t0)
         return boxes
 
     # ------------------------------------------------------------------------------------------- steps
+    def _time(self, step: str, seconds: float) -> None:
+        """``seconds`` of ``step`` (:data:`STAGES`), a sub-stage of the timer's stage being timed."""
+        self.timer.add(self.timer.child(step), seconds)
+
     def _warn(self, reason: str, n: int, frame: int, camera: str | None = None) -> None:
         if n <= 0:
             return
@@ -425,13 +430,13 @@ class Lifter:
             depth = self._camera_depth(frame, cam, depth_source, len(pairs_ok))
             if depth is None:
                 continue
-            t0 = self.clock()
+            t0 = self.timer.clock()
             aux = mask_source(cam) if mask_source is not None else None
             view = CameraView(self.geometry[cam], frame, depth, aux)
             steps = self._mask_steps(cam, dets.xyxy)
             masks = erode_union(self.segmenter.segment(view, dets.xyxy, dets.class_id, steps), cfg.erosion_kernel,
                                 self.geometry[cam].shape)
-            t1 = self.clock()
+            t1 = self.timer.clock()
             outside = masks.outside.tolist()
             geom = self.geometry[cam]
             inside = [(t, r) for t, r in pairs_ok if not outside[r]]
@@ -452,8 +457,8 @@ class Lifter:
                         parts[t].append((pts[start:end], wfull[start:end]))
                         views.append((t, cx, cy, float(wfull[start:end].sum())))
                     start = end
-            self.timings["mask"] += t1 - t0
-            self.timings["backproject"] += self.clock() - t1
+            self._time("mask", t1 - t0)
+            self._time("backproject", self.timer.clock() - t1)
         out = []
         for p in parts:
             if not p:
@@ -584,7 +589,7 @@ class Lifter:
         cfg = self.config
         n = ids.shape[0]
         stats: list[ClusterStats | None] = [None] * n
-        t0 = self.clock()
+        t0 = self.timer.clock()
         enough = [k for k, (pts, _) in enumerate(clouds) if pts.shape[0] >= cfg.min_points]
         if cfg.dbscan_backend == "graph" and cfg.voxel_size > 0:  # all objects in one vectorised pass
             eps = np.asarray(cfg.eps, dtype=np.float64)[cls[enough]]
@@ -604,7 +609,7 @@ class Lifter:
                                           height_percentile=cfg.height_percentile, backend=cfg.dbscan_backend,
                                           fine=(pts, w, inv) if cfg.voxel_size > 0 else None)
         self._warn("no_cluster", sum(1 for k in enough if stats[k] is None), frame)
-        t1 = self.clock()
+        t1 = self.timer.clock()
         fitted = np.array([s is not None for s in stats], dtype=bool)
         self._warn("no_points", int(sum(1 for k in range(n) if stats[k] is None
                                         and clouds[k][0].shape[0] < cfg.min_points)), frame)
@@ -627,8 +632,8 @@ class Lifter:
             if redo.size:
                 self._extents(frame, redo, stats, cls, yaw, views, centre, size, count=False)
         self.stats["baseline"] += n - int(fitted.sum())
-        self.timings["dbscan"] += t1 - t0
-        self.timings["fit"] += self.clock() - t1
+        self._time("dbscan", t1 - t0)
+        self._time("fit", self.timer.clock() - t1)
         return boxes.with_(centre=centre, size=size, yaw=yaw)
 
     def _extents(self, frame: int, fit_idx: npt.NDArray[np.intp], stats: list[ClusterStats | None],
