@@ -6,11 +6,10 @@ the lift stage reads depth only inside tracked boxes, so its output is unchanged
 
 With a thread pool (``run.depth_threads = 2``), :meth:`FrameDepth.preload` decodes the cameras the Lifter
 will ask for before the lift stage starts, split over two threads: region reads inflate raw chunks with
-zlib, which releases the GIL, so two decoding threads run in parallel (8 x 1080p gzip frames: 48.6 ms on one
-thread, 32.1 on two; docs/benchmarks/scale.md). Decoding *during* the lift stage in a helper thread was
-measured too and does not pay: the lift stage is GIL-bound numpy work and both slowed down (74 ms/frame
-sequential vs 82 ms/frame overlapped). Preloading holds the frame's decoded cameras at once (one float32
-frame per camera: 8 MiB at 1920x1080), memory linear in cameras. Results do not depend on it.
+zlib, which releases the GIL, so two decoding threads run in parallel. Decoding *during* the lift stage in a
+helper thread does not pay: the lift stage is GIL-bound numpy work (docs/benchmarks/scale.md). Preloading
+holds the frame's decoded cameras at once (one float32 frame per camera: 8 MiB at 1920x1080), memory linear
+in cameras. Results do not depend on it.
 """
 
 from __future__ import annotations

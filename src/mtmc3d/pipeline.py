@@ -9,8 +9,8 @@ is streamed to disk). The Python API and the ``track`` command share this class:
 
 Per-stage wall-clock time and counters are collected in :attr:`Pipeline.timer`. With ``run.decode_ahead`` a
 worker thread prepares frame t+1 (detection rows, video appearance, depth under all its detection boxes) while
-frame t is tracked; its time is in :attr:`Pipeline.ahead_timer` (measured: no reliable gain on a loaded
-2-core machine, so it is off by default; docs/benchmarks/scale.md).
+frame t is tracked; its time is in :attr:`Pipeline.ahead_timer` (off by default: docs/benchmarks/scale.md
+has its measurements).
 """
 
 from __future__ import annotations

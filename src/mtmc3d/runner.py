@@ -14,7 +14,7 @@ Executors (:mod:`mtmc3d.executors`): ``local`` = a ``spawn`` process pool, ``das
 ``LocalCluster`` or an existing scheduler. With a remote scheduler every worker must see the same paths
 (shared file system) and have mtmc3d installed. One batch at a time per ``OUT_DIR``.
 
-Cost: the parent only stats input files, hashes outputs (sha256, ~1 GB/s) and concatenates them; all tracking
+Cost: the parent only stats input files, hashes outputs (sha256, O(bytes)) and concatenates them; all tracking
 runs in the workers, each limited to ``blas_threads`` BLAS/OpenMP threads so that N workers use N cores.
 """
 

@@ -17,8 +17,7 @@ A repeated object id within one frame of one (scene, class) makes TrackEval fail
 
 Cost: per sequence, a (frame, ground cell) grid join yields the nearby pairs, a bounding-circle / z-interval
 screen drops most of them, exact clipping runs on the rest, then the sparse engines of
-:mod:`mtmc3d.eval.hota`. Measured on this machine (docs/benchmarks/eval.md): 4 scenes x 9000 frames x 25
-objects against a similar-size prediction in 2.9 s of CPU (HOTA + CLEAR + IDF1).
+:mod:`mtmc3d.eval.hota` (speed: docs/benchmarks/eval.md).
 """
 
 from __future__ import annotations

@@ -16,8 +16,7 @@ Definition followed (TrackEval ``metrics/hota.py``), on one sequence:
 Implementation: the sequence is sparse (:mod:`mtmc3d.eval.sequence`); step 1 is ``bincount`` over pairs and
 ``np.unique`` over (gt id, tracker id) keys; step 2 is :func:`mtmc3d.eval.matching.max_weight_matching`
 (single-pair components matched without a solver); step 3 is a (19, matches) boolean table. Complexity
-O(P log P) for P positive pairs plus one small Hungarian per ambiguous component.
-Measured: see docs/benchmarks/eval.md (4 x 9000 frames x 25 objects in a few seconds).
+O(P log P) for P positive pairs plus one small Hungarian per ambiguous component (speed: docs/benchmarks/eval.md).
 """
 
 from __future__ import annotations

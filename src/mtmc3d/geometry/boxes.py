@@ -12,9 +12,7 @@ closed, so near-coincident or near-parallel edges cost at most (edge offset x ed
 an ill-conditioned intersection point (this is why we clip instead of summing edge contributions).
 
 Complexity: O(N M) for the pair screen (bounding circles and z intervals), O(P) numpy work for the P pairs
-that survive it. Measured (benchmarks/bench_eval.py, CPU time on this shared 2-core machine, see
-docs/benchmarks/eval.md): ~1.1 us per overlapping pair; ``iou_3d`` of 100 x 100 AIC25-sized boxes 0.7 ms
-spread over a 40 m floor, 4 ms packed into 3 m (most pairs overlap).
+that survive it (speed: benchmarks/bench_eval.py, docs/benchmarks/eval.md).
 """
 
 from __future__ import annotations

@@ -1,9 +1,9 @@
 """Opening the per-frame HDF5 files (depth maps, instance masks) for reading with bounded memory.
 
 AIC25 depth files hold one dataset per frame. HDF5 caches the object headers of the datasets it has opened
-in a per-file metadata cache that adapts up to 32 MiB by default, so reading thousands of frames grew the
-resident memory by ~30 MiB per camera file (measured: 3000 frames of one 640x360 camera, 84 -> 53 MiB
-with the cap below). Every frame's dataset is opened once per run, so a small cache loses nothing.
+in a per-file metadata cache that adapts up to 32 MiB by default, so reading thousands of frames grows the
+resident memory by tens of MiB per camera file without the cap below (docs/benchmarks/scale.md). Every frame's
+dataset is opened once per run, so a small cache loses nothing.
 """
 
 from __future__ import annotations

@@ -2,9 +2,9 @@
 
 Every conforming inflate returns the same bytes for the same stream, so the backend changes the time, never
 the result (tested against :mod:`zlib` on every installed backend). Backends, in the order ``auto`` tries
-them (measured on HDF5 depth chunks, ``benchmarks/bench_scale.py inflate``, docs/benchmarks/scale.md):
+them (their speed on HDF5 depth chunks: ``benchmarks/bench_scale.py inflate``, docs/benchmarks/scale.md):
 
-- ``zlib-ng`` (PyPI ``zlib-ng``, module ``zlib_ng``; in the ``fast`` extras): 2.5-10x zlib;
+- ``zlib-ng`` (PyPI ``zlib-ng``, module ``zlib_ng``; in the ``fast`` extras);
 - ``libdeflate`` (PyPI ``deflate``): whole-buffer inflate, needs the output size (known: one chunk);
 - ``isal`` (PyPI ``isal``, Intel ISA-L);
 - ``zlib`` (the standard library): always there, the fallback.

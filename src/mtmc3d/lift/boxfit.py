@@ -14,21 +14,19 @@ Two DBSCAN backends give the same core / noise partition: ``sklearn`` (``sklearn
 ``sample_weight``) and ``graph`` (default): the ``eps``-pairs from a k-d tree (``cKDTree.query_pairs``),
 weighted neighbourhood sums with ``np.bincount``, connected components of the core-core graph
 (vectorised union-find, :func:`connected_labels`), and each border point joined to the cluster of its
-lowest-index core neighbour. scikit-learn sums neighbourhood weights in a Python loop over points, so
-``graph`` is about 10x faster for a few hundred points. Cost: O(n log n + pairs).
+lowest-index core neighbour. scikit-learn sums neighbourhood weights in a Python loop over points.
+Cost: O(n log n + pairs).
 
 The Lifter runs the ``graph`` backend for all objects of a frame at once (:func:`select_clusters`: one
 ``np.unique`` over (object, voxel) keys, one k-d tree query per object, one union-find, the largest
 cluster of every object from one ``bincount``) and measures all boxes in one pass
 (:func:`box_extents_many`); both give the per-object functions' results (pinned in
-tests/test_lift_fastpaths.py). The voxels are labelled either by the numpy path (k-d tree pairs, ~4.7 ms
-for ~12.6k voxels / ~70k pairs per dense frame; the queries release the GIL, so with a ``pool`` half of the
-objects' queries run in a helper thread) or, with ``compiled=True``, by the numba kernel
-(:mod:`mtmc3d.lift.kernels`, same partition, ~2.6 ms single-threaded, also split over two threads).
+tests/test_lift_fastpaths.py). The voxels are labelled either by the numpy path (k-d tree pairs; the
+queries release the GIL, so with a ``pool`` half of the objects' queries run in a helper thread) or, with
+``compiled=True``, by the numba kernel (:mod:`mtmc3d.lift.kernels`, same partition, also split over two
+threads).
 
-Measured (benchmarks/bench_scale.py core, 20 objects x 8 cameras at 1920x1080, ~12.6k voxels per frame,
-this machine, docs/benchmarks/scale.md): the DBSCAN stage 10.6 ms per frame (numpy, one thread), 9.0 ms
-(numpy, two threads), 4.8-5.7 ms (numba kernel, two threads); fit 3.7-4.2 ms.
+Speed: the tracker core of benchmarks/bench_scale.py, docs/benchmarks/scale.md.
 """
 
 from __future__ import annotations

@@ -19,7 +19,7 @@ the prior is nearly square, when no angle fits clearly better than the others (a
 rectangle's sides fit the prior's long and short sides either way round (a short face seen alone).
 
 Cost: O(steps * n) with n <= ``max_points`` (points are subsampled with a fixed stride, deterministic):
-a few (steps, n) array passes and one ``np.percentile`` along the last axis (~1 ms for 18 steps x 600 points).
+a few (steps, n) array passes and one ``np.percentile`` along the last axis.
 """
 
 from __future__ import annotations

@@ -16,7 +16,7 @@ Ties in volume are broken by track id (stable order), so the output is determini
 the sorted order of the group seeds (largest volume first).
 
 Cost: one (H, H) IoA matrix (``mtmc3d.geometry.boxes.ioa_3d``) and an O(H^2) scan over booleans; H is the
-number of tracked objects (tens). Measured (benchmarks/bench_lift.py): ~0.04 ms per box at H = 20.
+number of tracked objects (tens).
 """
 
 from __future__ import annotations

@@ -24,8 +24,7 @@ nearer overlapping boxes) for all boxes of a camera in one call, bit for bit the
 bins in the depth's dtype, the modes and windows in float64, as numpy does); O(sum of samples + claims).
 It is used when the mask and histogram grids agree (the default budgets) and the depth is float32/64.
 
-Measured (benchmarks/bench_scale.py kernels, 8 cameras x 20 objects at 1080p, ~12.6k voxels / ~70k
-eps-pairs and ~147 boxes per frame): see docs/benchmarks/scale.md.
+Speed: ``benchmarks/bench_scale.py kernels``, docs/benchmarks/scale.md.
 """
 
 from __future__ import annotations

@@ -24,12 +24,8 @@ Steps 2-4 run vectorised over all views of a camera (one back-projection) and al
 (one DBSCAN / extents pass, :func:`mtmc3d.lift.boxfit.select_clusters`); the per-object functions remain
 the reference path (``dbscan_backend = "sklearn"`` or ``voxel_size = 0``).
 
-Measured (benchmarks/bench_lift.py, 1920x1080, depth segmenter, defaults, yaw refinement off, CPU time on
-the shared 2-core machine; docs/benchmarks/lift.md): 0.58 ms per object and frame with 1 camera, 0.9-1.1 ms
-with 3, 1.7 ms with 6 cameras seeing it (before the changes below). In the tracker core of
-benchmarks/bench_scale.py (20 objects x 8 cameras, ~147 views per frame): 19 ms per frame for the whole
-stage with the numba kernels — DBSCAN 5.3 (9.0 numpy), masks 5.1 (8.2 numpy), sampling + back-projection
-3.8, fit 3.6 (docs/benchmarks/scale.md).
+Speed: benchmarks/bench_lift.py (docs/benchmarks/lift.md) and the tracker core of benchmarks/bench_scale.py
+(docs/benchmarks/scale.md).
 """
 
 from __future__ import annotations

@@ -16,11 +16,8 @@ their weighted mean with the summed weight; DBSCAN runs on the voxels and the bo
 The Lifter samples all views of a camera in one :func:`camera_samples` call (per view only the strided
 slicing of its mask and depth crop runs in Python; positions, depths and the spacing bound are vectorised
 over the camera; the same samples as :func:`view_samples` per view) and back-projects them in one
-:meth:`PixelGeometry.backproject` call. The spacing bound uses the mean depth of the view's samples.
-
-Measured (benchmarks/bench_scale.py core, 8 cameras x 20 objects at 1920x1080, ~147 object views per frame,
-this machine): sampling + back-projection 3.5-3.8 ms per frame, ~25 us per view (4.7 ms with one
-``view_samples`` call per view, 9.3 ms before the per-camera back-projection).
+:meth:`PixelGeometry.backproject` call. The spacing bound uses the mean depth of the view's samples. Cost
+O(sampled pixels) per camera, one Python step per view (speed: docs/benchmarks/scale.md).
 """
 
 from __future__ import annotations

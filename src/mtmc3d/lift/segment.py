@@ -25,14 +25,13 @@ mask, eroded with a ``k x k`` kernel; each object's mask is intersected with the
 (:func:`erode_union`; on a box sampled with step s the radius is measured in pixels, so a 3x3 kernel
 leaves boxes sampled with s >= 2 unchanged).
 
-Cost (1920x1080, benchmarks/bench_scale.py core, 8 cameras x 20 objects, ~147 boxes per frame): the depth
+Cost: the depth
 segmenter lays the histogram grids of a camera's boxes end to end in flat arrays, so the validity and
 above-floor tests, the foreground modes (one histogram over (box, bin) keys) and the masks of boxes that no
-nearer box overlaps take a few vectorised passes per camera; boxes overlapped by nearer ones (~40 % in
-that scene) still run a per-box claim step. Mask stage (segmenter + erosion) ~8 ms per frame, ~55 us per
-box (9.9 ms with a per-box first pass, 19 ms before the above-floor reuse). O(sum of crop samples). With
+nearer box overlaps take a few vectorised passes per camera; boxes overlapped by nearer ones still run a per-box
+claim step. O(sum of crop samples). With
 ``kernels = 'numba'`` / ``'auto'`` (numba installed) both passes run as one compiled call per camera
-(:func:`mtmc3d.lift.kernels.segment_boxes`, the same masks): the mask stage ~5 ms per frame.
+(:func:`mtmc3d.lift.kernels.segment_boxes`, the same masks). Speed: docs/benchmarks/scale.md.
 """
 
 from __future__ import annotations

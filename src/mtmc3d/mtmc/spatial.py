@@ -21,8 +21,7 @@ appearance constraint is skipped for it.
 
 Cost: O(N^2) for the distance matrices of N observations per class, plus O(c^3) worst case per component of
 c observations (c is about the number of cameras seeing one object; a component that is an admissible clique
-is one cluster without the loop). Measured (benchmarks/bench_mtmc.py, docs/benchmarks/mtmc.md): 1.8 ms CPU
-per frame including the gathering of rows for 8 cameras x 20 objects (160 rows), 19 ms for 640 rows.
+is one cluster without the loop). Speed: benchmarks/bench_mtmc.py, docs/benchmarks/mtmc.md.
 """
 
 from __future__ import annotations

@@ -30,8 +30,7 @@ Each frame, the clusters of the spatial stage are matched to multi-camera tracks
 4. Remaining clusters spawn tentative tracks; lost tracks expire.
 
 Cost: stage 1 and 3 are O(K + T + nnz) to build the overlap matrix plus a Hungarian on T x K (T tracks,
-K clusters), stage 2 O(L x K x G x D). Measured with the spatial stage: see benchmarks/bench_mtmc.py and
-docs/benchmarks/mtmc.md (0.9 ms CPU per frame for 8 cameras x 20 objects, 3.7 ms for 80 objects).
+K clusters), stage 2 O(L x K x G x D). Speed: benchmarks/bench_mtmc.py, docs/benchmarks/mtmc.md.
 """
 
 from __future__ import annotations

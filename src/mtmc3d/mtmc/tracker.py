@@ -13,7 +13,7 @@ lost tracks re-activated in it) are output; tentative tracks and lost tracks sti
 not.
 
 Cost per frame: gathering O(N) + spatial (:mod:`mtmc3d.mtmc.spatial`) + temporal
-(:mod:`mtmc3d.mtmc.temporal`); measured 8 cameras x 20 objects in docs/benchmarks/mtmc.md.
+(:mod:`mtmc3d.mtmc.temporal`); speed: docs/benchmarks/mtmc.md.
 """
 
 from __future__ import annotations

@@ -25,8 +25,7 @@ at the mask border).
 
 Cost: one ``cv2.resize`` per crop, then everything is vectorised over all crops of the frame: one colour
 conversion and one ``np.bincount`` over ``N * crop_height * crop_width`` pixels. O(N h w) with h w = 2048 by
-default; measured ~2 ms for 20 boxes of a 1920x1080 frame, with or without masks
-(``benchmarks/bench_perception.py``, docs/benchmarks/perception.md).
+default (speed: ``benchmarks/bench_perception.py``, docs/benchmarks/perception.md).
 """
 
 from __future__ import annotations

@@ -15,8 +15,8 @@ class-wise on the AIC25 class.
 Cost: pre-processing O(H W) per image (one resize + pad); decoding O(A nc) vectorised; NMS runs one Python
 iteration per *kept* box (at most ``det_max``): with up to ``MATRIX_NMS_MAX`` candidates against a
 precomputed (n, n) suppression matrix (O(n^2) memory), above that a vectorised IoU against the remaining
-candidates (O(n) memory); O(kept x candidates) time either way. Measured (benchmarks/bench_perception.py):
-decoding an (84, 8400) head with 300 candidates ~3 ms. The cameras of a frame go through the model in one call
+candidates (O(n) memory); O(kept x candidates) time either way (speed: benchmarks/bench_perception.py). The
+cameras of a frame go through the model in one call
 when its batch axis is dynamic, one call per camera otherwise.
 """
 

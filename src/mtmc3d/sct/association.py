@@ -15,8 +15,7 @@ detections**. Boxes are ``[x1, y1, x2, y2]`` in image pixels of one camera. Noth
   allowed pairs, then the reference's acceptance test on the box similarity.
 
 Complexity: O(T N) array work per call (O(T N D) for the appearance product) plus the O((T + N)^3) worst
-case of the assignment. Measured for T = N = 20, D = 64 (process CPU time, shared 2-core machine): the whole
-first stage (IoU + direction + adaptive appearance + assignment) 180 us.
+case of the assignment (speed: benchmarks/bench_sct.py, docs/benchmarks/sct.md).
 """
 
 from __future__ import annotations

@@ -15,9 +15,7 @@ apply it once (the last virtual box *is* the observation). The update uses ``P' 
 reference's Joseph form for the optimal gain (checked against a dense filterpy-style reference in tests).
 
 Complexity: predict O(T) (sparse F P F^T as row / column additions), update O(M) batched 4x4 solves for
-M matched tracks, reupdate max(gap) batched steps over all re-found tracks. Measured (process CPU time,
-shared 2-core machine, one BLAS thread): predict 15 us and update 36 us for T = M = 20, reupdate of 4
-tracks with gap 2 103 us.
+M matched tracks, reupdate max(gap) batched steps over all re-found tracks (speed: docs/benchmarks/sct.md).
 """
 
 from __future__ import annotations

@@ -11,7 +11,7 @@ noise growing with occlusion. GT rows are the true boxes of objects not (almost)
 :func:`score_2d` scores track rows against GT rows with the project's TrackEval-equal engines
 (:mod:`mtmc3d.eval`): HOTA / DetA / AssA, IDF1, MOTA, IDSW with class-aware 2D IoU.
 
-Cost: O(K^2) per frame for K objects (pairwise occlusion); 600 frames of 30 objects take ~0.3 s.
+Cost: O(K^2) per frame for K objects (pairwise occlusion).
 """
 
 from __future__ import annotations

@@ -7,8 +7,7 @@ through ``write_direct_chunk``: a chunk equal to the reference (static) frame's 
 bytes reused. The files are ordinary gzip(+shuffle) datasets that any HDF5 reader decodes; output bytes depend
 only on the data (zlib at a fixed level is deterministic).
 
-Cost per frame: one comparison of the frame with the reference (O(H W), ~2 ms at 1080p) plus zlib of the
-changed chunks only (the full frame costs ~40 ms at 1080p, level 1).
+Cost per frame: one comparison of the frame with the reference (O(H W)) plus zlib of the changed chunks only.
 """
 
 from __future__ import annotations

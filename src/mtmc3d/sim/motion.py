@@ -6,8 +6,7 @@ entrants at a door), ``_start_leaving``, ``_walk`` (leaders and single agents al
 interactions), ``_follow`` (pair followers), ``_commit`` (collision check, arrivals, replanning) and the heading
 update. Positions are the box centres on the floor (metres), headings in radians from world x.
 
-Cost: O(T N^2) for the pairwise interaction terms plus one Dijkstra per path (grid of ~10^4 cells, ~5 ms);
-~1.5 s for 20 agents x 900 frames.
+Cost: O(T N^2) for the pairwise interaction terms plus one Dijkstra per path (grid of ~10^4 cells).
 """
 
 from __future__ import annotations

@@ -5,7 +5,7 @@ walls / shelves is at least the agent's navigation radius; edge costs grow near 
 middle of aisles. A path is pruned to line-of-sight waypoints and its corners are cut (Chaikin) where the
 cut stays clear, giving smooth, obstacle-free polylines.
 
-Cost: one Dijkstra over ~10^4 cells per path (~5 ms).
+Cost: one Dijkstra over ~10^4 cells per path.
 """
 
 from __future__ import annotations

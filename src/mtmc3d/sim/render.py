@@ -13,10 +13,9 @@ Outputs per frame (:class:`FrameRender`): depth float32 metres (inf = no surface
 id + 1, 0 = background), RGB uint8 with Lambert shading (fixed light) and per-identity colours / stripes, and per
 agent visible / amodal pixel counts and boxes (``[x1, y1, x2, y2]`` pixel edges: x2 = last column + 1).
 
-Cost: static pass O(H W (1 + #boxes in view)), ~1.5 s CPU per 1920x1080 camera; per frame O(sum of the
+Cost: static pass O(H W (1 + #boxes in view)); per frame O(sum of the
 primitives' rectangle areas): the frame buffers persist and only the previous frame's agent rectangles are
-restored from the static scene. Measured ~15-30 ms CPU per 1920x1080 frame with 20 agents (see
-docs/benchmarks/sim.md).
+restored from the static scene (speed: docs/benchmarks/sim.md).
 """
 
 from __future__ import annotations

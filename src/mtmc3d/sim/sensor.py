@@ -12,7 +12,7 @@ simulated depth understate decoding by 4-10x. :func:`sensor_depth` adds, per val
    bits the noise adds.
 
 :data:`AIC25_LIKE` lands gzip-4 files in the AIC25 range (measured with ``benchmarks/bench_scale.py``: see
-docs/benchmarks/scale.md). Cost: a few vectorised passes over the frame (~30 ms at 1080p), at write time only.
+docs/benchmarks/scale.md). Cost: a few vectorised passes over the frame, at write time only.
 """
 
 from __future__ import annotations

@@ -17,9 +17,8 @@ cross and teleports with a magenta arrow from the track's previous position.
 
 Cost: trajectories are one ``LineCollection`` of one polyline per track run (built with one lexsort,
 O(N log N) for N rows), or of one segment per row pair when coloured by match; the match is the diagnose
-matching, O(N log N) plus small Hungarians. Videos draw O(ids alive) polylines per frame. Measured
-(benchmarks/bench_viz.py, docs/benchmarks/viz.md, CPU time): a GT + prediction PNG of 100 ids x 900 frames
-~0.6 s; a video frame with 20 ids and 60-frame trails ~2 ms to draw, ~270 frames/s written.
+matching, O(N log N) plus small Hungarians. Videos draw O(ids alive) polylines per frame (speed:
+benchmarks/bench_viz.py, docs/benchmarks/viz.md).
 """
 
 from __future__ import annotations
