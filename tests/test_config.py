@@ -78,6 +78,42 @@ def test_config_command_prints_defaults(capsys):
     assert main(["config", "--set", "lift.mode=nope"]) == 2
 
 
+def test_defaults_show_the_paper_facing_keys_and_all_shows_the_rest(tmp_path, capsys):
+    import dataclasses
+
+    from mtmc3d.cli import main
+    from mtmc3d.config import SECTIONS
+    from mtmc3d.configbase import is_advanced
+
+    assert main(["config", "--defaults"]) == 0
+    short = tomllib.loads(capsys.readouterr().out)
+    assert main(["config", "--all"]) == 0
+    full = tomllib.loads(capsys.readouterr().out)
+    for section, cls in SECTIONS.items():
+        fields = dataclasses.fields(cls)
+        assert set(full[section]) == {f.name for f in fields}
+        assert set(short[section]) == {f.name for f in fields if not is_advanced(f)}
+    # the implementation and speed knobs named by issue #16 are all advanced, the paper's settings are not
+    advanced = {f"{s}.{f.name}" for s, cls in SECTIONS.items() for f in dataclasses.fields(cls) if is_advanced(f)}
+    for prefix in ("sct.kf_", "mtmc.hungarian_", "perception.classic_"):
+        named = {f"{s}.{f.name}" for s, cls in SECTIONS.items() for f in dataclasses.fields(cls)}
+        assert {k for k in named if k.startswith(prefix)} <= advanced and any(k.startswith(prefix) for k in named)
+    assert {"lift.kernels", "lift.threads", "run.depth_threads", "run.camera_workers", "run.inflate"} <= advanced
+    assert not advanced & {"lift.eps", "lift.min_samples", "lift.fusion_ioa", "mtmc.temporal", "sct.method"}
+    assert len(short["sct"]) < len(full["sct"])
+    # an advanced key set away from its default is shown, and the short file loads back to the same config
+    assert main(["config", "--set", "sct.kf_q_pos=2.0", "-o", str(tmp_path / "c.toml")]) == 0
+    assert tomllib.loads((tmp_path / "c.toml").read_text())["sct"]["kf_q_pos"] == 2.0
+    assert load_config(tmp_path / "c.toml") == load_config(None, ["sct.kf_q_pos=2.0"])
+
+
+def test_preset_choices_of_the_cli_are_the_presets():
+    from mtmc3d.commands.common import PRESET_NAMES
+    from mtmc3d.config import PRESETS
+
+    assert PRESET_NAMES == tuple(PRESETS)
+
+
 def test_presets_and_the_paper_rows():
     from mtmc3d.ablation import BEYOND_ROWS, TABLE2_ROWS
     from mtmc3d.config import PRESETS, PipelineConfig, load_config, preset_config

@@ -34,22 +34,22 @@ class RunConfig:
     min_score_out: float = param(0.0, "3D boxes whose score is below this are not written to the submission; "
                                  "raising it trades recall for precision", lo=0.0, hi=1.0)
     camera_workers: int = param(1, "threads for per-camera work inside a scene (detection parsing, depth reads, "
-                                "appearance); results do not depend on it", lo=1, hi=64)
+                                "appearance); results do not depend on it", lo=1, hi=64, advanced=True)
     depth_regions: bool = param(True, "decode only the depth chunks that this frame's tracked boxes touch (NaN "
                                 "elsewhere) instead of whole frames; exact for every built-in segmenter, which "
-                                "read depth only inside the boxes; results do not depend on it")
+                                "read depth only inside the boxes; results do not depend on it", advanced=True)
     depth_threads: int = param(2, "threads decoding a frame's depth before the lift stage (2: zlib releases the "
                                "GIL, so two threads inflate in parallel; holds the frame's decoded cameras at "
-                               "once); results do not depend on it", lo=1, hi=2)
+                               "once); results do not depend on it", lo=1, hi=2, advanced=True)
     decode_ahead: bool = param(False, "read frame t+1's detections, decode its video (classic / ONNX appearance) "
                                "and its depth (the chunks under all its detections) on a worker thread while the "
                                "tracker works on frame t; only with detection files and the depth segmenter. On "
                                "this project's loaded 2-core machine it did not pay reliably (0.88-1.15x the time "
                                "per frame, docs/benchmarks/scale.md); it should where a core is free. Results do "
-                               "not depend on it")
+                               "not depend on it", advanced=True)
     inflate: str = param("auto", "library inflating the depth chunks: auto = the fastest installed (zlib-ng, "
                          "libdeflate, isal, then the standard zlib; mtmc3d.io.inflate); results do not depend on it",
-                         choices=("auto", "zlib-ng", "libdeflate", "isal", "zlib"))
+                         choices=("auto", "zlib-ng", "libdeflate", "isal", "zlib"), advanced=True)
     on_bad_depth: str = param("stop", "a depth file that cannot be used (not HDF5, truncated, a chunk that does not "
                               "decode, float or non-2-D frames): 'stop' ends the run naming it; 'skip' goes on "
                               "without that camera's depth where it fails (its objects get the box a missing depth "
@@ -205,19 +205,30 @@ def override_text(key: str, value: Any) -> str:
     return f"{key}={_toml_value(value)}"
 
 
-def to_toml(cfg: PipelineConfig | None = None, comments: bool = True) -> str:
-    """The configuration as TOML; with ``comments`` each key is preceded by its documentation."""
+def to_toml(cfg: PipelineConfig | None = None, comments: bool = True, *, advanced: bool = True) -> str:
+    """The configuration as TOML; with ``comments`` each key is preceded by its documentation. Without
+    ``advanced`` the implementation and speed knobs (``param(..., advanced=True)``) are left out where they
+    have their default value (a file loaded back gives the same configuration either way)."""
     import textwrap
 
+    from mtmc3d.configbase import is_advanced
+
     cfg = cfg or PipelineConfig()
-    lines: list[str] = ["# mtmc3d configuration (defaults: the paper's system). Load with --config FILE;",
-                        "# override single keys with --set section.key=value.", ""]
+    lines: list[str] = ["# mtmc3d configuration. Load with --config FILE; override single keys with",
+                        "# --set section.key=value."]
+    if not advanced:
+        hidden = sum(is_advanced(f) for cls in SECTIONS.values() for f in dataclasses.fields(cls))
+        lines.append(f"# The {hidden} implementation and speed settings at their defaults are not shown "
+                     "(`mtmc3d config --all` shows every key).")
+    lines.append("")
     for section, cls in SECTIONS.items():
         obj = getattr(cfg, section)
         if comments and cls.__doc__:
             lines.append(f"# {cls.__doc__.strip().splitlines()[0]}")
         lines.append(f"[{section}]")
         for f in dataclasses.fields(obj):
+            if not advanced and is_advanced(f) and getattr(obj, f.name) == f.default:
+                continue
             doc = f.metadata.get("doc", "")
             if comments and doc:
                 lines.extend("# " + ln for ln in textwrap.wrap(doc, 100))

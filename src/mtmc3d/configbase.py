@@ -14,7 +14,9 @@ its declaration and raises :class:`~mtmc3d.errors.ConfigError` naming the key.
             validate(self, "foo")
 
 Tuple-valued fields (per-class values) are declared with ``param(..., per_class=True)`` and must have one
-entry per AIC25 class.
+entry per AIC25 class. Implementation and speed knobs (Kalman noise, kernels, threads, backends, model
+input layouts, ...) are declared ``advanced=True``: ``mtmc3d config --defaults`` leaves them out unless they
+differ from their default, ``--all`` prints them too; they load and validate like every other key.
 """
 
 from __future__ import annotations
@@ -28,10 +30,11 @@ from mtmc3d.errors import ConfigError
 
 def param(default: Any, doc: str, *, lo: float | None = None, hi: float | None = None,
           lo_open: bool = False, hi_open: bool = False, choices: Sequence[Any] | None = None,
-          per_class: bool = False) -> Any:
+          per_class: bool = False, advanced: bool = False) -> Any:
     """Declare a config field with its documentation and bounds (see module docstring)."""
     meta = {"doc": doc, "lo": lo, "hi": hi, "lo_open": lo_open, "hi_open": hi_open,
-            "choices": tuple(choices) if choices is not None else None, "per_class": per_class}
+            "choices": tuple(choices) if choices is not None else None, "per_class": per_class,
+            "advanced": advanced}
     if isinstance(default, (list, dict, set)):
         raise TypeError("config defaults must be immutable (use a tuple)")
     return dataclasses.field(default=default, metadata=meta)
@@ -91,6 +94,11 @@ def validate(obj: Any, section: str) -> None:
             if not ok:
                 raise ConfigError(f"config {key}: expected {expected_type.__name__}, got {value!r}")
         _check_scalar(key, value, meta)
+
+
+def is_advanced(f: dataclasses.Field[Any]) -> bool:
+    """Whether a config field is an implementation or speed knob (``param(..., advanced=True)``)."""
+    return bool(f.metadata.get("advanced", False))
 
 
 def field_doc(cls: type, name: str) -> str:

@@ -19,6 +19,8 @@ from mtmc3d.errors import ConfigError
 MAX_SCENE_ID = (1 << 53) - 1
 # Scene id of a folder whose name does not end in a number (see scene_id_of).
 DEFAULT_SCENE_ID = 0
+# --preset's choices, the names of mtmc3d.config.PRESETS (not imported here: it would slow down --help)
+PRESET_NAMES = ("default", "paper")
 
 
 def scene_id_arg(text: str) -> int:
@@ -120,7 +122,7 @@ def write_json_doc(target: str, doc: Any) -> None:
 
 
 def add_config_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--preset", default="default", choices=("default", "paper"),
+    p.add_argument("--preset", default="default", choices=PRESET_NAMES,
                    help="base settings: 'default' = the best measured system, 'paper' = the paper's (its Table 2 "
                         "rows are variants of it); --config and --set apply on top")
     p.add_argument("--config", metavar="FILE", help="TOML configuration file (see `mtmc3d config --defaults`)")

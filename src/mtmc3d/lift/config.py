@@ -38,12 +38,12 @@ class LiftConfig:
                                 lo=0.0, hi=0.5)
     depth_bin: float = param(0.2, "depth segmenter: histogram bin (m) for the foreground depth mode; larger is "
                              "more robust to sparse masks, smaller separates objects close in depth",
-                             lo=0.01, hi=2.0)
+                             lo=0.01, hi=2.0, advanced=True)
     mode_fraction: float = param(0.3, "depth segmenter: the foreground mode is the nearest histogram peak "
                                  "holding at least this fraction of the largest bin; lower prefers nearer "
                                  "(possibly small occluding) surfaces", lo=0.0, hi=1.0, lo_open=True)
     mode_samples: int = param(2000, "depth segmenter: the depth histogram of a larger crop is taken on a pixel "
-                              "grid of about this many samples; more is slower, fewer is noisier", lo=50)
+                              "grid of about this many samples; more is slower, fewer is noisier", lo=50, advanced=True)
     depth_window_factor: float = param(1.0, "depth segmenter: keep depths within mode +- (factor x class "
                                        "horizontal diagonal + depth_bin); larger keeps more of deep objects "
                                        "and more background", lo=0.05, hi=5.0)
@@ -52,26 +52,26 @@ class LiftConfig:
     depth_min: float = param(0.1, "depths (m) below this are invalid (0 = no surface)", lo=0.0)
     depth_max: float = param(80.0, "depths (m) above this are invalid (sky, far walls)", lo=0.0, lo_open=True)
     pixel_centre: float = param(0.5, "image coordinate of the centre of pixel column/row 0 (0.5 when the image "
-                                "spans [0, W] x [0, H] as in Camera.project)", lo=0.0, hi=1.0)
+                                "spans [0, W] x [0, H] as in Camera.project)", lo=0.0, hi=1.0, advanced=True)
     pixel_stride: int = param(1, "take every n-th masked pixel row and column (weights n^2 keep DBSCAN "
-                              "densities); larger is faster and coarser", lo=1, hi=32)
+                              "densities); larger is faster and coarser", lo=1, hi=32, advanced=True)
     mask_max_pixels: int = param(2000, "per box, masks are computed on every s-th pixel row and column, s the "
                                  "smallest step leaving at most this many samples (a boundary band thinner "
                                  "than a sample is then not eroded); 0 = full resolution. Larger is slower "
-                                 "and keeps finer boundaries", lo=0)
+                                 "and keeps finer boundaries", lo=0, advanced=True)
     max_pixels_per_view: int = param(800, "per object and camera, the stride is raised until at most this many "
                                      "masked pixels remain (bounds cost for near, large objects); 0 = no cap",
-                                     lo=0)
+                                     lo=0, advanced=True)
     max_pixels_per_object: int = param(2400, "per object, the per-view pixel cap is lowered to this total divided "
                                        "by the number of cameras seeing it (bounds cost with many cameras); "
-                                       "0 = no total cap", lo=0)
+                                       "0 = no total cap", lo=0, advanced=True)
     max_spacing_factor: float = param(0.5, "the per-view pixel cap never spaces an object's points more than this "
                                       "x eps apart (at its median depth), so that DBSCAN neighbourhoods stay "
-                                      "connected; smaller keeps more points", lo=0.05, hi=2.0)
+                                      "connected; smaller keeps more points", lo=0.05, hi=2.0, advanced=True)
     voxel_size: float = param(0.1, "DBSCAN runs on voxels of this side (m), one point per voxel weighted by "
                               "its pixel count; the box is then measured on the pixels' points of the chosen "
                               "voxels. Larger is faster and blurs the cluster boundary; keep below eps; 0 = off",
-                              lo=0.0, hi=1.0)
+                              lo=0.0, hi=1.0, advanced=True)
 
     # ------------------------------------------------------------------------------------------- DBSCAN + fit
     min_samples: int = param(50, "DBSCAN core-point weight (paper: 50 for all classes), in pixels of a "
@@ -80,19 +80,20 @@ class LiftConfig:
     reference_resolution: tuple = param((1920, 1080), "image size (W, H) that min_samples counts pixels of (the "
                                         "paper's AIC25 videos): a pixel of a W' x H' camera weighs "
                                         "(W H) / (W' H'), so the density threshold means the same surface area at "
-                                        "any resolution; (0, 0) = raw pixel counts", lo=0)
+                                        "any resolution; (0, 0) = raw pixel counts", lo=0, advanced=True)
     eps: tuple[float, ...] = param((0.2, 0.15, 0.25, 0.25, 0.2, 0.2),
                                    "DBSCAN radius (m) per class, larger for smaller classes (sparser, more "
                                    "fragmented clouds); larger joins fragments and nearby clutter",
                                    per_class=True, lo=0.0, lo_open=True)
     dbscan_backend: str = param("graph", "'graph' = vectorised DBSCAN (k-d tree pairs + connected components, "
                                 "same core/noise partition as scikit-learn, ~10x faster); 'sklearn' = "
-                                "sklearn.cluster.DBSCAN", choices=("graph", "sklearn"))
+                                "sklearn.cluster.DBSCAN", choices=("graph", "sklearn"), advanced=True)
     threads: int = param(2, "threads of the DBSCAN stage: with 2, the k-d tree queries of half of the objects run "
-                         "in a helper thread (they release the GIL); results do not depend on it", lo=1, hi=2)
+                         "in a helper thread (they release the GIL); results do not depend on it", lo=1, hi=2,
+                         advanced=True)
     kernels: str = param("auto", "DBSCAN implementation: 'numba' = compiled kernel (mtmc3d[fast]; ~2x faster, "
                          "same partition), 'numpy' = k-d tree pairs + vectorised union-find, 'auto' = numba when "
-                         "installed", choices=("auto", "numba", "numpy"))
+                         "installed", choices=("auto", "numba", "numpy"), advanced=True)
     min_points: int = param(20, "an object needs at least this many world points (before voxels) to be fitted; "
                             "fewer -> baseline box with a warning", lo=1)
     percentile_low: float = param(5.0, "lower percentile of the cluster along each box axis (paper: 5)",
@@ -109,12 +110,12 @@ class LiftConfig:
                                         "is dropped (the foot point is used) when the class's prior box placed "
                                         "there projects this many times smaller than the detected box (occlusion "
                                         "only shrinks boxes, so a smaller projection means the mask found the "
-                                        "background); higher trusts depth more", lo=1.0)
+                                        "background); higher trusts depth more", lo=1.0, advanced=True)
     observe_foot_factor: float = param(0.65, "Lifter.observe: a row's depth position farther from its box's "
                                        "bottom-centre floor point than this times the class's footprint diagonal "
                                        "(prior w, l) is dropped: the mask found an occluder or a neighbour (a "
                                        "foot point errs by about half the footprint, so big classes get more "
-                                       "room); higher trusts depth more", lo=0.0, lo_open=True)
+                                       "room); higher trusts depth more", lo=0.0, lo_open=True, advanced=True)
     rigid_size_cv: float = param(0.05, "classes whose training boxes vary in size by at most this coefficient of "
                                  "variation (std / mean, every dimension; from the priors) take the prior size "
                                  "instead of the fitted one; 0 = never (paper); needs priors learned by "
@@ -154,9 +155,9 @@ class LiftConfig:
                                  "decided one (False: default_yaw / the stale heading)")
     footprint_interval: int = param(3, "with static_yaw 'footprint' / 'stopped': a track's footprint yaw is "
                                     "estimated every this many frames and held in between (1 = every frame: "
-                                    "~1 ms per still object per frame)", lo=1)
+                                    "~1 ms per still object per frame)", lo=1, advanced=True)
     yaw_forget_frames: int = param(300, "a track unseen for this many frames loses its yaw state (bounds "
-                                   "memory)", lo=1)
+                                   "memory)", lo=1, advanced=True)
 
     # ------------------------------------------------------------------------------------------- priors
     priors_path: str = param("", "ClassPriors JSON (mtmc3d priors GT... -o priors.json); '' = built-in "

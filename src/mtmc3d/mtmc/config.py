@@ -34,14 +34,15 @@ class MTMCConfig:
 
     # ------------------------------------------------------------------------------------------ foot point
     ankle_indices: tuple = param((10, 11), "keypoint indices of the two ankles (CrowdPose 14-point layout: "
-                                 "10 = left ankle, 11 = right ankle)")
+                                 "10 = left ankle, 11 = right ankle)", advanced=True)
     ankle_min_confidence: float = param(0.5, "an ankle keypoint is used for the foot point of a pedestrian "
                                         "class only when its confidence is at least this; raising it falls back "
-                                        "to the box bottom-centre more often", lo=0.0, hi=1.0)
+                                        "to the box bottom-centre more often", lo=0.0, hi=1.0, advanced=True)
     ankle_min_count: int = param(1, "confident ankles needed to use them (their mean) as the foot point; 2 "
-                                 "demands both legs visible", lo=1, hi=2)
+                                 "demands both legs visible", lo=1, hi=2, advanced=True)
     ankle_box_margin: float = param(0.1, "a confident ankle must lie inside its box grown by this fraction of "
-                                    "the box size on every side (rejects keypoints of a neighbour)", lo=0.0, hi=1.0)
+                                    "the box size on every side (rejects keypoints of a neighbour)", lo=0.0, hi=1.0,
+                                    advanced=True)
 
     # ------------------------------------------------------------------------------------------ spatial
     linkage: str = param("complete", "agglomerative linkage: 'complete' (cluster diameter <= cut), 'average' or "
@@ -79,13 +80,13 @@ class MTMCConfig:
     max_lost_frames: int = param(9000, "a lost track is deleted after this many frames without a match "
                                  "(bounds memory; longer allows later re-identification)", lo=0)
     max_lost_tracks: int = param(1000, "at most this many lost tracks are kept (the longest-lost are dropped "
-                                 "first)", lo=0)
+                                 "first)", lo=0, advanced=True)
     appearance_momentum: float = param(0.9, "EMA weight of a track's old embedding when a new cluster "
                                        "embedding arrives; higher is steadier, slower to adapt", lo=0.0, hi=1.0)
     gallery_size: int = param(30, "recent cluster embeddings kept per track for re-identifying lost tracks "
-                              "(min distance over the gallery)", lo=1, hi=1000)
+                              "(min distance over the gallery)", lo=1, hi=1000, advanced=True)
     gallery_interval: int = param(10, "add a cluster embedding to the gallery every this many matches "
-                                  "(spreads the gallery over time)", lo=1)
+                                  "(spreads the gallery over time)", lo=1, advanced=True)
 
     # ------------------------------------------------------------------------------------------ consistency
     consistency_max_distance: float = param(3.0, "stage 1 / 3: a cluster whose centroid is farther than this "
@@ -143,19 +144,19 @@ class MTMCConfig:
     hungarian_appearance_weight: float = param(0.5, "baseline: weight of the cosine distance in the combined "
                                                "cost (the rest is the ground distance / hungarian_distance_scale, "
                                                "clipped to 1); without embeddings the ground term alone is used",
-                                               lo=0.0, hi=1.0)
+                                               lo=0.0, hi=1.0, advanced=True)
     hungarian_normalisation: str = param("fixed", "baseline: 'fixed' = cosine distance and ground distance / "
                                          "hungarian_distance_scale; 'minmax' = each term min-max normalised over "
                                          "the frame's cost matrix (as Nota's AIC24 code)",
-                                         choices=("fixed", "minmax"))
+                                         choices=("fixed", "minmax"), advanced=True)
     hungarian_distance_scale: float = param(1.0, "baseline: ground distance (m) that counts as cost 1",
-                                            lo=0.0, lo_open=True)
+                                            lo=0.0, lo_open=True, advanced=True)
     hungarian_max_distance: float = param(1.0, "baseline: confirmed track and cluster farther apart than this "
-                                          "(m) cannot match (Nota: 1 m)", lo=0.0, lo_open=True)
+                                          "(m) cannot match (Nota: 1 m)", lo=0.0, lo_open=True, advanced=True)
     hungarian_tentative_max_distance: float = param(1.5, "baseline: the same gate for tentative tracks (Nota: "
-                                                    "1.5 m)", lo=0.0, lo_open=True)
+                                                    "1.5 m)", lo=0.0, lo_open=True, advanced=True)
     hungarian_max_cost: float = param(0.8, "baseline: highest combined cost of an accepted match",
-                                      lo=0.0, lo_open=True)
+                                      lo=0.0, lo_open=True, advanced=True)
 
     def __post_init__(self) -> None:
         validate(self, "mtmc")

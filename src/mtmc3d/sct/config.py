@@ -45,7 +45,8 @@ class SCTConfig:
                                    "wait for min_hits consecutive matches again after every miss, which drops "
                                    "the first frames after each gap")
     output_warmup: bool = param(True, "as the references: during the first min_hits frames of a sequence every "
-                                "matched or new track is output (so objects present at frame 0 are not lost)")
+                                "matched or new track is output (so objects present at frame 0 are not lost)",
+                                advanced=True)
 
     # ------------------------------------------------------------------------------------------- association
     iou_threshold: float = param(0.3, "a match is accepted only if the similarity (asso_func) of the track's "
@@ -63,9 +64,9 @@ class SCTConfig:
     score_check_detections: int = param(500, "after this many usable detections of a camera, warn once if fewer "
                                         "than score_check_fraction of them scored above det_thresh (a detector "
                                         "whose scores live on another scale starts no tracks: the output would "
-                                        "be silently empty); 0 = no check", lo=0)
+                                        "be silently empty); 0 = no check", lo=0, advanced=True)
     score_check_fraction: float = param(0.05, "share of detections above det_thresh below which that warning "
-                                        "is given", lo=0.0, hi=1.0)
+                                        "is given", lo=0.0, hi=1.0, advanced=True)
     low_det_thresh: float = param(0.1, "lower score bound of the BYTE stage (reference: 0.1)", lo=0.0, hi=1.0)
     use_ocr: bool = param(True, "OCR: match leftover detections to the *last observation* of leftover tracks "
                           "(recovers objects that stopped or were briefly occluded); ocsort / deepocsort only")
@@ -86,18 +87,18 @@ class SCTConfig:
     # ------------------------------------------------------------------------------------------- input checks
     degenerate_boxes: str = param("skip", "zero-area or inverted boxes (x2 <= x1 or y2 <= y1): 'skip' = never "
                                   "matched nor output; 'error' = raise SceneFormatError",
-                                  choices=("skip", "error"))
+                                  choices=("skip", "error"), advanced=True)
 
     # ------------------------------------------------------------------------------------------- Kalman filter
-    kf_p0_pos: float = param(10.0, "initial variance of cx, cy, s, r (SORT: 10)", lo=0.0, lo_open=True)
+    kf_p0_pos: float = param(10.0, "initial variance of cx, cy, s, r (SORT: 10)", lo=0.0, lo_open=True, advanced=True)
     kf_p0_vel: float = param(10000.0, "initial variance of the unobserved velocities (SORT: 1e4); large = the "
-                             "first matches set the velocity", lo=0.0, lo_open=True)
-    kf_q_pos: float = param(1.0, "process noise of cx, cy, s, r per frame (SORT: 1)", lo=0.0)
+                             "first matches set the velocity", lo=0.0, lo_open=True, advanced=True)
+    kf_q_pos: float = param(1.0, "process noise of cx, cy, s, r per frame (SORT: 1)", lo=0.0, advanced=True)
     kf_q_vel: float = param(0.01, "process noise of vx, vy per frame (SORT: 0.01); larger follows accelerations "
-                            "faster and predicts worse through occlusion", lo=0.0)
-    kf_q_area_vel: float = param(0.0001, "process noise of the area velocity vs (SORT: 1e-4)", lo=0.0)
-    kf_r_pos: float = param(1.0, "measurement noise of cx, cy (SORT: 1)", lo=0.0, lo_open=True)
-    kf_r_shape: float = param(10.0, "measurement noise of s, r (SORT: 10)", lo=0.0, lo_open=True)
+                            "faster and predicts worse through occlusion", lo=0.0, advanced=True)
+    kf_q_area_vel: float = param(0.0001, "process noise of the area velocity vs (SORT: 1e-4)", lo=0.0, advanced=True)
+    kf_r_pos: float = param(1.0, "measurement noise of cx, cy (SORT: 1)", lo=0.0, lo_open=True, advanced=True)
+    kf_r_shape: float = param(10.0, "measurement noise of s, r (SORT: 10)", lo=0.0, lo_open=True, advanced=True)
 
     def __post_init__(self) -> None:
         validate(self, "sct")

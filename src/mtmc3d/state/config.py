@@ -55,7 +55,7 @@ class StateConfig:
     yaw_momentum: float = param(0.9, "EMA weight (doubled-angle) of the still-yaw mean", lo=0.0, hi=1.0,
                                 hi_open=True)
     max_tracks: int = param(10000, "at most this many track states are kept (the longest unseen are dropped)",
-                            lo=1)
+                            lo=1, advanced=True)
 
     def __post_init__(self) -> None:
         validate(self, "state")
