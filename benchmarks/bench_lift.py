@@ -21,14 +21,17 @@ import time
 import numpy as np
 
 from mtmc3d.geometry.boxes import iou_3d
-from mtmc3d.lift import LiftConfig, Lifter, LiftTracks
-from mtmc3d.lift.lifter import STAGES
+from mtmc3d.lift import LiftConfig, Lifter
+from mtmc3d.lift.lifter import STAGES, _Members
 from mtmc3d.lift.synthetic import project_boxes, render, ring_cameras
 from mtmc3d.profiling import StageTimer
-from mtmc3d.types import Boxes3D, Detections
+from mtmc3d.types import Boxes3D, Detections, GlobalTracks
 
 SIZES = {0: (0.6, 0.46, 1.8), 1: (1.16, 2.02, 2.5), 2: (0.7, 0.45, 0.43), 5: (0.54, 0.8, 1.7)}
 
+
+def _members(tracks: GlobalTracks) -> list[list[tuple[str, int]]]:
+    return [tracks.members(i) for i in range(len(tracks))]
 
 def make_scene(n_obj: int, n_cam: int, seed: int = 0, width: int = 1920, height: int = 1080):
     rng = np.random.default_rng(seed)
@@ -55,7 +58,7 @@ def make_scene(n_obj: int, n_cam: int, seed: int = 0, width: int = 1920, height:
         tracked[cid] = Detections(xyxy=xyxy[vis], score=np.full(len(vis), 0.9), class_id=cls[vis])
         for row, k in enumerate(vis.tolist()):
             members[k].append((cid, row))
-    tracks = LiftTracks(global_id=np.arange(n_obj), class_id=cls, ground_xy=gt.centre[:, :2].copy(),
+    tracks = GlobalTracks.from_members(track_id=np.arange(n_obj), class_id=cls, xy=gt.centre[:, :2].copy(),
                         score=np.full(n_obj, 0.8), members=[members[k] for k in range(n_obj)])
     return cams, gt, tracks, tracked, depth, inst
 
@@ -72,7 +75,7 @@ def run(cfg: LiftConfig, scene, repeats: int) -> tuple[dict[str, float], Boxes3D
         for s in STAGES:
             per[s].append(lifter.timer.seconds.get(s, 0.0))
         per["total"].append(total)
-    n = len(tracks.global_id)
+    n = len(tracks.track_id)
     return {s: 1e3 * float(np.median(v)) / n for s, v in per.items()}, out
 
 
@@ -136,8 +139,8 @@ def dense_frame(repeats: int = 9) -> None:
     scene = make_scene(20, 8, seed=28)
     cfg = LiftConfig(yaw_refine=False)
     t, out = run(cfg, scene, repeats)
-    n = len(scene[2].global_id)
-    views = sum(len(m) for m in scene[2].members)
+    n = len(scene[2].track_id)
+    views = len(scene[2].member_track)
     print(f"## One dense frame: {n} objects, 8 cameras, {views} object views, 1920x1080, depth segmenter, defaults\n")
     print("| mask | backproject | DBSCAN | fit | fusion | total (ms/frame) | mean 3D IoU |")
     print("|---:|---:|---:|---:|---:|---:|---:|")
@@ -151,7 +154,7 @@ def _points_per_object(cfg: LiftConfig, scene) -> float:
 
     cams, _, tracks, tracked, depth, _ = scene
     lifter = Lifter(cfg, cams)
-    clouds = lifter._collect_points(0, [list(m) for m in tracks.members], tracks.class_id, tracked, depth.get, None)
+    clouds, _ = lifter._collect_points(0, _Members.of(tracks), tracks.class_id, tracked, depth.get, None)
     return float(np.mean([voxel_downsample(p, w, cfg.voxel_size)[0].shape[0] for p, w in clouds]))
 
 
@@ -159,7 +162,7 @@ def _pixels_per_object(cfg: LiftConfig, scene) -> float:
     """Mean number of back-projected (stride-subsampled) pixels per object over all cameras."""
     cams, _, tracks, tracked, depth, _ = scene
     lifter = Lifter(cfg, cams)
-    clouds = lifter._collect_points(0, [list(m) for m in tracks.members], tracks.class_id, tracked, depth.get, None)
+    clouds, _ = lifter._collect_points(0, _Members.of(tracks), tracks.class_id, tracked, depth.get, None)
     return float(np.mean([p.shape[0] for p, _ in clouds]))
 
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from mtmc3d.geometry.camera import Camera
-from mtmc3d.lift import LiftConfig, Lifter, LiftTracks
+from mtmc3d.lift import LiftConfig, Lifter
 from mtmc3d.lift.boxfit import (
     box_extents,
     dbscan_labels,
@@ -18,7 +18,7 @@ from mtmc3d.lift.boxfit import (
 )
 from mtmc3d.lift.pointcloud import PixelGeometry, choose_stride, masked_points, voxel_downsample
 from mtmc3d.lift.synthetic import project_boxes, render, ring_cameras
-from mtmc3d.types import Boxes3D, Detections
+from mtmc3d.types import Boxes3D, Detections, GlobalTracks
 
 
 def _cam() -> Camera:
@@ -175,7 +175,7 @@ def test_cuboid_seen_by_three_cameras_gives_true_box(segmenter, cls, centre, siz
     for cid, cam in cams.items():
         depth[cid], inst[cid] = render(cam, gt)
         tracked[cid] = Detections(xyxy=project_boxes(cam, gt, inst[cid]), score=[0.9], class_id=[cls])
-    tracks = LiftTracks(global_id=np.array([3]), class_id=np.array([cls]), ground_xy=np.array([centre]),
+    tracks = GlobalTracks.from_members(track_id=np.array([3]), class_id=np.array([cls]), xy=np.array([centre]),
                         score=np.array([0.8]), members=[[(c, 0) for c in cams]])
     cfg = LiftConfig(segmenter=segmenter, yaw_refine=False, default_yaw=yaw)
     lifter = Lifter(cfg, cams)
@@ -289,7 +289,7 @@ def test_single_camera_forklift_centre(centre_mode, tol):
     sz[1] = size
     priors = ClassPriors(size=sz, volume=np.prod(sz, axis=1), yaw_offset=d.yaw_offset, heading_axis=d.heading_axis,
                          samples=np.full(6, 100), heading_samples=d.heading_samples, size_std=np.zeros((6, 3)))
-    tracks = LiftTracks(global_id=np.array([1]), class_id=np.array([1]), ground_xy=np.array([[0.2, 0.1]]),
+    tracks = GlobalTracks.from_members(track_id=np.array([1]), class_id=np.array([1]), xy=np.array([[0.2, 0.1]]),
                         score=np.array([0.9]), members=[[("Camera", 0)]])
     cfg = LiftConfig(segmenter="oracle", yaw_refine=False, default_yaw=0.3, xy_centre=centre_mode,
                      rigid_size_cv=0.05)

@@ -14,7 +14,7 @@ import pytest
 
 from mtmc3d.errors import ConfigError
 from mtmc3d.geometry.camera import Camera
-from mtmc3d.lift import LiftConfig, Lifter, LiftTracks
+from mtmc3d.lift import LiftConfig, Lifter
 from mtmc3d.lift.boxfit import (
     ClusterStats,
     box_extents,
@@ -36,7 +36,7 @@ from mtmc3d.lift.pointcloud import (
 )
 from mtmc3d.lift.segment import CameraView, DepthSegmenter, clip_rois, grid_shape, or_sampled
 from mtmc3d.lift.synthetic import project_boxes, render, ring_cameras
-from mtmc3d.types import Boxes3D, Detections
+from mtmc3d.types import Boxes3D, Detections, GlobalTracks
 
 
 def _objects(seed: int, n_obj: int) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -318,7 +318,7 @@ def test_lifter_batched_path_equals_per_object_path():
         tracked[cid] = Detections(xyxy=xyxy[vis], score=np.full(len(vis), 0.9), class_id=cls[vis])
         for row, k in enumerate(vis.tolist()):
             members[k].append((cid, row))
-    tracks = LiftTracks(global_id=np.arange(n), class_id=cls, ground_xy=xy.copy(), score=np.full(n, 0.8),
+    tracks = GlobalTracks.from_members(track_id=np.arange(n), class_id=cls, xy=xy.copy(), score=np.full(n, 0.8),
                         members=[members[k] for k in range(n)])
     out = {}
     for backend in ("graph", "sklearn"):

@@ -7,13 +7,16 @@ import numpy as np
 import pytest
 
 from mtmc3d.errors import ConfigError
-from mtmc3d.lift import LiftConfig, Lifter, LiftTracks
+from mtmc3d.lift import LiftConfig, Lifter
 from mtmc3d.lift.priors import ClassPriors
 from mtmc3d.lift.synthetic import project_boxes, render, ring_cameras
-from mtmc3d.types import Boxes3D, Detections
+from mtmc3d.types import Boxes3D, Detections, GlobalTracks
 
 CAMS = ring_cameras(3, width=320, height_px=240, radius=7.0)
 
+
+def _members(tracks: GlobalTracks) -> list[list[tuple[str, int]]]:
+    return [tracks.members(i) for i in range(len(tracks))]
 
 def _frame(gt: Boxes3D, ids=None, split: dict[int, int] | None = None):
     """Render ``gt`` in every camera; one tracked box per visible object; one output track per object
@@ -33,9 +36,10 @@ def _frame(gt: Boxes3D, ids=None, split: dict[int, int] | None = None):
     gids = sorted(members)
     cls = {ids[k]: gt.class_id[k] for k in range(len(gt))} | {v: gt.class_id[k] for k, v in (split or {}).items()}
     pos = {ids[k]: gt.centre[k, :2] for k in range(len(gt))} | {v: gt.centre[k, :2] for k, v in (split or {}).items()}
-    tracks = LiftTracks(global_id=np.array(gids, dtype=np.int64), class_id=np.array([cls[g] for g in gids]),
-                        ground_xy=np.array([pos[g] for g in gids]).reshape(-1, 2), score=np.full(len(gids), 0.7),
-                        members=[members[g] for g in gids])
+    tracks = GlobalTracks.from_members(track_id=np.array(gids, dtype=np.int64),
+                                       class_id=np.array([cls[g] for g in gids]),
+                                       xy=np.array([pos[g] for g in gids]).reshape(-1, 2),
+                                       score=np.full(len(gids), 0.7), members=[members[g] for g in gids])
     return tracks, tracked, depth, inst
 
 
@@ -55,7 +59,7 @@ def _finite(b: Boxes3D) -> bool:
 
 def test_empty_frame_and_baseline_mode():
     lifter = Lifter(LiftConfig(), CAMS)
-    empty = LiftTracks(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 2)), np.zeros(0), [])
+    empty = GlobalTracks.from_members(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 2)), np.zeros(0), [])
     assert len(lifter.update(0, empty, {})) == 0
     gt = _gt([_person(0.5, 0.5)])
     tracks, tracked, depth, _ = _frame(gt)
@@ -68,7 +72,7 @@ def test_empty_frame_and_baseline_mode():
 def test_two_ids_of_one_object_fuse_and_neighbours_stay_apart():
     gt = _gt([_person(-0.8, 0.0), _person(0.8, 0.2)])
     tracks, tracked, depth, inst = _frame(gt, ids=[5, 8], split={0: 3})
-    assert len(tracks.global_id) == 3
+    assert len(tracks.track_id) == 3
     lifter = Lifter(LiftConfig(segmenter="oracle"), CAMS)
     out = lifter.update(0, tracks, tracked, depth.get, inst.get)
     assert sorted(out.track_id.tolist()) == [3, 8]  # fused into the minimum id
@@ -121,15 +125,15 @@ def test_bad_input_falls_back_to_baseline_with_counted_warning(case):
     elif case == "box_outside":
         tracked = {c: d.with_(xyxy=d.xyxy + 5000.0) for c, d in tracked.items()}
     elif case == "bad_row":
-        tracks = LiftTracks(tracks.global_id, tracks.class_id, tracks.ground_xy, tracks.score,
-                            [[(c, r + 10) for c, r in m] for m in tracks.members])
+        tracks = GlobalTracks.from_members(tracks.track_id, tracks.class_id, tracks.xy, tracks.score,
+                            [[(c, r + 10) for c, r in m] for m in _members(tracks)])
     elif case == "unknown_camera":
-        tracks = LiftTracks(tracks.global_id, tracks.class_id, tracks.ground_xy, tracks.score,
-                            [[("Nope", r) for _, r in m] for m in tracks.members])
+        tracks = GlobalTracks.from_members(tracks.track_id, tracks.class_id, tracks.xy, tracks.score,
+                            [[("Nope", r) for _, r in m] for m in _members(tracks)])
     elif case == "nan_ground":
-        g = tracks.ground_xy.copy()
+        g = tracks.xy.copy()
         g[1] = np.nan
-        tracks = LiftTracks(tracks.global_id, tracks.class_id, g, tracks.score, tracks.members)
+        tracks = GlobalTracks.from_members(tracks.track_id, tracks.class_id, g, tracks.score, _members(tracks))
     elif case == "source_raises":
         def src(cam):
             raise OSError("depth file truncated")
@@ -145,7 +149,7 @@ def test_bad_input_falls_back_to_baseline_with_counted_warning(case):
                 "wrong_shape": "depth_shape", "all_nan": "empty_mask_or_invalid_depth", "box_outside": "box_outside",
                 "bad_row": "bad_member_row", "unknown_camera": "unknown_camera"}[case]
     assert lifter.warnings[expected] > 0
-    np.testing.assert_allclose(out.centre[:, :2], tracks.ground_xy, atol=1e-12)
+    np.testing.assert_allclose(out.centre[:, :2], tracks.xy, atol=1e-12)
 
 
 def test_partial_bad_input_keeps_the_good_cameras():
@@ -188,8 +192,8 @@ def test_yaw_source_ground_uses_the_track_ground_point():
     by_box = Lifter(LiftConfig(yaw_source="box", **cfg), CAMS, _heading_along_x())
     by_ground = Lifter(LiftConfig(yaw_source="ground", **cfg), CAMS, _heading_along_x())
     for f in range(0, 11):  # the object stands still, its reported ground point moves along +y
-        moved = LiftTracks(tracks.global_id, tracks.class_id, tracks.ground_xy + [0.0, 0.05 * f], tracks.score,
-                           tracks.members)
+        moved = GlobalTracks.from_members(tracks.track_id, tracks.class_id, tracks.xy + [0.0, 0.05 * f], tracks.score,
+                           _members(tracks))
         a = by_box.update(f, moved, tracked, depth.get, inst.get)
         b = by_ground.update(f, moved, tracked, depth.get, inst.get)
     assert a.yaw[0] == 0.0
@@ -239,7 +243,7 @@ def test_observe_places_each_view_and_update_reuses_its_points(segmenter):
     ref = Lifter(cfg, CAMS).update(0, tracks, tracked, depth.get, inst.get)
     lifter = Lifter(cfg, CAMS)
     pos = lifter.observe(0, tracked, depth.get, inst.get)
-    for g, mem in zip(tracks.global_id.tolist(), tracks.members, strict=True):
+    for g, mem in zip(tracks.track_id.tolist(), _members(tracks), strict=True):
         for cam, row in mem:
             err = np.hypot(*(pos[cam][row] - gt.centre[g, :2]))
             assert err < (0.5 if gt.class_id[g] == 1 else 0.2), (cam, row, err)

@@ -15,12 +15,11 @@ has its measurements).
 
 from __future__ import annotations
 
-import itertools
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -34,6 +33,9 @@ from mtmc3d.progress import make_bar
 from mtmc3d.sources import build_sources
 from mtmc3d.types import Boxes3D, Detections
 
+if TYPE_CHECKING:
+    from mtmc3d.mtmc import MTMCFrame
+
 
 @dataclass(frozen=True, eq=False)
 class FrameOutput:
@@ -43,7 +45,7 @@ class FrameOutput:
     boxes: Boxes3D  # world-frame 3D boxes with global ids
     tracked: dict[str, Detections]  # per camera: the single-camera tracker's output rows (local ids)
     global_ids: dict[str, np.ndarray]  # per camera: global id of each tracked row (-1 = none)
-    mtmc: Any  # the multi-camera stage's MTMCFrame
+    mtmc: MTMCFrame  # the multi-camera stage's output: tracks, member views, per-camera global ids
 
 
 @dataclass(frozen=True)
@@ -56,22 +58,7 @@ class RunSummary:
     inputs: dict[str, Any] = field(default_factory=dict)  # what the run used: scene id, cameras, sources
 
 
-class _LiftView:
-    """The fields of an :class:`~mtmc3d.mtmc.MTMCFrame` under the names the Lifter reads (``TrackedObjects``)."""
-
-    def __init__(self, mf: Any):
-        self.global_id = mf.track_id
-        self.class_id = mf.class_id
-        self.ground_xy = mf.xy
-        self.score = mf.score
-        order = np.argsort(mf.member_track, kind="stable")
-        bounds = np.searchsorted(mf.member_track[order], np.arange(len(mf) + 1))
-        cams = mf.camera_ids
-        self.members = [[(cams[int(mf.member_camera[k])], int(mf.member_row[k])) for k in order[a:b]]
-                        for a, b in itertools.pairwise(bounds)]
-
-
-def _views_per_key(mf: Any, tracked: Mapping[str, Detections]) -> dict[tuple[str, int], int]:
+def _views_per_key(mf: MTMCFrame, tracked: Mapping[str, Detections]) -> dict[tuple[str, int], int]:
     """``(camera, local id) -> number of cameras`` of the output track each tracked row belongs to."""
     n = np.bincount(mf.member_track, minlength=len(mf))
     out: dict[tuple[str, int], int] = {}
@@ -295,11 +282,10 @@ class Pipeline:
             if positions is not None:
                 self._views = _views_per_key(mf, tracked)
         with t.stage("lift"):
-            view = _LiftView(mf)
             if depth is None:
-                depth = self._frame_depth(frame, tracked, sorted({cam for mem in view.members for cam, _ in mem}),
-                                          ready)
-            boxes = self.lifter.update(frame, view, tracked, depth, self.mask_source(frame))
+                used = sorted({mf.camera_ids[c] for c in np.unique(mf.member_camera).tolist()})
+                depth = self._frame_depth(frame, tracked, used, ready)
+            boxes = self.lifter.update(frame, mf, tracked, depth, self.mask_source(frame))
         if self.states is not None:
             with t.stage("state"):
                 boxes = self.states.update(frame, boxes, self._absent(depth))

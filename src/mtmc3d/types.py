@@ -268,3 +268,91 @@ class Boxes3D(_Rows):
     @property
     def volume(self) -> FloatArray:
         return np.prod(self.size, axis=1)
+
+
+# --------------------------------------------------------------------------------------------------------------
+# Global tracks of one frame and the camera rows behind them (the multi-camera -> lift seam)
+# --------------------------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class GlobalTracks:
+    """One frame's multi-camera tracks and the camera rows that see them, struct of arrays.
+
+    What the multi-camera stage hands the lift stage (:class:`mtmc3d.mtmc.MTMCFrame` is one): T tracks
+    and M member views, each view a row of one camera's tracked :class:`Detections` of the frame.
+
+    Attributes:
+        camera_ids: the cameras ``member_camera`` indexes.
+        track_id: (T,) int64 global ids.
+        class_id: (T,) int64 class ids.
+        xy: (T, 2) float64 world floor position of each track (metres).
+        score: (T,) float64 track scores.
+        member_track: (M,) int64 track (0..T-1) of each member view; a track's views keep their order.
+        member_camera: (M,) int64 index into ``camera_ids`` of each member view.
+        member_row: (M,) int64 row of each member view in its camera's tracked detections.
+    """
+
+    camera_ids: tuple[str, ...]
+    track_id: IntArray
+    class_id: IntArray
+    xy: FloatArray
+    score: FloatArray
+    member_track: IntArray
+    member_camera: IntArray
+    member_row: IntArray
+
+    def __post_init__(self) -> None:
+        o = type(self).__name__
+        object.__setattr__(self, "camera_ids", tuple(str(c) for c in self.camera_ids))
+        for name, dtype, shape in (("track_id", np.int64, (None,)), ("class_id", np.int64, (None,)),
+                                   ("xy", np.float64, (None, 2)), ("score", np.float64, (None,)),
+                                   ("member_track", np.int64, (None,)), ("member_camera", np.int64, (None,)),
+                                   ("member_row", np.int64, (None,))):
+            object.__setattr__(self, name, _as_array(name, getattr(self, name), dtype, shape, o))
+        n = self.track_id.shape[0]
+        _check_rows(o, n, class_id=self.class_id, xy=self.xy, score=self.score)
+        _check_rows(f"{o} member", self.member_track.shape[0], member_camera=self.member_camera,
+                    member_row=self.member_row)
+        if self.member_track.size and (self.member_track.min() < 0 or self.member_track.max() >= n):
+            raise ValueError(f"{o}.member_track: indices must lie in 0..{n - 1}")
+        if self.member_camera.size and (self.member_camera.min() < 0
+                                        or self.member_camera.max() >= len(self.camera_ids)):
+            raise ValueError(f"{o}.member_camera: indices must lie in 0..{len(self.camera_ids) - 1}")
+
+    def __len__(self) -> int:
+        return int(self.track_id.shape[0])
+
+    @classmethod
+    def from_members(cls, track_id: Any, class_id: Any, xy: Any, score: Any,
+                     members: Sequence[Sequence[tuple[str, int]]],
+                     camera_ids: Sequence[str] | None = None) -> GlobalTracks:
+        """Tracks whose member views are given as T lists of ``(camera id, row)`` (tests, adapters);
+        ``camera_ids`` defaults to the cameras named, sorted."""
+        cams = tuple(sorted({str(c) for mem in members for c, _ in mem})) if camera_ids is None else tuple(camera_ids)
+        index = {c: k for k, c in enumerate(cams)}
+        flat = [(t, index[str(c)], int(r)) for t, mem in enumerate(members) for c, r in mem]
+        m = np.array(flat, dtype=np.int64).reshape(-1, 3)
+        return cls(camera_ids=cams, track_id=track_id, class_id=class_id, xy=np.asarray(xy).reshape(-1, 2),
+                   score=score, member_track=m[:, 0], member_camera=m[:, 1], member_row=m[:, 2])
+
+    def members(self, i: int) -> list[tuple[str, int]]:
+        """(camera id, row) of the member views of track ``i`` (0..T-1), in their order."""
+        sel = np.flatnonzero(self.member_track == i)
+        return [(self.camera_ids[int(self.member_camera[k])], int(self.member_row[k])) for k in sel]
+
+    def views(self) -> IntArray:
+        """(T,) number of member views of each track."""
+        return np.bincount(self.member_track, minlength=len(self)).astype(np.int64)
+
+    def select(self, index: Any) -> GlobalTracks:
+        """The tracks ``index`` (an index array, in its order) with their member views, as a plain
+        :class:`GlobalTracks`; the views keep their order within each track."""
+        idx = np.asarray(index, dtype=np.int64).reshape(-1)
+        new = np.full(len(self), -1, dtype=np.int64)
+        new[idx] = np.arange(idx.size)
+        keep = np.flatnonzero(new[self.member_track] >= 0)
+        keep = keep[np.argsort(new[self.member_track[keep]], kind="stable")]
+        return GlobalTracks(camera_ids=self.camera_ids, track_id=self.track_id[idx], class_id=self.class_id[idx],
+                            xy=self.xy[idx], score=self.score[idx], member_track=new[self.member_track[keep]],
+                            member_camera=self.member_camera[keep], member_row=self.member_row[keep])

@@ -1,7 +1,8 @@
 """Late 3D bounding-box aggregation (paper section "Late 3D Bounding Box Aggregation").
 
 Masks + depth of every camera -> world point cloud per global track -> DBSCAN -> box -> IoA fusion ->
-yaw refinement; or the fixed class-mean box baseline. Entry point: :class:`Lifter`.
+yaw refinement; or the fixed class-mean box baseline. Entry point: :class:`Lifter`, which reads each frame's
+:class:`~mtmc3d.types.GlobalTracks` (the multi-camera stage's :class:`~mtmc3d.mtmc.MTMCFrame`).
 """
 
 from __future__ import annotations
@@ -9,7 +10,7 @@ from __future__ import annotations
 from mtmc3d.lift.baseline import baseline_boxes
 from mtmc3d.lift.config import LiftConfig
 from mtmc3d.lift.fusion import fuse_boxes
-from mtmc3d.lift.lifter import Lifter, LiftTracks, TrackedObjects, make_segmenter
+from mtmc3d.lift.lifter import Lifter, make_segmenter
 from mtmc3d.lift.priors import ClassPriors, learn_priors, learn_priors_from_frames
 from mtmc3d.lift.segment import (
     BoxSegmenter,
@@ -29,13 +30,11 @@ __all__ = [
     "ClassPriors",
     "DepthSegmenter",
     "LiftConfig",
-    "LiftTracks",
     "Lifter",
     "MaskSet",
     "OracleSegmenter",
     "PerceptionSegmenter",
     "Segmenter",
-    "TrackedObjects",
     "YawRefiner",
     "baseline_boxes",
     "erode_union",

@@ -32,11 +32,11 @@ from __future__ import annotations
 
 import logging
 from collections import Counter
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Mapping
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -71,7 +71,7 @@ from mtmc3d.lift.segment import (
 )
 from mtmc3d.lift.yaw import YawRefiner
 from mtmc3d.profiling import StageTimer
-from mtmc3d.types import Boxes3D, Detections
+from mtmc3d.types import Boxes3D, Detections, GlobalTracks
 
 log = logging.getLogger(__name__)
 
@@ -80,33 +80,25 @@ MaskSource = Callable[[str], Any]
 STAGES = ("mask", "backproject", "dbscan", "fit", "fusion")
 
 
-class TrackedObjects(Protocol):
-    """What the Lifter reads of an MTMC frame (``mtmc3d.mtmc.MTMCFrame`` provides these fields).
-
-    Attributes:
-        global_id: (T,) int global track ids of the output tracks.
-        class_id: (T,) int class ids.
-        ground_xy: (T, 2) float world floor points (m).
-        score: (T,) float scores.
-        members: T sequences of ``(camera_id, row)``: rows of ``tracked[camera_id]`` forming the track.
-    """
-
-    global_id: Any
-    class_id: Any
-    ground_xy: Any
-    score: Any
-    members: Any
-
-
 @dataclass(frozen=True, eq=False)
-class LiftTracks:
-    """A plain :class:`TrackedObjects` (for tests and adapters)."""
+class _Members:
+    """The member views of the objects being lifted, grouped by object (each object's views in their order):
+    (M,) object index, (M,) index into ``cameras``, (M,) row in that camera's tracked detections."""
 
-    global_id: npt.NDArray[np.int64]
-    class_id: npt.NDArray[np.int64]
-    ground_xy: npt.NDArray[np.float64]
-    score: npt.NDArray[np.float64]
-    members: Sequence[Sequence[tuple[str, int]]] = field(default_factory=tuple)
+    obj: npt.NDArray[np.intp]
+    cam: npt.NDArray[np.int64]
+    row: npt.NDArray[np.int64]
+    cameras: tuple[str, ...]
+
+    @classmethod
+    def of(cls, tracks: GlobalTracks) -> _Members:
+        order = np.argsort(tracks.member_track, kind="stable")
+        return cls(obj=tracks.member_track[order].astype(np.intp), cam=tracks.member_camera[order],
+                   row=tracks.member_row[order], cameras=tracks.camera_ids)
+
+    def counts(self, n: int) -> npt.NDArray[np.int64]:
+        """(n,) views per object."""
+        return np.bincount(self.obj, minlength=n)
 
 
 @dataclass(frozen=True, eq=False)
@@ -240,7 +232,11 @@ class Lifter:
         rows = [(cam, r) for cam in sorted(tracked) if tracked[cam].track_id is not None
                 for r in np.flatnonzero(tracked[cam].track_id >= 0).tolist()]
         cls = np.array([int(tracked[cam].class_id[r]) for cam, r in rows], dtype=np.int64)
-        members = [[m] for m in rows]
+        cameras = tuple(sorted(tracked))
+        index = {c: k for k, c in enumerate(cameras)}
+        members = _Members(obj=np.arange(len(rows), dtype=np.intp),  # one object per row
+                           cam=np.array([index[c] for c, _ in rows], dtype=np.int64),
+                           row=np.array([r for _, r in rows], dtype=np.int64), cameras=cameras)
         seen = views or {}
         caps = [self._view_cap(seen.get((cam, int(tracked[cam].track_id[r])), 1)) for cam, r in rows]
         clouds, vw = self._collect_points(frame, members, cls, tracked, depth_source, mask_source, caps=caps)
@@ -290,13 +286,13 @@ class Lifter:
         self.stats["observe_implausible"] += int(np.count_nonzero(bad & np.all(np.isfinite(xy), axis=1)))
         return bad
 
-    def update(self, frame: int, mtmc_frame: TrackedObjects, tracked: Mapping[str, Detections],
+    def update(self, frame: int, tracks: GlobalTracks, tracked: Mapping[str, Detections],
                depth_source: DepthSource | None = None, mask_source: MaskSource | None = None) -> Boxes3D:
         """3D boxes of the output tracks of one frame.
 
         Args:
             frame: AIC frame number (frames must come in increasing order).
-            mtmc_frame: the output tracks (:class:`TrackedObjects`).
+            tracks: the output tracks with their member views (an :class:`~mtmc3d.mtmc.MTMCFrame`).
             tracked: camera id -> tracked 2D boxes of this frame (the rows the members point to).
             depth_source: ``camera_id -> (H, W) float32 depth in metres (NaN invalid) or None``.
             mask_source: ``camera_id -> auxiliary segmenter input`` (instance map / image) or None.
@@ -304,23 +300,20 @@ class Lifter:
         Returns:
             One box per output track (fewer after fusion), ``track_id`` = global id, world frame.
         """
-        ids = np.asarray(mtmc_frame.global_id, dtype=np.int64).reshape(-1)
-        cls = np.asarray(mtmc_frame.class_id, dtype=np.int64).reshape(-1)
-        gxy = np.asarray(mtmc_frame.ground_xy, dtype=np.float64).reshape(-1, 2)
-        score = np.asarray(mtmc_frame.score, dtype=np.float64).reshape(-1)
+        cls, gxy = tracks.class_id, tracks.xy
         good = np.all(np.isfinite(gxy), axis=1) & (cls >= 0) & (cls < self.priors.size.shape[0])
         if not np.all(good):
             self._warn("bad_track", int((~good).sum()), frame)
-        keep = np.flatnonzero(good)
-        if keep.size == 0:
+            tracks = tracks.select(np.flatnonzero(good))
+        if len(tracks) == 0:
             return Boxes3D.empty()
-        ids, cls, gxy, score = ids[keep], cls[keep], gxy[keep], score[keep]
-        members = [list(mtmc_frame.members[k]) for k in keep.tolist()]
+        ids, cls, gxy, score = tracks.track_id, tracks.class_id, tracks.xy, tracks.score
+        members = _Members.of(tracks)
         if self.config.mode == "baseline":
             yaw = self._yaw(frame, ids, cls, gxy)
             return baseline_boxes(ids, cls, gxy, score, self.priors, yaw)
         if self._observed is not None and self._observed[0] == frame:
-            clouds, views = self._pooled(members, self._observed[1])
+            clouds, views = self._pooled(members, len(tracks), self._observed[1])
         else:
             clouds, views = self._collect_points(frame, members, cls, tracked, depth_source, mask_source)
         self._observed = None
@@ -397,30 +390,32 @@ class Lifter:
             return np.ones(len(roi), dtype=np.int64)
         return np.maximum(1, np.ceil(np.sqrt(area / cap))).astype(np.int64)
 
-    def _collect_points(self, frame: int, members: list[list[tuple[str, int]]], cls: np.ndarray,
+    def _collect_points(self, frame: int, members: _Members, cls: np.ndarray,
                         tracked: Mapping[str, Detections],
                         depth_source: DepthSource | None,
                         mask_source: MaskSource | None, caps: list[int] | None = None
                         ) -> tuple[list[tuple[np.ndarray, np.ndarray]], _Views]:
+        """The point clouds of the objects (``cls``: (n,) their classes) from their member views: per
+        camera (in name order) the views' masks, their samples and one back-projection."""
         cfg = self.config
+        n = cls.shape[0]
         if caps is None:
-            caps = [self._view_cap(len(m)) for m in members]
-        by_cam: dict[str, list[tuple[int, int]]] = {}
-        for t, mem in enumerate(members):
-            for cam, row in mem:
-                by_cam.setdefault(str(cam), []).append((t, int(row)))
-        parts: list[list[tuple[np.ndarray, np.ndarray]]] = [[] for _ in members]
+            caps = [self._view_cap(int(v)) for v in members.counts(n)]
+        parts: list[list[tuple[np.ndarray, np.ndarray]]] = [[] for _ in range(n)]
         views: list[tuple[int, float, float, float]] = []  # (object, camera x, camera y, weight) per view
         eps = np.asarray(cfg.eps)
         spacing = cfg.max_spacing_factor * eps[np.clip(cls, 0, eps.shape[0] - 1)]
-        for cam in sorted(by_cam):
+        for ci in sorted(np.unique(members.cam).tolist(), key=lambda k: members.cameras[k]):
+            cam = members.cameras[ci]
+            sel = members.cam == ci
+            obj_c, row_c = members.obj[sel], members.row[sel]
             dets = tracked.get(cam)
-            pairs = by_cam[cam]
             if cam not in self.geometry or dets is None:
-                self._warn("unknown_camera", len(pairs), frame, cam)
+                self._warn("unknown_camera", int(obj_c.size), frame, cam)
                 continue
-            pairs_ok = [(t, r) for t, r in pairs if 0 <= r < len(dets)]
-            self._warn("bad_member_row", len(pairs) - len(pairs_ok), frame, cam)
+            ok = (row_c >= 0) & (row_c < len(dets))
+            self._warn("bad_member_row", int(obj_c.size - np.count_nonzero(ok)), frame, cam)
+            pairs_ok = list(zip(obj_c[ok].tolist(), row_c[ok].tolist(), strict=True))
             if not pairs_ok:
                 continue
             depth = self._camera_depth(frame, cam, depth_source, len(pairs_ok))
@@ -464,23 +459,27 @@ class Lifter:
         v = np.array(views, dtype=np.float64).reshape(-1, 4)
         return out, _Views(obj=v[:, 0].astype(np.intp), xy=v[:, 1:3], weight=v[:, 3])
 
-    def _boxes2d(self, members: list[list[tuple[str, int]]], tracked: Mapping[str, Detections],
+    def _boxes2d(self, members: _Members, tracked: Mapping[str, Detections],
                  objects: npt.NDArray[np.intp]) -> _Boxes2D:
-        """The detected boxes of every member view of ``objects`` (rows outside ``tracked`` or of unknown
-        cameras skipped); ``obj`` indexes ``objects``."""
+        """The detected boxes of every member view of ``objects`` (increasing object indices; rows outside
+        ``tracked`` or of unknown cameras skipped); ``obj`` indexes ``objects``."""
         obj, cam, rows = [], [], []
-        for t, k in enumerate(objects.tolist()):
-            for c, r in members[k]:
-                dets = tracked.get(str(c))
-                if dets is not None and str(c) in self._cam_index and 0 <= int(r) < len(dets):
-                    obj.append(t)
-                    cam.append(self._cam_index[str(c)])
-                    rows.append(dets.xyxy[int(r)])
+        slot = {k: t for t, k in enumerate(objects.tolist())}
+        for k, c, r in zip(members.obj.tolist(), members.cam.tolist(), members.row.tolist(), strict=True):
+            t = slot.get(k)
+            if t is None:
+                continue
+            name = members.cameras[c]
+            dets = tracked.get(name)
+            if dets is not None and name in self._cam_index and 0 <= r < len(dets):
+                obj.append(t)
+                cam.append(self._cam_index[name])
+                rows.append(dets.xyxy[r])
         ci = np.asarray(cam, dtype=np.int64)
         return _Boxes2D(obj=np.asarray(obj, dtype=np.intp), cam=ci, P=self._cam_P[ci], wh=self._cam_wh[ci],
                         xyxy=np.asarray(rows, dtype=np.float64).reshape(-1, 4))
 
-    def _pooled(self, members: list[list[tuple[str, int]]], seen: dict[tuple[str, int], Any]
+    def _pooled(self, members: _Members, n: int, seen: dict[tuple[str, int], Any]
                 ) -> tuple[list[tuple[np.ndarray, np.ndarray]], _Views]:
         """The clouds of the objects ``members`` from the rows' points kept by :meth:`observe`. A view sampled
         with a higher per-view cap than the object's now (it gained cameras since the previous frame) is thinned
@@ -488,11 +487,15 @@ class Lifter:
         :meth:`_collect_points`'."""
         out: list[tuple[np.ndarray, np.ndarray]] = []
         vo, vxy, vw = [], [], []
-        for t, mem in enumerate(members):
-            cap = self._view_cap(len(mem))
+        rank = np.argsort(np.argsort(np.array(members.cameras, dtype=object), kind="stable"), kind="stable")
+        order = np.lexsort((np.arange(members.obj.size), rank[members.cam], members.obj))  # camera name order
+        bounds = np.searchsorted(members.obj[order], np.arange(n + 1))
+        counts = np.diff(bounds)
+        for t in range(n):
+            cap = self._view_cap(int(counts[t]))
             pts, wts = [], []
-            for key in sorted(mem, key=lambda m: str(m[0])):  # camera order, as _collect_points pools them
-                got = seen.get((str(key[0]), int(key[1])))
+            for m in order[bounds[t]:bounds[t + 1]].tolist():  # as _collect_points pools them
+                got = seen.get((members.cameras[int(members.cam[m])], int(members.row[m])))
                 if got is None:
                     continue
                 (p, w), cxy, cw, sampled_cap = got
@@ -565,7 +568,7 @@ class Lifter:
 
     def _silhouette_yaw(self, frame: int, ids: npt.NDArray[np.int64], cls: npt.NDArray[np.int64],
                         boxy: npt.NDArray[np.bool_], centre_xy: npt.NDArray[np.float64],
-                        members: list[list[tuple[str, int]]], tracked: Mapping[str, Detections],
+                        members: _Members, tracked: Mapping[str, Detections],
                         yaw: npt.NDArray[np.float64]) -> None:
         """In place: the yaw of the objects ``boxy`` from their 2D boxes in two or more cameras at ``centre_xy``
         (:func:`mtmc3d.lift.boxyaw.silhouette_yaw`); undecided ones keep their yaw (the last decided one with
@@ -581,7 +584,7 @@ class Lifter:
 
     def _fit(self, frame: int, ids: npt.NDArray[np.int64], cls: npt.NDArray[np.int64], gxy: npt.NDArray[np.float64],
              score: npt.NDArray[np.float64], clouds: list[tuple[np.ndarray, np.ndarray]], views: _Views,
-             members: list[list[tuple[str, int]]], tracked: Mapping[str, Detections]) -> Boxes3D:
+             members: _Members, tracked: Mapping[str, Detections]) -> Boxes3D:
         cfg = self.config
         n = ids.shape[0]
         stats: list[ClusterStats | None] = [None] * n

@@ -4,7 +4,7 @@
     for frame in frames:
         out = tracker.update(frame, {cam: sct[cam].update(dets[cam]) for cam in cams})
         out.global_ids["Camera_01"]   # (N,) global id of each input row, -1 = not output
-        out.track_id, out.class_id, out.xy, out.score, out.members(i)
+        out.track_id, out.class_id, out.xy, out.score, out.member_track   # a GlobalTracks: what the lift reads
 
 Frames must be given in increasing order; "consecutive matches" count consecutive ``update`` calls, while
 radii, re-activation evidence and expiry use frame numbers and the cameras' fps, so a pipeline that
@@ -31,53 +31,34 @@ from mtmc3d.mtmc.observations import Observations, gather
 from mtmc3d.mtmc.spatial import Clusters, cluster
 from mtmc3d.mtmc.temporal import ConsistencyAssociator, StagedAssociator
 from mtmc3d.mtmc.tracks import Track
-from mtmc3d.types import Detections, FloatArray, IntArray
+from mtmc3d.types import Detections, FloatArray, GlobalTracks, IntArray
 
 
 @dataclass(frozen=True, eq=False)
-class MTMCFrame:
-    """The multi-camera tracker's output for one frame.
+class MTMCFrame(GlobalTracks):
+    """The multi-camera tracker's output for one frame: its output tracks with their member views
+    (:class:`~mtmc3d.types.GlobalTracks`, what the lift stage reads) and, per camera, the global id and the
+    foot point of every tracked row.
 
-    Attributes:
+    Attributes (beyond :class:`~mtmc3d.types.GlobalTracks`', whose ``camera_ids`` are the tracker's
+    cameras, ``xy`` the centroid of this frame's members and ``score`` their mean detection score; the
+    member views are ordered by track, camera index and row):
         frame: the frame index.
-        camera_ids: the tracker's cameras (index order of ``member_camera``).
         global_ids: per camera of the input, (N_cam,) global id of each row of ``tracked[cam]``; -1 = the
             row is not part of an output track in this frame.
         foot_xy: per camera of the input, (N_cam, 2) ground foot point of each row (world metres, NaN where
             the foot point is above the horizon).
-        track_id: (T,) global ids of the output tracks (unique).
-        class_id: (T,) majority class of each track.
-        xy: (T, 2) ground position (centroid of this frame's members), world metres.
-        score: (T,) mean detection score of the members.
-        member_track: (M,) index into ``0..T-1`` of each member.
-        member_camera: (M,) index into ``camera_ids`` of each member.
-        member_row: (M,) row in ``tracked[camera]`` of each member.
     """
 
     frame: int
-    camera_ids: tuple[str, ...]
     global_ids: dict[str, IntArray]
     foot_xy: dict[str, FloatArray]
-    track_id: IntArray
-    class_id: IntArray
-    xy: FloatArray
-    score: FloatArray
-    member_track: IntArray
-    member_camera: IntArray
-    member_row: IntArray
-
-    def __len__(self) -> int:
-        return int(self.track_id.shape[0])
-
-    def members(self, i: int) -> list[tuple[str, int]]:
-        """(camera id, row) of the members of output track ``i`` (0..T-1)."""
-        sel = np.flatnonzero(self.member_track == i)
-        return [(self.camera_ids[int(self.member_camera[k])], int(self.member_row[k])) for k in sel]
 
     @classmethod
-    def empty(cls, frame: int, camera_ids: Sequence[str]) -> MTMCFrame:
+    def empty(cls, frame: int, camera_ids: Sequence[str]) -> MTMCFrame:  # type: ignore[override]
         z = np.zeros(0, dtype=np.int64)
-        return cls(int(frame), tuple(camera_ids), {}, {}, z, z, np.zeros((0, 2)), np.zeros(0), z, z, z)
+        return cls(camera_ids=tuple(camera_ids), track_id=z, class_id=z, xy=np.zeros((0, 2)), score=np.zeros(0),
+                   member_track=z, member_camera=z, member_row=z, frame=int(frame), global_ids={}, foot_xy={})
 
 
 def make_associator(config: MTMCConfig, fps: float) -> StagedAssociator:
