@@ -112,25 +112,24 @@ def main() -> None:
         print(f"| {n_obj} | {n_cam} | {pix:.0f} | {pts:.0f} | {t['mask']:.3f} | {t['backproject']:.3f} | "
               f"{t['dbscan']:.3f} | "
               f"{t['fit']:.3f} | {t['fusion']:.3f} | {t['total']:.3f} |")
-    print("\n## Subsampling / backend vs accuracy (10 objects, 3 cameras, oracle and depth masks)\n")
-    print("| segmenter | mask_max_pixels | max_pixels_per_view | voxel_size | DBSCAN | ms/object | mean 3D IoU | "
+    print("\n## Subsampling vs accuracy (10 objects, 3 cameras, oracle and depth masks)\n")
+    print("| segmenter | mask_max_pixels | max_pixels_per_view | voxel_size | ms/object | mean 3D IoU | "
           "centre err (cm) |")
-    print("|---|---:|---:|---:|---|---:|---:|---:|")
+    print("|---|---:|---:|---:|---:|---:|---:|")
     scene = make_scene(10, 3, seed=13)
     # reference: every pixel at full resolution, voxels of 0.05 m (4x below eps; without voxels the eps-pairs
     # of ~20k points per object need gigabytes)
-    variants = [(0, 0, 0.05, "graph"), (0, 1500, 0.05, "graph"), (2000, 800, 0.1, "graph"),
-                (2000, 800, 0.1, "sklearn"), (2000, 400, 0.1, "graph"), (1000, 400, 0.1, "graph"),
-                (2000, 800, 0.15, "graph")]
+    variants = [(0, 0, 0.05), (0, 1500, 0.05), (2000, 800, 0.1), (2000, 400, 0.1), (1000, 400, 0.1),
+                (2000, 800, 0.15)]
     if args.quick:
-        variants = [(0, 0, 0.05, "graph"), (2000, 800, 0.1, "graph")]
+        variants = [(0, 0, 0.05), (2000, 800, 0.1)]
     for seg in ("oracle", "depth"):
-        for mask_cap, cap, vox, backend in variants:
+        for mask_cap, cap, vox in variants:
             cfg = LiftConfig(yaw_refine=False, segmenter=seg, mask_max_pixels=mask_cap, max_pixels_per_view=cap,
-                             max_pixels_per_object=cap * 3, voxel_size=vox, dbscan_backend=backend)
+                             max_pixels_per_object=cap * 3, voxel_size=vox)
             t, out = run(cfg, scene, 1 if cap == 0 else repeats)
             iou, err = accuracy(out, scene[1])
-            print(f"| {seg} | {mask_cap or 'full'} | {cap or 'all'} | {vox or 'off'} | {backend} | {t['total']:.3f} | "
+            print(f"| {seg} | {mask_cap or 'full'} | {cap or 'all'} | {vox} | {t['total']:.3f} | "
                   f"{iou:.4f} | {err:.2f} |")
 
 
@@ -150,12 +149,10 @@ def dense_frame(repeats: int = 9) -> None:
 
 def _points_per_object(cfg: LiftConfig, scene) -> float:
     """Mean number of weighted points entering DBSCAN per object (after stride and voxels)."""
-    from mtmc3d.lift.pointcloud import voxel_downsample
-
     cams, _, tracks, tracked, depth, _ = scene
     lifter = Lifter(cfg, cams)
     clouds, _ = lifter._collect_points(0, _Members.of(tracks), tracks.class_id, tracked, depth.get, None)
-    return float(np.mean([voxel_downsample(p, w, cfg.voxel_size)[0].shape[0] for p, w in clouds]))
+    return float(np.mean([np.unique(np.floor(p / cfg.voxel_size), axis=0).shape[0] for p, _ in clouds]))
 
 
 def _pixels_per_object(cfg: LiftConfig, scene) -> float:

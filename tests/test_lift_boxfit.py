@@ -6,17 +6,19 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mtmc3d.geometry.camera import Camera
-from mtmc3d.lift import LiftConfig, Lifter
-from mtmc3d.lift.boxfit import (
+from lift_oracles import (
     box_extents,
     dbscan_labels,
     gate_size,
     largest_cluster,
+    masked_points,
     select_cluster,
-    weighted_quantile,
+    voxel_downsample,
 )
-from mtmc3d.lift.pointcloud import PixelGeometry, choose_stride, masked_points, voxel_downsample
+from mtmc3d.geometry.camera import Camera
+from mtmc3d.lift import LiftConfig, Lifter
+from mtmc3d.lift.boxfit import weighted_quantile
+from mtmc3d.lift.pointcloud import PixelGeometry, choose_stride
 from mtmc3d.lift.synthetic import project_boxes, render, ring_cameras
 from mtmc3d.types import Boxes3D, Detections, GlobalTracks
 

@@ -12,28 +12,27 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 import pytest
 
+from lift_oracles import (
+    box_extents,
+    depth_mode,
+    gate_size,
+    masked_points,
+    select_cluster,
+    view_samples,
+    voxel_downsample,
+)
 from mtmc3d.errors import ConfigError
 from mtmc3d.geometry.camera import Camera
 from mtmc3d.lift import LiftConfig, Lifter
 from mtmc3d.lift.boxfit import (
     ClusterStats,
-    box_extents,
     box_extents_many,
-    gate_size,
     gate_sizes,
-    select_cluster,
     select_clusters,
     stable_argsort,
 )
 from mtmc3d.lift.kernels import HAVE_NUMBA
-from mtmc3d.lift.pointcloud import (
-    PixelGeometry,
-    camera_samples,
-    choose_stride,
-    masked_points,
-    view_samples,
-    voxel_downsample,
-)
+from mtmc3d.lift.pointcloud import PixelGeometry, camera_samples, choose_stride
 from mtmc3d.lift.segment import CameraView, DepthSegmenter, clip_rois, grid_shape, or_sampled
 from mtmc3d.lift.synthetic import project_boxes, render, ring_cameras
 from mtmc3d.types import Boxes3D, Detections, GlobalTracks
@@ -230,7 +229,7 @@ def _reference_depth_masks(seg: DepthSegmenter, geom: PixelGeometry, depth: np.n
         with np.errstate(invalid="ignore"):
             ok = (ds > seg.depth_min) & (ds < seg.depth_max) & seg._floor_free(geom, ds, r[0], r[1], s)
         samples.append((ds, ok))
-        mode0[k] = seg._mode(ds[ok])
+        mode0[k] = depth_mode(ds[ok], seg.depth_bin, seg.mode_fraction)
     bin0 = np.where(np.isfinite(mode0), np.floor(mode0 / seg.depth_bin), np.inf)
     order = np.lexsort((np.arange(n), -roi[:, 3], bin0))
     masks: list[np.ndarray] = [np.zeros((0, 0), bool)] * n
@@ -247,7 +246,7 @@ def _reference_depth_masks(seg: DepthSegmenter, geom: PixelGeometry, depth: np.n
             ds, ok = samples[k]
             cm = np.zeros(ds.shape, dtype=bool)
             or_sampled(cm, (x0, y0), int(mstep[k]), claimed, roi[k], s)
-            mode = seg._mode(ds[ok & ~cm])
+            mode = depth_mode(ds[ok & ~cm], seg.depth_bin, seg.mode_fraction)
         d = depth[y0:y1:s, x0:x1:s]
         if not np.isfinite(mode):
             masks[k] = np.zeros(d.shape, dtype=bool)
@@ -300,6 +299,10 @@ def test_depth_segmenter_equals_previous_loop(mode_samples, steps):
 
 
 def test_lifter_batched_path_equals_per_object_path():
+    """The Lifter's clusters of a rendered frame (its one batched path) equal the per-object oracles, DBSCAN by
+    k-d tree pairs and by scikit-learn, on the same clouds."""
+    from mtmc3d.lift.lifter import _Members
+
     cams = ring_cameras(3, radius=9.0, height=4.0, width=480, height_px=270, hfov_deg=70, target=(0, 0, 0.6))
     rng = np.random.default_rng(2)
     n = 6
@@ -319,16 +322,25 @@ def test_lifter_batched_path_equals_per_object_path():
         for row, k in enumerate(vis.tolist()):
             members[k].append((cid, row))
     tracks = GlobalTracks.from_members(track_id=np.arange(n), class_id=cls, xy=xy.copy(), score=np.full(n, 0.8),
-                        members=[members[k] for k in range(n)])
-    out = {}
+                                       members=[members[k] for k in range(n)])
+    cfg = LiftConfig(yaw_refine=False)
+    lifter = Lifter(cfg, cams)
+    a = lifter.update(0, tracks, tracked, depth.get, None)
+    assert lifter.stats["fitted"] == n
+    clouds, _ = Lifter(cfg, cams)._collect_points(0, _Members.of(tracks), cls, tracked, depth.get, None)
+    eps = np.asarray(cfg.eps)[cls]
+    obj = np.repeat(np.arange(n), [p.shape[0] for p, _ in clouds])
+    got = select_clusters(np.concatenate([p for p, _ in clouds]), np.concatenate([w for _, w in clouds]), obj, n,
+                          voxel=cfg.voxel_size, eps=eps, min_samples=cfg.min_samples)
     for backend in ("graph", "sklearn"):
-        lifter = Lifter(LiftConfig(dbscan_backend=backend, yaw_refine=False), cams)
-        out[backend] = lifter.update(0, tracks, tracked, depth.get, None)
-        assert lifter.stats["fitted"] == n
-    a, b = out["graph"], out["sklearn"]
-    np.testing.assert_array_equal(a.track_id, b.track_id)
-    np.testing.assert_allclose(a.centre, b.centre, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(a.size, b.size, rtol=0, atol=1e-9)
+        for k, (p, w) in enumerate(clouds):
+            pv, wv, inv = voxel_downsample(p, w, cfg.voxel_size)
+            ref = select_cluster(pv, wv, eps=float(eps[k]), min_samples=cfg.min_samples, backend=backend,
+                                 fine=(p, w, inv))
+            assert ref is not None and got[k] is not None
+            np.testing.assert_array_equal(got[k].points, ref.points)
+            np.testing.assert_allclose(got[k].centre_xy, ref.centre_xy, rtol=0, atol=1e-9)
+            assert got[k].height == ref.height
     # lift.kernels = 'auto' with a numba that fails to import or compile: the numpy path, with a warning;
     # an explicit 'numba' is a configuration error
     import mtmc3d.lift.kernels as kernels

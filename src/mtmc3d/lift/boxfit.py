@@ -10,21 +10,18 @@
 4. If the volume is outside ``[alpha_lower, alpha_upper] x`` class mean volume, the size becomes the class
    mean size (centre xy kept).
 
-Two DBSCAN backends give the same core / noise partition: ``sklearn`` (``sklearn.cluster.DBSCAN`` with
-``sample_weight``) and ``graph`` (default): the ``eps``-pairs from a k-d tree (``cKDTree.query_pairs``),
-weighted neighbourhood sums with ``np.bincount``, connected components of the core-core graph
-(vectorised union-find, :func:`connected_labels`), and each border point joined to the cluster of its
-lowest-index core neighbour. scikit-learn sums neighbourhood weights in a Python loop over points.
-Cost: O(n log n + pairs).
-
-The Lifter runs the ``graph`` backend for all objects of a frame at once (:func:`select_clusters`: one
-``np.unique`` over (object, voxel) keys, one k-d tree query per object, one union-find, the largest
-cluster of every object from one ``bincount``) and measures all boxes in one pass
-(:func:`box_extents_many`); both give the per-object functions' results (pinned in
-tests/test_lift_fastpaths.py). The voxels are labelled either by the numpy path (k-d tree pairs; the
-queries release the GIL, so with a ``pool`` half of the objects' queries run in a helper thread) or, with
-``compiled=True``, by the numba kernel (:mod:`mtmc3d.lift.kernels`, same partition, also split over two
-threads).
+One production path, for all objects of a frame at once (:func:`select_clusters`): the clouds are merged
+into voxels (one ``np.unique`` over (object, voxel) keys; weights summed, positions weight-averaged), the
+voxels of every object labelled by DBSCAN, the largest cluster of every object chosen by one ``bincount``
+and its points (those of its voxels) measured in one pass (:func:`box_quantiles_many`). The voxels are
+labelled by the numpy path (the ``eps``-pairs from one k-d tree per object, ``cKDTree.query_pairs``;
+weighted neighbourhood sums with ``np.bincount``; connected components of the core-core graph by a
+vectorised union-find, :func:`connected_labels`; each border voxel joined to the cluster of its lowest-index
+core neighbour; the queries release the GIL, so with a ``pool`` half of the objects' queries run in a helper
+thread) or by its compiled twin, the numba kernel (:mod:`mtmc3d.lift.kernels`, same partition, also split
+over two threads). Cost: O(n log n + pairs). The per-object reference implementations (DBSCAN by pairs or
+by scikit-learn, the largest cluster, extents and the size gate of one object) are the test oracles of
+tests/lift_oracles.py, which the batched path equals (tests/test_lift_fastpaths.py).
 
 Speed: the tracker core of benchmarks/bench_scale.py, docs/benchmarks/scale.md.
 """
@@ -42,45 +39,6 @@ from scipy.spatial import cKDTree
 
 from mtmc3d.lift.pointcloud import group_rows
 from mtmc3d.types import FloatArray, IntArray
-
-
-def dbscan_labels(points: FloatArray, weights: FloatArray | None, eps: float, min_samples: float,
-                  backend: str = "graph") -> IntArray:
-    """DBSCAN labels (n,) of (n, 3) points: cluster index >= 0, or -1 for noise.
-
-    ``weights`` (n,) are sample weights (``None`` = 1 each). ``backend`` is ``"graph"`` or ``"sklearn"``.
-    """
-    n = points.shape[0]
-    if n == 0:
-        return np.zeros(0, dtype=np.int64)
-    w = np.ones(n) if weights is None else np.asarray(weights, dtype=np.float64)
-    if backend == "sklearn":
-        from sklearn.cluster import DBSCAN
-
-        return DBSCAN(eps=eps, min_samples=min_samples).fit(points, sample_weight=w).labels_.astype(np.int64)
-    if backend != "graph":
-        raise ValueError(f"unknown DBSCAN backend {backend!r}")
-    pairs = cKDTree(points, balanced_tree=False).query_pairs(eps, output_type="ndarray")
-    i, j = (pairs[:, 0], pairs[:, 1]) if pairs.size else (np.zeros(0, np.intp), np.zeros(0, np.intp))
-    density = w + np.bincount(i, weights=w[j], minlength=n) + np.bincount(j, weights=w[i], minlength=n)
-    core = density >= min_samples
-    labels = np.full(n, -1, dtype=np.int64)
-    if not np.any(core):
-        return labels
-    core_idx = np.flatnonzero(core)
-    cc = core[i] & core[j]
-    root = connected_labels(n, i[cc], j[cc])[core_idx]
-    _, comp = np.unique(root, return_inverse=True)  # clusters numbered by their lowest core point
-    labels[core_idx] = comp.reshape(-1)
-    # border points: non-core with a core neighbour -> cluster of the lowest-index core neighbour
-    cand_p = np.concatenate([i[core[j] & ~core[i]], j[core[i] & ~core[j]]])
-    cand_c = np.concatenate([j[core[j] & ~core[i]], i[core[i] & ~core[j]]])
-    if cand_p.size:
-        order = np.lexsort((cand_c, cand_p))
-        cand_p, cand_c = cand_p[order], cand_c[order]
-        first = np.r_[True, cand_p[1:] != cand_p[:-1]]
-        labels[cand_p[first]] = labels[cand_c[first]]
-    return labels
 
 
 def connected_labels(n: int, i: npt.NDArray[np.integer], j: npt.NDArray[np.integer]) -> npt.NDArray[np.integer]:
@@ -106,17 +64,6 @@ def connected_labels(n: int, i: npt.NDArray[np.integer], j: npt.NDArray[np.integ
                 break
             lab = nxt
         li, lj = lab[i], lab[j]
-
-
-def largest_cluster(labels: IntArray, weights: FloatArray | None) -> npt.NDArray[np.bool_]:
-    """Boolean mask (n,) of the cluster with the largest total weight (ties -> lowest label); all False
-    when every point is noise."""
-    ok = labels >= 0
-    if not np.any(ok):
-        return np.zeros(labels.shape[0], dtype=bool)
-    w = np.ones(labels.shape[0]) if weights is None else weights
-    totals = np.bincount(labels[ok], weights=w[ok])
-    return labels == int(np.argmax(totals))
 
 
 def weighted_quantile(values: FloatArray, weights: FloatArray, q: npt.ArrayLike) -> FloatArray:
@@ -149,66 +96,10 @@ class ClusterStats:
     height: float
 
 
-def select_cluster(points: FloatArray, weights: FloatArray, *, eps: float, min_samples: float,
-                   height_percentile: float = 100.0, backend: str = "graph",
-                   fine: tuple[FloatArray, FloatArray, npt.NDArray[np.intp]] | None = None) -> ClusterStats | None:
-    """DBSCAN + largest cluster + centre and height; ``None`` when there is no cluster.
-
-    ``fine = (fine_points (n, 3), fine_weights (n,), inverse (n,))``: when ``points`` are voxels of a finer
-    cloud (``inverse[i]`` = voxel of fine point ``i``), the statistics are taken over the fine points of the
-    selected voxels, so voxels speed up DBSCAN without coarsening the box.
-    """
-    labels = dbscan_labels(points, weights, eps, min_samples, backend)
-    sel = largest_cluster(labels, weights)
-    if not np.any(sel):
-        return None
-    if fine is not None:
-        fp, fw, inv = fine
-        keep = sel[inv]
-        p, w = fp[keep], fw[keep]
-    else:
-        p, w = points[sel], weights[sel]
-    centre = (w @ p[:, :2]) / w.sum()
-    z = p[:, 2]
-    h = float(z.max()) if height_percentile >= 100.0 else float(weighted_quantile(z, w, height_percentile / 100))
-    return ClusterStats(points=p, weights=w, centre_xy=centre, height=h)
-
-
-def box_extents(stats: ClusterStats, yaw: float, *, low: float = 5.0, high: float = 95.0,
-                centre: str = "mean") -> tuple[FloatArray, FloatArray]:
-    """Extents ``(w, l)`` along the box's local X / Y for ``yaw`` and the xy centre.
-
-    ``centre = "mean"`` keeps the cluster mean (paper); ``"midrange"`` uses the middle of the percentile
-    interval along each local axis. Returns ``(centre_xy (2,), wl (2,))`` in metres.
-    """
-    c, s = np.cos(yaw), np.sin(yaw)
-    d = stats.points[:, :2] - stats.centre_xy
-    local = np.stack([d[:, 0] * c + d[:, 1] * s, -d[:, 0] * s + d[:, 1] * c], axis=1)
-    q = np.array([low, high]) / 100.0
-    qx = weighted_quantile(local[:, 0], stats.weights, q)
-    qy = weighted_quantile(local[:, 1], stats.weights, q)
-    wl = np.array([qx[1] - qx[0], qy[1] - qy[0]])
-    xy = stats.centre_xy
-    if centre == "midrange":
-        mx, my = 0.5 * (qx[0] + qx[1]), 0.5 * (qy[0] + qy[1])
-        xy = xy + np.array([mx * c - my * s, mx * s + my * c])
-    return xy, wl
-
-
-def gate_size(size: FloatArray, class_size: FloatArray, class_volume: float, alpha_lower: float,
-              alpha_upper: float) -> tuple[FloatArray, bool]:
-    """Class-mean fallback: ``(size, replaced)``; the size is replaced when its volume is outside
-    ``[alpha_lower, alpha_upper] x class_volume`` (or not finite)."""
-    v = float(np.prod(size))
-    if not np.isfinite(v) or v < alpha_lower * class_volume or v > alpha_upper * class_volume:
-        return np.asarray(class_size, dtype=np.float64).copy(), True
-    return size, False
-
-
 def select_clusters(points: FloatArray, weights: FloatArray, obj: npt.NDArray[np.intp], n_obj: int, *,
                     voxel: float, eps: FloatArray, min_samples: float, height_percentile: float = 100.0,
                     pool: Executor | None = None, compiled: bool = False) -> list[ClusterStats | None]:
-    """:func:`voxel_downsample` + :func:`select_cluster` (``graph`` backend) of many objects at once.
+    """Voxels, weighted DBSCAN, the largest cluster and its centre and height, for many objects at once.
 
     Args:
         points: (N, 3) world points of all objects; weights: (N,); obj: (N,) object index in ``[0, n_obj)``,
@@ -220,12 +111,12 @@ def select_clusters(points: FloatArray, weights: FloatArray, obj: npt.NDArray[np
         compiled: label the voxels with the numba kernel (:mod:`mtmc3d.lift.kernels`) instead of the k-d
             tree + union-find numpy path (same partition; see the kernel's note on density rounding).
 
-    Returns ``n_obj`` cluster statistics (``None`` = no cluster), equal to calling ``voxel_downsample`` and
-    ``select_cluster(..., fine=...)`` per object: the voxels of each object come in the same (lexicographic)
-    order, the eps-pairs come from one k-d tree per object, and density, components, border assignment and
-    the largest cluster are computed for all objects together (one ``np.unique``, ``bincount`` and
-    union-find), so the per-object Python work is the tree query only. Only the floating-point summation
-    order of the centre differs (a few ulp).
+    Returns ``n_obj`` cluster statistics (``None`` = no cluster), equal to ``voxel_downsample`` and
+    ``select_cluster(..., fine=...)`` of each object (tests/lift_oracles.py): the voxels of each object come in the
+    same (lexicographic) order, the eps-pairs come from one k-d tree per object, and density, components, border
+    assignment and the largest cluster are computed for all objects together (one ``np.unique``, ``bincount`` and
+    union-find), so the per-object Python work is the tree query only. Only the floating-point summation order of
+    the centre differs (a few ulp).
     """
     out: list[ClusterStats | None] = [None] * n_obj
     n = points.shape[0]
@@ -248,7 +139,7 @@ def select_clusters(points: FloatArray, weights: FloatArray, obj: npt.NDArray[np
     core = density >= min_samples
     if not np.any(core):
         return out
-    # largest cluster of each object by total weight (ties -> lowest root, as dbscan_labels numbers them)
+    # largest cluster of each object by total weight (ties -> the lowest root, i.e. lowest core voxel)
     ok = label >= 0
     totals = np.bincount(label[ok], weights=wv[ok], minlength=m)
     roots = np.flatnonzero(core & (label == np.arange(m)))
@@ -368,10 +259,11 @@ def _object_pairs(pv: FloatArray, bounds: list[int], eps: list[float], objects: 
 
 def box_extents_many(stats: Sequence[ClusterStats], yaw: npt.ArrayLike, *, low: float = 5.0, high: float = 95.0,
                      centre: str = "mean") -> tuple[FloatArray, FloatArray]:
-    """:func:`box_extents` of many clusters in one vectorised pass: ``(centre_xy (n, 2), wl (n, 2))`` for
-    ``stats[k]`` at ``yaw[k]`` (rad). Only the sorts stay per cluster; the
-    interpolation follows ``np.interp``. Equal to the per-cluster function up to
-    floating-point rounding (the weight cumsum runs over all clusters)."""
+    """Extents ``(w, l)`` along the box's local X / Y and the xy centre of many clusters in one vectorised pass:
+    ``(centre_xy (n, 2), wl (n, 2))`` for ``stats[k]`` at ``yaw[k]`` (rad); ``centre = "mean"`` keeps the cluster
+    mean (paper), ``"midrange"`` the middle of the percentile interval along each local axis. Only the sorts stay
+    per cluster; the interpolation follows ``np.interp``. Equal to the per-cluster function up to floating-point
+    rounding (the weight cumsum runs over all clusters; oracle: ``box_extents`` in tests/lift_oracles.py)."""
     cxy, wl, _ = box_quantiles_many(stats, yaw, low=low, high=high, centre=centre)
     return cxy, wl
 
@@ -480,8 +372,9 @@ def _grouped_quantiles(values: FloatArray, weights: FloatArray, obj: npt.NDArray
 
 def gate_sizes(size: FloatArray, class_size: FloatArray, class_volume: FloatArray, alpha_lower: float,
                alpha_upper: float) -> tuple[FloatArray, npt.NDArray[np.bool_]]:
-    """:func:`gate_size` of (n, 3) sizes against (n, 3) class sizes and (n,) class volumes: ``(sizes (n, 3),
-    replaced (n,))``."""
+    """Class-mean fallback of (n, 3) sizes against (n, 3) class sizes and (n,) class volumes: ``(sizes (n, 3),
+    replaced (n,))``; a size is replaced when its volume is outside ``[alpha_lower, alpha_upper] x`` the class
+    volume (or not finite)."""
     v = size[:, 0] * size[:, 1] * size[:, 2]
     with np.errstate(invalid="ignore"):
         bad = ~np.isfinite(v) | (v < alpha_lower * class_volume) | (v > alpha_upper * class_volume)

@@ -70,8 +70,8 @@ class LiftConfig:
                                       "connected; smaller keeps more points", lo=0.05, hi=2.0, advanced=True)
     voxel_size: float = param(0.1, "DBSCAN runs on voxels of this side (m), one point per voxel weighted by "
                               "its pixel count; the box is then measured on the pixels' points of the chosen "
-                              "voxels. Larger is faster and blurs the cluster boundary; keep below eps; 0 = off",
-                              lo=0.0, hi=1.0, advanced=True)
+                              "voxels. Larger is faster and blurs the cluster boundary; keep below eps",
+                              lo=0.0, lo_open=True, hi=1.0, advanced=True)
 
     # ------------------------------------------------------------------------------------------- DBSCAN + fit
     min_samples: int = param(50, "DBSCAN core-point weight (paper: 50 for all classes), in pixels of a "
@@ -85,9 +85,6 @@ class LiftConfig:
                                    "DBSCAN radius (m) per class, larger for smaller classes (sparser, more "
                                    "fragmented clouds); larger joins fragments and nearby clutter",
                                    per_class=True, lo=0.0, lo_open=True)
-    dbscan_backend: str = param("graph", "'graph' = vectorised DBSCAN (k-d tree pairs + connected components, "
-                                "same core/noise partition as scikit-learn, ~10x faster); 'sklearn' = "
-                                "sklearn.cluster.DBSCAN", choices=("graph", "sklearn"), advanced=True)
     threads: int = param(2, "threads of the DBSCAN stage: with 2, the k-d tree queries of half of the objects run "
                          "in a helper thread (they release the GIL); results do not depend on it", lo=1, hi=2,
                          advanced=True)

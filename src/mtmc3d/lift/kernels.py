@@ -247,8 +247,8 @@ def ensure_compiled() -> tuple[Any, Any]:
 
 # ------------------------------------------------------------------------------------------ depth segmenter
 def _mode_of(d: Any, sel: Any, n: int, binv: Any, bin64: float, frac: float, hist: Any) -> float:  # pragma: no cover
-    """:meth:`DepthSegmenter._mode` of ``d[sel[:n]]``, the same arithmetic: bins in ``d``'s dtype (``binv``),
-    the mode in float64 (``bin64``); ``hist`` is scratch."""
+    """:meth:`DepthSegmenter._modes` of the one box ``d[sel[:n]]``, the same arithmetic: bins in ``d``'s dtype
+    (``binv``), the mode in float64 (``bin64``); ``hist`` is scratch."""
     if n == 0:
         return np.inf
     dm = d[sel[0]]

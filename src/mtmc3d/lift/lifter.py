@@ -6,7 +6,7 @@ Per frame (:meth:`Lifter.update`), for ``mode = "late"``:
 2. **back-projection**: for each member ``(camera, row)`` of each global track, its masked pixels with valid
    depth -> world points (:mod:`mtmc3d.lift.pointcloud`); all cameras' points of a track are pooled and
    voxel-downsampled with counts as weights;
-3. **DBSCAN**: per track, the largest cluster (:mod:`mtmc3d.lift.boxfit`);
+3. **DBSCAN**: per track, the largest cluster of its voxels (:mod:`mtmc3d.lift.boxfit`);
 4. **fit**: xy centre, height; yaw from the motion (:mod:`mtmc3d.lift.yaw`), for still objects from the cloud's
    footprint (:mod:`mtmc3d.lift.footprint`) or, for box-shaped classes seen by two cameras, from their 2D boxes
    (:mod:`mtmc3d.lift.boxyaw`, then the extents again at that yaw); extents in the box's frame; class-mean size
@@ -21,8 +21,9 @@ that frame and the reason is counted in :attr:`Lifter.warnings`; the output neve
 Time per step goes to :attr:`Lifter.timer` (a :class:`~mtmc3d.profiling.StageTimer`; the pipeline's own, so that
 the steps are sub-stages of ``observe`` and ``lift``). Cost O(objects x views x sampled pixels).
 Steps 2-4 run vectorised over all views of a camera (one back-projection) and all objects of the frame
-(one DBSCAN / extents pass, :func:`mtmc3d.lift.boxfit.select_clusters`); the per-object functions remain
-the reference path (``dbscan_backend = "sklearn"`` or ``voxel_size = 0``).
+(one DBSCAN / extents pass, :func:`mtmc3d.lift.boxfit.select_clusters`), with the numba kernels as the
+compiled twin of the numpy path; the per-object reference implementations are the test oracles
+(tests/lift_oracles.py).
 
 Speed: benchmarks/bench_lift.py (docs/benchmarks/lift.md) and the tracker core of benchmarks/bench_scale.py
 (docs/benchmarks/scale.md).
@@ -48,7 +49,6 @@ from mtmc3d.lift.boxfit import (
     ClusterStats,
     box_quantiles_many,
     gate_sizes,
-    select_cluster,
     select_clusters,
     surface_centres,
     view_positions,
@@ -57,7 +57,7 @@ from mtmc3d.lift.boxyaw import silhouette_yaw
 from mtmc3d.lift.config import LiftConfig
 from mtmc3d.lift.footprint import footprint_yaw
 from mtmc3d.lift.fusion import fuse_boxes
-from mtmc3d.lift.pointcloud import PixelGeometry, camera_samples, voxel_downsample
+from mtmc3d.lift.pointcloud import PixelGeometry, camera_samples
 from mtmc3d.lift.priors import ClassPriors
 from mtmc3d.lift.segment import (
     BoxSegmenter,
@@ -590,23 +590,15 @@ class Lifter:
         stats: list[ClusterStats | None] = [None] * n
         t0 = self.timer.clock()
         enough = [k for k, (pts, _) in enumerate(clouds) if pts.shape[0] >= cfg.min_points]
-        if cfg.dbscan_backend == "graph" and cfg.voxel_size > 0:  # all objects in one vectorised pass
-            eps = np.asarray(cfg.eps, dtype=np.float64)[cls[enough]]
-            obj = np.repeat(np.arange(len(enough)), [clouds[k][0].shape[0] for k in enough])
-            got = select_clusters(np.concatenate([clouds[k][0] for k in enough]) if enough else np.zeros((0, 3)),
-                                  np.concatenate([clouds[k][1] for k in enough]) if enough else np.zeros(0),
-                                  obj, len(enough), voxel=cfg.voxel_size, eps=eps, min_samples=cfg.min_samples,
-                                  height_percentile=cfg.height_percentile, pool=self._helper(),
-                                  compiled=self._use_kernels())
-            for k, st in zip(enough, got, strict=True):
-                stats[k] = st
-        else:  # per object (the reference path)
-            for k in enough:
-                pts, w = clouds[k]
-                pv, wv, inv = voxel_downsample(pts, w, cfg.voxel_size)
-                stats[k] = select_cluster(pv, wv, eps=cfg.eps[int(cls[k])], min_samples=cfg.min_samples,
-                                          height_percentile=cfg.height_percentile, backend=cfg.dbscan_backend,
-                                          fine=(pts, w, inv) if cfg.voxel_size > 0 else None)
+        eps = np.asarray(cfg.eps, dtype=np.float64)[cls[enough]]
+        obj = np.repeat(np.arange(len(enough)), [clouds[k][0].shape[0] for k in enough])
+        got = select_clusters(np.concatenate([clouds[k][0] for k in enough]) if enough else np.zeros((0, 3)),
+                              np.concatenate([clouds[k][1] for k in enough]) if enough else np.zeros(0),
+                              obj, len(enough), voxel=cfg.voxel_size, eps=eps, min_samples=cfg.min_samples,
+                              height_percentile=cfg.height_percentile, pool=self._helper(),
+                              compiled=self._use_kernels())
+        for k, st in zip(enough, got, strict=True):
+            stats[k] = st
         self._warn("no_cluster", sum(1 for k in enough if stats[k] is None), frame)
         t1 = self.timer.clock()
         fitted = np.array([s is not None for s in stats], dtype=bool)

@@ -9,15 +9,16 @@ camera instead of a ``(H, W, 3)`` ray image.
 
 Pixel budget: a mask is subsampled with a stride ``s`` (every ``s``-th row and column, weight ``s^2`` per
 kept pixel so that DBSCAN densities match the full cloud); the stride is raised per object and camera until
-at most ``max_pixels_per_view`` pixels remain. :func:`voxel_downsample` then merges points per voxel into
-their weighted mean with the summed weight; DBSCAN runs on the voxels and the box is measured on the
-(stride-subsampled) points of the selected voxels.
+at most ``max_pixels_per_view`` pixels remain (and lowered again where it would space the points more than
+``max_spacing`` apart at the view's mean depth). DBSCAN then runs on voxels (points merged per voxel into
+their weighted mean with the summed weight, :func:`mtmc3d.lift.boxfit.select_clusters`) and the box is
+measured on the (stride-subsampled) points of the selected voxels.
 
-The Lifter samples all views of a camera in one :func:`camera_samples` call (per view only the strided
-slicing of its mask and depth crop runs in Python; positions, depths and the spacing bound are vectorised
-over the camera; the same samples as :func:`view_samples` per view) and back-projects them in one
-:meth:`PixelGeometry.backproject` call. The spacing bound uses the mean depth of the view's samples. Cost
-O(sampled pixels) per camera, one Python step per view (speed: docs/benchmarks/scale.md).
+The Lifter samples all views of a camera in one :func:`camera_samples` call (per view only the strided slicing of
+its mask and depth crop runs in Python; positions, depths and the spacing bound are vectorised over the camera; the
+same samples as the per-view reference ``view_samples`` of tests/lift_oracles.py) and back-projects them in one
+:meth:`PixelGeometry.backproject` call. The spacing bound uses the mean depth of the view's samples. Cost O(sampled
+pixels) per camera, one Python step per view (speed: docs/benchmarks/scale.md).
 """
 
 from __future__ import annotations
@@ -89,54 +90,6 @@ def choose_stride(n_pixels: int, base_stride: int, max_pixels: int) -> int:
     return s
 
 
-def masked_points(geom: PixelGeometry, depth: npt.NDArray[np.floating], roi: npt.NDArray[np.int64], mask: BoolArray, *,
-                  step: int = 1, stride: int = 1, max_pixels: int = 0, max_spacing: float = np.inf,
-                  depth_min: float = 0.1, depth_max: float = 80.0) -> tuple[FloatArray, FloatArray]:
-    """World points of the masked pixels of one object in one camera.
-
-    Args:
-        geom: the camera's pixel geometry.
-        depth: (H, W) float depth of the whole frame in metres (NaN / 0 = invalid).
-        roi: ``(x0, y0, x1, y1)`` integer crop of the mask in full-image pixels (exclusive ends).
-        mask: bool samples of the crop every ``step`` pixels (``mask[i, j]`` = pixel ``(x0 + step j,
-            y0 + step i)``).
-        stride, max_pixels: pixel subsampling (see module docstring); the stride is rounded up to a multiple
-            of ``step``.
-        max_spacing: the extra subsampling never spaces neighbouring points more than this (m) apart at the
-            object's median depth (keeps DBSCAN neighbourhoods connected; pass a fraction of eps).
-        depth_min, depth_max: valid depth range in metres.
-
-    Returns:
-        ``(points (n, 3) world metres, weights (n,))``, weights = (effective stride)^2; invalid depths dropped.
-    """
-    r, c, z, wt = view_samples(geom, depth, roi, mask, step=step, stride=stride, max_pixels=max_pixels,
-                               max_spacing=max_spacing, depth_min=depth_min, depth_max=depth_max)
-    return geom.backproject(r, c, z), np.full(z.shape[0], wt)
-
-
-def view_samples(geom: PixelGeometry, depth: npt.NDArray[np.floating], roi: npt.NDArray[np.int64], mask: BoolArray,
-                 *, step: int = 1, stride: int = 1, max_pixels: int = 0, max_spacing: float = np.inf,
-                 depth_min: float = 0.1, depth_max: float = 80.0
-                 ) -> tuple[npt.NDArray[np.intp], npt.NDArray[np.intp], FloatArray, float]:
-    """The pixels :func:`masked_points` back-projects: ``(rows (n,), cols (n,), z (n,) m, weight)``, every
-    pixel weighing ``weight = (effective stride)^2``. The Lifter back-projects the samples of all views of
-    a camera in one call (same arguments as :func:`masked_points`)."""
-    x0, y0 = int(roi[0]), int(roi[1])
-    if mask.size == 0:
-        e = np.zeros(0, dtype=np.intp)
-        return e, e, np.zeros(0), 1.0
-    base = -(-int(stride) // int(step))
-    f = choose_stride(int(np.count_nonzero(mask)), base, max_pixels)
-    r, c, z = _samples(depth, mask, x0, y0, step, f, depth_min, depth_max)
-    if f > base and np.isfinite(max_spacing) and z.size:
-        f_max = _max_stride(base, max_spacing, geom.camera.fx, step, _mean_depth(z))
-        if f_max < f:  # too sparse for DBSCAN at this depth: sample finer
-            f = f_max
-            r, c, z = _samples(depth, mask, x0, y0, step, f, depth_min, depth_max)
-    s = int(step) * f
-    return r, c, z, float(s * s)
-
-
 def _mean_depth(z: FloatArray) -> float:
     """Mean of a non-empty 1-D array summed in order (as ``np.bincount`` sums each view in
     :func:`camera_samples`, so both give the same bits)."""
@@ -154,12 +107,15 @@ def camera_samples(geom: PixelGeometry, depth: npt.NDArray[np.floating], roi: np
                    depth_min: float = 0.1, depth_max: float = 80.0
                    ) -> tuple[npt.NDArray[np.intp], npt.NDArray[np.intp], FloatArray, npt.NDArray[np.int64],
                               FloatArray]:
-    """:func:`view_samples` of many views of one camera at once.
+    """The samples of many views of one camera at once: every ``f``-th masked pixel with valid depth, ``f`` the
+    smallest stride leaving about ``max_pixels`` of the view's masked pixels (:func:`choose_stride`), lowered
+    where the samples would lie more than ``max_spacing`` apart at their mean depth.
 
     View ``a`` is mask ``views[a]`` (crop ``roi[views[a]]``, grid step ``step[views[a]]``) with pixel cap
     ``max_pixels[a]`` and spacing bound ``max_spacing[a]``. Returns ``(rows, cols, z, counts (V,), weight
     (V,))``: the samples of view ``a`` are the ``counts[a]`` consecutive entries after those of views ``< a``,
-    equal to ``view_samples`` of that view, which gives the ``weight[a]`` of each of them. Per view only the
+    equal to the reference ``view_samples`` of that view (tests/lift_oracles.py), each of weight ``weight[a]``
+(the squared effective stride). Per view only the
     strided slicing of its mask and depth crop runs in Python; the sample positions, depths and the spacing
     bound are computed for all views together (the few views whose spacing bound lowers the stride are
     sampled again together)."""
@@ -232,41 +188,6 @@ def _strided_samples(depth: npt.NDArray[np.floating], rois: list[list[int]], mas
     i = local // w
     e = es[v]
     return v, y0s[v] + e * i, x0s[v] + e * (local - i * w), z
-
-
-def _samples(depth: npt.NDArray[np.floating], mask: BoolArray, x0: int, y0: int, step: int, f: int,
-             depth_min: float, depth_max: float) -> tuple[npt.NDArray[np.intp], npt.NDArray[np.intp], FloatArray]:
-    """Full-image rows, columns and valid depths of every ``f``-th masked sample (mask grid at ``step``)."""
-    r, c = np.nonzero(mask[::f, ::f] if f > 1 else mask)
-    r = r * (step * f) + y0
-    c = c * (step * f) + x0
-    z = depth[r, c].astype(np.float64, copy=False)
-    ok = np.isfinite(z) & (z > depth_min) & (z < depth_max)
-    if not np.all(ok):
-        r, c, z = r[ok], c[ok], z[ok]
-    return r, c, z
-
-
-def voxel_downsample(points: FloatArray, weights: FloatArray, voxel: float
-                     ) -> tuple[FloatArray, FloatArray, npt.NDArray[np.intp]]:
-    """Merge points per cubic voxel of side ``voxel`` (m): weighted mean position, summed weight.
-
-    Returns ``(voxel points (m, 3), voxel weights (m,), inverse (n,))`` with ``inverse[i]`` the voxel of
-    input point ``i``. Deterministic (voxels in lexicographic order of their integer keys). ``voxel <= 0``
-    returns the input with the identity inverse. Cost O(n log n) (one sort).
-    """
-    n = points.shape[0]
-    if voxel <= 0 or n == 0:
-        return points, weights, np.arange(n)
-    keys = np.floor(points / voxel).astype(np.int64)
-    keys -= keys.min(axis=0)
-    inv, first = group_rows([keys[:, 0], keys[:, 1], keys[:, 2]])
-    m = first.shape[0]
-    w = np.bincount(inv, weights=weights, minlength=m)
-    out = np.empty((m, 3))
-    for k in range(3):
-        out[:, k] = np.bincount(inv, weights=weights * points[:, k], minlength=m) / w
-    return out, w, inv
 
 
 def group_rows(columns: Sequence[npt.NDArray[np.int64]]) -> tuple[npt.NDArray[np.intp], npt.NDArray[np.int64]]:

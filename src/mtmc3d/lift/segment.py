@@ -230,18 +230,6 @@ class DepthSegmenter:
         f *= d
         return f > limit
 
-    def _mode(self, dv: npt.NDArray[np.floating]) -> float:
-        """Foreground depth mode (m) of sampled valid depths: the nearest histogram peak holding at least
-        ``mode_fraction`` of the largest bin (inf when there is none)."""
-        if dv.size == 0:
-            return np.inf
-        dmin = float(dv.min())
-        hist = np.bincount(((dv - dmin) / self.depth_bin).astype(np.int64))
-        k = int(np.argmax(hist >= self.mode_fraction * hist.max()))  # the first such bin
-        while k + 1 < hist.shape[0] and hist[k + 1] > hist[k]:  # climb to the local peak
-            k += 1
-        return dmin + (k + 0.5) * self.depth_bin
-
     def segment(self, view: CameraView, xyxy: FloatArray, class_id: IntArray,
                 step: IntArray | None = None) -> MaskSet:
         """Two passes. First, a foreground mode per box from a grid of about ``mode_samples`` pixels orders the
@@ -258,27 +246,28 @@ class DepthSegmenter:
         with np.errstate(invalid="ignore"):  # NaN compares False: invalid
             return MaskSet(roi, self._masks(geom, view.depth, roi, st, class_id), st)
 
-    def _modes(self, d: npt.NDArray[np.floating], box: npt.NDArray[np.intp], n: int) -> FloatArray:
-        """:meth:`_mode` of many boxes at once: ``d`` (m,) valid depths, ``box`` (m,) their box in ``[0, n)``
-        in ascending order; (n,) modes (inf for boxes without samples). One histogram over (box, bin) keys;
-        same arithmetic as :meth:`_mode` (so the same bits)."""
-        out = np.full(n, np.inf)
+    def _modes(self, d: npt.NDArray[np.floating], bounds: npt.NDArray[np.intp]) -> FloatArray:
+        """The foreground depth mode of many boxes at once: ``d`` (m,) valid depths grouped by box, box ``k``'s
+        being ``d[bounds[k]:bounds[k + 1]]``; (n,) modes in metres, inf for boxes without samples. A box's mode
+        is the nearest histogram peak (bins of ``depth_bin`` from its nearest depth) holding at least
+        ``mode_fraction`` of its largest bin. One histogram over (box, bin) keys; the per-box reference is
+        ``depth_mode`` in tests/lift_oracles.py (the same bits)."""
+        out = np.full(bounds.shape[0] - 1, np.inf)
         if d.size == 0:
             return out
-        bounds = np.searchsorted(box, np.arange(n + 1))
-        has = bounds[1:] > bounds[:-1]
+        size = np.diff(bounds)
+        has = size > 0
         first = bounds[:-1][has]  # first sample of each box with samples
-        count = np.diff(np.r_[first, d.shape[0]])
+        count = size[has]
         dmin = np.minimum.reduceat(d, first)  # in d's dtype, as float(dv.min())
         q = ((d - np.repeat(dmin, count)) / self.depth_bin).astype(np.int64)
         nbin = np.maximum.reduceat(q, first) + 1
         off = np.cumsum(nbin) - nbin
         q += np.repeat(off, count)
         hist = np.bincount(q, minlength=int(nbin.sum()))
-        seg = np.repeat(np.arange(first.shape[0]), nbin)
         top = np.maximum.reduceat(hist, off)
         idx = np.arange(hist.shape[0])
-        k0 = np.minimum.reduceat(np.where(hist >= self.mode_fraction * top[seg], idx, hist.shape[0]), off)
+        k0 = np.minimum.reduceat(np.where(hist >= self.mode_fraction * np.repeat(top, nbin), idx, hist.shape[0]), off)
         rise = np.zeros(hist.shape[0], dtype=bool)
         rise[:-1] = hist[1:] > hist[:-1]
         rise[off[1:] - 1] = False  # the last bin of a box does not climb into the next box
@@ -309,29 +298,45 @@ class DepthSegmenter:
                class_id: IntArray) -> tuple[BoolArray, ...]:
         """The two passes of :meth:`segment` (under ``errstate(invalid="ignore")``).
 
-        The histogram grids of all boxes are laid end to end in flat arrays (one slice per box), so the
-        validity and above-floor tests, the foreground modes (:meth:`_modes`) and the masks of boxes that no
-        nearer box touches are computed for all boxes of the camera together; only boxes overlapped by
-        nearer ones run the per-box claim step. Where a box's mask grid is finer than its histogram grid
-        (``mode_samples`` below the mask budget) its mask is computed per box on the mask grid."""
+        The histogram grids of all boxes are laid end to end in flat arrays (:meth:`_grids`), so the validity
+        and above-floor tests, the foreground modes (:meth:`_modes`) and the masks of boxes that no nearer box
+        touches (:meth:`_lone_masks`) are computed for all boxes of the camera together; only boxes overlapped
+        by nearer ones run the per-box claim step (:meth:`_claim`). Where a box's mask grid is finer than its
+        histogram grid (``mode_samples`` below the mask budget) its mask is computed per box on the mask grid.
+        With the numba kernels the whole of it is one compiled call (:meth:`_masks_compiled`)."""
         n = len(roi)
         cls = np.clip(np.asarray(class_id, dtype=np.int64), 0, self.class_diag.shape[0] - 1)
         area = (roi[:, 2] - roi[:, 0]) * (roi[:, 3] - roi[:, 1])
-        mstep_a = np.maximum(st, np.sqrt(area / self.mode_samples).astype(np.int64))  # histogram sampling
-        if (n and self.kernels != "numpy" and depth.dtype in (np.float32, np.float64) and np.array_equal(mstep_a, st)
+        mstep = np.maximum(st, np.sqrt(area / self.mode_samples).astype(np.int64))  # histogram sampling
+        if (n and self.kernels != "numpy" and depth.dtype in (np.float32, np.float64) and np.array_equal(mstep, st)
                 and roi[:, 2].max() <= depth.shape[1] and roi[:, 3].max() <= depth.shape[0]):
             from mtmc3d.lift.kernels import usable
 
             if usable(self.kernels):
                 return self._masks_compiled(geom, depth, roi, st, cls)
-        mstep = mstep_a.tolist()
+        g = self._grids(geom, depth, roi, mstep)
+        sel = np.flatnonzero(g.ok)
+        mode0 = self._modes(g.depth[sel], np.searchsorted(g.box[sel], np.arange(n + 1)))
+        order, alone = self._near_to_far(roi, mode0)
+        half_w = self.window_factor * self.class_diag[cls] + self.depth_bin
+        lo = np.maximum(mode0 - half_w, self.depth_min)
+        hi = np.minimum(mode0 + half_w, self.depth_max)
+        fine = (mstep == st).tolist()  # the mask grid is the histogram grid
+        lone = [a and f for a, f in zip(alone, fine, strict=True)]
+        masks = self._lone_masks(g, mode0, lo, hi, lone)
+        self._claim(geom, depth, roi, st, g, mode0, half_w, lo, hi, order, lone, masks)
+        return tuple(masks)
+
+    def _grids(self, geom: PixelGeometry, depth: npt.NDArray[np.floating], roi: IntArray, mstep: IntArray
+               ) -> _Grids:
+        """Every box's histogram grid (crop sampled every ``mstep`` pixels) laid end to end: the depths, their
+        above-floor and validity tests (in the depth's dtype, as :meth:`_above_floor`)."""
         rois = roi.tolist()
-        steps = st.tolist()
+        steps = mstep.tolist()
         zu, zv = geom.zu.astype(depth.dtype), geom.zv.astype(depth.dtype)
         limit = np.asarray(self.floor_height - geom.camera.centre[2], dtype=depth.dtype)  # keep d's precision
         dparts, fparts, shapes = [], [], []
-        for k, r in enumerate(rois):
-            s = mstep[k]
+        for r, s in zip(rois, steps, strict=True):
             ds = depth[r[1]:r[3]:s, r[0]:r[2]:s]
             dparts.append(ds.ravel())
             fparts.append(np.add.outer(zv[r[1]:r[3]:s], zu[r[0]:r[2]:s]).ravel())
@@ -345,69 +350,127 @@ class DepthSegmenter:
         ok = D > self.depth_min
         ok &= D < self.depth_max
         ok &= free
-        box = np.repeat(np.arange(n), size)
-        sel = np.flatnonzero(ok)
-        mode0 = self._modes(D[sel], box[sel], n)
+        return _Grids(depth=D, free=free, ok=ok, box=np.repeat(np.arange(len(rois)), size), shapes=shapes,
+                      starts=[e - m for e, m in zip(ends, size, strict=True)], ends=ends, step=steps)
+
+    def _near_to_far(self, roi: IntArray, mode0: FloatArray) -> tuple[list[int], list[bool]]:
+        """The boxes near to far (by depth bin of their mode, then lower bottom edge first, then index) and,
+        per box, whether no nearer box touches it."""
+        n = len(roi)
         bin0 = np.where(np.isfinite(mode0), np.floor(mode0 / self.depth_bin), np.inf)
         order = np.lexsort((np.arange(n), -roi[:, 3], bin0)).tolist()
-        touch_a = _pairs_touching(roi)
-        touch = touch_a.tolist()
-        half_w = self.window_factor * self.class_diag[cls] + self.depth_bin
-        lo = np.maximum(mode0 - half_w, self.depth_min)
-        hi = np.minimum(mode0 + half_w, self.depth_max)
-        # boxes that no nearer box touches: their masks from the flat arrays at once
         rank = np.empty(n, dtype=np.int64)
         rank[order] = np.arange(n)
-        alone = (~np.any(touch_a & (rank[:, None] < rank[None, :]), axis=0)).tolist()
-        M = D >= lo.astype(D.dtype)[box]
-        M &= D <= hi.astype(D.dtype)[box]
-        M &= free
-        masks: list[BoolArray] = [np.zeros((0, 0), bool)] * n
-        starts = [e - m for e, m in zip(ends, size, strict=True)]
+        alone = (~np.any(_pairs_touching(roi) & (rank[:, None] < rank[None, :]), axis=0)).tolist()
+        return order, alone
+
+    def _lone_masks(self, g: _Grids, mode0: FloatArray, lo: FloatArray, hi: FloatArray, which: list[bool]
+                    ) -> list[BoolArray]:
+        """The masks of the boxes ``which`` (no nearer box touches them, mask grid = histogram grid) from the
+        flat grids at once: above the floor and within the box's depth window; placeholders elsewhere."""
+        M = g.depth >= lo.astype(g.depth.dtype)[g.box]
+        M &= g.depth <= hi.astype(g.depth.dtype)[g.box]
+        M &= g.free
+        masks: list[BoolArray] = [np.zeros((0, 0), bool)] * len(which)
         finite = np.isfinite(mode0).tolist()
-        for k in range(n):
-            if alone[k] and mstep[k] == steps[k]:
-                masks[k] = M[starts[k]:ends[k]].reshape(shapes[k]) if finite[k] else np.zeros(shapes[k], bool)
-        lo_l, hi_l = lo.tolist(), hi.tolist()
+        for k in np.flatnonzero(which).tolist():
+            sh = g.shapes[k]
+            masks[k] = M[g.starts[k]:g.ends[k]].reshape(sh) if finite[k] else np.zeros(sh, bool)
+        return masks
+
+    def _claim(self, geom: PixelGeometry, depth: npt.NDArray[np.floating], roi: IntArray, st: IntArray, g: _Grids,
+               mode0: FloatArray, half_w: FloatArray, lo: FloatArray, hi: FloatArray, order: list[int],
+               lone: list[bool], masks: list[BoolArray]) -> None:
+        """In place, near to far: the masks of the boxes not ``lone`` (those :meth:`_lone_masks` left). A box
+        touched by nearer ones drops the pixels they claimed and re-estimates its mode without them; a box whose
+        mask grid is finer than its histogram grid is masked on the mask grid.
+
+        A box's mask depends on the masks of the nearer boxes touching it only, so the boxes go in levels (level
+        0: no nearer box touches it; level l: the deepest nearer box touching it is at level l - 1): the boxes
+        of one level are independent, and their modes are re-estimated in one :meth:`_modes` call."""
+        rois = roi.tolist()
+        steps = st.tolist()
+        touch = _pairs_touching(roi).tolist()
+        level = [0] * len(rois)
+        nearer: dict[int, list[int]] = {}
         for pos, k in enumerate(order):
-            if alone[k] and mstep[k] == steps[k]:
-                continue
-            x0, y0, x1, y1 = rois[k]
-            s = steps[k]
-            mode = float(mode0[k])
-            claimed = None
-            nearer = [j for j in order[:pos] if touch[j][k]]
-            ds = D[starts[k]:ends[k]].reshape(shapes[k])
-            if nearer:
-                claimed = np.zeros(grid_shape(rois[k], s), dtype=bool)
-                for j in nearer:
-                    or_sampled(claimed, (x0, y0), s, masks[j], rois[j], steps[j])
-                if mstep[k] == s:
-                    claimed_m = claimed
+            if not lone[k]:  # a lone box has no nearer box touching it: level 0
+                nearer[k] = [j for j in order[:pos] if touch[j][k]]
+                level[k] = 1 + max(level[j] for j in nearer[k]) if nearer[k] else 0
+        todo = [k for k in order if not lone[k]]
+        for lev in sorted({level[k] for k in todo}):
+            batch = [k for k in todo if level[k] == lev]
+            claimed: dict[int, BoolArray] = {}
+            dvs = []
+            for k in batch:
+                if nearer[k]:
+                    claimed[k], dv = self._claimed(g, k, rois, steps, nearer[k], masks)
+                    dvs.append(dv)
+            if dvs:
+                bounds = np.cumsum([0] + [dv.size for dv in dvs])
+                modes = iter(self._modes(np.concatenate(dvs), bounds).tolist())
+            for k in batch:
+                if k in claimed:
+                    mode = next(modes)
+                    half = float(half_w[k])
+                    lo_k, hi_k = max(mode - half, self.depth_min), min(mode + half, self.depth_max)
                 else:
-                    claimed_m = np.zeros(ds.shape, dtype=bool)
-                    or_sampled(claimed_m, (x0, y0), mstep[k], claimed, rois[k], s)
-                mode = self._mode(ds[ok[starts[k]:ends[k]].reshape(shapes[k]) & ~claimed_m])
-                half = float(half_w[k])
-                lo_k, hi_k = max(mode - half, self.depth_min), min(mode + half, self.depth_max)
-            else:
-                lo_k, hi_k = lo_l[k], hi_l[k]
-            if mstep[k] == s:
-                d = ds
-                fr = free[starts[k]:ends[k]].reshape(shapes[k])
-            else:
-                d = depth[y0:y1:s, x0:x1:s]
-                fr = self._above_floor(geom, d, x0, y0, s)
-            if not np.isfinite(mode):
-                masks[k] = np.zeros(d.shape, dtype=bool)
-                continue
-            m = d >= lo_k
-            m &= d <= hi_k
-            m &= fr
-            if claimed is not None:
-                m &= ~claimed
-            masks[k] = m
-        return tuple(masks)
+                    mode, lo_k, hi_k = float(mode0[k]), float(lo[k]), float(hi[k])
+                masks[k] = self._window_mask(geom, depth, g, k, rois[k], steps[k], mode, lo_k, hi_k, claimed.get(k))
+
+    def _claimed(self, g: _Grids, k: int, rois: list[list[int]], steps: list[int], nearer: list[int],
+                 masks: list[BoolArray]) -> tuple[BoolArray, npt.NDArray[np.floating]]:
+        """Box ``k``'s pixels claimed by the ``nearer`` boxes' masks (on its mask grid) and its valid depths on
+        its histogram grid without them."""
+        x0, y0 = rois[k][0], rois[k][1]
+        s = steps[k]
+        claimed = np.zeros(grid_shape(rois[k], s), dtype=bool)
+        for j in nearer:
+            or_sampled(claimed, (x0, y0), s, masks[j], rois[j], steps[j])
+        a, b, sh = g.starts[k], g.ends[k], g.shapes[k]
+        if g.step[k] == s:
+            claimed_m = claimed
+        else:
+            claimed_m = np.zeros(sh, dtype=bool)
+            or_sampled(claimed_m, (x0, y0), g.step[k], claimed, rois[k], s)
+        return claimed, g.depth[a:b].reshape(sh)[g.ok[a:b].reshape(sh) & ~claimed_m]
+
+    def _window_mask(self, geom: PixelGeometry, depth: npt.NDArray[np.floating], g: _Grids, k: int, r: list[int],
+                     s: int, mode: float, lo: float, hi: float, claimed: BoolArray | None) -> BoolArray:
+        """Box ``k``'s mask on its mask grid (crop ``r``, step ``s``): valid, above the floor, within
+        ``[lo, hi]`` and not ``claimed``; empty when the box has no mode."""
+        x0, y0, x1, y1 = r
+        if g.step[k] == s:
+            a, b, sh = g.starts[k], g.ends[k], g.shapes[k]
+            d = g.depth[a:b].reshape(sh)
+            fr = g.free[a:b].reshape(sh)
+        else:
+            d = depth[y0:y1:s, x0:x1:s]
+            fr = self._above_floor(geom, d, x0, y0, s)
+        if not np.isfinite(mode):
+            return np.zeros(d.shape, dtype=bool)
+        m = d >= lo
+        m &= d <= hi
+        m &= fr
+        if claimed is not None:
+            m &= ~claimed
+        return m
+
+
+@dataclass(frozen=True, eq=False)
+class _Grids:
+    """The histogram grids of one camera's boxes laid end to end (:meth:`DepthSegmenter._grids`): depth, above
+    floor, valid (all three flat, in the depth's dtype / bool), box index of each sample; per box its grid shape,
+    slice ``starts[k]:ends[k]`` and sampling step."""
+
+    depth: npt.NDArray[np.floating]
+    free: BoolArray
+    ok: BoolArray
+    box: npt.NDArray[np.intp]
+    shapes: list[tuple[int, int]]
+    starts: list[int]
+    ends: list[int]
+    step: list[int]
 
 
 class OracleSegmenter:
