@@ -1,6 +1,6 @@
 """The paper's Table 2 on simulated scenes: Baseline, + MOT ID Consistency, + Late 3D Aggregation, + Yaw.
 
-Then the rows beyond the paper (``mtmc3d.ablation.BEYOND_ROWS``), the last one the default system.
+Then the rows beyond the paper (``mtmc3d.apps.ablation.BEYOND_ROWS``), the last one the default system.
 Per seed: a training scene (ground truth only) gives the class priors (``mtmc3d priors``), a test scene
 (simulated detections with medium noise, ReID embeddings, keypoints) is tracked once per ablation row and
 scored with the official AIC25 3D HOTA; the location-variant HOTA (centre distance) is printed beside it.
@@ -30,8 +30,9 @@ def main() -> None:
     ap.add_argument("--keep", metavar="DIR", help="keep scenes and submissions here (scenes already there are reused)")
     args = ap.parse_args()
 
-    from mtmc3d.ablation import BEYOND_ROWS, METRICS, TABLE2_ROWS, format_table, run_ablation, score_submission
+    from mtmc3d.apps.ablation import BEYOND_ROWS, METRICS, TABLE2_ROWS, format_table, run_ablation
     from mtmc3d.config import PipelineConfig
+    from mtmc3d.eval.scoring import score_submission
     from mtmc3d.lift.priors import learn_priors
     from mtmc3d.sim.config import SimConfig
     from mtmc3d.sim.generate import generate_scene

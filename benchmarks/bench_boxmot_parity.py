@@ -9,7 +9,7 @@ interpreter with ``--boxmot-python``. This script runs our trackers in this inte
 (a child process reading the stream from an ``.npz`` and writing its tracks back), so the two never share a
 process or an import path.
 
-The stream: :mod:`mtmc3d.sct.synthetic` (one 1920x1080 camera, 30 persons / robots, occlusion, the sim's
+The stream: :mod:`mtmc3d.sim.boxes2d` (one 1920x1080 camera, 30 persons / robots, occlusion, the sim's
 "medium" detector model, look-alike ReID embeddings, ~1 false positive a frame), the same for both sides.
 Both run the published reference settings (det_thresh 0.6, max_age 30, min_hits 3, IoU 0.3, delta_t 3,
 inertia 0.2, IoU association, BYTE off; Deep OC-SORT w_emb 0.75, aw_param 0.5, alpha 0.95, CMC off: the
@@ -18,7 +18,7 @@ references' (``output_confirmed=False``). boxmot's DeepOcSort is given our embed
 
 Reported per tracker: the share of output rows both emit (the same detection of the same frame; both keep
 the input row index), of those the share whose ids agree under the best one-to-one id mapping, and 2D HOTA /
-IDF1 / IDSW of each against the generator's ground truth (:func:`mtmc3d.sct.synthetic.score_2d`).
+IDF1 / IDSW of each against the generator's ground truth (:func:`mtmc3d.sim.boxes2d.score_2d`).
 """
 
 from __future__ import annotations
@@ -33,9 +33,10 @@ from pathlib import Path
 
 import numpy as np
 
+from mtmc3d.core.types import Detections
+from mtmc3d.eval.eval2d import rows, score_2d
 from mtmc3d.sct import SCTConfig, make_tracker
-from mtmc3d.sct.synthetic import MovingBoxes, moving_boxes, rows, score_2d
-from mtmc3d.types import Detections
+from mtmc3d.sim.boxes2d import MovingBoxes, moving_boxes
 
 W, H = 1920, 1080
 REFERENCE = {"det_thresh": 0.6, "max_age": 30, "min_hits": 3, "iou_threshold": 0.3, "delta_t": 3, "inertia": 0.2,

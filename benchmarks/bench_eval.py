@@ -18,12 +18,12 @@ from collections.abc import Callable
 
 import numpy as np
 
+from mtmc3d.core.types import default_sizes
 from mtmc3d.eval.aic25 import evaluate_aic25
 from mtmc3d.eval.config import EvalConfig
 from mtmc3d.eval.hota import hota_sequence
 from mtmc3d.geometry.boxes import iou_3d_arrays
 from mtmc3d.io.submission import BoxTable
-from mtmc3d.types import default_sizes
 
 
 def synthetic(rng: np.random.Generator, scenes: int, frames: int, objects: int) -> tuple[BoxTable, BoxTable]:

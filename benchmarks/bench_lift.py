@@ -2,7 +2,7 @@
 frame, summed over cameras, at 1920x1080, against the number of objects and cameras; and the accuracy lost
 by pixel subsampling / voxel downsampling / the DBSCAN backend.
 
-Scenes are analytic renders (mtmc3d.lift.synthetic): people, forklifts and robots on a floor in an
+Scenes are analytic renders (mtmc3d.sim.cuboids): people, forklifts and robots on a floor in an
 8 m x 8 m area, seen by a ring of cameras at 10 m. Depth rendering is excluded from the timings (the issue
 excludes depth decoding). Reported: median over repeats of the per-frame stage CPU times (process time, so
 that other jobs on a shared machine do not inflate them) divided by the number of objects.
@@ -20,12 +20,12 @@ import time
 
 import numpy as np
 
+from mtmc3d.core.timing import StageTimer
+from mtmc3d.core.types import Boxes3D, Detections, GlobalTracks
 from mtmc3d.geometry.boxes import iou_3d
 from mtmc3d.lift import LiftConfig, Lifter
 from mtmc3d.lift.lifter import STAGES, _Members
-from mtmc3d.lift.synthetic import project_boxes, render, ring_cameras
-from mtmc3d.profiling import StageTimer
-from mtmc3d.types import Boxes3D, Detections, GlobalTracks
+from mtmc3d.sim.cuboids import project_boxes, render, ring_cameras
 
 SIZES = {0: (0.6, 0.46, 1.8), 1: (1.16, 2.02, 2.5), 2: (0.7, 0.45, 0.43), 5: (0.54, 0.8, 1.7)}
 

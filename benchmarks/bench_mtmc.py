@@ -27,12 +27,12 @@ import time
 import numpy as np
 from threadpoolctl import threadpool_limits
 
+from mtmc3d.core.types import Detections
 from mtmc3d.geometry.camera import Camera
 from mtmc3d.mtmc.config import MTMCConfig
 from mtmc3d.mtmc.observations import gather
 from mtmc3d.mtmc.spatial import cluster
 from mtmc3d.mtmc.tracker import make_associator
-from mtmc3d.types import Detections
 
 DIM = 128
 

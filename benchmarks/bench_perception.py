@@ -37,6 +37,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 from scipy.stats import rankdata
 
+from mtmc3d.core.types import is_pedestrian
 from mtmc3d.io.ground_truth import read_ground_truth
 from mtmc3d.io.masks import MaskReader
 from mtmc3d.io.motdet import read_detections
@@ -47,7 +48,6 @@ from mtmc3d.perception.config import PerceptionConfig
 from mtmc3d.perception.pose import pairwise_iou
 from mtmc3d.perception.reid import ReIDCard, crop_batch
 from mtmc3d.perception.yolo import decode_yolo, letterbox, to_input_tensor
-from mtmc3d.types import is_pedestrian
 
 PEDESTRIAN = (0, 4, 5)
 

@@ -1,7 +1,7 @@
 """The offline pass (issue 19): each refinement step's row on online runs, its time, and its memory.
 
 Accuracy: for every input ``NAME=SUBMISSION,SCENE,PRIORS`` (an online run of the default system written with
-``mtmc3d track ... --evidence``), the online score and the cumulative rows of ``mtmc3d.ablation.REFINE_ROWS``
+``mtmc3d track ... --evidence``), the online score and the cumulative rows of ``mtmc3d.apps.ablation.REFINE_ROWS``
 (each refines the same online output with one more step), with the refinement's seconds and, when
 ``SUBMISSION``'s folder holds the ``track`` log (``NAME.log`` with its "tracked N frames in S s" line), its
 share of the online run's time::
@@ -26,8 +26,9 @@ import numpy as np
 
 
 def accuracy(inputs: list[str]) -> None:
-    from mtmc3d.ablation import METRICS, REFINE_ROWS, score_submission
+    from mtmc3d.apps.ablation import METRICS, REFINE_ROWS
     from mtmc3d.config import load_config
+    from mtmc3d.eval.scoring import score_submission
     from mtmc3d.lift.priors import ClassPriors
     from mtmc3d.refine.refiner import refine_from_pipeline_config
 

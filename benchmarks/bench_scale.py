@@ -34,8 +34,8 @@ from typing import Any
 
 import numpy as np
 
+from mtmc3d.core.types import Detections, default_sizes
 from mtmc3d.geometry.camera import Camera
-from mtmc3d.types import Detections, default_sizes
 
 ROOM = (30.0, 20.0)
 EMB_DIM = 128
@@ -231,8 +231,8 @@ def write_scene(root: Path, model: Model, *, depth: bool = True, compression: st
                 for f, mm in enumerate(depth_frames(model, k, sensor)):
                     w.write(f, mm)
     if gt:
+        from mtmc3d.core.types import Boxes3D
         from mtmc3d.io.ground_truth import GTFrame, write_ground_truth
-        from mtmc3d.types import Boxes3D
 
         def frames() -> Iterator[tuple[int, GTFrame]]:
             m = model.size.shape[0]
@@ -844,7 +844,7 @@ def bench_inflate(work: Path, frames: int = 8) -> dict[str, Any]:
 def bench_batch(work: Path) -> dict[str, Any]:
     import hashlib
 
-    from mtmc3d.runner import run_batch
+    from mtmc3d.batch.runner import run_batch
 
     scenes = []
     for k in range(1, 5):

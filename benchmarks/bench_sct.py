@@ -8,9 +8,9 @@
 Speed: random constant-velocity boxes (one class, 64-D embeddings, scores U(0.5, 1)), the tracker alone
 (no I/O, no embedding extraction); median of repeats.
 
-Quality, built-in generator: :mod:`mtmc3d.sct.synthetic` (one synthetic 1920x1080 camera per seed, 30
+Quality, built-in generator: :mod:`mtmc3d.sim.boxes2d` (one synthetic 1920x1080 camera per seed, 30
 persons / robots, occlusion by nearer boxes and by three pillars, the sim's "medium" detector model,
-look-alike embeddings, ~1 false positive per frame). Metrics: :func:`mtmc3d.sct.synthetic.score_2d`
+look-alike embeddings, ~1 false positive per frame). Metrics: :func:`mtmc3d.sim.boxes2d.score_2d`
 (TrackEval-equal HOTA, Identity, CLEAR from :mod:`mtmc3d.eval`, class-aware 2D IoU).
 BLAS is limited to one thread (threadpoolctl, if installed): one tracker per camera is single-threaded work.
 """
@@ -25,9 +25,10 @@ from pathlib import Path
 
 import numpy as np
 
+from mtmc3d.core.types import Detections
+from mtmc3d.eval.eval2d import rows, score_2d
 from mtmc3d.sct import SCTConfig, make_tracker
-from mtmc3d.sct.synthetic import MovingBoxes, SyntheticFrame, moving_boxes, rows, score_2d
-from mtmc3d.types import Detections
+from mtmc3d.sim.boxes2d import MovingBoxes, SyntheticFrame, moving_boxes
 
 METHODS = ("sort", "ocsort", "deepocsort")
 #: quality rows: the three methods at their published defaults, plus Deep OC-SORT with output_confirmed

@@ -13,9 +13,9 @@ import numpy as np
 import numpy.typing as npt
 from scipy.spatial import cKDTree
 
+from mtmc3d.core.types import BoolArray, FloatArray, IntArray
 from mtmc3d.lift.boxfit import ClusterStats, connected_labels, weighted_quantile
 from mtmc3d.lift.pointcloud import PixelGeometry, _max_stride, _mean_depth, choose_stride, group_rows
-from mtmc3d.types import BoolArray, FloatArray, IntArray
 
 
 def dbscan_labels(points: FloatArray, weights: FloatArray | None, eps: float, min_samples: float,

@@ -6,10 +6,10 @@ from pathlib import Path
 
 import numpy as np
 
+from mtmc3d.core.types import Boxes3D
 from mtmc3d.geometry.camera import Camera
 from mtmc3d.io.calibration import MapInfo, write_calibration
 from mtmc3d.io.ground_truth import GTFrame, write_ground_truth
-from mtmc3d.types import Boxes3D
 
 
 def three_cameras(width: int = 320, height: int = 180) -> list[Camera]:

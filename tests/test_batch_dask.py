@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from mtmc3d.runner import run_batch
+from mtmc3d.batch.runner import run_batch
 from test_batch_scenes import TIMEOUT, copy_detections, corrupt, reference, tiny_scenes  # noqa: F401  (fixtures)
 
 pytestmark = pytest.mark.slow  # the module's scene fixture takes seconds; `pytest -m 'not slow'` skips it

@@ -162,9 +162,9 @@ def test_frame_depth_preload_equals_reads_on_request(depth_files: dict[str, Path
     raised when it is asked for, a camera without depth gives None, other cameras are read on request."""
     from concurrent.futures import ThreadPoolExecutor
 
-    from mtmc3d.depthsource import FrameDepth
-    from mtmc3d.profiling import StageTimer
-    from mtmc3d.types import Detections
+    from mtmc3d.core.timing import StageTimer
+    from mtmc3d.core.types import Detections
+    from mtmc3d.pipeline.depth import FrameDepth
 
     readers = {c: DepthReader(depth_files["gzip"]) for c in ("a", "b", "c", "d")}
 

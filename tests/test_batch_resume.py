@@ -8,8 +8,9 @@ from pathlib import Path
 
 import pytest
 
+from mtmc3d.batch.runner import plan_tasks, run_batch
+from mtmc3d.batch.tasks import SceneTask, is_complete, track_task
 from mtmc3d.config import PipelineConfig
-from mtmc3d.runner import SceneTask, is_complete, plan_tasks, run_batch, track_task
 from test_batch_scenes import TIMEOUT, reference, tiny_scenes  # noqa: F401  (fixtures)
 
 pytestmark = pytest.mark.slow  # the module's scene fixture takes seconds; `pytest -m 'not slow'` skips it
@@ -66,7 +67,7 @@ def test_only_complete_current_scenes_count_as_done(tiny_scenes, reference, tmp_
     copies = sorted(scenes.iterdir())
     out = tmp_path / "out"
     # adopt the reference outputs as if computed for the copies (statuses carry the copies' hashes)
-    from mtmc3d.runner import SceneResult, _write_status, file_digest
+    from mtmc3d.batch.tasks import SceneResult, _write_status, file_digest
 
     for t in _tasks(copies, out).values():
         (out / "scenes").mkdir(parents=True, exist_ok=True)

@@ -13,7 +13,7 @@ from typing import Any
 import pytest
 
 from mtmc3d.config import PipelineConfig
-from mtmc3d.errors import ConfigError
+from mtmc3d.core.errors import ConfigError
 
 NAMES = ("scene_001", "scene_002", "scene_003")
 TIMEOUT = 120.0  # seconds; a hung batch fails the test instead of blocking CI
@@ -44,7 +44,7 @@ def tiny_scenes(tmp_path_factory: pytest.TempPathFactory) -> list[Path]:
 def reference(tiny_scenes: list[Path], tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Any, list[Any]]:
     """A complete local batch of the three scenes: ``(out_dir, BatchResult, results as reported)`` (the
     result of a re-run, all scenes ``skipped``, when another module built it first)."""
-    from mtmc3d.runner import run_batch
+    from mtmc3d.batch.runner import run_batch
 
     out, _ = _shared_dir(tmp_path_factory, "batch_ref")
     seen: list[Any] = []
@@ -85,7 +85,7 @@ def test_tiny_scenes_have_the_inputs_a_batch_needs(tiny_scenes: list[Path]) -> N
     (("x_4", "x_4"), "same name"),
 ])
 def test_plan_rejects_an_ambiguous_batch(tmp_path: Path, names: tuple[str, ...], error: str) -> None:
-    from mtmc3d.runner import run_batch
+    from mtmc3d.batch.runner import run_batch
 
     dirs = []
     for k, n in enumerate(names):
@@ -101,14 +101,14 @@ def test_plan_rejects_an_ambiguous_batch(tmp_path: Path, names: tuple[str, ...],
     ({"workers": 0}, "at least 1"),
 ])
 def test_run_batch_rejects_bad_arguments(tmp_path: Path, kw: dict, error: str) -> None:
-    from mtmc3d.runner import run_batch
+    from mtmc3d.batch.runner import run_batch
 
     with pytest.raises(ConfigError, match=error):
         run_batch([tmp_path], None, tmp_path / "out", **kw)
 
 
 def test_config_hash_changes_with_what_decides_the_output() -> None:
-    from mtmc3d.runner import config_hash
+    from mtmc3d.batch.tasks import config_hash
 
     base = PipelineConfig()
     h = config_hash(base, None, None, 1)
@@ -119,7 +119,7 @@ def test_config_hash_changes_with_what_decides_the_output() -> None:
 
 
 def test_expand_scenes_accepts_a_folder_of_scenes(tmp_path: Path) -> None:
-    from mtmc3d.runner import expand_scenes
+    from mtmc3d.batch.runner import expand_scenes
 
     for n in ("s_2", "s_1"):
         (tmp_path / "all" / n).mkdir(parents=True)

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from mtmc3d.core.types import Boxes3D
 from mtmc3d.geometry import boxes as B
-from mtmc3d.types import Boxes3D
 
 shapely = pytest.importorskip("shapely")
 from shapely.geometry import Polygon  # noqa: E402

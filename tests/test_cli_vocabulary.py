@@ -93,7 +93,7 @@ def test_warnings_and_log_records_are_one_line(tmp_path: Path, capsys: pytest.Ca
 def test_log_lines_go_above_the_progress_bar(monkeypatch: pytest.MonkeyPatch) -> None:
     import tqdm
 
-    from mtmc3d.progress import BarSafeHandler
+    from mtmc3d.core.progress import BarSafeHandler
 
     written = []
     monkeypatch.setattr(tqdm.tqdm, "write", classmethod(lambda cls, s, file=None, **kw: written.append(s)))
@@ -103,9 +103,9 @@ def test_log_lines_go_above_the_progress_bar(monkeypatch: pytest.MonkeyPatch) ->
 
 
 def test_report_config_reads_back() -> None:
-    from mtmc3d.ablation import BEYOND_ROWS, TABLE2_ROWS
+    from mtmc3d.apps.ablation import BEYOND_ROWS, TABLE2_ROWS
+    from mtmc3d.apps.demo import config_sections
     from mtmc3d.config import PipelineConfig, load_config
-    from mtmc3d.demo import config_sections
 
     rows = TABLE2_ROWS + BEYOND_ROWS
     cfg = PipelineConfig()

@@ -7,7 +7,7 @@ import tomllib
 import pytest
 
 from mtmc3d.config import PipelineConfig, load_config, parse_overrides, to_toml
-from mtmc3d.errors import ConfigError
+from mtmc3d.core.errors import ConfigError
 
 
 def test_defaults_are_the_paper_system():
@@ -83,7 +83,7 @@ def test_defaults_show_the_paper_facing_keys_and_all_shows_the_rest(tmp_path, ca
 
     from mtmc3d.cli import main
     from mtmc3d.config import SECTIONS
-    from mtmc3d.configbase import is_advanced
+    from mtmc3d.core.params import is_advanced
 
     assert main(["config", "--defaults"]) == 0
     short = tomllib.loads(capsys.readouterr().out)
@@ -115,7 +115,7 @@ def test_preset_choices_of_the_cli_are_the_presets():
 
 
 def test_presets_and_the_paper_rows():
-    from mtmc3d.ablation import BEYOND_ROWS, TABLE2_ROWS
+    from mtmc3d.apps.ablation import BEYOND_ROWS, TABLE2_ROWS
     from mtmc3d.config import PRESETS, PipelineConfig, load_config, preset_config
 
     assert preset_config("default") == PipelineConfig() == load_config()

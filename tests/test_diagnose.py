@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 
 from mtmc3d.cli import main
-from mtmc3d.errors import ConfigError, SceneFormatError
+from mtmc3d.core.errors import ConfigError, SceneFormatError
+from mtmc3d.core.types import Boxes3D
 from mtmc3d.eval.diagnose import DiagnoseConfig, _yaw_error_deg, diagnose
 from mtmc3d.io.ground_truth import GTFrame, write_ground_truth
 from mtmc3d.io.submission import BoxTable, write_submission
-from mtmc3d.types import Boxes3D
 
 PERSON, FORKLIFT = 0, 1
 SIZE = (0.6, 0.46, 1.9)

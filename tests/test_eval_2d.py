@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 
 from mtmc3d.cli import main
+from mtmc3d.core.types import Boxes3D, Detections
 from mtmc3d.eval.eval2d import Boxes2DTable, evaluate_2d, gt_2d_tables
 from mtmc3d.geometry.boxes import iou_2d_xyxy
 from mtmc3d.io.ground_truth import GTFrame, write_ground_truth
 from mtmc3d.io.motdet import write_tracks
-from mtmc3d.types import Boxes3D, Detections
 
 CAMS = ("Camera", "Camera_01")
 

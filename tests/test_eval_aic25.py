@@ -8,7 +8,7 @@ import warnings
 import numpy as np
 import pytest
 
-from mtmc3d.errors import SceneFormatError
+from mtmc3d.core.errors import SceneFormatError
 from mtmc3d.eval.aic25 import HEADLINE, evaluate_aic25, load_ground_truth_table
 from mtmc3d.eval.config import EvalConfig
 from mtmc3d.geometry.boxes import iou_3d_arrays

@@ -81,7 +81,7 @@ def test_empty_sides(gt, tr, field, value):
 
 
 def test_duplicate_ids_are_reported():
-    from mtmc3d.errors import SceneFormatError
+    from mtmc3d.core.errors import SceneFormatError
 
     s = seq([[0, 0]], [[1]], [[[1.0], [0.5]]])
     with pytest.raises(SceneFormatError, match=r"row 0 \(frame 0, id 0\), row 1"):

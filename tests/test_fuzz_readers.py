@@ -4,7 +4,7 @@ The files are made once per module by the simulator (calibration, ground truth, 
 embedding and keypoint side files) and by the project's writers (a small depth file, a submission, the
 default config as TOML). Hypothesis mutates their bytes (truncate, flip, insert, delete, replace a number by
 a huge / negative / NaN / text value) or, for JSON, their structure (drop, duplicate or replace a value).
-Any exception that is not a :class:`~mtmc3d.errors.Mtmc3dError` fails the test; the command line turns the
+Any exception that is not a :class:`~mtmc3d.core.errors.Mtmc3dError` fails the test; the command line turns the
 errors into one line and exit code 2.
 """
 
@@ -26,7 +26,7 @@ from hypothesis import strategies as st
 
 from mtmc3d.cli import main
 from mtmc3d.config import load_config, to_toml
-from mtmc3d.errors import ConfigError, Mtmc3dError, SceneFormatError
+from mtmc3d.core.errors import ConfigError, Mtmc3dError, SceneFormatError
 from mtmc3d.io.calibration import read_calibration
 from mtmc3d.io.depth import DepthReader, DepthWriter
 from mtmc3d.io.detstream import open_detections

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from mtmc3d.core.types import GlobalTracks
 from mtmc3d.mtmc.tracker import MTMCFrame
-from mtmc3d.types import GlobalTracks
 
 MEMBERS = [[("Camera", 0), ("Camera_01", 2)], [], [("Camera_01", 0)]]
 

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mtmc3d.errors import ConfigError
+from mtmc3d.core.errors import ConfigError
 from mtmc3d.io import inflate
 from mtmc3d.io.depth import DepthReader, chunk_rects
 

@@ -7,11 +7,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mtmc3d.errors import SceneFormatError
+from mtmc3d.core.errors import SceneFormatError
+from mtmc3d.core.types import Detections
 from mtmc3d.io import detstream
 from mtmc3d.io.detstream import DetectionStream, open_detections
 from mtmc3d.io.motdet import DetectionTable, read_detections, write_detections
-from mtmc3d.types import Detections
 
 
 def _write(tmp_path: Path, frames: list[int], seed: int = 0, emb: bool = True, kpt: bool = True) -> Path:

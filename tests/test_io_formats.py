@@ -9,14 +9,14 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from mtmc3d.errors import SceneFormatError
+from mtmc3d.core.errors import SceneFormatError
+from mtmc3d.core.types import Detections
 from mtmc3d.io import ground_truth as gtio
 from mtmc3d.io.depth import DepthReader, DepthWriter
 from mtmc3d.io.masks import MaskReader, MaskWriter
 from mtmc3d.io.motdet import read_detections, read_tracks, write_detections, write_tracks
 from mtmc3d.io.scene import Scene
 from mtmc3d.io.submission import BoxTable, parse_submission_text, read_submission, write_submission
-from mtmc3d.types import Detections
 from scene_factory import make_scene
 
 # ----------------------------------------------------------------------------------------- ground truth

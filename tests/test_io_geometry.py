@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from mtmc3d.errors import SceneFormatError
+from mtmc3d.core.errors import SceneFormatError
 from mtmc3d.geometry.camera import Camera, apply_homography
 from mtmc3d.io.calibration import MapInfo, read_calibration, write_calibration
 from mtmc3d.io.ground_truth import read_ground_truth

@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mtmc3d.errors import SceneFormatError
+from mtmc3d.core.errors import SceneFormatError
+from mtmc3d.core.types import Detections
 from mtmc3d.eval.eval2d import Boxes2DTable, evaluate_2d, track_table
 from mtmc3d.io.detstream import DetectionStream, open_detections
 from mtmc3d.io.motdet import MOT_CLASS, read_detections, read_tracks, write_detections, write_tracks
-from mtmc3d.types import Detections
 
 SEQ = "Camera_01"
 

@@ -9,7 +9,7 @@ import cv2
 import numpy as np
 import pytest
 
-from mtmc3d.errors import ConfigError
+from mtmc3d.core.errors import ConfigError
 from mtmc3d.io import video
 from mtmc3d.io.video import H264Writer, VideoReader, VideoWriter, find_ffmpeg, open_video_writer
 

@@ -15,12 +15,12 @@ from lift_oracles import (
     select_cluster,
     voxel_downsample,
 )
+from mtmc3d.core.types import Boxes3D, Detections, GlobalTracks
 from mtmc3d.geometry.camera import Camera
 from mtmc3d.lift import LiftConfig, Lifter
 from mtmc3d.lift.boxfit import weighted_quantile
 from mtmc3d.lift.pointcloud import PixelGeometry, choose_stride
-from mtmc3d.lift.synthetic import project_boxes, render, ring_cameras
-from mtmc3d.types import Boxes3D, Detections, GlobalTracks
+from mtmc3d.sim.cuboids import project_boxes, render, ring_cameras
 
 
 def _cam() -> Camera:

@@ -8,11 +8,11 @@ import json
 import numpy as np
 import pytest
 
+from mtmc3d.core.types import Boxes3D
 from mtmc3d.geometry.boxes import corners_bev
 from mtmc3d.geometry.camera import Camera
 from mtmc3d.lift.boxyaw import SilhouetteErrors, silhouette_costs, silhouette_yaw
 from mtmc3d.lift.priors import ClassPriors
-from mtmc3d.types import Boxes3D
 
 CAMS = [Camera.look_at("a", [0.0, 0.0, 5.0], [6.0, 4.0, 0.0], width=640, height=360),
         Camera.look_at("b", [12.0, 0.0, 5.0], [6.0, 4.0, 0.0], width=640, height=360),

@@ -21,7 +21,8 @@ from lift_oracles import (
     view_samples,
     voxel_downsample,
 )
-from mtmc3d.errors import ConfigError
+from mtmc3d.core.errors import ConfigError
+from mtmc3d.core.types import Boxes3D, Detections, GlobalTracks
 from mtmc3d.geometry.camera import Camera
 from mtmc3d.lift import LiftConfig, Lifter
 from mtmc3d.lift.boxfit import (
@@ -34,8 +35,7 @@ from mtmc3d.lift.boxfit import (
 from mtmc3d.lift.kernels import HAVE_NUMBA
 from mtmc3d.lift.pointcloud import PixelGeometry, camera_samples, choose_stride
 from mtmc3d.lift.segment import CameraView, DepthSegmenter, clip_rois, grid_shape, or_sampled
-from mtmc3d.lift.synthetic import project_boxes, render, ring_cameras
-from mtmc3d.types import Boxes3D, Detections, GlobalTracks
+from mtmc3d.sim.cuboids import project_boxes, render, ring_cameras
 
 
 def _objects(seed: int, n_obj: int) -> list[tuple[np.ndarray, np.ndarray]]:

@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from mtmc3d.core.types import Boxes3D
 from mtmc3d.geometry.boxes import ioa_3d
 from mtmc3d.lift.fusion import fuse_boxes
 from mtmc3d.lift.priors import ClassPriors
 from mtmc3d.lift.yaw import YawRefiner
-from mtmc3d.types import Boxes3D
 
 
 def _boxes(rows: list[tuple]) -> Boxes3D:

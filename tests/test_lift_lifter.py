@@ -6,11 +6,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mtmc3d.errors import ConfigError
+from mtmc3d.core.errors import ConfigError
+from mtmc3d.core.types import Boxes3D, Detections, GlobalTracks
 from mtmc3d.lift import LiftConfig, Lifter
 from mtmc3d.lift.priors import ClassPriors
-from mtmc3d.lift.synthetic import project_boxes, render, ring_cameras
-from mtmc3d.types import Boxes3D, Detections, GlobalTracks
+from mtmc3d.sim.cuboids import project_boxes, render, ring_cameras
 
 CAMS = ring_cameras(3, width=320, height_px=240, radius=7.0)
 

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from mtmc3d.cli import main
-from mtmc3d.errors import ConfigError, SceneFormatError
+from mtmc3d.core.errors import ConfigError, SceneFormatError
+from mtmc3d.core.types import CLASSES, NUM_CLASSES, Boxes3D
 from mtmc3d.lift.config import LiftConfig
 from mtmc3d.lift.priors import (
     DEFAULT_HEADING_AXIS,
@@ -18,7 +19,6 @@ from mtmc3d.lift.priors import (
     learn_priors_from_frames,
     wrap_angle,
 )
-from mtmc3d.types import CLASSES, NUM_CLASSES, Boxes3D
 
 
 def test_config_defaults_are_the_papers():
@@ -155,8 +155,8 @@ def test_loading_a_file_with_unlearned_offsets_rederives_them(tmp_path):
 
 
 def test_size_spread_is_learned_saved_and_marks_rigid_classes(tmp_path):
+    from mtmc3d.core.types import Boxes3D
     from mtmc3d.lift.priors import ClassPriors, learn_priors_from_frames
-    from mtmc3d.types import Boxes3D
 
     frames = []
     for f in range(3):  # persons vary in height, forklifts do not

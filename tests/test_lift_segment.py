@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mtmc3d.errors import SceneFormatError
+from mtmc3d.core.errors import SceneFormatError
+from mtmc3d.core.types import Boxes3D
 from mtmc3d.geometry.camera import Camera
 from mtmc3d.lift.pointcloud import PixelGeometry
 from mtmc3d.lift.segment import (
@@ -18,8 +19,7 @@ from mtmc3d.lift.segment import (
     clip_rois,
     erode_union,
 )
-from mtmc3d.lift.synthetic import project_boxes, render
-from mtmc3d.types import Boxes3D
+from mtmc3d.sim.cuboids import project_boxes, render
 
 DIAG = np.hypot([0.6, 1.16, 0.71, 1.43, 0.6, 0.54], [0.46, 2.02, 0.45, 0.65, 0.5, 0.8])
 

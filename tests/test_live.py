@@ -8,13 +8,13 @@ import numpy as np
 import pytest
 
 from mtmc3d.config import load_config
-from mtmc3d.errors import ConfigError, SceneFormatError
+from mtmc3d.core.errors import ConfigError, SceneFormatError
+from mtmc3d.core.types import Detections
 from mtmc3d.io.depth import DepthReader
 from mtmc3d.io.motdet import read_detections
 from mtmc3d.io.scene import Scene
-from mtmc3d.live import LivePipeline, detections_from_numpy, detections_from_ultralytics
 from mtmc3d.pipeline import Pipeline
-from mtmc3d.types import Detections
+from mtmc3d.pipeline.live import LivePipeline, detections_from_numpy, detections_from_ultralytics
 
 pytestmark = pytest.mark.slow  # the module's scene fixture takes seconds; `pytest -m 'not slow'` skips it
 

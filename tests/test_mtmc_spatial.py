@@ -7,13 +7,13 @@ import pytest
 from scipy.cluster.hierarchy import fcluster, linkage
 from scipy.spatial.distance import squareform
 
-from mtmc3d.errors import ConfigError, SceneFormatError
+from mtmc3d.core.errors import ConfigError, SceneFormatError
+from mtmc3d.core.types import Detections, class_id
 from mtmc3d.geometry.camera import Camera
 from mtmc3d.mtmc.config import MTMCConfig
 from mtmc3d.mtmc.footpoint import foot_pixels, ground_points
 from mtmc3d.mtmc.observations import Observations
 from mtmc3d.mtmc.spatial import cluster, constrained_agglomerative, pair_distances
-from mtmc3d.types import Detections, class_id
 
 
 def partition(labels: np.ndarray) -> set[frozenset[int]]:

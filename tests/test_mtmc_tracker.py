@@ -5,13 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mtmc3d.errors import SceneFormatError
+from mtmc3d.core.errors import SceneFormatError
+from mtmc3d.core.types import Detections
 from mtmc3d.geometry.camera import Camera
 from mtmc3d.io.motdet import TrackWriter, read_tracks
 from mtmc3d.lift.baseline import baseline_boxes
 from mtmc3d.lift.priors import ClassPriors
 from mtmc3d.mtmc import MTMCConfig, MultiCameraTracker, global_id_detections
-from mtmc3d.types import Detections
 
 DIM = 16
 

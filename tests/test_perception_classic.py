@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from mtmc3d.core.types import Detections
 from mtmc3d.perception.classic import ClassicAppearance, cosine_distance
 from mtmc3d.perception.config import PerceptionConfig
-from mtmc3d.types import Detections
 
 RED, GREEN, GREY, BLUE = (0, 0, 255), (0, 255, 0), (128, 128, 128), (255, 0, 0)
 HAND = PerceptionConfig(classic_stripes=2, classic_hue_bins=8, classic_sat_bins=3, classic_val_bins=4,
@@ -97,7 +97,7 @@ def test_bad_mask_shape() -> None:
 
 
 def test_needs_the_image() -> None:
-    from mtmc3d.errors import SceneFormatError
+    from mtmc3d.core.errors import SceneFormatError
 
     with pytest.raises(SceneFormatError, match="camera Camera_02: frame 7: the classic appearance needs the video"):
         ClassicAppearance().embed("Camera_02", 7, None, _dets([[0, 0, 5, 5]]))

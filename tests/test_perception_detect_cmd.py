@@ -67,8 +67,8 @@ def test_detect_writes_files_the_tracker_reads(tmp_path: Path) -> None:
 
 
 def test_detect_then_scene_sources(tmp_path: Path) -> None:
-    """The written folder is consumed unchanged by the tracker's input layer (mtmc3d.sources)."""
-    sources = pytest.importorskip("mtmc3d.sources")
+    """The written folder is consumed unchanged by the tracker's input layer (mtmc3d.pipeline.sources)."""
+    sources = pytest.importorskip("mtmc3d.pipeline.sources")
     from mtmc3d.io.scene import Scene
     from mtmc3d.perception.config import PerceptionConfig
 

@@ -7,11 +7,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mtmc3d.errors import SceneFormatError
+from mtmc3d.core.errors import SceneFormatError
+from mtmc3d.core.types import Detections
 from mtmc3d.io.motdet import write_detections
 from mtmc3d.perception.files import DetectionFiles, FileDetector, FileEmbedder, FilePoseEstimator
 from mtmc3d.perception.protocols import LEFT_ANKLE, Detector, Embedder, PoseEstimator
-from mtmc3d.types import Detections
 
 
 def _dets(boxes, emb=None, kpt=None) -> Detections:

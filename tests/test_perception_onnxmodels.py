@@ -16,7 +16,7 @@ pytest.importorskip("onnxruntime")
 
 from onnx import TensorProto, helper, numpy_helper  # noqa: E402
 
-from mtmc3d.errors import ModelError  # noqa: E402
+from mtmc3d.core.errors import ModelError  # noqa: E402
 from mtmc3d.perception.onnx_common import OnnxModel, TensorSpec  # noqa: E402
 
 OPSET = 17

@@ -9,12 +9,12 @@ import pytest
 
 pytest.importorskip("onnxruntime")
 
-from mtmc3d.errors import ModelError
+from mtmc3d.core.errors import ModelError
+from mtmc3d.core.types import Detections, class_id
 from mtmc3d.perception.config import PerceptionConfig
 from mtmc3d.perception.pose import YoloPoseEstimator, coco17_to_crowdpose14, pairwise_iou
 from mtmc3d.perception.protocols import LEFT_ANKLE, RIGHT_ANKLE
 from mtmc3d.perception.reid import OnnxEmbedder, ReIDCard, crop_batch, crop_rois
-from mtmc3d.types import Detections, class_id
 from test_perception_onnxmodels import head_model, identity_embedding_model
 
 CARD_CFG = dict(reid_height=8, reid_width=4, reid_mean=(0.5, 0.25, 0.0), reid_std=(0.25, 0.5, 1.0))

@@ -17,10 +17,10 @@ onnx = pytest.importorskip("onnx")
 
 from onnx import helper  # noqa: E402
 
-from mtmc3d.errors import ModelError  # noqa: E402
+from mtmc3d.core.errors import ModelError  # noqa: E402
+from mtmc3d.core.types import Detections  # noqa: E402
 from mtmc3d.perception.config import PerceptionConfig  # noqa: E402
 from mtmc3d.perception.rtmpose import RTMPoseEstimator, box_centre_scale, crop_matrices, decode_simcc  # noqa: E402
-from mtmc3d.types import Detections  # noqa: E402
 from test_perception_onnxmodels import F, _const, _save  # noqa: E402
 
 H, W = 64, 48  # model input (a small RTMPose: 256 x 192 in the released models)

@@ -10,7 +10,7 @@ import pytest
 
 pytest.importorskip("onnxruntime")
 
-from mtmc3d.errors import ConfigError, ModelError
+from mtmc3d.core.errors import ConfigError, ModelError
 from mtmc3d.perception.config import PerceptionConfig
 from mtmc3d.perception.protocols import Segmenter
 from mtmc3d.perception.sam import SamGeometry, SamSegmenter

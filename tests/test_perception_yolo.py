@@ -9,7 +9,7 @@ import pytest
 
 pytest.importorskip("onnxruntime")
 
-from mtmc3d.errors import ConfigError, ModelError
+from mtmc3d.core.errors import ConfigError, ModelError
 from mtmc3d.perception.config import PerceptionConfig
 from mtmc3d.perception.yolo import (
     YoloDetector,

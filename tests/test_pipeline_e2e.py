@@ -130,7 +130,7 @@ def test_ablate_json(tiny: Path, tmp_path: Path):
 def test_demo_quick(tmp_path: Path):
     import re
 
-    from mtmc3d.demo import QUICK_NOTE, run_demo
+    from mtmc3d.apps.demo import QUICK_NOTE, run_demo
 
     lines: list[str] = []
     report = run_demo(tmp_path / "demo", quick=True, workers=1, progress=False, log=lines.append)

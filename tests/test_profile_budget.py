@@ -1,10 +1,10 @@
-"""The per-frame time budget and the test-run estimate of ``track --profile`` (mtmc3d.profiling)."""
+"""The per-frame time budget and the test-run estimate of ``track --profile`` (mtmc3d.core.timing)."""
 
 from __future__ import annotations
 
 import pytest
 
-from mtmc3d.profiling import budget, estimate_run
+from mtmc3d.core.timing import budget, estimate_run
 
 
 @pytest.mark.parametrize("timings, expected", [

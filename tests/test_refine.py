@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from mtmc3d.cli import main
-from mtmc3d.errors import SceneFormatError
+from mtmc3d.core.errors import SceneFormatError
 from mtmc3d.io.submission import BoxTable, read_submission, write_submission
 from mtmc3d.refine.config import RefineConfig
 from mtmc3d.refine.refiner import refine_submission

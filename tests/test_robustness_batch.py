@@ -13,9 +13,10 @@ from pathlib import Path
 
 import pytest
 
+from mtmc3d.batch.runner import LOCK_NAME, output_lock, plan_tasks, run_batch
+from mtmc3d.batch.tasks import config_hash
 from mtmc3d.config import PipelineConfig
-from mtmc3d.errors import ConfigError
-from mtmc3d.runner import LOCK_NAME, config_hash, output_lock, plan_tasks, run_batch
+from mtmc3d.core.errors import ConfigError
 from scene_factory import make_scene
 
 
@@ -59,7 +60,7 @@ _PARENT = textwrap.dedent("""
     import os, sys, time
     from concurrent.futures import ProcessPoolExecutor
     import multiprocessing
-    from mtmc3d.executors import die_with_parent
+    from mtmc3d.batch.executors import die_with_parent
 
     def child_pid():
         return os.getpid()
@@ -123,7 +124,7 @@ _BATCH = textwrap.dedent("""
     if __name__ == "__main__":
         import batch_parent
         from mtmc3d.cli import _sigterm_unwinds
-        from mtmc3d.runner import run_batch
+        from mtmc3d.batch.runner import run_batch
 
         scenes, out, executor = [Path(p) for p in sys.argv[3:]], Path(sys.argv[1]), sys.argv[2]
         with _sigterm_unwinds():  # as the command line does: SIGTERM unwinds like Ctrl-C

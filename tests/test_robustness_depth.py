@@ -10,11 +10,11 @@ import h5py
 import numpy as np
 import pytest
 
-from mtmc3d.depthsource import FrameDepth
-from mtmc3d.errors import DepthFileError
+from mtmc3d.core.errors import DepthFileError
+from mtmc3d.core.timing import StageTimer
+from mtmc3d.core.types import Detections
 from mtmc3d.io.depth import DepthReader, DepthWriter, depth_dataset_name
-from mtmc3d.profiling import StageTimer
-from mtmc3d.types import Detections
+from mtmc3d.pipeline.depth import FrameDepth
 
 H, W = 64, 96
 FRAME = (np.arange(H * W).reshape(H, W) % 5000 + 500).astype(np.uint16)
@@ -200,7 +200,7 @@ def test_on_bad_depth_skip_counts_a_corrupt_frame_and_keeps_the_others(sim_scene
 
 def test_on_bad_depth_is_checked():
     from mtmc3d.config import load_config
-    from mtmc3d.errors import ConfigError
+    from mtmc3d.core.errors import ConfigError
 
     assert load_config().run.on_bad_depth == "stop"
     with pytest.raises(ConfigError, match="on_bad_depth"):

@@ -13,7 +13,7 @@ import pytest
 
 from mtmc3d.cli import main
 from mtmc3d.config import load_config
-from mtmc3d.errors import ConfigError, SceneFormatError
+from mtmc3d.core.errors import ConfigError, SceneFormatError
 from mtmc3d.io.calibration import read_calibration
 from mtmc3d.io.ground_truth import read_ground_truth
 from scene_factory import make_scene
@@ -308,7 +308,7 @@ def _scene_with_dets(tmp_path: Path) -> Path:
 def test_detection_file_for_an_unknown_camera_is_named(tmp_path: Path):
     from mtmc3d.io.scene import Scene
     from mtmc3d.perception.config import PerceptionConfig
-    from mtmc3d.sources import SceneSources
+    from mtmc3d.pipeline.sources import SceneSources
 
     root = _scene_with_dets(tmp_path)
     with pytest.warns(UserWarning, match="Camera_99 which calibration.json does not have"):
@@ -412,14 +412,14 @@ def _folder_refusing_new_files(tmp_path: Path) -> Path:
 @pytest.mark.parametrize("command", ["track", "batch", "eval"])
 def test_output_into_a_folder_refusing_new_files_fails_before_the_run(tmp_path: Path, command: str, capsys,
                                                                       monkeypatch):
+    import mtmc3d.batch.runner
     import mtmc3d.pipeline
-    import mtmc3d.runner
 
     def never(*a, **k):
         raise AssertionError("the run started")
 
     monkeypatch.setattr(mtmc3d.pipeline, "track_scene", never)
-    monkeypatch.setattr(mtmc3d.runner, "run_batch", never)
+    monkeypatch.setattr(mtmc3d.batch.runner, "run_batch", never)
     root = make_scene(tmp_path / "scene", frames=1)
     pred = tmp_path / "p.txt"
     pred.write_text(_sub_line())

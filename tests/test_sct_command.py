@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from mtmc3d.cli import main
+from mtmc3d.core.types import Detections
 from mtmc3d.io.motdet import read_tracks, write_detections
-from mtmc3d.types import Detections
 
 
 def _write_camera(path, n_frames=30, gap=(), with_emb=True):

@@ -12,8 +12,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from mtmc3d.eval.eval2d import rows, score_2d
 from mtmc3d.sct import SCTConfig, make_tracker
-from mtmc3d.sct.synthetic import MovingBoxes, moving_boxes, rows, score_2d
+from mtmc3d.sim.boxes2d import MovingBoxes, moving_boxes
 
 SCENE = MovingBoxes(num_objects=40, num_frames=150, speed=(3.0, 9.0), miss_probability=0.1)
 # seed 1 (HOTA, IDF1) with the default output rule

@@ -7,8 +7,8 @@ import logging
 import numpy as np
 import pytest
 
+from mtmc3d.core.types import Detections
 from mtmc3d.sct import SCTConfig, make_tracker
-from mtmc3d.types import Detections
 
 
 def _frame(k: int, score: float, n: int = 5) -> Detections:

@@ -8,9 +8,9 @@ import logging
 import numpy as np
 import pytest
 
-from mtmc3d.errors import ConfigError, SceneFormatError
+from mtmc3d.core.errors import ConfigError, SceneFormatError
+from mtmc3d.core.types import Detections
 from mtmc3d.sct import SCTConfig, make_tracker
-from mtmc3d.types import Detections
 
 METHODS = ("sort", "ocsort", "deepocsort")
 EMB = np.eye(3, 16, dtype=np.float32)       # one distinct appearance per object

@@ -9,7 +9,7 @@ import pytest
 
 from mtmc3d.cli import main
 from mtmc3d.commands.sim import parse_classes
-from mtmc3d.errors import ConfigError
+from mtmc3d.core.errors import ConfigError
 from mtmc3d.io.ground_truth import read_ground_truth
 from mtmc3d.io.scene import Scene
 

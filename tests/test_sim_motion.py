@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mtmc3d.errors import ConfigError
+from mtmc3d.core.errors import ConfigError
+from mtmc3d.core.types import CLASSES
 from mtmc3d.sim.agents import wrap
 from mtmc3d.sim.config import SimConfig
 from mtmc3d.sim.generate import SceneModel, preset_config
-from mtmc3d.types import CLASSES
 
 SHORT = {"num_frames": 240, "num_cameras": 1, "num_agents": 10, "late_enter_fraction": 0.3,
          "early_leave_fraction": 0.4}

@@ -6,11 +6,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mtmc3d.errors import ConfigError
+from mtmc3d.core.errors import ConfigError
+from mtmc3d.core.types import Boxes3D
 from mtmc3d.geometry.camera import Camera
 from mtmc3d.state import StateConfig, TrackStates
 from mtmc3d.state.visibility import seen_through
-from mtmc3d.types import Boxes3D
 
 
 def _box(gid: int, x: float, y: float, cls: int = 0, size=(0.6, 0.5, 1.8), yaw: float = 0.0) -> Boxes3D:

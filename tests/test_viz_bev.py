@@ -167,7 +167,7 @@ def test_bev_video(scene_pair, tmp_path, with_map):
 
 
 def test_bev_video_without_frames_fails_clearly(tmp_path):
-    from mtmc3d.errors import SceneFormatError
+    from mtmc3d.core.errors import SceneFormatError
 
     with pytest.raises(SceneFormatError, match="no frames"):
         bev_video(None, BoxTable.empty(), tmp_path / "x.mp4")

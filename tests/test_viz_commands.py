@@ -7,7 +7,7 @@ import pytest
 
 from mtmc3d.cli import main
 from mtmc3d.commands.render import parse_frames
-from mtmc3d.errors import ConfigError
+from mtmc3d.core.errors import ConfigError
 from mtmc3d.io.ground_truth import read_ground_truth
 from mtmc3d.io.submission import BoxTable, write_submission
 from mtmc3d.io.video import VideoReader

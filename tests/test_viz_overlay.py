@@ -131,7 +131,7 @@ def test_empty_table_leaves_the_frame_unchanged():
 
 
 def test_frame_size_must_match_the_calibration():
-    from mtmc3d.errors import SceneFormatError
+    from mtmc3d.core.errors import SceneFormatError
 
     with pytest.raises(SceneFormatError, match="Camera"):
         draw_boxes(np.zeros((10, 10, 3), np.uint8), front_camera(), BoxTable.empty())

@@ -24,15 +24,15 @@ _EXPORTS: dict[str, str] = {
     # running the tracker
     "Pipeline": "mtmc3d.pipeline", "FrameOutput": "mtmc3d.pipeline", "RunSummary": "mtmc3d.pipeline",
     "track_scene": "mtmc3d.pipeline",
-    "LivePipeline": "mtmc3d.live", "detections_from_numpy": "mtmc3d.live",
-    "detections_from_ultralytics": "mtmc3d.live",
+    "LivePipeline": "mtmc3d.pipeline.live", "detections_from_numpy": "mtmc3d.pipeline.live",
+    "detections_from_ultralytics": "mtmc3d.pipeline.live",
     # configuration
     "PipelineConfig": "mtmc3d.config", "load_config": "mtmc3d.config", "preset_config": "mtmc3d.config",
     "to_toml": "mtmc3d.config",
     # data
     "Scene": "mtmc3d.io.scene", "Camera": "mtmc3d.geometry.camera",
-    "Detections": "mtmc3d.types", "Boxes3D": "mtmc3d.types", "CLASSES": "mtmc3d.types",
-    "CLASS_NAMES": "mtmc3d.types", "class_id": "mtmc3d.types",
+    "Detections": "mtmc3d.core.types", "Boxes3D": "mtmc3d.core.types", "GlobalTracks": "mtmc3d.core.types",
+    "CLASSES": "mtmc3d.core.types", "CLASS_NAMES": "mtmc3d.core.types", "class_id": "mtmc3d.core.types",
     "ClassPriors": "mtmc3d.lift.priors", "learn_priors": "mtmc3d.lift.priors",
     # files
     "read_detections": "mtmc3d.io.motdet", "write_detections": "mtmc3d.io.motdet",
@@ -45,8 +45,8 @@ _EXPORTS: dict[str, str] = {
     # simulation
     "generate_scene": "mtmc3d.sim.generate",
     # errors
-    "Mtmc3dError": "mtmc3d.errors", "SceneFormatError": "mtmc3d.errors", "ConfigError": "mtmc3d.errors",
-    "ModelError": "mtmc3d.errors", "DepthFileError": "mtmc3d.errors",
+    "Mtmc3dError": "mtmc3d.core.errors", "SceneFormatError": "mtmc3d.core.errors", "ConfigError": "mtmc3d.core.errors",
+    "ModelError": "mtmc3d.core.errors", "DepthFileError": "mtmc3d.core.errors",
 }
 
 __all__ = ["__version__", *_EXPORTS]
@@ -69,7 +69,8 @@ def __dir__() -> list[str]:
 
 if TYPE_CHECKING:  # for type checkers and IDEs; at run time the names come from __getattr__
     from mtmc3d.config import PipelineConfig, load_config, preset_config, to_toml  # noqa: F401
-    from mtmc3d.errors import ConfigError, DepthFileError, ModelError, Mtmc3dError, SceneFormatError  # noqa: F401
+    from mtmc3d.core.errors import ConfigError, DepthFileError, ModelError, Mtmc3dError, SceneFormatError  # noqa: F401
+    from mtmc3d.core.types import CLASS_NAMES, CLASSES, Boxes3D, Detections, GlobalTracks, class_id  # noqa: F401
     from mtmc3d.eval.aic25 import evaluate_aic25, load_ground_truth_table  # noqa: F401
     from mtmc3d.eval.eval2d import evaluate_2d  # noqa: F401
     from mtmc3d.geometry.camera import Camera  # noqa: F401
@@ -77,7 +78,6 @@ if TYPE_CHECKING:  # for type checkers and IDEs; at run time the names come from
     from mtmc3d.io.scene import Scene  # noqa: F401
     from mtmc3d.io.submission import BoxTable, SubmissionWriter, read_submission, write_submission  # noqa: F401
     from mtmc3d.lift.priors import ClassPriors, learn_priors  # noqa: F401
-    from mtmc3d.live import LivePipeline, detections_from_numpy, detections_from_ultralytics  # noqa: F401
     from mtmc3d.pipeline import FrameOutput, Pipeline, RunSummary, track_scene  # noqa: F401
+    from mtmc3d.pipeline.live import LivePipeline, detections_from_numpy, detections_from_ultralytics  # noqa: F401
     from mtmc3d.sim.generate import generate_scene  # noqa: F401
-    from mtmc3d.types import CLASS_NAMES, CLASSES, Boxes3D, Detections, class_id  # noqa: F401

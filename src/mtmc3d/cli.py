@@ -18,7 +18,7 @@ import sys
 from collections.abc import Iterator, Sequence
 from typing import Any
 
-from mtmc3d.errors import Mtmc3dError
+from mtmc3d.core.errors import Mtmc3dError
 
 # name -> (module, one-line help). The only name -> implementation table of the package.
 COMMANDS: dict[str, tuple[str, str]] = {
@@ -77,7 +77,7 @@ def _one_line_diagnostics(command: str, level: int) -> Iterator[None]:
     import logging
     import warnings
 
-    from mtmc3d.progress import BarSafeHandler
+    from mtmc3d.core.progress import BarSafeHandler
 
     root = logging.getLogger("mtmc3d")
     handler = BarSafeHandler(f"mtmc3d {command}: ")

@@ -36,7 +36,7 @@ def run(args: argparse.Namespace) -> int:
     import tempfile
     from pathlib import Path
 
-    from mtmc3d.ablation import BEYOND_ROWS, REFINE_ROWS, TABLE2_ROWS, format_table, run_ablation
+    from mtmc3d.apps.ablation import BEYOND_ROWS, REFINE_ROWS, TABLE2_ROWS, format_table, run_ablation
 
     cfg, priors = load_from_args(args)
     sid = scene_id_of(args.scene, args.scene_id)

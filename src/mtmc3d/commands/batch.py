@@ -59,8 +59,8 @@ def _line(res: Any, k: int, n: int) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from mtmc3d.progress import make_bar
-    from mtmc3d.runner import expand_scenes, run_batch
+    from mtmc3d.batch.runner import expand_scenes, run_batch
+    from mtmc3d.core.progress import make_bar
 
     cfg, priors = load_from_args(args)
     check_output_dir(args.out, "-o")

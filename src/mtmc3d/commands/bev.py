@@ -26,7 +26,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from mtmc3d.commands.render import load_tables, viz_config
-    from mtmc3d.errors import ConfigError
+    from mtmc3d.core.errors import ConfigError
     from mtmc3d.viz.bev import bev_video, save_bev_png
     from mtmc3d.viz.common import frame_range
 

@@ -20,7 +20,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from mtmc3d.demo import run_demo
+    from mtmc3d.apps.demo import run_demo
 
     run_demo(args.out, seed=args.seed, quick=args.quick, workers=args.workers, progress=args.progress)
     return 0

@@ -100,12 +100,12 @@ def _perception_config(args: argparse.Namespace) -> Any:
 
 def run(args: argparse.Namespace) -> int:
     from mtmc3d.commands.common import parse_frames
-    from mtmc3d.errors import SceneFormatError
+    from mtmc3d.core.errors import SceneFormatError
+    from mtmc3d.core.progress import make_bar
     from mtmc3d.io.scene import Scene
     from mtmc3d.io.video import VideoReader
     from mtmc3d.perception.protocols import NUM_KEYPOINTS
     from mtmc3d.perception.yolo import YoloDetector
-    from mtmc3d.progress import make_bar
 
     config = _perception_config(args)
     scene = Scene.open(args.scene)

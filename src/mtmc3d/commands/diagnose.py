@@ -22,8 +22,8 @@ HELP = "explain a submission's score per class: id switches, misses and false ro
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    from mtmc3d.core.types import CLASS_NAMES
     from mtmc3d.eval.diagnose import DEFAULT_MAX_SPEED
-    from mtmc3d.types import CLASS_NAMES
 
     speeds = ", ".join(f"{n} {v:g}" for n, v in zip(CLASS_NAMES, DEFAULT_MAX_SPEED, strict=True))
     p.add_argument("--gt", required=True, help="the scene's ground_truth.json (or its scene folder)")
@@ -54,9 +54,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def parse_max_speed(items: list[str]) -> tuple[float, ...]:
     """``["Person=2.5", "1=5,NovaCarter=2"]`` -> the per-class tuple over the defaults."""
-    from mtmc3d.errors import ConfigError
+    from mtmc3d.core.errors import ConfigError
+    from mtmc3d.core.types import NUM_CLASSES, class_id
     from mtmc3d.eval.diagnose import DEFAULT_MAX_SPEED
-    from mtmc3d.types import NUM_CLASSES, class_id
 
     out = list(DEFAULT_MAX_SPEED)
     for item in items:
@@ -149,7 +149,7 @@ def format_report(data: dict[str, Any]) -> str:
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from mtmc3d.errors import SceneFormatError
+    from mtmc3d.core.errors import SceneFormatError
     from mtmc3d.eval.diagnose import diagnose, gt_table_with_visibility
     from mtmc3d.io.ground_truth import read_ground_truth
     from mtmc3d.io.submission import read_submission

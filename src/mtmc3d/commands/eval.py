@@ -52,7 +52,7 @@ def _config(args: argparse.Namespace):
 def print_report(result, out=None) -> None:
     """The per-(scene, class) table, the per-scene table and the final line (to ``out``, default stdout)."""
     out = sys.stdout if out is None else out
-    from mtmc3d.types import CLASS_NAMES
+    from mtmc3d.core.types import CLASS_NAMES
 
     cols = ("HOTA", "DetA", "AssA", "LocA", "MOTA", "IDF1")
     head = " ".join(f"{c:>7}" for c in cols)
@@ -76,7 +76,7 @@ def check_scene_ids(gt, pred, gt_source: str, pred_source: str, story: str) -> N
     each holds, instead of scoring zeros."""
     import numpy as np
 
-    from mtmc3d.errors import SceneFormatError
+    from mtmc3d.core.errors import SceneFormatError
 
     g, p = np.unique(gt.scene_id).tolist(), np.unique(pred.scene_id).tolist()
     if not g:

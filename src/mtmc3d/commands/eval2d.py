@@ -27,7 +27,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from mtmc3d.errors import SceneFormatError
+    from mtmc3d.core.errors import SceneFormatError
     from mtmc3d.eval.config import EvalConfig
     from mtmc3d.eval.eval2d import evaluate_2d, gt_2d_tables, track_table
     from mtmc3d.io.ground_truth import iter_ground_truth

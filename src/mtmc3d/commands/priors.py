@@ -23,9 +23,9 @@ def run(args: argparse.Namespace) -> int:
 
     import numpy as np
 
-    from mtmc3d.errors import SceneFormatError
+    from mtmc3d.core.errors import SceneFormatError
+    from mtmc3d.core.types import CLASS_NAMES
     from mtmc3d.lift.priors import learn_priors
-    from mtmc3d.types import CLASS_NAMES
 
     paths = []
     for g in args.gt:

@@ -22,7 +22,7 @@ from mtmc3d.commands.common import (
     load_from_args,
     write_json_doc,
 )
-from mtmc3d.errors import ConfigError
+from mtmc3d.core.errors import ConfigError
 
 if TYPE_CHECKING:
     from mtmc3d.refine.refiner import RefineSummary
@@ -81,7 +81,7 @@ def print_summary(s: RefineSummary, out_path: Any, evidence: Any, out: IO[str]) 
 
 def score_pair(scene: str, sub: Path, refined: Path, out: IO[str]) -> dict[str, Any]:
     """Score the online and the refined submission on the scene's ground truth (printed and returned)."""
-    from mtmc3d.ablation import score_submission
+    from mtmc3d.eval.scoring import score_submission
     from mtmc3d.io.submission import read_submission
 
     gt = Path(scene) / "ground_truth.json"

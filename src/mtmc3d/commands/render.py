@@ -22,7 +22,7 @@ IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
 
 def parse_frames(text: str | None, what: str = "--frames") -> tuple[int | None, int | None]:
     """``"A:B"`` -> ``(A, B)``, the half-open frame range A <= f < B; either side may be empty."""
-    from mtmc3d.errors import ConfigError
+    from mtmc3d.core.errors import ConfigError
 
     if text is None:
         return None, None
@@ -61,7 +61,7 @@ def viz_config(overrides: list[str]) -> VizConfig:
     """A :class:`VizConfig` with ``viz.key=value`` overrides (values parsed as int, float, bool or text)."""
     import dataclasses
 
-    from mtmc3d.errors import ConfigError
+    from mtmc3d.core.errors import ConfigError
     from mtmc3d.viz.config import VizConfig
 
     names = {f.name: f for f in dataclasses.fields(VizConfig)}
@@ -90,7 +90,7 @@ def load_tables(args: argparse.Namespace):  # -> (scene, pred, gt, scene_id)
 
     import numpy as np
 
-    from mtmc3d.errors import ConfigError, SceneFormatError
+    from mtmc3d.core.errors import ConfigError, SceneFormatError
     from mtmc3d.io.scene import Scene
     from mtmc3d.io.submission import BoxTable, read_submission
     from mtmc3d.viz.common import select_scene
@@ -131,7 +131,7 @@ def load_tables(args: argparse.Namespace):  # -> (scene, pred, gt, scene_id)
 def run(args: argparse.Namespace) -> int:
     import cv2
 
-    from mtmc3d.errors import ConfigError
+    from mtmc3d.core.errors import ConfigError
     from mtmc3d.io.atomic import atomic_path
     from mtmc3d.io.submission import BoxTable
     from mtmc3d.io.video import VideoReader

@@ -49,9 +49,9 @@ def _sct_config(args: argparse.Namespace) -> SCTConfig:
 def track_file(txt: Path, out: Path, config: SCTConfig, *, embeddings: bool, camera: str,
                progress: bool | None = None, file_format: str = "mtmc3d") -> tuple[int, int, int]:
     """Track one camera's detection file into ``out``; returns (frames, input rows, output rows)."""
-    from mtmc3d.errors import SceneFormatError
+    from mtmc3d.core.errors import SceneFormatError
+    from mtmc3d.core.progress import make_bar
     from mtmc3d.io.motdet import read_detections, side_paths, write_tracks
-    from mtmc3d.progress import make_bar
     from mtmc3d.sct import make_tracker
 
     emb_path = side_paths(txt)[0]
@@ -88,7 +88,7 @@ def track_file(txt: Path, out: Path, config: SCTConfig, *, embeddings: bool, cam
 
 
 def run(args: argparse.Namespace) -> int:
-    from mtmc3d.errors import SceneFormatError
+    from mtmc3d.core.errors import SceneFormatError
 
     dets_dir = Path(args.dets_dir)
     if not dets_dir.is_dir():

@@ -16,7 +16,7 @@ import time
 from typing import Any
 
 from mtmc3d.commands.common import add_out_argument, add_progress_argument
-from mtmc3d.errors import ConfigError
+from mtmc3d.core.errors import ConfigError
 
 HELP = "generate a synthetic AIC25-format scene with simulated perception"
 
@@ -37,7 +37,7 @@ LARGE_RUN_SECONDS = 120.0
 
 def parse_classes(text: str) -> tuple[int, ...]:
     """``person=14,forklift=2`` -> counts per class id (unnamed classes 0). Raises ConfigError."""
-    from mtmc3d.types import NUM_CLASSES, class_id
+    from mtmc3d.core.types import NUM_CLASSES, class_id
 
     counts = [0] * NUM_CLASSES
     for item in filter(None, (s.strip() for s in text.split(","))):
@@ -146,7 +146,7 @@ def _duration(s: float) -> str:
 def run(args: argparse.Namespace) -> int:
     import sys
 
-    from mtmc3d.progress import make_bar
+    from mtmc3d.core.progress import make_bar
     from mtmc3d.sim.generate import generate_scene
 
     if args.scene_out is not None and args.out is not None and args.scene_out != args.out:

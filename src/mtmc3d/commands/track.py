@@ -23,7 +23,7 @@ from mtmc3d.commands.common import (
     scene_id_story,
     write_json_doc,
 )
-from mtmc3d.errors import ConfigError
+from mtmc3d.core.errors import ConfigError
 
 HELP = "run the online 3D multi-camera tracker on a scene"
 
@@ -125,7 +125,7 @@ def run(args: argparse.Namespace) -> int:
         print_summary(rs, args.out, extra["evidence"], out)
         doc["refine"] = rs.as_dict()
     if args.eval:
-        from mtmc3d.ablation import processed_window, score_submission
+        from mtmc3d.eval.scoring import processed_window, score_submission
 
         gt = Path(args.scene) / "ground_truth.json"
         if not gt.is_file():
@@ -150,8 +150,8 @@ def online_path(out: str | Path) -> Path:
 
 def print_profile(summary: Any, out: Any = None) -> None:
     """``--profile``: the stage tables of the main thread and of the worker, the time budget per frame and
-    the estimated cost of a whole AIC25 test run at this speed (:mod:`mtmc3d.profiling`)."""
-    from mtmc3d.profiling import StageTimer, budget, estimate_run
+    the estimated cost of a whole AIC25 test run at this speed (:mod:`mtmc3d.core.timing`)."""
+    from mtmc3d.core.timing import StageTimer, budget, estimate_run
 
     timings, n = summary.timings, summary.frames
     print(StageTimer(seconds=dict(timings["seconds"]), calls=dict(timings["calls"])).table(n), file=out)

@@ -30,7 +30,8 @@ from typing import Any
 
 import numpy as np
 
-from mtmc3d.errors import SceneFormatError
+from mtmc3d.core.errors import SceneFormatError
+from mtmc3d.core.types import CLASS_NAMES, NUM_CLASSES
 from mtmc3d.eval.clear import clear_sequence
 from mtmc3d.eval.config import EvalConfig
 from mtmc3d.eval.hota import ALPHAS, ARRAY_FIELDS, hota_sequence
@@ -38,7 +39,6 @@ from mtmc3d.eval.identity import identity_sequence
 from mtmc3d.eval.sequence import Sequence, build_sequence, duplicate_rows, near_pairs
 from mtmc3d.eval.similarity import iou_3d_pairs, location_pairs
 from mtmc3d.io.submission import BoxTable
-from mtmc3d.types import CLASS_NAMES, NUM_CLASSES
 
 #: the four numbers of the official leaderboard, in print order.
 HEADLINE = ("HOTA", "DetA", "AssA", "LocA")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from mtmc3d.configbase import param, validate
+from mtmc3d.core.params import param, validate
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -39,7 +39,7 @@ class EvalConfig:
     def __post_init__(self) -> None:
         validate(self, "eval")
         if self.max_frame <= self.min_frame:
-            from mtmc3d.errors import ConfigError
+            from mtmc3d.core.errors import ConfigError
 
             raise ConfigError(f"config eval.max_frame: {self.max_frame} must be > eval.min_frame "
                               f"({self.min_frame})")

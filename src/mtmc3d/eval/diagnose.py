@@ -39,13 +39,13 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from mtmc3d.configbase import param, validate
-from mtmc3d.errors import SceneFormatError
+from mtmc3d.core.errors import SceneFormatError
+from mtmc3d.core.params import param, validate
+from mtmc3d.core.types import CLASS_NAMES, NUM_CLASSES, BoolArray, FloatArray, IntArray
 from mtmc3d.eval.clear import clear_matches
 from mtmc3d.eval.sequence import build_sequence, duplicate_rows, near_pairs
 from mtmc3d.eval.similarity import location_pairs
 from mtmc3d.io.submission import BoxTable
-from mtmc3d.types import CLASS_NAMES, NUM_CLASSES, BoolArray, FloatArray, IntArray
 
 MISS_CAUSES = ("invisible", "confirmation_delay", "no_track")
 FALSE_CAUSES = ("duplicate", "no_object")

@@ -21,13 +21,14 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
-from mtmc3d.errors import SceneFormatError
+from mtmc3d.core.errors import SceneFormatError
+from mtmc3d.core.types import FloatArray, IntArray
 from mtmc3d.eval import clear, hota, identity
 from mtmc3d.eval.config import EvalConfig
 from mtmc3d.eval.sequence import Sequence, build_sequence
 from mtmc3d.eval.similarity import iou_2d_pairs
-from mtmc3d.types import FloatArray, IntArray
 
 
 @dataclass(frozen=True)
@@ -165,3 +166,24 @@ def check_tables(tables: Mapping[str, Boxes2DTable], what: str) -> None:
             r = int(np.flatnonzero(bad)[0])
             raise SceneFormatError(f"{what}: camera {cam}: row {r} (frame {t.frame[r]}, id {t.ids[r]}): "
                                    f"box {t.xyxy[r].tolist()} is NaN or has negative size")
+
+
+# ------------------------------------------------------------------------------------ flat rows (tests, benchmarks)
+def rows(frame: int, ids: npt.ArrayLike, classes: npt.ArrayLike, xyxy: FloatArray) -> FloatArray:
+    """(N, 7) rows ``(frame, id, class, x1, y1, x2, y2)`` for :func:`score_2d`."""
+    ids = np.asarray(ids).reshape(-1)
+    return np.column_stack([np.full(ids.size, frame), ids, np.asarray(classes).reshape(-1), xyxy.reshape(-1, 4)])
+
+
+def score_2d(gt_rows: FloatArray, tr_rows: FloatArray) -> dict[str, float]:
+    """HOTA, DetA, AssA (alpha-averaged), IDF1, MOTA in [0, 1] and IDSW of (N, 7) track rows vs GT rows."""
+    g, t = gt_rows.reshape(-1, 7), tr_rows.reshape(-1, 7)
+
+    def sim(gr: IntArray, tr: IntArray) -> FloatArray:
+        return iou_2d_pairs(g[gr, 3:7], t[tr, 3:7]) * (g[gr, 2] == t[tr, 2])
+
+    seq = build_sequence(g[:, 0], g[:, 1], t[:, 0], t[:, 1], sim)
+    h = hota.hota_sequence(seq).summary()
+    clr = clear.clear_sequence(seq)
+    return {"HOTA": h["HOTA"], "DetA": h["DetA"], "AssA": h["AssA"], "IDF1": identity.identity_sequence(seq)["IDF1"],
+            "MOTA": clr["MOTA"], "IDSW": clr["IDSW"]}

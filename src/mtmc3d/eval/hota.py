@@ -26,9 +26,9 @@ from dataclasses import dataclass, field
 import numpy as np
 import numpy.typing as npt
 
+from mtmc3d.core.types import FloatArray
 from mtmc3d.eval.matching import max_weight_matching
 from mtmc3d.eval.sequence import Sequence
-from mtmc3d.types import FloatArray
 
 EPS = float(np.finfo("float").eps)
 #: TrackEval's localisation thresholds (19 values, 0.05 .. 0.95).

@@ -19,7 +19,7 @@ from scipy.optimize import linear_sum_assignment
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from mtmc3d.types import BoolArray, IntArray
+from mtmc3d.core.types import BoolArray, IntArray
 
 
 def split_trivial(rows: IntArray, cols: IntArray, n_rows: int, n_cols: int) -> tuple[BoolArray, IntArray]:

@@ -22,8 +22,8 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from mtmc3d.errors import SceneFormatError
-from mtmc3d.types import FloatArray, IntArray
+from mtmc3d.core.errors import SceneFormatError
+from mtmc3d.core.types import FloatArray, IntArray
 
 #: Callable computing similarities of aligned row pairs: ``sim(gt_rows (K,), tr_rows (K,)) -> (K,)``.
 PairSimilarity = Callable[[IntArray, IntArray], FloatArray]

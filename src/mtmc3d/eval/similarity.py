@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from mtmc3d.core.types import FloatArray
 from mtmc3d.geometry.boxes import iou_2d_xyxy, pair_intersection_volume
-from mtmc3d.types import FloatArray
 
 
 def iou_3d_pairs(ca: FloatArray, sa: FloatArray, ya: FloatArray, cb: FloatArray, sb: FloatArray,

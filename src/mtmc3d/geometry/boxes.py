@@ -20,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
-from mtmc3d.types import Boxes3D, FloatArray
+from mtmc3d.core.types import Boxes3D, FloatArray
 
 #: vertex capacity added per clip step: a convex K-gon cut by a half-plane has at most K + 1 vertices (only
 #: strict sign changes create vertices, so a vertex lying exactly on a clip line is never duplicated).

@@ -18,8 +18,8 @@ from functools import cached_property
 import numpy as np
 import numpy.typing as npt
 
-from mtmc3d.errors import SceneFormatError
-from mtmc3d.types import FloatArray
+from mtmc3d.core.errors import SceneFormatError
+from mtmc3d.core.types import FloatArray
 
 _ROTATION_TOL = 1e-4
 # Largest camera distance from the world origin accepted, in metres: a warehouse is hundreds of metres

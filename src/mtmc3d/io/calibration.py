@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from mtmc3d.errors import SceneFormatError
+from mtmc3d.core.errors import SceneFormatError
 from mtmc3d.geometry.camera import Camera
 from mtmc3d.io.atomic import atomic_write
 

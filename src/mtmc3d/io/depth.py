@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from mtmc3d.errors import DepthFileError, SceneFormatError, where
+from mtmc3d.core.errors import DepthFileError, SceneFormatError, where
 from mtmc3d.io.atomic import AtomicOutput, atomic_path
 from mtmc3d.io.inflate import INFLATE_ERRORS, Inflate, resolve
 

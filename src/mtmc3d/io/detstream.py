@@ -17,7 +17,7 @@ memory-mapped side files, whose touched pages stay in the process's RSS): for a 
   slice of the window's arrays. The pipeline asks for frames in increasing order, so every byte is read
   twice in all (index pass + window).
 
-Returns the same :class:`~mtmc3d.types.Detections` as the table (``det_index`` = file row; pinned by
+Returns the same :class:`~mtmc3d.core.types.Detections` as the table (``det_index`` = file row; pinned by
 tests/test_io_detstream.py). Cost: O(rows) for the index pass; per frame O(rows of the frame) amortised.
 Memory: O(frames) for the index + O(window x rows per frame x (1 + embedding dim)) for the window.
 """
@@ -33,7 +33,8 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 
-from mtmc3d.errors import SceneFormatError
+from mtmc3d.core.errors import SceneFormatError
+from mtmc3d.core.types import Detections
 from mtmc3d.io.motdet import (
     COLUMNS,
     MOT_COLUMNS,
@@ -45,7 +46,6 @@ from mtmc3d.io.motdet import (
     read_detections,
     resolve_side_paths,
 )
-from mtmc3d.types import Detections
 
 BLOCK_BYTES = 1 << 20  # text read per step of the index pass
 SIDE_BLOCK_ROWS = 4096  # side-file rows checked per step (bounded transient memory)

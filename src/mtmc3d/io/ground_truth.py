@@ -20,9 +20,9 @@ from typing import Any
 
 import numpy as np
 
-from mtmc3d.errors import SceneFormatError
+from mtmc3d.core.errors import SceneFormatError
+from mtmc3d.core.types import CLASS_NAMES, Boxes3D, class_id
 from mtmc3d.io.atomic import atomic_write
-from mtmc3d.types import CLASS_NAMES, Boxes3D, class_id
 
 CHUNK_BYTES = 4 << 20
 INT64_MAX = (1 << 63) - 1

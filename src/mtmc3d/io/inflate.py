@@ -19,7 +19,7 @@ import importlib
 import zlib
 from collections.abc import Callable
 
-from mtmc3d.errors import ConfigError
+from mtmc3d.core.errors import ConfigError
 
 Inflate = Callable[[bytes, int], bytes]  # (compressed chunk, expected size in bytes) -> inflated bytes
 

@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from mtmc3d.errors import SceneFormatError
+from mtmc3d.core.errors import SceneFormatError
 from mtmc3d.io.atomic import AtomicOutput, atomic_path
 
 MASK_NAME = "instance_{frame:05d}"

@@ -12,7 +12,7 @@ Readers tell the layouts apart by the number of fields (8 or 10, the same in eve
 (N_rows x K x 3 float32, ``x, y, confidence``) are row-aligned with the text file.
 
 :class:`DetectionTable` keeps all rows as arrays sorted by frame (stable, so rows of one frame keep file
-order) and hands out one frame as :class:`~mtmc3d.types.Detections` whose ``det_index`` is the file row.
+order) and hands out one frame as :class:`~mtmc3d.core.types.Detections` whose ``det_index`` is the file row.
 """
 
 from __future__ import annotations
@@ -25,10 +25,10 @@ from tokenize import TokenError
 import numpy as np
 import numpy.typing as npt
 
-from mtmc3d.errors import SceneFormatError
+from mtmc3d.core.errors import SceneFormatError
+from mtmc3d.core.types import NUM_CLASSES, Detections
 from mtmc3d.io.atomic import AtomicOutput, atomic_path, atomic_write
 from mtmc3d.io.textrows import read_text, split_rows, to_matrix
-from mtmc3d.types import NUM_CLASSES, Detections
 
 # What numpy's .npy reader raises for a damaged header (besides OSError / ValueError): a header that does not
 # tokenize or parse as a dict literal, a shape too large for a C long or for a memory map, a short file.

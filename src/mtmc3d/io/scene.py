@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from mtmc3d.errors import SceneFormatError
+from mtmc3d.core.errors import SceneFormatError
 from mtmc3d.geometry.camera import Camera
 from mtmc3d.io.calibration import MapInfo, read_calibration
 
@@ -88,9 +88,9 @@ class Scene:
     # ------------------------------------------------------------------------------------------ inspection
     def inspect(self, read_gt: bool = True) -> dict[str, Any]:
         """A JSON-able description of the scene and every inconsistency found (see ``mtmc3d inspect``)."""
+        from mtmc3d.core.types import CLASS_NAMES
         from mtmc3d.io.depth import DepthReader
         from mtmc3d.io.video import VideoReader
-        from mtmc3d.types import CLASS_NAMES
 
         problems: list[str] = list(self.calibration_warnings)
         cams_out = []

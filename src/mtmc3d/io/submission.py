@@ -15,10 +15,10 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from mtmc3d.errors import SceneFormatError
+from mtmc3d.core.errors import SceneFormatError
+from mtmc3d.core.types import NUM_CLASSES, Boxes3D
 from mtmc3d.io.atomic import AtomicOutput, atomic_write
 from mtmc3d.io.textrows import read_text, split_rows, to_matrix
-from mtmc3d.types import NUM_CLASSES, Boxes3D
 
 NUM_FIELDS = 11
 # Integer fields (scene, class, object id, frame) are read exactly only below 2^53 (they go through float64);

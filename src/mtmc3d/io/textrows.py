@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mtmc3d.errors import SceneFormatError
+from mtmc3d.core.errors import SceneFormatError
 
 # Longest line accepted, in bytes: a table line is ~100 bytes, so a longer one means the file is not a text
 # table (e.g. /dev/zero or a binary file), which would otherwise be read into memory whole.

@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from mtmc3d.errors import ConfigError, SceneFormatError
+from mtmc3d.core.errors import ConfigError, SceneFormatError
 from mtmc3d.io.atomic import AtomicOutput, atomic_path
 
 # Descriptor 2 is process-wide: two threads swapping it at once could restore each other's /dev/null.

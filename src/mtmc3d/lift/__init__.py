@@ -2,7 +2,7 @@
 
 Masks + depth of every camera -> world point cloud per global track -> DBSCAN -> box -> IoA fusion ->
 yaw refinement; or the fixed class-mean box baseline. Entry point: :class:`Lifter`, which reads each frame's
-:class:`~mtmc3d.types.GlobalTracks` (the multi-camera stage's :class:`~mtmc3d.mtmc.MTMCFrame`).
+:class:`~mtmc3d.core.types.GlobalTracks` (the multi-camera stage's :class:`~mtmc3d.mtmc.MTMCFrame`).
 """
 
 from __future__ import annotations

@@ -9,8 +9,8 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
+from mtmc3d.core.types import Boxes3D
 from mtmc3d.lift.priors import ClassPriors
-from mtmc3d.types import Boxes3D
 
 
 def baseline_boxes(track_id: npt.ArrayLike, class_id: npt.ArrayLike, ground_xy: npt.ArrayLike,

@@ -37,8 +37,8 @@ import numpy as np
 import numpy.typing as npt
 from scipy.spatial import cKDTree
 
+from mtmc3d.core.types import FloatArray, IntArray
 from mtmc3d.lift.pointcloud import group_rows
-from mtmc3d.types import FloatArray, IntArray
 
 
 def connected_labels(n: int, i: npt.NDArray[np.integer], j: npt.NDArray[np.integer]) -> npt.NDArray[np.integer]:

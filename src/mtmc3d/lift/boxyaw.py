@@ -36,12 +36,12 @@ from typing import TYPE_CHECKING
 import numpy as np
 import numpy.typing as npt
 
+from mtmc3d.core.types import FloatArray
 from mtmc3d.geometry.boxes import corners_bev
-from mtmc3d.types import FloatArray
 
 if TYPE_CHECKING:
+    from mtmc3d.core.types import Boxes3D
     from mtmc3d.geometry.camera import Camera
-    from mtmc3d.types import Boxes3D
 
 
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from mtmc3d.configbase import param, validate
+from mtmc3d.core.params import param, validate
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -167,12 +167,12 @@ class LiftConfig:
 
     # ------------------------------------------------------------------------------------------- priors
     priors_path: str = param("", "ClassPriors JSON (mtmc3d priors GT... -o priors.json); '' = built-in "
-                             "defaults from mtmc3d.types.CLASSES")
+                             "defaults from mtmc3d.core.types.CLASSES")
 
     def __post_init__(self) -> None:
         rr = tuple(self.reference_resolution)
         if len(rr) != 2 or any(not isinstance(v, int) or v < 0 for v in rr) or (0 in rr and rr != (0, 0)):
-            from mtmc3d.errors import ConfigError
+            from mtmc3d.core.errors import ConfigError
 
             raise ConfigError(f"config lift.reference_resolution: expected (W, H) positive integers or (0, 0), "
                               f"got {self.reference_resolution!r}")

@@ -27,7 +27,7 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
-from mtmc3d.types import FloatArray
+from mtmc3d.core.types import FloatArray
 
 
 def footprint_yaw(points_xy: npt.ArrayLike, prior_wl: npt.ArrayLike, *, steps: int = 18, low: float = 5.0,

@@ -26,7 +26,7 @@ from collections.abc import Callable
 import numpy as np
 import numpy.typing as npt
 
-from mtmc3d.types import Boxes3D
+from mtmc3d.core.types import Boxes3D
 
 IoAFunction = Callable[[Boxes3D, Boxes3D], npt.NDArray[np.float64]]
 

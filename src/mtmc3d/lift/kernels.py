@@ -48,12 +48,12 @@ def usable(mode: str) -> bool:
     """Whether the compiled kernels run for ``lift.kernels = mode`` ('auto', 'numba', 'numpy'). The first call
     imports numba and compiles (or loads) the kernels; with 'auto' a numba that fails to import or compile
     (e.g. one older than the installed numpy) gives the numpy path with one warning, with 'numba' it is a
-    :class:`~mtmc3d.errors.ConfigError`."""
+    :class:`~mtmc3d.core.errors.ConfigError`."""
     if mode == "numpy" or (mode == "auto" and not HAVE_NUMBA):
         return False
     ok, why = _probe()
     if not ok and mode == "numba":
-        from mtmc3d.errors import ConfigError
+        from mtmc3d.core.errors import ConfigError
 
         raise ConfigError(f"config lift.kernels: 'numba': the compiled kernels are unavailable ({why})")
     return ok

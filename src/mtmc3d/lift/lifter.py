@@ -18,7 +18,7 @@ Per frame (:meth:`Lifter.update`), for ``mode = "late"``:
 the image, empty mask, all-invalid depth, no DBSCAN cluster, a non-finite fit) gets the baseline box for
 that frame and the reason is counted in :attr:`Lifter.warnings`; the output never holds NaN.
 
-Time per step goes to :attr:`Lifter.timer` (a :class:`~mtmc3d.profiling.StageTimer`; the pipeline's own, so that
+Time per step goes to :attr:`Lifter.timer` (a :class:`~mtmc3d.core.timing.StageTimer`; the pipeline's own, so that
 the steps are sub-stages of ``observe`` and ``lift``). Cost O(objects x views x sampled pixels).
 Steps 2-4 run vectorised over all views of a camera (one back-projection) and all objects of the frame
 (one DBSCAN / extents pass, :func:`mtmc3d.lift.boxfit.select_clusters`), with the numba kernels as the
@@ -42,7 +42,9 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from mtmc3d.errors import ConfigError, DepthFileError
+from mtmc3d.core.errors import ConfigError, DepthFileError
+from mtmc3d.core.timing import StageTimer
+from mtmc3d.core.types import Boxes3D, Detections, GlobalTracks
 from mtmc3d.geometry.camera import Camera
 from mtmc3d.lift.baseline import baseline_boxes
 from mtmc3d.lift.boxfit import (
@@ -70,8 +72,6 @@ from mtmc3d.lift.segment import (
     erode_union,
 )
 from mtmc3d.lift.yaw import YawRefiner
-from mtmc3d.profiling import StageTimer
-from mtmc3d.types import Boxes3D, Detections, GlobalTracks
 
 log = logging.getLogger(__name__)
 
@@ -153,7 +153,7 @@ class Lifter:
         segmenter: overrides the segmenter built from ``config.segmenter``.
         mask_paths: camera id -> ``masks/<cam>.h5`` for the oracle segmenter.
         timer: where the steps' times go (:attr:`timer`, as sub-stages of the stage being timed; a fresh
-            :class:`~mtmc3d.profiling.StageTimer` by default, benchmarks pass one with ``time.process_time``).
+            :class:`~mtmc3d.core.timing.StageTimer` by default, benchmarks pass one with ``time.process_time``).
     """
 
     def __init__(self, config: LiftConfig, cameras: Mapping[str, Camera], priors: ClassPriors | None = None, *,

@@ -30,8 +30,8 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from mtmc3d.core.types import BoolArray, FloatArray
 from mtmc3d.geometry.camera import Camera
-from mtmc3d.types import BoolArray, FloatArray
 
 
 @dataclass(frozen=True, eq=False)

@@ -28,13 +28,13 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 
-from mtmc3d.errors import SceneFormatError
+from mtmc3d.core.errors import SceneFormatError
+from mtmc3d.core.types import CLASS_NAMES, CLASSES, NUM_CLASSES, Boxes3D
 from mtmc3d.io.atomic import atomic_write
-from mtmc3d.types import CLASS_NAMES, CLASSES, NUM_CLASSES, Boxes3D
 
 FORMAT = "mtmc3d-priors/1"
 
-# Heading axis of each class in the convention of the size table mtmc3d.types.CLASSES (public team priors:
+# Heading axis of each class in the convention of the size table mtmc3d.core.types.CLASSES (public team priors:
 # a Forklift's long side l = 2.02 m lies along its direction of travel, a Transporter's long side w = 1.43 m
 # along it). Used for classes the training GT gives no heading for. What matters for the boxes and the metric
 # is that the default offset is consistent with the default (w, l): box (w, l, yaw) and (l, w, yaw + pi/2)
@@ -141,7 +141,7 @@ class ClassPriors:
 
     @classmethod
     def default(cls) -> ClassPriors:
-        """Built-in priors: sizes of :data:`mtmc3d.types.CLASSES` with the heading axes of that table
+        """Built-in priors: sizes of :data:`mtmc3d.core.types.CLASSES` with the heading axes of that table
         (:data:`DEFAULT_HEADING_AXIS`: offset 0 for ``"x"``, -pi/2 for ``"y"``)."""
         size = np.array([c.size for c in CLASSES], dtype=np.float64)
         return cls(size=size, volume=np.prod(size, axis=1), yaw_offset=axis_offsets(DEFAULT_HEADING_AXIS),

@@ -45,9 +45,9 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
-from mtmc3d.errors import SceneFormatError
+from mtmc3d.core.errors import SceneFormatError
+from mtmc3d.core.types import BoolArray, FloatArray, IntArray
 from mtmc3d.lift.pointcloud import PixelGeometry
-from mtmc3d.types import BoolArray, FloatArray, IntArray
 
 
 def grid_shape(roi: npt.ArrayLike, step: int) -> tuple[int, int]:

@@ -30,8 +30,8 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from mtmc3d.core.types import FloatArray
 from mtmc3d.lift.priors import ClassPriors, wrap_angle
-from mtmc3d.types import FloatArray
 
 
 @dataclass

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from mtmc3d.configbase import param, validate
+from mtmc3d.core.params import param, validate
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -160,7 +160,7 @@ class MTMCConfig:
 
     def __post_init__(self) -> None:
         validate(self, "mtmc")
-        from mtmc3d.errors import ConfigError
+        from mtmc3d.core.errors import ConfigError
 
         idx = self.ankle_indices
         if not (isinstance(idx, tuple) and len(idx) == 2 and all(isinstance(i, int) and i >= 0 for i in idx)):

@@ -4,7 +4,7 @@ The paper selects "the 2D target's representative foot point": the ankle keypoin
 legs are clearly visible, otherwise the bottom-middle of the box; the point is mapped to the floor through
 the camera's ground homography (:meth:`mtmc3d.geometry.camera.Camera.ground_point_homography`).
 
-Here a row uses its ankles when (a) its class is a pedestrian class (:func:`mtmc3d.types.is_pedestrian`),
+Here a row uses its ankles when (a) its class is a pedestrian class (:func:`mtmc3d.core.types.is_pedestrian`),
 (b) keypoints are given, (c) at least ``ankle_min_count`` of the two ankles have confidence
 ``>= ankle_min_confidence`` and lie inside the box grown by ``ankle_box_margin``; the foot point is then
 the mean of those ankles. Cost: O(N) vectorised, a few microseconds per camera.
@@ -14,10 +14,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from mtmc3d.errors import SceneFormatError, where
+from mtmc3d.core.errors import SceneFormatError, where
+from mtmc3d.core.types import BoolArray, Detections, FloatArray, is_pedestrian
 from mtmc3d.geometry.camera import Camera
 from mtmc3d.mtmc.config import MTMCConfig
-from mtmc3d.types import BoolArray, Detections, FloatArray, is_pedestrian
 
 
 def foot_pixels(dets: Detections, config: MTMCConfig, *, camera: str | None = None,

@@ -24,12 +24,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from mtmc3d.core.types import FloatArray, IntArray
 from mtmc3d.mtmc.config import MTMCConfig
 from mtmc3d.mtmc.observations import Observations
 from mtmc3d.mtmc.spatial import Clusters
 from mtmc3d.mtmc.temporal import INADMISSIBLE, StagedAssociator, assign_admissible, pool_clusters
 from mtmc3d.mtmc.tracks import Track
-from mtmc3d.types import FloatArray, IntArray
 
 
 def _minmax(x: FloatArray) -> FloatArray:

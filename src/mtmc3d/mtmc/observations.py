@@ -18,11 +18,11 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from mtmc3d.errors import SceneFormatError, where
+from mtmc3d.core.errors import SceneFormatError, where
+from mtmc3d.core.types import NUM_CLASSES, BoolArray, Detections, FloatArray, IntArray
 from mtmc3d.geometry.camera import Camera
 from mtmc3d.mtmc.config import MTMCConfig
 from mtmc3d.mtmc.footpoint import ground_points
-from mtmc3d.types import NUM_CLASSES, BoolArray, Detections, FloatArray, IntArray
 
 KEY_STRIDE = 1 << 40  # local ids must stay below this (about 1.1e12)
 

@@ -8,8 +8,8 @@ Table 2 is the lift stage's ``mode = "baseline"`` (:func:`mtmc3d.lift.baseline.b
 
 from __future__ import annotations
 
+from mtmc3d.core.types import Detections
 from mtmc3d.mtmc.tracker import MTMCFrame
-from mtmc3d.types import Detections
 
 
 def global_id_detections(result: MTMCFrame, camera: str, tracked: Detections) -> Detections:

@@ -31,9 +31,9 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from mtmc3d.core.types import BoolArray, FloatArray, IntArray, is_pedestrian
 from mtmc3d.mtmc.config import MTMCConfig
 from mtmc3d.mtmc.observations import Observations
-from mtmc3d.types import BoolArray, FloatArray, IntArray, is_pedestrian
 
 
 @dataclass(frozen=True, eq=False)

@@ -38,11 +38,11 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
+from mtmc3d.core.types import FloatArray, IntArray
 from mtmc3d.mtmc.config import MTMCConfig
 from mtmc3d.mtmc.observations import KEY_STRIDE, Observations
 from mtmc3d.mtmc.spatial import Clusters, summarise
 from mtmc3d.mtmc.tracks import Track, TrackBook, TrackState
-from mtmc3d.types import FloatArray, IntArray
 
 INADMISSIBLE = 1e6  # the cost of a (track, cluster) pair that may not match
 

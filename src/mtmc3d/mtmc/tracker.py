@@ -23,7 +23,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from mtmc3d.errors import SceneFormatError, where
+from mtmc3d.core.errors import SceneFormatError, where
+from mtmc3d.core.types import Detections, FloatArray, GlobalTracks, IntArray
 from mtmc3d.geometry.camera import Camera
 from mtmc3d.mtmc.config import MTMCConfig
 from mtmc3d.mtmc.hungarian import HungarianAssociator
@@ -31,16 +32,15 @@ from mtmc3d.mtmc.observations import Observations, gather
 from mtmc3d.mtmc.spatial import Clusters, cluster
 from mtmc3d.mtmc.temporal import ConsistencyAssociator, StagedAssociator
 from mtmc3d.mtmc.tracks import Track
-from mtmc3d.types import Detections, FloatArray, GlobalTracks, IntArray
 
 
 @dataclass(frozen=True, eq=False)
 class MTMCFrame(GlobalTracks):
     """The multi-camera tracker's output for one frame: its output tracks with their member views
-    (:class:`~mtmc3d.types.GlobalTracks`, what the lift stage reads) and, per camera, the global id and the
+    (:class:`~mtmc3d.core.types.GlobalTracks`, what the lift stage reads) and, per camera, the global id and the
     foot point of every tracked row.
 
-    Attributes (beyond :class:`~mtmc3d.types.GlobalTracks`', whose ``camera_ids`` are the tracker's
+    Attributes (beyond :class:`~mtmc3d.core.types.GlobalTracks`', whose ``camera_ids`` are the tracker's
     cameras, ``xy`` the centroid of this frame's members and ``score`` their mean detection score; the
     member views are ordered by track, camera index and row):
         frame: the frame index.

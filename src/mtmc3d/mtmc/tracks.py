@@ -24,10 +24,10 @@ from enum import IntEnum
 import numpy as np
 import numpy.typing as npt
 
+from mtmc3d.core.types import NUM_CLASSES, FloatArray, IntArray
 from mtmc3d.mtmc.config import MTMCConfig
 from mtmc3d.mtmc.observations import Observations
 from mtmc3d.mtmc.spatial import summarise
-from mtmc3d.types import NUM_CLASSES, FloatArray, IntArray
 
 
 class TrackState(IntEnum):

@@ -34,11 +34,11 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
-from mtmc3d.errors import SceneFormatError
+from mtmc3d.core.errors import SceneFormatError
+from mtmc3d.core.types import Detections
 from mtmc3d.perception.config import PerceptionConfig
 from mtmc3d.perception.protocols import ImageBGR, l2_normalise
 from mtmc3d.perception.reid import crop_rois
-from mtmc3d.types import Detections
 
 
 class ClassicAppearance:

@@ -24,11 +24,11 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 
-from mtmc3d.errors import SceneFormatError
+from mtmc3d.core.errors import SceneFormatError
+from mtmc3d.core.types import Detections
 from mtmc3d.io.motdet import DetectionTable, read_detections, side_paths
 from mtmc3d.perception.pose import coco17_to_crowdpose14
 from mtmc3d.perception.protocols import NUM_KEYPOINTS, ImageBGR
-from mtmc3d.types import Detections
 
 #: Largest difference (pixels) between a detection's box and its file row's box still taken as the same row
 #: (the text format stores 2 decimals).

@@ -2,7 +2,7 @@
 
 Every ONNX adapter (YOLO detect / pose, ReID, SAM encoder / decoder) opens its model through
 :class:`OnnxModel`, so that a missing file, a file that is not an ONNX model, a model with the wrong inputs
-or unexpected outputs all fail with one :class:`~mtmc3d.errors.ModelError` whose message names the model
+or unexpected outputs all fail with one :class:`~mtmc3d.core.errors.ModelError` whose message names the model
 (its role and path) and says what was expected. Nothing is ever downloaded: the path must exist.
 
 onnxruntime is an optional dependency (``pip install mtmc3d[onnx]``); it is imported only here, when a model
@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from mtmc3d.errors import ModelError
+from mtmc3d.core.errors import ModelError
 
 Dim = int | str | None
 

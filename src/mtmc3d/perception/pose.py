@@ -25,11 +25,11 @@ import numpy as np
 import numpy.typing as npt
 from scipy.optimize import linear_sum_assignment
 
+from mtmc3d.core.types import Detections, is_pedestrian
 from mtmc3d.perception.config import PerceptionConfig
 from mtmc3d.perception.onnx_common import OnnxModel, parse_metadata_literal
 from mtmc3d.perception.protocols import NUM_KEYPOINTS, ImageBGR
 from mtmc3d.perception.yolo import Letterbox, decode_yolo, input_shape, letterbox, nms, to_input_tensor
-from mtmc3d.types import Detections, is_pedestrian
 
 #: CrowdPose-14 index -> COCO-17 index for the 12 limb joints (shoulders .. ankles).
 COCO_LIMBS = np.arange(5, 17)

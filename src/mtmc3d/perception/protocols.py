@@ -8,7 +8,7 @@ Conventions shared by all protocols:
 
 - Images are OpenCV frames: ``(H, W, 3)`` uint8 in **BGR** channel order, as returned by
   :class:`mtmc3d.io.video.VideoReader`. File-backed sources accept ``None`` for the image.
-- Boxes are :class:`mtmc3d.types.Detections` of one camera and frame (``xyxy`` in image pixels); a source
+- Boxes are :class:`mtmc3d.core.types.Detections` of one camera and frame (``xyxy`` in image pixels); a source
   that reads rows of a file uses ``det_index`` (the provenance row) to find its rows, so outputs stay
   row-aligned with the input whatever filtering happened in between.
 - Frames are AIC frame numbers (0-based).
@@ -26,7 +26,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 import numpy.typing as npt
 
-from mtmc3d.types import Detections
+from mtmc3d.core.types import Detections
 
 ImageBGR = npt.NDArray[np.uint8]
 

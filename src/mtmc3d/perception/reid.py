@@ -19,11 +19,11 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
-from mtmc3d.errors import ConfigError
+from mtmc3d.core.errors import ConfigError
+from mtmc3d.core.types import Detections
 from mtmc3d.perception.config import PerceptionConfig
 from mtmc3d.perception.onnx_common import OnnxModel
 from mtmc3d.perception.protocols import ImageBGR, l2_normalise
-from mtmc3d.types import Detections
 
 
 @dataclass(frozen=True)

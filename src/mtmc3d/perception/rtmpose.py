@@ -27,12 +27,12 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from mtmc3d.errors import ConfigError
+from mtmc3d.core.errors import ConfigError
+from mtmc3d.core.types import Detections
 from mtmc3d.perception.config import PerceptionConfig
 from mtmc3d.perception.onnx_common import OnnxModel
 from mtmc3d.perception.pose import coco17_to_crowdpose14, pose_targets
 from mtmc3d.perception.protocols import NUM_KEYPOINTS, ImageBGR
-from mtmc3d.types import Detections
 
 
 @dataclass(frozen=True)

@@ -37,7 +37,7 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
-from mtmc3d.errors import ConfigError
+from mtmc3d.core.errors import ConfigError
 from mtmc3d.perception.config import PerceptionConfig
 from mtmc3d.perception.onnx_common import OnnxModel
 from mtmc3d.perception.protocols import ImageBGR

@@ -31,11 +31,11 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
-from mtmc3d.errors import ConfigError
+from mtmc3d.core.errors import ConfigError
+from mtmc3d.core.types import CLASS_NAMES, Detections, FloatArray
 from mtmc3d.perception.config import PerceptionConfig
 from mtmc3d.perception.onnx_common import OnnxModel, parse_metadata_literal
 from mtmc3d.perception.protocols import ImageBGR
-from mtmc3d.types import CLASS_NAMES, Detections, FloatArray
 
 # --------------------------------------------------------------------------------------------------------------
 # Letterbox

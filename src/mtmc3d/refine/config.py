@@ -1,7 +1,7 @@
 """Configuration of the offline refinement (config section ``refine``, :mod:`mtmc3d.refine`).
 
 Not part of the online system: ``mtmc3d refine`` and ``mtmc3d track --offline`` read it. Each step has an
-on/off switch (an ablation row each, :data:`mtmc3d.ablation.REFINE_ROWS`); the numbers that decide are either
+on/off switch (an ablation row each, :data:`mtmc3d.apps.ablation.REFINE_ROWS`); the numbers that decide are either
 learned from the online output itself (speeds, noise levels, appearance thresholds, entry/exit zones) or
 are the quantiles and factors below that say how those learned values are used.
 """
@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from mtmc3d.configbase import param, validate
+from mtmc3d.core.params import param, validate
 
 
 @dataclass(frozen=True, kw_only=True)

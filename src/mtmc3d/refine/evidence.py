@@ -28,9 +28,9 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from mtmc3d.errors import SceneFormatError
+from mtmc3d.core.errors import SceneFormatError
+from mtmc3d.core.types import NUM_CLASSES
 from mtmc3d.io.atomic import AtomicOutput, atomic_write
-from mtmc3d.types import NUM_CLASSES
 
 MAGIC = "# mtmc3d evidence 1"
 FIELDS = ("frame", "object_id", "class_id", "observed", "views", "cameras", "score")

@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from mtmc3d.core.types import NUM_CLASSES, FloatArray, IntArray
 from mtmc3d.geometry.camera import Camera
 from mtmc3d.io.atomic import atomic_write
 from mtmc3d.io.submission import BoxTable, format_submission
@@ -39,7 +40,6 @@ from mtmc3d.refine.config import RefineConfig
 from mtmc3d.refine.relink import TrackSummaries, appearance_threshold, border_points, chains, relink
 from mtmc3d.refine.smooth import NoiseStats, robust_cv_smooth, smooth_yaw
 from mtmc3d.refine.store import Track, TrackStore
-from mtmc3d.types import NUM_CLASSES, FloatArray, IntArray
 
 SPEED_BIN = 0.02      # m/s per bin of the per-class speed histograms
 SPEED_BINS = 1000     # up to 20 m/s

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from mtmc3d.types import FloatArray, IntArray
+from mtmc3d.core.types import FloatArray, IntArray
 
 
 @dataclass(frozen=True, eq=False)

@@ -31,7 +31,7 @@ import numpy as np
 import numpy.typing as npt
 from scipy.linalg import solveh_banded
 
-from mtmc3d.types import NUM_CLASSES, FloatArray, IntArray
+from mtmc3d.core.types import NUM_CLASSES, FloatArray, IntArray
 
 CLIP_MADS = 5.0
 EPS_PRECISION = 1e-6       # a vague prior on every state (a track with one measurement has no velocity)

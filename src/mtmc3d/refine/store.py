@@ -19,9 +19,9 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 
-from mtmc3d.errors import SceneFormatError
+from mtmc3d.core.errors import SceneFormatError
+from mtmc3d.core.types import FloatArray, IntArray
 from mtmc3d.io.submission import parse_submission_text
-from mtmc3d.types import FloatArray, IntArray
 
 BLOCK_ROWS = 1 << 16
 

@@ -18,9 +18,9 @@ from typing import Protocol
 
 import numpy.typing as npt
 
+from mtmc3d.core.types import Detections
 from mtmc3d.sct.config import SCTConfig
 from mtmc3d.sct.ocsort import CMCHook, Features, OCSortTracker
-from mtmc3d.types import Detections
 
 __all__ = ["CMCHook", "Features", "OCSortTracker", "SCTConfig", "Tracker", "make_tracker"]
 

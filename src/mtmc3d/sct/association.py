@@ -23,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from mtmc3d.types import BoolArray, FloatArray, IntArray
+from mtmc3d.core.types import BoolArray, FloatArray, IntArray
 
 _FORBIDDEN = 1.0e6     # cost of a disallowed pair: larger than any sum of allowed similarities
 _DIR_EPS = 1.0e-6      # added to a displacement norm (as the reference) so a zero displacement gives 0

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from mtmc3d.configbase import param, validate
+from mtmc3d.core.params import param, validate
 
 ASSO_FUNCS = ("iou", "giou", "diou", "ciou")
 
@@ -103,7 +103,7 @@ class SCTConfig:
     def __post_init__(self) -> None:
         validate(self, "sct")
         if self.use_byte and self.low_det_thresh >= self.det_thresh:
-            from mtmc3d.errors import ConfigError
+            from mtmc3d.core.errors import ConfigError
 
             raise ConfigError(f"config sct.low_det_thresh: {self.low_det_thresh} must be below "
                               f"sct.det_thresh ({self.det_thresh}) when use_byte is on")

@@ -24,8 +24,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from mtmc3d.errors import SceneFormatError
-from mtmc3d.types import Detections, FloatArray
+from mtmc3d.core.errors import SceneFormatError
+from mtmc3d.core.types import Detections, FloatArray
 
 
 def prepare_embeddings(dets: Detections, expected_dim: int | None, where: str) -> FloatArray | None:

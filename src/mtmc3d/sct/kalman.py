@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mtmc3d.types import FloatArray, IntArray
+from mtmc3d.core.types import FloatArray, IntArray
 
 DIM_X = 7
 DIM_Z = 4

@@ -42,12 +42,12 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from mtmc3d.errors import SceneFormatError, where
+from mtmc3d.core.errors import SceneFormatError, where
+from mtmc3d.core.types import Detections, FloatArray, IntArray
 from mtmc3d.sct import association as asc
 from mtmc3d.sct import kalman as kf
 from mtmc3d.sct.config import SCTConfig
 from mtmc3d.sct.deepocsort import dynamic_alpha, ema_update, prepare_embeddings
-from mtmc3d.types import Detections, FloatArray, IntArray
 
 #: Camera-motion-compensation hook: 0-based frame index -> (2, 3) affine ``[m | t]`` mapping the previous
 #: frame's pixels to this frame's, or None for no motion.

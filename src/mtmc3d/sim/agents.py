@@ -33,8 +33,8 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from mtmc3d.core.types import CLASSES, FloatArray
 from mtmc3d.sim.config import SimConfig
-from mtmc3d.types import CLASSES, FloatArray
 
 NAV_MARGIN = 0.15        # extra clearance (m) kept from shelves / walls beyond the body
 UNIFORMS = ((255, 120, 20), (30, 40, 90), (40, 90, 200), (40, 80, 170), (90, 110, 60), (70, 80, 50))

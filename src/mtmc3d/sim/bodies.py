@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from mtmc3d.types import FloatArray
+from mtmc3d.core.types import FloatArray
 
 BOX, VCAP, CAP = 0, 1, 2
 KEYPOINT_NAMES = ("left_shoulder", "right_shoulder", "left_elbow", "right_elbow", "left_wrist", "right_wrist",

@@ -9,9 +9,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from mtmc3d.configbase import param, validate
-from mtmc3d.errors import ConfigError
-from mtmc3d.types import NUM_CLASSES
+from mtmc3d.core.errors import ConfigError
+from mtmc3d.core.params import param, validate
+from mtmc3d.core.types import NUM_CLASSES
 
 DET_NOISE_LEVELS = ("none", "easy", "medium", "hard")
 

@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from mtmc3d.core.types import CLASSES, Boxes3D, FloatArray
 from mtmc3d.geometry.camera import Camera
 from mtmc3d.sim.agents import Agents, Trajectories, make_agents
 from mtmc3d.sim.bodies import Pose, Prim, body_prims, keypoints_3d
@@ -37,7 +38,6 @@ from mtmc3d.sim.perception import NOISE_LEVELS, identity_latents, simulate_detec
 from mtmc3d.sim.render import CameraRenderer
 from mtmc3d.sim.sensor import sensor_depth, texture_field
 from mtmc3d.sim.world import World, build_world, draw_map, place_cameras
-from mtmc3d.types import CLASSES, Boxes3D, FloatArray
 
 S_WORLD, S_CAMERAS, S_AGENTS, S_MOTION, S_LATENT, S_DETECT, S_DEPTH, S_COLOUR, S_TEXTURE = range(9)
 SWING_SPEED = 1.2  # m/s at which the gait swing is full
@@ -58,7 +58,7 @@ PRESETS: dict[str, dict[str, Any]] = {
 
 def preset_config(name: str, **overrides: Any) -> SimConfig:
     """A :class:`SimConfig` from a named preset, with field overrides."""
-    from mtmc3d.errors import ConfigError
+    from mtmc3d.core.errors import ConfigError
 
     if name not in PRESETS:
         raise ConfigError(f"unknown sim preset {name!r}; expected one of {', '.join(PRESETS)}")

@@ -16,11 +16,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mtmc3d.core.types import CLASSES, BoolArray, FloatArray
 from mtmc3d.sim.agents import NAV_MARGIN, Agents, Trajectories, wrap
 from mtmc3d.sim.config import SimConfig
 from mtmc3d.sim.navigation import Planner
 from mtmc3d.sim.world import World
-from mtmc3d.types import CLASSES, BoolArray, FloatArray
 
 INACTIVE, MOVING, IDLE, GONE, FOLLOW = 0, 1, 2, 3, 4  # agent modes
 LIVE = (MOVING, IDLE, FOLLOW)

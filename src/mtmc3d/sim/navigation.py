@@ -16,8 +16,8 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
+from mtmc3d.core.types import FloatArray
 from mtmc3d.sim.world import World
-from mtmc3d.types import FloatArray
 
 CORNER_CUT = 0.6  # metres: longest corner cut of the smoothing
 

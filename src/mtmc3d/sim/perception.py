@@ -39,10 +39,10 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from mtmc3d.core.types import Detections, FloatArray
 from mtmc3d.geometry.camera import Camera
 from mtmc3d.sim.bodies import NUM_KEYPOINTS
 from mtmc3d.sim.config import SimConfig
-from mtmc3d.types import Detections, FloatArray
 
 PEDESTRIAN_SET = (0, 4, 5)
 ROBOT_SET = (2, 3)

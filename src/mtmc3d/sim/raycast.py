@@ -15,9 +15,9 @@ from functools import cached_property
 import numpy as np
 import numpy.typing as npt
 
+from mtmc3d.core.types import FloatArray
 from mtmc3d.geometry.camera import Camera
 from mtmc3d.sim.bodies import BOX, CAP, VCAP, Prim
-from mtmc3d.types import FloatArray
 
 NEAR = 0.05                               # metres: hits closer than this are ignored
 LIGHT = np.array([0.35, 0.25, 1.0]) / np.linalg.norm([0.35, 0.25, 1.0])

@@ -25,11 +25,11 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from mtmc3d.core.types import FloatArray
 from mtmc3d.geometry.camera import Camera
 from mtmc3d.sim.bodies import BOX, Prim
 from mtmc3d.sim.raycast import NEAR, STRIPE, Rays, intersect, normals, project_rect, shade
 from mtmc3d.sim.world import WALL, World
-from mtmc3d.types import FloatArray
 
 __all__ = ["CameraRenderer", "FrameRender", "Rays", "depth_to_mm", "intersect", "project_rect", "render_static"]
 

@@ -19,10 +19,10 @@ import numpy as np
 import numpy.typing as npt
 from scipy import ndimage
 
+from mtmc3d.core.types import BoolArray, FloatArray
 from mtmc3d.geometry.camera import Camera
 from mtmc3d.io.calibration import MapInfo
 from mtmc3d.sim.config import SimConfig
-from mtmc3d.types import BoolArray, FloatArray
 
 WALL, SHELF = 0, 1
 OUTSIDE_MARGIN = 3.0  # metres of floor modelled outside the walls (navigation only)

@@ -23,9 +23,9 @@ from collections.abc import Callable
 
 import numpy as np
 
+from mtmc3d.core.types import NUM_CLASSES, Boxes3D, FloatArray, IntArray
 from mtmc3d.geometry.boxes import ioa_3d_arrays
 from mtmc3d.state.config import StateConfig
-from mtmc3d.types import NUM_CLASSES, Boxes3D, FloatArray, IntArray
 
 Evidence = Callable[[Boxes3D], np.ndarray]
 # the per-slot arrays of TrackStates, one row per live state (grown by _slots, filtered by _prune)

@@ -17,9 +17,9 @@ from collections.abc import Callable, Mapping
 import numpy as np
 import numpy.typing as npt
 
+from mtmc3d.core.types import Boxes3D
 from mtmc3d.geometry.boxes import corners_bev
 from mtmc3d.geometry.camera import Camera
-from mtmc3d.types import Boxes3D
 
 DepthRoi = Callable[[str, tuple[int, int, int, int]], "npt.NDArray[np.floating] | None"]
 

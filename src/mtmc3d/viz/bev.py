@@ -31,11 +31,11 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import numpy.typing as npt
 
-from mtmc3d.errors import SceneFormatError
+from mtmc3d.core.errors import SceneFormatError
+from mtmc3d.core.types import FloatArray
 from mtmc3d.geometry.boxes import corners_bev
 from mtmc3d.geometry.camera import Camera
 from mtmc3d.io.submission import BoxTable
-from mtmc3d.types import FloatArray
 from mtmc3d.viz.common import FrameIndex, frame_range, id_colours
 from mtmc3d.viz.config import VizConfig
 from mtmc3d.viz.plots import save_figure
@@ -425,8 +425,8 @@ def bev_video(scene: Scene | None, table: BoxTable, out: str | Path, *, gt: BoxT
 
     Returns the path written (atomically).
     """
+    from mtmc3d.core.progress import progress
     from mtmc3d.io.video import open_video_writer
-    from mtmc3d.progress import progress
 
     cfg = config or VizConfig()
     if frames is None:

@@ -10,9 +10,9 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
-from mtmc3d.errors import SceneFormatError
+from mtmc3d.core.errors import SceneFormatError
+from mtmc3d.core.types import CLASS_NAMES, FloatArray
 from mtmc3d.io.submission import BoxTable
-from mtmc3d.types import CLASS_NAMES, FloatArray
 
 _GOLDEN = 0.6180339887498949
 #: the 12 edges of a box as corner index pairs: bottom ring, top ring, 4 verticals (corner order of

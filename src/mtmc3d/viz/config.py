@@ -1,7 +1,7 @@
 """Drawing settings of the viewers and the report (config section ``viz``).
 
 Nothing here changes a tracking result; the fields only decide what a picture shows and how. They are
-declared with :func:`mtmc3d.configbase.param` like every stage's settings so that ``--set viz.key=value``
+declared with :func:`mtmc3d.core.params.param` like every stage's settings so that ``--set viz.key=value``
 and the default-config printer treat them the same way.
 """
 
@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from mtmc3d.configbase import param, validate
+from mtmc3d.core.params import param, validate
 
 
 @dataclass(frozen=True, kw_only=True)

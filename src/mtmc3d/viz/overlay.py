@@ -21,10 +21,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 import numpy.typing as npt
 
-from mtmc3d.errors import SceneFormatError
+from mtmc3d.core.errors import SceneFormatError
+from mtmc3d.core.types import FloatArray
 from mtmc3d.geometry.camera import Camera
 from mtmc3d.io.submission import BoxTable
-from mtmc3d.types import FloatArray
 from mtmc3d.viz.common import BOX_EDGES, FrameIndex, box_corners_3d, class_name, frame_range, id_colours
 from mtmc3d.viz.config import VizConfig
 
@@ -191,8 +191,8 @@ def render_video(scene: Scene, table: BoxTable, camera_id: str, out: str | Path,
 
     Returns the path written (atomically, on success only).
     """
+    from mtmc3d.core.progress import progress
     from mtmc3d.io.video import VideoReader, open_video_writer
-    from mtmc3d.progress import progress
 
     cfg = config or VizConfig()
     cam = _camera(scene, camera_id)

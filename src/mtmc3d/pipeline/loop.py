@@ -19,22 +19,29 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from mtmc3d.config import PipelineConfig
-from mtmc3d.depthsource import FrameDepth
-from mtmc3d.errors import DepthFileError, SceneFormatError
+from mtmc3d.core.errors import DepthFileError, SceneFormatError
+from mtmc3d.core.progress import make_bar
+from mtmc3d.core.timing import StageTimer
+from mtmc3d.core.types import Boxes3D, Detections
+from mtmc3d.io.depth import DepthReader
+from mtmc3d.io.inflate import resolve
+from mtmc3d.io.motdet import TrackWriter
 from mtmc3d.io.scene import Scene
 from mtmc3d.io.submission import SubmissionWriter
-from mtmc3d.profiling import StageTimer
-from mtmc3d.progress import make_bar
-from mtmc3d.sources import build_sources
-from mtmc3d.types import Boxes3D, Detections
-
-if TYPE_CHECKING:
-    from mtmc3d.mtmc import MTMCFrame
+from mtmc3d.lift import Lifter
+from mtmc3d.lift.segment import PerceptionSegmenter
+from mtmc3d.mtmc import MTMCFrame, MultiCameraTracker
+from mtmc3d.mtmc.output import global_id_detections
+from mtmc3d.pipeline.depth import FrameDepth
+from mtmc3d.pipeline.sources import SceneSources, build_sources
+from mtmc3d.sct import make_tracker
+from mtmc3d.state import TrackStates
+from mtmc3d.state.visibility import seen_through
 
 
 @dataclass(frozen=True, eq=False)
@@ -74,13 +81,9 @@ class Pipeline:
     def __init__(self, config: PipelineConfig, scene: Scene, detections: str | Path | None = None, *,
                  scene_id: int = 0, priors: Any = None, sources: Any = None,
                  depth_readers: Callable[[str], Any] | None = None):
-        """``sources`` / ``depth_readers`` replace the scene's files (the push API, :mod:`mtmc3d.live`):
-        an object with :class:`~mtmc3d.sources.SceneSources`' ``frame`` / ``image`` / ``close`` and
+        """``sources`` / ``depth_readers`` replace the scene's files (the push API, :mod:`mtmc3d.pipeline.live`):
+        an object with :class:`~mtmc3d.pipeline.sources.SceneSources`' ``frame`` / ``image`` / ``close`` and
         ``camera -> DepthReader-like or None``."""
-        from mtmc3d.lift import Lifter
-        from mtmc3d.mtmc import MultiCameraTracker
-        from mtmc3d.sct import make_tracker
-
         self.config = config
         self.scene = scene
         self.scene_id = int(scene_id)
@@ -97,7 +100,6 @@ class Pipeline:
         self.mtmc = MultiCameraTracker(config.mtmc, scene.cameras, appearance=self.sources.embed_mode)
         segmenter = None
         if config.lift.mode == "late" and config.lift.segmenter == "sam":
-            from mtmc3d.lift.lifter import PerceptionSegmenter
             from mtmc3d.perception.sam import SamSegmenter
 
             segmenter = PerceptionSegmenter(SamSegmenter.from_config(config.perception))
@@ -115,12 +117,8 @@ class Pipeline:
         self.states = None
         sc = config.state
         if sc.enabled == "on" or (sc.enabled == "auto" and self.priors.unseen_fraction > sc.auto_unseen_fraction):
-            from mtmc3d.state import TrackStates
-
             fps = float(np.median([c.fps for c in scene.cameras.values()]))
             self.states = TrackStates(config.state, fps, rigid=self.lifter.rigid)
-        from mtmc3d.io.inflate import resolve
-
         self.inflate_backend = resolve(config.run.inflate)[0]  # a backend that is not installed fails here
         self._depth: dict[str, Any] = {}
         self._depth_bad: dict[str, DepthFileError] = {}
@@ -143,8 +141,6 @@ class Pipeline:
         return dict(zip(self.camera_ids, self._pool.map(fn, self.camera_ids), strict=True))
 
     def _depth_reader(self, cam: str) -> Any:
-        from mtmc3d.io.depth import DepthReader
-
         if cam in self._depth_bad:  # a file that does not open is not reopened every frame (on_bad_depth=skip)
             bad = self._depth_bad[cam]
             raise DepthFileError(str(bad), bad.reason)
@@ -176,8 +172,6 @@ class Pipeline:
         """Whether frame t+1's inputs are prepared on a worker during frame t (``run.decode_ahead``): with
         detection files (a model detector and SAM masks read the sources on the main thread) and the real
         depth source (not one handed in by a caller)."""
-        from mtmc3d.sources import SceneSources
-
         cfg = self.config
         return (cfg.run.decode_ahead and isinstance(self.sources, SceneSources) and self.sources.detector is None
                 and cfg.lift.segmenter != "sam" and "depth_source" not in self.__dict__)
@@ -220,7 +214,7 @@ class Pipeline:
                      ready: FrameDepth | None = None) -> FrameDepth:
         """The frame's depth source for the cameras ``used``: the one decoded ahead (``ready``), else with
         ``run.depth_threads = 2`` they are decoded before the Lifter starts, on two threads
-        (:mod:`mtmc3d.depthsource`)."""
+        (:mod:`mtmc3d.pipeline.depth`)."""
         if ready is not None:
             return ready
         src = self.depth_source(frame, tracked if self.config.run.depth_regions else None)
@@ -235,8 +229,6 @@ class Pipeline:
         sc = self.config.state
         if not sc.coast_see_through:
             return None
-        from mtmc3d.state.visibility import seen_through
-
         def roi_depth(cam: str, roi: tuple[int, int, int, int]) -> Any:
             try:
                 return depth(cam, roi)
@@ -420,8 +412,6 @@ class _OutputHooks:
     """Optional per-camera outputs of the intermediate stages (``--sct-out``, ``--mtmc-out``), streamed to disk."""
 
     def __init__(self, pipe: Pipeline, outputs: Mapping[str, Path], file_format: str = "mtmc3d"):
-        from mtmc3d.io.motdet import TrackWriter
-
         self.writers: dict[str, dict[str, TrackWriter]] = {
             kind: {cam: TrackWriter(Path(folder) / f"{cam}.txt", file_format) for cam in pipe.camera_ids}
             for kind, folder in outputs.items() if kind in ("sct", "mtmc")}
@@ -433,8 +423,6 @@ class _OutputHooks:
         self.active = bool(self.writers) or self.evidence is not None
 
     def __call__(self, res: FrameOutput) -> None:
-        from mtmc3d.mtmc.output import global_id_detections
-
         if self.evidence is not None:
             self.evidence(res)
         for cam, d in res.tracked.items():

@@ -62,18 +62,19 @@ def run_demo(out_dir: str | Path, *, seed: int = 3, quick: bool = False, workers
     """Run the demo into ``out_dir`` and return the path of ``report.html``."""
     import json
 
-    from mtmc3d.ablation import BEYOND_ROWS, METRICS, TABLE2_ROWS, format_table, run_ablation, score_submission
-    from mtmc3d.commands.common import scene_id_of, scene_id_story
+    from mtmc3d.apps.ablation import BEYOND_ROWS, METRICS, TABLE2_ROWS, format_table, run_ablation
     from mtmc3d.config import PipelineConfig
+    from mtmc3d.core.types import CLASS_NAMES
     from mtmc3d.eval.aic25 import ALPHAS, load_ground_truth_table
+    from mtmc3d.eval.scoring import score_submission
     from mtmc3d.io.atomic import atomic_write
     from mtmc3d.io.scene import Scene
+    from mtmc3d.io.sceneid import scene_id_of, scene_id_story
     from mtmc3d.io.submission import read_submission
     from mtmc3d.io.video import find_ffmpeg
     from mtmc3d.lift.priors import learn_priors
     from mtmc3d.sim.config import SimConfig
     from mtmc3d.sim.generate import generate_scene
-    from mtmc3d.types import CLASS_NAMES
     from mtmc3d.viz.bev import bev_video
     from mtmc3d.viz.config import VizConfig
     from mtmc3d.viz.report import Section, scene_figures, write_report

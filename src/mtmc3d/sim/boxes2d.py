@@ -8,8 +8,7 @@ occlusion, misses above an occlusion level and at random, scores ``0.3 + 0.65 Io
 Poisson false positives; ReID embeddings are an identity latent (look-alike groups share part of it) plus
 noise growing with occlusion. GT rows are the true boxes of objects not (almost) fully hidden.
 
-:func:`score_2d` scores track rows against GT rows with the project's TrackEval-equal engines
-(:mod:`mtmc3d.eval`): HOTA / DetA / AssA, IDF1, MOTA, IDSW with class-aware 2D IoU.
+:func:`mtmc3d.eval.eval2d.score_2d` scores track rows (:func:`mtmc3d.eval.eval2d.rows`) against GT rows.
 
 Cost: O(K^2) per frame for K objects (pairwise occlusion).
 """
@@ -20,9 +19,8 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
-import numpy.typing as npt
 
-from mtmc3d.types import Detections, FloatArray, IntArray
+from mtmc3d.core.types import Detections, FloatArray, IntArray
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -128,29 +126,3 @@ def moving_boxes(seed: int, p: MovingBoxes | None = None) -> Iterator[SyntheticF
                           class_id=np.concatenate([cls[det], rng.integers(0, 4, n_fp)]), embedding=embs)
         yield SyntheticFrame(gt_id=gt.astype(np.int64), gt_xyxy=true[gt], gt_class=cls[gt].astype(np.int64),
                              detections=dets)
-
-
-def rows(frame: int, ids: npt.ArrayLike, classes: npt.ArrayLike, xyxy: FloatArray) -> FloatArray:
-    """(N, 7) rows ``(frame, id, class, x1, y1, x2, y2)`` for :func:`score_2d`."""
-    ids = np.asarray(ids).reshape(-1)
-    return np.column_stack([np.full(ids.size, frame), ids, np.asarray(classes).reshape(-1), xyxy.reshape(-1, 4)])
-
-
-def score_2d(gt_rows: FloatArray, tr_rows: FloatArray) -> dict[str, float]:
-    """HOTA, DetA, AssA (alpha-averaged), IDF1, MOTA in [0, 1] and IDSW of (N, 7) track rows vs GT rows."""
-    from mtmc3d.eval.clear import clear_sequence
-    from mtmc3d.eval.hota import hota_sequence
-    from mtmc3d.eval.identity import identity_sequence
-    from mtmc3d.eval.sequence import build_sequence
-    from mtmc3d.eval.similarity import iou_2d_pairs
-
-    g, t = gt_rows.reshape(-1, 7), tr_rows.reshape(-1, 7)
-
-    def sim(gr: IntArray, tr: IntArray) -> FloatArray:
-        return iou_2d_pairs(g[gr, 3:7], t[tr, 3:7]) * (g[gr, 2] == t[tr, 2])
-
-    seq = build_sequence(g[:, 0], g[:, 1], t[:, 0], t[:, 1], sim)
-    h = hota_sequence(seq).summary()
-    clr = clear_sequence(seq)
-    return {"HOTA": h["HOTA"], "DetA": h["DetA"], "AssA": h["AssA"], "IDF1": identity_sequence(seq)["IDF1"],
-            "MOTA": clr["MOTA"], "IDSW": clr["IDSW"]}

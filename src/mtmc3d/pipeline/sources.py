@@ -25,18 +25,18 @@ from typing import Any
 
 import numpy as np
 
-from mtmc3d.errors import SceneFormatError
+from mtmc3d.core.errors import SceneFormatError
+from mtmc3d.core.timing import StageTimer
+from mtmc3d.core.types import Detections
 from mtmc3d.io.detstream import DetectionStream, open_detections
 from mtmc3d.io.motdet import DetectionTable, side_paths
 from mtmc3d.io.scene import Scene
 from mtmc3d.perception.config import PerceptionConfig
-from mtmc3d.profiling import StageTimer
-from mtmc3d.types import Detections
 
 
 def _model(path: str, key: str) -> str:
     if not path:
-        from mtmc3d.errors import ConfigError
+        from mtmc3d.core.errors import ConfigError
 
         raise ConfigError(f"config {key}: this backend needs a local ONNX model path (nothing is downloaded)")
     return path

@@ -11,8 +11,8 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
+from mtmc3d.core.types import Boxes3D, FloatArray
 from mtmc3d.geometry.camera import Camera
-from mtmc3d.types import Boxes3D, FloatArray
 
 
 def render(camera: Camera, boxes: Boxes3D, *, floor: bool = True, max_depth: float = 100.0,

@@ -18,8 +18,8 @@ from collections.abc import Callable, Iterable, Mapping
 from concurrent.futures import Executor
 from typing import Any
 
-from mtmc3d.profiling import StageTimer
-from mtmc3d.types import Detections
+from mtmc3d.core.timing import StageTimer
+from mtmc3d.core.types import Detections
 
 Reader = Callable[[str], Any]  # camera -> DepthReader or None
 

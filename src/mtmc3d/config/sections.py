@@ -3,7 +3,7 @@
 Each stage owns its frozen dataclass (``perception.config.PerceptionConfig``, ``sct.config.SCTConfig``,
 ``mtmc.config.MTMCConfig``, ``lift.config.LiftConfig``); :class:`PipelineConfig` composes them with the
 paper's defaults. :func:`load_config` reads a TOML file and applies ``section.key=value`` overrides, rejecting
-unknown sections and keys and out-of-range values with the key named (:class:`~mtmc3d.errors.ConfigError`).
+unknown sections and keys and out-of-range values with the key named (:class:`~mtmc3d.core.errors.ConfigError`).
 :func:`to_toml` prints the full configuration with every field's documentation as comments.
 """
 
@@ -16,8 +16,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from mtmc3d.configbase import param, validate
-from mtmc3d.errors import ConfigError
+from mtmc3d.core.errors import ConfigError
+from mtmc3d.core.params import param, validate
 from mtmc3d.lift.config import LiftConfig
 from mtmc3d.mtmc.config import MTMCConfig
 from mtmc3d.perception.config import PerceptionConfig
@@ -75,7 +75,7 @@ SECTIONS: dict[str, type] = {
 #: Named sets of values applied under a configuration file and ``--set`` (``--preset NAME``). ``default`` is the
 #: best configuration we have measured (docs/benchmarks.md: the foreign scene and our simulator); ``paper``
 #: restores the paper's system where the default goes beyond it, and the paper's ablation rows (Table 2) are
-#: variants of it (:mod:`mtmc3d.ablation`).
+#: variants of it (:mod:`mtmc3d.apps.ablation`).
 PRESETS: dict[str, dict[str, Any]] = {
     "default": {},
     "paper": {
@@ -216,7 +216,7 @@ def to_toml(cfg: PipelineConfig | None = None, comments: bool = True, *, advance
     have their default value (a file loaded back gives the same configuration either way)."""
     import textwrap
 
-    from mtmc3d.configbase import is_advanced
+    from mtmc3d.core.params import is_advanced
 
     cfg = cfg or PipelineConfig()
     lines: list[str] = ["# mtmc3d configuration. Load with --config FILE; override single keys with",

@@ -15,7 +15,7 @@ frame gives the boxes the folder-driven ``track`` gives on the same inputs. A ca
 has no detections (and no depth) in it. Depth is ``(H, W)`` per camera at the calibration's resolution:
 uint16 millimetres (the AIC25 convention, 0 = no surface) or float metres (NaN or <= 0 = no surface).
 Embeddings ``(N, D)`` and keypoints ``(N, K, 3)`` (CrowdPose-14 order) ride on the
-:class:`~mtmc3d.types.Detections`, or are given to :meth:`LivePipeline.push` beside them.
+:class:`~mtmc3d.core.types.Detections`, or are given to :meth:`LivePipeline.push` beside them.
 
 Converters: :func:`detections_from_numpy` (boxes, scores, classes as arrays) and
 :func:`detections_from_ultralytics` (an Ultralytics ``Results``, read by duck typing: ``boxes.xyxy``,
@@ -36,12 +36,12 @@ import numpy as np
 import numpy.typing as npt
 
 from mtmc3d.config import PipelineConfig
-from mtmc3d.errors import ConfigError, SceneFormatError
+from mtmc3d.core.errors import ConfigError, SceneFormatError
+from mtmc3d.core.types import NUM_CLASSES, Detections
 from mtmc3d.geometry.camera import Camera
 from mtmc3d.io.depth import Roi, mm_to_metres
 from mtmc3d.io.scene import Scene, camera_sort_key
 from mtmc3d.pipeline import FrameOutput, Pipeline
-from mtmc3d.types import NUM_CLASSES, Detections
 
 
 class _PushedDepth:

@@ -1,6 +1,6 @@
 """Where the scenes of a batch run: a local ``spawn`` process pool or a dask.distributed cluster.
 
-Both take the tasks to run and report each :class:`~mtmc3d.runner.SceneResult` through ``on_result`` as it
+Both take the tasks to run and report each :class:`~mtmc3d.batch.runner.SceneResult` through ``on_result`` as it
 arrives; a scene's error never stops the others.
 
 - :func:`run_local`: :class:`concurrent.futures.ProcessPoolExecutor` (``spawn``). A worker that dies (killed
@@ -24,8 +24,8 @@ import uuid
 from collections.abc import Callable
 from typing import Any
 
-from mtmc3d.errors import ConfigError
-from mtmc3d.runner import OnResult, SceneFn, SceneResult, SceneTask, execute_scene, failed_result
+from mtmc3d.batch.tasks import OnResult, SceneFn, SceneResult, SceneTask, execute_scene, failed_result
+from mtmc3d.core.errors import ConfigError
 
 
 def run_local(tasks: list[SceneTask], workers: int, scene_fn: SceneFn | None, on_result: OnResult,
@@ -77,7 +77,7 @@ def run_local(tasks: list[SceneTask], workers: int, scene_fn: SceneFn | None, on
 
 
 def execute_in_pool(task: SceneTask, scene_fn: SceneFn | None) -> SceneResult:
-    """:func:`~mtmc3d.runner.execute_scene` in a pool worker. The ``SystemExit`` that SIGTERM raises there (the
+    """:func:`~mtmc3d.batch.runner.execute_scene` in a pool worker. The ``SystemExit`` that SIGTERM raises there (the
     batch stops, or its parent died: see :func:`die_with_parent`) ends the process once the scene's ``with``
     blocks have unwound; the pool would otherwise return it as the task's result and start the next queued
     scene in the same worker, and the batch would wait for that scene before it could stop."""

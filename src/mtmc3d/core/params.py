@@ -3,7 +3,7 @@
 Every stage owns one frozen, keyword-only dataclass (e.g. ``mtmc3d.sct.config.SCTConfig``) whose fields are
 declared with :func:`param`: a default (the paper's value), a docstring saying what raising it trades off,
 and optional bounds or choices. :func:`validate` (called from ``__post_init__``) checks every field against
-its declaration and raises :class:`~mtmc3d.errors.ConfigError` naming the key.
+its declaration and raises :class:`~mtmc3d.core.errors.ConfigError` naming the key.
 
     @dataclass(frozen=True, kw_only=True)
     class FooConfig:
@@ -25,7 +25,7 @@ import dataclasses
 from collections.abc import Sequence
 from typing import Any
 
-from mtmc3d.errors import ConfigError
+from mtmc3d.core.errors import ConfigError
 
 
 def param(default: Any, doc: str, *, lo: float | None = None, hi: float | None = None,
@@ -58,7 +58,7 @@ def _check_scalar(key: str, value: Any, meta: dict[str, Any]) -> None:
 
 def validate(obj: Any, section: str) -> None:
     """Check every field of a config dataclass against its :func:`param` declaration."""
-    from mtmc3d.types import NUM_CLASSES
+    from mtmc3d.core.types import NUM_CLASSES
 
     for f in dataclasses.fields(obj):
         value = getattr(obj, f.name)
