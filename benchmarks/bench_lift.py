@@ -2,7 +2,7 @@
 frame, summed over cameras, at 1920x1080, against the number of objects and cameras; and the accuracy lost
 by pixel subsampling / voxel downsampling / the DBSCAN backend.
 
-Scenes are analytic renders (mtmc3d.lift.synthetic): people, forklifts and robots on a floor in an
+Scenes are analytic renders (mtmc3d.sim.cuboids): people, forklifts and robots on a floor in an
 8 m x 8 m area, seen by a ring of cameras at 10 m. Depth rendering is excluded from the timings (the issue
 excludes depth decoding). Reported: median over repeats of the per-frame stage CPU times (process time, so
 that other jobs on a shared machine do not inflate them) divided by the number of objects.
@@ -20,14 +20,18 @@ import time
 
 import numpy as np
 
+from mtmc3d.core.timing import StageTimer
+from mtmc3d.core.types import Boxes3D, Detections, GlobalTracks
 from mtmc3d.geometry.boxes import iou_3d
-from mtmc3d.lift import LiftConfig, Lifter, LiftTracks
-from mtmc3d.lift.lifter import STAGES
-from mtmc3d.lift.synthetic import project_boxes, render, ring_cameras
-from mtmc3d.types import Boxes3D, Detections
+from mtmc3d.lift import LiftConfig, Lifter
+from mtmc3d.lift.lifter import STAGES, _Members
+from mtmc3d.sim.cuboids import project_boxes, render, ring_cameras
 
 SIZES = {0: (0.6, 0.46, 1.8), 1: (1.16, 2.02, 2.5), 2: (0.7, 0.45, 0.43), 5: (0.54, 0.8, 1.7)}
 
+
+def _members(tracks: GlobalTracks) -> list[list[tuple[str, int]]]:
+    return [tracks.members(i) for i in range(len(tracks))]
 
 def make_scene(n_obj: int, n_cam: int, seed: int = 0, width: int = 1920, height: int = 1080):
     rng = np.random.default_rng(seed)
@@ -54,7 +58,7 @@ def make_scene(n_obj: int, n_cam: int, seed: int = 0, width: int = 1920, height:
         tracked[cid] = Detections(xyxy=xyxy[vis], score=np.full(len(vis), 0.9), class_id=cls[vis])
         for row, k in enumerate(vis.tolist()):
             members[k].append((cid, row))
-    tracks = LiftTracks(global_id=np.arange(n_obj), class_id=cls, ground_xy=gt.centre[:, :2].copy(),
+    tracks = GlobalTracks.from_members(track_id=np.arange(n_obj), class_id=cls, xy=gt.centre[:, :2].copy(),
                         score=np.full(n_obj, 0.8), members=[members[k] for k in range(n_obj)])
     return cams, gt, tracks, tracked, depth, inst
 
@@ -64,14 +68,14 @@ def run(cfg: LiftConfig, scene, repeats: int) -> tuple[dict[str, float], Boxes3D
     per = {s: [] for s in (*STAGES, "total")}
     out = None
     for _ in range(repeats):
-        lifter = Lifter(cfg, cams, clock=time.process_time)
+        lifter = Lifter(cfg, cams, timer=StageTimer(clock=time.process_time))
         t0 = time.process_time()
         out = lifter.update(0, tracks, tracked, depth.get, inst.get)
         total = time.process_time() - t0
         for s in STAGES:
-            per[s].append(lifter.timings[s])
+            per[s].append(lifter.timer.seconds.get(s, 0.0))
         per["total"].append(total)
-    n = len(tracks.global_id)
+    n = len(tracks.track_id)
     return {s: 1e3 * float(np.median(v)) / n for s, v in per.items()}, out
 
 
@@ -108,25 +112,24 @@ def main() -> None:
         print(f"| {n_obj} | {n_cam} | {pix:.0f} | {pts:.0f} | {t['mask']:.3f} | {t['backproject']:.3f} | "
               f"{t['dbscan']:.3f} | "
               f"{t['fit']:.3f} | {t['fusion']:.3f} | {t['total']:.3f} |")
-    print("\n## Subsampling / backend vs accuracy (10 objects, 3 cameras, oracle and depth masks)\n")
-    print("| segmenter | mask_max_pixels | max_pixels_per_view | voxel_size | DBSCAN | ms/object | mean 3D IoU | "
+    print("\n## Subsampling vs accuracy (10 objects, 3 cameras, oracle and depth masks)\n")
+    print("| segmenter | mask_max_pixels | max_pixels_per_view | voxel_size | ms/object | mean 3D IoU | "
           "centre err (cm) |")
-    print("|---|---:|---:|---:|---|---:|---:|---:|")
+    print("|---|---:|---:|---:|---:|---:|---:|")
     scene = make_scene(10, 3, seed=13)
     # reference: every pixel at full resolution, voxels of 0.05 m (4x below eps; without voxels the eps-pairs
     # of ~20k points per object need gigabytes)
-    variants = [(0, 0, 0.05, "graph"), (0, 1500, 0.05, "graph"), (2000, 800, 0.1, "graph"),
-                (2000, 800, 0.1, "sklearn"), (2000, 400, 0.1, "graph"), (1000, 400, 0.1, "graph"),
-                (2000, 800, 0.15, "graph")]
+    variants = [(0, 0, 0.05), (0, 1500, 0.05), (2000, 800, 0.1), (2000, 400, 0.1), (1000, 400, 0.1),
+                (2000, 800, 0.15)]
     if args.quick:
-        variants = [(0, 0, 0.05, "graph"), (2000, 800, 0.1, "graph")]
+        variants = [(0, 0, 0.05), (2000, 800, 0.1)]
     for seg in ("oracle", "depth"):
-        for mask_cap, cap, vox, backend in variants:
+        for mask_cap, cap, vox in variants:
             cfg = LiftConfig(yaw_refine=False, segmenter=seg, mask_max_pixels=mask_cap, max_pixels_per_view=cap,
-                             max_pixels_per_object=cap * 3, voxel_size=vox, dbscan_backend=backend)
+                             max_pixels_per_object=cap * 3, voxel_size=vox)
             t, out = run(cfg, scene, 1 if cap == 0 else repeats)
             iou, err = accuracy(out, scene[1])
-            print(f"| {seg} | {mask_cap or 'full'} | {cap or 'all'} | {vox or 'off'} | {backend} | {t['total']:.3f} | "
+            print(f"| {seg} | {mask_cap or 'full'} | {cap or 'all'} | {vox} | {t['total']:.3f} | "
                   f"{iou:.4f} | {err:.2f} |")
 
 
@@ -135,8 +138,8 @@ def dense_frame(repeats: int = 9) -> None:
     scene = make_scene(20, 8, seed=28)
     cfg = LiftConfig(yaw_refine=False)
     t, out = run(cfg, scene, repeats)
-    n = len(scene[2].global_id)
-    views = sum(len(m) for m in scene[2].members)
+    n = len(scene[2].track_id)
+    views = len(scene[2].member_track)
     print(f"## One dense frame: {n} objects, 8 cameras, {views} object views, 1920x1080, depth segmenter, defaults\n")
     print("| mask | backproject | DBSCAN | fit | fusion | total (ms/frame) | mean 3D IoU |")
     print("|---:|---:|---:|---:|---:|---:|---:|")
@@ -146,19 +149,17 @@ def dense_frame(repeats: int = 9) -> None:
 
 def _points_per_object(cfg: LiftConfig, scene) -> float:
     """Mean number of weighted points entering DBSCAN per object (after stride and voxels)."""
-    from mtmc3d.lift.pointcloud import voxel_downsample
-
     cams, _, tracks, tracked, depth, _ = scene
     lifter = Lifter(cfg, cams)
-    clouds = lifter._collect_points(0, [list(m) for m in tracks.members], tracks.class_id, tracked, depth.get, None)
-    return float(np.mean([voxel_downsample(p, w, cfg.voxel_size)[0].shape[0] for p, w in clouds]))
+    clouds, _ = lifter._collect_points(0, _Members.of(tracks), tracks.class_id, tracked, depth.get, None)
+    return float(np.mean([np.unique(np.floor(p / cfg.voxel_size), axis=0).shape[0] for p, _ in clouds]))
 
 
 def _pixels_per_object(cfg: LiftConfig, scene) -> float:
     """Mean number of back-projected (stride-subsampled) pixels per object over all cameras."""
     cams, _, tracks, tracked, depth, _ = scene
     lifter = Lifter(cfg, cams)
-    clouds = lifter._collect_points(0, [list(m) for m in tracks.members], tracks.class_id, tracked, depth.get, None)
+    clouds, _ = lifter._collect_points(0, _Members.of(tracks), tracks.class_id, tracked, depth.get, None)
     return float(np.mean([p.shape[0] for p, _ in clouds]))
 
 

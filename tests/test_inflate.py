@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mtmc3d.errors import ConfigError
+from mtmc3d.core.errors import ConfigError
 from mtmc3d.io import inflate
 from mtmc3d.io.depth import DepthReader, chunk_rects
 
@@ -105,6 +105,7 @@ def test_region_reads_do_not_depend_on_the_backend(tmp_path: Path, kind: str) ->
         assert np.isnan(part[~cov]).all()
 
 
+@pytest.mark.slow
 def test_tracking_output_does_not_depend_on_the_backend(tmp_path: Path) -> None:
     """A tiny simulated scene with AIC25-like sensor depth (texture, noise, quantisation), tracked with every
     installed backend and with plain zlib: the same submission bytes."""

@@ -6,19 +6,21 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mtmc3d.geometry.camera import Camera
-from mtmc3d.lift import LiftConfig, Lifter, LiftTracks
-from mtmc3d.lift.boxfit import (
+from lift_oracles import (
     box_extents,
     dbscan_labels,
     gate_size,
     largest_cluster,
+    masked_points,
     select_cluster,
-    weighted_quantile,
+    voxel_downsample,
 )
-from mtmc3d.lift.pointcloud import PixelGeometry, choose_stride, masked_points, voxel_downsample
-from mtmc3d.lift.synthetic import project_boxes, render, ring_cameras
-from mtmc3d.types import Boxes3D, Detections
+from mtmc3d.core.types import Boxes3D, Detections, GlobalTracks
+from mtmc3d.geometry.camera import Camera
+from mtmc3d.lift import LiftConfig, Lifter
+from mtmc3d.lift.boxfit import weighted_quantile
+from mtmc3d.lift.pointcloud import PixelGeometry, choose_stride
+from mtmc3d.sim.cuboids import project_boxes, render, ring_cameras
 
 
 def _cam() -> Camera:
@@ -98,6 +100,7 @@ def _partition(labels: np.ndarray, core: np.ndarray) -> set[frozenset[int]]:
     return {frozenset(np.flatnonzero((labels == k) & core).tolist()) for k in np.unique(labels[labels >= 0])}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed, n, eps, min_samples", [(0, 0, 0.2, 5), (1, 200, 0.2, 20), (2, 400, 0.15, 50),
                                                        (3, 100, 0.3, 1000)])
 def test_graph_dbscan_matches_sklearn(seed, n, eps, min_samples):
@@ -174,7 +177,7 @@ def test_cuboid_seen_by_three_cameras_gives_true_box(segmenter, cls, centre, siz
     for cid, cam in cams.items():
         depth[cid], inst[cid] = render(cam, gt)
         tracked[cid] = Detections(xyxy=project_boxes(cam, gt, inst[cid]), score=[0.9], class_id=[cls])
-    tracks = LiftTracks(global_id=np.array([3]), class_id=np.array([cls]), ground_xy=np.array([centre]),
+    tracks = GlobalTracks.from_members(track_id=np.array([3]), class_id=np.array([cls]), xy=np.array([centre]),
                         score=np.array([0.8]), members=[[(c, 0) for c in cams]])
     cfg = LiftConfig(segmenter=segmenter, yaw_refine=False, default_yaw=yaw)
     lifter = Lifter(cfg, cams)
@@ -288,7 +291,7 @@ def test_single_camera_forklift_centre(centre_mode, tol):
     sz[1] = size
     priors = ClassPriors(size=sz, volume=np.prod(sz, axis=1), yaw_offset=d.yaw_offset, heading_axis=d.heading_axis,
                          samples=np.full(6, 100), heading_samples=d.heading_samples, size_std=np.zeros((6, 3)))
-    tracks = LiftTracks(global_id=np.array([1]), class_id=np.array([1]), ground_xy=np.array([[0.2, 0.1]]),
+    tracks = GlobalTracks.from_members(track_id=np.array([1]), class_id=np.array([1]), xy=np.array([[0.2, 0.1]]),
                         score=np.array([0.9]), members=[[("Camera", 0)]])
     cfg = LiftConfig(segmenter="oracle", yaw_refine=False, default_yaw=0.3, xy_centre=centre_mode,
                      rigid_size_cv=0.05)

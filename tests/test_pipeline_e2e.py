@@ -15,6 +15,8 @@ from mtmc3d.io.scene import Scene
 from mtmc3d.io.submission import read_submission
 from mtmc3d.pipeline import Pipeline
 
+pytestmark = pytest.mark.slow  # the module's scene fixture takes seconds; `pytest -m 'not slow'` skips it
+
 # The official 3D HOTA of the default system on the tiny preset (seed 3, medium detection noise) when this
 # test was written; a change of more than the tolerance means the tracker's behaviour changed.
 # the default system, and the paper's (--preset paper; 53.67 before the built-in priors got heading axes
@@ -79,7 +81,9 @@ def test_intermediate_outputs_and_frames(tiny: Path, tmp_path: Path):
         sct = read_tracks(tmp_path / "sct" / f"{cam}.txt")
         mtmc = read_tracks(tmp_path / "mtmc" / f"{cam}.txt")
         assert len(sct) >= len(mtmc) > 0
-        assert set(mtmc.ids.tolist()) <= set(sub.object_id.tolist()) | set(mtmc.ids.tolist())
+        # every (frame, global id) a camera's track file shows is a box of the submission in that frame
+        boxes = set(zip(sub.frame.tolist(), sub.object_id.tolist(), strict=True))
+        assert set(zip(mtmc.frame_of_row.tolist(), mtmc.ids.tolist(), strict=True)) <= boxes
     timings = json.loads((tmp_path / "timings.json").read_text())
     assert timings["frames"] == 30 and {"sct", "mtmc", "lift"} <= set(timings["seconds"])
 
@@ -127,7 +131,7 @@ def test_ablate_json(tiny: Path, tmp_path: Path):
 def test_demo_quick(tmp_path: Path):
     import re
 
-    from mtmc3d.demo import QUICK_NOTE, run_demo
+    from mtmc3d.apps.demo import QUICK_NOTE, run_demo
 
     lines: list[str] = []
     report = run_demo(tmp_path / "demo", quick=True, workers=1, progress=False, log=lines.append)

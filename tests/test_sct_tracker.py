@@ -8,10 +8,9 @@ import logging
 import numpy as np
 import pytest
 
-from mtmc3d.errors import ConfigError, SceneFormatError
+from mtmc3d.core.errors import ConfigError, SceneFormatError
+from mtmc3d.core.types import Detections
 from mtmc3d.sct import SCTConfig, make_tracker
-from mtmc3d.sct.sort import make_sort
-from mtmc3d.types import Detections
 
 METHODS = ("sort", "ocsort", "deepocsort")
 EMB = np.eye(3, 16, dtype=np.float32)       # one distinct appearance per object
@@ -81,7 +80,7 @@ def test_target_occluded_20_frames_keeps_id(method, stop):
 
 def test_sort_loses_a_target_that_stopped_while_occluded():
     """The same sequence that OC-SORT keeps (OCR on the last observation): SORT's coasted prediction has left."""
-    out = run(make_sort(SCTConfig()), occluded(stop=True))
+    out = run(make_tracker(SCTConfig(method="sort")), occluded(stop=True))
     assert len(ids_of(out, 0)) == 2
 
 
@@ -94,6 +93,7 @@ def test_stationary_noisy_target_never_switches(method):
     assert ids_of(out, 0) == [1] and all(0 in o for o in out)
 
 
+@pytest.mark.slow
 def test_appearance_resolves_a_crossing_that_motion_gets_wrong():
     ocs = run(make_tracker(SCTConfig(method="ocsort")), bounce())
     deep = run(make_tracker(SCTConfig(method="deepocsort")), bounce())

@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mtmc3d.errors import ConfigError
+from mtmc3d.core.errors import ConfigError
+from mtmc3d.core.types import CLASSES
 from mtmc3d.sim.agents import wrap
 from mtmc3d.sim.config import SimConfig
 from mtmc3d.sim.generate import SceneModel, preset_config
-from mtmc3d.types import CLASSES
 
 SHORT = {"num_frames": 240, "num_cameras": 1, "num_agents": 10, "late_enter_fraction": 0.3,
          "early_leave_fraction": 0.4}
@@ -20,6 +20,7 @@ def model() -> SceneModel:
     return SceneModel.build(preset_config("tiny", **SHORT))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("axis", ["x", "y"])
 def test_yaw_follows_heading(axis: str) -> None:
     m = SceneModel.build(preset_config("tiny", **SHORT, heading_axis=(axis,) * 6))
@@ -36,6 +37,7 @@ def test_yaw_follows_heading(axis: str) -> None:
     assert np.median(err) < 0.05 and np.mean(err < 0.5) > 0.85
 
 
+@pytest.mark.slow
 def test_agents_stay_clear_of_shelves_and_each_other(model: SceneModel) -> None:
     tr, a, w = model.traj, model.agents, model.world
     half_width = 0.5 * a.size[:, :2].min(axis=1)

@@ -7,7 +7,7 @@ import pytest
 
 from mtmc3d.cli import main
 from mtmc3d.commands.render import parse_frames
-from mtmc3d.errors import ConfigError
+from mtmc3d.core.errors import ConfigError
 from mtmc3d.io.ground_truth import read_ground_truth
 from mtmc3d.io.submission import BoxTable, write_submission
 from mtmc3d.io.video import VideoReader
@@ -51,6 +51,7 @@ def test_render_mp4_and_png(scene, capsys):
     assert "wrote" in capsys.readouterr().out
 
 
+@pytest.mark.slow
 def test_bev_png_and_mp4(scene):
     root, tmp = scene
     assert main(["bev", str(root), "--pred", str(tmp / "two_scenes.txt"), "--scene-id", "4", "--gt",

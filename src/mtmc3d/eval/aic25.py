@@ -17,8 +17,7 @@ A repeated object id within one frame of one (scene, class) makes TrackEval fail
 
 Cost: per sequence, a (frame, ground cell) grid join yields the nearby pairs, a bounding-circle / z-interval
 screen drops most of them, exact clipping runs on the rest, then the sparse engines of
-:mod:`mtmc3d.eval.hota`. Measured on this machine (docs/benchmarks/eval.md): 4 scenes x 9000 frames x 25
-objects against a similar-size prediction in 2.9 s of CPU (HOTA + CLEAR + IDF1).
+:mod:`mtmc3d.eval.hota` (speed: docs/benchmarks/eval.md).
 """
 
 from __future__ import annotations
@@ -31,7 +30,8 @@ from typing import Any
 
 import numpy as np
 
-from mtmc3d.errors import SceneFormatError
+from mtmc3d.core.errors import SceneFormatError
+from mtmc3d.core.types import CLASS_NAMES, NUM_CLASSES
 from mtmc3d.eval.clear import clear_sequence
 from mtmc3d.eval.config import EvalConfig
 from mtmc3d.eval.hota import ALPHAS, ARRAY_FIELDS, hota_sequence
@@ -39,7 +39,6 @@ from mtmc3d.eval.identity import identity_sequence
 from mtmc3d.eval.sequence import Sequence, build_sequence, duplicate_rows, near_pairs
 from mtmc3d.eval.similarity import iou_3d_pairs, location_pairs
 from mtmc3d.io.submission import BoxTable
-from mtmc3d.types import CLASS_NAMES, NUM_CLASSES
 
 #: the four numbers of the official leaderboard, in print order.
 HEADLINE = ("HOTA", "DetA", "AssA", "LocA")

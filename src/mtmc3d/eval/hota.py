@@ -16,8 +16,7 @@ Definition followed (TrackEval ``metrics/hota.py``), on one sequence:
 Implementation: the sequence is sparse (:mod:`mtmc3d.eval.sequence`); step 1 is ``bincount`` over pairs and
 ``np.unique`` over (gt id, tracker id) keys; step 2 is :func:`mtmc3d.eval.matching.max_weight_matching`
 (single-pair components matched without a solver); step 3 is a (19, matches) boolean table. Complexity
-O(P log P) for P positive pairs plus one small Hungarian per ambiguous component.
-Measured: see docs/benchmarks/eval.md (4 x 9000 frames x 25 objects in a few seconds).
+O(P log P) for P positive pairs plus one small Hungarian per ambiguous component (speed: docs/benchmarks/eval.md).
 """
 
 from __future__ import annotations
@@ -27,10 +26,10 @@ from dataclasses import dataclass, field
 import numpy as np
 import numpy.typing as npt
 
+from mtmc3d.core.types import FloatArray
 from mtmc3d.eval.matching import max_weight_matching
 from mtmc3d.eval.sequence import Sequence
 
-FloatArray = npt.NDArray[np.float64]
 EPS = float(np.finfo("float").eps)
 #: TrackEval's localisation thresholds (19 values, 0.05 .. 0.95).
 ALPHAS: FloatArray = np.arange(0.05, 0.99, 0.05)

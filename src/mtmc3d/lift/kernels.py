@@ -24,8 +24,7 @@ nearer overlapping boxes) for all boxes of a camera in one call, bit for bit the
 bins in the depth's dtype, the modes and windows in float64, as numpy does); O(sum of samples + claims).
 It is used when the mask and histogram grids agree (the default budgets) and the depth is float32/64.
 
-Measured (benchmarks/bench_scale.py kernels, 8 cameras x 20 objects at 1080p, ~12.6k voxels / ~70k
-eps-pairs and ~147 boxes per frame): see docs/benchmarks/scale.md.
+Speed: ``benchmarks/bench_scale.py kernels``, docs/benchmarks/scale.md.
 """
 
 from __future__ import annotations
@@ -49,12 +48,12 @@ def usable(mode: str) -> bool:
     """Whether the compiled kernels run for ``lift.kernels = mode`` ('auto', 'numba', 'numpy'). The first call
     imports numba and compiles (or loads) the kernels; with 'auto' a numba that fails to import or compile
     (e.g. one older than the installed numpy) gives the numpy path with one warning, with 'numba' it is a
-    :class:`~mtmc3d.errors.ConfigError`."""
+    :class:`~mtmc3d.core.errors.ConfigError`."""
     if mode == "numpy" or (mode == "auto" and not HAVE_NUMBA):
         return False
     ok, why = _probe()
     if not ok and mode == "numba":
-        from mtmc3d.errors import ConfigError
+        from mtmc3d.core.errors import ConfigError
 
         raise ConfigError(f"config lift.kernels: 'numba': the compiled kernels are unavailable ({why})")
     return ok
@@ -248,8 +247,8 @@ def ensure_compiled() -> tuple[Any, Any]:
 
 # ------------------------------------------------------------------------------------------ depth segmenter
 def _mode_of(d: Any, sel: Any, n: int, binv: Any, bin64: float, frac: float, hist: Any) -> float:  # pragma: no cover
-    """:meth:`DepthSegmenter._mode` of ``d[sel[:n]]``, the same arithmetic: bins in ``d``'s dtype (``binv``),
-    the mode in float64 (``bin64``); ``hist`` is scratch."""
+    """:meth:`DepthSegmenter._modes` of the one box ``d[sel[:n]]``, the same arithmetic: bins in ``d``'s dtype
+    (``binv``), the mode in float64 (``bin64``); ``hist`` is scratch."""
     if n == 0:
         return np.inf
     dm = d[sel[0]]

@@ -6,7 +6,7 @@ Per frame (:meth:`Lifter.update`), for ``mode = "late"``:
 2. **back-projection**: for each member ``(camera, row)`` of each global track, its masked pixels with valid
    depth -> world points (:mod:`mtmc3d.lift.pointcloud`); all cameras' points of a track are pooled and
    voxel-downsampled with counts as weights;
-3. **DBSCAN**: per track, the largest cluster (:mod:`mtmc3d.lift.boxfit`);
+3. **DBSCAN**: per track, the largest cluster of its voxels (:mod:`mtmc3d.lift.boxfit`);
 4. **fit**: xy centre, height; yaw from the motion (:mod:`mtmc3d.lift.yaw`), for still objects from the cloud's
    footprint (:mod:`mtmc3d.lift.footprint`) or, for box-shaped classes seen by two cameras, from their 2D boxes
    (:mod:`mtmc3d.lift.boxyaw`, then the extents again at that yaw); extents in the box's frame; class-mean size
@@ -18,41 +18,39 @@ Per frame (:meth:`Lifter.update`), for ``mode = "late"``:
 the image, empty mask, all-invalid depth, no DBSCAN cluster, a non-finite fit) gets the baseline box for
 that frame and the reason is counted in :attr:`Lifter.warnings`; the output never holds NaN.
 
-Time per stage accumulates in :attr:`Lifter.timings` (seconds). Cost O(objects x views x sampled pixels).
+Time per step goes to :attr:`Lifter.timer` (a :class:`~mtmc3d.core.timing.StageTimer`; the pipeline's own, so that
+the steps are sub-stages of ``observe`` and ``lift``). Cost O(objects x views x sampled pixels).
 Steps 2-4 run vectorised over all views of a camera (one back-projection) and all objects of the frame
-(one DBSCAN / extents pass, :func:`mtmc3d.lift.boxfit.select_clusters`); the per-object functions remain
-the reference path (``dbscan_backend = "sklearn"`` or ``voxel_size = 0``).
+(one DBSCAN / extents pass, :func:`mtmc3d.lift.boxfit.select_clusters`), with the numba kernels as the
+compiled twin of the numpy path; the per-object reference implementations are the test oracles
+(tests/lift_oracles.py).
 
-Measured (benchmarks/bench_lift.py, 1920x1080, depth segmenter, defaults, yaw refinement off, CPU time on
-the shared 2-core machine; docs/benchmarks/lift.md): 0.58 ms per object and frame with 1 camera, 0.9-1.1 ms
-with 3, 1.7 ms with 6 cameras seeing it (before the changes below). In the tracker core of
-benchmarks/bench_scale.py (20 objects x 8 cameras, ~147 views per frame): 19 ms per frame for the whole
-stage with the numba kernels — DBSCAN 5.3 (9.0 numpy), masks 5.1 (8.2 numpy), sampling + back-projection
-3.8, fit 3.6 (docs/benchmarks/scale.md).
+Speed: benchmarks/bench_lift.py (docs/benchmarks/lift.md) and the tracker core of benchmarks/bench_scale.py
+(docs/benchmarks/scale.md).
 """
 
 from __future__ import annotations
 
 import logging
-import time
 from collections import Counter
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Mapping
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
-from mtmc3d.errors import ConfigError, DepthFileError
+from mtmc3d.core.errors import ConfigError, DepthFileError
+from mtmc3d.core.timing import StageTimer
+from mtmc3d.core.types import Boxes3D, Detections, GlobalTracks
 from mtmc3d.geometry.camera import Camera
 from mtmc3d.lift.baseline import baseline_boxes
 from mtmc3d.lift.boxfit import (
     ClusterStats,
     box_quantiles_many,
     gate_sizes,
-    select_cluster,
     select_clusters,
     surface_centres,
     view_positions,
@@ -61,7 +59,7 @@ from mtmc3d.lift.boxyaw import silhouette_yaw
 from mtmc3d.lift.config import LiftConfig
 from mtmc3d.lift.footprint import footprint_yaw
 from mtmc3d.lift.fusion import fuse_boxes
-from mtmc3d.lift.pointcloud import PixelGeometry, camera_samples, voxel_downsample
+from mtmc3d.lift.pointcloud import PixelGeometry, camera_samples
 from mtmc3d.lift.priors import ClassPriors
 from mtmc3d.lift.segment import (
     BoxSegmenter,
@@ -74,7 +72,6 @@ from mtmc3d.lift.segment import (
     erode_union,
 )
 from mtmc3d.lift.yaw import YawRefiner
-from mtmc3d.types import Boxes3D, Detections
 
 log = logging.getLogger(__name__)
 
@@ -83,33 +80,25 @@ MaskSource = Callable[[str], Any]
 STAGES = ("mask", "backproject", "dbscan", "fit", "fusion")
 
 
-class TrackedObjects(Protocol):
-    """What the Lifter reads of an MTMC frame (``mtmc3d.mtmc.MTMCFrame`` provides these fields).
-
-    Attributes:
-        global_id: (T,) int global track ids of the output tracks.
-        class_id: (T,) int class ids.
-        ground_xy: (T, 2) float world floor points (m).
-        score: (T,) float scores.
-        members: T sequences of ``(camera_id, row)``: rows of ``tracked[camera_id]`` forming the track.
-    """
-
-    global_id: Any
-    class_id: Any
-    ground_xy: Any
-    score: Any
-    members: Any
-
-
 @dataclass(frozen=True, eq=False)
-class LiftTracks:
-    """A plain :class:`TrackedObjects` (for tests and adapters)."""
+class _Members:
+    """The member views of the objects being lifted, grouped by object (each object's views in their order):
+    (M,) object index, (M,) index into ``cameras``, (M,) row in that camera's tracked detections."""
 
-    global_id: npt.NDArray[np.int64]
-    class_id: npt.NDArray[np.int64]
-    ground_xy: npt.NDArray[np.float64]
-    score: npt.NDArray[np.float64]
-    members: Sequence[Sequence[tuple[str, int]]] = field(default_factory=tuple)
+    obj: npt.NDArray[np.intp]
+    cam: npt.NDArray[np.int64]
+    row: npt.NDArray[np.int64]
+    cameras: tuple[str, ...]
+
+    @classmethod
+    def of(cls, tracks: GlobalTracks) -> _Members:
+        order = np.argsort(tracks.member_track, kind="stable")
+        return cls(obj=tracks.member_track[order].astype(np.intp), cam=tracks.member_camera[order],
+                   row=tracks.member_row[order], cameras=tracks.camera_ids)
+
+    def counts(self, n: int) -> npt.NDArray[np.int64]:
+        """(n,) views per object."""
+        return np.bincount(self.obj, minlength=n)
 
 
 @dataclass(frozen=True, eq=False)
@@ -163,15 +152,16 @@ class Lifter:
         priors: class priors (default: ``config.priors_path`` or the built-in ones).
         segmenter: overrides the segmenter built from ``config.segmenter``.
         mask_paths: camera id -> ``masks/<cam>.h5`` for the oracle segmenter.
-        clock: the clock of :attr:`timings` (wall time by default; benchmarks pass ``time.process_time``).
+        timer: where the steps' times go (:attr:`timer`, as sub-stages of the stage being timed; a fresh
+            :class:`~mtmc3d.core.timing.StageTimer` by default, benchmarks pass one with ``time.process_time``).
     """
 
     def __init__(self, config: LiftConfig, cameras: Mapping[str, Camera], priors: ClassPriors | None = None, *,
                  segmenter: Segmenter | None = None, mask_paths: Mapping[str, str | Path] | None = None,
-                 clock: Callable[[], float] = time.perf_counter, on_bad_depth: str = "stop"):
+                 timer: StageTimer | None = None, on_bad_depth: str = "stop"):
         self.config = config
         self.on_bad_depth = on_bad_depth  # run.on_bad_depth: "stop" re-raises DepthFileError, "skip" counts it
-        self.clock = clock
+        self.timer = timer if timer is not None else StageTimer()
         self.cameras = dict(cameras)
         if priors is None:
             priors = ClassPriors.load(config.priors_path) if config.priors_path else ClassPriors.default()
@@ -197,7 +187,6 @@ class Lifter:
         self._decided: dict[int, tuple[int, float]] = {}  # global id -> (frame, last decided still yaw)
         self.warnings: Counter[str] = Counter()
         self.stats: Counter[str] = Counter()
-        self.timings: dict[str, float] = dict.fromkeys(STAGES, 0.0)
         self._pool: ThreadPoolExecutor | None = None  # the DBSCAN helper thread (lift.threads = 2), made on first use
         if config.kernels == "numba":  # asked for explicitly: fail now, naming the setting, when it cannot run
             self._use_kernels()
@@ -244,7 +233,11 @@ class Lifter:
         rows = [(cam, r) for cam in sorted(tracked) if tracked[cam].track_id is not None
                 for r in np.flatnonzero(tracked[cam].track_id >= 0).tolist()]
         cls = np.array([int(tracked[cam].class_id[r]) for cam, r in rows], dtype=np.int64)
-        members = [[m] for m in rows]
+        cameras = tuple(sorted(tracked))
+        index = {c: k for k, c in enumerate(cameras)}
+        members = _Members(obj=np.arange(len(rows), dtype=np.intp),  # one object per row
+                           cam=np.array([index[c] for c, _ in rows], dtype=np.int64),
+                           row=np.array([r for _, r in rows], dtype=np.int64), cameras=cameras)
         seen = views or {}
         caps = [self._view_cap(seen.get((cam, int(tracked[cam].track_id[r])), 1)) for cam, r in rows]
         clouds, vw = self._collect_points(frame, members, cls, tracked, depth_source, mask_source, caps=caps)
@@ -318,13 +311,13 @@ class Lifter:
         self.stats["observe_implausible"] += int(np.count_nonzero(bad & np.all(np.isfinite(xy), axis=1)))
         return bad
 
-    def update(self, frame: int, mtmc_frame: TrackedObjects, tracked: Mapping[str, Detections],
+    def update(self, frame: int, tracks: GlobalTracks, tracked: Mapping[str, Detections],
                depth_source: DepthSource | None = None, mask_source: MaskSource | None = None) -> Boxes3D:
         """3D boxes of the output tracks of one frame.
 
         Args:
             frame: AIC frame number (frames must come in increasing order).
-            mtmc_frame: the output tracks (:class:`TrackedObjects`).
+            tracks: the output tracks with their member views (an :class:`~mtmc3d.mtmc.MTMCFrame`).
             tracked: camera id -> tracked 2D boxes of this frame (the rows the members point to).
             depth_source: ``camera_id -> (H, W) float32 depth in metres (NaN invalid) or None``.
             mask_source: ``camera_id -> auxiliary segmenter input`` (instance map / image) or None.
@@ -332,36 +325,37 @@ class Lifter:
         Returns:
             One box per output track (fewer after fusion), ``track_id`` = global id, world frame.
         """
-        ids = np.asarray(mtmc_frame.global_id, dtype=np.int64).reshape(-1)
-        cls = np.asarray(mtmc_frame.class_id, dtype=np.int64).reshape(-1)
-        gxy = np.asarray(mtmc_frame.ground_xy, dtype=np.float64).reshape(-1, 2)
-        score = np.asarray(mtmc_frame.score, dtype=np.float64).reshape(-1)
+        cls, gxy = tracks.class_id, tracks.xy
         good = np.all(np.isfinite(gxy), axis=1) & (cls >= 0) & (cls < self.priors.size.shape[0])
         if not np.all(good):
             self._warn("bad_track", int((~good).sum()), frame)
-        keep = np.flatnonzero(good)
-        if keep.size == 0:
+            tracks = tracks.select(np.flatnonzero(good))
+        if len(tracks) == 0:
             return Boxes3D.empty()
-        ids, cls, gxy, score = ids[keep], cls[keep], gxy[keep], score[keep]
-        members = [list(mtmc_frame.members[k]) for k in keep.tolist()]
+        ids, cls, gxy, score = tracks.track_id, tracks.class_id, tracks.xy, tracks.score
+        members = _Members.of(tracks)
         if self.config.mode == "baseline":
             yaw = self._yaw(frame, ids, cls, gxy)
             return baseline_boxes(ids, cls, gxy, score, self.priors, yaw)
         if self._observed is not None and self._observed[0] == frame:
-            clouds, views = self._pooled(members, self._observed[1])
+            clouds, views = self._pooled(members, len(tracks), self._observed[1])
         else:
             clouds, views = self._collect_points(frame, members, cls, tracked, depth_source, mask_source)
         self._observed = None
         boxes = self._fit(frame, ids, cls, gxy, score, clouds, views, members, tracked)
         if self.config.fusion and len(boxes) > 1:
-            t0 = self.clock()
+            t0 = self.timer.clock()
             n0 = len(boxes)
             boxes = fuse_boxes(boxes, self.config.fusion_ioa, same_class=self.config.fusion_classes == "same")
             self.stats["fused"] += n0 - len(boxes)
-            self.timings["fusion"] += self.clock() - t0
+            self._time("fusion", self.timer.clock() - t0)
         return boxes
 
     # ------------------------------------------------------------------------------------------- steps
+    def _time(self, step: str, seconds: float) -> None:
+        """``seconds`` of ``step`` (:data:`STAGES`), a sub-stage of the timer's stage being timed."""
+        self.timer.add(self.timer.child(step), seconds)
+
     def _warn(self, reason: str, n: int, frame: int, camera: str | None = None) -> None:
         if n <= 0:
             return
@@ -421,42 +415,44 @@ class Lifter:
             return np.ones(len(roi), dtype=np.int64)
         return np.maximum(1, np.ceil(np.sqrt(area / cap))).astype(np.int64)
 
-    def _collect_points(self, frame: int, members: list[list[tuple[str, int]]], cls: np.ndarray,
+    def _collect_points(self, frame: int, members: _Members, cls: np.ndarray,
                         tracked: Mapping[str, Detections],
                         depth_source: DepthSource | None,
                         mask_source: MaskSource | None, caps: list[int] | None = None
                         ) -> tuple[list[tuple[np.ndarray, np.ndarray]], _Views]:
+        """The point clouds of the objects (``cls``: (n,) their classes) from their member views: per
+        camera (in name order) the views' masks, their samples and one back-projection."""
         cfg = self.config
+        n = cls.shape[0]
         if caps is None:
-            caps = [self._view_cap(len(m)) for m in members]
-        by_cam: dict[str, list[tuple[int, int]]] = {}
-        for t, mem in enumerate(members):
-            for cam, row in mem:
-                by_cam.setdefault(str(cam), []).append((t, int(row)))
-        parts: list[list[tuple[np.ndarray, np.ndarray]]] = [[] for _ in members]
+            caps = [self._view_cap(int(v)) for v in members.counts(n)]
+        parts: list[list[tuple[np.ndarray, np.ndarray]]] = [[] for _ in range(n)]
         views: list[tuple[int, float, float, float]] = []  # (object, camera x, camera y, weight) per view
         eps = np.asarray(cfg.eps)
         spacing = cfg.max_spacing_factor * eps[np.clip(cls, 0, eps.shape[0] - 1)]
-        for cam in sorted(by_cam):
+        for ci in sorted(np.unique(members.cam).tolist(), key=lambda k: members.cameras[k]):
+            cam = members.cameras[ci]
+            sel = members.cam == ci
+            obj_c, row_c = members.obj[sel], members.row[sel]
             dets = tracked.get(cam)
-            pairs = by_cam[cam]
             if cam not in self.geometry or dets is None:
-                self._warn("unknown_camera", len(pairs), frame, cam)
+                self._warn("unknown_camera", int(obj_c.size), frame, cam)
                 continue
-            pairs_ok = [(t, r) for t, r in pairs if 0 <= r < len(dets)]
-            self._warn("bad_member_row", len(pairs) - len(pairs_ok), frame, cam)
+            ok = (row_c >= 0) & (row_c < len(dets))
+            self._warn("bad_member_row", int(obj_c.size - np.count_nonzero(ok)), frame, cam)
+            pairs_ok = list(zip(obj_c[ok].tolist(), row_c[ok].tolist(), strict=True))
             if not pairs_ok:
                 continue
             depth = self._camera_depth(frame, cam, depth_source, len(pairs_ok))
             if depth is None:
                 continue
-            t0 = self.clock()
+            t0 = self.timer.clock()
             aux = mask_source(cam) if mask_source is not None else None
             view = CameraView(self.geometry[cam], frame, depth, aux)
             steps = self._mask_steps(cam, dets.xyxy)
             masks = erode_union(self.segmenter.segment(view, dets.xyxy, dets.class_id, steps), cfg.erosion_kernel,
                                 self.geometry[cam].shape)
-            t1 = self.clock()
+            t1 = self.timer.clock()
             outside = masks.outside.tolist()
             geom = self.geometry[cam]
             inside = [(t, r) for t, r in pairs_ok if not outside[r]]
@@ -477,8 +473,8 @@ class Lifter:
                         parts[t].append((pts[start:end], wfull[start:end]))
                         views.append((t, cx, cy, float(wfull[start:end].sum())))
                     start = end
-            self.timings["mask"] += t1 - t0
-            self.timings["backproject"] += self.clock() - t1
+            self._time("mask", t1 - t0)
+            self._time("backproject", self.timer.clock() - t1)
         out = []
         for p in parts:
             if not p:
@@ -488,23 +484,27 @@ class Lifter:
         v = np.array(views, dtype=np.float64).reshape(-1, 4)
         return out, _Views(obj=v[:, 0].astype(np.intp), xy=v[:, 1:3], weight=v[:, 3])
 
-    def _boxes2d(self, members: list[list[tuple[str, int]]], tracked: Mapping[str, Detections],
+    def _boxes2d(self, members: _Members, tracked: Mapping[str, Detections],
                  objects: npt.NDArray[np.intp]) -> _Boxes2D:
-        """The detected boxes of every member view of ``objects`` (rows outside ``tracked`` or of unknown
-        cameras skipped); ``obj`` indexes ``objects``."""
+        """The detected boxes of every member view of ``objects`` (increasing object indices; rows outside
+        ``tracked`` or of unknown cameras skipped); ``obj`` indexes ``objects``."""
         obj, cam, rows = [], [], []
-        for t, k in enumerate(objects.tolist()):
-            for c, r in members[k]:
-                dets = tracked.get(str(c))
-                if dets is not None and str(c) in self._cam_index and 0 <= int(r) < len(dets):
-                    obj.append(t)
-                    cam.append(self._cam_index[str(c)])
-                    rows.append(dets.xyxy[int(r)])
+        slot = {k: t for t, k in enumerate(objects.tolist())}
+        for k, c, r in zip(members.obj.tolist(), members.cam.tolist(), members.row.tolist(), strict=True):
+            t = slot.get(k)
+            if t is None:
+                continue
+            name = members.cameras[c]
+            dets = tracked.get(name)
+            if dets is not None and name in self._cam_index and 0 <= r < len(dets):
+                obj.append(t)
+                cam.append(self._cam_index[name])
+                rows.append(dets.xyxy[r])
         ci = np.asarray(cam, dtype=np.int64)
         return _Boxes2D(obj=np.asarray(obj, dtype=np.intp), cam=ci, P=self._cam_P[ci], wh=self._cam_wh[ci],
                         xyxy=np.asarray(rows, dtype=np.float64).reshape(-1, 4))
 
-    def _pooled(self, members: list[list[tuple[str, int]]], seen: dict[tuple[str, int], Any]
+    def _pooled(self, members: _Members, n: int, seen: dict[tuple[str, int], Any]
                 ) -> tuple[list[tuple[np.ndarray, np.ndarray]], _Views]:
         """The clouds of the objects ``members`` from the rows' points kept by :meth:`observe`. A view sampled
         with a higher per-view cap than the object's now (it gained cameras since the previous frame) is thinned
@@ -512,11 +512,15 @@ class Lifter:
         :meth:`_collect_points`'."""
         out: list[tuple[np.ndarray, np.ndarray]] = []
         vo, vxy, vw = [], [], []
-        for t, mem in enumerate(members):
-            cap = self._view_cap(len(mem))
+        rank = np.argsort(np.argsort(np.array(members.cameras, dtype=object), kind="stable"), kind="stable")
+        order = np.lexsort((np.arange(members.obj.size), rank[members.cam], members.obj))  # camera name order
+        bounds = np.searchsorted(members.obj[order], np.arange(n + 1))
+        counts = np.diff(bounds)
+        for t in range(n):
+            cap = self._view_cap(int(counts[t]))
             pts, wts = [], []
-            for key in sorted(mem, key=lambda m: str(m[0])):  # camera order, as _collect_points pools them
-                got = seen.get((str(key[0]), int(key[1])))
+            for m in order[bounds[t]:bounds[t + 1]].tolist():  # as _collect_points pools them
+                got = seen.get((members.cameras[int(members.cam[m])], int(members.row[m])))
                 if got is None:
                     continue
                 (p, w), cxy, cw, sampled_cap = got
@@ -589,7 +593,7 @@ class Lifter:
 
     def _silhouette_yaw(self, frame: int, ids: npt.NDArray[np.int64], cls: npt.NDArray[np.int64],
                         boxy: npt.NDArray[np.bool_], centre_xy: npt.NDArray[np.float64],
-                        members: list[list[tuple[str, int]]], tracked: Mapping[str, Detections],
+                        members: _Members, tracked: Mapping[str, Detections],
                         yaw: npt.NDArray[np.float64]) -> None:
         """In place: the yaw of the objects ``boxy`` from their 2D boxes in two or more cameras at ``centre_xy``
         (:func:`mtmc3d.lift.boxyaw.silhouette_yaw`); undecided ones keep their yaw (the last decided one with
@@ -605,31 +609,23 @@ class Lifter:
 
     def _fit(self, frame: int, ids: npt.NDArray[np.int64], cls: npt.NDArray[np.int64], gxy: npt.NDArray[np.float64],
              score: npt.NDArray[np.float64], clouds: list[tuple[np.ndarray, np.ndarray]], views: _Views,
-             members: list[list[tuple[str, int]]], tracked: Mapping[str, Detections]) -> Boxes3D:
+             members: _Members, tracked: Mapping[str, Detections]) -> Boxes3D:
         cfg = self.config
         n = ids.shape[0]
         stats: list[ClusterStats | None] = [None] * n
-        t0 = self.clock()
+        t0 = self.timer.clock()
         enough = [k for k, (pts, _) in enumerate(clouds) if pts.shape[0] >= cfg.min_points]
-        if cfg.dbscan_backend == "graph" and cfg.voxel_size > 0:  # all objects in one vectorised pass
-            eps = np.asarray(cfg.eps, dtype=np.float64)[cls[enough]]
-            obj = np.repeat(np.arange(len(enough)), [clouds[k][0].shape[0] for k in enough])
-            got = select_clusters(np.concatenate([clouds[k][0] for k in enough]) if enough else np.zeros((0, 3)),
-                                  np.concatenate([clouds[k][1] for k in enough]) if enough else np.zeros(0),
-                                  obj, len(enough), voxel=cfg.voxel_size, eps=eps, min_samples=cfg.min_samples,
-                                  height_percentile=cfg.height_percentile, pool=self._helper(),
-                                  compiled=self._use_kernels())
-            for k, st in zip(enough, got, strict=True):
-                stats[k] = st
-        else:  # per object (the reference path)
-            for k in enough:
-                pts, w = clouds[k]
-                pv, wv, inv = voxel_downsample(pts, w, cfg.voxel_size)
-                stats[k] = select_cluster(pv, wv, eps=cfg.eps[int(cls[k])], min_samples=cfg.min_samples,
-                                          height_percentile=cfg.height_percentile, backend=cfg.dbscan_backend,
-                                          fine=(pts, w, inv) if cfg.voxel_size > 0 else None)
+        eps = np.asarray(cfg.eps, dtype=np.float64)[cls[enough]]
+        obj = np.repeat(np.arange(len(enough)), [clouds[k][0].shape[0] for k in enough])
+        got = select_clusters(np.concatenate([clouds[k][0] for k in enough]) if enough else np.zeros((0, 3)),
+                              np.concatenate([clouds[k][1] for k in enough]) if enough else np.zeros(0),
+                              obj, len(enough), voxel=cfg.voxel_size, eps=eps, min_samples=cfg.min_samples,
+                              height_percentile=cfg.height_percentile, pool=self._helper(),
+                              compiled=self._use_kernels())
+        for k, st in zip(enough, got, strict=True):
+            stats[k] = st
         self._warn("no_cluster", sum(1 for k in enough if stats[k] is None), frame)
-        t1 = self.clock()
+        t1 = self.timer.clock()
         fitted = np.array([s is not None for s in stats], dtype=bool)
         self._warn("no_points", int(sum(1 for k in range(n) if stats[k] is None
                                         and clouds[k][0].shape[0] < cfg.min_points)), frame)
@@ -652,8 +648,8 @@ class Lifter:
             if redo.size:
                 self._extents(frame, redo, stats, cls, yaw, views, centre, size, count=False)
         self.stats["baseline"] += n - int(fitted.sum())
-        self.timings["dbscan"] += t1 - t0
-        self.timings["fit"] += self.clock() - t1
+        self._time("dbscan", t1 - t0)
+        self._time("fit", self.timer.clock() - t1)
         return boxes.with_(centre=centre, size=size, yaw=yaw)
 
     def _extents(self, frame: int, fit_idx: npt.NDArray[np.intp], stats: list[ClusterStats | None],

@@ -21,8 +21,7 @@ appearance constraint is skipped for it.
 
 Cost: O(N^2) for the distance matrices of N observations per class, plus O(c^3) worst case per component of
 c observations (c is about the number of cameras seeing one object; a component that is an admissible clique
-is one cluster without the loop). Measured (benchmarks/bench_mtmc.py, docs/benchmarks/mtmc.md): 1.8 ms CPU
-per frame including the gathering of rows for 8 cameras x 20 objects (160 rows), 19 ms for 640 rows.
+is one cluster without the loop). Speed: benchmarks/bench_mtmc.py, docs/benchmarks/mtmc.md.
 """
 
 from __future__ import annotations
@@ -32,13 +31,9 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from mtmc3d.core.types import BoolArray, FloatArray, IntArray, is_pedestrian
 from mtmc3d.mtmc.config import MTMCConfig
 from mtmc3d.mtmc.observations import Observations
-from mtmc3d.types import is_pedestrian
-
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
-BoolArray = npt.NDArray[np.bool_]
 
 
 @dataclass(frozen=True, eq=False)

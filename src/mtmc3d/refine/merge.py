@@ -37,7 +37,7 @@ import numpy as np
 import numpy.typing as npt
 
 from mtmc3d.refine.store import Track
-from mtmc3d.types import NUM_CLASSES
+from mtmc3d.core.types import NUM_CLASSES
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]

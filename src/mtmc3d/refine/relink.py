@@ -28,8 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
+from mtmc3d.core.types import FloatArray, IntArray
 
 PRIOR_BONUS = 10.0  # subtracted from the cost of a link between two pieces of one online track (costs are <= 3)
 

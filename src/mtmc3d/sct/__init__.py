@@ -9,7 +9,7 @@
 
 Modules: :mod:`~mtmc3d.sct.kalman` (batched box Kalman filter + ORU), :mod:`~mtmc3d.sct.association` (cost
 functions, rows = tracks), :mod:`~mtmc3d.sct.ocsort` (the tracker), :mod:`~mtmc3d.sct.deepocsort`
-(appearance), :mod:`~mtmc3d.sct.sort` (baseline), :mod:`~mtmc3d.sct.config` (``SCTConfig``).
+(appearance), :mod:`~mtmc3d.sct.config` (``SCTConfig``).
 """
 
 from __future__ import annotations
@@ -18,9 +18,9 @@ from typing import Protocol
 
 import numpy.typing as npt
 
+from mtmc3d.core.types import Detections
 from mtmc3d.sct.config import SCTConfig
 from mtmc3d.sct.ocsort import CMCHook, Features, OCSortTracker
-from mtmc3d.types import Detections
 
 __all__ = ["CMCHook", "Features", "OCSortTracker", "SCTConfig", "Tracker", "make_tracker"]
 

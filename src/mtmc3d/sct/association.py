@@ -15,19 +15,15 @@ detections**. Boxes are ``[x1, y1, x2, y2]`` in image pixels of one camera. Noth
   allowed pairs, then the reference's acceptance test on the box similarity.
 
 Complexity: O(T N) array work per call (O(T N D) for the appearance product) plus the O((T + N)^3) worst
-case of the assignment. Measured for T = N = 20, D = 64 (process CPU time, shared 2-core machine): the whole
-first stage (IoU + direction + adaptive appearance + assignment) 180 us.
+case of the assignment (speed: benchmarks/bench_sct.py, docs/benchmarks/sct.md).
 """
 
 from __future__ import annotations
 
 import numpy as np
-import numpy.typing as npt
 from scipy.optimize import linear_sum_assignment
 
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
-BoolArray = npt.NDArray[np.bool_]
+from mtmc3d.core.types import BoolArray, FloatArray, IntArray
 
 _FORBIDDEN = 1.0e6     # cost of a disallowed pair: larger than any sum of allowed similarities
 _DIR_EPS = 1.0e-6      # added to a displacement norm (as the reference) so a zero displacement gives 0

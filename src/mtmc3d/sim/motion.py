@@ -6,8 +6,7 @@ entrants at a door), ``_start_leaving``, ``_walk`` (leaders and single agents al
 interactions), ``_follow`` (pair followers), ``_commit`` (collision check, arrivals, replanning) and the heading
 update. Positions are the box centres on the floor (metres), headings in radians from world x.
 
-Cost: O(T N^2) for the pairwise interaction terms plus one Dijkstra per path (grid of ~10^4 cells, ~5 ms);
-~1.5 s for 20 agents x 900 frames.
+Cost: O(T N^2) for the pairwise interaction terms plus one Dijkstra per path (grid of ~10^4 cells).
 """
 
 from __future__ import annotations
@@ -16,16 +15,12 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import numpy.typing as npt
 
+from mtmc3d.core.types import CLASSES, BoolArray, FloatArray
 from mtmc3d.sim.agents import NAV_MARGIN, Agents, Trajectories, wrap
 from mtmc3d.sim.config import SimConfig
 from mtmc3d.sim.navigation import Planner
 from mtmc3d.sim.world import World
-from mtmc3d.types import CLASSES
-
-FloatArray = npt.NDArray[np.float64]
-BoolArray = npt.NDArray[np.bool_]
 
 INACTIVE, MOVING, IDLE, GONE, FOLLOW = 0, 1, 2, 3, 4  # agent modes
 LIVE = (MOVING, IDLE, FOLLOW)

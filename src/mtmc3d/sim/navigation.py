@@ -5,7 +5,7 @@ walls / shelves is at least the agent's navigation radius; edge costs grow near 
 middle of aisles. A path is pruned to line-of-sight waypoints and its corners are cut (Chaikin) where the
 cut stays clear, giving smooth, obstacle-free polylines.
 
-Cost: one Dijkstra over ~10^4 cells per path (~5 ms).
+Cost: one Dijkstra over ~10^4 cells per path.
 """
 
 from __future__ import annotations
@@ -13,13 +13,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import numpy.typing as npt
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
+from mtmc3d.core.types import FloatArray
 from mtmc3d.sim.world import World
 
-FloatArray = npt.NDArray[np.float64]
 CORNER_CUT = 0.6  # metres: longest corner cut of the smoothing
 
 

@@ -17,9 +17,8 @@ cross and teleports with a magenta arrow from the track's previous position.
 
 Cost: trajectories are one ``LineCollection`` of one polyline per track run (built with one lexsort,
 O(N log N) for N rows), or of one segment per row pair when coloured by match; the match is the diagnose
-matching, O(N log N) plus small Hungarians. Videos draw O(ids alive) polylines per frame. Measured
-(benchmarks/bench_viz.py, docs/benchmarks/viz.md, CPU time): a GT + prediction PNG of 100 ids x 900 frames
-~0.6 s; a video frame with 20 ids and 60-frame trails ~2 ms to draw, ~270 frames/s written.
+matching, O(N log N) plus small Hungarians. Videos draw O(ids alive) polylines per frame (speed:
+benchmarks/bench_viz.py, docs/benchmarks/viz.md).
 """
 
 from __future__ import annotations
@@ -32,7 +31,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import numpy.typing as npt
 
-from mtmc3d.errors import SceneFormatError
+from mtmc3d.core.errors import SceneFormatError
+from mtmc3d.core.types import FloatArray
 from mtmc3d.geometry.boxes import corners_bev
 from mtmc3d.geometry.camera import Camera
 from mtmc3d.io.submission import BoxTable
@@ -45,7 +45,6 @@ if TYPE_CHECKING:
 
     from mtmc3d.io.scene import Scene
 
-FloatArray = npt.NDArray[np.float64]
 LAYOUTS = ("side", "overlay")
 
 
@@ -426,8 +425,8 @@ def bev_video(scene: Scene | None, table: BoxTable, out: str | Path, *, gt: BoxT
 
     Returns the path written (atomically).
     """
+    from mtmc3d.core.progress import progress
     from mtmc3d.io.video import open_video_writer
-    from mtmc3d.progress import progress
 
     cfg = config or VizConfig()
     if frames is None:

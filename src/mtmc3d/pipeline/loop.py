@@ -9,13 +9,12 @@ is streamed to disk). The Python API and the ``track`` command share this class:
 
 Per-stage wall-clock time and counters are collected in :attr:`Pipeline.timer`. With ``run.decode_ahead`` a
 worker thread prepares frame t+1 (detection rows, video appearance, depth under all its detection boxes) while
-frame t is tracked; its time is in :attr:`Pipeline.ahead_timer` (measured: no reliable gain on a loaded
-2-core machine, so it is off by default; docs/benchmarks/scale.md).
+frame t is tracked; its time is in :attr:`Pipeline.ahead_timer` (off by default: docs/benchmarks/scale.md
+has its measurements).
 """
 
 from __future__ import annotations
 
-import itertools
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -25,14 +24,24 @@ from typing import Any
 import numpy as np
 
 from mtmc3d.config import PipelineConfig
-from mtmc3d.depthsource import FrameDepth
-from mtmc3d.errors import DepthFileError, SceneFormatError
+from mtmc3d.core.errors import DepthFileError, SceneFormatError
+from mtmc3d.core.progress import make_bar
+from mtmc3d.core.timing import StageTimer
+from mtmc3d.core.types import Boxes3D, Detections
+from mtmc3d.io.depth import DepthReader
+from mtmc3d.io.inflate import resolve
+from mtmc3d.io.motdet import TrackWriter
 from mtmc3d.io.scene import Scene
 from mtmc3d.io.submission import SubmissionWriter
-from mtmc3d.profiling import StageTimer
-from mtmc3d.progress import make_bar
-from mtmc3d.sources import build_sources
-from mtmc3d.types import Boxes3D, Detections
+from mtmc3d.lift import Lifter
+from mtmc3d.lift.segment import PerceptionSegmenter
+from mtmc3d.mtmc import MTMCFrame, MultiCameraTracker
+from mtmc3d.mtmc.output import global_id_detections
+from mtmc3d.pipeline.depth import FrameDepth
+from mtmc3d.pipeline.sources import SceneSources, build_sources
+from mtmc3d.sct import make_tracker
+from mtmc3d.state import TrackStates
+from mtmc3d.state.visibility import seen_through
 
 
 @dataclass(frozen=True, eq=False)
@@ -43,7 +52,7 @@ class FrameOutput:
     boxes: Boxes3D  # world-frame 3D boxes with global ids
     tracked: dict[str, Detections]  # per camera: the single-camera tracker's output rows (local ids)
     global_ids: dict[str, np.ndarray]  # per camera: global id of each tracked row (-1 = none)
-    mtmc: Any  # the multi-camera stage's MTMCFrame
+    mtmc: MTMCFrame  # the multi-camera stage's output: tracks, member views, per-camera global ids
 
 
 @dataclass(frozen=True)
@@ -56,22 +65,7 @@ class RunSummary:
     inputs: dict[str, Any] = field(default_factory=dict)  # what the run used: scene id, cameras, sources
 
 
-class _LiftView:
-    """The fields of an :class:`~mtmc3d.mtmc.MTMCFrame` under the names the Lifter reads (``TrackedObjects``)."""
-
-    def __init__(self, mf: Any):
-        self.global_id = mf.track_id
-        self.class_id = mf.class_id
-        self.ground_xy = mf.xy
-        self.score = mf.score
-        order = np.argsort(mf.member_track, kind="stable")
-        bounds = np.searchsorted(mf.member_track[order], np.arange(len(mf) + 1))
-        cams = mf.camera_ids
-        self.members = [[(cams[int(mf.member_camera[k])], int(mf.member_row[k])) for k in order[a:b]]
-                        for a, b in itertools.pairwise(bounds)]
-
-
-def _views_per_key(mf: Any, tracked: Mapping[str, Detections]) -> dict[tuple[str, int], int]:
+def _views_per_key(mf: MTMCFrame, tracked: Mapping[str, Detections]) -> dict[tuple[str, int], int]:
     """``(camera, local id) -> number of cameras`` of the output track each tracked row belongs to."""
     n = np.bincount(mf.member_track, minlength=len(mf))
     out: dict[tuple[str, int], int] = {}
@@ -87,13 +81,9 @@ class Pipeline:
     def __init__(self, config: PipelineConfig, scene: Scene, detections: str | Path | None = None, *,
                  scene_id: int = 0, priors: Any = None, sources: Any = None,
                  depth_readers: Callable[[str], Any] | None = None):
-        """``sources`` / ``depth_readers`` replace the scene's files (the push API, :mod:`mtmc3d.live`):
-        an object with :class:`~mtmc3d.sources.SceneSources`' ``frame`` / ``image`` / ``close`` and
+        """``sources`` / ``depth_readers`` replace the scene's files (the push API, :mod:`mtmc3d.pipeline.live`):
+        an object with :class:`~mtmc3d.pipeline.sources.SceneSources`' ``frame`` / ``image`` / ``close`` and
         ``camera -> DepthReader-like or None``."""
-        from mtmc3d.lift import Lifter
-        from mtmc3d.mtmc import MultiCameraTracker
-        from mtmc3d.sct import make_tracker
-
         self.config = config
         self.scene = scene
         self.scene_id = int(scene_id)
@@ -110,7 +100,6 @@ class Pipeline:
         self.mtmc = MultiCameraTracker(config.mtmc, scene.cameras, appearance=self.sources.embed_mode)
         segmenter = None
         if config.lift.mode == "late" and config.lift.segmenter == "sam":
-            from mtmc3d.lift.lifter import PerceptionSegmenter
             from mtmc3d.perception.sam import SamSegmenter
 
             segmenter = PerceptionSegmenter(SamSegmenter.from_config(config.perception))
@@ -123,17 +112,13 @@ class Pipeline:
                                        "(`mtmc3d sim --masks` writes them)")
         # priors=None: the Lifter loads lift.priors_path, or uses the built-in priors
         self.lifter = Lifter(config.lift, scene.cameras, priors, segmenter=segmenter, mask_paths=mask_paths,
-                             on_bad_depth=config.run.on_bad_depth)
+                             timer=self.timer, on_bad_depth=config.run.on_bad_depth)
         self.priors = self.lifter.priors
         self.states = None
         sc = config.state
         if sc.enabled == "on" or (sc.enabled == "auto" and self.priors.unseen_fraction > sc.auto_unseen_fraction):
-            from mtmc3d.state import TrackStates
-
             fps = float(np.median([c.fps for c in scene.cameras.values()]))
             self.states = TrackStates(config.state, fps, rigid=self.lifter.rigid)
-        from mtmc3d.io.inflate import resolve
-
         self.inflate_backend = resolve(config.run.inflate)[0]  # a backend that is not installed fails here
         self._depth: dict[str, Any] = {}
         self._depth_bad: dict[str, DepthFileError] = {}
@@ -156,8 +141,6 @@ class Pipeline:
         return dict(zip(self.camera_ids, self._pool.map(fn, self.camera_ids), strict=True))
 
     def _depth_reader(self, cam: str) -> Any:
-        from mtmc3d.io.depth import DepthReader
-
         if cam in self._depth_bad:  # a file that does not open is not reopened every frame (on_bad_depth=skip)
             bad = self._depth_bad[cam]
             raise DepthFileError(str(bad), bad.reason)
@@ -189,8 +172,6 @@ class Pipeline:
         """Whether frame t+1's inputs are prepared on a worker during frame t (``run.decode_ahead``): with
         detection files (a model detector and SAM masks read the sources on the main thread) and the real
         depth source (not one handed in by a caller)."""
-        from mtmc3d.sources import SceneSources
-
         cfg = self.config
         return (cfg.run.decode_ahead and isinstance(self.sources, SceneSources) and self.sources.detector is None
                 and cfg.lift.segmenter != "sam" and "depth_source" not in self.__dict__)
@@ -233,7 +214,7 @@ class Pipeline:
                      ready: FrameDepth | None = None) -> FrameDepth:
         """The frame's depth source for the cameras ``used``: the one decoded ahead (``ready``), else with
         ``run.depth_threads = 2`` they are decoded before the Lifter starts, on two threads
-        (:mod:`mtmc3d.depthsource`)."""
+        (:mod:`mtmc3d.pipeline.depth`)."""
         if ready is not None:
             return ready
         src = self.depth_source(frame, tracked if self.config.run.depth_regions else None)
@@ -248,8 +229,6 @@ class Pipeline:
         sc = self.config.state
         if not sc.coast_see_through:
             return None
-        from mtmc3d.state.visibility import seen_through
-
         def roi_depth(cam: str, roi: tuple[int, int, int, int]) -> Any:
             try:
                 return depth(cam, roi)
@@ -295,11 +274,10 @@ class Pipeline:
             if positions is not None:
                 self._views = _views_per_key(mf, tracked)
         with t.stage("lift"):
-            view = _LiftView(mf)
             if depth is None:
-                depth = self._frame_depth(frame, tracked, sorted({cam for mem in view.members for cam, _ in mem}),
-                                          ready)
-            boxes = self.lifter.update(frame, view, tracked, depth, self.mask_source(frame))
+                used = sorted({mf.camera_ids[c] for c in np.unique(mf.member_camera).tolist()})
+                depth = self._frame_depth(frame, tracked, used, ready)
+            boxes = self.lifter.update(frame, mf, tracked, depth, self.mask_source(frame))
         if self.states is not None:
             with t.stage("state"):
                 boxes = self.states.update(frame, boxes, self._absent(depth))
@@ -338,8 +316,6 @@ class Pipeline:
         if self.states is not None:
             self.timer.counters["state_coasted"] = self.states.coasted
             self.timer.counters["state_seen_gone"] = self.states.seen_gone
-        for k, v in self.lifter.timings.items():
-            self.timer.seconds[f"lift.{k}"] = v
         self._drop_ahead()
         src = getattr(self.sources, "timer", None)  # video decoding and appearance: on the worker if it ran
         if src is not None:
@@ -436,8 +412,6 @@ class _OutputHooks:
     """Optional per-camera outputs of the intermediate stages (``--sct-out``, ``--mtmc-out``), streamed to disk."""
 
     def __init__(self, pipe: Pipeline, outputs: Mapping[str, Path], file_format: str = "mtmc3d"):
-        from mtmc3d.io.motdet import TrackWriter
-
         self.writers: dict[str, dict[str, TrackWriter]] = {
             kind: {cam: TrackWriter(Path(folder) / f"{cam}.txt", file_format) for cam in pipe.camera_ids}
             for kind, folder in outputs.items() if kind in ("sct", "mtmc")}
@@ -454,10 +428,8 @@ class _OutputHooks:
         for cam, d in res.tracked.items():
             if "sct" in self.writers:
                 self.writers["sct"][cam].write(res.frame, d)
-            gid = res.global_ids.get(cam)
-            if "mtmc" in self.writers and gid is not None and len(d):
-                keep = gid >= 0
-                self.writers["mtmc"][cam].write(res.frame, d[keep].with_(track_id=gid[keep]))
+            if "mtmc" in self.writers:
+                self.writers["mtmc"][cam].write(res.frame, global_id_detections(res.mtmc, cam, d))
 
     def close(self, ok: bool = True) -> None:
         if self.evidence is not None:
