@@ -36,11 +36,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import numpy.typing as npt
 
+from mtmc3d.core.types import NUM_CLASSES, FloatArray, IntArray
 from mtmc3d.refine.store import Track
-from mtmc3d.core.types import NUM_CLASSES
-
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
 
 SPREAD_QUANTILE = 0.9   # the spread of a class's centres around their own smoothed paths: this residual quantile
 SPREAD_FACTOR = 2.0     # ... times this factor (at most half the class's footprint) is the distance bound
