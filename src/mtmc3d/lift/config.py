@@ -116,11 +116,6 @@ class LiftConfig:
                                        "(prior w, l) is dropped: the mask found an occluder or a neighbour (a "
                                        "foot point errs by about half the footprint, so big classes get more "
                                        "room); higher trusts depth more", lo=0.0, lo_open=True, advanced=True)
-    observe_hidden_bottom: float = param(0.0, "Lifter.observe: a row whose visible points stay above this "
-                                         "fraction of the class's height (their low percentile) has its bottom "
-                                         "hidden by an occluder, so its foot point is not the object's: the "
-                                         "foot-point test (observe_foot_factor) is skipped for it; 0 = never",
-                                         lo=0.0, hi=1.0)
     observe_truncated: bool = param(True, "Lifter.observe: a row whose box is cut by the left or right image "
                                     "border is placed across the line of sight from its visible end plus half "
                                     "the class's mean side (the object goes on beyond the border), not at the "

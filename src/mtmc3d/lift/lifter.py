@@ -51,7 +51,6 @@ from mtmc3d.lift.boxfit import (
     ClusterStats,
     box_quantiles_many,
     gate_sizes,
-    grouped_step_quantiles,
     select_clusters,
     surface_centres,
     view_positions,
@@ -247,17 +246,11 @@ class Lifter:
             cut = self._cut_sides(rows, tracked) if self.config.observe_truncated else None
             pos = view_positions(clouds, vw, self.priors.size[cls, :2], low=self.config.percentile_low,
                                  high=self.config.percentile_high, cut=cut)
-            hidden = {cam: np.zeros(len(d), dtype=bool) for cam, d in tracked.items()}
-            if self.config.observe_hidden_bottom > 0:
-                low = self._lowest_points(clouds)
-                lifted = low > self.config.observe_hidden_bottom * self.priors.size[cls, 2]
-                for k, (cam, r) in enumerate(rows):
-                    hidden[cam][r] = lifted[k]
             for k, (cam, r) in enumerate(rows):
                 out[cam][r] = pos[k]
             for cam in out:
                 if len(tracked[cam]):
-                    out[cam][self._implausible(cam, tracked[cam], out[cam], hidden[cam])] = np.nan
+                    out[cam][self._implausible(cam, tracked[cam], out[cam])] = np.nan
         slot = np.full(len(rows), -1, dtype=np.intp)
         slot[vw.obj] = np.arange(vw.obj.size)  # one view per row that had points
         none = (np.zeros((0, 2)), np.zeros(0))
@@ -289,27 +282,11 @@ class Lifter:
             out[k[ok]] = side[ok, None] * d[ok] / norm[ok, None]
         return out
 
-    def _lowest_points(self, clouds: list[tuple[np.ndarray, np.ndarray]]) -> npt.NDArray[np.float64]:
-        """(n,) height of each cloud's lowest points (its ``percentile_low`` weighted percentile of z; +inf for
-        an empty cloud)."""
-        counts = np.array([p.shape[0] for p, _ in clouds], dtype=np.int64)
-        out = np.full(len(clouds), np.inf)
-        if counts.sum() == 0:
-            return out
-        z = np.concatenate([p[:, 2] for p, _ in clouds])
-        w = np.concatenate([wt for _, wt in clouds]).astype(np.float64)
-        obj = np.repeat(np.arange(len(clouds)), counts)
-        q = grouped_step_quantiles(z, w, obj, len(clouds), np.array([self.config.percentile_low / 100.0]))[:, 0]
-        return np.where(counts > 0, q, np.inf)
-
-    def _implausible(self, cam: str, dets: Detections, xy: npt.NDArray[np.float64],
-                     hidden_bottom: npt.NDArray[np.bool_] | None = None) -> npt.NDArray[np.bool_]:
+    def _implausible(self, cam: str, dets: Detections, xy: npt.NDArray[np.float64]) -> npt.NDArray[np.bool_]:
         """(N,) rows whose depth position ``xy`` (N, 2) the 2D box contradicts: the class's prior box placed
         there projects smaller than the detected box by more than ``observe_range_factor`` (occlusion only
         shrinks boxes: the mask found the background), or it lies farther from the foot point than
-        ``observe_foot_factor`` times the class's footprint diagonal (the mask found an occluder). Rows whose
-        ``hidden_bottom`` is set (their visible points do not reach the floor: the box's bottom edge is an
-        occluder's, not the object's contact with the floor) skip the foot-point test."""
+        ``observe_foot_factor`` times the class's footprint diagonal (the mask found an occluder)."""
         c = self.cameras[cam]
         n = len(dets)
         size = self.priors.size[dets.class_id]
@@ -330,10 +307,7 @@ class Lifter:
         foot = c.ground_point(dets.bottom_centre)
         room = self.config.observe_foot_factor * np.hypot(size[:, 0], size[:, 1])
         with np.errstate(invalid="ignore"):
-            far = np.hypot(*(xy - foot).T) > room
-        if hidden_bottom is not None:
-            far &= ~hidden_bottom
-        bad |= far
+            bad |= np.hypot(*(xy - foot).T) > room
         self.stats["observe_implausible"] += int(np.count_nonzero(bad & np.all(np.isfinite(xy), axis=1)))
         return bad
 
