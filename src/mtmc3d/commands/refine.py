@@ -2,12 +2,14 @@
 
 Relinks tracklets across gaps, smooths centres and yaws, fixes one size per track, fills short gaps, trims
 coasted ends and extends track starts by the online confirmation delay (:mod:`mtmc3d.refine.refiner`), using
-the evidence file the online run wrote beside the submission (``track --evidence``) when there is one.
+the evidence file the online run wrote beside the submission (``track --evidence``) when there is one, and
+the scene's detections (``--detections``) to keep only the start-extension frames a detection supports.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 from pathlib import Path
 from typing import IO, TYPE_CHECKING, Any
@@ -37,6 +39,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--evidence", metavar="FILE", default=None,
                    help="the online run's evidence (default: SUBMISSION.evidence when it exists; without it every "
                         "row counts as observed and there is no appearance)")
+    p.add_argument("--detections", metavar="DIR", default=None,
+                   help="the scene's per-camera detection files (the folder `track --detections` reads): a start "
+                        "extension keeps only the frames they support (turns refine.head_support on; with "
+                        "refine.head_support=true and no DIR: SCENE/detections when it exists)")
     add_config_arguments(p)
     add_json_argument(p, "what the pass did and learned (and with --eval the scores)")
     p.add_argument("--eval", action="store_true",
@@ -60,9 +66,13 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--evidence {evidence}: not found")
     if not evidence.is_file():
         evidence = None
-    summary = refine_from_pipeline_config(sub, args.out, args.scene, cfg, evidence=evidence, priors=priors)
+    detections = resolve_detections(args.scene, args.detections)
+    if args.detections and not cfg.refine.head_support:  # asked for by name: check the start extensions
+        cfg = dataclasses.replace(cfg, refine=dataclasses.replace(cfg.refine, head_support=True))
+    summary = refine_from_pipeline_config(sub, args.out, args.scene, cfg, evidence=evidence, priors=priors,
+                                          detections=detections)
     out = sys.stderr if json_to_stdout(args) else sys.stdout
-    print_summary(summary, args.out, evidence, out)
+    print_summary(summary, args.out, evidence, out, detections if cfg.refine.head_support else None)
     doc = summary.as_dict()
     if args.eval:
         doc["eval"] = score_pair(args.scene, sub, Path(args.out), out)
@@ -71,13 +81,26 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def print_summary(s: RefineSummary, out_path: Any, evidence: Any, out: IO[str]) -> None:
+def resolve_detections(scene: str | Path, detections: str | Path | None) -> Path | None:
+    """The detections folder of a refinement: ``detections`` (must exist), else SCENE/detections when it
+    exists, else None (start extensions unchecked)."""
+    if detections is not None:
+        d = Path(detections)
+        if not d.is_dir():
+            raise ConfigError(f"--detections {d}: folder not found")
+        return d
+    d = Path(scene) / "detections"
+    return d if d.is_dir() else None
+
+
+def print_summary(s: RefineSummary, out_path: Any, evidence: Any, out: IO[str], detections: Any = None) -> None:
     """The two lines every refinement prints: what went in and out, and what each step did."""
     print(f"refined {s.tracks_in} tracks ({s.rows_in} rows) into {s.tracks_out} ({s.rows_out} rows) in "
-          f"{s.seconds:.2f} s -> {out_path}; evidence {evidence or 'none'}", file=out)
+          f"{s.seconds:.2f} s -> {out_path}; evidence {evidence or 'none'}; detections {detections or 'none'}",
+          file=out)
     print(f"merged rows {s.merged_rows} (tracks emptied {s.emptied}), duplicates dropped {s.duplicate_rows}, "
           f"links {s.links}, filled {s.filled}, trimmed {s.trimmed}, dropped {s.dropped_rows}, "
-          f"start rows {s.head_rows}, held rows {s.held_rows}", file=out)
+          f"start rows {s.head_rows} (unsupported cut {s.head_cut_rows}), held rows {s.held_rows}", file=out)
 
 
 def score_pair(scene: str, sub: Path, refined: Path, out: IO[str]) -> dict[str, Any]:

@@ -117,12 +117,13 @@ def run(args: argparse.Namespace) -> int:
         print_profile(summary, out)
     doc = {**timings, "scene_id": sid}
     if args.offline:
-        from mtmc3d.commands.refine import print_summary
+        from mtmc3d.commands.refine import print_summary, resolve_detections
         from mtmc3d.refine.refiner import refine_from_pipeline_config
 
+        dets = resolve_detections(args.scene, args.detections)  # the folder the online run read
         rs = refine_from_pipeline_config(online_out, args.out, args.scene, cfg, evidence=extra["evidence"],
-                                         priors=priors)
-        print_summary(rs, args.out, extra["evidence"], out)
+                                         priors=priors, detections=dets)
+        print_summary(rs, args.out, extra["evidence"], out, dets if cfg.refine.head_support else None)
         doc["refine"] = rs.as_dict()
     if args.eval:
         from mtmc3d.eval.scoring import processed_window, score_submission

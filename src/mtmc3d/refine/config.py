@@ -42,6 +42,14 @@ class RefineConfig:
                        "objects; trim track ends held only by coasting")
     head: bool = param(True, "resolve the online confirmation delay: extend each track's first frames "
                        "backwards by the frames the online system held it back")
+    head_support: bool = param(False, "head: with the scene's detections (the scene's detections/ folder, or for "
+                               "track --offline the folder the online run read; refine --detections DIR turns this "
+                               "on), keep a frame of the start extension only where a camera that saw the track at "
+                               "its start has a detection of its class overlapping its projected box, stopping at "
+                               "the first frame without one (mtmc3d.refine.support). Off by default: within +-0.3 "
+                               "HOTA, slightly negative on two of five inputs (docs/benchmarks/refine.md)")
+    head_iou: float = param(0.3, "head_support: the smallest IoU of a detection with the extension's projected box "
+                            "that supports a frame", lo=0.0, hi=1.0)
     hold_unseen: bool = param(True, "where the ground truth keeps objects no camera sees (the priors' "
                               "unseen_fraction above unseen_fraction): a still track whose start or end lies "
                               "inside the floor (not at an entry/exit zone) is held in place to the sequence "

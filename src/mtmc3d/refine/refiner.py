@@ -49,6 +49,7 @@ from mtmc3d.refine.merge import PathStats, Reassignment, fetch, reassign
 from mtmc3d.refine.relink import TrackSummaries, appearance_threshold, border_points, chains, relink
 from mtmc3d.refine.smooth import NoiseStats, robust_cv_smooth, smooth_yaw
 from mtmc3d.refine.store import Track, TrackStore, release_freed_memory
+from mtmc3d.refine.support import DetectionSupport, supported_start
 
 SPEED_BIN = 0.02      # m/s per bin of the per-class speed histograms
 SPEED_BINS = 1000     # up to 20 m/s
@@ -76,6 +77,7 @@ class RefineSummary:
     held_rows: int
     seconds: float
     learned: dict[str, Any] = field(default_factory=dict)
+    head_cut_rows: int = 0
 
     def as_dict(self) -> dict[str, Any]:
         from dataclasses import asdict
@@ -100,6 +102,8 @@ class _Context:
     klass: dict[int, int] = field(default_factory=dict)         # track id -> class, with the split pieces
     pieces: list[list[int]] = field(default_factory=list)       # the ids of each split track's pieces, in order
     bound: FloatArray = field(default_factory=lambda: np.zeros(NUM_CLASSES))
+    starts: dict[int, tuple[int, int]] = field(default_factory=dict)  # track id -> (first, first measured) frame
+    support: DetectionSupport | None = None
 
 
 def _measured(t: Track) -> npt.NDArray[np.bool_]:
@@ -141,12 +145,16 @@ class Refiner:
         cameras: the scene's calibrated cameras (fps, and which floor positions a camera's view holds).
         unseen_fraction: the priors' share of training GT rows no camera sees (NaN = unknown: not kept).
         head_frames: the online system's confirmation delay in frames (the start extension).
+        detections: the scene's detections folder; with it (and ``config.head_support``) a frame of a start
+            extension is kept only where a detection supports it (:mod:`mtmc3d.refine.support`).
         default_noise: (q, r) per class, used where a class has too few rows to learn them.
     """
 
     def __init__(self, config: RefineConfig, cameras: Mapping[str, Camera], *, unseen_fraction: float = float("nan"),
-                 head_frames: int = 8, default_noise: tuple[FloatArray, FloatArray] | None = None):
+                 head_frames: int = 8, default_noise: tuple[FloatArray, FloatArray] | None = None,
+                 detections: str | Path | None = None):
         self.config = config
+        self.detections = Path(detections) if detections is not None else None
         self.cameras = dict(cameras)
         fps = float(np.median([c.fps for c in self.cameras.values()])) if self.cameras else 30.0
         self.fps = fps if fps > 0 else 30.0
@@ -188,7 +196,11 @@ class Refiner:
                 succ = np.full(len(summ), -1, dtype=np.int64)
             links = int((succ >= 0).sum())
             rejoined = _rejoin(succ, ids, ctx.pieces)
-            counts = dict.fromkeys(("rows_out", "filled", "trimmed", "dropped_rows", "head_rows", "held_rows"), 0)
+            if self.detections is not None and self.config.head and self.config.head_support and self.head_frames > 0:
+                ctx.support = self._support(ctx, store.camera_ids)
+                release_freed_memory()
+            counts = dict.fromkeys(("rows_out", "filled", "trimmed", "dropped_rows", "head_rows", "held_rows",
+                                    "head_cut_rows"), 0)
             n_out = 0
             sid = store.scene_id or 0
             with atomic_write(out) as fh:
@@ -229,6 +241,7 @@ class Refiner:
                 continue
             frames, p, v, _ = _smoothed(t, ctx)
             first[k], last[k], nobs[k] = t.frame[0], t.frame[-1], int(t.observed.sum())
+            ctx.starts[i] = (int(t.frame[0]), int(t.frame[_measured(t)][0]))
             sxy[k], exy[k], sv[k], ev[k] = t.centre[0, :2], t.centre[-1, :2], v[0], v[-1]
             meas = _measured(t)
             sxy[k] = p[t.frame[meas][0] - frames[0]]
@@ -263,6 +276,21 @@ class Refiner:
         s = TrackSummaries(object_id=ids, class_id=cls, first=first, last=last, observed=nobs, start_xy=sxy,
                            end_xy=exy, start_v=sv, end_v=ev, head=head, tail=tail)
         return s, np.concatenate(hull) if hull else np.zeros((0, 2))
+
+    def _support(self, ctx: _Context, camera_order: tuple[str, ...]) -> DetectionSupport:
+        """The detection rows on the frames a start extension may take: the ``head_frames`` frames before each
+        tracklet's first row and before its first measured row (a chain starts at one of them)."""
+        assert self.detections is not None
+        n = max(ctx.last_frame + 1, 1)
+        need = np.zeros(n + 1, dtype=np.int64)
+        for a, b in ctx.starts.values():
+            for s in {a, b}:
+                lo, hi = max(0, min(s, n) - self.head_frames), min(s, n)
+                need[lo] += 1
+                need[hi] -= 1
+        frames = np.cumsum(need[:n]) > 0
+        return DetectionSupport(self.detections, self.cameras, frames, camera_order=camera_order,
+                                iou=self.config.head_iou)
 
     def _noise(self, store: TrackStore, ctx: _Context) -> None:
         noise = NoiseStats(self.fps)
@@ -419,12 +447,12 @@ class Refiner:
         v0, v1 = v[0], v[-1]
         still0 = np.linalg.norm(v0) < cfg.still_speed
         still1 = np.linalg.norm(v1) < cfg.still_speed
-        if cfg.hold_unseen and ctx.unseen_kept and still0 and not at_entry:
+        held = cfg.hold_unseen and ctx.unseen_kept and still0 and not at_entry
+        if held:
             ext_lo = 0
             counts["held_rows"] += lo
         elif cfg.head and ctx.head_frames > 0:
             ext_lo = max(0, lo - ctx.head_frames)
-            counts["head_rows"] += lo - ext_lo
         if ext_lo < lo:
             hf = np.arange(ext_lo, lo, dtype=np.int64)
             vv = v0 * min(1.0, speed_cap / max(float(np.linalg.norm(v0)), 1e-9))
@@ -432,6 +460,15 @@ class Refiner:
                 vv = np.zeros(2)
             hxy = p[0] + (hf - f0)[:, None] / ctx.fps * vv
             hsz = np.broadcast_to(size if size is not None else t.size[0], (hf.size, 3))
+            if not held:
+                if ctx.support is not None:  # keep the frames next to the start that the detections support
+                    ok = ctx.support.supported(hf, np.column_stack([hxy, 0.5 * hsz[:, 2]]), np.asarray(hsz),
+                                               np.full(hf.size, yaw[0]), c, ctx.support.cameras_of(
+                                                   _first_cameras(t, ctx.head_frames)))
+                    keep = supported_start(ok)
+                    counts["head_cut_rows"] += hf.size - keep
+                    hf, hxy, hsz = hf[hf.size - keep:], hxy[hf.size - keep:], hsz[hsz.shape[0] - keep:]
+                counts["head_rows"] += hf.size
             parts.insert(0, (hf, hxy, np.full(hf.size, yaw[0]), hsz))
         if cfg.hold_unseen and ctx.unseen_kept and still1 and not at_exit and hi < ctx.last_frame:
             tf = np.arange(hi + 1, ctx.last_frame + 1, dtype=np.int64)
@@ -471,6 +508,16 @@ def jumps(frame: IntArray, xy: FloatArray, step: float, slack: float) -> IntArra
     k = np.arange(1, n - 2)
     hit = far(k, k + 1) & far(k - 1, k + 1) & far(k, k + 2)
     return frame[k[hit] + 1]
+
+
+def _first_cameras(t: Track, window: int) -> int:
+    """The evidence camera bit mask of the cameras that saw a track on its observed rows within ``window``
+    frames of its first observed one (0 without evidence or without observed rows)."""
+    obs = np.flatnonzero(t.observed)
+    if not obs.size:
+        return 0
+    rows = obs[t.frame[obs] <= t.frame[obs[0]] + max(window, 0)]
+    return int(np.bitwise_or.reduce(t.cameras[rows].astype(np.int64)))
 
 
 def _origins(ids: IntArray, pieces: list[list[int]]) -> IntArray:
@@ -522,18 +569,21 @@ def _read(store: TrackStore, ctx: _Context, ids: int | IntArray, class_id: int |
 def refine_submission(submission: str | Path, out: str | Path, *, cameras: Mapping[str, Camera],
                       config: RefineConfig | None = None, evidence: str | Path | None = None,
                       unseen_fraction: float = float("nan"), head_frames: int = 8,
-                      default_noise: tuple[FloatArray, FloatArray] | None = None, tmp: str | Path | None = None) -> \
-        RefineSummary:
+                      default_noise: tuple[FloatArray, FloatArray] | None = None, tmp: str | Path | None = None,
+                      detections: str | Path | None = None) -> RefineSummary:
     """Refine one scene's submission into ``out`` (see :class:`Refiner`)."""
     return Refiner(config or RefineConfig(), cameras, unseen_fraction=unseen_fraction, head_frames=head_frames,
-                   default_noise=default_noise).run(submission, out, evidence=evidence, tmp=tmp)
+                   default_noise=default_noise, detections=detections).run(submission, out, evidence=evidence,
+                                                                           tmp=tmp)
 
 
 def refine_from_pipeline_config(submission: str | Path, out: str | Path, scene_dir: str | Path, cfg: Any, *,
-                                evidence: str | Path | None = None, priors: Any = None) -> RefineSummary:
+                                evidence: str | Path | None = None, priors: Any = None,
+                                detections: str | Path | None = None) -> RefineSummary:
     """Refine with the settings of a :class:`~mtmc3d.config.PipelineConfig` (its ``refine`` section, the online
     confirmation delay ``sct.min_hits + mtmc.confirm_hits``, the track state's noise as defaults) and the
-    scene's cameras; ``priors`` (or ``lift.priors_path``) give the ground truth's unseen fraction."""
+    scene's cameras; ``priors`` (or ``lift.priors_path``) give the ground truth's unseen fraction;
+    ``detections`` the scene's detections folder (the start extensions' support, ``refine.head_support``)."""
     from mtmc3d.io.scene import Scene
     from mtmc3d.lift.priors import ClassPriors
 
@@ -545,4 +595,4 @@ def refine_from_pipeline_config(submission: str | Path, out: str | Path, scene_d
              np.asarray(cfg.state.measurement_noise, dtype=np.float64))
     return refine_submission(submission, out, cameras=scene.cameras, config=cfg.refine, evidence=evidence,
                              unseen_fraction=unseen, head_frames=int(cfg.sct.min_hits + cfg.mtmc.confirm_hits),
-                             default_noise=noise)
+                             default_noise=noise, detections=detections)
