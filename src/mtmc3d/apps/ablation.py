@@ -54,32 +54,29 @@ TABLE2_ROWS: tuple[AblationRow, ...] = (
 )
 
 
-def _beyond(*keys: str) -> dict[str, Any]:
-    """The paper's full system with the default's values of ``keys`` (the components beyond the paper)."""
+def _beyond(*steps: tuple[str, tuple[str, ...]]) -> tuple[AblationRow, ...]:
+    """Cumulative rows beyond the paper: each ``(name, keys)`` step takes the default's values of its ``keys``
+    (the components beyond the paper) on top of the paper's full system and of the steps before it."""
     full = dict(TABLE2_ROWS[-1].overrides)
-    for k in keys:
-        full.pop(k)
-    return full
+    rows = []
+    for name, keys in steps:
+        for k in keys:
+            full.pop(k)
+        rows.append(AblationRow(name, dict(full)))
+    return tuple(rows)
 
 
 #: Beyond the paper, cumulative: each row switches one more of the default's components on, the last row
 #: is the default system (docs/benchmarks.md measures each).
-BEYOND_ROWS: tuple[AblationRow, ...] = (
-    AblationRow("+ surface centre, rigid sizes", _beyond("lift.xy_centre", "lift.rigid_size_cv")),
-    AblationRow("+ footprint yaw when still", _beyond("lift.xy_centre", "lift.rigid_size_cv", "lift.static_yaw")),
-    AblationRow("+ 2D-box yaw, held yaw", _beyond("lift.xy_centre", "lift.rigid_size_cv", "lift.static_yaw",
-                                                  "lift.silhouette_max_error", "lift.still_yaw_hold")),
-    AblationRow("+ depth positions", _beyond("lift.xy_centre", "lift.rigid_size_cv", "lift.static_yaw",
-                                             "lift.silhouette_max_error", "lift.still_yaw_hold", "mtmc.position",
-                                             "mtmc.same_place_distance")),
-    AblationRow("+ line-fit heading", _beyond("lift.xy_centre", "lift.rigid_size_cv", "lift.static_yaw",
-                                              "lift.silhouette_max_error", "lift.still_yaw_hold", "mtmc.position",
-                                              "mtmc.same_place_distance", "lift.yaw_window")),
-    AblationRow("+ same-class fusion", _beyond("lift.xy_centre", "lift.rigid_size_cv", "lift.static_yaw",
-                                               "lift.silhouette_max_error", "lift.still_yaw_hold", "mtmc.position",
-                                               "mtmc.same_place_distance", "lift.yaw_window", "lift.fusion_classes")),
-    AblationRow("+ border-cut views", _beyond(*(k for k in PRESETS["paper"] if k != "state.enabled"))),
-    AblationRow("+ track state (default)", _beyond(*PRESETS["paper"])),
+BEYOND_ROWS: tuple[AblationRow, ...] = _beyond(
+    ("+ surface centre, rigid sizes", ("lift.xy_centre", "lift.rigid_size_cv")),
+    ("+ footprint yaw when still", ("lift.static_yaw",)),
+    ("+ 2D-box yaw, held yaw", ("lift.silhouette_max_error", "lift.still_yaw_hold")),
+    ("+ depth positions", ("mtmc.position", "mtmc.same_place_distance")),
+    ("+ line-fit heading", ("lift.yaw_window",)),
+    ("+ same-class fusion", ("lift.fusion_classes",)),
+    ("+ border-cut views", ("lift.observe_truncated",)),
+    ("+ track state (default)", ("state.enabled",)),
 )
 
 _REFINE_STEPS = ("merge", "split", "relink", "smooth", "smooth_yaw", "size", "fill", "head", "hold_unseen")
