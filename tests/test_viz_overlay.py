@@ -5,12 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from mtmc3d.geometry.boxes import corners_3d
 from mtmc3d.geometry.camera import Camera
 from mtmc3d.io.calibration import write_calibration
 from mtmc3d.io.scene import Scene
 from mtmc3d.io.submission import BoxTable
 from mtmc3d.io.video import VideoReader, VideoWriter
-from mtmc3d.viz.common import BOX_EDGES, box_corners_3d, id_colours
+from mtmc3d.viz.common import BOX_EDGES, id_colours
 from mtmc3d.viz.config import VizConfig
 from mtmc3d.viz.overlay import clip_segments_to_rect, draw_boxes, project_box_edges, render_video, snapshot
 
@@ -33,7 +34,7 @@ def table(centres, sizes, yaws, ids=None, classes=None, frame=0) -> BoxTable:
 
 def test_box_corners_follow_the_box_convention():
     # w = 2 along local X, l = 4 along local Y; yaw 90 deg turns local X onto world +y
-    c = box_corners_3d([[1.0, 2.0, 1.5]], [[2.0, 4.0, 3.0]], [np.pi / 2])[0]
+    c = corners_3d([[1.0, 2.0, 1.5]], [[2.0, 4.0, 3.0]], [np.pi / 2])[0]
     assert c.shape == (8, 3)
     assert np.allclose(np.sort(np.unique(np.round(c[:, 0], 9))), [-1.0, 3.0])  # l = 4 now spans world x
     assert np.allclose(np.sort(np.unique(np.round(c[:, 1], 9))), [1.0, 3.0])  # w = 2 spans world y
@@ -85,7 +86,7 @@ def test_box_around_the_camera_is_cut_at_the_near_plane_and_clipped_to_the_image
     cam = Camera.look_at("Camera", (0.0, 0.0, 1.0), (0.0, 5.0, 1.0), width=W, height=H, hfov_deg=90.0)
     # x in [-0.5, 0.5], y in [-1, 1] (the camera sits inside the box), z in [0.75, 1.25]
     seg, vis, _ = project_box_edges(cam, [[0.0, 0.0, 1.0]], [[1.0, 2.0, 0.5]], [0.0], near=0.05)
-    corners = box_corners_3d([[0.0, 0.0, 1.0]], [[1.0, 2.0, 0.5]], [0.0])[0]
+    corners = corners_3d([[0.0, 0.0, 1.0]], [[1.0, 2.0, 0.5]], [0.0])[0]
     y0 = corners[BOX_EDGES[:, 0], 1]
     y1 = corners[BOX_EDGES[:, 1], 1]
     assert not vis[0][(y0 < 0) & (y1 < 0)].any()  # edges wholly behind the camera are dropped

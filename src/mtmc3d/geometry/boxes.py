@@ -44,6 +44,25 @@ def corners_bev(centre_xy: npt.ArrayLike, wl: npt.ArrayLike, yaw: npt.ArrayLike)
     return _corners(c_xy[:, 0], c_xy[:, 1], size[:, 0] / 2, size[:, 1] / 2, np.cos(theta), np.sin(theta))
 
 
+def corners_3d(centre: npt.ArrayLike, size: npt.ArrayLike, yaw: npt.ArrayLike) -> FloatArray:
+    """(N, 8, 3) world corners of yaw-rotated boxes.
+
+    Args:
+        centre: (N, 3) box centres (world metres). size: (N, 3) ``(w, l, h)``, w along local X, l along local
+            Y, h along world Z. yaw: (N,) radians about world Z.
+
+    Returns:
+        corners 0-3: bottom face counter-clockwise (as :func:`corners_bev`), 4-7 the
+        same corners on the top face.
+    """
+    c = np.asarray(centre, dtype=np.float64).reshape(-1, 3)
+    s = np.asarray(size, dtype=np.float64).reshape(-1, 3)
+    bev = corners_bev(c[:, :2], s[:, :2], np.asarray(yaw, dtype=np.float64).reshape(-1))  # (N, 4, 2)
+    z0 = (c[:, 2] - s[:, 2] / 2)[:, None, None] * np.ones((1, 4, 1))
+    z1 = (c[:, 2] + s[:, 2] / 2)[:, None, None] * np.ones((1, 4, 1))
+    return np.concatenate([np.concatenate([bev, z0], axis=2), np.concatenate([bev, z1], axis=2)], axis=1)
+
+
 def _corners(cx: FloatArray, cy: FloatArray, hw: FloatArray, hl: FloatArray, c: FloatArray,
              s: FloatArray) -> FloatArray:
     lx = np.stack([hw, hw, -hw, -hw], axis=-1)

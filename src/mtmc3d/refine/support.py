@@ -33,7 +33,7 @@ import numpy.typing as npt
 
 from mtmc3d.core.errors import SceneFormatError
 from mtmc3d.core.types import FloatArray, IntArray
-from mtmc3d.geometry.boxes import corners_bev
+from mtmc3d.geometry.boxes import corners_3d
 from mtmc3d.geometry.camera import Camera
 from mtmc3d.io.motdet import read_detections
 
@@ -56,12 +56,7 @@ def projected_xyxy(camera: Camera, centre: FloatArray, size: FloatArray, yaw: Fl
     """(n, 4) image boxes of the 3D boxes ``centre`` (n, 3), ``size`` (n, 3) (w, l, h), ``yaw`` (n,) in one
     camera (the bounds of the eight projected corners) and (n,) whether every corner lies in front of it."""
     n = centre.shape[0]
-    bev = corners_bev(centre[:, :2], size[:, :2], yaw)                       # (n, 4, 2)
-    z0 = (centre[:, 2] - 0.5 * size[:, 2])[:, None]
-    z1 = (centre[:, 2] + 0.5 * size[:, 2])[:, None]
-    pts = np.concatenate([np.concatenate([bev, np.broadcast_to(z0[:, :, None], (n, 4, 1))], axis=2),
-                          np.concatenate([bev, np.broadcast_to(z1[:, :, None], (n, 4, 1))], axis=2)], axis=1)
-    uv, z = camera.project(pts.reshape(-1, 3))
+    uv, z = camera.project(corners_3d(centre, size, yaw).reshape(-1, 3))
     uv, z = uv.reshape(n, 8, 2), z.reshape(n, 8)
     ok = (z > MIN_DEPTH).all(axis=1)
     uv = np.where(ok[:, None, None], uv, 0.0)

@@ -11,12 +11,12 @@ import numpy as np
 import numpy.typing as npt
 
 from mtmc3d.core.errors import SceneFormatError
-from mtmc3d.core.types import CLASS_NAMES, FloatArray
+from mtmc3d.core.types import CLASS_NAMES
 from mtmc3d.io.submission import BoxTable
 
 _GOLDEN = 0.6180339887498949
 #: the 12 edges of a box as corner index pairs: bottom ring, top ring, 4 verticals (corner order of
-#: :func:`box_corners_3d`: 0-3 bottom counter-clockwise, 4-7 the same corners on top).
+#: :func:`mtmc3d.geometry.boxes.corners_3d`: 0-3 bottom counter-clockwise, 4-7 the same corners on top).
 BOX_EDGES = np.array([[0, 1], [1, 2], [2, 3], [3, 0], [4, 5], [5, 6], [6, 7], [7, 4],
                       [0, 4], [1, 5], [2, 6], [3, 7]], dtype=np.int64)
 
@@ -40,27 +40,6 @@ def id_colours(ids: npt.ArrayLike) -> npt.NDArray[np.uint8]:
 
 def class_name(cid: int) -> str:
     return CLASS_NAMES[cid] if 0 <= cid < len(CLASS_NAMES) else f"class{cid}"
-
-
-def box_corners_3d(centre: npt.ArrayLike, size: npt.ArrayLike, yaw: npt.ArrayLike) -> FloatArray:
-    """(N, 8, 3) world corners of yaw-rotated boxes.
-
-    Args:
-        centre: (N, 3) box centres (world metres). size: (N, 3) ``(w, l, h)``, w along local X, l along local
-            Y, h along world Z. yaw: (N,) radians about world Z.
-
-    Returns:
-        corners 0-3: bottom face counter-clockwise (as :func:`mtmc3d.geometry.boxes.corners_bev`), 4-7 the
-        same corners on the top face.
-    """
-    from mtmc3d.geometry.boxes import corners_bev
-
-    c = np.asarray(centre, dtype=np.float64).reshape(-1, 3)
-    s = np.asarray(size, dtype=np.float64).reshape(-1, 3)
-    bev = corners_bev(c[:, :2], s[:, :2], np.asarray(yaw, dtype=np.float64).reshape(-1))  # (N, 4, 2)
-    z0 = (c[:, 2] - s[:, 2] / 2)[:, None, None] * np.ones((1, 4, 1))
-    z1 = (c[:, 2] + s[:, 2] / 2)[:, None, None] * np.ones((1, 4, 1))
-    return np.concatenate([np.concatenate([bev, z0], axis=2), np.concatenate([bev, z1], axis=2)], axis=1)
 
 
 def select_scene(table: BoxTable, scene_id: int | None, source: str = "predictions") -> BoxTable:

@@ -23,9 +23,10 @@ import numpy.typing as npt
 
 from mtmc3d.core.errors import SceneFormatError
 from mtmc3d.core.types import FloatArray
+from mtmc3d.geometry.boxes import corners_3d
 from mtmc3d.geometry.camera import Camera
 from mtmc3d.io.submission import BoxTable
-from mtmc3d.viz.common import BOX_EDGES, FrameIndex, box_corners_3d, class_name, frame_range, id_colours
+from mtmc3d.viz.common import BOX_EDGES, FrameIndex, class_name, frame_range, id_colours
 from mtmc3d.viz.config import VizConfig
 
 if TYPE_CHECKING:
@@ -75,7 +76,7 @@ def project_box_edges(camera: Camera, centre: npt.ArrayLike, size: npt.ArrayLike
         ``(segments (N, 12, 2, 2) pixels, visible (N, 12) bool, depth (N,) metres of the box centre)``; a
         segment's values are meaningful only where ``visible``.
     """
-    corners = box_corners_3d(centre, size, yaw)  # (N, 8, 3)
+    corners = corners_3d(centre, size, yaw)  # (N, 8, 3)
     n = corners.shape[0]
     p0 = corners[:, BOX_EDGES[:, 0]].reshape(-1, 3)
     p1 = corners[:, BOX_EDGES[:, 1]].reshape(-1, 3)
