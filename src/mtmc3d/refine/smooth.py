@@ -159,6 +159,19 @@ def _clip(d: FloatArray) -> FloatArray:
     return np.clip(d, med - CLIP_MADS * mad, med + CLIP_MADS * mad)
 
 
+def _moments(diffs: FloatArray, valid: npt.NDArray[np.bool_]) -> tuple[int, float, float, int]:
+    """Moments of the (outlier-clipped) differences ``diffs[valid]`` ((k, 2), ``valid`` (k,)): their count and
+    sum of squares, and the sum and count of the products of neighbouring valid pairs (lag-1 covariance)."""
+    d = _clip(diffs[valid])
+    if valid.size <= 1:
+        return d.size, float(np.sum(d ** 2)), 0.0, 0
+    full = np.zeros((valid.size, 2))
+    full[valid] = d
+    both = valid[:-1] & valid[1:]
+    prod = full[:-1][both] * full[1:][both]
+    return d.size, float(np.sum(d ** 2)), float(np.sum(prod)), prod.size
+
+
 @dataclass
 class NoiseStats:
     """Per-class moments of position second differences and yaw-vector first differences (module docstring),
@@ -181,27 +194,17 @@ class NoiseStats:
         # runs of consecutive frames: differences only inside a run
         step1 = np.diff(frame) == 1
         two = step1[:-1] & step1[1:]
-        d2 = _clip((xy[2:] - 2 * xy[1:-1] + xy[:-2])[two])
-        self.n2[cls] += d2.size
-        self.v2[cls] += float(np.sum(d2 ** 2))
-        if two.size > 1:
-            full = np.zeros((two.size, 2))
-            full[two] = d2
-            both = two[:-1] & two[1:]
-            prod = full[:-1][both] * full[1:][both]
-            self.c2[cls] += float(np.sum(prod))
-            self.nc2[cls] += prod.size
+        n, v, c, nc = _moments((xy[2:] - 2 * xy[1:-1] + xy[:-2]), two)
+        self.n2[cls] += n
+        self.v2[cls] += v
+        self.c2[cls] += c
+        self.nc2[cls] += nc
         u = np.column_stack([np.cos(2 * yaw), np.sin(2 * yaw)])
-        d1 = _clip((u[1:] - u[:-1])[step1])
-        self.n1[cls] += d1.size
-        self.v1[cls] += float(np.sum(d1 ** 2))
-        if step1.size > 1:
-            full1 = np.zeros((step1.size, 2))
-            full1[step1] = d1
-            both = step1[:-1] & step1[1:]
-            prod1 = full1[:-1][both] * full1[1:][both]
-            self.c1[cls] += float(np.sum(prod1))
-            self.nc1[cls] += prod1.size
+        n, v, c, nc = _moments(u[1:] - u[:-1], step1)
+        self.n1[cls] += n
+        self.v1[cls] += v
+        self.c1[cls] += c
+        self.nc1[cls] += nc
 
     def position_noise(self, default_q: FloatArray, default_r: FloatArray, min_samples: int = 50) -> tuple[
             FloatArray, FloatArray]:
