@@ -178,6 +178,12 @@ def _walk(oid: int, frames: range, x0: float, vx: float, y: float = 4.0, cls: in
     return [(oid, cls, f, x0 + vx * (f - frames.start) / 30.0, y) for f in frames]
 
 
+def _parked(frames: range, first_id: int = 4) -> list:
+    """Four tracks parked at the corners of the floor (its border: the zones' hull) over ``frames``."""
+    return [r for k, (x, y) in enumerate([(0, 0), (10, 0), (10, 8), (0, 8)])
+            for r in _walk(first_id + k, frames, x, 0.0, y)]
+
+
 @pytest.fixture
 def cams():
     return {c.id: c for c in three_cameras()}
@@ -189,8 +195,7 @@ def test_refine_relinks_fills_and_drops(tmp_path: Path, cams) -> None:
     rows = _walk(1, range(0, 60), 3.0, 0.6) + _walk(2, range(90, 150), 3.0 + 0.6 * 3, 0.6)
     rows = [r for r in rows if not (30 <= r[2] < 33)]
     rows += _walk(9, range(10, 13), 7.0, 0.0, 6.0) + _walk(3, range(0, 150), 8.0, -0.3, 2.0)
-    for k, (x, y) in enumerate([(0, 0), (10, 0), (10, 8), (0, 8)]):  # parked at the corners: the floor's border
-        rows += _walk(4 + k, range(0, 150), x, 0.0, y)
+    rows += _parked(range(0, 150))
     sub = tmp_path / "sub.txt"
     write_submission(sub, _table(rows))
     out = tmp_path / "out.txt"
@@ -229,8 +234,7 @@ def test_refine_steps_switch_off(tmp_path: Path, cams) -> None:
 
 def test_head_extension_and_hold(tmp_path: Path, cams) -> None:
     rows = _walk(1, range(20, 80), 3.0, 0.6) + _walk(2, range(40, 80), 5.0, 0.0, 5.0)
-    for k, (x, y) in enumerate([(0, 0), (10, 0), (10, 8), (0, 8)]):
-        rows += _walk(4 + k, range(0, 80), x, 0.0, y)
+    rows += _parked(range(0, 80))
     sub = tmp_path / "sub.txt"
     write_submission(sub, _table(rows))
     out = tmp_path / "o.txt"
@@ -274,8 +278,7 @@ def test_refine_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> N
 
     scene = make_scene(tmp_path / "Warehouse_005", frames=3)
     rows = _walk(1, range(0, 60), 3.0, 0.6) + _walk(2, range(90, 150), 4.8, 0.6)
-    for k, (x, y) in enumerate([(0, 0), (10, 0), (10, 8), (0, 8)]):
-        rows += _walk(4 + k, range(0, 150), x, 0.0, y)
+    rows += _parked(range(0, 150))
     sub = tmp_path / "sub.txt"
     write_submission(sub, _table(rows))
     out = tmp_path / "r.txt"

@@ -14,7 +14,7 @@ from mtmc3d.refine.config import RefineConfig
 from mtmc3d.refine.refiner import refine_submission
 from mtmc3d.refine.support import DetectionSupport, projected_xyxy, supported_start
 from scene_factory import three_cameras
-from test_refine import _table, _walk
+from test_refine import _parked, _table, _walk
 
 SIZE = np.array([0.6, 0.46, 1.8])
 
@@ -32,8 +32,7 @@ def _scene(tmp_path: Path) -> tuple[dict, Path, Path]:
     one of its own class on frame 35; four parked tracks from frame 0."""
     cams = {c.id: c for c in three_cameras()}
     rows = _walk(1, range(20, 80), 3.0, 0.6) + _walk(2, range(40, 80), 6.0, 0.0, 5.0)
-    for k, (x, y) in enumerate([(0, 0), (10, 0), (10, 8), (0, 8)]):
-        rows += _walk(4 + k, range(0, 80), x, 0.0, y)
+    rows += _parked(range(0, 80))
     sub = tmp_path / "sub.txt"
     write_submission(sub, _table(rows))
     dets = tmp_path / "detections"
