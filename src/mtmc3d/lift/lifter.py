@@ -243,7 +243,7 @@ class Lifter:
         clouds, vw = self._collect_points(frame, members, cls, tracked, depth_source, mask_source, caps=caps)
         out = {cam: np.full((len(d), 2), np.nan) for cam, d in tracked.items()}
         if rows:
-            cut = self._cut_sides(rows, tracked) if self.config.observe_truncated else None
+            cut = self._cut_sides(members, tracked) if self.config.observe_truncated else None
             pos = view_positions(clouds, vw, self.priors.size[cls, :2], low=self.config.percentile_low,
                                  high=self.config.percentile_high, cut=cut)
             for k, (cam, r) in enumerate(rows):
@@ -259,17 +259,15 @@ class Lifter:
             for k, (m, j) in enumerate(zip(rows, slot.tolist(), strict=True))})
         return out
 
-    def _cut_sides(self, rows: list[tuple[str, int]], tracked: Mapping[str, Detections]) -> npt.NDArray[np.float64]:
-        """(n, 2) per row, the floor direction of the image side its box is cut at (the box touches the left or
-        right image border: the object goes on beyond it), zero where it is not cut."""
-        out = np.zeros((len(rows), 2))
-        idx = np.arange(len(rows))
-        cams = np.array([cam for cam, _ in rows], dtype=object)
-        rr = np.array([r for _, r in rows], dtype=np.intp)
-        for cam in sorted(set(cams.tolist())):
+    def _cut_sides(self, members: _Members, tracked: Mapping[str, Detections]) -> npt.NDArray[np.float64]:
+        """(n, 2) per member view (one object each), the floor direction of the image side its box is cut at
+        (the box touches the left or right image border: the object goes on beyond it), zero where it is not
+        cut."""
+        out = np.zeros((members.obj.size, 2))
+        for ci, cam in enumerate(members.cameras):
             c = self.cameras[cam]
-            k = idx[cams == cam]
-            b = tracked[cam].xyxy[rr[k]]
+            k = np.flatnonzero(members.cam == ci)
+            b = tracked[cam].xyxy[members.row[k]]
             right, left = b[:, 2] >= c.width - 1, b[:, 0] <= 1
             one = right ^ left
             if not one.any():
@@ -279,7 +277,7 @@ class Lifter:
             d = g[len(k):] - g[:len(k)]
             norm = np.hypot(d[:, 0], d[:, 1])
             ok = np.isfinite(norm) & (norm > 0)
-            out[k[ok]] = side[ok, None] * d[ok] / norm[ok, None]
+            out[members.obj[k[ok]]] = side[ok, None] * d[ok] / norm[ok, None]
         return out
 
     def _implausible(self, cam: str, dets: Detections, xy: npt.NDArray[np.float64]) -> npt.NDArray[np.bool_]:
