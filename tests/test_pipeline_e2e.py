@@ -123,7 +123,7 @@ def test_ablate_json(tiny: Path, tmp_path: Path):
                      "+ track state (default)", "+ offline: alternating ids merged", "+ relinked across gaps",
                      "+ smoothed centre and yaw",
                      "+ one size per track", "+ short gaps filled", "+ confirmation delay",
-                     "+ unseen still held (offline)"]
+                     "+ unseen still held", "+ one-camera view bias (offline)"]
     for r in doc["rows"]:
         assert {"HOTA", "DetA", "AssA", "LocA"} <= set(r) and Path(r["submission"]).is_file()
 

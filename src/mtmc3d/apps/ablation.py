@@ -79,7 +79,8 @@ BEYOND_ROWS: tuple[AblationRow, ...] = _beyond(
     ("+ track state (default)", ("state.enabled",)),
 )
 
-_REFINE_STEPS = ("merge", "split", "relink", "smooth", "smooth_yaw", "size", "fill", "head", "hold_unseen")
+_REFINE_STEPS = ("merge", "split", "relink", "smooth", "smooth_yaw", "size", "fill", "head", "hold_unseen",
+                 "view_bias")
 
 
 def _offline(*steps: str) -> dict[str, Any]:
@@ -104,7 +105,8 @@ REFINE_ROWS: tuple[AblationRow, ...] = _cumulative(
     ("+ one size per track", ("size",)),
     ("+ short gaps filled", ("fill",)),
     ("+ confirmation delay", ("head",)),
-    ("+ unseen still held (offline)", ("hold_unseen",)),
+    ("+ unseen still held", ("hold_unseen",)),
+    ("+ one-camera view bias (offline)", ("view_bias",)),
 )
 
 #: Offline steps that are not in the default, each on top of the offline default (``mtmc3d.refine`` docs).

@@ -17,6 +17,14 @@ from mtmc3d.core.params import param, validate
 class RefineConfig:
     """Settings of :func:`mtmc3d.refine.refine_submission` (section ``refine``)."""
 
+    view_bias: bool = param(True, "before every other step, move each box one camera alone placed back along that "
+                            "camera's viewing ray by its class's bias, learned as the median difference of such rows "
+                            "from the rows of several cameras around them in the same track (needs the evidence's "
+                            "camera masks; mtmc3d.refine.viewbias)")
+    view_bias_window_seconds: float = param(1.0, "view_bias: a one-camera row counts towards the bias only between "
+                                            "two rows of several cameras at most this many seconds apart (the line "
+                                            "between them is its reference); longer takes more rows, and curved "
+                                            "paths with them", lo=0.0)
     merge: bool = param(True, "resolve tracks on one object at the same time: a track's observed rows that lie on "
                         "another track's smoothed path where that one has no observed row (ids alternating frame by "
                         "frame) move to it, rows duplicating it are dropped; the distance bound learned per class "

@@ -4,6 +4,9 @@ Passes over the tracks of the submission (:class:`~mtmc3d.refine.store.TrackStor
 time; the rows the identity steps move between tracks are a :class:`~mtmc3d.refine.merge.Reassignment`
 applied whenever a track is read):
 
+0. **view bias** (with evidence) -- per class, how far the boxes one camera alone placed lie along its viewing
+   ray from the rows of several cameras around them (:mod:`mtmc3d.refine.viewbias`); every later read of a
+   track moves those rows back;
 1. **noise** -- per class, the measurement and process noise of the centre and yaw from the differences of
    consecutive observed rows (:class:`~mtmc3d.refine.smooth.NoiseStats`);
 2. **merge** (:mod:`mtmc3d.refine.merge`) -- every track's robust path, the per-class distance bound, and
@@ -50,6 +53,7 @@ from mtmc3d.refine.relink import TrackSummaries, appearance_threshold, border_po
 from mtmc3d.refine.smooth import NoiseStats, robust_cv_smooth, smooth_yaw
 from mtmc3d.refine.store import Track, TrackStore, release_freed_memory
 from mtmc3d.refine.support import DetectionSupport, supported_start
+from mtmc3d.refine.viewbias import ViewBias
 
 SPEED_BIN = 0.02      # m/s per bin of the per-class speed histograms
 SPEED_BINS = 1000     # up to 20 m/s
@@ -104,6 +108,7 @@ class _Context:
     bound: FloatArray = field(default_factory=lambda: np.zeros(NUM_CLASSES))
     starts: dict[int, tuple[int, int]] = field(default_factory=dict)  # track id -> (first, first measured) frame
     support: DetectionSupport | None = None
+    view_bias: FloatArray = field(default_factory=lambda: np.zeros(NUM_CLASSES))
 
 
 def _measured(t: Track) -> npt.NDArray[np.bool_]:
@@ -169,6 +174,8 @@ class Refiner:
         with TrackStore(submission, evidence, tmp=tmp) as store:
             ctx = _Context(self.config, self.fps, self.cameras, self.unseen_kept, self.head_frames, -1)
             ctx.klass = dict(zip(store.object_ids.tolist(), store.class_ids.tolist(), strict=True))
+            if self.config.view_bias and store.has_evidence:
+                ctx.view_bias = self._view_bias(store)
             self._noise(store, ctx)
             if self.config.merge:
                 ctx.re = self._merge(store, ctx)
@@ -219,7 +226,7 @@ class Refiner:
                        "speed": ctx.speed.round(3).tolist(), "appearance_threshold": thr,
                        "unseen_kept": self.unseen_kept, "head_frames": self.head_frames,
                        "entry_zone_starts": int(at_entry.sum()), "exit_zone_ends": int(at_exit.sum()),
-                       "merge_bound": ctx.bound.round(3).tolist()}
+                       "merge_bound": ctx.bound.round(3).tolist(), "view_bias": ctx.view_bias.round(3).tolist()}
             re = ctx.re or Reassignment()
             return RefineSummary(tracks_in=store.object_ids.size, tracks_out=n_out, links=links,
                                  merged_rows=re.count("merged"), duplicate_rows=re.count("duplicates"),
@@ -291,6 +298,17 @@ class Refiner:
         frames = np.cumsum(need[:n]) > 0
         return DetectionSupport(self.detections, self.cameras, frames, camera_order=camera_order,
                                 iou=self.config.head_iou)
+
+    def _view_bias(self, store: TrackStore) -> FloatArray:
+        """Learn the one-camera rows' along-ray bias per class (:mod:`mtmc3d.refine.viewbias`) over the stored
+        tracks and make every later track read correct it."""
+        vb = ViewBias(self.cameras, store.camera_ids,
+                      window=max(1, int(round(self.config.view_bias_window_seconds * self.fps))))
+        for i in store.object_ids.tolist():
+            vb.add(store.track(i))
+        bias = vb.bias()
+        store.adjust = vb.apply
+        return bias
 
     def _noise(self, store: TrackStore, ctx: _Context) -> None:
         noise = NoiseStats(self.fps)

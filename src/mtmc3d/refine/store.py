@@ -216,6 +216,8 @@ class TrackStore:
         self.object_ids = np.asarray(ids, dtype=np.int64)
         self.class_ids = np.asarray([best[o][1] for o in ids], dtype=np.int64)
         self.has_evidence = self._ev is not None
+        # a correction every track read goes through (the refiner's learned view bias), None = as stored
+        self.adjust: Callable[[Track], Track] | None = None
 
     def _spill_evidence(self, path: Path, block_rows: int) -> tuple[str, ...]:
         from mtmc3d.refine.evidence import parse_evidence_block, read_header
@@ -257,8 +259,9 @@ class TrackStore:
                 cams = np.where(ok, e[p, 5], 0).astype(np.int64)
                 score = np.where(ok, e[p, 6], 1.0)
         cls = int(np.bincount(m[:, 2].astype(np.int64)).argmax()) if class_id is None and n else int(class_id or 0)
-        return Track(int(ids[0]) if ids.size else -1, cls, frame, m[:, 3:6].copy(), m[:, 6:9].copy(),
-                     m[:, 9].copy(), observed, views, cams, score)
+        t = Track(int(ids[0]) if ids.size else -1, cls, frame, m[:, 3:6].copy(), m[:, 6:9].copy(),
+                  m[:, 9].copy(), observed, views, cams, score)
+        return self.adjust(t) if self.adjust is not None else t
 
     def close(self) -> None:
         self._sub.close()
