@@ -272,6 +272,34 @@ def test_observe_drops_positions_the_box_contradicts():
     assert lifter.stats["observe_implausible"] >= 2
 
 
+def test_people_are_sized_from_their_measured_height():
+    """With priors in which a person's footprint scales with the height, a short person's box is the measured
+    height times the learned ratios (not the prior size); the paper's volume-gated size keeps the prior."""
+    from dataclasses import replace
+
+    pri = ClassPriors.default()
+    ratio = np.full((6, 2), np.nan)
+    ratio_std = np.full((6, 2), np.nan)
+    ratio[0], ratio_std[0] = (0.32, 0.25), (0.005, 0.005)
+    std = np.full((6, 3), np.nan)
+    std[0] = (0.03, 0.03, 0.12)
+    pri = replace(pri, size=pri.size.copy(), size_std=std, shape_ratio=ratio, shape_ratio_std=ratio_std)
+    pri.size[0] = (0.6, 0.46, 1.84)
+    assert pri.height_scaled().tolist() == [True] + [False] * 5
+    gt = _gt([(0.3, -0.2, 0.6, 0.5, 1.62, 0.3, 0)])  # broader than the ratios say
+    tracks, tracked, depth, inst = _frame(gt)
+    scaled = Lifter(LiftConfig(segmenter="oracle"), CAMS, pri).update(0, tracks, tracked, depth.get, inst.get)
+    assert scaled.size[0, 2] == pytest.approx(1.62, abs=0.03)
+    np.testing.assert_allclose(scaled.size[0, :2], np.array([0.32, 0.25]) * scaled.size[0, 2], rtol=1e-9)
+    gated = Lifter(LiftConfig(segmenter="oracle", size_from_height=False), CAMS, pri).update(
+        0, tracks, tracked, depth.get, inst.get)
+    assert gated.size[0, 0] > scaled.size[0, 0] + 0.04  # the fitted footprint
+    tall = _gt([(0.3, -0.2, 0.8, 0.6, 2.5, 0.3, 0)])  # 5.5 sigma above the mean height: the prior
+    tracks, tracked, depth, inst = _frame(tall)
+    out = Lifter(LiftConfig(segmenter="oracle"), CAMS, pri).update(0, tracks, tracked, depth.get, inst.get)
+    assert out.size[0, 2] != pytest.approx(2.5, abs=0.05)
+
+
 def _box_shaped(c: int, error: float = 1.0) -> ClassPriors:
     from dataclasses import replace
 

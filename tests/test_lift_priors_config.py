@@ -171,3 +171,28 @@ def test_size_spread_is_learned_saved_and_marks_rigid_classes(tmp_path):
     np.testing.assert_allclose(q.size_std[:2], p.size_std[:2], atol=1e-12)
     assert np.all(np.isnan(q.size_std[2:])) and q.rigid(0.05).tolist() == p.rigid(0.05).tolist()
     assert not ClassPriors.default().rigid(1.0).any()
+
+
+def test_shape_ratios_are_learned_saved_and_mark_height_scaled_classes(tmp_path):
+    from mtmc3d.core.types import Boxes3D
+    from mtmc3d.lift.priors import ClassPriors, learn_priors_from_frames
+
+    frames = []
+    for f in range(4):  # persons scale with their height, NovaCarters' height varies alone, forklifts fixed
+        h = 1.6 + 0.1 * f
+        frames.append((f, Boxes3D(centre=[[0, 0, 1], [5, 5, 1], [9, 9, 0.2]],
+                                  size=[[0.32 * h, 0.25 * h, h], [1.2, 2.0, 2.5], [0.7, 0.45, 0.4 + 0.05 * f]],
+                                  yaw=[0, 0, 0], class_id=[0, 1, 2], track_id=[1, 2, 3])))
+    p = learn_priors_from_frames(frames)
+    np.testing.assert_allclose(p.shape_ratio[0], [0.32, 0.25], atol=1e-9)
+    np.testing.assert_allclose(p.shape_ratio_std[0], 0.0, atol=1e-7)
+    assert p.height_scaled().tolist() == [True, False, False, False, False, False]
+    p.save(tmp_path / "p.json")
+    q = ClassPriors.load(tmp_path / "p.json")
+    np.testing.assert_allclose(q.shape_ratio[:3], p.shape_ratio[:3], atol=1e-12)
+    assert q.height_scaled().tolist() == p.height_scaled().tolist()
+    assert not ClassPriors.default().height_scaled().any()
+    doc = json.loads((tmp_path / "p.json").read_text())
+    del doc["classes"]["Person"]["shape_ratio"], doc["classes"]["Person"]["shape_ratio_std"]
+    (tmp_path / "old.json").write_text(json.dumps(doc))  # a file written before the ratios were: unknown
+    assert not ClassPriors.load(tmp_path / "old.json").height_scaled()[0]

@@ -124,6 +124,14 @@ class LiftConfig:
                                  "variation (std / mean, every dimension; from the priors) take the prior size "
                                  "instead of the fitted one; 0 = never (paper); needs priors learned by "
                                  "`mtmc3d priors`", lo=0.0, hi=1.0)
+    size_from_height: bool = param(True, "classes whose training boxes' footprint scales with their height (priors "
+                                   "shape_ratio: people) and that are not rigid are sized from the cluster's "
+                                   "measured height times the learned w / h and l / h, where that height lies "
+                                   "within size_height_sigmas standard deviations of the class's mean (else the "
+                                   "prior); False = the volume-gated fitted size (paper)")
+    size_height_sigmas: float = param(3.0, "with size_from_height: the measured heights accepted, in training "
+                                      "standard deviations about the class's mean height", lo=0.0,
+                                      advanced=True)
     alpha_lower: float = param(0.7, "if the fitted volume < alpha_lower x class mean volume, use the class "
                                "mean size (paper: 0.7)", lo=0.0)
     alpha_upper: float = param(1.5, "if the fitted volume > alpha_upper x class mean volume, use the class "

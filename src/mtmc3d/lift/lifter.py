@@ -182,6 +182,9 @@ class Lifter:
                               default_yaw=config.default_yaw, forget_frames=config.yaw_forget_frames,
                               window=config.yaw_window, min_z=config.yaw_min_z)
         self.rigid = priors.rigid(config.rigid_size_cv)  # (C,) classes boxed at the prior size
+        # (C,) classes sized from their measured height (not rigid, footprint scaling with height)
+        self.height_scaled = (priors.height_scaled() & ~self.rigid if config.size_from_height
+                              else np.zeros_like(self.rigid))
         self._observed: tuple[int, dict[tuple[str, int], Any]] | None = None  # observe() of the current frame
         self._footprints: dict[int, tuple[int, float | None]] = {}  # global id -> (frame, footprint yaw)
         self._decided: dict[int, tuple[int, float]] = {}  # global id -> (frame, last decided still yaw)
@@ -302,10 +305,9 @@ class Lifter:
         expected = np.where(np.all(zc.reshape(n, 4) > 0, axis=1), v.max(axis=1) - v.min(axis=1), np.inf)
         px = dets.xyxy[:, 3] - dets.xyxy[:, 1]
         bad = expected * self.config.observe_range_factor < px
-        foot = c.ground_point(dets.bottom_centre)
         room = self.config.observe_foot_factor * np.hypot(size[:, 0], size[:, 1])
         with np.errstate(invalid="ignore"):
-            bad |= np.hypot(*(xy - foot).T) > room
+            bad |= np.hypot(*(xy - c.ground_point(dets.bottom_centre)).T) > room
         self.stats["observe_implausible"] += int(np.count_nonzero(bad & np.all(np.isfinite(xy), axis=1)))
         return bad
 
@@ -666,6 +668,14 @@ class Lifter:
                                cfg.alpha_lower, cfg.alpha_upper)
         rigid = self.rigid[c]
         sz[rigid] = self.priors.size[c[rigid]]
+        scaled = self.height_scaled[c]
+        if scaled.any():  # the footprint from the measured height, within the class's learned heights
+            h = np.array([st.height for st in sel])  # type: ignore[union-attr]
+            with np.errstate(invalid="ignore"):
+                scaled &= np.abs(h - self.priors.size[c, 2]) <= cfg.size_height_sigmas * self.priors.size_std[c, 2]
+            sz[scaled] = np.column_stack([self.priors.shape_ratio[c[scaled]] * h[scaled, None], h[scaled]])
+            if count:
+                self.stats["height_size"] += int(scaled.sum())
         if cfg.xy_centre == "surface":
             slot = np.full(n, -1, dtype=np.intp)
             slot[fit_idx] = np.arange(fit_idx.size)

@@ -15,7 +15,13 @@ JSON layout (``save`` / ``load``)::
 
     {"format": "mtmc3d-priors/1", "unseen_fraction": f, "classes": {"Person": {"size": [w, l, h], "volume": v,
      "yaw_offset": rad, "heading_axis": "x"|"y", "samples": n, "heading_samples": m,
-     "size_std": [sw, sl, sh], "box_yaw_error": deg}, ...}}   (size_std, box_yaw_error optional: absent = unknown)
+     "size_std": [sw, sl, sh], "box_yaw_error": deg, "shape_ratio": [w/h, l/h], "shape_ratio_std": [s, s]},
+     ...}}   (size_std, box_yaw_error, shape_ratio, shape_ratio_std optional: absent = unknown)
+
+The shape ratios say whether a class's footprint scales with its height (people: a taller person is wider):
+where the ratios ``w / h`` and ``l / h`` vary less over the training boxes than ``w`` and ``l`` themselves
+(:meth:`ClassPriors.height_scaled`), the lift sizes a box from its measured height, which the cameras see
+best (the top of an object is rarely hidden from cameras above it).
 """
 
 from __future__ import annotations
@@ -90,6 +96,8 @@ class ClassPriors:
         box_yaw_error: (C,) median error (degrees, modulo 180) of the silhouette yaw
             (:mod:`mtmc3d.lift.boxyaw`) on the training GT's objects seen by two or more cameras: small for
             box-shaped classes whose visible 2D boxes are the projections of their 3D boxes; NaN = unknown.
+        shape_ratio: (C, 2) mean of ``w / h`` and ``l / h`` over the class's boxes; NaN = unknown.
+        shape_ratio_std: (C, 2) their standard deviations; NaN = unknown.
     """
 
     size: npt.NDArray[np.float64]
@@ -101,8 +109,16 @@ class ClassPriors:
     size_std: npt.NDArray[np.float64] = None  # type: ignore[assignment]  # None -> all NaN (unknown)
     unseen_fraction: float = float("nan")
     box_yaw_error: npt.NDArray[np.float64] = None  # type: ignore[assignment]  # None -> all NaN (unknown)
+    shape_ratio: npt.NDArray[np.float64] = None  # type: ignore[assignment]  # None -> all NaN (unknown)
+    shape_ratio_std: npt.NDArray[np.float64] = None  # type: ignore[assignment]  # None -> all NaN (unknown)
 
     def __post_init__(self) -> None:
+        for name in ("shape_ratio", "shape_ratio_std"):
+            val = getattr(self, name)
+            arr = np.full((NUM_CLASSES, 2), np.nan) if val is None else np.asarray(val, dtype=np.float64)
+            if arr.shape != (NUM_CLASSES, 2) or np.any(arr < 0):
+                raise ValueError(f"ClassPriors.{name}: expected shape {(NUM_CLASSES, 2)} of values >= 0 or NaN")
+            object.__setattr__(self, name, arr)
         bye = np.full(NUM_CLASSES, np.nan) if self.box_yaw_error is None else \
             np.asarray(self.box_yaw_error, dtype=np.float64)
         if bye.shape != (NUM_CLASSES,) or np.any(bye < 0):
@@ -139,6 +155,16 @@ class ClassPriors:
             cv = self.size_std / self.size
         return (self.samples > 0) & np.all(np.isfinite(cv), axis=1) & np.all(cv <= max_cv, axis=1)
 
+    def height_scaled(self) -> npt.NDArray[np.bool_]:
+        """(C,) classes whose footprint scales with their height on the training boxes: the spread of
+        ``w / h`` and ``l / h`` is smaller (relative to their means) than that of ``w`` and ``l``. False where
+        either spread is unknown (built-in priors, older files) or zero (a single size: nothing to scale)."""
+        with np.errstate(invalid="ignore", divide="ignore"):
+            ratio_cv = self.shape_ratio_std / self.shape_ratio
+            size_cv = self.size_std[:, :2] / self.size[:, :2]
+            return np.all(np.isfinite(ratio_cv) & np.isfinite(size_cv) & (size_cv > 0) & (ratio_cv < size_cv),
+                          axis=1)
+
     @classmethod
     def default(cls) -> ClassPriors:
         """Built-in priors: sizes of :data:`mtmc3d.core.types.CLASSES` with the heading axes of that table
@@ -158,7 +184,11 @@ class ClassPriors:
                              **({"size_std": [float(v) for v in self.size_std[c]]}
                                 if np.all(np.isfinite(self.size_std[c])) else {}),
                              **({"box_yaw_error": float(self.box_yaw_error[c])}
-                                if np.isfinite(self.box_yaw_error[c]) else {})}
+                                if np.isfinite(self.box_yaw_error[c]) else {}),
+                             **({"shape_ratio": [float(v) for v in self.shape_ratio[c]],
+                                 "shape_ratio_std": [float(v) for v in self.shape_ratio_std[c]]}
+                                if np.all(np.isfinite(self.shape_ratio[c]))
+                                and np.all(np.isfinite(self.shape_ratio_std[c])) else {})}
             for c in range(NUM_CLASSES)}}
 
     def save(self, path: str | Path) -> None:
@@ -183,6 +213,7 @@ class ClassPriors:
         size, volume, offset = d.size.copy(), d.volume.copy(), d.yaw_offset.copy()
         axis, samples, hs = list(d.heading_axis), d.samples.copy(), d.heading_samples.copy()
         std, bye = d.size_std.copy(), d.box_yaw_error.copy()
+        ratio, ratio_std = d.shape_ratio.copy(), d.shape_ratio_std.copy()
         defaulted: list[int] = []
         for name, rec in doc["classes"].items():
             if name not in CLASS_NAMES:
@@ -199,6 +230,9 @@ class ClassPriors:
                     std[c] = np.asarray(rec["size_std"], dtype=np.float64).reshape(3)
                 if "box_yaw_error" in rec:
                     bye[c] = float(rec["box_yaw_error"])
+                if "shape_ratio" in rec:
+                    ratio[c] = np.asarray(rec["shape_ratio"], dtype=np.float64).reshape(2)
+                    ratio_std[c] = np.asarray(rec["shape_ratio_std"], dtype=np.float64).reshape(2)
             except (KeyError, TypeError, ValueError) as exc:
                 raise SceneFormatError(f"{path}: classes: {name}: bad or missing field ({exc})") from None
             if "heading_samples" in rec and hs[c] == 0:
@@ -214,7 +248,8 @@ class ClassPriors:
         try:
             unseen = float(doc.get("unseen_fraction", float("nan")))
             return cls(size=size, volume=volume, yaw_offset=offset, heading_axis=tuple(axis), samples=samples,
-                       heading_samples=hs, size_std=std, unseen_fraction=unseen, box_yaw_error=bye)
+                       heading_samples=hs, size_std=std, unseen_fraction=unseen, box_yaw_error=bye,
+                       shape_ratio=ratio, shape_ratio_std=ratio_std)
         except (TypeError, ValueError) as exc:
             raise SceneFormatError(f"{path}: {exc}") from None
 
@@ -224,7 +259,8 @@ def learn_priors_from_frames(frames: Iterable[tuple[int, Boxes3D]], *, interval:
                              min_displacement: float = 0.15) -> ClassPriors:
     """Learn priors from ground-truth frames ``(frame, Boxes3D with track_id = object id)``.
 
-    Sizes and volumes are means over every GT box of the class. The heading-to-yaw offset compares each
+    Sizes and volumes are means over every GT box of the class, with their standard deviations, and so are the
+    shape ratios ``w / h`` and ``l / h``. The heading-to-yaw offset compares each
     object's GT yaw (mean modulo pi of its yaw at both ends) with its motion direction between frames
     ``f - interval`` and ``f`` (only when it moved more than ``min_displacement`` metres); the offset is the
     doubled-angle circular mean of the differences (modulo pi).
@@ -236,6 +272,8 @@ def learn_priors_from_frames(frames: Iterable[tuple[int, Boxes3D]], *, interval:
     d = ClassPriors.default()
     size_sum = np.zeros((NUM_CLASSES, 3))
     size_sq = np.zeros((NUM_CLASSES, 3))
+    ratio_sum = np.zeros((NUM_CLASSES, 2))
+    ratio_sq = np.zeros((NUM_CLASSES, 2))
     vol_sum = np.zeros(NUM_CLASSES)
     count = np.zeros(NUM_CLASSES, dtype=np.int64)
     dbl = np.zeros((NUM_CLASSES, 2))  # sum of (cos 2 delta, sin 2 delta)
@@ -248,6 +286,10 @@ def learn_priors_from_frames(frames: Iterable[tuple[int, Boxes3D]], *, interval:
         ok = (cls >= 0) & (cls < NUM_CLASSES)
         np.add.at(size_sum, cls[ok], boxes.size[ok])
         np.add.at(size_sq, cls[ok], boxes.size[ok] ** 2)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            r = boxes.size[ok, :2] / boxes.size[ok, 2:3]
+        np.add.at(ratio_sum, cls[ok], r)
+        np.add.at(ratio_sq, cls[ok], r ** 2)
         np.add.at(vol_sum, cls[ok], boxes.volume[ok])
         np.add.at(count, cls[ok], 1)
         for i in np.flatnonzero(ok):
@@ -275,12 +317,16 @@ def learn_priors_from_frames(frames: Iterable[tuple[int, Boxes3D]], *, interval:
     volume[have] = vol_sum[have] / count[have]
     std = np.full((NUM_CLASSES, 3), np.nan)
     std[have] = np.sqrt(np.maximum(size_sq[have] / count[have, None] - size[have] ** 2, 0.0))
+    ratio = np.full((NUM_CLASSES, 2), np.nan)
+    ratio_std = np.full((NUM_CLASSES, 2), np.nan)
+    ratio[have] = ratio_sum[have] / count[have, None]
+    ratio_std[have] = np.sqrt(np.maximum(ratio_sq[have] / count[have, None] - ratio[have] ** 2, 0.0))
     offset = axis_offsets(consistent_default_axis(size))
     hv = hcount > 0
     offset[hv] = 0.5 * np.arctan2(dbl[hv, 1], dbl[hv, 0])  # in (-pi/2, pi/2]
     axis = tuple("y" if abs(o) > np.pi / 4 else "x" for o in offset)
     return ClassPriors(size=size, volume=volume, yaw_offset=offset, heading_axis=axis, samples=count,
-                       heading_samples=hcount, size_std=std)
+                       heading_samples=hcount, size_std=std, shape_ratio=ratio, shape_ratio_std=ratio_std)
 
 
 def learn_priors(gt_paths: Iterable[str | Path], *, interval: int = 10,
