@@ -9,6 +9,7 @@ import pytest
 from mtmc3d.core.errors import ConfigError
 from mtmc3d.core.types import Boxes3D, Detections, GlobalTracks
 from mtmc3d.lift import LiftConfig, Lifter
+from mtmc3d.lift.edges import edge_centres
 from mtmc3d.lift.priors import ClassPriors
 from mtmc3d.sim.cuboids import project_boxes, render, ring_cameras
 
@@ -270,6 +271,28 @@ def test_observe_drops_positions_the_box_contradicts():
     side = good + np.array([[0.0, 2.5]])
     assert lifter._implausible(cam, d, away).all() and lifter._implausible(cam, d, side).all()
     assert lifter.stats["observe_implausible"] >= 2
+
+
+def test_box_edges_place_the_centre_and_vouch_for_a_hidden_bottom():
+    """Both edge estimates of a forklift's centre land near it. A depth position 2.2 m in front of it (on an
+    occluder) passes the bottom-centre check but not the edge check; with the box bottom hidden (raised), the
+    correct position fails the bottom-centre check but the top edge vouches for it."""
+    fork = ClassPriors.default().size[1]
+    gt = _gt([(0.5, 0.2, *fork, 0.7, 1)])
+    _, tracked, _, _ = _frame(gt)
+    edges, foot_only = Lifter(LiftConfig(), CAMS), Lifter(LiftConfig(observe_box_edges=False), CAMS)
+    for cam, d in tracked.items():
+        c = CAMS[cam]
+        size = ClassPriors.default().size[d.class_id]
+        for est in edge_centres(c, d.xyxy, size, np.full((len(d), 2), np.nan)):
+            assert np.hypot(*(est[0] - gt.centre[0, :2])) < 0.6, cam
+        true = gt.centre[:, :2]
+        ray = (true - c.centre[:2]) / np.linalg.norm(true - c.centre[:2])
+        occluder = true - 2.2 * ray
+        assert not foot_only._implausible(cam, d, occluder)[0] and edges._implausible(cam, d, occluder)[0]
+        hidden = d.with_(xyxy=d.xyxy + np.array([[0, 0, 0, -0.45]]) * (d.xyxy[:, 3:4] - d.xyxy[:, 1:2]))
+        assert foot_only._implausible(cam, hidden, true)[0] and not edges._implausible(cam, hidden, true)[0]
+        assert not edges._implausible(cam, d, true)[0]
 
 
 def test_people_are_sized_from_their_measured_height():

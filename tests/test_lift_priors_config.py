@@ -196,3 +196,19 @@ def test_shape_ratios_are_learned_saved_and_mark_height_scaled_classes(tmp_path)
     del doc["classes"]["Person"]["shape_ratio"], doc["classes"]["Person"]["shape_ratio_std"]
     (tmp_path / "old.json").write_text(json.dumps(doc))  # a file written before the ratios were: unknown
     assert not ClassPriors.load(tmp_path / "old.json").height_scaled()[0]
+
+
+def test_edge_offsets_round_trip_and_may_be_negative(tmp_path):
+    from dataclasses import replace
+
+    from mtmc3d.lift.priors import ClassPriors
+
+    edge = np.full((NUM_CLASSES, 2), np.nan)
+    edge[1] = (0.8, -0.7)
+    p = replace(ClassPriors.default(), edge_offset=edge)
+    p.save(tmp_path / "p.json")
+    q = ClassPriors.load(tmp_path / "p.json")
+    np.testing.assert_allclose(q.edge_offset[1], [0.8, -0.7])
+    assert np.isnan(q.edge_offset[[0, 2, 3, 4, 5]]).all()
+    with pytest.raises(ValueError, match="edge_offset"):
+        replace(ClassPriors.default(), edge_offset=np.zeros((2, 2)))

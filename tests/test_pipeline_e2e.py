@@ -140,6 +140,10 @@ def test_demo_quick(tmp_path: Path):
     for ref in re.findall(r'(?:src|href)="([^"#:]+)"', html):
         assert (report.parent / ref).exists(), ref
     assert (tmp_path / "demo" / "priors.json").is_file()
+    # learned from the training scene's calibration and visible boxes too: the box edges' offsets
+    from mtmc3d.lift.priors import ClassPriors
+    learned = ClassPriors.load(tmp_path / "demo" / "priors.json")
+    assert np.isfinite(learned.edge_offset[0]).all() and np.isfinite(learned.box_yaw_error[0])
     # a smoke test that says so, in the log (before the table) and in the report
     assert f"note: {QUICK_NOTE}" in lines and QUICK_NOTE.split(":")[0] in html
     assert "--set lift.yaw_refine=false" in html and "yaw_refine=False" not in html

@@ -76,6 +76,7 @@ BEYOND_ROWS: tuple[AblationRow, ...] = _beyond(
     ("+ line-fit heading", ("lift.yaw_window",)),
     ("+ same-class fusion", ("lift.fusion_classes",)),
     ("+ border-cut views", ("lift.observe_truncated",)),
+    ("+ box-edge position check", ("lift.observe_box_edges",)),
     ("+ height-scaled sizes", ("lift.size_from_height",)),
     ("+ track state (default)", ("state.enabled",)),
 )

@@ -87,6 +87,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         "lift.yaw_window": 0,                 # the two-point heading over yaw_interval frames
         "lift.fusion_classes": "any",         # overlapping boxes fuse whatever their classes
         "lift.observe_truncated": False,      # (depth positions) a border-cut view at its visible midrange
+        "lift.observe_box_edges": False,      # (depth positions) checked against the bottom-centre point alone
         "lift.size_from_height": False,       # people's footprint fitted, not scaled with their height
         "mtmc.position": "foot",              # homography foot points for association
         "mtmc.same_place_distance": 0.0,      # appearance decides the clustering of pedestrians

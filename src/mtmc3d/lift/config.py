@@ -116,6 +116,14 @@ class LiftConfig:
                                        "(prior w, l) is dropped: the mask found an occluder or a neighbour (a "
                                        "foot point errs by about half the footprint, so big classes get more "
                                        "room); higher trusts depth more", lo=0.0, lo_open=True, advanced=True)
+    observe_box_edges: bool = param(True, "Lifter.observe: the foot-point check measures from where the box's "
+                                    "edges put the object's centre, and either edge may vouch for a depth "
+                                    "position: the bottom edge's floor point or the top edge's point at the "
+                                    "class's height, each moved along the line of sight by the offset the "
+                                    "priors learned from the training GT's unoccluded edges (edge_offset; "
+                                    "else half the class's mean side); the top is rarely hidden from a camera "
+                                    "above the objects, so it vouches where an occluder hides the bottom "
+                                    "(mtmc3d.lift.edges); False = the bottom-centre floor point alone")
     observe_truncated: bool = param(True, "Lifter.observe: a row whose box is cut by the left or right image "
                                     "border is placed across the line of sight from its visible end plus half "
                                     "the class's mean side (the object goes on beyond the border), not at the "

@@ -57,6 +57,7 @@ from mtmc3d.lift.boxfit import (
 )
 from mtmc3d.lift.boxyaw import silhouette_yaw
 from mtmc3d.lift.config import LiftConfig
+from mtmc3d.lift.edges import edge_centres
 from mtmc3d.lift.footprint import footprint_yaw
 from mtmc3d.lift.fusion import fuse_boxes
 from mtmc3d.lift.pointcloud import PixelGeometry, camera_samples
@@ -287,7 +288,9 @@ class Lifter:
         """(N,) rows whose depth position ``xy`` (N, 2) the 2D box contradicts: the class's prior box placed
         there projects smaller than the detected box by more than ``observe_range_factor`` (occlusion only
         shrinks boxes: the mask found the background), or it lies farther from the foot point than
-        ``observe_foot_factor`` times the class's footprint diagonal (the mask found an occluder)."""
+        ``observe_foot_factor`` times the class's footprint diagonal (the mask found an occluder); with
+        ``observe_box_edges`` from both of the centres the box's edges give (:func:`mtmc3d.lift.edges.edge_centres`;
+        a row with neither edge, both cut by the image border, is not checked)."""
         c = self.cameras[cam]
         n = len(dets)
         size = self.priors.size[dets.class_id]
@@ -307,7 +310,13 @@ class Lifter:
         bad = expected * self.config.observe_range_factor < px
         room = self.config.observe_foot_factor * np.hypot(size[:, 0], size[:, 1])
         with np.errstate(invalid="ignore"):
-            bad |= np.hypot(*(xy - c.ground_point(dets.bottom_centre)).T) > room
+            if self.config.observe_box_edges:
+                est = edge_centres(c, dets.xyxy, size, self.priors.edge_offset[dets.class_id])
+                dist = np.column_stack([np.hypot(*(xy - e).T) for e in est])
+                known = np.isfinite(dist)  # no edge to check against (both cut): the depth stands
+                bad |= known.any(axis=1) & ~np.any(known & (dist <= room[:, None]), axis=1)
+            else:
+                bad |= np.hypot(*(xy - c.ground_point(dets.bottom_centre)).T) > room
         self.stats["observe_implausible"] += int(np.count_nonzero(bad & np.all(np.isfinite(xy), axis=1)))
         return bad
 

@@ -15,8 +15,8 @@ JSON layout (``save`` / ``load``)::
 
     {"format": "mtmc3d-priors/1", "unseen_fraction": f, "classes": {"Person": {"size": [w, l, h], "volume": v,
      "yaw_offset": rad, "heading_axis": "x"|"y", "samples": n, "heading_samples": m,
-     "size_std": [sw, sl, sh], "box_yaw_error": deg, "shape_ratio": [w/h, l/h], "shape_ratio_std": [s, s]},
-     ...}}   (size_std, box_yaw_error, shape_ratio, shape_ratio_std optional: absent = unknown)
+     "size_std": [sw, sl, sh], "box_yaw_error": deg, "shape_ratio": [w/h, l/h], "shape_ratio_std": [s, s],
+     "edge_offset": [foot, top]}, ...}}   (size_std and the fields after it optional: absent = unknown)
 
 The shape ratios say whether a class's footprint scales with its height (people: a taller person is wider):
 where the ratios ``w / h`` and ``l / h`` vary less over the training boxes than ``w`` and ``l`` themselves
@@ -98,6 +98,8 @@ class ClassPriors:
             box-shaped classes whose visible 2D boxes are the projections of their 3D boxes; NaN = unknown.
         shape_ratio: (C, 2) mean of ``w / h`` and ``l / h`` over the class's boxes; NaN = unknown.
         shape_ratio_std: (C, 2) their standard deviations; NaN = unknown.
+        edge_offset: (C, 2) median along-ray offsets (m) from a visible 2D box's foot point and top point to
+            the object's centre on the training GT (:class:`mtmc3d.lift.edges.EdgeOffsets`); NaN = unknown.
     """
 
     size: npt.NDArray[np.float64]
@@ -111,13 +113,15 @@ class ClassPriors:
     box_yaw_error: npt.NDArray[np.float64] = None  # type: ignore[assignment]  # None -> all NaN (unknown)
     shape_ratio: npt.NDArray[np.float64] = None  # type: ignore[assignment]  # None -> all NaN (unknown)
     shape_ratio_std: npt.NDArray[np.float64] = None  # type: ignore[assignment]  # None -> all NaN (unknown)
+    edge_offset: npt.NDArray[np.float64] = None  # type: ignore[assignment]  # None -> all NaN (unknown)
 
     def __post_init__(self) -> None:
-        for name in ("shape_ratio", "shape_ratio_std"):
+        for name in ("shape_ratio", "shape_ratio_std", "edge_offset"):
             val = getattr(self, name)
             arr = np.full((NUM_CLASSES, 2), np.nan) if val is None else np.asarray(val, dtype=np.float64)
-            if arr.shape != (NUM_CLASSES, 2) or np.any(arr < 0):
-                raise ValueError(f"ClassPriors.{name}: expected shape {(NUM_CLASSES, 2)} of values >= 0 or NaN")
+            if arr.shape != (NUM_CLASSES, 2) or (name != "edge_offset" and np.any(arr < 0)):
+                raise ValueError(f"ClassPriors.{name}: expected shape {(NUM_CLASSES, 2)}"
+                                 + (" of values >= 0 or NaN" if name != "edge_offset" else ""))
             object.__setattr__(self, name, arr)
         bye = np.full(NUM_CLASSES, np.nan) if self.box_yaw_error is None else \
             np.asarray(self.box_yaw_error, dtype=np.float64)
@@ -188,7 +192,9 @@ class ClassPriors:
                              **({"shape_ratio": [float(v) for v in self.shape_ratio[c]],
                                  "shape_ratio_std": [float(v) for v in self.shape_ratio_std[c]]}
                                 if np.all(np.isfinite(self.shape_ratio[c]))
-                                and np.all(np.isfinite(self.shape_ratio_std[c])) else {})}
+                                and np.all(np.isfinite(self.shape_ratio_std[c])) else {}),
+                             **({"edge_offset": [float(v) for v in self.edge_offset[c]]}
+                                if np.all(np.isfinite(self.edge_offset[c])) else {})}
             for c in range(NUM_CLASSES)}}
 
     def save(self, path: str | Path) -> None:
@@ -213,7 +219,7 @@ class ClassPriors:
         size, volume, offset = d.size.copy(), d.volume.copy(), d.yaw_offset.copy()
         axis, samples, hs = list(d.heading_axis), d.samples.copy(), d.heading_samples.copy()
         std, bye = d.size_std.copy(), d.box_yaw_error.copy()
-        ratio, ratio_std = d.shape_ratio.copy(), d.shape_ratio_std.copy()
+        ratio, ratio_std, edge = d.shape_ratio.copy(), d.shape_ratio_std.copy(), d.edge_offset.copy()
         defaulted: list[int] = []
         for name, rec in doc["classes"].items():
             if name not in CLASS_NAMES:
@@ -233,6 +239,8 @@ class ClassPriors:
                 if "shape_ratio" in rec:
                     ratio[c] = np.asarray(rec["shape_ratio"], dtype=np.float64).reshape(2)
                     ratio_std[c] = np.asarray(rec["shape_ratio_std"], dtype=np.float64).reshape(2)
+                if "edge_offset" in rec:
+                    edge[c] = np.asarray(rec["edge_offset"], dtype=np.float64).reshape(2)
             except (KeyError, TypeError, ValueError) as exc:
                 raise SceneFormatError(f"{path}: classes: {name}: bad or missing field ({exc})") from None
             if "heading_samples" in rec and hs[c] == 0:
@@ -249,7 +257,7 @@ class ClassPriors:
             unseen = float(doc.get("unseen_fraction", float("nan")))
             return cls(size=size, volume=volume, yaw_offset=offset, heading_axis=tuple(axis), samples=samples,
                        heading_samples=hs, size_std=std, unseen_fraction=unseen, box_yaw_error=bye,
-                       shape_ratio=ratio, shape_ratio_std=ratio_std)
+                       shape_ratio=ratio, shape_ratio_std=ratio_std, edge_offset=edge)
         except (TypeError, ValueError) as exc:
             raise SceneFormatError(f"{path}: {exc}") from None
 
@@ -335,14 +343,17 @@ def learn_priors(gt_paths: Iterable[str | Path], *, interval: int = 10,
 
     Object ids of different files are kept apart, so the same id in two scenes is not one object. Where a
     ``calibration.json`` lies beside a GT file, every ``box_yaw_every``-th frame of it also measures the
-    silhouette yaw per class (:class:`mtmc3d.lift.boxyaw.SilhouetteErrors`, ``box_yaw_error``).
+    silhouette yaw per class (:class:`mtmc3d.lift.boxyaw.SilhouetteErrors`, ``box_yaw_error``) and the box
+    edges' offsets to the centres (:class:`mtmc3d.lift.edges.EdgeOffsets`, ``edge_offset``).
     """
     from mtmc3d.io.calibration import read_calibration
     from mtmc3d.io.ground_truth import iter_ground_truth
     from mtmc3d.lift.boxyaw import SilhouetteErrors
+    from mtmc3d.lift.edges import EdgeOffsets
 
     rows = [0, 0]  # GT rows, rows no camera sees
     silhouettes = SilhouetteErrors(NUM_CLASSES)
+    edges = EdgeOffsets(NUM_CLASSES)
 
     def frames() -> Iterable[tuple[int, Boxes3D]]:
         for k, path in enumerate(gt_paths):
@@ -356,8 +367,10 @@ def learn_priors(gt_paths: Iterable[str | Path], *, interval: int = 10,
                 rows[1] += int(np.count_nonzero(~np.isin(b.track_id, seen)))
                 if cameras is not None and frame % box_yaw_every == 0:
                     silhouettes.add(b, gt.visible, cameras)
+                    edges.add(b, gt.visible, cameras)
                 yield frame, b.with_(track_id=b.track_id + offset)
 
     pri = learn_priors_from_frames(frames(), interval=interval, min_displacement=min_displacement)
     bye = silhouettes.median()  # NaN for classes without samples (no calibration beside the GT: all)
-    return replace(pri, unseen_fraction=rows[1] / rows[0] if rows[0] else float("nan"), box_yaw_error=bye)
+    return replace(pri, unseen_fraction=rows[1] / rows[0] if rows[0] else float("nan"), box_yaw_error=bye,
+                   edge_offset=edges.median())
