@@ -302,3 +302,27 @@ def test_single_camera_forklift_centre(centre_mode, tol):
         assert err > 0.3  # the bias the surface centre removes
     else:
         assert err < tol
+
+
+def test_the_cluster_near_the_track_wins_over_a_larger_one_elsewhere():
+    """Two separate blobs: without an anchor the heavier one (an occluder) is the object's cluster; with the
+    track's position beside the lighter one, that one is; an anchor that no cluster is near keeps the
+    heavier; a NaN radius means no preference."""
+    from mtmc3d.lift.boxfit import select_clusters
+
+    rng = np.random.default_rng(0)
+    small = rng.normal([0.0, 0.0, 0.9], 0.08, (300, 3))
+    big = rng.normal([3.0, 0.0, 0.9], 0.08, (600, 3))
+    pts = np.concatenate([small, big])
+    w = np.ones(len(pts))
+    obj = np.zeros(len(pts), dtype=np.intp)
+    kw = dict(voxel=0.05, eps=np.array([0.2]), min_samples=5.0)
+
+    def centre(**extra):
+        st = select_clusters(pts, w, obj, 1, **kw, **extra)[0]
+        return st.centre_xy
+
+    assert centre()[0] == pytest.approx(3.0, abs=0.05)
+    assert centre(anchor=np.array([[0.1, 0.0]]), radius=np.array([0.7]))[0] == pytest.approx(0.0, abs=0.05)
+    assert centre(anchor=np.array([[1.5, 5.0]]), radius=np.array([0.7]))[0] == pytest.approx(3.0, abs=0.05)
+    assert centre(anchor=np.array([[0.1, 0.0]]), radius=np.array([np.nan]))[0] == pytest.approx(3.0, abs=0.05)

@@ -78,6 +78,7 @@ BEYOND_ROWS: tuple[AblationRow, ...] = _beyond(
     ("+ border-cut views", ("lift.observe_truncated",)),
     ("+ box-edge position check", ("lift.observe_box_edges",)),
     ("+ height-scaled sizes", ("lift.size_from_height",)),
+    ("+ cluster near the track", ("lift.cluster_anchor",)),
     ("+ track state (default)", ("state.enabled",)),
 )
 

@@ -98,7 +98,8 @@ class ClusterStats:
 
 def select_clusters(points: FloatArray, weights: FloatArray, obj: npt.NDArray[np.intp], n_obj: int, *,
                     voxel: float, eps: FloatArray, min_samples: float, height_percentile: float = 100.0,
-                    pool: Executor | None = None, compiled: bool = False) -> list[ClusterStats | None]:
+                    pool: Executor | None = None, compiled: bool = False, anchor: FloatArray | None = None,
+                    radius: FloatArray | None = None) -> list[ClusterStats | None]:
     """Voxels, weighted DBSCAN, the largest cluster and its centre and height, for many objects at once.
 
     Args:
@@ -110,6 +111,10 @@ def select_clusters(points: FloatArray, weights: FloatArray, obj: npt.NDArray[np
             objects run there (both release the GIL); the result does not depend on it.
         compiled: label the voxels with the numba kernel (:mod:`mtmc3d.lift.kernels`) instead of the k-d
             tree + union-find numpy path (same partition; see the kernel's note on density rounding).
+        anchor, radius: (n_obj, 2) and (n_obj,): where given, an object's clusters whose weighted mean xy lies
+            within ``radius`` of ``anchor`` (the track's multi-camera position) come first, the largest of
+            them; only without any, the largest of all (a box's cloud that took in more of an occluder or of
+            the background than of the object keeps the object). NaN radius = no preference.
 
     Returns ``n_obj`` cluster statistics (``None`` = no cluster), equal to ``voxel_downsample`` and
     ``select_cluster(..., fine=...)`` of each object (tests/lift_oracles.py): the voxels of each object come in the
@@ -144,7 +149,13 @@ def select_clusters(points: FloatArray, weights: FloatArray, obj: npt.NDArray[np
     totals = np.bincount(label[ok], weights=wv[ok], minlength=m)
     roots = np.flatnonzero(core & (label == np.arange(m)))
     robj = vobj[roots]
-    order = np.lexsort((roots, -totals[roots], robj))
+    near = np.ones(roots.size, dtype=bool)
+    if anchor is not None and radius is not None and roots.size:
+        lw = wv[ok] / totals[label[ok]]  # each voxel's share of its cluster
+        cxy = np.stack([np.bincount(label[ok], weights=lw * pv[ok, k], minlength=m)[roots] for k in (0, 1)], axis=1)
+        with np.errstate(invalid="ignore"):
+            near = ~(np.hypot(*(cxy - anchor[robj]).T) > radius[robj])
+    order = np.lexsort((roots, -totals[roots], ~near, robj))
     firsts = order[np.r_[True, robj[order][1:] != robj[order][:-1]]]
     best = np.full(n_obj, -1, dtype=np.int64)
     best[robj[firsts]] = roots[firsts]

@@ -94,6 +94,10 @@ class LiftConfig:
     kernels: str = param("auto", "DBSCAN implementation: 'numba' = compiled kernel (mtmc3d[fast]; ~2x faster, "
                          "same partition), 'numpy' = k-d tree pairs + vectorised union-find, 'auto' = numba when "
                          "installed", choices=("auto", "numba", "numpy"), advanced=True)
+    cluster_anchor: float = param(1.0, "DBSCAN: of an object's clusters, those whose centre lies within this many "
+                                  "footprint diagonals (prior w, l) of the track's multi-camera position come "
+                                  "first, the largest of them (a box's cloud can hold more of an occluder or of "
+                                  "the background than of the object); 0 = the largest cluster (paper)", lo=0.0)
     min_points: int = param(20, "an object needs at least this many world points (before voxels) to be fitted; "
                             "fewer -> baseline box with a warning", lo=1)
     percentile_low: float = param(5.0, "lower percentile of the cluster along each box axis (paper: 5)",

@@ -630,7 +630,7 @@ class Lifter:
                               np.concatenate([clouds[k][1] for k in enough]) if enough else np.zeros(0),
                               obj, len(enough), voxel=cfg.voxel_size, eps=eps, min_samples=cfg.min_samples,
                               height_percentile=cfg.height_percentile, pool=self._helper(),
-                              compiled=self._use_kernels())
+                              compiled=self._use_kernels(), **self._anchor(gxy[enough], cls[enough]))
         for k, st in zip(enough, got, strict=True):
             stats[k] = st
         self._warn("no_cluster", sum(1 for k in enough if stats[k] is None), frame)
@@ -660,6 +660,14 @@ class Lifter:
         self._time("dbscan", t1 - t0)
         self._time("fit", self.timer.clock() - t1)
         return boxes.with_(centre=centre, size=size, yaw=yaw)
+
+    def _anchor(self, gxy: npt.NDArray[np.float64], cls: npt.NDArray[np.int64]) -> dict[str, Any]:
+        """The cluster selection's preference (``lift.cluster_anchor``): clusters within that many footprint
+        diagonals of the tracks' multi-camera positions ``gxy``."""
+        if self.config.cluster_anchor <= 0:
+            return {}
+        size = self.priors.size[cls]
+        return {"anchor": gxy, "radius": self.config.cluster_anchor * np.hypot(size[:, 0], size[:, 1])}
 
     def _extents(self, frame: int, fit_idx: npt.NDArray[np.intp], stats: list[ClusterStats | None],
                  cls: npt.NDArray[np.int64], yaw: npt.NDArray[np.float64], views: _Views,
