@@ -295,6 +295,33 @@ def test_box_edges_place_the_centre_and_vouch_for_a_hidden_bottom():
         assert not edges._implausible(cam, d, true)[0]
 
 
+def test_a_cluster_far_from_its_track_gives_way_to_the_track_position_unless_another_track_is_there():
+    """A parked forklift's points lie 3 m from the one track placed beside it (its views found the object, the
+    association put the track elsewhere): the box goes to the track's position at the prior size; with a
+    second forklift track on the object, the cloud is that one's and is kept (fusion merges the two boxes)."""
+    from dataclasses import replace
+
+    fork = ClassPriors.default().size[1]
+    gt = _gt([(0.5, 0.2, *fork, 0.7, 1)])
+    tracks, tracked, depth, inst = _frame(gt)
+    moved = replace(tracks, xy=tracks.xy + np.array([[3.0, 0.0]]))
+    lifter = Lifter(LiftConfig(segmenter="oracle"), CAMS)
+    out = lifter.update(0, moved, tracked, depth.get, inst.get)
+    np.testing.assert_allclose(out.centre[0, :2], moved.xy[0])
+    np.testing.assert_allclose(out.size[0], fork)
+    assert lifter.stats["far_cluster"] == 1
+    keep = Lifter(LiftConfig(segmenter="oracle", far_cluster_fallback=False), CAMS).update(
+        0, moved, tracked, depth.get, inst.get)
+    assert np.hypot(*(keep.centre[0, :2] - gt.centre[0, :2])) < 0.3
+    both = GlobalTracks.from_members(track_id=np.array([0, 1]), class_id=np.array([1, 1]),
+                                     xy=np.concatenate([moved.xy, tracks.xy]), score=np.array([0.7, 0.7]),
+                                     members=[tracks.members(0), tracks.members(0)])
+    two = Lifter(LiftConfig(segmenter="oracle"), CAMS)
+    fused = two.update(0, both, tracked, depth.get, inst.get)
+    assert len(fused) == 1 and np.hypot(*(fused.centre[0, :2] - gt.centre[0, :2])) < 0.3
+    assert two.stats["far_cluster"] == 0
+
+
 def test_people_are_sized_from_their_measured_height():
     """With priors in which a person's footprint scales with the height, a short person's box is the measured
     height times the learned ratios (not the prior size); the paper's volume-gated size keeps the prior."""

@@ -79,6 +79,7 @@ BEYOND_ROWS: tuple[AblationRow, ...] = _beyond(
     ("+ box-edge position check", ("lift.observe_box_edges",)),
     ("+ height-scaled sizes", ("lift.size_from_height",)),
     ("+ cluster near the track", ("lift.cluster_anchor",)),
+    ("+ far clusters not used", ("lift.far_cluster_fallback",)),
     ("+ track state (default)", ("state.enabled",)),
 )
 

@@ -90,6 +90,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         "lift.observe_box_edges": False,      # (depth positions) checked against the bottom-centre point alone
         "lift.size_from_height": False,       # people's footprint fitted, not scaled with their height
         "lift.cluster_anchor": 0.0,           # the largest DBSCAN cluster, wherever it lies
+        "lift.far_cluster_fallback": False,   # and it is used wherever it lies
         "mtmc.position": "foot",              # homography foot points for association
         "mtmc.same_place_distance": 0.0,      # appearance decides the clustering of pedestrians
         "state.enabled": "off",               # boxes fitted from scratch every frame, no coasting

@@ -98,6 +98,11 @@ class LiftConfig:
                                   "footprint diagonals (prior w, l) of the track's multi-camera position come "
                                   "first, the largest of them (a box's cloud can hold more of an occluder or of "
                                   "the background than of the object); 0 = the largest cluster (paper)", lo=0.0)
+    far_cluster_fallback: bool = param(True, "with cluster_anchor: a cluster farther than that from its track's "
+                                       "multi-camera position is not used (the box goes to that position at the "
+                                       "prior size: the cloud found an occluder or the background), unless "
+                                       "another track of the class lies that near it (then it is that object's "
+                                       "cloud and fusion merges the two); False = every cluster is used")
     min_points: int = param(20, "an object needs at least this many world points (before voxels) to be fitted; "
                             "fewer -> baseline box with a warning", lo=1)
     percentile_low: float = param(5.0, "lower percentile of the cluster along each box axis (paper: 5)",

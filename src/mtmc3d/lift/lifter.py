@@ -633,6 +633,8 @@ class Lifter:
                               compiled=self._use_kernels(), **self._anchor(gxy[enough], cls[enough]))
         for k, st in zip(enough, got, strict=True):
             stats[k] = st
+        if cfg.far_cluster_fallback and cfg.cluster_anchor > 0:
+            self._drop_far(stats, cls, gxy)
         self._warn("no_cluster", sum(1 for k in enough if stats[k] is None), frame)
         t1 = self.timer.clock()
         fitted = np.array([s is not None for s in stats], dtype=bool)
@@ -660,6 +662,29 @@ class Lifter:
         self._time("dbscan", t1 - t0)
         self._time("fit", self.timer.clock() - t1)
         return boxes.with_(centre=centre, size=size, yaw=yaw)
+
+    def _drop_far(self, stats: list[ClusterStats | None], cls: npt.NDArray[np.int64],
+                  gxy: npt.NDArray[np.float64]) -> None:
+        """In place: forget the clusters farther than ``cluster_anchor`` footprint diagonals from their track's
+        multi-camera position (``lift.far_cluster_fallback``; the box goes to that position at the prior
+        size), unless another track of the class lies that near the cluster (it is that object's cloud: the
+        box keeps it, and fusion merges the two tracks' boxes)."""
+        k = np.array([i for i, st in enumerate(stats) if st is not None], dtype=np.intp)
+        if k.size == 0:
+            return
+        centre = np.array([stats[i].centre_xy for i in k.tolist()])  # type: ignore[union-attr]
+        size = self.priors.size[cls]
+        radius = self.config.cluster_anchor * np.hypot(size[:, 0], size[:, 1])
+        far = np.hypot(*(centre - gxy[k]).T) > radius[k]
+        if not far.any():
+            return
+        k, centre = k[far], centre[far]
+        d = np.hypot(*(centre[:, None, :] - gxy[None, :, :]).transpose(2, 0, 1))  # (far, all tracks)
+        other = (cls[None, :] == cls[k][:, None]) & (np.arange(cls.size)[None, :] != k[:, None])
+        claimed = np.any(other & (d <= radius[k][:, None]), axis=1)
+        for i in k[~claimed].tolist():
+            stats[i] = None
+        self.stats["far_cluster"] += int((~claimed).sum())
 
     def _anchor(self, gxy: npt.NDArray[np.float64], cls: npt.NDArray[np.int64]) -> dict[str, Any]:
         """The cluster selection's preference (``lift.cluster_anchor``): clusters within that many footprint
