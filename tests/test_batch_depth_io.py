@@ -1,5 +1,6 @@
-"""Region reads of depth files (``DepthReader.read_regions`` / ``chunk_rects``): exact inside the boxes,
-each overlapping storage chunk decoded once, nothing outside them."""
+"""Region reads of depth files (``DepthReader.read_regions`` / ``chunk_rects`` / ``chunk_parts``): exact inside
+the boxes, each overlapping storage chunk decoded once, nothing outside them, the same arrays when a buffer is
+reused frame after frame."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mtmc3d.io.depth import DepthReader, DepthWriter, chunk_rects
+from mtmc3d.io.depth import DepthReader, DepthWriter, RegionBuffer, chunk_parts, chunk_rects
 
 H, W, CHUNK = 100, 150, 32
 
@@ -83,6 +84,33 @@ def test_chunk_rects_cover_each_needed_chunk_once(case: str) -> None:
         assert len(rects) == 0  # nothing to read
 
 
+def _inside(boxes: np.ndarray) -> np.ndarray:
+    """(H, W) pixels inside any finite box, outward-rounded and clipped."""
+    m = np.zeros((H, W), dtype=bool)
+    for x0, y0, x1, y1 in boxes[np.all(np.isfinite(boxes), axis=1)].tolist():
+        m[max(0, int(np.floor(y0))):max(0, int(np.ceil(y1))), max(0, int(np.floor(x0))):max(0, int(np.ceil(x1)))] = True
+    return m
+
+
+@pytest.mark.parametrize("case", list(BOXES))
+def test_chunk_parts_bound_the_boxes_inside_each_needed_chunk(case: str) -> None:
+    boxes = BOXES[case]
+    parts = chunk_parts(boxes, (H, W), (CHUNK, CHUNK))
+    inside = _inside(boxes)
+    need = _covered(chunk_rects(boxes, (H, W), (CHUNK, CHUNK))) > 0
+    seen = np.zeros((H, W), dtype=bool)
+    assert len({(cy, cx) for cy, cx, *_ in parts.tolist()}) == len(parts)  # each chunk once
+    for cy, cx, x0, y0, x1, y1 in parts.tolist():
+        cx0, cy0 = cx * CHUNK, cy * CHUNK
+        assert cx0 <= x0 < x1 <= min(W, cx0 + CHUNK) and cy0 <= y0 < y1 <= min(H, cy0 + CHUNK)
+        cell = inside[cy0:cy0 + CHUNK, cx0:cx0 + CHUNK]
+        rows, cols = np.flatnonzero(cell.any(axis=1)), np.flatnonzero(cell.any(axis=0))
+        # the tight bounding rectangle of the boxes' pixels in the chunk
+        assert (x0, y0, x1, y1) == (cx0 + cols[0], cy0 + rows[0], cx0 + cols[-1] + 1, cy0 + rows[-1] + 1)
+        seen[y0:y1, x0:x1] = True
+    assert not (inside & ~seen).any() and not (seen & ~need).any()
+
+
 @pytest.mark.parametrize("comp", ["gzip", "None", "shuffle", "bigendian", "partial"])
 @pytest.mark.parametrize("case", list(BOXES))
 def test_read_regions_equals_full_read_inside_the_boxes(depth_files: dict[str, Path], comp: str, case: str) -> None:
@@ -92,9 +120,38 @@ def test_read_regions_equals_full_read_inside_the_boxes(depth_files: dict[str, P
         part = r.read_regions(0, boxes)
         chunks = r._dataset(0).chunks
     assert part.shape == full.shape and part.dtype == np.float32
+    inside = _inside(boxes)
+    np.testing.assert_array_equal(part[inside], full[inside])
+    assert np.isfinite(full[inside]).sum() >= 0.8 * inside.sum() or comp == "partial"  # real values compared
     cov = _covered(chunk_rects(boxes, (H, W), chunks)) > 0
-    np.testing.assert_array_equal(part[cov], full[cov])
-    assert np.isnan(part[~cov]).all()
+    assert np.isnan(part[~cov]).all()  # nothing outside the needed chunks
+    got = ~np.isnan(part)
+    np.testing.assert_array_equal(part[got], full[got])  # what is decoded near the boxes is the depth too
+
+
+@pytest.mark.parametrize("kernels", ["numpy", "auto"])
+def test_a_reused_buffer_gives_the_arrays_of_new_ones(tmp_path: Path, kernels: str) -> None:
+    """Frames with boxes moving, growing, vanishing and coming back, read into one buffer: each array equals
+    (bit for bit, NaN included) the one read into a new frame, so nothing of an earlier frame is left."""
+    rng = np.random.default_rng(3)
+    path = tmp_path / "moving.h5"
+    frames = []
+    with DepthWriter(path, chunk=CHUNK) as w:
+        for f in range(7):
+            d = rng.integers(1, 20000, (H, W)).astype(np.uint16)
+            d[rng.random((H, W)) < 0.1] = 0
+            w.write(f, d)
+            frames.append(d)
+    seq = [BOXES["whole frame"], np.array([[3.0, 4.0, 60.0, 50.0], [100.0, 70.0, 149.0, 99.0]]),
+           np.array([[10.0, 9.0, 70.0, 55.0]]), np.zeros((0, 4)), np.array([[40.0, 40.0, 41.0, 41.0]]),
+           np.array([[0.0, 0.0, 150.0, 20.0], [33.0, 0.0, 34.0, 100.0]]), BOXES["box clipped by the image"]]
+    buf = RegionBuffer()
+    with DepthReader(path, kernels=kernels) as r:
+        for f, boxes in enumerate(seq):
+            fresh = r.read_regions(f, boxes)
+            reused = r.read_regions(f, boxes, into=buf)
+            np.testing.assert_array_equal(reused.view(np.uint32), fresh.view(np.uint32))
+        assert reused is r.read_regions(0, seq[0], into=buf)  # the same array, reused
 
 
 @pytest.mark.slow

@@ -61,3 +61,23 @@ def test_step_without_next_frame_and_errors_of_the_worker(scene: Path, tmp_path:
             pipe.step(5)
     with Pipeline(PipelineConfig(), Scene.open(scene), scene / "detections", scene_id=5) as pipe:
         assert not pipe.decodes_ahead  # off by default
+
+
+def test_prepared_frames_not_taken_leave_the_reused_depth_frames_intact(scene: Path) -> None:
+    """Steps whose prepared frame is not the one processed next (the worker's depth is dropped, the frame read
+    in step): every step's boxes equal those of a pipeline that never decodes ahead. The region reads reuse
+    one depth frame per camera and source slot, so a slot handed to the worker while the main thread still
+    reads it would change them."""
+    import numpy as np
+
+    plan = [(0, 1), (1, 3), (2, 3), (3, 4), (4, 7), (5, 6), (6, 7), (7, None)]
+    got = {}
+    for ahead in (False, True):
+        cfg = PipelineConfig().with_overrides({"perception.embedder": "files", "run.decode_ahead": ahead})
+        with Pipeline(cfg, Scene.open(scene), scene / "detections", scene_id=5) as pipe:
+            got[ahead] = [pipe.step(f, next_frame=n).boxes for f, n in plan]
+    for a, b in zip(got[False], got[True], strict=True):
+        assert len(a) > 0 or len(b) == 0
+        np.testing.assert_array_equal(a.centre, b.centre)
+        np.testing.assert_array_equal(a.size, b.size)
+        np.testing.assert_array_equal(a.track_id, b.track_id)

@@ -93,16 +93,19 @@ def test_region_reads_do_not_depend_on_the_backend(tmp_path: Path, kind: str) ->
     boxes = np.array([[3.2, 4.7, 20.1, 30.0], [30.5, 30.5, 149.0, 65.2], [0.0, 80.0, 150.0, 100.0]])
     with DepthReader(path) as r:
         full = r.read(0)  # h5py's own decoding
+        ref = r.read_regions(0, boxes)
         cov = np.zeros(full.shape, dtype=bool)
         for x0, y0, x1, y1 in chunk_rects(boxes, full.shape, r._dataset(0).chunks).tolist():
             cov[y0:y1, x0:x1] = True
-    assert np.isfinite(full[cov]).mean() > 0.5  # the test reads real values, not only NaN
+    got = ~np.isnan(ref)
+    assert np.isfinite(full[cov]).mean() > 0.5 and got.sum() > 2000  # the test reads real values, not only NaN
+    np.testing.assert_array_equal(ref[got], full[got])
+    assert np.isnan(ref[~cov]).all()
     for backend in INSTALLED:
         with DepthReader(path, inflate=backend) as r:
             assert r.inflate_backend == backend
             part = r.read_regions(0, boxes)
-        np.testing.assert_array_equal(part[cov], full[cov])
-        assert np.isnan(part[~cov]).all()
+        np.testing.assert_array_equal(part.view(np.uint32), ref.view(np.uint32))
 
 
 @pytest.mark.slow

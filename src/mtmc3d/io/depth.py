@@ -19,6 +19,7 @@ import numpy.typing as npt
 
 from mtmc3d.core.errors import DepthFileError, SceneFormatError, where
 from mtmc3d.io.atomic import AtomicOutput, atomic_path
+from mtmc3d.io.chunkdecode import Decode, mm_to_metres
 from mtmc3d.io.inflate import INFLATE_ERRORS, Inflate, resolve
 
 DEPTH_NAME = "distance_to_image_plane_{frame:05d}.png"
@@ -39,15 +40,19 @@ class DepthReader:
     """Frame-by-frame reader of one camera's depth file. Use as a context manager or call :meth:`close`.
 
     ``inflate``: the library that inflates raw chunks in :meth:`read_regions` (``run.inflate``,
-    :mod:`mtmc3d.io.inflate`: ``auto`` = the fastest installed); every choice gives the same values.
+    :mod:`mtmc3d.io.inflate`: ``auto`` = the fastest installed); ``kernels``: what un-shuffles and converts
+    them (:mod:`mtmc3d.io.chunkdecode`: ``auto`` = numba when installed); every choice gives the same values.
     """
 
-    def __init__(self, path: str | Path, camera: str | None = None, *, inflate: str = "auto"):
+    def __init__(self, path: str | Path, camera: str | None = None, *, inflate: str = "auto",
+                 kernels: str = "auto"):
+        from mtmc3d.io.chunkdecode import resolve as resolve_decode
         from mtmc3d.io.hdf5 import open_read
 
         self.path = Path(path)
         self.camera = camera
         self.inflate_backend, self._inflate = resolve(inflate)
+        self._decode = resolve_decode(kernels)
         try:
             self._f: Any = open_read(self.path)
         except (OSError, ValueError) as exc:
@@ -63,6 +68,7 @@ class DepthReader:
             if m:
                 frames.append(int(m.group(1)))
         self._frames = sorted(frames)
+        self._names = frozenset(names)  # the file is read, never written: its datasets stay these
         self._shape: tuple[int, int] | None = None
         if self._frames:  # the kind of the file is checked now, not at the first frame the tracker reads
             try:
@@ -81,10 +87,7 @@ class DepthReader:
 
     def __contains__(self, frame: int) -> bool:
         """Whether the file has a dataset for ``frame`` (False = the frame's depth is legitimately absent)."""
-        try:
-            return depth_dataset_name(frame) in self._f
-        except _H5_READ_ERRORS as exc:
-            raise DepthFileError(f"{self._at(frame)}: cannot look up the depth dataset ({exc})", "corrupt") from None
+        return depth_dataset_name(frame) in self._names
 
     def _dataset(self, frame: int) -> Any:
         """The frame's dataset; :class:`DepthFileError` when it is not a 2-D integer (millimetre) array."""
@@ -133,37 +136,55 @@ class DepthReader:
         """Depth of ``frame`` in metres (float32, NaN = invalid / no surface), optionally a region."""
         return mm_to_metres(self.read_raw(frame, roi))
 
-    def read_regions(self, frame: int, boxes: npt.ArrayLike) -> npt.NDArray[np.float32]:
+    def read_regions(self, frame: int, boxes: npt.ArrayLike, into: RegionBuffer | None = None
+                     ) -> npt.NDArray[np.float32]:
         """Full-size depth of ``frame`` (float32 metres) decoded only where the ``(N, 4)`` pixel boxes
-        ``x1, y1, x2, y2`` need it, NaN elsewhere.
+        ``x1, y1, x2, y2`` need it: inside every box (outward-rounded) the values equal :meth:`read`'s; outside
+        the boxes they are NaN or, near a box, :meth:`read`'s too.
 
-        Every storage chunk overlapping a box is decompressed once; inside every box the values equal
-        :meth:`read`'s. uint16 datasets with deflate (gzip, the AIC25 files), shuffle + deflate (the
-        simulator's) or no filter are read as raw chunks and inflated by the reader's backend
-        (:mod:`mtmc3d.io.inflate`; zlib-ng is 2.5-10x zlib), which releases the GIL (so two threads decode
-        two cameras in parallel, ``run.depth_threads``; h5py's own decoding holds it); others go through
-        h5py, one slab per run of adjacent chunks. Cost: proportional to the chunk area the
-        boxes touch instead of the frame (see docs/benchmarks/scale.md).
+        Every storage chunk overlapping a box is decompressed once. uint16 datasets with deflate (gzip, the
+        AIC25 files), shuffle + deflate (the simulator's) or no filter are read as raw chunks, inflated by the
+        reader's backend (:mod:`mtmc3d.io.inflate`; zlib-ng is 2.5-10x zlib), and of each chunk only the
+        rectangle bounding the boxes' parts in it (:func:`chunk_parts`) is converted to metres by the reader's
+        decoder (:mod:`mtmc3d.io.chunkdecode`); both release the GIL, so two threads decode two cameras in
+        parallel (``run.depth_threads``; h5py's own decoding holds it). Other datasets go through h5py, one
+        slab per run of adjacent chunks (:func:`chunk_rects`). Cost: proportional to the chunk area the boxes
+        touch (inflate) and to the boxes' area (conversion), not to the frame (docs/benchmarks/scale.md).
+
+        ``into``: a buffer reused from an earlier call (the array returned then is overwritten: the caller
+        is done with it). Only what held values then and is not decoded now is set back to NaN, instead of
+        filling a new frame with NaN (8 MiB at 1080p: more memory traffic than the conversion of its boxes).
         """
         ds = self._dataset(frame)
         h, w = ds.shape
-        out = np.full((h, w), np.nan, dtype=np.float32)
-        rects = chunk_rects(boxes, (h, w), ds.chunks).tolist()
+        chunks = ds.chunks
         try:
             kind = _raw_chunk_filter(ds)
-            for x0, y0, x1, y1 in rects:
-                if kind is None:
+            if kind is None:
+                out = np.full((h, w), np.nan, dtype=np.float32)
+                for x0, y0, x1, y1 in chunk_rects(boxes, (h, w), chunks).tolist():
                     mm_to_metres(ds[y0:y1, x0:x1], out=out[y0:y1, x0:x1])
-                    continue
-                ch, cw = ds.chunks
-                for cx in range(x0, x1, cw):
-                    raw = _read_chunk(ds, (y0, cx), (ch, cw), kind, self._inflate)
-                    hh, ww = min(ch, h - y0), min(cw, w - cx)
-                    # an unallocated or odd chunk is left to h5py
-                    mm_to_metres(ds[y0:y0 + hh, cx:cx + ww] if raw is None else raw[:hh, :ww],
-                                 out=out[y0:y0 + hh, cx:cx + ww])
-        except _H5_READ_ERRORS as exc:
-            raise DepthFileError(f"{self._at(frame)}: cannot decode depth ({exc})", "corrupt") from None
+                return out
+            ch, cw = chunks
+            cells = chunk_parts(boxes, (h, w), (ch, cw))
+            out = into.take((h, w), (ch, cw), cells) if into is not None else None
+            if out is None:
+                out = np.full((h, w), np.nan, dtype=np.float32)
+            dsid = ds.id
+            for cy, cx, x0, y0, x1, y1 in cells.tolist():  # row by row
+                view = out[y0:y1, x0:x1]
+                cy0, cx0 = cy * ch, cx * cw
+                if not _decode_chunk(dsid, (cy0, cx0), (ch, cw), kind, self._inflate, self._decode,
+                                     (y0 - cy0, x0 - cx0), view):
+                    mm_to_metres(ds[y0:y1, x0:x1], out=view)  # left to h5py
+        except BaseException as exc:
+            if into is not None:
+                into.drop()  # part written: made anew next time
+            if isinstance(exc, _H5_READ_ERRORS):
+                raise DepthFileError(f"{self._at(frame)}: cannot decode depth ({exc})", "corrupt") from None
+            raise
+        if into is not None:
+            into.keep(out, (ch, cw), cells)
         return out
 
     def close(self) -> None:
@@ -174,6 +195,50 @@ class DepthReader:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+class RegionBuffer:
+    """The reusable output frame of :meth:`DepthReader.read_regions` (one camera; not shared by threads): the
+    float32 array and the rectangles of it that hold values (one per storage chunk), all other pixels NaN."""
+
+    def __init__(self) -> None:
+        self._array: npt.NDArray[np.float32] | None = None
+        self._chunks: tuple[int, int] | None = None
+        self._held: dict[tuple[int, int], tuple[int, int, int, int]] = {}  # (cy, cx) -> x0, y0, x1, y1
+
+    def take(self, shape: tuple[int, int], chunks: tuple[int, int],
+             cells: npt.NDArray[np.int64]) -> npt.NDArray[np.float32] | None:
+        """The array, NaN outside the ``cells`` (:func:`chunk_parts`, which the caller overwrites), or None when
+        it does not fit (another shape or chunking: the caller makes a new one)."""
+        a = self._array
+        if a is None or a.shape != shape or self._chunks != tuple(chunks):
+            return None
+        self._array = None  # the caller's until keep()
+        new = {(cy, cx): (x0, y0, x1, y1) for cy, cx, x0, y0, x1, y1 in cells.tolist()}
+        for key, old in self._held.items():
+            for x0, y0, x1, y1 in _minus(old, new.get(key)):
+                a[y0:y1, x0:x1] = np.nan
+        return a
+
+    def keep(self, array: npt.NDArray[np.float32], chunks: tuple[int, int], cells: npt.NDArray[np.int64]) -> None:
+        """``array`` is NaN outside the ``cells``: reuse it next time."""
+        self._array, self._chunks = array, tuple(chunks)  # type: ignore[assignment]
+        self._held = {(cy, cx): (x0, y0, x1, y1) for cy, cx, x0, y0, x1, y1 in cells.tolist()}
+
+    def drop(self) -> None:
+        self._array, self._chunks, self._held = None, None, {}
+
+
+def _minus(a: tuple[int, int, int, int], b: tuple[int, int, int, int] | None) -> list[tuple[int, int, int, int]]:
+    """Up to four rectangles ``x0, y0, x1, y1`` covering ``a`` minus ``b`` (None = nothing)."""
+    ax0, ay0, ax1, ay1 = a
+    if b is None:
+        return [a]
+    ix0, iy0, ix1, iy1 = max(ax0, b[0]), max(ay0, b[1]), min(ax1, b[2]), min(ay1, b[3])
+    if ix0 >= ix1 or iy0 >= iy1:
+        return [a]
+    out = [(ax0, ay0, ax1, iy0), (ax0, iy1, ax1, ay1), (ax0, iy0, ix0, iy1), (ix1, iy0, ax1, iy1)]
+    return [r for r in out if r[2] > r[0] and r[3] > r[1]]
 
 
 @dataclass(frozen=True)
@@ -200,40 +265,46 @@ def _raw_chunk_filter(ds: Any) -> RawChunks | None:
     return kinds.get(ids)
 
 
-def _read_chunk(ds: Any, offset: tuple[int, int], chunks: tuple[int, int], kind: RawChunks,
-                inflate: Inflate) -> npt.NDArray[Any] | None:
-    """The (ch, cw) uint16 chunk at ``offset`` from its stored bytes (inflated with ``inflate`` and
-    un-shuffled as its filters say), or None when the chunk is not stored or does not decode to a whole chunk
-    (h5py then decodes it, or reports the error)."""
+def _decode_chunk(dsid: Any, offset: tuple[int, int], chunks: tuple[int, int], kind: RawChunks,
+                  inflate: Inflate, decode: Decode, at: tuple[int, int], out: npt.NDArray[np.float32]) -> bool:
+    """Decode the (ch, cw) uint16 chunk at ``offset`` from its stored bytes (inflated with ``inflate``), its
+    rows and columns from ``at`` (within the chunk) un-shuffled and converted to metres by ``decode`` into
+    ``out``; False when the chunk is not stored or does not decode to a whole chunk (h5py then decodes it, or
+    reports the error)."""
     ch, cw = chunks
     size = ch * cw * 2
     try:
-        mask, data = ds.id.read_direct_chunk(offset)
+        mask, data = dsid.read_direct_chunk(offset)
     except (OSError, ValueError, KeyError, RuntimeError):
-        return None
+        return False
     if mask:  # a filter was skipped for this chunk (HDF5 does that when a chunk does not compress): h5py decodes it
-        return None
+        return False
     if kind.deflate:
         try:
             data = inflate(data, size)
         except INFLATE_ERRORS:
-            return None
+            return False
     if len(data) != size:
-        return None
-    if kind.shuffle:  # HDF5 shuffle: all low bytes, then all high bytes (shift + or: 13x a transposed copy)
-        u8 = np.frombuffer(data, dtype=np.uint8)
-        n = ch * cw
-        return ((u8[n:].astype(np.uint16) << 8) | u8[:n]).reshape(ch, cw)
-    return np.frombuffer(data, dtype="<u2").reshape(ch, cw)
+        return False
+    decode(np.frombuffer(data, dtype=np.uint8), kind.shuffle, cw, at[0], at[1], out)
+    return True
 
 
-def chunk_rects(boxes: npt.ArrayLike, shape: tuple[int, int],
-                chunks: tuple[int, int] | None) -> npt.NDArray[np.int64]:
-    """(K, 4) rectangles ``x0, y0, x1, y1`` (half-open pixels) covering, once each, the storage chunks of an
-    ``(H, W)`` dataset chunked ``(ch, cw)`` that overlap any of the ``(N, 4)`` float pixel boxes (outward-
-    rounded); one rectangle per run of adjacent needed chunks in a chunk row. ``chunks=None`` (contiguous
-    storage) gives the rounded boxes themselves. Vectorised: a 2-D difference array over the chunk grid.
-    """
+def _needed_chunks(boxes: npt.ArrayLike, shape: tuple[int, int], chunks: tuple[int, int]) -> npt.NDArray[np.bool_]:
+    """(ny, nx) grid of the ``chunks``-sized storage chunks of an ``(H, W)`` dataset: True where one of the
+    ``(N, 4)`` float pixel boxes (outward-rounded, clipped, non-finite and empty ones dropped) overlaps."""
+    h, w = shape
+    x0, y0, x1, y1 = _clipped(boxes, shape)
+    ch, cw = int(chunks[0]), int(chunks[1])
+    ny, nx = -(-h // ch), -(-w // cw)
+    cy, cx = np.arange(ny), np.arange(nx)
+    rows = (y0[:, None] // ch <= cy) & (cy < -(-y1[:, None] // ch))  # (N, ny): box spans chunk row
+    cols = (x0[:, None] // cw <= cx) & (cx < -(-x1[:, None] // cw))  # (N, nx)
+    return (rows.T.astype(np.int64) @ cols.astype(np.int64)) > 0
+
+
+def _clipped(boxes: npt.ArrayLike, shape: tuple[int, int]) -> tuple[npt.NDArray[np.int64], ...]:
+    """``x0, y0, x1, y1`` (each (N,)) of the finite, non-empty boxes, outward-rounded and clipped to the image."""
     h, w = shape
     b = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
     b = b[np.all(np.isfinite(b), axis=1)]
@@ -242,32 +313,50 @@ def chunk_rects(boxes: npt.ArrayLike, shape: tuple[int, int],
     x1 = np.clip(np.ceil(b[:, 2]), 0, w).astype(np.int64)
     y1 = np.clip(np.ceil(b[:, 3]), 0, h).astype(np.int64)
     live = (x1 > x0) & (y1 > y0)
-    x0, y0, x1, y1 = x0[live], y0[live], x1[live], y1[live]
-    if chunks is None or x0.size == 0:
-        return np.stack([x0, y0, x1, y1], axis=1).reshape(-1, 4)
+    return x0[live], y0[live], x1[live], y1[live]
+
+
+def chunk_parts(boxes: npt.ArrayLike, shape: tuple[int, int], chunks: tuple[int, int]) -> npt.NDArray[np.int64]:
+    """(K, 6) ``cy, cx, x0, y0, x1, y1`` per storage chunk (``chunks = (ch, cw)``) of an ``(H, W)`` dataset that
+    any of the ``(N, 4)`` float pixel boxes (outward-rounded) overlaps, row by row: its chunk-grid row and
+    column and the rectangle (half-open pixels) bounding the boxes' parts inside it. Vectorised over
+    (box, chunk) pairs: O(N x chunks)."""
+    h, w = shape
+    x0, y0, x1, y1 = _clipped(boxes, shape)
     ch, cw = int(chunks[0]), int(chunks[1])
-    ny, nx = -(-h // ch), -(-w // cw)
-    cx0, cy0, cx1, cy1 = x0 // cw, y0 // ch, -(-x1 // cw), -(-y1 // ch)
-    diff = np.zeros((ny + 1, nx + 1), dtype=np.int64)
-    np.add.at(diff, (cy0, cx0), 1)
-    np.add.at(diff, (cy0, cx1), -1)
-    np.add.at(diff, (cy1, cx0), -1)
-    np.add.at(diff, (cy1, cx1), 1)
-    need = diff.cumsum(axis=0).cumsum(axis=1)[:ny, :nx] > 0
+    gy = np.arange(-(-h // ch)) * ch
+    gx = np.arange(-(-w // cw)) * cw
+    iy0, iy1 = np.maximum(y0[:, None], gy), np.minimum(y1[:, None], np.minimum(gy + ch, h))  # (N, ny)
+    ix0, ix1 = np.maximum(x0[:, None], gx), np.minimum(x1[:, None], np.minimum(gx + cw, w))  # (N, nx)
+    ok = (iy1 > iy0)[:, :, None] & (ix1 > ix0)[:, None, :]  # (N, ny, nx): box overlaps chunk
+    big = np.int64(max(h, w) + 1)
+    rx0 = np.where(ok, ix0[:, None, :], big).min(axis=0, initial=big)
+    ry0 = np.where(ok, iy0[:, :, None], big).min(axis=0, initial=big)
+    rx1 = np.where(ok, ix1[:, None, :], -1).max(axis=0, initial=-1)
+    ry1 = np.where(ok, iy1[:, :, None], -1).max(axis=0, initial=-1)
+    cy, cx = np.nonzero(rx1 >= 0)
+    cells = np.stack([cy, cx, rx0[cy, cx], ry0[cy, cx], rx1[cy, cx], ry1[cy, cx]], axis=1)
+    return cells.astype(np.int64).reshape(-1, 6)
+
+
+def chunk_rects(boxes: npt.ArrayLike, shape: tuple[int, int],
+                chunks: tuple[int, int] | None) -> npt.NDArray[np.int64]:
+    """(K, 4) rectangles ``x0, y0, x1, y1`` (half-open pixels) covering, once each, the storage chunks of an
+    ``(H, W)`` dataset chunked ``(ch, cw)`` that overlap any of the ``(N, 4)`` float pixel boxes (outward-
+    rounded); one rectangle per run of adjacent needed chunks in a chunk row. ``chunks=None`` (contiguous
+    storage) gives the rounded boxes themselves. Vectorised over boxes and chunk rows / columns.
+    """
+    h, w = shape
+    if chunks is None:
+        return np.stack(_clipped(boxes, shape), axis=1).reshape(-1, 4)
+    ch, cw = int(chunks[0]), int(chunks[1])
+    need = _needed_chunks(boxes, shape, (ch, cw))
+    ny = need.shape[0]
     pad = np.zeros((ny, 1), dtype=np.int8)
     edges = np.diff(np.concatenate([pad, need.astype(np.int8), pad], axis=1), axis=1)
     sr, sc = np.nonzero(edges == 1)
     _, ec = np.nonzero(edges == -1)
     return np.stack([sc * cw, sr * ch, np.minimum(ec * cw, w), np.minimum((sr + 1) * ch, h)], axis=1).astype(np.int64)
-
-
-def mm_to_metres(raw: npt.NDArray[Any], out: npt.NDArray[np.float32] | None = None) -> npt.NDArray[np.float32]:
-    """uint16 millimetres -> float32 metres with 0 (and non-finite) -> NaN, into ``out`` (same shape) when given."""
-    if out is None:
-        out = np.empty(raw.shape, dtype=np.float32)
-    np.multiply(raw, np.float32(1e-3), out=out, dtype=np.float32)  # each value to float32, then the product
-    np.copyto(out, np.float32(np.nan), where=~(out > 0))
-    return out
 
 
 class DepthWriter(AtomicOutput):

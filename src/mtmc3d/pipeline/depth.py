@@ -10,6 +10,10 @@ zlib, which releases the GIL, so two decoding threads run in parallel. Decoding 
 helper thread does not pay: the lift stage is GIL-bound numpy work (docs/benchmarks/scale.md). Preloading
 holds the frame's decoded cameras at once (one float32 frame per camera: 8 MiB at 1920x1080), memory linear
 in cameras. Results do not depend on it.
+
+The pipeline hands each frame's source a reusable frame per camera (:class:`~mtmc3d.io.depth.RegionBuffer`;
+with ``run.decode_ahead`` the worker fills two in turn, since frame t+1 is decoded while frame t is in use): a
+region read then sets back to NaN only what the previous frame held, not the whole frame.
 """
 
 from __future__ import annotations
@@ -20,6 +24,7 @@ from typing import Any
 
 from mtmc3d.core.timing import StageTimer
 from mtmc3d.core.types import Detections
+from mtmc3d.io.depth import DepthReader, RegionBuffer
 
 Reader = Callable[[str], Any]  # camera -> DepthReader or None
 
@@ -34,13 +39,17 @@ class FrameDepth:
             (``observe.depth_read``, ``lift.depth_read``: :meth:`StageTimer.child`); frames without depth are
             counted in ``depth_frame_missing``.
         boxes: camera -> this frame's tracked boxes (region reads), or None for whole frames.
+        buffers: camera -> the :class:`~mtmc3d.io.depth.RegionBuffer` its region reads reuse (the arrays of an
+            earlier frame's source with the same buffers are overwritten), or None for new arrays.
     """
 
-    def __init__(self, frame: int, reader: Reader, timer: StageTimer, boxes: Mapping[str, Detections] | None = None):
+    def __init__(self, frame: int, reader: Reader, timer: StageTimer, boxes: Mapping[str, Detections] | None = None,
+                 buffers: Callable[[str], RegionBuffer] | None = None):
         self.frame = frame
         self._reader = reader
         self._timer = timer
         self._boxes = boxes
+        self._buffers = buffers
         self._ready: dict[str, tuple[Any, BaseException | None]] = {}
 
     def _decode(self, cam: str, roi: tuple[int, int, int, int] | None = None) -> Any:
@@ -49,7 +58,10 @@ class FrameDepth:
         if r is None or self.frame not in r:
             return None
         if roi is None and self._boxes is not None and cam in self._boxes:
-            return r.read_regions(self.frame, self._boxes[cam].xyxy)
+            xyxy = self._boxes[cam].xyxy
+            if self._buffers is not None and isinstance(r, DepthReader):
+                return r.read_regions(self.frame, xyxy, into=self._buffers(cam))
+            return r.read_regions(self.frame, xyxy)  # a reader handed in by a caller (the push API's)
         return r.read(self.frame, roi)
 
     def _held(self, cam: str) -> tuple[Any, BaseException | None]:

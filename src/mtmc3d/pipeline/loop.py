@@ -28,7 +28,7 @@ from mtmc3d.core.errors import DepthFileError, SceneFormatError
 from mtmc3d.core.progress import make_bar
 from mtmc3d.core.timing import StageTimer
 from mtmc3d.core.types import Boxes3D, Detections
-from mtmc3d.io.depth import DepthReader
+from mtmc3d.io.depth import DepthReader, RegionBuffer
 from mtmc3d.io.inflate import resolve
 from mtmc3d.io.motdet import TrackWriter
 from mtmc3d.io.scene import Scene
@@ -121,6 +121,8 @@ class Pipeline:
             self.states = TrackStates(config.state, fps, rigid=self.lifter.rigid)
         self.inflate_backend = resolve(config.run.inflate)[0]  # a backend that is not installed fails here
         self._depth: dict[str, Any] = {}
+        self._depth_buffers: dict[tuple[str, int], RegionBuffer] = {}  # (camera, slot) -> reused region frame
+        self._depth_slot = 0  # the slot of the worker's last source (run.decode_ahead): 1 or 2
         self._depth_bad: dict[str, DepthFileError] = {}
         self._pool = ThreadPoolExecutor(config.run.camera_workers) if config.run.camera_workers > 1 else None
         self._depth_pool: ThreadPoolExecutor | None = None  # run.depth_threads, made on first use
@@ -149,7 +151,9 @@ class Pipeline:
         if cam not in self._depth:
             p = self.scene.depth_path(cam)
             try:
-                self._depth[cam] = DepthReader(p, cam, inflate=self.config.run.inflate) if p.is_file() else None
+                run = self.config.run
+                self._depth[cam] = (DepthReader(p, cam, inflate=run.inflate, kernels=self.config.lift.kernels)
+                                    if p.is_file() else None)
             except DepthFileError as exc:
                 self._depth_bad[cam] = exc
                 raise
@@ -166,6 +170,28 @@ class Pipeline:
         """
         return FrameDepth(frame, self._depth_reader, self.timer, boxes)
 
+    def _ahead_slot(self) -> int:
+        """(main thread) The buffer slot of the next source the worker fills (``run.decode_ahead``): 1 and 2 in
+        turn, since the source it filled before is in use meanwhile; the main thread's own sources (slot 0)
+        are used one at a time."""
+        self._depth_slot = 2 if self._depth_slot == 1 else 1
+        return self._depth_slot
+
+    def _frame_source(self, frame: int, boxes: Mapping[str, Detections] | None, slot: int) -> FrameDepth:
+        """:meth:`depth_source` for this pipeline's own steps, whose region reads reuse the frames of buffer
+        ``slot`` (0, or :meth:`_ahead_slot` for the worker's), one per camera."""
+        if "depth_source" in self.__dict__:  # replaced on the instance (tests, callers): theirs, as it is
+            return self.depth_source(frame, boxes)
+        bufs = self._depth_buffers
+
+        def buffer(cam: str) -> RegionBuffer:
+            key = (cam, slot)
+            if key not in bufs:  # made on first use by this thread (the worker or the main thread)
+                bufs[key] = RegionBuffer()
+            return bufs[key]
+
+        return FrameDepth(frame, self._depth_reader, self.timer, boxes, buffers=buffer)
+
     # ------------------------------------------------------------------------------------------ ahead
     @property
     def decodes_ahead(self) -> bool:
@@ -176,7 +202,7 @@ class Pipeline:
         return (cfg.run.decode_ahead and isinstance(self.sources, SceneSources) and self.sources.detector is None
                 and cfg.lift.segmenter != "sam" and "depth_source" not in self.__dict__)
 
-    def _prepare(self, frame: int) -> tuple[dict[str, Detections], FrameDepth | None]:
+    def _prepare(self, frame: int, slot: int) -> tuple[dict[str, Detections], FrameDepth | None]:
         """(worker thread) Frame ``frame``'s detections (with appearance from the video when configured) and,
         for late aggregation, its depth decoded under all its detection boxes: every box the tracker will
         output is one of them, so the chunks the lift stage reads are among those decoded."""
@@ -186,7 +212,7 @@ class Pipeline:
                 dets = self.sources.frame(frame)
             if self.config.lift.mode != "late":
                 return dets, None
-            src = self.depth_source(frame, dets if self.config.run.depth_regions else None)
+            src = self._frame_source(frame, dets if self.config.run.depth_regions else None, slot)
             src.preload(sorted(c for c, d in dets.items() if len(d)), None, t, "ahead.depth")
         return dets, src
 
@@ -198,7 +224,7 @@ class Pipeline:
                     self._depth_reader(cam)
                 except DepthFileError:
                     pass  # raised again where the Lifter asks for the camera's depth
-        self._ahead = (frame, self._ahead_pool.submit(self._prepare, frame))
+        self._ahead = (frame, self._ahead_pool.submit(self._prepare, frame, self._ahead_slot()))
 
     def _take_ahead(self, frame: int) -> tuple[dict[str, Detections], FrameDepth | None] | None:
         """What the worker prepared for ``frame`` (waiting for it), or None when it prepared another frame."""
@@ -217,7 +243,7 @@ class Pipeline:
         (:mod:`mtmc3d.pipeline.depth`)."""
         if ready is not None:
             return ready
-        src = self.depth_source(frame, tracked if self.config.run.depth_regions else None)
+        src = self._frame_source(frame, tracked if self.config.run.depth_regions else None, 0)
         if self.config.run.depth_threads > 1 and self.config.lift.mode == "late" and isinstance(src, FrameDepth):
             if self._depth_pool is None:
                 self._depth_pool = ThreadPoolExecutor(1, thread_name_prefix="mtmc3d-depth")
