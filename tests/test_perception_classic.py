@@ -101,3 +101,23 @@ def test_needs_the_image() -> None:
 
     with pytest.raises(SceneFormatError, match="camera Camera_02: frame 7: the classic appearance needs the video"):
         ClassicAppearance().embed("Camera_02", 7, None, _dets([[0, 0, 5, 5]]))
+
+
+@pytest.mark.skipif(not __import__("mtmc3d.core.jit", fromlist=["HAVE_NUMBA"]).HAVE_NUMBA,
+                    reason="numba not installed")
+@pytest.mark.parametrize("masked", [False, True])
+def test_compiled_histograms_give_the_numpy_bits(masked: bool) -> None:
+    """The numba pass accumulates the two histograms in numpy's order: the same descriptors bit for bit, with
+    column weights (no masks) and with mask weights; and none when there are no boxes."""
+    rng = np.random.default_rng(7)
+    img = rng.integers(0, 256, (90, 120, 3), dtype=np.uint8)
+    img[:, :30] = RED  # saturated and achromatic regions too
+    img[60:, 60:] = GREY
+    boxes = np.array([[0, 0, 40, 80], [25.5, 10.2, 110.7, 88.9], [100, 50, 140, 100], [3, 3, 4, 9]])
+    masks = rng.random((len(boxes), 90, 120)) < 0.6 if masked else None
+    numpy_, numba_ = ClassicAppearance(kernels="numpy"), ClassicAppearance(kernels="numba")
+    assert numpy_._kernel is None and numba_._kernel is not None
+    a, b = numpy_.describe(img, boxes, masks), numba_.describe(img, boxes, masks)
+    assert np.count_nonzero(a) > 100
+    np.testing.assert_array_equal(a.view(np.uint32), b.view(np.uint32))
+    assert numba_.describe(img, np.zeros((0, 4))).shape == (0, numba_.dim)

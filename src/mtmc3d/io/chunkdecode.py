@@ -4,9 +4,9 @@ boxes need), straight into the output frame.
 
 The numpy path (:func:`decode_numpy`) un-shuffles with a shift and an or, then converts with
 :func:`mm_to_metres` (a multiply and a masked copy): five passes and three temporaries per chunk. The compiled
-twin (:func:`decode_numba`, numba: ``pip install mtmc3d[fast]``) reads each stored pixel's two bytes once and
-writes its float once; it releases the GIL (``nogil``), so the two threads of
-``run.depth_threads`` convert as they inflate, in parallel. Both give the same bits (one IEEE float32
+twin (numba, ``pip install mtmc3d[fast]``; :mod:`mtmc3d.core.jit`) reads each stored pixel's two bytes once and
+writes its float once; it releases the GIL (``nogil``), so the two threads of ``run.depth_threads`` convert as
+they inflate, in parallel. Both give the same bits (one IEEE float32
 multiply per pixel; tested). Cost O(chunk pixels) either way. ``kernels``: ``auto`` (numba when it is
 installed and compiles), ``numba``, ``numpy``; the depth reader takes ``lift.kernels``. Speed:
 docs/benchmarks/scale.md.
@@ -14,24 +14,19 @@ docs/benchmarks/scale.md.
 
 from __future__ import annotations
 
-import functools
-import importlib.util
-import logging
-import os
 from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
-log = logging.getLogger(__name__)
+from mtmc3d.core.jit import HAVE_NUMBA
 
 #: ``decode(buf, shuffle, cw, i0, j0, out)``: ``buf`` the inflated chunk as uint8 (``2 * ch * cw`` bytes), ``cw``
 #: the stored chunk width, ``out`` the (hh, ww) float32 view of the frame that receives the chunk's rows
 #: ``i0 .. i0 + hh`` and columns ``j0 .. j0 + ww``.
 Decode = Callable[[npt.NDArray[np.uint8], bool, int, int, int, npt.NDArray[np.float32]], None]
 
-HAVE_NUMBA = importlib.util.find_spec("numba") is not None
 MM_TO_M = np.float32(1e-3)
 
 
@@ -73,47 +68,20 @@ def _decode(buf: Any, shuffle: bool, cw: int, i0: int, j0: int, out: Any) -> Non
             out[i, j] = np.float32(v) * scale if v != 0 else nan
 
 
-@functools.cache
-def _compiled() -> Any:
-    import numba
-
-    # numba caches beside this file, else in NUMBA_CACHE_DIR; without either it compiles once per process
-    here = os.path.dirname(os.path.abspath(__file__))
-    cache = os.access(here, os.W_OK) or bool(os.environ.get("NUMBA_CACHE_DIR"))
-    return numba.njit(cache=cache, nogil=True)(_decode)
-
-
-@functools.cache
-def _probe() -> tuple[bool, str]:
-    """Compile the kernel for the signatures the reader uses (writable and read-only buffers, both filters)."""
-    try:
-        fn = _compiled()
-        out = np.empty((1, 2), dtype=np.float32)
-        for buf in (np.zeros(8, np.uint8), np.frombuffer(bytes(8), np.uint8)):
-            for shuffle in (False, True):
-                fn(buf, shuffle, 2, 0, 0, out[:, :2])
-    except Exception as exc:
-        log.warning("io: the numba depth decoder is unavailable (%s); the numpy path decodes depth", exc)
-        return False, f"{type(exc).__name__}: {exc}"
-    return True, ""
-
-
-def decode_numba(buf: npt.NDArray[np.uint8], shuffle: bool, cw: int, i0: int, j0: int,
-                 out: npt.NDArray[np.float32]) -> None:
-    """The compiled path of :data:`Decode` (numba must be installed)."""
-    _compiled()(buf, shuffle, cw, i0, j0, out)
+def _probe(kernel: Any) -> None:
+    """Compile the signatures the reader uses: writable and read-only buffers, both filters."""
+    out = np.empty((1, 2), dtype=np.float32)
+    for buf in (np.zeros(8, np.uint8), np.frombuffer(bytes(8), np.uint8)):
+        for shuffle in (False, True):
+            kernel(buf, shuffle, 2, 0, 0, out[:, :2])
 
 
 def resolve(kernels: str = "auto") -> Decode:
-    """The decoder for ``kernels`` ('auto', 'numba', 'numpy'): 'auto' falls back to numpy (one warning) when numba
-    is missing or does not compile; 'numba' then raises :class:`~mtmc3d.core.errors.ConfigError`."""
-    if kernels == "numpy" or (kernels == "auto" and not HAVE_NUMBA):
-        return decode_numpy
-    ok, why = _probe() if HAVE_NUMBA else (False, "numba is not installed")
-    if ok:
-        return _compiled()  # type: ignore[no-any-return]
-    if kernels == "numba":
-        from mtmc3d.core.errors import ConfigError
+    """The decoder for ``kernels`` ('auto', 'numba', 'numpy'; :func:`mtmc3d.core.jit.compiled`): 'auto' falls
+    back to numpy (one warning) when numba is missing or does not compile."""
+    from mtmc3d.core import jit
 
-        raise ConfigError(f"config lift.kernels: 'numba': the compiled depth decoder is unavailable ({why})")
-    return decode_numpy
+    if not HAVE_NUMBA and kernels == "auto":  # the module's flag (tests hide numba through it)
+        return decode_numpy
+    kernel = jit.compiled(_decode, _probe, kernels)
+    return decode_numpy if kernel is None else kernel  # type: ignore[no-any-return]

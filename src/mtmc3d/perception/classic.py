@@ -24,11 +24,15 @@ image pixel with an exact mask value (area averaging would blend the object's co
 at the mask border).
 
 Cost: one ``cv2.resize`` per crop, then everything is vectorised over all crops of the frame: one colour
-conversion and one ``np.bincount`` over ``N * crop_height * crop_width`` pixels. O(N h w) with h w = 2048 by
-default (speed: ``benchmarks/bench_perception.py``, docs/benchmarks/perception.md).
+conversion and two ``np.bincount`` over ``N * crop_height * crop_width`` pixels (the joint and the value
+histograms; with numba, ``kernels = 'auto'``, one compiled pass over the pixels accumulates both in the same
+order, so the same bits). O(N h w) with h w = 2048 by default (speed: ``benchmarks/bench_perception.py``,
+docs/benchmarks/perception.md, docs/benchmarks/scale.md).
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 import cv2
 import numpy as np
@@ -42,11 +46,15 @@ from mtmc3d.perception.reid import crop_rois
 
 
 class ClassicAppearance:
-    """:class:`~mtmc3d.perception.protocols.Embedder` of HSV stripe histograms (see module docstring)."""
+    """:class:`~mtmc3d.perception.protocols.Embedder` of HSV stripe histograms (see module docstring).
+    ``kernels``: 'auto' (numba when installed), 'numba' or 'numpy' for the histogram pass; the same bits."""
 
-    def __init__(self, config: PerceptionConfig | None = None) -> None:
+    def __init__(self, config: PerceptionConfig | None = None, *, kernels: str = "auto") -> None:
+        from mtmc3d.core.jit import compiled
+
         c = config or PerceptionConfig()
         self.config = c
+        self._kernel = compiled(_histograms, _probe, kernels)
         self.hs_bins = c.classic_hue_bins * (c.classic_sat_bins - 1) + 1
         self.bins_per_stripe = self.hs_bins + c.classic_val_bins
         h, w = c.classic_crop_height, c.classic_crop_width
@@ -110,17 +118,44 @@ class ClassicAppearance:
         if n == 0:
             return np.zeros((0, self.dim), dtype=np.float32)
         hsv = cv2.cvtColor(crops.reshape(n * h, w, 3), cv2.COLOR_BGR2HSV).reshape(n, h, w, 3)
-        base = ((np.arange(n, dtype=np.int32)[:, None, None] * c.classic_stripes
-                 + self.stripe_of_row.astype(np.int32)[None, :, None]) * self.bins_per_stripe)
         size = n * c.classic_stripes * self.bins_per_stripe
-        wt = weights.ravel().astype(np.float64)
-        hist = np.bincount((base + self.hs_lut[hsv[..., 0], hsv[..., 1]]).ravel(), weights=wt, minlength=size)
-        hist += np.bincount((base + self.v_lut[hsv[..., 2]]).ravel(), weights=wt, minlength=size)
+        if self._kernel is not None:
+            hist, vhist = np.zeros(size), np.zeros(size)
+            self._kernel(hsv, weights, self.stripe_of_row, c.classic_stripes, self.bins_per_stripe, self.hs_lut,
+                         self.v_lut, hist, vhist)
+            hist += vhist
+        else:
+            base = ((np.arange(n, dtype=np.int32)[:, None, None] * c.classic_stripes
+                     + self.stripe_of_row.astype(np.int32)[None, :, None]) * self.bins_per_stripe)
+            wt = weights.ravel().astype(np.float64)
+            hist = np.bincount((base + self.hs_lut[hsv[..., 0], hsv[..., 1]]).ravel(), weights=wt, minlength=size)
+            hist += np.bincount((base + self.v_lut[hsv[..., 2]]).ravel(), weights=wt, minlength=size)
         hist = hist.reshape(n, c.classic_stripes, self.bins_per_stripe)
         mass = hist[..., :self.hs_bins].sum(axis=2, keepdims=True)      # = stripe weight (both parts)
         ok = mass >= max(c.classic_min_weight, 1e-12)
         hist = np.where(ok, hist / np.where(ok, mass, 1.0), 0.0)
         return l2_normalise(np.sqrt(hist).reshape(n, -1))
+
+
+def _histograms(hsv: Any, weights: Any, stripe_of_row: Any, stripes: int, per_stripe: int, hs_lut: Any, v_lut: Any,
+                hist: Any, vhist: Any) -> None:  # pragma: no cover - compiled
+    """The two ``np.bincount`` of :meth:`ClassicAppearance.describe` in one pass over the (n, h, w) pixels, in
+    their order (so each bin sums the same float64 weights in the same order): the joint hue x saturation bins
+    into ``hist``, the value bins into ``vhist`` (the caller adds them, as numpy adds the two counts)."""
+    n, h, w = weights.shape
+    for k in range(n):
+        for i in range(h):
+            b = (k * stripes + stripe_of_row[i]) * per_stripe
+            for j in range(w):
+                wt = np.float64(weights[k, i, j])
+                hist[b + hs_lut[hsv[k, i, j, 0], hsv[k, i, j, 1]]] += wt
+                vhist[b + v_lut[hsv[k, i, j, 2]]] += wt
+
+
+def _probe(kernel: Any) -> None:
+    one = np.zeros(4)
+    kernel(np.zeros((1, 1, 1, 3), np.uint8), np.ones((1, 1, 1), np.float32), np.zeros(1, np.int64), 1, 2,
+           np.zeros((256, 256), np.int32), np.zeros(256, np.int32), one, one.copy())
 
 
 def cosine_distance(a: npt.ArrayLike, b: npt.ArrayLike) -> npt.NDArray[np.float64]:
