@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import sys
 import zlib
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -59,10 +60,40 @@ def test_auto_falls_back_to_zlib_without_the_packages(monkeypatch: pytest.Monkey
         inflate.resolve("zlib-ng")
 
 
-def test_auto_takes_the_first_installed_backend() -> None:
-    assert inflate.resolve("auto")[0] == INSTALLED[0]
+def test_auto_takes_the_first_installed_backend(monkeypatch: pytest.MonkeyPatch) -> None:
     with pytest.raises(ConfigError, match="expected one of"):
         inflate.resolve("gzip")
+    if not {"zlib-ng", "libdeflate"} <= set(INSTALLED):
+        assert inflate.resolve("auto")[0] == INSTALLED[0]
+        return
+    assert inflate.resolve("auto")[0] == "zlib-ng/libdeflate"
+    monkeypatch.setitem(sys.modules, "deflate", None)  # without libdeflate: the first installed alone
+    assert inflate.resolve("auto")[0] == "zlib-ng"
+
+
+@pytest.mark.skipif(not {"zlib-ng", "libdeflate"} <= set(INSTALLED), reason="zlib-ng and libdeflate needed")
+def test_auto_sends_each_stream_by_its_size(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Streams longer than LIBDEFLATE_ABOVE of the chunk go to libdeflate, shorter ones to zlib-ng; the bytes
+    are zlib's either way."""
+    seen: list[str] = []
+
+    def recording(name: str, make: Callable[[], inflate.Inflate]) -> Callable[[], inflate.Inflate]:
+        def made() -> inflate.Inflate:
+            fn = make()
+            return lambda data, size: (seen.append(name), fn(data, size))[1]
+        return made
+
+    monkeypatch.setattr(inflate, "_zlib_ng", recording("zlib-ng", inflate._zlib_ng))
+    monkeypatch.setattr(inflate, "_libdeflate", recording("libdeflate", inflate._libdeflate))
+    _, fn = inflate.resolve("auto")
+    payloads = _payloads()
+    for key, want in (("smooth", "zlib-ng"), ("zeros", "zlib-ng"), ("noisy", "libdeflate")):
+        data = payloads[key]
+        stream = zlib.compress(data, 4)
+        assert (len(stream) > inflate.LIBDEFLATE_ABOVE * len(data)) == (want == "libdeflate")
+        seen.clear()
+        assert fn(stream, len(data)) == data
+        assert seen == [want], key
 
 
 def _depth_files(tmp: Path) -> dict[str, Path]:

@@ -48,8 +48,10 @@ class RunConfig:
                                "this project's loaded 2-core machine it did not pay reliably (0.88-1.15x the time "
                                "per frame, docs/benchmarks/scale.md); it should where a core is free. Results do "
                                "not depend on it", advanced=True)
-    inflate: str = param("auto", "library inflating the depth chunks: auto = the fastest installed (zlib-ng, "
-                         "libdeflate, isal, then the standard zlib; mtmc3d.io.inflate); results do not depend on it",
+    inflate: str = param("auto", "library inflating the depth chunks: auto = zlib-ng or libdeflate chunk by chunk "
+                         "(by how well it compresses) when both are installed, else the first installed of "
+                         "zlib-ng, libdeflate, isal, the standard zlib (mtmc3d.io.inflate); results do not "
+                         "depend on it",
                          choices=("auto", "zlib-ng", "libdeflate", "isal", "zlib"), advanced=True)
     on_bad_depth: str = param("stop", "a depth file that cannot be used (not HDF5, truncated, a chunk that does not "
                               "decode, float or non-2-D frames): 'stop' ends the run naming it; 'skip' goes on "

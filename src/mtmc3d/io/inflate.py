@@ -5,9 +5,15 @@ the result (tested against :mod:`zlib` on every installed backend). Backends, in
 them (their speed on HDF5 depth chunks: ``benchmarks/bench_scale.py inflate``, docs/benchmarks/scale.md):
 
 - ``zlib-ng`` (PyPI ``zlib-ng``, module ``zlib_ng``; in the ``fast`` extras);
-- ``libdeflate`` (PyPI ``deflate``): whole-buffer inflate, needs the output size (known: one chunk);
+- ``libdeflate`` (PyPI ``deflate``, in the ``fast`` extras): whole-buffer inflate, needs the output size
+  (known: one chunk);
 - ``isal`` (PyPI ``isal``, Intel ISA-L);
 - ``zlib`` (the standard library): always there, the fallback.
+
+Which is fastest depends on how well a chunk compresses: zlib-ng on nearly flat depth (the bench's exact
+ray-cast planes), libdeflate on depth with sensor noise (AIC25's files, the simulator's sensor model). With
+both installed, ``auto`` picks per chunk: libdeflate when the stream holds more than
+:data:`LIBDEFLATE_ABOVE` of the chunk's bytes, else zlib-ng (reported as ``zlib-ng/libdeflate``).
 
 All four release the GIL while inflating, so two threads decode two cameras in parallel. Cost: linear in the
 compressed bytes; one call per stored chunk.
@@ -25,6 +31,10 @@ Inflate = Callable[[bytes, int], bytes]  # (compressed chunk, expected size in b
 
 BACKENDS = ("zlib-ng", "libdeflate", "isal", "zlib")
 CHOICES = ("auto", *BACKENDS)
+
+#: ``auto`` with zlib-ng and libdeflate: a stream longer than this share of its inflated size goes to libdeflate.
+#: Only the speed depends on it (measured crossover: docs/benchmarks/scale.md).
+LIBDEFLATE_ABOVE = 0.125
 
 #: What a corrupt stream raises from any backend (each library's own error is turned into ``zlib.error``).
 INFLATE_ERRORS: tuple[type[BaseException], ...] = (zlib.error,)
@@ -83,11 +93,24 @@ def available() -> list[str]:
     return out
 
 
+def _by_ratio(small: Inflate, large: Inflate) -> Inflate:
+    def run(data: bytes, size: int) -> bytes:
+        return (large if len(data) > LIBDEFLATE_ABOVE * size else small)(data, size)
+
+    return run
+
+
 def resolve(name: str = "auto") -> tuple[str, Inflate]:
-    """``(backend name, inflate)`` for ``run.inflate``: ``auto`` = the first installed of :data:`BACKENDS`;
-    a named backend that is not installed is a :class:`ConfigError` saying which package to install."""
+    """``(backend name, inflate)`` for ``run.inflate``: ``auto`` = zlib-ng and libdeflate by stream size when
+    both are installed (``zlib-ng/libdeflate``), else the first installed of :data:`BACKENDS`; a named
+    backend that is not installed is a :class:`ConfigError` saying which package to install."""
     if name not in CHOICES:
         raise ConfigError(f"config run.inflate = {name!r}: expected one of {', '.join(CHOICES)}")
+    if name == "auto":
+        try:
+            return "zlib-ng/libdeflate", _by_ratio(_zlib_ng(), _libdeflate())
+        except ImportError:
+            pass
     for cand in (BACKENDS if name == "auto" else (name,)):
         try:
             return cand, _MAKERS[cand]()
