@@ -780,9 +780,10 @@ def bench_inflate(work: Path, frames: int = 8) -> dict[str, Any]:
     model = make_model(8, 20, frames, seed=5)
     boxes = [[project_boxes(c, model.centre[f], model.size, model.yaw[f])[1] for f in range(frames)]
              for c in model.cameras]
-    backends = available()
+    backends = [*available(), "auto"]  # auto: zlib-ng or libdeflate chunk by chunk when both are installed
     rows = []
-    print(f"\n## Inflate backends (installed: {', '.join(backends)}), 1920x1080 depth, median over {frames} frames")
+    print(f"\n## Inflate backends (installed: {', '.join(backends[:-1])}; and auto = {resolve('auto')[0]}), "
+          f"1920x1080 depth, median over {frames} frames")
     print(f"{'file':<32} {'MiB/frame':>9} {'backend':<11} {'whole ms':>9} {'regions ms':>10} {'8 cams 1 thr':>12} "
           f"{'8 cams 2 thr':>12}")
     for label, kw in INFLATE_FILES.items():
