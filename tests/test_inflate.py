@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import sys
 import zlib
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -59,10 +60,40 @@ def test_auto_falls_back_to_zlib_without_the_packages(monkeypatch: pytest.Monkey
         inflate.resolve("zlib-ng")
 
 
-def test_auto_takes_the_first_installed_backend() -> None:
-    assert inflate.resolve("auto")[0] == INSTALLED[0]
+def test_auto_takes_the_first_installed_backend(monkeypatch: pytest.MonkeyPatch) -> None:
     with pytest.raises(ConfigError, match="expected one of"):
         inflate.resolve("gzip")
+    if not {"zlib-ng", "libdeflate"} <= set(INSTALLED):
+        assert inflate.resolve("auto")[0] == INSTALLED[0]
+        return
+    assert inflate.resolve("auto")[0] == "zlib-ng/libdeflate"
+    monkeypatch.setitem(sys.modules, "deflate", None)  # without libdeflate: the first installed alone
+    assert inflate.resolve("auto")[0] == "zlib-ng"
+
+
+@pytest.mark.skipif(not {"zlib-ng", "libdeflate"} <= set(INSTALLED), reason="zlib-ng and libdeflate needed")
+def test_auto_sends_each_stream_by_its_size(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Streams longer than LIBDEFLATE_ABOVE of the chunk go to libdeflate, shorter ones to zlib-ng; the bytes
+    are zlib's either way."""
+    seen: list[str] = []
+
+    def recording(name: str, make: Callable[[], inflate.Inflate]) -> Callable[[], inflate.Inflate]:
+        def made() -> inflate.Inflate:
+            fn = make()
+            return lambda data, size: (seen.append(name), fn(data, size))[1]
+        return made
+
+    monkeypatch.setattr(inflate, "_zlib_ng", recording("zlib-ng", inflate._zlib_ng))
+    monkeypatch.setattr(inflate, "_libdeflate", recording("libdeflate", inflate._libdeflate))
+    _, fn = inflate.resolve("auto")
+    payloads = _payloads()
+    for key, want in (("smooth", "zlib-ng"), ("zeros", "zlib-ng"), ("noisy", "libdeflate")):
+        data = payloads[key]
+        stream = zlib.compress(data, 4)
+        assert (len(stream) > inflate.LIBDEFLATE_ABOVE * len(data)) == (want == "libdeflate")
+        seen.clear()
+        assert fn(stream, len(data)) == data
+        assert seen == [want], key
 
 
 def _depth_files(tmp: Path) -> dict[str, Path]:
@@ -93,16 +124,19 @@ def test_region_reads_do_not_depend_on_the_backend(tmp_path: Path, kind: str) ->
     boxes = np.array([[3.2, 4.7, 20.1, 30.0], [30.5, 30.5, 149.0, 65.2], [0.0, 80.0, 150.0, 100.0]])
     with DepthReader(path) as r:
         full = r.read(0)  # h5py's own decoding
+        ref = r.read_regions(0, boxes)
         cov = np.zeros(full.shape, dtype=bool)
         for x0, y0, x1, y1 in chunk_rects(boxes, full.shape, r._dataset(0).chunks).tolist():
             cov[y0:y1, x0:x1] = True
-    assert np.isfinite(full[cov]).mean() > 0.5  # the test reads real values, not only NaN
+    got = ~np.isnan(ref)
+    assert np.isfinite(full[cov]).mean() > 0.5 and got.sum() > 2000  # the test reads real values, not only NaN
+    np.testing.assert_array_equal(ref[got], full[got])
+    assert np.isnan(ref[~cov]).all()
     for backend in INSTALLED:
         with DepthReader(path, inflate=backend) as r:
             assert r.inflate_backend == backend
             part = r.read_regions(0, boxes)
-        np.testing.assert_array_equal(part[cov], full[cov])
-        assert np.isnan(part[~cov]).all()
+        np.testing.assert_array_equal(part.view(np.uint32), ref.view(np.uint32))
 
 
 @pytest.mark.slow
