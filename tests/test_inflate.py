@@ -60,7 +60,7 @@ def test_auto_falls_back_to_zlib_without_the_packages(monkeypatch: pytest.Monkey
         inflate.resolve("zlib-ng")
 
 
-def test_auto_takes_the_first_installed_backend(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_auto_picks_by_ratio_else_the_first_installed_backend(monkeypatch: pytest.MonkeyPatch) -> None:
     with pytest.raises(ConfigError, match="expected one of"):
         inflate.resolve("gzip")
     if not {"zlib-ng", "libdeflate"} <= set(INSTALLED):

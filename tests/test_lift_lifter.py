@@ -293,6 +293,11 @@ def test_box_edges_place_the_centre_and_vouch_for_a_hidden_bottom():
         hidden = d.with_(xyxy=d.xyxy + np.array([[0, 0, 0, -0.45]]) * (d.xyxy[:, 3:4] - d.xyxy[:, 1:2]))
         assert foot_only._implausible(cam, hidden, true)[0] and not edges._implausible(cam, hidden, true)[0]
         assert not edges._implausible(cam, d, true)[0]
+        # both edges on the image border: nothing to check against, the depth position stands
+        both = d.with_(xyxy=np.array([[d.xyxy[0, 0], 0.0, d.xyxy[0, 2], c.height]]))
+        lax = {"observe_range_factor": 100.0}  # (the box's height check would flag such a box by itself)
+        assert not Lifter(LiftConfig(**lax), CAMS)._implausible(cam, both, occluder)[0]
+        assert Lifter(LiftConfig(**lax, observe_box_edges=False), CAMS)._implausible(cam, both, occluder + 3 * ray)[0]
 
 
 def test_a_cluster_far_from_its_track_gives_way_to_the_track_position_unless_another_track_is_there():
@@ -347,7 +352,7 @@ def test_people_are_sized_from_their_measured_height():
     tall = _gt([(0.3, -0.2, 0.8, 0.6, 2.5, 0.3, 0)])  # 5.5 sigma above the mean height: the prior
     tracks, tracked, depth, inst = _frame(tall)
     out = Lifter(LiftConfig(segmenter="oracle"), CAMS, pri).update(0, tracks, tracked, depth.get, inst.get)
-    assert out.size[0, 2] != pytest.approx(2.5, abs=0.05)
+    np.testing.assert_allclose(out.size[0], pri.size[0])  # the volume gate's prior
 
 
 def _box_shaped(c: int, error: float = 1.0) -> ClassPriors:

@@ -210,5 +210,9 @@ def test_edge_offsets_round_trip_and_may_be_negative(tmp_path):
     q = ClassPriors.load(tmp_path / "p.json")
     np.testing.assert_allclose(q.edge_offset[1], [0.8, -0.7])
     assert np.isnan(q.edge_offset[[0, 2, 3, 4, 5]]).all()
+    edge[2] = (0.3, np.nan)  # a foot offset learned, no top (every top cut): the foot one is kept
+    replace(ClassPriors.default(), edge_offset=edge).save(tmp_path / "half.json")
+    half = ClassPriors.load(tmp_path / "half.json")
+    assert half.edge_offset[2, 0] == pytest.approx(0.3) and np.isnan(half.edge_offset[2, 1])
     with pytest.raises(ValueError, match="edge_offset"):
         replace(ClassPriors.default(), edge_offset=np.zeros((2, 2)))

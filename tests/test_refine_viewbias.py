@@ -78,6 +78,24 @@ def test_bias_is_learned_and_moved_back(cams, case: str, expect: float) -> None:
         assert np.array_equal(fixed.centre, t.centre)
 
 
+def test_rows_without_a_ray_do_not_count(cams) -> None:
+    """Rows of a camera the calibration lacks, or with a NaN centre, add nothing to the histogram (they would
+    land in the 0 m or the -1 m bin); a track of an unknown class is skipped."""
+    n = 200
+    single = _blocks(n)
+    xy = _biased(cams, _truth(n), single)
+    xy[single & (np.arange(n) % 20 < 10)] = np.nan
+    vb = ViewBias({k: v for k, v in cams.items() if k != "Camera"}, ("Camera", "Camera_01", "Camera_02"),
+                  window=10)
+    vb.add(_track(xy, single))
+    assert vb.hist.sum() == 0
+    full = ViewBias(cams, ("Camera", "Camera_01", "Camera_02"), window=10)
+    full.add(_track(xy, single))
+    assert 0 < full.hist.sum() < int(single.sum())  # the NaN rows are left out
+    full.add(_track(xy, single, cls=-1))
+    assert full.hist[5].sum() == 0
+
+
 def _write(tmp_path: Path, cams, xy: np.ndarray, single: np.ndarray) -> tuple[Path, Path]:
     n = xy.shape[0]
     table = BoxTable(np.full(n, 5), np.zeros(n, int), np.ones(n, int), np.arange(n),

@@ -40,13 +40,15 @@ def run(args: argparse.Namespace) -> int:
     priors = learn_priors(paths, interval=args.interval, min_displacement=args.min_displacement)
     priors.save(args.out)
     print(f"{'class':<14} {'boxes':>7} {'w':>6} {'l':>6} {'h':>6} {'volume':>7} {'moves':>7} {'yaw offset':>10} "
-          f"{'2D-box yaw err':>14} {'w, l ~ h':>8}")
-    scaled = priors.height_scaled()
+          f"{'2D-box yaw err':>14} {'w, l ~ h':>8} {'edge offsets':>13}")
+    from mtmc3d.lift.config import LiftConfig
+    scaled = priors.height_scaled() & ~priors.rigid(LiftConfig().rigid_size_cv)  # as the default lift
     for c, name in enumerate(CLASS_NAMES):
         w, l, h = priors.size[c]
         print(f"{name:<14} {priors.samples[c]:>7} {w:>6.2f} {l:>6.2f} {h:>6.2f} {priors.volume[c]:>7.3f} "
               f"{priors.heading_samples[c]:>7} {priors.yaw_offset[c]:>+10.3f} "
               + (f"{priors.box_yaw_error[c]:>12.1f} deg" if np.isfinite(priors.box_yaw_error[c]) else f"{'-':>14}")
-              + f" {'yes' if scaled[c] else 'no':>8}")
+              + f" {'yes' if scaled[c] else 'no':>8} "
+              + " ".join(f"{v:+6.2f}" if np.isfinite(v) else f"{'-':>6}" for v in priors.edge_offset[c]))
     print(f"wrote {args.out}")
     return 0

@@ -69,11 +69,13 @@ def _decode(buf: Any, shuffle: bool, cw: int, i0: int, j0: int, out: Any) -> Non
 
 
 def _probe(kernel: Any) -> None:
-    """Compile the signatures the reader uses: writable and read-only buffers, both filters."""
-    out = np.empty((1, 2), dtype=np.float32)
+    """Compile the signatures the reader uses: writable and read-only buffers, both filters, and a whole
+    (C-contiguous) or sliced (strided, as ``read_regions`` passes a rectangle of the frame) output."""
+    out = np.empty((2, 4), dtype=np.float32)
     for buf in (np.zeros(8, np.uint8), np.frombuffer(bytes(8), np.uint8)):
         for shuffle in (False, True):
-            kernel(buf, shuffle, 2, 0, 0, out[:, :2])
+            kernel(buf, shuffle, 2, 0, 0, out[:1, :2].copy())
+            kernel(buf, shuffle, 2, 0, 0, out[:1, 1:3])
 
 
 def resolve(kernels: str = "auto") -> Decode:

@@ -121,7 +121,8 @@ class LiftConfig:
                                         "only shrinks boxes, so a smaller projection means the mask found the "
                                         "background); higher trusts depth more", lo=1.0, advanced=True)
     observe_foot_factor: float = param(0.65, "Lifter.observe: a row's depth position farther from its box's "
-                                       "bottom-centre floor point than this times the class's footprint diagonal "
+                                       "bottom-centre floor point (with observe_box_edges: from both of the "
+                                       "centres its box edges give) than this times the class's footprint diagonal "
                                        "(prior w, l) is dropped: the mask found an occluder or a neighbour (a "
                                        "foot point errs by about half the footprint, so big classes get more "
                                        "room); higher trusts depth more", lo=0.0, lo_open=True, advanced=True)

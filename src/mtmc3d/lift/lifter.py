@@ -187,6 +187,14 @@ class Lifter:
         self.height_scaled = (priors.height_scaled() & ~self.rigid if config.size_from_height
                               else np.zeros_like(self.rigid))
         self._observed: tuple[int, dict[tuple[str, int], Any]] | None = None  # observe() of the current frame
+        if priors.samples.any():  # learned priors written before the fields these settings read: say so once
+            missing = [f for f, on, arr in (("edge_offset", config.observe_box_edges, priors.edge_offset),
+                                            ("shape_ratio", config.size_from_height, priors.shape_ratio))
+                       if on and not np.isfinite(arr).any()]
+            if missing:
+                log.warning("lift: the priors have no %s (written by an older mtmc3d priors, or learned without "
+                            "a calibration.json beside the GT): re-run `mtmc3d priors` to learn them",
+                            " / ".join(missing))
         self._footprints: dict[int, tuple[int, float | None]] = {}  # global id -> (frame, footprint yaw)
         self._decided: dict[int, tuple[int, float]] = {}  # global id -> (frame, last decided still yaw)
         self.warnings: Counter[str] = Counter()
@@ -633,9 +641,9 @@ class Lifter:
                               compiled=self._use_kernels(), **self._anchor(gxy[enough], cls[enough]))
         for k, st in zip(enough, got, strict=True):
             stats[k] = st
-        if cfg.far_cluster_fallback and cfg.cluster_anchor > 0:
-            self._drop_far(stats, cls, gxy)
         self._warn("no_cluster", sum(1 for k in enough if stats[k] is None), frame)
+        if cfg.far_cluster_fallback and cfg.cluster_anchor > 0:
+            self._drop_far(stats, cls, gxy)  # counted as far_cluster, not as no_cluster
         t1 = self.timer.clock()
         fitted = np.array([s is not None for s in stats], dtype=bool)
         self._warn("no_points", int(sum(1 for k in range(n) if stats[k] is None

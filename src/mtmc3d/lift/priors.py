@@ -193,8 +193,8 @@ class ClassPriors:
                                  "shape_ratio_std": [float(v) for v in self.shape_ratio_std[c]]}
                                 if np.all(np.isfinite(self.shape_ratio[c]))
                                 and np.all(np.isfinite(self.shape_ratio_std[c])) else {}),
-                             **({"edge_offset": [float(v) for v in self.edge_offset[c]]}
-                                if np.all(np.isfinite(self.edge_offset[c])) else {})}
+                             **({"edge_offset": [float(v) if np.isfinite(v) else None for v in self.edge_offset[c]]}
+                                if np.any(np.isfinite(self.edge_offset[c])) else {})}
             for c in range(NUM_CLASSES)}}
 
     def save(self, path: str | Path) -> None:
@@ -240,7 +240,8 @@ class ClassPriors:
                     ratio[c] = np.asarray(rec["shape_ratio"], dtype=np.float64).reshape(2)
                     ratio_std[c] = np.asarray(rec["shape_ratio_std"], dtype=np.float64).reshape(2)
                 if "edge_offset" in rec:
-                    edge[c] = np.asarray(rec["edge_offset"], dtype=np.float64).reshape(2)
+                    edge[c] = np.array([np.nan if v is None else v for v in rec["edge_offset"]],
+                                       dtype=np.float64).reshape(2)
             except (KeyError, TypeError, ValueError) as exc:
                 raise SceneFormatError(f"{path}: classes: {name}: bad or missing field ({exc})") from None
             if "heading_samples" in rec and hs[c] == 0:
@@ -282,6 +283,7 @@ def learn_priors_from_frames(frames: Iterable[tuple[int, Boxes3D]], *, interval:
     size_sq = np.zeros((NUM_CLASSES, 3))
     ratio_sum = np.zeros((NUM_CLASSES, 2))
     ratio_sq = np.zeros((NUM_CLASSES, 2))
+    ratio_n = np.zeros(NUM_CLASSES, dtype=np.int64)
     vol_sum = np.zeros(NUM_CLASSES)
     count = np.zeros(NUM_CLASSES, dtype=np.int64)
     dbl = np.zeros((NUM_CLASSES, 2))  # sum of (cos 2 delta, sin 2 delta)
@@ -294,10 +296,11 @@ def learn_priors_from_frames(frames: Iterable[tuple[int, Boxes3D]], *, interval:
         ok = (cls >= 0) & (cls < NUM_CLASSES)
         np.add.at(size_sum, cls[ok], boxes.size[ok])
         np.add.at(size_sq, cls[ok], boxes.size[ok] ** 2)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            r = boxes.size[ok, :2] / boxes.size[ok, 2:3]
-        np.add.at(ratio_sum, cls[ok], r)
-        np.add.at(ratio_sq, cls[ok], r ** 2)
+        tall = ok & (boxes.size[:, 2] > 0)  # the ratios of boxes with a height
+        r = boxes.size[tall, :2] / boxes.size[tall, 2:3]
+        np.add.at(ratio_sum, cls[tall], r)
+        np.add.at(ratio_sq, cls[tall], r ** 2)
+        np.add.at(ratio_n, cls[tall], 1)
         np.add.at(vol_sum, cls[ok], boxes.volume[ok])
         np.add.at(count, cls[ok], 1)
         for i in np.flatnonzero(ok):
@@ -327,8 +330,9 @@ def learn_priors_from_frames(frames: Iterable[tuple[int, Boxes3D]], *, interval:
     std[have] = np.sqrt(np.maximum(size_sq[have] / count[have, None] - size[have] ** 2, 0.0))
     ratio = np.full((NUM_CLASSES, 2), np.nan)
     ratio_std = np.full((NUM_CLASSES, 2), np.nan)
-    ratio[have] = ratio_sum[have] / count[have, None]
-    ratio_std[have] = np.sqrt(np.maximum(ratio_sq[have] / count[have, None] - ratio[have] ** 2, 0.0))
+    rh = ratio_n > 0
+    ratio[rh] = ratio_sum[rh] / ratio_n[rh, None]
+    ratio_std[rh] = np.sqrt(np.maximum(ratio_sq[rh] / ratio_n[rh, None] - ratio[rh] ** 2, 0.0))
     offset = axis_offsets(consistent_default_axis(size))
     hv = hcount > 0
     offset[hv] = 0.5 * np.arctan2(dbl[hv, 1], dbl[hv, 0])  # in (-pi/2, pi/2]

@@ -24,7 +24,7 @@ class RefineConfig:
     view_bias_window_seconds: float = param(1.0, "view_bias: a one-camera row counts towards the bias only between "
                                             "two rows of several cameras at most this many seconds apart (the line "
                                             "between them is its reference); longer takes more rows, and curved "
-                                            "paths with them", lo=0.0)
+                                            "paths with them", lo=0.0, lo_open=True)
     merge: bool = param(True, "resolve tracks on one object at the same time: a track's observed rows that lie on "
                         "another track's smoothed path where that one has no observed row (ids alternating frame by "
                         "frame) move to it, rows duplicating it are dropped; the distance bound learned per class "

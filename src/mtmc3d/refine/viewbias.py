@@ -62,16 +62,18 @@ class ViewBias:
         self._xy = np.asarray(centres, dtype=np.float64).reshape(-1, 2)
 
     def _rays(self, xy: FloatArray, cam: npt.NDArray[np.int64]) -> FloatArray:
-        """(n, 2) unit vectors from camera ``cam`` (n,) to the floor positions ``xy`` (n, 2)."""
+        """(n, 2) unit vectors from camera ``cam`` (n,) to the floor positions ``xy`` (n, 2); NaN where there is
+        no direction (a camera missing from the calibration, a NaN centre, a box under the camera)."""
         d = xy - self._xy[cam]
         norm = np.linalg.norm(d, axis=1, keepdims=True)
-        return np.where(norm > 1e-9, d / np.maximum(norm, 1e-9), 0.0)
+        with np.errstate(invalid="ignore"):
+            return np.where(norm > 1e-9, d / np.maximum(norm, 1e-9), np.nan)
 
     def add(self, t: Track) -> None:
         """Collect one track's one-camera rows bracketed by rows of several cameras (module docstring)."""
         one, cam = _single_camera(t)
         multi = t.observed & (t.views >= self.min_views)
-        if not one.any() or int(multi.sum()) < 2 or not len(self._xy):
+        if not one.any() or int(multi.sum()) < 2 or not len(self._xy) or not 0 <= t.class_id < NUM_CLASSES:
             return
         fm, xm = t.frame[multi], t.centre[multi, :2]
         rows = np.flatnonzero(one & (cam < len(self._xy)))
@@ -88,8 +90,8 @@ class ViewBias:
         ref = xm[k - 1] * (1 - w) + xm[k] * w
         xy = t.centre[rows, :2]
         ray = self._rays(xy, cam[rows])
-        ok = np.isfinite(ray).all(axis=1)
-        along = np.sum((xy - ref) * ray, axis=1)[ok]
+        along = np.sum((xy - ref) * ray, axis=1)
+        along = along[np.isfinite(along)]
         pos = np.clip(np.round((along + HALF_RANGE) / BIN).astype(np.int64), 0, self.hist.shape[1] - 1)
         np.add.at(self.hist[t.class_id], pos, 1)
 
