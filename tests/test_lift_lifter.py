@@ -314,9 +314,10 @@ def test_a_cluster_far_from_its_track_gives_way_to_the_track_position_unless_ano
     out = lifter.update(0, moved, tracked, depth.get, inst.get)
     np.testing.assert_allclose(out.centre[0, :2], moved.xy[0])
     np.testing.assert_allclose(out.size[0], fork)
-    assert lifter.stats["far_cluster"] == 1
-    keep = Lifter(LiftConfig(segmenter="oracle", far_cluster_fallback=False), CAMS).update(
-        0, moved, tracked, depth.get, inst.get)
+    assert lifter.stats["far_cluster"] == 1 and lifter.fitted_ids.size == 0  # the box is not a fitted one
+    kept = Lifter(LiftConfig(segmenter="oracle", far_cluster_fallback=False), CAMS)
+    keep = kept.update(0, moved, tracked, depth.get, inst.get)
+    assert kept.fitted_ids.tolist() == [0]
     assert np.hypot(*(keep.centre[0, :2] - gt.centre[0, :2])) < 0.3
     both = GlobalTracks.from_members(track_id=np.array([0, 1]), class_id=np.array([1, 1]),
                                      xy=np.concatenate([moved.xy, tracks.xy]), score=np.array([0.7, 0.7]),

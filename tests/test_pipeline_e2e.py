@@ -120,7 +120,9 @@ def test_ablate_json(tiny: Path, tmp_path: Path):
     assert names == ["Baseline", "+ MOT ID Consistency", "+ Late 3D Aggregation", "+ Yaw Refinement",
                      "+ surface centre, rigid sizes", "+ footprint yaw when still", "+ 2D-box yaw, held yaw",
                      "+ depth positions", "+ line-fit heading", "+ same-class fusion", "+ border-cut views",
-                     "+ track state (default)", "+ offline: alternating ids merged", "+ relinked across gaps",
+                     "+ box-edge position check", "+ height-scaled sizes", "+ cluster near the track",
+                     "+ far clusters not used", "+ track state", "+ unfitted boxes from the filter (default)",
+                     "+ offline: alternating ids merged", "+ relinked across gaps",
                      "+ smoothed centre and yaw",
                      "+ one size per track", "+ short gaps filled", "+ confirmation delay",
                      "+ unseen still held", "+ one-camera view bias (offline)"]

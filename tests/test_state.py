@@ -124,3 +124,23 @@ def test_seen_through_by_depth():
     outside = _box(1, 0.0, -20.0)  # behind the camera
     assert seen_through(outside, cams, src(far)).tolist() == [False]
     assert seen_through(Boxes3D.empty(), cams, src(far)).shape == (0,)
+
+
+def test_an_unfitted_box_takes_the_filtered_centre():
+    """A still object fitted at (1, 2) for 10 frames, then boxed 0.6 m away at the association's position
+    (the lift had no cloud): with unfitted_noise the output stays near the fitted place; with 1 it jumps; a
+    fitted box there is taken as measured."""
+    def run(noise: float, fitted: bool) -> float:
+        st = TrackStates(_cfg(unfitted_noise=noise), fps=10)
+        for f in range(10):
+            st.update(f, _box(1, 1.0, 2.0), fitted=np.array([True]))
+        out = st.update(10, _box(1, 1.6, 2.0), fitted=np.array([fitted]))
+        return float(out.centre[0, 0])
+
+    assert run(10.0, False) < 1.05
+    assert run(1.0, False) == pytest.approx(1.6)
+    assert run(10.0, True) == pytest.approx(1.6)
+    # without the flags every box counts as fitted
+    st = TrackStates(_cfg(unfitted_noise=10.0), fps=10)
+    st.update(0, _box(1, 1.0, 2.0))
+    assert st.update(1, _box(1, 1.6, 2.0)).centre[0, 0] == pytest.approx(1.6)

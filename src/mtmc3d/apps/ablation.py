@@ -80,7 +80,8 @@ BEYOND_ROWS: tuple[AblationRow, ...] = _beyond(
     ("+ height-scaled sizes", ("lift.size_from_height",)),
     ("+ cluster near the track", ("lift.cluster_anchor",)),
     ("+ far clusters not used", ("lift.far_cluster_fallback",)),
-    ("+ track state (default)", ("state.enabled",)),
+    ("+ track state", ("state.enabled",)),
+    ("+ unfitted boxes from the filter (default)", ("state.unfitted_noise",)),
 )
 
 _REFINE_STEPS = ("merge", "split", "relink", "smooth", "smooth_yaw", "size", "fill", "head", "hold_unseen",

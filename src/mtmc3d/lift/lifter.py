@@ -187,6 +187,7 @@ class Lifter:
         self.height_scaled = (priors.height_scaled() & ~self.rigid if config.size_from_height
                               else np.zeros_like(self.rigid))
         self._observed: tuple[int, dict[tuple[str, int], Any]] | None = None  # observe() of the current frame
+        self.fitted_ids = np.zeros(0, dtype=np.int64)  # global ids fitted to a cloud in the last update()
         if priors.samples.any():  # learned priors written before the fields these settings read: say so once
             missing = [f for f, on, arr in (("edge_offset", config.observe_box_edges, priors.edge_offset),
                                             ("shape_ratio", config.size_from_height, priors.shape_ratio))
@@ -342,6 +343,7 @@ class Lifter:
         Returns:
             One box per output track (fewer after fusion), ``track_id`` = global id, world frame.
         """
+        self.fitted_ids = np.zeros(0, dtype=np.int64)
         cls, gxy = tracks.class_id, tracks.xy
         good = np.all(np.isfinite(gxy), axis=1) & (cls >= 0) & (cls < self.priors.size.shape[0])
         if not np.all(good):
@@ -646,6 +648,7 @@ class Lifter:
             self._drop_far(stats, cls, gxy)  # counted as far_cluster, not as no_cluster
         t1 = self.timer.clock()
         fitted = np.array([s is not None for s in stats], dtype=bool)
+        self.fitted_ids = ids[fitted]  # the global ids boxed from a cloud this frame (the track state reads it)
         self._warn("no_points", int(sum(1 for k in range(n) if stats[k] is None
                                         and clouds[k][0].shape[0] < cfg.min_points)), frame)
         centre_xy = gxy.copy()

@@ -306,7 +306,8 @@ class Pipeline:
             boxes = self.lifter.update(frame, mf, tracked, depth, self.mask_source(frame))
         if self.states is not None:
             with t.stage("state"):
-                boxes = self.states.update(frame, boxes, self._absent(depth))
+                boxes = self.states.update(frame, boxes, self._absent(depth),
+                                           fitted=np.isin(boxes.track_id, self.lifter.fitted_ids))
         if self.config.run.min_score_out > 0 and len(boxes):
             boxes = boxes[boxes.score >= self.config.run.min_score_out]
         return FrameOutput(frame=frame, boxes=boxes, tracked=tracked, global_ids=dict(mf.global_ids), mtmc=mf)

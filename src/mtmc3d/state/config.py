@@ -17,7 +17,7 @@ from mtmc3d.core.params import param, validate
 class StateConfig:
     """Settings of :class:`mtmc3d.state.TrackStates` (section ``state``)."""
 
-    enabled: str = param("auto", "keep one 3D state per global track (motion, size, yaw) that owns its output box "
+    enabled: str = param("on", "keep one 3D state per global track (motion, size, yaw) that owns its output box "
                          "and coasts it through short misses: 'on', 'off' (the paper's per-frame boxes), or 'auto' "
                          "= on when the class priors were learned from a ground truth that keeps objects no camera "
                          "sees (more than auto_unseen_fraction of its rows; then boxes for unseen objects score)",
@@ -48,6 +48,11 @@ class StateConfig:
     coast_score: float = param(0.5, "score of a coasted box, times the track's last score", lo=0.0, hi=1.0)
     coast_max_ioa: float = param(0.1, "a coasted box that overlaps an observed box of the frame by more than "
                                  "this 3D IoA is not output (it would duplicate that object)", lo=0.0, hi=1.0)
+    unfitted_noise: float = param(10.0, "a box the lift could not fit to a point cloud (placed at the association's "
+                                  "position at the prior size) enters the filter with this many times the "
+                                  "class's measurement noise, and its output centre is the filtered one (the "
+                                  "fitted boxes before it weigh more); 1 = as a fitted box, centre as "
+                                  "measured", lo=1.0)
     size_momentum: float = param(0.95, "EMA weight of a track's old size for classes not boxed at the prior size "
                                  "(0 = the frame's fit)", lo=0.0, hi=1.0, hi_open=True)
     yaw_still_speed: float = param(0.0, "below this filtered speed (m/s) a track counts as still: its yaw is the "

@@ -22,6 +22,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
+import numpy.typing as npt
 
 from mtmc3d.core.types import NUM_CLASSES, Boxes3D, FloatArray, IntArray
 from mtmc3d.geometry.boxes import ioa_3d_arrays
@@ -82,8 +83,11 @@ class TrackStates:
         P = F @ self.P[idx] @ F.transpose(0, 2, 1) + Q
         return x, P
 
-    def _correct(self, x: FloatArray, P: np.ndarray, z: FloatArray, cls: IntArray) -> tuple[FloatArray, np.ndarray]:
-        S = P[:, :2, :2] + (self._meas[cls] ** 2)[:, None, None] * np.eye(2)
+    def _correct(self, x: FloatArray, P: np.ndarray, z: FloatArray, cls: IntArray,
+                 scale: FloatArray | None = None) -> tuple[FloatArray, np.ndarray]:
+        """Kalman update with the class's measurement noise (times ``scale`` (n,) where given)."""
+        r = self._meas[cls] if scale is None else self._meas[cls] * scale
+        S = P[:, :2, :2] + (r ** 2)[:, None, None] * np.eye(2)
         K = P[:, :, :2] @ np.linalg.inv(S)
         x = x + np.einsum("nij,nj->ni", K, z - x[:, :2])
         P = P - K @ P[:, :2, :]
@@ -129,24 +133,29 @@ class TrackStates:
                 setattr(self, name, getattr(self, name)[keep])
 
     # ------------------------------------------------------------------------------------------ the step
-    def update(self, frame: int, boxes: Boxes3D, absent: Evidence | None = None) -> Boxes3D:
+    def update(self, frame: int, boxes: Boxes3D, absent: Evidence | None = None,
+               fitted: npt.NDArray[np.bool_] | None = None) -> Boxes3D:
         """The frame's output boxes from the lifted ``boxes`` (one per global id; ``track_id`` = global id):
         filtered observed boxes, then coasted ones (frames must increase). ``absent(predicted boxes) -> (K,)
         bool`` marks predictions that a camera sees through (:func:`mtmc3d.state.visibility.seen_through`):
-        those tracks stop coasting."""
+        those tracks stop coasting. ``fitted`` (K,) marks the boxes the lift fitted to a point cloud (None =
+        all): the others sit at the association's position, so the filter takes them with ``unfitted_noise``
+        times the measurement noise and outputs its filtered centre for them."""
         frame = int(frame)
-        observed = self._observe(frame, boxes)
+        observed = self._observe(frame, boxes, np.ones(len(boxes), dtype=bool) if fitted is None else fitted)
         coasted = self._coast_boxes(frame, observed, absent)
         self._prune(frame)
         return Boxes3D.concat([observed, coasted]) if len(coasted) else observed
 
-    def _observe(self, frame: int, boxes: Boxes3D) -> Boxes3D:
+    def _observe(self, frame: int, boxes: Boxes3D, fitted: npt.NDArray[np.bool_]) -> Boxes3D:
         if len(boxes) == 0:
             return boxes
         c = self.config
         slot = self._slots(boxes.track_id, boxes, frame)
         x, P = self._predict(slot, frame)
-        x, P = self._correct(x, P, boxes.centre[:, :2], boxes.class_id)
+        loose = ~np.asarray(fitted, dtype=bool) & (c.unfitted_noise != 1.0)
+        x, P = self._correct(x, P, boxes.centre[:, :2], boxes.class_id,
+                             np.where(loose, c.unfitted_noise, 1.0))
         self.x[slot], self.P[slot], self.t[slot] = x, P, frame
         self.last_seen[slot] = frame
         self.hits[slot] += 1
@@ -172,6 +181,9 @@ class TrackStates:
         centre = boxes.centre.copy()
         if c.smooth:
             centre[:, :2] = x[:, :2]
+        else:  # a box the lift placed at the association's position: the filter's centre, once it has one
+            use = loose & ~fresh
+            centre[use, :2] = x[use, :2]
         centre[:, 2] = 0.5 * size[:, 2]
         return boxes.with_(centre=centre, size=size.copy(), yaw=yaw)
 
