@@ -21,7 +21,7 @@ pytestmark = pytest.mark.slow  # the module's scene fixture takes seconds; `pyte
 # test was written; a change of more than the tolerance means the tracker's behaviour changed.
 # the default system, and the paper's (--preset paper; 53.67 before the built-in priors got heading axes
 # consistent with their sizes)
-STORED_HOTA = {"default": 64.01, "paper": 59.40}
+STORED_HOTA = {"default": 64.80, "paper": 59.40}  # default 64.01 before the track state was on by default
 TOLERANCE = 0.5
 
 
@@ -154,7 +154,8 @@ def test_demo_quick(tmp_path: Path):
     gt = read_submission_gt(scene)
     announced = int(re.search(r"ground truth: (\d+) objects", "\n".join(lines)).group(1))
     assert announced == len(set(zip(gt.class_id.tolist(), gt.object_id.tolist(), strict=True)))
-    sub = tmp_path / "demo" / "rows" / "track_state_default.txt"
+    from mtmc3d.apps.ablation import BEYOND_ROWS
+    sub = tmp_path / "demo" / "rows" / f"{BEYOND_ROWS[-1].slug}.txt"  # the default's row
     assert set(read_submission(sub).scene_id.tolist()) == {0}
     assert main(["eval", "--gt", str(scene), "--pred", str(sub)]) == 0
 

@@ -53,7 +53,7 @@ class StateConfig:
                                   "class's measurement noise, and its output centre is the filtered one (the "
                                   "fitted boxes before it weigh more); 1 = as a fitted box, centre as "
                                   "measured", lo=1.0)
-    size_momentum: float = param(0.95, "EMA weight of a track's old size for classes not boxed at the prior size "
+    size_momentum: float = param(0.5, "EMA weight of a track's old size for classes not boxed at the prior size "
                                  "(0 = the frame's fit)", lo=0.0, hi=1.0, hi_open=True)
     yaw_still_speed: float = param(0.0, "below this filtered speed (m/s) a track counts as still: its yaw is the "
                                    "running mean (modulo pi) of its recent yaws instead of the frame's", lo=0.0)
