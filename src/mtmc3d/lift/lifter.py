@@ -6,12 +6,19 @@ Per frame (:meth:`Lifter.update`), for ``mode = "late"``:
 2. **back-projection**: for each member ``(camera, row)`` of each global track, its masked pixels with valid
    depth -> world points (:mod:`mtmc3d.lift.pointcloud`); all cameras' points of a track are pooled and
    voxel-downsampled with counts as weights;
-3. **DBSCAN**: per track, the largest cluster of its voxels (:mod:`mtmc3d.lift.boxfit`);
+3. **DBSCAN**: per track, the largest cluster of its voxels (:mod:`mtmc3d.lift.boxfit`); with
+   ``cluster_anchor`` the largest of those near the track's multi-camera position, and with
+   ``far_cluster_fallback`` none where no cluster is near it (unless another track of the class is);
 4. **fit**: xy centre, height; yaw from the motion (:mod:`mtmc3d.lift.yaw`), for still objects from the cloud's
    footprint (:mod:`mtmc3d.lift.footprint`) or, for box-shaped classes seen by two cameras, from their 2D boxes
    (:mod:`mtmc3d.lift.boxyaw`, then the extents again at that yaw); extents in the box's frame; class-mean size
-   when the volume is implausible;
+   when the volume is implausible, the prior for rigid classes, the measured height times the learned shape
+   ratios for classes whose footprint scales with their height;
 5. **fusion**: the paper's IoA fusion of overlapping boxes (:mod:`mtmc3d.lift.fusion`).
+
+Before association, :meth:`Lifter.observe` places every tracked row on the floor from its own points, and
+drops the positions its 2D box contradicts (the box's height; the centres its bottom and top edges give,
+:mod:`mtmc3d.lift.edges`).
 
 ``mode = "baseline"`` places the class-mean box on the track's ground point instead (paper Table 2 rows
 1-2). Any object whose point cloud is unusable in a frame (depth missing or of the wrong shape, box outside
