@@ -171,7 +171,8 @@ def run_ablation(config: PipelineConfig, scene_dir: str | Path, out_dir: str | P
 
 
 def format_table(rows: list[dict[str, Any]]) -> str:
-    lines = [f"{'Method':<30} " + " ".join(f"{m:>7}" for m in METRICS)]
+    width = max([30, *(len(r["name"]) for r in rows)])  # the names in one column, however long
+    lines = [f"{'Method':<{width}} " + " ".join(f"{m:>7}" for m in METRICS)]
     for r in rows:
-        lines.append(f"{r['name']:<30} " + " ".join(f"{r[m]:>7.2f}" for m in METRICS))
+        lines.append(f"{r['name']:<{width}} " + " ".join(f"{r[m]:>7.2f}" for m in METRICS))
     return "\n".join(lines)

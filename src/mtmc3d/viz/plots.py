@@ -40,7 +40,8 @@ def _number(v: Any) -> float:
 
 def grouped_bars(groups: Sequence[str], values: Mapping[str, Sequence[float]], path: str | Path, *,
                  title: str = "", ylabel: str = "score", dpi: int = 110) -> Path:
-    """Grouped bar chart: one group per entry of ``groups``, one bar per key of ``values`` (len(groups) each).
+    """Grouped bar chart: one group per entry of ``groups``, one bar per key of ``values`` (len(groups) each);
+    more than 8 groups are drawn as horizontal bars, one row per group.
 
     Missing values (NaN) leave a gap. Bars are labelled with their value. Returns ``path``.
     """
@@ -49,27 +50,49 @@ def grouped_bars(groups: Sequence[str], values: Mapping[str, Sequence[float]], p
     names = list(values)
     data = np.array([[_number(v) for v in values[k]] for k in names], dtype=np.float64).reshape(len(names), -1)
     n_g = len(groups)
-    fig = Figure(figsize=(max(4.0, 1.1 + n_g * (0.35 + 0.28 * max(len(names), 1))), 3.4), dpi=dpi)
+    across = n_g > 8  # many groups (a long ablation): one row per group, read top to bottom
+    per_group = 0.35 + 0.28 * max(len(names), 1)
+    if across:
+        fig = Figure(figsize=(7.5, max(3.0, 0.9 + n_g * per_group * 0.55)), dpi=dpi)
+    else:
+        fig = Figure(figsize=(max(4.0, 1.1 + n_g * per_group), 3.4), dpi=dpi)
     ax = fig.subplots()
     width = 0.8 / max(len(names), 1)
     x = np.arange(n_g)
     for k, name in enumerate(names):
         pos = x - 0.4 + width * (k + 0.5)
-        bars = ax.bar(pos, np.nan_to_num(data[k], nan=0.0), width, label=name, color=_PALETTE[k % len(_PALETTE)])
+        val = np.nan_to_num(data[k], nan=0.0)
+        colour = _PALETTE[k % len(_PALETTE)]
+        bars = (ax.barh(pos, val, width, label=name, color=colour) if across
+                else ax.bar(pos, val, width, label=name, color=colour))
         for b, v in zip(bars, data[k], strict=True):
-            if np.isfinite(v):
+            if not np.isfinite(v):
+                continue
+            if across:
+                ax.annotate(_fmt(v), (b.get_width(), b.get_y() + b.get_height() / 2), xytext=(2, 0),
+                            textcoords="offset points", ha="left", va="center", fontsize=6)
+            else:
                 ax.annotate(_fmt(v), (b.get_x() + b.get_width() / 2, b.get_height()), xytext=(0, 2),
                             textcoords="offset points", ha="center", va="bottom", fontsize=6)
-    ax.set_xticks(x)
-    ax.set_xticklabels(list(groups), fontsize=8, rotation=15 if n_g > 4 else 0)
     finite = data[np.isfinite(data)]
     top = float(finite.max()) if finite.size else 1.0
     # scores are fractions (<= 1) or percentages (<= 100): show the whole scale, with room for the labels
     full = 1.0 if top <= 1.0 else 100.0 if top <= 100.0 else top
-    ax.set_ylim(0, full * 1.12)
-    ax.set_ylabel(ylabel, fontsize=8)
-    ax.tick_params(axis="y", labelsize=7)
-    ax.grid(True, axis="y", linewidth=0.3, alpha=0.6)
+    if across:
+        ax.set_yticks(x)
+        ax.set_yticklabels(list(groups), fontsize=8)
+        ax.invert_yaxis()
+        ax.set_xlim(0, full * 1.12)
+        ax.set_xlabel(ylabel, fontsize=8)
+        ax.tick_params(axis="x", labelsize=7)
+        ax.grid(True, axis="x", linewidth=0.3, alpha=0.6)
+    else:
+        ax.set_xticks(x)
+        ax.set_xticklabels(list(groups), fontsize=8, rotation=15 if n_g > 4 else 0)
+        ax.set_ylim(0, full * 1.12)
+        ax.set_ylabel(ylabel, fontsize=8)
+        ax.tick_params(axis="y", labelsize=7)
+        ax.grid(True, axis="y", linewidth=0.3, alpha=0.6)
     ax.set_axisbelow(True)
     if names:
         ax.legend(fontsize=7, ncols=min(len(names), 4), loc="upper right", frameon=False)
