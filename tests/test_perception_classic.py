@@ -121,3 +121,22 @@ def test_compiled_histograms_give_the_numpy_bits(masked: bool) -> None:
     assert np.count_nonzero(a) > 100
     np.testing.assert_array_equal(a.view(np.uint32), b.view(np.uint32))
     assert numba_.describe(img, np.zeros((0, 4))).shape == (0, numba_.dim)
+
+
+def test_the_pipeline_hands_lift_kernels_to_the_descriptor(tmp_path) -> None:
+    """lift.kernels reaches the classic descriptor the scene sources build (numpy forced: its numpy path)."""
+    from mtmc3d.perception.config import PerceptionConfig
+    from mtmc3d.pipeline.sources import build_sources
+    from mtmc3d.sim.generate import generate_scene, preset_config
+
+    scene_dir = generate_scene(tmp_path / "Warehouse_001", preset_config("tiny"))
+    from mtmc3d.core.jit import HAVE_NUMBA
+    from mtmc3d.io.scene import Scene
+
+    for kernels, compiled_kernel in (("numpy", False), ("auto", HAVE_NUMBA)):
+        src = build_sources(PerceptionConfig(embedder="classic"), Scene.open(scene_dir), scene_dir / "detections",
+                            kernels=kernels)
+        try:
+            assert (src.embedder._kernel is not None) == compiled_kernel  # None = the numpy twin
+        finally:
+            src.close()

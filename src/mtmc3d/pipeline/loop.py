@@ -94,7 +94,7 @@ class Pipeline:
         else:
             det_dir = Path(detections) if detections is not None else scene.detections_dir()
             with self.timer.stage("open_inputs"):
-                self.sources = build_sources(config.perception, scene, det_dir)
+                self.sources = build_sources(config.perception, scene, det_dir, kernels=config.lift.kernels)
         self._depth_readers = depth_readers
         self.trackers = {cam: make_tracker(config.sct, camera=cam) for cam in self.camera_ids}
         self.mtmc = MultiCameraTracker(config.mtmc, scene.cameras, appearance=self.sources.embed_mode)

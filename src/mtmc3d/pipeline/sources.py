@@ -45,7 +45,8 @@ def _model(path: str, key: str) -> str:
 class SceneSources:
     """Detections (+ embeddings, keypoints) of every camera of a scene, one frame at a time."""
 
-    def __init__(self, config: PerceptionConfig, scene: Scene, det_dir: str | Path | None):
+    def __init__(self, config: PerceptionConfig, scene: Scene, det_dir: str | Path | None, *,
+                 kernels: str = "auto"):
         self.config = config
         self.scene = scene
         self.cams = scene.camera_ids
@@ -93,7 +94,7 @@ class SceneSources:
                               "descriptor on the video crops, a weaker cue than a ReID model (the mtmc appearance "
                               "thresholds are set for ReID embeddings; see docs/perception.md)", stacklevel=2)
 
-            self.embedder = ClassicAppearance(config)
+            self.embedder = ClassicAppearance(config, kernels=kernels)  # lift.kernels: numba or numpy twin
         elif self.embed_mode == "onnx":
             from mtmc3d.perception.reid import OnnxEmbedder
 
@@ -207,5 +208,6 @@ class SceneSources:
         self._image_cache.clear()
 
 
-def build_sources(config: PerceptionConfig, scene: Scene, det_dir: str | Path | None) -> SceneSources:
-    return SceneSources(config, scene, det_dir)
+def build_sources(config: PerceptionConfig, scene: Scene, det_dir: str | Path | None, *,
+                  kernels: str = "auto") -> SceneSources:
+    return SceneSources(config, scene, det_dir, kernels=kernels)
