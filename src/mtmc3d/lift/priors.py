@@ -116,23 +116,17 @@ class ClassPriors:
     edge_offset: npt.NDArray[np.float64] = None  # type: ignore[assignment]  # None -> all NaN (unknown)
 
     def __post_init__(self) -> None:
-        for name in ("shape_ratio", "shape_ratio_std", "edge_offset"):
+        # the optional per-class fields: None = unknown (all NaN); NaN entries = unknown for that class
+        for name, shape, nonneg in (("size_std", (NUM_CLASSES, 3), True), ("box_yaw_error", (NUM_CLASSES,), True),
+                                    ("shape_ratio", (NUM_CLASSES, 2), True),
+                                    ("shape_ratio_std", (NUM_CLASSES, 2), True),
+                                    ("edge_offset", (NUM_CLASSES, 2), False)):
             val = getattr(self, name)
-            arr = np.full((NUM_CLASSES, 2), np.nan) if val is None else np.asarray(val, dtype=np.float64)
-            if arr.shape != (NUM_CLASSES, 2) or (name != "edge_offset" and np.any(arr < 0)):
-                raise ValueError(f"ClassPriors.{name}: expected shape {(NUM_CLASSES, 2)}"
-                                 + (" of values >= 0 or NaN" if name != "edge_offset" else ""))
+            arr = np.full(shape, np.nan) if val is None else np.asarray(val, dtype=np.float64)
+            if arr.shape != shape or (nonneg and np.any(arr < 0)):
+                raise ValueError(f"ClassPriors.{name}: expected shape {shape}"
+                                 + (" of values >= 0 or NaN" if nonneg else ""))
             object.__setattr__(self, name, arr)
-        bye = np.full(NUM_CLASSES, np.nan) if self.box_yaw_error is None else \
-            np.asarray(self.box_yaw_error, dtype=np.float64)
-        if bye.shape != (NUM_CLASSES,) or np.any(bye < 0):
-            raise ValueError(f"ClassPriors.box_yaw_error: expected shape {(NUM_CLASSES,)} of values >= 0 or NaN")
-        object.__setattr__(self, "box_yaw_error", bye)
-        std = np.full((NUM_CLASSES, 3), np.nan) if self.size_std is None else \
-            np.asarray(self.size_std, dtype=np.float64)
-        if std.shape != (NUM_CLASSES, 3) or np.any(std < 0):
-            raise ValueError(f"ClassPriors.size_std: expected shape {(NUM_CLASSES, 3)} of values >= 0 or NaN")
-        object.__setattr__(self, "size_std", std)
         for name, shape in (("size", (NUM_CLASSES, 3)), ("volume", (NUM_CLASSES,)),
                             ("yaw_offset", (NUM_CLASSES,)), ("samples", (NUM_CLASSES,)),
                             ("heading_samples", (NUM_CLASSES,))):
