@@ -691,8 +691,7 @@ class Lifter:
         if k.size == 0:
             return
         centre = np.array([stats[i].centre_xy for i in k.tolist()])  # type: ignore[union-attr]
-        size = self.priors.size[cls]
-        radius = self.config.cluster_anchor * np.hypot(size[:, 0], size[:, 1])
+        radius = self._anchor_radius(cls)
         far = np.hypot(*(centre - gxy[k]).T) > radius[k]
         if not far.any():
             return
@@ -709,8 +708,12 @@ class Lifter:
         diagonals of the tracks' multi-camera positions ``gxy``."""
         if self.config.cluster_anchor <= 0:
             return {}
+        return {"anchor": gxy, "radius": self._anchor_radius(cls)}
+
+    def _anchor_radius(self, cls: npt.NDArray[np.int64]) -> npt.NDArray[np.float64]:
+        """(n,) ``cluster_anchor`` footprint diagonals (prior w, l) of objects of classes ``cls``."""
         size = self.priors.size[cls]
-        return {"anchor": gxy, "radius": self.config.cluster_anchor * np.hypot(size[:, 0], size[:, 1])}
+        return self.config.cluster_anchor * np.hypot(size[:, 0], size[:, 1])
 
     def _extents(self, frame: int, fit_idx: npt.NDArray[np.intp], stats: list[ClusterStats | None],
                  cls: npt.NDArray[np.int64], yaw: npt.NDArray[np.float64], views: _Views,
