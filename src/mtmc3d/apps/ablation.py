@@ -81,7 +81,9 @@ BEYOND_ROWS: tuple[AblationRow, ...] = _beyond(
     ("+ cluster near the track", ("lift.cluster_anchor",)),
     ("+ far clusters not used", ("lift.far_cluster_fallback",)),
     ("+ track state", ("state.enabled",)),
-    ("+ unfitted boxes from the filter (default)", ("state.unfitted_noise",)),
+    ("+ unfitted boxes from the filter", ("state.unfitted_noise",)),
+    ("+ far face of bottom-cut low objects", ("lift.fit_bottom_cut",)),
+    ("+ border-cut views in the box fit (default)", ("lift.fit_truncated",)),
 )
 
 _REFINE_STEPS = ("merge", "split", "relink", "smooth", "smooth_yaw", "size", "fill", "head", "hold_unseen",

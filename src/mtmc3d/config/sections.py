@@ -93,6 +93,8 @@ PRESETS: dict[str, dict[str, Any]] = {
         "lift.size_from_height": False,       # people's footprint fitted, not scaled with their height
         "lift.cluster_anchor": 0.0,           # the largest DBSCAN cluster, wherever it lies
         "lift.far_cluster_fallback": False,   # and it is used wherever it lies
+        "lift.fit_bottom_cut": False,         # a bottom-cut view's points mark the near face as any view's
+        "lift.fit_truncated": False,          # side-cut views are fitted as uncut ones
         "mtmc.position": "foot",              # homography foot points for association
         "mtmc.same_place_distance": 0.0,      # appearance decides the clustering of pedestrians
         "state.enabled": "off",               # boxes fitted from scratch every frame, no coasting

@@ -311,7 +311,9 @@ def box_quantiles_many(stats: Sequence[ClusterStats], yaw: npt.ArrayLike, *, low
 
 
 def surface_centres(mean_xy: FloatArray, yaw: FloatArray, q: FloatArray, size_wl: FloatArray,
-                    view_xy: FloatArray, view_weight: FloatArray, view_obj: npt.NDArray[np.intp]) -> FloatArray:
+                    view_xy: FloatArray, view_weight: FloatArray, view_obj: npt.NDArray[np.intp],
+                    view_far: npt.NDArray[np.bool_] | None = None,
+                    view_cut: FloatArray | None = None) -> FloatArray:
     """(n, 2) box centres that account for where the cameras look from (``lift.xy_centre = "surface"``).
 
     A depth camera sees only the faces of an object that face it, so along a box axis on which the cloud
@@ -320,7 +322,11 @@ def surface_centres(mean_xy: FloatArray, yaw: FloatArray, q: FloatArray, size_wl
     at least ``s``; otherwise ``a (lo + s/2) + (1 - a) (hi - s/2)``, where ``a = (1 - m) / 2`` and ``m`` is the
     weighted mean component, along the axis, of the unit horizontal directions from the cluster to the
     cameras that saw it (negative = cameras on the low side): a camera looking along the axis moves the
-    centre by the full amount, one looking across it not at all. Cost O(n + views).
+    centre by the full amount, one looking across it not at all. A view that shows the object's far part
+    (``view_far``: a low rigid object cut at the image bottom, :attr:`LiftConfig.fit_bottom_cut`) counts as seen
+    from the opposite side; a view cut at a side image border (``view_cut``: the floor direction of the cut
+    side, :attr:`LiftConfig.fit_truncated`) adds that direction's component, the object going on beyond the
+    border, to ``-m`` (clipped to [-1, 1]). Cost O(n + views).
 
     Args:
         mean_xy: (n, 2) cluster means (world m); yaw: (n,) box yaw (rad).
@@ -329,6 +335,9 @@ def surface_centres(mean_xy: FloatArray, yaw: FloatArray, q: FloatArray, size_wl
         size_wl: (n, 2) the box's sides along local X (w) and Y (l), metres.
         view_xy: (V, 2) world xy of the camera centre of each view; view_weight: (V,) its weight in the
             cloud; view_obj: (V,) object index of each view.
+        view_far: optional (V,) views that show the object's far part.
+        view_cut: optional (V, 2) per view the unit floor direction of the image side its box is cut at, zero
+            where it is not cut.
     """
     n = mean_xy.shape[0]
     c, s = np.cos(yaw), np.sin(yaw)
@@ -337,11 +346,20 @@ def surface_centres(mean_xy: FloatArray, yaw: FloatArray, q: FloatArray, size_wl
     with np.errstate(invalid="ignore", divide="ignore"):
         ux = np.where(norm > 0, (d[:, 0] * c[view_obj] + d[:, 1] * s[view_obj]) / norm, 0.0)
         uy = np.where(norm > 0, (-d[:, 0] * s[view_obj] + d[:, 1] * c[view_obj]) / norm, 0.0)
+    if view_far is not None and view_far.any():  # the view shows the far part: as if seen from beyond
+        ux, uy = np.where(view_far, -ux, ux), np.where(view_far, -uy, uy)
     wsum = np.bincount(view_obj, weights=view_weight, minlength=n)
     with np.errstate(invalid="ignore", divide="ignore"):
         m = np.stack([np.bincount(view_obj, weights=view_weight * ux, minlength=n),
                       np.bincount(view_obj, weights=view_weight * uy, minlength=n)], axis=1) / wsum[:, None]
     m = np.where(np.isfinite(m), m, 0.0)
+    if view_cut is not None and np.any(view_cut):  # the object goes on beyond a cut image side
+        cx = view_cut[:, 0] * c[view_obj] + view_cut[:, 1] * s[view_obj]
+        cy = -view_cut[:, 0] * s[view_obj] + view_cut[:, 1] * c[view_obj]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            k = np.stack([np.bincount(view_obj, weights=view_weight * cx, minlength=n),
+                          np.bincount(view_obj, weights=view_weight * cy, minlength=n)], axis=1) / wsum[:, None]
+        m = np.clip(m - np.where(np.isfinite(k), k, 0.0), -1.0, 1.0)
     a = 0.5 * (1.0 - m)  # weight of "cameras on the low side": the near face is the low quantile
     lo, hi = q[:, :, 0], q[:, :, 1]
     mid = 0.5 * (lo + hi)
@@ -415,7 +433,9 @@ def view_positions(clouds: Sequence[tuple[FloatArray, FloatArray]], views: Any, 
     ``footprint_wl[k] = (w, l)`` (the yaw is not known yet). Where the object's box is cut by the image border
     (``cut[k]``: the floor direction of the cut side, zero if none) and its points span less than that mean
     side across the line of sight, the position across is the visible end opposite the cut plus half that
-    side (the object goes on beyond the border). NaN without points or view. A cloud of more than
+    side (the object goes on beyond the border). A view with ``views.far`` (a low rigid object cut at the
+    image bottom) is placed along the line of sight from its ``high`` percentile, the far face, minus that
+    half side. NaN without points or view. A cloud of more than
     ``max_points`` points is read with a fixed stride (0 = all). Cost: two sorts of those points
     (:func:`grouped_step_quantiles`), O(n log n).
     """
@@ -441,9 +461,15 @@ def view_positions(clouds: Sequence[tuple[FloatArray, FloatArray]], views: Any, 
     v = np.stack([-u[:, 1], u[:, 0]], axis=1)
     a = np.einsum("ij,ij->i", p, u[obj])
     b = np.einsum("ij,ij->i", p, v[obj])
-    qa = grouped_step_quantiles(a, w, obj, ok.size, np.array([low / 100.0]))[:, 0]
+    qa2 = grouped_step_quantiles(a, w, obj, ok.size, np.array([low, high]) / 100.0)
+    qa = qa2[:, 0]
     qb = grouped_step_quantiles(b, w, obj, ok.size, np.array([low, high]) / 100.0)
     along = qa + 0.25 * (footprint_wl[ok, 0] + footprint_wl[ok, 1])
+    far = getattr(views, "far", None)
+    if far is not None and np.any(far):
+        fo = np.zeros(n, dtype=bool)
+        fo[np.asarray(views.obj, dtype=np.intp)[far]] = True
+        along = np.where(fo[ok], qa2[:, 1] - 0.25 * (footprint_wl[ok, 0] + footprint_wl[ok, 1]), along)
     across = 0.5 * (qb[:, 0] + qb[:, 1])
     if cut is not None:
         side = np.einsum("ij,ij->i", np.asarray(cut, dtype=np.float64)[ok], v)  # > 0: cut towards +v

@@ -139,6 +139,15 @@ class LiftConfig:
                                     "border is placed across the line of sight from its visible end plus half "
                                     "the class's mean side (the object goes on beyond the border), not at the "
                                     "midrange of its visible points")
+    fit_bottom_cut: bool = param(True, "box fit and Lifter.observe: a view of a low rigid class (no taller than "
+                                 "long: the camera sees its top) whose box touches the bottom image border shows "
+                                 "the object's far part, its near part lying below the image: its points mark "
+                                 "the far face, so the centre is half a side in front of them instead of beyond "
+                                 "(a view's points mark its near face otherwise)")
+    fit_truncated: bool = param(True, "box fit: a view whose box touches the left or right image border counts the "
+                                "object as going on beyond that side (lift.boxfit.surface_centres), as "
+                                "observe_truncated does for the depth positions; False = the cameras' "
+                                "directions alone decide which face the points mark")
     rigid_size_cv: float = param(0.05, "classes whose training boxes vary in size by at most this coefficient of "
                                  "variation (std / mean, every dimension; from the priors) take the prior size "
                                  "instead of the fitted one; 0 = never (paper); needs priors learned by "

@@ -116,6 +116,8 @@ class _Views:
     obj: npt.NDArray[np.intp]
     xy: npt.NDArray[np.float64]
     weight: npt.NDArray[np.float64]
+    far: npt.NDArray[np.bool_] | None = None  # (V,) the view shows the far part only (rigid, cut at the bottom)
+    cut: npt.NDArray[np.float64] | None = None  # (V, 2) floor direction of the side the view's box is cut at
 
 
 @dataclass(frozen=True, eq=False)
@@ -191,6 +193,8 @@ class Lifter:
                               window=config.yaw_window, min_z=config.yaw_min_z)
         self.rigid = priors.rigid(config.rigid_size_cv)  # (C,) classes boxed at the prior size
         # (C,) classes sized from their measured height (not rigid, footprint scaling with height)
+        sz = priors.size
+        self._low = self.rigid & (sz[:, 2] <= np.maximum(sz[:, 0], sz[:, 1]))  # rigid, no taller than long
         self.height_scaled = (priors.height_scaled() & ~self.rigid if config.size_from_height
                               else np.zeros_like(self.rigid))
         self._observed: tuple[int, dict[tuple[str, int], Any]] | None = None  # observe() of the current frame
@@ -273,31 +277,37 @@ class Lifter:
                     out[cam][self._implausible(cam, tracked[cam], out[cam])] = np.nan
         slot = np.full(len(rows), -1, dtype=np.intp)
         slot[vw.obj] = np.arange(vw.obj.size)  # one view per row that had points
-        none = (np.zeros((0, 2)), np.zeros(0))
+        none = (np.zeros((0, 2)), np.zeros(0), np.zeros(0, dtype=bool), np.zeros((0, 2)))
         self._observed = (int(frame), {
-            m: (clouds[k], *((vw.xy[j:j + 1], vw.weight[j:j + 1]) if j >= 0 else none), caps[k])
+            m: (clouds[k], *((vw.xy[j:j + 1], vw.weight[j:j + 1], vw.far[j:j + 1], vw.cut[j:j + 1]) if j >= 0
+                             else none), caps[k])
             for k, (m, j) in enumerate(zip(rows, slot.tolist(), strict=True))})
         return out
 
     def _cut_sides(self, members: _Members, tracked: Mapping[str, Detections]) -> npt.NDArray[np.float64]:
-        """(n, 2) per member view (one object each), the floor direction of the image side its box is cut at
-        (the box touches the left or right image border: the object goes on beyond it), zero where it is not
-        cut."""
+        """(n, 2) per member view (one object each), :meth:`_cut_dirs` of its box."""
         out = np.zeros((members.obj.size, 2))
         for ci, cam in enumerate(members.cameras):
-            c = self.cameras[cam]
             k = np.flatnonzero(members.cam == ci)
-            b = tracked[cam].xyxy[members.row[k]]
-            right, left = b[:, 2] >= c.width - 1, b[:, 0] <= 1
-            one = right ^ left
-            if not one.any():
-                continue
-            k, b, side = k[one], b[one], np.where(right[one], 1.0, -1.0)
-            g = c.ground_point(np.concatenate([b[:, [0, 3]], b[:, [2, 3]]]))
-            d = g[len(k):] - g[:len(k)]
-            norm = np.hypot(d[:, 0], d[:, 1])
-            ok = np.isfinite(norm) & (norm > 0)
-            out[members.obj[k[ok]]] = side[ok, None] * d[ok] / norm[ok, None]
+            if k.size:
+                out[members.obj[k]] = self._cut_dirs(cam, tracked[cam].xyxy[members.row[k]])
+        return out
+
+    def _cut_dirs(self, cam: str, xyxy: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+        """(k, 2) per box of camera ``cam``, the floor direction of the image side it is cut at (the box touches
+        the left or right image border: the object goes on beyond it), zero where it is not cut."""
+        c = self.cameras[cam]
+        out = np.zeros((xyxy.shape[0], 2))
+        right, left = xyxy[:, 2] >= c.width - 1, xyxy[:, 0] <= 1
+        one = np.flatnonzero(right ^ left)
+        if not one.size:
+            return out
+        b, side = xyxy[one], np.where(right[one], 1.0, -1.0)
+        g = c.ground_point(np.concatenate([b[:, [0, 3]], b[:, [2, 3]]]))
+        d = g[one.size:] - g[:one.size]
+        norm = np.hypot(d[:, 0], d[:, 1])
+        ok = np.isfinite(norm) & (norm > 0)
+        out[one[ok]] = side[ok, None] * d[ok] / norm[ok, None]
         return out
 
     def _implausible(self, cam: str, dets: Detections, xy: npt.NDArray[np.float64]) -> npt.NDArray[np.bool_]:
@@ -453,7 +463,7 @@ class Lifter:
         if caps is None:
             caps = [self._view_cap(int(v)) for v in members.counts(n)]
         parts: list[list[tuple[np.ndarray, np.ndarray]]] = [[] for _ in range(n)]
-        views: list[tuple[int, float, float, float]] = []  # (object, camera x, camera y, weight) per view
+        views: list[tuple[float, ...]] = []  # (object, camera x, camera y, weight, far, cut x, cut y)
         eps = np.asarray(cfg.eps)
         spacing = cfg.max_spacing_factor * eps[np.clip(cls, 0, eps.shape[0] - 1)]
         for ci in sorted(np.unique(members.cam).tolist(), key=lambda k: members.cameras[k]):
@@ -494,10 +504,14 @@ class Lifter:
                 ends = np.cumsum(counts).tolist()
                 start = 0
                 cx, cy = float(geom.camera.centre[0]), float(geom.camera.centre[1])
-                for (t, _), end in zip(inside, ends, strict=True):
+                bottom = self.cameras[cam].height - 1
+                cuts = self._cut_dirs(cam, dets.xyxy[[r for _, r in inside]]) if cfg.fit_truncated else \
+                    np.zeros((len(inside), 2))
+                for k, ((t, r), end) in enumerate(zip(inside, ends, strict=True)):
                     if end > start:
                         parts[t].append((pts[start:end], wfull[start:end]))
-                        views.append((t, cx, cy, float(wfull[start:end].sum())))
+                        far = cfg.fit_bottom_cut and bool(self._low[cls[t]]) and dets.xyxy[r, 3] >= bottom
+                        views.append((t, cx, cy, float(wfull[start:end].sum()), float(far), *cuts[k].tolist()))
                     start = end
             self._time("mask", t1 - t0)
             self._time("backproject", self.timer.clock() - t1)
@@ -507,8 +521,8 @@ class Lifter:
                 out.append((np.zeros((0, 3)), np.zeros(0)))
             else:
                 out.append((np.concatenate([a for a, _ in p]), np.concatenate([b for _, b in p])))
-        v = np.array(views, dtype=np.float64).reshape(-1, 4)
-        return out, _Views(obj=v[:, 0].astype(np.intp), xy=v[:, 1:3], weight=v[:, 3])
+        v = np.array(views, dtype=np.float64).reshape(-1, 7)
+        return out, _Views(obj=v[:, 0].astype(np.intp), xy=v[:, 1:3], weight=v[:, 3], far=v[:, 4] > 0, cut=v[:, 5:7])
 
     def _boxes2d(self, members: _Members, tracked: Mapping[str, Detections],
                  objects: npt.NDArray[np.intp]) -> _Boxes2D:
@@ -537,7 +551,7 @@ class Lifter:
         with a fixed stride, its weights scaled to keep its total; where the caps agree the clouds equal
         :meth:`_collect_points`'."""
         out: list[tuple[np.ndarray, np.ndarray]] = []
-        vo, vxy, vw = [], [], []
+        vo, vxy, vw, vf, vc = [], [], [], [], []
         rank = np.argsort(np.argsort(np.array(members.cameras, dtype=object), kind="stable"), kind="stable")
         order = np.lexsort((np.arange(members.obj.size), rank[members.cam], members.obj))  # camera name order
         bounds = np.searchsorted(members.obj[order], np.arange(n + 1))
@@ -549,7 +563,7 @@ class Lifter:
                 got = seen.get((members.cameras[int(members.cam[m])], int(members.row[m])))
                 if got is None:
                     continue
-                (p, w), cxy, cw, sampled_cap = got
+                (p, w), cxy, cw, cf, cc, sampled_cap = got
                 if 0 < cap < sampled_cap and p.shape[0] > cap:  # sampled for fewer views than it has now
                     k = int(np.ceil(p.shape[0] / cap))
                     total = w.sum()
@@ -561,10 +575,14 @@ class Lifter:
                     vo.extend([t] * cxy.shape[0])
                     vxy.append(cxy)
                     vw.append(cw)
+                    vf.append(cf)
+                    vc.append(cc)
             out.append((np.concatenate(pts), np.concatenate(wts)) if pts else (np.zeros((0, 3)), np.zeros(0)))
         views = _Views(obj=np.asarray(vo, dtype=np.intp),
                        xy=np.concatenate(vxy) if vxy else np.zeros((0, 2)),
-                       weight=np.concatenate(vw) if vw else np.zeros(0))
+                       weight=np.concatenate(vw) if vw else np.zeros(0),
+                       far=np.concatenate(vf) if vf else np.zeros(0, dtype=bool),
+                       cut=np.concatenate(vc) if vc else np.zeros((0, 2)))
         return out, views
 
     def _still_yaw(self, frame: int, ids: npt.NDArray[np.int64], cls: npt.NDArray[np.int64],
@@ -744,7 +762,9 @@ class Lifter:
             slot[fit_idx] = np.arange(fit_idx.size)
             keep_v = slot[views.obj] >= 0
             xy = surface_centres(xy, yaw[fit_idx], q, sz[:, :2], views.xy[keep_v], views.weight[keep_v],
-                                 slot[views.obj[keep_v]])
+                                 slot[views.obj[keep_v]],
+                                 view_far=None if views.far is None else views.far[keep_v],
+                                 view_cut=None if views.cut is None else views.cut[keep_v])
         ck = np.column_stack([xy, 0.5 * sz[:, 2]])
         good = np.all(np.isfinite(ck), axis=1) & np.all(np.isfinite(sz), axis=1) & np.all(sz > 0, axis=1)
         centre[fit_idx[good]], size[fit_idx[good]] = ck[good], sz[good]
