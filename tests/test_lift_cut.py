@@ -51,6 +51,19 @@ def test_a_low_object_cut_at_the_image_bottom_is_placed_from_its_far_face():
     assert far < 0.1
 
 
+def test_a_low_object_whose_near_top_edge_shows_keeps_the_near_face_rule():
+    """A NovaCarter (0.71 x 0.45 x 0.43 m) whose wheels are below the image but whose near top edge is inside
+    it: its points still mark the near face, so fit_bottom_cut changes nothing."""
+    cam = Camera.look_at("Camera", [6.0, 0.0, 4.0], [0.0, 0.0, 0.0], width=480, height=320, hfov_deg=60)
+    size = (0.71, 0.45, 0.43)
+    # the bottom row meets the floor at x = 3.16 and the top height at x = 3.47; near edges at x = 3.355
+    gt = Boxes3D(centre=[[3.0, 0.0, size[2] / 2]], size=[size], yaw=[0.0], class_id=[2], track_id=[1])
+    plain, box = _fit(cam, gt, fit_bottom_cut=False)
+    assert box[3] >= cam.height - 1
+    assert _fit(cam, gt, fit_bottom_cut=True)[0] == pytest.approx(plain)
+    assert plain < 0.1
+
+
 def test_a_tall_object_cut_at_the_image_bottom_keeps_the_near_face_rule():
     """A forklift's visible points above the image's bottom row are its near face: fit_bottom_cut leaves it alone
     (it applies to rigid classes no taller than long)."""

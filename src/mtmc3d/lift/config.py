@@ -143,7 +143,12 @@ class LiftConfig:
                                  "long: the camera sees its top) whose box touches the bottom image border shows "
                                  "the object's far part, its near part lying below the image: its points mark "
                                  "the far face, so the centre is half a side in front of them instead of beyond "
-                                 "(a view's points mark its near face otherwise)")
+                                 "(a view's points mark its near face otherwise); only where the near top edge "
+                                 "is below the image too (bottom_cut_tolerance)")
+    bottom_cut_tolerance: float = param(0.1, "with fit_bottom_cut: a bottom-cut view shows the far part only when "
+                                        "its nearest points lie within this (m) of where the image's bottom row "
+                                        "meets the class's top height (the near top edge is below the image)",
+                                        lo=0.0, advanced=True)
     fit_truncated: bool = param(True, "box fit: a view whose box touches the left or right image border counts the "
                                 "object as going on beyond that side (lift.boxfit.surface_centres), as "
                                 "observe_truncated does for the depth positions; False = the cameras' "

@@ -310,6 +310,19 @@ class Lifter:
         out[one[ok]] = side[ok, None] * d[ok] / norm[ok, None]
         return out
 
+    def _near_top_hidden(self, cam: str, xyxy: npt.NDArray[np.float64], cls: int, pts: npt.NDArray[np.float64]
+                         ) -> bool:
+        """Whether a view cut at the image bottom hides the object's near top edge: its nearest points (5th
+        percentile of the floor distance from the camera) lie within ``bottom_cut_tolerance`` of where the
+        image's bottom row meets the class's top height below the box (else the near face shows above the
+        cut, and the points mark it as in any view)."""
+        c = self.cameras[cam]
+        clip = c.ground_point(np.array([[0.5 * (xyxy[0] + xyxy[2]), c.height - 1.0]]), z=float(self.priors.size[cls, 2]))
+        cam_xy = c.centre[:2]
+        reach = float(np.hypot(*(clip[0] - cam_xy)))
+        near = float(np.percentile(np.hypot(pts[:, 0] - cam_xy[0], pts[:, 1] - cam_xy[1]), 5.0))
+        return bool(np.isfinite(reach) and near - reach <= self.config.bottom_cut_tolerance)
+
     def _implausible(self, cam: str, dets: Detections, xy: npt.NDArray[np.float64]) -> npt.NDArray[np.bool_]:
         """(N,) rows whose depth position ``xy`` (N, 2) the 2D box contradicts: the class's prior box placed
         there projects smaller than the detected box by more than ``observe_range_factor`` (occlusion only
@@ -510,7 +523,8 @@ class Lifter:
                 for k, ((t, r), end) in enumerate(zip(inside, ends, strict=True)):
                     if end > start:
                         parts[t].append((pts[start:end], wfull[start:end]))
-                        far = cfg.fit_bottom_cut and bool(self._low[cls[t]]) and dets.xyxy[r, 3] >= bottom
+                        far = (cfg.fit_bottom_cut and bool(self._low[cls[t]]) and dets.xyxy[r, 3] >= bottom
+                               and self._near_top_hidden(cam, dets.xyxy[r], int(cls[t]), pts[start:end]))
                         views.append((t, cx, cy, float(wfull[start:end].sum()), float(far), *cuts[k].tolist()))
                     start = end
             self._time("mask", t1 - t0)
