@@ -317,7 +317,8 @@ class Lifter:
         image's bottom row meets the class's top height below the box (else the near face shows above the
         cut, and the points mark it as in any view)."""
         c = self.cameras[cam]
-        clip = c.ground_point(np.array([[0.5 * (xyxy[0] + xyxy[2]), c.height - 1.0]]), z=float(self.priors.size[cls, 2]))
+        bottom_mid = np.array([[0.5 * (xyxy[0] + xyxy[2]), c.height - 1.0]])
+        clip = c.ground_point(bottom_mid, z=float(self.priors.size[cls, 2]))
         cam_xy = c.centre[:2]
         reach = float(np.hypot(*(clip[0] - cam_xy)))
         near = float(np.percentile(np.hypot(pts[:, 0] - cam_xy[0], pts[:, 1] - cam_xy[1]), 5.0))
