@@ -313,7 +313,7 @@ def box_quantiles_many(stats: Sequence[ClusterStats], yaw: npt.ArrayLike, *, low
 def surface_centres(mean_xy: FloatArray, yaw: FloatArray, q: FloatArray, size_wl: FloatArray,
                     view_xy: FloatArray, view_weight: FloatArray, view_obj: npt.NDArray[np.intp],
                     view_far: npt.NDArray[np.bool_] | None = None,
-                    view_cut: FloatArray | None = None) -> FloatArray:
+                    view_cut: FloatArray | None = None, surface_depth: FloatArray | None = None) -> FloatArray:
     """(n, 2) box centres that account for where the cameras look from (``lift.xy_centre = "surface"``).
 
     A depth camera sees only the faces of an object that face it, so along a box axis on which the cloud
@@ -338,6 +338,8 @@ def surface_centres(mean_xy: FloatArray, yaw: FloatArray, q: FloatArray, size_wl
         view_far: optional (V,) views that show the object's far part.
         view_cut: optional (V, 2) per view the unit floor direction of the image side its box is cut at, zero
             where it is not cut.
+        surface_depth: optional (n,) how far (m) inside its box face each object's visible surface lies
+            (:class:`mtmc3d.lift.surface.SurfaceDepth`): the faces are that much beyond the points.
     """
     n = mean_xy.shape[0]
     c, s = np.cos(yaw), np.sin(yaw)
@@ -363,8 +365,9 @@ def surface_centres(mean_xy: FloatArray, yaw: FloatArray, q: FloatArray, size_wl
     a = 0.5 * (1.0 - m)  # weight of "cameras on the low side": the near face is the low quantile
     lo, hi = q[:, :, 0], q[:, :, 1]
     mid = 0.5 * (lo + hi)
-    shifted = a * (lo + 0.5 * size_wl) + (1.0 - a) * (hi - 0.5 * size_wl)
-    local = np.where(hi - lo >= size_wl, mid, shifted)
+    b = np.zeros((n, 1)) if surface_depth is None else np.asarray(surface_depth, dtype=np.float64).reshape(n, 1)
+    shifted = a * (lo - b + 0.5 * size_wl) + (1.0 - a) * (hi + b - 0.5 * size_wl)
+    local = np.where(hi - lo >= size_wl - 2.0 * b, mid, shifted)
     return mean_xy + np.stack([local[:, 0] * c - local[:, 1] * s, local[:, 0] * s + local[:, 1] * c], axis=1)
 
 

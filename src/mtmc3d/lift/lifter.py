@@ -51,7 +51,7 @@ import numpy.typing as npt
 
 from mtmc3d.core.errors import ConfigError, DepthFileError
 from mtmc3d.core.timing import StageTimer
-from mtmc3d.core.types import Boxes3D, Detections, GlobalTracks
+from mtmc3d.core.types import NUM_CLASSES, Boxes3D, Detections, GlobalTracks
 from mtmc3d.geometry.camera import Camera
 from mtmc3d.lift.baseline import baseline_boxes
 from mtmc3d.lift.boxfit import (
@@ -79,6 +79,7 @@ from mtmc3d.lift.segment import (
     clip_rois,
     erode_union,
 )
+from mtmc3d.lift.surface import SurfaceDepth
 from mtmc3d.lift.yaw import YawRefiner
 
 log = logging.getLogger(__name__)
@@ -198,6 +199,8 @@ class Lifter:
         self.height_scaled = (priors.height_scaled() & ~self.rigid if config.size_from_height
                               else np.zeros_like(self.rigid))
         self._observed: tuple[int, dict[tuple[str, int], Any]] | None = None  # observe() of the current frame
+        self.surface = SurfaceDepth(NUM_CLASSES)  # learned on the scene (lift.surface_depth)
+        self._raw_pos: dict[tuple[str, int], tuple[Any, Any]] = {}  # this frame's view positions and rays
         self.fitted_ids = np.zeros(0, dtype=np.int64)  # global ids fitted to a cloud in the last update()
         if priors.samples.any():  # learned priors written before the fields these settings read: say so once
             missing = [f for f, on, arr in (("edge_offset", config.observe_box_edges, priors.edge_offset),
@@ -270,6 +273,8 @@ class Lifter:
             cut = self._cut_sides(members, tracked) if self.config.observe_truncated else None
             pos = view_positions(clouds, vw, self.priors.size[cls, :2], low=self.config.percentile_low,
                                  high=self.config.percentile_high, cut=cut)
+            if self.config.surface_depth:
+                self._keep_view_rays(rows, pos)
             for k, (cam, r) in enumerate(rows):
                 out[cam][r] = pos[k]
             for cam in out:
@@ -283,6 +288,45 @@ class Lifter:
                              else none), caps[k])
             for k, (m, j) in enumerate(zip(rows, slot.tolist(), strict=True))})
         return out
+
+    def _keep_view_rays(self, rows: list[tuple[str, int]], pos: npt.NDArray[np.float64]) -> None:
+        """Keep this frame's depth positions ``pos`` (n, 2) of the single-view ``rows`` with their unit floor rays
+        from their cameras, for :meth:`_learn_surface`."""
+        n = len(rows)
+        cam_xy = np.array([self.cameras[c].centre[:2] for c, _ in rows], dtype=np.float64).reshape(n, 2)
+        d = pos - cam_xy
+        with np.errstate(invalid="ignore"):
+            u = d / np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-9)[:, None]
+        self._raw_pos = {(c, r): (pos[k], u[k]) for k, (c, r) in enumerate(rows)}
+
+    def _learn_surface(self, tracks: GlobalTracks) -> None:
+        """Count this frame's pairs of views of one track into the surface depth (:class:`SurfaceDepth`): views
+        i, j of one object at ``c`` put it at ``p = c + b u`` (``u`` the unit ray from the camera, ``b`` how far
+        its depth position lies beyond the centre), so ``b = (p_i - p_j) . (u_i - u_j) / |u_i - u_j|^2``
+        whatever ``c`` is; pairs whose rays differ by less than ``surface_min_angle`` are too weak."""
+        raw = self._raw_pos
+        if not raw or len(tracks.member_track) < 2:
+            return
+        lim = 2.0 * np.sin(0.5 * np.radians(self.config.surface_min_angle))  # |u_i - u_j| at that angle
+        cls_out, est = [], []
+        order = np.argsort(tracks.member_track, kind="stable")
+        mt = tracks.member_track[order]
+        bounds = np.flatnonzero(np.diff(mt)) + 1
+        for grp in np.split(order, bounds):
+            if grp.size < 2:
+                continue
+            got = [raw.get((tracks.camera_ids[int(tracks.member_camera[m])], int(tracks.member_row[m])))
+                   for m in grp.tolist()]
+            got = [g for g in got if g is not None and np.all(np.isfinite(g[0])) and np.all(np.isfinite(g[1]))]
+            for i in range(len(got)):
+                for j in range(i + 1, len(got)):
+                    du = got[i][1] - got[j][1]
+                    nn = float(du @ du)
+                    if nn >= lim * lim:
+                        est.append(float((got[i][0] - got[j][0]) @ du) / nn)
+                        cls_out.append(int(tracks.class_id[int(tracks.member_track[grp[0]])]))
+        if est:
+            self.surface.add(np.asarray(cls_out, dtype=np.int64), np.asarray(est))
 
     def _cut_sides(self, members: _Members, tracked: Mapping[str, Detections]) -> npt.NDArray[np.float64]:
         """(n, 2) per member view (one object each), :meth:`_cut_dirs` of its box."""
@@ -384,6 +428,8 @@ class Lifter:
             return Boxes3D.empty()
         ids, cls, gxy, score = tracks.track_id, tracks.class_id, tracks.xy, tracks.score
         members = _Members.of(tracks)
+        if self.config.surface_depth and self._observed is not None and self._observed[0] == frame:
+            self._learn_surface(tracks)
         if self.config.mode == "baseline":
             yaw = self._yaw(frame, ids, cls, gxy)
             return baseline_boxes(ids, cls, gxy, score, self.priors, yaw)
@@ -779,7 +825,8 @@ class Lifter:
             xy = surface_centres(xy, yaw[fit_idx], q, sz[:, :2], views.xy[keep_v], views.weight[keep_v],
                                  slot[views.obj[keep_v]],
                                  view_far=None if views.far is None else views.far[keep_v],
-                                 view_cut=None if views.cut is None else views.cut[keep_v])
+                                 view_cut=None if views.cut is None else views.cut[keep_v],
+                                 surface_depth=self.surface.depth()[c] if cfg.surface_depth else None)
         ck = np.column_stack([xy, 0.5 * sz[:, 2]])
         good = np.all(np.isfinite(ck), axis=1) & np.all(np.isfinite(sz), axis=1) & np.all(sz > 0, axis=1)
         centre[fit_idx[good]], size[fit_idx[good]] = ck[good], sz[good]
