@@ -55,6 +55,7 @@ def test_a_body_thinner_than_its_box_is_measured_from_pairs_of_views_and_centred
             tracks, tracked, depth, inst = frame(x, y, yaw, 1 if single else 3)
             lifter.observe(f, tracked, depth.get, inst.get)
             out = lifter.update(f, tracks, tracked, depth.get, inst.get)
+            assert lifter._raw_pos == {}  # this frame's views only: nothing carries over to the next
             if single:
                 errs.append(float(np.hypot(*(out.centre[0, :2] - [x, y]))))
         return float(lifter.surface.depth()[0]), float(np.mean(errs))

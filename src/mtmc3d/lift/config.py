@@ -155,8 +155,9 @@ class LiftConfig:
                                 "directions alone decide which face the points mark")
     surface_depth: bool = param(True, "learn on the scene, per class, how deep inside its box the surface a "
                                 "depth camera sees lies (a person's body does not fill its box), from pairs of "
-                                "views of one track (mtmc3d.lift.surface), and put the box faces that far beyond "
-                                "the points in the surface centre; False = the points mark the faces")
+                                "views of one track (mtmc3d.lift.surface; their depth positions, so only with "
+                                "mtmc.position = depth), and put the box faces that far beyond the points in the "
+                                "surface centre; False = the points mark the faces")
     surface_min_angle: float = param(60.0, "surface_depth learns from pairs of views of one track whose lines of "
                                      "sight differ by at least this (degrees)", lo=0.0, hi=180.0, advanced=True)
     rigid_size_cv: float = param(0.05, "classes whose training boxes vary in size by at most this coefficient of "

@@ -112,7 +112,9 @@ class _Members:
 
 @dataclass(frozen=True, eq=False)
 class _Views:
-    """The views behind one frame's clouds: (V,) object index, (V, 2) camera centre xy, (V,) weight."""
+    """The views behind one frame's clouds: (V,) object index, (V, 2) camera centre xy, (V,) weight, and (with
+    ``lift.fit_bottom_cut`` / ``lift.fit_truncated``) whether each shows the far part only and the floor
+    direction of the side image border its box is cut at."""
 
     obj: npt.NDArray[np.intp]
     xy: npt.NDArray[np.float64]
@@ -247,7 +249,10 @@ class Lifter:
         seen by one camera, keeps the points for :meth:`update` of the same frame (which then pools them per
         global track instead of sampling again), and places each row's object with
         :func:`mtmc3d.lift.boxfit.view_positions`: the midrange across the camera's line of sight, the near
-        surface plus half the class's mean footprint side along it.
+        surface plus half the class's mean footprint side along it (the far surface minus that for a low rigid
+        object cut at the image bottom, ``fit_bottom_cut``; from the visible end across it for a box cut at a
+        side border, ``observe_truncated``). With ``surface_depth`` the accepted positions of uncut rows are
+        kept for the pairwise estimate in :meth:`update`.
 
         ``views`` maps ``(camera, local id)`` to the number of cameras its object was seen by in the previous
         frame: each row is sampled with that object's per-view pixel cap (one view where unknown), so that
@@ -273,8 +278,6 @@ class Lifter:
             cut = self._cut_sides(members, tracked) if self.config.observe_truncated else None
             pos = view_positions(clouds, vw, self.priors.size[cls, :2], low=self.config.percentile_low,
                                  high=self.config.percentile_high, cut=cut)
-            if self.config.surface_depth:
-                self._keep_view_rays(rows, pos)
             for k, (cam, r) in enumerate(rows):
                 out[cam][r] = pos[k]
             for cam in out:
@@ -282,6 +285,12 @@ class Lifter:
                     out[cam][self._implausible(cam, tracked[cam], out[cam])] = np.nan
         slot = np.full(len(rows), -1, dtype=np.intp)
         slot[vw.obj] = np.arange(vw.obj.size)  # one view per row that had points
+        self._raw_pos = {}
+        if rows and self.config.surface_depth:
+            far = np.zeros(len(rows), dtype=bool)
+            if vw.far is not None and vw.far.size:
+                far[slot >= 0] = vw.far[slot[slot >= 0]]
+            self._keep_view_rays(rows, out, tracked, far)
         none = (np.zeros((0, 2)), np.zeros(0), np.zeros(0, dtype=bool), np.zeros((0, 2)))
         self._observed = (int(frame), {
             m: (clouds[k], *((vw.xy[j:j + 1], vw.weight[j:j + 1], vw.far[j:j + 1], vw.cut[j:j + 1]) if j >= 0
@@ -289,10 +298,17 @@ class Lifter:
             for k, (m, j) in enumerate(zip(rows, slot.tolist(), strict=True))})
         return out
 
-    def _keep_view_rays(self, rows: list[tuple[str, int]], pos: npt.NDArray[np.float64]) -> None:
-        """Keep this frame's depth positions ``pos`` (n, 2) of the single-view ``rows`` with their unit floor rays
-        from their cameras, for :meth:`_learn_surface`."""
+    def _keep_view_rays(self, rows: list[tuple[str, int]], out: Mapping[str, npt.NDArray[np.float64]],
+                        tracked: Mapping[str, Detections], far: npt.NDArray[np.bool_]) -> None:
+        """Keep this frame's accepted depth positions of the single-view ``rows`` (``out``, after the plausibility
+        checks) with their unit floor rays from their cameras, for :meth:`_learn_surface`; rows whose boxes touch
+        a side image border or that show the far part (``far``, per row) are left out: their positions do not
+        lie along their rays beyond the object's centre."""
         n = len(rows)
+        pos = np.array([out[c][r] for c, r in rows], dtype=np.float64).reshape(n, 2)
+        xyxy = np.array([tracked[c].xyxy[r] for c, r in rows], dtype=np.float64).reshape(n, 4)
+        width = np.array([self.cameras[c].width for c, _ in rows], dtype=np.float64)
+        pos[(xyxy[:, 0] <= 1) | (xyxy[:, 2] >= width - 1) | np.asarray(far, dtype=bool)] = np.nan
         cam_xy = np.array([self.cameras[c].centre[:2] for c, _ in rows], dtype=np.float64).reshape(n, 2)
         d = pos - cam_xy
         with np.errstate(invalid="ignore"):
@@ -430,6 +446,7 @@ class Lifter:
         members = _Members.of(tracks)
         if self.config.surface_depth and self._observed is not None and self._observed[0] == frame:
             self._learn_surface(tracks)
+        self._raw_pos = {}
         if self.config.mode == "baseline":
             yaw = self._yaw(frame, ids, cls, gxy)
             return baseline_boxes(ids, cls, gxy, score, self.priors, yaw)
