@@ -132,6 +132,21 @@ def test_ablate_json(tiny: Path, tmp_path: Path):
         assert {"HOTA", "DetA", "AssA", "LocA"} <= set(r) and Path(r["submission"]).is_file()
 
 
+def test_ablation_rows_in_worker_processes_give_the_same_submissions(tiny: Path, tmp_path: Path):
+    from mtmc3d.apps.ablation import BEYOND_ROWS, TABLE2_ROWS, run_ablation
+    from mtmc3d.config import PipelineConfig
+
+    rows = (TABLE2_ROWS[0], TABLE2_ROWS[-1], BEYOND_ROWS[-1])
+    seen: list[str] = []
+    one = run_ablation(PipelineConfig(), tiny, tmp_path / "one", frames=range(30), rows=rows, progress=False)
+    two = run_ablation(PipelineConfig(), tiny, tmp_path / "two", frames=range(30), rows=rows, progress=False,
+                       workers=2, on_row=lambda r: seen.append(r["name"]))
+    assert seen == [r.name for r in rows]  # reported in row order
+    for a, b in zip(one, two, strict=True):
+        assert Path(a["submission"]).read_bytes() == Path(b["submission"]).read_bytes()
+        assert a["HOTA"] == b["HOTA"]
+
+
 def test_demo_quick(tmp_path: Path):
     import re
 

@@ -126,15 +126,29 @@ REFINE_OPTIONAL_ROWS: tuple[AblationRow, ...] = (
 METRICS = ("HOTA", "DetA", "AssA", "LocA")
 
 
+def _track_row(cfg: PipelineConfig, scene_dir: str | Path, sub: Path, kwargs: dict[str, Any]) -> Any:
+    """One online row's run (a top-level function: it runs in a worker process with ``workers`` > 1)."""
+    from mtmc3d.pipeline import track_scene
+
+    return track_scene(cfg, scene_dir, sub, **kwargs)
+
+
 def run_ablation(config: PipelineConfig, scene_dir: str | Path, out_dir: str | Path, *,
                  detections: str | Path | None = None, scene_id: int = 0, priors: Any = None,
                  frames: Any = None, rows: tuple[AblationRow, ...] = TABLE2_ROWS, metric: str = "iou",
-                 progress: bool | None = None,
+                 progress: bool | None = None, workers: int = 1,
                  on_row: Callable[[dict[str, Any]], None] | None = None) -> list[dict[str, Any]]:
     """Track the scene once per row and score each submission against the scene's ground truth.
 
+    With ``workers`` > 1 the online rows run in that many processes (each row's run is deterministic, so
+    the submissions are the same; per-row progress bars are off then); rows are still scored and reported
+    (``on_row``) in order, offline rows after their online run in this process.
+
     Returns one dict per row: ``name``, the metrics (0-100), ``submission`` (path), ``overrides``, ``seconds``.
     """
+    from concurrent.futures import Future, ProcessPoolExecutor
+    from multiprocessing import get_context
+
     from mtmc3d.pipeline import track_scene
 
     out = Path(out_dir)
@@ -142,34 +156,47 @@ def run_ablation(config: PipelineConfig, scene_dir: str | Path, out_dir: str | P
     gt = Path(scene_dir) / "ground_truth.json"
     results = []
     online: dict[str, tuple[Path, Path, Any]] = {}  # offline rows: one online run per online configuration
-    for row in rows:
-        cfg = config.with_overrides(row.overrides)
-        sub = out / f"{row.slug}.txt"
-        if row.offline:
-            from mtmc3d.refine.refiner import refine_from_pipeline_config
+    kwargs = {"detections": detections, "scene_id": scene_id, "priors": priors, "frames": frames,
+              "progress": progress if workers <= 1 else False}
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) if workers > 1 else None
+    try:
+        pending: dict[int, Future[Any]] = {}
+        if pool is not None:
+            for k, row in enumerate(rows):
+                if not row.offline:
+                    pending[k] = pool.submit(_track_row, config.with_overrides(row.overrides), scene_dir,
+                                             out / f"{row.slug}.txt", kwargs)
+        for k, row in enumerate(rows):
+            cfg = config.with_overrides(row.overrides)
+            sub = out / f"{row.slug}.txt"
+            if row.offline:
+                from mtmc3d.refine.refiner import refine_from_pipeline_config
 
-            key = repr(dataclasses.replace(cfg, refine=config.refine))
-            if key not in online:
-                base = out / f"{row.slug}.online.txt"
-                ev = base.with_name(base.name + ".evidence")
-                s0 = track_scene(cfg, scene_dir, base, detections=detections, scene_id=scene_id, priors=priors,
-                                 frames=frames, progress=progress, extra_outputs={"evidence": ev})
-                online[key] = (base, ev, s0)
-            base, ev, summary = online[key]
-            rs = refine_from_pipeline_config(base, sub, scene_dir, cfg, evidence=ev, priors=priors)
-            summary = dataclasses.replace(summary, seconds=rs.seconds)
-        else:
-            summary = track_scene(cfg, scene_dir, sub, detections=detections, scene_id=scene_id, priors=priors,
-                                  frames=frames, progress=progress)
-        res = score_submission(gt, sub, scene_id=scene_id, metric=metric,
-                               frames=processed_window(frames, summary.frames))
-        entry: dict[str, Any] = {"name": row.name}
-        entry.update({m: 100.0 * float(res.final[m]) for m in METRICS})
-        entry.update({"submission": str(sub), "overrides": dict(row.overrides), "seconds": summary.seconds,
-                      "timings": summary.timings})
-        results.append(entry)
-        if on_row is not None:
-            on_row(entry)
+                key = repr(dataclasses.replace(cfg, refine=config.refine))
+                if key not in online:
+                    base = out / f"{row.slug}.online.txt"
+                    ev = base.with_name(base.name + ".evidence")
+                    s0 = track_scene(cfg, scene_dir, base, extra_outputs={"evidence": ev}, **kwargs)
+                    online[key] = (base, ev, s0)
+                base, ev, summary = online[key]
+                rs = refine_from_pipeline_config(base, sub, scene_dir, cfg, evidence=ev, priors=priors)
+                summary = dataclasses.replace(summary, seconds=rs.seconds)
+            elif k in pending:
+                summary = pending.pop(k).result()
+            else:
+                summary = track_scene(cfg, scene_dir, sub, **kwargs)
+            res = score_submission(gt, sub, scene_id=scene_id, metric=metric,
+                                   frames=processed_window(frames, summary.frames))
+            entry: dict[str, Any] = {"name": row.name}
+            entry.update({m: 100.0 * float(res.final[m]) for m in METRICS})
+            entry.update({"submission": str(sub), "overrides": dict(row.overrides), "seconds": summary.seconds,
+                          "timings": summary.timings})
+            results.append(entry)
+            if on_row is not None:
+                on_row(entry)
+    finally:
+        if pool is not None:
+            pool.shutdown(wait=True, cancel_futures=True)
     return results
 
 

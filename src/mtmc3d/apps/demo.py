@@ -114,7 +114,7 @@ def run_demo(out_dir: str | Path, *, seed: int = 3, quick: bool = False, workers
             f"LocA={row['LocA']:.2f} ({row['seconds']:.1f} s)")
 
     rows = run_ablation(cfg, scene_dir, out / "rows", scene_id=scene_id, priors=priors, progress=progress,
-                        on_row=show, rows=TABLE2_ROWS + BEYOND_ROWS)
+                        on_row=show, rows=TABLE2_ROWS + BEYOND_ROWS, workers=workers)
     for r in rows:  # the 2D-MTMC view of each row (paper Table 1 scores ground positions)
         loc = score_submission(gt_path, r["submission"], scene_id=scene_id, metric="location")
         r["HOTA (location)"] = 100.0 * loc.final["HOTA"]

@@ -15,7 +15,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quick", action="store_true",
                    help="a smoke test: a much smaller scene, one object of most classes, so its scores are noise "
                         "and its rows need not keep the paper's order")
-    p.add_argument("--workers", type=int, default=2, help="processes rendering cameras (default 2)")
+    p.add_argument("--workers", type=int, default=2,
+                   help="processes rendering cameras and tracking the ablation rows (default 2)")
     add_progress_argument(p)
 
 
