@@ -202,7 +202,9 @@ class Lifter:
                               else np.zeros_like(self.rigid))
         self._observed: tuple[int, dict[tuple[str, int], Any]] | None = None  # observe() of the current frame
         self.surface = SurfaceDepth(NUM_CLASSES)  # learned on the scene (lift.surface_depth)
-        self._raw_pos: dict[tuple[str, int], tuple[Any, Any]] = {}  # this frame's view positions and rays
+        self._raw_pos: dict[tuple[str, int], int] = {}  # this frame's kept views -> rows of _raw_xy / _raw_u
+        self._raw_xy, self._raw_u = np.zeros((0, 2)), np.zeros((0, 2))  # their depth positions and unit rays
+        self._pairs: dict[int, tuple[Any, Any]] = {}  # views per track -> the (i, j) index pairs (i < j)
         self.fitted_ids = np.zeros(0, dtype=np.int64)  # global ids fitted to a cloud in the last update()
         if priors.samples.any():  # learned priors written before the fields these settings read: say so once
             missing = [f for f, on, arr in (("edge_offset", config.observe_box_edges, priors.edge_offset),
@@ -305,44 +307,61 @@ class Lifter:
         a side image border or that show the far part (``far``, per row) are left out: their positions do not
         lie along their rays beyond the object's centre."""
         n = len(rows)
-        pos = np.array([out[c][r] for c, r in rows], dtype=np.float64).reshape(n, 2)
-        xyxy = np.array([tracked[c].xyxy[r] for c, r in rows], dtype=np.float64).reshape(n, 4)
-        width = np.array([self.cameras[c].width for c, _ in rows], dtype=np.float64)
-        pos[(xyxy[:, 0] <= 1) | (xyxy[:, 2] >= width - 1) | np.asarray(far, dtype=bool)] = np.nan
-        cam_xy = np.array([self.cameras[c].centre[:2] for c, _ in rows], dtype=np.float64).reshape(n, 2)
+        pos = np.full((n, 2), np.nan)
+        bad = np.asarray(far, dtype=bool).copy()
+        cam_xy = np.empty((n, 2))
+        names = [c for c, _ in rows]
+        for cam in sorted(set(names)):
+            k = np.array([i for i, c in enumerate(names) if c == cam], dtype=np.intp)
+            r = np.array([rows[i][1] for i in k.tolist()], dtype=np.intp)
+            xyxy = tracked[cam].xyxy[r]
+            pos[k] = out[cam][r]
+            bad[k] |= (xyxy[:, 0] <= 1) | (xyxy[:, 2] >= self.cameras[cam].width - 1)
+            cam_xy[k] = self.cameras[cam].centre[:2]
+        pos[bad] = np.nan
         d = pos - cam_xy
         with np.errstate(invalid="ignore"):
             u = d / np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-9)[:, None]
-        self._raw_pos = {(c, r): (pos[k], u[k]) for k, (c, r) in enumerate(rows)}
+        good = np.all(np.isfinite(pos), axis=1) & np.all(np.isfinite(u), axis=1)
+        keep = np.flatnonzero(good)
+        self._raw_pos = {rows[i]: j for j, i in enumerate(keep.tolist())}
+        self._raw_xy, self._raw_u = pos[keep], u[keep]
 
     def _learn_surface(self, tracks: GlobalTracks) -> None:
         """Count this frame's pairs of views of one track into the surface depth (:class:`SurfaceDepth`): views
         i, j of one object at ``c`` put it at ``p = c + b u`` (``u`` the unit ray from the camera, ``b`` how far
         its depth position lies beyond the centre), so ``b = (p_i - p_j) . (u_i - u_j) / |u_i - u_j|^2``
         whatever ``c`` is; pairs whose rays differ by less than ``surface_min_angle`` are too weak."""
-        raw = self._raw_pos
-        if not raw or len(tracks.member_track) < 2:
+        index = self._raw_pos
+        if not index or len(tracks.member_track) < 2:
             return
-        lim = 2.0 * np.sin(0.5 * np.radians(self.config.surface_min_angle))  # |u_i - u_j| at that angle
-        cls_out, est = [], []
-        order = np.argsort(tracks.member_track, kind="stable")
-        mt = tracks.member_track[order]
+        lim2 = (2.0 * np.sin(0.5 * np.radians(self.config.surface_min_angle))) ** 2  # |u_i - u_j|^2 there
+        cams = tracks.camera_ids
+        k = np.array([index.get((cams[int(c)], int(r)), -1)
+                      for c, r in zip(tracks.member_camera.tolist(), tracks.member_row.tolist(), strict=True)],
+                     dtype=np.intp)
+        ok = k >= 0
+        mt, k = tracks.member_track[ok], k[ok]
+        order = np.argsort(mt, kind="stable")
+        mt, k = mt[order], k[order]
         bounds = np.flatnonzero(np.diff(mt)) + 1
-        for grp in np.split(order, bounds):
+        xy, u = self._raw_xy, self._raw_u
+        est, cls_out = [], []
+        for grp in np.split(np.arange(k.size), bounds):
             if grp.size < 2:
                 continue
-            got = [raw.get((tracks.camera_ids[int(tracks.member_camera[m])], int(tracks.member_row[m])))
-                   for m in grp.tolist()]
-            got = [g for g in got if g is not None and np.all(np.isfinite(g[0])) and np.all(np.isfinite(g[1]))]
-            for i in range(len(got)):
-                for j in range(i + 1, len(got)):
-                    du = got[i][1] - got[j][1]
-                    nn = float(du @ du)
-                    if nn >= lim * lim:
-                        est.append(float((got[i][0] - got[j][0]) @ du) / nn)
-                        cls_out.append(int(tracks.class_id[int(tracks.member_track[grp[0]])]))
+            pairs = self._pairs.get(grp.size)
+            if pairs is None:  # np.triu_indices costs ~0.1 ms a call: one table per track size
+                pairs = self._pairs.setdefault(grp.size, np.triu_indices(grp.size, 1))
+            a, b = k[grp[pairs[0]]], k[grp[pairs[1]]]
+            du = u[a] - u[b]
+            nn = np.einsum("ij,ij->i", du, du)
+            use = nn >= lim2
+            if use.any():
+                est.append(np.einsum("ij,ij->i", xy[a[use]] - xy[b[use]], du[use]) / nn[use])
+                cls_out.append(np.full(int(use.sum()), int(tracks.class_id[int(mt[grp[0]])]), dtype=np.int64))
         if est:
-            self.surface.add(np.asarray(cls_out, dtype=np.int64), np.asarray(est))
+            self.surface.add(np.concatenate(cls_out), np.concatenate(est))
 
     def _cut_sides(self, members: _Members, tracked: Mapping[str, Detections]) -> npt.NDArray[np.float64]:
         """(n, 2) per member view (one object each), :meth:`_cut_dirs` of its box."""
