@@ -442,11 +442,7 @@ def test_cut_sides_point_towards_the_border_the_box_touches():
     d = Detections(xyxy=np.array([[cam.width - 40.0, 100, cam.width - 1.0, 180], [0.0, 100, 30, 180],
                                   [100.0, 100, 140, 180]]), score=np.ones(3), class_id=np.ones(3, dtype=int))
     lifter = Lifter(LiftConfig(), CAMS)
-    from mtmc3d.lift.lifter import _Members
-
-    members = _Members(obj=np.arange(3, dtype=np.intp), cam=np.zeros(3, dtype=np.int64),
-                       row=np.arange(3, dtype=np.int64), cameras=(cam_id,))
-    cut = lifter._cut_sides(members, {cam_id: d})
+    cut = lifter._cut_dirs(cam_id, d.xyxy)
     g = cam.ground_point(np.array([[cam.width - 40.0, 180.0], [cam.width - 1.0, 180.0]]))
     right = g[1] - g[0]
     assert cut[0] @ right > 0.99 * np.linalg.norm(right)

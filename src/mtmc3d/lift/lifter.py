@@ -113,8 +113,8 @@ class _Members:
 @dataclass(frozen=True, eq=False)
 class _Views:
     """The views behind one frame's clouds: (V,) object index, (V, 2) camera centre xy, (V,) weight, and (with
-    ``lift.fit_bottom_cut`` / ``lift.fit_truncated``) whether each shows the far part only and the floor
-    direction of the side image border its box is cut at."""
+    ``lift.fit_bottom_cut``) whether each shows the far part only and (with ``lift.fit_truncated`` or
+    ``lift.observe_truncated``) the floor direction of the side image border its box is cut at."""
 
     obj: npt.NDArray[np.intp]
     xy: npt.NDArray[np.float64]
@@ -276,8 +276,14 @@ class Lifter:
         caps = [self._view_cap(seen.get((cam, int(tracked[cam].track_id[r])), 1)) for cam, r in rows]
         clouds, vw = self._collect_points(frame, members, cls, tracked, depth_source, mask_source, caps=caps)
         out = {cam: np.full((len(d), 2), np.nan) for cam, d in tracked.items()}
+        slot = np.full(len(rows), -1, dtype=np.intp)
+        slot[vw.obj] = np.arange(vw.obj.size)  # one view per row that had points
+        has = slot >= 0
         if rows:
-            cut = self._cut_sides(members, tracked) if self.config.observe_truncated else None
+            cut = None
+            if self.config.observe_truncated:  # rows without a view have no position to move
+                cut = np.zeros((len(rows), 2))
+                cut[has] = vw.cut[slot[has]]
             pos = view_positions(clouds, vw, self.priors.size[cls, :2], low=self.config.percentile_low,
                                  high=self.config.percentile_high, cut=cut)
             for k, (cam, r) in enumerate(rows):
@@ -285,13 +291,10 @@ class Lifter:
             for cam in out:
                 if len(tracked[cam]):
                     out[cam][self._implausible(cam, tracked[cam], out[cam])] = np.nan
-        slot = np.full(len(rows), -1, dtype=np.intp)
-        slot[vw.obj] = np.arange(vw.obj.size)  # one view per row that had points
         self._raw_pos = {}
         if rows and self.config.surface_depth:
             far = np.zeros(len(rows), dtype=bool)
-            if vw.far is not None and vw.far.size:
-                far[slot >= 0] = vw.far[slot[slot >= 0]]
+            far[has] = vw.far[slot[has]]
             self._keep_view_rays(rows, out, tracked, far)
         none = (np.zeros((0, 2)), np.zeros(0), np.zeros(0, dtype=bool), np.zeros((0, 2)))
         self._observed = (int(frame), {
@@ -314,9 +317,9 @@ class Lifter:
         for cam in sorted(set(names)):
             k = np.array([i for i, c in enumerate(names) if c == cam], dtype=np.intp)
             r = np.array([rows[i][1] for i in k.tolist()], dtype=np.intp)
-            xyxy = tracked[cam].xyxy[r]
+            left, right = self._side_borders(cam, tracked[cam].xyxy[r])
             pos[k] = out[cam][r]
-            bad[k] |= (xyxy[:, 0] <= 1) | (xyxy[:, 2] >= self.cameras[cam].width - 1)
+            bad[k] |= left | right
             cam_xy[k] = self.cameras[cam].centre[:2]
         pos[bad] = np.nan
         d = pos - cam_xy
@@ -363,21 +366,17 @@ class Lifter:
         if est:
             self.surface.add(np.concatenate(cls_out), np.concatenate(est))
 
-    def _cut_sides(self, members: _Members, tracked: Mapping[str, Detections]) -> npt.NDArray[np.float64]:
-        """(n, 2) per member view (one object each), :meth:`_cut_dirs` of its box."""
-        out = np.zeros((members.obj.size, 2))
-        for ci, cam in enumerate(members.cameras):
-            k = np.flatnonzero(members.cam == ci)
-            if k.size:
-                out[members.obj[k]] = self._cut_dirs(cam, tracked[cam].xyxy[members.row[k]])
-        return out
+    def _side_borders(self, cam: str, xyxy: npt.NDArray[np.float64]) -> tuple[npt.NDArray[np.bool_],
+                                                                               npt.NDArray[np.bool_]]:
+        """(k,) each, whether boxes ``xyxy`` (k, 4) of camera ``cam`` touch its left and its right image border."""
+        return xyxy[:, 0] <= 1, xyxy[:, 2] >= self.cameras[cam].width - 1
 
     def _cut_dirs(self, cam: str, xyxy: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
         """(k, 2) per box of camera ``cam``, the floor direction of the image side it is cut at (the box touches
         the left or right image border: the object goes on beyond it), zero where it is not cut."""
         c = self.cameras[cam]
         out = np.zeros((xyxy.shape[0], 2))
-        right, left = xyxy[:, 2] >= c.width - 1, xyxy[:, 0] <= 1
+        left, right = self._side_borders(cam, xyxy)
         one = np.flatnonzero(right ^ left)
         if not one.size:
             return out
@@ -601,8 +600,8 @@ class Lifter:
                 start = 0
                 cx, cy = float(geom.camera.centre[0]), float(geom.camera.centre[1])
                 bottom = self.cameras[cam].height - 1
-                cuts = self._cut_dirs(cam, dets.xyxy[[r for _, r in inside]]) if cfg.fit_truncated else \
-                    np.zeros((len(inside), 2))
+                cuts = self._cut_dirs(cam, dets.xyxy[[r for _, r in inside]]) \
+                    if cfg.fit_truncated or cfg.observe_truncated else np.zeros((len(inside), 2))
                 for k, ((t, r), end) in enumerate(zip(inside, ends, strict=True)):
                     if end > start:
                         parts[t].append((pts[start:end], wfull[start:end]))
@@ -861,7 +860,8 @@ class Lifter:
             xy = surface_centres(xy, yaw[fit_idx], q, sz[:, :2], views.xy[keep_v], views.weight[keep_v],
                                  slot[views.obj[keep_v]],
                                  view_far=None if views.far is None else views.far[keep_v],
-                                 view_cut=None if views.cut is None else views.cut[keep_v],
+                                 view_cut=views.cut[keep_v] if cfg.fit_truncated and views.cut is not None
+                                 else None,
                                  surface_depth=self.surface.depth()[c] if cfg.surface_depth else None)
         ck = np.column_stack([xy, 0.5 * sz[:, 2]])
         good = np.all(np.isfinite(ck), axis=1) & np.all(np.isfinite(sz), axis=1) & np.all(sz > 0, axis=1)

@@ -67,10 +67,6 @@ class SurfaceDepth:
         """(C,) the surface depth of each class (m): the median, 0 where not yet measured or negative."""
         return np.maximum(self._depth, 0.0)
 
-    def median(self) -> FloatArray:
-        """(C,) the median estimate of each class (m; may be negative), 0 where not yet measured."""
-        return self._depth.copy()
-
     def counts(self) -> npt.NDArray[np.int64]:
         """(C,) estimates counted per class."""
         return self.hist.sum(axis=1)
