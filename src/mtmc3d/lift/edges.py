@@ -46,7 +46,7 @@ def edge_points(camera: Camera, xyxy: npt.ArrayLike, height: npt.ArrayLike) -> t
     return foot, top
 
 
-def _rays(camera: Camera, xy: FloatArray) -> FloatArray:
+def floor_rays(camera: Camera, xy: FloatArray) -> FloatArray:
     """(N, 2) unit floor directions from the camera to ``xy`` (NaN rows stay NaN)."""
     d = xy - camera.centre[:2]
     with np.errstate(invalid="ignore"):
@@ -64,7 +64,7 @@ def edge_centres(camera: Camera, xyxy: npt.ArrayLike, size: npt.ArrayLike, offse
     half = 0.25 * (sz[:, 0] + sz[:, 1])
     off = np.where(np.isfinite(off), off, np.column_stack([half, -half]))
     foot, top = edge_points(camera, xyxy, sz[:, 2])
-    return foot + off[:, :1] * _rays(camera, foot), top + off[:, 1:] * _rays(camera, top)
+    return foot + off[:, :1] * floor_rays(camera, foot), top + off[:, 1:] * floor_rays(camera, top)
 
 
 class EdgeOffsets:
@@ -96,7 +96,7 @@ class EdgeOffsets:
             k, bb = k[ok], np.asarray(xyxy, dtype=np.float64).reshape(-1, 4)[ok]
             foot, top = edge_points(cam, bb, boxes.size[k, 2])
             centre = boxes.centre[k, :2]
-            d = np.column_stack([np.sum((centre - p) * _rays(cam, p), axis=1) for p in (foot, top)])
+            d = np.column_stack([np.sum((centre - p) * floor_rays(cam, p), axis=1) for p in (foot, top)])
             # only edges that are the object's own: within `tolerance` of the box's full projection
             # (an occluder cutting the visible box moves its edge)
             uv, z = cam.project(corners_3d(boxes.centre[k], boxes.size[k], boxes.yaw[k]).reshape(-1, 3))

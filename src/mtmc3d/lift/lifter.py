@@ -64,7 +64,7 @@ from mtmc3d.lift.boxfit import (
 )
 from mtmc3d.lift.boxyaw import silhouette_yaw
 from mtmc3d.lift.config import LiftConfig
-from mtmc3d.lift.edges import edge_centres
+from mtmc3d.lift.edges import edge_centres, floor_rays
 from mtmc3d.lift.footprint import footprint_yaw
 from mtmc3d.lift.fusion import fuse_boxes
 from mtmc3d.lift.pointcloud import PixelGeometry, camera_samples
@@ -310,21 +310,14 @@ class Lifter:
         a side image border or that show the far part (``far``, per row) are left out: their positions do not
         lie along their rays beyond the object's centre."""
         n = len(rows)
-        pos = np.full((n, 2), np.nan)
-        bad = np.asarray(far, dtype=bool).copy()
-        cam_xy = np.empty((n, 2))
+        pos, u = np.full((n, 2), np.nan), np.full((n, 2), np.nan)
         names = [c for c, _ in rows]
         for cam in sorted(set(names)):
             k = np.array([i for i, c in enumerate(names) if c == cam], dtype=np.intp)
             r = np.array([rows[i][1] for i in k.tolist()], dtype=np.intp)
             left, right = self._side_borders(cam, tracked[cam].xyxy[r])
-            pos[k] = out[cam][r]
-            bad[k] |= left | right
-            cam_xy[k] = self.cameras[cam].centre[:2]
-        pos[bad] = np.nan
-        d = pos - cam_xy
-        with np.errstate(invalid="ignore"):
-            u = d / np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-9)[:, None]
+            p = np.where((left | right | far[k])[:, None], np.nan, out[cam][r])
+            pos[k], u[k] = p, floor_rays(self.cameras[cam], p)
         good = np.all(np.isfinite(pos), axis=1) & np.all(np.isfinite(u), axis=1)
         keep = np.flatnonzero(good)
         self._raw_pos = {rows[i]: j for j, i in enumerate(keep.tolist())}
