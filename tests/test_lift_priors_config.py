@@ -216,3 +216,24 @@ def test_edge_offsets_round_trip_and_may_be_negative(tmp_path):
     assert half.edge_offset[2, 0] == pytest.approx(0.3) and np.isnan(half.edge_offset[2, 1])
     with pytest.raises(ValueError, match="edge_offset"):
         replace(ClassPriors.default(), edge_offset=np.zeros((2, 2)))
+
+
+def test_turn_rate_is_learned_from_objects_turning_in_place_and_round_trips(tmp_path):
+    from dataclasses import replace
+
+    frames = []
+    for f in range(40):  # a person turning in place at 0.1 rad/frame for 20 frames, then walking; a still box
+        yaw = 0.1 * min(f, 20)
+        y = 0.0 if f <= 20 else 0.05 * (f - 20)
+        frames.append((f, Boxes3D(centre=[[0.0, y, 0.9], [3.0, 3.0, 0.1]], size=[[0.6, 0.5, 1.8], [1.4, 0.7, 0.2]],
+                                  yaw=[wrap_angle(yaw + np.pi * (f % 2)), 0.3],  # +-pi flips are no turn
+                                  class_id=[0, 3], track_id=[1, 2])))
+    p = learn_priors_from_frames(frames)
+    assert p.turn_rate[0] == pytest.approx(0.1)
+    assert np.isnan(p.turn_rate[[1, 2, 3, 4, 5]]).all()  # the box never turned; absent classes: unknown
+    p.save(tmp_path / "p.json")
+    q = ClassPriors.load(tmp_path / "p.json")
+    assert q.turn_rate[0] == pytest.approx(0.1) and np.isnan(q.turn_rate[3])
+    assert np.isnan(ClassPriors.default().turn_rate).all()
+    with pytest.raises(ValueError, match="turn_rate"):
+        replace(ClassPriors.default(), turn_rate=np.full(NUM_CLASSES, -1.0))

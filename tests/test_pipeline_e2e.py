@@ -127,7 +127,8 @@ def test_ablate_json(tiny: Path, tmp_path: Path):
                      "+ offline: alternating ids merged", "+ relinked across gaps",
                      "+ smoothed centre and yaw",
                      "+ one size per track", "+ short gaps filled", "+ confirmation delay",
-                     "+ unseen still held", "+ one-camera view bias (offline)"]
+                     "+ unseen still held", "+ one-camera view bias (offline)",
+                     "+ turns in place at stops"]
     for r in doc["rows"]:
         assert {"HOTA", "DetA", "AssA", "LocA"} <= set(r) and Path(r["submission"]).is_file()
 

@@ -88,7 +88,7 @@ BEYOND_ROWS: tuple[AblationRow, ...] = _beyond(
 )
 
 _REFINE_STEPS = ("merge", "split", "relink", "smooth", "smooth_yaw", "size", "fill", "head", "hold_unseen",
-                 "view_bias")
+                 "view_bias", "turns")
 
 
 def _offline(*steps: str) -> dict[str, Any]:
@@ -115,6 +115,7 @@ REFINE_ROWS: tuple[AblationRow, ...] = _cumulative(
     ("+ confirmation delay", ("head",)),
     ("+ unseen still held", ("hold_unseen",)),
     ("+ one-camera view bias (offline)", ("view_bias",)),
+    ("+ turns in place at stops", ("turns",)),
 )
 
 #: Offline steps that are not in the default, each on top of the offline default (``mtmc3d.refine`` docs).

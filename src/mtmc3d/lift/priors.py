@@ -16,12 +16,17 @@ JSON layout (``save`` / ``load``)::
     {"format": "mtmc3d-priors/1", "unseen_fraction": f, "classes": {"Person": {"size": [w, l, h], "volume": v,
      "yaw_offset": rad, "heading_axis": "x"|"y", "samples": n, "heading_samples": m,
      "size_std": [sw, sl, sh], "box_yaw_error": deg, "shape_ratio": [w/h, l/h], "shape_ratio_std": [s, s],
-     "edge_offset": [foot, top]}, ...}}   (size_std and the fields after it optional: absent = unknown)
+     "edge_offset": [foot, top], "turn_rate": rad}, ...}}   (size_std and the fields after it optional:
+     absent = unknown)
 
 The shape ratios say whether a class's footprint scales with its height (people: a taller person is wider):
 where the ratios ``w / h`` and ``l / h`` vary less over the training boxes than ``w`` and ``l`` themselves
 (:meth:`ClassPriors.height_scaled`), the lift sizes a box from its measured height, which the cameras see
 best (the top of an object is rarely hidden from cameras above it).
+
+The turn rate is how fast an object of the class turns in place: objects stop and turn towards where they go
+next (in both the AIC25-format generators we know of, at a constant rate per class); the offline pass models a
+stop's yaw with it (:mod:`mtmc3d.refine.turns`).
 """
 
 from __future__ import annotations
@@ -100,6 +105,8 @@ class ClassPriors:
         shape_ratio_std: (C, 2) their standard deviations; NaN = unknown.
         edge_offset: (C, 2) median along-ray offsets (m) from a visible 2D box's foot point and top point to
             the object's centre on the training GT (:class:`mtmc3d.lift.edges.EdgeOffsets`); NaN = unknown.
+        turn_rate: (C,) median yaw change per frame (rad) of the training GT's objects while they stand still
+            and turn (:func:`learn_priors_from_frames`); NaN = unknown.
     """
 
     size: npt.NDArray[np.float64]
@@ -114,13 +121,15 @@ class ClassPriors:
     shape_ratio: npt.NDArray[np.float64] = None  # type: ignore[assignment]  # None -> all NaN (unknown)
     shape_ratio_std: npt.NDArray[np.float64] = None  # type: ignore[assignment]  # None -> all NaN (unknown)
     edge_offset: npt.NDArray[np.float64] = None  # type: ignore[assignment]  # None -> all NaN (unknown)
+    turn_rate: npt.NDArray[np.float64] = None  # type: ignore[assignment]  # None -> all NaN (unknown)
 
     def __post_init__(self) -> None:
         # the optional per-class fields: None = unknown (all NaN); NaN entries = unknown for that class
         for name, shape, nonneg in (("size_std", (NUM_CLASSES, 3), True), ("box_yaw_error", (NUM_CLASSES,), True),
                                     ("shape_ratio", (NUM_CLASSES, 2), True),
                                     ("shape_ratio_std", (NUM_CLASSES, 2), True),
-                                    ("edge_offset", (NUM_CLASSES, 2), False)):
+                                    ("edge_offset", (NUM_CLASSES, 2), False),
+                                    ("turn_rate", (NUM_CLASSES,), True)):
             val = getattr(self, name)
             arr = np.full(shape, np.nan) if val is None else np.asarray(val, dtype=np.float64)
             if arr.shape != shape or (nonneg and np.any(arr < 0)):
@@ -188,7 +197,8 @@ class ClassPriors:
                                 if np.all(np.isfinite(self.shape_ratio[c]))
                                 and np.all(np.isfinite(self.shape_ratio_std[c])) else {}),
                              **({"edge_offset": [float(v) if np.isfinite(v) else None for v in self.edge_offset[c]]}
-                                if np.any(np.isfinite(self.edge_offset[c])) else {})}
+                                if np.any(np.isfinite(self.edge_offset[c])) else {}),
+                             **({"turn_rate": float(self.turn_rate[c])} if np.isfinite(self.turn_rate[c]) else {})}
             for c in range(NUM_CLASSES)}}
 
     def save(self, path: str | Path) -> None:
@@ -214,6 +224,7 @@ class ClassPriors:
         axis, samples, hs = list(d.heading_axis), d.samples.copy(), d.heading_samples.copy()
         std, bye = d.size_std.copy(), d.box_yaw_error.copy()
         ratio, ratio_std, edge = d.shape_ratio.copy(), d.shape_ratio_std.copy(), d.edge_offset.copy()
+        turn = d.turn_rate.copy()
         defaulted: list[int] = []
         for name, rec in doc["classes"].items():
             if name not in CLASS_NAMES:
@@ -236,6 +247,8 @@ class ClassPriors:
                 if "edge_offset" in rec:
                     edge[c] = np.array([np.nan if v is None else v for v in rec["edge_offset"]],
                                        dtype=np.float64).reshape(2)
+                if "turn_rate" in rec:
+                    turn[c] = float(rec["turn_rate"])
             except (KeyError, TypeError, ValueError) as exc:
                 raise SceneFormatError(f"{path}: classes: {name}: bad or missing field ({exc})") from None
             if "heading_samples" in rec and hs[c] == 0:
@@ -252,21 +265,24 @@ class ClassPriors:
             unseen = float(doc.get("unseen_fraction", float("nan")))
             return cls(size=size, volume=volume, yaw_offset=offset, heading_axis=tuple(axis), samples=samples,
                        heading_samples=hs, size_std=std, unseen_fraction=unseen, box_yaw_error=bye,
-                       shape_ratio=ratio, shape_ratio_std=ratio_std, edge_offset=edge)
+                       shape_ratio=ratio, shape_ratio_std=ratio_std, edge_offset=edge, turn_rate=turn)
         except (TypeError, ValueError) as exc:
             raise SceneFormatError(f"{path}: {exc}") from None
 
 
 # ----------------------------------------------------------------------------------------------- learning
 def learn_priors_from_frames(frames: Iterable[tuple[int, Boxes3D]], *, interval: int = 10,
-                             min_displacement: float = 0.15) -> ClassPriors:
+                             min_displacement: float = 0.15, still_step: float = 0.002,
+                             min_turn: float = 1e-3) -> ClassPriors:
     """Learn priors from ground-truth frames ``(frame, Boxes3D with track_id = object id)``.
 
     Sizes and volumes are means over every GT box of the class, with their standard deviations, and so are the
     shape ratios ``w / h`` and ``l / h``. The heading-to-yaw offset compares each
     object's GT yaw (mean modulo pi of its yaw at both ends) with its motion direction between frames
     ``f - interval`` and ``f`` (only when it moved more than ``min_displacement`` metres); the offset is the
-    doubled-angle circular mean of the differences (modulo pi).
+    doubled-angle circular mean of the differences (modulo pi). The turn rate is the median of the yaw changes
+    (modulo pi) between consecutive frames on which the object moved at most ``still_step`` metres and turned
+    by more than ``min_turn`` radians (turning in place).
     Frames must come in increasing order. Classes without boxes keep the built-in defaults; a class with
     boxes but no heading sample gets the table's heading axis (swapped if its learned w / l are transposed
     against the table, :func:`consistent_default_axis`). Memory: one
@@ -283,6 +299,8 @@ def learn_priors_from_frames(frames: Iterable[tuple[int, Boxes3D]], *, interval:
     dbl = np.zeros((NUM_CLASSES, 2))  # sum of (cos 2 delta, sin 2 delta)
     hcount = np.zeros(NUM_CLASSES, dtype=np.int64)
     anchor: dict[int, tuple[int, float, float, float]] = {}  # object id -> (frame, x, y, yaw)
+    last: dict[int, tuple[int, float, float, float]] = {}    # object id -> its previous frame's (frame, x, y, yaw)
+    turns: list[list[float]] = [[] for _ in range(NUM_CLASSES)]
     for frame, boxes in frames:
         if len(boxes) == 0:
             continue
@@ -300,6 +318,12 @@ def learn_priors_from_frames(frames: Iterable[tuple[int, Boxes3D]], *, interval:
         for i in np.flatnonzero(ok):
             oid = int(boxes.track_id[i])
             x, y, yaw = float(boxes.centre[i, 0]), float(boxes.centre[i, 1]), float(boxes.yaw[i])
+            before = last.get(oid)
+            last[oid] = (frame, x, y, yaw)
+            if before is not None and frame - before[0] == 1 and np.hypot(x - before[1], y - before[2]) <= still_step:
+                turn = abs((yaw - before[3] + np.pi / 2) % np.pi - np.pi / 2)
+                if turn > min_turn:
+                    turns[int(cls[i])].append(turn)
             prev = anchor.get(oid)
             if prev is None or frame - prev[0] > 2 * interval:
                 anchor[oid] = (frame, x, y, yaw)
@@ -331,8 +355,10 @@ def learn_priors_from_frames(frames: Iterable[tuple[int, Boxes3D]], *, interval:
     hv = hcount > 0
     offset[hv] = 0.5 * np.arctan2(dbl[hv, 1], dbl[hv, 0])  # in (-pi/2, pi/2]
     axis = tuple("y" if abs(o) > np.pi / 4 else "x" for o in offset)
+    turn_rate = np.array([np.median(t) if t else np.nan for t in turns], dtype=np.float64)
     return ClassPriors(size=size, volume=volume, yaw_offset=offset, heading_axis=axis, samples=count,
-                       heading_samples=hcount, size_std=std, shape_ratio=ratio, shape_ratio_std=ratio_std)
+                       heading_samples=hcount, size_std=std, shape_ratio=ratio, shape_ratio_std=ratio_std,
+                       turn_rate=turn_rate)
 
 
 def learn_priors(gt_paths: Iterable[str | Path], *, interval: int = 10,

@@ -43,6 +43,16 @@ class RefineConfig:
                          "noise levels learned per class from the output")
     smooth_yaw: bool = param(True, "fixed-interval smoothing of each track's yaw (doubled angle, modulo pi; "
                              "random-walk model, noise learned per class from the output)")
+    turns: bool = param(True, "rebuild the yaw of each stop between two moves as a turn in place from the arrival "
+                        "to the departure heading at the class's learned turn rate, and give a track's held yaw "
+                        "before its first move the departure heading (mtmc3d.refine.turns; needs priors "
+                        "learned by `mtmc3d priors`)")
+    turn_start: bool = param(True, "turns: a track's held yaw before its first move takes the departure heading")
+    turn_move_seconds: float = param(0.5, "turns: a move lasts at least this long (s; shorter ones are jitter of a "
+                                     "still track); the headings around a stop are those of its moves' first / "
+                                     "last this many seconds", lo=0.0, advanced=True)
+    turn_move_distance: float = param(0.3, "turns: a move covers at least this distance (m)", lo=0.0,
+                                      advanced=True)
     size: bool = param(True, "one robust size per track (the median of its observed sizes): the AIC25 ground "
                        "truth keeps one size per object")
     fill: bool = param(True, "fill the frames missing inside a track (after relinking) with the smoothed "

@@ -19,7 +19,8 @@ applied whenever a track is read):
    (:func:`~mtmc3d.refine.relink.relink`, the two sides of a cut first) and entry / exit zones
    (:func:`~mtmc3d.refine.relink.border_points`);
 5. **chains** -- each chain of relinked tracklets as one track: the centre smoothed across all its observed
-   frames, the yaw smoothed modulo pi (:func:`~mtmc3d.refine.smooth.smooth_yaw`), one median size; frames
+   frames, the yaw smoothed modulo pi (:func:`~mtmc3d.refine.smooth.smooth_yaw`) and its stops rebuilt as turns
+   in place (:mod:`mtmc3d.refine.turns`), one median size; frames
    missing inside the chain filled from the smoothed state (only where a camera's view holds the object,
    unless the ground truth keeps unseen objects), coasted-only ends trimmed, the start extended backwards by
    the online confirmation delay, and a still track whose start / end lies inside the floor held in place to
@@ -53,6 +54,7 @@ from mtmc3d.refine.relink import TrackSummaries, appearance_threshold, border_po
 from mtmc3d.refine.smooth import NoiseStats, robust_cv_smooth, smooth_yaw
 from mtmc3d.refine.store import Track, TrackStore, release_freed_memory
 from mtmc3d.refine.support import DetectionSupport, supported_start
+from mtmc3d.refine.turns import stop_yaw
 from mtmc3d.refine.viewbias import ViewBias
 
 SPEED_BIN = 0.02      # m/s per bin of the per-class speed histograms
@@ -153,12 +155,19 @@ class Refiner:
         detections: the scene's detections folder; with it (and ``config.head_support``) a frame of a start
             extension is kept only where a detection supports it (:mod:`mtmc3d.refine.support`).
         default_noise: (q, r) per class, used where a class has too few rows to learn them.
+        turn_rate, yaw_offset: (C,) the priors' turn rates (rad per frame, NaN = unknown) and heading-to-yaw
+            offsets, for the stops' turns (``config.turns``; None: no turns).
     """
 
     def __init__(self, config: RefineConfig, cameras: Mapping[str, Camera], *, unseen_fraction: float = float("nan"),
                  head_frames: int = 8, default_noise: tuple[FloatArray, FloatArray] | None = None,
-                 detections: str | Path | None = None):
+                 detections: str | Path | None = None, turn_rate: npt.ArrayLike | None = None,
+                 yaw_offset: npt.ArrayLike | None = None):
         self.config = config
+        self.turn_rate = (np.full(NUM_CLASSES, np.nan) if turn_rate is None
+                          else np.asarray(turn_rate, dtype=np.float64).reshape(NUM_CLASSES))
+        self.yaw_offset = (np.zeros(NUM_CLASSES) if yaw_offset is None
+                           else np.asarray(yaw_offset, dtype=np.float64).reshape(NUM_CLASSES))
         self.detections = Path(detections) if detections is not None else None
         self.cameras = dict(cameras)
         fps = float(np.median([c.fps for c in self.cameras.values()])) if self.cameras else 30.0
@@ -426,6 +435,11 @@ class Refiner:
         meas = _measured(t)
         frames, p, v, yaw = _smoothed(t, ctx)
         c = t.class_id
+        if cfg.turns:
+            yaw = stop_yaw(frames, p, v, yaw, t.frame[meas], t.yaw[meas], rate=float(self.turn_rate[c]),
+                           offset=float(self.yaw_offset[c]), still_speed=cfg.still_speed,
+                           move_frames=int(round(cfg.turn_move_seconds * ctx.fps)),
+                           move_distance=cfg.turn_move_distance, start=cfg.turn_start)
         size = np.median(t.size[meas], axis=0) if cfg.size else None
         # the rows kept: inside the measured interval every frame of the track (filled ones added below)
         f0, f1 = int(frames[0]), int(frames[-1])
@@ -588,11 +602,12 @@ def refine_submission(submission: str | Path, out: str | Path, *, cameras: Mappi
                       config: RefineConfig | None = None, evidence: str | Path | None = None,
                       unseen_fraction: float = float("nan"), head_frames: int = 8,
                       default_noise: tuple[FloatArray, FloatArray] | None = None, tmp: str | Path | None = None,
-                      detections: str | Path | None = None) -> RefineSummary:
+                      detections: str | Path | None = None, turn_rate: npt.ArrayLike | None = None,
+                      yaw_offset: npt.ArrayLike | None = None) -> RefineSummary:
     """Refine one scene's submission into ``out`` (see :class:`Refiner`)."""
     return Refiner(config or RefineConfig(), cameras, unseen_fraction=unseen_fraction, head_frames=head_frames,
-                   default_noise=default_noise, detections=detections).run(submission, out, evidence=evidence,
-                                                                           tmp=tmp)
+                   default_noise=default_noise, detections=detections, turn_rate=turn_rate,
+                   yaw_offset=yaw_offset).run(submission, out, evidence=evidence, tmp=tmp)
 
 
 def refine_from_pipeline_config(submission: str | Path, out: str | Path, scene_dir: str | Path, cfg: Any, *,
@@ -613,4 +628,5 @@ def refine_from_pipeline_config(submission: str | Path, out: str | Path, scene_d
              np.asarray(cfg.state.measurement_noise, dtype=np.float64))
     return refine_submission(submission, out, cameras=scene.cameras, config=cfg.refine, evidence=evidence,
                              unseen_fraction=unseen, head_frames=int(cfg.sct.min_hits + cfg.mtmc.confirm_hits),
-                             default_noise=noise, detections=detections)
+                             default_noise=noise, detections=detections, turn_rate=getattr(priors, "turn_rate", None),
+                             yaw_offset=getattr(priors, "yaw_offset", None))

@@ -1,0 +1,95 @@
+"""Turning in place at stops: the yaw of a track while it stands still between two moves (offline pass).
+
+Moving objects face where they go, so the online yaw comes from the motion (:mod:`mtmc3d.lift.yaw`); when an
+object stops, the online system holds its last heading (or, for box-shaped classes, reads the footprint).
+Objects in warehouse scenes stop and then turn towards where they go next, at a rate of their own (a person
+fast, a forklift slowly; :attr:`mtmc3d.lift.priors.ClassPriors.turn_rate`, learned from a training scene's
+ground truth). The offline pass knows both headings, so it rebuilds the stop:
+
+- **a stop between two moves** (the smoothed speed below ``still_speed`` on a run of frames with moving
+  frames on both sides): from the arrival heading ``h_a`` (the velocity's direction on the last moving frame)
+  the yaw turns by the shorter way to the departure heading ``h_d`` at the class's rate, starting on the stop's
+  first frame; a stop too short for that turn turns faster, so that it ends facing ``h_d``;
+- **a track that starts still and then moves**, whose online yaw did not change over that stretch (held: no
+  camera told its orientation): the departure heading over the whole stretch. The orientation before the
+  object turned to leave is unknown; the departure heading is right for the turn's end, and no worse than any
+  other constant before it.
+
+Yaw is ``heading + yaw_offset[class]`` as online. Stops at a track's end (no departure) keep their yaw.
+Cost: O(m) for a track of m frames.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import numpy.typing as npt
+
+from mtmc3d.core.types import FloatArray
+
+
+def _runs(mask: npt.NDArray[np.bool_]) -> list[tuple[int, int]]:
+    """Inclusive (first, last) index pairs of the runs of True in ``mask``."""
+    d = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
+    starts, ends = np.flatnonzero(d == 1), np.flatnonzero(d == -1) - 1
+    return list(zip(starts.tolist(), ends.tolist(), strict=True))
+
+
+def stop_yaw(frames: npt.ArrayLike, position: FloatArray, velocity: FloatArray, yaw: FloatArray,
+             online_frame: npt.ArrayLike, online_yaw: npt.ArrayLike, *, rate: float, offset: float,
+             still_speed: float, move_frames: int, move_distance: float, start: bool) -> FloatArray:
+    """(m,) the yaw of one track's dense frames with its stops rebuilt (module docstring).
+
+    Args:
+        frames: (m,) consecutive frames; position, velocity: (m, 2) their smoothed floor position (m) and
+            velocity (m/s); yaw: (m,) their yaw (rad).
+        online_frame, online_yaw: the track's observed online rows (whether its first still stretch's yaw was
+            held).
+        rate: the class's turn rate (rad per frame; not finite or <= 0: the yaw is returned unchanged).
+        offset: the class's ``yaw - heading`` (rad).
+        still_speed: m/s below which a frame is still; move_frames, move_distance: a move is a run of at least
+            that many frames that covers at least that distance (m), shorter ones count as still; the
+            headings are those of the first / last ``move_frames`` frames of the moves around a stop.
+        start: whether a held first still stretch takes the departure heading.
+    """
+    out = np.array(yaw, dtype=np.float64, copy=True)
+    m = out.shape[0]
+    if m < 3 or not (np.isfinite(rate) and rate > 0):
+        return out
+    f = np.asarray(frames, dtype=np.int64).reshape(m)
+    p = np.asarray(position, dtype=np.float64).reshape(m, 2)
+    v = np.asarray(velocity, dtype=np.float64).reshape(m, 2)
+    still = np.hypot(v[:, 0], v[:, 1]) < still_speed
+    for a, b in _runs(~still):  # short or small moves are jitter, not moves
+        if b - a + 1 < move_frames or np.hypot(*(p[b] - p[a])) < move_distance:
+            still[a: b + 1] = True
+    k = max(int(move_frames), 1)
+    of = np.asarray(online_frame, dtype=np.int64)
+    oy = np.asarray(online_yaw, dtype=np.float64)
+    for a, b in _runs(still):
+        if b >= m - 1:
+            continue  # the track ends still: no departure to turn to
+        held = oy[(of >= f[a]) & (of <= f[b])]
+        if not (held.size and np.all(held == held[0])):
+            continue  # the online yaw changed over the stop: a camera saw the orientation
+        d = p[min(b + k, m - 1)] - p[b + 1]
+        h_d = np.arctan2(d[1], d[0])
+        if a == 0:
+            if start:
+                out[: b + 1] = _wrap(np.full(b + 1, h_d + offset))
+            continue
+        d = p[a - 1] - p[max(a - k, 0)]
+        h_a = np.arctan2(d[1], d[0])
+        turn = (h_d - h_a + np.pi) % (2 * np.pi) - np.pi
+        n = b - a + 1
+        step = max(rate, abs(turn) / n)
+        done = np.minimum(step * np.arange(1, n + 1), abs(turn))
+        out[a: b + 1] = _wrap(h_a + offset + np.sign(turn) * done)
+    if start and oy.size:  # moving from the start before the online yaw first changed: the smoothed heading
+        changed = np.flatnonzero(oy != oy[0])
+        head = ~still & (f < (of[changed[0]] if changed.size else f[-1] + 1))
+        out[head] = _wrap(np.arctan2(v[head, 1], v[head, 0]) + offset)
+    return out
+
+
+def _wrap(a: FloatArray) -> FloatArray:
+    return (a + np.pi) % (2 * np.pi) - np.pi
