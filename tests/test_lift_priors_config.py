@@ -237,3 +237,12 @@ def test_turn_rate_is_learned_from_objects_turning_in_place_and_round_trips(tmp_
     assert np.isnan(ClassPriors.default().turn_rate).all()
     with pytest.raises(ValueError, match="turn_rate"):
         replace(ClassPriors.default(), turn_rate=np.full(NUM_CLASSES, -1.0))
+
+
+def test_top_speed_is_a_high_quantile_of_the_training_speeds(tmp_path):
+    p = learn_priors_from_frames(_gt_frames(), fps=30.0)
+    assert p.max_speed[0] == pytest.approx(0.04 * 30, abs=0.011)  # the person walks 0.04 m per frame
+    assert p.max_speed[3] == pytest.approx(0.01)  # the still transporter: the first bin
+    assert np.isnan(p.max_speed[2])
+    p.save(tmp_path / "p.json")
+    assert ClassPriors.load(tmp_path / "p.json").max_speed[0] == pytest.approx(p.max_speed[0])

@@ -123,7 +123,7 @@ def test_ablate_json(tiny: Path, tmp_path: Path):
                      "+ box-edge position check", "+ height-scaled sizes", "+ cluster near the track",
                      "+ far clusters not used", "+ track state", "+ unfitted boxes from the filter",
                      "+ far face of bottom-cut low objects", "+ border-cut views in the box fit",
-                     "+ surface depth learned on the scene (default)",
+                     "+ surface depth learned on the scene", "+ output speed bound (default)",
                      "+ offline: alternating ids merged", "+ relinked across gaps",
                      "+ smoothed centre and yaw",
                      "+ one size per track", "+ short gaps filled", "+ confirmation delay",

@@ -144,3 +144,32 @@ def test_an_unfitted_box_takes_the_filtered_centre():
     st = TrackStates(_cfg(unfitted_noise=10.0), fps=10)
     st.update(0, _box(1, 1.0, 2.0))
     assert st.update(1, _box(1, 1.6, 2.0)).centre[0, 0] == pytest.approx(1.6)
+
+
+def test_output_moves_no_faster_than_the_speed_bound():
+    top = np.array([1.0, np.nan, 2.0, np.nan, np.nan, np.nan])  # m/s; unknown classes: the fastest known (2)
+    st = TrackStates(_cfg(speed_cap=2.0), fps=10, max_speed=top)
+    st.update(0, _box(1, 0.0, 0.0))
+    out = st.update(1, _box(1, 1.0, 0.0))  # a 1 m jump in 0.1 s: at most 2 x 1 m/s x 0.1 s = 0.2 m
+    np.testing.assert_allclose(out.centre[0, :2], [0.2, 0.0])
+    out = st.update(2, _box(1, 1.0, 0.0))  # from the last output, not the measurement
+    np.testing.assert_allclose(out.centre[0, :2], [0.4, 0.0])
+    out = st.update(5, _box(1, 1.0, 0.0))  # three frames later: 0.6 m allowed
+    np.testing.assert_allclose(out.centre[0, :2], [1.0, 0.0])
+    st2 = TrackStates(_cfg(speed_cap=2.0), fps=10, max_speed=top)
+    st2.update(0, _box(7, 0.0, 0.0, cls=1))
+    np.testing.assert_allclose(st2.update(1, _box(7, 0.0, 1.0, cls=1)).centre[0, :2], [0.0, 0.4])
+    for kw in ({"speed_cap": 0.0}, {}):  # no bound: off, or no top speeds
+        st3 = TrackStates(_cfg(**kw), fps=10, max_speed=top if kw else None)
+        st3.update(0, _box(1, 0.0, 0.0))
+        np.testing.assert_allclose(st3.update(1, _box(1, 1.0, 0.0)).centre[0, :2], [1.0, 0.0])
+
+
+def test_the_bound_starts_from_a_coasted_output():
+    st = TrackStates(_cfg(speed_cap=1.0, coast_velocity_decay=1.0), fps=10, max_speed=np.full(6, 1.0))
+    for f in range(5):  # 0.5 m/s along x
+        st.update(f, _box(1, 0.05 * f, 0.0))
+    coasted = st.update(5, Boxes3D.empty())
+    assert len(coasted) == 1
+    out = st.update(6, _box(1, 3.0, 0.0))
+    assert out.centre[0, 0] == pytest.approx(coasted.centre[0, 0] + 0.1)

@@ -84,7 +84,8 @@ BEYOND_ROWS: tuple[AblationRow, ...] = _beyond(
     ("+ unfitted boxes from the filter", ("state.unfitted_noise",)),
     ("+ far face of bottom-cut low objects", ("lift.fit_bottom_cut",)),
     ("+ border-cut views in the box fit", ("lift.fit_truncated",)),
-    ("+ surface depth learned on the scene (default)", ("lift.surface_depth",)),
+    ("+ surface depth learned on the scene", ("lift.surface_depth",)),
+    ("+ output speed bound (default)", ("state.speed_cap",)),
 )
 
 _REFINE_STEPS = ("merge", "split", "relink", "smooth", "smooth_yaw", "size", "fill", "head", "hold_unseen",

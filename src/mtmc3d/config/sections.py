@@ -100,6 +100,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         "mtmc.same_place_distance": 0.0,      # appearance decides the clustering of pedestrians
         "state.enabled": "off",               # boxes fitted from scratch every frame, no coasting
         "state.unfitted_noise": 1.0,          # (track state) an unfitted box weighs as a fitted one
+        "state.speed_cap": 0.0,               # (track state) output boxes move as their fits do
     },
 }
 

@@ -16,8 +16,8 @@ JSON layout (``save`` / ``load``)::
     {"format": "mtmc3d-priors/1", "unseen_fraction": f, "classes": {"Person": {"size": [w, l, h], "volume": v,
      "yaw_offset": rad, "heading_axis": "x"|"y", "samples": n, "heading_samples": m,
      "size_std": [sw, sl, sh], "box_yaw_error": deg, "shape_ratio": [w/h, l/h], "shape_ratio_std": [s, s],
-     "edge_offset": [foot, top], "turn_rate": rad}, ...}}   (size_std and the fields after it optional:
-     absent = unknown)
+     "edge_offset": [foot, top], "turn_rate": rad, "max_speed": m/s}, ...}}
+    (size_std and the fields after it optional: absent = unknown)
 
 The shape ratios say whether a class's footprint scales with its height (people: a taller person is wider):
 where the ratios ``w / h`` and ``l / h`` vary less over the training boxes than ``w`` and ``l`` themselves
@@ -26,7 +26,8 @@ best (the top of an object is rarely hidden from cameras above it).
 
 The turn rate is how fast an object of the class turns in place: objects stop and turn towards where they go
 next (in both the AIC25-format generators we know of, at a constant rate per class); the offline pass models a
-stop's yaw with it (:mod:`mtmc3d.refine.turns`).
+stop's yaw with it (:mod:`mtmc3d.refine.turns`). The top speed (a high quantile of the ground truth's speeds)
+bounds how far an output box may move between frames (:mod:`mtmc3d.state`).
 """
 
 from __future__ import annotations
@@ -51,6 +52,8 @@ FORMAT = "mtmc3d-priors/1"
 # is that the default offset is consistent with the default (w, l): box (w, l, yaw) and (l, w, yaw + pi/2)
 # have the same footprint, so a consistent pair is right whichever convention the scene's GT uses.
 DEFAULT_HEADING_AXIS: tuple[str, ...] = ("y", "y", "x", "x", "y", "y")
+SPEED_BIN = 0.01     # m/s per bin of the learned speed histograms
+SPEED_BINS = 2000    # up to 20 m/s
 
 
 def wrap_angle(a: npt.ArrayLike) -> npt.NDArray[np.float64]:
@@ -107,6 +110,7 @@ class ClassPriors:
             the object's centre on the training GT (:class:`mtmc3d.lift.edges.EdgeOffsets`); NaN = unknown.
         turn_rate: (C,) median yaw change per frame (rad) of the training GT's objects while they stand still
             and turn (:func:`learn_priors_from_frames`); NaN = unknown.
+        max_speed: (C,) the 99.9th percentile of the training GT's per-frame speeds (m/s); NaN = unknown.
     """
 
     size: npt.NDArray[np.float64]
@@ -122,6 +126,7 @@ class ClassPriors:
     shape_ratio_std: npt.NDArray[np.float64] = None  # type: ignore[assignment]  # None -> all NaN (unknown)
     edge_offset: npt.NDArray[np.float64] = None  # type: ignore[assignment]  # None -> all NaN (unknown)
     turn_rate: npt.NDArray[np.float64] = None  # type: ignore[assignment]  # None -> all NaN (unknown)
+    max_speed: npt.NDArray[np.float64] = None  # type: ignore[assignment]  # None -> all NaN (unknown)
 
     def __post_init__(self) -> None:
         # the optional per-class fields: None = unknown (all NaN); NaN entries = unknown for that class
@@ -129,7 +134,7 @@ class ClassPriors:
                                     ("shape_ratio", (NUM_CLASSES, 2), True),
                                     ("shape_ratio_std", (NUM_CLASSES, 2), True),
                                     ("edge_offset", (NUM_CLASSES, 2), False),
-                                    ("turn_rate", (NUM_CLASSES,), True)):
+                                    ("turn_rate", (NUM_CLASSES,), True), ("max_speed", (NUM_CLASSES,), True)):
             val = getattr(self, name)
             arr = np.full(shape, np.nan) if val is None else np.asarray(val, dtype=np.float64)
             if arr.shape != shape or (nonneg and np.any(arr < 0)):
@@ -198,7 +203,8 @@ class ClassPriors:
                                 and np.all(np.isfinite(self.shape_ratio_std[c])) else {}),
                              **({"edge_offset": [float(v) if np.isfinite(v) else None for v in self.edge_offset[c]]}
                                 if np.any(np.isfinite(self.edge_offset[c])) else {}),
-                             **({"turn_rate": float(self.turn_rate[c])} if np.isfinite(self.turn_rate[c]) else {})}
+                             **({"turn_rate": float(self.turn_rate[c])} if np.isfinite(self.turn_rate[c]) else {}),
+                             **({"max_speed": float(self.max_speed[c])} if np.isfinite(self.max_speed[c]) else {})}
             for c in range(NUM_CLASSES)}}
 
     def save(self, path: str | Path) -> None:
@@ -224,7 +230,7 @@ class ClassPriors:
         axis, samples, hs = list(d.heading_axis), d.samples.copy(), d.heading_samples.copy()
         std, bye = d.size_std.copy(), d.box_yaw_error.copy()
         ratio, ratio_std, edge = d.shape_ratio.copy(), d.shape_ratio_std.copy(), d.edge_offset.copy()
-        turn = d.turn_rate.copy()
+        turn, top = d.turn_rate.copy(), d.max_speed.copy()
         defaulted: list[int] = []
         for name, rec in doc["classes"].items():
             if name not in CLASS_NAMES:
@@ -249,6 +255,8 @@ class ClassPriors:
                                        dtype=np.float64).reshape(2)
                 if "turn_rate" in rec:
                     turn[c] = float(rec["turn_rate"])
+                if "max_speed" in rec:
+                    top[c] = float(rec["max_speed"])
             except (KeyError, TypeError, ValueError) as exc:
                 raise SceneFormatError(f"{path}: classes: {name}: bad or missing field ({exc})") from None
             if "heading_samples" in rec and hs[c] == 0:
@@ -265,7 +273,8 @@ class ClassPriors:
             unseen = float(doc.get("unseen_fraction", float("nan")))
             return cls(size=size, volume=volume, yaw_offset=offset, heading_axis=tuple(axis), samples=samples,
                        heading_samples=hs, size_std=std, unseen_fraction=unseen, box_yaw_error=bye,
-                       shape_ratio=ratio, shape_ratio_std=ratio_std, edge_offset=edge, turn_rate=turn)
+                       shape_ratio=ratio, shape_ratio_std=ratio_std, edge_offset=edge, turn_rate=turn,
+                       max_speed=top)
         except (TypeError, ValueError) as exc:
             raise SceneFormatError(f"{path}: {exc}") from None
 
@@ -273,7 +282,7 @@ class ClassPriors:
 # ----------------------------------------------------------------------------------------------- learning
 def learn_priors_from_frames(frames: Iterable[tuple[int, Boxes3D]], *, interval: int = 10,
                              min_displacement: float = 0.15, still_step: float = 0.002,
-                             min_turn: float = 1e-3) -> ClassPriors:
+                             min_turn: float = 1e-3, fps: float = 30.0) -> ClassPriors:
     """Learn priors from ground-truth frames ``(frame, Boxes3D with track_id = object id)``.
 
     Sizes and volumes are means over every GT box of the class, with their standard deviations, and so are the
@@ -282,7 +291,8 @@ def learn_priors_from_frames(frames: Iterable[tuple[int, Boxes3D]], *, interval:
     ``f - interval`` and ``f`` (only when it moved more than ``min_displacement`` metres); the offset is the
     doubled-angle circular mean of the differences (modulo pi). The turn rate is the median of the yaw changes
     (modulo pi) between consecutive frames on which the object moved at most ``still_step`` metres and turned
-    by more than ``min_turn`` radians (turning in place).
+    by more than ``min_turn`` radians (turning in place). The top speed is the 99.9th percentile of the speeds
+    between consecutive frames (``fps`` frames per second; a histogram of :data:`SPEED_BIN` m/s bins).
     Frames must come in increasing order. Classes without boxes keep the built-in defaults; a class with
     boxes but no heading sample gets the table's heading axis (swapped if its learned w / l are transposed
     against the table, :func:`consistent_default_axis`). Memory: one
@@ -301,6 +311,7 @@ def learn_priors_from_frames(frames: Iterable[tuple[int, Boxes3D]], *, interval:
     anchor: dict[int, tuple[int, float, float, float]] = {}  # object id -> (frame, x, y, yaw)
     last: dict[int, tuple[int, float, float, float]] = {}    # object id -> its previous frame's (frame, x, y, yaw)
     turns: list[list[float]] = [[] for _ in range(NUM_CLASSES)]
+    speeds = np.zeros((NUM_CLASSES, SPEED_BINS), dtype=np.int64)
     for frame, boxes in frames:
         if len(boxes) == 0:
             continue
@@ -320,9 +331,11 @@ def learn_priors_from_frames(frames: Iterable[tuple[int, Boxes3D]], *, interval:
             x, y, yaw = float(boxes.centre[i, 0]), float(boxes.centre[i, 1]), float(boxes.yaw[i])
             before = last.get(oid)
             last[oid] = (frame, x, y, yaw)
-            if before is not None and frame - before[0] == 1 and np.hypot(x - before[1], y - before[2]) <= still_step:
+            if before is not None and frame - before[0] == 1:
+                step = float(np.hypot(x - before[1], y - before[2]))
+                speeds[int(cls[i]), min(int(step * fps / SPEED_BIN), SPEED_BINS - 1)] += 1
                 turn = abs((yaw - before[3] + np.pi / 2) % np.pi - np.pi / 2)
-                if turn > min_turn:
+                if step <= still_step and turn > min_turn:
                     turns[int(cls[i])].append(turn)
             prev = anchor.get(oid)
             if prev is None or frame - prev[0] > 2 * interval:
@@ -356,9 +369,12 @@ def learn_priors_from_frames(frames: Iterable[tuple[int, Boxes3D]], *, interval:
     offset[hv] = 0.5 * np.arctan2(dbl[hv, 1], dbl[hv, 0])  # in (-pi/2, pi/2]
     axis = tuple("y" if abs(o) > np.pi / 4 else "x" for o in offset)
     turn_rate = np.array([np.median(t) if t else np.nan for t in turns], dtype=np.float64)
+    cum = np.cumsum(speeds, axis=1)
+    top = np.array([round((np.searchsorted(cum[c], 0.999 * cum[c, -1]) + 1) * SPEED_BIN, 6) if cum[c, -1] else np.nan
+                    for c in range(NUM_CLASSES)], dtype=np.float64)
     return ClassPriors(size=size, volume=volume, yaw_offset=offset, heading_axis=axis, samples=count,
                        heading_samples=hcount, size_std=std, shape_ratio=ratio, shape_ratio_std=ratio_std,
-                       turn_rate=turn_rate)
+                       turn_rate=turn_rate, max_speed=top)
 
 
 def learn_priors(gt_paths: Iterable[str | Path], *, interval: int = 10,
@@ -378,9 +394,10 @@ def learn_priors(gt_paths: Iterable[str | Path], *, interval: int = 10,
     rows = [0, 0]  # GT rows, rows no camera sees
     silhouettes = SilhouetteErrors(NUM_CLASSES)
     edges = EdgeOffsets(NUM_CLASSES)
+    paths = [Path(p) for p in gt_paths]
 
     def frames() -> Iterable[tuple[int, Boxes3D]]:
-        for k, path in enumerate(gt_paths):
+        for k, path in enumerate(paths):
             offset = (k + 1) << 40  # separate id spaces per file
             calib = Path(path).parent / "calibration.json"
             cameras = read_calibration(calib).cameras if calib.is_file() and box_yaw_every > 0 else None
@@ -394,7 +411,9 @@ def learn_priors(gt_paths: Iterable[str | Path], *, interval: int = 10,
                     edges.add(b, gt.visible, cameras)
                 yield frame, b.with_(track_id=b.track_id + offset)
 
-    pri = learn_priors_from_frames(frames(), interval=interval, min_displacement=min_displacement)
+    calib = [p.parent / "calibration.json" for p in paths if (p.parent / "calibration.json").is_file()]
+    fps = float(np.median([c.fps for c in read_calibration(calib[0]).cameras.values()])) if calib else 30.0
+    pri = learn_priors_from_frames(frames(), interval=interval, min_displacement=min_displacement, fps=fps)
     bye = silhouettes.median()  # NaN for classes without samples (no calibration beside the GT: all)
     return replace(pri, unseen_fraction=rows[1] / rows[0] if rows[0] else float("nan"), box_yaw_error=bye,
                    edge_offset=edges.median())

@@ -118,7 +118,7 @@ class Pipeline:
         sc = config.state
         if sc.enabled == "on" or (sc.enabled == "auto" and self.priors.unseen_fraction > sc.auto_unseen_fraction):
             fps = float(np.median([c.fps for c in scene.cameras.values()]))
-            self.states = TrackStates(config.state, fps, rigid=self.lifter.rigid)
+            self.states = TrackStates(config.state, fps, rigid=self.lifter.rigid, max_speed=self.priors.max_speed)
         self.inflate_backend = resolve(config.run.inflate)[0]  # a backend that is not installed fails here
         self._depth: dict[str, Any] = {}
         self._depth_buffers: dict[tuple[str, int], RegionBuffer] = {}  # (camera, slot) -> reused region frame

@@ -26,6 +26,9 @@ class StateConfig:
                                         "which the stage runs", lo=0.0, hi=1.0)
     smooth: bool = param(False, "output the filtered centre of a constant-velocity Kalman filter on the floor "
                          "plane instead of the frame's fitted centre (less jitter, a little lag)")
+    speed_cap: float = param(3.0, "an output centre moves at most this many times its class's top speed (the "
+                             "priors' max_speed, learned by `mtmc3d priors`) from the track's previous output; "
+                             "0 = no bound", lo=0.0)
     acceleration: tuple = param((2.0, 1.0, 1.0, 1.0, 2.0, 2.0), "per class, the filter's acceleration noise "
                                 "(m/s^2): higher follows turns faster but smooths less", lo=0.0, lo_open=True,
                                 per_class=True)

@@ -9,6 +9,10 @@ keeps per global id
 * a size: the fitted size's exponential moving average for classes not boxed at the prior size;
 * a yaw: while the filtered speed is below ``yaw_still_speed`` the doubled-angle (modulo pi) running mean of
   the frame's yaws, so a still object's box does not flicker between footprint estimates;
+* a speed bound: an output centre moves at most ``speed_cap`` times its class's top speed (learned from a
+  training scene's ground truth, :attr:`mtmc3d.lift.priors.ClassPriors.max_speed`) from the track's previous
+  output, so a fit that jumps (a new view, a view cut by the image border, a cluster of another object) moves
+  the box no faster than the object could move (the filter itself takes the measurement as it is);
 * coasting: a track that was output on at least ``coast_min_frames`` frames and that no camera gives a box
   for keeps a predicted box (velocity decaying, speed capped) for up to ``coast_seconds[class]``, unless that
   box overlaps one of the frame's observed boxes (the object is already there under another id).
@@ -30,7 +34,7 @@ from mtmc3d.state.config import StateConfig
 
 Evidence = Callable[[Boxes3D], np.ndarray]
 # the per-slot arrays of TrackStates, one row per live state (grown by _slots, filtered by _prune)
-_FIELDS = ("gid", "x", "P", "t", "last_seen", "hits", "cls", "size", "yaw", "yaw_vec", "score")
+_FIELDS = ("gid", "x", "P", "t", "last_seen", "hits", "cls", "size", "yaw", "yaw_vec", "score", "out_xy", "out_t")
 
 
 class TrackStates:
@@ -40,14 +44,21 @@ class TrackStates:
         config: the stage's settings.
         fps: frame rate (frames -> seconds).
         rigid: (C,) classes whose size is the prior's (their fitted size is passed through, not averaged).
+        max_speed: (C,) the classes' top speeds (m/s; NaN: the largest of the others; all NaN or None: no
+            bound).
     """
 
-    def __init__(self, config: StateConfig, fps: float = 30.0, rigid: np.ndarray | None = None) -> None:
+    def __init__(self, config: StateConfig, fps: float = 30.0, rigid: np.ndarray | None = None,
+                 max_speed: np.ndarray | None = None) -> None:
         self.config = config
         self.fps = float(fps) if fps > 0 else 30.0
         self.rigid = np.zeros(NUM_CLASSES, dtype=bool) if rigid is None else np.asarray(rigid, dtype=bool)
         self._acc = np.asarray(config.acceleration, dtype=np.float64)
         self._meas = np.asarray(config.measurement_noise, dtype=np.float64)
+        top = np.full(NUM_CLASSES, np.nan) if max_speed is None else np.asarray(max_speed, dtype=np.float64).copy()
+        if np.isfinite(top).any():  # a class the training scene did not have: the fastest class's bound
+            top[~np.isfinite(top)] = np.nanmax(top)
+        self._step = config.speed_cap * top / self.fps if config.speed_cap > 0 else np.full(NUM_CLASSES, np.nan)
         self._coast = np.round(np.asarray(config.coast_seconds, dtype=np.float64) * self.fps).astype(np.int64)
         self.gid = np.zeros(0, dtype=np.int64)
         self.x = np.zeros((0, 4))            # x, y, vx, vy
@@ -60,6 +71,8 @@ class TrackStates:
         self.yaw = np.zeros(0)
         self.yaw_vec = np.zeros((0, 2))      # doubled-angle running mean (cos 2y, sin 2y)
         self.score = np.zeros(0)
+        self.out_xy = np.zeros((0, 2))       # the centre last output, and its frame (-1: none yet)
+        self.out_t = np.zeros(0, dtype=np.int64)
         self.coasted = 0                     # boxes output by coasting so far
         self.seen_gone = 0                   # coasting stopped because a camera saw through the prediction
 
@@ -114,7 +127,8 @@ class TrackStates:
             fresh = {"gid": gids[new], "x": x0, "P": P0, "t": np.full(m, frame), "last_seen": np.full(m, frame),
                      "hits": np.zeros(m, dtype=np.int64), "cls": c, "size": boxes.size[new], "yaw": boxes.yaw[new],
                      "yaw_vec": np.stack([np.cos(2 * boxes.yaw[new]), np.sin(2 * boxes.yaw[new])], axis=1),
-                     "score": boxes.score[new]}
+                     "score": boxes.score[new], "out_xy": boxes.centre[new, :2],
+                     "out_t": np.full(m, -1, dtype=np.int64)}
             base = self.gid.size
             for name in _FIELDS:
                 setattr(self, name, np.concatenate([getattr(self, name), fresh[name]]))
@@ -185,7 +199,22 @@ class TrackStates:
             use = loose & ~fresh
             centre[use, :2] = x[use, :2]
         centre[:, 2] = 0.5 * size[:, 2]
+        centre[:, :2] = self._bounded(slot, frame, centre[:, :2], boxes.class_id)
         return boxes.with_(centre=centre, size=size.copy(), yaw=yaw)
+
+    def _bounded(self, slot: IntArray, frame: int, xy: FloatArray, cls: IntArray) -> FloatArray:
+        """``xy`` (n, 2) moved towards the slots' previous outputs so that none moves faster than the speed
+        bound; records them as the slots' last outputs."""
+        prev = self.out_t[slot]
+        lim = self._step[cls] * (frame - prev)
+        d = xy - self.out_xy[slot]
+        dist = np.hypot(d[:, 0], d[:, 1])
+        over = (prev >= 0) & np.isfinite(lim) & (dist > lim)
+        if over.any():
+            xy = xy.copy()
+            xy[over] = self.out_xy[slot[over]] + d[over] * (lim[over] / dist[over])[:, None]
+        self.out_xy[slot], self.out_t[slot] = xy, frame
+        return xy
 
     def _coast_boxes(self, frame: int, observed: Boxes3D, absent: Evidence | None) -> Boxes3D:
         c = self.config
@@ -219,5 +248,6 @@ class TrackStates:
             self.seen_gone += int(gone.sum())
             keep &= ~gone
         out = out[keep]
+        self.out_xy[cand[keep]], self.out_t[cand[keep]] = out.centre[:, :2], frame
         self.coasted += len(out)
         return out
