@@ -426,7 +426,7 @@ def stable_argsort(values: FloatArray) -> npt.NDArray[np.intp]:
 
 def view_positions(clouds: Sequence[tuple[FloatArray, FloatArray]], views: Any, footprint_wl: FloatArray, *,
                    low: float = 5.0, high: float = 95.0, max_points: int = 0,
-                   cut: FloatArray | None = None) -> FloatArray:
+                   cut: FloatArray | None = None, compiled: bool = False) -> FloatArray:
     """(n, 2) world floor position of each single-view object from its points (the association's cue).
 
     Object ``k``'s cloud ``clouds[k] = (points (m, 3), weights (m,))`` was seen from the camera at
@@ -440,7 +440,7 @@ def view_positions(clouds: Sequence[tuple[FloatArray, FloatArray]], views: Any, 
     image bottom) is placed along the line of sight from its ``high`` percentile, the far face, minus that
     half side. NaN without points or view. A cloud of more than
     ``max_points`` points is read with a fixed stride (0 = all). Cost: two sorts of those points
-    (:func:`grouped_step_quantiles`), O(n log n).
+    (:func:`grouped_step_quantiles`, with ``compiled`` by its numba twin), O(n log n).
     """
     n = len(clouds)
     out = np.full((n, 2), np.nan)
@@ -464,9 +464,9 @@ def view_positions(clouds: Sequence[tuple[FloatArray, FloatArray]], views: Any, 
     v = np.stack([-u[:, 1], u[:, 0]], axis=1)
     a = np.einsum("ij,ij->i", p, u[obj])
     b = np.einsum("ij,ij->i", p, v[obj])
-    qa2 = grouped_step_quantiles(a, w, obj, ok.size, np.array([low, high]) / 100.0)
+    qa2 = grouped_step_quantiles(a, w, obj, ok.size, np.array([low, high]) / 100.0, compiled=compiled)
     qa = qa2[:, 0]
-    qb = grouped_step_quantiles(b, w, obj, ok.size, np.array([low, high]) / 100.0)
+    qb = grouped_step_quantiles(b, w, obj, ok.size, np.array([low, high]) / 100.0, compiled=compiled)
     along = qa + 0.25 * (footprint_wl[ok, 0] + footprint_wl[ok, 1])
     far = getattr(views, "far", None)
     if far is not None and np.any(far):
@@ -486,10 +486,18 @@ def view_positions(clouds: Sequence[tuple[FloatArray, FloatArray]], views: Any, 
 
 
 def grouped_step_quantiles(values: FloatArray, weights: FloatArray, obj: npt.NDArray[np.intp], n: int,
-                           q: FloatArray) -> FloatArray:
+                           q: FloatArray, *, compiled: bool = False) -> FloatArray:
     """(n, len(q)) weighted quantiles of each group (``obj`` = group 0..n-1 of each value, weights > 0) as
     the first sorted value whose cumulative weight reaches ``q`` of the group's total (no interpolation):
-    one lexsort of all values instead of a sort per group. NaN for empty groups."""
+    one lexsort of all values instead of a sort per group. NaN for empty groups. With ``compiled``, the numba
+    twin (:func:`mtmc3d.lift.observe_kernels.step_quantiles`: a sort per group, the same bits) where it
+    applies."""
+    if compiled:
+        from mtmc3d.lift.observe_kernels import step_quantiles
+
+        got = step_quantiles(values, weights, obj, n, q)
+        if got is not None:
+            return got
     out = np.full((n, q.shape[0]), np.nan)
     if values.size == 0:
         return out

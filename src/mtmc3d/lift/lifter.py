@@ -221,6 +221,7 @@ class Lifter:
         self._pool: ThreadPoolExecutor | None = None  # the DBSCAN helper thread (lift.threads = 2), made on first use
         if config.kernels == "numba":  # asked for explicitly: fail now, naming the setting, when it cannot run
             self._use_kernels()
+            self._use_observe_kernels()
 
     def close(self) -> None:
         if self._pool is not None:
@@ -233,6 +234,13 @@ class Lifter:
     def _use_kernels(self) -> bool:
         """Whether the numba kernel labels the voxels (:func:`mtmc3d.lift.kernels.usable`, decided on first use)."""
         from mtmc3d.lift.kernels import usable
+
+        return usable(self.config.kernels)
+
+    def _use_observe_kernels(self) -> bool:
+        """Whether the numba twins sample the masks and take the single-view quantiles
+        (:func:`mtmc3d.lift.observe_kernels.usable`)."""
+        from mtmc3d.lift.observe_kernels import usable
 
         return usable(self.config.kernels)
 
@@ -285,7 +293,7 @@ class Lifter:
                 cut = np.zeros((len(rows), 2))
                 cut[has] = vw.cut[slot[has]]
             pos = view_positions(clouds, vw, self.priors.size[cls, :2], low=self.config.percentile_low,
-                                 high=self.config.percentile_high, cut=cut)
+                                 high=self.config.percentile_high, cut=cut, compiled=self._use_observe_kernels())
             for k, (cam, r) in enumerate(rows):
                 out[cam][r] = pos[k]
             for cam in out:
@@ -585,7 +593,8 @@ class Lifter:
                 rr, cc, z, counts, wts = camera_samples(
                     geom, depth, masks.roi, masks.masks, masks.step, [r for _, r in inside],
                     [caps[t] for t, _ in inside], [spacing[t] for t, _ in inside],
-                    stride=cfg.pixel_stride, depth_min=cfg.depth_min, depth_max=cfg.depth_max)
+                    stride=cfg.pixel_stride, depth_min=cfg.depth_min, depth_max=cfg.depth_max,
+                    compiled=self._use_observe_kernels())
                 self._warn("empty_mask_or_invalid_depth", int(np.count_nonzero(counts == 0)), frame, cam)
                 pts = geom.backproject(rr, cc, z)
                 wfull = np.repeat(wts * self.pixel_weight[cam], counts)

@@ -1,0 +1,269 @@
+"""Compiled kernels of the lift's observe side (optional: numba, ``pip install mtmc3d[fast]``): the grouped
+step quantiles of the single-view positions and the strided mask samples of a camera's views.
+
+:func:`step_quantiles` is :func:`mtmc3d.lift.boxfit.grouped_step_quantiles` without its global ``lexsort``:
+the values are grouped by a stable counting sort on the group index and each group sorted on its own by a
+stable merge sort, which is the lexsort's order; the cumulative weights are then summed in that order
+(sequentially, as ``np.cumsum``) and each quantile is the first sorted value whose cumulative weight reaches
+``q`` of its group's total (a binary search within the group, which on non-decreasing cumulative weights
+finds the index ``np.searchsorted`` finds, clipped to the group). The same bits as the numpy path for
+non-negative weights and values without NaN (the wrapper sends other inputs to it). O(n log(n / groups)).
+
+:func:`strided_samples` is :func:`mtmc3d.lift.pointcloud._strided_samples` in one compiled pass over the
+views of a camera: for view ``a`` every ``f[a]``-th mask row and column, the depth at that pixel (as
+float64) where the mask is set and the depth lies strictly within ``(depth_min, depth_max)`` (NaN fails);
+the view index, full-image row and column of each kept sample, in view order and row-major within a view.
+The masks are passed laid end to end. O(sampled grid cells).
+
+Both are the numpy paths' compiled twins; the numpy paths stay the fallback (``lift.kernels = "numpy"`` or
+no numba) and the test oracles (tests/test_lift_observe_kernels.py).
+"""
+
+from __future__ import annotations
+
+import functools
+import logging
+import os
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+log = logging.getLogger(__name__)
+
+
+def usable(mode: str) -> bool:
+    """Whether these kernels run for ``lift.kernels = mode`` (as :func:`mtmc3d.lift.kernels.usable`, whose
+    probe decides whether numba runs at all; these kernels compile on their own first use)."""
+    from mtmc3d.lift.kernels import usable as lift_usable
+
+    if not lift_usable(mode):
+        return False
+    ok, why = _probe()
+    if not ok and mode == "numba":
+        from mtmc3d.core.errors import ConfigError
+
+        raise ConfigError(f"config lift.kernels: 'numba': the observe kernels are unavailable ({why})")
+    return ok
+
+
+@functools.cache
+def _probe() -> tuple[bool, str]:
+    """Compile (or load) both kernels for every signature used, once per process."""
+    try:
+        sq, ss = _compiled()
+        one = np.ones(2)
+        sq(one, one, np.zeros(2, dtype=np.int64), 1, np.array([0.5]), np.full((1, 1), np.nan))
+        for dt in (np.float32, np.float64):
+            e = np.zeros(4, dtype=np.int64)
+            ss(np.ones((2, 2), dtype=dt), np.ones(4, dtype=np.bool_), np.array([[0, 2, 2, 1, 0, 0, 1, 0]]),
+               0.1, 80.0, e, e, e, np.zeros(4))
+    except Exception as exc:
+        log.warning("lift: the numba observe kernels are unavailable (%s); the numpy path runs", exc)
+        return False, f"{type(exc).__name__}: {exc}"
+    return True, ""
+
+
+@functools.cache
+def _compiled() -> tuple[Any, Any]:
+    """The jitted kernels ``(step_quantiles, strided_samples)``, compiled on first use, then loaded from numba's
+    on-disk cache (beside this file, else in NUMBA_CACHE_DIR; without either, compiled once per process)."""
+    import numba
+
+    global _select_nb  # the kernel calls it by name; numba resolves it at compile time
+    cache = os.access(os.path.dirname(os.path.abspath(__file__)), os.W_OK) or bool(os.environ.get("NUMBA_CACHE_DIR"))
+    jit = numba.njit(cache=cache, nogil=True)
+    _select_nb = jit(_select)
+    return jit(_step_quantiles), jit(_strided_samples)
+
+
+# ---------------------------------------------------------------------------------------- step quantiles
+def _step_quantiles(values: Any, weights: Any, obj: Any, n: int, q: Any, out: Any) -> None:  # pragma: no cover
+    """In place: ``out`` (n, len(q)), pre-filled with NaN, the step quantiles of each non-empty group (see
+    the module docstring; ``weights`` finite and >= 0, ``values`` and ``q`` without NaN)."""
+    m = values.shape[0]
+    counts = np.zeros(n, dtype=np.int64)
+    grouped = True  # obj non-decreasing: the stable grouping is the identity
+    for i in range(m):
+        counts[obj[i]] += 1
+        if i and obj[i] < obj[i - 1]:
+            grouped = False
+    start = np.zeros(n + 1, dtype=np.int64)
+    for g in range(n):
+        start[g + 1] = start[g] + counts[g]
+    perm = np.arange(m)
+    if not grouped:  # stable counting sort by group
+        fill = start[:n].copy()
+        for i in range(m):
+            perm[fill[obj[i]]] = i
+            fill[obj[i]] += 1
+    acc = 0.0
+    for g in range(n):
+        a, b = start[g], start[g + 1]
+        if b == a:
+            continue
+        size = b - a
+        vals = np.empty(size)
+        for k in range(size):
+            vals[k] = values[perm[a + k]]
+        w0 = weights[perm[a]]
+        same = True
+        for k in range(1, size):
+            if weights[perm[a + k]] != w0:
+                same = False
+                break
+        cw = np.empty(size)
+        if same:  # one weight: the cumulative weights do not depend on the order, the sorted values suffice
+            for k in range(size):
+                acc = acc + w0
+                cw[k] = acc
+            base = cw[0] - w0
+            sv = vals  # selected in place below (quickselect), no sort
+        else:
+            o = np.argsort(vals, kind="mergesort")  # stable: ties keep increasing index, as lexsort
+            for k in range(size):
+                acc = acc + weights[perm[a + o[k]]]
+                cw[k] = acc
+            base = cw[0] - weights[perm[a + o[0]]]
+            sv = vals[o]
+        total = cw[size - 1] - base
+        for j in range(q.shape[0]):
+            t = base + q[j] * total
+            lo, hi = 0, size  # first index with cw >= t (size if none), clipped to the group
+            while lo < hi:
+                mid = (lo + hi) // 2
+                if cw[mid] < t:
+                    lo = mid + 1
+                else:
+                    hi = mid
+            r = lo if lo < size else size - 1
+            x = _select_nb(sv, r) if same else sv[r]
+            if same and x == 0.0:  # -0.0 and 0.0 tie: the stable order (increasing index) picks the sign
+                below = 0
+                for k in range(size):
+                    if values[perm[a + k]] < 0.0:
+                        below += 1
+                c = 0
+                for k in range(size):
+                    if values[perm[a + k]] == 0.0:
+                        if c == r - below:
+                            x = values[perm[a + k]]
+                            break
+                        c += 1
+            out[g, j] = x
+
+
+def _select(a: Any, k: int) -> float:  # pragma: no cover - compiled
+    """The ``k``-th smallest of ``a`` (no NaN), partially reordering ``a`` in place (Wirth's quickselect,
+    pivot the current ``a[k]``; O(len(a)) expected)."""
+    lo, hi = 0, a.shape[0] - 1
+    while lo < hi:
+        x = a[k]
+        i, j = lo, hi
+        while True:
+            while a[i] < x:
+                i += 1
+            while x < a[j]:
+                j -= 1
+            if i <= j:
+                t = a[i]
+                a[i] = a[j]
+                a[j] = t
+                i += 1
+                j -= 1
+            if i > j:
+                break
+        if j < k:
+            lo = i
+        if k < i:
+            hi = j
+    return a[k]
+
+
+_select_nb = _select  # replaced by its jitted version in _compiled()
+
+
+def step_quantiles(values: npt.NDArray[np.float64], weights: npt.NDArray[np.float64], obj: npt.NDArray[np.intp],
+                   n: int, q: npt.NDArray[np.float64]) -> npt.NDArray[np.float64] | None:
+    """(n, len(q)) :func:`mtmc3d.lift.boxfit.grouped_step_quantiles` by the compiled kernel, or None where the
+    inputs are outside what it reproduces bit for bit (NaN values or quantiles, negative or non-finite weights
+    or a total near overflow, groups outside ``0..n-1``): the caller runs the numpy path then. Needs numba."""
+    values = np.ascontiguousarray(values, dtype=np.float64)
+    weights = np.ascontiguousarray(weights, dtype=np.float64)
+    obj = np.ascontiguousarray(obj, dtype=np.int64)
+    if values.size and (np.isnan(values).any() or not (weights >= 0).all() or not np.isfinite(weights).all()
+                        or not float(weights.sum()) < 1e300 or obj.min() < 0 or obj.max() >= n
+                        or np.isnan(q).any()):
+        return None  # (the sum bound keeps the cumulative weights finite: no NaN totals)
+    out = np.full((n, q.shape[0]), np.nan)
+    _compiled()[0](values, weights, obj, int(n), np.ascontiguousarray(q, dtype=np.float64), out)
+    return out
+
+
+# -------------------------------------------------------------------------------------- strided samples
+def _strided_samples(depth: Any, masks: Any, meta: Any, depth_min: float, depth_max: float,
+                     v: Any, rows: Any, cols: Any, z: Any) -> int:  # pragma: no cover - compiled
+    """Write the samples of every view (``meta`` rows: mask offset, mask height, mask width, f, x0, y0, es,
+    unused) to ``v``, ``rows``, ``cols``, ``z`` (sized for all grid cells); returns how many."""
+    k = 0
+    for a in range(meta.shape[0]):
+        off, mh, mw, f, x0, y0, es = meta[a, 0], meta[a, 1], meta[a, 2], meta[a, 3], meta[a, 4], meta[a, 5], meta[a, 6]
+        ii = 0
+        for i in range(0, mh, f):
+            jj = 0
+            for j in range(0, mw, f):
+                if masks[off + i * mw + j]:
+                    y = y0 + es * ii
+                    x = x0 + es * jj
+                    zz = np.float64(depth[y, x])
+                    if zz > depth_min and zz < depth_max:
+                        v[k] = a
+                        rows[k] = y
+                        cols[k] = x
+                        z[k] = zz
+                        k += 1
+                jj += 1
+            ii += 1
+    return k
+
+
+def strided_samples(depth: npt.NDArray[np.floating], rois: list[list[int]], masks: Sequence[npt.NDArray[np.bool_]],
+                    steps: list[int], views: Sequence[int], f: Sequence[int], depth_min: float, depth_max: float
+                    ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.int64],
+                               npt.NDArray[np.float64]]:
+    """:func:`mtmc3d.lift.pointcloud._strided_samples` by the compiled kernel (depth float32 or float64, 2-D):
+    the same ``(view index, rows, cols, z)``; raises the same ValueError for a mask that does not match its
+    crop. Needs numba."""
+    H, W = depth.shape
+    meta = np.zeros((len(views), 8), dtype=np.int64)
+    parts = []
+    off = 0
+    cells = 0
+    for a, r in enumerate(views):
+        x0, y0, x1, y1 = rois[r]
+        fa = int(f[a])
+        es = steps[r] * fa
+        mk = masks[r]
+        mh, mw = mk.shape
+        gh, gw = -(-mh // fa), -(-mw // fa)
+        dh = len(range(*slice(y0, y1, es).indices(H)))
+        dw = len(range(*slice(x0, x1, es).indices(W)))
+        if (gh, gw) != (dh, dw):
+            raise ValueError(f"mask {r}: shape {mk.shape} does not match its crop {rois[r]} at step {steps[r]}")
+        if gh * gw:  # a non-empty grid starts inside the image (x0 < W, y0 < H, both >= 0 after clipping)
+            y0n, x0n = slice(y0, y1, es).indices(H)[0], slice(x0, x1, es).indices(W)[0]
+            meta[a, :7] = (off, mh, mw, fa, x0n, y0n, es)
+            parts.append(mk.ravel())
+            off += mh * mw
+            cells += gh * gw
+        else:
+            meta[a, :7] = (off, 0, 0, 1, 0, 0, 1)
+    flat = np.concatenate(parts) if parts else np.zeros(0, dtype=np.bool_)
+    v = np.empty(cells, dtype=np.int64)
+    rows = np.empty(cells, dtype=np.int64)
+    cols = np.empty(cells, dtype=np.int64)
+    z = np.empty(cells, dtype=np.float64)
+    k = _compiled()[1](np.ascontiguousarray(depth), np.ascontiguousarray(flat, dtype=np.bool_), meta,
+                       float(depth_min), float(depth_max), v, rows, cols, z)
+    return v[:k], rows[:k], cols[:k], z[:k]

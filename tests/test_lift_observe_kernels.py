@@ -1,0 +1,200 @@
+"""The observe side's numba twins (mtmc3d.lift.observe_kernels) pinned bit for bit against the numpy paths they
+replace: the grouped step quantiles of the single-view positions and the strided mask samples of a camera's
+views, on random inputs with ties, empty groups and views, NaN depth and one view; and a Lifter's observe with
+and without the kernels."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mtmc3d.geometry.camera import Camera
+from mtmc3d.lift import observe_kernels
+from mtmc3d.lift.boxfit import grouped_step_quantiles, view_positions
+from mtmc3d.lift.kernels import HAVE_NUMBA
+from mtmc3d.lift.pointcloud import PixelGeometry, _strided_samples, camera_samples
+from mtmc3d.lift.segment import grid_shape
+
+pytestmark = pytest.mark.skipif(not HAVE_NUMBA, reason="numba not installed")
+
+
+def _same(a: np.ndarray, b: np.ndarray) -> None:
+    assert a.dtype == b.dtype and a.shape == b.shape
+    assert a.tobytes() == b.tobytes()
+
+
+@pytest.mark.parametrize("seed, m, n, sort_obj, ties, const_w", [
+    (0, 0, 0, True, False, False), (1, 0, 3, True, False, True), (2, 1, 1, True, False, True),
+    (3, 50, 1, True, True, False), (4, 2000, 40, True, False, False), (5, 2000, 40, False, False, False),
+    (6, 3000, 60, False, True, False), (7, 500, 200, True, True, False), (8, 3000, 30, True, True, True),
+    (9, 3000, 30, False, True, True), (10, 4000, 20, True, False, True), (11, 40, 40, True, True, True),
+])
+def test_step_quantiles_equal_numpy(seed, m, n, sort_obj, ties, const_w):
+    """Same bits as the lexsort path: grouped or shuffled groups, empty groups, one value, tied values with
+    different weights (the stable order decides the cumulative weights), zero weights, one weight per group
+    (the quickselect path), +-0.0 ties (the stable order picks the sign)."""
+    rng = np.random.default_rng(seed)
+    obj = rng.integers(0, max(n, 1), size=m).astype(np.intp)
+    if sort_obj:
+        obj = np.sort(obj)
+    values = rng.normal(0, 3, size=m)
+    if ties:
+        values = np.round(values, 0)
+        values[rng.random(m) < 0.1] = -0.0
+        values[rng.random(m) < 0.3] = 0.0
+    weights = rng.choice([1.0, 2.25, 4.0, 0.0, 1e-3], size=m) if ties else rng.uniform(0.5, 9, size=m)
+    if const_w:
+        weights = rng.choice([1.0, 2.25, 0.7, 16.0], size=max(n, 1))[obj]
+    q = np.array([0.0, 0.05, 0.5, 0.95, 1.0, 0.3, 0.55])
+    ref = grouped_step_quantiles(values, weights, obj, n, q)
+    got = observe_kernels.step_quantiles(values, weights, obj, n, q)
+    assert got is not None
+    _same(ref, got)
+    _same(ref, grouped_step_quantiles(values, weights, obj, n, q, compiled=True))
+
+
+def test_step_quantiles_leave_nan_and_negative_weights_to_numpy():
+    """NaN values or negative weights: the kernel declines, the compiled call still equals the numpy path."""
+    rng = np.random.default_rng(3)
+    obj = np.sort(rng.integers(0, 5, size=100)).astype(np.intp)
+    values, weights = rng.normal(size=100), rng.uniform(1, 2, size=100)
+    q = np.array([0.05, 0.95])
+    bad_v = values.copy()
+    bad_v[7] = np.nan
+    bad_w = weights.copy()
+    bad_w[3] = -1.0
+    for v, w in ((bad_v, weights), (values, bad_w)):
+        assert observe_kernels.step_quantiles(v, w, obj, 5, q) is None
+        _same(grouped_step_quantiles(v, w, obj, 5, q), grouped_step_quantiles(v, w, obj, 5, q, compiled=True))
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_view_positions_compiled_equal_numpy(seed):
+    """view_positions with the compiled quantiles = without, including objects without points or view."""
+    rng = np.random.default_rng(seed)
+    clouds, obj, xy = [], [], []
+    for k in range(25):
+        m = int(rng.integers(0, 400)) if k % 7 else 0
+        c = rng.uniform(-10, 10, 2)
+        p = np.column_stack([c + rng.normal(0, 0.5, size=(m, 2)), rng.uniform(0, 2, m)])
+        clouds.append((p, np.full(m, float(rng.choice([1.0, 4.0, 2.25])))))
+        if k % 5:
+            obj.append(k)
+            xy.append(rng.uniform(-20, 20, 2))
+
+    class Views:
+        pass
+
+    views = Views()
+    views.obj = np.array(obj, dtype=np.intp)
+    views.xy = np.array(xy).reshape(-1, 2)
+    views.far = rng.random(len(obj)) < 0.2
+    wl = rng.uniform(0.4, 2.0, size=(25, 2))
+    cut = np.zeros((25, 2))
+    cut[::3] = [0.0, 1.0]
+    for kw in ({}, {"cut": cut}, {"max_points": 50}):
+        _same(view_positions(clouds, views, wl, **kw), view_positions(clouds, views, wl, compiled=True, **kw))
+
+
+def _camera_case(seed: int, dtype: type) -> tuple:
+    cam = Camera.look_at("Camera", [5.0, -4.0, 3.5], [0.0, 0.0, 0.5], width=200, height=150, hfov_deg=60)
+    g = PixelGeometry.build(cam)
+    rng = np.random.default_rng(seed)
+    depth = rng.uniform(2, 9, size=(150, 200)).astype(dtype)
+    depth[rng.random((150, 200)) < 0.15] = np.nan
+    depth[rng.random((150, 200)) < 0.05] = 0.0
+    depth[100:, 150:] = np.nan  # a view with no valid depth
+    rois, masks, steps = [], [], []
+    for k in range(12):
+        x0, y0 = int(rng.integers(0, 150)), int(rng.integers(0, 100))
+        x1, y1 = min(200, x0 + int(rng.integers(1, 80))), min(150, y0 + int(rng.integers(1, 90)))
+        if k == 3:
+            x0 = x1 = 40  # empty crop
+        if k == 4:
+            x0, y0, x1, y1 = 160, 110, 190, 140
+        if k == 5:
+            x0, y0, x1, y1 = 190, 140, 200, 150  # at the image corner
+        s = int(rng.integers(1, 4))
+        rois.append([x0, y0, x1, y1])
+        steps.append(s)
+        masks.append(rng.random(grid_shape((x0, y0, x1, y1), s)) < rng.uniform(0.2, 1.0))
+    return g, depth, rois, masks, steps, rng
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_strided_samples_equal_numpy(seed, dtype):
+    """The kernel's samples = the numpy slicing's, for every stride, empty and all-NaN views, one view, none."""
+    _, depth, rois, masks, steps, rng = _camera_case(seed, dtype)
+    for views in ([], [4], [3], list(range(12)), [int(v) for v in rng.permutation(12)[:7]]):
+        f = [int(x) for x in rng.integers(1, 5, size=len(views))]
+        ref = _strided_samples(depth, rois, masks, steps, views, f, 0.1, 80.0)
+        got = observe_kernels.strided_samples(depth, rois, masks, steps, views, f, 0.1, 80.0)
+        for a, b in zip(ref, got, strict=True):
+            _same(a, b)
+
+
+def test_strided_samples_mismatched_mask_raises():
+    _, depth, rois, masks, steps, _ = _camera_case(0, np.float32)
+    masks[2] = np.ones((masks[2].shape[0] + 1, masks[2].shape[1]), dtype=bool)
+    for fn in (_strided_samples, observe_kernels.strided_samples):
+        with pytest.raises(ValueError, match="does not match"):
+            fn(depth, rois, masks, steps, [2], [1], 0.1, 80.0)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_camera_samples_compiled_equal_numpy(seed):
+    """camera_samples with the kernel = without (caps, spacing bounds resampling some views)."""
+    g, depth, rois, masks, steps, rng = _camera_case(seed, np.float32)
+    roi, step = np.array(rois, dtype=np.int64), np.array(steps, dtype=np.int64)
+    views = [int(v) for v in rng.permutation(12)[:10]] + [3, 4]
+    caps = [int(c) for c in rng.choice([0, 30, 120, 400], size=len(views))]
+    spacing = [float(s) for s in rng.choice([np.inf, 0.01, 0.03, 0.2], size=len(views))]
+    for stride in (1, 2):
+        kw = {"stride": stride, "depth_min": 0.1, "depth_max": 80.0}
+        ref = camera_samples(g, depth, roi, masks, step, views, caps, spacing, **kw)
+        got = camera_samples(g, depth, roi, masks, step, views, caps, spacing, compiled=True, **kw)
+        for a, b in zip(ref, got, strict=True):
+            _same(a, b)
+
+
+def test_observe_with_and_without_kernels():
+    """A Lifter's observe of a rendered frame gives the same positions and kept points with lift.kernels numba
+    and numpy."""
+    from mtmc3d.core.types import Boxes3D, Detections
+    from mtmc3d.lift import LiftConfig, Lifter
+    from mtmc3d.sim.cuboids import project_boxes, render, ring_cameras
+
+    cams = ring_cameras(3, radius=9.0, height=4.0, width=480, height_px=270, hfov_deg=70, target=(0, 0, 0.6))
+    rng = np.random.default_rng(2)
+    n = 6
+    cls = np.array([0, 0, 1, 2, 5, 0])
+    size = np.array([[0.6, 0.46, 1.8], [0.6, 0.46, 1.7], [1.16, 2.02, 2.5], [0.7, 0.45, 0.43], [0.54, 0.8, 1.7],
+                     [0.6, 0.5, 1.75]])
+    xy = np.array([[-2.5, -2.0], [0.0, -2.2], [2.4, 0.0], [-2.0, 1.8], [0.3, 2.2], [0.2, 0.0]])
+    xy += rng.normal(0, 0.1, (n, 2))
+    gt = Boxes3D(centre=np.column_stack([xy, size[:, 2] / 2]), size=size, yaw=rng.uniform(-1, 1, n), class_id=cls,
+                 track_id=np.arange(n))
+    depth, tracked = {}, {}
+    for cid, cam in cams.items():
+        depth[cid], inst = render(cam, gt)
+        xyxy = project_boxes(cam, gt, inst)
+        vis = np.flatnonzero(np.all(np.isfinite(xyxy), axis=1))
+        tracked[cid] = Detections(xyxy=xyxy[vis], score=np.full(len(vis), 0.9), class_id=cls[vis],
+                                  track_id=np.arange(len(vis), dtype=np.int64))
+    outs = []
+    for mode in ("numpy", "numba"):
+        lifter = Lifter(LiftConfig(kernels=mode, yaw_refine=False), cams)
+        pos = lifter.observe(0, tracked, depth.get)
+        outs.append((pos, lifter._observed))
+    (pa, oa), (pb, ob) = outs
+    assert sorted(pa) == sorted(pb)
+    assert sum(int(np.isfinite(pa[c][:, 0]).sum()) for c in pa) >= 6
+    for c in pa:
+        _same(pa[c], pb[c])
+    assert oa[1].keys() == ob[1].keys()
+    for k in oa[1]:
+        (p1, w1), *_ = oa[1][k]
+        (p2, w2), *_ = ob[1][k]
+        _same(p1, p2)
+        _same(w1, w2)
