@@ -454,7 +454,8 @@ def view_positions(clouds: Sequence[tuple[FloatArray, FloatArray]], views: Any, 
     p = np.concatenate([clouds[k][0][::st, :2] for k, st in zip(ok.tolist(), step.tolist(), strict=True)])
     w = np.concatenate([clouds[k][1][::st] for k, st in zip(ok.tolist(), step.tolist(), strict=True)])
     w = w.astype(np.float64, copy=False)
-    obj = np.repeat(np.arange(ok.size), -(-counts[ok] // step))
+    per = -(-counts[ok] // step)  # points read per object
+    obj = np.repeat(np.arange(ok.size), per)
     wsum = np.bincount(obj, weights=w, minlength=ok.size)
     mean = np.stack([np.bincount(obj, weights=w * p[:, 0], minlength=ok.size),
                      np.bincount(obj, weights=w * p[:, 1], minlength=ok.size)], axis=1) / wsum[:, None]
@@ -462,8 +463,8 @@ def view_positions(clouds: Sequence[tuple[FloatArray, FloatArray]], views: Any, 
     norm = np.hypot(u[:, 0], u[:, 1])
     u = np.where(norm[:, None] > 0, u / np.maximum(norm, 1e-300)[:, None], np.array([1.0, 0.0]))
     v = np.stack([-u[:, 1], u[:, 0]], axis=1)
-    a = np.einsum("ij,ij->i", p, u[obj])
-    b = np.einsum("ij,ij->i", p, v[obj])
+    a = np.einsum("ij,ij->i", p, np.repeat(u, per, axis=0))  # = u[obj], without the gather
+    b = np.einsum("ij,ij->i", p, np.repeat(v, per, axis=0))
     qa2 = grouped_step_quantiles(a, w, obj, ok.size, np.array([low, high]) / 100.0, compiled=compiled)
     qa = qa2[:, 0]
     qb = grouped_step_quantiles(b, w, obj, ok.size, np.array([low, high]) / 100.0, compiled=compiled)
