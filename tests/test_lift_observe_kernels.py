@@ -12,7 +12,7 @@ from mtmc3d.geometry.camera import Camera
 from mtmc3d.lift import observe_kernels
 from mtmc3d.lift.boxfit import grouped_step_quantiles, view_positions
 from mtmc3d.lift.kernels import HAVE_NUMBA
-from mtmc3d.lift.pointcloud import PixelGeometry, _strided_samples, camera_samples
+from mtmc3d.lift.pointcloud import PixelGeometry, camera_samples
 from mtmc3d.lift.segment import grid_shape
 
 pytestmark = pytest.mark.skipif(not HAVE_NUMBA, reason="numba not installed")
@@ -123,39 +123,57 @@ def _camera_case(seed: int, dtype: type) -> tuple:
 
 @pytest.mark.parametrize("seed", [0, 1, 2, 3])
 @pytest.mark.parametrize("dtype", [np.float32, np.float64])
-def test_strided_samples_equal_numpy(seed, dtype):
-    """The kernel's samples = the numpy slicing's, for every stride, empty and all-NaN views, one view, none."""
-    _, depth, rois, masks, steps, rng = _camera_case(seed, dtype)
-    for views in ([], [4], [3], list(range(12)), [int(v) for v in rng.permutation(12)[:7]]):
-        f = [int(x) for x in rng.integers(1, 5, size=len(views))]
-        ref = _strided_samples(depth, rois, masks, steps, views, f, 0.1, 80.0)
-        got = observe_kernels.strided_samples(depth, rois, masks, steps, views, f, 0.1, 80.0)
-        for a, b in zip(ref, got, strict=True):
-            _same(a, b)
-
-
-def test_strided_samples_mismatched_mask_raises():
-    _, depth, rois, masks, steps, _ = _camera_case(0, np.float32)
-    masks[2] = np.ones((masks[2].shape[0] + 1, masks[2].shape[1]), dtype=bool)
-    for fn in (_strided_samples, observe_kernels.strided_samples):
-        with pytest.raises(ValueError, match="does not match"):
-            fn(depth, rois, masks, steps, [2], [1], 0.1, 80.0)
-
-
-@pytest.mark.parametrize("seed", [0, 1])
-def test_camera_samples_compiled_equal_numpy(seed):
-    """camera_samples with the kernel = without (caps, spacing bounds resampling some views)."""
-    g, depth, rois, masks, steps, rng = _camera_case(seed, np.float32)
+def test_camera_samples_compiled_equal_numpy(seed, dtype):
+    """camera_samples by the kernel = the numpy path (same samples, order, counts, weights; dtypes too), with
+    caps, spacing bounds resampling some views, mask steps, empty, corner and all-NaN views, one view."""
+    g, depth, rois, masks, steps, rng = _camera_case(seed, dtype)
     roi, step = np.array(rois, dtype=np.int64), np.array(steps, dtype=np.int64)
-    views = [int(v) for v in rng.permutation(12)[:10]] + [3, 4]
-    caps = [int(c) for c in rng.choice([0, 30, 120, 400], size=len(views))]
-    spacing = [float(s) for s in rng.choice([np.inf, 0.01, 0.03, 0.2], size=len(views))]
-    for stride in (1, 2):
-        kw = {"stride": stride, "depth_min": 0.1, "depth_max": 80.0}
-        ref = camera_samples(g, depth, roi, masks, step, views, caps, spacing, **kw)
-        got = camera_samples(g, depth, roi, masks, step, views, caps, spacing, compiled=True, **kw)
-        for a, b in zip(ref, got, strict=True):
-            _same(a, b)
+    perm = [int(v) for v in rng.permutation(12)]
+    for views in (perm[:10] + [3, 4], [4], [3], [5], perm):
+        caps = [int(c) for c in rng.choice([0, 30, 120, 400], size=len(views))]
+        spacing = [float(s) for s in rng.choice([np.inf, 0.01, 0.03, 0.2], size=len(views))]
+        for stride in (1, 2, 3):
+            kw = {"stride": stride, "depth_min": 0.1, "depth_max": 80.0}
+            ref = camera_samples(g, depth, roi, masks, step, views, caps, spacing, **kw)
+            got = observe_kernels.camera_samples(depth, rois, masks, steps, views, caps, spacing, g.camera.fx,
+                                                 stride, 0.1, 80.0)
+            assert got is not None
+            for a, b in zip(ref, got, strict=True):
+                _same(a, b)
+            for a, b in zip(ref, camera_samples(g, depth, roi, masks, step, views, caps, spacing, compiled=True,
+                                                **kw), strict=True):
+                _same(a, b)
+
+
+def test_camera_samples_compiled_resamples_and_handles_no_views():
+    """The spacing bound lowers some strides in these cases (the kernel's second branch runs); no views at
+    all gives the numpy path's empty arrays."""
+    g, depth, rois, masks, steps, _ = _camera_case(1, np.float32)
+    roi, step = np.array(rois, dtype=np.int64), np.array(steps, dtype=np.int64)
+    views = list(range(12))
+    caps, spacing = [30] * 12, [0.01] * 12
+    got = observe_kernels.camera_samples(depth, rois, masks, steps, views, caps, spacing, g.camera.fx, 1, 0.1, 80.0)
+    plain = observe_kernels.camera_samples(depth, rois, masks, steps, views, caps, [np.inf] * 12, g.camera.fx, 1,
+                                           0.1, 80.0)
+    assert got is not None and plain is not None
+    assert np.any(got[4] < plain[4])  # finer strides somewhere
+    for a, b in zip(camera_samples(g, depth, roi, masks, step, views, caps, spacing), got, strict=True):
+        _same(a, b)
+    for a, b in zip(camera_samples(g, depth, roi, masks, step, [], [], []),
+                    camera_samples(g, depth, roi, masks, step, [], [], [], compiled=True), strict=True):
+        _same(a, b)
+
+
+def test_camera_samples_mismatched_mask_left_to_numpy():
+    """A mask that does not match its crop: the kernel declines and the numpy path raises as before."""
+    g, depth, rois, masks, steps, _ = _camera_case(0, np.float32)
+    masks[2] = np.ones((masks[2].shape[0] + 1, masks[2].shape[1]), dtype=bool)
+    assert observe_kernels.camera_samples(depth, rois, masks, steps, [2], [0], [np.inf], g.camera.fx, 1, 0.1,
+                                          80.0) is None
+    roi, step = np.array(rois, dtype=np.int64), np.array(steps, dtype=np.int64)
+    for compiled in (False, True):
+        with pytest.raises(ValueError, match="does not match"):
+            camera_samples(g, depth, roi, masks, step, [2], [0], [np.inf], compiled=compiled)
 
 
 def test_observe_with_and_without_kernels():

@@ -1,19 +1,23 @@
 """Compiled kernels of the lift's observe side (optional: numba, ``pip install mtmc3d[fast]``): the grouped
-step quantiles of the single-view positions and the strided mask samples of a camera's views.
+step quantiles of the single-view positions and the mask samples of a camera's views.
 
 :func:`step_quantiles` is :func:`mtmc3d.lift.boxfit.grouped_step_quantiles` without its global ``lexsort``:
-the values are grouped by a stable counting sort on the group index and each group sorted on its own by a
-stable merge sort, which is the lexsort's order; the cumulative weights are then summed in that order
-(sequentially, as ``np.cumsum``) and each quantile is the first sorted value whose cumulative weight reaches
-``q`` of its group's total (a binary search within the group, which on non-decreasing cumulative weights
-finds the index ``np.searchsorted`` finds, clipped to the group). The same bits as the numpy path for
-non-negative weights and values without NaN (the wrapper sends other inputs to it). O(n log(n / groups)).
+the values are grouped by a stable counting sort on the group index (the identity when already grouped) and
+the cumulative weights summed sequentially in sorted order, as ``np.cumsum``; each quantile is the first
+sorted value whose cumulative weight reaches ``q`` of its group's total (a binary search within the group,
+which on non-decreasing cumulative weights finds the index ``np.searchsorted`` finds, clipped to the group).
+A group of one weight (every single-view cloud: one stride per view) needs no sort, as its cumulative weights
+do not depend on the order: the value of that rank comes from a quickselect (a -0.0 / 0.0 tie resolved in
+index order, as the stable sort orders it); other groups are sorted by a stable merge sort. The same bits as
+the numpy path for finite non-negative weights and values without NaN (the wrapper sends other inputs to
+it). O(n) for one-weight groups, O(n log(n / groups)) otherwise.
 
-:func:`strided_samples` is :func:`mtmc3d.lift.pointcloud._strided_samples` in one compiled pass over the
-views of a camera: for view ``a`` every ``f[a]``-th mask row and column, the depth at that pixel (as
-float64) where the mask is set and the depth lies strictly within ``(depth_min, depth_max)`` (NaN fails);
-the view index, full-image row and column of each kept sample, in view order and row-major within a view.
-The masks are passed laid end to end. O(sampled grid cells).
+:func:`camera_samples` is :func:`mtmc3d.lift.pointcloud.camera_samples` in one compiled call per camera: per
+view the masked pixel count and :func:`~mtmc3d.lift.pointcloud.choose_stride`, the mean depth of the samples
+(summed in order, as ``np.bincount``) and the spacing bound that may lower the stride, then the samples at
+the final strides (every ``f``-th mask row and column where the mask is set and the depth, as float64, lies
+strictly within ``(depth_min, depth_max)``; NaN fails), in view order and row-major within a view. The masks
+are passed laid end to end. O(mask cells).
 
 Both are the numpy paths' compiled twins; the numpy paths stay the fallback (``lift.kernels = "numpy"`` or
 no numba) and the test oracles (tests/test_lift_observe_kernels.py).
@@ -23,6 +27,7 @@ from __future__ import annotations
 
 import functools
 import logging
+import math
 import os
 from collections.abc import Sequence
 from typing import Any
@@ -52,13 +57,12 @@ def usable(mode: str) -> bool:
 def _probe() -> tuple[bool, str]:
     """Compile (or load) both kernels for every signature used, once per process."""
     try:
-        sq, ss = _compiled()
+        sq, cs = _compiled()
         one = np.ones(2)
         sq(one, one, np.zeros(2, dtype=np.int64), 1, np.array([0.5]), np.full((1, 1), np.nan))
         for dt in (np.float32, np.float64):
-            e = np.zeros(4, dtype=np.int64)
-            ss(np.ones((2, 2), dtype=dt), np.ones(4, dtype=np.bool_), np.array([[0, 2, 2, 1, 0, 0, 1, 0]]),
-               0.1, 80.0, e, e, e, np.zeros(4))
+            cs(np.ones((2, 2), dtype=dt), np.ones(4, dtype=np.bool_), np.array([[0, 2, 2, 0, 0, 1, 1, 2]]),
+               np.array([0.1]), 100.0, 0.1, 80.0)
     except Exception as exc:
         log.warning("lift: the numba observe kernels are unavailable (%s); the numpy path runs", exc)
         return False, f"{type(exc).__name__}: {exc}"
@@ -67,7 +71,7 @@ def _probe() -> tuple[bool, str]:
 
 @functools.cache
 def _compiled() -> tuple[Any, Any]:
-    """The jitted kernels ``(step_quantiles, strided_samples)``, compiled on first use, then loaded from numba's
+    """The jitted kernels ``(step_quantiles, camera_samples)``, compiled on first use, then loaded from numba's
     on-disk cache (beside this file, else in NUMBA_CACHE_DIR; without either, compiled once per process)."""
     import numba
 
@@ -75,7 +79,7 @@ def _compiled() -> tuple[Any, Any]:
     cache = os.access(os.path.dirname(os.path.abspath(__file__)), os.W_OK) or bool(os.environ.get("NUMBA_CACHE_DIR"))
     jit = numba.njit(cache=cache, nogil=True)
     _select_nb = jit(_select)
-    return jit(_step_quantiles), jit(_strided_samples)
+    return jit(_step_quantiles), jit(_camera_samples)
 
 
 # ---------------------------------------------------------------------------------------- step quantiles
@@ -201,69 +205,109 @@ def step_quantiles(values: npt.NDArray[np.float64], weights: npt.NDArray[np.floa
     return out
 
 
-# -------------------------------------------------------------------------------------- strided samples
-def _strided_samples(depth: Any, masks: Any, meta: Any, depth_min: float, depth_max: float,
-                     v: Any, rows: Any, cols: Any, z: Any) -> int:  # pragma: no cover - compiled
-    """Write the samples of every view (``meta`` rows: mask offset, mask height, mask width, f, x0, y0, es,
-    unused) to ``v``, ``rows``, ``cols``, ``z`` (sized for all grid cells); returns how many."""
-    k = 0
-    for a in range(meta.shape[0]):
-        off, mh, mw, f, x0, y0, es = meta[a, 0], meta[a, 1], meta[a, 2], meta[a, 3], meta[a, 4], meta[a, 5], meta[a, 6]
+# ---------------------------------------------------------------------------------------- camera samples
+def _camera_samples(depth: Any, masks: Any, meta: Any, spacing: Any, fx: float, depth_min: float,
+                    depth_max: float) -> Any:  # pragma: no cover - compiled
+    """:func:`mtmc3d.lift.pointcloud.camera_samples` of the views ``meta`` (rows: mask offset in ``masks``, mask
+    height, mask width, x0, y0, mask step, base stride, pixel cap) with spacing bounds ``spacing``: returns
+    ``(rows, cols, z, counts, f)``, ``f`` the stride of each view."""
+    nv = meta.shape[0]
+    f = np.empty(nv, dtype=np.int64)
+    for a in range(nv):  # choose_stride
+        off, mh, mw, base, cap = meta[a, 0], meta[a, 1], meta[a, 2], meta[a, 6], meta[a, 7]
+        npx = 0
+        for q in range(off, off + mh * mw):
+            if masks[q]:
+                npx += 1
+        s = max(base, 1)
+        if cap > 0 and npx > cap * s * s:
+            s = max(s, int(math.ceil(math.sqrt(npx / cap))))
+        f[a] = s
+    counts = np.zeros(nv, dtype=np.int64)
+    for a in range(nv):  # the spacing bound: the mean depth of the samples at f (summed in order, as bincount)
+        if not (f[a] > meta[a, 6] and np.isfinite(spacing[a])):
+            continue
+        off, mh, mw, x0, y0, es = meta[a, 0], meta[a, 1], meta[a, 2], meta[a, 3], meta[a, 4], meta[a, 5] * f[a]
+        fa = f[a]
+        zsum = 0.0
+        n = 0
         ii = 0
-        for i in range(0, mh, f):
+        for i in range(0, mh, fa):
             jj = 0
-            for j in range(0, mw, f):
+            for j in range(0, mw, fa):
+                if masks[off + i * mw + j]:
+                    zz = np.float64(depth[y0 + es * ii, x0 + es * jj])
+                    if zz > depth_min and zz < depth_max:
+                        zsum += zz
+                        n += 1
+                jj += 1
+            ii += 1
+        if n > 0:
+            zm = zsum / max(n, 1)
+            fm = max(meta[a, 6], int(min(spacing[a] * fx / (meta[a, 5] * zm), 2.0**62)))
+            if fm < fa:
+                f[a] = fm
+    cells = 0
+    for a in range(nv):
+        cells += ((meta[a, 1] + f[a] - 1) // f[a]) * ((meta[a, 2] + f[a] - 1) // f[a])
+    rows = np.empty(cells, dtype=np.int64)
+    cols = np.empty(cells, dtype=np.int64)
+    z = np.empty(cells, dtype=np.float64)
+    k = 0
+    for a in range(nv):  # the samples at the final strides, in view order, row-major within a view
+        off, mh, mw, x0, y0 = meta[a, 0], meta[a, 1], meta[a, 2], meta[a, 3], meta[a, 4]
+        fa = f[a]
+        es = meta[a, 5] * fa
+        k0 = k
+        ii = 0
+        for i in range(0, mh, fa):
+            jj = 0
+            for j in range(0, mw, fa):
                 if masks[off + i * mw + j]:
                     y = y0 + es * ii
                     x = x0 + es * jj
                     zz = np.float64(depth[y, x])
                     if zz > depth_min and zz < depth_max:
-                        v[k] = a
                         rows[k] = y
                         cols[k] = x
                         z[k] = zz
                         k += 1
                 jj += 1
             ii += 1
-    return k
+        counts[a] = k - k0
+    return rows[:k], cols[:k], z[:k], counts, f
 
 
-def strided_samples(depth: npt.NDArray[np.floating], rois: list[list[int]], masks: Sequence[npt.NDArray[np.bool_]],
-                    steps: list[int], views: Sequence[int], f: Sequence[int], depth_min: float, depth_max: float
-                    ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.int64],
-                               npt.NDArray[np.float64]]:
-    """:func:`mtmc3d.lift.pointcloud._strided_samples` by the compiled kernel (depth float32 or float64, 2-D):
-    the same ``(view index, rows, cols, z)``; raises the same ValueError for a mask that does not match its
-    crop. Needs numba."""
+def camera_samples(depth: npt.NDArray[np.floating], roi: list[list[int]], masks: Sequence[npt.NDArray[np.bool_]],
+                   steps: list[int], views: Sequence[int], max_pixels: Sequence[int], max_spacing: Sequence[float],
+                   fx: float, stride: int, depth_min: float, depth_max: float
+                   ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.float64],
+                              npt.NDArray[np.int64], npt.NDArray[np.float64]] | None:
+    """:func:`mtmc3d.lift.pointcloud.camera_samples` by the compiled kernel (2-D float32/64 depth): the same
+    ``(rows, cols, z, counts, weight)``; None where the inputs are outside what it reproduces (a mask that
+    does not match its crop, a crop starting outside the image, a huge pixel cap): the caller runs the numpy
+    path then. Needs numba."""
     H, W = depth.shape
-    meta = np.zeros((len(views), 8), dtype=np.int64)
+    nv = len(views)
+    meta = np.zeros((nv, 8), dtype=np.int64)
     parts = []
     off = 0
-    cells = 0
     for a, r in enumerate(views):
-        x0, y0, x1, y1 = rois[r]
-        fa = int(f[a])
-        es = steps[r] * fa
+        x0, y0, x1, y1 = roi[r]
+        s = steps[r]
         mk = masks[r]
         mh, mw = mk.shape
-        gh, gw = -(-mh // fa), -(-mw // fa)
-        dh = len(range(*slice(y0, y1, es).indices(H)))
-        dw = len(range(*slice(x0, x1, es).indices(W)))
-        if (gh, gw) != (dh, dw):
-            raise ValueError(f"mask {r}: shape {mk.shape} does not match its crop {rois[r]} at step {steps[r]}")
-        if gh * gw:  # a non-empty grid starts inside the image (x0 < W, y0 < H, both >= 0 after clipping)
-            y0n, x0n = slice(y0, y1, es).indices(H)[0], slice(x0, x1, es).indices(W)[0]
-            meta[a, :7] = (off, mh, mw, fa, x0n, y0n, es)
+        cap = int(max_pixels[a])
+        if (x0 < 0 or y0 < 0 or s < 1 or cap > 2**31 or mh != len(range(*slice(y0, y1, s).indices(H)))
+                or mw != len(range(*slice(x0, x1, s).indices(W)))):
+            return None
+        meta[a] = (off, mh, mw, x0, y0, s, -(-int(stride) // s), cap)
+        if mh * mw:
             parts.append(mk.ravel())
             off += mh * mw
-            cells += gh * gw
-        else:
-            meta[a, :7] = (off, 0, 0, 1, 0, 0, 1)
     flat = np.concatenate(parts) if parts else np.zeros(0, dtype=np.bool_)
-    v = np.empty(cells, dtype=np.int64)
-    rows = np.empty(cells, dtype=np.int64)
-    cols = np.empty(cells, dtype=np.int64)
-    z = np.empty(cells, dtype=np.float64)
-    k = _compiled()[1](np.ascontiguousarray(depth), np.ascontiguousarray(flat, dtype=np.bool_), meta,
-                       float(depth_min), float(depth_max), v, rows, cols, z)
-    return v[:k], rows[:k], cols[:k], z[:k]
+    sp = np.asarray(max_spacing, dtype=np.float64).reshape(nv)
+    rows, cols, z, counts, f = _compiled()[1](np.ascontiguousarray(depth), np.ascontiguousarray(flat, dtype=np.bool_),
+                                              meta, sp, float(fx), float(depth_min), float(depth_max))
+    eff = (meta[:, 5] * f).astype(np.float64)
+    return rows, cols, z, counts, eff * eff

@@ -118,17 +118,21 @@ def camera_samples(geom: PixelGeometry, depth: npt.NDArray[np.floating], roi: np
 (the squared effective stride). Per view only the
     strided slicing of its mask and depth crop runs in Python; the sample positions, depths and the spacing
     bound are computed for all views together (the few views whose spacing bound lowers the stride are
-    sampled again together). With ``compiled`` (and float32/64 depth) the slicing runs in the numba twin
-    (:func:`mtmc3d.lift.observe_kernels.strided_samples`, the same samples)."""
-    sample = _strided_samples
-    if compiled and depth.ndim == 2 and depth.dtype in (np.float32, np.float64):
-        from mtmc3d.lift.observe_kernels import strided_samples as sample
+    sampled again together). With ``compiled`` (and float32/64 depth) all of it runs in one call of the numba
+    twin (:func:`mtmc3d.lift.observe_kernels.camera_samples`, the same samples)."""
+    if compiled and len(views) and depth.ndim == 2 and depth.dtype in (np.float32, np.float64):
+        from mtmc3d.lift.observe_kernels import camera_samples as compiled_samples
+
+        got = compiled_samples(depth, roi.tolist(), masks, step.tolist(), views, max_pixels, max_spacing,
+                               geom.camera.fx, stride, depth_min, depth_max)
+        if got is not None:
+            return got
     nv = len(views)
     rois = roi.tolist()
     steps = step.tolist()
     base = [-(-int(stride) // steps[r]) for r in views]
     f = [choose_stride(int(np.count_nonzero(masks[r])), base[a], int(max_pixels[a])) for a, r in enumerate(views)]
-    v, rows, cols, z = sample(depth, rois, masks, steps, views, f, depth_min, depth_max)
+    v, rows, cols, z = _strided_samples(depth, rois, masks, steps, views, f, depth_min, depth_max)
     counts = np.bincount(v, minlength=nv)
     sp = np.asarray(max_spacing, dtype=np.float64).reshape(nv)
     cand = (np.asarray(f) > np.asarray(base)) & np.isfinite(sp) & (counts > 0)
@@ -144,7 +148,8 @@ def camera_samples(geom: PixelGeometry, depth: npt.NDArray[np.floating], roi: np
         if redo:  # sample these views finer and merge them back in view order
             for a, fm in zip(redo, f2, strict=True):
                 f[a] = fm
-            v2, r2, c2, z2 = sample(depth, rois, masks, steps, [views[a] for a in redo], f2, depth_min, depth_max)
+            v2, r2, c2, z2 = _strided_samples(depth, rois, masks, steps, [views[a] for a in redo], f2,
+                                              depth_min, depth_max)
             redone = np.zeros(nv, dtype=bool)
             redone[redo] = True
             keep = ~redone[v]
