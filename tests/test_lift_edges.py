@@ -54,3 +54,28 @@ def test_learned_offsets_bring_the_edges_onto_the_centres_and_ignore_occluded_ed
         for e in est:
             err = np.hypot(*(e - gt.centre[ids, :2]).T)
             assert np.median(err) < 0.5 and np.all(err < 1.2), cid
+
+
+def test_edge_points_equal_one_ground_point_call_per_height():
+    """The top points (one camera-to-world product per height, the plane intersections at once) have the bits of
+    one ground_point call per height, with groups of one, two and many boxes, heights above the camera and
+    boxes cut at the top."""
+    cam = next(iter(CAMS.values()))
+    rng = np.random.default_rng(7)
+    n = 40
+    x0, y0 = rng.uniform(0, 280, n), rng.uniform(0, 200, n)
+    xyxy = np.column_stack([x0, y0, x0 + rng.uniform(5, 40, n), y0 + rng.uniform(5, 40, n)])
+    xyxy[::7, 1] = 0.0  # cut at the top: no top point
+    h = rng.choice([0.43, 1.7, 1.9, 2.56, cam.centre[2] + 0.5], size=n)
+    h[:3] = [0.21, 1.64, 1.64]  # a group of one and one of two
+    _, top = edge_points(cam, xyxy, h)
+    ref = np.full((n, 2), np.nan)
+    mid = 0.5 * (xyxy[:, 0] + xyxy[:, 2])
+    for z in np.unique(h).tolist():
+        k = (h == z) & (xyxy[:, 1] > 1)
+        if k.any() and cam.centre[2] > z:
+            ref[k] = cam.ground_point(np.column_stack([mid[k], xyxy[k, 1]]), z=z)
+    assert ref.tobytes() == top.tobytes()
+    assert np.isfinite(top).any() and np.isnan(top).any()
+    got = cam.ray_plane(cam.rays(np.column_stack([mid, xyxy[:, 3]])) @ cam.R, np.zeros(n))
+    assert got.tobytes() == cam.ground_point(np.column_stack([mid, xyxy[:, 3]])).tobytes()

@@ -184,8 +184,11 @@ class Camera:
 
         Rays parallel to or pointing away from the plane give NaN.
         """
-        d_cam = self.rays(uv)
-        d_world = d_cam @ self.R  # R^T d
+        return self.ray_plane(self.rays(uv) @ self.R, z)  # R^T d
+
+    def ray_plane(self, d_world: FloatArray, z: float | FloatArray = 0.0) -> FloatArray:
+        """(N, 3) world ray directions from the camera centre -> (N, 2) world xy where they meet the plane
+        ``Z = z`` (a height, or (N,) one per ray); NaN for rays parallel to or pointing away from it."""
         c = self.centre
         with np.errstate(divide="ignore", invalid="ignore"):
             s = (z - c[2]) / d_world[:, 2]

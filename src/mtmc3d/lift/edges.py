@@ -39,10 +39,21 @@ def edge_points(camera: Camera, xyxy: npt.ArrayLike, height: npt.ArrayLike) -> t
     foot = camera.ground_point(np.column_stack([mid, b[:, 3]]))
     foot[b[:, 3] >= camera.height - 1] = np.nan
     top = np.full_like(foot, np.nan)
+    # the top rays of all boxes at once; the camera-to-world product per height, on the same rows as a
+    # ground_point call per height (a matrix product's bits can depend on its row count), the rest at once
+    rays = camera.rays(np.column_stack([mid, b[:, 1]]))
+    d_world = np.empty_like(rays)
+    z_top = np.empty(b.shape[0])
+    done = np.zeros(b.shape[0], dtype=bool)
+    below = b[:, 1] > 1
     for z in np.unique(h).tolist():
-        k = (h == z) & (b[:, 1] > 1)
+        k = (h == z) & below
         if k.any() and camera.centre[2] > z:
-            top[k] = camera.ground_point(np.column_stack([mid[k], b[k, 1]]), z=z)
+            d_world[k] = rays[k] @ camera.R
+            z_top[k] = z
+            done |= k
+    if done.any():
+        top[done] = camera.ray_plane(d_world[done], z_top[done])
     return foot, top
 
 

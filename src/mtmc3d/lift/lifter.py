@@ -415,13 +415,16 @@ class Lifter:
         size = self.priors.size[dets.class_id]
         # the prior box's vertical extent in the image, from its near and far edge along the line of sight
         # (the footprint's half-diagonal either side of the position), at floor and top height
-        d = np.nan_to_num(xy) - c.centre[:2]
+        xy0 = np.nan_to_num(xy)
+        d = xy0 - c.centre[:2]
         u = d / np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-9)[:, None]
         r = 0.5 * np.hypot(size[:, 0], size[:, 1])
+        ru = r[:, None] * u
         pts = np.empty((n, 4, 3))
-        for k, (sgn, top) in enumerate(((-1, 0), (-1, 1), (1, 0), (1, 1))):
-            pts[:, k, :2] = np.nan_to_num(xy) + sgn * r[:, None] * u
-            pts[:, k, 2] = top * size[:, 2]
+        pts[:, :2, :2] = (xy0 - ru)[:, None, :]  # near edge (xy - r u), at floor and top height
+        pts[:, 2:, :2] = (xy0 + ru)[:, None, :]  # far edge
+        pts[:, 0::2, 2] = (0 * size[:, 2])[:, None]
+        pts[:, 1::2, 2] = (1 * size[:, 2])[:, None]
         uv, zc = c.project(pts.reshape(-1, 3))
         v = uv[:, 1].reshape(n, 4)
         expected = np.where(np.all(zc.reshape(n, 4) > 0, axis=1), v.max(axis=1) - v.min(axis=1), np.inf)
