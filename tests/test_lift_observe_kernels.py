@@ -216,3 +216,34 @@ def test_observe_with_and_without_kernels():
         (p2, w2), *_ = ob[1][k]
         _same(p1, p2)
         _same(w1, w2)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3, 4])
+def test_segment_kernel_claims_equal_numpy(seed):
+    """The compiled depth segmenter's claims (each box drops the samples nearer overlapping boxes kept, on its
+    own and their sample grids) equal the numpy path's, for many overlapping boxes with mixed steps, boxes
+    inside, across and at the edge of others, at the image border, and NaN depth."""
+    from mtmc3d.lift.segment import CameraView, DepthSegmenter
+
+    cam = Camera.look_at("Camera", [5.0, -4.0, 3.5], [0.0, 0.0, 0.5], width=240, height=160, hfov_deg=60)
+    g = PixelGeometry.build(cam)
+    rng = np.random.default_rng(seed)
+    depth = rng.uniform(2, 6, size=(160, 240)).astype(np.float32)
+    depth[rng.random((160, 240)) < 0.1] = np.nan
+    n = 16
+    x0, y0 = rng.uniform(-10, 200, n), rng.uniform(-10, 130, n)
+    xyxy = np.column_stack([x0, y0, x0 + rng.uniform(3, 90, n), y0 + rng.uniform(3, 70, n)])
+    xyxy[1] = xyxy[0] + [5, 5, -5, -5]  # inside another
+    xyxy[2] = [xyxy[0, 2] - 1, xyxy[0, 1], xyxy[0, 2] + 30, xyxy[0, 3]]  # sharing a one-pixel column
+    cls = rng.integers(0, 6, n)
+    st = rng.integers(1, 5, n)
+    diag = np.hypot([0.6, 1.16, 0.71, 1.43, 0.6, 0.54], [0.46, 2.02, 0.45, 0.65, 0.5, 0.8])
+    masks = []
+    for mode in ("numpy", "numba"):
+        seg = DepthSegmenter(diag, mode_samples=10**6, depth_bin=0.5, kernels=mode)  # mask grid = histogram grid
+        masks.append(seg.segment(CameraView(g, 0, depth), xyxy, cls, st).masks)
+    assert len(masks[0]) == len(masks[1]) == n
+    assert sum(int(m.sum()) for m in masks[0]) > 0
+    for a, b in zip(*masks, strict=True):
+        _same(a, b)
+

@@ -347,12 +347,17 @@ def _segment_boxes(depth: Any, roi: Any, step: Any, zu: Any, zv: Any, consts: An
                 any_nearer = True
                 jx0, jy0, jx1, jy1, sj = roi[j, 0], roi[j, 1], roi[j, 2], roi[j, 3], step[j]
                 wj = (jx1 - jx0 + sj - 1) // sj
-                for q in range(o, e):
-                    i, jj = (q - o) // w, (q - o) % w
-                    py, px = y0 + s * i, x0 + s * jj
-                    if jy0 <= py < jy1 and jx0 <= px < jx1:
-                        if out[offsets[j] + ((py - jy0) // sj) * wj + (px - jx0) // sj]:
-                            claimed[q] = True
+                # the samples of k inside box j: rows i with jy0 <= y0 + s i < jy1, columns likewise
+                i_lo = 0 if jy0 <= y0 else (jy0 - y0 + s - 1) // s
+                i_hi = min((y1 - y0 + s - 1) // s, (jy1 - 1 - y0) // s + 1) if jy1 > y0 else 0
+                c_lo = 0 if jx0 <= x0 else (jx0 - x0 + s - 1) // s
+                c_hi = min(w, (jx1 - 1 - x0) // s + 1) if jx1 > x0 else 0
+                for i in range(i_lo, i_hi):
+                    base = offsets[j] + ((y0 + s * i - jy0) // sj) * wj
+                    for jj in range(c_lo, c_hi):
+                        px = x0 + s * jj
+                        if out[base + (px - jx0) // sj]:
+                            claimed[o + i * w + jj] = True
         mode = mode0[k]
         if any_nearer:
             m = 0
