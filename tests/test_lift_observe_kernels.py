@@ -247,3 +247,30 @@ def test_segment_kernel_claims_equal_numpy(seed):
     for a, b in zip(*masks, strict=True):
         _same(a, b)
 
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_group_sums_and_projections_equal_bincount_and_einsum(seed):
+    """The per-point kernels of view_positions = np.bincount and np.einsum bit for bit, signed zeros included
+    (einsum sums a row's products from zero: (0 + -0.0) + -0.0 is 0.0), with empty clouds."""
+    rng = np.random.default_rng(seed)
+    per = rng.integers(0, 300, size=30)
+    per[[3, 7]] = 0
+    m = int(per.sum())
+    pts = rng.normal(0, 5, size=(m, 3))
+    z = rng.random((m, 2)) < 0.1
+    pts[:, :2][z] = rng.choice([0.0, -0.0], size=int(z.sum()))
+    w = rng.choice([1.0, 2.25, 0.0, 1e-3, 7.5], size=m)
+    u = rng.normal(size=(30, 2))
+    u[::4, 0] = 0.0
+    u[1::4, 1] = -0.0
+    v = np.stack([-u[:, 1], u[:, 0]], axis=1)
+    obj = np.repeat(np.arange(30), per)
+    sums = observe_kernels.group_sums(pts, w, per)
+    p = np.ascontiguousarray(pts[:, :2])
+    _same(sums[0], np.bincount(obj, weights=w, minlength=30))
+    _same(sums[1], np.bincount(obj, weights=w * p[:, 0], minlength=30))
+    _same(sums[2], np.bincount(obj, weights=w * p[:, 1], minlength=30))
+    a, b = observe_kernels.projections(pts, per, u, v)
+    _same(a, np.einsum("ij,ij->i", p, np.repeat(u, per, axis=0)))
+    _same(b, np.einsum("ij,ij->i", p, np.repeat(v, per, axis=0)))

@@ -440,7 +440,8 @@ def view_positions(clouds: Sequence[tuple[FloatArray, FloatArray]], views: Any, 
     image bottom) is placed along the line of sight from its ``high`` percentile, the far face, minus that
     half side. NaN without points or view. A cloud of more than
     ``max_points`` points is read with a fixed stride (0 = all). Cost: two sorts of those points
-    (:func:`grouped_step_quantiles`, with ``compiled`` by its numba twin), O(n log n).
+    (:func:`grouped_step_quantiles`, with ``compiled`` by its numba twin, as are the per-point sums and
+    projections: :mod:`mtmc3d.lift.observe_kernels`), O(n log n).
     """
     n = len(clouds)
     out = np.full((n, 2), np.nan)
@@ -451,20 +452,32 @@ def view_positions(clouds: Sequence[tuple[FloatArray, FloatArray]], views: Any, 
     if ok.size == 0:
         return out
     step = np.maximum(1, -(-counts[ok] // max_points)) if max_points > 0 else np.ones(ok.size, dtype=np.int64)
-    p = np.concatenate([clouds[k][0][::st, :2] for k, st in zip(ok.tolist(), step.tolist(), strict=True)])
-    w = np.concatenate([clouds[k][1][::st] for k, st in zip(ok.tolist(), step.tolist(), strict=True)])
-    w = w.astype(np.float64, copy=False)
     per = -(-counts[ok] // step)  # points read per object
     obj = np.repeat(np.arange(ok.size), per)
-    wsum = np.bincount(obj, weights=w, minlength=ok.size)
-    mean = np.stack([np.bincount(obj, weights=w * p[:, 0], minlength=ok.size),
-                     np.bincount(obj, weights=w * p[:, 1], minlength=ok.size)], axis=1) / wsum[:, None]
+    kernel = compiled and not np.any(step > 1)  # the per-point sums and projections by the numba twins
+    if kernel:
+        from mtmc3d.lift.observe_kernels import group_sums, projections
+
+        p = np.concatenate([clouds[k][0] for k in ok.tolist()])  # all columns; the kernels read x and y
+        w = np.concatenate([clouds[k][1] for k in ok.tolist()]).astype(np.float64, copy=False)
+        sums = group_sums(p, w, per)
+        wsum, mean = sums[0], np.stack([sums[1], sums[2]], axis=1) / sums[0][:, None]
+    else:
+        p = np.concatenate([clouds[k][0][::st, :2] for k, st in zip(ok.tolist(), step.tolist(), strict=True)])
+        w = np.concatenate([clouds[k][1][::st] for k, st in zip(ok.tolist(), step.tolist(), strict=True)])
+        w = w.astype(np.float64, copy=False)
+        wsum = np.bincount(obj, weights=w, minlength=ok.size)
+        mean = np.stack([np.bincount(obj, weights=w * p[:, 0], minlength=ok.size),
+                         np.bincount(obj, weights=w * p[:, 1], minlength=ok.size)], axis=1) / wsum[:, None]
     u = mean - cam[ok]
     norm = np.hypot(u[:, 0], u[:, 1])
     u = np.where(norm[:, None] > 0, u / np.maximum(norm, 1e-300)[:, None], np.array([1.0, 0.0]))
     v = np.stack([-u[:, 1], u[:, 0]], axis=1)
-    a = np.einsum("ij,ij->i", p, np.repeat(u, per, axis=0))  # = u[obj], without the gather
-    b = np.einsum("ij,ij->i", p, np.repeat(v, per, axis=0))
+    if kernel:
+        a, b = projections(p, per, u, v)
+    else:
+        a = np.einsum("ij,ij->i", p, np.repeat(u, per, axis=0))  # = u[obj], without the gather
+        b = np.einsum("ij,ij->i", p, np.repeat(v, per, axis=0))
     qa2 = grouped_step_quantiles(a, w, obj, ok.size, np.array([low, high]) / 100.0, compiled=compiled)
     qa = qa2[:, 0]
     qb = grouped_step_quantiles(b, w, obj, ok.size, np.array([low, high]) / 100.0, compiled=compiled)

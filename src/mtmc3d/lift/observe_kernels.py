@@ -19,7 +19,13 @@ the final strides (every ``f``-th mask row and column where the mask is set and 
 strictly within ``(depth_min, depth_max)``; NaN fails), in view order and row-major within a view. The masks
 are passed laid end to end. O(mask cells).
 
-Both are the numpy paths' compiled twins; the numpy paths stay the fallback (``lift.kernels = "numpy"`` or
+:func:`group_sums` and :func:`projections` are the per-point steps of
+:func:`mtmc3d.lift.boxfit.view_positions` around its quantiles, for clouds laid end to end: per cloud the
+summed weights and weighted x and y (in point order from zero, as ``np.bincount`` sums), and each point's
+coordinates along and across its cloud's line of sight (``(0 + x u_x) + y u_y``, the order ``np.einsum``
+sums a row's two products in). O(points).
+
+All are the numpy paths' compiled twins; the numpy paths stay the fallback (``lift.kernels = "numpy"`` or
 no numba) and the test oracles (tests/test_lift_observe_kernels.py).
 """
 
@@ -57,12 +63,15 @@ def usable(mode: str) -> bool:
 def _probe() -> tuple[bool, str]:
     """Compile (or load) both kernels for every signature used, once per process."""
     try:
-        sq, cs = _compiled()
+        sq, cs, gs, pj = _compiled()
         one = np.ones(2)
         sq(one, one, np.zeros(2, dtype=np.int64), 1, np.array([0.5]), np.full((1, 1), np.nan))
         for dt in (np.float32, np.float64):
             cs(np.ones((2, 2), dtype=dt), np.ones(4, dtype=np.bool_), np.array([[0, 2, 2, 0, 0, 1, 1, 2]]),
                np.array([0.1]), 100.0, 0.1, 80.0)
+        pts, w, per = np.ones((2, 3)), np.ones(2), np.array([2])
+        gs(pts, w, per, np.zeros((3, 1)))
+        pj(pts, per, np.ones((1, 2)), np.ones((1, 2)), np.empty(2), np.empty(2))
     except Exception as exc:
         log.warning("lift: the numba observe kernels are unavailable (%s); the numpy path runs", exc)
         return False, f"{type(exc).__name__}: {exc}"
@@ -70,16 +79,17 @@ def _probe() -> tuple[bool, str]:
 
 
 @functools.cache
-def _compiled() -> tuple[Any, Any]:
-    """The jitted kernels ``(step_quantiles, camera_samples)``, compiled on first use, then loaded from numba's
-    on-disk cache (beside this file, else in NUMBA_CACHE_DIR; without either, compiled once per process)."""
+def _compiled() -> tuple[Any, Any, Any, Any]:
+    """The jitted kernels ``(step_quantiles, camera_samples, group_sums, projections)``, compiled on first use,
+    then loaded from numba's on-disk cache (beside this file, else in NUMBA_CACHE_DIR; without either, compiled
+    once per process)."""
     import numba
 
     global _select_nb  # the kernel calls it by name; numba resolves it at compile time
     cache = os.access(os.path.dirname(os.path.abspath(__file__)), os.W_OK) or bool(os.environ.get("NUMBA_CACHE_DIR"))
     jit = numba.njit(cache=cache, nogil=True)
     _select_nb = jit(_select)
-    return jit(_step_quantiles), jit(_camera_samples)
+    return jit(_step_quantiles), jit(_camera_samples), jit(_group_sums), jit(_projections)
 
 
 # ---------------------------------------------------------------------------------------- step quantiles
@@ -311,3 +321,52 @@ def camera_samples(depth: npt.NDArray[np.floating], roi: list[list[int]], masks:
                                               meta, sp, float(fx), float(depth_min), float(depth_max))
     eff = (meta[:, 5] * f).astype(np.float64)
     return rows, cols, z, counts, eff * eff
+
+
+# ------------------------------------------------------------------------------- single-view positions
+def _group_sums(pts: Any, w: Any, per: Any, out: Any) -> None:  # pragma: no cover - compiled
+    """In place, ``out`` (3, n) zeros: per cloud (``per`` points each, laid end to end) the summed weights
+    ``w`` and weighted x and y of ``pts`` (m, >= 2), each summed in point order (as ``np.bincount``)."""
+    i = 0
+    for g in range(per.shape[0]):
+        for _ in range(per[g]):
+            wi = w[i]
+            out[0, g] += wi
+            out[1, g] += wi * pts[i, 0]
+            out[2, g] += wi * pts[i, 1]
+            i += 1
+
+
+def _projections(pts: Any, per: Any, u: Any, v: Any, a: Any, b: Any) -> None:  # pragma: no cover - compiled
+    """In place: ``a``, ``b`` (m,) the xy of ``pts`` dotted with their cloud's ``u`` and ``v`` (n, 2), as
+    ``np.einsum("ij,ij->i")`` sums them: ``(0 + x u_0) + y u_1``."""
+    i = 0
+    for g in range(per.shape[0]):
+        u0, u1, v0, v1 = u[g, 0], u[g, 1], v[g, 0], v[g, 1]
+        for _ in range(per[g]):
+            x, y = pts[i, 0], pts[i, 1]
+            a[i] = (0.0 + x * u0) + y * u1
+            b[i] = (0.0 + x * v0) + y * v1
+            i += 1
+
+
+def group_sums(pts: npt.NDArray[np.float64], w: npt.NDArray[np.float64], per: npt.NDArray[np.int64]
+               ) -> npt.NDArray[np.float64]:
+    """(3, n) per cloud the summed weight, weighted x and weighted y of the clouds laid end to end in ``pts``
+    (m, >= 2) with weights ``w`` (m,), ``per`` (n,) points each: the bits of ``np.bincount`` of the clouds'
+    index with weights ``w``, ``w * x``, ``w * y``. Needs numba."""
+    out = np.zeros((3, per.shape[0]))
+    _compiled()[2](np.ascontiguousarray(pts, dtype=np.float64), np.ascontiguousarray(w, dtype=np.float64),
+                   np.ascontiguousarray(per, dtype=np.int64), out)
+    return out
+
+
+def projections(pts: npt.NDArray[np.float64], per: npt.NDArray[np.int64], u: npt.NDArray[np.float64],
+                v: npt.NDArray[np.float64]) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """(m,) twice: the xy of the clouds' points ``pts`` (m, >= 2; ``per`` (n,) points per cloud) along ``u`` and
+    ``v`` (n, 2) of their cloud, the bits of ``np.einsum("ij,ij->i", pts[:, :2], u[cloud])``. Needs numba."""
+    m = pts.shape[0]
+    a, b = np.empty(m), np.empty(m)
+    _compiled()[3](np.ascontiguousarray(pts, dtype=np.float64), np.ascontiguousarray(per, dtype=np.int64),
+                   np.ascontiguousarray(u, dtype=np.float64), np.ascontiguousarray(v, dtype=np.float64), a, b)
+    return a, b
