@@ -93,8 +93,9 @@ class LiftConfig:
                          advanced=True)
     kernels: str = param("auto", "DBSCAN implementation: 'numba' = compiled kernel (mtmc3d[fast]; ~2x faster, "
                          "same partition), 'numpy' = k-d tree pairs + vectorised union-find, 'auto' = numba when "
-                         "installed; the depth reader's chunk conversion and the classic descriptor follow it "
-                         "(same bits either way)", choices=("auto", "numba", "numpy"), advanced=True)
+                         "installed; the depth reader's chunk conversion, the classic descriptor and the observe "
+                         "side's mask samples and single-view positions follow it (same bits either way)",
+                         choices=("auto", "numba", "numpy"), advanced=True)
     cluster_anchor: float = param(1.0, "DBSCAN: of an object's clusters, those whose centre lies within this many "
                                   "footprint diagonals (prior w, l) of the track's multi-camera position come "
                                   "first, the largest of them (a box's cloud can hold more of an occluder or of "
