@@ -426,7 +426,7 @@ def stable_argsort(values: FloatArray) -> npt.NDArray[np.intp]:
 
 def view_positions(clouds: Sequence[tuple[FloatArray, FloatArray]], views: Any, footprint_wl: FloatArray, *,
                    low: float = 5.0, high: float = 95.0, max_points: int = 0,
-                   cut: FloatArray | None = None) -> FloatArray:
+                   cut: FloatArray | None = None, compiled: bool = False) -> FloatArray:
     """(n, 2) world floor position of each single-view object from its points (the association's cue).
 
     Object ``k``'s cloud ``clouds[k] = (points (m, 3), weights (m,))`` was seen from the camera at
@@ -440,7 +440,8 @@ def view_positions(clouds: Sequence[tuple[FloatArray, FloatArray]], views: Any, 
     image bottom) is placed along the line of sight from its ``high`` percentile, the far face, minus that
     half side. NaN without points or view. A cloud of more than
     ``max_points`` points is read with a fixed stride (0 = all). Cost: two sorts of those points
-    (:func:`grouped_step_quantiles`), O(n log n).
+    (:func:`grouped_step_quantiles`, with ``compiled`` by its numba twin, as are the per-point sums and
+    projections: :mod:`mtmc3d.lift.observe_kernels`), O(n log n).
     """
     n = len(clouds)
     out = np.full((n, 2), np.nan)
@@ -451,22 +452,35 @@ def view_positions(clouds: Sequence[tuple[FloatArray, FloatArray]], views: Any, 
     if ok.size == 0:
         return out
     step = np.maximum(1, -(-counts[ok] // max_points)) if max_points > 0 else np.ones(ok.size, dtype=np.int64)
-    p = np.concatenate([clouds[k][0][::st, :2] for k, st in zip(ok.tolist(), step.tolist(), strict=True)])
-    w = np.concatenate([clouds[k][1][::st] for k, st in zip(ok.tolist(), step.tolist(), strict=True)])
-    w = w.astype(np.float64, copy=False)
-    obj = np.repeat(np.arange(ok.size), -(-counts[ok] // step))
-    wsum = np.bincount(obj, weights=w, minlength=ok.size)
-    mean = np.stack([np.bincount(obj, weights=w * p[:, 0], minlength=ok.size),
-                     np.bincount(obj, weights=w * p[:, 1], minlength=ok.size)], axis=1) / wsum[:, None]
+    per = -(-counts[ok] // step)  # points read per object
+    obj = np.repeat(np.arange(ok.size), per)
+    kernel = compiled and not np.any(step > 1)  # the per-point sums and projections by the numba twins
+    if kernel:
+        from mtmc3d.lift.observe_kernels import group_sums, projections
+
+        p = np.concatenate([clouds[k][0] for k in ok.tolist()])  # all columns; the kernels read x and y
+        w = np.concatenate([clouds[k][1] for k in ok.tolist()]).astype(np.float64, copy=False)
+        sums = group_sums(p, w, per)
+        wsum, mean = sums[0], np.stack([sums[1], sums[2]], axis=1) / sums[0][:, None]
+    else:
+        p = np.concatenate([clouds[k][0][::st, :2] for k, st in zip(ok.tolist(), step.tolist(), strict=True)])
+        w = np.concatenate([clouds[k][1][::st] for k, st in zip(ok.tolist(), step.tolist(), strict=True)])
+        w = w.astype(np.float64, copy=False)
+        wsum = np.bincount(obj, weights=w, minlength=ok.size)
+        mean = np.stack([np.bincount(obj, weights=w * p[:, 0], minlength=ok.size),
+                         np.bincount(obj, weights=w * p[:, 1], minlength=ok.size)], axis=1) / wsum[:, None]
     u = mean - cam[ok]
     norm = np.hypot(u[:, 0], u[:, 1])
     u = np.where(norm[:, None] > 0, u / np.maximum(norm, 1e-300)[:, None], np.array([1.0, 0.0]))
     v = np.stack([-u[:, 1], u[:, 0]], axis=1)
-    a = np.einsum("ij,ij->i", p, u[obj])
-    b = np.einsum("ij,ij->i", p, v[obj])
-    qa2 = grouped_step_quantiles(a, w, obj, ok.size, np.array([low, high]) / 100.0)
+    if kernel:
+        a, b = projections(p, per, u, v)
+    else:
+        a = np.einsum("ij,ij->i", p, np.repeat(u, per, axis=0))  # = u[obj], without the gather
+        b = np.einsum("ij,ij->i", p, np.repeat(v, per, axis=0))
+    qa2 = grouped_step_quantiles(a, w, obj, ok.size, np.array([low, high]) / 100.0, compiled=compiled)
     qa = qa2[:, 0]
-    qb = grouped_step_quantiles(b, w, obj, ok.size, np.array([low, high]) / 100.0)
+    qb = grouped_step_quantiles(b, w, obj, ok.size, np.array([low, high]) / 100.0, compiled=compiled)
     along = qa + 0.25 * (footprint_wl[ok, 0] + footprint_wl[ok, 1])
     far = getattr(views, "far", None)
     if far is not None and np.any(far):
@@ -486,10 +500,18 @@ def view_positions(clouds: Sequence[tuple[FloatArray, FloatArray]], views: Any, 
 
 
 def grouped_step_quantiles(values: FloatArray, weights: FloatArray, obj: npt.NDArray[np.intp], n: int,
-                           q: FloatArray) -> FloatArray:
+                           q: FloatArray, *, compiled: bool = False) -> FloatArray:
     """(n, len(q)) weighted quantiles of each group (``obj`` = group 0..n-1 of each value, weights > 0) as
     the first sorted value whose cumulative weight reaches ``q`` of the group's total (no interpolation):
-    one lexsort of all values instead of a sort per group. NaN for empty groups."""
+    one lexsort of all values instead of a sort per group. NaN for empty groups. With ``compiled``, the numba
+    twin (:func:`mtmc3d.lift.observe_kernels.step_quantiles`: a sort per group, the same bits) where it
+    applies."""
+    if compiled:
+        from mtmc3d.lift.observe_kernels import step_quantiles
+
+        got = step_quantiles(values, weights, obj, n, q)
+        if got is not None:
+            return got
     out = np.full((n, q.shape[0]), np.nan)
     if values.size == 0:
         return out

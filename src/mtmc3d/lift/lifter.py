@@ -221,6 +221,7 @@ class Lifter:
         self._pool: ThreadPoolExecutor | None = None  # the DBSCAN helper thread (lift.threads = 2), made on first use
         if config.kernels == "numba":  # asked for explicitly: fail now, naming the setting, when it cannot run
             self._use_kernels()
+            self._use_observe_kernels()
 
     def close(self) -> None:
         if self._pool is not None:
@@ -233,6 +234,13 @@ class Lifter:
     def _use_kernels(self) -> bool:
         """Whether the numba kernel labels the voxels (:func:`mtmc3d.lift.kernels.usable`, decided on first use)."""
         from mtmc3d.lift.kernels import usable
+
+        return usable(self.config.kernels)
+
+    def _use_observe_kernels(self) -> bool:
+        """Whether the numba twins sample the masks and take the single-view quantiles
+        (:func:`mtmc3d.lift.observe_kernels.usable`)."""
+        from mtmc3d.lift.observe_kernels import usable
 
         return usable(self.config.kernels)
 
@@ -285,7 +293,7 @@ class Lifter:
                 cut = np.zeros((len(rows), 2))
                 cut[has] = vw.cut[slot[has]]
             pos = view_positions(clouds, vw, self.priors.size[cls, :2], low=self.config.percentile_low,
-                                 high=self.config.percentile_high, cut=cut)
+                                 high=self.config.percentile_high, cut=cut, compiled=self._use_observe_kernels())
             for k, (cam, r) in enumerate(rows):
                 out[cam][r] = pos[k]
             for cam in out:
@@ -407,13 +415,16 @@ class Lifter:
         size = self.priors.size[dets.class_id]
         # the prior box's vertical extent in the image, from its near and far edge along the line of sight
         # (the footprint's half-diagonal either side of the position), at floor and top height
-        d = np.nan_to_num(xy) - c.centre[:2]
+        xy0 = np.nan_to_num(xy)
+        d = xy0 - c.centre[:2]
         u = d / np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-9)[:, None]
         r = 0.5 * np.hypot(size[:, 0], size[:, 1])
+        ru = r[:, None] * u
         pts = np.empty((n, 4, 3))
-        for k, (sgn, top) in enumerate(((-1, 0), (-1, 1), (1, 0), (1, 1))):
-            pts[:, k, :2] = np.nan_to_num(xy) + sgn * r[:, None] * u
-            pts[:, k, 2] = top * size[:, 2]
+        pts[:, :2, :2] = (xy0 - ru)[:, None, :]  # near edge (xy - r u), at floor and top height
+        pts[:, 2:, :2] = (xy0 + ru)[:, None, :]  # far edge
+        pts[:, 0::2, 2] = (0 * size[:, 2])[:, None]
+        pts[:, 1::2, 2] = (1 * size[:, 2])[:, None]
         uv, zc = c.project(pts.reshape(-1, 3))
         v = uv[:, 1].reshape(n, 4)
         expected = np.where(np.all(zc.reshape(n, 4) > 0, axis=1), v.max(axis=1) - v.min(axis=1), np.inf)
@@ -585,7 +596,8 @@ class Lifter:
                 rr, cc, z, counts, wts = camera_samples(
                     geom, depth, masks.roi, masks.masks, masks.step, [r for _, r in inside],
                     [caps[t] for t, _ in inside], [spacing[t] for t, _ in inside],
-                    stride=cfg.pixel_stride, depth_min=cfg.depth_min, depth_max=cfg.depth_max)
+                    stride=cfg.pixel_stride, depth_min=cfg.depth_min, depth_max=cfg.depth_max,
+                    compiled=self._use_observe_kernels())
                 self._warn("empty_mask_or_invalid_depth", int(np.count_nonzero(counts == 0)), frame, cam)
                 pts = geom.backproject(rr, cc, z)
                 wfull = np.repeat(wts * self.pixel_weight[cam], counts)
