@@ -77,3 +77,14 @@ def test_tiny_tracks(m):
     out = stop_yaw(f, np.zeros((m, 2)), np.zeros((m, 2)), np.zeros(m), f, np.zeros(m), rate=0.1, offset=0.0,
                    still_speed=0.2, move_frames=15, move_distance=0.3, start=True)
     assert out.shape == (m,)
+
+
+def test_the_offline_passes_online_run_is_unbounded_unless_asked():
+    from mtmc3d.config import PipelineConfig
+    from mtmc3d.refine.refiner import online_config
+
+    cfg = PipelineConfig()
+    assert cfg.state.speed_cap > 0
+    assert online_config(cfg).state.speed_cap == 0.0
+    kept = cfg.with_overrides({"refine.unbounded_online": False})
+    assert online_config(kept).state.speed_cap == cfg.state.speed_cap

@@ -172,13 +172,13 @@ def run_ablation(config: PipelineConfig, scene_dir: str | Path, out_dir: str | P
             cfg = config.with_overrides(row.overrides)
             sub = out / f"{row.slug}.txt"
             if row.offline:
-                from mtmc3d.refine.refiner import refine_from_pipeline_config
+                from mtmc3d.refine.refiner import online_config, refine_from_pipeline_config
 
                 key = repr(dataclasses.replace(cfg, refine=config.refine))
                 if key not in online:
                     base = out / f"{row.slug}.online.txt"
                     ev = base.with_name(base.name + ".evidence")
-                    s0 = track_scene(cfg, scene_dir, base, extra_outputs={"evidence": ev}, **kwargs)
+                    s0 = track_scene(online_config(cfg), scene_dir, base, extra_outputs={"evidence": ev}, **kwargs)
                     online[key] = (base, ev, s0)
                 base, ev, summary = online[key]
                 rs = refine_from_pipeline_config(base, sub, scene_dir, cfg, evidence=ev, priors=priors)

@@ -41,7 +41,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--offline", action="store_true",
                    help="then refine the run offline (`mtmc3d refine`, settings refine.*): OUT is the refined "
                         "submission, the online one is written to OUT's name with .online before its suffix, "
-                        "with its evidence beside it")
+                        "with its evidence beside it (that online pass runs without the output speed bound "
+                        "unless refine.unbounded_online = false)")
     p.add_argument("--profile", action="store_true", help="print the full per-stage timing table")
     add_json_argument(p, "the run's timings and counters (and with --eval its scores)")
     p.add_argument("--timings-json", dest="json", help=argparse.SUPPRESS)  # the old name of --json
@@ -83,7 +84,12 @@ def run(args: argparse.Namespace) -> int:
             print(f"mtmc3d track: note: --frames {args.frames} capped to {frames.start}:{cap} (run.max_frame)",
                   file=sys.stderr)
             frames = range(frames.start, cap)
-    summary = track_scene(cfg, args.scene, online_out, detections=args.detections, scene_id=sid, priors=priors,
+    run_cfg = cfg
+    if args.offline:
+        from mtmc3d.refine.refiner import online_config
+
+        run_cfg = online_config(cfg)  # the online pass the refinement wants (refine.unbounded_online)
+    summary = track_scene(run_cfg, args.scene, online_out, detections=args.detections, scene_id=sid, priors=priors,
                           frames=frames, progress=args.progress, extra_outputs=extra,
                           file_format=args.file_format)
     if frames is not None and summary.frames < len(frames):

@@ -47,6 +47,10 @@ class RefineConfig:
                         "to the departure heading at the class's learned turn rate, and give a track's held yaw "
                         "before its first move the departure heading (mtmc3d.refine.turns; needs priors "
                         "learned by `mtmc3d priors`)")
+    unbounded_online: bool = param(True, "track --offline and the ablation's offline rows run their online pass "
+                                   "without the output speed bound (state.speed_cap = 0): the offline smoother "
+                                   "rejects jumps itself and follows the measured boxes better than the bounded "
+                                   "ones, which lag after a jump")
     turn_start: bool = param(True, "turns: a track's held yaw before its first move takes the departure heading")
     turn_move_seconds: float = param(0.5, "turns: a move lasts at least this long (s; shorter ones are jitter of a "
                                      "still track); the headings around a stop are those of its moves' first / "

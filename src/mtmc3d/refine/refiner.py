@@ -610,6 +610,12 @@ def refine_submission(submission: str | Path, out: str | Path, *, cameras: Mappi
                    yaw_offset=yaw_offset).run(submission, out, evidence=evidence, tmp=tmp)
 
 
+def online_config(cfg: Any) -> Any:
+    """The configuration of the online pass that an offline refinement of ``cfg`` runs on (``track --offline``,
+    the ablation's offline rows): ``cfg`` without the output speed bound when ``refine.unbounded_online``."""
+    return cfg.with_overrides({"state.speed_cap": 0.0}) if cfg.refine.unbounded_online else cfg
+
+
 def refine_from_pipeline_config(submission: str | Path, out: str | Path, scene_dir: str | Path, cfg: Any, *,
                                 evidence: str | Path | None = None, priors: Any = None,
                                 detections: str | Path | None = None) -> RefineSummary:
