@@ -63,3 +63,82 @@ def test_row_percentiles_equal_numpy_bit_for_bit():
         for lo, hi in ((5, 95), (0, 100), (10, 90), (2.5, 97.5)):
             x = rng.normal(size=(7, n)) * rng.uniform(0.1, 100)
             np.testing.assert_array_equal(percentiles_rows(x, lo, hi), np.percentile(x, [lo, hi], axis=1))
+
+
+def _clouds(seed: int, count: int) -> tuple[list[np.ndarray], np.ndarray]:
+    """Faces of boxes, blobs, rounded (tied) coordinates, NaN rows, bad and square priors, 0..3000 points."""
+    rng = np.random.default_rng(seed)
+    clouds, wls = [], []
+    for t in range(count):
+        kind = t % 7
+        wl = rng.uniform(0.3, 2.5, 2)
+        n = int(rng.integers(0, 3000))
+        p = _faces(wl[0], wl[1], rng.uniform(-3, 3), ["all", "L", "px", "py"][t % 4], n=max(n // 4, 1), seed=t)
+        if kind == 0:
+            wl[1] = wl[0] * 1.05
+        elif kind == 1:
+            p = rng.normal(0, 0.3, (n, 2))
+        elif kind == 2 and p.shape[0]:
+            p[rng.integers(0, p.shape[0], 5), t % 2] = np.nan
+        elif kind == 3:
+            p = np.round(p, 1)  # ties in every projection
+        elif kind == 4:
+            wl[t % 2] = 0.0 if t % 3 else np.nan
+        elif kind == 5:
+            p = p[: int(rng.integers(0, 30))]  # around min_points
+        clouds.append(p)
+        wls.append(wl)
+    clouds += [np.zeros((0, 2)), np.array([[1.0, 2.0]]), np.full((50, 2), 3.0),
+               np.tile([[0.0, 0.0], [1.0, 0.0]], (40, 1))]
+    wls += [[1.0, 2.0]] * 4
+    return clouds, np.array(wls)
+
+
+def _bits(a: np.ndarray) -> np.ndarray:
+    return np.where(np.isnan(a), np.nan, a).view(np.int64)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_footprint_yaws_equals_footprint_yaw_bit_for_bit(seed):
+    from mtmc3d.lift.footprint import footprint_yaws
+    from mtmc3d.lift.kernels import HAVE_NUMBA
+
+    clouds, wls = _clouds(seed, 120)
+    ref = np.array([np.nan if (g := footprint_yaw(p, w)) is None else g for p, w in zip(clouds, wls, strict=True)])
+    assert np.isfinite(ref).sum() > 20 and np.isnan(ref).sum() > 20  # both outcomes are exercised
+    np.testing.assert_array_equal(_bits(footprint_yaws(clouds, wls)), _bits(ref))
+    assert footprint_yaws([], np.zeros((0, 2))).shape == (0,)
+    if not HAVE_NUMBA:
+        pytest.skip("numba not installed")
+    np.testing.assert_array_equal(_bits(footprint_yaws(clouds, wls, compiled=True)), _bits(ref))
+    assert footprint_yaws([], np.zeros((0, 2)), compiled=True).shape == (0,)
+
+
+@pytest.mark.skipif(not __import__("mtmc3d.lift.kernels", fromlist=["HAVE_NUMBA"]).HAVE_NUMBA,
+                    reason="numba not installed")
+def test_kernel_helpers_equal_numpy():
+    """The footprint kernel's parts: numpy's pairwise summation order, and the order statistics as
+    ``np.partition`` gives them (heaps kept from one array to the next, ties)."""
+    from mtmc3d.lift import kernels
+
+    kernels.ensure_compiled()
+    rng = np.random.default_rng(5)
+    for n in (0, 1, 7, 8, 9, 127, 128, 129, 255, 256, 600, 1031, 5000):
+        x = rng.normal(size=n) * 10.0 ** rng.uniform(-3, 3, n)
+        assert kernels._pairwise_nb(x, 0, n) == np.add.reduce(x)
+        assert kernels._pairwise_nb(np.r_[1.0, x], 1, n) == np.add.reduce(x)
+    for n in (1, 2, 3, 4, 20, 21, 600):
+        for lo, hi in ((5, 95), (0, 100), (50, 50), (10, 90)):
+            virtual = (n - 1) * np.array([lo, hi]) / 100.0
+            prev = np.floor(virtual).astype(np.int64)
+            nxt = np.minimum(prev + 1, n - 1)
+            k, m = nxt[0] + 1, n - prev[1]
+            li, hi_ = np.arange(k), np.arange(m)
+            inl, inh = np.arange(n) < k, np.arange(n) < m
+            out = np.empty(4)
+            for trial in range(5):  # the heaps carry over from one array to the next
+                x = rng.normal(size=n) if trial % 2 else np.round(rng.normal(size=n), 0)
+                kernels._order_stats_nb(x, n, prev, nxt, np.empty(k), li, np.empty(m), hi_, inl, inh, out)
+                s = np.sort(x)
+                np.testing.assert_array_equal(out, [s[prev[0]], s[nxt[0]], s[prev[1]], s[nxt[1]]])
+                assert inl.sum() == k and inh.sum() == m

@@ -225,6 +225,11 @@ def test_parked_forklift_gets_its_yaw_from_the_footprint(static_yaw, yaw):
     else:
         assert err < np.radians(8) and lifter.stats["footprint_yaw"] == 3
         np.testing.assert_allclose(out.size[0, :2], [1.16, 2.02], atol=0.2)
+        # the compiled footprint (lift.kernels) gives the numpy path's yaw, bit for bit
+        ref = Lifter(LiftConfig(segmenter="oracle", static_yaw=static_yaw, kernels="numpy"), CAMS)
+        for f in range(3):
+            got = ref.update(f, tracks, tracked, depth.get, inst.get)
+        assert got.yaw[0] == out.yaw[0] and ref.stats["footprint_yaw"] == 3
 
 
 # ---------------------------------------------------------------------------------------------- observe

@@ -19,10 +19,15 @@ the prior is nearly square, when no angle fits clearly better than the others (a
 rectangle's sides fit the prior's long and short sides either way round (a short face seen alone).
 
 Cost: O(steps * n) with n <= ``max_points`` (points are subsampled with a fixed stride, deterministic):
-a few (steps, n) array passes and one ``np.percentile`` along the last axis.
+a few (steps, n) array passes and one ``np.percentile`` along the last axis. :func:`footprint_yaws` runs
+many objects at once, either by this per-object function (the numpy path and test oracle) or by its compiled
+twin (:func:`mtmc3d.lift.kernels.footprint_yaws`: one call for all objects, the percentiles by selection
+instead of a partition of a (2 steps, n) array, the same bits).
 """
 
 from __future__ import annotations
+
+from collections.abc import Sequence
 
 import numpy as np
 import numpy.typing as npt
@@ -88,6 +93,22 @@ def footprint_yaw(points_xy: npt.ArrayLike, prior_wl: npt.ArrayLike, *, steps: i
     return float((yaw + 0.5 * np.pi) % np.pi - 0.5 * np.pi)
 
 
+def footprint_yaws(clouds_xy: Sequence[npt.ArrayLike], prior_wl: npt.ArrayLike, *, compiled: bool = False
+                   ) -> npt.NDArray[np.float64]:
+    """(n,) :func:`footprint_yaw` (default settings) of each cloud ``clouds_xy[k]`` ((m_k, 2) xy) with the prior
+    ``prior_wl[k]`` ((n, 2)), NaN where it is ``None``; ``compiled`` runs the numba kernel (same bits)."""
+    n = len(clouds_xy)
+    wl = np.asarray(prior_wl, dtype=np.float64).reshape(n, 2)
+    if not compiled:
+        got = [footprint_yaw(p, wl[k]) for k, p in enumerate(clouds_xy)]
+        return np.array([np.nan if g is None else g for g in got], dtype=np.float64)
+    from mtmc3d.lift.kernels import footprint_yaws as compiled_yaws
+
+    pts = [np.asarray(p, dtype=np.float64).reshape(-1, 2) for p in clouds_xy]
+    bounds = np.r_[0, np.cumsum([p.shape[0] for p in pts], dtype=np.int64)].astype(np.int64)
+    return compiled_yaws(np.concatenate(pts) if pts else np.zeros((0, 2)), bounds, wl)
+
+
 def _closeness(p: FloatArray, theta: FloatArray, low: float, high: float, edge_cap: float
                ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """For (k,) angles: the extents (k,) along theta and along theta + pi/2, and the mean distance (k,) of the
@@ -120,4 +141,4 @@ def percentiles_rows(x: FloatArray, low: float, high: float) -> FloatArray:
     return np.where(t >= 0.5, b - diff * (1 - t), out)
 
 
-__all__ = ["footprint_yaw", "percentiles_rows"]
+__all__ = ["footprint_yaw", "footprint_yaws", "percentiles_rows"]

@@ -1,5 +1,5 @@
 """Compiled kernels of the lift stage (optional: numba, ``pip install mtmc3d[fast]``): the DBSCAN of the
-voxel clouds and the depth segmenter.
+voxel clouds, the footprint yaw of still objects and the depth segmenter.
 
 :func:`dbscan_voxels` is the weighted DBSCAN of many objects' voxel clouds in one call, the same partition as
 the numpy path of :func:`mtmc3d.lift.boxfit.select_clusters` (k-d tree pairs + vectorised union-find): a
@@ -17,6 +17,13 @@ candidates than eps-pairs, all in compiled loops. The kernel releases the GIL (`
 Lifter runs two halves of the objects on two threads. Densities are summed in a different order than the
 numpy path; with integer pixel weights (cameras at the reference resolution) the sums are exact and both
 paths give the same bits, otherwise a voxel whose density is within rounding of ``min_samples`` may differ.
+
+:func:`footprint_yaws` is :func:`mtmc3d.lift.footprint.footprint_yaw` of many clouds in one call, bit for
+bit: the same rotations, the percentile rectangle's order statistics (the values ``np.partition`` gives) from
+two heaps per axis, of the few smallest and the few largest projections, which start each angle from the
+previous angle's points (a pass over the points then replaces few), ``np.percentile``'s interpolation, and
+the mean distance summed in numpy's pairwise order (:func:`_pairwise_sum`); the angles' cosines and sines come
+from numpy. O(objects x angles x points), against the numpy path's partition of a (2 angles, points) array.
 
 :func:`segment_boxes` runs the depth segmenter's two passes (``DepthSegmenter._masks``: per box the
 foreground depth mode of its histogram grid, then near to far the masks, each dropping the pixels claimed by
@@ -61,10 +68,10 @@ def usable(mode: str) -> bool:
 
 @functools.cache
 def _probe() -> tuple[bool, str]:
-    """Import numba and compile both kernels for every signature the lift stage uses (they compile lazily
+    """Import numba and compile the kernels for every signature the lift stage uses (they compile lazily
     otherwise, so a numba that imports but cannot compile would fail mid-run)."""
     try:
-        dbscan, segmenter = ensure_compiled()
+        dbscan, segmenter, _ = ensure_compiled()
         pv, wv = np.zeros((2, 3)), np.ones(2)
         dbscan(pv, wv, np.array([0, 2]), np.array([0.1]), 1.0, 0, 1, np.empty(2), np.full(2, -1))
         for dt in (np.float32, np.float64):
@@ -72,6 +79,7 @@ def _probe() -> tuple[bool, str]:
             segmenter(one, np.array([[0, 0, 2, 2]]), np.array([1]), np.zeros(2, dt), np.zeros(2, dt),
                       np.zeros(4, dt) + 0.1, np.array([0.1, 80.0, 0.2]), np.ones(1), 0.3, np.zeros(4, dtype=np.bool_),
                       np.array([0, 4]))
+        footprint_yaws(np.zeros((0, 2)), np.array([0, 0]), np.ones((1, 2)))
     except Exception as exc:
         log.warning("lift: the numba kernels are unavailable (%s); lift.kernels='auto' runs the numpy path", exc)
         return False, f"{type(exc).__name__}: {exc}"
@@ -79,20 +87,28 @@ def _probe() -> tuple[bool, str]:
 
 
 @functools.cache
-def _compiled() -> tuple[Any, Any]:
-    """The jitted kernels ``(dbscan, segmenter)``: compiled on first use, then loaded from numba's on-disk cache."""
+def _compiled() -> tuple[Any, Any, Any]:
+    """The jitted kernels ``(dbscan, segmenter, footprint)``: compiled on first use, then loaded from numba's
+    on-disk cache."""
     import os
 
     import numba
 
-    global _find_nb, _mode_nb  # the kernels call these helpers by name; numba resolves them at compile time
+    # the kernels call these helpers by name; numba resolves them at compile time
+    global _find_nb, _mode_nb, _block_nb, _pairwise_nb, _closeness_nb, _first_min_nb, _order_stats_nb, _sift_nb
     # numba caches beside this file, else in NUMBA_CACHE_DIR; without either (a read-only install) it
     # compiles once per process (a few seconds) instead of failing
     cache = os.access(os.path.dirname(os.path.abspath(__file__)), os.W_OK) or bool(os.environ.get("NUMBA_CACHE_DIR"))
     jit = numba.njit(cache=cache, nogil=True)
     _find_nb = jit(_find)
     _mode_nb = jit(_mode_of)
-    return jit(_dbscan_voxels), jit(_segment_boxes)
+    _block_nb = jit(_block_sum)
+    _pairwise_nb = jit(_pairwise_sum)
+    _closeness_nb = jit(_closeness_of)
+    _first_min_nb = jit(_first_min)
+    _order_stats_nb = jit(_order_stats)
+    _sift_nb = jit(_sift)
+    return jit(_dbscan_voxels), jit(_segment_boxes), jit(_footprint_yaws)
 
 
 def _find(parent: npt.NDArray[np.int64], i: int) -> int:  # pragma: no cover - compiled
@@ -237,12 +253,293 @@ def dbscan_voxels(pv: npt.NDArray[np.float64], wv: npt.NDArray[np.float64], boun
                       float(min_samples), int(objects[0]), int(objects[1]), density, label)
 
 
-def ensure_compiled() -> tuple[Any, Any]:
-    """Compile (or load) both kernels now: ``(dbscan, segmenter)``; call once before using them from several
+def ensure_compiled() -> tuple[Any, Any, Any]:
+    """Compile (or load) the kernels now: ``(dbscan, segmenter, footprint)``; call once before using them from several
     threads. Raises ImportError (no numba) or numba's error when a kernel does not compile."""
     if not HAVE_NUMBA:
         raise ImportError("mtmc3d.lift.kernels needs numba (pip install mtmc3d[fast])")
     return _compiled()
+
+
+# ------------------------------------------------------------------------------------------ footprint yaw
+def _block_sum(x: Any, start: int, n: int) -> float:  # pragma: no cover - compiled
+    """``x[start:start + n].sum()`` for ``n <= 128`` in numpy's order (``pairwise_sum``'s leaf: a plain loop
+    below eight values, else eight running sums and the rest)."""
+    if n < 8:
+        res = 0.0
+        for i in range(start, start + n):
+            res += x[i]
+        return res
+    r0, r1, r2, r3 = x[start], x[start + 1], x[start + 2], x[start + 3]
+    r4, r5, r6, r7 = x[start + 4], x[start + 5], x[start + 6], x[start + 7]
+    i = 8
+    while i < n - n % 8:
+        o = start + i
+        r0 += x[o]
+        r1 += x[o + 1]
+        r2 += x[o + 2]
+        r3 += x[o + 3]
+        r4 += x[o + 4]
+        r5 += x[o + 5]
+        r6 += x[o + 6]
+        r7 += x[o + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res += x[start + i]
+        i += 1
+    return res
+
+
+def _pairwise_sum(x: Any, start: int, n: int) -> float:  # pragma: no cover - compiled
+    """``x[start:start + n].sum()`` in numpy's order, bit for bit: its ``pairwise_sum`` (blocks of up to 128
+    values, :func:`_block_sum`, longer runs split in halves on multiples of eight and the halves' sums added),
+    the recursion on an explicit stack (numba's cache does not keep recursive functions)."""
+    seg_s = np.empty(64, dtype=np.int64)  # the open splits: start, length, left half's sum, right half begun
+    seg_n = np.empty(64, dtype=np.int64)
+    left = np.empty(64)
+    right = np.zeros(64, dtype=np.bool_)
+    depth = 0
+    s0, n0 = start, n
+    while True:
+        while n0 > 128:  # down to the leftmost block
+            seg_s[depth], seg_n[depth], right[depth] = s0, n0, False
+            depth += 1
+            h = n0 // 2
+            n0 = h - h % 8
+        val = _block_nb(x, s0, n0)
+        while depth > 0 and right[depth - 1]:  # finished right halves: add them to their left halves
+            depth -= 1
+            val = left[depth] + val
+        if depth == 0:
+            return val
+        d = depth - 1  # a finished left half: its sibling next
+        left[d], right[d] = val, True
+        h = seg_n[d] // 2
+        h -= h % 8
+        s0, n0 = seg_s[d] + h, seg_n[d] - h
+
+
+_block_nb = _block_sum  # replaced by its jitted version in _compiled()
+_pairwise_nb = _pairwise_sum  # replaced by its jitted version in _compiled()
+
+
+def _closeness_of(px: Any, py: Any, n: int, cos_t: Any, sin_t: Any, q: Any, edge_cap: float, u: Any, v: Any,
+                  dist: Any, eu: Any, ev: Any, score: Any) -> None:  # pragma: no cover - compiled
+    """:func:`mtmc3d.lift.footprint._closeness` of the centred points ``(px, py)[:n]`` at the angles whose
+    cosines and sines are ``cos_t``, ``sin_t``: ``eu``, ``ev``, ``score`` in place, numpy's arithmetic
+    (``percentiles_rows``' interpolation, the mean by :func:`_pairwise_sum`); ``u``, ``v``, ``dist`` scratch."""
+    prev = np.empty(2, dtype=np.int64)
+    nxt = np.empty(2, dtype=np.int64)
+    gamma = np.empty(2)
+    for a in range(2):
+        virtual = (n - 1) * q[a]
+        prev[a] = int(np.floor(virtual))
+        nxt[a] = min(prev[a] + 1, n - 1)
+        gamma[a] = virtual - prev[a]
+    qs = np.empty((2, 2))  # (u / v, low / high)
+    stats = np.empty(4)
+    k, m = nxt[0] + 1, n - prev[1]
+    lv, hv = np.empty(k), np.empty(m)
+    li = np.empty((2, k), dtype=np.int64)  # per axis the heaps' indices, kept from one angle to the next
+    hix = np.empty((2, m), dtype=np.int64)
+    inl = np.zeros((2, n), dtype=np.bool_)
+    inh = np.zeros((2, n), dtype=np.bool_)
+    for ax in range(2):
+        for j in range(k):
+            li[ax, j] = j
+            inl[ax, j] = True
+        for j in range(m):
+            hix[ax, j] = j
+            inh[ax, j] = True
+    for r in range(cos_t.shape[0]):
+        c, s = cos_t[r], sin_t[r]
+        for i in range(n):
+            u[i] = px[i] * c + py[i] * s
+            v[i] = -px[i] * s + py[i] * c
+        for ax in range(2):
+            _order_stats_nb(u if ax == 0 else v, n, prev, nxt, lv, li[ax], hv, hix[ax], inl[ax], inh[ax], stats)
+            for a in range(2):
+                lo, hi = stats[2 * a], stats[2 * a + 1]
+                diff = hi - lo
+                qs[ax, a] = hi - diff * (1 - gamma[a]) if gamma[a] >= 0.5 else lo + diff * gamma[a]
+        qu0, qu1, qv0, qv1 = qs[0, 0], qs[0, 1], qs[1, 0], qs[1, 1]
+        for i in range(n):
+            du = min(abs(u[i] - qu0), abs(u[i] - qu1))
+            dv = min(abs(v[i] - qv0), abs(v[i] - qv1))
+            d = min(du, dv)
+            dist[i] = d if d < edge_cap else edge_cap
+        score[r] = _pairwise_nb(dist, 0, n) / n
+        eu[r] = qu1 - qu0
+        ev[r] = qv1 - qv0
+
+
+def _order_stats(x: Any, n: int, prev: Any, nxt: Any, lv: Any, li: Any, hv: Any, hi: Any, inl: Any, inh: Any,
+                 out: Any) -> None:  # pragma: no cover - compiled
+    """``out`` = the order statistics ``prev[0] <= nxt[0]`` (0-based ranks, the low side) and ``prev[1] <=
+    nxt[1]`` (the high side) of the finite ``x[:n]``, the values ``np.partition`` gives: the ``k = nxt[0] + 1``
+    smallest values in a max-heap (``lv``, their indices ``li``, membership ``inl``) and the ``n - prev[1]``
+    largest in a min-heap (``hv``, ``hi``, ``inh``). The heaps start from the indices they held for the
+    previous array (the previous angle's rotation: nearly the same points), so a pass over ``x`` replaces
+    few of them; O(n + k log k + replacements log k)."""
+    k = nxt[0] + 1
+    for j in range(k):
+        lv[j] = x[li[j]]
+    for r in range(k // 2 - 1, -1, -1):
+        _sift_nb(lv, li, r, k, 1.0)
+    m = n - prev[1]
+    for j in range(m):
+        hv[j] = x[hi[j]]
+    for r in range(m // 2 - 1, -1, -1):
+        _sift_nb(hv, hi, r, m, -1.0)
+    top_l, top_h = lv[0], hv[0]
+    for i in range(n):  # every value outside a heap is no smaller (larger) than its final top
+        v = x[i]
+        if v < top_l and not inl[i]:
+            inl[li[0]] = False
+            inl[i] = True
+            lv[0], li[0] = v, i
+            _sift_nb(lv, li, 0, k, 1.0)
+            top_l = lv[0]
+        if v > top_h and not inh[i]:
+            inh[hi[0]] = False
+            inh[i] = True
+            hv[0], hi[0] = v, i
+            _sift_nb(hv, hi, 0, m, -1.0)
+            top_h = hv[0]
+    out[1] = lv[0]  # the k-th smallest; the one before it is the larger child of the root
+    out[0] = lv[0] if nxt[0] == prev[0] else (lv[1] if k == 2 or lv[1] >= lv[2] else lv[2])
+    out[2] = hv[0]  # the m-th largest; the one after it is the smaller child of the root
+    out[3] = hv[0] if nxt[1] == prev[1] else (hv[1] if m == 2 or hv[1] <= hv[2] else hv[2])
+
+
+def _sift(val: Any, idx: Any, r: int, k: int, sign: float) -> None:  # pragma: no cover - compiled
+    """Sift entry ``r`` down the binary heap ``val[:k]`` (``idx`` moved along): a max-heap for ``sign = 1``,
+    a min-heap for -1."""
+    x, ix = val[r], idx[r]
+    while True:
+        c = 2 * r + 1
+        if c >= k:
+            break
+        if c + 1 < k and sign * val[c + 1] > sign * val[c]:
+            c += 1
+        if not sign * val[c] > sign * x:
+            break
+        val[r], idx[r] = val[c], idx[c]
+        r = c
+    val[r], idx[r] = x, ix
+
+
+def _first_min(x: Any) -> int:  # pragma: no cover - compiled
+    """``np.argmin``: the first minimum, or the first NaN."""
+    best = 0
+    for i in range(x.shape[0]):
+        if np.isnan(x[i]):
+            return i
+        if x[i] < x[best]:
+            best = i
+    return best
+
+
+# replaced by their jitted versions in _compiled()
+_closeness_nb, _first_min_nb, _order_stats_nb, _sift_nb = _closeness_of, _first_min, _order_stats, _sift
+
+
+def _footprint_yaws(pts: Any, bounds: Any, wl: Any, cos_c: Any, sin_c: Any, cos_f: Any, sin_f: Any, q: Any,
+                    min_points: int, max_points: int, edge_cap: float, max_edge_ratio: float, min_aspect: float,
+                    min_margin: float, best_c: Any, best_f: Any, turn: Any) -> None:  # pragma: no cover - compiled
+    """:func:`mtmc3d.lift.footprint.footprint_yaw` of the clouds ``pts[bounds[t]:bounds[t + 1]]`` (priors
+    ``wl[t]``), in place: ``best_c[t]`` the coarse angle (-1 = undecided), ``best_f[t]`` the refined one (-1 =
+    the coarse kept), ``turn[t]`` whether the yaw is that angle plus pi/2. ``cos_c``, ``sin_c`` (k,) of the coarse
+    angles, ``cos_f``, ``sin_f`` (k, k) of the refined angles around each coarse one (computed by numpy, as
+    the per-object function does)."""
+    k = cos_c.shape[0]
+    eu, ev, score = np.empty(k), np.empty(k), np.empty(k)
+    fu, fv, fscore = np.empty(k), np.empty(k), np.empty(k)
+    for t in range(bounds.shape[0] - 1):
+        best_c[t] = -1
+        best_f[t] = -1
+        turn[t] = False
+        a, b = bounds[t], bounds[t + 1]
+        m = 0
+        buf = np.empty((b - a, 2))
+        for i in range(a, b):  # the finite points
+            if np.isfinite(pts[i, 0]) and np.isfinite(pts[i, 1]):
+                buf[m, 0] = pts[i, 0]
+                buf[m, 1] = pts[i, 1]
+                m += 1
+        w0, w1 = wl[t, 0], wl[t, 1]
+        if m < max(min_points, 3) or not (w0 > 0 and w1 > 0):
+            continue
+        big = w1 if w1 > w0 else w0  # Python's max / min of the two
+        small = w1 if w1 < w0 else w0
+        if big / small < min_aspect:
+            continue
+        step = int(np.ceil(m / max_points)) if m > max_points else 1
+        n = (m + step - 1) // step
+        sx, sy = 0.0, 0.0  # the mean along axis 0: sequential sums, as numpy's strided reduction
+        for i in range(n):
+            sx += buf[i * step, 0]
+            sy += buf[i * step, 1]
+        mx, my = sx / n, sy / n
+        px, py = np.empty(n), np.empty(n)
+        for i in range(n):
+            px[i] = buf[i * step, 0] - mx
+            py[i] = buf[i * step, 1] - my
+        u, v, dist = np.empty(n), np.empty(n), np.empty(n)
+        _closeness_nb(px, py, n, cos_c, sin_c, q, edge_cap, u, v, dist, eu, ev, score)
+        best = _first_min_nb(score)
+        srt = np.sort(score)  # np.median: the mean of the middle one or two, NaN if any is NaN
+        if np.isnan(srt[k - 1]):
+            med = np.nan
+        elif k % 2:
+            med = 0.0 + srt[k // 2]
+        else:
+            med = ((0.0 + srt[k // 2 - 1]) + srt[k // 2]) / 2
+        if not (eu[best] > 0 and ev[best] > 0) or score[best] > max_edge_ratio * med:
+            continue
+        _closeness_nb(px, py, n, cos_f[best], sin_f[best], q, edge_cap, u, v, dist, fu, fv, fscore)
+        fine = -1
+        if not np.isnan(fscore).any() and fscore.min() < score[best]:
+            fine = _first_min_nb(fscore)
+        ea, eb = (eu[best], ev[best]) if fine < 0 else (fu[fine], fv[fine])
+        o1, o2 = ea / big - 1.0, eb / small - 1.0
+        over_long = (o1 if o1 > 0.0 else 0.0) + (o2 if o2 > 0.0 else 0.0)
+        o1, o2 = ea / small - 1.0, eb / big - 1.0
+        over_short = (o1 if o1 > 0.0 else 0.0) + (o2 if o2 > 0.0 else 0.0)
+        if abs(over_long - over_short) < min_margin:
+            continue
+        best_c[t] = best
+        best_f[t] = fine
+        turn[t] = (over_long < over_short) != (w0 >= w1)
+
+
+def footprint_yaws(pts: npt.NDArray[np.float64], bounds: npt.NDArray[np.int64], wl: npt.NDArray[np.float64], *,
+                   steps: int = 18, low: float = 5.0, high: float = 95.0, min_points: int = 20, max_points: int = 600,
+                   edge_cap: float = 0.2, max_edge_ratio: float = 0.6, min_aspect: float = 1.15,
+                   min_margin: float = 0.15) -> npt.NDArray[np.float64]:
+    """(n,) :func:`mtmc3d.lift.footprint.footprint_yaw` of the clouds ``pts[bounds[t]:bounds[t + 1]]`` (xy) with
+    priors ``wl`` (n, 2), NaN where it is ``None``, bit for bit. Needs numba (:data:`HAVE_NUMBA`)."""
+    n = bounds.shape[0] - 1
+    theta = np.arange(steps) * (0.5 * np.pi / steps)
+    fine = np.array([theta[b] + (np.arange(steps) / steps - 0.5) * (np.pi / steps) for b in range(steps)])
+    cos_f = np.array([np.cos(row) for row in fine]).reshape(steps, steps)  # each row as footprint_yaw's
+    sin_f = np.array([np.sin(row) for row in fine]).reshape(steps, steps)
+    best_c = np.empty(n, dtype=np.int64)
+    best_f = np.empty(n, dtype=np.int64)
+    turn = np.empty(n, dtype=np.bool_)
+    ensure_compiled()[2](np.ascontiguousarray(pts, dtype=np.float64).reshape(-1, 2),
+                         np.ascontiguousarray(bounds, dtype=np.int64), np.ascontiguousarray(wl, dtype=np.float64),
+                         np.cos(theta), np.sin(theta), cos_f, sin_f, np.array([low, high], dtype=np.float64) / 100.0,
+                         int(min_points), int(max_points), float(edge_cap), float(max_edge_ratio), float(min_aspect),
+                         float(min_margin), best_c, best_f, turn)
+    out = np.full(n, np.nan)
+    for t in np.flatnonzero(best_c >= 0).tolist():  # footprint_yaw's last lines, on numpy scalars
+        yaw = theta[best_c[t]] if best_f[t] < 0 else fine[best_c[t], best_f[t]]
+        if turn[t]:
+            yaw = yaw + 0.5 * np.pi
+        out[t] = float((yaw + 0.5 * np.pi) % np.pi - 0.5 * np.pi)
+    return out
 
 
 # ------------------------------------------------------------------------------------------ depth segmenter

@@ -65,7 +65,7 @@ from mtmc3d.lift.boxfit import (
 from mtmc3d.lift.boxyaw import silhouette_yaw
 from mtmc3d.lift.config import LiftConfig
 from mtmc3d.lift.edges import edge_centres, floor_rays
-from mtmc3d.lift.footprint import footprint_yaw
+from mtmc3d.lift.footprint import footprint_yaws
 from mtmc3d.lift.fusion import fuse_boxes
 from mtmc3d.lift.pointcloud import PixelGeometry, camera_samples
 from mtmc3d.lift.priors import ClassPriors
@@ -681,8 +681,9 @@ class Lifter:
         with ``static_yaw = "stopped"`` also of tracks that did not move over their last yaw interval).
 
         Fitted still objects take the footprint of their cloud (:func:`mtmc3d.lift.footprint.footprint_yaw`),
-        estimated once per ``footprint_interval`` frames and held in between (a still object turns slowly; the
-        estimate costs about a millisecond). Returns the still objects of box-shaped classes (learned
+        estimated once per ``footprint_interval`` frames and held in between (a still object turns slowly), for
+        all objects due in one call (:func:`mtmc3d.lift.footprint.footprint_yaws`, the numba kernel with
+        ``lift.kernels``). Returns the still objects of box-shaped classes (learned
         ``box_yaw_error`` within ``silhouette_max_error``) without a decided footprint: their yaw comes from
         their 2D boxes once their centres are fitted (:meth:`_silhouette_yaw`). With ``still_yaw_hold`` the
         others keep the last yaw decided for them (footprint or silhouette) where that is newer than their
@@ -697,13 +698,23 @@ class Lifter:
                 boxy = still & (self.priors.box_yaw_error[cls] <= cfg.silhouette_max_error)
         fresh = np.zeros(ids.shape[0], dtype=bool)  # a footprint decided within the footprint interval
         held = self._footprints
-        for k in np.flatnonzero(fitted & still):
+        cand = np.flatnonzero(fitted & still).tolist()
+        due: list[int] = []  # the objects whose footprint is estimated now (all at once), in order
+        now: set[int] = set()
+        for k in cand:
+            gid = int(ids[k])
+            got = (frame, None) if gid in now else held.get(gid)  # a repeated id sees the first one's
+            if got is None or frame - got[0] >= cfg.footprint_interval or frame < got[0]:
+                due.append(k)
+                now.add(gid)
+        clouds = [st.points[:, :2] for k in due if (st := stats[k]) is not None]
+        est = dict(zip(due, footprint_yaws(clouds, self.priors.size[cls[due], :2],
+                                           compiled=bool(due) and self._use_kernels()).tolist(), strict=True))
+        for k in cand:
             gid = int(ids[k])
             got = held.get(gid)
-            if got is None or frame - got[0] >= cfg.footprint_interval or frame < got[0]:
-                st = stats[k]
-                assert st is not None
-                got = (frame, footprint_yaw(st.points[:, :2], self.priors.size[int(cls[k]), :2]))
+            if k in est:
+                got = (frame, None if np.isnan(est[k]) else est[k])
                 held[gid] = got
                 if got[1] is not None:
                     self._decided[gid] = got
