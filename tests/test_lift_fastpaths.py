@@ -28,6 +28,7 @@ from mtmc3d.lift import LiftConfig, Lifter
 from mtmc3d.lift.boxfit import (
     ClusterStats,
     box_extents_many,
+    box_quantiles_many,
     gate_sizes,
     select_clusters,
     stable_argsort,
@@ -119,6 +120,38 @@ def test_box_extents_many_equals_box_extents(sizes, ties, centre):
         a, b = box_extents(st, float(yaw[k]), low=5.0, high=95.0, centre=centre)
         np.testing.assert_allclose(xy[k], a, rtol=0, atol=1e-12)
         np.testing.assert_allclose(wl[k], b, rtol=0, atol=1e-12)
+
+
+@pytest.mark.skipif(not HAVE_NUMBA, reason="numba not installed")
+@pytest.mark.parametrize("centre", ["mean", "midrange"])
+def test_box_quantiles_kernel_equals_numpy_bit_for_bit(centre):
+    """The compiled cluster quantiles (lift.kernels) give the numpy path's bits: single points, ties (rounded
+    points, -0.0 / 0.0), NaN points, zero and fractional weights, large clusters."""
+    rng = np.random.default_rng(7)
+    stats = [_stats(rng, m, ties) for m in (1, 2, 3, 17, 300, 2500) for ties in (False, True)]
+    p = np.zeros((40, 3))
+    p[::2, 0] = -0.0  # equal values of either sign
+    stats.append(ClusterStats(points=p, weights=np.ones(40), centre_xy=np.zeros(2), height=0.0))
+    nan = _stats(rng, 50, False)
+    nan.points[[3, 30], 1] = np.nan
+    stats.append(nan)
+    zero = _stats(rng, 60, True)
+    zero.weights[:20] = 0.0
+    stats.append(zero)
+    stats.append(ClusterStats(points=rng.normal(size=(5, 3)), weights=np.zeros(5), centre_xy=np.zeros(2), height=0.0))
+    frac = _stats(rng, 400, False)
+    frac.weights[:] = rng.uniform(0.01, 3.0, 400)
+    stats.append(frac)
+    yaw = rng.uniform(-3.1, 3.1, len(stats))
+    yaw[:3] = [0.0, np.pi / 2, -np.pi]
+    for lo, hi in ((5.0, 95.0), (0.0, 100.0), (50.0, 50.0)):
+        with np.errstate(invalid="ignore", divide="ignore"):
+            ref = box_quantiles_many(stats, yaw, low=lo, high=hi, centre=centre)
+            got = box_quantiles_many(stats, yaw, low=lo, high=hi, centre=centre, compiled=True)
+        for a, b in zip(ref, got, strict=True):
+            np.testing.assert_array_equal(a.view(np.int64), b.view(np.int64))
+    for part in box_quantiles_many([], np.zeros(0), compiled=True):
+        assert part.shape[0] == 0
 
 
 def test_gate_sizes_equals_gate_size():

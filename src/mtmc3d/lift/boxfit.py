@@ -13,7 +13,8 @@
 One production path, for all objects of a frame at once (:func:`select_clusters`): the clouds are merged
 into voxels (one ``np.unique`` over (object, voxel) keys; weights summed, positions weight-averaged), the
 voxels of every object labelled by DBSCAN, the largest cluster of every object chosen by one ``bincount``
-and its points (those of its voxels) measured in one pass (:func:`box_quantiles_many`). The voxels are
+and its points (those of its voxels) measured in one pass (:func:`box_quantiles_many`; with the compiled
+kernels its numba twin, :func:`mtmc3d.lift.kernels.box_quantiles`, the same bits). The voxels are
 labelled by the numpy path (the ``eps``-pairs from one k-d tree per object, ``cKDTree.query_pairs``;
 weighted neighbourhood sums with ``np.bincount``; connected components of the core-core graph by a
 vectorised union-find, :func:`connected_labels`; each border voxel joined to the cluster of its lowest-index
@@ -280,10 +281,13 @@ def box_extents_many(stats: Sequence[ClusterStats], yaw: npt.ArrayLike, *, low: 
 
 
 def box_quantiles_many(stats: Sequence[ClusterStats], yaw: npt.ArrayLike, *, low: float = 5.0,
-                       high: float = 95.0, centre: str = "mean") -> tuple[FloatArray, FloatArray, FloatArray]:
+                       high: float = 95.0, centre: str = "mean", compiled: bool = False
+                       ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """:func:`box_extents_many` and the quantiles it measured: ``(centre_xy (n, 2), wl (n, 2), q (n, 2, 2))``
     with ``q[k, axis] = (low, high)`` percentile of cluster ``k`` along local X (axis 0) and Y (axis 1), in
-    metres from its mean centre ``stats[k].centre_xy`` (the input of :func:`surface_centres`)."""
+    metres from its mean centre ``stats[k].centre_xy`` (the input of :func:`surface_centres`). ``compiled``
+    measures them with the numba kernel (:func:`mtmc3d.lift.kernels.box_quantiles`: the rotation, sorts and
+    interpolation of all clusters in one call, the same bits)."""
     n = len(stats)
     if n == 0:
         return np.zeros((0, 2)), np.zeros((0, 2)), np.zeros((0, 2, 2))
@@ -294,14 +298,20 @@ def box_quantiles_many(stats: Sequence[ClusterStats], yaw: npt.ArrayLike, *, low
     cxy = np.array([st.centre_xy for st in stats], dtype=np.float64).reshape(n, 2)
     yaw = np.asarray(yaw, dtype=np.float64).reshape(n)
     c, s = np.cos(yaw), np.sin(yaw)
-    d = p - cxy[obj]
-    co, so = c[obj], s[obj]
-    lx = d[:, 0] * co + d[:, 1] * so
-    ly = -d[:, 0] * so + d[:, 1] * co
     bounds = np.r_[0, np.cumsum(counts)]
     q = np.array([low, high]) / 100.0
-    qx = _grouped_quantiles(lx, w, obj, bounds, q)
-    qy = _grouped_quantiles(ly, w, obj, bounds, q)
+    if compiled and np.all(counts > 0):
+        from mtmc3d.lift.kernels import box_quantiles
+
+        qxy = box_quantiles(p, w, bounds, cxy, c, s, q)
+        qx, qy = qxy[:, 0], qxy[:, 1]
+    else:
+        d = p - cxy[obj]
+        co, so = c[obj], s[obj]
+        lx = d[:, 0] * co + d[:, 1] * so
+        ly = -d[:, 0] * so + d[:, 1] * co
+        qx = _grouped_quantiles(lx, w, obj, bounds, q)
+        qy = _grouped_quantiles(ly, w, obj, bounds, q)
     wl = np.stack([qx[:, 1] - qx[:, 0], qy[:, 1] - qy[:, 0]], axis=1)
     xy = cxy.copy()
     if centre == "midrange":

@@ -25,6 +25,11 @@ previous angle's points (a pass over the points then replaces few), ``np.percent
 the mean distance summed in numpy's pairwise order (:func:`_pairwise_sum`); the angles' cosines and sines come
 from numpy. O(objects x angles x points), against the numpy path's partition of a (2 angles, points) array.
 
+:func:`box_quantiles` measures the extents of many clusters at their yaws (``boxfit.box_quantiles_many``):
+per cluster and local axis the rotation, a stable sort and the weighted quantiles' interpolation, the weights'
+running sum continued over the clusters as the numpy path's one ``np.cumsum``; bit for bit that path.
+O(points log points).
+
 :func:`segment_boxes` runs the depth segmenter's two passes (``DepthSegmenter._masks``: per box the
 foreground depth mode of its histogram grid, then near to far the masks, each dropping the pixels claimed by
 nearer overlapping boxes) for all boxes of a camera in one call, bit for bit the numpy path's masks (the
@@ -71,7 +76,7 @@ def _probe() -> tuple[bool, str]:
     """Import numba and compile the kernels for every signature the lift stage uses (they compile lazily
     otherwise, so a numba that imports but cannot compile would fail mid-run)."""
     try:
-        dbscan, segmenter, _ = ensure_compiled()
+        dbscan, segmenter, _, _ = ensure_compiled()
         pv, wv = np.zeros((2, 3)), np.ones(2)
         dbscan(pv, wv, np.array([0, 2]), np.array([0.1]), 1.0, 0, 1, np.empty(2), np.full(2, -1))
         for dt in (np.float32, np.float64):
@@ -80,6 +85,8 @@ def _probe() -> tuple[bool, str]:
                       np.zeros(4, dt) + 0.1, np.array([0.1, 80.0, 0.2]), np.ones(1), 0.3, np.zeros(4, dtype=np.bool_),
                       np.array([0, 4]))
         footprint_yaws(np.zeros((0, 2)), np.array([0, 0]), np.ones((1, 2)))
+        box_quantiles(np.zeros((1, 2)), np.ones(1), np.array([0, 1]), np.zeros((1, 2)), np.ones(1), np.zeros(1),
+                      np.array([0.05, 0.95]))
     except Exception as exc:
         log.warning("lift: the numba kernels are unavailable (%s); lift.kernels='auto' runs the numpy path", exc)
         return False, f"{type(exc).__name__}: {exc}"
@@ -87,15 +94,16 @@ def _probe() -> tuple[bool, str]:
 
 
 @functools.cache
-def _compiled() -> tuple[Any, Any, Any]:
-    """The jitted kernels ``(dbscan, segmenter, footprint)``: compiled on first use, then loaded from numba's
-    on-disk cache."""
+def _compiled() -> tuple[Any, Any, Any, Any]:
+    """The jitted kernels ``(dbscan, segmenter, footprint, quantiles)``: compiled on first use, then loaded from
+    numba's on-disk cache."""
     import os
 
     import numba
 
     # the kernels call these helpers by name; numba resolves them at compile time
     global _find_nb, _mode_nb, _block_nb, _pairwise_nb, _closeness_nb, _first_min_nb, _order_stats_nb, _sift_nb
+    global _stable_order_nb
     # numba caches beside this file, else in NUMBA_CACHE_DIR; without either (a read-only install) it
     # compiles once per process (a few seconds) instead of failing
     cache = os.access(os.path.dirname(os.path.abspath(__file__)), os.W_OK) or bool(os.environ.get("NUMBA_CACHE_DIR"))
@@ -108,7 +116,9 @@ def _compiled() -> tuple[Any, Any, Any]:
     _first_min_nb = jit(_first_min)
     _order_stats_nb = jit(_order_stats)
     _sift_nb = jit(_sift)
-    return jit(_dbscan_voxels), jit(_segment_boxes), jit(_footprint_yaws)
+    _stable_order_nb = jit(_stable_order)
+    jit_np = numba.njit(cache=cache, nogil=True, error_model="numpy")  # x / 0 -> inf / NaN, as numpy
+    return jit(_dbscan_voxels), jit(_segment_boxes), jit(_footprint_yaws), jit_np(_box_quantiles)
 
 
 def _find(parent: npt.NDArray[np.int64], i: int) -> int:  # pragma: no cover - compiled
@@ -253,9 +263,9 @@ def dbscan_voxels(pv: npt.NDArray[np.float64], wv: npt.NDArray[np.float64], boun
                       float(min_samples), int(objects[0]), int(objects[1]), density, label)
 
 
-def ensure_compiled() -> tuple[Any, Any, Any]:
-    """Compile (or load) the kernels now: ``(dbscan, segmenter, footprint)``; call once before using them from several
-    threads. Raises ImportError (no numba) or numba's error when a kernel does not compile."""
+def ensure_compiled() -> tuple[Any, Any, Any, Any]:
+    """Compile (or load) the kernels now: ``(dbscan, segmenter, footprint, quantiles)``; call once before using
+    them from several threads. Raises ImportError (no numba) or numba's error when a kernel does not compile."""
     if not HAVE_NUMBA:
         raise ImportError("mtmc3d.lift.kernels needs numba (pip install mtmc3d[fast])")
     return _compiled()
@@ -539,6 +549,94 @@ def footprint_yaws(pts: npt.NDArray[np.float64], bounds: npt.NDArray[np.int64], 
         if turn[t]:
             yaw = yaw + 0.5 * np.pi
         out[t] = float((yaw + 0.5 * np.pi) % np.pi - 0.5 * np.pi)
+    return out
+
+
+# ------------------------------------------------------------------------------------- cluster quantiles
+def _stable_order(x: Any) -> Any:  # pragma: no cover - compiled
+    """``np.argsort(x, kind="stable")``: the quicksort order where no two values are equal and none is NaN
+    (then it is the stable order), else the merge sort."""
+    order = np.argsort(x)
+    n = x.shape[0]
+    stable = True
+    for i in range(n):
+        if np.isnan(x[i]) or (i + 1 < n and x[order[i + 1]] == x[order[i]]):
+            stable = False
+            break
+    if not stable:
+        order = np.argsort(x, kind="mergesort")
+    return order
+
+
+_stable_order_nb = _stable_order  # replaced by its jitted version in _compiled()
+
+
+def _box_quantiles(p: Any, w: Any, bounds: Any, cxy: Any, c: Any, s: Any, q: Any, out: Any) -> None:  # pragma: no cover
+    """``out[g, axis, a]`` = the ``q[a]`` weighted quantile (:func:`mtmc3d.lift.boxfit.weighted_quantile`) of
+    cluster ``g``'s points ``p[bounds[g]:bounds[g + 1]]`` (weights ``w``) along its local X (axis 0) / Y (1)
+    at cosine / sine ``c[g]``, ``s[g]`` of its yaw, relative to ``cxy[g]``: the arithmetic of
+    ``boxfit._grouped_quantiles``, bit for bit (per group a stable sort; the weights' running sum over all
+    groups in turn, as its one ``np.cumsum``; the same interpolation). Groups non-empty; compiled with
+    numpy's error model (division by zero gives inf / NaN as there)."""
+    n = bounds.shape[0] - 1
+    nq = q.shape[0]
+    for ax in range(2):
+        run = 0.0  # np.cumsum over all groups' sorted weights
+        for g in range(n):
+            a, b = bounds[g], bounds[g + 1]
+            m = b - a
+            x = np.empty(m)
+            for i in range(m):
+                d0 = p[a + i, 0] - cxy[g, 0]
+                d1 = p[a + i, 1] - cxy[g, 1]
+                x[i] = d0 * c[g] + d1 * s[g] if ax == 0 else -d0 * s[g] + d1 * c[g]
+            order = _stable_order_nb(x)
+            v = np.empty(m)
+            ws = np.empty(m)
+            cw = np.empty(m)
+            for i in range(m):
+                v[i] = x[order[i]]
+                ws[i] = w[a + order[i]]
+                run += ws[i]
+                cw[i] = run
+            off = cw[0] - ws[0]
+            w0, wn = ws[0], ws[m - 1]
+            for i in range(m):
+                cw[i] -= off
+            total = cw[m - 1]
+            den = total - 0.5 * w0 - 0.5 * wn
+            pos = np.empty(m)
+            for i in range(m):
+                pos[i] = (cw[i] - 0.5 * ws[i] - 0.5 * w0) / den
+            for k in range(nq):
+                qa = q[k]
+                cnt = 0
+                for i in range(m):
+                    if pos[i] <= qa:
+                        cnt += 1
+                j = cnt - 1
+                jc = min(max(j, 0), m - 1)
+                j1 = min(jc + 1, m - 1)
+                if j < 0:
+                    res = v[0]
+                elif jc == m - 1 or pos[jc] == qa:
+                    res = v[jc]
+                else:
+                    res = (v[j1] - v[jc]) / (pos[j1] - pos[jc]) * (qa - pos[jc]) + v[jc]
+                out[g, ax, k] = v[0] if m == 1 or total <= 0 else res
+
+
+def box_quantiles(p: npt.NDArray[np.float64], w: npt.NDArray[np.float64], bounds: npt.NDArray[np.int64],
+                  cxy: npt.NDArray[np.float64], c: npt.NDArray[np.float64], s: npt.NDArray[np.float64],
+                  q: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+    """(n, 2, len(q)) weighted quantiles of each cluster along its local X / Y (see :func:`_box_quantiles`;
+    ``p`` (N, 2) xy, ``bounds`` (n + 1,) with every cluster non-empty). Needs numba (:data:`HAVE_NUMBA`)."""
+    n = bounds.shape[0] - 1
+    out = np.empty((n, 2, q.shape[0]))
+    ensure_compiled()[3](np.ascontiguousarray(p, dtype=np.float64), np.ascontiguousarray(w, dtype=np.float64),
+                         np.ascontiguousarray(bounds, dtype=np.int64), np.ascontiguousarray(cxy, dtype=np.float64),
+                         np.ascontiguousarray(c, dtype=np.float64), np.ascontiguousarray(s, dtype=np.float64),
+                         np.ascontiguousarray(q, dtype=np.float64), out)
     return out
 
 

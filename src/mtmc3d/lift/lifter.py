@@ -842,7 +842,8 @@ class Lifter:
         n = centre.shape[0]
         sel = [stats[k] for k in fit_idx.tolist()]
         xy, wl, q = box_quantiles_many(sel, yaw[fit_idx], low=cfg.percentile_low, high=cfg.percentile_high,
-                                       centre="mean" if cfg.xy_centre == "surface" else cfg.xy_centre)
+                                       centre="mean" if cfg.xy_centre == "surface" else cfg.xy_centre,
+                                       compiled=self._use_kernels())
         c = cls[fit_idx]
         sz = np.column_stack([wl, [st.height for st in sel]])  # type: ignore[union-attr]
         sz, gated = gate_sizes(sz, self.priors.size[c], self.priors.volume[c].astype(np.float64),
