@@ -286,30 +286,36 @@ def box_quantiles_many(stats: Sequence[ClusterStats], yaw: npt.ArrayLike, *, low
     """:func:`box_extents_many` and the quantiles it measured: ``(centre_xy (n, 2), wl (n, 2), q (n, 2, 2))``
     with ``q[k, axis] = (low, high)`` percentile of cluster ``k`` along local X (axis 0) and Y (axis 1), in
     metres from its mean centre ``stats[k].centre_xy`` (the input of :func:`surface_centres`). ``compiled``
-    measures them with the numba kernel (:func:`mtmc3d.lift.kernels.box_quantiles`: the rotation, sorts and
-    interpolation of all clusters in one call, the same bits)."""
+    interpolates them with the numba kernel (:func:`mtmc3d.lift.kernels.box_quantiles`: after numpy's sorts,
+    all clusters in one call, the same bits)."""
     n = len(stats)
     if n == 0:
         return np.zeros((0, 2)), np.zeros((0, 2)), np.zeros((0, 2, 2))
     counts = np.array([st.points.shape[0] for st in stats], dtype=np.int64)
     obj = np.repeat(np.arange(n), counts)
-    p = np.concatenate([st.points[:, :2] for st in stats])
+    p = np.concatenate([st.points for st in stats])  # whole rows: a copy of contiguous blocks
     w = np.concatenate([st.weights for st in stats]).astype(np.float64, copy=False)
     cxy = np.array([st.centre_xy for st in stats], dtype=np.float64).reshape(n, 2)
     yaw = np.asarray(yaw, dtype=np.float64).reshape(n)
     c, s = np.cos(yaw), np.sin(yaw)
+    d0, d1 = p[:, 0] - cxy[:, 0][obj], p[:, 1] - cxy[:, 1][obj]  # per column: 1-D gathers
+    co, so = c[obj], s[obj]
+    lx = d0 * co + d1 * so
+    ly = -d0 * so + d1 * co
     bounds = np.r_[0, np.cumsum(counts)]
     q = np.array([low, high]) / 100.0
     if compiled and np.all(counts > 0):
         from mtmc3d.lift.kernels import box_quantiles
 
-        qxy = box_quantiles(p, w, bounds, cxy, c, s, q)
+        x = np.stack([lx, ly])
+        order = np.empty(x.shape, dtype=np.int64)
+        b = bounds.tolist()
+        for g in range(n):  # numpy's sorts; the kernel makes them stable where values tie
+            order[0, b[g]:b[g + 1]] = np.argsort(lx[b[g]:b[g + 1]])
+            order[1, b[g]:b[g + 1]] = np.argsort(ly[b[g]:b[g + 1]])
+        qxy = box_quantiles(x, order, w, bounds, q)
         qx, qy = qxy[:, 0], qxy[:, 1]
     else:
-        d = p - cxy[obj]
-        co, so = c[obj], s[obj]
-        lx = d[:, 0] * co + d[:, 1] * so
-        ly = -d[:, 0] * so + d[:, 1] * co
         qx = _grouped_quantiles(lx, w, obj, bounds, q)
         qy = _grouped_quantiles(ly, w, obj, bounds, q)
     wl = np.stack([qx[:, 1] - qx[:, 0], qy[:, 1] - qy[:, 0]], axis=1)

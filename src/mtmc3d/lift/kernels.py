@@ -26,9 +26,9 @@ the mean distance summed in numpy's pairwise order (:func:`_pairwise_sum`); the 
 from numpy. O(objects x angles x points), against the numpy path's partition of a (2 angles, points) array.
 
 :func:`box_quantiles` measures the extents of many clusters at their yaws (``boxfit.box_quantiles_many``):
-per cluster and local axis the rotation, a stable sort and the weighted quantiles' interpolation, the weights'
-running sum continued over the clusters as the numpy path's one ``np.cumsum``; bit for bit that path.
-O(points log points).
+given each cluster's sort along its local X and Y (numpy's), the stable order where values tie, the weighted
+quantiles' interpolation and the weights' running sum continued over the clusters as the numpy path's one
+``np.cumsum``; bit for bit that path. O(points) after the sorts.
 
 :func:`segment_boxes` runs the depth segmenter's two passes (``DepthSegmenter._masks``: per box the
 foreground depth mode of its histogram grid, then near to far the masks, each dropping the pixels claimed by
@@ -76,7 +76,7 @@ def _probe() -> tuple[bool, str]:
     """Import numba and compile the kernels for every signature the lift stage uses (they compile lazily
     otherwise, so a numba that imports but cannot compile would fail mid-run)."""
     try:
-        dbscan, segmenter, _, _ = ensure_compiled()
+        dbscan, segmenter = ensure_compiled()[:2]
         pv, wv = np.zeros((2, 3)), np.ones(2)
         dbscan(pv, wv, np.array([0, 2]), np.array([0.1]), 1.0, 0, 1, np.empty(2), np.full(2, -1))
         for dt in (np.float32, np.float64):
@@ -85,7 +85,7 @@ def _probe() -> tuple[bool, str]:
                       np.zeros(4, dt) + 0.1, np.array([0.1, 80.0, 0.2]), np.ones(1), 0.3, np.zeros(4, dtype=np.bool_),
                       np.array([0, 4]))
         footprint_yaws(np.zeros((0, 2)), np.array([0, 0]), np.ones((1, 2)))
-        box_quantiles(np.zeros((1, 2)), np.ones(1), np.array([0, 1]), np.zeros((1, 2)), np.ones(1), np.zeros(1),
+        box_quantiles(np.zeros((2, 1)), np.zeros((2, 1), dtype=np.int64), np.ones(1), np.array([0, 1]),
                       np.array([0.05, 0.95]))
     except Exception as exc:
         log.warning("lift: the numba kernels are unavailable (%s); lift.kernels='auto' runs the numpy path", exc)
@@ -103,7 +103,6 @@ def _compiled() -> tuple[Any, Any, Any, Any]:
 
     # the kernels call these helpers by name; numba resolves them at compile time
     global _find_nb, _mode_nb, _block_nb, _pairwise_nb, _closeness_nb, _first_min_nb, _order_stats_nb, _sift_nb
-    global _stable_order_nb
     # numba caches beside this file, else in NUMBA_CACHE_DIR; without either (a read-only install) it
     # compiles once per process (a few seconds) instead of failing
     cache = os.access(os.path.dirname(os.path.abspath(__file__)), os.W_OK) or bool(os.environ.get("NUMBA_CACHE_DIR"))
@@ -116,7 +115,6 @@ def _compiled() -> tuple[Any, Any, Any, Any]:
     _first_min_nb = jit(_first_min)
     _order_stats_nb = jit(_order_stats)
     _sift_nb = jit(_sift)
-    _stable_order_nb = jit(_stable_order)
     jit_np = numba.njit(cache=cache, nogil=True, error_model="numpy")  # x / 0 -> inf / NaN, as numpy
     return jit(_dbscan_voxels), jit(_segment_boxes), jit(_footprint_yaws), jit_np(_box_quantiles)
 
@@ -553,31 +551,13 @@ def footprint_yaws(pts: npt.NDArray[np.float64], bounds: npt.NDArray[np.int64], 
 
 
 # ------------------------------------------------------------------------------------- cluster quantiles
-def _stable_order(x: Any) -> Any:  # pragma: no cover - compiled
-    """``np.argsort(x, kind="stable")``: the quicksort order where no two values are equal and none is NaN
-    (then it is the stable order), else the merge sort."""
-    order = np.argsort(x)
-    n = x.shape[0]
-    stable = True
-    for i in range(n):
-        if np.isnan(x[i]) or (i + 1 < n and x[order[i + 1]] == x[order[i]]):
-            stable = False
-            break
-    if not stable:
-        order = np.argsort(x, kind="mergesort")
-    return order
-
-
-_stable_order_nb = _stable_order  # replaced by its jitted version in _compiled()
-
-
-def _box_quantiles(p: Any, w: Any, bounds: Any, cxy: Any, c: Any, s: Any, q: Any, out: Any) -> None:  # pragma: no cover
+def _box_quantiles(x: Any, order: Any, w: Any, bounds: Any, q: Any, out: Any) -> None:  # pragma: no cover
     """``out[g, axis, a]`` = the ``q[a]`` weighted quantile (:func:`mtmc3d.lift.boxfit.weighted_quantile`) of
-    cluster ``g``'s points ``p[bounds[g]:bounds[g + 1]]`` (weights ``w``) along its local X (axis 0) / Y (1)
-    at cosine / sine ``c[g]``, ``s[g]`` of its yaw, relative to ``cxy[g]``: the arithmetic of
-    ``boxfit._grouped_quantiles``, bit for bit (per group a stable sort; the weights' running sum over all
-    groups in turn, as its one ``np.cumsum``; the same interpolation). Groups non-empty; compiled with
-    numpy's error model (division by zero gives inf / NaN as there)."""
+    the values ``x[axis, bounds[g]:bounds[g + 1]]`` (weights ``w``) of each group ``g``, given each group's
+    ``np.argsort`` (``order``, group-local): the arithmetic of ``boxfit._grouped_quantiles``, bit for bit (the
+    stable order: the given one where no two values are equal and none is NaN, else a merge sort; the weights'
+    running sum over all groups in turn, as its one ``np.cumsum``; the same interpolation). Groups non-empty;
+    compiled with numpy's error model (division by zero gives inf / NaN as there)."""
     n = bounds.shape[0] - 1
     nq = q.shape[0]
     for ax in range(2):
@@ -585,18 +565,18 @@ def _box_quantiles(p: Any, w: Any, bounds: Any, cxy: Any, c: Any, s: Any, q: Any
         for g in range(n):
             a, b = bounds[g], bounds[g + 1]
             m = b - a
-            x = np.empty(m)
-            for i in range(m):
-                d0 = p[a + i, 0] - cxy[g, 0]
-                d1 = p[a + i, 1] - cxy[g, 1]
-                x[i] = d0 * c[g] + d1 * s[g] if ax == 0 else -d0 * s[g] + d1 * c[g]
-            order = _stable_order_nb(x)
+            o = order[ax, a:b]
+            xs = x[ax, a:b]
+            for i in range(m):  # ties or NaN: the stable order (as boxfit.stable_argsort)
+                if np.isnan(xs[i]) or (i + 1 < m and xs[o[i + 1]] == xs[o[i]]):
+                    o = np.argsort(xs, kind="mergesort")
+                    break
             v = np.empty(m)
             ws = np.empty(m)
             cw = np.empty(m)
             for i in range(m):
-                v[i] = x[order[i]]
-                ws[i] = w[a + order[i]]
+                v[i] = xs[o[i]]
+                ws[i] = w[a + o[i]]
                 run += ws[i]
                 cw[i] = run
             off = cw[0] - ws[0]
@@ -626,16 +606,15 @@ def _box_quantiles(p: Any, w: Any, bounds: Any, cxy: Any, c: Any, s: Any, q: Any
                 out[g, ax, k] = v[0] if m == 1 or total <= 0 else res
 
 
-def box_quantiles(p: npt.NDArray[np.float64], w: npt.NDArray[np.float64], bounds: npt.NDArray[np.int64],
-                  cxy: npt.NDArray[np.float64], c: npt.NDArray[np.float64], s: npt.NDArray[np.float64],
-                  q: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
-    """(n, 2, len(q)) weighted quantiles of each cluster along its local X / Y (see :func:`_box_quantiles`;
-    ``p`` (N, 2) xy, ``bounds`` (n + 1,) with every cluster non-empty). Needs numba (:data:`HAVE_NUMBA`)."""
+def box_quantiles(x: npt.NDArray[np.float64], order: npt.NDArray[np.int64], w: npt.NDArray[np.float64],
+                  bounds: npt.NDArray[np.int64], q: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+    """(n, 2, len(q)) weighted quantiles of each group of the (2, N) values ``x`` (see :func:`_box_quantiles`:
+    ``order`` (2, N) each group's ``np.argsort``, ``bounds`` (n + 1,) with every group non-empty). The sorts
+    stay with numpy (its SIMD sort is several times faster than numba's). Needs numba (:data:`HAVE_NUMBA`)."""
     n = bounds.shape[0] - 1
     out = np.empty((n, 2, q.shape[0]))
-    ensure_compiled()[3](np.ascontiguousarray(p, dtype=np.float64), np.ascontiguousarray(w, dtype=np.float64),
-                         np.ascontiguousarray(bounds, dtype=np.int64), np.ascontiguousarray(cxy, dtype=np.float64),
-                         np.ascontiguousarray(c, dtype=np.float64), np.ascontiguousarray(s, dtype=np.float64),
+    ensure_compiled()[3](np.ascontiguousarray(x, dtype=np.float64), np.ascontiguousarray(order, dtype=np.int64),
+                         np.ascontiguousarray(w, dtype=np.float64), np.ascontiguousarray(bounds, dtype=np.int64),
                          np.ascontiguousarray(q, dtype=np.float64), out)
     return out
 
