@@ -395,6 +395,73 @@ def test_lifter_batched_path_equals_per_object_path():
         kernels._probe.cache_clear()
 
 
+def _numpy_voxels(points, weights, obj, voxel):
+    from mtmc3d.lift.pointcloud import group_rows
+
+    keys = [obj.astype(np.int64)]
+    for k in range(3):
+        key = np.floor(points[:, k] / voxel).astype(np.int64)
+        keys.append(key - key.min())
+    inv, vobj = group_rows(keys)
+    m = vobj.shape[0]
+    wv = np.bincount(inv, weights=weights, minlength=m)
+    pv = np.stack([np.bincount(inv, weights=weights * points[:, k], minlength=m) / wv for k in range(3)], axis=1)
+    return inv, vobj, wv, pv
+
+
+@pytest.mark.skipif(not HAVE_NUMBA, reason="numba not installed")
+@pytest.mark.parametrize("seed, n_obj, voxel", [(0, 1, 0.1), (1, 6, 0.1), (2, 5, 0.05), (3, 8, 0.3)])
+def test_voxel_and_gather_kernels_equal_numpy_bit_for_bit(seed, n_obj, voxel):
+    """select_clusters' compiled voxels (lexicographic (object, key) order, sums in point order) and the gather
+    of the selected voxels' points equal the numpy path's bits; objects without points, a single point,
+    negative coordinates; non-finite or huge coordinates make the kernel decline."""
+    from mtmc3d.lift.kernels import gather_clusters, voxelize
+
+    objs = _objects(seed, n_obj)
+    objs[n_obj // 2] = (np.zeros((0, 3)), np.zeros(0))  # an object without points
+    objs.append((np.array([[-3.05, 2.0, -0.01]]), np.array([0.75])))  # one point
+    pts = np.concatenate([p for p, _ in objs])
+    wts = np.concatenate([w for _, w in objs])
+    obj = np.repeat(np.arange(len(objs)), [p.shape[0] for p, _ in objs]).astype(np.intp)
+    ob = np.searchsorted(obj, np.arange(len(objs) + 1))
+    got = voxelize(pts, wts, ob, voxel)
+    assert got is not None
+    for a, b in zip(got, _numpy_voxels(pts, wts, obj, voxel), strict=True):
+        np.testing.assert_array_equal(a, b)
+        assert a.dtype.kind == b.dtype.kind
+    inv = got[0]
+    sel_v = np.random.default_rng(seed).random(got[1].shape[0]) < 0.4
+    p, w, fb, sums = gather_clusters(pts, wts, obj, inv, sel_v, len(objs))
+    keep = sel_v[inv]
+    fobj = obj[keep]
+    np.testing.assert_array_equal(p, pts[keep])
+    np.testing.assert_array_equal(w, wts[keep])
+    np.testing.assert_array_equal(fb, np.searchsorted(fobj, np.arange(len(objs) + 1)))
+    np.testing.assert_array_equal(sums, [np.bincount(fobj, weights=x, minlength=len(objs))
+                                         for x in (wts[keep], wts[keep] * pts[keep, 0], wts[keep] * pts[keep, 1])])
+    for bad in (np.nan, np.inf, 1e30):
+        q = pts.copy()
+        q[min(3, q.shape[0] - 1), 1] = bad
+        assert voxelize(q, wts, ob, voxel) is None
+    # the whole selection: compiled voxels and gather, numpy labels (no density rounding question)
+    eps = np.full(len(objs), 0.2)
+    ref = select_clusters(pts, wts, obj, len(objs), voxel=voxel, eps=eps, min_samples=30)
+    import mtmc3d.lift.boxfit as boxfit
+
+    mp = pytest.MonkeyPatch()
+    mp.setattr(boxfit, "_voxel_labels_compiled", boxfit._voxel_labels)
+    try:
+        both = select_clusters(pts, wts, obj, len(objs), voxel=voxel, eps=eps, min_samples=30, compiled=True)
+    finally:
+        mp.undo()
+    for a, b in zip(ref, both, strict=True):
+        assert (a is None) == (b is None)
+        if a is not None:
+            for f in ("points", "weights", "centre_xy"):
+                np.testing.assert_array_equal(getattr(a, f), getattr(b, f))
+            assert a.height == b.height
+
+
 @pytest.mark.skipif(not HAVE_NUMBA, reason="numba not installed")
 def test_kernel_grid_with_tiny_eps_and_far_outliers():
     """The kernel's cell grid: a tiny eps over a large extent (cell counts that overflowed int64) and far

@@ -111,7 +111,10 @@ def select_clusters(points: FloatArray, weights: FloatArray, obj: npt.NDArray[np
         pool: an executor for a second thread: the k-d tree queries (or the compiled kernel) of half of the
             objects run there (both release the GIL); the result does not depend on it.
         compiled: label the voxels with the numba kernel (:mod:`mtmc3d.lift.kernels`) instead of the k-d
-            tree + union-find numpy path (same partition; see the kernel's note on density rounding).
+            tree + union-find numpy path (same partition; see the kernel's note on density rounding); the voxels
+            themselves and the selected clusters' points then also come from kernels (``voxelize``: a hash table
+            per object instead of the ``np.unique`` of all keys; ``gather_clusters``: one pass instead of the
+            boolean gathers and ``bincount`` sums; both the same bits as the numpy path).
         anchor, radius: (n_obj, 2) and (n_obj,): where given, an object's clusters whose weighted mean xy lies
             within ``radius`` of ``anchor`` (the track's multi-camera position) come first, the largest of
             them; only without any, the largest of all (a box's cloud that took in more of an occluder or of
@@ -128,18 +131,27 @@ def select_clusters(points: FloatArray, weights: FloatArray, obj: npt.NDArray[np
     n = points.shape[0]
     if n == 0:
         return out
-    # voxels: one np.unique over (object, voxel) keys -> voxel order = (object, lexicographic key)
-    keys = [obj.astype(np.int64)]
-    for k in range(3):  # per axis on contiguous columns (faster than (N, 3) reductions)
-        key = np.floor(points[:, k] / voxel).astype(np.int64)
-        key -= key.min()
-        keys.append(key)
-    inv, vobj = group_rows(keys)
-    m = vobj.shape[0]
-    wv = np.bincount(inv, weights=weights, minlength=m)
-    pv = np.empty((m, 3))
-    for k in range(3):
-        pv[:, k] = np.bincount(inv, weights=weights * points[:, k], minlength=m) / wv
+    vox = None
+    if compiled and np.all(obj[1:] >= obj[:-1]):  # the kernel's voxels (the same), unless it declines
+        from mtmc3d.lift.kernels import voxelize
+
+        vox = voxelize(points, weights, np.searchsorted(obj, np.arange(n_obj + 1)), voxel)
+    if vox is not None:
+        inv, vobj, wv, pv = vox
+        m = vobj.shape[0]
+    else:
+        # voxels: one np.unique over (object, voxel) keys -> voxel order = (object, lexicographic key)
+        keys = [obj.astype(np.int64)]
+        for k in range(3):  # per axis on contiguous columns (faster than (N, 3) reductions)
+            key = np.floor(points[:, k] / voxel).astype(np.int64)
+            key -= key.min()
+            keys.append(key)
+        inv, vobj = group_rows(keys)
+        m = vobj.shape[0]
+        wv = np.bincount(inv, weights=weights, minlength=m)
+        pv = np.empty((m, 3))
+        for k in range(3):
+            pv[:, k] = np.bincount(inv, weights=weights * points[:, k], minlength=m) / wv
     bounds = np.searchsorted(vobj, np.arange(n_obj + 1))
     density, label = (_voxel_labels_compiled if compiled else _voxel_labels)(pv, wv, bounds, eps, min_samples, pool)
     core = density >= min_samples
@@ -161,13 +173,18 @@ def select_clusters(points: FloatArray, weights: FloatArray, obj: npt.NDArray[np
     best = np.full(n_obj, -1, dtype=np.int64)
     best[robj[firsts]] = roots[firsts]
     sel_v = ok & (label == best[vobj])
-    keep = sel_v[inv]
-    fobj = obj[keep]
-    p, w = points[keep], weights[keep]
-    fb = np.searchsorted(fobj, np.arange(n_obj + 1))
-    wsum = np.bincount(fobj, weights=w, minlength=n_obj)
-    cx = np.bincount(fobj, weights=w * p[:, 0], minlength=n_obj)
-    cy = np.bincount(fobj, weights=w * p[:, 1], minlength=n_obj)
+    if vox is not None:  # the selected voxels' points and their sums in one pass (the same bits)
+        from mtmc3d.lift.kernels import gather_clusters
+
+        p, w, fb, (wsum, cx, cy) = gather_clusters(points, weights, obj, inv, sel_v, n_obj)
+    else:
+        keep = sel_v[inv]
+        fobj = obj[keep]
+        p, w = points[keep], weights[keep]
+        fb = np.searchsorted(fobj, np.arange(n_obj + 1))
+        wsum = np.bincount(fobj, weights=w, minlength=n_obj)
+        cx = np.bincount(fobj, weights=w * p[:, 0], minlength=n_obj)
+        cy = np.bincount(fobj, weights=w * p[:, 1], minlength=n_obj)
     for t in np.flatnonzero(best >= 0).tolist():
         a, b = int(fb[t]), int(fb[t + 1])
         z = p[a:b, 2]

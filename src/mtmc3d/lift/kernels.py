@@ -30,6 +30,11 @@ given each cluster's sort along its local X and Y (numpy's), the stable order wh
 quantiles' interpolation and the weights' running sum continued over the clusters as the numpy path's one
 ``np.cumsum``; bit for bit that path. O(points) after the sorts.
 
+:func:`voxelize` and :func:`gather_clusters` are ``boxfit.select_clusters``' voxels (numbered in the
+lexicographic (object, voxel key) order of its ``np.unique``, from a hash table of each object's keys and a
+sort of its distinct ones; weights and weighted positions summed in point order as ``np.bincount``) and the
+points of the chosen clusters with their sums, bit for bit the numpy path; O(points + voxels log voxels).
+
 :func:`segment_boxes` runs the depth segmenter's two passes (``DepthSegmenter._masks``: per box the
 foreground depth mode of its histogram grid, then near to far the masks, each dropping the pixels claimed by
 nearer overlapping boxes) for all boxes of a camera in one call, bit for bit the numpy path's masks (the
@@ -87,6 +92,9 @@ def _probe() -> tuple[bool, str]:
         footprint_yaws(np.zeros((0, 2)), np.array([0, 0]), np.ones((1, 2)))
         box_quantiles(np.zeros((2, 1)), np.zeros((2, 1), dtype=np.int64), np.ones(1), np.array([0, 1]),
                       np.array([0.05, 0.95]))
+        voxelize(np.zeros((1, 3)), np.ones(1), np.array([0, 1]), 0.1)
+        gather_clusters(np.zeros((1, 3)), np.ones(1), np.zeros(1, dtype=np.intp), np.zeros(1, dtype=np.intp),
+                        np.ones(1, dtype=np.bool_), 1)
     except Exception as exc:
         log.warning("lift: the numba kernels are unavailable (%s); lift.kernels='auto' runs the numpy path", exc)
         return False, f"{type(exc).__name__}: {exc}"
@@ -94,9 +102,9 @@ def _probe() -> tuple[bool, str]:
 
 
 @functools.cache
-def _compiled() -> tuple[Any, Any, Any, Any]:
-    """The jitted kernels ``(dbscan, segmenter, footprint, quantiles)``: compiled on first use, then loaded from
-    numba's on-disk cache."""
+def _compiled() -> tuple[Any, Any, Any, Any, Any, Any]:
+    """The jitted kernels ``(dbscan, segmenter, footprint, quantiles, voxels, gather)``: compiled on first use,
+    then loaded from numba's on-disk cache."""
     import os
 
     import numba
@@ -116,7 +124,8 @@ def _compiled() -> tuple[Any, Any, Any, Any]:
     _order_stats_nb = jit(_order_stats)
     _sift_nb = jit(_sift)
     jit_np = numba.njit(cache=cache, nogil=True, error_model="numpy")  # x / 0 -> inf / NaN, as numpy
-    return jit(_dbscan_voxels), jit(_segment_boxes), jit(_footprint_yaws), jit_np(_box_quantiles)
+    return (jit(_dbscan_voxels), jit(_segment_boxes), jit(_footprint_yaws), jit_np(_box_quantiles),
+            jit_np(_voxelize), jit(_gather_clusters))
 
 
 def _find(parent: npt.NDArray[np.int64], i: int) -> int:  # pragma: no cover - compiled
@@ -261,9 +270,10 @@ def dbscan_voxels(pv: npt.NDArray[np.float64], wv: npt.NDArray[np.float64], boun
                       float(min_samples), int(objects[0]), int(objects[1]), density, label)
 
 
-def ensure_compiled() -> tuple[Any, Any, Any, Any]:
-    """Compile (or load) the kernels now: ``(dbscan, segmenter, footprint, quantiles)``; call once before using
-    them from several threads. Raises ImportError (no numba) or numba's error when a kernel does not compile."""
+def ensure_compiled() -> tuple[Any, Any, Any, Any, Any, Any]:
+    """Compile (or load) the kernels now: ``(dbscan, segmenter, footprint, quantiles, voxels, gather)``; call
+    once before using them from several threads. Raises ImportError (no numba) or numba's error when a kernel
+    does not compile."""
     if not HAVE_NUMBA:
         raise ImportError("mtmc3d.lift.kernels needs numba (pip install mtmc3d[fast])")
     return _compiled()
@@ -617,6 +627,155 @@ def box_quantiles(x: npt.NDArray[np.float64], order: npt.NDArray[np.int64], w: n
                          np.ascontiguousarray(w, dtype=np.float64), np.ascontiguousarray(bounds, dtype=np.int64),
                          np.ascontiguousarray(q, dtype=np.float64), out)
     return out
+
+
+# ------------------------------------------------------------------------------------------ voxels
+def _voxelize(points: Any, weights: Any, obj_bounds: Any, voxel: float, inv: Any, vobj: Any, wv: Any,
+              pv: Any) -> int:  # pragma: no cover - compiled
+    """The voxels of ``boxfit.select_clusters``: ``inv`` (N,) each point's voxel, ``vobj``, ``wv``, ``pv`` of
+    the voxels (filled up to the returned count m), numbered by (object, x, y, z) key in lexicographic order
+    as its ``np.unique``; weights summed and positions weight-averaged in point order, as its
+    ``np.bincount``. Per object a hash table of its voxel keys, then a sort of its distinct keys; O(N + m log
+    m). -1 (nothing written that counts) where a point is not finite or a voxel key is out of int64's safe
+    range: the caller runs the numpy path."""
+    n_obj = obj_bounds.shape[0] - 1
+    base = 0
+    for t in range(n_obj):
+        a, b = obj_bounds[t], obj_bounds[t + 1]
+        n = b - a
+        if n == 0:
+            continue
+        key = np.empty((n, 3), dtype=np.int64)
+        lo = np.empty(3, dtype=np.int64)
+        hi = np.empty(3, dtype=np.int64)
+        for i in range(n):
+            for k in range(3):
+                x = points[a + i, k]
+                if not np.isfinite(x):
+                    return -1
+                f = np.floor(x / voxel)
+                if not abs(f) < 4.0e18:
+                    return -1
+                c = int(f)
+                key[i, k] = c
+                if i == 0 or c < lo[k]:
+                    lo[k] = c
+                if i == 0 or c > hi[k]:
+                    hi[k] = c
+        s1, s2 = hi[1] - lo[1] + 1, hi[2] - lo[2] + 1
+        if float(hi[0] - lo[0] + 1) * float(s1) * float(s2) >= 2.0**62:
+            return -1
+        size = 1
+        while size < 2 * n:
+            size *= 2
+        table = np.full(size, -1, dtype=np.int64)  # slot -> local voxel id
+        keys = np.empty(n, dtype=np.int64)  # local voxel id -> packed key
+        local = np.empty(n, dtype=np.int64)
+        count = 0
+        for i in range(n):
+            flat = ((key[i, 0] - lo[0]) * s1 + (key[i, 1] - lo[1])) * s2 + (key[i, 2] - lo[2])
+            h = ((flat * -7046029254386353131) >> 17) & (size - 1)  # Fibonacci hashing
+            while True:
+                j = table[h]
+                if j < 0:
+                    table[h] = count
+                    keys[count] = flat
+                    local[i] = count
+                    count += 1
+                    break
+                if keys[j] == flat:
+                    local[i] = j
+                    break
+                h = (h + 1) & (size - 1)
+        order = np.argsort(keys[:count])  # distinct keys: one order
+        rank = np.empty(count, dtype=np.int64)
+        for r in range(count):
+            rank[order[r]] = r
+        for i in range(n):
+            inv[a + i] = base + rank[local[i]]
+        for r in range(count):
+            vobj[base + r] = t
+        base += count
+    for v in range(base):
+        wv[v] = 0.0
+        pv[v, 0] = 0.0
+        pv[v, 1] = 0.0
+        pv[v, 2] = 0.0
+    for i in range(points.shape[0]):
+        v = inv[i]
+        wv[v] += weights[i]
+        for k in range(3):
+            pv[v, k] += weights[i] * points[i, k]
+    for v in range(base):
+        for k in range(3):
+            pv[v, k] = pv[v, k] / wv[v]
+    return base
+
+
+def _gather_clusters(points: Any, weights: Any, obj: Any, inv: Any, sel_v: Any, p: Any, w: Any, fb: Any,
+                     sums: Any) -> int:  # pragma: no cover - compiled
+    """The points of the selected voxels ``sel_v`` (each point's voxel ``inv``) in point order: ``p``, ``w``
+    filled up to the returned count, ``fb`` (n_obj + 1,) each object's first of them, ``sums`` (3, n_obj)
+    their weight, weighted x and weighted y summed in order (``boxfit.select_clusters``' boolean gathers,
+    ``np.searchsorted`` and ``np.bincount``, the same bits)."""
+    n_obj = fb.shape[0] - 1
+    for t in range(n_obj):
+        sums[0, t] = 0.0
+        sums[1, t] = 0.0
+        sums[2, t] = 0.0
+    k = 0
+    t = 0
+    fb[0] = 0
+    for i in range(points.shape[0]):
+        if sel_v[inv[i]]:
+            o = obj[i]
+            while t < o:
+                t += 1
+                fb[t] = k
+            p[k, 0], p[k, 1], p[k, 2] = points[i, 0], points[i, 1], points[i, 2]
+            w[k] = weights[i]
+            sums[0, o] += weights[i]
+            sums[1, o] += weights[i] * points[i, 0]
+            sums[2, o] += weights[i] * points[i, 1]
+            k += 1
+    while t < n_obj:
+        t += 1
+        fb[t] = k
+    return k
+
+
+def gather_clusters(points: npt.NDArray[np.float64], weights: npt.NDArray[np.float64], obj: npt.NDArray[np.intp],
+                    inv: npt.NDArray[np.intp], sel_v: npt.NDArray[np.bool_], n_obj: int
+                    ) -> tuple[Any, Any, Any, Any]:
+    """``(p (K, 3), w (K,), fb (n_obj + 1,), sums (3, n_obj))`` of :func:`_gather_clusters` (``obj`` sorted,
+    in ``[0, n_obj)``). Needs numba (:data:`HAVE_NUMBA`)."""
+    n = points.shape[0]
+    p = np.empty((n, 3))
+    w = np.empty(n)
+    fb = np.empty(n_obj + 1, dtype=np.int64)
+    sums = np.empty((3, n_obj))
+    k = ensure_compiled()[5](np.ascontiguousarray(points, dtype=np.float64),
+                             np.ascontiguousarray(weights, dtype=np.float64),
+                             np.ascontiguousarray(obj, dtype=np.int64), np.ascontiguousarray(inv, dtype=np.int64),
+                             np.ascontiguousarray(sel_v, dtype=np.bool_), p, w, fb, sums)
+    return p[:k], w[:k], fb, sums
+
+
+def voxelize(points: npt.NDArray[np.float64], weights: npt.NDArray[np.float64], obj_bounds: npt.NDArray[np.int64],
+             voxel: float) -> tuple[Any, Any, Any, Any] | None:
+    """``(inv (N,), vobj (m,), wv (m,), pv (m, 3))`` of :func:`_voxelize`, or None where it declines (the
+    numpy path then runs). Needs numba (:data:`HAVE_NUMBA`)."""
+    n = points.shape[0]
+    inv = np.empty(n, dtype=np.intp)
+    vobj = np.empty(n, dtype=np.int64)
+    wv = np.empty(n)
+    pv = np.empty((n, 3))
+    m = ensure_compiled()[4](np.ascontiguousarray(points, dtype=np.float64),
+                             np.ascontiguousarray(weights, dtype=np.float64),
+                             np.ascontiguousarray(obj_bounds, dtype=np.int64), float(voxel), inv, vobj, wv, pv)
+    if m < 0:
+        return None
+    return inv, vobj[:m], wv[:m], pv[:m]
 
 
 # ------------------------------------------------------------------------------------------ depth segmenter
