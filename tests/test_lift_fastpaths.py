@@ -463,6 +463,20 @@ def test_voxel_and_gather_kernels_equal_numpy_bit_for_bit(seed, n_obj, voxel):
 
 
 @pytest.mark.skipif(not HAVE_NUMBA, reason="numba not installed")
+def test_kernel_selection_equals_sorted_order_statistic():
+    """The DBSCAN kernel's grid bounds by selection: the values np.sort gives at those ranks (ties included)."""
+    from mtmc3d.lift import kernels
+
+    kernels.ensure_compiled()
+    rng = np.random.default_rng(9)
+    for n in (1, 2, 3, 7, 100, 101, 999, 5000):
+        for x in (rng.normal(size=n), np.round(rng.normal(size=n), 1), np.zeros(n), np.arange(n, 0, -1.0)):
+            s = np.sort(x)
+            for k in sorted({0, n // 100, n // 2, n - 1 - n // 100, n - 1}):
+                assert kernels._kth_nb(x.copy(), k) == s[k]
+
+
+@pytest.mark.skipif(not HAVE_NUMBA, reason="numba not installed")
 def test_kernel_grid_with_tiny_eps_and_far_outliers():
     """The kernel's cell grid: a tiny eps over a large extent (cell counts that overflowed int64) and far
     outliers (clamped into the border cells) give the numpy path's clusters."""

@@ -9,7 +9,7 @@ lowest voxel index; a non-core voxel with a core neighbour joins the component o
 neighbour; the others are noise (-1).
 
 Neighbours come from a dense grid of cells of side ``eps`` per object over the bulk of its cloud (1st..99th
-percentile per axis; points outside are clamped into the border cells, which keeps every pair within
+percentile per axis, by selection; points outside are clamped into the border cells, which keeps every pair within
 ``eps`` at most one cell apart); the voxels are counting-sorted by cell, so the 3 x 3 x 3 cells around a
 voxel are 9 contiguous index ranges; the cell side doubles only while the grid would exceed
 ``max(4096, 32 n)`` cells (a tiny ``eps``). Cost O(n log n + cells + candidates), about 3.5x more
@@ -110,12 +110,13 @@ def _compiled() -> tuple[Any, Any, Any, Any, Any, Any]:
     import numba
 
     # the kernels call these helpers by name; numba resolves them at compile time
-    global _find_nb, _mode_nb, _block_nb, _pairwise_nb, _closeness_nb, _first_min_nb, _order_stats_nb, _sift_nb
+    global _find_nb, _kth_nb, _mode_nb, _block_nb, _pairwise_nb, _closeness_nb, _first_min_nb, _order_stats_nb, _sift_nb
     # numba caches beside this file, else in NUMBA_CACHE_DIR; without either (a read-only install) it
     # compiles once per process (a few seconds) instead of failing
     cache = os.access(os.path.dirname(os.path.abspath(__file__)), os.W_OK) or bool(os.environ.get("NUMBA_CACHE_DIR"))
     jit = numba.njit(cache=cache, nogil=True)
     _find_nb = jit(_find)
+    _kth_nb = jit(_kth)
     _mode_nb = jit(_mode_of)
     _block_nb = jit(_block_sum)
     _pairwise_nb = jit(_pairwise_sum)
@@ -138,6 +139,36 @@ def _find(parent: npt.NDArray[np.int64], i: int) -> int:  # pragma: no cover - c
 _find_nb = _find  # replaced by its jitted version in _compiled()
 
 
+def _kth(x: Any, k: int) -> float:  # pragma: no cover - compiled
+    """The ``k``-th smallest of the finite values ``x`` (``np.sort(x)[k]``), ``x`` reordered in place (Hoare
+    quickselect, median-of-three pivots)."""
+    lo, hi = 0, x.shape[0] - 1
+    while hi > lo:
+        mid = (lo + hi) // 2
+        a, b, c = x[lo], x[mid], x[hi]
+        pivot = max(min(a, b), min(max(a, b), c))
+        i, j = lo, hi
+        while i <= j:
+            while x[i] < pivot:
+                i += 1
+            while x[j] > pivot:
+                j -= 1
+            if i <= j:
+                x[i], x[j] = x[j], x[i]
+                i += 1
+                j -= 1
+        if k <= j:
+            hi = j
+        elif k >= i:
+            lo = i
+        else:
+            break
+    return x[k]
+
+
+_kth_nb = _kth  # replaced by its jitted version in _compiled()
+
+
 def _dbscan_voxels(pv: npt.NDArray[np.float64], wv: npt.NDArray[np.float64], bounds: npt.NDArray[np.int64],
                    eps: npt.NDArray[np.float64], min_samples: float, t0: int, t1: int,
                    density: npt.NDArray[np.float64], label: npt.NDArray[np.int64]) -> None:  # pragma: no cover
@@ -157,10 +188,14 @@ def _dbscan_voxels(pv: npt.NDArray[np.float64], wv: npt.NDArray[np.float64], bou
         lo = np.empty(3)
         hi = np.empty(3)
         cut = n // 100
-        for k in range(3):
-            col = np.sort(pv[a:b, k])
-            lo[k] = col[cut]
-            hi[k] = col[n - 1 - cut]
+        for k in range(3):  # the order statistics by selection (a sort where NaN: np.sort's order)
+            col = pv[a:b, k].copy()
+            if np.isnan(col).any():
+                col = np.sort(col)
+                lo[k], hi[k] = col[cut], col[n - 1 - cut]
+            else:
+                lo[k] = _kth_nb(col, cut)
+                hi[k] = _kth_nb(col, n - 1 - cut)
         cs = e * (1.0 + 1e-9)
         limit = float(max(4096, 32 * n))
         while True:
