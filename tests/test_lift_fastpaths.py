@@ -28,6 +28,7 @@ from mtmc3d.lift import LiftConfig, Lifter
 from mtmc3d.lift.boxfit import (
     ClusterStats,
     box_extents_many,
+    box_quantiles_many,
     gate_sizes,
     select_clusters,
     stable_argsort,
@@ -119,6 +120,38 @@ def test_box_extents_many_equals_box_extents(sizes, ties, centre):
         a, b = box_extents(st, float(yaw[k]), low=5.0, high=95.0, centre=centre)
         np.testing.assert_allclose(xy[k], a, rtol=0, atol=1e-12)
         np.testing.assert_allclose(wl[k], b, rtol=0, atol=1e-12)
+
+
+@pytest.mark.skipif(not HAVE_NUMBA, reason="numba not installed")
+@pytest.mark.parametrize("centre", ["mean", "midrange"])
+def test_box_quantiles_kernel_equals_numpy_bit_for_bit(centre):
+    """The compiled cluster quantiles (lift.kernels) give the numpy path's bits: single points, ties (rounded
+    points, -0.0 / 0.0), NaN points, zero and fractional weights, large clusters."""
+    rng = np.random.default_rng(7)
+    stats = [_stats(rng, m, ties) for m in (1, 2, 3, 17, 300, 2500) for ties in (False, True)]
+    p = np.zeros((40, 3))
+    p[::2, 0] = -0.0  # equal values of either sign
+    stats.append(ClusterStats(points=p, weights=np.ones(40), centre_xy=np.zeros(2), height=0.0))
+    nan = _stats(rng, 50, False)
+    nan.points[[3, 30], 1] = np.nan
+    stats.append(nan)
+    zero = _stats(rng, 60, True)
+    zero.weights[:20] = 0.0
+    stats.append(zero)
+    stats.append(ClusterStats(points=rng.normal(size=(5, 3)), weights=np.zeros(5), centre_xy=np.zeros(2), height=0.0))
+    frac = _stats(rng, 400, False)
+    frac.weights[:] = rng.uniform(0.01, 3.0, 400)
+    stats.append(frac)
+    yaw = rng.uniform(-3.1, 3.1, len(stats))
+    yaw[:3] = [0.0, np.pi / 2, -np.pi]
+    for lo, hi in ((5.0, 95.0), (0.0, 100.0), (50.0, 50.0)):
+        with np.errstate(invalid="ignore", divide="ignore"):
+            ref = box_quantiles_many(stats, yaw, low=lo, high=hi, centre=centre)
+            got = box_quantiles_many(stats, yaw, low=lo, high=hi, centre=centre, compiled=True)
+        for a, b in zip(ref, got, strict=True):
+            np.testing.assert_array_equal(a.view(np.int64), b.view(np.int64))
+    for part in box_quantiles_many([], np.zeros(0), compiled=True):
+        assert part.shape[0] == 0
 
 
 def test_gate_sizes_equals_gate_size():
@@ -360,6 +393,87 @@ def test_lifter_batched_path_equals_per_object_path():
     finally:
         mp.undo()
         kernels._probe.cache_clear()
+
+
+def _numpy_voxels(points, weights, obj, voxel):
+    from mtmc3d.lift.pointcloud import group_rows
+
+    keys = [obj.astype(np.int64)]
+    for k in range(3):
+        key = np.floor(points[:, k] / voxel).astype(np.int64)
+        keys.append(key - key.min())
+    inv, vobj = group_rows(keys)
+    m = vobj.shape[0]
+    wv = np.bincount(inv, weights=weights, minlength=m)
+    pv = np.stack([np.bincount(inv, weights=weights * points[:, k], minlength=m) / wv for k in range(3)], axis=1)
+    return inv, vobj, wv, pv
+
+
+@pytest.mark.skipif(not HAVE_NUMBA, reason="numba not installed")
+@pytest.mark.parametrize("seed, n_obj, voxel", [(0, 1, 0.1), (1, 6, 0.1), (2, 5, 0.05), (3, 8, 0.3)])
+def test_voxel_and_gather_kernels_equal_numpy_bit_for_bit(seed, n_obj, voxel):
+    """select_clusters' compiled voxels (lexicographic (object, key) order, sums in point order) and the gather
+    of the selected voxels' points equal the numpy path's bits; objects without points, a single point,
+    negative coordinates; non-finite or huge coordinates make the kernel decline."""
+    from mtmc3d.lift.kernels import gather_clusters, voxelize
+
+    objs = _objects(seed, n_obj)
+    objs[n_obj // 2] = (np.zeros((0, 3)), np.zeros(0))  # an object without points
+    objs.append((np.array([[-3.05, 2.0, -0.01]]), np.array([0.75])))  # one point
+    pts = np.concatenate([p for p, _ in objs])
+    wts = np.concatenate([w for _, w in objs])
+    obj = np.repeat(np.arange(len(objs)), [p.shape[0] for p, _ in objs]).astype(np.intp)
+    ob = np.searchsorted(obj, np.arange(len(objs) + 1))
+    got = voxelize(pts, wts, ob, voxel)
+    assert got is not None
+    for a, b in zip(got, _numpy_voxels(pts, wts, obj, voxel), strict=True):
+        np.testing.assert_array_equal(a, b)
+        assert a.dtype.kind == b.dtype.kind
+    inv = got[0]
+    sel_v = np.random.default_rng(seed).random(got[1].shape[0]) < 0.4
+    p, w, fb, sums = gather_clusters(pts, wts, obj, inv, sel_v, len(objs))
+    keep = sel_v[inv]
+    fobj = obj[keep]
+    np.testing.assert_array_equal(p, pts[keep])
+    np.testing.assert_array_equal(w, wts[keep])
+    np.testing.assert_array_equal(fb, np.searchsorted(fobj, np.arange(len(objs) + 1)))
+    np.testing.assert_array_equal(sums, [np.bincount(fobj, weights=x, minlength=len(objs))
+                                         for x in (wts[keep], wts[keep] * pts[keep, 0], wts[keep] * pts[keep, 1])])
+    for bad in (np.nan, np.inf, 1e30):
+        q = pts.copy()
+        q[min(3, q.shape[0] - 1), 1] = bad
+        assert voxelize(q, wts, ob, voxel) is None
+    # the whole selection: compiled voxels and gather, numpy labels (no density rounding question)
+    eps = np.full(len(objs), 0.2)
+    ref = select_clusters(pts, wts, obj, len(objs), voxel=voxel, eps=eps, min_samples=30)
+    import mtmc3d.lift.boxfit as boxfit
+
+    mp = pytest.MonkeyPatch()
+    mp.setattr(boxfit, "_voxel_labels_compiled", boxfit._voxel_labels)
+    try:
+        both = select_clusters(pts, wts, obj, len(objs), voxel=voxel, eps=eps, min_samples=30, compiled=True)
+    finally:
+        mp.undo()
+    for a, b in zip(ref, both, strict=True):
+        assert (a is None) == (b is None)
+        if a is not None:
+            for f in ("points", "weights", "centre_xy"):
+                np.testing.assert_array_equal(getattr(a, f), getattr(b, f))
+            assert a.height == b.height
+
+
+@pytest.mark.skipif(not HAVE_NUMBA, reason="numba not installed")
+def test_kernel_selection_equals_sorted_order_statistic():
+    """The DBSCAN kernel's grid bounds by selection: the values np.sort gives at those ranks (ties included)."""
+    from mtmc3d.lift import kernels
+
+    kernels.ensure_compiled()
+    rng = np.random.default_rng(9)
+    for n in (1, 2, 3, 7, 100, 101, 999, 5000):
+        for x in (rng.normal(size=n), np.round(rng.normal(size=n), 1), np.zeros(n), np.arange(n, 0, -1.0)):
+            s = np.sort(x)
+            for k in sorted({0, n // 100, n // 2, n - 1 - n // 100, n - 1}):
+                assert kernels._kth_nb(x.copy(), k) == s[k]
 
 
 @pytest.mark.skipif(not HAVE_NUMBA, reason="numba not installed")

@@ -13,7 +13,8 @@
 One production path, for all objects of a frame at once (:func:`select_clusters`): the clouds are merged
 into voxels (one ``np.unique`` over (object, voxel) keys; weights summed, positions weight-averaged), the
 voxels of every object labelled by DBSCAN, the largest cluster of every object chosen by one ``bincount``
-and its points (those of its voxels) measured in one pass (:func:`box_quantiles_many`). The voxels are
+and its points (those of its voxels) measured in one pass (:func:`box_quantiles_many`; with the compiled
+kernels its numba twin, :func:`mtmc3d.lift.kernels.box_quantiles`, the same bits). The voxels are
 labelled by the numpy path (the ``eps``-pairs from one k-d tree per object, ``cKDTree.query_pairs``;
 weighted neighbourhood sums with ``np.bincount``; connected components of the core-core graph by a
 vectorised union-find, :func:`connected_labels`; each border voxel joined to the cluster of its lowest-index
@@ -110,7 +111,10 @@ def select_clusters(points: FloatArray, weights: FloatArray, obj: npt.NDArray[np
         pool: an executor for a second thread: the k-d tree queries (or the compiled kernel) of half of the
             objects run there (both release the GIL); the result does not depend on it.
         compiled: label the voxels with the numba kernel (:mod:`mtmc3d.lift.kernels`) instead of the k-d
-            tree + union-find numpy path (same partition; see the kernel's note on density rounding).
+            tree + union-find numpy path (same partition; see the kernel's note on density rounding); the voxels
+            themselves and the selected clusters' points then also come from kernels (``voxelize``: a hash table
+            per object instead of the ``np.unique`` of all keys; ``gather_clusters``: one pass instead of the
+            boolean gathers and ``bincount`` sums; both the same bits as the numpy path).
         anchor, radius: (n_obj, 2) and (n_obj,): where given, an object's clusters whose weighted mean xy lies
             within ``radius`` of ``anchor`` (the track's multi-camera position) come first, the largest of
             them; only without any, the largest of all (a box's cloud that took in more of an occluder or of
@@ -127,18 +131,27 @@ def select_clusters(points: FloatArray, weights: FloatArray, obj: npt.NDArray[np
     n = points.shape[0]
     if n == 0:
         return out
-    # voxels: one np.unique over (object, voxel) keys -> voxel order = (object, lexicographic key)
-    keys = [obj.astype(np.int64)]
-    for k in range(3):  # per axis on contiguous columns (faster than (N, 3) reductions)
-        key = np.floor(points[:, k] / voxel).astype(np.int64)
-        key -= key.min()
-        keys.append(key)
-    inv, vobj = group_rows(keys)
-    m = vobj.shape[0]
-    wv = np.bincount(inv, weights=weights, minlength=m)
-    pv = np.empty((m, 3))
-    for k in range(3):
-        pv[:, k] = np.bincount(inv, weights=weights * points[:, k], minlength=m) / wv
+    vox = None
+    if compiled and np.all(obj[1:] >= obj[:-1]):  # the kernel's voxels (the same), unless it declines
+        from mtmc3d.lift.kernels import voxelize
+
+        vox = voxelize(points, weights, np.searchsorted(obj, np.arange(n_obj + 1)), voxel)
+    if vox is not None:
+        inv, vobj, wv, pv = vox
+        m = vobj.shape[0]
+    else:
+        # voxels: one np.unique over (object, voxel) keys -> voxel order = (object, lexicographic key)
+        keys = [obj.astype(np.int64)]
+        for k in range(3):  # per axis on contiguous columns (faster than (N, 3) reductions)
+            key = np.floor(points[:, k] / voxel).astype(np.int64)
+            key -= key.min()
+            keys.append(key)
+        inv, vobj = group_rows(keys)
+        m = vobj.shape[0]
+        wv = np.bincount(inv, weights=weights, minlength=m)
+        pv = np.empty((m, 3))
+        for k in range(3):
+            pv[:, k] = np.bincount(inv, weights=weights * points[:, k], minlength=m) / wv
     bounds = np.searchsorted(vobj, np.arange(n_obj + 1))
     density, label = (_voxel_labels_compiled if compiled else _voxel_labels)(pv, wv, bounds, eps, min_samples, pool)
     core = density >= min_samples
@@ -160,13 +173,18 @@ def select_clusters(points: FloatArray, weights: FloatArray, obj: npt.NDArray[np
     best = np.full(n_obj, -1, dtype=np.int64)
     best[robj[firsts]] = roots[firsts]
     sel_v = ok & (label == best[vobj])
-    keep = sel_v[inv]
-    fobj = obj[keep]
-    p, w = points[keep], weights[keep]
-    fb = np.searchsorted(fobj, np.arange(n_obj + 1))
-    wsum = np.bincount(fobj, weights=w, minlength=n_obj)
-    cx = np.bincount(fobj, weights=w * p[:, 0], minlength=n_obj)
-    cy = np.bincount(fobj, weights=w * p[:, 1], minlength=n_obj)
+    if vox is not None:  # the selected voxels' points and their sums in one pass (the same bits)
+        from mtmc3d.lift.kernels import gather_clusters
+
+        p, w, fb, (wsum, cx, cy) = gather_clusters(points, weights, obj, inv, sel_v, n_obj)
+    else:
+        keep = sel_v[inv]
+        fobj = obj[keep]
+        p, w = points[keep], weights[keep]
+        fb = np.searchsorted(fobj, np.arange(n_obj + 1))
+        wsum = np.bincount(fobj, weights=w, minlength=n_obj)
+        cx = np.bincount(fobj, weights=w * p[:, 0], minlength=n_obj)
+        cy = np.bincount(fobj, weights=w * p[:, 1], minlength=n_obj)
     for t in np.flatnonzero(best >= 0).tolist():
         a, b = int(fb[t]), int(fb[t + 1])
         z = p[a:b, 2]
@@ -280,28 +298,43 @@ def box_extents_many(stats: Sequence[ClusterStats], yaw: npt.ArrayLike, *, low: 
 
 
 def box_quantiles_many(stats: Sequence[ClusterStats], yaw: npt.ArrayLike, *, low: float = 5.0,
-                       high: float = 95.0, centre: str = "mean") -> tuple[FloatArray, FloatArray, FloatArray]:
+                       high: float = 95.0, centre: str = "mean", compiled: bool = False
+                       ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """:func:`box_extents_many` and the quantiles it measured: ``(centre_xy (n, 2), wl (n, 2), q (n, 2, 2))``
     with ``q[k, axis] = (low, high)`` percentile of cluster ``k`` along local X (axis 0) and Y (axis 1), in
-    metres from its mean centre ``stats[k].centre_xy`` (the input of :func:`surface_centres`)."""
+    metres from its mean centre ``stats[k].centre_xy`` (the input of :func:`surface_centres`). ``compiled``
+    interpolates them with the numba kernel (:func:`mtmc3d.lift.kernels.box_quantiles`: after numpy's sorts,
+    all clusters in one call, the same bits)."""
     n = len(stats)
     if n == 0:
         return np.zeros((0, 2)), np.zeros((0, 2)), np.zeros((0, 2, 2))
     counts = np.array([st.points.shape[0] for st in stats], dtype=np.int64)
     obj = np.repeat(np.arange(n), counts)
-    p = np.concatenate([st.points[:, :2] for st in stats])
+    p = np.concatenate([st.points for st in stats])  # whole rows: a copy of contiguous blocks
     w = np.concatenate([st.weights for st in stats]).astype(np.float64, copy=False)
     cxy = np.array([st.centre_xy for st in stats], dtype=np.float64).reshape(n, 2)
     yaw = np.asarray(yaw, dtype=np.float64).reshape(n)
     c, s = np.cos(yaw), np.sin(yaw)
-    d = p - cxy[obj]
+    d0, d1 = p[:, 0] - cxy[:, 0][obj], p[:, 1] - cxy[:, 1][obj]  # per column: 1-D gathers
     co, so = c[obj], s[obj]
-    lx = d[:, 0] * co + d[:, 1] * so
-    ly = -d[:, 0] * so + d[:, 1] * co
+    lx = d0 * co + d1 * so
+    ly = -d0 * so + d1 * co
     bounds = np.r_[0, np.cumsum(counts)]
     q = np.array([low, high]) / 100.0
-    qx = _grouped_quantiles(lx, w, obj, bounds, q)
-    qy = _grouped_quantiles(ly, w, obj, bounds, q)
+    if compiled and np.all(counts > 0):
+        from mtmc3d.lift.kernels import box_quantiles
+
+        x = np.stack([lx, ly])
+        order = np.empty(x.shape, dtype=np.int64)
+        b = bounds.tolist()
+        for g in range(n):  # numpy's sorts; the kernel makes them stable where values tie
+            order[0, b[g]:b[g + 1]] = np.argsort(lx[b[g]:b[g + 1]])
+            order[1, b[g]:b[g + 1]] = np.argsort(ly[b[g]:b[g + 1]])
+        qxy = box_quantiles(x, order, w, bounds, q)
+        qx, qy = qxy[:, 0], qxy[:, 1]
+    else:
+        qx = _grouped_quantiles(lx, w, obj, bounds, q)
+        qy = _grouped_quantiles(ly, w, obj, bounds, q)
     wl = np.stack([qx[:, 1] - qx[:, 0], qy[:, 1] - qy[:, 0]], axis=1)
     xy = cxy.copy()
     if centre == "midrange":
