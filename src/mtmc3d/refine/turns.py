@@ -7,13 +7,17 @@ fast, a forklift slowly; :attr:`mtmc3d.lift.priors.ClassPriors.turn_rate`, learn
 ground truth). The offline pass knows both headings, so it rebuilds the stop:
 
 - **a stop between two moves** (the smoothed speed below ``still_speed`` on a run of frames with moving
-  frames on both sides): from the arrival heading ``h_a`` (the velocity's direction on the last moving frame)
-  the yaw turns by the shorter way to the departure heading ``h_d`` at the class's rate, starting on the stop's
-  first frame; a stop too short for that turn turns faster, so that it ends facing ``h_d``;
-- **a track that starts still and then moves**, whose online yaw did not change over that stretch (held: no
-  camera told its orientation): the departure heading over the whole stretch. The orientation before the
-  object turned to leave is unknown; the departure heading is right for the turn's end, and no worse than any
-  other constant before it.
+  frames on both sides; moves shorter than ``move_frames`` or ``move_distance`` are jitter and count as
+  still) whose online yaw did not change (held: no camera told the orientation; a yaw the footprint measured
+  is kept): from the arrival heading ``h_a`` (of the last ``move_frames`` frames before it) the yaw turns by
+  the shorter way to the departure heading ``h_d`` (of the first ``move_frames`` after it) at the class's
+  rate, starting on the stop's first frame; a stop too short for that turn turns faster, so that it ends
+  facing ``h_d``;
+- **a track whose online yaw was held from its start** (``start``): while it is still before its first move,
+  the departure heading (the orientation before the object turned to leave is unknown; the departure heading
+  is right for the turn's end, and no worse than any other constant before it); while it moves before the
+  online yaw first changed (the online line fit needs a window of positions first), the smoothed velocity's
+  heading.
 
 Yaw is ``heading + yaw_offset[class]`` as online. Stops at a track's end (no departure) keep their yaw.
 Cost: O(m) for a track of m frames.
