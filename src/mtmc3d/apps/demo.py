@@ -57,6 +57,17 @@ def config_sections(rows: Any, cfg: Any) -> tuple[str, str]:
     return settings, to_toml(cfg, comments=False)
 
 
+def _warm_kernels() -> None:
+    """Compile the lift stage's numba kernels into numba's on-disk cache (a worker process of the demo)."""
+    from mtmc3d.lift import kernels, observe_kernels
+
+    try:
+        if kernels.usable("auto"):
+            observe_kernels.usable("auto")
+    except Exception:  # the tracking rows report any failure themselves
+        pass
+
+
 def run_demo(out_dir: str | Path, *, seed: int = 3, quick: bool = False, workers: int = 2,
              progress: bool | None = None, log: Callable[[str], None] = print) -> Path:
     """Run the demo into ``out_dir`` and return the path of ``report.html``."""
@@ -82,6 +93,15 @@ def run_demo(out_dir: str | Path, *, seed: int = 3, quick: bool = False, workers
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
+    warm = None
+    if workers > 1:  # the row workers would each compile the kernels at once: compile them once, beside the sim
+        from multiprocessing import get_context
+
+        from mtmc3d.lift.kernels import HAVE_NUMBA
+
+        if HAVE_NUMBA:
+            warm = get_context("spawn").Process(target=_warm_kernels, daemon=True)
+            warm.start()
     train_cfg = SimConfig(**(QUICK_TRAIN if quick else TRAIN_SCENE), seed=seed + 1000, workers=workers)
     scene_cfg = SimConfig(**(QUICK_SCENE if quick else DEMO_SCENE), seed=seed, workers=workers)
 
@@ -106,6 +126,8 @@ def run_demo(out_dir: str | Path, *, seed: int = 3, quick: bool = False, workers
     log(f"      ground truth: {n_objects} objects" + (f" (the other {unseen} agents are never seen well enough "
         "by a camera to be in it)" if unseen > 0 else "") + f"; {scene_id_story(scene_dir, None)}")
 
+    if warm is not None:
+        warm.join()
     log("[3/4] tracking: the paper's ablation rows (Table 2), then the default system's additions one by one")
     cfg = PipelineConfig()
 
