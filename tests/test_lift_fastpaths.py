@@ -12,6 +12,7 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 import pytest
 
+from lift_cases import camera_case, ring_scene
 from lift_oracles import (
     box_extents,
     depth_mode,
@@ -202,25 +203,7 @@ def test_view_samples_back_projected_equal_masked_points_and_the_previous_versio
 def test_camera_samples_equal_view_samples_per_view(seed):
     """All views of a camera sampled at once = view_samples of each view (same points, order and weights),
     with mask steps, pixel caps, spacing bounds (some views resampled finer), empty and all-invalid views."""
-    cam = Camera.look_at("Camera", [5.0, -4.0, 3.5], [0.0, 0.0, 0.5], width=200, height=150, hfov_deg=60)
-    g = PixelGeometry.build(cam)
-    rng = np.random.default_rng(seed)
-    depth = rng.uniform(2, 9, size=(150, 200)).astype(np.float32)
-    depth[rng.random((150, 200)) < 0.15] = np.nan
-    depth[rng.random((150, 200)) < 0.05] = 0.0
-    depth[100:, 150:] = np.nan  # a view with no valid depth
-    rois, masks, steps = [], [], []
-    for k in range(12):
-        x0, y0 = int(rng.integers(0, 150)), int(rng.integers(0, 100))
-        x1, y1 = min(200, x0 + int(rng.integers(1, 80))), min(150, y0 + int(rng.integers(1, 90)))
-        if k == 3:
-            x0 = x1 = 40  # empty crop
-        if k == 4:
-            x0, y0, x1, y1 = 160, 110, 190, 140
-        s = int(rng.integers(1, 4))
-        rois.append([x0, y0, x1, y1])
-        steps.append(s)
-        masks.append(rng.random(grid_shape((x0, y0, x1, y1), s)) < rng.uniform(0.2, 1.0))
+    g, depth, rois, masks, steps, rng = camera_case(seed, np.float32, corner=False)
     roi, step = np.array(rois, dtype=np.int64), np.array(steps, dtype=np.int64)
     views = [int(v) for v in rng.permutation(12)[:10]] + [3, 4]
     caps = [int(c) for c in rng.choice([0, 30, 120, 400], size=len(views))]
@@ -336,16 +319,8 @@ def test_lifter_batched_path_equals_per_object_path():
     k-d tree pairs and by scikit-learn, on the same clouds."""
     from mtmc3d.lift.lifter import _Members
 
-    cams = ring_cameras(3, radius=9.0, height=4.0, width=480, height_px=270, hfov_deg=70, target=(0, 0, 0.6))
-    rng = np.random.default_rng(2)
-    n = 6
-    cls = np.array([0, 0, 1, 2, 5, 0])
-    size = np.array([[0.6, 0.46, 1.8], [0.6, 0.46, 1.7], [1.16, 2.02, 2.5], [0.7, 0.45, 0.43], [0.54, 0.8, 1.7],
-                     [0.6, 0.5, 1.75]])
-    xy = np.array([[-2.5, -2.0], [0.0, -2.2], [2.4, 0.0], [-2.0, 1.8], [0.3, 2.2], [0.2, 0.0]])
-    xy += rng.normal(0, 0.1, (n, 2))
-    gt = Boxes3D(centre=np.column_stack([xy, size[:, 2] / 2]), size=size, yaw=np.zeros(n), class_id=cls,
-                 track_id=np.arange(n))
+    cams, gt = ring_scene(random_yaw=False)
+    n, cls, xy = len(gt), gt.class_id, gt.centre[:, :2]
     depth, tracked, members = {}, {}, {k: [] for k in range(n)}
     for cid, cam in cams.items():
         depth[cid], inst = render(cam, gt)

@@ -8,12 +8,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from lift_cases import camera_case, ring_scene
 from mtmc3d.geometry.camera import Camera
 from mtmc3d.lift import observe_kernels
 from mtmc3d.lift.boxfit import grouped_step_quantiles, view_positions
 from mtmc3d.lift.kernels import HAVE_NUMBA
 from mtmc3d.lift.pointcloud import PixelGeometry, camera_samples
-from mtmc3d.lift.segment import grid_shape
 
 pytestmark = pytest.mark.skipif(not HAVE_NUMBA, reason="numba not installed")
 
@@ -96,29 +96,6 @@ def test_view_positions_compiled_equal_numpy(seed):
         _same(view_positions(clouds, views, wl, **kw), view_positions(clouds, views, wl, compiled=True, **kw))
 
 
-def _camera_case(seed: int, dtype: type) -> tuple:
-    cam = Camera.look_at("Camera", [5.0, -4.0, 3.5], [0.0, 0.0, 0.5], width=200, height=150, hfov_deg=60)
-    g = PixelGeometry.build(cam)
-    rng = np.random.default_rng(seed)
-    depth = rng.uniform(2, 9, size=(150, 200)).astype(dtype)
-    depth[rng.random((150, 200)) < 0.15] = np.nan
-    depth[rng.random((150, 200)) < 0.05] = 0.0
-    depth[100:, 150:] = np.nan  # a view with no valid depth
-    rois, masks, steps = [], [], []
-    for k in range(12):
-        x0, y0 = int(rng.integers(0, 150)), int(rng.integers(0, 100))
-        x1, y1 = min(200, x0 + int(rng.integers(1, 80))), min(150, y0 + int(rng.integers(1, 90)))
-        if k == 3:
-            x0 = x1 = 40  # empty crop
-        if k == 4:
-            x0, y0, x1, y1 = 160, 110, 190, 140
-        if k == 5:
-            x0, y0, x1, y1 = 190, 140, 200, 150  # at the image corner
-        s = int(rng.integers(1, 4))
-        rois.append([x0, y0, x1, y1])
-        steps.append(s)
-        masks.append(rng.random(grid_shape((x0, y0, x1, y1), s)) < rng.uniform(0.2, 1.0))
-    return g, depth, rois, masks, steps, rng
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2, 3])
@@ -126,7 +103,7 @@ def _camera_case(seed: int, dtype: type) -> tuple:
 def test_camera_samples_compiled_equal_numpy(seed, dtype):
     """camera_samples by the kernel = the numpy path (same samples, order, counts, weights; dtypes too), with
     caps, spacing bounds resampling some views, mask steps, empty, corner and all-NaN views, one view."""
-    g, depth, rois, masks, steps, rng = _camera_case(seed, dtype)
+    g, depth, rois, masks, steps, rng = camera_case(seed, dtype)
     roi, step = np.array(rois, dtype=np.int64), np.array(steps, dtype=np.int64)
     perm = [int(v) for v in rng.permutation(12)]
     for views in (perm[:10] + [3, 4], [4], [3], [5], perm):
@@ -148,7 +125,7 @@ def test_camera_samples_compiled_equal_numpy(seed, dtype):
 def test_camera_samples_compiled_resamples_and_handles_no_views():
     """The spacing bound lowers some strides in these cases (the kernel's second branch runs); no views at
     all gives the numpy path's empty arrays."""
-    g, depth, rois, masks, steps, _ = _camera_case(1, np.float32)
+    g, depth, rois, masks, steps, _ = camera_case(1, np.float32)
     roi, step = np.array(rois, dtype=np.int64), np.array(steps, dtype=np.int64)
     views = list(range(12))
     caps, spacing = [30] * 12, [0.01] * 12
@@ -166,7 +143,7 @@ def test_camera_samples_compiled_resamples_and_handles_no_views():
 
 def test_camera_samples_mismatched_mask_left_to_numpy():
     """A mask that does not match its crop: the kernel declines and the numpy path raises as before."""
-    g, depth, rois, masks, steps, _ = _camera_case(0, np.float32)
+    g, depth, rois, masks, steps, _ = camera_case(0, np.float32)
     masks[2] = np.ones((masks[2].shape[0] + 1, masks[2].shape[1]), dtype=bool)
     assert observe_kernels.camera_samples(depth, rois, masks, steps, [2], [0], [np.inf], g.camera.fx, 1, 0.1,
                                           80.0) is None
@@ -179,26 +156,17 @@ def test_camera_samples_mismatched_mask_left_to_numpy():
 def test_observe_with_and_without_kernels():
     """A Lifter's observe of a rendered frame gives the same positions and kept points with lift.kernels numba
     and numpy."""
-    from mtmc3d.core.types import Boxes3D, Detections
+    from mtmc3d.core.types import Detections
     from mtmc3d.lift import LiftConfig, Lifter
-    from mtmc3d.sim.cuboids import project_boxes, render, ring_cameras
+    from mtmc3d.sim.cuboids import project_boxes, render
 
-    cams = ring_cameras(3, radius=9.0, height=4.0, width=480, height_px=270, hfov_deg=70, target=(0, 0, 0.6))
-    rng = np.random.default_rng(2)
-    n = 6
-    cls = np.array([0, 0, 1, 2, 5, 0])
-    size = np.array([[0.6, 0.46, 1.8], [0.6, 0.46, 1.7], [1.16, 2.02, 2.5], [0.7, 0.45, 0.43], [0.54, 0.8, 1.7],
-                     [0.6, 0.5, 1.75]])
-    xy = np.array([[-2.5, -2.0], [0.0, -2.2], [2.4, 0.0], [-2.0, 1.8], [0.3, 2.2], [0.2, 0.0]])
-    xy += rng.normal(0, 0.1, (n, 2))
-    gt = Boxes3D(centre=np.column_stack([xy, size[:, 2] / 2]), size=size, yaw=rng.uniform(-1, 1, n), class_id=cls,
-                 track_id=np.arange(n))
+    cams, gt = ring_scene(random_yaw=True)
     depth, tracked = {}, {}
     for cid, cam in cams.items():
         depth[cid], inst = render(cam, gt)
         xyxy = project_boxes(cam, gt, inst)
         vis = np.flatnonzero(np.all(np.isfinite(xyxy), axis=1))
-        tracked[cid] = Detections(xyxy=xyxy[vis], score=np.full(len(vis), 0.9), class_id=cls[vis],
+        tracked[cid] = Detections(xyxy=xyxy[vis], score=np.full(len(vis), 0.9), class_id=gt.class_id[vis],
                                   track_id=np.arange(len(vis), dtype=np.int64))
     outs = []
     for mode in ("numpy", "numba"):
