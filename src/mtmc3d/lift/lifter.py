@@ -423,8 +423,8 @@ class Lifter:
         pts = np.empty((n, 4, 3))
         pts[:, :2, :2] = (xy0 - ru)[:, None, :]  # near edge (xy - r u), at floor and top height
         pts[:, 2:, :2] = (xy0 + ru)[:, None, :]  # far edge
-        pts[:, 0::2, 2] = (0 * size[:, 2])[:, None]
-        pts[:, 1::2, 2] = (1 * size[:, 2])[:, None]
+        pts[:, 0::2, 2] = 0.0  # floor height
+        pts[:, 1::2, 2] = size[:, 2:3]  # top height
         uv, zc = c.project(pts.reshape(-1, 3))
         v = uv[:, 1].reshape(n, 4)
         expected = np.where(np.all(zc.reshape(n, 4) > 0, axis=1), v.max(axis=1) - v.min(axis=1), np.inf)

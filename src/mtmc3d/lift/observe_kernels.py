@@ -41,6 +41,8 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from mtmc3d.lift.kernels import _kth  # the quickselect both modules' kernels use
+
 log = logging.getLogger(__name__)
 
 
@@ -85,10 +87,10 @@ def _compiled() -> tuple[Any, Any, Any, Any]:
     once per process)."""
     import numba
 
-    global _select_nb  # the kernel calls it by name; numba resolves it at compile time
+    global _select_nb  # the kernel calls it by name; numba resolves it at compile time (the lift's quickselect)
     cache = os.access(os.path.dirname(os.path.abspath(__file__)), os.W_OK) or bool(os.environ.get("NUMBA_CACHE_DIR"))
     jit = numba.njit(cache=cache, nogil=True)
-    _select_nb = jit(_select)
+    _select_nb = jit(_kth)
     return jit(_step_quantiles), jit(_camera_samples), jit(_group_sums), jit(_projections)
 
 
@@ -168,34 +170,7 @@ def _step_quantiles(values: Any, weights: Any, obj: Any, n: int, q: Any, out: An
             out[g, j] = x
 
 
-def _select(a: Any, k: int) -> float:  # pragma: no cover - compiled
-    """The ``k``-th smallest of ``a`` (no NaN), partially reordering ``a`` in place (Wirth's quickselect,
-    pivot the current ``a[k]``; O(len(a)) expected)."""
-    lo, hi = 0, a.shape[0] - 1
-    while lo < hi:
-        x = a[k]
-        i, j = lo, hi
-        while True:
-            while a[i] < x:
-                i += 1
-            while x < a[j]:
-                j -= 1
-            if i <= j:
-                t = a[i]
-                a[i] = a[j]
-                a[j] = t
-                i += 1
-                j -= 1
-            if i > j:
-                break
-        if j < k:
-            lo = i
-        if k < i:
-            hi = j
-    return a[k]
-
-
-_select_nb = _select  # replaced by its jitted version in _compiled()
+_select_nb = _kth  # replaced by its jitted version in _compiled()
 
 
 def step_quantiles(values: npt.NDArray[np.float64], weights: npt.NDArray[np.float64], obj: npt.NDArray[np.intp],
