@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mtmc3d.lift.footprint import footprint_yaw
+from mtmc3d.lift.footprint import AxisCalibration, footprint_yaw, principal_axes
 
 
 def _faces(w: float, l: float, yaw: float, faces: str, n: int = 200, seed: int = 0) -> np.ndarray:
@@ -142,3 +142,53 @@ def test_kernel_helpers_equal_numpy():
                 s = np.sort(x)
                 np.testing.assert_array_equal(out, [s[prev[0]], s[nxt[0]], s[prev[1]], s[nxt[1]]])
                 assert inl.sum() == k and inh.sum() == m
+
+
+# ---------------------------------------------------------------------------------------- principal axes of blobs
+
+
+def _blob(a: float, b: float, yaw: float, n: int = 400, seed: int = 0, z: float = 1.2) -> np.ndarray:
+    """(n, 3) points filling an ellipse with semi-axes a (along yaw) and b, at height z: a body no rectangle
+    fits."""
+    rng = np.random.default_rng(seed)
+    r, t = np.sqrt(rng.uniform(0, 1, n)), rng.uniform(0, 2 * np.pi, n)
+    local = np.c_[a * r * np.cos(t), b * r * np.sin(t)]
+    c, s = np.cos(yaw), np.sin(yaw)
+    xy = local @ np.array([[c, s], [-s, c]]) + [3.0, 1.0]
+    return np.c_[xy, np.full(n, z)]
+
+
+@pytest.mark.parametrize("yaw", [0.0, 0.4, -1.1, 1.5])
+def test_principal_axis_of_an_elongated_blob(yaw):
+    got = principal_axes([_blob(0.3, 0.15, yaw)])[0]
+    assert -np.pi / 2 <= got < np.pi / 2
+    assert _mod_pi(got - yaw) < np.radians(3)
+
+
+def test_principal_axis_is_nan_for_boxes_round_blobs_and_small_clouds():
+    box = np.c_[_faces(1.0, 2.0, 0.3, "L"), np.ones(400)]  # a rectangle fits: footprint_yaw's case
+    got = principal_axes([box, _blob(0.2, 0.19, 0.5), _blob(0.3, 0.1, 0.5, n=10)])
+    assert np.isnan(got).all()
+
+
+def test_principal_axis_ignores_points_below_min_z():
+    torso = _blob(0.3, 0.15, 0.2, z=1.2)
+    legs = _blob(0.6, 0.1, 1.4, n=1200, seed=1, z=0.3)  # a stride along another direction, below the hips
+    cloud = np.concatenate([torso, legs])
+    assert _mod_pi(principal_axes([cloud])[0] - 1.4) < np.radians(5)
+    assert _mod_pi(principal_axes([cloud], min_z=[0.8])[0] - 0.2) < np.radians(3)
+
+
+def test_axis_calibration_learns_the_side_of_the_box():
+    cal = AxisCalibration(3, min_samples=5, min_agreement=0.4)
+    assert np.array_equal(cal.offset([0, 1, 2]), [0.0, 0.0, 0.0])  # before evidence: the long side
+    rng = np.random.default_rng(0)
+    long_side = rng.uniform(-np.pi, np.pi, 8)
+    tilt = rng.normal(0, np.radians(15), 8)  # tilted by view and gait, as moving walkers are
+    cal.add(np.zeros(8, int), long_side + tilt, long_side)  # class 0: along its long side
+    cal.add(np.ones(8, int), long_side + np.pi / 2 + tilt, long_side)  # class 1: across
+    cal.add(np.full(8, 2), np.r_[long_side[:4], long_side[4:] + np.pi / 2], long_side)  # class 2: either
+    cal.add([0], [np.nan], [0.0])  # no axis: not a sample
+    got = cal.offset([0, 1, 2])
+    assert got[0] == 0.0 and got[1] == np.pi / 2 and np.isnan(got[2])
+    assert cal.count[0] == 8

@@ -85,7 +85,8 @@ BEYOND_ROWS: tuple[AblationRow, ...] = _beyond(
     ("+ far face of bottom-cut low objects", ("lift.fit_bottom_cut",)),
     ("+ border-cut views in the box fit", ("lift.fit_truncated",)),
     ("+ surface depth learned on the scene", ("lift.surface_depth",)),
-    ("+ output speed bound (default)", ("state.speed_cap",)),
+    ("+ output speed bound", ("state.speed_cap",)),
+    ("+ still walkers' yaw from their spread (default)", ("lift.principal_yaw_ratio",)),
 )
 
 _REFINE_STEPS = ("merge", "split", "relink", "smooth", "smooth_yaw", "size", "fill", "head", "hold_unseen",

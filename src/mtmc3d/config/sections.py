@@ -96,6 +96,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         "lift.fit_bottom_cut": False,         # a bottom-cut view's points mark the near face as any view's
         "lift.fit_truncated": False,          # side-cut views are fitted as uncut ones
         "lift.surface_depth": False,          # the visible points mark the box's faces
+        "lift.principal_yaw_ratio": 0.0,      # (footprint yaw) a blob's spread gives no yaw
         "mtmc.position": "foot",              # homography foot points for association
         "mtmc.same_place_distance": 0.0,      # appearance decides the clustering of pedestrians
         "state.enabled": "off",               # boxes fitted from scratch every frame, no coasting

@@ -210,6 +210,24 @@ class LiftConfig:
                                         "training GT (priors box_yaw_error) take their still yaw from their 2D "
                                         "boxes in two or more cameras; 0 = never (footprint only)", lo=0.0,
                                         hi=90.0)
+    principal_yaw_ratio: float = param(1.25, "with static_yaw 'footprint' / 'stopped': a still object whose cloud no "
+                                       "rectangle fits (a blob: mtmc3d.lift.footprint.principal_axes) and spreads "
+                                       "at least this many times wider along one axis than across takes its yaw "
+                                       "from that axis, put along the box side the class's moving walkers show "
+                                       "(lift.principal_min_samples); walkers only (pedestrian classes: vehicles are "
+                                       "boxes); 0 = off (paper)", lo=0.0)
+    principal_sample_interval: int = param(10, "with principal_yaw_ratio: moving objects' clouds are sampled every "
+                                           "this many frames", lo=1, advanced=True)
+    principal_min_height: float = param(0.5, "with principal_yaw_ratio: only cloud points above this fraction of "
+                                        "the class's prior height count (a walker's legs spread along its stride "
+                                        "while it moves, not while it stands)", lo=0.0, hi=1.0)
+    principal_min_samples: int = param(20, "with principal_yaw_ratio: samples of moving walkers a class needs "
+                                       "before they decide along which side of the box the axis lies (until "
+                                       "then: the long side)", lo=1)
+    principal_min_agreement: float = param(0.4, "with principal_yaw_ratio: ... and how clearly they must show along "
+                                           "which side of the box the axis lies (mean cosine of the doubled "
+                                           "angle from the long side: +1 all along it, -1 all across)", lo=0.0,
+                                           hi=1.0)
     still_yaw_hold: bool = param(True, "a still track whose yaw estimate is undecided on a frame keeps its last "
                                  "decided one (False: default_yaw / the stale heading)")
     footprint_interval: int = param(3, "with static_yaw 'footprint' / 'stopped': a track's footprint yaw is "

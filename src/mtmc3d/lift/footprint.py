@@ -23,6 +23,13 @@ a few (steps, n) array passes and one ``np.percentile`` along the last axis. :fu
 many objects at once, either by this per-object function (the numpy path and test oracle) or by its compiled
 twin (:func:`mtmc3d.lift.kernels.footprint_yaws`: one call for all objects, the percentiles by selection
 instead of a partition of a (2 steps, n) array, the same bits).
+
+Walkers are no boxes: no rectangle fits a humanoid's cloud, so the method above leaves a person standing still
+undecided. :func:`principal_axes` gives such blobs the direction of their widest spread (the 2x2 covariance's
+major axis of the points above the hips), and :class:`AxisCalibration` learns per class, from the walkers
+whose motion gives their yaw, along which side of the box that axis lies: scenes differ there (a body wide
+across the shoulders in a box longest across them, or a box drawn longest along the stride). O(steps * m)
+per blob.
 """
 
 from __future__ import annotations
@@ -107,6 +114,84 @@ def footprint_yaws(clouds_xy: Sequence[npt.ArrayLike], prior_wl: npt.ArrayLike, 
     pts = [np.asarray(p, dtype=np.float64).reshape(-1, 2) for p in clouds_xy]
     bounds = np.r_[0, np.cumsum([p.shape[0] for p in pts], dtype=np.int64)].astype(np.int64)
     return compiled_yaws(np.concatenate(pts) if pts else np.zeros((0, 2)), bounds, wl)
+
+
+def principal_axes(clouds: Sequence[npt.ArrayLike], *, min_z: npt.ArrayLike | None = None,
+                   min_ratio: float = 1.25, min_points: int = 20, max_points: int = 600, steps: int = 18,
+                   low: float = 5.0, high: float = 95.0, edge_cap: float = 0.2, max_edge_ratio: float = 0.6
+                   ) -> npt.NDArray[np.float64]:
+    """(n,) direction (rad, in [-pi/2, pi/2)) of the widest spread of each blob's xy points, NaN where the
+    cloud is no elongated blob. ``clouds[k]``: (m, 2) or (m, 3) world points; with ``min_z`` (n,) only the
+    (m, 3) points at or above ``min_z[k]`` count.
+
+    A blob is a cloud no rectangle fits (no angle's rectangle of :func:`footprint_yaw` lies clearly closer to
+    the points than the others, ``max_edge_ratio``): a humanoid, not a box. A cloud a rectangle does fit is
+    left to :func:`footprint_yaw` (when that is undecided, only one face shows, and a face's spread says
+    nothing about which side it is). NaN also for fewer than ``min_points`` points or standard deviations
+    along the two principal axes within ``min_ratio`` of each other (round). How the widest spread lies in the
+    class's box is not assumed: :class:`AxisCalibration` learns it from moving objects. O(steps * m) per
+    cloud of m <= ``max_points`` points (subsampled as :func:`footprint_yaw`)."""
+    out = np.full(len(clouds), np.nan)
+    theta = np.arange(steps) * (0.5 * np.pi / steps)
+    zmin = None if min_z is None else np.asarray(min_z, dtype=np.float64).reshape(-1)
+    for k, c in enumerate(clouds):
+        p = np.asarray(c, dtype=np.float64)
+        if zmin is not None:
+            p = p[p[:, 2] >= zmin[k]]
+        p = p[:, :2]
+        p = p[np.all(np.isfinite(p), axis=1)]
+        if p.shape[0] < max(min_points, 3):
+            continue
+        if p.shape[0] > max_points:
+            p = p[:: int(np.ceil(p.shape[0] / max_points))]
+        q = p - p.mean(axis=0)
+        score = _closeness(q, theta, low, high, edge_cap)[2]
+        if float(score.min()) <= max_edge_ratio * float(np.median(score)):
+            continue  # a rectangle fits: not a blob
+        sxx, syy, sxy = float(q[:, 0] @ q[:, 0]), float(q[:, 1] @ q[:, 1]), float(q[:, 0] @ q[:, 1])
+        half = 0.5 * (sxx + syy)
+        root = float(np.hypot(0.5 * (sxx - syy), sxy))
+        if half - root <= 0 or (half + root) < (min_ratio ** 2) * (half - root):
+            continue
+        major = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)
+        out[k] = (major + 0.5 * np.pi) % np.pi - 0.5 * np.pi
+    return out
+
+
+class AxisCalibration:
+    """Per class, along which side of the class's box a blob's widest spread (:func:`principal_axes`) lies,
+    learned online from objects whose yaw their motion gives.
+
+    Each sample is the angle (modulo pi) from the box's long side to the cloud's principal axis; the mean
+    cosine of the doubled angles says which side: near +1 the long side, near -1 the short side, near 0
+    neither (a box seen from one side spreads along that side whichever it is). Only the side is taken, not the
+    mean angle itself: a view's shell and a walker's stride tilt the axis of moving objects by 10-30 degrees in
+    ways that do not carry over to standing ones. Until a class has ``min_samples`` samples its axis lies along
+    the long side (a box drawn around a body is longest where the body is); then the sign of the mean cosine
+    decides, or nothing when it is below ``min_agreement`` in size. O(1) memory per class.
+    """
+
+    def __init__(self, num_classes: int, min_samples: int = 20, min_agreement: float = 0.4) -> None:
+        self.cos = np.zeros(num_classes)
+        self.count = np.zeros(num_classes, dtype=np.int64)
+        self.min_samples = int(min_samples)
+        self.min_agreement = float(min_agreement)
+
+    def add(self, class_id: npt.ArrayLike, axis: npt.ArrayLike, long_side: npt.ArrayLike) -> None:
+        """Add samples: per object its class, principal axis (NaN = none) and box long side direction (rad)."""
+        c = np.asarray(class_id, dtype=np.int64).reshape(-1)
+        d = 2.0 * (np.asarray(axis, dtype=np.float64) - np.asarray(long_side, dtype=np.float64)).reshape(-1)
+        ok = np.isfinite(d)
+        np.add.at(self.cos, c[ok], np.cos(d[ok]))
+        np.add.at(self.count, c[ok], 1)
+
+    def offset(self, class_id: npt.ArrayLike) -> FloatArray:
+        """(n,) angle from the long side to the principal axis: 0 or pi/2, NaN where the samples disagree."""
+        c = np.asarray(class_id, dtype=np.int64).reshape(-1)
+        mean = self.cos[c] / np.maximum(self.count[c], 1)
+        early = self.count[c] < self.min_samples
+        ok = early | (np.abs(mean) >= self.min_agreement)
+        return np.where(ok, np.where(early | (mean > 0), 0.0, 0.5 * np.pi), np.nan)
 
 
 def _closeness(p: FloatArray, theta: FloatArray, low: float, high: float, edge_cap: float

@@ -51,7 +51,7 @@ import numpy.typing as npt
 
 from mtmc3d.core.errors import ConfigError, DepthFileError
 from mtmc3d.core.timing import StageTimer
-from mtmc3d.core.types import NUM_CLASSES, Boxes3D, Detections, GlobalTracks
+from mtmc3d.core.types import NUM_CLASSES, Boxes3D, Detections, GlobalTracks, is_pedestrian
 from mtmc3d.geometry.camera import Camera
 from mtmc3d.lift.baseline import baseline_boxes
 from mtmc3d.lift.boxfit import (
@@ -65,7 +65,7 @@ from mtmc3d.lift.boxfit import (
 from mtmc3d.lift.boxyaw import silhouette_yaw
 from mtmc3d.lift.config import LiftConfig
 from mtmc3d.lift.edges import edge_centres, floor_rays
-from mtmc3d.lift.footprint import footprint_yaws
+from mtmc3d.lift.footprint import AxisCalibration, footprint_yaws, principal_axes
 from mtmc3d.lift.fusion import fuse_boxes
 from mtmc3d.lift.pointcloud import PixelGeometry, camera_samples
 from mtmc3d.lift.priors import ClassPriors
@@ -215,6 +215,7 @@ class Lifter:
                             "a calibration.json beside the GT): re-run `mtmc3d priors` to learn them",
                             " / ".join(missing))
         self._footprints: dict[int, tuple[int, float | None]] = {}  # global id -> (frame, footprint yaw)
+        self._axes = AxisCalibration(NUM_CLASSES, config.principal_min_samples, config.principal_min_agreement)
         self._decided: dict[int, tuple[int, float]] = {}  # global id -> (frame, last decided still yaw)
         self.warnings: Counter[str] = Counter()
         self.stats: Counter[str] = Counter()
@@ -720,8 +721,15 @@ class Lifter:
                 due.append(k)
                 now.add(gid)
         clouds = [st.points[:, :2] for k in due if (st := stats[k]) is not None]
-        est = dict(zip(due, footprint_yaws(clouds, self.priors.size[cls[due], :2],
-                                           compiled=bool(due) and self._use_kernels()).tolist(), strict=True))
+        clouds3 = [st.points for k in due if (st := stats[k]) is not None]
+        got_fp = footprint_yaws(clouds, self.priors.size[cls[due], :2], compiled=bool(due) and self._use_kernels())
+        if cfg.principal_yaw_ratio > 0:
+            self._calibrate_axes(frame, cls, fitted & ~still, stats, yaw)
+            if np.isnan(got_fp).any():
+                und = np.flatnonzero(np.isnan(got_fp))
+                got_fp[und] = self._axis_yaw(cls[np.asarray(due, dtype=np.intp)[und]],
+                                             [clouds3[i] for i in und.tolist()])
+        est = dict(zip(due, got_fp.tolist(), strict=True))
         for k in cand:
             gid = int(ids[k])
             got = held.get(gid)
@@ -746,6 +754,42 @@ class Lifter:
                 for gid in [g for g, (f, _) in per_track.items() if frame - f > cfg.yaw_forget_frames]:
                     del per_track[gid]
         return boxy & ~fresh
+
+    def _long_side(self, cls: npt.NDArray[np.int64]) -> npt.NDArray[np.float64]:
+        """(n,) angle of each class's box long side from its yaw (0: along local x, pi/2: along local y)."""
+        wl = self.priors.size[cls, :2]
+        return np.where(wl[:, 0] >= wl[:, 1], 0.0, 0.5 * np.pi)
+
+    def _calibrate_axes(self, frame: int, cls: npt.NDArray[np.int64], moving: npt.NDArray[np.bool_],
+                        stats: list[ClusterStats | None], yaw: npt.NDArray[np.float64]) -> None:
+        """Every ``principal_sample_interval`` frames: the principal axes of the fitted objects whose yaw their
+        motion gives, against their box's long side, into the per-class :class:`AxisCalibration`."""
+        cfg = self.config
+        if frame % cfg.principal_sample_interval:
+            return
+        k = [i for i in np.flatnonzero(moving & is_pedestrian(cls)).tolist() if stats[i] is not None]
+        if not k:
+            return
+        kk = np.asarray(k, dtype=np.intp)
+        axes = principal_axes([stats[i].points for i in k],  # type: ignore[union-attr]
+                              min_z=cfg.principal_min_height * self.priors.size[cls[kk], 2],
+                              min_ratio=cfg.principal_yaw_ratio)
+        self._axes.add(cls[kk], axes, yaw[kk] + self._long_side(cls[kk]))
+
+    def _axis_yaw(self, cls: npt.NDArray[np.int64], clouds: list[Any]) -> npt.NDArray[np.float64]:
+        """(n,) yaw of still blobs from their principal axis where their class is calibrated (else NaN)."""
+        off = self._axes.offset(cls)
+        wl = self.priors.size[cls, :2]
+        elongated = wl.max(axis=1) >= 1.15 * wl.min(axis=1)
+        out = np.full(cls.shape[0], np.nan)
+        todo = np.flatnonzero(np.isfinite(off) & elongated & is_pedestrian(cls))
+        if todo.size:
+            axes = principal_axes([clouds[i] for i in todo.tolist()],
+                                  min_z=self.config.principal_min_height * self.priors.size[cls[todo], 2],
+                                  min_ratio=self.config.principal_yaw_ratio)
+            y = axes - off[todo] - self._long_side(cls[todo])
+            out[todo] = (y + 0.5 * np.pi) % np.pi - 0.5 * np.pi
+        return out
 
     def _silhouette_yaw(self, frame: int, ids: npt.NDArray[np.int64], cls: npt.NDArray[np.int64],
                         boxy: npt.NDArray[np.bool_], centre_xy: npt.NDArray[np.float64],
