@@ -181,3 +181,37 @@ def test_line_fit_does_not_invent_a_heading_for_a_still_jittery_object():
     for f in range(300):
         two.update(f, [4], [0], [rng.normal(0.0, 0.1, 2)])
     assert two.has_heading([4])[0]  # the two-point rule reads the jitter as motion
+
+
+def test_line_fit_refits_between_samples_follow_a_turn_sooner_and_moving_keeps_the_sample_clock():
+    p = _refiner().priors
+    # along +x at 0.6 m/s, then turning left at 1.5 deg per frame
+    xy, h = [np.zeros(2)], 0.0
+    for f in range(1, 150):
+        h = 0.0 if f < 60 else h + np.radians(1.5)
+        xy.append(xy[-1] + 0.02 * np.array([np.cos(h), np.sin(h)]))
+    heading = np.array([0.0 if f < 60 else np.radians(1.5) * (f - 59) for f in range(150)])
+    lag = {}
+    for refit in (0, 2):
+        ref = YawRefiner(p, interval=10, min_displacement=0.15, window=30, min_z=6.0, refit=refit)
+        yaws, moving = [], []
+        for f in range(150):
+            yaws.append(ref.update(f, [1], [0], [xy[f]])[0])
+            moving.append(ref.moving([1])[0])
+        err = np.abs(np.angle(np.exp(1j * (np.array(yaws) - heading))))[80:]
+        lag[refit] = float(err.mean())
+        changes = np.flatnonzero(np.diff(np.array(moving, dtype=int)) != 0) + 1
+        assert np.all(changes % 10 == 0)  # moving or not is decided at the 10-frame samples only
+        if refit:
+            assert np.count_nonzero(np.diff(yaws[80:])) > 20  # refitted between the samples
+    assert lag[2] < 0.8 * lag[0]
+
+
+def test_refit_every_sample_is_the_default():
+    p = _refiner().priors
+    xy = _jittery_straight_path(1)
+    a = YawRefiner(p, interval=10, min_displacement=0.15, window=30, min_z=6.0)
+    b = YawRefiner(p, interval=10, min_displacement=0.15, window=30, min_z=6.0, refit=10)
+    ya = [a.update(f, [1], [0], [xy[f]])[0] for f in range(len(xy))]
+    yb = [b.update(f, [1], [0], [xy[f]])[0] for f in range(len(xy))]
+    assert ya == yb

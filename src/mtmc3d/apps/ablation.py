@@ -86,7 +86,8 @@ BEYOND_ROWS: tuple[AblationRow, ...] = _beyond(
     ("+ border-cut views in the box fit", ("lift.fit_truncated",)),
     ("+ surface depth learned on the scene", ("lift.surface_depth",)),
     ("+ output speed bound", ("state.speed_cap",)),
-    ("+ still walkers' yaw from their spread (default)", ("lift.principal_yaw_ratio",)),
+    ("+ still walkers' yaw from their spread", ("lift.principal_yaw_ratio",)),
+    ("+ heading refitted between samples (default)", ("lift.yaw_refit",)),
 )
 
 _REFINE_STEPS = ("merge", "split", "relink", "smooth", "smooth_yaw", "size", "fill", "head", "hold_unseen",

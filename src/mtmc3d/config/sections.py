@@ -87,6 +87,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         "lift.silhouette_max_error": 0.0,     # no yaw from the 2D boxes of a still object
         "lift.still_yaw_hold": False,         # an undecided still yaw falls back to default_yaw
         "lift.yaw_window": 0,                 # the two-point heading over yaw_interval frames
+        "lift.yaw_refit": 0,                  # (line-fit heading) fitted at the samples only
         "lift.fusion_classes": "any",         # overlapping boxes fuse whatever their classes
         "lift.observe_truncated": False,      # (depth positions) a border-cut view at its visible midrange
         "lift.observe_box_edges": False,      # (depth positions) checked against the bottom-centre point alone

@@ -188,6 +188,9 @@ class LiftConfig:
                             "two-point heading over the interval (paper); larger = a least-squares line through "
                             "every position of the window, updated only where its velocity stands out from the "
                             "fit's own residual noise (yaw_min_z) (mtmc3d.lift.yaw)", lo=0)
+    yaw_refit: int = param(2, "with yaw_window: the line-fit heading is also refitted every this many frames "
+                           "between the yaw_interval samples (which alone decide whether the track counts as "
+                           "moving); 0 = at the samples only (paper; a heading up to yaw_interval frames old)", lo=0)
     yaw_min_z: float = param(6.0, "with yaw_window: the fitted speed must exceed this many standard errors of "
                              "the velocity (the heading's standard error below about 1 / this rad)", lo=0.0)
     yaw_min_displacement: float = param(0.15, "yaw is updated only when the target moved more than this (m) "

@@ -17,10 +17,14 @@ of a forklift driving straight at walking pace then swings by tens of degrees. T
 ``v`` and, from its residuals, the standard error ``s_v`` of each velocity component; the track counts as
 moving (and its heading is updated) when it moved more than ``min_displacement`` over the window and
 ``|v| > min_z * s_v`` (the heading's standard error below about ``1 / min_z`` rad), so the noise level is
-measured per track rather than assumed.
+measured per track rather than assumed. With ``refit`` (our extension) the line is refitted every ``refit``
+frames between the samples too, and a significant fit updates the heading: a line over 30 frames already lags
+a turning object by half its window, and holding it for a whole interval adds up to ``interval`` frames more.
+Whether the track counts as moving (what the still-yaw rules read) is still decided at the samples alone, so
+that a slow object's flickering fit does not flip it between moving and stopped.
 
-Cost: O(T) per frame with T tracked objects (a dict look-up each), plus O(T * window) at the samples of the
-line fit; negligible next to DBSCAN.
+Cost: O(T) per frame with T tracked objects (a dict look-up each), plus O(T * window) at the samples and
+refits of the line fit; negligible next to DBSCAN.
 """
 
 from __future__ import annotations
@@ -42,6 +46,7 @@ class _TrackYaw:
     heading: float | None = None
     moving: bool = False  # moved more than min_displacement over the last interval
     heading_frame: int = -1  # the frame its heading was last measured (-1: never)
+    refit_frame: int = -1  # the frame of the last line fit
     history: list[tuple[int, float, float]] | None = None  # (frame, x, y) of the last `window` frames
 
 
@@ -49,11 +54,13 @@ class YawRefiner:
     """Per-track yaw state (one instance per tracker; no shared state)."""
 
     def __init__(self, priors: ClassPriors, *, interval: int = 10, min_displacement: float = 0.15,
-                 default_yaw: float = 0.0, forget_frames: int = 300, window: int = 0, min_z: float = 3.0):
+                 default_yaw: float = 0.0, forget_frames: int = 300, window: int = 0, min_z: float = 3.0,
+                 refit: int = 0):
         self.priors = priors
         self.window = int(window)  # <= interval: the paper's two-point heading
         self.min_z = float(min_z)
         self.interval = int(interval)
+        self.refit = int(refit) if 0 < int(refit) < self.interval else self.interval  # line-fit headings only
         self.min_displacement = float(min_displacement)
         self.default_yaw = float(default_yaw)
         self.forget_frames = int(forget_frames)
@@ -124,7 +131,14 @@ class YawRefiner:
                 st.history.append((frame, x, y))
                 while st.history[0][0] <= frame - self.window:
                     st.history.pop(0)
-            if frame - st.anchor_frame < self.interval:
+            sample = frame - st.anchor_frame >= self.interval
+            if line and not sample and frame - max(st.refit_frame, st.anchor_frame) >= self.refit:
+                heading = self._line_heading(st.history)  # a refit between samples: the heading only
+                st.refit_frame = frame
+                if heading is not None:
+                    st.heading, st.heading_frame = heading, frame
+                continue
+            if not sample:
                 continue
             heading = self._line_heading(st.history) if line else self._two_point(st, x, y)
             st.moving = heading is not None
