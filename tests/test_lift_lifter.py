@@ -453,3 +453,33 @@ def test_cut_sides_point_towards_the_border_the_box_touches():
     assert cut[0] @ right > 0.99 * np.linalg.norm(right)
     assert cut[1] @ right < -0.99 * np.linalg.norm(right)
     np.testing.assert_array_equal(cut[2], [0.0, 0.0])
+
+
+@pytest.mark.parametrize("across", [False, True])
+def test_still_walkers_take_the_principal_axis_on_the_box_side_moving_ones_show(across):
+    """AgilityDigit priors: w 0.54 < l 0.80, so the box's long side is its local Y (yaw + pi/2). Moving Digits'
+    blobs spread along their long side (or, ``across``, along their short side); a still Digit's blob along
+    angle a then gets yaw a - pi/2 (or a), modulo pi; vehicles never take it."""
+    from types import SimpleNamespace
+
+    rng = np.random.default_rng(0)
+
+    def blob(angle: float) -> SimpleNamespace:
+        r, t = np.sqrt(rng.uniform(0, 1, 300)), rng.uniform(0, 2 * np.pi, 300)
+        local = np.c_[0.3 * r * np.cos(t), 0.15 * r * np.sin(t)]
+        c, s = np.cos(angle), np.sin(angle)
+        return SimpleNamespace(points=np.c_[local @ np.array([[c, s], [-s, c]]), np.full(300, 1.2)])
+
+    lifter = Lifter(LiftConfig(principal_min_samples=5), CAMS)
+    digit = 5
+    assert lifter.priors.size[digit, 0] < lifter.priors.size[digit, 1]
+    yaws = rng.uniform(-np.pi, np.pi, 6)
+    for k, y in enumerate(yaws):  # one moving Digit per sample frame; its long side is along y + pi/2
+        axis = y + (0.0 if across else np.pi / 2)
+        lifter._calibrate_axes(10 * k, np.array([digit]), np.array([True]), [blob(axis)], np.array([y]))
+    assert lifter._axes.count[digit] == 6
+    got = lifter._axis_yaw(np.array([digit, 1]), [blob(0.4).points, blob(0.4).points])
+    want = 0.4 if across else 0.4 - np.pi / 2
+    assert abs((got[0] - want + np.pi / 2) % np.pi - np.pi / 2) < np.radians(4)
+    assert np.isnan(got[1])  # a forklift: boxes are left to the footprint
+    assert np.isnan(Lifter(LiftConfig(principal_yaw_ratio=3.0), CAMS)._axis_yaw(np.array([digit]), [blob(0.4).points]))
