@@ -21,7 +21,8 @@ pytestmark = pytest.mark.slow  # the module's scene fixture takes seconds; `pyte
 # test was written; a change of more than the tolerance means the tracker's behaviour changed.
 # the default system, and the paper's (--preset paper; 53.67 before the built-in priors got heading axes
 # consistent with their sizes)
-STORED_HOTA = {"default": 64.80, "paper": 59.40}  # default 64.01 before the track state was on by default
+# default: 64.80 before the still walkers' yaw and the refitted heading, 64.01 before the track state was on
+STORED_HOTA = {"default": 67.51, "paper": 59.40}
 TOLERANCE = 0.5
 
 
