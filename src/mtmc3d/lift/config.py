@@ -227,10 +227,11 @@ class LiftConfig:
     principal_min_samples: int = param(20, "with principal_yaw_ratio: samples of moving walkers a class needs "
                                        "before they decide along which side of the box the axis lies (until "
                                        "then: the long side)", lo=1)
-    principal_min_agreement: float = param(0.4, "with principal_yaw_ratio: ... and how clearly they must show along "
-                                           "which side of the box the axis lies (mean cosine of the doubled "
-                                           "angle from the long side: +1 all along it, -1 all across)", lo=0.0,
-                                           hi=1.0)
+    principal_min_agreement: float = param(0.4, "with principal_yaw_ratio: how clearly those samples must show "
+                                           "which side of the box the axis lies along (the size of the mean "
+                                           "cosine of the doubled angle from the long side: +1 all along it, -1 "
+                                           "all across; below this the class takes no principal-axis yaw)",
+                                           lo=0.0, hi=1.0)
     still_yaw_hold: bool = param(True, "a still track whose yaw estimate is undecided on a frame keeps its last "
                                  "decided one (False: default_yaw / the stale heading)")
     footprint_interval: int = param(3, "with static_yaw 'footprint' / 'stopped': a track's footprint yaw is "
