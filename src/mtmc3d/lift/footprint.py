@@ -41,10 +41,13 @@ import numpy.typing as npt
 
 from mtmc3d.core.types import FloatArray
 
+#: below this ratio of its prior's long to short side a class counts as square: its orientation matters little
+MIN_ASPECT = 1.15
+
 
 def footprint_yaw(points_xy: npt.ArrayLike, prior_wl: npt.ArrayLike, *, steps: int = 18, low: float = 5.0,
                   high: float = 95.0, min_points: int = 20, max_points: int = 600,
-                  edge_cap: float = 0.2, max_edge_ratio: float = 0.6, min_aspect: float = 1.15,
+                  edge_cap: float = 0.2, max_edge_ratio: float = 0.6, min_aspect: float = MIN_ASPECT,
                   min_margin: float = 0.15) -> float | None:
     """Yaw (rad, in [-pi/2, pi)) of a box fitting the footprint of ``points_xy``, or ``None``.
 
@@ -226,4 +229,4 @@ def percentiles_rows(x: FloatArray, low: float, high: float) -> FloatArray:
     return np.where(t >= 0.5, b - diff * (1 - t), out)
 
 
-__all__ = ["footprint_yaw", "footprint_yaws", "percentiles_rows"]
+__all__ = ["MIN_ASPECT", "AxisCalibration", "footprint_yaw", "footprint_yaws", "percentiles_rows", "principal_axes"]

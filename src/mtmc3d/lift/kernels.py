@@ -54,6 +54,8 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from mtmc3d.lift.footprint import MIN_ASPECT
+
 #: numba is optional (``pip install mtmc3d[fast]``); it is imported on the first kernel call, not here (its
 #: import takes ~0.4 s and ~70 MiB of shared libraries).
 HAVE_NUMBA = importlib.util.find_spec("numba") is not None
@@ -569,7 +571,7 @@ def _footprint_yaws(pts: Any, bounds: Any, wl: Any, cos_c: Any, sin_c: Any, cos_
 
 def footprint_yaws(pts: npt.NDArray[np.float64], bounds: npt.NDArray[np.int64], wl: npt.NDArray[np.float64], *,
                    steps: int = 18, low: float = 5.0, high: float = 95.0, min_points: int = 20, max_points: int = 600,
-                   edge_cap: float = 0.2, max_edge_ratio: float = 0.6, min_aspect: float = 1.15,
+                   edge_cap: float = 0.2, max_edge_ratio: float = 0.6, min_aspect: float = MIN_ASPECT,
                    min_margin: float = 0.15) -> npt.NDArray[np.float64]:
     """(n,) :func:`mtmc3d.lift.footprint.footprint_yaw` of the clouds ``pts[bounds[t]:bounds[t + 1]]`` (xy) with
     priors ``wl`` (n, 2), NaN where it is ``None``, bit for bit. Needs numba (:data:`HAVE_NUMBA`)."""

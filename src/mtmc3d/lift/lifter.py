@@ -65,7 +65,7 @@ from mtmc3d.lift.boxfit import (
 from mtmc3d.lift.boxyaw import silhouette_yaw
 from mtmc3d.lift.config import LiftConfig
 from mtmc3d.lift.edges import edge_centres, floor_rays
-from mtmc3d.lift.footprint import AxisCalibration, footprint_yaws, principal_axes
+from mtmc3d.lift.footprint import MIN_ASPECT, AxisCalibration, footprint_yaws, principal_axes
 from mtmc3d.lift.fusion import fuse_boxes
 from mtmc3d.lift.pointcloud import PixelGeometry, camera_samples
 from mtmc3d.lift.priors import ClassPriors
@@ -720,15 +720,15 @@ class Lifter:
             if got is None or frame - got[0] >= cfg.footprint_interval or frame < got[0]:
                 due.append(k)
                 now.add(gid)
-        clouds = [st.points[:, :2] for k in due if (st := stats[k]) is not None]
-        clouds3 = [st.points for k in due if (st := stats[k]) is not None]
-        got_fp = footprint_yaws(clouds, self.priors.size[cls[due], :2], compiled=bool(due) and self._use_kernels())
+        clouds = [st.points for k in due if (st := stats[k]) is not None]  # (m, 3) world points
+        got_fp = footprint_yaws([p[:, :2] for p in clouds], self.priors.size[cls[due], :2],
+                                compiled=bool(due) and self._use_kernels())
         if cfg.principal_yaw_ratio > 0:
             self._calibrate_axes(frame, cls, fitted & ~still, stats, yaw)
             if np.isnan(got_fp).any():
                 und = np.flatnonzero(np.isnan(got_fp))
                 got_fp[und] = self._axis_yaw(cls[np.asarray(due, dtype=np.intp)[und]],
-                                             [clouds3[i] for i in und.tolist()])
+                                             [clouds[i] for i in und.tolist()])
         est = dict(zip(due, got_fp.tolist(), strict=True))
         for k in cand:
             gid = int(ids[k])
@@ -780,7 +780,7 @@ class Lifter:
         """(n,) yaw of still blobs from their principal axis where their class is calibrated (else NaN)."""
         off = self._axes.offset(cls)
         wl = self.priors.size[cls, :2]
-        elongated = wl.max(axis=1) >= 1.15 * wl.min(axis=1)
+        elongated = wl.max(axis=1) >= MIN_ASPECT * wl.min(axis=1)
         out = np.full(cls.shape[0], np.nan)
         todo = np.flatnonzero(np.isfinite(off) & elongated & is_pedestrian(cls))
         if todo.size:
