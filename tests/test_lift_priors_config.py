@@ -246,3 +246,12 @@ def test_top_speed_is_a_high_quantile_of_the_training_speeds(tmp_path):
     assert np.isnan(p.max_speed[2])
     p.save(tmp_path / "p.json")
     assert ClassPriors.load(tmp_path / "p.json").max_speed[0] == pytest.approx(p.max_speed[0])
+
+
+def test_quantile_edge_is_the_upper_edge_of_the_quantile_bin():
+    from mtmc3d.core.histograms import quantile_edge
+
+    counts = np.array([0, 5, 3, 0, 2])  # 10 samples in bins of width 0.5
+    assert quantile_edge(counts, 0.5, 0.5) == 1.0  # the 5th sample lies in bin 1, [0.5, 1.0)
+    assert quantile_edge(counts, 0.6, 0.5) == 1.5
+    assert quantile_edge(counts, 0.999, 0.5) == 2.5

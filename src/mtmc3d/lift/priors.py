@@ -41,6 +41,7 @@ import numpy as np
 import numpy.typing as npt
 
 from mtmc3d.core.errors import SceneFormatError
+from mtmc3d.core.histograms import quantile_edge
 from mtmc3d.core.types import CLASS_NAMES, CLASSES, NUM_CLASSES, Boxes3D
 from mtmc3d.io.atomic import atomic_write
 
@@ -369,8 +370,7 @@ def learn_priors_from_frames(frames: Iterable[tuple[int, Boxes3D]], *, interval:
     offset[hv] = 0.5 * np.arctan2(dbl[hv, 1], dbl[hv, 0])  # in (-pi/2, pi/2]
     axis = tuple("y" if abs(o) > np.pi / 4 else "x" for o in offset)
     turn_rate = np.array([np.median(t) if t else np.nan for t in turns], dtype=np.float64)
-    cum = np.cumsum(speeds, axis=1)
-    top = np.array([round((np.searchsorted(cum[c], 0.999 * cum[c, -1]) + 1) * SPEED_BIN, 6) if cum[c, -1] else np.nan
+    top = np.array([round(quantile_edge(speeds[c], 0.999, SPEED_BIN), 6) if speeds[c].any() else np.nan
                     for c in range(NUM_CLASSES)], dtype=np.float64)
     return ClassPriors(size=size, volume=volume, yaw_offset=offset, heading_axis=axis, samples=count,
                        heading_samples=hcount, size_std=std, shape_ratio=ratio, shape_ratio_std=ratio_std,

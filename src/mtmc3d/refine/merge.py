@@ -36,6 +36,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import numpy.typing as npt
 
+from mtmc3d.core.histograms import quantile_edge
 from mtmc3d.core.types import NUM_CLASSES, FloatArray, IntArray
 from mtmc3d.refine.store import Track
 
@@ -150,11 +151,10 @@ class PathStats:
     def bounds(self) -> FloatArray:
         """(C,) the distance bound per class (module docstring); 0 where a class has no rows."""
         out = np.zeros(NUM_CLASSES)
-        cum = np.cumsum(self.res_hist, axis=1)
         for c in range(NUM_CLASSES):
-            if cum[c, -1] == 0 or not self.sides[c]:
+            if self.res_hist[c].sum() == 0 or not self.sides[c]:
                 continue
-            spread = (np.searchsorted(cum[c], SPREAD_QUANTILE * cum[c, -1]) + 1) * RES_BIN
+            spread = quantile_edge(self.res_hist[c], SPREAD_QUANTILE, RES_BIN)
             out[c] = min(SPREAD_FACTOR * spread, 0.5 * float(np.median(self.sides[c])))
         return out
 

@@ -44,6 +44,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from mtmc3d.core.histograms import quantile_edge
 from mtmc3d.core.types import NUM_CLASSES, FloatArray, IntArray
 from mtmc3d.geometry.camera import Camera
 from mtmc3d.io.atomic import atomic_write
@@ -266,10 +267,9 @@ class Refiner:
             np.add.at(hist[t.class_id], np.minimum((sp / SPEED_BIN).astype(np.int64), SPEED_BINS - 1), 1)
             step = max(1, len(p) // HULL_SAMPLES)
             hull.append(p[::step])
-        cum = np.cumsum(hist, axis=1)
         for c in range(NUM_CLASSES):
-            if cum[c, -1] >= 30:
-                ctx.speed[c] = (np.searchsorted(cum[c], self.config.speed_quantile * cum[c, -1]) + 1) * SPEED_BIN
+            if hist[c].sum() >= 30:
+                ctx.speed[c] = quantile_edge(hist[c], self.config.speed_quantile, SPEED_BIN)
         dim = 0
         head = tail = np.zeros((n, 0))
         if evidence is not None:
@@ -416,11 +416,10 @@ class Refiner:
             _, _, v, _ = _smoothed(t, ctx)
             sp = np.linalg.norm(v, axis=1)
             np.add.at(hist[t.class_id], np.minimum((sp / SPEED_BIN).astype(np.int64), SPEED_BINS - 1), 1)
-        cum = np.cumsum(hist, axis=1)
         out = ctx.speed.copy()
         for c in range(NUM_CLASSES):
-            if cum[c, -1] >= 30:
-                out[c] = (np.searchsorted(cum[c], self.config.speed_quantile * cum[c, -1]) + 1) * SPEED_BIN
+            if hist[c].sum() >= 30:
+                out[c] = quantile_edge(hist[c], self.config.speed_quantile, SPEED_BIN)
         return out
 
     # ------------------------------------------------------------------------------------------ one chain
