@@ -483,3 +483,33 @@ def test_still_walkers_take_the_principal_axis_on_the_box_side_moving_ones_show(
     assert abs((got[0] - want + np.pi / 2) % np.pi - np.pi / 2) < np.radians(4)
     assert np.isnan(got[1])  # a forklift: boxes are left to the footprint
     assert np.isnan(Lifter(LiftConfig(principal_yaw_ratio=3.0), CAMS)._axis_yaw(np.array([digit]), [blob(0.4).points]))
+
+
+@pytest.mark.parametrize("kernels", ["numpy", "auto"])
+def test_moving_vehicles_take_the_footprint_yaw_near_their_heading(kernels):
+    """A forklift (1.16 x 2.02) driving along heading 0.5 rad, its footprint 12 degrees off that line (the line
+    fit through jittering centres is what errs): the yaw becomes the footprint's, on the heading's side; a
+    footprint 70 degrees off (a face fitted the wrong way round) leaves the heading, and so do walkers."""
+    from types import SimpleNamespace
+
+    def outline(yaw: float) -> SimpleNamespace:
+        t = np.linspace(0, 1, 100, endpoint=False)
+        w, l = 1.16 / 2, 2.02 / 2
+        local = np.concatenate([np.c_[-w + 2 * w * t, np.full(100, -l)], np.c_[np.full(100, w), -l + 2 * l * t],
+                                np.c_[w - 2 * w * t, np.full(100, l)], np.c_[np.full(100, -w), l - 2 * l * t]])
+        c, s = np.cos(yaw), np.sin(yaw)
+        return SimpleNamespace(points=np.c_[local @ np.array([[c, s], [-s, c]]), np.full(400, 1.0)])
+
+    heading = 0.5
+    ids, cls = np.array([3, 4, 5]), np.array([1, 1, 0])  # two forklifts, a person
+
+    lifter = Lifter(LiftConfig(moving_footprint_tol=45.0, kernels=kernels), CAMS, _heading_along_x())
+    for f in range(31):
+        xy = np.repeat([[0.05 * f * np.cos(heading), 0.05 * f * np.sin(heading)]], 3, axis=0)
+        yaw = lifter.yaw.update(f, ids, cls, xy)
+    assert lifter.yaw.moving(ids).all() and np.allclose(yaw, heading)
+    stats = [outline(heading + np.radians(12) + np.pi), outline(heading + np.radians(70)), outline(0.0)]
+    lifter._moving_footprint(ids, cls, np.ones(3, dtype=bool), stats, yaw)
+    assert yaw[0] == pytest.approx(heading + np.radians(12), abs=np.radians(2))  # the heading's side, not + pi
+    assert yaw[1] == yaw[2] == pytest.approx(heading)
+    assert lifter.stats["moving_footprint_yaw"] == 1

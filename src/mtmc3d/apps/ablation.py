@@ -87,7 +87,8 @@ BEYOND_ROWS: tuple[AblationRow, ...] = _beyond(
     ("+ surface depth learned on the scene", ("lift.surface_depth",)),
     ("+ output speed bound", ("state.speed_cap",)),
     ("+ still walkers' yaw from their spread", ("lift.principal_yaw_ratio",)),
-    ("+ heading refitted between samples (default)", ("lift.yaw_refit",)),
+    ("+ heading refitted between samples", ("lift.yaw_refit",)),
+    ("+ moving vehicles' yaw from their footprint (default)", ("lift.moving_footprint_tol",)),
 )
 
 _REFINE_STEPS = ("merge", "split", "relink", "smooth", "smooth_yaw", "size", "fill", "head", "hold_unseen",

@@ -88,6 +88,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         "lift.still_yaw_hold": False,         # an undecided still yaw falls back to default_yaw
         "lift.yaw_window": 0,                 # the two-point heading over yaw_interval frames
         "lift.yaw_refit": 0,                  # (line-fit heading) fitted at the samples only
+        "lift.moving_footprint_tol": 0.0,     # a moving box's yaw is its motion heading alone
         "lift.fusion_classes": "any",         # overlapping boxes fuse whatever their classes
         "lift.observe_truncated": False,      # (depth positions) a border-cut view at its visible midrange
         "lift.observe_box_edges": False,      # (depth positions) checked against the bottom-centre point alone

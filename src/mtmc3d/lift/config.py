@@ -232,6 +232,10 @@ class LiftConfig:
                                            "cosine of the doubled angle from the long side: +1 all along it, -1 "
                                            "all across; below this the class takes no principal-axis yaw)",
                                            lo=0.0, hi=1.0)
+    moving_footprint_tol: float = param(45.0, "moving objects of box-shaped (non-pedestrian, elongated) classes take "
+                                        "the yaw of their cloud's footprint where it lies within this many degrees "
+                                        "of the motion heading (modulo 180: a box is symmetric), on the heading's "
+                                        "side; 0 = the motion heading alone (paper)", lo=0.0, hi=90.0)
     still_yaw_hold: bool = param(True, "a still track whose yaw estimate is undecided on a frame keeps its last "
                                  "decided one (False: default_yaw / the stale heading)")
     footprint_interval: int = param(3, "with static_yaw 'footprint' / 'stopped': a track's footprint yaw is "

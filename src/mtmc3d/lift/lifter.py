@@ -11,7 +11,10 @@ Per frame (:meth:`Lifter.update`), for ``mode = "late"``:
    ``far_cluster_fallback`` none where no cluster is near it (unless another track of the class is);
 4. **fit**: xy centre, height; yaw from the motion (:mod:`mtmc3d.lift.yaw`), for still objects from the cloud's
    footprint (:mod:`mtmc3d.lift.footprint`) or, for box-shaped classes seen by two cameras, from their 2D boxes
-   (:mod:`mtmc3d.lift.boxyaw`, then the extents again at that yaw); extents in the box's frame; class-mean size
+   (:mod:`mtmc3d.lift.boxyaw`, then the extents again at that yaw); moving vehicles of elongated classes take
+   their footprint's yaw where it lies near the motion heading (``moving_footprint_tol``: a line over the last
+   second's centres swings with each view's centre shift, a rectangle fitted to the cloud does not);
+   extents in the box's frame; class-mean size
    when the volume is implausible, the prior for rigid classes, the measured height times the learned shape
    ratios for classes whose footprint scales with their height;
 5. **fusion**: the paper's IoA fusion of overlapping boxes (:mod:`mtmc3d.lift.fusion`).
@@ -68,7 +71,7 @@ from mtmc3d.lift.edges import edge_centres, floor_rays
 from mtmc3d.lift.footprint import MIN_ASPECT, AxisCalibration, footprint_yaws, principal_axes
 from mtmc3d.lift.fusion import fuse_boxes
 from mtmc3d.lift.pointcloud import PixelGeometry, camera_samples
-from mtmc3d.lift.priors import ClassPriors
+from mtmc3d.lift.priors import ClassPriors, wrap_angle
 from mtmc3d.lift.segment import (
     BoxSegmenter,
     CameraView,
@@ -755,6 +758,28 @@ class Lifter:
                     del per_track[gid]
         return boxy & ~fresh
 
+    def _moving_footprint(self, ids: npt.NDArray[np.int64], cls: npt.NDArray[np.int64],
+                          fitted: npt.NDArray[np.bool_], stats: list[ClusterStats | None],
+                          yaw: npt.NDArray[np.float64]) -> None:
+        """In place: moving fitted objects of box-shaped classes (not walkers; elongated priors) take their cloud's
+        footprint yaw (:func:`mtmc3d.lift.footprint.footprint_yaws`, every frame: a turning vehicle's yaw
+        changes) where it is decided and lies within ``moving_footprint_tol`` degrees of their motion heading
+        modulo pi (a box is symmetric under a half turn), on the heading's side; elsewhere the heading stays.
+        The footprint only says how the box lies, the heading which way it goes; a footprint far off the
+        heading is a partial face fitted the wrong way round."""
+        moving = fitted & self.yaw.has_heading(ids) & self.yaw.moving(ids) & (self.priors.heading_samples[cls] > 0)
+        wl = self.priors.size[cls, :2]
+        moving &= ~is_pedestrian(cls) & (wl.max(axis=1) >= MIN_ASPECT * wl.min(axis=1))
+        k = np.flatnonzero(moving)
+        if not k.size:
+            return
+        fp = footprint_yaws([stats[i].points[:, :2] for i in k.tolist()],  # type: ignore[union-attr]
+                            wl[k], compiled=self._use_kernels())
+        d = (fp - yaw[k] + 0.5 * np.pi) % np.pi - 0.5 * np.pi  # footprint - heading, modulo pi
+        ok = np.isfinite(d) & (np.abs(d) <= np.radians(self.config.moving_footprint_tol))
+        yaw[k[ok]] = wrap_angle(yaw[k[ok]] + d[ok])
+        self.stats["moving_footprint_yaw"] += int(ok.sum())
+
     def _long_side(self, cls: npt.NDArray[np.int64]) -> npt.NDArray[np.float64]:
         """(n,) angle of each class's box long side from its yaw (0: along local x, pi/2: along local y)."""
         wl = self.priors.size[cls, :2]
@@ -839,6 +864,8 @@ class Lifter:
         boxy = np.zeros(n, dtype=bool)
         if cfg.static_yaw != "default" and cfg.yaw_refine:
             boxy = self._still_yaw(frame, ids, cls, fitted, stats, yaw)
+        if cfg.moving_footprint_tol > 0 and cfg.yaw_refine:
+            self._moving_footprint(ids, cls, fitted, stats, yaw)
         boxes = baseline_boxes(ids, cls, gxy, score, self.priors, yaw)
         centre, size = boxes.centre.copy(), boxes.size.copy()
         fit_idx = np.flatnonzero(fitted)
