@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mtmc3d.lift.footprint import AxisCalibration, footprint_yaw, principal_axes
+from mtmc3d.lift.footprint import AxisCalibration, Steadiness, footprint_yaw, principal_axes
 
 
 def _faces(w: float, l: float, yaw: float, faces: str, n: int = 200, seed: int = 0) -> np.ndarray:
@@ -192,3 +192,27 @@ def test_axis_calibration_learns_the_side_of_the_box():
     got = cal.offset([0, 1, 2])
     assert got[0] == 0.0 and got[1] == np.pi / 2 and np.isnan(got[2])
     assert cal.count[0] == 8
+
+
+def test_axis_calibration_without_the_long_side_assumption_waits_for_its_samples():
+    cal = AxisCalibration(2, min_samples=3)
+    assert cal.offset([0])[0] == 0.0 and np.isnan(cal.offset([0], assume_long_side=False)[0])
+    cal.add([0, 0, 0], [0.5 + np.pi / 2] * 3, [0.5] * 3)  # all across the long side
+    assert cal.offset([0], assume_long_side=False)[0] == pytest.approx(np.pi / 2)
+
+
+def test_steadiness_prefers_the_estimate_that_changes_less_over_the_lag():
+    """Track 1 turns slowly (both estimates see it); the first estimate swings +-15 deg on top, the second
+    +-2 deg; changes are counted only `lag` to `3 lag` frames apart, per class, and decide from min_samples."""
+    rng = np.random.default_rng(0)
+    st = Steadiness(3, lag=4, min_samples=5)
+    for f in range(0, 40):
+        true = 0.01 * f
+        st.add(f, [1, 2], [1, 2], [true + np.radians(15) * rng.choice([-1, 1]), true],
+               [true + np.radians(2) * rng.standard_normal(), true + np.radians(15) * rng.choice([-1, 1])])
+        if f == 12:
+            assert not st.second_steadier([1]).any()  # 3 changes (frames 4, 8, 12): too few yet
+    assert st.count[1] == 9 and st.count[0] == 0
+    assert st.second_steadier([1, 2, 0]).tolist() == [True, False, False]
+    st.add(100, [1], [1], [np.nan], [0.0])  # non-finite pairs are skipped
+    assert st.count[1] == 9

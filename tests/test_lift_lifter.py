@@ -509,7 +509,36 @@ def test_moving_vehicles_take_the_footprint_yaw_near_their_heading(kernels):
         yaw = lifter.yaw.update(f, ids, cls, xy)
     assert lifter.yaw.moving(ids).all() and np.allclose(yaw, heading)
     stats = [outline(heading + np.radians(12) + np.pi), outline(heading + np.radians(70)), outline(0.0)]
-    lifter._moving_footprint(ids, cls, np.ones(3, dtype=bool), stats, yaw)
+    lifter._moving_footprint(30, ids, cls, np.ones(3, dtype=bool), stats, yaw)
     assert yaw[0] == pytest.approx(heading + np.radians(12), abs=np.radians(2))  # the heading's side, not + pi
     assert yaw[1] == yaw[2] == pytest.approx(heading)
     assert lifter.stats["moving_footprint_yaw"] == 1
+
+
+def test_a_moving_vehicle_seen_from_above_takes_its_principal_axis_once_steadier_than_the_heading():
+    """A Transporter-like low box whose cloud is its filled top (no L-shape: the footprint fit is undecided)
+    drives straight at yaw 0.3 while its line-fit heading swings +-20 deg: after 20 samples show the side and
+    10 changes over the lag show the axis steadier, the axis gives the yaw (modulo pi); before that, NaN."""
+    from types import SimpleNamespace
+
+    from mtmc3d.lift.footprint import footprint_yaw
+
+    rng = np.random.default_rng(1)
+    lifter = Lifter(LiftConfig(), CAMS, _heading_along_x())
+    cls = np.array([3])
+    w, l = lifter.priors.size[3, :2]
+    true = 0.3 + (0.0 if w >= l else np.pi / 2)  # the box's long side along the cloud's long axis
+
+    def top(yaw: float) -> SimpleNamespace:
+        local = np.c_[rng.uniform(-max(w, l) / 2, max(w, l) / 2, 500), rng.uniform(-min(w, l) / 2, min(w, l) / 2, 500)]
+        c, s = np.cos(yaw), np.sin(yaw)
+        return SimpleNamespace(points=np.c_[local @ np.array([[c, s], [-s, c]]), np.full(500, 0.2)])
+
+    assert footprint_yaw(top(0.3).points[:, :2], (w, l)) is None
+    got = []
+    for f in range(200):
+        heading = true + np.radians(20) * np.sin(f / 7.0)
+        got.append(lifter._moving_axis(f, np.array([7]), cls, [top(0.3)], np.array([heading]))[0])
+    assert np.isnan(got[0]) and np.isfinite(got[-1])
+    assert abs((got[-1] - true + np.pi / 2) % np.pi - np.pi / 2) < np.radians(3)
+    assert LiftConfig().moving_axis_lag > 0

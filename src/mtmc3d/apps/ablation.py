@@ -88,7 +88,8 @@ BEYOND_ROWS: tuple[AblationRow, ...] = _beyond(
     ("+ output speed bound", ("state.speed_cap",)),
     ("+ still walkers' yaw from their spread", ("lift.principal_yaw_ratio",)),
     ("+ heading refitted between samples", ("lift.yaw_refit",)),
-    ("+ moving vehicles' yaw from their footprint (default)", ("lift.moving_footprint_tol",)),
+    ("+ moving vehicles' yaw from their footprint", ("lift.moving_footprint_tol",)),
+    ("+ moving low vehicles' yaw from their spread (default)", ("lift.moving_axis_lag",)),
 )
 
 _REFINE_STEPS = ("merge", "split", "relink", "smooth", "smooth_yaw", "size", "fill", "head", "hold_unseen",

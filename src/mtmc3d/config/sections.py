@@ -89,6 +89,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         "lift.yaw_window": 0,                 # the two-point heading over yaw_interval frames
         "lift.yaw_refit": 0,                  # (line-fit heading) fitted at the samples only
         "lift.moving_footprint_tol": 0.0,     # a moving box's yaw is its motion heading alone
+        "lift.moving_axis_lag": 0,            # (with the footprint) no principal-axis yaw for moving vehicles
         "lift.fusion_classes": "any",         # overlapping boxes fuse whatever their classes
         "lift.observe_truncated": False,      # (depth positions) a border-cut view at its visible midrange
         "lift.observe_box_edges": False,      # (depth positions) checked against the bottom-centre point alone

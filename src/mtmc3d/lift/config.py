@@ -236,6 +236,14 @@ class LiftConfig:
                                         "the yaw of their cloud's footprint where it lies within this many degrees "
                                         "of the motion heading (modulo 180: a box is symmetric), on the heading's "
                                         "side; 0 = the motion heading alone (paper)", lo=0.0, hi=90.0)
+    moving_axis_lag: int = param(12, "with moving_footprint_tol: a moving vehicle whose footprint is undecided (a "
+                                 "low box seen from above fills its rectangle) takes its cloud's principal axis "
+                                 "instead, put along the box side its class's moving clouds show, where that axis "
+                                 "changed less than the motion heading over this many frames on the class's "
+                                 "tracks (mtmc3d.lift.footprint.Steadiness; a blob by lift.principal_yaw_ratio); "
+                                 "0 = off", lo=0)
+    moving_axis_min_samples: int = param(10, "with moving_axis_lag: changes a class needs before the steadier of "
+                                         "the two is taken", lo=1, advanced=True)
     still_yaw_hold: bool = param(True, "a still track whose yaw estimate is undecided on a frame keeps its last "
                                  "decided one (False: default_yaw / the stale heading)")
     footprint_interval: int = param(3, "with static_yaw 'footprint' / 'stopped': a track's footprint yaw is "

@@ -188,13 +188,61 @@ class AxisCalibration:
         np.add.at(self.cos, c[ok], np.cos(d[ok]))
         np.add.at(self.count, c[ok], 1)
 
-    def offset(self, class_id: npt.ArrayLike) -> FloatArray:
-        """(n,) angle from the long side to the principal axis: 0 or pi/2, NaN where the samples disagree."""
+    def offset(self, class_id: npt.ArrayLike, *, assume_long_side: bool = True) -> FloatArray:
+        """(n,) angle from the long side to the principal axis: 0 or pi/2, NaN where the samples disagree (and,
+        without ``assume_long_side``, where a class has fewer than ``min_samples``)."""
         c = np.asarray(class_id, dtype=np.int64).reshape(-1)
         mean = self.cos[c] / np.maximum(self.count[c], 1)
-        early = self.count[c] < self.min_samples
+        early = (self.count[c] < self.min_samples) & assume_long_side
+        if not assume_long_side:
+            mean = np.where(self.count[c] < self.min_samples, 0.0, mean)
         ok = early | (np.abs(mean) >= self.min_agreement)
         return np.where(ok, np.where(early | (mean > 0), 0.0, 0.5 * np.pi), np.nan)
+
+
+class Steadiness:
+    """Per class, which of two yaw estimates of the same moving objects is steadier: the mean square of each
+    one's change (modulo pi) over about ``lag`` frames of a track, compared once a class has ``min_samples``
+    such changes.
+
+    Both estimates see the same real turns, so the one that changes less carries less noise. Over a lag much
+    shorter than the motion heading's line-fit window the heading looks steady even when it is off by tens of
+    degrees (its error drifts slowly as the centres shift), hence the lag. Per track one (frame, first,
+    second) entry, forgotten after ``3 lag`` frames; O(tracks) memory.
+    """
+
+    def __init__(self, num_classes: int, lag: int = 12, min_samples: int = 10) -> None:
+        self.sq = np.zeros((num_classes, 2))
+        self.count = np.zeros(num_classes, dtype=np.int64)
+        self.lag = max(int(lag), 1)
+        self.min_samples = int(min_samples)
+        self._last: dict[int, tuple[int, float, float]] = {}
+
+    def add(self, frame: int, track_ids: npt.ArrayLike, class_ids: npt.ArrayLike, first: npt.ArrayLike,
+            second: npt.ArrayLike) -> None:
+        """Both estimates (rad) of the tracks at ``frame``; non-finite pairs are skipped."""
+        ids = np.asarray(track_ids, dtype=np.int64).reshape(-1)
+        cls = np.asarray(class_ids, dtype=np.int64).reshape(-1)
+        a = np.asarray(first, dtype=np.float64).reshape(-1)
+        b = np.asarray(second, dtype=np.float64).reshape(-1)
+        for j in np.flatnonzero(np.isfinite(a) & np.isfinite(b)).tolist():
+            gid = int(ids[j])
+            prev = self._last.get(gid)
+            if prev is not None and self.lag <= frame - prev[0] <= 3 * self.lag:
+                d = (np.array([a[j] - prev[1], b[j] - prev[2]]) + 0.5 * np.pi) % np.pi - 0.5 * np.pi
+                self.sq[cls[j]] += d * d
+                self.count[cls[j]] += 1
+            elif prev is not None and frame - prev[0] < self.lag:
+                continue
+            self._last[gid] = (frame, float(a[j]), float(b[j]))
+        if len(self._last) > 256:
+            for gid in [g for g, (f, _, _) in self._last.items() if frame - f > 3 * self.lag]:
+                del self._last[gid]
+
+    def second_steadier(self, class_ids: npt.ArrayLike) -> npt.NDArray[np.bool_]:
+        """(n,) whether the second estimate changed less than the first over the class's samples."""
+        c = np.asarray(class_ids, dtype=np.int64).reshape(-1)
+        return (self.count[c] >= self.min_samples) & (self.sq[c, 1] < self.sq[c, 0])
 
 
 def _closeness(p: FloatArray, theta: FloatArray, low: float, high: float, edge_cap: float
@@ -229,4 +277,5 @@ def percentiles_rows(x: FloatArray, low: float, high: float) -> FloatArray:
     return np.where(t >= 0.5, b - diff * (1 - t), out)
 
 
-__all__ = ["MIN_ASPECT", "AxisCalibration", "footprint_yaw", "footprint_yaws", "percentiles_rows", "principal_axes"]
+__all__ = ["MIN_ASPECT", "AxisCalibration", "Steadiness", "footprint_yaw", "footprint_yaws", "percentiles_rows",
+           "principal_axes"]

@@ -68,7 +68,7 @@ from mtmc3d.lift.boxfit import (
 from mtmc3d.lift.boxyaw import silhouette_yaw
 from mtmc3d.lift.config import LiftConfig
 from mtmc3d.lift.edges import edge_centres, floor_rays
-from mtmc3d.lift.footprint import MIN_ASPECT, AxisCalibration, footprint_yaws, principal_axes
+from mtmc3d.lift.footprint import MIN_ASPECT, AxisCalibration, Steadiness, footprint_yaws, principal_axes
 from mtmc3d.lift.fusion import fuse_boxes
 from mtmc3d.lift.pointcloud import PixelGeometry, camera_samples
 from mtmc3d.lift.priors import ClassPriors, wrap_angle
@@ -220,6 +220,9 @@ class Lifter:
         self._footprints: dict[int, tuple[int, float | None]] = {}  # global id -> (frame, footprint yaw)
         self._axes = AxisCalibration(NUM_CLASSES, config.principal_min_samples, config.principal_min_agreement)
         self._decided: dict[int, tuple[int, float]] = {}  # global id -> (frame, last decided still yaw)
+        # moving vehicles' principal axes: the box side they lie along, and whether they are steadier than the heading
+        self._vehicle_axes = AxisCalibration(NUM_CLASSES, config.principal_min_samples, config.principal_min_agreement)
+        self._steadiness = Steadiness(NUM_CLASSES, config.moving_axis_lag, config.moving_axis_min_samples)
         self.warnings: Counter[str] = Counter()
         self.stats: Counter[str] = Counter()
         self._pool: ThreadPoolExecutor | None = None  # the DBSCAN helper thread (lift.threads = 2), made on first use
@@ -758,7 +761,7 @@ class Lifter:
                     del per_track[gid]
         return boxy & ~fresh
 
-    def _moving_footprint(self, ids: npt.NDArray[np.int64], cls: npt.NDArray[np.int64],
+    def _moving_footprint(self, frame: int, ids: npt.NDArray[np.int64], cls: npt.NDArray[np.int64],
                           fitted: npt.NDArray[np.bool_], stats: list[ClusterStats | None],
                           yaw: npt.NDArray[np.float64]) -> None:
         """In place: moving fitted objects of box-shaped classes (not walkers; elongated priors) take their cloud's
@@ -775,10 +778,27 @@ class Lifter:
             return
         fp = footprint_yaws([stats[i].points[:, :2] for i in k.tolist()],  # type: ignore[union-attr]
                             wl[k], compiled=self._use_kernels())
+        und = np.flatnonzero(np.isnan(fp))
+        if und.size and self.config.moving_axis_lag > 0:
+            fp[und] = self._moving_axis(frame, ids[k[und]], cls[k[und]], [stats[i] for i in k[und].tolist()],
+                                        yaw[k[und]])
         d = (fp - yaw[k] + 0.5 * np.pi) % np.pi - 0.5 * np.pi  # footprint - heading, modulo pi
         ok = np.isfinite(d) & (np.abs(d) <= np.radians(self.config.moving_footprint_tol))
         yaw[k[ok]] = wrap_angle(yaw[k[ok]] + d[ok])
         self.stats["moving_footprint_yaw"] += int(ok.sum())
+
+    def _moving_axis(self, frame: int, ids: npt.NDArray[np.int64], cls: npt.NDArray[np.int64],
+                     stats: list[ClusterStats], heading: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+        """(n,) yaw of moving vehicles whose footprint is undecided (a box seen from above, a filled rectangle)
+        from their cloud's principal axis, where their class has shown along which side of the box it lies
+        (every frame, against the heading) and that it changes less than the heading over
+        ``moving_axis_lag`` frames (:class:`mtmc3d.lift.footprint.Steadiness`); NaN elsewhere."""
+        ax = principal_axes([st.points for st in stats], min_ratio=self.config.principal_yaw_ratio)
+        long_side = self._long_side(cls)
+        self._vehicle_axes.add(cls, ax, heading + long_side)
+        self._steadiness.add(frame, ids, cls, heading, ax)  # changes modulo pi: the box side does not matter
+        y = ax - self._vehicle_axes.offset(cls, assume_long_side=False) - long_side
+        return np.where(self._steadiness.second_steadier(cls), y, np.nan)
 
     def _long_side(self, cls: npt.NDArray[np.int64]) -> npt.NDArray[np.float64]:
         """(n,) angle of each class's box long side from its yaw (0: along local x, pi/2: along local y)."""
@@ -865,7 +885,7 @@ class Lifter:
         if cfg.static_yaw != "default" and cfg.yaw_refine:
             boxy = self._still_yaw(frame, ids, cls, fitted, stats, yaw)
         if cfg.moving_footprint_tol > 0 and cfg.yaw_refine:
-            self._moving_footprint(ids, cls, fitted, stats, yaw)
+            self._moving_footprint(frame, ids, cls, fitted, stats, yaw)
         boxes = baseline_boxes(ids, cls, gxy, score, self.priors, yaw)
         centre, size = boxes.centre.copy(), boxes.size.copy()
         fit_idx = np.flatnonzero(fitted)
