@@ -206,7 +206,8 @@ def test_yaw_source_ground_uses_the_track_ground_point():
                                                               (800, 2400, 0, 800)])
 def test_view_cap(per_view, total, views, expected):
     lifter = Lifter(LiftConfig(max_pixels_per_view=per_view, max_pixels_per_object=total), CAMS)
-    assert lifter._view_cap(views) == expected
+    assert lifter._view_caps(np.array([views])).tolist() == [expected]
+    assert lifter._view_caps(np.zeros(0, dtype=np.int64)).shape == (0,)
 
 
 @pytest.mark.parametrize("static_yaw", ["default", "footprint"])

@@ -178,12 +178,12 @@ def test_observe_with_and_without_kernels():
     assert sum(int(np.isfinite(pa[c][:, 0]).sum()) for c in pa) >= 6
     for c in pa:
         _same(pa[c], pb[c])
-    assert oa[1].keys() == ob[1].keys()
-    for k in oa[1]:
-        (p1, w1), *_ = oa[1][k]
-        (p2, w2), *_ = ob[1][k]
-        _same(p1, p2)
-        _same(w1, w2)
+    assert oa.lut.keys() == ob.lut.keys()
+    for c in oa.lut:
+        np.testing.assert_array_equal(oa.lut[c], ob.lut[c])
+    for a, b in ((oa.clouds.points, ob.clouds.points), (oa.clouds.weights, ob.clouds.weights),
+                 (oa.clouds.bounds, ob.clouds.bounds), (oa.slot, ob.slot), (oa.caps, ob.caps)):
+        _same(a, b)
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2, 3, 4])

@@ -39,7 +39,7 @@ import numpy.typing as npt
 from scipy.spatial import cKDTree
 
 from mtmc3d.core.types import FloatArray, IntArray
-from mtmc3d.lift.pointcloud import group_rows
+from mtmc3d.lift.pointcloud import Clouds, group_rows
 
 
 def connected_labels(n: int, i: npt.NDArray[np.integer], j: npt.NDArray[np.integer]) -> npt.NDArray[np.integer]:
@@ -457,12 +457,13 @@ def stable_argsort(values: FloatArray) -> npt.NDArray[np.intp]:
     return order
 
 
-def view_positions(clouds: Sequence[tuple[FloatArray, FloatArray]], views: Any, footprint_wl: FloatArray, *,
+def view_positions(clouds: Sequence[tuple[FloatArray, FloatArray]] | Clouds, views: Any, footprint_wl: FloatArray, *,
                    low: float = 5.0, high: float = 95.0, max_points: int = 0,
                    cut: FloatArray | None = None, compiled: bool = False) -> FloatArray:
     """(n, 2) world floor position of each single-view object from its points (the association's cue).
 
-    Object ``k``'s cloud ``clouds[k] = (points (m, 3), weights (m,))`` was seen from the camera at
+    Object ``k``'s cloud ``clouds[k] = (points (m, 3), weights (m,))`` (a list of pairs or a
+    :class:`~mtmc3d.lift.pointcloud.Clouds`) was seen from the camera at
     ``views.xy[views.obj == k]`` (one view). In the frame of the camera's horizontal line of sight to the
     cloud's weighted mean: across it, the midrange of the ``low`` / ``high`` percentiles; along it, the
     ``low`` percentile (the visible near surface) plus half the mean of the class's footprint sides
@@ -480,8 +481,10 @@ def view_positions(clouds: Sequence[tuple[FloatArray, FloatArray]], views: Any, 
     out = np.full((n, 2), np.nan)
     cam = np.full((n, 2), np.nan)
     cam[np.asarray(views.obj, dtype=np.intp)] = views.xy
-    counts = np.array([c[0].shape[0] for c in clouds], dtype=np.int64)
-    ok = np.flatnonzero((counts > 0) & np.all(np.isfinite(cam), axis=1))
+    flat = clouds if isinstance(clouds, Clouds) else None
+    counts = flat.counts if flat is not None else np.array([c[0].shape[0] for c in clouds], dtype=np.int64)
+    use = (counts > 0) & np.all(np.isfinite(cam), axis=1)
+    ok = np.flatnonzero(use)
     if ok.size == 0:
         return out
     step = np.maximum(1, -(-counts[ok] // max_points)) if max_points > 0 else np.ones(ok.size, dtype=np.int64)
@@ -491,8 +494,12 @@ def view_positions(clouds: Sequence[tuple[FloatArray, FloatArray]], views: Any, 
     if kernel:
         from mtmc3d.lift.observe_kernels import group_sums, projections
 
-        p = np.concatenate([clouds[k][0] for k in ok.tolist()])  # all columns; the kernels read x and y
-        w = np.concatenate([clouds[k][1] for k in ok.tolist()]).astype(np.float64, copy=False)
+        if flat is not None:  # all columns; the kernels read x and y
+            p, w = flat.select(use)
+        else:
+            p = np.concatenate([clouds[k][0] for k in ok.tolist()])
+            w = np.concatenate([clouds[k][1] for k in ok.tolist()])
+        w = w.astype(np.float64, copy=False)
         sums = group_sums(p, w, per)
         wsum, mean = sums[0], np.stack([sums[1], sums[2]], axis=1) / sums[0][:, None]
     else:

@@ -67,7 +67,7 @@ from mtmc3d.lift.config import LiftConfig
 from mtmc3d.lift.edges import edge_centres, floor_rays
 from mtmc3d.lift.footprint import MIN_ASPECT, AxisCalibration, footprint_yaws, principal_axes
 from mtmc3d.lift.fusion import fuse_boxes
-from mtmc3d.lift.pointcloud import PixelGeometry, camera_samples
+from mtmc3d.lift.pointcloud import Clouds, PixelGeometry, camera_samples, segment_index
 from mtmc3d.lift.priors import ClassPriors
 from mtmc3d.lift.segment import (
     BoxSegmenter,
@@ -135,6 +135,33 @@ class _Boxes2D:
     xyxy: npt.NDArray[np.float64]
 
 
+@dataclass(frozen=True, eq=False)
+class _Observed:
+    """What :meth:`Lifter.observe` keeps of a frame for :meth:`Lifter.update`: per camera the (N_cam,) index
+    of each tracked row among the observed rows (-1 = not observed), the rows' clouds, the (R,) index of
+    each row's view in ``views`` (-1 = none: no points) and the (R,) per-view pixel cap each was sampled
+    with."""
+
+    frame: int
+    lut: dict[str, npt.NDArray[np.intp]]
+    clouds: Clouds
+    slot: npt.NDArray[np.intp]
+    views: _Views
+    caps: npt.NDArray[np.int64]
+
+
+def _repeat_sums(w: npt.NDArray[np.float64], counts: npt.NDArray[np.int64]) -> npt.NDArray[np.float64]:
+    """(V,) the sum of ``counts[a]`` copies of ``w[a]``, the bits of ``np.repeat(w, counts)``'s per-view slices
+    summed by numpy: the product where every partial sum is exact (integer weights, totals below 2**53: any
+    summation order gives it), else the slice's own sum."""
+    out = w * counts
+    with np.errstate(invalid="ignore"):
+        exact = (w == np.floor(w)) & (np.abs(out) < 2.0**53)
+    for a in np.flatnonzero(~exact & (counts > 0)).tolist():
+        out[a] = np.full(int(counts[a]), w[a]).sum()
+    return out
+
+
 def make_segmenter(config: LiftConfig, priors: ClassPriors, *, mask_paths: Mapping[str, str | Path] | None = None,
                    sam: Any = None) -> Segmenter:
     """The segmenter named by ``config.segmenter``. ``mask_paths`` (camera -> masks/<cam>.h5) feeds the oracle;
@@ -200,7 +227,7 @@ class Lifter:
         self._low = self.rigid & (sz[:, 2] <= np.maximum(sz[:, 0], sz[:, 1]))  # rigid, no taller than long
         self.height_scaled = (priors.height_scaled() & ~self.rigid if config.size_from_height
                               else np.zeros_like(self.rigid))
-        self._observed: tuple[int, dict[tuple[str, int], Any]] | None = None  # observe() of the current frame
+        self._observed: _Observed | None = None  # observe() of the current frame
         self.surface = SurfaceDepth(NUM_CLASSES)  # learned on the scene (lift.surface_depth)
         self._raw_pos: dict[tuple[str, int], int] = {}  # this frame's kept views -> rows of _raw_xy / _raw_u
         self._raw_xy, self._raw_u = np.zeros((0, 2)), np.zeros((0, 2))  # their depth positions and unit rays
@@ -273,63 +300,81 @@ class Lifter:
             camera id -> (N_cam, 2) world xy (m) of each row of ``tracked[camera]``; NaN where the row has no
             local id or no usable points (the caller falls back to the foot point).
         """
-        rows = [(cam, r) for cam in sorted(tracked) if tracked[cam].track_id is not None
-                for r in np.flatnonzero(tracked[cam].track_id >= 0).tolist()]
-        cls = np.array([int(tracked[cam].class_id[r]) for cam, r in rows], dtype=np.int64)
         cameras = tuple(sorted(tracked))
-        index = {c: k for k, c in enumerate(cameras)}
-        members = _Members(obj=np.arange(len(rows), dtype=np.intp),  # one object per row
-                           cam=np.array([index[c] for c, _ in rows], dtype=np.int64),
-                           row=np.array([r for _, r in rows], dtype=np.int64), cameras=cameras)
         seen = views or {}
-        caps = [self._view_cap(seen.get((cam, int(tracked[cam].track_id[r])), 1)) for cam, r in rows]
+        cam_k, row_k, cls_k, nv_k = [], [], [], []  # the rows with a local id, camera by camera
+        for ci, cam in enumerate(cameras):
+            d = tracked[cam]
+            if d.track_id is None:
+                continue
+            r = np.flatnonzero(d.track_id >= 0)
+            cam_k.append(np.full(r.size, ci, dtype=np.int64))
+            row_k.append(r.astype(np.int64))
+            cls_k.append(d.class_id[r])
+            nv_k.append([seen.get((cam, i), 1) for i in d.track_id[r].tolist()])
+        cam_r = np.concatenate(cam_k) if cam_k else np.zeros(0, dtype=np.int64)
+        row_r = np.concatenate(row_k) if row_k else np.zeros(0, dtype=np.int64)
+        cls = np.concatenate(cls_k).astype(np.int64) if cls_k else np.zeros(0, dtype=np.int64)
+        nrows = int(row_r.size)
+        caps = self._view_caps(np.array([v for part in nv_k for v in part], dtype=np.int64))
+        members = _Members(obj=np.arange(nrows, dtype=np.intp), cam=cam_r, row=row_r,  # one object per row
+                           cameras=cameras)
         clouds, vw = self._collect_points(frame, members, cls, tracked, depth_source, mask_source, caps=caps)
         out = {cam: np.full((len(d), 2), np.nan) for cam, d in tracked.items()}
-        slot = np.full(len(rows), -1, dtype=np.intp)
+        slot = np.full(nrows, -1, dtype=np.intp)
         slot[vw.obj] = np.arange(vw.obj.size)  # one view per row that had points
         has = slot >= 0
-        if rows:
+        span = np.searchsorted(cam_r, np.arange(len(cameras) + 1))  # the rows of camera ci: span[ci]:span[ci + 1]
+        if nrows:
             cut = None
             if self.config.observe_truncated:  # rows without a view have no position to move
-                cut = np.zeros((len(rows), 2))
+                cut = np.zeros((nrows, 2))
                 cut[has] = vw.cut[slot[has]]
             pos = view_positions(clouds, vw, self.priors.size[cls, :2], low=self.config.percentile_low,
                                  high=self.config.percentile_high, cut=cut, compiled=self._use_observe_kernels())
-            for k, (cam, r) in enumerate(rows):
-                out[cam][r] = pos[k]
+            for ci, cam in enumerate(cameras):
+                a, b = int(span[ci]), int(span[ci + 1])
+                if b > a:
+                    out[cam][row_r[a:b]] = pos[a:b]
             for cam in out:
                 if len(tracked[cam]):
                     out[cam][self._implausible(cam, tracked[cam], out[cam])] = np.nan
         self._raw_pos = {}
-        if rows and self.config.surface_depth:
-            far = np.zeros(len(rows), dtype=bool)
+        if nrows and self.config.surface_depth:
+            far = np.zeros(nrows, dtype=bool)
             far[has] = vw.far[slot[has]]
-            self._keep_view_rays(rows, out, tracked, far)
-        none = (np.zeros((0, 2)), np.zeros(0), np.zeros(0, dtype=bool), np.zeros((0, 2)))
-        self._observed = (int(frame), {
-            m: (clouds[k], *((vw.xy[j:j + 1], vw.weight[j:j + 1], vw.far[j:j + 1], vw.cut[j:j + 1]) if j >= 0
-                             else none), caps[k])
-            for k, (m, j) in enumerate(zip(rows, slot.tolist(), strict=True))})
+            self._keep_view_rays(cameras, span, row_r, out, tracked, far)
+        lut = {}
+        for ci, cam in enumerate(cameras):
+            a, b = int(span[ci]), int(span[ci + 1])
+            lut[cam] = np.full(len(tracked[cam]), -1, dtype=np.intp)
+            lut[cam][row_r[a:b]] = np.arange(a, b)
+        self._observed = _Observed(int(frame), lut, clouds, slot, vw, caps)
         return out
 
-    def _keep_view_rays(self, rows: list[tuple[str, int]], out: Mapping[str, npt.NDArray[np.float64]],
-                        tracked: Mapping[str, Detections], far: npt.NDArray[np.bool_]) -> None:
-        """Keep this frame's accepted depth positions of the single-view ``rows`` (``out``, after the plausibility
-        checks) with their unit floor rays from their cameras, for :meth:`_learn_surface`; rows whose boxes touch
-        a side image border or that show the far part (``far``, per row) are left out: their positions do not
-        lie along their rays beyond the object's centre."""
-        n = len(rows)
+    def _keep_view_rays(self, cameras: tuple[str, ...], span: npt.NDArray[np.intp], rows: npt.NDArray[np.int64],
+                        out: Mapping[str, npt.NDArray[np.float64]], tracked: Mapping[str, Detections],
+                        far: npt.NDArray[np.bool_]) -> None:
+        """Keep this frame's accepted depth positions of the single-view rows (``rows[span[c]:span[c + 1]]`` of
+        camera ``cameras[c]``; ``out``, after the plausibility checks) with their unit floor rays from their
+        cameras, for :meth:`_learn_surface`; rows whose boxes touch a side image border or that show the far
+        part (``far``, per row) are left out: their positions do not lie along their rays beyond the object's
+        centre."""
+        n = rows.size
         pos, u = np.full((n, 2), np.nan), np.full((n, 2), np.nan)
-        names = [c for c, _ in rows]
-        for cam in sorted(set(names)):
-            k = np.array([i for i, c in enumerate(names) if c == cam], dtype=np.intp)
-            r = np.array([rows[i][1] for i in k.tolist()], dtype=np.intp)
+        for ci, cam in enumerate(cameras):
+            a, b = int(span[ci]), int(span[ci + 1])
+            if b == a:
+                continue
+            r = rows[a:b]
             left, right = self._side_borders(cam, tracked[cam].xyxy[r])
-            p = np.where((left | right | far[k])[:, None], np.nan, out[cam][r])
-            pos[k], u[k] = p, floor_rays(self.cameras[cam], p)
+            p = np.where((left | right | far[a:b])[:, None], np.nan, out[cam][r])
+            pos[a:b], u[a:b] = p, floor_rays(self.cameras[cam], p)
         good = np.all(np.isfinite(pos), axis=1) & np.all(np.isfinite(u), axis=1)
         keep = np.flatnonzero(good)
-        self._raw_pos = {rows[i]: j for j, i in enumerate(keep.tolist())}
+        cam_of = np.repeat(np.arange(len(cameras)), np.diff(span))
+        self._raw_pos = {(cameras[c], r): j for j, (c, r) in
+                         enumerate(zip(cam_of[keep].tolist(), rows[keep].tolist(), strict=True))}
         self._raw_xy, self._raw_u = pos[keep], u[keep]
 
     def _learn_surface(self, tracks: GlobalTracks) -> None:
@@ -467,14 +512,14 @@ class Lifter:
             return Boxes3D.empty()
         ids, cls, gxy, score = tracks.track_id, tracks.class_id, tracks.xy, tracks.score
         members = _Members.of(tracks)
-        if self.config.surface_depth and self._observed is not None and self._observed[0] == frame:
+        if self.config.surface_depth and self._observed is not None and self._observed.frame == frame:
             self._learn_surface(tracks)
         self._raw_pos = {}
         if self.config.mode == "baseline":
             yaw = self._yaw(frame, ids, cls, gxy)
             return baseline_boxes(ids, cls, gxy, score, self.priors, yaw)
-        if self._observed is not None and self._observed[0] == frame:
-            clouds, views = self._pooled(members, len(tracks), self._observed[1])
+        if self._observed is not None and self._observed.frame == frame:
+            clouds, views = self._pooled(members, len(tracks), self._observed)
         else:
             clouds, views = self._collect_points(frame, members, cls, tracked, depth_source, mask_source)
         self._observed = None
@@ -533,13 +578,14 @@ class Lifter:
             return None
         return depth
 
-    def _view_cap(self, n_views: int) -> int:
-        """Pixel cap of one view of an object seen by ``n_views`` cameras (0 = none)."""
+    def _view_caps(self, n_views: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
+        """(n,) pixel cap of one view of objects seen by ``n_views`` (n,) cameras each (0 = none)."""
         per_view, total = self.config.max_pixels_per_view, self.config.max_pixels_per_object
+        n_views = np.asarray(n_views, dtype=np.int64)
         if total <= 0:
-            return per_view
-        share = max(1, total // max(n_views, 1))
-        return share if per_view <= 0 else min(per_view, share)
+            return np.full(n_views.shape[0], per_view, dtype=np.int64)
+        share = np.maximum(1, total // np.maximum(n_views, 1))
+        return share if per_view <= 0 else np.minimum(per_view, share)
 
     def _mask_steps(self, cam: str, xyxy: np.ndarray) -> np.ndarray:
         """(N,) per-box mask sampling steps from the clipped box areas (``mask_max_pixels``)."""
@@ -554,18 +600,19 @@ class Lifter:
     def _collect_points(self, frame: int, members: _Members, cls: np.ndarray,
                         tracked: Mapping[str, Detections],
                         depth_source: DepthSource | None,
-                        mask_source: MaskSource | None, caps: list[int] | None = None
-                        ) -> tuple[list[tuple[np.ndarray, np.ndarray]], _Views]:
+                        mask_source: MaskSource | None, caps: npt.NDArray[np.int64] | None = None
+                        ) -> tuple[Clouds, _Views]:
         """The point clouds of the objects (``cls``: (n,) their classes) from their member views: per
-        camera (in name order) the views' masks, their samples and one back-projection."""
+        camera (in name order) the views' masks, their samples and one back-projection; each object's cloud
+        is its views' points in camera order (``caps``: (n,) per-view pixel caps, default from the views per
+        object). The views come in camera order."""
         cfg = self.config
         n = cls.shape[0]
-        if caps is None:
-            caps = [self._view_cap(int(v)) for v in members.counts(n)]
-        parts: list[list[tuple[np.ndarray, np.ndarray]]] = [[] for _ in range(n)]
-        views: list[tuple[float, ...]] = []  # (object, camera x, camera y, weight, far, cut x, cut y)
+        caps = self._view_caps(members.counts(n)) if caps is None else np.asarray(caps, dtype=np.int64)
         eps = np.asarray(cfg.eps)
         spacing = cfg.max_spacing_factor * eps[np.clip(cls, 0, eps.shape[0] - 1)]
+        seg_obj, seg_n, seg_p, seg_w = [], [], [], []  # per camera: the views with points, their points
+        v_obj, v_xy, v_w, v_far, v_cut = [], [], [], [], []
         for ci in sorted(np.unique(members.cam).tolist(), key=lambda k: members.cameras[k]):
             cam = members.cameras[ci]
             sel = members.cam == ci
@@ -575,11 +622,12 @@ class Lifter:
                 self._warn("unknown_camera", int(obj_c.size), frame, cam)
                 continue
             ok = (row_c >= 0) & (row_c < len(dets))
-            self._warn("bad_member_row", int(obj_c.size - np.count_nonzero(ok)), frame, cam)
-            pairs_ok = list(zip(obj_c[ok].tolist(), row_c[ok].tolist(), strict=True))
-            if not pairs_ok:
+            n_ok = int(np.count_nonzero(ok))
+            self._warn("bad_member_row", int(obj_c.size - n_ok), frame, cam)
+            if not n_ok:
                 continue
-            depth = self._camera_depth(frame, cam, depth_source, len(pairs_ok))
+            obj_c, row_c = obj_c[ok], row_c[ok]
+            depth = self._camera_depth(frame, cam, depth_source, n_ok)
             if depth is None:
                 continue
             t0 = self.timer.clock()
@@ -589,42 +637,58 @@ class Lifter:
             masks = erode_union(self.segmenter.segment(view, dets.xyxy, dets.class_id, steps), cfg.erosion_kernel,
                                 self.geometry[cam].shape)
             t1 = self.timer.clock()
-            outside = masks.outside.tolist()
             geom = self.geometry[cam]
-            inside = [(t, r) for t, r in pairs_ok if not outside[r]]
-            self._warn("box_outside", len(pairs_ok) - len(inside), frame, cam)
-            if inside:  # the samples of all views of the camera at once, then one back-projection
+            inside = ~masks.outside[row_c]
+            n_in = int(np.count_nonzero(inside))
+            self._warn("box_outside", n_ok - n_in, frame, cam)
+            if n_in:  # the samples of all views of the camera at once, then one back-projection
+                t_in, r_in = obj_c[inside], row_c[inside]
                 rr, cc, z, counts, wts = camera_samples(
-                    geom, depth, masks.roi, masks.masks, masks.step, [r for _, r in inside],
-                    [caps[t] for t, _ in inside], [spacing[t] for t, _ in inside],
-                    stride=cfg.pixel_stride, depth_min=cfg.depth_min, depth_max=cfg.depth_max,
-                    compiled=self._use_observe_kernels())
-                self._warn("empty_mask_or_invalid_depth", int(np.count_nonzero(counts == 0)), frame, cam)
+                    geom, depth, masks.roi, masks.masks, masks.step, r_in.tolist(), caps[t_in].tolist(),
+                    spacing[t_in].tolist(), stride=cfg.pixel_stride, depth_min=cfg.depth_min,
+                    depth_max=cfg.depth_max, compiled=self._use_observe_kernels())
+                has = counts > 0
+                self._warn("empty_mask_or_invalid_depth", n_in - int(np.count_nonzero(has)), frame, cam)
                 pts = geom.backproject(rr, cc, z)
-                wfull = np.repeat(wts * self.pixel_weight[cam], counts)
-                ends = np.cumsum(counts).tolist()
-                start = 0
-                cx, cy = float(geom.camera.centre[0]), float(geom.camera.centre[1])
-                bottom = self.cameras[cam].height - 1
-                cuts = self._cut_dirs(cam, dets.xyxy[[r for _, r in inside]]) \
-                    if cfg.fit_truncated or cfg.observe_truncated else np.zeros((len(inside), 2))
-                for k, ((t, r), end) in enumerate(zip(inside, ends, strict=True)):
-                    if end > start:
-                        parts[t].append((pts[start:end], wfull[start:end]))
-                        far = (cfg.fit_bottom_cut and bool(self._low[cls[t]]) and dets.xyxy[r, 3] >= bottom
-                               and self._near_top_hidden(cam, dets.xyxy[r], int(cls[t]), pts[start:end]))
-                        views.append((t, cx, cy, float(wfull[start:end].sum()), float(far), *cuts[k].tolist()))
-                    start = end
+                wv = wts * self.pixel_weight[cam]
+                far = np.zeros(n_in, dtype=bool)
+                if cfg.fit_bottom_cut:  # a low rigid object cut at the image bottom: does it hide its near top?
+                    bottom = self.cameras[cam].height - 1
+                    cand = np.flatnonzero(has & self._low[cls[t_in]] & (dets.xyxy[r_in, 3] >= bottom))
+                    if cand.size:
+                        ends = np.cumsum(counts)
+                        for a in cand.tolist():
+                            far[a] = self._near_top_hidden(cam, dets.xyxy[r_in[a]], int(cls[t_in[a]]),
+                                                           pts[ends[a] - counts[a]:ends[a]])
+                cuts = self._cut_dirs(cam, dets.xyxy[r_in[has]]) \
+                    if cfg.fit_truncated or cfg.observe_truncated else np.zeros((int(has.sum()), 2))
+                seg_obj.append(t_in[has])
+                seg_n.append(counts[has])
+                seg_p.append(pts)
+                seg_w.append(np.repeat(wv, counts))
+                v_obj.append(t_in[has])
+                v_xy.append(np.broadcast_to(geom.camera.centre[:2], (cuts.shape[0], 2)))
+                v_w.append(_repeat_sums(wv, counts)[has])
+                v_far.append(far[has])
+                v_cut.append(cuts)
             self._time("mask", t1 - t0)
             self._time("backproject", self.timer.clock() - t1)
-        out = []
-        for p in parts:
-            if not p:
-                out.append((np.zeros((0, 3)), np.zeros(0)))
-            else:
-                out.append((np.concatenate([a for a, _ in p]), np.concatenate([b for _, b in p])))
-        v = np.array(views, dtype=np.float64).reshape(-1, 7)
-        return out, _Views(obj=v[:, 0].astype(np.intp), xy=v[:, 1:3], weight=v[:, 3], far=v[:, 4] > 0, cut=v[:, 5:7])
+        views = _Views(obj=np.concatenate(v_obj).astype(np.intp) if v_obj else np.zeros(0, dtype=np.intp),
+                       xy=np.concatenate(v_xy) if v_xy else np.zeros((0, 2)),
+                       weight=np.concatenate(v_w) if v_w else np.zeros(0),
+                       far=np.concatenate(v_far) if v_far else np.zeros(0, dtype=bool),
+                       cut=np.concatenate(v_cut) if v_cut else np.zeros((0, 2)))
+        if not seg_obj:
+            return Clouds.empty(n), views
+        sobj, scnt = np.concatenate(seg_obj), np.concatenate(seg_n)
+        P, W = np.concatenate(seg_p), np.concatenate(seg_w)
+        if sobj.size > 1 and not np.all(sobj[1:] > sobj[:-1]):  # by object, each object's views in camera order
+            order = np.argsort(sobj, kind="stable")
+            idx = segment_index((np.cumsum(scnt) - scnt)[order], scnt[order])
+            P, W = P[idx], W[idx]
+        per = np.zeros(n, dtype=np.int64)
+        np.add.at(per, sobj, scnt)
+        return Clouds(P, W, np.r_[0, np.cumsum(per)].astype(np.int64)), views
 
     def _boxes2d(self, members: _Members, tracked: Mapping[str, Detections],
                  objects: npt.NDArray[np.intp]) -> _Boxes2D:
@@ -646,46 +710,47 @@ class Lifter:
         return _Boxes2D(obj=np.asarray(obj, dtype=np.intp), cam=ci, P=self._cam_P[ci], wh=self._cam_wh[ci],
                         xyxy=np.asarray(rows, dtype=np.float64).reshape(-1, 4))
 
-    def _pooled(self, members: _Members, n: int, seen: dict[tuple[str, int], Any]
-                ) -> tuple[list[tuple[np.ndarray, np.ndarray]], _Views]:
+    def _pooled(self, members: _Members, n: int, seen: _Observed) -> tuple[Clouds, _Views]:
         """The clouds of the objects ``members`` from the rows' points kept by :meth:`observe`. A view sampled
         with a higher per-view cap than the object's now (it gained cameras since the previous frame) is thinned
         with a fixed stride, its weights scaled to keep its total; where the caps agree the clouds equal
-        :meth:`_collect_points`'."""
-        out: list[tuple[np.ndarray, np.ndarray]] = []
-        vo, vxy, vw, vf, vc = [], [], [], [], []
+        :meth:`_collect_points`'. One gather of the kept points, the thinned views' weights per view."""
         rank = np.argsort(np.argsort(np.array(members.cameras, dtype=object), kind="stable"), kind="stable")
         order = np.lexsort((np.arange(members.obj.size), rank[members.cam], members.obj))  # camera name order
-        bounds = np.searchsorted(members.obj[order], np.arange(n + 1))
-        counts = np.diff(bounds)
-        for t in range(n):
-            cap = self._view_cap(int(counts[t]))
-            pts, wts = [], []
-            for m in order[bounds[t]:bounds[t + 1]].tolist():  # as _collect_points pools them
-                got = seen.get((members.cameras[int(members.cam[m])], int(members.row[m])))
-                if got is None:
-                    continue
-                (p, w), cxy, cw, cf, cc, sampled_cap = got
-                if 0 < cap < sampled_cap and p.shape[0] > cap:  # sampled for fewer views than it has now
-                    k = int(np.ceil(p.shape[0] / cap))
-                    total = w.sum()
-                    p, w = p[::k], w[::k]
-                    w = w * (total / max(w.sum(), 1e-300))
-                if p.shape[0]:
-                    pts.append(p)
-                    wts.append(w)
-                    vo.extend([t] * cxy.shape[0])
-                    vxy.append(cxy)
-                    vw.append(cw)
-                    vf.append(cf)
-                    vc.append(cc)
-            out.append((np.concatenate(pts), np.concatenate(wts)) if pts else (np.zeros((0, 3)), np.zeros(0)))
-        views = _Views(obj=np.asarray(vo, dtype=np.intp),
-                       xy=np.concatenate(vxy) if vxy else np.zeros((0, 2)),
-                       weight=np.concatenate(vw) if vw else np.zeros(0),
-                       far=np.concatenate(vf) if vf else np.zeros(0, dtype=bool),
-                       cut=np.concatenate(vc) if vc else np.zeros((0, 2)))
-        return out, views
+        mo, mc, mr = members.obj[order], members.cam[order], members.row[order]
+        k = np.full(order.size, -1, dtype=np.intp)  # each member's row in the kept rows
+        for ci in np.unique(mc).tolist():
+            lut = seen.lut.get(members.cameras[ci])
+            if lut is None:
+                continue
+            at = np.flatnonzero(mc == ci)
+            r = mr[at]
+            inr = (r >= 0) & (r < lut.shape[0])
+            k[at[inr]] = lut[r[inr]]
+        got = k >= 0
+        mo, k = mo[got], k[got]
+        cap = self._view_caps(members.counts(n))[mo]
+        cb = seen.clouds.bounds
+        start, npts = cb[k], cb[k + 1] - cb[k]
+        thin = (cap > 0) & (cap < seen.caps[k]) & (npts > cap)  # sampled for fewer views than it has now
+        stride = np.where(thin, -(-npts // np.maximum(cap, 1)), 1)
+        taken = -(-npts // stride)
+        ends = np.cumsum(taken)
+        idx = np.repeat(start, taken) + (np.arange(int(ends[-1]) if ends.size else 0)
+                                         - np.repeat(ends - taken, taken)) * np.repeat(stride, taken)
+        P, W = seen.clouds.points[idx], seen.clouds.weights[idx]
+        for a in np.flatnonzero(thin).tolist():  # keep the view's total weight
+            total = seen.clouds.weights[start[a]:start[a] + npts[a]].sum()
+            w = W[ends[a] - taken[a]:ends[a]]
+            W[ends[a] - taken[a]:ends[a]] = w * (total / max(w.sum(), 1e-300))
+        per = np.zeros(n, dtype=np.int64)
+        np.add.at(per, mo, taken)
+        j = seen.slot[k]
+        v = (taken > 0) & (j >= 0)
+        j = j[v]
+        vw = seen.views
+        views = _Views(obj=mo[v].astype(np.intp), xy=vw.xy[j], weight=vw.weight[j], far=vw.far[j], cut=vw.cut[j])
+        return Clouds(P, W, np.r_[0, np.cumsum(per)].astype(np.int64)), views
 
     def _still_yaw(self, frame: int, ids: npt.NDArray[np.int64], cls: npt.NDArray[np.int64],
                    fitted: npt.NDArray[np.bool_], stats: list[ClusterStats | None],
@@ -808,18 +873,19 @@ class Lifter:
                 self.stats["silhouette_yaw"] += 1
 
     def _fit(self, frame: int, ids: npt.NDArray[np.int64], cls: npt.NDArray[np.int64], gxy: npt.NDArray[np.float64],
-             score: npt.NDArray[np.float64], clouds: list[tuple[np.ndarray, np.ndarray]], views: _Views,
+             score: npt.NDArray[np.float64], clouds: Clouds, views: _Views,
              members: _Members, tracked: Mapping[str, Detections]) -> Boxes3D:
         cfg = self.config
         n = ids.shape[0]
         stats: list[ClusterStats | None] = [None] * n
         t0 = self.timer.clock()
-        enough = [k for k, (pts, _) in enumerate(clouds) if pts.shape[0] >= cfg.min_points]
+        counts = clouds.counts
+        enough_mask = counts >= cfg.min_points
+        enough = np.flatnonzero(enough_mask).tolist()
         eps = np.asarray(cfg.eps, dtype=np.float64)[cls[enough]]
-        obj = np.repeat(np.arange(len(enough)), [clouds[k][0].shape[0] for k in enough])
-        got = select_clusters(np.concatenate([clouds[k][0] for k in enough]) if enough else np.zeros((0, 3)),
-                              np.concatenate([clouds[k][1] for k in enough]) if enough else np.zeros(0),
-                              obj, len(enough), voxel=cfg.voxel_size, eps=eps, min_samples=cfg.min_samples,
+        obj = np.repeat(np.arange(len(enough)), counts[enough])
+        pts, wts = clouds.select(enough_mask)
+        got = select_clusters(pts, wts, obj, len(enough), voxel=cfg.voxel_size, eps=eps, min_samples=cfg.min_samples,
                               height_percentile=cfg.height_percentile, pool=self._helper(),
                               compiled=self._use_kernels(), **self._anchor(gxy[enough], cls[enough]))
         for k, st in zip(enough, got, strict=True):
@@ -830,8 +896,7 @@ class Lifter:
         t1 = self.timer.clock()
         fitted = np.array([s is not None for s in stats], dtype=bool)
         self.fitted_ids = ids[fitted]  # the global ids boxed from a cloud this frame (the track state reads it)
-        self._warn("no_points", int(sum(1 for k in range(n) if stats[k] is None
-                                        and clouds[k][0].shape[0] < cfg.min_points)), frame)
+        self._warn("no_points", int(np.count_nonzero(~fitted & ~enough_mask)), frame)
         centre_xy = gxy.copy()
         for k in np.flatnonzero(fitted):
             centre_xy[k] = stats[k].centre_xy  # type: ignore[union-attr]

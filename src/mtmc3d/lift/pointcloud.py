@@ -23,8 +23,9 @@ pixels) per camera, one Python step per view (speed: docs/benchmarks/scale.md).
 
 from __future__ import annotations
 
+import itertools
 import math
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -80,6 +81,82 @@ class PixelGeometry:
         Xc[:, 2] = z
         Xc -= self.camera.t
         return Xc @ self.camera.R  # R^T (Xc - t) row-wise
+
+
+@dataclass(frozen=True, eq=False)
+class Clouds:
+    """The weighted point clouds of ``n`` objects laid end to end (the lift stage's clouds of one frame).
+
+    Attributes:
+        points: (M, 3) world points (m), object by object.
+        weights: (M,) their weights.
+        bounds: (n + 1,) int64 offsets: object ``k``'s points are ``points[bounds[k]:bounds[k + 1]]``.
+
+    ``clouds[k]`` is ``(points, weights)`` of object ``k`` (views into the arrays, not copies); iterating gives
+    them in order, so a ``Clouds`` reads as the list of per-object pairs it replaces.
+    """
+
+    points: FloatArray
+    weights: FloatArray
+    bounds: npt.NDArray[np.int64]
+
+    def __len__(self) -> int:
+        return int(self.bounds.shape[0]) - 1
+
+    def __getitem__(self, k: int) -> tuple[FloatArray, FloatArray]:
+        n = len(self)
+        if not -n <= k < n:
+            raise IndexError(f"Clouds: object {k} of {n}")
+        k %= n
+        a, b = int(self.bounds[k]), int(self.bounds[k + 1])
+        return self.points[a:b], self.weights[a:b]
+
+    def __iter__(self) -> Iterator[tuple[FloatArray, FloatArray]]:
+        bl = self.bounds.tolist()
+        for a, b in itertools.pairwise(bl):
+            yield self.points[a:b], self.weights[a:b]
+
+    @property
+    def counts(self) -> npt.NDArray[np.int64]:
+        """(n,) points per object."""
+        return np.diff(self.bounds)
+
+    @classmethod
+    def empty(cls, n: int) -> Clouds:
+        """``n`` objects without points."""
+        return cls(np.zeros((0, 3)), np.zeros(0), np.zeros(n + 1, dtype=np.int64))
+
+    @classmethod
+    def of(cls, clouds: Sequence[tuple[FloatArray, FloatArray]]) -> Clouds:
+        """From per-object ``(points (m, 3), weights (m,))`` pairs (concatenated in order)."""
+        if isinstance(clouds, Clouds):
+            return clouds
+        if not len(clouds):
+            return cls.empty(0)
+        counts = np.array([p.shape[0] for p, _ in clouds], dtype=np.int64)
+        return cls(np.concatenate([p for p, _ in clouds]), np.concatenate([w for _, w in clouds]),
+                   np.r_[0, np.cumsum(counts)].astype(np.int64))
+
+    def select(self, keep: npt.NDArray[np.bool_]) -> tuple[FloatArray, FloatArray]:
+        """``(points, weights)`` of the objects ``keep`` (n,) bool, end to end: the concatenation of their
+        clouds (the arrays themselves where every object with points is kept)."""
+        counts = self.counts
+        if np.all(keep | (counts == 0)):
+            return self.points, self.weights
+        sel = np.repeat(keep, counts)
+        return self.points[sel], self.weights[sel]
+
+
+def segment_index(starts: npt.NDArray[np.int64], counts: npt.NDArray[np.int64]) -> npt.NDArray[np.intp]:
+    """The indices ``starts[0] .. starts[0] + counts[0] - 1, starts[1] ..`` of segments laid end to end (one
+    gather instead of a concatenation per segment); O(sum of counts)."""
+    counts = np.asarray(counts, dtype=np.intp)
+    total = int(counts.sum())
+    if total == 0:
+        return np.zeros(0, dtype=np.intp)
+    ends = np.cumsum(counts)
+    off = np.repeat(np.asarray(starts, dtype=np.intp) - (ends - counts), counts)
+    return np.arange(total, dtype=np.intp) + off
 
 
 def choose_stride(n_pixels: int, base_stride: int, max_pixels: int) -> int:
