@@ -150,14 +150,19 @@ def constrained_agglomerative(dist: FloatArray, forbidden: BoolArray, cut: float
     np.fill_diagonal(forb, True)
     adj = (dist <= cut) & ~forb
     comp = connected_components(adj)
-    for c in np.unique(comp):
+    # an admissible clique (no forbidden pair, every distance within the cut) is one cluster under every
+    # linkage, labelled by its lowest item (the component's label): found for all components at once
+    same = comp[:, None] == comp[None, :]
+    size = np.bincount(comp, minlength=n)
+    n_forb = np.bincount(comp, weights=np.count_nonzero(forb & same, axis=1), minlength=n)  # diagonal included
+    with np.errstate(invalid="ignore"):
+        far = ~(np.where(same, dist, -np.inf).max(axis=1) <= cut)  # (NaN counts as beyond the cut)
+    n_far = np.bincount(comp, weights=far, minlength=n)
+    clique = (size >= 2) & (n_forb == size) & (n_far == 0)
+    labels = np.where(clique[comp], comp, labels)
+    for c in np.flatnonzero((size >= 2) & ~clique).tolist():
         idx = np.flatnonzero(comp == c)
-        if idx.size < 2:
-            continue
         d_sub, f_sub = dist[np.ix_(idx, idx)], forb[np.ix_(idx, idx)]
-        if f_sub.sum() == idx.size and d_sub.max() <= cut:
-            labels[idx] = idx[0]  # an admissible clique: one cluster under every linkage
-            continue
         sub = _merge_loop(d_sub.astype(np.float64), f_sub, cut, linkage)
         labels[idx] = idx[sub]
     # renumber 0..K-1 in order of first appearance
