@@ -120,6 +120,23 @@ def test_camera_samples_compiled_equal_numpy(seed, dtype):
             for a, b in zip(ref, camera_samples(g, depth, roi, masks, step, views, caps, spacing, compiled=True,
                                                 **kw), strict=True):
                 _same(a, b)
+            # the masks laid end to end (as the compiled segmenter leaves them): the same samples
+            flat, offsets = _flat(masks)
+            got = observe_kernels.flat_camera_samples(depth, roi, flat, offsets, step, views, caps, spacing,
+                                                      g.camera.fx, stride, 0.1, 80.0)
+            assert got is not None
+            for a, b in zip(ref, got, strict=True):
+                _same(a, b)
+            for a, b in zip(ref, camera_samples(g, depth, roi, masks, step, views, caps, spacing, compiled=True,
+                                                flat=(flat, offsets), **kw), strict=True):
+                _same(a, b)
+
+
+def _flat(masks):
+    """The masks laid end to end and their offsets (MaskSet.flat)."""
+    offsets = np.zeros(len(masks) + 1, dtype=np.int64)
+    np.cumsum([m.size for m in masks], out=offsets[1:])
+    return np.concatenate([m.ravel() for m in masks]), offsets
 
 
 def test_camera_samples_compiled_resamples_and_handles_no_views():
@@ -147,6 +164,9 @@ def test_camera_samples_mismatched_mask_left_to_numpy():
     masks[2] = np.ones((masks[2].shape[0] + 1, masks[2].shape[1]), dtype=bool)
     assert observe_kernels.camera_samples(depth, rois, masks, steps, [2], [0], [np.inf], g.camera.fx, 1, 0.1,
                                           80.0) is None
+    flat, offsets = _flat(masks)  # the laid-out masks disagree with the crops' grids: declined too
+    assert observe_kernels.flat_camera_samples(depth, np.array(rois), flat, offsets, np.array(steps), [2], [0],
+                                               [np.inf], g.camera.fx, 1, 0.1, 80.0) is None
     roi, step = np.array(rois, dtype=np.int64), np.array(steps, dtype=np.int64)
     for compiled in (False, True):
         with pytest.raises(ValueError, match="does not match"):
@@ -214,6 +234,15 @@ def test_segment_kernel_claims_equal_numpy(seed):
     assert sum(int(m.sum()) for m in masks[0]) > 0
     for a, b in zip(*masks, strict=True):
         _same(a, b)
+    # the compiled masks are views of one buffer, which the MaskSet carries for the sampling
+    got = DepthSegmenter(diag, mode_samples=10**6, depth_bin=0.5, kernels="numba").segment(
+        CameraView(g, 0, depth), xyxy, cls, st)
+    assert got.flat is not None
+    buf, offsets = got.flat
+    for k, m in enumerate(got.masks):
+        _same(buf[offsets[k]:offsets[k + 1]], m.ravel())
+    assert DepthSegmenter(diag, mode_samples=10**6, depth_bin=0.5, kernels="numpy").segment(
+        CameraView(g, 0, depth), xyxy, cls, st).flat is None
 
 
 

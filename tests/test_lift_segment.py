@@ -133,6 +133,12 @@ def test_erode_union_keeps_shared_borders_and_erodes_outer_edges():
     assert out.masks[1][1:4, :5].all() and not out.masks[1][:, 5].any()
     assert out.masks[0].sum() == 3 * 5 and out.masks[1].sum() == 3 * 5
     assert erode_union(ms, 1) is ms
+    # masks laid end to end (MaskSet.flat) stay so where erosion changes none, and lose it where it does
+    buf = np.concatenate([a.ravel(), b.ravel()])
+    flat = MaskSet(roi[:2], (buf[:30].reshape(5, 6), buf[30:].reshape(5, 6)), flat=(buf, np.array([0, 30, 60])))
+    assert erode_union(flat, 3).flat is None
+    coarse = MaskSet(roi[:2], flat.masks, np.array([2, 2]), flat=flat.flat)  # steps > radius: not eroded
+    assert erode_union(coarse, 3) is coarse
     empty = MaskSet(np.zeros((0, 4), np.int64), ())
     assert erode_union(empty, 3) is empty
     # the input masks are not modified

@@ -34,27 +34,44 @@ def edge_points(camera: Camera, xyxy: npt.ArrayLike, height: npt.ArrayLike) -> t
     metres tall; NaN where the edge touches the image border (the object goes on beyond it) or the camera is
     not above the height."""
     b = np.asarray(xyxy, dtype=np.float64).reshape(-1, 4)
-    h = np.broadcast_to(np.asarray(height, dtype=np.float64), (b.shape[0],))
+    n = b.shape[0]
+    h = np.asarray(height, dtype=np.float64)
+    if h.shape != (n,):
+        h = np.broadcast_to(h, (n,))
     mid = 0.5 * (b[:, 0] + b[:, 2])
-    foot = camera.ground_point(np.column_stack([mid, b[:, 3]]))
-    foot[b[:, 3] >= camera.height - 1] = np.nan
-    top = np.full_like(foot, np.nan)
-    # the top rays of all boxes at once; the camera-to-world product per height, on the same rows as a
-    # ground_point call per height (a matrix product's bits can depend on its row count), the rest at once
-    rays = camera.rays(np.column_stack([mid, b[:, 1]]))
-    d_world = np.empty_like(rays)
-    z_top = np.empty(b.shape[0])
-    done = np.zeros(b.shape[0], dtype=bool)
-    below = b[:, 1] > 1
-    for z in np.unique(h).tolist():
-        k = (h == z) & below
-        if k.any() and camera.centre[2] > z:
-            d_world[k] = rays[k] @ camera.R
-            z_top[k] = z
-            done |= k
-    if done.any():
-        top[done] = camera.ray_plane(d_world[done], z_top[done])
+    c = camera.centre
+    rays = np.empty((n, 3))  # Camera.rays of the bottom-centre pixels
+    rays[:, 0] = (mid - camera.cx) / camera.fx
+    rays[:, 1] = (b[:, 3] - camera.cy) / camera.fy
+    rays[:, 2] = 1.0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        foot = _ray_plane(c, rays @ camera.R, 0.0)  # Camera.ground_point, the same arithmetic
+        foot[b[:, 3] >= camera.height - 1] = np.nan
+        top = np.full_like(foot, np.nan)
+        # the top rays of all boxes at once; the camera-to-world product per height, on the same rows as a
+        # ground_point call per height (a matrix product's bits can depend on its row count), the rest at once
+        rays[:, 1] = (b[:, 1] - camera.cy) / camera.fy
+        d_world = np.empty_like(rays)
+        z_top = np.empty(n)
+        done = np.zeros(n, dtype=bool)
+        below = b[:, 1] > 1
+        for z in sorted(set(h.tolist())):
+            k = (h == z) & below
+            if np.count_nonzero(k) and c[2] > z:
+                d_world[k] = rays[k] @ camera.R
+                z_top[k] = z
+                done |= k
+        if np.count_nonzero(done):
+            top[done] = _ray_plane(c, d_world[done], z_top[done])
     return foot, top
+
+
+def _ray_plane(c: FloatArray, d_world: FloatArray, z: float | FloatArray) -> FloatArray:
+    """:meth:`Camera.ray_plane` from the camera centre ``c`` (3,), the same arithmetic, without its ``errstate``
+    (the caller's)."""
+    s = (z - c[2]) / d_world[:, 2]
+    s = np.where(s > 0, s, np.nan)
+    return c[:2] + s[:, None] * d_world[:, :2]
 
 
 def floor_rays(camera: Camera, xy: FloatArray) -> FloatArray:

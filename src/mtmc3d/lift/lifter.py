@@ -87,6 +87,7 @@ log = logging.getLogger(__name__)
 DepthSource = Callable[[str], "npt.NDArray[np.floating] | None"]
 MaskSource = Callable[[str], Any]
 STAGES = ("mask", "backproject", "dbscan", "fit", "fusion")
+_FMAX = float(np.finfo(np.float64).max)
 
 
 @dataclass(frozen=True, eq=False)
@@ -459,33 +460,37 @@ class Lifter:
         c = self.cameras[cam]
         n = len(dets)
         size = self.priors.size[dets.class_id]
-        # the prior box's vertical extent in the image, from its near and far edge along the line of sight
-        # (the footprint's half-diagonal either side of the position), at floor and top height
-        xy0 = np.nan_to_num(xy)
-        d = xy0 - c.centre[:2]
-        u = d / np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-9)[:, None]
-        r = 0.5 * np.hypot(size[:, 0], size[:, 1])
-        ru = r[:, None] * u
-        pts = np.empty((n, 4, 3))
-        pts[:, :2, :2] = (xy0 - ru)[:, None, :]  # near edge (xy - r u), at floor and top height
-        pts[:, 2:, :2] = (xy0 + ru)[:, None, :]  # far edge
-        pts[:, 0::2, 2] = 0.0  # floor height
-        pts[:, 1::2, 2] = size[:, 2:3]  # top height
-        uv, zc = c.project(pts.reshape(-1, 3))
-        v = uv[:, 1].reshape(n, 4)
-        expected = np.where(np.all(zc.reshape(n, 4) > 0, axis=1), v.max(axis=1) - v.min(axis=1), np.inf)
-        px = dets.xyxy[:, 3] - dets.xyxy[:, 1]
-        bad = expected * self.config.observe_range_factor < px
-        room = self.config.observe_foot_factor * np.hypot(size[:, 0], size[:, 1])
-        with np.errstate(invalid="ignore"):
+        with np.errstate(divide="ignore", invalid="ignore"):
+            # the prior box's vertical extent in the image, from its near and far edge along the line of sight
+            # (the footprint's half-diagonal either side of the position), at floor and top height
+            xy0 = np.where(np.isnan(xy), 0.0, xy)  # np.nan_to_num's values (inf -> the largest finite float)
+            np.minimum(np.maximum(xy0, -_FMAX, out=xy0), _FMAX, out=xy0)
+            d = xy0 - c.centre[:2]
+            u = d / np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-9)[:, None]
+            r = 0.5 * np.hypot(size[:, 0], size[:, 1])
+            ru = r[:, None] * u
+            pts = np.empty((n, 4, 3))
+            pts[:, :2, :2] = (xy0 - ru)[:, None, :]  # near edge (xy - r u), at floor and top height
+            pts[:, 2:, :2] = (xy0 + ru)[:, None, :]  # far edge
+            pts[:, 0::2, 2] = 0.0  # floor height
+            pts[:, 1::2, 2] = size[:, 2:3]  # top height
+            Xc = pts.reshape(-1, 3) @ c.R.T + c.t  # Camera.project's image rows, the same arithmetic
+            zc = Xc[:, 2].reshape(n, 4)
+            v = (c.fy * Xc[:, 1] / Xc[:, 2] + c.cy).reshape(n, 4)
+            expected = np.where(np.logical_and.reduce(zc > 0, axis=1),
+                                np.maximum.reduce(v, axis=1) - np.minimum.reduce(v, axis=1), np.inf)
+            px = dets.xyxy[:, 3] - dets.xyxy[:, 1]
+            bad = expected * self.config.observe_range_factor < px
+            room = self.config.observe_foot_factor * np.hypot(size[:, 0], size[:, 1])
             if self.config.observe_box_edges:
-                est = edge_centres(c, dets.xyxy, size, self.priors.edge_offset[dets.class_id])
-                dist = np.column_stack([np.hypot(*(xy - e).T) for e in est])
-                known = np.isfinite(dist)  # no edge to check against (both cut): the depth stands
-                bad |= known.any(axis=1) & ~np.any(known & (dist <= room[:, None]), axis=1)
+                foot, top = edge_centres(c, dets.xyxy, size, self.priors.edge_offset[dets.class_id])
+                d0 = np.hypot(xy[:, 0] - foot[:, 0], xy[:, 1] - foot[:, 1])
+                d1 = np.hypot(xy[:, 0] - top[:, 0], xy[:, 1] - top[:, 1])
+                k0, k1 = np.isfinite(d0), np.isfinite(d1)  # no edge to check against (both cut): the depth stands
+                bad |= (k0 | k1) & ~((k0 & (d0 <= room)) | (k1 & (d1 <= room)))
             else:
                 bad |= np.hypot(*(xy - c.ground_point(dets.bottom_centre)).T) > room
-        self.stats["observe_implausible"] += int(np.count_nonzero(bad & np.all(np.isfinite(xy), axis=1)))
+        self.stats["observe_implausible"] += int(np.count_nonzero(bad & np.isfinite(xy[:, 0]) & np.isfinite(xy[:, 1])))
         return bad
 
     def update(self, frame: int, tracks: GlobalTracks, tracked: Mapping[str, Detections],
@@ -646,7 +651,7 @@ class Lifter:
                 rr, cc, z, counts, wts = camera_samples(
                     geom, depth, masks.roi, masks.masks, masks.step, r_in.tolist(), caps[t_in].tolist(),
                     spacing[t_in].tolist(), stride=cfg.pixel_stride, depth_min=cfg.depth_min,
-                    depth_max=cfg.depth_max, compiled=self._use_observe_kernels())
+                    depth_max=cfg.depth_max, compiled=self._use_observe_kernels(), flat=masks.flat)
                 has = counts > 0
                 self._warn("empty_mask_or_invalid_depth", n_in - int(np.count_nonzero(has)), frame, cam)
                 pts = geom.backproject(rr, cc, z)

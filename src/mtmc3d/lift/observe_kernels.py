@@ -17,7 +17,8 @@ view the masked pixel count and :func:`~mtmc3d.lift.pointcloud.choose_stride`, t
 (summed in order, as ``np.bincount``) and the spacing bound that may lower the stride, then the samples at
 the final strides (every ``f``-th mask row and column where the mask is set and the depth, as float64, lies
 strictly within ``(depth_min, depth_max)``; NaN fails), in view order and row-major within a view. The masks
-are passed laid end to end. O(mask cells).
+are passed laid end to end (:func:`flat_camera_samples` takes them as the compiled depth segmenter laid them
+out, :attr:`mtmc3d.lift.segment.MaskSet.flat`, with no Python step per view). O(mask cells).
 
 :func:`group_sums` and :func:`projections` are the per-point steps of
 :func:`mtmc3d.lift.boxfit.view_positions` around its quantiles, for clouds laid end to end: per cloud the
@@ -291,6 +292,42 @@ def camera_samples(depth: npt.NDArray[np.floating], roi: list[list[int]], masks:
             parts.append(mk.ravel())
             off += mh * mw
     flat = np.concatenate(parts) if parts else np.zeros(0, dtype=np.bool_)
+    sp = np.asarray(max_spacing, dtype=np.float64).reshape(nv)
+    rows, cols, z, counts, f = _compiled()[1](np.ascontiguousarray(depth), np.ascontiguousarray(flat, dtype=np.bool_),
+                                              meta, sp, float(fx), float(depth_min), float(depth_max))
+    eff = (meta[:, 5] * f).astype(np.float64)
+    return rows, cols, z, counts, eff * eff
+
+
+def flat_camera_samples(depth: npt.NDArray[np.floating], roi: npt.NDArray[np.int64], flat: npt.NDArray[np.bool_],
+                        offsets: npt.NDArray[np.int64], steps: npt.NDArray[np.int64], views: Sequence[int],
+                        max_pixels: Sequence[int], max_spacing: Sequence[float], fx: float, stride: int,
+                        depth_min: float, depth_max: float
+                        ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.float64],
+                                   npt.NDArray[np.int64], npt.NDArray[np.float64]] | None:
+    """:func:`camera_samples` of masks laid end to end in ``flat`` (mask ``k`` at ``offsets[k]:offsets[k +
+    1]``, row-major on the grid of crop ``roi[k]`` (N, 4) at step ``steps[k]``): no per-view Python; the same
+    result, or None where a crop or a cap is outside what the kernel takes (the caller lays the masks out
+    again then)."""
+    H, W = depth.shape
+    v = np.asarray(views, dtype=np.intp).reshape(-1)
+    nv = v.shape[0]
+    r = np.asarray(roi, dtype=np.int64).reshape(-1, 4)[v]
+    s = np.asarray(steps, dtype=np.int64).reshape(-1)[v]
+    cap = np.asarray(max_pixels, dtype=np.int64).reshape(nv)
+    x0, y0, x1, y1 = r[:, 0], r[:, 1], r[:, 2], r[:, 3]
+    if not np.all((x0 >= 0) & (y0 >= 0) & (s >= 1) & (cap <= 2**31) & (x1 >= x0) & (y1 >= y0)
+                  & (x1 <= W) & (y1 <= H)):
+        return None
+    meta = np.empty((nv, 8), dtype=np.int64)
+    meta[:, 0] = np.asarray(offsets, dtype=np.int64)[v]
+    meta[:, 1] = -(-(y1 - y0) // s)
+    meta[:, 2] = -(-(x1 - x0) // s)
+    if np.any(meta[:, 1] * meta[:, 2] != np.asarray(offsets)[v + 1] - meta[:, 0]):
+        return None
+    meta[:, 3], meta[:, 4], meta[:, 5] = x0, y0, s
+    meta[:, 6] = -(-int(stride) // s)
+    meta[:, 7] = cap
     sp = np.asarray(max_spacing, dtype=np.float64).reshape(nv)
     rows, cols, z, counts, f = _compiled()[1](np.ascontiguousarray(depth), np.ascontiguousarray(flat, dtype=np.bool_),
                                               meta, sp, float(fx), float(depth_min), float(depth_max))

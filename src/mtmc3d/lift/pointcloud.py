@@ -181,7 +181,8 @@ def _max_stride(base: int, max_spacing: float, fx: float, step: int, z_mean: flo
 def camera_samples(geom: PixelGeometry, depth: npt.NDArray[np.floating], roi: npt.NDArray[np.int64],
                    masks: Sequence[BoolArray], step: npt.NDArray[np.int64], views: Sequence[int],
                    max_pixels: Sequence[int], max_spacing: Sequence[float], *, stride: int = 1,
-                   depth_min: float = 0.1, depth_max: float = 80.0, compiled: bool = False
+                   depth_min: float = 0.1, depth_max: float = 80.0, compiled: bool = False,
+                   flat: tuple[BoolArray, npt.NDArray[np.int64]] | None = None
                    ) -> tuple[npt.NDArray[np.intp], npt.NDArray[np.intp], FloatArray, npt.NDArray[np.int64],
                               FloatArray]:
     """The samples of many views of one camera at once: every ``f``-th masked pixel with valid depth, ``f`` the
@@ -196,12 +197,20 @@ def camera_samples(geom: PixelGeometry, depth: npt.NDArray[np.floating], roi: np
     strided slicing of its mask and depth crop runs in Python; the sample positions, depths and the spacing
     bound are computed for all views together (the few views whose spacing bound lowers the stride are
     sampled again together). With ``compiled`` (and float32/64 depth) all of it runs in one call of the numba
-    twin (:func:`mtmc3d.lift.observe_kernels.camera_samples`, the same samples)."""
+    twin (:func:`mtmc3d.lift.observe_kernels.camera_samples`, the same samples), which reads the masks from
+    ``flat`` (:attr:`mtmc3d.lift.segment.MaskSet.flat`: the masks laid end to end and their offsets) where given
+    instead of laying them end to end itself."""
     if compiled and len(views) and depth.ndim == 2 and depth.dtype in (np.float32, np.float64):
         from mtmc3d.lift.observe_kernels import camera_samples as compiled_samples
+        from mtmc3d.lift.observe_kernels import flat_camera_samples
 
-        got = compiled_samples(depth, roi.tolist(), masks, step.tolist(), views, max_pixels, max_spacing,
-                               geom.camera.fx, stride, depth_min, depth_max)
+        got = None
+        if flat is not None:
+            got = flat_camera_samples(depth, roi, flat[0], flat[1], step, views, max_pixels, max_spacing,
+                                      geom.camera.fx, stride, depth_min, depth_max)
+        if got is None:
+            got = compiled_samples(depth, roi.tolist(), masks, step.tolist(), views, max_pixels, max_spacing,
+                                   geom.camera.fx, stride, depth_min, depth_max)
         if got is not None:
             return got
     nv = len(views)

@@ -65,11 +65,15 @@ class MaskSet:
         masks: N bool arrays; ``masks[k][i, j]`` is the pixel ``(x0 + step[k] j, y0 + step[k] i)`` and
             ``masks[k].shape == grid_shape(roi[k], step[k])``.
         step: (N,) int64 sampling steps (default all 1 = full resolution).
+        flat: optional ``(buffer, offsets (N + 1,))`` when the masks are views of one buffer laid end to end
+            (``masks[k]`` is ``buffer[offsets[k]:offsets[k + 1]]`` reshaped; the compiled depth segmenter
+            makes them so): the sampling reads it directly. None otherwise.
     """
 
     roi: IntArray
     masks: tuple[BoolArray, ...]
     step: IntArray = field(default=None)  # type: ignore[assignment]
+    flat: tuple[BoolArray, IntArray] | None = None
 
     def __post_init__(self) -> None:
         st = np.ones(len(self.masks), dtype=np.int64) if self.step is None else np.asarray(self.step, np.int64)
@@ -121,8 +125,10 @@ def clip_rois(xyxy: npt.ArrayLike, width: int, height: int) -> IntArray:
     roi = np.empty((b.shape[0], 4))
     np.floor(b[:, :2] + 0.5, out=roi[:, :2])
     np.ceil(b[:, 2:] - 0.5, out=roi[:, 2:])
-    np.clip(roi, 0.0, (width, height, width, height), out=roi)
-    roi[~np.isfinite(b).all(axis=1)] = 0.0
+    np.maximum(roi, 0.0, out=roi)  # np.clip's arithmetic without its Python wrapper
+    np.minimum(roi, np.array([width, height, width, height], dtype=np.float64), out=roi)
+    finite = np.logical_and.reduce(np.isfinite(b), axis=1)
+    roi[~finite] = 0.0
     np.maximum(roi[:, 2:], roi[:, :2], out=roi[:, 2:])
     return roi.astype(np.int64)
 
@@ -244,7 +250,8 @@ class DepthSegmenter:
         if view.depth is None:
             return MaskSet(roi, _empty_like(roi, st), st)
         with np.errstate(invalid="ignore"):  # NaN compares False: invalid
-            return MaskSet(roi, self._masks(geom, view.depth, roi, st, class_id), st)
+            masks, flat = self._masks(geom, view.depth, roi, st, class_id)
+        return MaskSet(roi, masks, st, flat)
 
     def _modes(self, d: npt.NDArray[np.floating], bounds: npt.NDArray[np.intp]) -> FloatArray:
         """The foreground depth mode of many boxes at once: ``d`` (m,) valid depths grouped by box, box ``k``'s
@@ -277,13 +284,15 @@ class DepthSegmenter:
         return out
 
     def _masks_compiled(self, geom: PixelGeometry, depth: npt.NDArray[np.floating], roi: IntArray, st: IntArray,
-                        cls: IntArray) -> tuple[BoolArray, ...]:
+                        cls: IntArray) -> tuple[tuple[BoolArray, ...], tuple[BoolArray, IntArray]]:
         """:meth:`_masks` by the numba kernel (:func:`mtmc3d.lift.kernels.segment_boxes`), for equal mask and
-        histogram grids; the same masks (tests/test_lift_fastpaths.py)."""
+        histogram grids; the same masks (tests/test_lift_fastpaths.py), views of one flat buffer (returned
+        with its offsets)."""
         from mtmc3d.lift.kernels import segment_boxes
 
-        hw = np.stack([-(-(roi[:, 3] - roi[:, 1]) // st), -(-(roi[:, 2] - roi[:, 0]) // st)], axis=1)
-        offsets = np.r_[0, np.cumsum(hw[:, 0] * hw[:, 1])]
+        hh, ww = -(-(roi[:, 3] - roi[:, 1]) // st), -(-(roi[:, 2] - roi[:, 0]) // st)
+        offsets = np.zeros(roi.shape[0] + 1, dtype=np.int64)
+        np.cumsum(hh * ww, out=offsets[1:])
         dt = depth.dtype
         consts = np.array([self.depth_min, self.depth_max, self.floor_height - geom.camera.centre[2], self.depth_bin],
                           dtype=np.float64).astype(dt)
@@ -292,11 +301,13 @@ class DepthSegmenter:
         flat = segment_boxes(depth, roi, st, geom.zu.astype(dt), geom.zv.astype(dt), consts, consts64, half,
                              self.mode_fraction, offsets)
         o = offsets.tolist()
-        return tuple(flat[o[k]:o[k + 1]].reshape(int(hw[k, 0]), int(hw[k, 1])) for k in range(len(roi)))
+        return tuple(flat[a:b].reshape(h, w) for a, b, h, w in
+                     zip(o[:-1], o[1:], hh.tolist(), ww.tolist(), strict=True)), (flat, offsets)
 
     def _masks(self, geom: PixelGeometry, depth: npt.NDArray[np.floating], roi: IntArray, st: IntArray,
-               class_id: IntArray) -> tuple[BoolArray, ...]:
-        """The two passes of :meth:`segment` (under ``errstate(invalid="ignore")``).
+               class_id: IntArray) -> tuple[tuple[BoolArray, ...], tuple[BoolArray, IntArray] | None]:
+        """The two passes of :meth:`segment` (under ``errstate(invalid="ignore")``): the masks and, from the
+        compiled kernel, the flat buffer they are views of (:attr:`MaskSet.flat`).
 
         The histogram grids of all boxes are laid end to end in flat arrays (:meth:`_grids`), so the validity
         and above-floor tests, the foreground modes (:meth:`_modes`) and the masks of boxes that no nearer box
@@ -325,7 +336,7 @@ class DepthSegmenter:
         lone = [a and f for a, f in zip(alone, fine, strict=True)]
         masks = self._lone_masks(g, mode0, lo, hi, lone)
         self._claim(geom, depth, roi, st, g, mode0, half_w, lo, hi, order, lone, masks)
-        return tuple(masks)
+        return tuple(masks), None
 
     def _grids(self, geom: PixelGeometry, depth: npt.NDArray[np.floating], roi: IntArray, mstep: IntArray
                ) -> _Grids:
@@ -576,6 +587,7 @@ def erode_union(masks: MaskSet, kernel: int = 3, image_shape: tuple[int, int] | 
     live = np.flatnonzero(inside)  # every mask is part of the union
     touch = _pairs_touching(roi[target], grow=rad, other=roi[live])
     out = list(masks.masks)
+    changed = False
     for a, k in enumerate(target.tolist()):
         s = int(st[k])
         r = rad // s  # in samples: a band thinner than one sample is not eroded
@@ -595,4 +607,5 @@ def erode_union(masks: MaskSet, kernel: int = 3, image_shape: tuple[int, int] | 
         eroded = cv2.erode(union.view(np.uint8), kern, borderType=cv2.BORDER_REPLICATE)
         h, w = out[k].shape
         out[k] = out[k] & eroded[r:r + h, r:r + w].view(bool)
-    return MaskSet(roi, tuple(out), st)
+        changed = True
+    return MaskSet(roi, tuple(out), st) if changed else masks
