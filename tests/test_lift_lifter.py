@@ -484,3 +484,55 @@ def test_still_walkers_take_the_principal_axis_on_the_box_side_moving_ones_show(
     assert abs((got[0] - want + np.pi / 2) % np.pi - np.pi / 2) < np.radians(4)
     assert np.isnan(got[1])  # a forklift: boxes are left to the footprint
     assert np.isnan(Lifter(LiftConfig(principal_yaw_ratio=3.0), CAMS)._axis_yaw(np.array([digit]), [blob(0.4).points]))
+
+
+def _surface_reference(lifter: Lifter, tracks: GlobalTracks, raw: dict, xy: np.ndarray, u: np.ndarray,
+                       lim2: float) -> list[tuple[int, float]]:
+    """The pairwise surface-depth estimates per track, one track at a time (the loop the Lifter vectorises)."""
+    out = []
+    for t in range(len(tracks)):
+        k = [raw[m] for m in tracks.members(t) if m in raw]
+        for i in range(len(k)):
+            for j in range(i + 1, len(k)):
+                du = u[k[i]] - u[k[j]]
+                nn = float(du @ du)
+                if nn >= lim2:
+                    out.append((int(tracks.class_id[t]), float((xy[k[i]] - xy[k[j]]) @ du) / nn))
+    return out
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_learn_surface_counts_every_pair_of_each_tracks_views(seed):
+    """_learn_surface counts the estimates of all view pairs of each track (tracks of 1-5 views, views without
+    a kept position skipped, rows outside the camera's rows ignored) into the histograms, as the per-track
+    loop does."""
+    rng = np.random.default_rng(seed)
+    cams = sorted(CAMS)
+    nrows = {c: 8 for c in cams}
+    lifter = Lifter(LiftConfig(surface_min_angle=5.0), CAMS)
+    lifter.surface = type(lifter.surface)(6, min_samples=1)
+    ref = type(lifter.surface)(6, min_samples=1)
+    kept = [(c, r) for c in cams for r in range(nrows[c]) if rng.random() < 0.8]
+    xy = rng.uniform(-3, 3, size=(len(kept), 2))
+    ang = rng.uniform(-np.pi, np.pi, len(kept))
+    u = np.stack([np.cos(ang), np.sin(ang)], axis=1)
+    raw = {m: j for j, m in enumerate(kept)}
+    lifter._raw_pos = {c: np.full(nrows[c], -1, dtype=np.intp) for c in cams}
+    for (c, r), j in raw.items():
+        lifter._raw_pos[c][r] = j
+    lifter._raw_xy, lifter._raw_u = xy, u
+    members, free = [], [(c, r) for c in cams for r in range(nrows[c])]
+    rng.shuffle(free)
+    while free:
+        k = int(rng.integers(1, 6))
+        members.append(free[:k] + ([(cams[0], 99)] if rng.random() < 0.1 else []))
+        free = free[k:]
+    n = len(members)
+    tracks = GlobalTracks.from_members(np.arange(n), rng.integers(0, 6, n), rng.normal(size=(n, 2)), np.ones(n),
+                                       members, camera_ids=cams)
+    lifter._learn_surface(tracks)
+    lim2 = (2.0 * np.sin(0.5 * np.radians(5.0))) ** 2
+    est = _surface_reference(lifter, tracks, raw, xy, u, lim2)
+    assert est
+    ref.add(np.array([c for c, _ in est], dtype=np.int64), np.array([e for _, e in est]))
+    np.testing.assert_array_equal(lifter.surface.hist, ref.hist)

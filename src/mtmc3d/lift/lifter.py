@@ -230,7 +230,7 @@ class Lifter:
                               else np.zeros_like(self.rigid))
         self._observed: _Observed | None = None  # observe() of the current frame
         self.surface = SurfaceDepth(NUM_CLASSES)  # learned on the scene (lift.surface_depth)
-        self._raw_pos: dict[tuple[str, int], int] = {}  # this frame's kept views -> rows of _raw_xy / _raw_u
+        self._raw_pos: dict[str, npt.NDArray[np.intp]] = {}  # per camera: each row's row of _raw_xy / _raw_u or -1
         self._raw_xy, self._raw_u = np.zeros((0, 2)), np.zeros((0, 2))  # their depth positions and unit rays
         self._pairs: dict[int, tuple[Any, Any]] = {}  # views per track -> the (i, j) index pairs (i < j)
         self.fitted_ids = np.zeros(0, dtype=np.int64)  # global ids fitted to a cloud in the last update()
@@ -373,9 +373,13 @@ class Lifter:
             pos[a:b], u[a:b] = p, floor_rays(self.cameras[cam], p)
         good = np.all(np.isfinite(pos), axis=1) & np.all(np.isfinite(u), axis=1)
         keep = np.flatnonzero(good)
-        cam_of = np.repeat(np.arange(len(cameras)), np.diff(span))
-        self._raw_pos = {(cameras[c], r): j for j, (c, r) in
-                         enumerate(zip(cam_of[keep].tolist(), rows[keep].tolist(), strict=True))}
+        j = np.full(n, -1, dtype=np.intp)
+        j[keep] = np.arange(keep.size)
+        self._raw_pos = {}
+        for ci, cam in enumerate(cameras):
+            a, b = int(span[ci]), int(span[ci + 1])
+            self._raw_pos[cam] = np.full(len(tracked[cam]), -1, dtype=np.intp)
+            self._raw_pos[cam][rows[a:b]] = j[a:b]
         self._raw_xy, self._raw_u = pos[keep], u[keep]
 
     def _learn_surface(self, tracks: GlobalTracks) -> None:
@@ -383,36 +387,45 @@ class Lifter:
         i, j of one object at ``c`` put it at ``p = c + b u`` (``u`` the unit ray from the camera, ``b`` how far
         its depth position lies beyond the centre), so ``b = (p_i - p_j) . (u_i - u_j) / |u_i - u_j|^2``
         whatever ``c`` is; pairs whose rays differ by less than ``surface_min_angle`` are too weak."""
-        index = self._raw_pos
-        if not index or len(tracks.member_track) < 2:
+        if not self._raw_xy.shape[0] or len(tracks.member_track) < 2:
             return
         lim2 = (2.0 * np.sin(0.5 * np.radians(self.config.surface_min_angle))) ** 2  # |u_i - u_j|^2 there
         cams = tracks.camera_ids
-        k = np.array([index.get((cams[int(c)], int(r)), -1)
-                      for c, r in zip(tracks.member_camera.tolist(), tracks.member_row.tolist(), strict=True)],
-                     dtype=np.intp)
+        mc, mr = tracks.member_camera, tracks.member_row
+        k = np.full(mc.shape[0], -1, dtype=np.intp)  # each member's kept view, -1 = none
+        for ci in np.unique(mc).tolist():
+            lut = self._raw_pos.get(cams[int(ci)])
+            if lut is None:
+                continue
+            at = np.flatnonzero(mc == ci)
+            r = mr[at]
+            inr = (r >= 0) & (r < lut.shape[0])
+            k[at[inr]] = lut[r[inr]]
         ok = k >= 0
         mt, k = tracks.member_track[ok], k[ok]
         order = np.argsort(mt, kind="stable")
         mt, k = mt[order], k[order]
-        bounds = np.flatnonzero(np.diff(mt)) + 1
-        xy, u = self._raw_xy, self._raw_u
-        est, cls_out = [], []
-        for grp in np.split(np.arange(k.size), bounds):
-            if grp.size < 2:
-                continue
-            pairs = self._pairs.get(grp.size)
+        starts = np.flatnonzero(np.r_[True, mt[1:] != mt[:-1]]) if mt.size else np.zeros(0, dtype=np.intp)
+        sizes = np.diff(np.r_[starts, mt.size])
+        ia, ib, gc = [], [], []  # the pairs (i < j) of each track's views, tracks of one size at a time
+        for size in np.unique(sizes[sizes >= 2]).tolist():
+            pairs = self._pairs.get(size)
             if pairs is None:  # np.triu_indices costs ~0.1 ms a call: one table per track size
-                pairs = self._pairs.setdefault(grp.size, np.triu_indices(grp.size, 1))
-            a, b = k[grp[pairs[0]]], k[grp[pairs[1]]]
-            du = u[a] - u[b]
-            nn = np.einsum("ij,ij->i", du, du)
-            use = nn >= lim2
-            if use.any():
-                est.append(np.einsum("ij,ij->i", xy[a[use]] - xy[b[use]], du[use]) / nn[use])
-                cls_out.append(np.full(int(use.sum()), int(tracks.class_id[int(mt[grp[0]])]), dtype=np.int64))
-        if est:
-            self.surface.add(np.concatenate(cls_out), np.concatenate(est))
+                pairs = self._pairs.setdefault(size, np.triu_indices(size, 1))
+            st = starts[sizes == size]
+            ia.append(k[(st[:, None] + pairs[0][None, :]).ravel()])
+            ib.append(k[(st[:, None] + pairs[1][None, :]).ravel()])
+            gc.append(np.repeat(tracks.class_id[mt[st]], pairs[0].size))
+        if not ia:
+            return
+        a, b, pc = np.concatenate(ia), np.concatenate(ib), np.concatenate(gc).astype(np.int64)
+        xy, u = self._raw_xy, self._raw_u
+        du = u[a] - u[b]
+        nn = np.einsum("ij,ij->i", du, du)
+        use = nn >= lim2
+        if use.any():  # (the estimates are counted into histograms: their order does not matter)
+            est = np.einsum("ij,ij->i", xy[a[use]] - xy[b[use]], du[use]) / nn[use]
+            self.surface.add(pc[use], est)
 
     def _side_borders(self, cam: str, xyxy: npt.NDArray[np.float64]) -> tuple[npt.NDArray[np.bool_],
                                                                                npt.NDArray[np.bool_]]:
@@ -719,7 +732,7 @@ class Lifter:
         """The clouds of the objects ``members`` from the rows' points kept by :meth:`observe`. A view sampled
         with a higher per-view cap than the object's now (it gained cameras since the previous frame) is thinned
         with a fixed stride, its weights scaled to keep its total; where the caps agree the clouds equal
-        :meth:`_collect_points`'. One gather of the kept points, the thinned views' weights per view."""
+        :meth:`_collect_points`'. The kept points copied once, the thinned views' weights scaled per view."""
         rank = np.argsort(np.argsort(np.array(members.cameras, dtype=object), kind="stable"), kind="stable")
         order = np.lexsort((np.arange(members.obj.size), rank[members.cam], members.obj))  # camera name order
         mo, mc, mr = members.obj[order], members.cam[order], members.row[order]
@@ -741,9 +754,10 @@ class Lifter:
         stride = np.where(thin, -(-npts // np.maximum(cap, 1)), 1)
         taken = -(-npts // stride)
         ends = np.cumsum(taken)
-        idx = np.repeat(start, taken) + (np.arange(int(ends[-1]) if ends.size else 0)
-                                         - np.repeat(ends - taken, taken)) * np.repeat(stride, taken)
-        P, W = seen.clouds.points[idx], seen.clouds.weights[idx]
+        segs = list(zip(start.tolist(), (start + npts).tolist(), stride.tolist(), strict=True))
+        sp, sw = seen.clouds.points, seen.clouds.weights  # contiguous slices copy faster than a gather
+        P = np.concatenate([sp[a:b:t] for a, b, t in segs]) if segs else np.zeros((0, 3))
+        W = np.concatenate([sw[a:b:t] for a, b, t in segs]) if segs else np.zeros(0)
         for a in np.flatnonzero(thin).tolist():  # keep the view's total weight
             total = seen.clouds.weights[start[a]:start[a] + npts[a]].sum()
             w = W[ends[a] - taken[a]:ends[a]]

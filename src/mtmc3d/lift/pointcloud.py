@@ -143,8 +143,12 @@ class Clouds:
         counts = self.counts
         if np.all(keep | (counts == 0)):
             return self.points, self.weights
-        sel = np.repeat(keep, counts)
-        return self.points[sel], self.weights[sel]
+        b = self.bounds.tolist()
+        k = np.flatnonzero(keep).tolist()  # contiguous slices copy faster than a boolean gather
+        if not k:
+            return self.points[:0], self.weights[:0]
+        return (np.concatenate([self.points[b[i]:b[i + 1]] for i in k]),
+                np.concatenate([self.weights[b[i]:b[i + 1]] for i in k]))
 
 
 def segment_index(starts: npt.NDArray[np.int64], counts: npt.NDArray[np.int64]) -> npt.NDArray[np.intp]:
