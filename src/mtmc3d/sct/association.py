@@ -32,8 +32,9 @@ _DIR_EPS = 1.0e-6      # added to a displacement norm (as the reference) so a ze
 def _pairwise(tracks: FloatArray, dets: FloatArray) -> tuple[FloatArray, ...]:
     a = tracks[:, None, :]
     b = dets[None, :, :]
-    iw = np.clip(np.minimum(a[..., 2], b[..., 2]) - np.maximum(a[..., 0], b[..., 0]), 0.0, None)
-    ih = np.clip(np.minimum(a[..., 3], b[..., 3]) - np.maximum(a[..., 1], b[..., 1]), 0.0, None)
+    # np.clip(x, 0.0, None) is np.maximum(x, 0.0) (numpy's own definition), without its Python wrapper
+    iw = np.maximum(np.minimum(a[..., 2], b[..., 2]) - np.maximum(a[..., 0], b[..., 0]), 0.0)
+    ih = np.maximum(np.minimum(a[..., 3], b[..., 3]) - np.maximum(a[..., 1], b[..., 1]), 0.0)
     inter = iw * ih
     area_a = (a[..., 2] - a[..., 0]) * (a[..., 3] - a[..., 1])
     area_b = (b[..., 2] - b[..., 0]) * (b[..., 3] - b[..., 1])
@@ -116,7 +117,7 @@ def direction_consistency(prev_obs: FloatArray, prev_valid: BoolArray, velocity:
     d = centres(dets)[None, :, :] - centres(prev_obs)[:, None, :]          # (T, N, 2) as (dx, dy)
     norm = np.sqrt((d ** 2).sum(axis=2)) + _DIR_EPS
     cos = (velocity[:, 1:2] * d[..., 0] + velocity[:, 0:1] * d[..., 1]) / norm
-    angle = np.arccos(np.clip(cos, -1.0, 1.0))
+    angle = np.arccos(np.minimum(np.maximum(cos, -1.0), 1.0))  # np.clip's values, without its Python wrapper
     term = (0.5 * np.pi - angle) / np.pi
     return term * (prev_valid[:, None] * inertia) * det_score[None, :]
 
@@ -124,12 +125,14 @@ def direction_consistency(prev_obs: FloatArray, prev_valid: BoolArray, velocity:
 def _top_gap(sim: FloatArray, allowed: BoolArray, axis: int, cap: float) -> FloatArray:
     """Per row (axis=1) or column (axis=0): min(top1 - top2, cap) over allowed entries; 0 if < 2 allowed."""
     masked = np.where(allowed, sim, -np.inf)
-    count = allowed.sum(axis=axis)
     if masked.shape[axis] < 2:
         return np.zeros(masked.shape[1 - axis])
-    part = -np.partition(-masked, 1, axis=axis)
-    top1 = np.take(part, 0, axis=axis)
-    top2 = np.take(part, 1, axis=axis)
+    count = np.count_nonzero(allowed, axis=axis)
+    part = np.sort(masked, axis=axis)  # the two largest values (as np.partition finds them)
+    if axis == 1:
+        top1, top2 = part[:, -1], part[:, -2]
+    else:
+        top1, top2 = part[-1], part[-2]
     with np.errstate(invalid="ignore"):
         gap = np.minimum(top1 - top2, cap)
     return np.where(count >= 2, gap, 0.0)

@@ -149,12 +149,12 @@ class OCSortTracker:
         if len(dets) == 0:
             return np.zeros(0, bool)
         bad = ~np.isfinite(dets.score)
-        if bad.any():
+        if np.count_nonzero(bad):
             raise SceneFormatError(f"{self._where()}: field 'score': NaN or infinite score in rows "
                                    f"{np.flatnonzero(bad).tolist()[:10]} (det_index "
                                    f"{dets.det_index[bad].tolist()[:10]})")
-        bad = ~np.isfinite(dets.xyxy).all(axis=1)
-        if bad.any():
+        bad = ~np.logical_and.reduce(np.isfinite(dets.xyxy), axis=1)
+        if np.count_nonzero(bad):
             raise SceneFormatError(f"{self._where()}: field 'xyxy': NaN or infinite box in rows "
                                    f"{np.flatnonzero(bad).tolist()[:10]} (det_index "
                                    f"{dets.det_index[bad].tolist()[:10]})")
@@ -277,25 +277,30 @@ class OCSortTracker:
         if mt.size == 0:
             return
         z_box = dets.xyxy[md]
-        gap = t["age"][mt] - t["obs_age"][mt]
-        oru = (t["has_obs"][mt] & (gap > 1)) if self.features.oru else np.zeros(mt.size, bool)
-        normal = ~oru
-        if normal.any():
-            tn = mt[normal]
-            t["x"][tn], t["P"][tn] = kf.update(t["x"][tn], t["P"][tn], kf.xyxy_to_z(z_box[normal]), self._model)
-        if oru.any():
+        age = t["age"][mt]
+        seen = t["has_obs"][mt]
+        gap = age - t["obs_age"][mt]
+        oru = (seen & (gap > 1)) if self.features.oru else np.zeros(mt.size, bool)
+        n_oru = int(np.count_nonzero(oru))
+        if n_oru == 0:  # every matched track a plain Kalman update (the same rows as the general branch)
+            t["x"][mt], t["P"][mt] = kf.update(t["x"][mt], t["P"][mt], kf.xyxy_to_z(z_box), self._model)
+        else:
+            normal = ~oru
+            if n_oru < mt.size:
+                tn = mt[normal]
+                t["x"][tn], t["P"][tn] = kf.update(t["x"][tn], t["P"][tn], kf.xyxy_to_z(z_box[normal]),
+                                                   self._model)
             to = mt[oru]
             t["x"][to], t["P"][to] = kf.reupdate(t["xs"][to], t["Ps"][to], t["obs"][to], z_box[oru], gap[oru],
                                                  self._model)
-        seen = t["has_obs"][mt]
-        if seen.any():
+        if np.count_nonzero(seen):
             t["vel"][mt[seen]] = asc.direction(prev[mt[seen]], z_box[seen])
         t["obs"][mt] = z_box
-        t["obs_age"][mt] = t["age"][mt]
+        t["obs_age"][mt] = age
         t["has_obs"][mt] = True
-        slot = t["age"][mt] % self._k
+        slot = age % self._k
         t["ring"][mt, slot] = z_box
-        t["ring_age"][mt, slot] = t["age"][mt]
+        t["ring_age"][mt, slot] = age
         t["tsu"][mt] = 0
         t["hits"][mt] += 1
         t["streak"][mt] += 1
@@ -305,10 +310,14 @@ class OCSortTracker:
             e = emb[md]
             alpha = dynamic_alpha(dets.score[md], self.config.det_thresh, self.config.alpha_fixed_emb)
             had = t["has_emb"][mt]
-            new = e.copy()
-            if had.any():
-                new[had] = ema_update(t["emb"][mt[had]], e[had], alpha[had])
-            t["emb"][mt] = new
+            n_had = int(np.count_nonzero(had))
+            if n_had == mt.size:  # every track has an appearance: the EMA of all rows (the same rows)
+                t["emb"][mt] = ema_update(t["emb"][mt], e, alpha)
+            else:
+                new = e.copy()
+                if n_had:
+                    new[had] = ema_update(t["emb"][mt[had]], e[had], alpha[had])
+                t["emb"][mt] = new
             t["has_emb"][mt] = True
 
     def _spawn(self, rows: IntArray, dets: Detections, emb: FloatArray | None) -> None:
