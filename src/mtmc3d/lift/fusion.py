@@ -61,6 +61,9 @@ def fuse_boxes(boxes: Boxes3D, thr: float = 0.1, ioa: IoAFunction | None = None,
     over = m > thr
     if same_class:
         over &= b.class_id[:, None] == b.class_id[None, :]
+    idx = np.arange(n)
+    if not np.any(over & (idx[:, None] < idx[None, :])):  # no box overlaps a later one: every group a single box
+        return b
     used = np.zeros(n, dtype=bool)  # step 2
     groups: list[npt.NDArray[np.intp]] = []
     for i in range(n):  # step 3
