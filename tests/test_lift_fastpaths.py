@@ -155,6 +155,44 @@ def test_box_quantiles_kernel_equals_numpy_bit_for_bit(centre):
         assert part.shape[0] == 0
 
 
+@pytest.mark.skipif(not HAVE_NUMBA, reason="numba not installed")
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_box_quantiles_by_selection_equal_the_sorted_kernel(seed):
+    """With integer weights the quantiles come by selection (kernels.box_quantiles_exact) with the bits of the
+    sorted kernel: groups of one point, ties (rounded values, -0.0 / 0.0), zero weights, all-zero groups,
+    quantiles at 0, 1 and out of order; fractional weights or NaN values are declined (the sorts run)."""
+    from mtmc3d.lift.kernels import box_quantiles, box_quantiles_exact
+
+    rng = np.random.default_rng(seed)
+    for trial in range(150):
+        n = int(rng.integers(1, 12))
+        counts = rng.integers(1, 400 if trial % 10 == 0 else 60, n)
+        counts[rng.integers(0, n)] = 1 if trial % 3 == 0 else counts[0]
+        bounds = np.r_[0, np.cumsum(counts)].astype(np.int64)
+        x = rng.normal(0, 1, (2, int(counts.sum())))
+        if trial % 2:
+            x = np.round(x * 4) / 4  # many equal values
+        if trial % 7 == 0:
+            z = rng.random(x.shape) < 0.3
+            x[z] = rng.choice([0.0, -0.0], size=int(z.sum()))
+        w = rng.integers(0 if trial % 5 == 0 else 1, 30, x.shape[1]).astype(np.float64)
+        if trial % 13 == 0:
+            w[bounds[0]:bounds[1]] = 0.0
+        q = np.array([0.05, 0.95]) if trial % 4 else np.r_[rng.uniform(0, 1, 3), 0.0, 1.0]
+        order = np.stack([np.concatenate([np.argsort(x[a, bounds[g]:bounds[g + 1]]) for g in range(n)])
+                          for a in range(2)])
+        with np.errstate(invalid="ignore", divide="ignore"):
+            ref = box_quantiles(x, order, w, bounds, q)
+            got = box_quantiles_exact(x, w, bounds, q)
+        assert got is not None
+        np.testing.assert_array_equal(got.view(np.int64), ref.view(np.int64))
+    x, b, q = rng.normal(size=(2, 10)), np.array([0, 4, 10]), np.array([0.05, 0.95])
+    assert box_quantiles_exact(x, np.full(10, 0.5), b, q) is None
+    x[0, 3] = np.nan
+    assert box_quantiles_exact(x, np.ones(10), b, q) is None
+    assert box_quantiles_exact(np.zeros((2, 0)), np.zeros(0), np.array([0]), q).shape == (0, 2, 2)
+
+
 def test_gate_sizes_equals_gate_size():
     rng = np.random.default_rng(3)
     size = rng.uniform(0.1, 3, size=(40, 3))

@@ -322,15 +322,17 @@ def box_quantiles_many(stats: Sequence[ClusterStats], yaw: npt.ArrayLike, *, low
     bounds = np.r_[0, np.cumsum(counts)]
     q = np.array([low, high]) / 100.0
     if compiled and np.all(counts > 0):
-        from mtmc3d.lift.kernels import box_quantiles
+        from mtmc3d.lift.kernels import box_quantiles, box_quantiles_exact
 
         x = np.stack([lx, ly])
-        order = np.empty(x.shape, dtype=np.int64)
-        b = bounds.tolist()
-        for g in range(n):  # numpy's sorts; the kernel makes them stable where values tie
-            order[0, b[g]:b[g + 1]] = np.argsort(lx[b[g]:b[g + 1]])
-            order[1, b[g]:b[g + 1]] = np.argsort(ly[b[g]:b[g + 1]])
-        qxy = box_quantiles(x, order, w, bounds, q)
+        qxy = box_quantiles_exact(x, w, bounds, q)  # by selection where the weights' sums are exact
+        if qxy is None:
+            order = np.empty(x.shape, dtype=np.int64)
+            b = bounds.tolist()
+            for g in range(n):  # numpy's sorts; the kernel makes them stable where values tie
+                order[0, b[g]:b[g + 1]] = np.argsort(lx[b[g]:b[g + 1]])
+                order[1, b[g]:b[g + 1]] = np.argsort(ly[b[g]:b[g + 1]])
+            qxy = box_quantiles(x, order, w, bounds, q)
         qx, qy = qxy[:, 0], qxy[:, 1]
     else:
         qx = _grouped_quantiles(lx, w, obj, bounds, q)

@@ -94,6 +94,7 @@ def _probe() -> tuple[bool, str]:
         footprint_yaws(np.zeros((0, 2)), np.array([0, 0]), np.ones((1, 2)))
         box_quantiles(np.zeros((2, 1)), np.zeros((2, 1), dtype=np.int64), np.ones(1), np.array([0, 1]),
                       np.array([0.05, 0.95]))
+        box_quantiles_exact(np.zeros((2, 1)), np.ones(1), np.array([0, 1]), np.array([0.05, 0.95]))
         voxelize(np.zeros((1, 3)), np.ones(1), np.array([0, 1]), 0.1)
         gather_clusters(np.zeros((1, 3)), np.ones(1), np.zeros(1, dtype=np.intp), np.zeros(1, dtype=np.intp),
                         np.ones(1, dtype=np.bool_), 1)
@@ -104,8 +105,9 @@ def _probe() -> tuple[bool, str]:
 
 
 @functools.cache
-def _compiled() -> tuple[Any, Any, Any, Any, Any, Any]:
-    """The jitted kernels ``(dbscan, segmenter, footprint, quantiles, voxels, gather)``: compiled on first use,
+def _compiled() -> tuple[Any, Any, Any, Any, Any, Any, Any]:
+    """The jitted kernels ``(dbscan, segmenter, footprint, quantiles, voxels, gather, selected quantiles)``:
+    compiled on first use,
     then loaded from numba's on-disk cache."""
     import os
 
@@ -113,6 +115,7 @@ def _compiled() -> tuple[Any, Any, Any, Any, Any, Any]:
 
     # the kernels call these helpers by name; numba resolves them at compile time
     global _find_nb, _kth_nb, _mode_nb, _block_nb, _pairwise_nb, _closeness_nb, _first_min_nb, _order_stats_nb, _sift_nb
+    global _wselect_nb
     # numba caches beside this file, else in NUMBA_CACHE_DIR; without either (a read-only install) it
     # compiles once per process (a few seconds) instead of failing
     cache = os.access(os.path.dirname(os.path.abspath(__file__)), os.W_OK) or bool(os.environ.get("NUMBA_CACHE_DIR"))
@@ -126,9 +129,10 @@ def _compiled() -> tuple[Any, Any, Any, Any, Any, Any]:
     _first_min_nb = jit(_first_min)
     _order_stats_nb = jit(_order_stats)
     _sift_nb = jit(_sift)
+    _wselect_nb = jit(_wselect)
     jit_np = numba.njit(cache=cache, nogil=True, error_model="numpy")  # x / 0 -> inf / NaN, as numpy
     return (jit(_dbscan_voxels), jit(_segment_boxes), jit(_footprint_yaws), jit_np(_box_quantiles),
-            jit_np(_voxelize), jit(_gather_clusters))
+            jit_np(_voxelize), jit(_gather_clusters), jit_np(_box_quantiles_select))
 
 
 def _find(parent: npt.NDArray[np.int64], i: int) -> int:  # pragma: no cover - compiled
@@ -307,8 +311,9 @@ def dbscan_voxels(pv: npt.NDArray[np.float64], wv: npt.NDArray[np.float64], boun
                       float(min_samples), int(objects[0]), int(objects[1]), density, label)
 
 
-def ensure_compiled() -> tuple[Any, Any, Any, Any, Any, Any]:
-    """Compile (or load) the kernels now: ``(dbscan, segmenter, footprint, quantiles, voxels, gather)``; call
+def ensure_compiled() -> tuple[Any, Any, Any, Any, Any, Any, Any]:
+    """Compile (or load) the kernels now: ``(dbscan, segmenter, footprint, quantiles, voxels, gather, selected
+    quantiles)``; call
     once before using them from several threads. Raises ImportError (no numba) or numba's error when a kernel
     does not compile."""
     if not HAVE_NUMBA:
@@ -663,6 +668,155 @@ def box_quantiles(x: npt.NDArray[np.float64], order: npt.NDArray[np.int64], w: n
     ensure_compiled()[3](np.ascontiguousarray(x, dtype=np.float64), np.ascontiguousarray(order, dtype=np.int64),
                          np.ascontiguousarray(w, dtype=np.float64), np.ascontiguousarray(bounds, dtype=np.int64),
                          np.ascontiguousarray(q, dtype=np.float64), out)
+    return out
+
+
+def _wselect(v: Any, wt: Any, ids: Any, lo: int, hi: int, before: float, w0: float, den: float,
+             qa: float) -> tuple[int, float, float, float, int, float, float]:  # pragma: no cover - compiled
+    """Weighted quickselect in ``v[lo:hi]`` (with ``wt``, ``ids``; reordered in place) of the last element in
+    the stable order whose position ``((P - w / 2) - w0 / 2) / den`` is <= ``qa``, where ``P`` is its prefix
+    sum and the elements before the range weigh ``before``. Returns ``(best id or -1, its value, its weight,
+    its prefix sum, successor id or -1 (the first element after it in the range), its value, its weight)``."""
+    best, bv, bw = -1, 0.0, 0.0
+    succ, sv, sw = -1, 0.0, 0.0
+    while lo < hi:
+        mid = (lo + hi) // 2  # median-of-three pivot position, swapped to hi - 1
+        p0, p1, p2 = lo, mid, hi - 1
+        if v[p1] < v[p0] or (v[p1] == v[p0] and ids[p1] < ids[p0]):
+            p0, p1 = p1, p0
+        if v[p2] < v[p1] or (v[p2] == v[p1] and ids[p2] < ids[p1]):
+            p1, p2 = p2, p1
+            if v[p1] < v[p0] or (v[p1] == v[p0] and ids[p1] < ids[p0]):
+                p0, p1 = p1, p0
+        t = hi - 1
+        v[p1], v[t] = v[t], v[p1]
+        wt[p1], wt[t] = wt[t], wt[p1]
+        ids[p1], ids[t] = ids[t], ids[p1]
+        pv, pid, pw = v[t], ids[t], wt[t]
+        store = lo
+        wl = 0.0
+        for e in range(lo, t):  # Lomuto partition: keys are distinct (the index breaks ties)
+            ve = v[e]
+            if ve < pv or (ve == pv and ids[e] < pid):
+                we = wt[e]
+                wl += we
+                v[e], v[store] = v[store], ve
+                wt[e], wt[store] = wt[store], we
+                ids[e], ids[store] = ids[store], ids[e]
+                store += 1
+        v[t], v[store] = v[store], pv
+        wt[t], wt[store] = wt[store], pw
+        ids[t], ids[store] = ids[store], pid
+        through = before + wl + pw  # the pivot's prefix sum (exact)
+        if ((through - 0.5 * pw) - 0.5 * w0) / den <= qa:
+            best, bv, bw = pid, pv, pw
+            before = through
+            lo = store + 1
+        else:
+            succ, sv, sw = pid, pv, pw
+            hi = store
+    return best, bv, bw, before, succ, sv, sw
+
+
+_wselect_nb = _wselect  # replaced by its jitted version in _compiled()
+
+
+def _box_quantiles_select(x: Any, w: Any, bounds: Any, q: Any, out: Any) -> None:  # pragma: no cover
+    """:func:`_box_quantiles` without the sorts, for weights whose running sums are exact (integers >= 0, all
+    of them summing below 2**52; the caller checks) and values without NaN: every prefix sum of the stable order
+    is then the exact integer whatever order it is summed in, so the two elements around each quantile come
+    from a weighted quickselect on (value, index) keys (:func:`_wselect`: the last element whose position is
+    <= q, and its successor), and the interpolation is the same arithmetic. The tails of each group beyond
+    two sampled values (about its 15th and 85th percentile) are copied out in one pass; a quantile is selected
+    within its tail when both its elements lie there, else in the whole group. O(group size)."""
+    n = bounds.shape[0] - 1
+    nq = q.shape[0]
+    big = 0
+    for g in range(n):
+        big = max(big, bounds[g + 1] - bounds[g])
+    v = np.empty(big)
+    wt = np.empty(big)
+    ids = np.empty(big, dtype=np.int64)
+    sample = np.empty(64)
+    for ax in range(2):
+        for g in range(n):
+            a, b = bounds[g], bounds[g + 1]
+            m = b - a
+            imin, imax = 0, 0
+            total = 0.0
+            for i in range(m):
+                xi = x[ax, a + i]
+                total += w[a + i]
+                if xi < x[ax, a + imin]:
+                    imin = i
+                if xi >= x[ax, a + imax]:  # the last of equal maxima: the stable order's last element
+                    imax = i
+            vmin = x[ax, a + imin]
+            if m == 1 or total <= 0:
+                for k in range(nq):
+                    out[g, ax, k] = vmin
+                continue
+            w0, wn = w[a + imin], w[a + imax]
+            den = total - 0.5 * w0 - 0.5 * wn
+            ns = min(64, m)
+            for i in range(ns):
+                sample[i] = x[ax, a + (i * m) // ns]
+            srt = np.sort(sample[:ns])
+            cut = (ns * 3) // 20
+            t_lo, t_hi = srt[cut], srt[ns - 1 - cut]  # about the 15th / 85th percentile of the values
+            # the tails (v < t_lo at the front of the scratch, v > t_hi at its back; each keeps the stable
+            # order's keys, and the middle between them is not needed unless a quantile falls outside them)
+            nlo, nhi = 0, m
+            whigh = 0.0
+            for i in range(m):
+                xi = x[ax, a + i]
+                if xi < t_lo:
+                    v[nlo], wt[nlo], ids[nlo] = xi, w[a + i], i
+                    nlo += 1
+                elif xi > t_hi:
+                    nhi -= 1
+                    v[nhi], wt[nhi], ids[nhi] = xi, w[a + i], i
+                    whigh += w[a + i]
+            tails = True
+            for k in range(nq):
+                qa = q[k]
+                done = False
+                if tails and qa <= 0.5 and nlo > 0:  # in the low tail when one of it fails (the answer precedes)
+                    best, bv, bw, before, succ, sv, sw = _wselect_nb(v, wt, ids, 0, nlo, 0.0, w0, den, qa)
+                    done = succ >= 0
+                elif tails and qa > 0.5 and nhi < m:  # in the high tail when one of it passes
+                    best, bv, bw, before, succ, sv, sw = _wselect_nb(v, wt, ids, nhi, m, total - whigh, w0,
+                                                                     den, qa)
+                    done = best >= 0
+                if not done:  # the whole group (the tails are gone from the scratch then)
+                    tails = False
+                    for i in range(m):
+                        v[i], wt[i], ids[i] = x[ax, a + i], w[a + i], i
+                    best, bv, bw, before, succ, sv, sw = _wselect_nb(v, wt, ids, 0, m, 0.0, w0, den, qa)
+                if best < 0:
+                    res = vmin
+                else:
+                    pj = ((before - 0.5 * bw) - 0.5 * w0) / den
+                    if succ < 0 or pj == qa:
+                        res = bv
+                    else:
+                        p1 = ((before + sw - 0.5 * sw) - 0.5 * w0) / den
+                        res = (sv - bv) / (p1 - pj) * (qa - pj) + bv
+                out[g, ax, k] = res
+
+
+def box_quantiles_exact(x: npt.NDArray[np.float64], w: npt.NDArray[np.float64], bounds: npt.NDArray[np.int64],
+                        q: npt.NDArray[np.float64]) -> npt.NDArray[np.float64] | None:
+    """:func:`box_quantiles` without numpy's sorts (:func:`_box_quantiles_select`), the same bits, or None where
+    the weights' running sums could round (a weight that is not a non-negative integer, a total of 2**52 or
+    more) or a value is NaN: the caller sorts then. Needs numba."""
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    w = np.ascontiguousarray(w, dtype=np.float64)
+    if w.size and (not np.all(w == np.floor(w)) or not w.min() >= 0 or not w.sum() < 2.0**52 or np.isnan(x).any()):
+        return None
+    out = np.empty((bounds.shape[0] - 1, 2, q.shape[0]))
+    ensure_compiled()[6](x, w, np.ascontiguousarray(bounds, dtype=np.int64), np.ascontiguousarray(q, dtype=np.float64),
+                         out)
     return out
 
 
