@@ -79,3 +79,33 @@ def test_edge_points_equal_one_ground_point_call_per_height():
     assert np.isfinite(top).any() and np.isnan(top).any()
     got = cam.ray_plane(cam.rays(np.column_stack([mid, xyxy[:, 3]])) @ cam.R, np.zeros(n))
     assert got.tobytes() == cam.ground_point(np.column_stack([mid, xyxy[:, 3]])).tobytes()
+
+
+def test_edge_centres_many_equal_edge_centres_per_camera():
+    """The centres of several cameras' boxes in one pass have the bits of edge_centres per camera: boxes cut at
+    the top and bottom, heights above a camera, learned and unlearned offsets, a camera without boxes."""
+    from mtmc3d.lift.edges import edge_centres_many
+
+    rng = np.random.default_rng(5)
+    cams = list(CAMS.values())
+    counts = [9, 0, 1, 23]
+    xyxy, size, off = [], [], []
+    for cam, n in zip(cams, counts, strict=True):
+        x0, y0 = rng.uniform(0, 280, n), rng.uniform(0, 200, n)
+        b = np.column_stack([x0, y0, x0 + rng.uniform(5, 40, n), y0 + rng.uniform(5, 40, n)])
+        b[::5, 1] = 0.0
+        b[1::6, 3] = cam.height
+        xyxy.append(b)
+        sz = rng.choice([0.5, 0.6, 1.2], size=(n, 3))
+        sz[:, 2] = rng.choice([0.43, 1.7, 1.9, cam.centre[2] + 0.5], size=n)
+        size.append(sz)
+        o = rng.normal(0, 0.3, (n, 2))
+        o[::3] = np.nan
+        off.append(o)
+    bounds = np.r_[0, np.cumsum(counts)].tolist()
+    foot, top = edge_centres_many(cams, bounds, np.concatenate(xyxy), np.concatenate(size), np.concatenate(off))
+    for k, cam in enumerate(cams):
+        rf, rt = edge_centres(cam, xyxy[k], size[k], off[k])
+        assert rf.tobytes() == foot[bounds[k]:bounds[k + 1]].tobytes()
+        assert rt.tobytes() == top[bounds[k]:bounds[k + 1]].tobytes()
+    assert np.isfinite(top).any() and np.isnan(top).any() and np.isnan(foot).any()

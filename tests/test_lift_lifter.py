@@ -536,3 +536,18 @@ def test_learn_surface_counts_every_pair_of_each_tracks_views(seed):
     assert est
     ref.add(np.array([c for c, _ in est], dtype=np.int64), np.array([e for _, e in est]))
     np.testing.assert_array_equal(lifter.surface.hist, ref.hist)
+
+
+def test_implausible_many_equals_the_check_per_camera():
+    """The plausibility check of all cameras' rows at once flags the rows the per-camera check flags."""
+    gt = _gt([_person(0.0, 0.0), _person(1.5, -1.0), _person(-1.2, 1.4)])
+    _, tracked, _, _ = _frame(gt)
+    rng = np.random.default_rng(2)
+    xy = {c: gt.centre[:len(d), :2] + rng.normal(0, 0.8, (len(d), 2)) for c, d in tracked.items()}
+    first = next(iter(xy))
+    xy[first][0] = np.nan
+    for cfg in (LiftConfig(), LiftConfig(observe_box_edges=False)):
+        many = Lifter(cfg, CAMS)._implausible_many(tracked, xy)
+        one = Lifter(cfg, CAMS)
+        for c, d in tracked.items():
+            np.testing.assert_array_equal(many[c], one._implausible(c, d, xy[c]))

@@ -19,7 +19,7 @@ Cost: two ray-plane intersections per box, O(N); learning keeps one float per sa
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 import numpy.typing as npt
@@ -67,11 +67,11 @@ def edge_points(camera: Camera, xyxy: npt.ArrayLike, height: npt.ArrayLike) -> t
 
 
 def _ray_plane(c: FloatArray, d_world: FloatArray, z: float | FloatArray) -> FloatArray:
-    """:meth:`Camera.ray_plane` from the camera centre ``c`` (3,), the same arithmetic, without its ``errstate``
-    (the caller's)."""
-    s = (z - c[2]) / d_world[:, 2]
+    """:meth:`Camera.ray_plane` from the camera centre ``c`` ((3,), or (N, 3) one per ray), the same
+    arithmetic, without its ``errstate`` (the caller's)."""
+    s = (z - c[..., 2]) / d_world[:, 2]
     s = np.where(s > 0, s, np.nan)
-    return c[:2] + s[:, None] * d_world[:, :2]
+    return c[..., :2] + s[:, None] * d_world[:, :2]
 
 
 def floor_rays(camera: Camera, xy: FloatArray) -> FloatArray:
@@ -93,6 +93,63 @@ def edge_centres(camera: Camera, xyxy: npt.ArrayLike, size: npt.ArrayLike, offse
     off = np.where(np.isfinite(off), off, np.column_stack([half, -half]))
     foot, top = edge_points(camera, xyxy, sz[:, 2])
     return foot + off[:, :1] * floor_rays(camera, foot), top + off[:, 1:] * floor_rays(camera, top)
+
+
+def edge_centres_many(cameras: Sequence[Camera], bounds: Sequence[int], xyxy: npt.ArrayLike, size: npt.ArrayLike,
+                      offsets: npt.ArrayLike) -> tuple[FloatArray, FloatArray]:
+    """:func:`edge_centres` of the boxes of several cameras in one vectorised pass: rows
+    ``bounds[k]:bounds[k + 1]`` of ``xyxy`` (N, 4), ``size`` (N, 3) and ``offsets`` (N, 2) are camera
+    ``cameras[k]``'s. The same values: the arithmetic is row-wise with each row's camera, and the matrix
+    products run per camera (and height) on the rows :func:`edge_points` gives them."""
+    b = np.asarray(xyxy, dtype=np.float64).reshape(-1, 4)
+    sz = np.asarray(size, dtype=np.float64).reshape(-1, 3)
+    off = np.array(offsets, dtype=np.float64).reshape(-1, 2)
+    n = b.shape[0]
+    counts = np.diff(np.asarray(bounds, dtype=np.int64))
+    tab = np.array([[c.cx, c.cy, c.fx, c.fy, c.height - 1, *c.centre] for c in cameras], dtype=np.float64)
+    row = np.repeat(tab, counts, axis=0)  # each row's camera
+    cx, cy, fx, fy, last, ctr = row[:, 0], row[:, 1], row[:, 2], row[:, 3], row[:, 4], row[:, 5:8]
+    h = sz[:, 2]
+    mid = 0.5 * (b[:, 0] + b[:, 2])
+    rays = np.empty((n, 3))  # Camera.rays of the bottom-centre pixels, then of the top-centre pixels
+    rays[:, 0] = (mid - cx) / fx
+    rays[:, 1] = (b[:, 3] - cy) / fy
+    rays[:, 2] = 1.0
+    d_foot = np.empty((n, 3))
+    for k, c in enumerate(cameras):  # the camera-to-world products per camera, as edge_points
+        a, e = int(bounds[k]), int(bounds[k + 1])
+        if e > a:
+            d_foot[a:e] = rays[a:e] @ c.R
+    with np.errstate(divide="ignore", invalid="ignore"):
+        foot = _ray_plane(ctr, d_foot, 0.0)
+        foot[b[:, 3] >= last] = np.nan
+        top = np.full_like(foot, np.nan)
+        rays[:, 1] = (b[:, 1] - cy) / fy
+        d_world = np.empty_like(rays)
+        z_top = np.empty(n)
+        done = np.zeros(n, dtype=bool)
+        below = b[:, 1] > 1
+        for k, c in enumerate(cameras):  # per camera and height, on edge_points' rows
+            a, e = int(bounds[k]), int(bounds[k + 1])
+            hk, bk = h[a:e], below[a:e]
+            for z in sorted(set(hk.tolist())):
+                sel = (hk == z) & bk
+                if np.count_nonzero(sel) and c.centre[2] > z:
+                    rows = a + np.flatnonzero(sel)
+                    d_world[rows] = rays[rows] @ c.R
+                    z_top[rows] = z
+                    done[rows] = True
+        if np.count_nonzero(done):
+            top[done] = _ray_plane(ctr[done], d_world[done], z_top[done])
+        half = 0.25 * (sz[:, 0] + sz[:, 1])
+        off = np.where(np.isfinite(off), off, np.column_stack([half, -half]))
+        return (foot + off[:, :1] * _floor_rays(ctr, foot), top + off[:, 1:] * _floor_rays(ctr, top))
+
+
+def _floor_rays(c: FloatArray, xy: FloatArray) -> FloatArray:
+    """:func:`floor_rays` from camera centres ``c`` ((3,) or (N, 3) per row), without its ``errstate``."""
+    d = xy - c[..., :2]
+    return d / np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-9)[:, None]
 
 
 class EdgeOffsets:

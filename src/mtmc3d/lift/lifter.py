@@ -64,7 +64,7 @@ from mtmc3d.lift.boxfit import (
 )
 from mtmc3d.lift.boxyaw import silhouette_yaw
 from mtmc3d.lift.config import LiftConfig
-from mtmc3d.lift.edges import edge_centres, floor_rays
+from mtmc3d.lift.edges import edge_centres_many, floor_rays
 from mtmc3d.lift.footprint import MIN_ASPECT, AxisCalibration, footprint_yaws, principal_axes
 from mtmc3d.lift.fusion import fuse_boxes
 from mtmc3d.lift.pointcloud import Clouds, PixelGeometry, camera_samples, segment_index
@@ -337,9 +337,8 @@ class Lifter:
                 a, b = int(span[ci]), int(span[ci + 1])
                 if b > a:
                     out[cam][row_r[a:b]] = pos[a:b]
-            for cam in out:
-                if len(tracked[cam]):
-                    out[cam][self._implausible(cam, tracked[cam], out[cam])] = np.nan
+            for cam, bad in self._implausible_many(tracked, out).items():
+                out[cam][bad] = np.nan
         self._raw_pos = {}
         if nrows and self.config.surface_depth:
             far = np.zeros(nrows, dtype=bool)
@@ -470,15 +469,34 @@ class Lifter:
         ``observe_foot_factor`` times the class's footprint diagonal (the mask found an occluder); with
         ``observe_box_edges`` from both of the centres the box's edges give (:func:`mtmc3d.lift.edges.edge_centres`;
         a row with neither edge, both cut by the image border, is not checked)."""
-        c = self.cameras[cam]
-        n = len(dets)
-        size = self.priors.size[dets.class_id]
+        return self._implausible_many({cam: dets}, {cam: xy})[cam]
+
+    def _implausible_many(self, tracked: Mapping[str, Detections], xy: Mapping[str, npt.NDArray[np.float64]]
+                          ) -> dict[str, npt.NDArray[np.bool_]]:
+        """:meth:`_implausible` of the rows of every camera of ``tracked`` (depth positions ``xy[camera]``) in one
+        vectorised pass (each row with its camera's parameters; the matrix products per camera, on the rows the
+        per-camera check gives them): camera -> (N_cam,) bool."""
+        names = [c for c in tracked if len(tracked[c])]
+        out = {c: np.zeros(len(tracked[c]), dtype=bool) for c in tracked}
+        if not names:
+            return out
+        cams = [self.cameras[c] for c in names]
+        counts = np.array([len(tracked[c]) for c in names], dtype=np.int64)
+        bounds = np.zeros(len(names) + 1, dtype=np.int64)
+        np.cumsum(counts, out=bounds[1:])
+        cls = np.concatenate([tracked[c].class_id for c in names])
+        xyxy = np.concatenate([tracked[c].xyxy for c in names])
+        p = np.concatenate([xy[c] for c in names])
+        n = p.shape[0]
+        size = self.priors.size[cls]
+        tab = np.array([[*c.centre, c.fy, c.cy] for c in cams], dtype=np.float64)
+        row = np.repeat(tab, counts, axis=0)  # each row's camera
         with np.errstate(divide="ignore", invalid="ignore"):
             # the prior box's vertical extent in the image, from its near and far edge along the line of sight
             # (the footprint's half-diagonal either side of the position), at floor and top height
-            xy0 = np.where(np.isnan(xy), 0.0, xy)  # np.nan_to_num's values (inf -> the largest finite float)
+            xy0 = np.where(np.isnan(p), 0.0, p)  # np.nan_to_num's values (inf -> the largest finite float)
             np.minimum(np.maximum(xy0, -_FMAX, out=xy0), _FMAX, out=xy0)
-            d = xy0 - c.centre[:2]
+            d = xy0 - row[:, :2]
             u = d / np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-9)[:, None]
             r = 0.5 * np.hypot(size[:, 0], size[:, 1])
             ru = r[:, None] * u
@@ -487,24 +505,33 @@ class Lifter:
             pts[:, 2:, :2] = (xy0 + ru)[:, None, :]  # far edge
             pts[:, 0::2, 2] = 0.0  # floor height
             pts[:, 1::2, 2] = size[:, 2:3]  # top height
-            Xc = pts.reshape(-1, 3) @ c.R.T + c.t  # Camera.project's image rows, the same arithmetic
+            Xc = np.empty((4 * n, 3))
+            flat = pts.reshape(-1, 3)
+            for k, c in enumerate(cams):  # Camera.project's camera frame, per camera on its 4 N_cam rows
+                a, e = 4 * int(bounds[k]), 4 * int(bounds[k + 1])
+                Xc[a:e] = flat[a:e] @ c.R.T + c.t
             zc = Xc[:, 2].reshape(n, 4)
-            v = (c.fy * Xc[:, 1] / Xc[:, 2] + c.cy).reshape(n, 4)
+            v = (np.repeat(row[:, 3], 4) * Xc[:, 1] / Xc[:, 2] + np.repeat(row[:, 4], 4)).reshape(n, 4)
             expected = np.where(np.logical_and.reduce(zc > 0, axis=1),
                                 np.maximum.reduce(v, axis=1) - np.minimum.reduce(v, axis=1), np.inf)
-            px = dets.xyxy[:, 3] - dets.xyxy[:, 1]
+            px = xyxy[:, 3] - xyxy[:, 1]
             bad = expected * self.config.observe_range_factor < px
             room = self.config.observe_foot_factor * np.hypot(size[:, 0], size[:, 1])
             if self.config.observe_box_edges:
-                foot, top = edge_centres(c, dets.xyxy, size, self.priors.edge_offset[dets.class_id])
-                d0 = np.hypot(xy[:, 0] - foot[:, 0], xy[:, 1] - foot[:, 1])
-                d1 = np.hypot(xy[:, 0] - top[:, 0], xy[:, 1] - top[:, 1])
+                foot, top = edge_centres_many(cams, bounds.tolist(), xyxy, size, self.priors.edge_offset[cls])
+                d0 = np.hypot(p[:, 0] - foot[:, 0], p[:, 1] - foot[:, 1])
+                d1 = np.hypot(p[:, 0] - top[:, 0], p[:, 1] - top[:, 1])
                 k0, k1 = np.isfinite(d0), np.isfinite(d1)  # no edge to check against (both cut): the depth stands
                 bad |= (k0 | k1) & ~((k0 & (d0 <= room)) | (k1 & (d1 <= room)))
             else:
-                bad |= np.hypot(*(xy - c.ground_point(dets.bottom_centre)).T) > room
-        self.stats["observe_implausible"] += int(np.count_nonzero(bad & np.isfinite(xy[:, 0]) & np.isfinite(xy[:, 1])))
-        return bad
+                for k, (name, c) in enumerate(zip(names, cams, strict=True)):
+                    a, e = int(bounds[k]), int(bounds[k + 1])
+                    g = c.ground_point(tracked[name].bottom_centre)
+                    bad[a:e] |= np.hypot(*(p[a:e] - g).T) > room[a:e]
+        self.stats["observe_implausible"] += int(np.count_nonzero(bad & np.isfinite(p[:, 0]) & np.isfinite(p[:, 1])))
+        for k, name in enumerate(names):
+            out[name] = bad[int(bounds[k]):int(bounds[k + 1])]
+        return out
 
     def update(self, frame: int, tracks: GlobalTracks, tracked: Mapping[str, Detections],
                depth_source: DepthSource | None = None, mask_source: MaskSource | None = None) -> Boxes3D:
