@@ -137,7 +137,7 @@ def _steps(step: npt.ArrayLike | None, n: int) -> IntArray:
     if step is None:
         return np.ones(n, dtype=np.int64)
     st = np.asarray(step, dtype=np.int64).reshape(-1)
-    if st.shape[0] != n or np.any(st < 1):
+    if st.shape[0] != n or np.count_nonzero(st < 1):
         raise ValueError(f"segment: expected {n} sampling steps >= 1, got {st!r}")
     return st
 
@@ -316,11 +316,13 @@ class DepthSegmenter:
         histogram grid (``mode_samples`` below the mask budget) its mask is computed per box on the mask grid.
         With the numba kernels the whole of it is one compiled call (:meth:`_masks_compiled`)."""
         n = len(roi)
-        cls = np.clip(np.asarray(class_id, dtype=np.int64), 0, self.class_diag.shape[0] - 1)
+        # np.clip's values without its Python wrapper
+        cls = np.minimum(np.maximum(np.asarray(class_id, dtype=np.int64), 0), self.class_diag.shape[0] - 1)
         area = (roi[:, 2] - roi[:, 0]) * (roi[:, 3] - roi[:, 1])
         mstep = np.maximum(st, np.sqrt(area / self.mode_samples).astype(np.int64))  # histogram sampling
-        if (n and self.kernels != "numpy" and depth.dtype in (np.float32, np.float64) and np.array_equal(mstep, st)
-                and roi[:, 2].max() <= depth.shape[1] and roi[:, 3].max() <= depth.shape[0]):
+        if (n and self.kernels != "numpy" and depth.dtype in (np.float32, np.float64)
+                and not np.count_nonzero(mstep != st)
+                and not np.count_nonzero((roi[:, 2] > depth.shape[1]) | (roi[:, 3] > depth.shape[0]))):
             from mtmc3d.lift.kernels import usable
 
             if usable(self.kernels):

@@ -117,10 +117,10 @@ def gather(frame: int, camera_ids: Sequence[str], cameras: Mapping[str, Camera],
         if np.any(tid >= KEY_STRIDE):
             raise SceneFormatError(f"{where(camera=cam, frame=frame, field='track_id')}: local id "
                                    f"{int(tid.max())} exceeds {KEY_STRIDE - 1}")
-        v = tid[valid]
-        uniq, counts = np.unique(v, return_counts=True)
-        if np.any(counts > 1):
-            dup = int(uniq[np.argmax(counts > 1)])
+        v = np.sort(tid[valid])
+        twice = v[1:] == v[:-1]  # a local id in more than one row (sorted: the smallest such first)
+        if np.count_nonzero(twice):
+            dup = int(v[1:][twice][0])
             raise SceneFormatError(f"{where(camera=cam, frame=frame, field='track_id')}: local id {dup} "
                                    "appears in more than one row")
         if dets.embedding is not None and len(dets):

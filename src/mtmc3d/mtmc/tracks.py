@@ -163,6 +163,7 @@ class TrackBook:
         np.add.at(votes, (label[sel], obs.class_id[sel]), 1)
         keys = obs.key
         a = self.config.appearance_momentum
+        max_speed = np.asarray(self.config.max_speed)
         for k, (track, m) in enumerate(matches):
             m = np.asarray(m, dtype=np.int64)
             track.members = m
@@ -181,7 +182,7 @@ class TrackBook:
                 dt = (frame - track.last_frame) / self.fps
                 b = self.config.velocity_gain
                 track.velocity = (1.0 - b) * track.velocity + b * (z - track.xy) / dt
-                cap = float(np.asarray(self.config.max_speed)[int(np.argmax(track.class_votes + votes[k]))])
+                cap = float(max_speed[int(np.argmax(track.class_votes + votes[k]))])
                 sp = float(np.hypot(*track.velocity))
                 if sp > cap:
                     track.velocity *= cap / sp
