@@ -63,9 +63,15 @@ def test_step_quantiles_leave_nan_and_negative_weights_to_numpy():
     bad_v[7] = np.nan
     bad_w = weights.copy()
     bad_w[3] = -1.0
-    for v, w in ((bad_v, weights), (values, bad_w)):
+    inf_w, huge_w = weights.copy(), weights.copy()
+    inf_w[5] = np.inf
+    huge_w[:] = 1e299
+    for v, w in ((bad_v, weights), (values, bad_w), (values, inf_w), (values, huge_w)):
         assert observe_kernels.step_quantiles(v, w, obj, 5, q) is None
-        _same(grouped_step_quantiles(v, w, obj, 5, q), grouped_step_quantiles(v, w, obj, 5, q, compiled=True))
+        with np.errstate(invalid="ignore"):
+            _same(grouped_step_quantiles(v, w, obj, 5, q), grouped_step_quantiles(v, w, obj, 5, q, compiled=True))
+    assert observe_kernels.step_quantiles(values, weights, obj, 4, q) is None  # a group outside 0..n-1
+    assert observe_kernels.step_quantiles(values, weights, obj, 5, np.array([0.5, np.nan])) is None
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])

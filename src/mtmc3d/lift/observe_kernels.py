@@ -96,10 +96,20 @@ def _compiled() -> tuple[Any, Any, Any, Any]:
 
 
 # ---------------------------------------------------------------------------------------- step quantiles
-def _step_quantiles(values: Any, weights: Any, obj: Any, n: int, q: Any, out: Any) -> None:  # pragma: no cover
+def _step_quantiles(values: Any, weights: Any, obj: Any, n: int, q: Any, out: Any) -> bool:  # pragma: no cover
     """In place: ``out`` (n, len(q)), pre-filled with NaN, the step quantiles of each non-empty group (see
-    the module docstring; ``weights`` finite and >= 0, ``values`` and ``q`` without NaN)."""
+    the module docstring; ``q`` without NaN). Returns False, writing nothing, where a value is NaN, a weight
+    negative or not finite, the weights' total 1e300 or more (it keeps the cumulative weights finite: no NaN
+    totals) or a group index outside ``0..n-1``."""
     m = values.shape[0]
+    total = 0.0
+    for i in range(m):
+        wi = weights[i]
+        if np.isnan(values[i]) or not (wi >= 0.0) or not np.isfinite(wi) or obj[i] < 0 or obj[i] >= n:
+            return False
+        total += wi
+    if m and not total < 1e300:
+        return False
     counts = np.zeros(n, dtype=np.int64)
     grouped = True  # obj non-decreasing: the stable grouping is the identity
     for i in range(m):
@@ -169,6 +179,7 @@ def _step_quantiles(values: Any, weights: Any, obj: Any, n: int, q: Any, out: An
                             break
                         c += 1
             out[g, j] = x
+    return True
 
 
 _select_nb = _kth  # replaced by its jitted version in _compiled()
@@ -182,12 +193,13 @@ def step_quantiles(values: npt.NDArray[np.float64], weights: npt.NDArray[np.floa
     values = np.ascontiguousarray(values, dtype=np.float64)
     weights = np.ascontiguousarray(weights, dtype=np.float64)
     obj = np.ascontiguousarray(obj, dtype=np.int64)
-    if values.size and (np.isnan(values).any() or not (weights >= 0).all() or not np.isfinite(weights).all()
-                        or not float(weights.sum()) < 1e300 or obj.min() < 0 or obj.max() >= n
-                        or np.isnan(q).any()):
-        return None  # (the sum bound keeps the cumulative weights finite: no NaN totals)
+    q = np.ascontiguousarray(q, dtype=np.float64)
+    if np.isnan(q).any():
+        return None
     out = np.full((n, q.shape[0]), np.nan)
-    _compiled()[0](values, weights, obj, int(n), np.ascontiguousarray(q, dtype=np.float64), out)
+    # the kernel checks the other inputs first (one pass) and declines where they are outside what it takes
+    if not _compiled()[0](values, weights, obj, int(n), q, out):
+        return None
     return out
 
 
