@@ -28,7 +28,9 @@ from numpy. O(objects x angles x points), against the numpy path's partition of 
 :func:`box_quantiles` measures the extents of many clusters at their yaws (``boxfit.box_quantiles_many``):
 given each cluster's sort along its local X and Y (numpy's), the stable order where values tie, the weighted
 quantiles' interpolation and the weights' running sum continued over the clusters as the numpy path's one
-``np.cumsum``; bit for bit that path. O(points) after the sorts.
+``np.cumsum``; bit for bit that path. O(points) after the sorts. :func:`box_quantiles_exact` gives the same
+bits without the sorts where the weights are non-negative integers (their running sums are then exact in any
+order): a weighted quickselect on (value, index) keys within each cluster's sampled tails. O(points).
 
 :func:`voxelize` and :func:`gather_clusters` are ``boxfit.select_clusters``' voxels (numbered in the
 lexicographic (object, voxel key) order of its ``np.unique``, from a hash table of each object's keys and a
