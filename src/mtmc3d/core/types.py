@@ -85,10 +85,14 @@ def is_pedestrian(class_ids: npt.ArrayLike) -> npt.NDArray[np.bool_]:
 
 def _as_array(name: str, value: Any, dtype: Any, shape: tuple[int | None, ...], owner: str) -> np.ndarray:
     arr = np.asarray(value, dtype=dtype)
-    if arr.ndim != len(shape) or any(s is not None and s != a for s, a in zip(shape, arr.shape, strict=False)):
-        want = "(" + ", ".join("N" if s is None else str(s) for s in shape) + ")"
-        raise ValueError(f"{owner}.{name}: expected shape {want}, got {arr.shape}")
-    return arr
+    if arr.ndim == len(shape):
+        for s, a in zip(shape, arr.shape, strict=True):  # (a loop: this runs for every struct built)
+            if s is not None and s != a:
+                break
+        else:
+            return arr
+    want = "(" + ", ".join("N" if s is None else str(s) for s in shape) + ")"
+    raise ValueError(f"{owner}.{name}: expected shape {want}, got {arr.shape}")
 
 
 def _check_rows(owner: str, n: int, **arrays: np.ndarray | None) -> None:

@@ -29,6 +29,7 @@ refits of the line fit; negligible next to DBSCAN.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -117,7 +118,7 @@ class YawRefiner:
         ids = np.asarray(track_ids, dtype=np.int64)
         pos = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
         for tid, (x, y) in zip(ids.tolist(), pos.tolist(), strict=True):
-            if not (np.isfinite(x) and np.isfinite(y)):
+            if not (math.isfinite(x) and math.isfinite(y)):  # Python floats: math's test, as numpy's
                 continue
             st = self._tracks.get(tid)
             line = self.window > self.interval
