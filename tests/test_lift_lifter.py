@@ -206,7 +206,8 @@ def test_yaw_source_ground_uses_the_track_ground_point():
                                                               (800, 2400, 0, 800)])
 def test_view_cap(per_view, total, views, expected):
     lifter = Lifter(LiftConfig(max_pixels_per_view=per_view, max_pixels_per_object=total), CAMS)
-    assert lifter._view_cap(views) == expected
+    assert lifter._view_caps(np.array([views])).tolist() == [expected]
+    assert lifter._view_caps(np.zeros(0, dtype=np.int64)).shape == (0,)
 
 
 @pytest.mark.parametrize("static_yaw", ["default", "footprint"])
@@ -542,3 +543,70 @@ def test_a_moving_vehicle_seen_from_above_takes_its_principal_axis_once_steadier
     assert np.isnan(got[0]) and np.isfinite(got[-1])
     assert abs((got[-1] - true + np.pi / 2) % np.pi - np.pi / 2) < np.radians(3)
     assert LiftConfig().moving_axis_lag > 0
+
+
+def _surface_reference(lifter: Lifter, tracks: GlobalTracks, raw: dict, xy: np.ndarray, u: np.ndarray,
+                       lim2: float) -> list[tuple[int, float]]:
+    """The pairwise surface-depth estimates per track, one track at a time (the loop the Lifter vectorises)."""
+    out = []
+    for t in range(len(tracks)):
+        k = [raw[m] for m in tracks.members(t) if m in raw]
+        for i in range(len(k)):
+            for j in range(i + 1, len(k)):
+                du = u[k[i]] - u[k[j]]
+                nn = float(du @ du)
+                if nn >= lim2:
+                    out.append((int(tracks.class_id[t]), float((xy[k[i]] - xy[k[j]]) @ du) / nn))
+    return out
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_learn_surface_counts_every_pair_of_each_tracks_views(seed):
+    """_learn_surface counts the estimates of all view pairs of each track (tracks of 1-5 views, views without
+    a kept position skipped, rows outside the camera's rows ignored) into the histograms, as the per-track
+    loop does."""
+    rng = np.random.default_rng(seed)
+    cams = sorted(CAMS)
+    nrows = {c: 8 for c in cams}
+    lifter = Lifter(LiftConfig(surface_min_angle=5.0), CAMS)
+    lifter.surface = type(lifter.surface)(6, min_samples=1)
+    ref = type(lifter.surface)(6, min_samples=1)
+    kept = [(c, r) for c in cams for r in range(nrows[c]) if rng.random() < 0.8]
+    xy = rng.uniform(-3, 3, size=(len(kept), 2))
+    ang = rng.uniform(-np.pi, np.pi, len(kept))
+    u = np.stack([np.cos(ang), np.sin(ang)], axis=1)
+    raw = {m: j for j, m in enumerate(kept)}
+    lifter._raw_pos = {c: np.full(nrows[c], -1, dtype=np.intp) for c in cams}
+    for (c, r), j in raw.items():
+        lifter._raw_pos[c][r] = j
+    lifter._raw_xy, lifter._raw_u = xy, u
+    members, free = [], [(c, r) for c in cams for r in range(nrows[c])]
+    rng.shuffle(free)
+    while free:
+        k = int(rng.integers(1, 6))
+        members.append(free[:k] + ([(cams[0], 99)] if rng.random() < 0.1 else []))
+        free = free[k:]
+    n = len(members)
+    tracks = GlobalTracks.from_members(np.arange(n), rng.integers(0, 6, n), rng.normal(size=(n, 2)), np.ones(n),
+                                       members, camera_ids=cams)
+    lifter._learn_surface(tracks)
+    lim2 = (2.0 * np.sin(0.5 * np.radians(5.0))) ** 2
+    est = _surface_reference(lifter, tracks, raw, xy, u, lim2)
+    assert est
+    ref.add(np.array([c for c, _ in est], dtype=np.int64), np.array([e for _, e in est]))
+    np.testing.assert_array_equal(lifter.surface.hist, ref.hist)
+
+
+def test_implausible_many_equals_the_check_per_camera():
+    """The plausibility check of all cameras' rows at once flags the rows the per-camera check flags."""
+    gt = _gt([_person(0.0, 0.0), _person(1.5, -1.0), _person(-1.2, 1.4)])
+    _, tracked, _, _ = _frame(gt)
+    rng = np.random.default_rng(2)
+    xy = {c: gt.centre[:len(d), :2] + rng.normal(0, 0.8, (len(d), 2)) for c, d in tracked.items()}
+    first = next(iter(xy))
+    xy[first][0] = np.nan
+    for cfg in (LiftConfig(), LiftConfig(observe_box_edges=False)):
+        many = Lifter(cfg, CAMS)._implausible_many(tracked, xy)
+        one = Lifter(cfg, CAMS)
+        for c, d in tracked.items():
+            np.testing.assert_array_equal(many[c], one._implausible(c, d, xy[c]))

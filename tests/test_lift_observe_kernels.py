@@ -63,9 +63,15 @@ def test_step_quantiles_leave_nan_and_negative_weights_to_numpy():
     bad_v[7] = np.nan
     bad_w = weights.copy()
     bad_w[3] = -1.0
-    for v, w in ((bad_v, weights), (values, bad_w)):
+    inf_w, huge_w = weights.copy(), weights.copy()
+    inf_w[5] = np.inf
+    huge_w[:] = 1e299
+    for v, w in ((bad_v, weights), (values, bad_w), (values, inf_w), (values, huge_w)):
         assert observe_kernels.step_quantiles(v, w, obj, 5, q) is None
-        _same(grouped_step_quantiles(v, w, obj, 5, q), grouped_step_quantiles(v, w, obj, 5, q, compiled=True))
+        with np.errstate(invalid="ignore"):
+            _same(grouped_step_quantiles(v, w, obj, 5, q), grouped_step_quantiles(v, w, obj, 5, q, compiled=True))
+    assert observe_kernels.step_quantiles(values, weights, obj, 4, q) is None  # a group outside 0..n-1
+    assert observe_kernels.step_quantiles(values, weights, obj, 5, np.array([0.5, np.nan])) is None
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
@@ -120,6 +126,23 @@ def test_camera_samples_compiled_equal_numpy(seed, dtype):
             for a, b in zip(ref, camera_samples(g, depth, roi, masks, step, views, caps, spacing, compiled=True,
                                                 **kw), strict=True):
                 _same(a, b)
+            # the masks laid end to end (as the compiled segmenter leaves them): the same samples
+            flat, offsets = _flat(masks)
+            got = observe_kernels.flat_camera_samples(depth, roi, flat, offsets, step, views, caps, spacing,
+                                                      g.camera.fx, stride, 0.1, 80.0)
+            assert got is not None
+            for a, b in zip(ref, got, strict=True):
+                _same(a, b)
+            for a, b in zip(ref, camera_samples(g, depth, roi, masks, step, views, caps, spacing, compiled=True,
+                                                flat=(flat, offsets), **kw), strict=True):
+                _same(a, b)
+
+
+def _flat(masks):
+    """The masks laid end to end and their offsets (MaskSet.flat)."""
+    offsets = np.zeros(len(masks) + 1, dtype=np.int64)
+    np.cumsum([m.size for m in masks], out=offsets[1:])
+    return np.concatenate([m.ravel() for m in masks]), offsets
 
 
 def test_camera_samples_compiled_resamples_and_handles_no_views():
@@ -147,6 +170,9 @@ def test_camera_samples_mismatched_mask_left_to_numpy():
     masks[2] = np.ones((masks[2].shape[0] + 1, masks[2].shape[1]), dtype=bool)
     assert observe_kernels.camera_samples(depth, rois, masks, steps, [2], [0], [np.inf], g.camera.fx, 1, 0.1,
                                           80.0) is None
+    flat, offsets = _flat(masks)  # the laid-out masks disagree with the crops' grids: declined too
+    assert observe_kernels.flat_camera_samples(depth, np.array(rois), flat, offsets, np.array(steps), [2], [0],
+                                               [np.inf], g.camera.fx, 1, 0.1, 80.0) is None
     roi, step = np.array(rois, dtype=np.int64), np.array(steps, dtype=np.int64)
     for compiled in (False, True):
         with pytest.raises(ValueError, match="does not match"):
@@ -178,12 +204,12 @@ def test_observe_with_and_without_kernels():
     assert sum(int(np.isfinite(pa[c][:, 0]).sum()) for c in pa) >= 6
     for c in pa:
         _same(pa[c], pb[c])
-    assert oa[1].keys() == ob[1].keys()
-    for k in oa[1]:
-        (p1, w1), *_ = oa[1][k]
-        (p2, w2), *_ = ob[1][k]
-        _same(p1, p2)
-        _same(w1, w2)
+    assert oa.lut.keys() == ob.lut.keys()
+    for c in oa.lut:
+        np.testing.assert_array_equal(oa.lut[c], ob.lut[c])
+    for a, b in ((oa.clouds.points, ob.clouds.points), (oa.clouds.weights, ob.clouds.weights),
+                 (oa.clouds.bounds, ob.clouds.bounds), (oa.slot, ob.slot), (oa.caps, ob.caps)):
+        _same(a, b)
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2, 3, 4])
@@ -214,6 +240,15 @@ def test_segment_kernel_claims_equal_numpy(seed):
     assert sum(int(m.sum()) for m in masks[0]) > 0
     for a, b in zip(*masks, strict=True):
         _same(a, b)
+    # the compiled masks are views of one buffer, which the MaskSet carries for the sampling
+    got = DepthSegmenter(diag, mode_samples=10**6, depth_bin=0.5, kernels="numba").segment(
+        CameraView(g, 0, depth), xyxy, cls, st)
+    assert got.flat is not None
+    buf, offsets = got.flat
+    for k, m in enumerate(got.masks):
+        _same(buf[offsets[k]:offsets[k + 1]], m.ravel())
+    assert DepthSegmenter(diag, mode_samples=10**6, depth_bin=0.5, kernels="numpy").segment(
+        CameraView(g, 0, depth), xyxy, cls, st).flat is None
 
 
 

@@ -17,7 +17,8 @@ view the masked pixel count and :func:`~mtmc3d.lift.pointcloud.choose_stride`, t
 (summed in order, as ``np.bincount``) and the spacing bound that may lower the stride, then the samples at
 the final strides (every ``f``-th mask row and column where the mask is set and the depth, as float64, lies
 strictly within ``(depth_min, depth_max)``; NaN fails), in view order and row-major within a view. The masks
-are passed laid end to end. O(mask cells).
+are passed laid end to end (:func:`flat_camera_samples` takes them as the compiled depth segmenter laid them
+out, :attr:`mtmc3d.lift.segment.MaskSet.flat`, with no Python step per view). O(mask cells).
 
 :func:`group_sums` and :func:`projections` are the per-point steps of
 :func:`mtmc3d.lift.boxfit.view_positions` around its quantiles, for clouds laid end to end: per cloud the
@@ -95,10 +96,20 @@ def _compiled() -> tuple[Any, Any, Any, Any]:
 
 
 # ---------------------------------------------------------------------------------------- step quantiles
-def _step_quantiles(values: Any, weights: Any, obj: Any, n: int, q: Any, out: Any) -> None:  # pragma: no cover
+def _step_quantiles(values: Any, weights: Any, obj: Any, n: int, q: Any, out: Any) -> bool:  # pragma: no cover
     """In place: ``out`` (n, len(q)), pre-filled with NaN, the step quantiles of each non-empty group (see
-    the module docstring; ``weights`` finite and >= 0, ``values`` and ``q`` without NaN)."""
+    the module docstring; ``q`` without NaN). Returns False, writing nothing, where a value is NaN, a weight
+    negative or not finite, the weights' total 1e300 or more (it keeps the cumulative weights finite: no NaN
+    totals) or a group index outside ``0..n-1``."""
     m = values.shape[0]
+    total = 0.0
+    for i in range(m):
+        wi = weights[i]
+        if np.isnan(values[i]) or not (wi >= 0.0) or not np.isfinite(wi) or obj[i] < 0 or obj[i] >= n:
+            return False
+        total += wi
+    if m and not total < 1e300:
+        return False
     counts = np.zeros(n, dtype=np.int64)
     grouped = True  # obj non-decreasing: the stable grouping is the identity
     for i in range(m):
@@ -168,6 +179,7 @@ def _step_quantiles(values: Any, weights: Any, obj: Any, n: int, q: Any, out: An
                             break
                         c += 1
             out[g, j] = x
+    return True
 
 
 _select_nb = _kth  # replaced by its jitted version in _compiled()
@@ -181,12 +193,13 @@ def step_quantiles(values: npt.NDArray[np.float64], weights: npt.NDArray[np.floa
     values = np.ascontiguousarray(values, dtype=np.float64)
     weights = np.ascontiguousarray(weights, dtype=np.float64)
     obj = np.ascontiguousarray(obj, dtype=np.int64)
-    if values.size and (np.isnan(values).any() or not (weights >= 0).all() or not np.isfinite(weights).all()
-                        or not float(weights.sum()) < 1e300 or obj.min() < 0 or obj.max() >= n
-                        or np.isnan(q).any()):
-        return None  # (the sum bound keeps the cumulative weights finite: no NaN totals)
+    q = np.ascontiguousarray(q, dtype=np.float64)
+    if np.isnan(q).any():
+        return None
     out = np.full((n, q.shape[0]), np.nan)
-    _compiled()[0](values, weights, obj, int(n), np.ascontiguousarray(q, dtype=np.float64), out)
+    # the kernel checks the other inputs first (one pass) and declines where they are outside what it takes
+    if not _compiled()[0](values, weights, obj, int(n), q, out):
+        return None
     return out
 
 
@@ -291,6 +304,42 @@ def camera_samples(depth: npt.NDArray[np.floating], roi: list[list[int]], masks:
             parts.append(mk.ravel())
             off += mh * mw
     flat = np.concatenate(parts) if parts else np.zeros(0, dtype=np.bool_)
+    sp = np.asarray(max_spacing, dtype=np.float64).reshape(nv)
+    rows, cols, z, counts, f = _compiled()[1](np.ascontiguousarray(depth), np.ascontiguousarray(flat, dtype=np.bool_),
+                                              meta, sp, float(fx), float(depth_min), float(depth_max))
+    eff = (meta[:, 5] * f).astype(np.float64)
+    return rows, cols, z, counts, eff * eff
+
+
+def flat_camera_samples(depth: npt.NDArray[np.floating], roi: npt.NDArray[np.int64], flat: npt.NDArray[np.bool_],
+                        offsets: npt.NDArray[np.int64], steps: npt.NDArray[np.int64], views: Sequence[int],
+                        max_pixels: Sequence[int], max_spacing: Sequence[float], fx: float, stride: int,
+                        depth_min: float, depth_max: float
+                        ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.float64],
+                                   npt.NDArray[np.int64], npt.NDArray[np.float64]] | None:
+    """:func:`camera_samples` of masks laid end to end in ``flat`` (mask ``k`` at ``offsets[k]:offsets[k +
+    1]``, row-major on the grid of crop ``roi[k]`` (N, 4) at step ``steps[k]``): no per-view Python; the same
+    result, or None where a crop or a cap is outside what the kernel takes (the caller lays the masks out
+    again then)."""
+    H, W = depth.shape
+    v = np.asarray(views, dtype=np.intp).reshape(-1)
+    nv = v.shape[0]
+    r = np.asarray(roi, dtype=np.int64).reshape(-1, 4)[v]
+    s = np.asarray(steps, dtype=np.int64).reshape(-1)[v]
+    cap = np.asarray(max_pixels, dtype=np.int64).reshape(nv)
+    x0, y0, x1, y1 = r[:, 0], r[:, 1], r[:, 2], r[:, 3]
+    if not np.all((x0 >= 0) & (y0 >= 0) & (s >= 1) & (cap <= 2**31) & (x1 >= x0) & (y1 >= y0)
+                  & (x1 <= W) & (y1 <= H)):
+        return None
+    meta = np.empty((nv, 8), dtype=np.int64)
+    meta[:, 0] = np.asarray(offsets, dtype=np.int64)[v]
+    meta[:, 1] = -(-(y1 - y0) // s)
+    meta[:, 2] = -(-(x1 - x0) // s)
+    if np.any(meta[:, 1] * meta[:, 2] != np.asarray(offsets)[v + 1] - meta[:, 0]):
+        return None
+    meta[:, 3], meta[:, 4], meta[:, 5] = x0, y0, s
+    meta[:, 6] = -(-int(stride) // s)
+    meta[:, 7] = cap
     sp = np.asarray(max_spacing, dtype=np.float64).reshape(nv)
     rows, cols, z, counts, f = _compiled()[1](np.ascontiguousarray(depth), np.ascontiguousarray(flat, dtype=np.bool_),
                                               meta, sp, float(fx), float(depth_min), float(depth_max))
