@@ -81,3 +81,25 @@ def test_prepared_frames_not_taken_leave_the_reused_depth_frames_intact(scene: P
         np.testing.assert_array_equal(a.centre, b.centre)
         np.testing.assert_array_equal(a.size, b.size)
         np.testing.assert_array_equal(a.track_id, b.track_id)
+
+
+def test_blas_threads_are_limited_during_the_run_and_results_do_not_depend_on_it(scene: Path, tmp_path: Path):
+    """run.blas_threads = 1 (default): BLAS runs one thread inside the frame loop and the process's own setting
+    is back afterwards; 0 leaves the libraries' default; same submission bytes."""
+    from threadpoolctl import threadpool_info
+
+    def blas() -> list[int]:
+        return [i["num_threads"] for i in threadpool_info() if i.get("user_api") == "blas"]
+
+    before = blas()
+    out, seen = {}, {}
+    for n in (1, 0):
+        cfg = PipelineConfig().with_overrides({"perception.embedder": "files", "run.blas_threads": n})
+        with Pipeline(cfg, Scene.open(scene), scene / "detections", scene_id=5) as pipe:
+            path = tmp_path / f"blas{n}.txt"
+            pipe.run(path, None, progress=False, on_frame=lambda _res, n=n: seen.setdefault(n, blas()))
+        out[n] = path.read_bytes()
+        assert blas() == before
+    if before:  # a BLAS threadpool threadpoolctl can see
+        assert set(seen[1]) == {1} and seen[0] == before
+    assert out[1] and out[1] == out[0]

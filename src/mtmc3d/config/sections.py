@@ -36,6 +36,10 @@ class RunConfig:
                                  "raising it trades recall for precision", lo=0.0, hi=1.0)
     camera_workers: int = param(1, "threads for per-camera work inside a scene (detection parsing, depth reads, "
                                 "appearance); results do not depend on it", lo=1, hi=64, advanced=True)
+    blas_threads: int = param(1, "BLAS / OpenMP threads while tracking (threadpoolctl), as in the batch workers "
+                              "and benchmarks/: the tracker's matrix products are small, and idle BLAS threads "
+                              "can spin on the core the tracker's own threads need; 0 = the libraries' default; "
+                              "results do not depend on it", lo=0, advanced=True)
     depth_regions: bool = param(True, "decode only the depth chunks that this frame's tracked boxes touch (NaN "
                                 "elsewhere) instead of whole frames; exact for every built-in segmenter, which "
                                 "read depth only inside the boxes; results do not depend on it", advanced=True)

@@ -15,6 +15,7 @@ has its measurements).
 
 from __future__ import annotations
 
+import contextlib
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -324,16 +325,17 @@ class Pipeline:
         t0, c0 = time.perf_counter(), time.process_time()
         ok = False
         try:
-            for k, f in enumerate(frame_list):
-                res = self.step(f, frame_list[k + 1] if k + 1 < len(frame_list) else None)
-                if writer is not None:
-                    writer.write(f, res.boxes)
-                if on_frame is not None:
-                    on_frame(res)
-                bar.update(1)
-                if k % 10 == 0:
-                    el = time.perf_counter() - t0
-                    bar.set_postfix(fps=f"{(k + 1) / max(el, 1e-9):.1f}", tracks=len(res.boxes))
+            with _blas_limit(self.config.run.blas_threads):
+                for k, f in enumerate(frame_list):
+                    res = self.step(f, frame_list[k + 1] if k + 1 < len(frame_list) else None)
+                    if writer is not None:
+                        writer.write(f, res.boxes)
+                    if on_frame is not None:
+                        on_frame(res)
+                    bar.update(1)
+                    if k % 10 == 0:
+                        el = time.perf_counter() - t0
+                        bar.set_postfix(fps=f"{(k + 1) / max(el, 1e-9):.1f}", tracks=len(res.boxes))
             ok = True
         finally:
             bar.close()
@@ -413,6 +415,17 @@ def clip_frames(frames: Iterable[int] | None, n: int) -> Sequence[int]:
         stop = max(0, -(-(n - frames.start) // step))  # index of the first element >= n
         return frames[first:stop]
     return [int(f) for f in frames if 0 <= f < n]
+
+
+def _blas_limit(threads: int) -> Any:
+    """A context limiting BLAS / OpenMP to ``threads`` threads (threadpoolctl); ``0``: the libraries' default.
+    The tracker's matrix products are small: more threads only spin on the cores the tracker's own threads
+    use."""
+    if threads <= 0:
+        return contextlib.nullcontext()
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(limits=threads)
 
 
 def track_scene(config: PipelineConfig, scene_dir: str | Path, out: str | Path, *,
