@@ -43,7 +43,7 @@ from __future__ import annotations
 
 import logging
 from collections import Counter
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -164,6 +164,22 @@ def _repeat_sums(w: npt.NDArray[np.float64], counts: npt.NDArray[np.int64]) -> n
     for a in np.flatnonzero(~exact & (counts > 0)).tolist():
         out[a] = np.full(int(counts[a]), w[a]).sum()
     return out
+
+
+def _kept_rows(member_cam: npt.NDArray[np.int64], member_row: npt.NDArray[np.int64], cameras: Sequence[str],
+               luts: Mapping[str, npt.NDArray[np.intp]]) -> npt.NDArray[np.intp]:
+    """(m,) each member's row among the kept ones: ``luts[camera][row]`` of its camera (``cameras[member_cam]``),
+    -1 where the camera has no table or the row lies outside it (or the table says -1)."""
+    k = np.full(member_cam.shape[0], -1, dtype=np.intp)
+    for ci in np.unique(member_cam).tolist():
+        lut = luts.get(cameras[int(ci)])
+        if lut is None:
+            continue
+        at = np.flatnonzero(member_cam == ci)
+        r = member_row[at]
+        inr = (r >= 0) & (r < lut.shape[0])
+        k[at[inr]] = lut[r[inr]]
+    return k
 
 
 def make_segmenter(config: LiftConfig, priors: ClassPriors, *, mask_paths: Mapping[str, str | Path] | None = None,
@@ -397,15 +413,7 @@ class Lifter:
         lim2 = (2.0 * np.sin(0.5 * np.radians(self.config.surface_min_angle))) ** 2  # |u_i - u_j|^2 there
         cams = tracks.camera_ids
         mc, mr = tracks.member_camera, tracks.member_row
-        k = np.full(mc.shape[0], -1, dtype=np.intp)  # each member's kept view, -1 = none
-        for ci in np.unique(mc).tolist():
-            lut = self._raw_pos.get(cams[int(ci)])
-            if lut is None:
-                continue
-            at = np.flatnonzero(mc == ci)
-            r = mr[at]
-            inr = (r >= 0) & (r < lut.shape[0])
-            k[at[inr]] = lut[r[inr]]
+        k = _kept_rows(mc, mr, cams, self._raw_pos)  # each member's kept view, -1 = none
         ok = k >= 0
         mt, k = tracks.member_track[ok], k[ok]
         order = np.argsort(mt, kind="stable")
@@ -769,15 +777,7 @@ class Lifter:
         rank = np.argsort(np.argsort(np.array(members.cameras, dtype=object), kind="stable"), kind="stable")
         order = np.lexsort((np.arange(members.obj.size), rank[members.cam], members.obj))  # camera name order
         mo, mc, mr = members.obj[order], members.cam[order], members.row[order]
-        k = np.full(order.size, -1, dtype=np.intp)  # each member's row in the kept rows
-        for ci in np.unique(mc).tolist():
-            lut = seen.lut.get(members.cameras[ci])
-            if lut is None:
-                continue
-            at = np.flatnonzero(mc == ci)
-            r = mr[at]
-            inr = (r >= 0) & (r < lut.shape[0])
-            k[at[inr]] = lut[r[inr]]
+        k = _kept_rows(mc, mr, members.cameras, seen.lut)  # each member's row in the kept rows
         got = k >= 0
         mo, k = mo[got], k[got]
         cap = self._view_caps(members.counts(n))[mo]
