@@ -13,7 +13,9 @@ Per frame (:meth:`Lifter.update`), for ``mode = "late"``:
    footprint (:mod:`mtmc3d.lift.footprint`) or, for box-shaped classes seen by two cameras, from their 2D boxes
    (:mod:`mtmc3d.lift.boxyaw`, then the extents again at that yaw); moving vehicles of elongated classes take
    their footprint's yaw where it lies near the motion heading (``moving_footprint_tol``: a line over the last
-   second's centres swings with each view's centre shift, a rectangle fitted to the cloud does not);
+   second's centres swings with each view's centre shift, a rectangle fitted to the cloud does not), or, where
+   the fit is undecided (a low box seen from above), the cloud's principal axis where their class's axis is
+   steadier than its heading (``moving_axis_lag``);
    extents in the box's frame; class-mean size
    when the volume is implausible, the prior for rigid classes, the measured height times the learned shape
    ratios for classes whose footprint scales with their height;
