@@ -29,7 +29,9 @@ undecided. :func:`principal_axes` gives such blobs the direction of their widest
 major axis of the points above the hips), and :class:`AxisCalibration` learns per class, from the walkers
 whose motion gives their yaw, along which side of the box that axis lies: scenes differ there (a body wide
 across the shoulders in a box longest across them, or a box drawn longest along the stride). O(steps * m)
-per blob.
+per blob. :class:`Steadiness` compares two yaw estimates of moving objects (a vehicle's motion heading and its
+cloud's axis) by how much each changes over a lag, per class: the steadier one carries less noise. O(1) per
+track and frame.
 """
 
 from __future__ import annotations
