@@ -147,3 +147,40 @@ def test_batched_reupdate_equals_one_by_one():
     for i in range(n):
         xi, pi = kf.reupdate(x[i:i + 1], p[i:i + 1], b0[i:i + 1], b1[i:i + 1], gaps[i:i + 1], MODEL)
         assert np.allclose(xb[i], xi[0]) and np.allclose(pb[i], pi[0])
+
+
+def _fancy_predict(x, p):
+    """kf.predict as it was written before the diagonal became a strided view (fancy-index add)."""
+    x = x.copy()
+    bad = x[:, 6] + x[:, 2] <= 0
+    x[bad, 6] = 0.0
+    x[:, 0:3] += x[:, 4:7]
+    fpf = p.copy()
+    fpf[:, 0:3, :] += p[:, 4:7, :]
+    fpf[:, :, 0:3] += fpf[:, :, 4:7]
+    fpf[:, np.arange(7), np.arange(7)] += MODEL.q
+    return x, fpf
+
+
+def _fancy_update(x, p, z):
+    y = z - x[:, :4]
+    hp = p[:, :4, :]
+    s = hp[:, :, :4].copy()
+    s[:, np.arange(4), np.arange(4)] += MODEL.r
+    k = np.swapaxes(np.linalg.solve(s, hp), 1, 2)
+    p_new = p - k @ hp
+    return x + (k @ y[:, :, None])[:, :, 0], 0.5 * (p_new + np.swapaxes(p_new, 1, 2))
+
+
+@pytest.mark.parametrize("n", [0, 1, 2, 3, 7])
+def test_predict_update_diagonal_views_equal_fancy_index_bit_for_bit(n):
+    rng = np.random.default_rng(10 + n)
+    boxes = np.column_stack([rng.uniform(0, 1900, (n, 2)), np.zeros((n, 2))])
+    boxes[:, 2:] = boxes[:, :2] + rng.uniform(5, 300, (n, 2))
+    x, p = kf.initiate(kf.xyxy_to_z(boxes), MODEL)
+    xr, pr = x.copy(), p.copy()
+    for _ in range(4):
+        zs = kf.xyxy_to_z(boxes + rng.normal(0, 3, boxes.shape))
+        x, p = kf.update(*kf.predict(x, p, MODEL), zs, MODEL)
+        xr, pr = _fancy_update(*_fancy_predict(xr, pr), zs)
+        assert x.tobytes() == xr.tobytes() and p.tobytes() == pr.tobytes()

@@ -122,9 +122,10 @@ def direction_consistency(prev_obs: FloatArray, prev_valid: BoolArray, velocity:
     return term * (prev_valid[:, None] * inertia) * det_score[None, :]
 
 
-def _top_gap(sim: FloatArray, allowed: BoolArray, axis: int, cap: float) -> FloatArray:
-    """Per row (axis=1) or column (axis=0): min(top1 - top2, cap) over allowed entries; 0 if < 2 allowed."""
-    masked = np.where(allowed, sim, -np.inf)
+def _top_gap(masked: FloatArray, allowed: BoolArray, axis: int, cap: float) -> FloatArray:
+    """Per row (axis=1) or column (axis=0): min(top1 - top2, cap) over allowed entries; 0 if < 2 allowed.
+
+    ``masked`` is the similarity with the disallowed entries set to -inf."""
     if masked.shape[axis] < 2:
         return np.zeros(masked.shape[1 - axis])
     count = np.count_nonzero(allowed, axis=axis)
@@ -156,7 +157,8 @@ def adaptive_appearance(track_emb: FloatArray, det_emb: FloatArray, track_has_em
     sim = np.where(ok, sim, 0.0)
     if aw_cap is None:
         return w_emb * sim
-    w = w_emb + 0.5 * _top_gap(sim, ok, 1, aw_cap)[:, None] + 0.5 * _top_gap(sim, ok, 0, aw_cap)[None, :]
+    masked = np.where(ok, sim, -np.inf)   # one masked matrix for both directions
+    w = w_emb + 0.5 * _top_gap(masked, ok, 1, aw_cap)[:, None] + 0.5 * _top_gap(masked, ok, 0, aw_cap)[None, :]
     return w * sim
 
 

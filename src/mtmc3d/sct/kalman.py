@@ -56,8 +56,6 @@ def _transition() -> FloatArray:
 
 F = _transition()
 F.setflags(write=False)
-_IDX4 = np.arange(DIM_Z)
-_IDX7 = np.arange(DIM_X)
 
 
 def xyxy_to_z(xyxy: FloatArray) -> FloatArray:
@@ -103,7 +101,7 @@ def predict(x: FloatArray, p: FloatArray, model: BoxKalmanModel) -> tuple[FloatA
     fpf = p.copy()
     fpf[:, 0:3, :] += p[:, 4:7, :]
     fpf[:, :, 0:3] += fpf[:, :, 4:7]
-    fpf[:, _IDX7, _IDX7] += model.q
+    fpf.reshape(-1, DIM_X * DIM_X)[:, ::DIM_X + 1] += model.q   # the diagonal, as a strided view
     return x, fpf
 
 
@@ -116,7 +114,7 @@ def update(x: FloatArray, p: FloatArray, z: FloatArray, model: BoxKalmanModel) -
     y = z - x[:, :4]
     hp = p[:, :4, :]                                    # H P             (M, 4, 7)
     s = hp[:, :, :4].copy()
-    s[:, _IDX4, _IDX4] += model.r                       # S = H P H^T + R (M, 4, 4)
+    s.reshape(-1, DIM_Z * DIM_Z)[:, ::DIM_Z + 1] += model.r   # S = H P H^T + R (M, 4, 4), diagonal view
     k = np.swapaxes(np.linalg.solve(s, hp), 1, 2)       # K = P H^T S^-1  (M, 7, 4), S symmetric
     x_new = x + (k @ y[:, :, None])[:, :, 0]
     p_new = p - k @ hp

@@ -149,12 +149,13 @@ class OCSortTracker:
         if len(dets) == 0:
             return np.zeros(0, bool)
         bad = ~np.isfinite(dets.score)
-        if np.count_nonzero(bad):
+        if bad.any():
             raise SceneFormatError(f"{self._where()}: field 'score': NaN or infinite score in rows "
                                    f"{np.flatnonzero(bad).tolist()[:10]} (det_index "
                                    f"{dets.det_index[bad].tolist()[:10]})")
-        bad = ~np.logical_and.reduce(np.isfinite(dets.xyxy), axis=1)
-        if np.count_nonzero(bad):
+        fin = np.isfinite(dets.xyxy)
+        bad = None if fin.all() else ~np.logical_and.reduce(fin, axis=1)
+        if bad is not None and bad.any():
             raise SceneFormatError(f"{self._where()}: field 'xyxy': NaN or infinite box in rows "
                                    f"{np.flatnonzero(bad).tolist()[:10]} (det_index "
                                    f"{dets.det_index[bad].tolist()[:10]})")
@@ -224,8 +225,9 @@ class OCSortTracker:
         t["streak"] = np.where(t["tsu"] > 0, 0, t["streak"])
         t["tsu"] = t["tsu"] + 1
         boxes = kf.x_to_xyxy(t["x"])
-        good = np.isfinite(boxes).all(axis=1)
-        if not good.all():
+        fin = np.isfinite(boxes)
+        if not fin.all():
+            good = fin.all(axis=1)
             self._select(good)
             boxes = boxes[good]
         return boxes
@@ -238,7 +240,7 @@ class OCSortTracker:
         slot = expected % k
         rows = np.arange(n)[:, None]
         found = t["ring_age"][rows, slot] == expected
-        first = np.argmax(found, axis=1)
+        first = found.argmax(axis=1)
         r = np.arange(n)
         pick = t["ring"][r, slot[r, first]]
         return np.where(found.any(axis=1)[:, None], pick, t["obs"])
@@ -283,7 +285,9 @@ class OCSortTracker:
         oru = (seen & (gap > 1)) if self.features.oru else np.zeros(mt.size, bool)
         n_oru = int(np.count_nonzero(oru))
         if n_oru == 0:  # every matched track a plain Kalman update (the same rows as the general branch)
-            t["x"][mt], t["P"][mt] = kf.update(t["x"][mt], t["P"][mt], kf.xyxy_to_z(z_box), self._model)
+            x_new, p_new = kf.update(t["x"][mt], t["P"][mt], kf.xyxy_to_z(z_box), self._model)
+            t["x"][mt] = t["xs"][mt] = x_new
+            t["P"][mt] = t["Ps"][mt] = p_new
         else:
             normal = ~oru
             if n_oru < mt.size:
@@ -293,7 +297,11 @@ class OCSortTracker:
             to = mt[oru]
             t["x"][to], t["P"][to] = kf.reupdate(t["xs"][to], t["Ps"][to], t["obs"][to], z_box[oru], gap[oru],
                                                  self._model)
-        if np.count_nonzero(seen):
+            t["xs"][mt] = t["x"][mt]
+            t["Ps"][mt] = t["P"][mt]
+        if seen.all():
+            t["vel"][mt] = asc.direction(prev[mt], z_box)
+        elif seen.any():
             t["vel"][mt[seen]] = asc.direction(prev[mt[seen]], z_box[seen])
         t["obs"][mt] = z_box
         t["obs_age"][mt] = age
@@ -304,18 +312,15 @@ class OCSortTracker:
         t["tsu"][mt] = 0
         t["hits"][mt] += 1
         t["streak"][mt] += 1
-        t["xs"][mt] = t["x"][mt]
-        t["Ps"][mt] = t["P"][mt]
         if emb is not None:
             e = emb[md]
             alpha = dynamic_alpha(dets.score[md], self.config.det_thresh, self.config.alpha_fixed_emb)
             had = t["has_emb"][mt]
-            n_had = int(np.count_nonzero(had))
-            if n_had == mt.size:  # every track has an appearance: the EMA of all rows (the same rows)
+            if had.all():  # every track has an appearance: the EMA of all rows (the same rows)
                 t["emb"][mt] = ema_update(t["emb"][mt], e, alpha)
             else:
                 new = e.copy()
-                if n_had:
+                if had.any():
                     new[had] = ema_update(t["emb"][mt[had]], e[had], alpha[had])
                 t["emb"][mt] = new
             t["has_emb"][mt] = True
@@ -403,7 +408,7 @@ class OCSortTracker:
             self._next_id += k
         rows = det_of_track[show]
         ids = t["pid"][show]
-        order = np.argsort(rows, kind="stable")
+        order = rows.argsort(kind="stable")
         rows, ids = rows[order], ids[order]
         return Detections(
             xyxy=dets.xyxy[rows], score=dets.score[rows], class_id=dets.class_id[rows],
