@@ -206,7 +206,7 @@ def _appearance_gate(ov: FloatArray, tracks: list[Track], obs: Observations, gro
         if g.size == 0:
             continue
         v = emb[g].astype(np.float64).sum(axis=0)
-        nv = np.linalg.norm(v)
+        nv = np.sqrt(v.dot(v))   # np.linalg.norm of a vector, without its Python wrapper
         if nv <= 0:
             continue
         v /= nv
@@ -244,7 +244,7 @@ def _expected_and_accepted(track: Track, members: IntArray, obs: Observations, p
         return members, members[:0]
     held = set(track.keys.tolist())
     expected = np.array([q in held for q in obs.key[members].tolist()], dtype=bool)
-    if np.all(expected):
+    if expected.all():
         return members, members[:0]
     accept = expected.copy()
     emb = obs.embedding
@@ -253,7 +253,7 @@ def _expected_and_accepted(track: Track, members: IntArray, obs: Observations, p
         eh = members[expected & obs.has_embedding[members]]
         if eh.size:
             v = emb[eh].astype(np.float64).sum(axis=0)
-            nv = np.linalg.norm(v)
+            nv = np.sqrt(v.dot(v))   # np.linalg.norm of a vector, without its Python wrapper
             e_mean = v / nv if nv > 0 else None
     track_cams = track.keys // KEY_STRIDE
     for i in np.flatnonzero(~expected):

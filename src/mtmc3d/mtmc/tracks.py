@@ -200,7 +200,7 @@ class TrackBook:
                 track.embedding = e.copy()
             else:
                 ema = a * track.embedding + (1.0 - a) * e
-                track.embedding = (ema / max(float(np.linalg.norm(ema)), 1e-12)).astype(np.float32)
+                track.embedding = (ema / max(float(np.sqrt(ema.dot(ema))), 1e-12)).astype(np.float32)  # = linalg.norm
             if track.gallery is None or track.gallery.shape[1] != e.shape[0]:
                 track.gallery = np.zeros((self.config.gallery_size, e.shape[0]), dtype=np.float32)
                 track.gallery_len = track.gallery_pos = 0
