@@ -92,3 +92,24 @@ def test_assign_forbids_disallowed_and_gates():
     # rectangular: more detections than tracks
     r, c = asc.assign(np.array([[0.2, 0.7, 0.5]]), np.ones((1, 3), bool), np.ones((1, 3)), 0.3)
     assert r.tolist() == [0] and c.tolist() == [1]
+
+
+@pytest.mark.parametrize("t, n", [(0, 0), (0, 3), (3, 0), (1, 1), (4, 6)])
+def test_iou_masked_divide_equals_where_form_bit_for_bit(t, n):
+    rng = np.random.default_rng(t * 10 + n)
+    def boxes(k):
+        xy = rng.uniform(0, 200, (k, 2))
+        b = np.column_stack([xy, xy + rng.uniform(0, 80, (k, 2))])
+        b[: k // 2, 2:] = b[: k // 2, :2]          # zero-area boxes: an empty union with each other
+        return b
+    a, b = boxes(t), boxes(n)
+    aa, bb = a[:, None, :], b[None, :, :]
+    iw = np.maximum(np.minimum(aa[..., 2], bb[..., 2]) - np.maximum(aa[..., 0], bb[..., 0]), 0.0)
+    ih = np.maximum(np.minimum(aa[..., 3], bb[..., 3]) - np.maximum(aa[..., 1], bb[..., 1]), 0.0)
+    inter = iw * ih
+    union = (aa[..., 2] - aa[..., 0]) * (aa[..., 3] - aa[..., 1]) + (bb[..., 2] - bb[..., 0]) * (
+        bb[..., 3] - bb[..., 1]) - inter
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ref = np.where(union > 0, inter / union, 0.0)
+    got = asc.iou(a, b)
+    assert got.shape == (t, n) and got.tobytes() == ref.tobytes()

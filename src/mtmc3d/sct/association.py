@@ -39,8 +39,9 @@ def _pairwise(tracks: FloatArray, dets: FloatArray) -> tuple[FloatArray, ...]:
     area_a = (a[..., 2] - a[..., 0]) * (a[..., 3] - a[..., 1])
     area_b = (b[..., 2] - b[..., 0]) * (b[..., 3] - b[..., 1])
     union = area_a + area_b - inter
-    with np.errstate(invalid="ignore", divide="ignore"):
-        iou = np.where(union > 0, inter / union, 0.0)
+    # np.where(union > 0, inter / union, 0.0), dividing only where the union is positive (no warnings to mute)
+    iou = np.zeros_like(inter)
+    np.divide(inter, union, out=iou, where=union > 0)
     return a, b, inter, iou
 
 
