@@ -113,3 +113,34 @@ def test_iou_masked_divide_equals_where_form_bit_for_bit(t, n):
         ref = np.where(union > 0, inter / union, 0.0)
     got = asc.iou(a, b)
     assert got.shape == (t, n) and got.tobytes() == ref.tobytes()
+
+
+@pytest.mark.parametrize("t, n", [(0, 0), (1, 1), (1, 4), (4, 1), (5, 7)])
+@pytest.mark.parametrize("cap", [0.5, 0.05])
+def test_adaptive_appearance_equals_where_form_bit_for_bit(t, n, cap):
+    rng = np.random.default_rng(100 + t * 10 + n)
+    te = rng.normal(size=(t, 8))
+    de = rng.normal(size=(n, 8))
+    te /= np.linalg.norm(te, axis=1, keepdims=True)
+    de /= np.linalg.norm(de, axis=1, keepdims=True)
+    has = rng.uniform(size=t) > 0.2
+    allowed = rng.uniform(size=(t, n)) > 0.3
+
+    def top_gap(sim, ok, axis):
+        masked = np.where(ok, sim, -np.inf)
+        if masked.shape[axis] < 2:
+            return np.zeros(masked.shape[1 - axis])
+        part = np.sort(masked, axis=axis)
+        top1, top2 = (part[:, -1], part[:, -2]) if axis == 1 else (part[-1], part[-2])
+        with np.errstate(invalid="ignore"):
+            gap = np.minimum(top1 - top2, cap)
+        return np.where(np.count_nonzero(ok, axis=axis) >= 2, gap, 0.0)
+
+    got = asc.adaptive_appearance(te, de, has, allowed, 0.75, cap)
+    if t == 0 or n == 0:
+        assert got.shape == (t, n)
+        return
+    ok = allowed & has[:, None]
+    sim = np.where(ok, te @ de.T, 0.0)
+    ref = (0.75 + 0.5 * top_gap(sim, ok, 1)[:, None] + 0.5 * top_gap(sim, ok, 0)[None, :]) * sim
+    assert got.tobytes() == ref.tobytes()

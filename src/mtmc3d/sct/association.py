@@ -135,9 +135,13 @@ def _top_gap(masked: FloatArray, allowed: BoolArray, axis: int, cap: float) -> F
         top1, top2 = part[:, -1], part[:, -2]
     else:
         top1, top2 = part[-1], part[-2]
-    with np.errstate(invalid="ignore"):
-        gap = np.minimum(top1 - top2, cap)
-    return np.where(count >= 2, gap, 0.0)
+    # np.where(count >= 2, np.minimum(top1 - top2, cap), 0.0), computed only where two are allowed (elsewhere
+    # top2 is -inf and the difference would be NaN: no warnings to mute)
+    two = count >= 2
+    gap = np.zeros(top1.shape)
+    np.subtract(top1, top2, out=gap, where=two)
+    np.minimum(gap, cap, out=gap, where=two)
+    return gap
 
 
 def adaptive_appearance(track_emb: FloatArray, det_emb: FloatArray, track_has_emb: BoolArray,
