@@ -92,3 +92,55 @@ def test_assign_forbids_disallowed_and_gates():
     # rectangular: more detections than tracks
     r, c = asc.assign(np.array([[0.2, 0.7, 0.5]]), np.ones((1, 3), bool), np.ones((1, 3)), 0.3)
     assert r.tolist() == [0] and c.tolist() == [1]
+
+
+@pytest.mark.parametrize("t, n", [(0, 0), (0, 3), (3, 0), (1, 1), (4, 6)])
+def test_iou_masked_divide_equals_where_form_bit_for_bit(t, n):
+    rng = np.random.default_rng(t * 10 + n)
+    def boxes(k):
+        xy = rng.uniform(0, 200, (k, 2))
+        b = np.column_stack([xy, xy + rng.uniform(0, 80, (k, 2))])
+        b[: k // 2, 2:] = b[: k // 2, :2]          # zero-area boxes: an empty union with each other
+        return b
+    a, b = boxes(t), boxes(n)
+    aa, bb = a[:, None, :], b[None, :, :]
+    iw = np.maximum(np.minimum(aa[..., 2], bb[..., 2]) - np.maximum(aa[..., 0], bb[..., 0]), 0.0)
+    ih = np.maximum(np.minimum(aa[..., 3], bb[..., 3]) - np.maximum(aa[..., 1], bb[..., 1]), 0.0)
+    inter = iw * ih
+    union = (aa[..., 2] - aa[..., 0]) * (aa[..., 3] - aa[..., 1]) + (bb[..., 2] - bb[..., 0]) * (
+        bb[..., 3] - bb[..., 1]) - inter
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ref = np.where(union > 0, inter / union, 0.0)
+    got = asc.iou(a, b)
+    assert got.shape == (t, n) and got.tobytes() == ref.tobytes()
+
+
+@pytest.mark.parametrize("t, n", [(0, 0), (1, 1), (1, 4), (4, 1), (5, 7)])
+@pytest.mark.parametrize("cap", [0.5, 0.05])
+def test_adaptive_appearance_equals_where_form_bit_for_bit(t, n, cap):
+    rng = np.random.default_rng(100 + t * 10 + n)
+    te = rng.normal(size=(t, 8))
+    de = rng.normal(size=(n, 8))
+    te /= np.linalg.norm(te, axis=1, keepdims=True)
+    de /= np.linalg.norm(de, axis=1, keepdims=True)
+    has = rng.uniform(size=t) > 0.2
+    allowed = rng.uniform(size=(t, n)) > 0.3
+
+    def top_gap(sim, ok, axis):
+        masked = np.where(ok, sim, -np.inf)
+        if masked.shape[axis] < 2:
+            return np.zeros(masked.shape[1 - axis])
+        part = np.sort(masked, axis=axis)
+        top1, top2 = (part[:, -1], part[:, -2]) if axis == 1 else (part[-1], part[-2])
+        with np.errstate(invalid="ignore"):
+            gap = np.minimum(top1 - top2, cap)
+        return np.where(np.count_nonzero(ok, axis=axis) >= 2, gap, 0.0)
+
+    got = asc.adaptive_appearance(te, de, has, allowed, 0.75, cap)
+    if t == 0 or n == 0:
+        assert got.shape == (t, n)
+        return
+    ok = allowed & has[:, None]
+    sim = np.where(ok, te @ de.T, 0.0)
+    ref = (0.75 + 0.5 * top_gap(sim, ok, 1)[:, None] + 0.5 * top_gap(sim, ok, 0)[None, :]) * sim
+    assert got.tobytes() == ref.tobytes()

@@ -39,8 +39,9 @@ def _pairwise(tracks: FloatArray, dets: FloatArray) -> tuple[FloatArray, ...]:
     area_a = (a[..., 2] - a[..., 0]) * (a[..., 3] - a[..., 1])
     area_b = (b[..., 2] - b[..., 0]) * (b[..., 3] - b[..., 1])
     union = area_a + area_b - inter
-    with np.errstate(invalid="ignore", divide="ignore"):
-        iou = np.where(union > 0, inter / union, 0.0)
+    # np.where(union > 0, inter / union, 0.0), dividing only where the union is positive (no warnings to mute)
+    iou = np.zeros_like(inter)
+    np.divide(inter, union, out=iou, where=union > 0)
     return a, b, inter, iou
 
 
@@ -122,9 +123,10 @@ def direction_consistency(prev_obs: FloatArray, prev_valid: BoolArray, velocity:
     return term * (prev_valid[:, None] * inertia) * det_score[None, :]
 
 
-def _top_gap(sim: FloatArray, allowed: BoolArray, axis: int, cap: float) -> FloatArray:
-    """Per row (axis=1) or column (axis=0): min(top1 - top2, cap) over allowed entries; 0 if < 2 allowed."""
-    masked = np.where(allowed, sim, -np.inf)
+def _top_gap(masked: FloatArray, allowed: BoolArray, axis: int, cap: float) -> FloatArray:
+    """Per row (axis=1) or column (axis=0): min(top1 - top2, cap) over allowed entries; 0 if < 2 allowed.
+
+    ``masked`` is the similarity with the disallowed entries set to -inf."""
     if masked.shape[axis] < 2:
         return np.zeros(masked.shape[1 - axis])
     count = np.count_nonzero(allowed, axis=axis)
@@ -133,9 +135,13 @@ def _top_gap(sim: FloatArray, allowed: BoolArray, axis: int, cap: float) -> Floa
         top1, top2 = part[:, -1], part[:, -2]
     else:
         top1, top2 = part[-1], part[-2]
-    with np.errstate(invalid="ignore"):
-        gap = np.minimum(top1 - top2, cap)
-    return np.where(count >= 2, gap, 0.0)
+    # np.where(count >= 2, np.minimum(top1 - top2, cap), 0.0), computed only where two are allowed (elsewhere
+    # top2 is -inf and the difference would be NaN: no warnings to mute)
+    two = count >= 2
+    gap = np.zeros(top1.shape)
+    np.subtract(top1, top2, out=gap, where=two)
+    np.minimum(gap, cap, out=gap, where=two)
+    return gap
 
 
 def adaptive_appearance(track_emb: FloatArray, det_emb: FloatArray, track_has_emb: BoolArray,
@@ -156,7 +162,8 @@ def adaptive_appearance(track_emb: FloatArray, det_emb: FloatArray, track_has_em
     sim = np.where(ok, sim, 0.0)
     if aw_cap is None:
         return w_emb * sim
-    w = w_emb + 0.5 * _top_gap(sim, ok, 1, aw_cap)[:, None] + 0.5 * _top_gap(sim, ok, 0, aw_cap)[None, :]
+    masked = np.where(ok, sim, -np.inf)   # one masked matrix for both directions
+    w = w_emb + 0.5 * _top_gap(masked, ok, 1, aw_cap)[:, None] + 0.5 * _top_gap(masked, ok, 0, aw_cap)[None, :]
     return w * sim
 
 
