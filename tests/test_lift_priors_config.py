@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from mtmc3d.cli import main
+from mtmc3d.core.angles import wrap_angle
 from mtmc3d.core.errors import ConfigError, SceneFormatError
 from mtmc3d.core.types import CLASSES, NUM_CLASSES, Boxes3D
 from mtmc3d.lift.config import LiftConfig
@@ -17,7 +18,6 @@ from mtmc3d.lift.priors import (
     consistent_default_axis,
     learn_priors,
     learn_priors_from_frames,
-    wrap_angle,
 )
 
 
@@ -255,3 +255,10 @@ def test_quantile_edge_is_the_upper_edge_of_the_quantile_bin():
     assert quantile_edge(counts, 0.5, 0.5) == 1.0  # the 5th sample lies in bin 1, [0.5, 1.0)
     assert quantile_edge(counts, 0.6, 0.5) == 1.5
     assert quantile_edge(counts, 0.999, 0.5) == 2.5
+
+
+def test_half_turn_wrap_is_modulo_pi():
+    from mtmc3d.core.angles import wrap_half_turn
+
+    got = wrap_half_turn([0.0, np.pi / 2, -np.pi / 2, 3.0, -3.0, 2 * np.pi + 0.1])
+    np.testing.assert_allclose(got, [0.0, -np.pi / 2, -np.pi / 2, 3.0 - np.pi, np.pi - 3.0, 0.1], atol=1e-12)

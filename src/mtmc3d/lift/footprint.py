@@ -41,6 +41,7 @@ from collections.abc import Sequence
 import numpy as np
 import numpy.typing as npt
 
+from mtmc3d.core.angles import wrap_half_turn
 from mtmc3d.core.types import FloatArray
 
 #: below this ratio of its prior's long to short side a class counts as square: its orientation matters little
@@ -102,7 +103,7 @@ def footprint_yaw(points_xy: npt.ArrayLike, prior_wl: npt.ArrayLike, *, steps: i
         return None
     long_along_theta = over_long < over_short
     yaw = theta[best] if long_along_theta == (wl[0] >= wl[1]) else theta[best] + 0.5 * np.pi
-    return float((yaw + 0.5 * np.pi) % np.pi - 0.5 * np.pi)
+    return float(wrap_half_turn(yaw))
 
 
 def footprint_yaws(clouds_xy: Sequence[npt.ArrayLike], prior_wl: npt.ArrayLike, *, compiled: bool = False
@@ -159,7 +160,7 @@ def principal_axes(clouds: Sequence[npt.ArrayLike], *, min_z: npt.ArrayLike | No
         if half - root <= 0 or (half + root) < (min_ratio ** 2) * (half - root):
             continue
         major = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)
-        out[k] = (major + 0.5 * np.pi) % np.pi - 0.5 * np.pi
+        out[k] = wrap_half_turn(major)
     return out
 
 
@@ -231,7 +232,7 @@ class Steadiness:
             gid = int(ids[j])
             prev = self._last.get(gid)
             if prev is not None and self.lag <= frame - prev[0] <= 3 * self.lag:
-                d = (np.array([a[j] - prev[1], b[j] - prev[2]]) + 0.5 * np.pi) % np.pi - 0.5 * np.pi
+                d = wrap_half_turn([a[j] - prev[1], b[j] - prev[2]])
                 self.sq[cls[j]] += d * d
                 self.count[cls[j]] += 1
             elif prev is not None and frame - prev[0] < self.lag:

@@ -54,6 +54,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from mtmc3d.core.angles import wrap_angle, wrap_half_turn
 from mtmc3d.core.errors import ConfigError, DepthFileError
 from mtmc3d.core.timing import StageTimer
 from mtmc3d.core.types import NUM_CLASSES, Boxes3D, Detections, GlobalTracks, is_pedestrian
@@ -73,7 +74,7 @@ from mtmc3d.lift.edges import edge_centres_many, floor_rays
 from mtmc3d.lift.footprint import MIN_ASPECT, AxisCalibration, Steadiness, footprint_yaws, principal_axes
 from mtmc3d.lift.fusion import fuse_boxes
 from mtmc3d.lift.pointcloud import Clouds, PixelGeometry, camera_samples, segment_index
-from mtmc3d.lift.priors import ClassPriors, wrap_angle
+from mtmc3d.lift.priors import ClassPriors
 from mtmc3d.lift.segment import (
     BoxSegmenter,
     CameraView,
@@ -884,8 +885,8 @@ class Lifter:
         The footprint only says how the box lies, the heading which way it goes; a footprint far off the
         heading is a partial face fitted the wrong way round."""
         moving = fitted & self.yaw.has_heading(ids) & self.yaw.moving(ids) & (self.priors.heading_samples[cls] > 0)
+        moving &= ~is_pedestrian(cls) & self._elongated(cls)
         wl = self.priors.size[cls, :2]
-        moving &= ~is_pedestrian(cls) & (wl.max(axis=1) >= MIN_ASPECT * wl.min(axis=1))
         k = np.flatnonzero(moving)
         if not k.size:
             return
@@ -895,7 +896,7 @@ class Lifter:
         if und.size and self.config.moving_axis_lag > 0:
             fp[und] = self._moving_axis(frame, ids[k[und]], cls[k[und]], [stats[i] for i in k[und].tolist()],
                                         yaw[k[und]])
-        d = (fp - yaw[k] + 0.5 * np.pi) % np.pi - 0.5 * np.pi  # footprint - heading, modulo pi
+        d = wrap_half_turn(fp - yaw[k])  # footprint - heading, modulo pi
         ok = np.isfinite(d) & (np.abs(d) <= np.radians(self.config.moving_footprint_tol))
         yaw[k[ok]] = wrap_angle(yaw[k[ok]] + d[ok])
         self.stats["moving_footprint_yaw"] += int(ok.sum())
@@ -918,6 +919,12 @@ class Lifter:
         wl = self.priors.size[cls, :2]
         return np.where(wl[:, 0] >= wl[:, 1], 0.0, 0.5 * np.pi)
 
+    def _elongated(self, cls: npt.NDArray[np.int64]) -> npt.NDArray[np.bool_]:
+        """(n,) whether each class's prior footprint is elongated (long side at least ``MIN_ASPECT`` times the
+        short): only then does its orientation show in, and matter to, its box."""
+        wl = self.priors.size[cls, :2]
+        return wl.max(axis=1) >= MIN_ASPECT * wl.min(axis=1)
+
     def _calibrate_axes(self, frame: int, cls: npt.NDArray[np.int64], moving: npt.NDArray[np.bool_],
                         stats: list[ClusterStats | None], yaw: npt.NDArray[np.float64]) -> None:
         """Every ``principal_sample_interval`` frames: the principal axes of the fitted objects whose yaw their
@@ -937,16 +944,14 @@ class Lifter:
     def _axis_yaw(self, cls: npt.NDArray[np.int64], clouds: list[Any]) -> npt.NDArray[np.float64]:
         """(n,) yaw of still blobs from their principal axis where their class is calibrated (else NaN)."""
         off = self._axes.offset(cls)
-        wl = self.priors.size[cls, :2]
-        elongated = wl.max(axis=1) >= MIN_ASPECT * wl.min(axis=1)
         out = np.full(cls.shape[0], np.nan)
-        todo = np.flatnonzero(np.isfinite(off) & elongated & is_pedestrian(cls))
+        todo = np.flatnonzero(np.isfinite(off) & self._elongated(cls) & is_pedestrian(cls))
         if todo.size:
             axes = principal_axes([clouds[i] for i in todo.tolist()],
                                   min_z=self.config.principal_min_height * self.priors.size[cls[todo], 2],
                                   min_ratio=self.config.principal_yaw_ratio)
             y = axes - off[todo] - self._long_side(cls[todo])
-            out[todo] = (y + 0.5 * np.pi) % np.pi - 0.5 * np.pi
+            out[todo] = wrap_half_turn(y)
         return out
 
     def _silhouette_yaw(self, frame: int, ids: npt.NDArray[np.int64], cls: npt.NDArray[np.int64],

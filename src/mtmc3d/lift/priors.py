@@ -57,11 +57,6 @@ SPEED_BIN = 0.01     # m/s per bin of the learned speed histograms
 SPEED_BINS = 2000    # up to 20 m/s
 
 
-def wrap_angle(a: npt.ArrayLike) -> npt.NDArray[np.float64]:
-    """Angles wrapped to [-pi, pi)."""
-    return (np.asarray(a, dtype=np.float64) + np.pi) % (2 * np.pi) - np.pi
-
-
 def axis_offsets(axes: Iterable[str]) -> npt.NDArray[np.float64]:
     """(C,) yaw offsets of heading axes: 0 for ``"x"`` (heading along local X), -pi/2 for ``"y"``."""
     return np.array([-np.pi / 2 if a == "y" else 0.0 for a in axes], dtype=np.float64)

@@ -35,8 +35,9 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from mtmc3d.core.angles import wrap_angle
 from mtmc3d.core.types import FloatArray
-from mtmc3d.lift.priors import ClassPriors, wrap_angle
+from mtmc3d.lift.priors import ClassPriors
 
 
 @dataclass

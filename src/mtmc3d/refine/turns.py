@@ -28,6 +28,7 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
+from mtmc3d.core.angles import wrap_angle
 from mtmc3d.core.types import FloatArray
 
 
@@ -79,7 +80,7 @@ def stop_yaw(frames: npt.ArrayLike, position: FloatArray, velocity: FloatArray, 
         h_d = np.arctan2(d[1], d[0])
         if a == 0:
             if start:
-                out[: b + 1] = _wrap(np.full(b + 1, h_d + offset))
+                out[: b + 1] = wrap_angle(np.full(b + 1, h_d + offset))
             continue
         d = p[a - 1] - p[max(a - k, 0)]
         h_a = np.arctan2(d[1], d[0])
@@ -87,13 +88,11 @@ def stop_yaw(frames: npt.ArrayLike, position: FloatArray, velocity: FloatArray, 
         n = b - a + 1
         step = max(rate, abs(turn) / n)
         done = np.minimum(step * np.arange(1, n + 1), abs(turn))
-        out[a: b + 1] = _wrap(h_a + offset + np.sign(turn) * done)
+        out[a: b + 1] = wrap_angle(h_a + offset + np.sign(turn) * done)
     if start and oy.size:  # moving from the start before the online yaw first changed: the smoothed heading
         changed = np.flatnonzero(oy != oy[0])
         head = ~still & (f < (of[changed[0]] if changed.size else f[-1] + 1))
-        out[head] = _wrap(np.arctan2(v[head, 1], v[head, 0]) + offset)
+        out[head] = wrap_angle(np.arctan2(v[head, 1], v[head, 0]) + offset)
     return out
 
 
-def _wrap(a: FloatArray) -> FloatArray:
-    return (a + np.pi) % (2 * np.pi) - np.pi

@@ -28,6 +28,7 @@ from collections.abc import Callable
 import numpy as np
 import numpy.typing as npt
 
+from mtmc3d.core.angles import wrap_half_turn
 from mtmc3d.core.types import NUM_CLASSES, Boxes3D, FloatArray, IntArray
 from mtmc3d.geometry.boxes import ioa_3d_arrays
 from mtmc3d.state.config import StateConfig
@@ -188,7 +189,7 @@ class TrackStates:
         self.yaw_vec[slot] = np.where(still[:, None], mean, yv)
         held = 0.5 * np.arctan2(mean[:, 1], mean[:, 0])
         # keep the frame's yaw where it agrees modulo pi (so the box's w/l stay as fitted)
-        d = (boxes.yaw - held + 0.5 * np.pi) % np.pi - 0.5 * np.pi
+        d = wrap_half_turn(boxes.yaw - held)
         yaw = np.where(still, boxes.yaw - d, boxes.yaw)
         self.yaw[slot] = yaw
         size = self.size[slot]
