@@ -304,3 +304,44 @@ def test_a_cluster_merging_on_alternate_frames_keeps_or_flips_its_ids(keys_stay)
         assert all(res[f] == {("A", 1): x, ("B", 1): y} for f in range(4, 10))
     else:
         assert any(res[f][("A", 1)] == res[f][("B", 1)] for f in range(4, 10)) and ids >= {x}
+
+
+@pytest.mark.parametrize("rejoin_frames", [0, 10])
+def test_a_view_left_out_of_its_cluster_rejoins_the_track_it_was_with(rejoin_frames):
+    """One object seen by A and B, clustered together for 4 frames (track {A:1, B:1}); then B's view looks
+    different (an occluded view: cosine distance 1) and the spatial stage leaves it out. Off (paper), it
+    spawns a track of its own and the object's output holds A's view only; with ``rejoin_frames`` B's view
+    rejoins the track its key was with."""
+    assoc = ConsistencyAssociator(cfg(temporal="consistency+split", rejoin_frames=rejoin_frames))
+    together = [("A", 1, 0, (0.0, 0.0), 0), ("B", 1, 0, (0.2, 0.0), 0)]
+    apart = [("A", 1, 0, (0.0, 0.0), 0), ("B", 1, 1, (0.2, 0.0), 1)]
+    res = run(assoc, [together] * 4 + [apart] * 4)
+    gid = res[3][("A", 1)]
+    assert res[3][("B", 1)] == gid
+    for f in range(4, 8):
+        assert res[f][("A", 1)] == gid
+        assert (res[f].get(("B", 1)) == gid) is (rejoin_frames > 0)
+
+
+@pytest.mark.parametrize("case", ["too far", "camera taken", "other track holds it", "forgotten"])
+def test_a_view_does_not_rejoin_when_it_cannot_be_the_tracks(case):
+    """The guards of the rejoin stage: the view lies beyond ground_cut of the track's match, the track already
+    has a view of that camera, another confirmed track held the key at t-1, or the key was with the track
+    longer ago than rejoin_frames."""
+    assoc = ConsistencyAssociator(cfg(temporal="consistency+split", rejoin_frames=3))
+    together = [("A", 1, 0, (0.0, 0.0), 0), ("B", 1, 0, (0.2, 0.0), 0)]
+    frames = [together] * 4
+    if case == "too far":
+        frames += [[("A", 1, 0, (0.0, 0.0), 0), ("B", 1, 1, (1.4, 0.0), 1)]]
+    elif case == "camera taken":
+        frames += [[("A", 1, 0, (0.0, 0.0), 0), ("B", 2, 0, (0.1, 0.0), 0), ("B", 1, 1, (0.2, 0.0), 1)]]
+    elif case == "other track holds it":  # B:1 went to a second object's track (a single-camera id switch)
+        other = [("C", 7, 1, (0.6, 0.0), 2), ("D", 7, 1, (0.6, 0.1), 2)]
+        frames = [together + other] * 4 + [[("A", 1, 0, (0.0, 0.0), 0), ("B", 1, 1, (0.6, 0.0), 2), *other]]
+        frames += [[("A", 1, 0, (0.0, 0.0), 0), ("B", 1, 2, (0.3, 0.0), 1), *other]]
+    else:
+        frames += [[("A", 1, 0, (0.0, 0.0), 0)]] * 4 + [[("A", 1, 0, (0.0, 0.0), 0), ("B", 1, 1, (0.2, 0.0), 1)]]
+    res = run(assoc, frames)
+    gid = res[3][("A", 1)]
+    assert res[-1][("A", 1)] == gid
+    assert res[-1].get(("B", 1)) != gid

@@ -89,7 +89,8 @@ BEYOND_ROWS: tuple[AblationRow, ...] = _beyond(
     ("+ still walkers' yaw from their spread", ("lift.principal_yaw_ratio",)),
     ("+ heading refitted between samples", ("lift.yaw_refit",)),
     ("+ moving vehicles' yaw from their footprint", ("lift.moving_footprint_tol",)),
-    ("+ moving low vehicles' yaw from their spread (default)", ("lift.moving_axis_lag",)),
+    ("+ moving low vehicles' yaw from their spread", ("lift.moving_axis_lag",)),
+    ("+ left-out views rejoin their track (default)", ("mtmc.rejoin_frames",)),
 )
 
 _REFINE_STEPS = ("merge", "split", "relink", "smooth", "smooth_yaw", "size", "fill", "head", "hold_unseen",

@@ -106,6 +106,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         "lift.principal_yaw_ratio": 0.0,      # (footprint yaw) a blob's spread gives no yaw
         "mtmc.position": "foot",              # homography foot points for association
         "mtmc.same_place_distance": 0.0,      # appearance decides the clustering of pedestrians
+        "mtmc.rejoin_frames": 0,              # a view the spatial stage left out stays out of its track
         "state.enabled": "off",               # boxes fitted from scratch every frame, no coasting
         "state.unfitted_noise": 1.0,          # (track state) an unfitted box weighs as a fitted one
         "state.speed_cap": 0.0,               # (track state) output boxes move as their fits do

@@ -49,9 +49,12 @@ class MTMCConfig:
                          "'single' (chaining); the cannot-link constraints are exact for all three",
                          choices=("complete", "average", "single"))
     pedestrian_metric: str = param("cosine", "distance used to cluster pedestrian classes: 'cosine' ReID "
-                                   "distance (paper) or 'ground' distance; pedestrian pairs without embeddings "
-                                   "always use the ground distance rescaled by appearance_cut / ground_cut",
-                                   choices=("cosine", "ground"))
+                                   "distance (paper), 'ground' distance, or 'combined' = cosine distance plus "
+                                   "ground_weight times the ground distance (m); pedestrian pairs without "
+                                   "embeddings always use the ground distance rescaled by appearance_cut / "
+                                   "ground_cut", choices=("cosine", "ground", "combined"))
+    ground_weight: float = param(0.3, "with pedestrian_metric = 'combined': cosine units added per metre of ground "
+                                 "distance (a pair far apart needs closer appearance to merge)", lo=0.0)
     appearance_cut: float = param(0.3, "clustering cut on the cosine distance (pedestrian classes): higher "
                                   "merges views with poorer ReID agreement but also different people",
                                   lo=0.0, hi=2.0, lo_open=True)
@@ -119,6 +122,12 @@ class MTMCConfig:
                             "candidate track held at t-1 stays with that track (within its gate) instead of "
                             "joining the cluster's track: MOT ID consistency over a spatial merge, so that a "
                             "cluster that merges and splits on alternate frames does not flip its ids")
+
+    rejoin_frames: int = param(10, "a view left out of a confirmed track's cluster (its appearance too far from "
+                               "the other views') joins the track anyway when its (camera, local id) was with "
+                               "the track within this many frames, its camera is not in the track's match yet "
+                               "and it lies within ground_cut of the match: MOT ID consistency across views "
+                               "whose appearance differs (an occluded view); 0 = off (paper)", lo=0)
 
     # ------------------------------------------------------------------------------------------ lost tracks
     lost_max_appearance_distance: float = param(0.3, "stage 2: highest cosine distance (cluster to the track's "

@@ -273,6 +273,89 @@ def _expected_and_accepted(track: Track, members: IntArray, obs: Observations, p
     return members[accept], members[~accept]
 
 
+def rejoin(matches: list[tuple[Track, IntArray]], pool: list[IntArray], tracks: list[Track], obs: Observations,
+           frame: int, config: MTMCConfig) -> tuple[list[tuple[Track, IntArray]], list[IntArray]]:
+    """Stage 1b (``rejoin_frames``): leftover views rejoin the matched track their key was recently with.
+
+    A view of a leftover group joins matched track T when its (camera, local id) key was with T within
+    ``rejoin_frames`` frames (and with no other track more recently), no other track but T held the key at
+    t-1, T's match has no view of that camera yet, the view has T's class and lies within
+    ``ground_cut[class]`` of the centroid of T's match. Views are taken in observation order; the groups
+    they leave keep the rest. Returns ``(matches, pool)``. Cost: O(N + sum of the tracks' recent keys).
+    """
+    if not matches or not pool:
+        return matches, pool
+    since = frame - config.rejoin_frames
+    holder: dict[int, tuple[int, int]] = {}  # key -> (last frame, match index); -1 index = ambiguous
+    for k, (t, _) in enumerate(matches):
+        for q, f in t.recent.items():
+            if f < since:
+                continue
+            prev = holder.get(q)
+            if prev is None or f > prev[0]:
+                holder[q] = (f, k)
+            elif f == prev[0] and prev[1] != k:
+                holder[q] = (f, -1)
+    if not holder:
+        return matches, pool
+    matched = {id(t): k for k, (t, _) in enumerate(matches)}
+    for t in tracks:  # a key another (non-tentative) track held at t-1 stays that track's to claim
+        if t.state == TrackState.TENTATIVE:
+            continue
+        k_own = matched.get(id(t), -2)
+        for q in t.keys.tolist():
+            h = holder.get(q)
+            if h is not None and h[1] != k_own:
+                holder[q] = (h[0], -1)
+    members = [m for _, m in matches]
+    cams = [set(obs.camera[m].tolist()) for m in members]
+    cen = [obs.xy[m].mean(axis=0) if m.size else None for m in members]
+    cut = np.asarray(config.ground_cut)
+    cen_all = np.stack([c if c is not None else np.full(2, np.inf) for c in cen])
+    far = np.asarray(config.max_ground_distance)
+    new_pool: list[IntArray] = []
+    for g in pool:
+        keep = np.ones(g.size, dtype=bool)
+        for j, i in enumerate(g.tolist()):
+            h = holder.get(int(obs.key[i]))
+            if h is None or h[1] < 0:
+                continue
+            k = h[1]
+            cam = int(obs.camera[i])
+            t = matches[k][0]
+            if cam in cams[k] or cen[k] is None or int(obs.class_id[i]) != t.class_id:
+                continue
+            cls = int(obs.class_id[i])
+            d = np.hypot(*(obs.xy[i] - cen_all).T)
+            if d[k] > cut[cls]:
+                continue
+            if not _most_alike(i, k, d <= far[cls], matches, obs):
+                continue
+            members[k] = np.append(members[k], i)
+            cams[k].add(cam)
+            keep[j] = False
+        if keep.all():
+            new_pool.append(g)
+        elif keep.any():
+            new_pool.append(g[keep])
+    return [(t, m) for (t, _), m in zip(matches, members, strict=True)], new_pool
+
+
+def _most_alike(i: int, k: int, near: np.ndarray, matches: list[tuple[Track, IntArray]], obs: Observations) -> bool:
+    """Whether view ``i`` looks more like track ``k`` than like every other matched track of its class that is
+    ``near`` it (smallest gallery distance); True without embeddings to compare."""
+    emb = obs.embedding
+    if emb is None or not obs.has_embedding[i]:
+        return True
+    cls = int(obs.class_id[i])
+    rivals = [j for j in np.flatnonzero(near).tolist() if j != k and matches[j][0].class_id == cls]
+    if not rivals:
+        return True
+    e = emb[i:i + 1]
+    mine = float(matches[k][0].gallery_distance(e)[0])
+    return all(mine < float(matches[j][0].gallery_distance(e)[0]) for j in rivals)
+
+
 def match_lost(book: TrackBook, tracks: list[Track], obs: Observations, groups: list[IntArray], frame: int,
                config: MTMCConfig) -> tuple[list[tuple[Track, IntArray]], list[IntArray]]:
     """Stage 2: Hungarian of lost tracks to clusters on appearance within the growing radius.
@@ -369,6 +452,8 @@ class StagedAssociator:
         tentative = book.with_state(TrackState.TENTATIVE)
 
         matches, pool, unmatched = self.match(confirmed, obs, groups, False)
+        if c.rejoin_frames > 0:
+            matches, pool = rejoin(matches, pool, book.tracks, obs, frame, c)
         book.observe_many(matches, frame, obs)
         for i in unmatched:  # lost at once: they take part in this frame's stage 2 (e.g. a camera hand-over)
             book.mark_lost(confirmed[i])

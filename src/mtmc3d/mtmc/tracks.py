@@ -60,6 +60,7 @@ class Track:
     members: IntArray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))  # obs indices this frame
     key_since: IntArray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))  # (k,) step each key joined
     velocity: FloatArray = field(default_factory=lambda: np.zeros(2))  # (2,) floor velocity estimate, m/s
+    recent: dict[int, int] = field(default_factory=dict)  # key -> last frame it was with the track (rejoin_frames)
 
     @property
     def class_id(self) -> int:
@@ -177,6 +178,13 @@ class TrackBook:
                         since[i] = track.key_since[j]
             track.keys = new_keys
             track.key_since = since
+            if self.config.rejoin_frames > 0:
+                rec = track.recent
+                for q in new_keys.tolist():
+                    rec[q] = frame
+                old = frame - self.config.rejoin_frames
+                for q in [q for q, f in rec.items() if f < old]:
+                    del rec[q]
             z = summary.centroid[k]
             if self.config.motion and track.matches > 0 and frame > track.last_frame:
                 dt = (frame - track.last_frame) / self.fps
