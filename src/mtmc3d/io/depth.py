@@ -118,6 +118,11 @@ class DepthReader:
     def shape(self, frame: int) -> tuple[int, int]:
         return tuple(self._dataset(frame).shape)  # type: ignore[return-value]
 
+    def chunks(self, frame: int) -> tuple[int, int] | None:
+        """The ``(ch, cw)`` storage chunks of the frame's dataset, None for contiguous storage."""
+        c = self._dataset(frame).chunks
+        return None if c is None else (int(c[0]), int(c[1]))
+
     def read_raw(self, frame: int, roi: Roi | None = None) -> npt.NDArray[Any]:
         """The stored array (uint16 millimetres) for ``frame``, optionally only the region ``roi``."""
         ds = self._dataset(frame)
@@ -195,6 +200,50 @@ class DepthReader:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+class ChunkCache:
+    """One frame of one camera's depth read region by region, each storage chunk decoded (by
+    :meth:`DepthReader.read`, h5py) at most once: for many small region reads of one frame by several readers
+    (the track states of pipelines sharing a front, :mod:`mtmc3d.pipeline.shared`). :meth:`read` returns
+    exactly :meth:`DepthReader.read`'s values (the same decoding of the same stored chunks, converted value by
+    value). Memory: the chunks touched, at most one float32 frame.
+    """
+
+    def __init__(self, reader: DepthReader, frame: int):
+        self.reader = reader
+        self.frame = frame
+        self._layout: tuple[tuple[int, int], tuple[int, int] | None] | None = None
+        self._chunks: dict[tuple[int, int], npt.NDArray[np.float32]] = {}  # (cy, cx) -> the decoded chunk
+        self.decoded = 0  # chunks decoded so far
+
+    def read(self, roi: Roi) -> npt.NDArray[np.float32]:
+        """:meth:`DepthReader.read` ``(frame, roi)``: float32 metres of the clipped ``x1, y1, x2, y2`` region."""
+        r, frame = self.reader, self.frame
+        if self._layout is None:
+            self._layout = (r.shape(frame), r.chunks(frame))
+        (h, w), chunks = self._layout
+        if chunks is None:  # contiguous storage: nothing to share
+            return r.read(frame, roi)
+        x1, y1, x2, y2 = (int(v) for v in roi)
+        x1, x2 = max(0, min(x1, w)), max(0, min(x2, w))
+        y1, y2 = max(0, min(y1, h)), max(0, min(y2, h))
+        out = np.empty((max(y2 - y1, 0), max(x2 - x1, 0)), dtype=np.float32)
+        if out.size == 0:
+            return out
+        ch, cw = chunks
+        for cy in range(y1 // ch, -(-y2 // ch)):
+            for cx in range(x1 // cw, -(-x2 // cw)):
+                c = self._chunks.get((cy, cx))
+                cy0, cx0 = cy * ch, cx * cw
+                if c is None:
+                    c = r.read(frame, (cx0, cy0, min(cx0 + cw, w), min(cy0 + ch, h)))
+                    self._chunks[(cy, cx)] = c
+                    self.decoded += 1
+                a0, a1 = max(y1, cy0), min(y2, cy0 + ch)
+                b0, b1 = max(x1, cx0), min(x2, cx0 + cw)
+                out[a0 - y1:a1 - y1, b0 - x1:b1 - x1] = c[a0 - cy0:a1 - cy0, b0 - cx0:b1 - cx0]
+        return out
 
 
 class RegionBuffer:

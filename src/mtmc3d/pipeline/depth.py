@@ -24,7 +24,7 @@ from typing import Any
 
 from mtmc3d.core.timing import StageTimer
 from mtmc3d.core.types import Detections
-from mtmc3d.io.depth import DepthReader, RegionBuffer
+from mtmc3d.io.depth import ChunkCache, DepthReader, RegionBuffer
 
 Reader = Callable[[str], Any]  # camera -> DepthReader or None
 
@@ -104,3 +104,66 @@ class FrameDepth:
         if out is None:
             self._timer.counters["depth_frame_missing"] += 1
         return out
+
+
+class SharedFrameDepth:
+    """One frame's depth decoded once for several pipelines that share their front (the same tracked boxes,
+    the same readers: :mod:`mtmc3d.pipeline.shared`).
+
+    A whole-frame (region) request of a camera is decoded on the first request (or by :meth:`preload`) and the
+    same array is handed to every pipeline: the stages read it, never write it. A region of interest (the
+    track state's see-through test) is read through a per-camera :class:`~mtmc3d.io.depth.ChunkCache`, so each
+    storage chunk is decoded once for all pipelines and the values are exactly :meth:`DepthReader.read`'s.
+    :meth:`view` gives one pipeline its ``source(cam, roi=None)``, counting its missing frames on its timer.
+    Decoding time goes to ``timer`` (the shared pass's), under ``depth_read``.
+    """
+
+    def __init__(self, frame: int, reader: Reader, timer: StageTimer, boxes: Mapping[str, Detections] | None = None,
+                 buffers: Callable[[str], RegionBuffer] | None = None):
+        self.frame = frame
+        self._reader = reader
+        self._timer = timer
+        self._source = FrameDepth(frame, reader, timer, boxes, buffers)
+        self._whole: dict[str, tuple[Any, BaseException | None]] = {}
+        self._rois: dict[str, ChunkCache] = {}
+
+    def preload(self, cameras: Iterable[str], pool: Executor | None) -> None:
+        """Decode the whole-frame requests of these cameras now (:meth:`FrameDepth.preload`)."""
+        src = self._source
+        src.preload([c for c in cameras if c not in self._whole], pool, self._timer, "depth_read")
+        self._whole.update(src._ready)
+        src._ready.clear()
+
+    def whole(self, cam: str) -> Any:
+        """The camera's whole-frame request (decoded once), or None without depth."""
+        if cam not in self._whole:
+            with self._timer.stage("depth_read"):
+                self._whole[cam] = self._source._held(cam)
+        out, exc = self._whole[cam]
+        if exc is not None:
+            raise exc
+        return out
+
+    def roi(self, cam: str, roi: tuple[int, int, int, int]) -> Any:
+        """The region ``roi`` of the camera's depth (exactly a direct read's values), or None without depth."""
+        with self._timer.stage("depth_read"):
+            r = self._reader(cam)
+            if r is None or self.frame not in r:
+                return None
+            if not isinstance(r, DepthReader):  # a reader handed in by a caller
+                return r.read(self.frame, roi)
+            cache = self._rois.get(cam)
+            if cache is None:
+                cache = self._rois[cam] = ChunkCache(r, self.frame)
+            return cache.read(roi)
+
+    def view(self, timer: StageTimer) -> Callable[[str, tuple[int, int, int, int] | None], Any]:
+        """One pipeline's ``source(cam, roi=None)`` of this frame (missing frames counted on ``timer``)."""
+
+        def source(cam: str, roi: tuple[int, int, int, int] | None = None) -> Any:
+            out = self.whole(cam) if roi is None else self.roi(cam, roi)
+            if out is None:
+                timer.counters["depth_frame_missing"] += 1
+            return out
+
+        return source

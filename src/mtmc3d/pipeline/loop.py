@@ -56,6 +56,17 @@ class FrameOutput:
     mtmc: MTMCFrame  # the multi-camera stage's output: tracks, member views, per-camera global ids
 
 
+@dataclass(frozen=True, eq=False)
+class Front2D:
+    """The 2D part of one online step (:meth:`Pipeline.front`), the same for every pipeline whose
+    front-determining config sections agree (:func:`mtmc3d.pipeline.shared.front_key`)."""
+
+    frame: int
+    detections: dict[str, Detections]  # per camera: the perception's rows
+    tracked: dict[str, Detections]  # per camera: the single-camera tracker's output rows (local ids)
+    depth: Any = None  # the frame's depth source decoded ahead (run.decode_ahead), or None
+
+
 @dataclass(frozen=True)
 class RunSummary:
     frames: int
@@ -130,7 +141,8 @@ class Pipeline:
         self._ahead_pool: ThreadPoolExecutor | None = None  # run.decode_ahead, made on first use
         self._ahead: tuple[int, Future[tuple[dict[str, Detections], FrameDepth | None]]] | None = None
         self.ahead_timer = StageTimer()  # the worker's time (merged into the summary's timings by run)
-        self._last_frame = -1
+        self._last_frame = -1  # of back
+        self._last_front = -1
         self._views: dict[tuple[str, int], int] = {}  # (camera, local id) -> cameras of its object, last frame
 
     # ------------------------------------------------------------------------------------------ inputs
@@ -276,10 +288,18 @@ class Pipeline:
     def step(self, frame: int, next_frame: int | None = None) -> FrameOutput:
         """Process frame ``frame`` (must be called with increasing frames). ``next_frame``: the frame the
         next call will process, whose inputs are then prepared on a worker meanwhile (``run.decode_ahead``)."""
-        if frame <= self._last_frame:
-            raise ValueError(f"Pipeline.step: frame {frame} after frame {self._last_frame} (online, increasing)")
-        self._last_frame = frame
-        t = self.timer
+        front = self.front(frame, next_frame)
+        return self.back(front.frame, front.tracked, front.depth)
+
+    def front(self, frame: int, next_frame: int | None = None, *, timer: StageTimer | None = None) -> Front2D:
+        """The 2D part of :meth:`step`: the frame's detections (perception) and each camera's single-camera
+        tracking. It depends only on the ``perception``, ``sct`` and ``run`` sections and ``lift.kernels``
+        (the classic descriptor's kernels), so pipelines whose configs agree on them can share it
+        (:mod:`mtmc3d.pipeline.shared`). ``timer``: where its stages are timed (default :attr:`timer`)."""
+        if frame <= self._last_front:
+            raise ValueError(f"Pipeline.step: frame {frame} after frame {self._last_front} (online, increasing)")
+        self._last_front = frame
+        t = timer if timer is not None else self.timer
         ahead = self._take_ahead(frame)
         ready = None
         if ahead is not None:
@@ -291,6 +311,19 @@ class Pipeline:
             self._submit_ahead(next_frame)
         with t.stage("sct"):
             tracked = self._map(lambda cam: self.trackers[cam].update(dets[cam]))
+        return Front2D(frame=frame, detections=dets, tracked=tracked, depth=ready)
+
+    def back(self, frame: int, tracked: Mapping[str, Detections], depth_ready: Any = None) -> FrameOutput:
+        """The rest of :meth:`step` on the frame's tracked boxes (:meth:`front`): depth positions, multi-camera
+        association, 3D boxes, track state. ``depth_ready``: the frame's depth source
+        (``source(cam, roi=None)``, as :meth:`depth_source`'s) when another reader prepared it, else None (this
+        pipeline reads its own). Inputs are not modified (a front's output can feed several pipelines)."""
+        if frame <= self._last_frame:
+            raise ValueError(f"Pipeline.step: frame {frame} after frame {self._last_frame} (online, increasing)")
+        self._last_frame = frame
+        t = self.timer
+        ready = depth_ready
+        tracked = dict(tracked)
         depth, positions = None, None
         if self.config.mtmc.position == "depth" and self.config.lift.mode == "late":
             with t.stage("observe"):
@@ -341,6 +374,11 @@ class Pipeline:
             bar.close()
             if writer is not None:
                 writer.close(ok=ok)
+        return self.summary(len(frame_list), writer.rows if writer else 0, time.perf_counter() - t0,
+                            Path(out) if out is not None else None, time.process_time() - c0)
+
+    def summary(self, frames: int, rows: int, seconds: float, out: Path | None, cpu_seconds: float) -> RunSummary:
+        """The :class:`RunSummary` of a finished run over ``frames`` frames (counters and timings collected)."""
         self.timer.counters.update({f"lift_{k}": v for k, v in self.lifter.warnings.items()})
         if self.states is not None:
             self.timer.counters["state_coasted"] = self.states.coasted
@@ -354,12 +392,11 @@ class Pipeline:
                 dest.add(prefix + k, v, src.calls.get(k, 0))
             src.seconds.clear()
             src.calls.clear()
-        timings = self.timer.as_dict(len(frame_list))
-        timings["worker"] = self.ahead_timer.as_dict(len(frame_list))  # in parallel with the stages above
-        timings["cpu_seconds"] = time.process_time() - c0  # all threads of the process
-        return RunSummary(frames=len(frame_list), rows=writer.rows if writer else 0,
-                          seconds=time.perf_counter() - t0, output=Path(out) if out is not None else None,
-                          timings=timings, inputs=self.describe_inputs())
+        timings = self.timer.as_dict(frames)
+        timings["worker"] = self.ahead_timer.as_dict(frames)  # in parallel with the stages above
+        timings["cpu_seconds"] = cpu_seconds  # all threads of the process
+        return RunSummary(frames=frames, rows=rows, seconds=seconds, output=out, timings=timings,
+                          inputs=self.describe_inputs())
 
     def describe_inputs(self) -> dict[str, Any]:
         """The scene id and the input sources chosen (``perception.*`` = auto resolves to one of them)."""
