@@ -141,6 +141,7 @@ def test_ablate_json(tiny: Path, tmp_path: Path):
 def test_ablation_rows_in_worker_processes_give_the_same_submissions(tiny: Path, tmp_path: Path):
     from mtmc3d.apps.ablation import BEYOND_ROWS, TABLE2_ROWS, run_ablation
     from mtmc3d.config import PipelineConfig
+    from mtmc3d.pipeline import track_scene
 
     rows = (TABLE2_ROWS[0], TABLE2_ROWS[-1], BEYOND_ROWS[-1])
     seen: list[str] = []
@@ -151,6 +152,11 @@ def test_ablation_rows_in_worker_processes_give_the_same_submissions(tiny: Path,
     for a, b in zip(one, two, strict=True):
         assert Path(a["submission"]).read_bytes() == Path(b["submission"]).read_bytes()
         assert a["HOTA"] == b["HOTA"]
+    for row, a in zip(rows, one, strict=True):  # the rows shared their front: each is the bytes of its run alone
+        alone = tmp_path / f"alone_{row.slug}.txt"
+        track_scene(PipelineConfig().with_overrides(row.overrides), tiny, alone, frames=range(30),
+                    progress=False)
+        assert alone.read_bytes() == Path(a["submission"]).read_bytes()
 
 
 def test_demo_quick(tmp_path: Path):

@@ -13,7 +13,9 @@ Baseline                   mtmc.temporal=hungarian, lift.mode=baseline (fixed cl
 each on top of the ``paper`` preset (:data:`mtmc3d.config.PRESETS`); :data:`BEYOND_ROWS` then switch on the
 default system's components one by one, and :data:`REFINE_ROWS` the offline pass's steps (``mtmc3d refine``) on
 the default's output: an offline row tracks once (with evidence) and refines; its ``seconds`` are the
-refinement's.
+refinement's. Online rows that agree on the 2D front (detections and single-camera tracking) are tracked in
+shared passes (:mod:`mtmc3d.pipeline.shared`): the front and the depth decoding once per frame for all of
+them, the rest per row, each row's submission the same bytes as tracking it alone.
 """
 
 from __future__ import annotations
@@ -132,11 +134,25 @@ REFINE_OPTIONAL_ROWS: tuple[AblationRow, ...] = (
 METRICS = ("HOTA", "DetA", "AssA", "LocA")
 
 
-def _track_row(cfg: PipelineConfig, scene_dir: str | Path, sub: Path, kwargs: dict[str, Any]) -> Any:
-    """One online row's run (a top-level function: it runs in a worker process with ``workers`` > 1)."""
-    from mtmc3d.pipeline import track_scene
+def _track_rows(cfgs: list[PipelineConfig], scene_dir: str | Path, subs: list[Path],
+                kwargs: dict[str, Any]) -> Any:
+    """Online rows sharing their front, in one pass (a top-level function: it runs in a worker process with
+    ``workers`` > 1)."""
+    from mtmc3d.pipeline.shared import track_scene_shared
 
-    return track_scene(cfg, scene_dir, sub, **kwargs)
+    return track_scene_shared(cfgs, scene_dir, subs, **kwargs)
+
+
+def _shares(configs: list[PipelineConfig], workers: int) -> list[list[int]]:
+    """Indices of ``configs`` in shared passes: each :func:`~mtmc3d.pipeline.shared.front_key` group split
+    over ``workers`` passes (every ``workers``-th row of the group: the rows' costs vary along the table), so
+    that every worker runs one pass of each group."""
+    from mtmc3d.pipeline.shared import group_by_front
+
+    out = []
+    for group in group_by_front(configs):
+        out += [part for part in (group[i::max(workers, 1)] for i in range(max(workers, 1))) if part]
+    return out
 
 
 def run_ablation(config: PipelineConfig, scene_dir: str | Path, out_dir: str | Path, *,
@@ -146,11 +162,17 @@ def run_ablation(config: PipelineConfig, scene_dir: str | Path, out_dir: str | P
                  on_row: Callable[[dict[str, Any]], None] | None = None) -> list[dict[str, Any]]:
     """Track the scene once per row and score each submission against the scene's ground truth.
 
-    With ``workers`` > 1 the online rows run in that many processes (each row's run is deterministic, so
-    the submissions are the same; per-row progress bars are off then); rows are still scored and reported
-    (``on_row``) in order, offline rows after their online run in this process.
+    Online rows whose configurations agree on what the 2D front depends on (detections and single-camera
+    tracking: :func:`mtmc3d.pipeline.shared.front_key`) run together in one shared pass
+    (:mod:`mtmc3d.pipeline.shared`: the front and the depth decoding once per frame, the rest per row); each
+    row's submission is the same bytes as tracking it alone. With ``workers`` > 1 each group's rows are split
+    over that many processes, one shared pass each (per-row progress bars are off then; with one worker
+    there is one bar per pass); rows are still scored and reported (``on_row``) in order, offline rows after
+    their online run in this process.
 
-    Returns one dict per row: ``name``, the metrics (0-100), ``submission`` (path), ``overrides``, ``seconds``.
+    Returns one dict per row: ``name``, the metrics (0-100), ``submission`` (path), ``overrides``, ``seconds``
+    (an online row's own stages plus its pass's shared front and depth decoding, about what it takes alone;
+    an offline row's refinement) and ``timings``.
     """
     from concurrent.futures import Future, ProcessPoolExecutor
     from multiprocessing import get_context
@@ -164,14 +186,23 @@ def run_ablation(config: PipelineConfig, scene_dir: str | Path, out_dir: str | P
     online: dict[str, tuple[Path, Path, Any]] = {}  # offline rows: one online run per online configuration
     kwargs = {"detections": detections, "scene_id": scene_id, "priors": priors, "frames": frames,
               "progress": progress if workers <= 1 else False}
+    live = [k for k, row in enumerate(rows) if not row.offline]
+    cfgs = {k: config.with_overrides(rows[k].overrides) for k in live}
+    passes = [[live[i] for i in part] for part in _shares([cfgs[k] for k in live], workers)]
+    pass_of = {k: (p, i) for p, part in enumerate(passes) for i, k in enumerate(part)}
+    done: dict[int, list[Any]] = {}  # pass -> its rows' summaries
+
+    def run_pass(p: int) -> list[Any]:
+        return _track_rows([cfgs[k] for k in passes[p]], scene_dir, [out / f"{rows[k].slug}.txt" for k in passes[p]],
+                           kwargs)
+
     pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) if workers > 1 else None
     try:
         pending: dict[int, Future[Any]] = {}
         if pool is not None:
-            for k, row in enumerate(rows):
-                if not row.offline:
-                    pending[k] = pool.submit(_track_row, config.with_overrides(row.overrides), scene_dir,
-                                             out / f"{row.slug}.txt", kwargs)
+            for p in range(len(passes)):
+                pending[p] = pool.submit(_track_rows, [cfgs[k] for k in passes[p]], scene_dir,
+                                         [out / f"{rows[k].slug}.txt" for k in passes[p]], kwargs)
         for k, row in enumerate(rows):
             cfg = config.with_overrides(row.overrides)
             sub = out / f"{row.slug}.txt"
@@ -187,10 +218,11 @@ def run_ablation(config: PipelineConfig, scene_dir: str | Path, out_dir: str | P
                 base, ev, summary = online[key]
                 rs = refine_from_pipeline_config(base, sub, scene_dir, cfg, evidence=ev, priors=priors)
                 summary = dataclasses.replace(summary, seconds=rs.seconds)
-            elif k in pending:
-                summary = pending.pop(k).result()
             else:
-                summary = track_scene(cfg, scene_dir, sub, **kwargs)
+                p, i = pass_of[k]
+                if p not in done:
+                    done[p] = pending.pop(p).result() if p in pending else run_pass(p)
+                summary = done[p][i]
             res = score_submission(gt, sub, scene_id=scene_id, metric=metric,
                                    frames=processed_window(frames, summary.frames))
             entry: dict[str, Any] = {"name": row.name}
