@@ -114,39 +114,40 @@ class SharedFrameDepth:
     same array is handed to every pipeline: the stages read it, never write it. A region of interest (the
     track state's see-through test) is read through a per-camera :class:`~mtmc3d.io.depth.ChunkCache`, so each
     storage chunk is decoded once for all pipelines and the values are exactly :meth:`DepthReader.read`'s.
-    :meth:`view` gives one pipeline its ``source(cam, roi=None)``, counting its missing frames on its timer.
-    Decoding time goes to ``timer`` (the shared pass's), under ``depth_read``.
+    :meth:`view` gives one pipeline its ``source(cam, roi=None)``: what it is the first to ask for is decoded
+    then, timed on its timer (a ``depth_read`` sub-stage of its stage, as when it runs alone), and its
+    missing frames are counted there.
     """
 
     def __init__(self, frame: int, reader: Reader, timer: StageTimer, boxes: Mapping[str, Detections] | None = None,
                  buffers: Callable[[str], RegionBuffer] | None = None):
         self.frame = frame
         self._reader = reader
-        self._timer = timer
         self._source = FrameDepth(frame, reader, timer, boxes, buffers)
         self._whole: dict[str, tuple[Any, BaseException | None]] = {}
         self._rois: dict[str, ChunkCache] = {}
 
     def preload(self, cameras: Iterable[str], pool: Executor | None) -> None:
-        """Decode the whole-frame requests of these cameras now (:meth:`FrameDepth.preload`)."""
+        """Decode the whole-frame requests of these cameras now (:meth:`FrameDepth.preload`, timed on the
+        ``timer`` given at construction)."""
         src = self._source
-        src.preload([c for c in cameras if c not in self._whole], pool, self._timer, "depth_read")
+        src.preload([c for c in cameras if c not in self._whole], pool)
         self._whole.update(src._ready)
         src._ready.clear()
 
-    def whole(self, cam: str) -> Any:
+    def whole(self, cam: str, timer: StageTimer) -> Any:
         """The camera's whole-frame request (decoded once), or None without depth."""
         if cam not in self._whole:
-            with self._timer.stage("depth_read"):
+            with timer.stage(timer.child("depth_read")):
                 self._whole[cam] = self._source._held(cam)
         out, exc = self._whole[cam]
         if exc is not None:
             raise exc
         return out
 
-    def roi(self, cam: str, roi: tuple[int, int, int, int]) -> Any:
+    def roi(self, cam: str, roi: tuple[int, int, int, int], timer: StageTimer) -> Any:
         """The region ``roi`` of the camera's depth (exactly a direct read's values), or None without depth."""
-        with self._timer.stage("depth_read"):
+        with timer.stage(timer.child("depth_read")):
             r = self._reader(cam)
             if r is None or self.frame not in r:
                 return None
@@ -158,10 +159,10 @@ class SharedFrameDepth:
             return cache.read(roi)
 
     def view(self, timer: StageTimer) -> Callable[[str, tuple[int, int, int, int] | None], Any]:
-        """One pipeline's ``source(cam, roi=None)`` of this frame (missing frames counted on ``timer``)."""
+        """One pipeline's ``source(cam, roi=None)`` of this frame (decoding and missing frames on ``timer``)."""
 
         def source(cam: str, roi: tuple[int, int, int, int] | None = None) -> Any:
-            out = self.whole(cam) if roi is None else self.roi(cam, roi)
+            out = self.whole(cam, timer) if roi is None else self.roi(cam, roi, timer)
             if out is None:
                 timer.counters["depth_frame_missing"] += 1
             return out

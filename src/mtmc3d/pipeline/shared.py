@@ -14,10 +14,11 @@ pipeline's output is the same as when it runs alone (the stages do not modify th
 Cost per frame: one front + the sum of the pipelines' own stages + one depth decode, instead of N fronts
 and N depth decodes. Memory: N pipelines' state at once (bounded, as each pipeline's is).
 
-``seconds`` of a summary: the pipeline's own stages (wall time, including shared depth it was first to ask
-for) plus the whole shared part (front and depth decoded before the stages), i.e. about what the pipeline
-would take alone; the sum over a group's pipelines counts the shared part once per pipeline. Its timings
-hold the shared part's stages too, and ``timings["shared"]`` says with how many pipelines and how long.
+``seconds`` of a summary: the pipeline's own stages (wall time, including the depth it was the first to ask
+for) plus the whole shared part (the front and the depth decoded before the stages), i.e. about what the
+pipeline would take alone; the sum over a group's pipelines counts the shared part once per pipeline. Its
+timings hold the shared part's stages too (``perception``, ``sct``, ``shared_depth``), ``cpu_seconds`` is
+the whole pass's, and ``timings["shared"]`` says with how many pipelines and how long the shared part took.
 ``run.decode_ahead`` is not used here (the front reads in lock-step; the output does not depend on it).
 """
 
@@ -107,7 +108,8 @@ def run_shared(pipes: Sequence[Pipeline], outs: Sequence[str | Path | None], fra
                 depth = SharedFrameDepth(f, lead._depth_reader, front, tracked if run.depth_regions else None,
                                          buffers=lambda cam: buffers.setdefault(cam, RegionBuffer()))
                 if any(late):  # every camera with boxes: the depth positions' (the lift stage's are among them)
-                    depth.preload(sorted(c for c, d in tracked.items() if len(d)), pool)
+                    with front.stage("shared_depth"):
+                        depth.preload(sorted(c for c, d in tracked.items() if len(d)), pool)
                 n_out = 0
                 for i, p in enumerate(pipes):
                     t1 = time.perf_counter()
