@@ -134,13 +134,22 @@ REFINE_OPTIONAL_ROWS: tuple[AblationRow, ...] = (
 METRICS = ("HOTA", "DetA", "AssA", "LocA")
 
 
-def _track_rows(cfgs: list[PipelineConfig], scene_dir: str | Path, subs: list[Path],
-                kwargs: dict[str, Any]) -> Any:
-    """Online rows sharing their front, in one pass (a top-level function: it runs in a worker process with
-    ``workers`` > 1)."""
+def _track_rows(cfgs: list[PipelineConfig], scene_dir: str | Path, subs: list[Path], kwargs: dict[str, Any],
+                scoring: dict[str, Any]) -> list[tuple[Any, dict[str, float]]]:
+    """Online rows sharing their front, in one pass, each then scored (``scoring``: ``gt``, ``scene_id``,
+    ``metric``, ``frames``): ``(summary, metrics 0-100)`` per row. A top-level function: it runs in a worker
+    process with ``workers`` > 1, where the scoring runs in parallel too."""
     from mtmc3d.pipeline.shared import track_scene_shared
 
-    return track_scene_shared(cfgs, scene_dir, subs, **kwargs)
+    out = []
+    for sub, summary in zip(subs, track_scene_shared(cfgs, scene_dir, subs, **kwargs), strict=True):
+        out.append((summary, _score(sub, summary, **scoring)))
+    return out
+
+
+def _score(sub: Path, summary: Any, *, gt: Path, scene_id: int, metric: str, frames: Any) -> dict[str, float]:
+    res = score_submission(gt, sub, scene_id=scene_id, metric=metric, frames=processed_window(frames, summary.frames))
+    return {m: 100.0 * float(res.final[m]) for m in METRICS}
 
 
 def _shares(configs: list[PipelineConfig], workers: int) -> list[list[int]]:
@@ -166,9 +175,9 @@ def run_ablation(config: PipelineConfig, scene_dir: str | Path, out_dir: str | P
     tracking: :func:`mtmc3d.pipeline.shared.front_key`) run together in one shared pass
     (:mod:`mtmc3d.pipeline.shared`: the front and the depth decoding once per frame, the rest per row); each
     row's submission is the same bytes as tracking it alone. With ``workers`` > 1 each group's rows are split
-    over that many processes, one shared pass each (per-row progress bars are off then; with one worker
-    there is one bar per pass); rows are still scored and reported (``on_row``) in order, offline rows after
-    their online run in this process.
+    over that many processes, one shared pass each, which then scores its rows there (progress bars are off
+    then; with one worker there is one bar per pass); rows are reported (``on_row``) in order, offline rows
+    tracked, refined and scored after their online run in this process.
 
     Returns one dict per row: ``name``, the metrics (0-100), ``submission`` (path), ``overrides``, ``seconds``
     (an online row's own stages plus its pass's shared front and depth decoding, about what it takes alone;
@@ -190,19 +199,20 @@ def run_ablation(config: PipelineConfig, scene_dir: str | Path, out_dir: str | P
     cfgs = {k: config.with_overrides(rows[k].overrides) for k in live}
     passes = [[live[i] for i in part] for part in _shares([cfgs[k] for k in live], workers)]
     pass_of = {k: (p, i) for p, part in enumerate(passes) for i, k in enumerate(part)}
-    done: dict[int, list[Any]] = {}  # pass -> its rows' summaries
+    done: dict[int, list[Any]] = {}  # pass -> its rows' (summary, metrics)
 
-    def run_pass(p: int) -> list[Any]:
-        return _track_rows([cfgs[k] for k in passes[p]], scene_dir, [out / f"{rows[k].slug}.txt" for k in passes[p]],
-                           kwargs)
+    scoring = {"gt": gt, "scene_id": scene_id, "metric": metric, "frames": frames}
+
+    def pass_args(p: int) -> tuple[Any, ...]:
+        return ([cfgs[k] for k in passes[p]], scene_dir, [out / f"{rows[k].slug}.txt" for k in passes[p]], kwargs,
+                scoring)
 
     pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) if workers > 1 else None
     try:
         pending: dict[int, Future[Any]] = {}
         if pool is not None:
             for p in range(len(passes)):
-                pending[p] = pool.submit(_track_rows, [cfgs[k] for k in passes[p]], scene_dir,
-                                         [out / f"{rows[k].slug}.txt" for k in passes[p]], kwargs)
+                pending[p] = pool.submit(_track_rows, *pass_args(p))
         for k, row in enumerate(rows):
             cfg = config.with_overrides(row.overrides)
             sub = out / f"{row.slug}.txt"
@@ -218,15 +228,14 @@ def run_ablation(config: PipelineConfig, scene_dir: str | Path, out_dir: str | P
                 base, ev, summary = online[key]
                 rs = refine_from_pipeline_config(base, sub, scene_dir, cfg, evidence=ev, priors=priors)
                 summary = dataclasses.replace(summary, seconds=rs.seconds)
+                metrics = _score(sub, summary, **scoring)
             else:
                 p, i = pass_of[k]
                 if p not in done:
-                    done[p] = pending.pop(p).result() if p in pending else run_pass(p)
-                summary = done[p][i]
-            res = score_submission(gt, sub, scene_id=scene_id, metric=metric,
-                                   frames=processed_window(frames, summary.frames))
+                    done[p] = pending.pop(p).result() if p in pending else _track_rows(*pass_args(p))
+                summary, metrics = done[p][i]
             entry: dict[str, Any] = {"name": row.name}
-            entry.update({m: 100.0 * float(res.final[m]) for m in METRICS})
+            entry.update(metrics)
             entry.update({"submission": str(sub), "overrides": dict(row.overrides), "seconds": summary.seconds,
                           "timings": summary.timings})
             results.append(entry)
