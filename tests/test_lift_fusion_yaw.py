@@ -215,3 +215,49 @@ def test_refit_every_sample_is_the_default():
     ya = [a.update(f, [1], [0], [xy[f]])[0] for f in range(len(xy))]
     yb = [b.update(f, [1], [0], [xy[f]])[0] for f in range(len(xy))]
     assert ya == yb
+
+
+def test_second_series_gives_the_heading_where_the_first_jumps_between_two_parts():
+    """A cloud centre that alternates between two parts of a truncated view (0.8 m apart) fails the line fit's
+    significance test although the object drives along -x; a steady second series (the fitted box centres)
+    gives its heading. Without a second series the heading stays unknown."""
+    p = _refiner().priors
+    rng = np.random.default_rng(5)
+    n = 90
+    truth = np.column_stack([21.5 - 0.6 * np.arange(n) / 30.0, np.full(n, 19.0)])
+    jump = np.where(rng.random(n) < 0.5, 0.0, 1.0)[:, None] * np.array([-0.8, 0.25])
+    cloud = truth + jump
+    fitted = truth + rng.normal(0.0, 0.03, (n, 2))
+    one = YawRefiner(p, interval=10, min_displacement=0.15, window=30, min_z=6.0, refit=2)
+    two = YawRefiner(p, interval=10, min_displacement=0.15, window=30, min_z=6.0, refit=2)
+    for f in range(n):
+        one.update(f, [3], [0], [cloud[f]])
+        two.update(f, [3], [0], [cloud[f]])
+        two.add_second(f, [3], [fitted[f]])
+    assert not one.has_heading([3])[0]
+    assert two.has_heading([3])[0] and two.moving([3])[0]
+    assert abs(np.angle(np.exp(1j * (two.current([3], [0])[0] - np.pi)))) < np.radians(5)
+
+
+def test_second_series_does_not_make_a_still_object_move():
+    """The fitted centres drift with the yaw they were fitted at: where the first series did not move, a
+    drifting second series gives no heading."""
+    p = _refiner().priors
+    rng = np.random.default_rng(6)
+    ref = YawRefiner(p, interval=10, min_displacement=0.15, window=30, min_z=6.0, refit=2)
+    for f in range(120):
+        ref.update(f, [8], [0], [rng.normal(0.0, 0.01, 2)])
+        ref.add_second(f, [8], [[0.01 * f, 0.0]])  # 0.3 m/s of drift, perfectly smooth
+    assert not ref.has_heading([8])[0] and not ref.moving([8])[0]
+
+
+def test_second_series_is_ignored_by_the_two_point_heading_and_the_more_significant_line_wins():
+    p = _refiner().priors
+    two_point = YawRefiner(p, interval=10, min_displacement=0.15)
+    two_point.add_second(0, [1], [[0.0, 0.0]])  # no track yet, and no line fit: nothing kept
+    assert len(two_point) == 0
+    ref = YawRefiner(p, interval=10, min_displacement=0.15, window=30, min_z=6.0)
+    for f in range(60):  # both series significant: the first along +x (exact), the second along +y (noisy)
+        ref.update(f, [2], [0], [[0.02 * f, 0.0]])
+        ref.add_second(f, [2], [[0.0, 0.02 * f + 0.01 * (-1) ** f]])
+    assert ref.current([2], [0])[0] == pytest.approx(0.0, abs=1e-9)

@@ -111,6 +111,22 @@ def test_yaw_refinement_through_the_lifter():
     np.testing.assert_allclose(out.size[0], gt.size[0], atol=0.06)
 
 
+def test_yaw_second_feeds_the_fitted_centres_to_the_heading():
+    """lift.yaw_second = fitted: each frame's fitted box centres go to the yaw refiner as its second series;
+    'off' keeps none."""
+    gt = _gt([_person(0.2, -0.1)])
+    tracks, tracked, depth, inst = _frame(gt, ids=[4])
+    on = Lifter(LiftConfig(segmenter="oracle", yaw_second="fitted"), CAMS, _heading_along_x())
+    off = Lifter(LiftConfig(segmenter="oracle", yaw_second="off"), CAMS, _heading_along_x())
+    for f in range(3):
+        a = on.update(f, tracks, tracked, depth.get, inst.get)
+        off.update(f, tracks, tracked, depth.get, inst.get)
+    second = on.yaw._tracks[4].second
+    assert second is not None and [r[0] for r in second] == [0, 1, 2]
+    np.testing.assert_allclose(second[-1][1:], a.centre[0, :2])
+    assert off.yaw._tracks[4].second is None
+
+
 @pytest.mark.parametrize("case", ["no_depth_source", "depth_none", "wrong_shape", "all_nan", "box_outside",
                                   "bad_row", "unknown_camera", "nan_ground", "source_raises"])
 def test_bad_input_falls_back_to_baseline_with_counted_warning(case):

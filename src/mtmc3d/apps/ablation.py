@@ -92,7 +92,8 @@ BEYOND_ROWS: tuple[AblationRow, ...] = _beyond(
     ("+ heading refitted between samples", ("lift.yaw_refit",)),
     ("+ moving vehicles' yaw from their footprint", ("lift.moving_footprint_tol",)),
     ("+ moving low vehicles' yaw from their spread", ("lift.moving_axis_lag",)),
-    ("+ left-out views rejoin their track (default)", ("mtmc.rejoin_frames",)),
+    ("+ left-out views rejoin their track", ("mtmc.rejoin_frames",)),
+    ("+ heading from the fitted centres too (default)", ("lift.yaw_second",)),
 )
 
 _REFINE_STEPS = ("merge", "split", "relink", "smooth", "smooth_yaw", "size", "fill", "head", "hold_unseen",

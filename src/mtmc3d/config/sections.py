@@ -104,6 +104,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         "lift.fit_truncated": False,          # side-cut views are fitted as uncut ones
         "lift.surface_depth": False,          # the visible points mark the box's faces
         "lift.principal_yaw_ratio": 0.0,      # (footprint yaw) a blob's spread gives no yaw
+        "lift.yaw_second": "off",             # (line-fit heading) the cloud centres alone
         "mtmc.position": "foot",              # homography foot points for association
         "mtmc.same_place_distance": 0.0,      # appearance decides the clustering of pedestrians
         "mtmc.rejoin_frames": 0,              # a view the spatial stage left out stays out of its track

@@ -198,6 +198,12 @@ class LiftConfig:
     yaw_source: str = param("box", "positions the heading is measured from: 'box' = the fitted box centres "
                             "(paper: the target's world coordinates), 'ground' = the track's ground point "
                             "from the multi-camera stage", choices=("box", "ground"))
+    yaw_second: str = param("fitted", "with yaw_source 'box' and a line-fit heading (yaw_window > yaw_interval): "
+                            "'fitted' = the fitted boxes' centres (after their extents) are a second position "
+                            "series, and a heading comes from the series whose velocity is the more "
+                            "significant (a cloud centre that jumps between two parts of a truncated "
+                            "view fails the test; the fitted centre follows the box's faces); 'off' = the "
+                            "cloud centres alone", choices=("off", "fitted"))
     default_yaw: float = param(0.0, "yaw (rad) of a box before its track has moved (and with yaw_refine off)",
                                lo=-3.1416, hi=3.1416)
     static_yaw: str = param("stopped", "with yaw_refine, the yaw of a box whose track has no motion heading yet "

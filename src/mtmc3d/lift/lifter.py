@@ -1015,6 +1015,8 @@ class Lifter:
             redo = fit_idx[yaw[fit_idx] != before[fit_idx]]
             if redo.size:
                 self._extents(frame, redo, stats, cls, yaw, views, centre, size, count=False)
+        if cfg.yaw_second == "fitted" and cfg.yaw_refine and cfg.yaw_source == "box":
+            self.yaw.add_second(frame, ids[fit_idx], centre[fit_idx, :2])  # for the next samples' headings
         self.stats["baseline"] += n - int(fitted.sum())
         self._time("dbscan", t1 - t0)
         self._time("fit", self.timer.clock() - t1)

@@ -50,6 +50,7 @@ class _TrackYaw:
     heading_frame: int = -1  # the frame its heading was last measured (-1: never)
     refit_frame: int = -1  # the frame of the last line fit
     history: list[tuple[int, float, float]] | None = None  # (frame, x, y) of the last `window` frames
+    second: list[tuple[int, float, float]] | None = None  # the same of a second position series (add_second)
 
 
 class YawRefiner:
@@ -135,14 +136,14 @@ class YawRefiner:
                     st.history.pop(0)
             sample = frame - st.anchor_frame >= self.interval
             if line and not sample and frame - max(st.refit_frame, st.anchor_frame) >= self.refit:
-                heading = self._line_heading(st.history)  # a refit between samples: the heading only
+                heading = self._steadier(st)  # a refit between samples: the heading only
                 st.refit_frame = frame
                 if heading is not None:
                     st.heading, st.heading_frame = heading, frame
                 continue
             if not sample:
                 continue
-            heading = self._line_heading(st.history) if line else self._two_point(st, x, y)
+            heading = self._steadier(st) if line else self._two_point(st, x, y)
             st.moving = heading is not None
             if heading is not None:
                 st.heading = heading
@@ -156,8 +157,45 @@ class YawRefiner:
         dx, dy = x - st.anchor_xy[0], y - st.anchor_xy[1]
         return float(np.arctan2(dy, dx)) if np.hypot(dx, dy) > self.min_displacement else None
 
+    def add_second(self, frame: int, track_ids: npt.ArrayLike, xy: npt.ArrayLike) -> None:
+        """Feed a second position series of tracks already fed to :meth:`update` (line-fit headings only): at
+        the samples and refits the heading is that of the series whose velocity is the more significant
+        (larger ``|v| / s_v``), where either passes the test. Non-finite rows are skipped."""
+        if self.window <= self.interval:
+            return
+        pos = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+        for tid, (x, y) in zip(np.asarray(track_ids, dtype=np.int64).tolist(), pos.tolist(), strict=True):
+            st = self._tracks.get(tid)
+            if st is None or not (math.isfinite(x) and math.isfinite(y)):
+                continue
+            if st.second is None:
+                st.second = []
+            st.second.append((frame, x, y))
+            while st.second[0][0] <= frame - self.window:
+                st.second.pop(0)
+
+    def _steadier(self, st: _TrackYaw) -> float | None:
+        """The line-fit heading of the track's more significant position series (see :meth:`add_second`). Whether
+        the track moved at all is the first series' call: the second one may drift with the yaw it was fitted
+        at."""
+        first = self._line_fit(st.history)
+        if first is None or not first[2]:
+            return None
+        best = first if first[3] else None
+        if st.second is not None:
+            other = self._line_fit(st.second)
+            if other is not None and other[2] and other[3] and (best is None or other[1] > best[1]):
+                best = other
+        return None if best is None else best[0]
+
     def _line_heading(self, history: list[tuple[int, float, float]] | None) -> float | None:
         """Heading of the least-squares velocity over ``history`` (see the module docstring), or None."""
+        got = self._line_fit(history)
+        return got[0] if got is not None and got[2] and got[3] else None
+
+    def _line_fit(self, history: list[tuple[int, float, float]] | None) -> tuple[float, float, bool, bool] | None:
+        """``(heading, |v| / s_v, moved more than min_displacement, |v| > min_z s_v)`` of the least-squares
+        velocity over ``history`` (see the module docstring), or None for fewer than 3 positions."""
         if history is None or len(history) < 3:
             return None
         h = np.asarray(history, dtype=np.float64)
@@ -168,12 +206,12 @@ class YawRefiner:
         p = h[:, 1:] - h[:, 1:].mean(axis=0)
         v = t @ p / stt  # (2,) velocity, m per frame
         speed = float(np.hypot(v[0], v[1]))
-        if speed * (h[-1, 0] - h[0, 0]) <= self.min_displacement:
-            return None
+        moved = speed * (h[-1, 0] - h[0, 0]) > self.min_displacement
         resid = p - t[:, None] * v[None, :]
         dof = 2 * (h.shape[0] - 2)
         s_v = float(np.sqrt(np.sum(resid * resid) / dof / stt)) if dof > 0 else 0.0
-        return float(np.arctan2(v[1], v[0])) if speed > self.min_z * s_v else None
+        z = speed / s_v if s_v > 0 else math.inf
+        return float(np.arctan2(v[1], v[0])), z, moved, speed > self.min_z * s_v
 
     def _forget(self, frame: int) -> None:
         stale = [t for t, st in self._tracks.items() if frame - st.last_seen > self.forget_frames]
