@@ -200,10 +200,10 @@ class LiftConfig:
                             "from the multi-camera stage", choices=("box", "ground"))
     yaw_second: str = param("fitted", "with yaw_source 'box' and a line-fit heading (yaw_window > yaw_interval): "
                             "'fitted' = the fitted boxes' centres (after their extents) are a second position "
-                            "series, and a heading comes from the series whose velocity is the more "
-                            "significant (a cloud centre that jumps between two parts of a truncated "
-                            "view fails the test; the fitted centre follows the box's faces); 'off' = the "
-                            "cloud centres alone", choices=("off", "fitted"))
+                            "series: where the cluster centres moved, the heading comes from the series whose "
+                            "line is the more significant (a cluster centre that jumps between two parts of a "
+                            "border-cut view fails the test; the fitted centre follows the box's faces); "
+                            "'off' = the cluster centres alone", choices=("off", "fitted"))
     default_yaw: float = param(0.0, "yaw (rad) of a box before its track has moved (and with yaw_refine off)",
                                lo=-3.1416, hi=3.1416)
     static_yaw: str = param("stopped", "with yaw_refine, the yaw of a box whose track has no motion heading yet "

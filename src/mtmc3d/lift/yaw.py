@@ -17,8 +17,11 @@ of a forklift driving straight at walking pace then swings by tens of degrees. T
 ``v`` and, from its residuals, the standard error ``s_v`` of each velocity component; the track counts as
 moving (and its heading is updated) when it moved more than ``min_displacement`` over the window and
 ``|v| > min_z * s_v`` (the heading's standard error below about ``1 / min_z`` rad), so the noise level is
-measured per track rather than assumed. With ``refit`` (our extension) the line is refitted every ``refit``
-frames between the samples too, and a significant fit updates the heading: a line over 30 frames already lags
+measured per track rather than assumed. A second position series (:meth:`YawRefiner.add_second`, our
+extension: the lifter's fitted box centres next to its cluster centres, ``lift.yaw_second``) gives the heading
+where its line is the more significant one; whether the track moved stays the first series' call.
+With ``refit`` (our extension) the line is refitted every ``refit`` frames between the samples too, and a
+significant fit updates the heading: a line over 30 frames already lags
 a turning object by half its window, and holding it for a whole interval adds up to ``interval`` frames more.
 Whether the track counts as moving (what the still-yaw rules read) is still decided at the samples alone, so
 that a slow object's flickering fit does not flip it between moving and stopped.
@@ -158,9 +161,9 @@ class YawRefiner:
         return float(np.arctan2(dy, dx)) if np.hypot(dx, dy) > self.min_displacement else None
 
     def add_second(self, frame: int, track_ids: npt.ArrayLike, xy: npt.ArrayLike) -> None:
-        """Feed a second position series of tracks already fed to :meth:`update` (line-fit headings only): at
-        the samples and refits the heading is that of the series whose velocity is the more significant
-        (larger ``|v| / s_v``), where either passes the test. Non-finite rows are skipped."""
+        """Feed a second position series of tracks already fed to :meth:`update` (line-fit headings only; the
+        lifter's fitted box centres, after the frame's heading was taken): see :meth:`_steadier`. Non-finite
+        rows are skipped."""
         if self.window <= self.interval:
             return
         pos = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
@@ -175,9 +178,11 @@ class YawRefiner:
                 st.second.pop(0)
 
     def _steadier(self, st: _TrackYaw) -> float | None:
-        """The line-fit heading of the track's more significant position series (see :meth:`add_second`). Whether
-        the track moved at all is the first series' call: the second one may drift with the yaw it was fitted
-        at."""
+        """The line-fit heading (None: not moving) from the track's two position series. Whether the track moved
+        (more than ``min_displacement`` over the window) is the first series' call alone: the second one, the
+        fitted box centres, may drift with the yaw they were fitted at, so that a still box would seem to
+        move. Where it moved, the heading is that of the series whose line passes the significance test with
+        the larger ``|v| / s_v``."""
         first = self._line_fit(st.history)
         if first is None or not first[2]:
             return None
@@ -187,11 +192,6 @@ class YawRefiner:
             if other is not None and other[2] and other[3] and (best is None or other[1] > best[1]):
                 best = other
         return None if best is None else best[0]
-
-    def _line_heading(self, history: list[tuple[int, float, float]] | None) -> float | None:
-        """Heading of the least-squares velocity over ``history`` (see the module docstring), or None."""
-        got = self._line_fit(history)
-        return got[0] if got is not None and got[2] and got[3] else None
 
     def _line_fit(self, history: list[tuple[int, float, float]] | None) -> tuple[float, float, bool, bool] | None:
         """``(heading, |v| / s_v, moved more than min_displacement, |v| > min_z s_v)`` of the least-squares
