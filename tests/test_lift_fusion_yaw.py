@@ -261,3 +261,42 @@ def test_second_series_is_ignored_by_the_two_point_heading_and_the_more_signific
         ref.update(f, [2], [0], [[0.02 * f, 0.0]])
         ref.add_second(f, [2], [[0.0, 0.02 * f + 0.01 * (-1) ** f]])
     assert ref.current([2], [0])[0] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_the_more_significant_of_two_significant_lines_gives_the_heading():
+    """Both series pass the test; the second's line is the steadier (larger |v| / s_v): its heading is taken.
+    With the first steadier, the first's."""
+    p = _refiner().priors
+    rng = np.random.default_rng(7)
+    f = np.arange(60)
+    along = np.column_stack([0.02 * f, np.zeros(60)])  # +x at 0.6 m/s
+    noisy = along + rng.normal(0.0, 0.02, (60, 2))
+    tilted = np.column_stack([0.02 * f, 0.004 * f]) + rng.normal(0.0, 0.002, (60, 2))  # 11 deg off, steadier
+    got = {}
+    for name, (first, second) in {"second steadier": (noisy, tilted), "first steadier": (tilted, noisy)}.items():
+        ref = YawRefiner(p, interval=10, min_displacement=0.15, window=30, min_z=6.0)
+        for k in range(60):
+            ref.update(k, [2], [0], [first[k]])
+            ref.add_second(k, [2], [second[k]])
+        got[name] = ref.current([2], [0])[0]
+    assert got["second steadier"] == pytest.approx(np.arctan2(0.004, 0.02), abs=np.radians(2))
+    assert got["first steadier"] == pytest.approx(np.arctan2(0.004, 0.02), abs=np.radians(2))
+    one = YawRefiner(p, interval=10, min_displacement=0.15, window=30, min_z=6.0)
+    for k in range(60):
+        one.update(k, [2], [0], [noisy[k]])
+    assert abs(one.current([2], [0])[0]) < np.radians(5)  # the noisy series alone: along +x
+
+
+def test_the_second_series_keeps_only_the_window_while_the_track_is_not_fitted():
+    """A track fitted (second series fed) while driving along +y, then only updated along +x: the old fitted
+    centres leave the window and do not hold the heading at +y."""
+    p = _refiner().priors
+    ref = YawRefiner(p, interval=10, min_displacement=0.15, window=30, min_z=6.0)
+    for k in range(30):
+        ref.update(k, [5], [0], [[0.0, 0.02 * k]])
+        ref.add_second(k, [5], [[0.0, 0.02 * k]])
+    assert ref.current([5], [0])[0] == pytest.approx(np.pi / 2, abs=1e-6)
+    for k in range(30, 120):
+        ref.update(k, [5], [0], [[0.02 * (k - 30), 0.6 + 0.001 * np.sin(k)]])
+    assert abs(ref.current([5], [0])[0]) < np.radians(5)
+    assert not ref._tracks[5].second

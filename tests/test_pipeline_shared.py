@@ -91,3 +91,21 @@ def test_chunk_cache_reads_equal_direct_reads(tmp_path: Path, shape: tuple[int, 
             assert got.dtype == want.dtype and got.shape == want.shape, roi
             assert np.array_equal(got, want, equal_nan=True), roi
         assert cache.decoded <= -(-h // 16) * -(-w_ // 16)  # each chunk decoded at most once
+
+
+def test_a_generator_of_frames_serves_every_group_and_a_failed_writer_leaves_no_file(scene: Path,
+                                                                                    tmp_path: Path) -> None:
+    """Two front groups read one generator of frames (it is materialised once); a submission that cannot be
+    opened fails the pass and leaves none of the pass's files behind."""
+    a = PipelineConfig()
+    b = a.with_overrides({"sct.det_thresh": 0.5})  # another front: another group
+    outs = [tmp_path / "a.txt", tmp_path / "b.txt"]
+    got = track_scene_shared([a, b], scene, outs, scene_id=4, progress=False, frames=(f for f in range(20)))
+    assert [s.frames for s in got] == [20, 20]
+    (tmp_path / "a_file").write_text("not a folder")
+    missing = tmp_path / "a_file" / "c.txt"  # its folder cannot be made
+    with pytest.raises(OSError):
+        track_scene_shared([a, a], scene, [tmp_path / "d.txt", missing], scene_id=4, progress=False,
+                           frames=range(5))
+    assert not (tmp_path / "d.txt").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.txt", "a_file", "b.txt"]

@@ -137,6 +137,8 @@ class YawRefiner:
                 st.history.append((frame, x, y))
                 while st.history[0][0] <= frame - self.window:
                     st.history.pop(0)
+                while st.second and st.second[0][0] <= frame - self.window:  # a track not fitted for a while
+                    st.second.pop(0)
             sample = frame - st.anchor_frame >= self.interval
             if line and not sample and frame - max(st.refit_frame, st.anchor_frame) >= self.refit:
                 heading = self._steadier(st)  # a refit between samples: the heading only

@@ -62,6 +62,8 @@ def track_scene_shared(configs: Sequence[PipelineConfig], scene_dir: str | Path,
     if len(configs) != len(outs):
         raise ValueError(f"track_scene_shared: {len(configs)} configs but {len(outs)} outputs")
     scene = Scene.open(scene_dir)
+    if frames is not None and not isinstance(frames, range):
+        frames = list(frames)  # every group's pass reads them (a generator would be used up by the first)
     summaries: list[RunSummary | None] = [None] * len(configs)
     for group in group_by_front(configs):
         pipes: list[Pipeline] = []
@@ -94,13 +96,17 @@ def run_shared(pipes: Sequence[Pipeline], outs: Sequence[str | Path | None], fra
     late = [p.config.lift.mode == "late" for p in pipes]
     front = StageTimer()  # the shared part's stages
     buffers: dict[str, RegionBuffer] = {}
-    pool = ThreadPoolExecutor(1, thread_name_prefix="mtmc3d-depth") if run.depth_threads > 1 and any(late) else None
-    writers = [SubmissionWriter(o, p.scene_id) if o is not None else None for p, o in zip(pipes, outs, strict=True)]
     own = [0.0] * len(pipes)  # each pipeline's own stages, wall seconds
-    bar = make_bar(total=len(frame_list), desc=f"track {lead.scene.root.name} x{len(pipes)}", enabled=progress)
+    writers: list[SubmissionWriter | None] = []
+    pool = bar = None
     t0, c0 = time.perf_counter(), time.process_time()
     ok = False
     try:
+        for p, o in zip(pipes, outs, strict=True):  # inside the try: a writer that fails to open drops the others
+            writers.append(SubmissionWriter(o, p.scene_id) if o is not None else None)
+        if run.depth_threads > 1 and any(late):
+            pool = ThreadPoolExecutor(1, thread_name_prefix="mtmc3d-depth")
+        bar = make_bar(total=len(frame_list), desc=f"track {lead.scene.root.name} x{len(pipes)}", enabled=progress)
         with _blas_limit(run.blas_threads):
             for k, f in enumerate(frame_list):
                 res = lead.front(f, timer=front)
@@ -124,12 +130,11 @@ def run_shared(pipes: Sequence[Pipeline], outs: Sequence[str | Path | None], fra
                     bar.set_postfix(fps=f"{(k + 1) / max(el, 1e-9):.1f}", tracks=n_out)
         ok = True
     finally:
-        bar.close()
+        if bar is not None:
+            bar.close()
         if pool is not None:
             pool.shutdown()
-        for w in writers:
-            if w is not None:
-                w.close(ok=ok)
+        _close_all(writers, ok)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     src = getattr(lead.sources, "timer", None)  # video decoding and appearance: part of the front's perception
     if src is not None:
@@ -147,3 +152,18 @@ def run_shared(pipes: Sequence[Pipeline], outs: Sequence[str | Path | None], fra
                                "wall_seconds": wall}
         out_summaries.append(s)
     return out_summaries
+
+
+def _close_all(writers: Sequence[SubmissionWriter | None], ok: bool) -> None:
+    """Close every writer (``ok``: keep its file, else drop it), each even when closing an earlier one failed;
+    the first failure is raised after all were closed."""
+    err: BaseException | None = None
+    for w in writers:
+        if w is None:
+            continue
+        try:
+            w.close(ok=ok)
+        except BaseException as exc:  # re-raised below, once all are closed
+            err = err or exc
+    if err is not None:
+        raise err
