@@ -23,8 +23,10 @@ def appearance(i: int) -> np.ndarray:
     return e
 
 
-def frame_of(elements: list[tuple[str, int, int, tuple[float, float], int]], with_emb: bool = True):
-    """Observations + Clusters from ``(camera, local id, cluster, (x, y), appearance index)`` rows."""
+def frame_of(elements: list[tuple[str, int, int, tuple[float, float], int]], with_emb: bool = True,
+             classes: list[int] | None = None):
+    """Observations + Clusters from ``(camera, local id, cluster, (x, y), appearance index)`` rows (``classes``:
+    each row's class, default 0)."""
     if not elements:
         return Observations.empty(), summarise(Observations.empty(), np.zeros(0, dtype=np.int64), 0)
     n = len(elements)
@@ -32,7 +34,7 @@ def frame_of(elements: list[tuple[str, int, int, tuple[float, float], int]], wit
         camera=np.array([CAMS[e[0]] for e in elements], dtype=np.int64),
         row=np.arange(n, dtype=np.int64),
         local_id=np.array([e[1] for e in elements], dtype=np.int64),
-        class_id=np.zeros(n, dtype=np.int64),
+        class_id=np.zeros(n, dtype=np.int64) if classes is None else np.asarray(classes, dtype=np.int64),
         score=np.full(n, 0.9),
         xy=np.array([e[3] for e in elements], dtype=np.float64),
         embedding=np.stack([appearance(e[4]) for e in elements]) if with_emb else None,
@@ -345,3 +347,24 @@ def test_a_view_does_not_rejoin_when_it_cannot_be_the_tracks(case):
     gid = res[3][("A", 1)]
     assert res[-1][("A", 1)] == gid
     assert res[-1].get(("B", 1)) != gid
+
+
+@pytest.mark.parametrize("same_class", [False, True])
+def test_a_lost_track_takes_only_a_cluster_of_its_class_with_lost_same_class(same_class):
+    """A robot (class 5) seen by two cameras is lost; a transporter (class 3) with a look-alike descriptor
+    appears 0.5 m away under new local ids. Stage 2 re-matches the robot's lost track to it unless
+    ``lost_same_class``; then the transporter gets an id of its own."""
+    assoc = ConsistencyAssociator(cfg(temporal="consistency+split", lost_same_class=same_class))
+    gids = []
+    for f in range(30):
+        if f < 5:
+            rows, classes = [("A", 1, 0, (0.0, 0.0), 0), ("B", 1, 0, (0.0, 0.0), 0)], [5, 5]
+        elif f < 7:
+            rows, classes = [], []
+        else:
+            rows, classes = [("A", 7, 0, (0.5, 0.0), 0), ("B", 7, 0, (0.5, 0.0), 0)], [3, 3]
+        obs, cl = frame_of(rows, classes=classes)
+        gids.append({t.gid for t in assoc.step(f, obs, cl)})
+    robot = gids[4]
+    assert len(robot) == 1 and gids[-1]
+    assert (gids[-1] == robot) is (not same_class)

@@ -93,7 +93,8 @@ BEYOND_ROWS: tuple[AblationRow, ...] = _beyond(
     ("+ moving vehicles' yaw from their footprint", ("lift.moving_footprint_tol",)),
     ("+ moving low vehicles' yaw from their spread", ("lift.moving_axis_lag",)),
     ("+ left-out views rejoin their track", ("mtmc.rejoin_frames",)),
-    ("+ heading from the fitted centres too (default)", ("lift.yaw_second",)),
+    ("+ heading from the fitted centres too", ("lift.yaw_second",)),
+    ("+ lost tracks re-matched within their class (default)", ("mtmc.lost_same_class",)),
 )
 
 _REFINE_STEPS = ("merge", "split", "relink", "smooth", "smooth_yaw", "size", "fill", "head", "hold_unseen",

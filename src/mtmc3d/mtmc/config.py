@@ -137,6 +137,10 @@ class MTMCConfig:
                                         "DeepSORT): lost tracks are matched in levels of time since their last "
                                         "match split at these seconds (0 = seen in the previous frame), most "
                                         "recent first; () = one Hungarian over all lost tracks")
+    lost_same_class: bool = param(True, "stage 2: a lost track is re-matched only to a cluster of its own "
+                                  "class (clusters are per class); False = any class within the radius (paper; "
+                                  "a lost robot can take a passing vehicle's cluster where the classic "
+                                  "descriptor finds them alike)")
     lost_radius_base: float = param(1.0, "stage 2: admissible radius (m) around a lost track's last position "
                                     "right after it was lost", lo=0.0, lo_open=True)
     lost_radius_growth: float = param(1.0, "stage 2: growth of that radius in m per second lost (about a "

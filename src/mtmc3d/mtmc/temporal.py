@@ -394,6 +394,8 @@ def _match_lost(book: TrackBook, tracks: list[Track], obs: Observations, groups:
     gmax = config.lost_max_appearance_distance
     cost = gmax * dist / radius[:, None]  # ground fall-back in appearance units
     near = dist <= radius[:, None]
+    if config.lost_same_class:
+        near &= np.array([t.class_id for t in tracks], dtype=np.int64)[:, None] == cl.class_id[None, :]
     if cl.embedding is not None:
         for i in np.flatnonzero(near.any(axis=1)):  # appearance only where some cluster is inside the radius
             t = tracks[i]
