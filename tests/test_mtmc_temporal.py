@@ -368,3 +368,19 @@ def test_a_lost_track_takes_only_a_cluster_of_its_class_with_lost_same_class(sam
     robot = gids[4]
     assert len(robot) == 1 and gids[-1]
     assert (gids[-1] == robot) is (not same_class)
+
+
+def test_a_long_lost_track_does_not_keep_the_keys_it_had_from_a_rejoin():
+    """An object's first track is lost for 20 frames (longer than ``rejoin_frames``) and stays lost; the object
+    comes back 10 m away under the same local ids and gets a second track. When one of its views is then left
+    out of the cluster, the lost track's old keys do not count as held at t-1: the view rejoins the second
+    track (a parked forklift of a held-out-like scene flipped between two ids this way)."""
+    assoc = ConsistencyAssociator(cfg(temporal="consistency+split", rejoin_frames=3))
+    near = [("A", 1, 0, (0.0, 0.0), 0), ("B", 1, 0, (0.2, 0.0), 0)]
+    far = [("A", 1, 0, (10.0, 0.0), 0), ("B", 1, 0, (10.2, 0.0), 0)]
+    apart = [("A", 1, 0, (10.0, 0.0), 0), ("B", 1, 1, (10.2, 0.0), 1)]
+    res = run(assoc, [near] * 4 + [[]] * 20 + [far] * 6 + [apart] * 3)
+    first, second = res[3][("A", 1)], res[29][("A", 1)]
+    assert first != second and res[29][("B", 1)] == second
+    for f in range(30, 33):
+        assert res[f][("A", 1)] == second and res[f].get(("B", 1)) == second

@@ -278,8 +278,9 @@ def rejoin(matches: list[tuple[Track, IntArray]], pool: list[IntArray], tracks: 
     """Stage 1b (``rejoin_frames``): leftover views rejoin the matched track their key was recently with.
 
     A view of a leftover group joins matched track T when its (camera, local id) key was with T within
-    ``rejoin_frames`` frames (and with no other track more recently), no other track but T held the key at
-    t-1, T's match has no view of that camera yet, the view has T's class and lies within
+    ``rejoin_frames`` frames (and with no other track more recently), no other confirmed or lost track
+    matched within those frames holds the key from its last match (a key of a track lost longer ago is no
+    claim), T's match has no view of that camera yet, the view has T's class and lies within
     ``ground_cut[class]`` of the centroid of T's match. Views are taken in observation order; the groups
     they leave keep the rest. Returns ``(matches, pool)``. Cost: O(N + sum of the tracks' recent keys).
     """
@@ -300,7 +301,7 @@ def rejoin(matches: list[tuple[Track, IntArray]], pool: list[IntArray], tracks: 
         return matches, pool
     matched = {id(t): k for k, (t, _) in enumerate(matches)}
     for t in tracks:  # a key another (non-tentative) track held at t-1 stays that track's to claim
-        if t.state == TrackState.TENTATIVE:
+        if t.state == TrackState.TENTATIVE or t.last_frame < since:  # keys older than the window: no claim
             continue
         k_own = matched.get(id(t), -2)
         for q in t.keys.tolist():
