@@ -378,6 +378,35 @@ def test_people_are_sized_from_their_measured_height():
     np.testing.assert_allclose(out.size[0], pri.size[0])  # the volume gate's prior
 
 
+@pytest.mark.parametrize("measured", [False, True])
+def test_height_measured_where_the_footprint_does_not_scale(measured):
+    """Priors in which people's heights vary but their footprints do not scale with them (no shape ratios): a
+    short person whose fitted volume fails the gate gets the prior footprint and, with ``height_measured``,
+    the measured height; a height beyond size_height_sigmas keeps the prior."""
+    from dataclasses import replace
+
+    pri = ClassPriors.default()
+    std = np.full((6, 3), np.nan)
+    std[0] = (0.03, 0.03, 0.12)
+    pri = replace(pri, size=pri.size.copy(), size_std=std, samples=pri.samples + 100)
+    pri.size[0] = (0.6, 0.46, 1.84)
+    assert not pri.height_scaled()[0] and not pri.rigid(0.05)[0]
+    cfg = LiftConfig(segmenter="oracle", height_measured=measured)
+    gt = _gt([(0.3, -0.2, 0.3, 0.25, 1.62, 0.3, 0)])  # too small a volume for the gate: the prior footprint
+    tracks, tracked, depth, inst = _frame(gt)
+    out = Lifter(cfg, CAMS, pri).update(0, tracks, tracked, depth.get, inst.get)
+    np.testing.assert_allclose(out.size[0, :2], pri.size[0, :2])
+    if measured:
+        assert out.size[0, 2] == pytest.approx(1.62, abs=0.03)
+        assert out.centre[0, 2] == pytest.approx(0.5 * out.size[0, 2])
+    else:
+        assert out.size[0, 2] == pri.size[0, 2]
+    tall = _gt([(0.3, -0.2, 0.3, 0.25, 2.5, 0.3, 0)])  # 5.5 sigma above the mean height: the prior
+    tracks, tracked, depth, inst = _frame(tall)
+    out = Lifter(cfg, CAMS, pri).update(0, tracks, tracked, depth.get, inst.get)
+    assert out.size[0, 2] == pytest.approx(pri.size[0, 2])
+
+
 def _box_shaped(c: int, error: float = 1.0) -> ClassPriors:
     from dataclasses import replace
 

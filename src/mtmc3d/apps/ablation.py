@@ -94,7 +94,8 @@ BEYOND_ROWS: tuple[AblationRow, ...] = _beyond(
     ("+ moving low vehicles' yaw from their spread", ("lift.moving_axis_lag",)),
     ("+ left-out views rejoin their track", ("mtmc.rejoin_frames",)),
     ("+ heading from the fitted centres too", ("lift.yaw_second",)),
-    ("+ lost tracks re-matched within their class (default)", ("mtmc.lost_same_class",)),
+    ("+ lost tracks re-matched within their class", ("mtmc.lost_same_class",)),
+    ("+ measured heights where footprints do not scale (default)", ("lift.height_measured",)),
 )
 
 _REFINE_STEPS = ("merge", "split", "relink", "smooth", "smooth_yaw", "size", "fill", "head", "hold_unseen",

@@ -98,6 +98,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         "lift.observe_truncated": False,      # (depth positions) a border-cut view at its visible midrange
         "lift.observe_box_edges": False,      # (depth positions) checked against the bottom-centre point alone
         "lift.size_from_height": False,       # people's footprint fitted, not scaled with their height
+        "lift.height_measured": False,        # the gated fit's or the prior's height
         "lift.cluster_anchor": 0.0,           # the largest DBSCAN cluster, wherever it lies
         "lift.far_cluster_fallback": False,   # and it is used wherever it lies
         "lift.fit_bottom_cut": False,         # a bottom-cut view's points mark the near face as any view's

@@ -170,6 +170,10 @@ class LiftConfig:
                                    "measured height times the learned w / h and l / h, where that height lies "
                                    "within size_height_sigmas standard deviations of the class's mean (else the "
                                    "prior); False = the volume-gated fitted size (paper)")
+    height_measured: bool = param(True, "classes neither rigid nor height-scaled take the cluster's measured "
+                                  "height where it lies within size_height_sigmas of the class's learned "
+                                  "heights (their footprint as before: the gated fit or the prior); False = the "
+                                  "gated fit's or the prior's height (paper)")
     size_height_sigmas: float = param(3.0, "with size_from_height: the measured heights accepted, in training "
                                       "standard deviations about the class's mean height", lo=0.0,
                                       advanced=True)

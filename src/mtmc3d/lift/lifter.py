@@ -1081,6 +1081,14 @@ class Lifter:
             sz[scaled] = np.column_stack([self.priors.shape_ratio[c[scaled]] * h[scaled, None], h[scaled]])
             if count:
                 self.stats["height_size"] += int(scaled.sum())
+        tall = ~rigid & ~self.height_scaled[c] if cfg.height_measured else np.zeros(c.size, dtype=bool)
+        if tall.any():  # the measured height, within the class's learned heights; the footprint as it was
+            h = np.array([st.height for st in sel])  # type: ignore[union-attr]
+            with np.errstate(invalid="ignore"):
+                tall &= np.abs(h - self.priors.size[c, 2]) <= cfg.size_height_sigmas * self.priors.size_std[c, 2]
+            sz[tall, 2] = h[tall]
+            if count:
+                self.stats["measured_height"] += int(tall.sum())
         if cfg.xy_centre == "surface":
             slot = np.full(n, -1, dtype=np.intp)
             slot[fit_idx] = np.arange(fit_idx.size)
