@@ -174,8 +174,9 @@ class LiftConfig:
                                   "height where it lies within size_height_sigmas of the class's learned "
                                   "heights (their footprint as before: the gated fit or the prior); False = the "
                                   "gated fit's or the prior's height (paper)")
-    size_height_sigmas: float = param(3.0, "with size_from_height: the measured heights accepted, in training "
-                                      "standard deviations about the class's mean height", lo=0.0,
+    size_height_sigmas: float = param(3.0, "with size_from_height / height_measured: the measured heights "
+                                      "accepted, in training standard deviations about the class's mean height",
+                                      lo=0.0,
                                       advanced=True)
     alpha_lower: float = param(0.7, "if the fitted volume < alpha_lower x class mean volume, use the class "
                                "mean size (paper: 0.7)", lo=0.0)

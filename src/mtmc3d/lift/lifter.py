@@ -18,7 +18,8 @@ Per frame (:meth:`Lifter.update`), for ``mode = "late"``:
    steadier than its heading (``moving_axis_lag``);
    extents in the box's frame; class-mean size
    when the volume is implausible, the prior for rigid classes, the measured height times the learned shape
-   ratios for classes whose footprint scales with their height;
+   ratios for classes whose footprint scales with their height, the measured height (footprint as fitted or
+   the prior's) for the other classes whose heights vary (``height_measured``);
 5. **fusion**: the paper's IoA fusion of overlapping boxes (:mod:`mtmc3d.lift.fusion`).
 
 Before association, :meth:`Lifter.observe` places every tracked row on the floor from its own points, and
