@@ -49,12 +49,9 @@ class MTMCConfig:
                          "'single' (chaining); the cannot-link constraints are exact for all three",
                          choices=("complete", "average", "single"))
     pedestrian_metric: str = param("cosine", "distance used to cluster pedestrian classes: 'cosine' ReID "
-                                   "distance (paper), 'ground' distance, or 'combined' = cosine distance plus "
-                                   "ground_weight times the ground distance (m); pedestrian pairs without "
-                                   "embeddings always use the ground distance rescaled by appearance_cut / "
-                                   "ground_cut", choices=("cosine", "ground", "combined"))
-    ground_weight: float = param(0.3, "with pedestrian_metric = 'combined': cosine units added per metre of ground "
-                                 "distance (a pair far apart needs closer appearance to merge)", lo=0.0)
+                                   "distance (paper) or 'ground' distance; pedestrian pairs without embeddings "
+                                   "always use the ground distance rescaled by appearance_cut / ground_cut",
+                                   choices=("cosine", "ground"))
     appearance_cut: float = param(0.3, "clustering cut on the cosine distance (pedestrian classes): higher "
                                   "merges views with poorer ReID agreement but also different people",
                                   lo=0.0, hi=2.0, lo_open=True)

@@ -120,11 +120,9 @@ def pair_distances(obs: Observations, class_id: int, config: MTMCConfig) -> tupl
         app = np.clip(1.0 - e @ e.T, 0.0, 2.0).astype(np.float64)
         forbidden |= both & (app > config.max_appearance_distance)
     ground_cut = config.ground_cut[class_id]
-    if bool(is_pedestrian([class_id])[0]) and config.pedestrian_metric in ("cosine", "combined"):
+    if bool(is_pedestrian([class_id])[0]) and config.pedestrian_metric == "cosine":
         cut = config.appearance_cut
         scaled = ground * (cut / ground_cut)
-        if app is not None and config.pedestrian_metric == "combined":
-            app = app + config.ground_weight * ground
         dist = scaled if app is None else np.where(both, app, scaled)
     else:
         cut, dist = ground_cut, ground
