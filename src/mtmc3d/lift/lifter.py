@@ -1069,24 +1069,20 @@ class Lifter:
                                        centre="mean" if cfg.xy_centre == "surface" else cfg.xy_centre,
                                        compiled=self._use_kernels())
         c = cls[fit_idx]
-        sz = np.column_stack([wl, [st.height for st in sel]])  # type: ignore[union-attr]
-        sz, gated = gate_sizes(sz, self.priors.size[c], self.priors.volume[c].astype(np.float64),
+        h = np.array([st.height for st in sel], dtype=np.float64)  # type: ignore[union-attr]
+        sz, gated = gate_sizes(np.column_stack([wl, h]), self.priors.size[c], self.priors.volume[c].astype(np.float64),
                                cfg.alpha_lower, cfg.alpha_upper)
         rigid = self.rigid[c]
         sz[rigid] = self.priors.size[c[rigid]]
-        scaled = self.height_scaled[c]
-        if scaled.any():  # the footprint from the measured height, within the class's learned heights
-            h = np.array([st.height for st in sel])  # type: ignore[union-attr]
-            with np.errstate(invalid="ignore"):
-                scaled &= np.abs(h - self.priors.size[c, 2]) <= cfg.size_height_sigmas * self.priors.size_std[c, 2]
+        with np.errstate(invalid="ignore"):  # measured heights within the class's learned heights
+            plausible = np.abs(h - self.priors.size[c, 2]) <= cfg.size_height_sigmas * self.priors.size_std[c, 2]
+        scaled = self.height_scaled[c] & plausible
+        if scaled.any():  # the footprint from the measured height
             sz[scaled] = np.column_stack([self.priors.shape_ratio[c[scaled]] * h[scaled, None], h[scaled]])
             if count:
                 self.stats["height_size"] += int(scaled.sum())
-        tall = ~rigid & ~self.height_scaled[c] if cfg.height_measured else np.zeros(c.size, dtype=bool)
-        if tall.any():  # the measured height, within the class's learned heights; the footprint as it was
-            h = np.array([st.height for st in sel])  # type: ignore[union-attr]
-            with np.errstate(invalid="ignore"):
-                tall &= np.abs(h - self.priors.size[c, 2]) <= cfg.size_height_sigmas * self.priors.size_std[c, 2]
+        tall = ~rigid & ~self.height_scaled[c] & plausible if cfg.height_measured else np.zeros(c.size, dtype=bool)
+        if tall.any():  # the measured height; the footprint as it was
             sz[tall, 2] = h[tall]
             if count:
                 self.stats["measured_height"] += int(tall.sum())
