@@ -262,3 +262,18 @@ def test_half_turn_wrap_is_modulo_pi():
 
     got = wrap_half_turn([0.0, np.pi / 2, -np.pi / 2, 3.0, -3.0, 2 * np.pi + 0.1])
     np.testing.assert_allclose(got, [0.0, -np.pi / 2, -np.pi / 2, 3.0 - np.pi, np.pi - 3.0, 0.1], atol=1e-12)
+
+
+def test_default_rigid_bound_keeps_people_of_a_uniform_training_scene_non_rigid():
+    """People of a training scene whose sizes happen to vary little (4-5 %, own scene 7's) are not boxed at
+    the prior size; robots whose sizes vary by about 1 % (our simulator's) are."""
+    from mtmc3d.lift.config import LiftConfig
+    from mtmc3d.lift.priors import ClassPriors
+
+    p = ClassPriors.default()
+    std = np.zeros_like(p.size)
+    std[0] = 0.045 * p.size[0]                # people: 4.5 % in every dimension
+    std[1:] = 0.01 * p.size[1:]               # robot classes and forklifts: 1 %
+    q = ClassPriors(size=p.size, volume=p.volume, yaw_offset=p.yaw_offset, heading_axis=p.heading_axis,
+                    samples=np.full(p.size.shape[0], 100), heading_samples=p.heading_samples, size_std=std)
+    assert q.rigid(LiftConfig().rigid_size_cv).tolist() == [False, True, True, True, True, True]

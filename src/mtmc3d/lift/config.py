@@ -161,7 +161,7 @@ class LiftConfig:
                                 "surface centre; False = the points mark the faces")
     surface_min_angle: float = param(60.0, "surface_depth learns from pairs of views of one track whose lines of "
                                      "sight differ by at least this (degrees)", lo=0.0, hi=180.0, advanced=True)
-    rigid_size_cv: float = param(0.05, "classes whose training boxes vary in size by at most this coefficient of "
+    rigid_size_cv: float = param(0.02, "classes whose training boxes vary in size by at most this coefficient of "
                                  "variation (std / mean, every dimension; from the priors) take the prior size "
                                  "instead of the fitted one; 0 = never (paper); needs priors learned by "
                                  "`mtmc3d priors`", lo=0.0, hi=1.0)
