@@ -82,6 +82,27 @@ def test_depth_segmenter_drops_floor_background_and_nearer_occluder():
     assert b.masks[0].sum() == 0 and b.masks[1].sum() > 0
 
 
+@pytest.mark.parametrize("fraction, back", [(None, True), (0.3, False)])
+def test_depth_segmenter_mask_of_a_box_whose_occluder_has_no_box(fraction, back):
+    """A person 1 m in front covers a quarter of the back person's box and has no box of its own (the
+    detector missed it): the default mask is the back person's; the paper preset's (0.3: the nearest peak
+    with 30 % of the largest bin) is the occluder's."""
+    from mtmc3d.lift.config import LiftConfig
+
+    cam = _cam()
+    boxes = Boxes3D(centre=[[1.5, 0.1, 0.9], [0.5, -0.2, 0.9], [-6.0, 0.0, 2.0]],
+                    size=[[0.5, 0.4, 1.8], [0.5, 0.4, 1.8], [0.2, 30.0, 4.0]], yaw=[0, 0, 0], class_id=[0, 0, 0])
+    depth, inst = render(cam, boxes)
+    xyxy = project_boxes(cam, boxes[np.array([1])], np.where(inst == 2, 1, 0))  # the back person's full box
+    seg = DepthSegmenter(DIAG, mode_fraction=LiftConfig().mode_fraction if fraction is None else fraction)
+    m = seg.segment(CameraView(PixelGeometry.build(cam), 0, depth), xyxy, np.array([0]))
+    r = m.roi[0]
+    box = inst[r[1]:r[3], r[0]:r[2]]
+    assert 0.2 < (box == 1).mean() < 0.35  # the occluder's share of the box
+    precision = (m.masks[0] & (box == 2)).sum() / m.masks[0].sum()
+    assert (precision > 0.75) if back else (precision < 0.5), precision
+
+
 def test_oracle_segmenter_takes_dominant_instance(tmp_path):
     from mtmc3d.io.masks import MaskWriter
 

@@ -95,7 +95,8 @@ BEYOND_ROWS: tuple[AblationRow, ...] = _beyond(
     ("+ left-out views rejoin their track", ("mtmc.rejoin_frames",)),
     ("+ heading from the fitted centres too", ("lift.yaw_second",)),
     ("+ lost tracks re-matched within their class", ("mtmc.lost_same_class",)),
-    ("+ measured heights where footprints do not scale (default)", ("lift.height_measured",)),
+    ("+ measured heights where footprints do not scale", ("lift.height_measured",)),
+    ("+ depth masks from the dominant near peak (default)", ("lift.mode_fraction",)),
 )
 
 _REFINE_STEPS = ("merge", "split", "relink", "smooth", "smooth_yaw", "size", "fill", "head", "hold_unseen",

@@ -106,6 +106,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         "lift.surface_depth": False,          # the visible points mark the box's faces
         "lift.principal_yaw_ratio": 0.0,      # (footprint yaw) a blob's spread gives no yaw
         "lift.yaw_second": "off",             # (line-fit heading) the cloud centres alone
+        "lift.mode_fraction": 0.3,            # (depth segmenter) the nearest peak with 30 % of the largest bin
         "mtmc.position": "foot",              # homography foot points for association
         "mtmc.same_place_distance": 0.0,      # appearance decides the clustering of pedestrians
         "mtmc.rejoin_frames": 0,              # a view the spatial stage left out stays out of its track

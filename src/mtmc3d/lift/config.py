@@ -42,9 +42,10 @@ class LiftConfig:
     depth_bin: float = param(0.2, "depth segmenter: histogram bin (m) for the foreground depth mode; larger is "
                              "more robust to sparse masks, smaller separates objects close in depth",
                              lo=0.01, hi=2.0, advanced=True)
-    mode_fraction: float = param(0.3, "depth segmenter: the foreground mode is the nearest histogram peak "
+    mode_fraction: float = param(0.9, "depth segmenter: the foreground mode is the nearest histogram peak "
                                  "holding at least this fraction of the largest bin; lower prefers nearer "
-                                 "(possibly small occluding) surfaces", lo=0.0, hi=1.0, lo_open=True)
+                                 "(possibly occluding) surfaces: at 0.3 (paper preset) a person in front "
+                                 "covering a quarter of a box took the box's mask", lo=0.0, hi=1.0, lo_open=True)
     mode_samples: int = param(2000, "depth segmenter: the depth histogram of a larger crop is taken on a pixel "
                               "grid of about this many samples; more is slower, fewer is noisier", lo=50, advanced=True)
     depth_window_factor: float = param(1.0, "depth segmenter: keep depths within mode +- (factor x class "
