@@ -21,8 +21,9 @@ pytestmark = pytest.mark.slow  # the module's scene fixture takes seconds; `pyte
 # test was written; a change of more than the tolerance means the tracker's behaviour changed.
 # the default system, and the paper's (--preset paper; 53.67 before the built-in priors got heading axes
 # consistent with their sizes)
-# default: 64.80 before the still walkers' yaw and the refitted heading, 64.01 before the track state was on
-STORED_HOTA = {"default": 67.51, "paper": 59.40}
+# default: 67.51 before the depth masks from the dominant near peak (lift.mode_fraction 0.9) and rigid_size_cv
+# 0.02, 64.80 before the still walkers' yaw and the refitted heading, 64.01 before the track state was on
+STORED_HOTA = {"default": 68.69, "paper": 59.40}
 TOLERANCE = 0.5
 
 
