@@ -58,7 +58,8 @@ def run(assoc, frames, with_emb: bool = True) -> list[dict[tuple[str, int], int]
 
 
 def cfg(**kw) -> MTMCConfig:
-    base = dict(confirm_hits=3)
+    # keys_stay off: these tests pin the paper's stages (the default's keys_stay has its own tests)
+    base = dict(confirm_hits=3, keys_stay=False)
     base.update(kw)
     return MTMCConfig(**base)
 
@@ -123,6 +124,21 @@ def test_split_rejects_a_false_member_whose_rival_is_more_similar(temporal, wron
     assert (res[4].get(("C", 7)) == p) is wrong_gets_id
     # back to the right clustering: everyone has their own id again
     assert res[-1] == {("A", 1): p, ("B", 1): p, ("C", 1): p, ("C", 7): q, ("D", 7): q}
+
+
+@pytest.mark.parametrize("temporal", ["consistency", "consistency+split"])
+def test_keys_stay_keeps_a_merged_view_with_its_own_track(temporal):
+    """The scene above without embeddings (splitting cannot compare appearance): with ``keys_stay`` (the
+    default) C:7, which Q held at t-1 and which lies within Q's gate, stays Q's although the spatial stage
+    put it into P's cluster."""
+    assoc = ConsistencyAssociator(cfg(temporal=temporal, keys_stay=True))
+    good = [("A", 1, 0, (0, 0), 0), ("B", 1, 0, (0, 0), 0), ("C", 1, 0, (0, 0), 0), ("D", 7, 1, (0.8, 0), 1),
+            ("C", 7, 1, (0.8, 0), 1)]
+    bad = [("A", 1, 0, (0, 0), 0), ("B", 1, 0, (0, 0), 0), ("C", 7, 0, (0.6, 0), 1), ("C", 1, 1, (0.2, 0), 0),
+           ("D", 7, 2, (0.8, 0), 1)]
+    res = run(assoc, [good] * 4 + [bad], with_emb=False)
+    assert res[4][("C", 7)] == res[4][("D", 7)] == res[3][("D", 7)] != res[4][("A", 1)]
+    assert MTMCConfig().keys_stay
 
 
 def test_split_without_embeddings_accepts_like_consistency():

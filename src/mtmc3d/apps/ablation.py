@@ -96,7 +96,8 @@ BEYOND_ROWS: tuple[AblationRow, ...] = _beyond(
     ("+ heading from the fitted centres too", ("lift.yaw_second",)),
     ("+ lost tracks re-matched within their class", ("mtmc.lost_same_class",)),
     ("+ measured heights where footprints do not scale", ("lift.height_measured",)),
-    ("+ depth masks from the dominant near peak (default)", ("lift.mode_fraction",)),
+    ("+ depth masks from the dominant near peak", ("lift.mode_fraction",)),
+    ("+ merged views stay with their track (default)", ("mtmc.keys_stay",)),
 )
 
 _REFINE_STEPS = ("merge", "split", "relink", "smooth", "smooth_yaw", "size", "fill", "head", "hold_unseen",

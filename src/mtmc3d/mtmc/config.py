@@ -115,10 +115,12 @@ class MTMCConfig:
                                 "local id of its camera when its cosine similarity to the expected elements "
                                 "exceeds the old one's by more than this; higher keeps old mappings more",
                                 lo=-2.0, hi=2.0)
-    keys_stay: bool = param(False, "stage 1 / 3: an element of a matched cluster whose (camera, local id) another "
+    keys_stay: bool = param(True, "stage 1 / 3: an element of a matched cluster whose (camera, local id) another "
                             "candidate track held at t-1 stays with that track (within its gate) instead of "
                             "joining the cluster's track: MOT ID consistency over a spatial merge, so that a "
-                            "cluster that merges and splits on alternate frames does not flip its ids")
+                            "cluster that merges two objects (two parked look-alike robots 1.5 m apart) does not "
+                            "hand one object's views to the other's track; False = the cluster's track takes "
+                            "them (paper)")
 
     rejoin_frames: int = param(10, "a view left out of a confirmed track's cluster (its appearance too far from "
                                "the other views') joins the track anyway when its (camera, local id) was with "
