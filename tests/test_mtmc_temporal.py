@@ -186,6 +186,19 @@ def test_required_hits_and_radius_grow_with_lost_time():
     assert book.lost_radius(t, 10_000) == pytest.approx(10.0)
 
 
+@pytest.mark.parametrize("learned, expected", [(None, 2.0), (0.5, 1.5), (3.0, 2.0), (float("nan"), 2.0)])
+def test_lost_radius_grows_at_most_at_the_learned_top_speed(learned, expected):
+    """With ``lost_radius_top_speed`` a class whose learned top speed is below lost_radius_growth (1 m/s)
+    widens its radius at that speed; a faster or unknown class at lost_radius_growth."""
+    top = None if learned is None else np.full(6, learned)
+    book = ConsistencyAssociator(cfg(), fps=30.0, top_speed=top).book
+    obs, _cl = frame_of([("A", 1, 0, (0, 0), 0)])
+    t = book.spawn(0, obs, np.array([0]))
+    assert book.lost_radius(t, 31) == pytest.approx(expected)
+    off = ConsistencyAssociator(cfg(lost_radius_top_speed=False), fps=30.0, top_speed=top).book
+    assert off.lost_radius(off.spawn(0, obs, np.array([0])), 31) == pytest.approx(2.0)
+
+
 @pytest.mark.parametrize("temporal", ["hungarian", "consistency", "consistency+split"])
 @pytest.mark.parametrize("length", [1, 2])
 def test_short_false_clusters_never_reach_the_output(temporal, length):

@@ -97,7 +97,8 @@ BEYOND_ROWS: tuple[AblationRow, ...] = _beyond(
     ("+ lost tracks re-matched within their class", ("mtmc.lost_same_class",)),
     ("+ measured heights where footprints do not scale", ("lift.height_measured",)),
     ("+ depth masks from the dominant near peak", ("lift.mode_fraction",)),
-    ("+ merged views stay with their track (default)", ("mtmc.keys_stay",)),
+    ("+ merged views stay with their track", ("mtmc.keys_stay",)),
+    ("+ lost tracks' radius at their class's top speed (default)", ("mtmc.lost_radius_top_speed",)),
 )
 
 _REFINE_STEPS = ("merge", "split", "relink", "smooth", "smooth_yaw", "size", "fill", "head", "hold_unseen",

@@ -144,6 +144,11 @@ class MTMCConfig:
                                     "right after it was lost", lo=0.0, lo_open=True)
     lost_radius_growth: float = param(1.0, "stage 2: growth of that radius in m per second lost (about a "
                                       "walking speed)", lo=0.0)
+    lost_radius_top_speed: bool = param(True, "stage 2: the radius grows at most at the track's class's top speed "
+                                        "learned from a training scene's ground truth (priors max_speed; "
+                                        "classes it does not know grow at lost_radius_growth): a slow robot "
+                                        "lost for a second is not re-matched to a look-alike 2 m away; False = "
+                                        "lost_radius_growth for every class (paper)")
     lost_radius_max: float = param(10.0, "stage 2: the radius never exceeds this (m)", lo=0.0, lo_open=True)
     reactivate_hits_base: int = param(1, "consecutive stage-2 matches a lost track needs to be re-activated "
                                       "right after it was lost", lo=1)

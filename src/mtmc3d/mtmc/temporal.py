@@ -431,11 +431,12 @@ class StagedAssociator:
     Args:
         config: stage settings.
         fps: frame rate (for the lost stage's per-second rates).
+        top_speed: (C,) learned top speeds per class (:class:`TrackBook`), or None.
     """
 
-    def __init__(self, config: MTMCConfig, fps: float = 30.0) -> None:
+    def __init__(self, config: MTMCConfig, fps: float = 30.0, top_speed: FloatArray | None = None) -> None:
         self.config = config
-        self.book = TrackBook(config, fps)
+        self.book = TrackBook(config, fps, top_speed)
         self._frame: int | None = None  # the frame being associated
 
     def match(self, tracks: list[Track], obs: Observations, groups: list[IntArray], tentative: bool

@@ -61,11 +61,11 @@ class MTMCFrame(GlobalTracks):
                    member_track=z, member_camera=z, member_row=z, frame=int(frame), global_ids={}, foot_xy={})
 
 
-def make_associator(config: MTMCConfig, fps: float) -> StagedAssociator:
-    """The temporal association selected by ``config.temporal``."""
+def make_associator(config: MTMCConfig, fps: float, top_speed: FloatArray | None = None) -> StagedAssociator:
+    """The temporal association selected by ``config.temporal`` (``top_speed``: see :class:`TrackBook`)."""
     if config.temporal == "hungarian":
-        return HungarianAssociator(config, fps)
-    return ConsistencyAssociator(config, fps)
+        return HungarianAssociator(config, fps, top_speed)
+    return ConsistencyAssociator(config, fps, top_speed)
 
 
 class MultiCameraTracker:
@@ -77,10 +77,12 @@ class MultiCameraTracker:
         appearance: where the observations' embeddings come from (the pipeline's embedder: ``"classic"`` for
             the colour-histogram descriptor, anything else for a ReID model or files): with
             ``same_place_appearance = "classic"`` the same-place clustering applies to the classic one only.
+        top_speed: (C,) the classes' top speeds learned from a training scene (priors ``max_speed``, m/s; NaN
+            = unknown), which bound how fast a lost track's re-match radius grows (``lost_radius_top_speed``).
     """
 
     def __init__(self, config: MTMCConfig | None, cameras: Mapping[str, Camera] | Sequence[Camera], *,
-                 appearance: str = "reid") -> None:
+                 appearance: str = "reid", top_speed: FloatArray | None = None) -> None:
         config = MTMCConfig() if config is None else config
         if config.same_place_appearance == "classic" and appearance != "classic":
             config = replace(config, same_place_distance=0.0)  # ReID embeddings decide (mtmc.same_place_*)
@@ -91,7 +93,7 @@ class MultiCameraTracker:
         self.cameras: dict[str, Camera] = cams
         self.camera_ids: tuple[str, ...] = tuple(cams)
         fps = float(np.median([c.fps for c in cams.values()]))
-        self.associator = make_associator(self.config, fps if fps > 0 else 30.0)
+        self.associator = make_associator(self.config, fps if fps > 0 else 30.0, top_speed)
         self._last_frame: int | None = None
         self.last_observations: Observations = Observations.empty()
         self.last_clusters: Clusters | None = None

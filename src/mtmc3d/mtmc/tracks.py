@@ -84,11 +84,20 @@ class TrackBook:
     Args:
         config: the stage's settings.
         fps: frame rate used to turn the per-second growth rates of the lost stage into per-frame values.
+        top_speed: (C,) the classes' learned top speeds (m/s, NaN = unknown): with ``lost_radius_top_speed``
+            a lost track's radius grows at most this fast.
     """
 
-    def __init__(self, config: MTMCConfig, fps: float = 30.0) -> None:
+    def __init__(self, config: MTMCConfig, fps: float = 30.0, top_speed: FloatArray | None = None) -> None:
         self.config = config
         self.fps = float(fps)
+        # (C,) per-second growth of the lost re-match radius: lost_radius_growth, at most the class's learned
+        # top speed (lost_radius_top_speed; NaN or no priors: lost_radius_growth)
+        growth = np.full(NUM_CLASSES, float(config.lost_radius_growth))
+        if config.lost_radius_top_speed and top_speed is not None:
+            v = np.asarray(top_speed, dtype=np.float64)
+            growth = np.where(np.isfinite(v), np.minimum(growth, v), growth)
+        self._lost_growth = growth
         self.tracks: list[Track] = []
         self._next_uid = 0
         self._next_gid = 1
@@ -123,7 +132,8 @@ class TrackBook:
         """Admissible re-match radius (m) of a lost track, growing with the frames since its last match."""
         c = self.config
         gap = max(frame - track.last_frame, 1) - 1
-        return min(c.lost_radius_base + c.lost_radius_growth * gap / self.fps, c.lost_radius_max)
+        growth = float(self._lost_growth[track.class_id])
+        return min(c.lost_radius_base + growth * gap / self.fps, c.lost_radius_max)
 
     def required_hits(self, lost_frames: int) -> int:
         """Consecutive matches a track lost for ``lost_frames`` frames needs to be re-activated."""

@@ -109,7 +109,6 @@ class Pipeline:
                 self.sources = build_sources(config.perception, scene, det_dir, kernels=config.lift.kernels)
         self._depth_readers = depth_readers
         self.trackers = {cam: make_tracker(config.sct, camera=cam) for cam in self.camera_ids}
-        self.mtmc = MultiCameraTracker(config.mtmc, scene.cameras, appearance=self.sources.embed_mode)
         segmenter = None
         if config.lift.mode == "late" and config.lift.segmenter == "sam":
             from mtmc3d.perception.sam import SamSegmenter
@@ -126,6 +125,8 @@ class Pipeline:
         self.lifter = Lifter(config.lift, scene.cameras, priors, segmenter=segmenter, mask_paths=mask_paths,
                              timer=self.timer, on_bad_depth=config.run.on_bad_depth)
         self.priors = self.lifter.priors
+        self.mtmc = MultiCameraTracker(config.mtmc, scene.cameras, appearance=self.sources.embed_mode,
+                                       top_speed=self.priors.max_speed)
         self.states = None
         sc = config.state
         if sc.enabled == "on" or (sc.enabled == "auto" and self.priors.unseen_fraction > sc.auto_unseen_fraction):
