@@ -136,7 +136,8 @@ def test_ablate_json(tiny: Path, tmp_path: Path):
                      "+ measured heights where footprints do not scale",
                      "+ depth masks from the dominant near peak",
                      "+ merged views stay with their track",
-                     "+ lost tracks' radius at their class's top speed (default)",
+                     "+ lost tracks' radius at their class's top speed",
+                     "+ ReID views at the same place cluster (default)",
                      "+ offline: alternating ids merged", "+ relinked across gaps",
                      "+ smoothed centre and yaw",
                      "+ one size per track", "+ short gaps filled", "+ confirmation delay",
@@ -257,13 +258,18 @@ def test_inspect_fails_on_problems_and_keeps_ffmpeg_quiet(tiny: Path, tmp_path: 
     assert len(json.loads(capfd.readouterr().out)["problems"]) == 2
 
 
-@pytest.mark.parametrize("embeddings, kept", [("files", 0.0), ("classic", 0.3)])
-def test_same_place_clustering_only_overrides_the_classic_descriptor(tiny: Path, embeddings: str, kept: float):
+@pytest.mark.parametrize("embeddings, which, kept", [("files", "classic", 0.0), ("classic", "classic", 0.3),
+                                                     ("files", "any", 0.3), ("classic", "any", 0.3)])
+def test_same_place_clustering_overrides_the_appearance_sources_it_names(tiny: Path, embeddings: str, which: str,
+                                                                          kept: float):
+    """``same_place_appearance = classic`` (paper preset) keeps ReID embeddings deciding; ``any`` (default)
+    lets views at the same place cluster whatever the source."""
     from mtmc3d.config import PipelineConfig
     from mtmc3d.io.scene import Scene
     from mtmc3d.pipeline import Pipeline
 
-    cfg = PipelineConfig().with_overrides({"perception.embedder": embeddings, "mtmc.same_place_distance": 0.3})
+    cfg = PipelineConfig().with_overrides({"perception.embedder": embeddings, "mtmc.same_place_distance": 0.3,
+                                           "mtmc.same_place_appearance": which})
     with Pipeline(cfg, Scene.open(tiny)) as pipe:
         assert pipe.sources.embed_mode == embeddings
         assert pipe.mtmc.config.same_place_distance == kept

@@ -98,7 +98,8 @@ BEYOND_ROWS: tuple[AblationRow, ...] = _beyond(
     ("+ measured heights where footprints do not scale", ("lift.height_measured",)),
     ("+ depth masks from the dominant near peak", ("lift.mode_fraction",)),
     ("+ merged views stay with their track", ("mtmc.keys_stay",)),
-    ("+ lost tracks' radius at their class's top speed (default)", ("mtmc.lost_radius_top_speed",)),
+    ("+ lost tracks' radius at their class's top speed", ("mtmc.lost_radius_top_speed",)),
+    ("+ ReID views at the same place cluster (default)", ("mtmc.same_place_appearance",)),
 )
 
 _REFINE_STEPS = ("merge", "split", "relink", "smooth", "smooth_yaw", "size", "fill", "head", "hold_unseen",

@@ -109,6 +109,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         "lift.mode_fraction": 0.3,            # (depth segmenter) the nearest peak with 30 % of the largest bin
         "mtmc.position": "foot",              # homography foot points for association
         "mtmc.same_place_distance": 0.0,      # appearance decides the clustering of pedestrians
+        "mtmc.same_place_appearance": "classic",  # (same place) ReID embeddings always decide
         "mtmc.rejoin_frames": 0,              # a view the spatial stage left out stays out of its track
         "mtmc.lost_same_class": False,        # a lost track may take a cluster of any class
         "mtmc.keys_stay": False,              # a merged cluster's views all go to the cluster's track

@@ -63,10 +63,12 @@ class MTMCConfig:
                                        "outweighs it (depth positions place a view within about 0.1 m; a weak "
                                        "descriptor differs most across viewpoints); 0 = appearance decides "
                                        "(paper)", lo=0.0, hi=5.0)
-    same_place_appearance: str = param("classic", "the appearance sources same_place_distance applies to: "
-                                       "'classic' (the colour-histogram descriptor, which differs most across "
-                                       "viewpoints; a ReID model's embeddings keep deciding: measured -1.65 HOTA "
-                                       "on a ReID scene when they did not) or 'any'", choices=("classic", "any"))
+    same_place_appearance: str = param("any", "the appearance sources same_place_distance applies to: 'any' "
+                                       "(a ReID model's embeddings too: two views of one person 0.2 m apart "
+                                       "whose embeddings differ by 0.3-0.5 across viewpoints cluster) or "
+                                       "'classic' (only the colour-histogram descriptor, which differs most "
+                                       "across viewpoints; ReID embeddings always decide)",
+                                       choices=("classic", "any"))
     ground_cut: tuple = param((1.0, 2.0, 1.0, 1.5, 1.0, 1.0), "per class, clustering cut on the ground distance "
                               "(m) for classes clustered by location; larger tolerates worse foot points (big "
                               "vehicles) but merges neighbours", lo=0.0, lo_open=True, per_class=True)
