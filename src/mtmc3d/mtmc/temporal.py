@@ -17,11 +17,16 @@ Each frame, the clusters of the spatial stage are matched to multi-camera tracks
      the other rejected elements of its cluster, to the later stages. Without a competitor, or without the
      embeddings to compare (explicit fall-back), u is accepted as in "consistency".
 
+   Our addition (``keys_stay``): an element of the matched cluster whose key another candidate track held at
+   t-1 stays with that track when it lies within its gate (a cluster that merged two objects does not hand
+   one object's views to the other's track).
+
    Unmatched confirmed tracks become Lost at once (and so take part in stage 2 of the same frame: an object
    handed over from one camera to another, all local ids new, is re-matched without a gap).
 2. **Lost tracks**: Hungarian on the cosine distance between cluster embedding and
    the track's gallery (<= ``lost_max_appearance_distance``), admissible only within a radius of the last
-   position that grows with the time since the last match; a lost track needs a number of consecutive
+   position that grows with the time since the last match (ours, ``lost_radius_top_speed``: at most at the
+   class's top speed learned from a training scene); a lost track needs a number of consecutive
    matches that grows with its lost duration before it is re-activated (and output again). Without
    embeddings on either side the cost is the ground distance over the radius, scaled to the same units.
    Our addition: a matching cascade, most recently seen lost tracks first (``lost_cascade_seconds``).
