@@ -413,3 +413,24 @@ def test_a_long_lost_track_does_not_keep_the_keys_it_had_from_a_rejoin():
     assert first != second and res[29][("B", 1)] == second
     for f in range(30, 33):
         assert res[f][("A", 1)] == second and res[f].get(("B", 1)) == second
+
+
+def test_absorbed_names_unmatched_tracks_whose_views_an_output_track_holds():
+    """Q's only view joins P's cluster and P's track (keys_stay off): Q is unmatched and its last view is now
+    P's, so the frame names Q as absorbed (the track stage does not coast it); P is not."""
+    from types import SimpleNamespace
+
+    from mtmc3d.mtmc.tracker import MultiCameraTracker
+
+    assoc = ConsistencyAssociator(cfg(temporal="consistency"))
+    apart = [("A", 1, 0, (0.0, 0.0), 0), ("B", 2, 1, (3.0, 0.0), 1)]
+    merged = [("A", 1, 0, (0.0, 0.0), 0), ("B", 2, 0, (0.3, 0.0), 1)]
+    res = run(assoc, [apart] * 4)
+    p, q = res[-1][("A", 1)], res[-1][("B", 2)]
+    obs, cl = frame_of(merged)
+    out = assoc.step(4, obs, cl)
+    assert [t.gid for t in out] == [p]
+    shim = SimpleNamespace(associator=assoc)
+    assert MultiCameraTracker._absorbed(shim, out).tolist() == [q]  # type: ignore[arg-type]
+    obs, cl = frame_of(apart)
+    assert MultiCameraTracker._absorbed(shim, assoc.step(5, obs, cl)).tolist() == []

@@ -74,6 +74,21 @@ def test_a_coasted_box_on_an_observed_one_is_not_output():
     assert sorted(out.track_id.tolist()) == [1, 2]
 
 
+@pytest.mark.parametrize("on", [True, False])
+def test_a_track_whose_views_another_holds_does_not_coast(on):
+    """Track 1's views went to track 2 (``absorbed``: the association's MTMCFrame.absorbed), 0.6 m away (no
+    3D overlap): with ``coast_absorbed`` track 1 is not coasted, nor later while unmatched, until it has been
+    output coast_min_frames again; without it a second box of the object is output."""
+    st = TrackStates(_cfg(coast_absorbed=on), fps=10)
+    for f in range(5):
+        st.update(f, Boxes3D.concat([_box(1, 0.0, 0.0), _box(2, 0.6, 0.0)]))
+    out = st.update(5, _box(2, 0.6, 0.0), absorbed=np.array([1]))
+    assert sorted(out.track_id.tolist()) == ([2] if on else [1, 2])
+    out = st.update(6, _box(2, 0.6, 0.0))  # no longer named: still no coasting (its history was reset)
+    assert sorted(out.track_id.tolist()) == ([2] if on else [1, 2])
+    assert st.absorbed == (1 if on else 0)
+
+
 def test_seen_through_stops_coasting():
     st = TrackStates(_cfg(), fps=10)
     for f in range(5):

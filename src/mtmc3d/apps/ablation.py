@@ -99,7 +99,8 @@ BEYOND_ROWS: tuple[AblationRow, ...] = _beyond(
     ("+ depth masks from the dominant near peak", ("lift.mode_fraction",)),
     ("+ merged views stay with their track", ("mtmc.keys_stay",)),
     ("+ lost tracks' radius at their class's top speed", ("mtmc.lost_radius_top_speed",)),
-    ("+ ReID views at the same place cluster (default)", ("mtmc.same_place_appearance",)),
+    ("+ ReID views at the same place cluster", ("mtmc.same_place_appearance",)),
+    ("+ no coasting of tracks whose views another holds (default)", ("state.coast_absorbed",)),
 )
 
 _REFINE_STEPS = ("merge", "split", "relink", "smooth", "smooth_yaw", "size", "fill", "head", "hold_unseen",

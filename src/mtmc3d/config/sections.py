@@ -117,6 +117,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         "state.enabled": "off",               # boxes fitted from scratch every frame, no coasting
         "state.unfitted_noise": 1.0,          # (track state) an unfitted box weighs as a fitted one
         "state.speed_cap": 0.0,               # (track state) output boxes move as their fits do
+        "state.coast_absorbed": False,        # (track state) a track whose views another holds coasts too
     },
 }
 

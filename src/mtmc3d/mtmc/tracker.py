@@ -19,7 +19,7 @@ Cost per frame: gathering O(N) + spatial (:mod:`mtmc3d.mtmc.spatial`) + temporal
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -48,11 +48,15 @@ class MTMCFrame(GlobalTracks):
             row is not part of an output track in this frame.
         foot_xy: per camera of the input, (N_cam, 2) ground foot point of each row (world metres, NaN where
             the foot point is above the horizon).
+        absorbed: (A,) global ids of confirmed or lost tracks not matched in this frame one of whose views of
+            their last match (a (camera, local id) key) is now a member of an output track: their object is
+            observed under that track's id (the track stage does not coast them).
     """
 
     frame: int
     global_ids: dict[str, IntArray]
     foot_xy: dict[str, FloatArray]
+    absorbed: IntArray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
 
     @classmethod
     def empty(cls, frame: int, camera_ids: Sequence[str]) -> MTMCFrame:  # type: ignore[override]
@@ -147,4 +151,15 @@ class MultiCameraTracker:
             class_id=np.array([t.class_id for t in out_tracks], dtype=np.int64),
             xy=np.stack([t.xy for t in out_tracks]) if out_tracks else np.zeros((0, 2)),
             score=np.array([t.score for t in out_tracks], dtype=np.float64),
-            member_track=mt, member_camera=obs.camera[mo], member_row=obs.row[mo])
+            member_track=mt, member_camera=obs.camera[mo], member_row=obs.row[mo],
+            absorbed=self._absorbed(out_tracks))
+
+    def _absorbed(self, out_tracks: list[Track]) -> IntArray:
+        """Global ids of the unmatched tracks whose last keys an output track holds now (sorted)."""
+        if not out_tracks:
+            return np.zeros(0, dtype=np.int64)
+        held = np.concatenate([t.keys for t in out_tracks])
+        book = self.associator.book
+        gids = [t.gid for t in book.tracks
+                if t.gid >= 0 and not book.matched_now(t) and t.keys.size and np.isin(t.keys, held).any()]
+        return np.array(sorted(gids), dtype=np.int64)

@@ -342,7 +342,8 @@ class Pipeline:
         if self.states is not None:
             with t.stage("state"):
                 boxes = self.states.update(frame, boxes, self._absent(depth),
-                                           fitted=np.isin(boxes.track_id, self.lifter.fitted_ids))
+                                           fitted=np.isin(boxes.track_id, self.lifter.fitted_ids),
+                                           absorbed=mf.absorbed)
         if self.config.run.min_score_out > 0 and len(boxes):
             boxes = boxes[boxes.score >= self.config.run.min_score_out]
         return FrameOutput(frame=frame, boxes=boxes, tracked=tracked, global_ids=dict(mf.global_ids), mtmc=mf)
@@ -384,6 +385,7 @@ class Pipeline:
         if self.states is not None:
             self.timer.counters["state_coasted"] = self.states.coasted
             self.timer.counters["state_seen_gone"] = self.states.seen_gone
+            self.timer.counters["state_absorbed"] = self.states.absorbed
         self._drop_ahead()
         src = getattr(self.sources, "timer", None)  # video decoding and appearance: on the worker if it ran
         if src is not None:

@@ -48,6 +48,10 @@ class StateConfig:
                                     "measures depth beyond the box (it sees the background: the object left)")
     see_through_margin: float = param(0.3, "metres beyond a predicted box's far side at which measured depth "
                                       "counts as background; higher tolerates worse predictions", lo=0.0)
+    coast_absorbed: bool = param(True, "a track none of whose views the frame gives it, but one of whose last "
+                                 "views another output track holds now, does not coast (its object is observed "
+                                 "under that id: a coasted box would be a second one) and must be output "
+                                 "coast_min_frames again before it may coast; False = it coasts")
     coast_score: float = param(0.5, "score of a coasted box, times the track's last score", lo=0.0, hi=1.0)
     coast_max_ioa: float = param(0.1, "a coasted box that overlaps an observed box of the frame by more than "
                                  "this 3D IoA is not output (it would duplicate that object)", lo=0.0, hi=1.0)

@@ -15,7 +15,8 @@ keeps per global id
   the box no faster than the object could move (the filter itself takes the measurement as it is);
 * coasting: a track that was output on at least ``coast_min_frames`` frames and that no camera gives a box
   for keeps a predicted box (velocity decaying, speed capped) for up to ``coast_seconds[class]``, unless that
-  box overlaps one of the frame's observed boxes (the object is already there under another id).
+  box overlaps one of the frame's observed boxes or another output track holds one of its last views (the
+  object is already there under another id).
 
 All state lives in flat arrays indexed by slot (no per-track Python objects); one frame costs
 O(T) array work for T live states plus one 3D IoA matrix between coasted and observed boxes.
@@ -76,6 +77,7 @@ class TrackStates:
         self.out_t = np.zeros(0, dtype=np.int64)
         self.coasted = 0                     # boxes output by coasting so far
         self.seen_gone = 0                   # coasting stopped because a camera saw through the prediction
+        self.absorbed = 0                    # tracks kept from coasting because another track holds their views
 
     # ------------------------------------------------------------------------------------------ filter
     def _transition(self, dt: FloatArray, cls: IntArray) -> tuple[np.ndarray, np.ndarray]:
@@ -149,15 +151,21 @@ class TrackStates:
 
     # ------------------------------------------------------------------------------------------ the step
     def update(self, frame: int, boxes: Boxes3D, absent: Evidence | None = None,
-               fitted: npt.NDArray[np.bool_] | None = None) -> Boxes3D:
+               fitted: npt.NDArray[np.bool_] | None = None, absorbed: IntArray | None = None) -> Boxes3D:
         """The frame's output boxes from the lifted ``boxes`` (one per global id; ``track_id`` = global id):
         filtered observed boxes, then coasted ones (frames must increase). ``absent(predicted boxes) -> (K,)
         bool`` marks predictions that a camera sees through (:func:`mtmc3d.state.visibility.seen_through`):
         those tracks stop coasting. ``fitted`` (K,) marks the boxes the lift fitted to a point cloud (None =
         all): the others sit at the association's position, so the filter takes them with ``unfitted_noise``
-        times the measurement noise and outputs its filtered centre for them."""
+        times the measurement noise and outputs its filtered centre for them. ``absorbed``: global ids whose
+        views another output track holds now (:attr:`mtmc3d.mtmc.MTMCFrame.absorbed`): with
+        ``coast_absorbed`` they do not coast."""
         frame = int(frame)
         observed = self._observe(frame, boxes, np.ones(len(boxes), dtype=bool) if fitted is None else fitted)
+        if self.config.coast_absorbed and absorbed is not None and len(absorbed):
+            gone = np.isin(self.gid, absorbed) & (self.last_seen < frame)
+            self.hits[gone] = 0  # observed under another id: no coasting until output again
+            self.absorbed += int(gone.sum())
         coasted = self._coast_boxes(frame, observed, absent)
         self._prune(frame)
         return Boxes3D.concat([observed, coasted]) if len(coasted) else observed
