@@ -158,8 +158,12 @@ class MultiCameraTracker:
         """Global ids of the unmatched tracks whose last keys an output track holds now (sorted)."""
         if not out_tracks:
             return np.zeros(0, dtype=np.int64)
-        held = np.concatenate([t.keys for t in out_tracks])
         book = self.associator.book
-        gids = [t.gid for t in book.tracks
-                if t.gid >= 0 and not book.matched_now(t) and t.keys.size and np.isin(t.keys, held).any()]
-        return np.array(sorted(gids), dtype=np.int64)
+        cand = [t for t in book.tracks if t.gid >= 0 and t.keys.size and not book.matched_now(t)]
+        if not cand:
+            return np.zeros(0, dtype=np.int64)
+        held = np.concatenate([t.keys for t in out_tracks])
+        keys = np.concatenate([t.keys for t in cand])  # one membership test for all candidates' keys
+        owner = np.repeat(np.arange(len(cand)), [t.keys.size for t in cand])
+        hit = np.unique(owner[np.isin(keys, held)])
+        return np.sort(np.array([cand[i].gid for i in hit.tolist()], dtype=np.int64))
