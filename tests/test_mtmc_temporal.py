@@ -418,10 +418,6 @@ def test_a_long_lost_track_does_not_keep_the_keys_it_had_from_a_rejoin():
 def test_absorbed_names_unmatched_tracks_whose_views_an_output_track_holds():
     """Q's only view joins P's cluster and P's track (keys_stay off): Q is unmatched and its last view is now
     P's, so the frame names Q as absorbed (the track stage does not coast it); P is not."""
-    from types import SimpleNamespace
-
-    from mtmc3d.mtmc.tracker import MultiCameraTracker
-
     assoc = ConsistencyAssociator(cfg(temporal="consistency"))
     apart = [("A", 1, 0, (0.0, 0.0), 0), ("B", 2, 1, (3.0, 0.0), 1)]
     merged = [("A", 1, 0, (0.0, 0.0), 0), ("B", 2, 0, (0.3, 0.0), 1)]
@@ -430,7 +426,6 @@ def test_absorbed_names_unmatched_tracks_whose_views_an_output_track_holds():
     obs, cl = frame_of(merged)
     out = assoc.step(4, obs, cl)
     assert [t.gid for t in out] == [p]
-    shim = SimpleNamespace(associator=assoc)
-    assert MultiCameraTracker._absorbed(shim, out).tolist() == [q]  # type: ignore[arg-type]
+    assert assoc.book.absorbed(out).tolist() == [q]
     obs, cl = frame_of(apart)
-    assert MultiCameraTracker._absorbed(shim, assoc.step(5, obs, cl)).tolist() == []
+    assert assoc.book.absorbed(assoc.step(5, obs, cl)).tolist() == []

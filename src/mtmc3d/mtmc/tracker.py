@@ -152,18 +152,4 @@ class MultiCameraTracker:
             xy=np.stack([t.xy for t in out_tracks]) if out_tracks else np.zeros((0, 2)),
             score=np.array([t.score for t in out_tracks], dtype=np.float64),
             member_track=mt, member_camera=obs.camera[mo], member_row=obs.row[mo],
-            absorbed=self._absorbed(out_tracks))
-
-    def _absorbed(self, out_tracks: list[Track]) -> IntArray:
-        """Global ids of the unmatched tracks whose last keys an output track holds now (sorted)."""
-        if not out_tracks:
-            return np.zeros(0, dtype=np.int64)
-        book = self.associator.book
-        cand = [t for t in book.tracks if t.gid >= 0 and t.keys.size and not book.matched_now(t)]
-        if not cand:
-            return np.zeros(0, dtype=np.int64)
-        held = np.concatenate([t.keys for t in out_tracks])
-        keys = np.concatenate([t.keys for t in cand])  # one membership test for all candidates' keys
-        owner = np.repeat(np.arange(len(cand)), [t.keys.size for t in cand])
-        hit = np.unique(owner[np.isin(keys, held)])
-        return np.sort(np.array([cand[i].gid for i in hit.tolist()], dtype=np.int64))
+            absorbed=self.associator.book.absorbed(out_tracks))

@@ -110,6 +110,18 @@ class TrackBook:
     def matched_now(self, track: Track) -> bool:
         return track.last_step == self.step
 
+    def absorbed(self, held_by: list[Track]) -> IntArray:
+        """Sorted global ids of the tracks not matched now one of whose last keys a track of ``held_by`` (the
+        frame's output tracks) holds now: their object is observed under another id."""
+        cand = [t for t in self.tracks if t.gid >= 0 and t.keys.size and not self.matched_now(t)]
+        if not cand or not held_by:
+            return np.zeros(0, dtype=np.int64)
+        held = np.concatenate([t.keys for t in held_by])
+        keys = np.concatenate([t.keys for t in cand])  # one membership test for all candidates' keys
+        owner = np.repeat(np.arange(len(cand)), [t.keys.size for t in cand])
+        hit = np.unique(owner[np.isin(keys, held)])
+        return np.sort(np.array([cand[i].gid for i in hit.tolist()], dtype=np.int64))
+
     def predicted_xy(self, track: Track, frame: int) -> FloatArray:
         """(2,) where the track should be at ``frame``: its last position moved by its velocity (``motion``;
         the last position without it)."""
