@@ -322,6 +322,42 @@ def test_box_edges_place_the_centre_and_vouch_for_a_hidden_bottom():
         assert Lifter(LiftConfig(**lax, observe_box_edges=False), CAMS)._implausible(cam, both, occluder + 3 * ray)[0]
 
 
+def test_a_rejected_depth_position_falls_back_to_the_top_edge_when_the_bottom_is_hidden():
+    """A person behind a low occluder: the box ends at the occluder's top edge, so the bottom's floor point lies
+    far beyond the person, while the top edge still places it. A depth position off by more than the check's room
+    (but nearer the top edge's centre) is rejected; it falls back to the top edge's centre, not to NaN (the foot
+    point); without ``observe_edge_fallback``, or where the edges agree (an uncut box), it is NaN."""
+    gt = _gt([_person(0.0, 0.0)])
+    _, tracked, _, _ = _frame(gt)
+    on, off = Lifter(LiftConfig(), CAMS), Lifter(LiftConfig(observe_edge_fallback=False), CAMS)
+    size = ClassPriors.default().size[0]
+    room = LiftConfig().observe_foot_factor * np.hypot(size[0], size[1])
+    true = gt.centre[:, :2]
+    checked = 0
+    for cam, d in tracked.items():
+        c = CAMS[cam]
+        ray = (true - c.centre[:2]) / np.linalg.norm(true - c.centre[:2])
+        hidden = d.with_(xyxy=d.xyxy + np.array([[0, 0, 0, -0.6]]) * (d.xyxy[:, 3:4] - d.xyxy[:, 1:2]))
+        foot, top = edge_centres(c, hidden.xyxy, size[None, :], np.full((1, 2), np.nan))
+        if not (np.all(np.isfinite(top)) and np.hypot(*(foot[0] - top[0])) > room):
+            continue  # this camera's raised bottom edge does not move its foot far enough
+        checked += 1
+        wrong = top - 1.3 * room * ray  # in front of the person, nearer the top edge's centre than the foot's
+        alt: dict[str, np.ndarray] = {}
+        assert on._implausible_many({cam: hidden}, {cam: wrong}, alt)[cam][0]
+        np.testing.assert_allclose(alt[cam][0], top[0])
+        assert np.hypot(*(alt[cam][0] - true[0])) < 0.5 * np.hypot(*(foot[0] - true[0]))  # far better than the foot
+        alt_off: dict[str, np.ndarray] = {}
+        assert off._implausible_many({cam: hidden}, {cam: wrong}, alt_off)[cam][0]
+        assert np.all(np.isnan(alt_off[cam][0]))
+        # an uncut box: its edges agree, a rejected position falls back to the foot point
+        alt_uncut: dict[str, np.ndarray] = {}
+        far = true + 3.0 * ray
+        assert on._implausible_many({cam: d}, {cam: far}, alt_uncut)[cam][0]
+        assert np.all(np.isnan(alt_uncut[cam][0]))
+    assert checked >= 1
+
+
 def test_a_cluster_far_from_its_track_gives_way_to_the_track_position_unless_another_track_is_there():
     """A parked forklift's points lie 3 m from the one track placed beside it (its views found the object, the
     association put the track elsewhere): the box goes to the track's position at the prior size; with a

@@ -100,7 +100,8 @@ BEYOND_ROWS: tuple[AblationRow, ...] = _beyond(
     ("+ merged views stay with their track", ("mtmc.keys_stay",)),
     ("+ lost tracks' radius at their class's top speed", ("mtmc.lost_radius_top_speed",)),
     ("+ ReID views at the same place cluster", ("mtmc.same_place_appearance",)),
-    ("+ no coasting of tracks whose views another holds (default)", ("state.coast_absorbed",)),
+    ("+ no coasting of tracks whose views another holds", ("state.coast_absorbed",)),
+    ("+ hidden bottoms placed from the top edge (default)", ("lift.observe_edge_fallback",)),
 )
 
 _REFINE_STEPS = ("merge", "split", "relink", "smooth", "smooth_yaw", "size", "fill", "head", "hold_unseen",

@@ -97,6 +97,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         "lift.fusion_classes": "any",         # overlapping boxes fuse whatever their classes
         "lift.observe_truncated": False,      # (depth positions) a border-cut view at its visible midrange
         "lift.observe_box_edges": False,      # (depth positions) checked against the bottom-centre point alone
+        "lift.observe_edge_fallback": False,  # (depth positions) a rejected one falls back to the foot point
         "lift.size_from_height": False,       # people's footprint fitted, not scaled with their height
         "lift.height_measured": False,        # the gated fit's or the prior's height
         "lift.cluster_anchor": 0.0,           # the largest DBSCAN cluster, wherever it lies

@@ -137,6 +137,12 @@ class LiftConfig:
                                     "else half the class's mean side); the top is rarely hidden from a camera "
                                     "above the objects, so it vouches where an occluder hides the bottom "
                                     "(mtmc3d.lift.edges); False = the bottom-centre floor point alone")
+    observe_edge_fallback: bool = param(True, "Lifter.observe, with observe_box_edges: a row whose depth position "
+                                        "is rejected while its box's two edges disagree (their centres farther "
+                                        "apart than the check's room: one edge is hidden) goes to its top edge's "
+                                        "centre where that is the nearer one to the depth position (an occluder "
+                                        "in front hides the bottom edge, whose floor point then lies far beyond "
+                                        "the object), not to the bottom's floor point; False = the floor point")
     observe_truncated: bool = param(True, "Lifter.observe: a row whose box is cut by the left or right image "
                                     "border is placed across the line of sight from its visible end plus half "
                                     "the class's mean side (the object goes on beyond the border), not at the "

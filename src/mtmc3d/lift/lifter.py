@@ -363,8 +363,9 @@ class Lifter:
                 a, b = int(span[ci]), int(span[ci + 1])
                 if b > a:
                     out[cam][row_r[a:b]] = pos[a:b]
-            for cam, bad in self._implausible_many(tracked, out).items():
-                out[cam][bad] = np.nan
+            alt: dict[str, npt.NDArray[np.float64]] = {}
+            for cam, bad in self._implausible_many(tracked, out, alt).items():
+                out[cam][bad] = alt[cam][bad]
         self._raw_pos = {}
         if nrows and self.config.surface_depth:
             far = np.zeros(nrows, dtype=bool)
@@ -489,13 +490,23 @@ class Lifter:
         a row with neither edge, both cut by the image border, is not checked)."""
         return self._implausible_many({cam: dets}, {cam: xy})[cam]
 
-    def _implausible_many(self, tracked: Mapping[str, Detections], xy: Mapping[str, npt.NDArray[np.float64]]
+    def _implausible_many(self, tracked: Mapping[str, Detections], xy: Mapping[str, npt.NDArray[np.float64]],
+                          fallback: dict[str, npt.NDArray[np.float64]] | None = None
                           ) -> dict[str, npt.NDArray[np.bool_]]:
         """:meth:`_implausible` of the rows of every camera of ``tracked`` (depth positions ``xy[camera]``) in one
         vectorised pass (each row with its camera's parameters; the matrix products per camera, on the rows the
-        per-camera check gives them): camera -> (N_cam,) bool."""
+        per-camera check gives them): camera -> (N_cam,) bool.
+
+        ``fallback``, when given, is filled with camera -> (N_cam, 2) the position to use instead of a rejected
+        depth position, NaN where the foot point stands: with ``observe_edge_fallback`` (and
+        ``observe_box_edges``), a rejected row whose box edges disagree (their two centres farther apart than the
+        check's room: one edge is hidden, by an occluder or the image border) and whose top edge's centre is the
+        nearer one to the depth position takes the top's centre; the bottom edge is the one an occluder in front
+        hides, and the depth, though off, tells which edge holds."""
         names = [c for c in tracked if len(tracked[c])]
         out = {c: np.zeros(len(tracked[c]), dtype=bool) for c in tracked}
+        if fallback is not None:
+            fallback.update({c: np.full((len(tracked[c]), 2), np.nan) for c in tracked})
         if not names:
             return out
         cams = [self.cameras[c] for c in names]
@@ -541,6 +552,12 @@ class Lifter:
                 d1 = np.hypot(p[:, 0] - top[:, 0], p[:, 1] - top[:, 1])
                 k0, k1 = np.isfinite(d0), np.isfinite(d1)  # no edge to check against (both cut): the depth stands
                 bad |= (k0 | k1) & ~((k0 & (d0 <= room)) | (k1 & (d1 <= room)))
+                if fallback is not None and self.config.observe_edge_fallback:
+                    apart = np.hypot(foot[:, 0] - top[:, 0], foot[:, 1] - top[:, 1]) > room  # NaN -> False
+                    use_top = bad & k0 & k1 & apart & (d1 < d0)
+                    alt = np.where(use_top[:, None], top, np.nan)
+                    for k, name in enumerate(names):
+                        fallback[name] = alt[int(bounds[k]):int(bounds[k + 1])]
             else:
                 for k, (name, c) in enumerate(zip(names, cams, strict=True)):
                     a, e = int(bounds[k]), int(bounds[k + 1])
