@@ -93,6 +93,34 @@ def test_same_class_fusion_keeps_a_person_beside_a_forklift():
     assert out.class_id[out.track_id == 7][0] == 0
 
 
+def test_pairs_known_apart_never_fuse():
+    # two people standing 0.25 m apart overlap in 3D; one camera saw both (two detections): they stay two boxes,
+    # while a third box overlapping the first, of a track no camera saw beside it, still fuses
+    b = _boxes([(0.0, 0.0, 0.57, 0.47, 1.8, 0, 0, 0.9, 2), (0.2, 0.15, 0.57, 0.47, 1.8, 0, 0, 0.8, 5),
+                (0.05, -0.05, 0.57, 0.47, 1.8, 0, 0, 0.7, 9)])
+    assert sorted(fuse_boxes(b, 0.1, same_class=True).track_id.tolist()) == [2]
+    apart = np.zeros((3, 3), dtype=bool)
+    apart[0, 1] = apart[1, 0] = True
+    out = fuse_boxes(b, 0.1, same_class=True, apart=apart)
+    assert sorted(out.track_id.tolist()) == [2, 5]
+    np.testing.assert_allclose(out.centre[out.track_id == 5][0], b.centre[1])
+    # the matrix is in the order of the input boxes, whatever order fusion sorts them in
+    flip = [2, 1, 0]
+    out2 = fuse_boxes(b[np.array(flip)], 0.1, same_class=True, apart=apart[np.ix_(flip, flip)])
+    assert sorted(out2.track_id.tolist()) == [2, 5]
+
+
+def test_lifter_keeps_apart_the_tracks_holding_two_detections_of_one_camera():
+    from mtmc3d.lift.lifter import _Members, _share_a_camera
+
+    m = _Members(obj=np.array([0, 0, 1, 2, 2]), cam=np.array([0, 1, 0, 1, 2]), row=np.array([0, 3, 1, 3, 0]),
+                 cameras=("a", "b", "c"))
+    got = _share_a_camera(m, 3)
+    # 0 and 1: rows 0 and 1 of camera a -> apart; 0 and 2 share row 3 of camera b -> one detection, not apart;
+    # 1 and 2 have no camera in common
+    assert got.tolist() == [[False, True, False], [True, False, False], [False, False, False]]
+
+
 # ---------------------------------------------------------------------------------------------- yaw
 def _refiner(offset: float = 0.0) -> YawRefiner:
     p = ClassPriors.default()

@@ -101,7 +101,8 @@ BEYOND_ROWS: tuple[AblationRow, ...] = _beyond(
     ("+ lost tracks' radius at their class's top speed", ("mtmc.lost_radius_top_speed",)),
     ("+ ReID views at the same place cluster", ("mtmc.same_place_appearance",)),
     ("+ no coasting of tracks whose views another holds", ("state.coast_absorbed",)),
-    ("+ hidden bottoms placed from the top edge (default)", ("lift.observe_edge_fallback",)),
+    ("+ hidden bottoms placed from the top edge", ("lift.observe_edge_fallback",)),
+    ("+ one camera's two detections never fused (default)", ("lift.fusion_apart",)),
 )
 
 _REFINE_STEPS = ("merge", "split", "relink", "smooth", "smooth_yaw", "size", "fill", "head", "hold_unseen",

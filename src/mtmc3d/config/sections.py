@@ -95,6 +95,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         "lift.moving_footprint_tol": 0.0,     # a moving box's yaw is its motion heading alone
         "lift.moving_axis_lag": 0,            # (with the footprint) no principal-axis yaw for moving vehicles
         "lift.fusion_classes": "any",         # overlapping boxes fuse whatever their classes
+        "lift.fusion_apart": False,           # and whatever the cameras saw of them
         "lift.observe_truncated": False,      # (depth positions) a border-cut view at its visible midrange
         "lift.observe_box_edges": False,      # (depth positions) checked against the bottom-centre point alone
         "lift.observe_edge_fallback": False,  # (depth positions) a rejected one falls back to the foot point

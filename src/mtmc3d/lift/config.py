@@ -191,6 +191,9 @@ class LiftConfig:
                                "mean size (paper: 1.5)", lo=1.0)
 
     # ------------------------------------------------------------------------------------------- fusion
+    fusion_apart: bool = param(True, "fusion never merges the boxes of two tracks that both hold a detection of "
+                               "one camera in the frame (one camera's two detections are two objects: people "
+                               "standing close overlap in 3D); False = any overlapping pair (paper)")
     fusion_ioa: float = param(0.1, "boxes whose 3D IoA (intersection / smaller volume) with a larger box "
                               "exceeds this are fused into it (paper: 0.1)", lo=0.0, hi=1.0)
 

@@ -38,7 +38,7 @@ def _default_ioa() -> IoAFunction:
 
 
 def fuse_boxes(boxes: Boxes3D, thr: float = 0.1, ioa: IoAFunction | None = None, *,
-               same_class: bool = False) -> Boxes3D:
+               same_class: bool = False, apart: npt.ArrayLike | None = None) -> Boxes3D:
     """Fuse overlapping boxes (see module docstring). Never mutates ``boxes``.
 
     Args:
@@ -47,6 +47,9 @@ def fuse_boxes(boxes: Boxes3D, thr: float = 0.1, ioa: IoAFunction | None = None,
         ioa: ``(a, b) -> (len(a), len(b))`` IoA matrix; default ``mtmc3d.geometry.boxes.ioa_3d``.
         same_class: fuse only boxes of one class (a person beside a forklift overlaps its box but is another
             object); False = any classes (paper).
+        apart: (H, H) bool in the order of ``boxes``, True for pairs known to be different objects (both
+            tracks hold a detection of one camera this frame); such pairs never fuse. None = no such pairs
+            (paper).
 
     Returns:
         The fused boxes (at most H rows).
@@ -61,6 +64,8 @@ def fuse_boxes(boxes: Boxes3D, thr: float = 0.1, ioa: IoAFunction | None = None,
     over = m > thr
     if same_class:
         over &= b.class_id[:, None] == b.class_id[None, :]
+    if apart is not None:
+        over &= ~np.asarray(apart, dtype=bool)[np.ix_(order, order)]
     idx = np.arange(n)
     if not np.any(over & (idx[:, None] < idx[None, :])):  # no box overlaps a later one: every group a single box
         return b

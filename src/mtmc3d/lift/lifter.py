@@ -607,7 +607,9 @@ class Lifter:
         if self.config.fusion and len(boxes) > 1:
             t0 = self.timer.clock()
             n0 = len(boxes)
-            boxes = fuse_boxes(boxes, self.config.fusion_ioa, same_class=self.config.fusion_classes == "same")
+            apart = _share_a_camera(members, len(boxes)) if self.config.fusion_apart else None
+            boxes = fuse_boxes(boxes, self.config.fusion_ioa, same_class=self.config.fusion_classes == "same",
+                               apart=apart)
             self.stats["fused"] += n0 - len(boxes)
             self._time("fusion", self.timer.clock() - t0)
         return boxes
@@ -1120,3 +1122,18 @@ class Lifter:
             self.stats["size_gate"] += int(gated.sum())
             self.stats["fitted"] += int(good.sum())
             self._warn("non_finite_fit", int((~good).sum()), frame)
+
+
+def _share_a_camera(members: _Members, n: int) -> npt.NDArray[np.bool_]:
+    """(n, n) bool: objects ``i != j`` holding different detections of one camera (one camera's two detections
+    in one frame are two objects) and no detection in common."""
+    same_cam = members.cam[:, None] == members.cam[None, :]
+    same_row = same_cam & (members.row[:, None] == members.row[None, :])
+    other = members.obj[:, None] != members.obj[None, :]
+    two = np.zeros((n, n), dtype=bool)
+    shared = np.zeros((n, n), dtype=bool)
+    a, b = np.nonzero(same_cam & ~same_row & other)
+    two[members.obj[a], members.obj[b]] = True
+    a, b = np.nonzero(same_row & other)
+    shared[members.obj[a], members.obj[b]] = True
+    return two & ~shared
