@@ -150,3 +150,21 @@ def test_box_corners_helper_matches_convention():
     # w (local X) is rotated onto world Y
     assert np.isclose(np.ptp(c[:, 1]), 2.0) and np.isclose(np.ptp(c[:, 0]), 1.0)
     assert len(walking_boxes(0)) == 3
+
+
+def test_pair_ioa_equals_the_matrix_entries():
+    from mtmc3d.core.types import Boxes3D
+    from mtmc3d.geometry.boxes import ioa_3d, pair_ioa_3d
+
+    rng = np.random.default_rng(4)
+    n = 30
+    b = Boxes3D(centre=np.column_stack([rng.uniform(0, 3, (n, 2)), rng.uniform(0.3, 1.2, n)]),
+                size=rng.uniform(0.2, 2.0, (n, 3)), yaw=rng.uniform(-np.pi, np.pi, n),
+                class_id=np.zeros(n, dtype=int), track_id=np.arange(n))
+    b.size[3] = 0.0  # a degenerate box
+    m = ioa_3d(b, b)
+    ia, ib = np.nonzero(np.ones((n, n), dtype=bool))
+    got = pair_ioa_3d(b, ia, ib)
+    np.testing.assert_array_equal(got, m[ia, ib])  # the same bits, pair by pair
+    assert (got > 0).sum() > n  # the boxes overlap often enough to test something
+    assert pair_ioa_3d(b, [], []).shape == (0,)

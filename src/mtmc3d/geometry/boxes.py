@@ -257,6 +257,28 @@ def ioa_3d_arrays(ca: npt.ArrayLike, sa: npt.ArrayLike, ya: npt.ArrayLike, cb: n
     return _ratio(inter, np.minimum(va[:, None], vb[None, :]))
 
 
+def pair_ioa_3d(a: Boxes3D, ia: npt.ArrayLike, ib: npt.ArrayLike) -> FloatArray:
+    """(P,) :func:`ioa_3d` of the P pairs (``a[ia[k]]``, ``a[ib[k]]``) of one set of boxes, the same values as
+    the matrix's entries, without computing the pairs nobody asks for (a fusion needs one triangle of one
+    class, the diagonal never)."""
+    c, s, y = _check(a.centre, a.size, a.yaw, "boxes")
+    ia = np.asarray(ia, dtype=np.intp).reshape(-1)
+    ib = np.asarray(ib, dtype=np.intp).reshape(-1)
+    ca, sa, cb, sb = c[ia], s[ia], c[ib], s[ib]
+    za0, za1 = ca[:, 2] - sa[:, 2] / 2, ca[:, 2] + sa[:, 2] / 2
+    zb0, zb1 = cb[:, 2] - sb[:, 2] / 2, cb[:, 2] + sb[:, 2] / 2
+    dz = np.maximum(np.minimum(za1, zb1) - np.maximum(za0, zb0), 0.0)
+    r = 0.5 * np.hypot(s[:, 0], s[:, 1])
+    d2 = ((ca[:, :2] - cb[:, :2]) ** 2).sum(axis=-1)
+    cand = (d2 <= (r[ia] + r[ib]) ** 2) & (dz > 0)  # _pair_screen's test, pair by pair
+    inter = np.zeros(ia.size)
+    k = np.flatnonzero(cand)
+    if k.size:
+        inter[k] = pair_intersection_volume(ca[k], sa[k], y[ia[k]], cb[k], sb[k], y[ib[k]])
+    v = np.prod(s, axis=1)
+    return _ratio(inter, np.minimum(v[ia], v[ib]))
+
+
 def intersection_volume(a: Boxes3D, b: Boxes3D) -> FloatArray:
     """(N, M) exact intersection volumes in m^3 of the rows of ``a`` with the rows of ``b``."""
     return intersection_volume_arrays(a.centre, a.size, a.yaw, b.centre, b.size, b.yaw)

@@ -15,8 +15,9 @@ The paper's steps, implemented literally:
 Ties in volume are broken by track id (stable order), so the output is deterministic. The output keeps
 the sorted order of the group seeds (largest volume first).
 
-Cost: one (H, H) IoA matrix (``mtmc3d.geometry.boxes.ioa_3d``) and an O(H^2) scan over booleans; H is the
-number of tracked objects (tens).
+Cost: the IoA (``mtmc3d.geometry.boxes.pair_ioa_3d``) of the pairs step 4 asks about (a box and a later one;
+of one class with ``same_class``; not known apart) and an O(H^2) scan over booleans; H is the number of tracked
+objects (tens).
 """
 
 from __future__ import annotations
@@ -29,12 +30,6 @@ import numpy.typing as npt
 from mtmc3d.core.types import Boxes3D
 
 IoAFunction = Callable[[Boxes3D, Boxes3D], npt.NDArray[np.float64]]
-
-
-def _default_ioa() -> IoAFunction:
-    from mtmc3d.geometry.boxes import ioa_3d
-
-    return ioa_3d
 
 
 def fuse_boxes(boxes: Boxes3D, thr: float = 0.1, ioa: IoAFunction | None = None, *,
@@ -60,14 +55,22 @@ def fuse_boxes(boxes: Boxes3D, thr: float = 0.1, ioa: IoAFunction | None = None,
     vol = boxes.volume
     order = np.lexsort((boxes.track_id, -vol))  # step 1: volume descending, ties by id
     b = boxes[order]
-    m = np.asarray((ioa or _default_ioa())(b, b), dtype=np.float64)
-    over = m > thr
-    if same_class:
-        over &= b.class_id[:, None] == b.class_id[None, :]
-    if apart is not None:
-        over &= ~np.asarray(apart, dtype=bool)[np.ix_(order, order)]
     idx = np.arange(n)
-    if not np.any(over & (idx[:, None] < idx[None, :])):  # no box overlaps a later one: every group a single box
+    asked = idx[:, None] < idx[None, :]  # step 4 compares a box with the later ones only
+    if same_class:
+        asked &= b.class_id[:, None] == b.class_id[None, :]
+    if apart is not None:
+        asked &= ~np.asarray(apart, dtype=bool)[np.ix_(order, order)]
+    if ioa is None:  # the default IoA on the asked pairs alone (the same values as the matrix's)
+        from mtmc3d.geometry.boxes import pair_ioa_3d
+
+        over = np.zeros((n, n), dtype=bool)
+        ia, ib = np.nonzero(asked)
+        if ia.size:
+            over[ia, ib] = pair_ioa_3d(b, ia, ib) > thr
+    else:
+        over = (np.asarray(ioa(b, b), dtype=np.float64) > thr) & asked
+    if not np.any(over):  # no box overlaps a later one: every group a single box
         return b
     used = np.zeros(n, dtype=bool)  # step 2
     groups: list[npt.NDArray[np.intp]] = []

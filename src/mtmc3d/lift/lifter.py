@@ -1126,14 +1126,15 @@ class Lifter:
 
 def _share_a_camera(members: _Members, n: int) -> npt.NDArray[np.bool_]:
     """(n, n) bool: objects ``i != j`` holding different detections of one camera (one camera's two detections
-    in one frame are two objects) and no detection in common."""
-    same_cam = members.cam[:, None] == members.cam[None, :]
-    same_row = same_cam & (members.row[:, None] == members.row[None, :])
-    other = members.obj[:, None] != members.obj[None, :]
-    two = np.zeros((n, n), dtype=bool)
-    shared = np.zeros((n, n), dtype=bool)
-    a, b = np.nonzero(same_cam & ~same_row & other)
-    two[members.obj[a], members.obj[b]] = True
-    a, b = np.nonzero(same_row & other)
-    shared[members.obj[a], members.obj[b]] = True
-    return two & ~shared
+    in one frame are two objects) and no detection in common. O(n^2 (C + M)) on small matrices."""
+    by_cam = np.zeros((n, len(members.cameras)), dtype=np.float64)
+    by_cam[members.obj, members.cam] = 1.0
+    _, det = np.unique(members.cam * (int(members.row.max(initial=0)) + 1) + members.row, return_inverse=True)
+    by_det = np.zeros((n, int(det.max(initial=-1)) + 1), dtype=np.float64)
+    by_det[members.obj, det.reshape(-1)] = 1.0
+    cam_in_common = by_cam @ by_cam.T
+    det_in_common = by_det @ by_det.T
+    # a camera in common without a detection in common: two detections of it (a track holds one per camera)
+    out = (cam_in_common > 0) & (det_in_common == 0)
+    np.fill_diagonal(out, False)
+    return out

@@ -181,22 +181,41 @@ def consistency_match(tracks: list[Track], obs: Observations, groups: list[IntAr
 def _keys_stay(taken: dict[int, list[IntArray]], tracks: list[Track], obs: Observations, txy: FloatArray,
                gate: FloatArray) -> None:
     """In place (``mtmc.keys_stay``): the elements a track took whose keys another of ``tracks`` held at t-1
-    move to that track when they lie within its gate (it then counts as matched)."""
-    owner: dict[int, int] = {}
-    for i, t in enumerate(tracks):
-        for q in t.keys.tolist():
-            owner.setdefault(int(q), i)
-    for r in list(taken):
-        take = np.concatenate(taken[r])
-        own = np.array([owner.get(int(q), r) for q in obs.key[take].tolist()], dtype=np.int64)
-        near = np.linalg.norm(obs.xy[take] - txy[own], axis=1) <= gate[own]
-        move = (own != r) & near
-        if not move.any():
-            continue
-        taken[r] = [take[~move]]
-        for o in np.unique(own[move]).tolist():
-            taken.setdefault(int(o), []).append(take[move & (own == o)])
-    for r in [r for r, parts in taken.items() if sum(p.size for p in parts) == 0]:
+    move to that track when they lie within its gate (it then counts as matched). A key held by several
+    tracks belongs to the first of them. One vectorised owner lookup over all taken elements; the per-track
+    loop runs only where something moves."""
+    rows = list(taken)
+    n_parts = {r: len(taken[r]) for r in rows}
+    parts = [np.concatenate(taken[r]) if taken[r] else np.zeros(0, dtype=np.int64) for r in rows]
+    sizes = np.array([p.size for p in parts], dtype=np.int64)
+    if sizes.sum() and tracks:
+        held = [t.keys for t in tracks]
+        allk = np.concatenate(held).astype(np.int64)
+        holder = np.repeat(np.arange(len(tracks), dtype=np.int64), [k.size for k in held])
+        order = np.lexsort((holder, allk))
+        sk, sh = allk[order], holder[order]
+        first = np.ones(sk.size, dtype=bool)
+        first[1:] = sk[1:] != sk[:-1]
+        uk, uh = sk[first], sh[first]
+        take = np.concatenate(parts)
+        row_of = np.repeat(np.array(rows, dtype=np.int64), sizes)
+        q = obs.key[take]
+        own = row_of
+        if uk.size:
+            at = np.minimum(np.searchsorted(uk, q), uk.size - 1)
+            own = np.where(uk[at] == q, uh[at], row_of)
+        move = (own != row_of) & (np.linalg.norm(obs.xy[take] - txy[own], axis=1) <= gate[own])
+        if move.any():
+            bounds = np.concatenate([[0], np.cumsum(sizes)])
+            for k, r in enumerate(rows):
+                a, b = int(bounds[k]), int(bounds[k + 1])
+                m, o_k, t_k = move[a:b], own[a:b], take[a:b]
+                if not m.any():
+                    continue
+                taken[r] = [t_k[~m]] + taken[r][n_parts[r]:]  # and what earlier tracks moved in
+                for o in np.unique(o_k[m]).tolist():
+                    taken.setdefault(int(o), []).append(t_k[m & (o_k == o)])
+    for r in [r for r, ps in taken.items() if sum(p.size for p in ps) == 0]:
         del taken[r]
 
 
