@@ -58,8 +58,8 @@ def run(assoc, frames, with_emb: bool = True) -> list[dict[tuple[str, int], int]
 
 
 def cfg(**kw) -> MTMCConfig:
-    # keys_stay off: these tests pin the paper's stages (the default's keys_stay has its own tests)
-    base = dict(confirm_hits=3, keys_stay=False)
+    # keys_stay and lost_same_place off: these tests pin the paper's stages (the default's have their own tests)
+    base = dict(confirm_hits=3, keys_stay=False, lost_same_place=0.0)
     base.update(kw)
     return MTMCConfig(**base)
 
@@ -429,3 +429,17 @@ def test_absorbed_names_unmatched_tracks_whose_views_an_output_track_holds():
     assert assoc.book.absorbed(out).tolist() == [q]
     obs, cl = frame_of(apart)
     assert assoc.book.absorbed(assoc.step(5, obs, cl)).tolist() == []
+
+
+@pytest.mark.parametrize("same_place", [0.0, 0.5])
+def test_a_lost_track_is_re_matched_at_its_place_whatever_the_looks_with_lost_same_place(same_place):
+    """A person seen by camera A only is lost there; two frames later camera B picks it up 0.3 m from where it
+    was, with another descriptor (another viewpoint: cosine distance 1). Appearance alone rejects the re-match
+    and the person gets a new id; with ``lost_same_place`` the place decides and the id is kept. A cluster 0.9 m
+    away (inside the radius, beyond the place) still needs the appearance."""
+    for offset, near in ((0.3, True), (0.9, False)):
+        assoc = ConsistencyAssociator(cfg(temporal="consistency+split", lost_same_place=same_place))
+        frames = [[("A", 1, 0, (0.0, 0.0), 0)]] * 5 + [[]] * 2 + [[("B", 4, 0, (offset, 0.0), 1)]] * 12
+        res = run(assoc, frames)
+        kept = res[-1].get(("B", 4)) == res[4][("A", 1)]
+        assert kept is (same_place > 0 and near)

@@ -140,7 +140,8 @@ def test_ablate_json(tiny: Path, tmp_path: Path):
                      "+ ReID views at the same place cluster",
                      "+ no coasting of tracks whose views another holds",
                      "+ hidden bottoms placed from the top edge",
-                     "+ one camera's two detections never fused (default)",
+                     "+ one camera's two detections never fused",
+                     "+ lost tracks re-matched at their place (classic descriptor; default)",
                      "+ offline: alternating ids merged", "+ relinked across gaps",
                      "+ smoothed centre and yaw",
                      "+ one size per track", "+ short gaps filled", "+ confirmation delay",
@@ -276,3 +277,5 @@ def test_same_place_clustering_overrides_the_appearance_sources_it_names(tiny: P
     with Pipeline(cfg, Scene.open(tiny)) as pipe:
         assert pipe.sources.embed_mode == embeddings
         assert pipe.mtmc.config.same_place_distance == kept
+        # the lost tracks' re-match at their place: the classic descriptor only, whatever same_place_appearance
+        assert pipe.mtmc.config.lost_same_place == (0.5 if embeddings == "classic" else 0.0)

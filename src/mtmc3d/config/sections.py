@@ -116,6 +116,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         "mtmc.lost_same_class": False,        # a lost track may take a cluster of any class
         "mtmc.keys_stay": False,              # a merged cluster's views all go to the cluster's track
         "mtmc.lost_radius_top_speed": False,  # a lost track's radius grows at lost_radius_growth
+        "mtmc.lost_same_place": 0.0,          # (classic descriptor) a lost track's re-match on appearance alone
         "state.enabled": "off",               # boxes fitted from scratch every frame, no coasting
         "state.unfitted_noise": 1.0,          # (track state) an unfitted box weighs as a fitted one
         "state.speed_cap": 0.0,               # (track state) output boxes move as their fits do

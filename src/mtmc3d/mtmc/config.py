@@ -134,6 +134,12 @@ class MTMCConfig:
     lost_max_appearance_distance: float = param(0.3, "stage 2: highest cosine distance (cluster to the track's "
                                                 "gallery) at which a lost track can be re-matched",
                                                 lo=0.0, hi=2.0, lo_open=True)
+    lost_same_place: float = param(0.5, "stage 2, with the classic descriptor: a cluster within this distance "
+                                   "(m) of a lost track's last position is matched on that distance (in "
+                                   "appearance units, as without embeddings), not on appearance: an object one "
+                                   "camera lost and another picks up where it was has another colour histogram "
+                                   "from there; ReID embeddings always decide (they tell a neighbour 0.5 m away "
+                                   "from the object); 0 = appearance decides (paper)", lo=0.0)
     lost_cascade_seconds: tuple = param((0.0, 1.0, 10.0), "stage 2 matching cascade (our addition, as in "
                                         "DeepSORT): lost tracks are matched in levels of time since their last "
                                         "match split at these seconds (0 = seen in the previous frame), most "

@@ -422,12 +422,13 @@ def _match_lost(book: TrackBook, tracks: list[Track], obs: Observations, groups:
     if config.lost_same_class:
         near &= np.array([t.class_id for t in tracks], dtype=np.int64)[:, None] == cl.class_id[None, :]
     if cl.embedding is not None:
+        here = dist <= config.lost_same_place  # at the lost track's place: where it is decides, not the looks
         for i in np.flatnonzero(near.any(axis=1)):  # appearance only where some cluster is inside the radius
             t = tracks[i]
             if t.embedding is None:
                 continue
             app = t.gallery_distance(cl.embedding)
-            cost[i] = np.where(cl.has_embedding, app, cost[i])
+            cost[i] = np.where(cl.has_embedding & ~here[i], app, cost[i])
     cost = np.where(~near | (cost > gmax), INADMISSIBLE, cost)
     matches, left, _ = assign_admissible(cost, tracks, groups)
     return matches, left

@@ -80,7 +80,8 @@ class MultiCameraTracker:
         cameras: calibrated cameras, as ``{id: Camera}`` or a sequence of cameras.
         appearance: where the observations' embeddings come from (the pipeline's embedder: ``"classic"`` for
             the colour-histogram descriptor, anything else for a ReID model or files): with
-            ``same_place_appearance = "classic"`` the same-place clustering applies to the classic one only.
+            ``same_place_appearance = "classic"`` the same-place clustering applies to the classic one only;
+            ``lost_same_place`` applies to the classic one only.
         top_speed: (C,) the classes' top speeds learned from a training scene (priors ``max_speed``, m/s; NaN
             = unknown), which bound how fast a lost track's re-match radius grows (``lost_radius_top_speed``).
     """
@@ -90,6 +91,8 @@ class MultiCameraTracker:
         config = MTMCConfig() if config is None else config
         if config.same_place_appearance == "classic" and appearance != "classic":
             config = replace(config, same_place_distance=0.0)  # ReID embeddings decide (mtmc.same_place_*)
+        if appearance != "classic":
+            config = replace(config, lost_same_place=0.0)  # a lost track's re-match: ReID decides
         self.config = config
         cams = dict(cameras) if isinstance(cameras, Mapping) else {c.id: c for c in cameras}
         if not cams:
