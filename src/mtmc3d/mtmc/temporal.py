@@ -170,7 +170,7 @@ def consistency_match(tracks: list[Track], obs: Observations, groups: list[IntAr
         if rejected.size:
             leftover.append(rejected)
     if config.keys_stay:
-        _keys_stay(taken, tracks, obs, txy, gate)
+        _keys_stay(taken, tracks, obs, txy, gate, config.keys_stay_apart)
         matched_rows = set(taken)
     matches = [(tracks[r], np.concatenate(parts)) for r, parts in taken.items()]
     leftover.extend(groups[j] for j in range(k) if j not in matched_cols)
@@ -179,9 +179,11 @@ def consistency_match(tracks: list[Track], obs: Observations, groups: list[IntAr
 
 
 def _keys_stay(taken: dict[int, list[IntArray]], tracks: list[Track], obs: Observations, txy: FloatArray,
-               gate: FloatArray) -> None:
+               gate: FloatArray, apart: float = 0.0) -> None:
     """In place (``mtmc.keys_stay``): the elements a track took whose keys another of ``tracks`` held at t-1
-    move to that track when they lie within its gate (it then counts as matched). A key held by several
+    move to that track when they lie within its gate and the two tracks (positions ``txy``) are more than
+    ``apart`` from each other (two tracks at one place are one object's: the cluster merges them) (it then
+    counts as matched). A key held by several
     tracks belongs to the first of them. One vectorised owner lookup over all taken elements; the per-track
     loop runs only where something moves."""
     rows = list(taken)
@@ -205,6 +207,8 @@ def _keys_stay(taken: dict[int, list[IntArray]], tracks: list[Track], obs: Obser
             at = np.minimum(np.searchsorted(uk, q), uk.size - 1)
             own = np.where(uk[at] == q, uh[at], row_of)
         move = (own != row_of) & (np.linalg.norm(obs.xy[take] - txy[own], axis=1) <= gate[own])
+        if apart > 0 and move.any():
+            move &= np.linalg.norm(txy[own] - txy[row_of], axis=1) > apart
         if move.any():
             bounds = np.concatenate([[0], np.cumsum(sizes)])
             for k, r in enumerate(rows):
