@@ -19,15 +19,17 @@ Each frame, the clusters of the spatial stage are matched to multi-camera tracks
 
    Our addition (``keys_stay``): an element of the matched cluster whose key another candidate track held at
    t-1 stays with that track when it lies within its gate (a cluster that merged two objects does not hand
-   one object's views to the other's track).
+   one object's views to the other's track), unless the two tracks are at one place (``keys_stay_apart``:
+   then they are one object's duplicates and the cluster merges them).
 
    Unmatched confirmed tracks become Lost at once (and so take part in stage 2 of the same frame: an object
    handed over from one camera to another, all local ids new, is re-matched without a gap).
 2. **Lost tracks**: Hungarian on the cosine distance between cluster embedding and
    the track's gallery (<= ``lost_max_appearance_distance``), admissible only within a radius of the last
    position that grows with the time since the last match (ours, ``lost_radius_top_speed``: at most at the
-   class's top speed learned from a training scene); a lost track needs a number of consecutive
-   matches that grows with its lost duration before it is re-activated (and output again). Without
+   class's top speed learned from a training scene; ``lost_same_place``: with the classic descriptor a cluster
+   at the track's place is matched on distance, whatever its colour histogram); a lost track needs a number
+   of consecutive matches that grows with its lost duration before it is re-activated (and output again). Without
    embeddings on either side the cost is the ground distance over the radius, scaled to the same units.
    Our addition: a matching cascade, most recently seen lost tracks first (``lost_cascade_seconds``).
 3. **Tentative tracks**: the same MOT-ID-consistency matching (and splitting); confirmed after
@@ -181,11 +183,11 @@ def consistency_match(tracks: list[Track], obs: Observations, groups: list[IntAr
 def _keys_stay(taken: dict[int, list[IntArray]], tracks: list[Track], obs: Observations, txy: FloatArray,
                gate: FloatArray, apart: float = 0.0) -> None:
     """In place (``mtmc.keys_stay``): the elements a track took whose keys another of ``tracks`` held at t-1
-    move to that track when they lie within its gate and the two tracks (positions ``txy``) are more than
-    ``apart`` from each other (two tracks at one place are one object's: the cluster merges them) (it then
-    counts as matched). A key held by several
-    tracks belongs to the first of them. One vectorised owner lookup over all taken elements; the per-track
-    loop runs only where something moves."""
+    move to that track (which then counts as matched) when they lie within its gate and the two tracks
+    (positions ``txy``) are more than ``apart`` from each other: two tracks at one place are one object's, and
+    the cluster merges them (``mtmc.keys_stay_apart``). A key held by several tracks belongs to the first of
+    them. One vectorised owner lookup over all taken elements; the per-track loop runs only where something
+    moves."""
     rows = list(taken)
     n_parts = {r: len(taken[r]) for r in rows}
     parts = [np.concatenate(taken[r]) if taken[r] else np.zeros(0, dtype=np.int64) for r in rows]
