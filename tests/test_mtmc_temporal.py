@@ -443,18 +443,3 @@ def test_a_lost_track_is_re_matched_at_its_place_whatever_the_looks_with_lost_sa
         res = run(assoc, frames)
         kept = res[-1].get(("B", 4)) == res[4][("A", 1)]
         assert kept is (same_place > 0 and near)
-
-
-@pytest.mark.parametrize("apart, merges", [(0.0, False), (0.3, True)])
-def test_keys_stay_lets_a_cluster_merge_two_tracks_at_one_place(apart, merges):
-    """Cameras A and B each spawned a track for one object (X = {A:1}, Y = {B:1}, 0.1 m apart, never clustered
-    for 4 frames); then the spatial stage clusters the two views on every frame. ``keys_stay`` kept the two
-    tracks side by side for good (each view stays with the track that held it); with ``keys_stay_apart`` the
-    two tracks are at one place, so the cluster's track takes both views and the duplicate is lost."""
-    assoc = ConsistencyAssociator(cfg(temporal="consistency+split", keys_stay=True, keys_stay_apart=apart))
-    two = [("A", 1, 0, (0.0, 0.0), 0), ("B", 1, 1, (0.1, 0.0), 0)]
-    one = [("A", 1, 0, (0.0, 0.0), 0), ("B", 1, 0, (0.1, 0.0), 0)]
-    res = run(assoc, [two] * 4 + [one] * 6)
-    assert res[3][("A", 1)] != res[3][("B", 1)]
-    assert (res[-1][("A", 1)] == res[-1][("B", 1)]) is merges
-    assert MTMCConfig().keys_stay_apart == 0.3

@@ -103,8 +103,7 @@ BEYOND_ROWS: tuple[AblationRow, ...] = _beyond(
     ("+ no coasting of tracks whose views another holds", ("state.coast_absorbed",)),
     ("+ hidden bottoms placed from the top edge", ("lift.observe_edge_fallback",)),
     ("+ one camera's two detections never fused", ("lift.fusion_apart",)),
-    ("+ lost tracks re-matched at their place (classic descriptor)", ("mtmc.lost_same_place",)),
-    ("+ two tracks at one place merge (default)", ("mtmc.keys_stay_apart",)),
+    ("+ lost tracks re-matched at their place (classic descriptor; default)", ("mtmc.lost_same_place",)),
 )
 
 _REFINE_STEPS = ("merge", "split", "relink", "smooth", "smooth_yaw", "size", "fill", "head", "hold_unseen",

@@ -115,7 +115,6 @@ PRESETS: dict[str, dict[str, Any]] = {
         "mtmc.rejoin_frames": 0,              # a view the spatial stage left out stays out of its track
         "mtmc.lost_same_class": False,        # a lost track may take a cluster of any class
         "mtmc.keys_stay": False,              # a merged cluster's views all go to the cluster's track
-        "mtmc.keys_stay_apart": 0.0,          # (keys_stay) at any distance between the two tracks
         "mtmc.lost_radius_top_speed": False,  # a lost track's radius grows at lost_radius_growth
         "mtmc.lost_same_place": 0.0,          # (classic descriptor) a lost track's re-match on appearance alone
         "state.enabled": "off",               # boxes fitted from scratch every frame, no coasting

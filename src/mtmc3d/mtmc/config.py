@@ -123,10 +123,6 @@ class MTMCConfig:
                             "cluster that merges two objects (two parked look-alike robots 1.5 m apart) does not "
                             "hand one object's views to the other's track; False = the cluster's track takes "
                             "them (paper)")
-    keys_stay_apart: float = param(0.3, "with keys_stay: the views stay only with a track farther than this (m) "
-                                   "from the cluster's track; two tracks closer than that are one object's "
-                                   "(a duplicate, e.g. two cameras' views that spawned a track each): the "
-                                   "cluster merges them; 0 = at any distance", lo=0.0)
 
     rejoin_frames: int = param(10, "a view left out of a confirmed track's cluster (its appearance too far from "
                                "the other views') joins the track anyway when its (camera, local id) was with "

@@ -19,8 +19,7 @@ Each frame, the clusters of the spatial stage are matched to multi-camera tracks
 
    Our addition (``keys_stay``): an element of the matched cluster whose key another candidate track held at
    t-1 stays with that track when it lies within its gate (a cluster that merged two objects does not hand
-   one object's views to the other's track), unless the two tracks are at one place (``keys_stay_apart``:
-   then they are one object's duplicates and the cluster merges them).
+   one object's views to the other's track).
 
    Unmatched confirmed tracks become Lost at once (and so take part in stage 2 of the same frame: an object
    handed over from one camera to another, all local ids new, is re-matched without a gap).
@@ -172,7 +171,7 @@ def consistency_match(tracks: list[Track], obs: Observations, groups: list[IntAr
         if rejected.size:
             leftover.append(rejected)
     if config.keys_stay:
-        _keys_stay(taken, tracks, obs, txy, gate, config.keys_stay_apart)
+        _keys_stay(taken, tracks, obs, txy, gate)
         matched_rows = set(taken)
     matches = [(tracks[r], np.concatenate(parts)) for r, parts in taken.items()]
     leftover.extend(groups[j] for j in range(k) if j not in matched_cols)
@@ -181,13 +180,11 @@ def consistency_match(tracks: list[Track], obs: Observations, groups: list[IntAr
 
 
 def _keys_stay(taken: dict[int, list[IntArray]], tracks: list[Track], obs: Observations, txy: FloatArray,
-               gate: FloatArray, apart: float = 0.0) -> None:
+               gate: FloatArray) -> None:
     """In place (``mtmc.keys_stay``): the elements a track took whose keys another of ``tracks`` held at t-1
-    move to that track (which then counts as matched) when they lie within its gate and the two tracks
-    (positions ``txy``) are more than ``apart`` from each other: two tracks at one place are one object's, and
-    the cluster merges them (``mtmc.keys_stay_apart``). A key held by several tracks belongs to the first of
-    them. One vectorised owner lookup over all taken elements; the per-track loop runs only where something
-    moves."""
+    move to that track when they lie within its gate (it then counts as matched). A key held by several
+    tracks belongs to the first of them. One vectorised owner lookup over all taken elements; the per-track
+    loop runs only where something moves."""
     rows = list(taken)
     n_parts = {r: len(taken[r]) for r in rows}
     parts = [np.concatenate(taken[r]) if taken[r] else np.zeros(0, dtype=np.int64) for r in rows]
@@ -209,8 +206,6 @@ def _keys_stay(taken: dict[int, list[IntArray]], tracks: list[Track], obs: Obser
             at = np.minimum(np.searchsorted(uk, q), uk.size - 1)
             own = np.where(uk[at] == q, uh[at], row_of)
         move = (own != row_of) & (np.linalg.norm(obs.xy[take] - txy[own], axis=1) <= gate[own])
-        if apart > 0 and move.any():
-            move &= np.linalg.norm(txy[own] - txy[row_of], axis=1) > apart
         if move.any():
             bounds = np.concatenate([[0], np.cumsum(sizes)])
             for k, r in enumerate(rows):
