@@ -230,3 +230,21 @@ def test_timing_shares_count_sub_stages_once(tmp_path):
     for cell in ("<td>25.0</td>", "<td>75.0</td>", "<td>37.5</td>", "<td>total</td><td>4.000</td><td>100.0</td>",
                  "<td>50.0</td>"):  # dbscan is 50 % of lift
         assert cell in text
+
+
+def test_long_ablation_is_a_dot_plot_and_deterministic(tmp_path):
+    """More than 8 rows: a dot plot (one line per row, its height growing with the rows), the same PNG bytes
+    for the same rows; a NaN value leaves a gap instead of failing."""
+    from mtmc3d.viz import plots
+
+    rows = [{"name": f"+ step {k}", "HOTA": 40 + k, "DetA": 38 + k, "AssA": 42 + k, "LocA": 75 + 0.1 * k}
+            for k in range(20)]
+    rows[3]["AssA"] = float("nan")
+    a = rows_bars(rows, tmp_path / "a.png")
+    b = plots.rows_dots([r["name"] for r in rows], {m: [r[m] for r in rows] for m in ("HOTA", "DetA", "AssA", "LocA")},
+                        tmp_path / "b.png")
+    assert a.read_bytes() == b.read_bytes()
+    assert rows_bars(rows, tmp_path / "c.png").read_bytes() == a.read_bytes()
+    w, h = struct.unpack(">II", a.read_bytes()[16:24])
+    w5, h5 = struct.unpack(">II", rows_bars(rows[:9], tmp_path / "d.png").read_bytes()[16:24])
+    assert h > h5 > 100 and w == w5

@@ -117,10 +117,61 @@ def per_class_bars(per_class: Mapping[str, Mapping[str, Any]], path: str | Path,
 
 def rows_bars(rows: Sequence[Mapping[str, Any]], path: str | Path, *, metrics: Sequence[str] = DEFAULT_METRICS,
               title: str = "") -> Path:
-    """Bar chart of metric rows (each a dict with ``name`` and metric values), e.g. the ablation table."""
+    """Chart of metric rows (each a dict with ``name`` and metric values), e.g. the ablation table: grouped
+    bars for up to 8 rows, a dot plot (:func:`rows_dots`) for more."""
     names = [str(r.get("name", i)) for i, r in enumerate(rows)]
     metrics = [m for m in metrics if any(m in r for r in rows)] or list(metrics)
-    return grouped_bars(names, {m: [r.get(m, float("nan")) for r in rows] for m in metrics}, path, title=title)
+    values = {m: [r.get(m, float("nan")) for r in rows] for m in metrics}
+    if len(names) > 8:
+        return rows_dots(names, values, path, title=title)
+    return grouped_bars(names, values, path, title=title)
+
+
+_MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*")
+
+
+def rows_dots(names: Sequence[str], values: Mapping[str, Sequence[float]], path: str | Path, *, title: str = "",
+              dpi: int = 110) -> Path:
+    """Dot plot of many metric rows read top to bottom (an ablation path): one line per row, one marker per
+    metric (colour and shape), the markers of each metric joined from row to row so that each step's change
+    shows as a kink; the x axis spans the values, not 0-100, and each row's first metric is written beside it.
+    O(rows x metrics) drawing."""
+    from matplotlib.figure import Figure
+
+    keys = list(values)
+    data = np.array([[_number(v) for v in values[k]] for k in keys], dtype=np.float64).reshape(len(keys), -1)
+    n = len(names)
+    fig = Figure(figsize=(8.0, max(3.0, 1.2 + 0.24 * n)), dpi=dpi)
+    ax = fig.subplots()
+    y = np.arange(n)
+    for i in y:
+        ax.axhline(i, color="#dddddd", linewidth=0.6, zorder=0)
+    for k, key in enumerate(keys):
+        colour = _PALETTE[k % len(_PALETTE)]
+        ax.plot(data[k], y, color=colour, linewidth=0.8, alpha=0.6, zorder=1)
+        ax.scatter(data[k], y, color=colour, marker=_MARKERS[k % len(_MARKERS)], s=18, zorder=2, label=key)
+    if len(keys):  # the first metric's value of each row in a column right of the plot
+        for i in y:
+            v = data[0, i]
+            if np.isfinite(v):
+                ax.annotate(f"{v:.2f}", (1.01, i), xycoords=("axes fraction", "data"), va="center",
+                            fontsize=7, color=_PALETTE[0])
+    finite = data[np.isfinite(data)]
+    if finite.size:
+        lo, hi = float(finite.min()), float(finite.max())
+        pad = max(2.0, 0.05 * (hi - lo))
+        ax.set_xlim(lo - 2 * pad, hi + pad)
+    ax.set_yticks(y)
+    ax.set_yticklabels(list(names), fontsize=7)
+    ax.set_ylim(n - 0.5, -0.5)
+    ax.set_xlabel("score", fontsize=8)
+    ax.tick_params(axis="x", labelsize=7)
+    ax.grid(axis="x", color="#eeeeee", linewidth=0.6)
+    ax.legend(fontsize=7, ncol=len(keys), loc="lower center", bbox_to_anchor=(0.5, 1.0), frameon=False)
+    if title:
+        ax.set_title(title, fontsize=9, pad=18)
+    fig.tight_layout()
+    return save_figure(fig, path)
 
 
 def timings_bars(timings: Mapping[str, float], path: str | Path, *, unit: str = "s",
