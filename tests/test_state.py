@@ -98,6 +98,28 @@ def test_seen_through_stops_coasting():
     assert len(st.update(6, Boxes3D.empty())) == 0  # stopped for good (until output again)
 
 
+@pytest.mark.parametrize("interval", [1, 3])
+def test_seen_through_is_tested_on_the_first_coasted_frame_then_every_interval(interval):
+    """The see-through test (a depth read per camera) runs on a coast's first frame and then every
+    ``see_through_interval`` frames: a camera that starts to see through the box on the coast's 2nd frame stops
+    it there with interval 1, on its 4th with interval 3."""
+    st = TrackStates(_cfg(see_through_interval=interval), fps=10)
+    for f in range(5):
+        st.update(f, _box(1, 0.0, 0.0))
+    asked: list[int] = []
+
+    def absent(frame):
+        def test(b):
+            asked.append(frame)
+            return np.full(len(b), frame >= 6, dtype=bool)
+        return test
+
+    out = [len(st.update(f, Boxes3D.empty(), absent=absent(f))) for f in range(5, 10)]
+    assert asked == ([5, 6] if interval == 1 else [5, 8])
+    assert out == ([1, 0, 0, 0, 0] if interval == 1 else [1, 1, 1, 0, 0])
+    assert st.seen_gone == 1
+
+
 def test_size_average_for_non_rigid_and_prior_for_rigid():
     rigid = np.zeros(6, dtype=bool)
     rigid[1] = True

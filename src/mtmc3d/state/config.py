@@ -46,6 +46,10 @@ class StateConfig:
                                         "velocity, 0 = stop where last seen)", lo=0.0, hi=1.0)
     coast_see_through: bool = param(True, "stop coasting a track when a camera whose view holds its predicted box "
                                     "measures depth beyond the box (it sees the background: the object left)")
+    see_through_interval: int = param(5, "with coast_see_through: a coasting track is tested on its first coasted "
+                                      "frame and then every this many frames (each test reads depth in every "
+                                      "camera whose view holds the box; it rarely fires); 1 = every frame",
+                                      lo=1)
     see_through_margin: float = param(0.3, "metres beyond a predicted box's far side at which measured depth "
                                       "counts as background; higher tolerates worse predictions", lo=0.0)
     coast_absorbed: bool = param(True, "a track none of whose views the frame gives it, but one of whose last "

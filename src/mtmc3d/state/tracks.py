@@ -16,7 +16,8 @@ keeps per global id
 * coasting: a track that was output on at least ``coast_min_frames`` frames and that no camera gives a box
   for keeps a predicted box (velocity decaying, speed capped) for up to ``coast_seconds[class]``, unless that
   box overlaps one of the frame's observed boxes or another output track holds one of its last views (the
-  object is already there under another id).
+  object is already there under another id), or a camera sees through it (tested on its first coasted frame
+  and every ``see_through_interval`` frames after).
 
 All state lives in flat arrays indexed by slot (no per-track Python objects); one frame costs
 O(T) array work for T live states plus one 3D IoA matrix between coasted and observed boxes.
@@ -250,9 +251,10 @@ class TrackStates:
         if len(observed):
             ioa = ioa_3d_arrays(out.centre, out.size, out.yaw, observed.centre, observed.size, observed.yaw)
             keep &= ~np.any(ioa > c.coast_max_ioa, axis=1)
-        if absent is not None and keep.any():
+        test = keep & ((gap[cand] - 1) % c.see_through_interval == 0)  # the first coasted frame, then every k
+        if absent is not None and test.any():
             gone = np.zeros(len(out), dtype=bool)
-            gone[keep] = absent(out[keep])
+            gone[test] = absent(out[test])
             self.hits[cand[gone]] = 0  # seen to be gone: no more coasting until it is output again
             self.seen_gone += int(gone.sum())
             keep &= ~gone
