@@ -90,7 +90,7 @@ def test_separated_objects_get_one_id_each(temporal, with_emb):
     assert np.all(np.isfinite(outs[-1].xy)) and np.allclose(outs[-1].score, 0.8)
 
 
-@pytest.mark.slow
+# not slow-marked (0.2 s a case): these two guard every MTMC change in the quick loop too
 @pytest.mark.parametrize("temporal", ["hungarian", "consistency", "consistency+split"])
 @pytest.mark.parametrize("seed", [3, 4])
 def test_crowded_noisy_scene_never_duplicates_ids(temporal, seed):
@@ -218,7 +218,6 @@ def impure_rows(outs, frames) -> int:
     return sum(len(v) - max(v.count(0), v.count(1)) for v in owner.values())
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("seed", range(3))
 def test_local_ids_keep_look_alikes_apart_through_a_crossing(seed):
     """With consistent local ids, MOT ID consistency never mixes the two; the baseline (location + appearance
