@@ -180,16 +180,23 @@ def rect_intersection_area(ca: FloatArray, wla: FloatArray, ya: FloatArray, cb: 
     return _shoelace(vx, vy)
 
 
+def _screen(ca: FloatArray, sa: FloatArray, cb: FloatArray, sb: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """z overlap and a boolean mask of the pairs whose bounding circles and z intervals overlap, for centres
+    and sizes whose leading axes broadcast against each other (last axis 3): row-aligned (P, 3) pairs, or
+    (N, 1, 3) against (1, M, 3) for the (N, M) matrix."""
+    za0, za1 = ca[..., 2] - sa[..., 2] / 2, ca[..., 2] + sa[..., 2] / 2
+    zb0, zb1 = cb[..., 2] - sb[..., 2] / 2, cb[..., 2] + sb[..., 2] / 2
+    dz = np.maximum(np.minimum(za1, zb1) - np.maximum(za0, zb0), 0.0)
+    ra = 0.5 * np.hypot(sa[..., 0], sa[..., 1])
+    rb = 0.5 * np.hypot(sb[..., 0], sb[..., 1])
+    d2 = ((ca[..., :2] - cb[..., :2]) ** 2).sum(axis=-1)
+    near = d2 <= (ra + rb) ** 2
+    return dz, near & (dz > 0)
+
+
 def _pair_screen(ca: FloatArray, sa: FloatArray, cb: FloatArray, sb: FloatArray) -> tuple[FloatArray, FloatArray]:
     """(N, M) z overlap and a boolean mask of pairs whose bounding circles and z intervals overlap."""
-    za0, za1 = ca[:, 2] - sa[:, 2] / 2, ca[:, 2] + sa[:, 2] / 2
-    zb0, zb1 = cb[:, 2] - sb[:, 2] / 2, cb[:, 2] + sb[:, 2] / 2
-    dz = np.maximum(np.minimum(za1[:, None], zb1[None, :]) - np.maximum(za0[:, None], zb0[None, :]), 0.0)
-    ra = 0.5 * np.hypot(sa[:, 0], sa[:, 1])
-    rb = 0.5 * np.hypot(sb[:, 0], sb[:, 1])
-    d2 = ((ca[:, None, :2] - cb[None, :, :2]) ** 2).sum(axis=-1)
-    near = d2 <= (ra[:, None] + rb[None, :]) ** 2
-    return dz, near & (dz > 0)
+    return _screen(ca[:, None, :], sa[:, None, :], cb[None, :, :], sb[None, :, :])
 
 
 def _check(c: npt.ArrayLike, s: npt.ArrayLike, y: npt.ArrayLike, what: str) -> tuple[FloatArray, ...]:
@@ -265,12 +272,7 @@ def pair_ioa_3d(a: Boxes3D, ia: npt.ArrayLike, ib: npt.ArrayLike) -> FloatArray:
     ia = np.asarray(ia, dtype=np.intp).reshape(-1)
     ib = np.asarray(ib, dtype=np.intp).reshape(-1)
     ca, sa, cb, sb = c[ia], s[ia], c[ib], s[ib]
-    za0, za1 = ca[:, 2] - sa[:, 2] / 2, ca[:, 2] + sa[:, 2] / 2
-    zb0, zb1 = cb[:, 2] - sb[:, 2] / 2, cb[:, 2] + sb[:, 2] / 2
-    dz = np.maximum(np.minimum(za1, zb1) - np.maximum(za0, zb0), 0.0)
-    r = 0.5 * np.hypot(s[:, 0], s[:, 1])
-    d2 = ((ca[:, :2] - cb[:, :2]) ** 2).sum(axis=-1)
-    cand = (d2 <= (r[ia] + r[ib]) ** 2) & (dz > 0)  # _pair_screen's test, pair by pair
+    _, cand = _screen(ca, sa, cb, sb)  # the matrix's screen, pair by pair
     inter = np.zeros(ia.size)
     k = np.flatnonzero(cand)
     if k.size:

@@ -509,6 +509,7 @@ class Lifter:
             fallback.update({c: np.full((len(tracked[c]), 2), np.nan) for c in tracked})
         if not names:
             return out
+        alt: npt.NDArray[np.float64] | None = None  # the fallback positions of all rows, when computed
         cams = [self.cameras[c] for c in names]
         counts = np.array([len(tracked[c]) for c in names], dtype=np.int64)
         bounds = np.zeros(len(names) + 1, dtype=np.int64)
@@ -556,8 +557,6 @@ class Lifter:
                     apart = np.hypot(foot[:, 0] - top[:, 0], foot[:, 1] - top[:, 1]) > room  # NaN -> False
                     use_top = bad & k0 & k1 & apart & (d1 < d0)
                     alt = np.where(use_top[:, None], top, np.nan)
-                    for k, name in enumerate(names):
-                        fallback[name] = alt[int(bounds[k]):int(bounds[k + 1])]
             else:
                 for k, (name, c) in enumerate(zip(names, cams, strict=True)):
                     a, e = int(bounds[k]), int(bounds[k + 1])
@@ -566,6 +565,8 @@ class Lifter:
         self.stats["observe_implausible"] += int(np.count_nonzero(bad & np.isfinite(p[:, 0]) & np.isfinite(p[:, 1])))
         for k, name in enumerate(names):
             out[name] = bad[int(bounds[k]):int(bounds[k + 1])]
+            if alt is not None and fallback is not None:
+                fallback[name] = alt[int(bounds[k]):int(bounds[k + 1])]
         return out
 
     def update(self, frame: int, tracks: GlobalTracks, tracked: Mapping[str, Detections],

@@ -144,8 +144,6 @@ def rows_dots(names: Sequence[str], values: Mapping[str, Sequence[float]], path:
     fig = Figure(figsize=(8.0, max(3.0, 1.2 + 0.24 * n)), dpi=dpi)
     ax = fig.subplots()
     y = np.arange(n)
-    for i in y:
-        ax.axhline(i, color="#dddddd", linewidth=0.6, zorder=0)
     for k, key in enumerate(keys):
         colour = _PALETTE[k % len(_PALETTE)]
         ax.plot(data[k], y, color=colour, linewidth=0.8, alpha=0.6, zorder=1)
@@ -167,6 +165,8 @@ def rows_dots(names: Sequence[str], values: Mapping[str, Sequence[float]], path:
     ax.set_xlabel("score", fontsize=8)
     ax.tick_params(axis="x", labelsize=7)
     ax.grid(axis="x", color="#eeeeee", linewidth=0.6)
+    ax.grid(axis="y", color="#dddddd", linewidth=0.6)  # a line per row, at its tick
+    ax.set_axisbelow(True)
     ax.legend(fontsize=7, ncol=len(keys), loc="lower center", bbox_to_anchor=(0.5, 1.0), frameon=False)
     if title:
         ax.set_title(title, fontsize=9, pad=18)
