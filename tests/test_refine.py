@@ -3,6 +3,7 @@ trimming, the track store's blocks, evidence (online output unchanged by writing
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -330,3 +331,50 @@ def test_bad_evidence_is_named(tmp_path: Path) -> None:
     p.write_text(f"{MAGIC} cameras=Camera\n0 1 0 1 1 1 0.9\n1 1 0 2 1 1 0.9\n")
     with pytest.raises(SceneFormatError, match=r"e.evidence: line 3: field 'observed'"):
         parse_evidence_block(p.read_text(), p)
+
+
+def test_moving_ends_carried_on_where_no_camera_sees(tmp_path: Path) -> None:
+    """Where the GT keeps unseen objects, a track that starts / ends moving goes on along its line for the
+    priors' unseen move length, only over frames whose box centre no camera's view holds."""
+    from mtmc3d.geometry.camera import Camera
+    from mtmc3d.refine.refiner import _in_view
+
+    # one camera over the middle of the floor (x about 3.5-8.5 at y = 4), one over x < 1 or so
+    cams = {c.id: c for c in (Camera.look_at("Camera", (6.0, -2.0, 5.0), (6.0, 4.0, 0.0), width=320, height=180,
+                                             hfov_deg=40.0),
+                              Camera.look_at("Camera_01", (0.0, -2.0, 5.0), (0.0, 4.0, 0.0), width=320,
+                                             height=180, hfov_deg=20.0))}
+    # id 1 enters at x = 2 walking +x at 0.6 m/s; id 2 walks -x from x = 3.6 and ends at x = 1.62
+    rows = _walk(1, range(100, 200), 2.0, 0.6) + _walk(2, range(0, 100), 3.6, -0.6, y=3.8)
+    rows += _parked(range(0, 300))
+    sub = tmp_path / "sub.txt"
+    write_submission(sub, _table(rows))
+    out = tmp_path / "o.txt"
+    cfg = RefineConfig(relink=False, merge=False)
+    s = refine_submission(sub, out, cameras=cams, config=cfg, head_frames=8, unseen_fraction=0.2,
+                          unseen_move_seconds=2.0)
+    t = read_submission(out)
+    f1 = t.frame[t.object_id == 1]
+    x1 = t.centre[t.object_id == 1, 0]
+    # the head (8 frames), then along the line back from x = 2 - 0.16 while no view holds it, 60 frames at most
+    back = np.arange(91, 31, -1)
+    xb = 2.0 + 0.6 * (back - 100) / 30.0
+    seen = _in_view(cams, np.column_stack([xb, np.full(back.size, 4.0), np.full(back.size, 0.9)]))
+    n = int(np.argmax(seen)) if seen.any() else back.size
+    assert 0 < n < back.size  # the test's geometry: some frames hidden, then the narrow camera's view
+    assert f1.min() == back[n - 1] and np.array_equal(f1, np.arange(back[n - 1], 200))
+    assert np.allclose(x1[: n + 8], 2.0 + 0.6 * (f1[: n + 8] - 100) / 30.0, atol=0.03)
+    assert np.allclose(t.yaw[(t.object_id == 1) & (t.frame < 92)], 0.0, atol=0.02)  # the line's heading
+    # id 2 ends walking -x: carried on to the first frame the narrow camera sees it
+    f2 = t.frame[t.object_id == 2]
+    on = np.arange(100, 160)
+    x_on = 3.6 - 0.6 * on / 30.0
+    seen2 = _in_view(cams, np.column_stack([x_on, np.full(on.size, 3.8), np.full(on.size, 0.9)]))
+    m = int(np.argmax(seen2)) if seen2.any() else on.size
+    assert 0 < m < on.size and f2.max() == 99 + m
+    assert s.unseen_move_rows == n + m
+    # a ground truth that drops unseen objects, or the step off: no such rows
+    for kw in ({"unseen_fraction": 0.0}, {"unseen_fraction": 0.2, "config": replace(cfg, unseen_moves=False)}):
+        s = refine_submission(sub, out, cameras=cams, head_frames=8, unseen_move_seconds=2.0,
+                              **{"config": cfg, **kw})
+        assert s.unseen_move_rows == 0

@@ -107,7 +107,7 @@ BEYOND_ROWS: tuple[AblationRow, ...] = _beyond(
 )
 
 _REFINE_STEPS = ("merge", "split", "relink", "smooth", "smooth_yaw", "size", "fill", "head", "hold_unseen",
-                 "view_bias", "turns")
+                 "view_bias", "turns", "unseen_moves")
 
 
 def _offline(*steps: str) -> dict[str, Any]:
@@ -135,6 +135,7 @@ REFINE_ROWS: tuple[AblationRow, ...] = _cumulative(
     ("+ unseen still held", ("hold_unseen",)),
     ("+ one-camera view bias (offline)", ("view_bias",)),
     ("+ turns in place at stops", ("turns",)),
+    ("+ moves into / out of the views carried on unseen", ("unseen_moves",)),
 )
 
 #: Offline steps that are not in the default, each on top of the offline default (``mtmc3d.refine`` docs).

@@ -13,7 +13,8 @@ metric (rotated 3D IoU); :func:`learn_priors` estimates it modulo pi (doubled-an
 
 JSON layout (``save`` / ``load``)::
 
-    {"format": "mtmc3d-priors/1", "unseen_fraction": f, "classes": {"Person": {"size": [w, l, h], "volume": v,
+    {"format": "mtmc3d-priors/1", "unseen_fraction": f, "unseen_move_seconds": s,
+     "classes": {"Person": {"size": [w, l, h], "volume": v,
      "yaw_offset": rad, "heading_axis": "x"|"y", "samples": n, "heading_samples": m,
      "size_std": [sw, sl, sh], "box_yaw_error": deg, "shape_ratio": [w/h, l/h], "shape_ratio_std": [s, s],
      "edge_offset": [foot, top], "turn_rate": rad, "max_speed": m/s}, ...}}
@@ -107,6 +108,9 @@ class ClassPriors:
         turn_rate: (C,) median yaw change per frame (rad) of the training GT's objects while they stand still
             and turn (:func:`learn_priors_from_frames`); NaN = unknown.
         max_speed: (C,) the 99.9th percentile of the training GT's per-frame speeds (m/s); NaN = unknown.
+        unseen_move_seconds: median length (s) of the moves the training GT's objects made while no camera saw
+            them, right before coming into or after leaving the views (:mod:`mtmc3d.lift.unseen`); NaN =
+            unknown or none (a ground truth that drops unseen objects).
     """
 
     size: npt.NDArray[np.float64]
@@ -123,6 +127,7 @@ class ClassPriors:
     edge_offset: npt.NDArray[np.float64] = None  # type: ignore[assignment]  # None -> all NaN (unknown)
     turn_rate: npt.NDArray[np.float64] = None  # type: ignore[assignment]  # None -> all NaN (unknown)
     max_speed: npt.NDArray[np.float64] = None  # type: ignore[assignment]  # None -> all NaN (unknown)
+    unseen_move_seconds: float = float("nan")
 
     def __post_init__(self) -> None:
         # the optional per-class fields: None = unknown (all NaN); NaN entries = unknown for that class
@@ -184,7 +189,8 @@ class ClassPriors:
 
     # ------------------------------------------------------------------------------------------- JSON
     def to_json(self) -> dict[str, object]:
-        extra = {} if not np.isfinite(self.unseen_fraction) else {"unseen_fraction": float(self.unseen_fraction)}
+        extra = {name: float(v) for name, v in (("unseen_fraction", self.unseen_fraction),
+                                                ("unseen_move_seconds", self.unseen_move_seconds)) if np.isfinite(v)}
         return {"format": FORMAT, **extra, "classes": {
             CLASS_NAMES[c]: {"size": [float(v) for v in self.size[c]], "volume": float(self.volume[c]),
                              "yaw_offset": float(self.yaw_offset[c]), "heading_axis": self.heading_axis[c],
@@ -267,10 +273,11 @@ class ClassPriors:
                 offset[c] = axis_offsets(fix)[c]
         try:
             unseen = float(doc.get("unseen_fraction", float("nan")))
+            moves = float(doc.get("unseen_move_seconds", float("nan")))
             return cls(size=size, volume=volume, yaw_offset=offset, heading_axis=tuple(axis), samples=samples,
                        heading_samples=hs, size_std=std, unseen_fraction=unseen, box_yaw_error=bye,
                        shape_ratio=ratio, shape_ratio_std=ratio_std, edge_offset=edge, turn_rate=turn,
-                       max_speed=top)
+                       max_speed=top, unseen_move_seconds=moves)
         except (TypeError, ValueError) as exc:
             raise SceneFormatError(f"{path}: {exc}") from None
 
@@ -385,11 +392,15 @@ def learn_priors(gt_paths: Iterable[str | Path], *, interval: int = 10,
     from mtmc3d.io.ground_truth import iter_ground_truth
     from mtmc3d.lift.boxyaw import SilhouetteErrors
     from mtmc3d.lift.edges import EdgeOffsets
+    from mtmc3d.lift.unseen import UnseenMoves
 
     rows = [0, 0]  # GT rows, rows no camera sees
     silhouettes = SilhouetteErrors(NUM_CLASSES)
     edges = EdgeOffsets(NUM_CLASSES)
     paths = [Path(p) for p in gt_paths]
+    calib = [p.parent / "calibration.json" for p in paths if (p.parent / "calibration.json").is_file()]
+    fps = float(np.median([c.fps for c in read_calibration(calib[0]).cameras.values()])) if calib else 30.0
+    moves = UnseenMoves(fps=fps)
 
     def frames() -> Iterable[tuple[int, Boxes3D]]:
         for k, path in enumerate(paths):
@@ -400,15 +411,15 @@ def learn_priors(gt_paths: Iterable[str | Path], *, interval: int = 10,
                 b = gt.boxes
                 seen = np.concatenate([ids for ids, _ in gt.visible.values()]) if gt.visible else np.zeros(0)
                 rows[0] += len(b)
-                rows[1] += int(np.count_nonzero(~np.isin(b.track_id, seen)))
+                unseen = ~np.isin(b.track_id, seen)
+                rows[1] += int(np.count_nonzero(unseen))
+                moves.add(frame, b.track_id + offset, b.centre[:, :2], ~unseen)
                 if cameras is not None and frame % box_yaw_every == 0:
                     silhouettes.add(b, gt.visible, cameras)
                     edges.add(b, gt.visible, cameras)
                 yield frame, b.with_(track_id=b.track_id + offset)
 
-    calib = [p.parent / "calibration.json" for p in paths if (p.parent / "calibration.json").is_file()]
-    fps = float(np.median([c.fps for c in read_calibration(calib[0]).cameras.values()])) if calib else 30.0
     pri = learn_priors_from_frames(frames(), interval=interval, min_displacement=min_displacement, fps=fps)
     bye = silhouettes.median()  # NaN for classes without samples (no calibration beside the GT: all)
     return replace(pri, unseen_fraction=rows[1] / rows[0] if rows[0] else float("nan"), box_yaw_error=bye,
-                   edge_offset=edges.median())
+                   edge_offset=edges.median(), unseen_move_seconds=moves.seconds())

@@ -76,6 +76,14 @@ class RefineConfig:
                               "unseen_fraction above unseen_fraction): a still track whose start or end lies "
                               "inside the floor (not at an entry/exit zone) is held in place to the sequence "
                               "start / end")
+    unseen_moves: bool = param(True, "where the ground truth keeps objects no camera sees: a track that starts / "
+                               "ends moving is carried on at its end velocity beyond its first / last frame, for "
+                               "the priors' unseen_move_seconds (how long training GT objects kept moving while "
+                               "no camera saw them) and only while its box centre lies outside every camera's view")
+    unseen_move_window: float = param(2.0, "unseen_moves: seconds of the track's smoothed path near its start / end "
+                                      "that the line it is carried on along is fitted to", lo=0.0, lo_open=True)
+    unseen_move_skip: float = param(1.0, "unseen_moves: the line's fit leaves out the track's first / last this "
+                                    "many seconds (an object entering or leaving a view is seen in part)", lo=0.0)
     merge_window_seconds: float = param(0.5, "merge: a row moves to a track only on frames within this many seconds "
                                         "of one of its observed rows (its path there interpolates a short gap)",
                                         lo=0.0)

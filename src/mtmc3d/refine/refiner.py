@@ -24,7 +24,9 @@ applied whenever a track is read):
    missing inside the chain filled from the smoothed state (only where a camera's view holds the object,
    unless the ground truth keeps unseen objects), coasted-only ends trimmed, the start extended backwards by
    the online confirmation delay, and a still track whose start / end lies inside the floor held in place to
-   the sequence's start / end where the ground truth keeps unseen objects. Rows are written chain by chain
+   the sequence's start / end where the ground truth keeps unseen objects, and a track that starts / ends
+   moving there carried on along the line of its well-seen path for the priors' ``unseen_move_seconds``
+   while no camera's view holds its box (:meth:`Refiner._unseen_move`). Rows are written chain by chain
    (object id, then frame) into an atomic file.
 
 Cost: O(N) array work per pass for N rows (banded solves), plus the merge's O(P (n_a + n_b)) over the P pairs
@@ -85,6 +87,7 @@ class RefineSummary:
     seconds: float
     learned: dict[str, Any] = field(default_factory=dict)
     head_cut_rows: int = 0
+    unseen_move_rows: int = 0
 
     def as_dict(self) -> dict[str, Any]:
         from dataclasses import asdict
@@ -100,6 +103,7 @@ class _Context:
     unseen_kept: bool
     head_frames: int
     last_frame: int
+    unseen_move_frames: int = 0
     q: FloatArray = field(default_factory=lambda: np.ones(NUM_CLASSES))
     r: FloatArray = field(default_factory=lambda: np.full(NUM_CLASSES, 0.1))
     ys: FloatArray = field(default_factory=lambda: np.full(NUM_CLASSES, 0.05))
@@ -163,7 +167,7 @@ class Refiner:
     def __init__(self, config: RefineConfig, cameras: Mapping[str, Camera], *, unseen_fraction: float = float("nan"),
                  head_frames: int = 8, default_noise: tuple[FloatArray, FloatArray] | None = None,
                  detections: str | Path | None = None, turn_rate: npt.ArrayLike | None = None,
-                 yaw_offset: npt.ArrayLike | None = None):
+                 yaw_offset: npt.ArrayLike | None = None, unseen_move_seconds: float = float("nan")):
         self.config = config
         self.turn_rate = (np.full(NUM_CLASSES, np.nan) if turn_rate is None
                           else np.asarray(turn_rate, dtype=np.float64).reshape(NUM_CLASSES))
@@ -175,6 +179,8 @@ class Refiner:
         self.fps = fps if fps > 0 else 30.0
         self.unseen_kept = bool(np.isfinite(unseen_fraction) and unseen_fraction > config.unseen_fraction)
         self.head_frames = int(config.head_frames if config.head_frames >= 0 else head_frames)
+        move = float(unseen_move_seconds) if np.isfinite(unseen_move_seconds) and unseen_move_seconds > 0 else 0.0
+        self.unseen_move_frames = int(round(move * self.fps)) if config.unseen_moves and self.unseen_kept else 0
         self.default_noise = default_noise or (np.full(NUM_CLASSES, 1.0), np.full(NUM_CLASSES, 0.1))
 
     # ------------------------------------------------------------------------------------------ passes
@@ -182,7 +188,8 @@ class Refiner:
             tmp: str | Path | None = None) -> RefineSummary:
         t0 = time.perf_counter()
         with TrackStore(submission, evidence, tmp=tmp) as store:
-            ctx = _Context(self.config, self.fps, self.cameras, self.unseen_kept, self.head_frames, -1)
+            ctx = _Context(self.config, self.fps, self.cameras, self.unseen_kept, self.head_frames, -1,
+                           self.unseen_move_frames)
             ctx.klass = dict(zip(store.object_ids.tolist(), store.class_ids.tolist(), strict=True))
             if self.config.view_bias and store.has_evidence:
                 ctx.view_bias = self._view_bias(store)
@@ -217,7 +224,7 @@ class Refiner:
                 ctx.support = self._support(ctx, store.camera_ids)
                 release_freed_memory()
             counts = dict.fromkeys(("rows_out", "filled", "trimmed", "dropped_rows", "head_rows", "held_rows",
-                                    "head_cut_rows"), 0)
+                                    "head_cut_rows", "unseen_move_rows"), 0)
             n_out = 0
             sid = store.scene_id or 0
             with atomic_write(out) as fh:
@@ -235,6 +242,7 @@ class Refiner:
                        "yaw_step": ctx.ys.round(4).tolist(), "yaw_noise": ctx.yr.round(4).tolist(),
                        "speed": ctx.speed.round(3).tolist(), "appearance_threshold": thr,
                        "unseen_kept": self.unseen_kept, "head_frames": self.head_frames,
+                       "unseen_move_frames": self.unseen_move_frames,
                        "entry_zone_starts": int(at_entry.sum()), "exit_zone_ends": int(at_exit.sum()),
                        "merge_bound": ctx.bound.round(3).tolist(), "view_bias": ctx.view_bias.round(3).tolist()}
             re = ctx.re or Reassignment()
@@ -501,11 +509,24 @@ class Refiner:
                     hf, hxy, hsz = hf[hf.size - keep:], hxy[hf.size - keep:], hsz[hsz.shape[0] - keep:]
                 counts["head_rows"] += hf.size
             parts.insert(0, (hf, hxy, np.full(hf.size, yaw[0]), hsz))
+        first = int(parts[0][0][0]) if parts[0][0].size else lo
+        if ctx.unseen_move_frames > 0 and not held and not still0 and first > 0:
+            mf = np.arange(max(0, first - ctx.unseen_move_frames), first, dtype=np.int64)[::-1]
+            part = self._unseen_move(mf, frames, p, c, ctx, speed_cap, size if size is not None else t.size[0],
+                                     at_start=True)
+            counts["unseen_move_rows"] += part[0].size
+            parts.insert(0, part)
         if cfg.hold_unseen and ctx.unseen_kept and still1 and not at_exit and hi < ctx.last_frame:
             tf = np.arange(hi + 1, ctx.last_frame + 1, dtype=np.int64)
             counts["held_rows"] += tf.size
             tsz = np.broadcast_to(size if size is not None else t.size[-1], (tf.size, 3))
             parts.append((tf, np.broadcast_to(p[-1], (tf.size, 2)), np.full(tf.size, yaw[-1]), tsz))
+        elif ctx.unseen_move_frames > 0 and not still1 and hi < ctx.last_frame:
+            mf = np.arange(hi + 1, min(ctx.last_frame, hi + ctx.unseen_move_frames) + 1, dtype=np.int64)
+            part = self._unseen_move(mf, frames, p, c, ctx, speed_cap, size if size is not None else t.size[-1],
+                                     at_start=False)
+            counts["unseen_move_rows"] += part[0].size
+            parts.append(part)
         fr = np.concatenate([pp[0] for pp in parts])
         order = np.argsort(fr, kind="stable")
         fr = fr[order]
@@ -515,6 +536,37 @@ class Refiner:
         centre = np.column_stack([xy, 0.5 * sz[:, 2]])
         n = fr.size
         return BoxTable(np.full(n, sid), np.full(n, c), np.full(n, t.object_id), fr, centre, sz, yw)
+
+    def _line(self, frames: IntArray, p: FloatArray, ctx: _Context, speed_cap: float, *,
+              at_start: bool) -> tuple[float, FloatArray, FloatArray]:
+        """The straight line fitted to a track's smoothed path ``p`` over ``unseen_move_window`` seconds starting
+        ``unseen_move_skip`` seconds after its start (``at_start``) or before its end: its mean frame, the point
+        on it there and its velocity (m/s, at most the class's speed bound)."""
+        skip = int(round(self.config.unseen_move_skip * ctx.fps))
+        w = max(2, min(frames.size, int(round(self.config.unseen_move_window * ctx.fps))))
+        skip = max(0, min(skip, frames.size - w))
+        sl = slice(skip, skip + w) if at_start else slice(frames.size - w - skip, frames.size - skip)
+        tm = float(frames[sl].mean())
+        t = (frames[sl] - tm) / ctx.fps
+        pp = p[sl]
+        v = (t[:, None] * (pp - pp.mean(axis=0))).sum(axis=0) / max(float((t ** 2).sum()), 1e-12)
+        v = v * min(1.0, speed_cap / max(float(np.linalg.norm(v)), 1e-9))
+        return tm, pp.mean(axis=0), v
+
+    def _unseen_move(self, out: IntArray, frames: IntArray, p: FloatArray, c: int, ctx: _Context, speed_cap: float,
+                     size: FloatArray, *, at_start: bool) -> tuple[IntArray, FloatArray, FloatArray, FloatArray]:
+        """The rows of a track that starts (``at_start``) or ends moving carried on over ``out`` (frames ordered
+        away from the track) along its start's / end's line (:meth:`_line`), up to the first frame whose box
+        centre a camera's view holds: the object was hidden from every camera there, or it would have been seen.
+        The yaw is the line's heading plus the class's heading-to-yaw offset."""
+        tm, a, v = self._line(frames, p, ctx, speed_cap, at_start=at_start)
+        xy = a + ((out - tm) / ctx.fps)[:, None] * v
+        sz = np.broadcast_to(np.asarray(size, dtype=np.float64), (out.size, 3))
+        seen = _in_view(ctx.cameras, np.column_stack([xy, 0.5 * sz[:, 2]]))
+        n = int(np.argmax(seen)) if seen.any() else out.size
+        order = np.argsort(out[:n])
+        yaw = float(np.arctan2(v[1], v[0]) + self.yaw_offset[c])
+        return out[:n][order], xy[:n][order], np.full(n, yaw), sz[:n][order]
 
     @staticmethod
     def _sizes(t: Track, frames: IntArray) -> FloatArray:
@@ -602,11 +654,13 @@ def refine_submission(submission: str | Path, out: str | Path, *, cameras: Mappi
                       unseen_fraction: float = float("nan"), head_frames: int = 8,
                       default_noise: tuple[FloatArray, FloatArray] | None = None, tmp: str | Path | None = None,
                       detections: str | Path | None = None, turn_rate: npt.ArrayLike | None = None,
-                      yaw_offset: npt.ArrayLike | None = None) -> RefineSummary:
+                      yaw_offset: npt.ArrayLike | None = None,
+                      unseen_move_seconds: float = float("nan")) -> RefineSummary:
     """Refine one scene's submission into ``out`` (see :class:`Refiner`)."""
     return Refiner(config or RefineConfig(), cameras, unseen_fraction=unseen_fraction, head_frames=head_frames,
                    default_noise=default_noise, detections=detections, turn_rate=turn_rate,
-                   yaw_offset=yaw_offset).run(submission, out, evidence=evidence, tmp=tmp)
+                   yaw_offset=yaw_offset, unseen_move_seconds=unseen_move_seconds).run(submission, out,
+                                                                                      evidence=evidence, tmp=tmp)
 
 
 def online_config(cfg: Any) -> Any:
@@ -634,4 +688,5 @@ def refine_from_pipeline_config(submission: str | Path, out: str | Path, scene_d
     return refine_submission(submission, out, cameras=scene.cameras, config=cfg.refine, evidence=evidence,
                              unseen_fraction=unseen, head_frames=int(cfg.sct.min_hits + cfg.mtmc.confirm_hits),
                              default_noise=noise, detections=detections, turn_rate=getattr(priors, "turn_rate", None),
-                             yaw_offset=getattr(priors, "yaw_offset", None))
+                             yaw_offset=getattr(priors, "yaw_offset", None),
+                             unseen_move_seconds=float(getattr(priors, "unseen_move_seconds", float("nan"))))
