@@ -19,7 +19,7 @@ GOOD = {
     "python-only number syntax": "1,-1,1_0,2,3,4,0.5,1\n",
 }
 BAD = {
-    "trailing comment": ("1,-1,1,2,3,4,0.5,1 # x\n", "line 1: field 'class_id'"),
+    "trailing comment": ("1,-1,1,2,3,4,0.5,1 # x\n", r"line 1 \(frame 1\): field 'class_id'"),
     "seven fields": ("1,-1,1,2,3,4,0.5\n", "line 1: expected 8"),
     "frame zero": ("2,-1,1,2,3,4,0.5,1\n0,-1,1,2,3,4,0.5,1\n", "line 2: field 'frame'"),
     "class out of range": ("1,-1,1,2,3,4,0.5,6\n", "field 'class_id'"),

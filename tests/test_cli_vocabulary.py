@@ -9,6 +9,7 @@ import logging
 import warnings
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from mtmc3d.cli import COMMANDS, build_parser, main
@@ -65,9 +66,25 @@ def test_docs_list_the_vocabulary() -> None:
         assert f"`{flag}" in text
 
 
-def test_hidden_output_alias_still_works(tmp_path: Path) -> None:
+def test_hidden_output_alias_still_works(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["config", "--output", str(tmp_path / "c.toml"), "--no-comments"]) == 0
     assert "[lift]" in (tmp_path / "c.toml").read_text()
+    # also where the output is required: either spelling satisfies it, neither is an error naming -o/--out
+    from mtmc3d.core.types import Boxes3D
+    from mtmc3d.io.ground_truth import GTFrame, write_ground_truth
+
+    gt = tmp_path / "ground_truth.json"
+    b = Boxes3D(centre=np.array([[1.0, 1.0, 0.9]]), size=np.array([[0.6, 0.5, 1.8]]), yaw=np.zeros(1),
+                class_id=np.zeros(1, dtype=np.int64), track_id=np.ones(1, dtype=np.int64))
+    write_ground_truth(gt, ((f, GTFrame(b)) for f in range(3)))
+    assert main(["priors", str(gt), "--output", str(tmp_path / "p.json")]) == 0
+    assert (tmp_path / "p.json").is_file()
+    capsys.readouterr()
+    with pytest.raises(SystemExit):
+        main(["priors", str(gt)])
+    assert "-o/--out" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["priors", str(gt), "-o", str(tmp_path / "a.json"), "--output", str(tmp_path / "b.json")])
 
 
 def test_warnings_and_log_records_are_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str],

@@ -45,7 +45,8 @@ def test_overrides_apply():
 
 
 @pytest.mark.parametrize("items, match", [
-    (["mtmc.tempora=hungarian"], "unknown config key mtmc.tempora"),
+    (["mtmc.tempora=hungarian"], r"unknown config key mtmc.tempora \(did you mean mtmc.temporal\?\)"),
+    (["lift.zzzz=1"], r"unknown config key lift.zzzz \(`mtmc3d config --defaults --all` lists the \d+ keys"),
     (["track.x=1"], "unknown config section 'track'"),
     (["mtmc.temporal=greedy"], "mtmc.temporal"),
     (["lift.alpha_lower=-1"], "lift.alpha_lower"),

@@ -130,7 +130,7 @@ def test_submission_round_trip(tmp_path, n):
     ("15 0 1 0 1 2 0.9 -0.6 0.5 1.8 0.1", "line 2: field 'width': negative"),
     ("15 6 1 0 1 2 0.9 0.6 0.5 1.8 0.1", "line 2: field 'class_id': unknown class"),
     ("15 0 1.5 0 1 2 0.9 0.6 0.5 1.8 0.1", "line 2: field 'object_id'"),
-    ("15 0 1 0 1 two 0.9 0.6 0.5 1.8 0.1", "line 2: field 'y': not a number"),
+    ("15 0 1 0 1 two 0.9 0.6 0.5 1.8 0.1", r"line 2 \(frame 0\): field 'y': not a number"),
     ("15 0 1 -1 1 2 0.9 0.6 0.5 1.8 0.1", "line 2: field 'frame_id'"),
 ])
 def test_submission_bad_lines(line, match):
@@ -252,7 +252,7 @@ def test_detections_misaligned_embeddings(tmp_path):
     ("1,-1,1,2,3,4,nan,0", "line 2: field 'score'"),
     ("1,-1,1,2,3,4,0.5,7", "line 2: field 'class_id'"),
     ("1,-1,1,2,-3,4,0.5,0", "line 2: field 'width'"),
-    ("1,-1,1,x,3,4,0.5,0", "line 2: field 'top'"),
+    ("1,-1,1,x,3,4,0.5,0", r"line 2 \(frame 1\): field .top."),
 ])
 def test_detections_bad_lines(tmp_path, line, match):
     (tmp_path / "C.txt").write_text("1,-1,1,2,3,4,0.5,0\n" + line + "\n")

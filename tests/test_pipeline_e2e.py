@@ -234,7 +234,7 @@ def test_one_scene_id_story(tiny: Path, tmp_path: Path, capfd: pytest.CaptureFix
     assert main(["eval", "--gt", str(tiny), "--pred", str(out), "--scene-id", "4"]) == 2
     cap = capfd.readouterr()
     assert cap.out == ""
-    assert cap.err.count("\n") == 1 and "holds scene id(s) 3, the ground truth 4" in cap.err
+    assert cap.err.count("\n") == 1 and "holds scene id(s) 3, but the ground truth is read as scene id 4" in cap.err
     assert "Warning" not in cap.err
     # a text GT without the id asked for
     assert main(["eval", "--gt", str(out), "--pred", str(out), "--scene-id", "5"]) == 2

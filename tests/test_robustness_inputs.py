@@ -177,6 +177,37 @@ def test_eval_pred_dev_zero_is_one_line_error(tmp_path: Path, capsys: pytest.Cap
     _one_line_error(capsys, "/dev/zero", "NUL byte")
 
 
+def test_a_closed_stdout_pipe_ends_quietly(tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch):
+    """`mtmc3d eval ... --json - | head`: the reader goes away; no error line, exit 141 as Unix tools."""
+    import sys
+
+    root = make_scene(tmp_path / "scene", frames=1)
+    pred = tmp_path / "p.txt"
+    pred.write_text(_sub_line())
+
+    class ClosedPipe:
+        def write(self, text: str) -> int:
+            raise BrokenPipeError(32, "Broken pipe")
+
+        def flush(self) -> None:
+            raise BrokenPipeError(32, "Broken pipe")
+
+    monkeypatch.setattr(sys, "stdout", ClosedPipe())
+    assert main(["eval", "--gt", str(root), "--scene-id", "1", "--pred", str(pred), "--json", "-"]) == 141
+    monkeypatch.undo()
+    assert "error" not in capsys.readouterr().err
+
+
+def test_missing_or_bad_priors_are_one_line_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]):
+    root = make_scene(tmp_path / "scene", frames=1)
+    args = ["track", str(root), "-o", str(tmp_path / "t.txt"), "--no-progress"]
+    assert main([*args, "--priors", str(tmp_path / "nope.json")]) == 2
+    _one_line_error(capsys, "nope.json", "no such file (write one with `mtmc3d priors`)")
+    (tmp_path / "bad.json").write_text("not json")
+    assert main([*args, "--priors", str(tmp_path / "bad.json")]) == 2
+    _one_line_error(capsys, "bad.json", "not a priors JSON file")
+
+
 # ------------------------------------------------------------------------------------------ detections
 def _dets(tmp_path: Path, rows: str) -> Path:
     d = tmp_path / "dets"
@@ -324,7 +355,9 @@ def test_track_frames_far_past_the_end_is_capped_and_reported(tmp_path: Path, ca
     err = capsys.readouterr().err
     assert "capped to 0:20" in err
     assert main([*args, "--frames", "10:15"]) == 0
-    assert "gave no boxes" in capsys.readouterr().err
+    assert "warning: --frames 10:15 gave no boxes: no track was confirmed" in capsys.readouterr().err
+    assert main([*args, "--frames", "10:15", "-q"]) == 0  # -q: errors only
+    assert capsys.readouterr().err == ""
     assert main([*args, "--frames", "20:100"]) == 2
     _one_line_error(capsys, "--frames", "run.max_frame")
 

@@ -129,6 +129,15 @@ def _sigterm_unwinds() -> Iterator[None]:
         signal.signal(signal.SIGTERM, previous)
 
 
+def _silence_stdout() -> None:
+    """Point stdout at /dev/null so that the interpreter's final flush of a closed pipe raises nothing."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError, AttributeError):  # no real stdout (a test's capture): nothing to flush
+        pass
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     for var in _SINGLE_THREAD_ENV:
         os.environ.setdefault(var, "1")
@@ -153,6 +162,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"mtmc3d {args.command}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # the reader of stdout went away (`| head`): stop quietly, as Unix tools do
+        _silence_stdout()
+        return 141
     except OSError as exc:  # the file system refused an output: read-only, full disk, file size limit
         name = f": {exc.filename}" if exc.filename else ""
         what = " ".join(str(exc.strerror or exc).split())  # one line (h5py's messages span several)

@@ -131,8 +131,10 @@ def run_demo(out_dir: str | Path, *, seed: int = 3, quick: bool = False, workers
     log("[3/4] tracking: the paper's ablation rows (Table 2), then the default system's additions one by one")
     cfg = PipelineConfig()
 
+    width = max(len(r.name) for r in TABLE2_ROWS + BEYOND_ROWS)  # the scores in one column
+
     def show(row: dict[str, Any]) -> None:
-        log(f"      {row['name']:<30} HOTA={row['HOTA']:.2f} DetA={row['DetA']:.2f} AssA={row['AssA']:.2f} "
+        log(f"      {row['name']:<{width}} HOTA={row['HOTA']:.2f} DetA={row['DetA']:.2f} AssA={row['AssA']:.2f} "
             f"LocA={row['LocA']:.2f} ({row['seconds']:.1f} s)")
 
     rows = run_ablation(cfg, scene_dir, out / "rows", scene_id=scene_id, priors=priors, progress=progress,

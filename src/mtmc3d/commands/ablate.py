@@ -49,8 +49,10 @@ def run(args: argparse.Namespace) -> int:
     with tempfile.TemporaryDirectory(prefix="mtmc3d-ablate-") as tmp:
         out = Path(args.out) if args.out else Path(tmp)
 
+        width = max(len(r.name) for r in TABLE2_ROWS + BEYOND_ROWS + REFINE_ROWS)  # the scores in one column
+
         def show(row: dict) -> None:
-            print(f"{row['name']:<30} HOTA={row['HOTA']:.2f} DetA={row['DetA']:.2f} AssA={row['AssA']:.2f} "
+            print(f"{row['name']:<{width}} HOTA={row['HOTA']:.2f} DetA={row['DetA']:.2f} AssA={row['AssA']:.2f} "
                   f"LocA={row['LocA']:.2f} ({row['seconds']:.1f} s)", file=text, flush=True)
 
         rows = run_ablation(cfg, args.scene, out, detections=args.detections, scene_id=sid, priors=priors,

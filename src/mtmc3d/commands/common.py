@@ -67,8 +67,9 @@ def check_output_dir(path: str | Path, option: str, creating: str | None = None)
 def add_out_argument(p: argparse.ArgumentParser, *, metavar: str, help: str, required: bool = True,
                      default: str | None = None) -> None:
     """``-o/--out``: the command's main output (a file or a folder); ``--output`` is kept as a hidden alias."""
-    p.add_argument("-o", "--out", required=required, default=default, metavar=metavar, help=help)
-    p.add_argument("--output", dest="out", help=argparse.SUPPRESS)
+    g = p.add_mutually_exclusive_group(required=required)  # either spelling satisfies a required output
+    g.add_argument("-o", "--out", default=default, metavar=metavar, help=help)
+    g.add_argument("--output", dest="out", help=argparse.SUPPRESS)
 
 
 def add_json_argument(p: argparse.ArgumentParser, what: str = "every number") -> None:
@@ -89,6 +90,22 @@ def add_logging_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("-q", "--quiet", action="store_true",
                    help="log errors only: no warnings or info lines on stderr (results are still printed)")
     g.add_argument("-v", "--verbose", action="count", default=0, help="more log lines (-v info, -vv debug)")
+
+
+def note(command: str, text: str) -> None:
+    """An informational ``mtmc3d COMMAND: note: text`` line on stderr, left out with ``-q`` (as warnings are)."""
+    import logging
+    import sys
+
+    if logging.getLogger("mtmc3d").isEnabledFor(logging.WARNING):
+        print(f"mtmc3d {command}: note: {text}", file=sys.stderr)
+
+
+def warn(text: str) -> None:
+    """A ``mtmc3d COMMAND: warning: text`` line on stderr (the command's log handler), left out with ``-q``."""
+    import logging
+
+    logging.getLogger("mtmc3d.commands").warning(text)
 
 
 def json_to_stdout(args: argparse.Namespace) -> bool:
@@ -134,7 +151,8 @@ def add_scene_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scene-id", type=scene_id_arg, default=None,
                    help="scene id written to the submission (default: the number at the end of the folder "
                         f"name, e.g. Warehouse_017 -> 17, else {DEFAULT_SCENE_ID})")
-    p.add_argument("--frames", metavar="A:B", help="process frames A <= f < B only (--eval then scores only them)")
+    p.add_argument("--frames", metavar="A:B", help="process frames A <= f < B only, counted from 0 as in the ground "
+                   "truth and submissions (MOT detection files count from 1); --eval then scores only them")
     add_progress_argument(p)
 
 

@@ -82,8 +82,8 @@ def check_scene_ids(gt, pred, gt_source: str, pred_source: str, story: str) -> N
     if not g:
         raise SceneFormatError(f"{gt_source}: no ground-truth rows{' of ' + story if story else ''}")
     if p and not set(g) & set(p):
-        raise SceneFormatError(f"{pred_source}: holds scene id(s) {_ids(p)}, the ground truth {_ids(g)}"
-                               f"{' (' + story + ')' if story else ''}; give the matching --scene-id")
+        raise SceneFormatError(f"{pred_source}: holds scene id(s) {_ids(p)}, but the ground truth is read as "
+                               f"{story or 'scene id(s) ' + _ids(g)}; give the matching --scene-id")
 
 
 def _ids(ids: list[int]) -> str:

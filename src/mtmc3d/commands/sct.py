@@ -10,11 +10,10 @@ Without ``--embeddings`` Deep OC-SORT runs as OC-SORT (motion only), and says so
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from mtmc3d.commands.common import add_format_argument, add_out_argument, add_progress_argument
+from mtmc3d.commands.common import add_format_argument, add_out_argument, add_progress_argument, note
 
 if TYPE_CHECKING:
     from mtmc3d.sct.config import SCTConfig
@@ -104,7 +103,7 @@ def run(args: argparse.Namespace) -> int:
     if not files:
         raise SceneFormatError(f"{dets_dir}: no <cam>.txt detection files")
     if cfg.method == "deepocsort" and not args.embeddings and not cfg.embedding_off:
-        print("mtmc3d sct: note: no --embeddings, Deep OC-SORT runs as OC-SORT (motion only)", file=sys.stderr)
+        note("sct", "no --embeddings, Deep OC-SORT runs as OC-SORT (motion only)")
     out_dir = Path(args.out)
     out_dir.mkdir(parents=True, exist_ok=True)
     for txt in files:

@@ -18,9 +18,11 @@ from mtmc3d.commands.common import (
     check_output_file,
     json_to_stdout,
     load_from_args,
+    note,
     parse_frames,
     scene_id_of,
     scene_id_story,
+    warn,
     write_json_doc,
 )
 from mtmc3d.core.errors import ConfigError
@@ -81,8 +83,7 @@ def run(args: argparse.Namespace) -> int:
         if frames.start >= cap:
             raise ConfigError(f"--frames {args.frames}: starts at or beyond run.max_frame = {cap}; nothing to do")
         if frames.stop > cap:
-            print(f"mtmc3d track: note: --frames {args.frames} capped to {frames.start}:{cap} (run.max_frame)",
-                  file=sys.stderr)
+            note("track", f"--frames {args.frames} capped to {frames.start}:{cap} (run.max_frame)")
             frames = range(frames.start, cap)
     run_cfg = cfg
     if args.offline:
@@ -93,17 +94,18 @@ def run(args: argparse.Namespace) -> int:
                           frames=frames, progress=args.progress, extra_outputs=extra,
                           file_format=args.file_format)
     if frames is not None and summary.frames < len(frames):
-        print(f"mtmc3d track: note: --frames {args.frames}: {summary.frames} of the {len(frames)} frames asked for "
-              "were processed (the scene's detections end before the rest)", file=sys.stderr)
+        note("track", f"--frames {args.frames}: {summary.frames} of the {len(frames)} frames asked for were "
+             "processed (the scene's detections end before the rest)")
     counters = summary.timings["counters"]
     if counters.get("lift_depth_lost_views"):
         why = ", ".join(f"{k.split('.', 1)[1].replace('.', ' ')} {v}" for k, v in sorted(counters.items())
                         if k.startswith("lift_depth_lost_views."))
-        print(f"mtmc3d track: warning: {counters['lift_depth_lost_views']} camera views went without depth "
-              f"because a depth file could not be used (run.on_bad_depth=skip): {why}", file=sys.stderr)
+        warn(f"{counters['lift_depth_lost_views']} camera views went without depth because a depth file could "
+             f"not be used (run.on_bad_depth=skip): {why}")
     if frames is not None and summary.rows == 0:
-        print(f"mtmc3d track: warning: --frames {args.frames} gave no boxes (past the end of the scene's "
-              "detections?)", file=sys.stderr)
+        warn(f"--frames {args.frames} gave no boxes: no track was confirmed on those frames (a track is output "
+             f"after {cfg.sct.min_hits + cfg.mtmc.confirm_hits} matched frames: sct.min_hits + mtmc.confirm_hits) "
+             "or the scene's detections have none there")
     fps = summary.frames / max(summary.seconds, 1e-9)
     inp = summary.inputs
     # with --json - the JSON alone goes to stdout, the human lines to stderr

@@ -165,8 +165,12 @@ def _merge(base: PipelineConfig, nested: Mapping[str, Any], source: str) -> Pipe
         names = {f.name for f in dataclasses.fields(cls)}
         for k in values:
             if k not in names:
-                raise ConfigError(f"{source}: unknown config key {section}.{k} "
-                                  f"(known keys: {', '.join(sorted(names))})")
+                import difflib
+
+                near = difflib.get_close_matches(k, sorted(names), n=3, cutoff=0.6)
+                hint = (f"did you mean {' or '.join(f'{section}.{n}' for n in near)}?" if near else
+                        f"`mtmc3d config --defaults --all` lists the {len(names)} keys of [{section}]")
+                raise ConfigError(f"{source}: unknown config key {section}.{k} ({hint})")
         current = getattr(base, section)
         try:
             changes[section] = dataclasses.replace(current, **dict(values))

@@ -78,10 +78,14 @@ def to_matrix(rows: list[list[str]], lines: list[int], source: str, names: Seque
     try:
         return np.array(rows, dtype=np.float64)
     except ValueError:
+        at_frame = next((k for k, n in enumerate(names) if n in ("frame", "frame_id")), -1)
         for parts, ln in zip(rows, lines, strict=True):
             for name, tok in zip(names, parts, strict=True):
                 try:
                     float(tok)
                 except ValueError:
-                    raise SceneFormatError(f"{source}: line {ln}: field {name!r}: not a number: {tok!r}") from None
+                    where = f"line {ln}"
+                    if at_frame >= 0 and name != names[at_frame]:  # the row's frame as the file writes it
+                        where += f" (frame {parts[at_frame]})"
+                    raise SceneFormatError(f"{source}: {where}: field {name!r}: not a number: {tok!r}") from None
         raise

@@ -223,8 +223,12 @@ class ClassPriors:
         path = Path(path)
         try:
             doc = json.loads(path.read_text())
-        except (OSError, json.JSONDecodeError) as exc:
-            raise SceneFormatError(f"{path}: cannot read priors JSON: {exc}") from None
+        except OSError as exc:
+            why = "no such file (write one with `mtmc3d priors`)" if isinstance(exc, FileNotFoundError) else \
+                " ".join(str(exc.strerror or exc).split()).lower()
+            raise SceneFormatError(f"{path}: cannot read the priors: {why}") from None
+        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+            raise SceneFormatError(f"{path}: not a priors JSON file: {exc}") from None
         if not isinstance(doc, dict) or doc.get("format") != FORMAT or not isinstance(doc.get("classes"), dict):
             raise SceneFormatError(f"{path}: field 'format': expected {FORMAT!r} with a 'classes' object")
         d = cls.default()

@@ -199,7 +199,8 @@ def _draw_cameras(ax: Any, cameras: list[Camera], cfg: VizConfig) -> None:
                                  linestyle=":", zorder=1))
         p = cam.centre[:2]
         ax.plot(p[0], p[1], marker="^", markersize=6, color="black", zorder=6)
-        ax.annotate(cam.id, (p[0], p[1]), xytext=(4, -8), textcoords="offset points", fontsize=6, zorder=6)
+        ax.annotate(cam.id, (p[0], p[1]), xytext=(4, -8), textcoords="offset points", fontsize=6, zorder=6,
+                    bbox={"boxstyle": "square,pad=0.15", "facecolor": "white", "edgecolor": "none", "alpha": 0.8})
 
 
 def _draw_events(ax: Any, pred: BoxTable, events: Any) -> tuple[int, int]:
