@@ -328,3 +328,28 @@ def test_the_second_series_keeps_only_the_window_while_the_track_is_not_fitted()
         ref.update(k, [5], [0], [[0.02 * (k - 30), 0.6 + 0.001 * np.sin(k)]])
     assert abs(ref.current([5], [0])[0]) < np.radians(5)
     assert not ref._tracks[5].second
+
+
+def test_curvature_heading_follows_a_turn_without_the_lines_lag_and_keeps_straight_paths():
+    """``lift.yaw_curvature``: on a turning path the heading of a quadratic's velocity at the newest position
+    lags less than the line's (the heading of the window's middle); on a jittery straight path the bend is not
+    significant and the line's heading stays, bit for bit."""
+    p = _refiner().priors
+    xy, h = [np.zeros(2)], 0.0
+    for f in range(1, 150):  # along +x at 0.6 m/s, then turning left at 1.5 deg per frame
+        h = 0.0 if f < 60 else h + np.radians(1.5)
+        xy.append(xy[-1] + 0.02 * np.array([np.cos(h), np.sin(h)]))
+    heading = np.array([0.0 if f < 60 else np.radians(1.5) * (f - 59) for f in range(150)])
+    lag = {}
+    for curv in (False, True):
+        ref = YawRefiner(p, interval=10, min_displacement=0.15, window=30, min_z=6.0, refit=2, curvature=curv)
+        yaws = np.array([ref.update(f, [1], [0], [xy[f]])[0] for f in range(150)])
+        lag[curv] = float(np.abs(np.angle(np.exp(1j * (yaws - heading))))[80:].mean())
+    assert lag[True] < 0.3 * lag[False]
+    for seed in range(3):
+        straight = _jittery_straight_path(seed)
+        a = YawRefiner(p, interval=10, min_displacement=0.15, window=30, min_z=6.0, refit=2)
+        b = YawRefiner(p, interval=10, min_displacement=0.15, window=30, min_z=6.0, refit=2, curvature=True)
+        ya = np.array([a.update(f, [1], [0], [straight[f]])[0] for f in range(len(straight))])
+        yb = np.array([b.update(f, [1], [0], [straight[f]])[0] for f in range(len(straight))])
+        assert np.mean(ya == yb) > 0.9

@@ -206,6 +206,14 @@ class LiftConfig:
     yaw_refit: int = param(2, "with yaw_window: the line-fit heading is also refitted every this many frames "
                            "between the yaw_interval samples (which alone decide whether the track counts as "
                            "moving); 0 = at the samples only (paper; a heading up to yaw_interval frames old)", lo=0)
+    yaw_curvature: bool = param(False, "with yaw_window: the heading is that of a quadratic fit's velocity at the "
+                                "newest position where that velocity passes yaw_min_z (a line over the window "
+                                "gives the heading of its middle, half a window behind a turning object's); "
+                                "else the line's (mtmc3d.lift.yaw). Off: measured +0.2 / +0.6 on the foreign "
+                                "pair, -0.8..+0.1 on our simulator's scenes (docs/benchmarks/world.md)")
+    yaw_curvature_z: float = param(5.0, "with yaw_curvature: the path bends where its quadratic term exceeds this "
+                                   "many standard errors (lower bends more often; 3 / 5 / 8 / 12 measured)", lo=0.0,
+                                   advanced=True)
     yaw_min_z: float = param(6.0, "with yaw_window: the fitted speed must exceed this many standard errors of "
                              "the velocity (the heading's standard error below about 1 / this rad)", lo=0.0)
     yaw_min_displacement: float = param(0.15, "yaw is updated only when the target moved more than this (m) "

@@ -244,7 +244,8 @@ class Lifter:
                              for cid, cam in self.cameras.items()}
         self.yaw = YawRefiner(priors, interval=config.yaw_interval, min_displacement=config.yaw_min_displacement,
                               default_yaw=config.default_yaw, forget_frames=config.yaw_forget_frames,
-                              window=config.yaw_window, min_z=config.yaw_min_z, refit=config.yaw_refit)
+                              window=config.yaw_window, min_z=config.yaw_min_z, refit=config.yaw_refit,
+                              curvature=config.yaw_curvature, curvature_z=config.yaw_curvature_z)
         self.rigid = priors.rigid(config.rigid_size_cv)  # (C,) classes boxed at the prior size
         # (C,) classes sized from their measured height (not rigid, footprint scaling with height)
         sz = priors.size

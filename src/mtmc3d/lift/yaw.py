@@ -26,6 +26,12 @@ a turning object by half its window, and holding it for a whole interval adds up
 Whether the track counts as moving (what the still-yaw rules read) is still decided at the samples alone, so
 that a slow object's flickering fit does not flip it between moving and stopped.
 
+With ``curvature`` (our extension, off by default: measured +0.2 / +0.6 HOTA on the foreign pair and -0.8 to
++0.1 on our simulator's scenes, docs/benchmarks/world.md) the heading is that of a least-squares quadratic's
+velocity at the newest position, where the path bends (its quadratic term above ``curvature_z`` standard
+errors) and that velocity passes the same significance test: a line over 30 frames gives the heading of the
+window's middle, half a window behind an object driving a curve.
+
 Cost: O(T) per frame with T tracked objects (a dict look-up each), plus O(T * window) at the samples and
 refits of the line fit; negligible next to DBSCAN.
 """
@@ -61,8 +67,10 @@ class YawRefiner:
 
     def __init__(self, priors: ClassPriors, *, interval: int = 10, min_displacement: float = 0.15,
                  default_yaw: float = 0.0, forget_frames: int = 300, window: int = 0, min_z: float = 3.0,
-                 refit: int = 0):
+                 refit: int = 0, curvature: bool = False, curvature_z: float = 5.0):
         self.priors = priors
+        self.curvature = bool(curvature)
+        self.curvature_z = float(curvature_z)
         self.window = int(window)  # <= interval: the paper's two-point heading
         self.min_z = float(min_z)
         self.interval = int(interval)
@@ -188,12 +196,47 @@ class YawRefiner:
         first = self._line_fit(st.history)
         if first is None or not first[2]:
             return None
-        best = first if first[3] else None
+        best, series = (first, st.history) if first[3] else (None, None)
         if st.second is not None:
             other = self._line_fit(st.second)
             if other is not None and other[2] and other[3] and (best is None or other[1] > best[1]):
-                best = other
-        return None if best is None else best[0]
+                best, series = other, st.second
+        if best is None:
+            return None
+        if self.curvature:
+            end = self._end_velocity(series)
+            if end is not None:
+                return end
+        return best[0]
+
+    def _end_velocity(self, history: list[tuple[int, float, float]] | None) -> float | None:
+        """The heading of a least-squares quadratic's velocity at the newest of ``history``'s positions where it
+        exceeds ``min_z`` of its standard error (None: fewer than 6 positions, or not significant)."""
+        if history is None or len(history) < 6:
+            return None
+        h = np.asarray(history, dtype=np.float64)
+        t = h[:, 0] - h[:, 0].mean()
+        X = np.column_stack([np.ones_like(t), t, t * t])
+        xtx = X.T @ X
+        try:
+            inv = np.linalg.inv(xtx)
+        except np.linalg.LinAlgError:
+            return None
+        beta = inv @ (X.T @ h[:, 1:])  # (3, 2)
+        resid = h[:, 1:] - X @ beta
+        dof = 2 * (h.shape[0] - 3)
+        g = np.array([0.0, 1.0, 2.0 * t[-1]])
+        v = g @ beta  # (2,) velocity at the newest position, m per frame
+        s2 = float(np.sum(resid * resid)) / dof
+        var = float(g @ inv @ g) * s2
+        speed = float(np.hypot(v[0], v[1]))
+        if var > 0 and speed <= self.min_z * math.sqrt(var):
+            return None
+        # only a path that bends: the quadratic term stands out from its noise (else the line's heading holds)
+        bend = float(np.hypot(beta[2, 0], beta[2, 1]))
+        if bend <= self.curvature_z * math.sqrt(max(float(inv[2, 2]) * s2, 0.0)):
+            return None
+        return float(np.arctan2(v[1], v[0]))
 
     def _line_fit(self, history: list[tuple[int, float, float]] | None) -> tuple[float, float, bool, bool] | None:
         """``(heading, |v| / s_v, moved more than min_displacement, |v| > min_z s_v)`` of the least-squares
