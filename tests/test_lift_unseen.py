@@ -58,3 +58,38 @@ def test_priors_learn_and_round_trip_the_unseen_moves(tmp_path) -> None:
     assert ClassPriors.load(tmp_path / "p.json").unseen_move_seconds == 44.5 / 30
     assert np.isnan(ClassPriors.default().unseen_move_seconds)
     assert "unseen_move_seconds" not in ClassPriors.default().to_json()
+
+
+def test_unseen_rows_without_moves_learn_zero_and_old_files_are_told_to_relearn(tmp_path) -> None:
+    import warnings
+
+    import pytest
+
+    from mtmc3d.config import PipelineConfig
+    from mtmc3d.refine.refiner import refine_from_pipeline_config
+
+    def frames():  # object 1 seen on every frame, object 2 never: unseen rows, no move into the views
+        for f in range(40):
+            ids = np.array([1, 2], dtype=np.int64)
+            b = Boxes3D(centre=np.array([[1.0, 1.0, 0.9], [5.0, 5.0, 0.9]]), size=np.tile([0.6, 0.46, 1.8], (2, 1)),
+                        yaw=np.zeros(2), class_id=np.zeros(2, dtype=np.int64), track_id=ids)
+            yield f, GTFrame(b, {"Camera": (ids[:1], np.array([[10.0, 10.0, 20.0, 40.0]]))})
+
+    gt = tmp_path / "ground_truth.json"
+    write_ground_truth(gt, frames())
+    p = learn_priors([gt])
+    assert p.unseen_fraction == 0.5 and p.unseen_move_seconds == 0.0
+    # a priors file of before the field (unseen objects kept, no unseen_move_seconds): refine says to re-learn
+    from dataclasses import replace
+
+    from scene_factory import make_scene
+
+    root = make_scene(tmp_path / "scene", frames=1)
+    sub = tmp_path / "sub.txt"
+    sub.write_text("1 0 1 0 1.0 1.0 0.9 0.6 0.46 1.8 0.0\n")
+    with pytest.warns(UserWarning, match="re-run `mtmc3d priors`"):
+        refine_from_pipeline_config(sub, tmp_path / "r.txt", root, PipelineConfig(),
+                                    priors=replace(p, unseen_move_seconds=float("nan")))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        refine_from_pipeline_config(sub, tmp_path / "r.txt", root, PipelineConfig(), priors=p)

@@ -109,8 +109,9 @@ class ClassPriors:
             and turn (:func:`learn_priors_from_frames`); NaN = unknown.
         max_speed: (C,) the 99.9th percentile of the training GT's per-frame speeds (m/s); NaN = unknown.
         unseen_move_seconds: median length (s) of the moves the training GT's objects made while no camera saw
-            them, right before coming into or after leaving the views (:mod:`mtmc3d.lift.unseen`); NaN =
-            unknown or none (a ground truth that drops unseen objects).
+            them, right before coming into or after leaving the views (:mod:`mtmc3d.lift.unseen`); 0 = the GT
+            keeps unseen objects but none moved unseen; NaN = a GT without unseen rows, or a file written before
+            the field existed.
     """
 
     size: npt.NDArray[np.float64]
@@ -426,4 +427,6 @@ def learn_priors(gt_paths: Iterable[str | Path], *, interval: int = 10,
     pri = learn_priors_from_frames(frames(), interval=interval, min_displacement=min_displacement, fps=fps)
     bye = silhouettes.median()  # NaN for classes without samples (no calibration beside the GT: all)
     return replace(pri, unseen_fraction=rows[1] / rows[0] if rows[0] else float("nan"), box_yaw_error=bye,
-                   edge_offset=edges.median(), unseen_move_seconds=moves.seconds())
+                   edge_offset=edges.median(),
+                   # learned: 0 where unseen rows exist but no object moved while unseen; NaN = no unseen rows
+                   unseen_move_seconds=moves.seconds() if np.isfinite(moves.seconds()) or not rows[1] else 0.0)

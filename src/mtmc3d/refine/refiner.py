@@ -683,10 +683,18 @@ def refine_from_pipeline_config(submission: str | Path, out: str | Path, scene_d
     if priors is None and cfg.lift.priors_path:
         priors = ClassPriors.load(cfg.lift.priors_path)
     unseen = float(getattr(priors, "unseen_fraction", float("nan"))) if priors is not None else float("nan")
+    moves = float(getattr(priors, "unseen_move_seconds", float("nan")))
+    if (cfg.refine.unseen_moves and np.isfinite(unseen) and unseen > cfg.refine.unseen_fraction
+            and not np.isfinite(moves)):
+        import warnings
+
+        warnings.warn("the priors keep unseen objects but have no unseen_move_seconds (written before it was "
+                      "learned): refine.unseen_moves does nothing; re-run `mtmc3d priors` on the training GT",
+                      stacklevel=2)
     noise = (np.asarray(cfg.state.acceleration, dtype=np.float64),
              np.asarray(cfg.state.measurement_noise, dtype=np.float64))
     return refine_submission(submission, out, cameras=scene.cameras, config=cfg.refine, evidence=evidence,
                              unseen_fraction=unseen, head_frames=int(cfg.sct.min_hits + cfg.mtmc.confirm_hits),
                              default_noise=noise, detections=detections, turn_rate=getattr(priors, "turn_rate", None),
                              yaw_offset=getattr(priors, "yaw_offset", None),
-                             unseen_move_seconds=float(getattr(priors, "unseen_move_seconds", float("nan"))))
+                             unseen_move_seconds=moves)
