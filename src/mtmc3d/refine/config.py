@@ -77,9 +77,10 @@ class RefineConfig:
                               "inside the floor (not at an entry/exit zone) is held in place to the sequence "
                               "start / end")
     unseen_moves: bool = param(True, "where the ground truth keeps objects no camera sees: a track that starts / "
-                               "ends moving is carried on at its end velocity beyond its first / last frame, for "
-                               "the priors' unseen_move_seconds (how long training GT objects kept moving while "
-                               "no camera saw them) and only while its box centre lies outside every camera's view")
+                               "ends moving is carried on beyond its first / last frame along the straight line "
+                               "of its smoothed path near that end (unseen_move_window, unseen_move_skip), for the "
+                               "priors' unseen_move_seconds (how long training GT objects kept moving while no "
+                               "camera saw them) and only while its box centre lies outside every camera's view")
     unseen_move_window: float = param(2.0, "unseen_moves: seconds of the track's smoothed path near its start / end "
                                       "that the line it is carried on along is fitted to", lo=0.0, lo_open=True)
     unseen_move_skip: float = param(1.0, "unseen_moves: the line's fit leaves out the track's first / last this "
