@@ -146,7 +146,8 @@ def test_ablate_json(tiny: Path, tmp_path: Path):
                      "+ smoothed centre and yaw",
                      "+ one size per track", "+ short gaps filled", "+ confirmation delay",
                      "+ unseen still held", "+ one-camera view bias (offline)",
-                     "+ turns in place at stops", "+ moves into / out of the views carried on unseen"]
+                     "+ turns in place at stops", "+ stops told then held turned on",
+                     "+ moves into / out of the views carried on unseen"]
     for r in doc["rows"]:
         assert {"HOTA", "DetA", "AssA", "LocA"} <= set(r) and Path(r["submission"]).is_file()
 

@@ -88,3 +88,31 @@ def test_the_offline_passes_online_run_is_unbounded_unless_asked():
     assert online_config(cfg).state.speed_cap == 0.0
     kept = cfg.with_overrides({"refine.unbounded_online": False})
     assert online_config(kept).state.speed_cap == cfg.state.speed_cap
+
+
+def test_a_stop_whose_yaw_was_told_then_held_turns_from_the_told_yaw_over_the_held_frames():
+    """A camera told the orientation on the stop's first frames (the online yaw changes: the object turns),
+    then none did (held to the stop's end): with held_tail the held frames turn on from the last told yaw to
+    the departure heading at the rate; without it (and for a stop the cameras told throughout) the yaw stays."""
+    f, p, v = _track([(30, 1.0, 0.0), (40, 0.0, 0.0), (40, 1.0, 1.5)])
+    online = np.concatenate([np.zeros(30), np.linspace(0.0, 0.5, 11), np.full(29, 0.5), np.full(40, 1.5)])
+    out = _turn(f, p, v, online.copy(), online, held_tail=True, heading_frames=30)
+    held = out[41:70]  # from the last told 0.5 to 1.5 at 0.1 rad/frame: done after 10 frames, then facing 1.5
+    np.testing.assert_allclose(held[:10], 0.5 + 0.1 * np.arange(1, 11), atol=1e-9)
+    np.testing.assert_allclose(held[10:], 1.5, atol=1e-9)
+    np.testing.assert_array_equal(out[:41], online[:41])  # moving and told frames unchanged
+    np.testing.assert_array_equal(out[70:], online[70:])
+    np.testing.assert_array_equal(_turn(f, p, v, online.copy(), online, held_tail=False), online)
+    told = np.concatenate([np.zeros(30), np.linspace(0.0, 1.5, 40), np.full(40, 1.5)])  # changing to the end
+    np.testing.assert_array_equal(_turn(f, p, v, told.copy(), told, held_tail=True), told)
+
+
+def test_the_held_tail_turns_modulo_pi_the_shorter_way():
+    """A box's yaw is known modulo pi: a told yaw of pi - 0.2 before a departure along 0.1 turns by +0.3."""
+    f, p, v = _track([(30, 1.0, 0.0), (40, 0.0, 0.0), (40, 1.0, 0.1)])
+    online = np.concatenate([np.zeros(30), np.linspace(0.0, -0.2, 11), np.full(29, -0.2), np.full(40, 0.1)])
+    online[30:70] += np.pi  # the same box orientation, written the other way round
+    out = _turn(f, p, v, online.copy(), online, held_tail=True, heading_frames=30)
+    np.testing.assert_allclose(np.angle(np.exp(2j * (out[69] - 0.1))) / 2, 0.0, atol=1e-9)
+    steps = np.diff(np.unwrap(out[40:70]))
+    assert np.all(steps > -1e-9) and abs(float(np.unwrap(out[40:70])[-1] - out[40])) < 0.31

@@ -107,7 +107,7 @@ BEYOND_ROWS: tuple[AblationRow, ...] = _beyond(
 )
 
 _REFINE_STEPS = ("merge", "split", "relink", "smooth", "smooth_yaw", "size", "fill", "head", "hold_unseen",
-                 "view_bias", "turns", "unseen_moves")
+                 "view_bias", "turns", "turn_held_tail", "unseen_moves")
 
 
 def _offline(*steps: str) -> dict[str, Any]:
@@ -135,6 +135,7 @@ REFINE_ROWS: tuple[AblationRow, ...] = _cumulative(
     ("+ unseen still held", ("hold_unseen",)),
     ("+ one-camera view bias (offline)", ("view_bias",)),
     ("+ turns in place at stops", ("turns",)),
+    ("+ stops told then held turned on", ("turn_held_tail",)),
     ("+ moves into / out of the views carried on unseen", ("unseen_moves",)),
 )
 

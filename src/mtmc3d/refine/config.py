@@ -52,9 +52,15 @@ class RefineConfig:
                                    "rejects jumps itself and follows the measured boxes better than the bounded "
                                    "ones, which lag after a jump")
     turn_start: bool = param(True, "turns: a track's held yaw before its first move takes the departure heading")
+    turn_held_tail: bool = param(True, "turns: a stop whose online yaw changed and then stayed held to its end (a "
+                                 "camera told the orientation, then none did) turns from the last told yaw to the "
+                                 "departure heading over the held frames")
+    turn_heading_seconds: float = param(1.0, "turns: the arrival / departure headings around a stop are those of "
+                                        "the moves' last / first this many seconds (a move's first half second "
+                                        "can point anywhere while it accelerates)", lo=0.0, lo_open=True,
+                                        advanced=True)
     turn_move_seconds: float = param(0.5, "turns: a move lasts at least this long (s; shorter ones are jitter of a "
-                                     "still track); the headings around a stop are those of its moves' first / "
-                                     "last this many seconds", lo=0.0, advanced=True)
+                                     "still track)", lo=0.0, advanced=True)
     turn_move_distance: float = param(0.3, "turns: a move covers at least this distance (m)", lo=0.0,
                                       advanced=True)
     size: bool = param(True, "one robust size per track (the median of its observed sizes): the AIC25 ground "

@@ -446,7 +446,9 @@ class Refiner:
             yaw = stop_yaw(frames, p, v, yaw, t.frame[meas], t.yaw[meas], rate=float(self.turn_rate[c]),
                            offset=float(self.yaw_offset[c]), still_speed=cfg.still_speed,
                            move_frames=int(round(cfg.turn_move_seconds * ctx.fps)),
-                           move_distance=cfg.turn_move_distance, start=cfg.turn_start)
+                           move_distance=cfg.turn_move_distance, start=cfg.turn_start,
+                           held_tail=cfg.turn_held_tail,
+                           heading_frames=int(round(cfg.turn_heading_seconds * ctx.fps)))
         size = np.median(t.size[meas], axis=0) if cfg.size else None
         # the rows kept: inside the measured interval every frame of the track (filled ones added below)
         f0, f1 = int(frames[0]), int(frames[-1])
