@@ -147,6 +147,7 @@ def test_ablate_json(tiny: Path, tmp_path: Path):
                      "+ one size per track", "+ short gaps filled", "+ confirmation delay",
                      "+ unseen still held", "+ one-camera view bias (offline)",
                      "+ turns in place at stops", "+ stops told then held turned on",
+                     "+ the motion heading's lag taken out",
                      "+ moves into / out of the views carried on unseen"]
     for r in doc["rows"]:
         assert {"HOTA", "DetA", "AssA", "LocA"} <= set(r) and Path(r["submission"]).is_file()

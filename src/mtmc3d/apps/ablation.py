@@ -107,7 +107,7 @@ BEYOND_ROWS: tuple[AblationRow, ...] = _beyond(
 )
 
 _REFINE_STEPS = ("merge", "split", "relink", "smooth", "smooth_yaw", "size", "fill", "head", "hold_unseen",
-                 "view_bias", "turns", "turn_held_tail", "unseen_moves")
+                 "view_bias", "turns", "turn_held_tail", "yaw_lag", "unseen_moves")
 
 
 def _offline(*steps: str) -> dict[str, Any]:
@@ -136,6 +136,7 @@ REFINE_ROWS: tuple[AblationRow, ...] = _cumulative(
     ("+ one-camera view bias (offline)", ("view_bias",)),
     ("+ turns in place at stops", ("turns",)),
     ("+ stops told then held turned on", ("turn_held_tail",)),
+    ("+ the motion heading's lag taken out", ("yaw_lag",)),
     ("+ moves into / out of the views carried on unseen", ("unseen_moves",)),
 )
 

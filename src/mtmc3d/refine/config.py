@@ -43,6 +43,11 @@ class RefineConfig:
                          "noise levels learned per class from the output")
     smooth_yaw: bool = param(True, "fixed-interval smoothing of each track's yaw (doubled angle, modulo pi; "
                              "random-walk model, noise learned per class from the output)")
+    yaw_lag: bool = param(True, "each moving frame takes its track's yaw of L frames later: the online motion "
+                          "heading is a line fitted to past positions, behind the object in every turn; L is "
+                          "learned from the output as the shift that best aligns the smoothed yaws with the "
+                          "smoothed velocity's heading (mtmc3d.refine.yawlag)")
+    yaw_lag_max_seconds: float = param(1.0, "yaw_lag: the longest shift considered (s)", lo=0.0, advanced=True)
     turns: bool = param(True, "rebuild the yaw of each stop between two moves as a turn in place from the arrival "
                         "to the departure heading at the class's learned turn rate, and give a track's held yaw "
                         "before its first move the departure heading (mtmc3d.refine.turns; needs priors "

@@ -57,8 +57,9 @@ from mtmc3d.refine.relink import TrackSummaries, appearance_threshold, border_po
 from mtmc3d.refine.smooth import NoiseStats, robust_cv_smooth, smooth_yaw
 from mtmc3d.refine.store import Track, TrackStore, release_freed_memory
 from mtmc3d.refine.support import DetectionSupport, supported_start
-from mtmc3d.refine.turns import stop_yaw
+from mtmc3d.refine.turns import still_frames, stop_yaw
 from mtmc3d.refine.viewbias import ViewBias
+from mtmc3d.refine.yawlag import YawLag, shift_moving
 
 SPEED_BIN = 0.02      # m/s per bin of the per-class speed histograms
 SPEED_BINS = 1000     # up to 20 m/s
@@ -104,6 +105,7 @@ class _Context:
     head_frames: int
     last_frame: int
     unseen_move_frames: int = 0
+    yaw_lag: int = 0  # frames the online motion heading lags (learned in the summaries pass, mtmc3d.refine.yawlag)
     q: FloatArray = field(default_factory=lambda: np.ones(NUM_CLASSES))
     r: FloatArray = field(default_factory=lambda: np.full(NUM_CLASSES, 0.1))
     ys: FloatArray = field(default_factory=lambda: np.full(NUM_CLASSES, 0.05))
@@ -242,7 +244,7 @@ class Refiner:
                        "yaw_step": ctx.ys.round(4).tolist(), "yaw_noise": ctx.yr.round(4).tolist(),
                        "speed": ctx.speed.round(3).tolist(), "appearance_threshold": thr,
                        "unseen_kept": self.unseen_kept, "head_frames": self.head_frames,
-                       "unseen_move_frames": self.unseen_move_frames,
+                       "unseen_move_frames": self.unseen_move_frames, "yaw_lag_frames": ctx.yaw_lag,
                        "entry_zone_starts": int(at_entry.sum()), "exit_zone_ends": int(at_exit.sum()),
                        "merge_bound": ctx.bound.round(3).tolist(), "view_bias": ctx.view_bias.round(3).tolist()}
             re = ctx.re or Reassignment()
@@ -259,12 +261,16 @@ class Refiner:
         hist = np.zeros((NUM_CLASSES, SPEED_BINS), dtype=np.int64)
         hull: list[FloatArray] = []
         cls = np.asarray([ctx.klass[i] for i in ids.tolist()], dtype=np.int64)
+        cfg = self.config
+        lags = YawLag(int(round(cfg.yaw_lag_max_seconds * ctx.fps)) if cfg.yaw_lag else 0)
         for k, i in enumerate(ids.tolist()):
             t = _read(store, ctx, i)
             if len(t) == 0:  # every row went to other tracks (merge): never linked
                 first[k], last[k], nobs[k] = -(10 ** 9), -(10 ** 9), -1
                 continue
-            frames, p, v, _ = _smoothed(t, ctx)
+            frames, p, v, yaw = _smoothed(t, ctx)
+            if cfg.yaw_lag:
+                lags.add(v, yaw, ~self._still(p, v, ctx), float(self.yaw_offset[t.class_id]))
             first[k], last[k], nobs[k] = t.frame[0], t.frame[-1], int(t.observed.sum())
             ctx.starts[i] = (int(t.frame[0]), int(t.frame[_measured(t)][0]))
             sxy[k], exy[k], sv[k], ev[k] = t.centre[0, :2], t.centre[-1, :2], v[0], v[-1]
@@ -275,6 +281,7 @@ class Refiner:
             np.add.at(hist[t.class_id], np.minimum((sp / SPEED_BIN).astype(np.int64), SPEED_BINS - 1), 1)
             step = max(1, len(p) // HULL_SAMPLES)
             hull.append(p[::step])
+        ctx.yaw_lag = lags.lag()
         for c in range(NUM_CLASSES):
             if hist[c].sum() >= 30:
                 ctx.speed[c] = quantile_edge(hist[c], self.config.speed_quantile, SPEED_BIN)
@@ -442,6 +449,8 @@ class Refiner:
         meas = _measured(t)
         frames, p, v, yaw = _smoothed(t, ctx)
         c = t.class_id
+        if ctx.yaw_lag > 0:
+            yaw = shift_moving(yaw, ~self._still(p, v, ctx), ctx.yaw_lag)
         if cfg.turns:
             yaw = stop_yaw(frames, p, v, yaw, t.frame[meas], t.yaw[meas], rate=float(self.turn_rate[c]),
                            offset=float(self.yaw_offset[c]), still_speed=cfg.still_speed,
@@ -538,6 +547,12 @@ class Refiner:
         centre = np.column_stack([xy, 0.5 * sz[:, 2]])
         n = fr.size
         return BoxTable(np.full(n, sid), np.full(n, c), np.full(n, t.object_id), fr, centre, sz, yw)
+
+    def _still(self, p: FloatArray, v: FloatArray, ctx: _Context) -> npt.NDArray[np.bool_]:
+        """(m,) the still frames of a track's smoothed path (:func:`mtmc3d.refine.turns.still_frames`)."""
+        cfg = self.config
+        return still_frames(p, v, still_speed=cfg.still_speed, move_frames=int(round(cfg.turn_move_seconds * ctx.fps)),
+                            move_distance=cfg.turn_move_distance)
 
     def _line(self, frames: IntArray, p: FloatArray, ctx: _Context, speed_cap: float, *,
               at_start: bool) -> tuple[float, FloatArray, FloatArray]:

@@ -43,6 +43,19 @@ def _runs(mask: npt.NDArray[np.bool_]) -> list[tuple[int, int]]:
     return list(zip(starts.tolist(), ends.tolist(), strict=True))
 
 
+def still_frames(position: FloatArray, velocity: FloatArray, *, still_speed: float, move_frames: int,
+                 move_distance: float) -> npt.NDArray[np.bool_]:
+    """(m,) which of a track's dense frames are still: the smoothed speed below ``still_speed``, or inside a
+    move shorter than ``move_frames`` frames or ``move_distance`` metres (jitter of a still track)."""
+    p = np.asarray(position, dtype=np.float64).reshape(-1, 2)
+    v = np.asarray(velocity, dtype=np.float64).reshape(-1, 2)
+    still = np.hypot(v[:, 0], v[:, 1]) < still_speed
+    for a, b in _runs(~still):  # short or small moves are jitter, not moves
+        if b - a + 1 < move_frames or np.hypot(*(p[b] - p[a])) < move_distance:
+            still[a: b + 1] = True
+    return still
+
+
 def _turn(start: float, turn: float, n: int, rate: float) -> FloatArray:
     """(n,) yaws turning from ``start`` by ``turn`` (signed, rad) at ``rate`` rad per frame (faster if ``n``
     frames are too few, so that the last one has turned all of it), then holding."""
@@ -81,10 +94,7 @@ def stop_yaw(frames: npt.ArrayLike, position: FloatArray, velocity: FloatArray, 
     f = np.asarray(frames, dtype=np.int64).reshape(m)
     p = np.asarray(position, dtype=np.float64).reshape(m, 2)
     v = np.asarray(velocity, dtype=np.float64).reshape(m, 2)
-    still = np.hypot(v[:, 0], v[:, 1]) < still_speed
-    for a, b in _runs(~still):  # short or small moves are jitter, not moves
-        if b - a + 1 < move_frames or np.hypot(*(p[b] - p[a])) < move_distance:
-            still[a: b + 1] = True
+    still = still_frames(p, v, still_speed=still_speed, move_frames=move_frames, move_distance=move_distance)
     k = max(int(move_frames), 1)
     kh = max(int(heading_frames), 1) if heading_frames > 0 else k
     of = np.asarray(online_frame, dtype=np.int64)
