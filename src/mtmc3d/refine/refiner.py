@@ -15,11 +15,13 @@ applied whenever a track is read):
    given new ids; then the noise is learned again on the cleaned tracks;
 4. **summaries** -- each track smoothed (:func:`~mtmc3d.refine.smooth.cv_smooth`) for its start / end
    position and velocity, its smoothed speeds into a per-class histogram (the speed bound of a gap is a high
-   quantile of it), its appearance from the evidence; then the relinking
+   quantile of it), its moving frames' yaws against its velocity's heading (the online heading's lag,
+   :mod:`mtmc3d.refine.yawlag`), its appearance from the evidence; then the relinking
    (:func:`~mtmc3d.refine.relink.relink`, the two sides of a cut first) and entry / exit zones
    (:func:`~mtmc3d.refine.relink.border_points`);
 5. **chains** -- each chain of relinked tracklets as one track: the centre smoothed across all its observed
-   frames, the yaw smoothed modulo pi (:func:`~mtmc3d.refine.smooth.smooth_yaw`) and its stops rebuilt as turns
+   frames, the yaw smoothed modulo pi (:func:`~mtmc3d.refine.smooth.smooth_yaw`), its moving frames' yaw taken
+   from the learned lag later (:func:`~mtmc3d.refine.yawlag.shift_moving`) and its stops rebuilt as turns
    in place (:mod:`mtmc3d.refine.turns`), one median size; frames
    missing inside the chain filled from the smoothed state (only where a camera's view holds the object,
    unless the ground truth keeps unseen objects), coasted-only ends trimmed, the start extended backwards by
