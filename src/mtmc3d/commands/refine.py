@@ -101,7 +101,8 @@ def print_summary(s: RefineSummary, out_path: Any, evidence: Any, out: IO[str], 
     print(f"merged rows {s.merged_rows} (tracks emptied {s.emptied}), duplicates dropped {s.duplicate_rows}, "
           f"links {s.links}, filled {s.filled}, trimmed {s.trimmed}, dropped {s.dropped_rows}, "
           f"start rows {s.head_rows} (unsupported cut {s.head_cut_rows}), held rows {s.held_rows}, "
-          f"moves carried on unseen {s.unseen_move_rows}", file=out)
+          f"moves carried on unseen {s.unseen_move_rows}, motion heading's lag taken out "
+          f"{s.learned.get('yaw_lag_frames', 0)} frames", file=out)
 
 
 def score_pair(scene: str, sub: Path, refined: Path, out: IO[str]) -> dict[str, Any]:
