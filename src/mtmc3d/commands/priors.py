@@ -51,8 +51,7 @@ def run(args: argparse.Namespace) -> int:
               + f" {'yes' if scaled[c] else 'no':>8} "
               + " ".join(f"{v:+6.2f}" if np.isfinite(v) else f"{'-':>6}" for v in priors.edge_offset[c]))
     uf, um = priors.unseen_fraction, priors.unseen_move_seconds
-    print(f"rows no camera sees: {uf:.1%}" if np.isfinite(uf) else "rows no camera sees: unknown (no visible boxes)",
-          end="")
-    print(f"; moves while unseen into / out of the views: median {um:.1f} s" if np.isfinite(um) else "")
+    print(f"rows no camera sees: {f'{uf:.1%}' if np.isfinite(uf) else 'unknown (no visible boxes)'}"
+          + (f"; moves while unseen into / out of the views: median {um:.1f} s" if np.isfinite(um) else ""))
     print(f"wrote {args.out}")
     return 0

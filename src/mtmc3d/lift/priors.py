@@ -426,7 +426,8 @@ def learn_priors(gt_paths: Iterable[str | Path], *, interval: int = 10,
 
     pri = learn_priors_from_frames(frames(), interval=interval, min_displacement=min_displacement, fps=fps)
     bye = silhouettes.median()  # NaN for classes without samples (no calibration beside the GT: all)
+    move_s = moves.seconds()  # learned: 0 where unseen rows exist but no object moved unseen; NaN = no unseen rows
+    if not np.isfinite(move_s) and rows[1]:
+        move_s = 0.0
     return replace(pri, unseen_fraction=rows[1] / rows[0] if rows[0] else float("nan"), box_yaw_error=bye,
-                   edge_offset=edges.median(),
-                   # learned: 0 where unseen rows exist but no object moved while unseen; NaN = no unseen rows
-                   unseen_move_seconds=moves.seconds() if np.isfinite(moves.seconds()) or not rows[1] else 0.0)
+                   edge_offset=edges.median(), unseen_move_seconds=move_s)

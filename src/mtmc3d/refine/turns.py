@@ -78,8 +78,7 @@ def stop_yaw(frames: npt.ArrayLike, position: FloatArray, velocity: FloatArray, 
         rate: the class's turn rate (rad per frame; not finite or <= 0: the yaw is returned unchanged).
         offset: the class's ``yaw - heading`` (rad).
         still_speed: m/s below which a frame is still; move_frames, move_distance: a move is a run of at least
-            that many frames that covers at least that distance (m), shorter ones count as still; the
-            headings are those of the first / last ``move_frames`` frames of the moves around a stop.
+            that many frames that covers at least that distance (m), shorter ones count as still.
         start: whether a held first still stretch takes the departure heading.
         heading_frames: the arrival / departure headings are those of this many frames of the moves around a
             stop (0: ``move_frames``).
