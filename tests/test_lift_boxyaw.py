@@ -65,6 +65,32 @@ def test_a_square_box_is_undecided_and_objects_do_not_mix() -> None:
     assert np.degrees(abs(np.angle(np.exp(2j * (got[1] - 1.1)))) / 2) < 3.0
 
 
+def test_a_centre_per_candidate_yaw_scores_each_candidate_at_its_own_centre() -> None:
+    """With (N, steps, 2) centres each candidate yaw is scored at its own centre: the same centre for every
+    candidate gives the (N, 2) answer; a centre that is right only with the true yaw picks it even when the
+    centre of another candidate, used for all, would pick that one."""
+    from mtmc3d.lift.boxyaw import SILHOUETTE_STEPS
+
+    truth, size = 0.7, np.array([1.4, 0.6, 0.3])
+    xy = np.array([6.0, 4.0])
+    obj, P, wh, boxes, cam = _views(xy, size, truth, CAMS[:2])
+    same = np.repeat(xy[None, None], SILHOUETTE_STEPS, axis=1)
+    np.testing.assert_array_equal(silhouette_yaw(same, size[None], obj, P, wh, boxes, cam),
+                                  silhouette_yaw(xy[None], size[None], obj, P, wh, boxes, cam))
+    theta = np.arange(SILHOUETTE_STEPS) * (np.pi / SILHOUETTE_STEPS)
+    d = np.abs(np.angle(np.exp(2j * (theta - truth)))) / 2  # each candidate's error, modulo pi
+    off = xy + np.c_[0.6 * np.sin(d), 0.6 * np.sin(d)]  # the centre drifts the farther the candidate is off
+    per = silhouette_yaw(off[None], size[None], obj, P, wh, boxes, cam)[0]
+    assert np.degrees(abs(np.angle(np.exp(2j * (per - truth)))) / 2) < 3.0
+    wrong = int(np.argmax(d))  # the centre of the candidate most off, for every candidate
+    one = silhouette_yaw(off[wrong][None], size[None], obj, P, wh, boxes, cam)[0]
+    assert not abs(np.angle(np.exp(2j * (one - truth)))) / 2 < np.radians(3.0)
+    costs = silhouette_costs(off[None], size[None], obj, P, wh, boxes, theta)
+    for k in (0, 9, 20):  # column k is the (N, 2) cost at candidate k's centre
+        np.testing.assert_allclose(costs[0, k], silhouette_costs(off[k][None], size[None], obj, P, wh, boxes,
+                                                                 theta[k:k + 1])[0, 0])
+
+
 def test_occlusion_shrinking_a_side_costs_less_than_a_box_too_large() -> None:
     xy, size = np.array([6.0, 4.0]), np.array([1.4, 0.6, 0.3])
     obj, P, wh, boxes, _ = _views(xy, size, 0.7, CAMS[:1])

@@ -691,3 +691,84 @@ def test_implausible_many_equals_the_check_per_camera():
         one = Lifter(cfg, CAMS)
         for c, d in tracked.items():
             np.testing.assert_array_equal(many[c], one._implausible(c, d, xy[c]))
+
+
+def _border_cams(shift: float) -> dict:
+    """Two cameras 90 degrees apart, each looking ``shift`` m to the left of the origin (an object at the origin
+    lies towards their images' right sides)."""
+    from mtmc3d.geometry.camera import Camera
+
+    cams = {}
+    for name, eye in (("Camera", (-7.0, 1.0, 4.0)), ("Camera_01", (1.0, -7.0, 4.0))):
+        e = np.array(eye)
+        d = -e[:2] / np.hypot(*e[:2])
+        cams[name] = Camera.look_at(name, e, np.r_[-shift * np.array([d[1], -d[0]]), 0.0], width=320, height=240)
+    return cams
+
+
+def _one_object_frame(cams: dict, gt: Boxes3D):
+    depth, inst, tracked, members = {}, {}, {}, []
+    for cid, cam in cams.items():
+        depth[cid], inst[cid] = render(cam, gt)
+        xyxy = project_boxes(cam, gt, inst[cid])
+        tracked[cid] = Detections(xyxy=xyxy, score=np.full(1, 0.9), class_id=gt.class_id)
+        members.append((cid, 0))
+    tracks = GlobalTracks.from_members(track_id=np.array([0]), class_id=gt.class_id, xy=gt.centre[:, :2],
+                                       score=np.full(1, 0.7), members=[members])
+    return tracks, tracked, depth, inst
+
+
+@pytest.mark.parametrize(("yaw", "shift"), [(0.4, 3.0), (2.0, 4.5), (2.6, 3.0), (2.6, 4.5)])
+def test_the_silhouette_scores_each_yaw_at_the_box_fitted_at_that_yaw(yaw, shift):
+    """A parked transporter (a low box: its footprint undecided from above) seen by two cameras: each candidate
+    yaw of its silhouette is scored at the centre of the box fitted at that yaw (``silhouette_refit``), and the
+    yaw comes out within a few degrees on every frame, the same on each; scored at the centre fitted at the
+    frame's first yaw it was 5-16 degrees off here."""
+    size = ClassPriors.default().size[3]
+    gt = Boxes3D(centre=np.array([[0.0, 0.0, size[2] / 2]]), size=size[None], yaw=np.array([yaw]),
+                 class_id=np.array([3]))
+    cams = _border_cams(shift)
+    tracks, tracked, depth, inst = _one_object_frame(cams, gt)
+    errors = {}
+    for refit in (True, False):
+        lifter = Lifter(LiftConfig(segmenter="oracle", silhouette_refit=refit), cams, _box_shaped(3))
+        got = [lifter.update(f, tracks, tracked, depth.get, inst.get).yaw[0] for f in range(4)]
+        assert lifter.stats["silhouette_yaw"] == 4 and lifter.stats["footprint_yaw"] == 0
+        errors[refit] = np.degrees(np.abs(np.angle(np.exp(2j * (np.array(got) - yaw)))) / 2)
+        if refit:
+            assert len(set(got)) == 1
+    assert np.all(errors[True] < 7.0)
+    if (yaw, shift) == (0.4, 3.0):
+        assert np.all(errors[False] > 12.0)
+
+
+def test_the_candidate_centres_are_the_boxes_fitted_at_each_yaw(monkeypatch):
+    """The silhouette's candidate centres (every object's cluster fitted at every candidate yaw in one pass,
+    each view of an object once per candidate) equal the box centres fitted one yaw at a time."""
+    from mtmc3d.lift import lifter as lifter_module
+    from mtmc3d.lift.boxyaw import SILHOUETTE_STEPS
+
+    monkeypatch.setattr(lifter_module, "SILHOUETTE_POINTS", 10**9)  # no thinning: the whole clusters
+    gt = _gt([(0.4, -0.3, 1.43, 0.65, 0.21, 0.3, 3), (-1.2, 0.8, 1.16, 2.02, 2.5, 1.1, 1), _person(1.5, 1.0)])
+    tracks, tracked, depth, inst = _frame(gt)
+    lifter = Lifter(LiftConfig(segmenter="oracle"), CAMS)
+    seen: dict = {}
+    real = lifter._extent_rows
+
+    def spy(rows, stats, cls, yaw_rows, views, **kw):
+        seen.update(stats=stats, cls=cls, views=views)
+        return real(rows, stats, cls, yaw_rows, views, **kw)
+
+    monkeypatch.setattr(lifter, "_extent_rows", spy)
+    lifter.update(0, tracks, tracked, depth.get, inst.get)
+    stats, cls, views = seen["stats"], seen["cls"], seen["views"]
+    n = len(stats)
+    fitted = np.array([s is not None for s in stats])
+    centre = np.zeros((n, 3))
+    per = lifter._centres_per_yaw(fitted, stats, cls, views, centre)
+    assert per.shape == (n, SILHOUETTE_STEPS, 2)
+    for k in (0, 7, 23):
+        theta = np.full(n, k * np.pi / SILHOUETTE_STEPS)
+        c, s = centre.copy(), np.zeros((n, 3))
+        lifter._extents(0, np.flatnonzero(fitted), stats, cls, theta, views, c, s, count=False)
+        np.testing.assert_array_equal(per[fitted, k], c[fitted, :2])

@@ -20,6 +20,12 @@ least ``min_views`` cameras (one view leaves a mirror ambiguity about its line o
 cost lies at least ``min_margin`` per view below the median over the candidates (otherwise the boxes do not
 tell the orientation: a near-square object, a far one of a few pixels).
 
+The box's centre matters as much as its yaw: a box fitted to a partial cloud (one face seen, an object cut by
+the image border) moves with the yaw it is fitted at. The lift therefore scores each candidate at the centre
+its cloud gives at that candidate (``centre_xy`` of shape (N, steps, 2), ``lift.silhouette_refit``): scoring
+every candidate at the centre fitted at the frame's first yaw let a border-cut still forklift's yaw and centre
+chase each other round a 7-frame cycle on a foreign scene, a fixed point of neither.
+
 Objects that are not box-shaped (people, humanoid robots: their visible box is much narrower than the
 projection of their GT box) get a wrong answer here; :func:`learn_box_yaw_error` measures the estimator per
 class on a training scene's ground truth (GT centre, GT visible boxes), and the lift uses it only for
@@ -44,12 +50,15 @@ if TYPE_CHECKING:
     from mtmc3d.geometry.camera import Camera
 
 
+SILHOUETTE_STEPS = 36  # candidate yaws k pi / steps (5 degrees apart; a parabola refines the best)
+
 
 def _prisms(centre_xy: FloatArray, size: FloatArray, theta: FloatArray) -> FloatArray:
-    """(N, K, 8, 3) corners of boxes of ``size`` (N, 3) standing on the floor at ``centre_xy`` (N, 2), for
-    each of the K yaws ``theta``."""
+    """(N, K, 8, 3) corners of boxes of ``size`` (N, 3) standing on the floor at ``centre_xy`` (N, 2, or
+    (N, K, 2): a centre per candidate), for each of the K yaws ``theta``."""
     n, k = centre_xy.shape[0], theta.shape[0]
-    bev = corners_bev(np.repeat(centre_xy, k, axis=0), np.repeat(size[:, :2], k, axis=0), np.tile(theta, n))
+    at = centre_xy.reshape(n * k, 2) if centre_xy.ndim == 3 else np.repeat(centre_xy, k, axis=0)
+    bev = corners_bev(at, np.repeat(size[:, :2], k, axis=0), np.tile(theta, n))
     bev = bev.reshape(n, k, 4, 2)
     out = np.empty((n, k, 8, 3))
     out[:, :, :4, :2] = bev
@@ -65,18 +74,20 @@ def silhouette_costs(centre_xy: npt.ArrayLike, size: npt.ArrayLike, view_obj: np
     """(N, K) summed side costs of every object's views for each candidate yaw (see the module docstring).
 
     Args:
-        centre_xy: (N, 2) world xy of the objects (m); size: (N, 3) ``(w, l, h)`` boxes (m).
+        centre_xy: (N, 2) world xy of the objects (m), or (N, K, 2) the object's centre for each candidate
+            yaw (a box fitted to a cloud at that yaw); size: (N, 3) ``(w, l, h)`` boxes (m).
         view_obj: (V,) object index of each view; projection: (V, 3, 4) the view's camera matrix;
         image_wh: (V, 2) the camera's image size; xyxy: (V, 4) the detected box (pixels).
         theta: (K,) candidate yaws (rad).
     """
-    c_xy = np.asarray(centre_xy, dtype=np.float64).reshape(-1, 2)
+    th = np.asarray(theta, dtype=np.float64).reshape(-1)
+    c_xy = np.asarray(centre_xy, dtype=np.float64)
+    c_xy = c_xy.reshape(-1, th.shape[0], 2) if c_xy.ndim == 3 else c_xy.reshape(-1, 2)
     sz = np.asarray(size, dtype=np.float64).reshape(-1, 3)
     obj = np.asarray(view_obj, dtype=np.intp).reshape(-1)
     P = np.asarray(projection, dtype=np.float64).reshape(-1, 3, 4)
     wh = np.asarray(image_wh, dtype=np.float64).reshape(-1, 2)
     det = np.asarray(xyxy, dtype=np.float64).reshape(-1, 4)
-    th = np.asarray(theta, dtype=np.float64).reshape(-1)
     n, k = c_xy.shape[0], th.shape[0]
     cost = np.zeros((n, k))
     if obj.size == 0:
@@ -101,14 +112,16 @@ def silhouette_costs(centre_xy: npt.ArrayLike, size: npt.ArrayLike, view_obj: np
 
 def silhouette_yaw(centre_xy: npt.ArrayLike, size: npt.ArrayLike, view_obj: npt.ArrayLike,
                    projection: npt.ArrayLike, image_wh: npt.ArrayLike, xyxy: npt.ArrayLike, view_cam: npt.ArrayLike,
-                   *, steps: int = 36, cap: float = 0.1, excess_weight: float = 0.3, min_views: int = 2,
+                   *, steps: int = SILHOUETTE_STEPS, cap: float = 0.1, excess_weight: float = 0.3, min_views: int = 2,
                    min_margin: float = 0.01) -> FloatArray:
     """(N,) yaw (rad, in [0, pi)) of each object from its views' 2D boxes, NaN where undecided.
 
     ``view_cam`` (V,) names each view's camera (any hashable integer code): an object needs ``min_views``
-    distinct cameras. Other arguments as :func:`silhouette_costs`.
+    distinct cameras. ``centre_xy``: (N, 2), or (N, steps, 2) the centre of each of the candidate yaws
+    ``k pi / steps``. Other arguments as :func:`silhouette_costs`.
     """
-    c_xy = np.asarray(centre_xy, dtype=np.float64).reshape(-1, 2)
+    c_xy = np.asarray(centre_xy, dtype=np.float64)
+    c_xy = c_xy.reshape(-1, int(steps), 2) if c_xy.ndim == 3 else c_xy.reshape(-1, 2)
     obj = np.asarray(view_obj, dtype=np.intp).reshape(-1)
     cams = np.asarray(view_cam, dtype=np.int64).reshape(-1)
     n = c_xy.shape[0]

@@ -242,6 +242,11 @@ class LiftConfig:
                                         "training GT (priors box_yaw_error) take their still yaw from their 2D "
                                         "boxes in two or more cameras; 0 = never (footprint only)", lo=0.0,
                                         hi=90.0)
+    silhouette_refit: bool = param(True, "with silhouette_max_error: each candidate yaw of the silhouette is scored "
+                                   "at the centre of the box fitted to the cloud at that yaw (a box fitted to a "
+                                   "partial cloud moves with its yaw); False = every candidate at the centre "
+                                   "fitted at the frame's first yaw (a border-cut still forklift's yaw and "
+                                   "centre then chased each other round a 7-frame cycle)")
     principal_yaw_ratio: float = param(1.25, "with static_yaw 'footprint' / 'stopped': a still object whose cloud no "
                                        "rectangle fits (a blob: mtmc3d.lift.footprint.principal_axes) and spreads "
                                        "at least this many times wider along one axis than across takes its yaw "

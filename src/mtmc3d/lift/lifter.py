@@ -11,7 +11,8 @@ Per frame (:meth:`Lifter.update`), for ``mode = "late"``:
    ``far_cluster_fallback`` none where no cluster is near it (unless another track of the class is);
 4. **fit**: xy centre, height; yaw from the motion (:mod:`mtmc3d.lift.yaw`), for still objects from the cloud's
    footprint (:mod:`mtmc3d.lift.footprint`) or, for box-shaped classes seen by two cameras, from their 2D boxes
-   (:mod:`mtmc3d.lift.boxyaw`, then the extents again at that yaw); moving vehicles of elongated classes take
+   (:mod:`mtmc3d.lift.boxyaw`, each candidate yaw scored at the box its cluster gives at that yaw, then the
+   extents again at the chosen one); moving vehicles of elongated classes take
    their footprint's yaw where it lies near the motion heading (``moving_footprint_tol``: a line over the last
    second's centres swings with each view's centre shift, a rectangle fitted to the cloud does not), or, where
    the fit is undecided (a low box seen from above), the cloud's principal axis where their class's axis is
@@ -32,7 +33,8 @@ the image, empty mask, all-invalid depth, no DBSCAN cluster, a non-finite fit) g
 that frame and the reason is counted in :attr:`Lifter.warnings`; the output never holds NaN.
 
 Time per step goes to :attr:`Lifter.timer` (a :class:`~mtmc3d.core.timing.StageTimer`; the pipeline's own, so that
-the steps are sub-stages of ``observe`` and ``lift``). Cost O(objects x views x sampled pixels).
+the steps are sub-stages of ``observe`` and ``lift``). Cost O(objects x views x sampled pixels), plus
+O(steps x SILHOUETTE_POINTS) per still box-shaped object whose yaw comes from its 2D boxes.
 Steps 2-4 run vectorised over all views of a camera (one back-projection) and all objects of the frame
 (one DBSCAN / extents pass, :func:`mtmc3d.lift.boxfit.select_clusters`), with the numba kernels as the
 compiled twin of the numpy path; the per-object reference implementations are the test oracles
@@ -69,7 +71,7 @@ from mtmc3d.lift.boxfit import (
     surface_centres,
     view_positions,
 )
-from mtmc3d.lift.boxyaw import silhouette_yaw
+from mtmc3d.lift.boxyaw import SILHOUETTE_STEPS, silhouette_yaw
 from mtmc3d.lift.config import LiftConfig
 from mtmc3d.lift.edges import edge_centres_many, floor_rays
 from mtmc3d.lift.footprint import MIN_ASPECT, AxisCalibration, Steadiness, footprint_yaws, principal_axes
@@ -116,6 +118,9 @@ class _Members:
     def counts(self, n: int) -> npt.NDArray[np.int64]:
         """(n,) views per object."""
         return np.bincount(self.obj, minlength=n)
+
+
+SILHOUETTE_POINTS = 512  # cluster points behind each candidate centre of the silhouette yaw (_centres_per_yaw)
 
 
 @dataclass(frozen=True, eq=False)
@@ -981,7 +986,8 @@ class Lifter:
                         members: _Members, tracked: Mapping[str, Detections],
                         yaw: npt.NDArray[np.float64]) -> None:
         """In place: the yaw of the objects ``boxy`` from their 2D boxes in two or more cameras at ``centre_xy``
-        (:func:`mtmc3d.lift.boxyaw.silhouette_yaw`); undecided ones keep their yaw (the last decided one with
+        ((n, 2), or (n, SILHOUETTE_STEPS, 2): a centre per candidate yaw, :meth:`_centres_per_yaw`;
+        :func:`mtmc3d.lift.boxyaw.silhouette_yaw`); undecided ones keep their yaw (the last decided one with
         ``still_yaw_hold``, see :meth:`_still_yaw`)."""
         which = np.flatnonzero(boxy)
         b = self._boxes2d(members, tracked, which)
@@ -1033,7 +1039,10 @@ class Lifter:
             self._extents(frame, fit_idx, stats, cls, yaw, views, centre, size)
         if boxy.any():  # the silhouette yaw at the fitted centres, then the extents again with it
             before = yaw.copy()
-            self._silhouette_yaw(frame, ids, cls, boxy, centre[:, :2], members, tracked, yaw)
+            at = centre[:, :2]
+            if cfg.silhouette_refit:
+                at = self._centres_per_yaw(boxy & fitted, stats, cls, views, centre)
+            self._silhouette_yaw(frame, ids, cls, boxy, at, members, tracked, yaw)
             redo = fit_idx[yaw[fit_idx] != before[fit_idx]]
             if redo.size:
                 self._extents(frame, redo, stats, cls, yaw, views, centre, size, count=False)
@@ -1078,18 +1087,55 @@ class Lifter:
         size = self.priors.size[cls]
         return self.config.cluster_anchor * np.hypot(size[:, 0], size[:, 1])
 
+    def _centres_per_yaw(self, objects: npt.NDArray[np.bool_], stats: list[ClusterStats | None],
+                         cls: npt.NDArray[np.int64], views: _Views, centre: npt.NDArray[np.float64]
+                         ) -> npt.NDArray[np.float64]:
+        """(n, SILHOUETTE_STEPS, 2) the xy centre of every object at each of the silhouette's candidate yaws:
+        for the fitted ``objects`` the box fitted to their cluster at that yaw (a box on a partial cloud moves
+        with the yaw it is fitted at; clusters thinned with a fixed stride to at most ``SILHOUETTE_POINTS``
+        points: these centres only rank the candidates, the chosen yaw's box is fitted to the whole cluster),
+        for the others (or a non-finite fit) ``centre``'s."""
+        k = SILHOUETTE_STEPS
+        out = np.repeat(centre[:, None, :2], k, axis=1)
+        which = np.flatnonzero(objects)
+        if which.size:
+            theta = np.arange(k) * (np.pi / k)
+            thin = list(stats)
+            for i in which.tolist():
+                st = stats[i]
+                step = -(-st.points.shape[0] // SILHOUETTE_POINTS)  # type: ignore[union-attr]
+                if step > 1:
+                    thin[i] = ClusterStats(st.points[::step], st.weights[::step], st.centre_xy,  # type: ignore[union-attr]
+                                           st.height)  # type: ignore[union-attr]
+            ck, _, good = self._extent_rows(np.repeat(which, k), thin, cls, np.tile(theta, which.size), views)
+            got = out[which].reshape(-1, 2)
+            got[good] = ck[good, :2]
+            out[which] = got.reshape(which.size, k, 2)
+        return out
+
     def _extents(self, frame: int, fit_idx: npt.NDArray[np.intp], stats: list[ClusterStats | None],
                  cls: npt.NDArray[np.int64], yaw: npt.NDArray[np.float64], views: _Views,
                  centre: npt.NDArray[np.float64], size: npt.NDArray[np.float64], *, count: bool = True) -> None:
         """In place: the centres and sizes of the fitted objects ``fit_idx`` from their clusters at ``yaw``
         (``centre``, ``size``: (n, 3) of all objects; an object whose fit is not finite keeps its entry)."""
+        ck, sz, good = self._extent_rows(fit_idx, stats, cls, yaw[fit_idx], views, count=count)
+        centre[fit_idx[good]], size[fit_idx[good]] = ck[good], sz[good]
+        if count:
+            self.stats["fitted"] += int(good.sum())
+            self._warn("non_finite_fit", int((~good).sum()), frame)
+
+    def _extent_rows(self, rows: npt.NDArray[np.intp], stats: list[ClusterStats | None], cls: npt.NDArray[np.int64],
+                     yaw_rows: npt.NDArray[np.float64], views: _Views, *, count: bool = False
+                     ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.bool_]]:
+        """``(centre (m, 3), size (m, 3), finite (m,))`` of the fitted objects ``rows`` (indices into the frame's
+        objects; one may repeat, each row with its own yaw ``yaw_rows``) from their clusters."""
         cfg = self.config
-        n = centre.shape[0]
-        sel = [stats[k] for k in fit_idx.tolist()]
-        xy, wl, q = box_quantiles_many(sel, yaw[fit_idx], low=cfg.percentile_low, high=cfg.percentile_high,
+        m = rows.size
+        sel = [stats[k] for k in rows.tolist()]
+        xy, wl, q = box_quantiles_many(sel, yaw_rows, low=cfg.percentile_low, high=cfg.percentile_high,
                                        centre="mean" if cfg.xy_centre == "surface" else cfg.xy_centre,
                                        compiled=self._use_kernels())
-        c = cls[fit_idx]
+        c = cls[rows]
         h = np.array([st.height for st in sel], dtype=np.float64)  # type: ignore[union-attr]
         sz, gated = gate_sizes(np.column_stack([wl, h]), self.priors.size[c], self.priors.volume[c].astype(np.float64),
                                cfg.alpha_lower, cfg.alpha_upper)
@@ -1108,22 +1154,24 @@ class Lifter:
             if count:
                 self.stats["measured_height"] += int(tall.sum())
         if cfg.xy_centre == "surface":
-            slot = np.full(n, -1, dtype=np.intp)
-            slot[fit_idx] = np.arange(fit_idx.size)
-            keep_v = slot[views.obj] >= 0
-            xy = surface_centres(xy, yaw[fit_idx], q, sz[:, :2], views.xy[keep_v], views.weight[keep_v],
-                                 slot[views.obj[keep_v]],
-                                 view_far=None if views.far is None else views.far[keep_v],
-                                 view_cut=views.cut[keep_v] if cfg.fit_truncated and views.cut is not None
+            # each view of an object once per row of it: views grouped by object, rows by object
+            order = np.argsort(views.obj, kind="stable")
+            v_obj = views.obj[order]
+            starts = np.searchsorted(v_obj, rows, side="left")
+            ends = np.searchsorted(v_obj, rows, side="right")
+            counts = ends - starts
+            v_row = np.repeat(np.arange(m), counts)
+            v_at = order[np.repeat(starts - np.cumsum(counts) + counts, counts) + np.arange(int(counts.sum()))]
+            xy = surface_centres(xy, yaw_rows, q, sz[:, :2], views.xy[v_at], views.weight[v_at], v_row,
+                                 view_far=None if views.far is None else views.far[v_at],
+                                 view_cut=views.cut[v_at] if cfg.fit_truncated and views.cut is not None
                                  else None,
                                  surface_depth=self.surface.depth()[c] if cfg.surface_depth else None)
         ck = np.column_stack([xy, 0.5 * sz[:, 2]])
         good = np.all(np.isfinite(ck), axis=1) & np.all(np.isfinite(sz), axis=1) & np.all(sz > 0, axis=1)
-        centre[fit_idx[good]], size[fit_idx[good]] = ck[good], sz[good]
         if count:
             self.stats["size_gate"] += int(gated.sum())
-            self.stats["fitted"] += int(good.sum())
-            self._warn("non_finite_fit", int((~good).sum()), frame)
+        return ck, sz, good
 
 
 def _share_a_camera(members: _Members, n: int) -> npt.NDArray[np.bool_]:
