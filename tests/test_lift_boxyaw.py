@@ -91,6 +91,28 @@ def test_a_centre_per_candidate_yaw_scores_each_candidate_at_its_own_centre() ->
                                                                  theta[k:k + 1])[0, 0])
 
 
+def test_a_previous_yaw_stays_unless_clearly_beaten() -> None:
+    """With ``previous`` and ``hysteresis`` the previous yaw stays while the best candidate costs less than
+    ``hysteresis`` per view below the candidate nearest it; a clearly better one (the object turned) wins."""
+    truth, size = 0.7, np.array([1.4, 0.6, 0.3])
+    xy = np.array([6.0, 4.0])
+    obj, P, wh, boxes, cam = _views(xy, size, truth, CAMS[:2])
+    free = silhouette_yaw(xy[None], size[None], obj, P, wh, boxes, cam)[0]
+    # 2 degrees off: its nearest candidate is the best one, kept
+    near = silhouette_yaw(xy[None], size[None], obj, P, wh, boxes, cam, previous=[truth + 0.03], hysteresis=0.02)
+    assert near[0] == pytest.approx(truth + 0.03) and near[0] != free
+    # 9 degrees off: its nearest candidate costs 0.14 per view more than the best (exact boxes)
+    far = silhouette_yaw(xy[None], size[None], obj, P, wh, boxes, cam, previous=[truth + 0.15], hysteresis=0.02)
+    assert far[0] == free
+    held = silhouette_yaw(xy[None], size[None], obj, P, wh, boxes, cam, previous=[truth + 0.15], hysteresis=0.2)
+    assert held[0] == pytest.approx(truth + 0.15)  # a hysteresis above that: kept
+    for prev, h in (([np.nan], 0.02), ([truth + 0.03], 0.0), (None, 0.02)):
+        assert silhouette_yaw(xy[None], size[None], obj, P, wh, boxes, cam, previous=prev, hysteresis=h)[0] == free
+    wrapped = silhouette_yaw(xy[None], size[None], obj, P, wh, boxes, cam, previous=[truth + 0.03 - np.pi],
+                             hysteresis=0.02)
+    assert wrapped[0] == pytest.approx(truth + 0.03)  # modulo pi, in [0, pi)
+
+
 def test_occlusion_shrinking_a_side_costs_less_than_a_box_too_large() -> None:
     xy, size = np.array([6.0, 4.0]), np.array([1.4, 0.6, 0.3])
     obj, P, wh, boxes, _ = _views(xy, size, 0.7, CAMS[:1])

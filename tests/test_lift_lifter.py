@@ -469,6 +469,26 @@ def test_a_still_box_shaped_object_takes_the_yaw_of_its_2d_boxes(yaw):
     assert off.update(0, tracks, tracked, None).yaw[0] == 0.0
 
 
+@pytest.mark.parametrize("hysteresis", [0.02, 0.0])
+def test_a_still_box_keeps_its_yaw_through_jittering_boxes_but_follows_a_turn(hysteresis):
+    """A parked transporter (no depth: its yaw from its boxes) whose boxes grow by a pixel on the next frame
+    keeps the yaw decided on the first (``silhouette_hysteresis``; without it the yaw moves with the boxes); one
+    that turned by 50 degrees takes its new yaw."""
+    size = ClassPriors.default().size[3]
+    gt = _gt([(0.4, -0.3, *size, 0.5, 3)])
+    tracks, tracked, _, _ = _frame(gt)
+    lifter = Lifter(LiftConfig(segmenter="oracle", silhouette_hysteresis=hysteresis), CAMS, _box_shaped(3))
+    first = lifter.update(0, tracks, tracked, None).yaw[0]
+    jitter = {c: d.with_(xyxy=d.xyxy + np.array([-1.0, -1.0, 1.0, 1.0])) for c, d in tracked.items()}
+    second = lifter.update(1, tracks, jitter, None).yaw[0]
+    assert (second == first) == (hysteresis > 0)
+    assert abs((second - 0.5 + np.pi / 2) % np.pi - np.pi / 2) < np.radians(4)
+    turned = _gt([(0.4, -0.3, *size, 0.5 + np.radians(50), 3)])
+    t2, tr2, _, _ = _frame(turned)
+    third = lifter.update(2, t2, tr2, None).yaw[0]
+    assert abs((third - 0.5 - np.radians(50) + np.pi / 2) % np.pi - np.pi / 2) < np.radians(4)
+
+
 @pytest.mark.parametrize("hold", [True, False])
 def test_an_undecided_frame_keeps_the_last_decided_still_yaw(hold):
     """A parked forklift's footprint decides its yaw while depth lasts; when depth goes, its box keeps that yaw

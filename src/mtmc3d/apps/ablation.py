@@ -104,7 +104,8 @@ BEYOND_ROWS: tuple[AblationRow, ...] = _beyond(
     ("+ hidden bottoms placed from the top edge", ("lift.observe_edge_fallback",)),
     ("+ one camera's two detections never fused", ("lift.fusion_apart",)),
     ("+ lost tracks re-matched at their place (classic descriptor)", ("mtmc.lost_same_place",)),
-    ("+ 2D-box yaw scored at the box fitted at each yaw (default)", ("lift.silhouette_refit",)),
+    ("+ 2D-box yaw scored at the box fitted at each yaw", ("lift.silhouette_refit",)),
+    ("+ 2D-box yaw held unless clearly beaten (default)", ("lift.silhouette_hysteresis",)),
 )
 
 _REFINE_STEPS = ("merge", "split", "relink", "smooth", "smooth_yaw", "size", "fill", "head", "hold_unseen",

@@ -91,6 +91,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         "lift.silhouette_max_error": 0.0,     # no yaw from the 2D boxes of a still object
         "lift.still_yaw_hold": False,         # an undecided still yaw falls back to default_yaw
         "lift.silhouette_refit": False,       # (2D-box yaw) every candidate scored at one fitted centre
+        "lift.silhouette_hysteresis": 0.0,    # (2D-box yaw) every frame's best candidate
         "lift.yaw_window": 0,                 # the two-point heading over yaw_interval frames
         "lift.yaw_refit": 0,                  # (line-fit heading) fitted at the samples only
         "lift.moving_footprint_tol": 0.0,     # a moving box's yaw is its motion heading alone

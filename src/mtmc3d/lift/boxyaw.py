@@ -113,12 +113,16 @@ def silhouette_costs(centre_xy: npt.ArrayLike, size: npt.ArrayLike, view_obj: np
 def silhouette_yaw(centre_xy: npt.ArrayLike, size: npt.ArrayLike, view_obj: npt.ArrayLike,
                    projection: npt.ArrayLike, image_wh: npt.ArrayLike, xyxy: npt.ArrayLike, view_cam: npt.ArrayLike,
                    *, steps: int = SILHOUETTE_STEPS, cap: float = 0.1, excess_weight: float = 0.3, min_views: int = 2,
-                   min_margin: float = 0.01) -> FloatArray:
+                   min_margin: float = 0.01, previous: npt.ArrayLike | None = None, hysteresis: float = 0.0
+                   ) -> FloatArray:
     """(N,) yaw (rad, in [0, pi)) of each object from its views' 2D boxes, NaN where undecided.
 
     ``view_cam`` (V,) names each view's camera (any hashable integer code): an object needs ``min_views``
     distinct cameras. ``centre_xy``: (N, 2), or (N, steps, 2) the centre of each of the candidate yaws
-    ``k pi / steps``. Other arguments as :func:`silhouette_costs`.
+    ``k pi / steps``. ``previous`` (N,): the yaw decided for the object a moment ago (NaN: none); it stays
+    unless the best candidate costs at least ``hysteresis`` per view less than the candidate nearest it (the
+    boxes of a still object jitter; a turning one's previous yaw soon costs more). Other arguments as
+    :func:`silhouette_costs`.
     """
     c_xy = np.asarray(centre_xy, dtype=np.float64)
     c_xy = c_xy.reshape(-1, int(steps), 2) if c_xy.ndim == 3 else c_xy.reshape(-1, 2)
@@ -150,6 +154,13 @@ def silhouette_yaw(centre_xy: npt.ArrayLike, size: npt.ArrayLike, view_obj: npt.
     curv = cm - 2.0 * c0 + cp
     shift = np.where(curv > 1e-12, 0.5 * (cm - cp) / np.where(curv > 1e-12, curv, 1.0), 0.0)
     yaw = np.mod((best + np.clip(shift, -0.5, 0.5)) * (np.pi / steps), np.pi)
+    if previous is not None and hysteresis > 0:
+        prev = np.asarray(previous, dtype=np.float64).reshape(-1)[use]
+        has = np.isfinite(prev)
+        prev = np.mod(np.where(has, prev, 0.0), np.pi)
+        near = np.round(prev / (np.pi / steps)).astype(np.intp) % steps
+        hold = has & (cost[rows, near] - c0 < hysteresis * views[use])
+        yaw = np.where(hold, prev, yaw)
     out[np.flatnonzero(use)] = np.where(margin >= min_margin, yaw, np.nan)
     return out
 

@@ -247,6 +247,13 @@ class LiftConfig:
                                    "partial cloud moves with its yaw); False = every candidate at the centre "
                                    "fitted at the frame's first yaw (a border-cut still forklift's yaw and "
                                    "centre then chased each other round a 7-frame cycle)")
+    silhouette_hysteresis: float = param(0.02, "with silhouette_max_error: a still track's yaw decided within the "
+                                         "last 5 frames stays unless the best candidate's silhouette costs at least "
+                                         "this much less per view (the side costs' unit: box heights; the yaw is "
+                                         "decided at all only when it costs 0.01 per view below the median "
+                                         "candidate) than the candidate nearest it: the jittering boxes of a "
+                                         "still forklift flipped its yaw between two near-equal candidates; "
+                                         "0 = every frame's best", lo=0.0)
     principal_yaw_ratio: float = param(1.25, "with static_yaw 'footprint' / 'stopped': a still object whose cloud no "
                                        "rectangle fits (a blob: mtmc3d.lift.footprint.principal_axes) and spreads "
                                        "at least this many times wider along one axis than across takes its yaw "

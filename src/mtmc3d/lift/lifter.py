@@ -121,6 +121,7 @@ class _Members:
 
 
 SILHOUETTE_POINTS = 512  # cluster points behind each candidate centre of the silhouette yaw (_centres_per_yaw)
+SILHOUETTE_HOLD_FRAMES = 5  # a still yaw decided this recently is the silhouette's previous one (hysteresis)
 
 
 @dataclass(frozen=True, eq=False)
@@ -988,10 +989,18 @@ class Lifter:
         """In place: the yaw of the objects ``boxy`` from their 2D boxes in two or more cameras at ``centre_xy``
         ((n, 2), or (n, SILHOUETTE_STEPS, 2): a centre per candidate yaw, :meth:`_centres_per_yaw`;
         :func:`mtmc3d.lift.boxyaw.silhouette_yaw`); undecided ones keep their yaw (the last decided one with
-        ``still_yaw_hold``, see :meth:`_still_yaw`)."""
+        ``still_yaw_hold``, see :meth:`_still_yaw`). The yaw decided for a track within the last
+        ``SILHOUETTE_HOLD_FRAMES`` frames stays unless the boxes clearly favour another
+        (``lift.silhouette_hysteresis``)."""
         which = np.flatnonzero(boxy)
         b = self._boxes2d(members, tracked, which)
-        sil = silhouette_yaw(centre_xy[which], self.priors.size[cls[which]], b.obj, b.P, b.wh, b.xyxy, b.cam)
+        prev = np.full(which.size, np.nan)  # the still yaw decided within the last few frames
+        for r, k in enumerate(which.tolist()):
+            got = self._decided.get(int(ids[k]))
+            if got is not None and frame - got[0] <= SILHOUETTE_HOLD_FRAMES:
+                prev[r] = got[1]
+        sil = silhouette_yaw(centre_xy[which], self.priors.size[cls[which]], b.obj, b.P, b.wh, b.xyxy, b.cam,
+                             previous=prev, hysteresis=self.config.silhouette_hysteresis)
         for k, v in zip(which.tolist(), sil.tolist(), strict=True):
             if np.isfinite(v):
                 self._decided[int(ids[k])] = (frame, float(v))
