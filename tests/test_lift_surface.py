@@ -22,6 +22,28 @@ def test_running_median_per_class_after_enough_samples():
     assert sd.depth()[1:].tolist() == [0.0, 0.0]
 
 
+def test_a_rare_class_of_a_group_takes_the_groups_pooled_median_until_it_has_its_own():
+    """Classes 0 and 4 pooled (the legged ones): class 4, with too few estimates of its own, takes the median of
+    the group's estimates once they are enough, then its own; class 2, outside the group, stays 0."""
+    group = np.array([True, False, False, False, True, False])
+    sd = SurfaceDepth(6, min_samples=50, group=group)
+    rng = np.random.default_rng(1)
+    sd.add(np.full(30, 4, dtype=np.int64), 0.2 + 0.01 * rng.standard_normal(30))
+    sd.add(np.full(10, 2, dtype=np.int64), np.full(10, 0.3))
+    assert sd.depth().tolist() == [0.0] * 6  # the group has 30 estimates: not enough
+    sd.add(np.zeros(60, dtype=np.int64), 0.1 + 0.01 * rng.standard_normal(60))
+    d = sd.depth()
+    assert d[0] == pytest.approx(0.1, abs=0.015)  # its own
+    assert 0.1 < d[4] < 0.2  # the pooled median of 90 estimates, 60 of them near 0.1 and 30 near 0.2
+    assert d[4] == pytest.approx(0.105, abs=0.015) and d[2] == 0.0
+    sd.add(np.full(30, 4, dtype=np.int64), 0.2 + 0.01 * rng.standard_normal(30))
+    assert sd.depth()[4] == pytest.approx(0.2, abs=0.015)  # 60 of its own now
+    alone = SurfaceDepth(6, min_samples=50)  # no group: each class from its own alone
+    alone.add(np.zeros(60, dtype=np.int64), np.full(60, 0.1))
+    alone.add(np.full(30, 4, dtype=np.int64), np.full(30, 0.2))
+    assert alone.depth()[4] == 0.0
+
+
 def test_a_body_thinner_than_its_box_is_measured_from_pairs_of_views_and_centred():
     """A person whose body (a 0.3 x 0.25 m cuboid) does not fill its 0.55 x 0.45 m box, seen by three cameras
     around it at several places: the pairs of views measure how far its depth positions lie beyond its

@@ -105,7 +105,8 @@ BEYOND_ROWS: tuple[AblationRow, ...] = _beyond(
     ("+ one camera's two detections never fused", ("lift.fusion_apart",)),
     ("+ lost tracks re-matched at their place (classic descriptor)", ("mtmc.lost_same_place",)),
     ("+ 2D-box yaw scored at the box fitted at each yaw", ("lift.silhouette_refit",)),
-    ("+ 2D-box yaw held unless clearly beaten (default)", ("lift.silhouette_hysteresis",)),
+    ("+ 2D-box yaw held unless clearly beaten", ("lift.silhouette_hysteresis",)),
+    ("+ rare legged classes' surface depth pooled (default)", ("lift.surface_depth_pooled",)),
 )
 
 _REFINE_STEPS = ("merge", "split", "relink", "smooth", "smooth_yaw", "size", "fill", "head", "hold_unseen",

@@ -108,6 +108,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         "lift.fit_bottom_cut": False,         # a bottom-cut view's points mark the near face as any view's
         "lift.fit_truncated": False,          # side-cut views are fitted as uncut ones
         "lift.surface_depth": False,          # the visible points mark the box's faces
+        "lift.surface_depth_pooled": False,   # (surface depth) each class from its own pairs of views alone
         "lift.principal_yaw_ratio": 0.0,      # (footprint yaw) a blob's spread gives no yaw
         "lift.yaw_second": "off",             # (line-fit heading) the cloud centres alone
         "lift.mode_fraction": 0.3,            # (depth segmenter) the nearest peak with 30 % of the largest bin

@@ -166,6 +166,10 @@ class LiftConfig:
                                 "views of one track (mtmc3d.lift.surface; their depth positions, so only with "
                                 "mtmc.position = depth), and put the box faces that far beyond the points in the "
                                 "surface centre; False = the points mark the faces")
+    surface_depth_pooled: bool = param(True, "with surface_depth: a legged class (person, humanoid robots) with "
+                                       "fewer than 200 pair estimates of its own takes the legged classes' pooled "
+                                       "median (the humanoids are seldom seen by two cameras at once; their bodies "
+                                       "fill their boxes as little as a person's); False = 0 until it has its own")
     surface_min_angle: float = param(60.0, "surface_depth learns from pairs of views of one track whose lines of "
                                      "sight differ by at least this (degrees)", lo=0.0, hi=180.0, advanced=True)
     rigid_size_cv: float = param(0.02, "classes whose training boxes vary in size by at most this coefficient of "

@@ -259,7 +259,8 @@ class Lifter:
         self.height_scaled = (priors.height_scaled() & ~self.rigid if config.size_from_height
                               else np.zeros_like(self.rigid))
         self._observed: _Observed | None = None  # observe() of the current frame
-        self.surface = SurfaceDepth(NUM_CLASSES)  # learned on the scene (lift.surface_depth)
+        self.surface = SurfaceDepth(  # learned on the scene (lift.surface_depth)
+            NUM_CLASSES, group=is_pedestrian(np.arange(NUM_CLASSES)) if config.surface_depth_pooled else None)
         self._raw_pos: dict[str, npt.NDArray[np.intp]] = {}  # per camera: each row's row of _raw_xy / _raw_u or -1
         self._raw_xy, self._raw_u = np.zeros((0, 2)), np.zeros((0, 2))  # their depth positions and unit rays
         self._pairs: dict[int, tuple[Any, Any]] = {}  # views per track -> the (i, j) index pairs (i < j)

@@ -11,6 +11,11 @@ the scene being tracked, from the objects that two cameras see at once: each vie
 knowing ``c`` (:meth:`mtmc3d.lift.lifter.Lifter._learn_surface`). The per-class median of those, once a class
 has ``min_samples`` of them and clipped at 0, is how far the box faces lie beyond the points in the box fit.
 
+A class that has not yet counted ``min_samples`` estimates of its own takes, where given a ``group`` of
+classes whose bodies are alike (the legged ones: a person and the two humanoid robots), the median of the
+group's estimates pooled, once those are enough: the rarer legged classes are seen by two cameras at once too
+seldom to learn their own within a scene, and a humanoid's body fills its box about as little as a person's.
+
 A negative median is not a surface outside the box but the depth positions' own approximation (they add half
 the mean side to the nearest point, and a box's nearest point along a ray is often its corner, nearer than a
 face), so it is not used. Online and deterministic: a fixed histogram per class (1 cm bins over
@@ -31,14 +36,17 @@ class SurfaceDepth:
 
     Args:
         num_classes: number of classes.
-        min_samples: differences a class needs before its median is used (0 before).
+        min_samples: differences a class needs before its median is used (before: its group's pooled median
+            where the group has that many, else 0).
+        group: optional (num_classes,) bool, the classes pooled for those of them with too few of their own.
         max_depth: estimates beyond +- this are not counted (two objects in one track, an occluder's depth).
         bin_width: histogram resolution (m).
     """
 
     def __init__(self, num_classes: int, *, min_samples: int = 200, max_depth: float = 0.5,
-                 bin_width: float = 0.01) -> None:
+                 bin_width: float = 0.01, group: npt.ArrayLike | None = None) -> None:
         self.min_samples = int(min_samples)
+        self.group = np.zeros(num_classes, dtype=bool) if group is None else np.asarray(group, dtype=bool)
         self.max_depth = float(max_depth)
         self.bin_width = float(bin_width)
         self._bins = int(round(2 * self.max_depth / self.bin_width))
@@ -54,17 +62,28 @@ class SurfaceDepth:
         np.add.at(self.hist, (cls[ok], b), 1)
         self._update(np.unique(cls[ok]))
 
+    def _median(self, h: npt.NDArray[np.int64]) -> float | None:
+        """The median of histogram ``h``, None below ``min_samples`` counts."""
+        n = int(h.sum())
+        if n < self.min_samples:
+            return None
+        k = int(np.searchsorted(np.cumsum(h), 0.5 * n))
+        return -self.max_depth + (k + 0.5) * self.bin_width
+
     def _update(self, classes: npt.NDArray[np.int64]) -> None:
         for c in classes.tolist():
-            h = self.hist[c]
-            n = int(h.sum())
-            if n < self.min_samples:
-                continue
-            k = int(np.searchsorted(np.cumsum(h), 0.5 * n))
-            self._depth[c] = -self.max_depth + (k + 0.5) * self.bin_width
+            m = self._median(self.hist[c])
+            if m is not None:
+                self._depth[c] = m
+        few = self.group & (self.hist.sum(axis=1) < self.min_samples)
+        if few.any() and self.group[classes].any():
+            m = self._median(self.hist[self.group].sum(axis=0))
+            if m is not None:
+                self._depth[few] = m
 
     def depth(self) -> FloatArray:
-        """(C,) the surface depth of each class (m): the median, 0 where not yet measured or negative."""
+        """(C,) the surface depth of each class (m): the median (its group's pooled one while it has too few
+        estimates of its own), 0 where not yet measured or negative."""
         return np.maximum(self._depth, 0.0)
 
     def counts(self) -> npt.NDArray[np.int64]:
