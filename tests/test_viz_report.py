@@ -223,6 +223,21 @@ def test_best_values_are_marked_in_metric_columns_only(tmp_path):
     assert '<td class="best">60.00</td>' in text and 'class="best">9.000' not in text and "<img" not in text
 
 
+def test_tables_scroll_and_short_text_cells_stay_on_one_line(tmp_path):
+    """Every table sits in a horizontal scroller (a wide one scrolls inside its section instead of squeezing its
+    text columns into tall rows); text cells up to SHORT_TEXT characters do not wrap, longer ones do."""
+    from mtmc3d.viz.report import SHORT_TEXT
+
+    long = "x" * (SHORT_TEXT + 1)
+    rows = [{"class": "Person", "at": "Forklift 9, frames 217->218", "note": long}]
+    text = write_report(tmp_path, title="t", extra_sections=[Section("S", rows=rows)], charts=False).read_text()
+    assert '<div class="tables"><table>' in text and "</table></div>" in text
+    assert text.count("<table>") == text.count('<div class="tables"><table>')
+    assert '<td class="text short">Forklift 9, frames 217-&gt;218</td>' in text
+    assert f'<td class="text">{long}</td>' in text
+    assert ".tables{overflow-x:auto}" in text and "td.short{white-space:nowrap}" in text
+
+
 def test_timing_shares_count_sub_stages_once(tmp_path):
     text = write_report(tmp_path, title="t", timings={"sct": 1.0, "lift": 3.0, "lift.dbscan": 1.5},
                         charts=False).read_text()

@@ -45,7 +45,9 @@ h2{font-size:1.2em;margin:4px 0 12px;color:#1f3a5f}
 table{border-collapse:collapse;font-size:.92em;margin:6px 0 10px}
 th,td{padding:5px 12px;border-bottom:1px solid #e3e6ea;text-align:right;white-space:nowrap}
 th{background:#eef1f5;font-weight:600}th:first-child,td:first-child{text-align:left}
-td.text{text-align:left;white-space:normal;font-family:ui-monospace,monospace;font-size:.9em}
+.tables{overflow-x:auto}
+td.text{text-align:left;white-space:normal;min-width:12em;font-family:ui-monospace,monospace;font-size:.9em}
+td.short{white-space:nowrap}
 td.best{font-weight:700;color:#0b6b3a}
 .gallery{display:grid;grid-template-columns:repeat(auto-fill,minmax(460px,1fr));gap:14px 18px}
 figure{margin:10px 0 8px}figure.wide{grid-column:1/-1}
@@ -99,6 +101,9 @@ def _column_decimals(values: Sequence[Any]) -> int | None:
     return 3 if max(floats) < 10 else 2
 
 
+SHORT_TEXT = 40  # table text cells of at most this many characters do not wrap
+
+
 def _is_number(v: Any) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
@@ -120,7 +125,8 @@ def _table(rows: Sequence[Mapping[str, Any]], first: str | None = None, highligh
                 if vals:
                     best[c] = max(vals)
     decimals = {c: _column_decimals([r.get(c) for r in rows]) for c in cols}
-    out = ["<table><thead><tr>", *(f"<th>{html.escape(str(c))}</th>" for c in cols), "</tr></thead><tbody>"]
+    out = ['<div class="tables"><table><thead><tr>', *(f"<th>{html.escape(str(c))}</th>" for c in cols),
+           "</tr></thead><tbody>"]
     for k, r in enumerate(rows):
         out.append("<tr>")
         for c in cols:
@@ -128,6 +134,8 @@ def _table(rows: Sequence[Mapping[str, Any]], first: str | None = None, highligh
             cls = []
             if not _is_number(v) and c != cols[0]:
                 cls.append("text")
+                if len(_fmt(v, decimals[c])) <= SHORT_TEXT:  # a short text stays on one line
+                    cls.append("short")
             if c in best and _is_number(v) and float(v) == best[c]:
                 cls.append("best")
             attr = f' class="{" ".join(cls)}"' if cls else ""
@@ -136,7 +144,7 @@ def _table(rows: Sequence[Mapping[str, Any]], first: str | None = None, highligh
                 attr += f' style="padding-left:{12 + 18 * level}px"'
             out.append(f"<td{attr}>{html.escape(_fmt(v, decimals[c]))}</td>")
         out.append("</tr>")
-    out.append("</tbody></table>")
+    out.append("</tbody></table></div>")  # wide tables scroll inside their section
     return "".join(out)
 
 
