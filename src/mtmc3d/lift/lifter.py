@@ -1171,7 +1171,7 @@ class Lifter:
             ends = np.searchsorted(v_obj, rows, side="right")
             counts = ends - starts
             v_row = np.repeat(np.arange(m), counts)
-            v_at = order[np.repeat(starts - np.cumsum(counts) + counts, counts) + np.arange(int(counts.sum()))]
+            v_at = order[segment_index(starts, counts)]
             xy = surface_centres(xy, yaw_rows, q, sz[:, :2], views.xy[v_at], views.weight[v_at], v_row,
                                  view_far=None if views.far is None else views.far[v_at],
                                  view_cut=views.cut[v_at] if cfg.fit_truncated and views.cut is not None

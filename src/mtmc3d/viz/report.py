@@ -131,10 +131,11 @@ def _table(rows: Sequence[Mapping[str, Any]], first: str | None = None, highligh
         out.append("<tr>")
         for c in cols:
             v = r.get(c)
+            text = _fmt(v, decimals[c])
             cls = []
             if not _is_number(v) and c != cols[0]:
                 cls.append("text")
-                if len(_fmt(v, decimals[c])) <= SHORT_TEXT:  # a short text stays on one line
+                if len(text) <= SHORT_TEXT:  # a short text stays on one line
                     cls.append("short")
             if c in best and _is_number(v) and float(v) == best[c]:
                 cls.append("best")
@@ -142,7 +143,7 @@ def _table(rows: Sequence[Mapping[str, Any]], first: str | None = None, highligh
             level = indent[k] if k < len(indent) and c == cols[0] else 0
             if level:
                 attr += f' style="padding-left:{12 + 18 * level}px"'
-            out.append(f"<td{attr}>{html.escape(_fmt(v, decimals[c]))}</td>")
+            out.append(f"<td{attr}>{html.escape(text)}</td>")
         out.append("</tr>")
     out.append("</tbody></table></div>")  # wide tables scroll inside their section
     return "".join(out)
